@@ -1,0 +1,1 @@
+"""heightcast server: catalogue, uploads, ingest jobs, tile serving, headless rendering."""
