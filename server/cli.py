@@ -13,7 +13,8 @@ import sys
 # ``func`` on its parser. Modules that are not written yet are skipped, so the CLI grows as the
 # issues land without this file changing shape.
 SUBCOMMAND_MODULES = [
-    "ingest.cli",          # ingest, info, export-usd
+    "ingest.cli",          # ingest, info
+    "ingest.usd_cli",      # export-usd
     "server.serve_cli",    # serve
     "server.headless.cli", # render
 ]
