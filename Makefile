@@ -1,0 +1,84 @@
+# heightcast — `make demo` runs the viewer on http://127.0.0.1:8000, `make test` runs every test.
+# Each step leaves a stamp, so a second run rebuilds nothing that is up to date.
+
+PYTHON    ?= python3
+VENV      := .venv
+PY        := $(VENV)/bin/python
+DATA      ?= data
+HOST      ?= 127.0.0.1
+PORT      ?= 8000
+export EGL_PLATFORM      ?= surfaceless
+export PYOPENGL_PLATFORM ?= egl
+
+SYSTEM_STAMP := $(VENV)/.stamp-system
+PY_STAMP     := $(VENV)/.stamp-python
+NPM_STAMP    := node_modules/.stamp-npm
+WEB_DIST     := web/dist/index.html
+EXT_SOURCES  := CMakeLists.txt $(wildcard ingest/_geo/*.cpp ingest/_geo/*.hpp)
+WEB_SOURCES  := $(shell find web/src web/shaders web/index.html -type f 2>/dev/null) vite.config.ts tsconfig.json
+
+.PHONY: demo test test-python test-web test-browser bench setup build samples serve goldens clean
+
+demo: setup build samples
+	@echo "heightcast: serving on http://$(HOST):$(PORT)"
+	$(VENV)/bin/heightcast serve --data $(DATA) --host $(HOST) --port $(PORT)
+
+setup: $(PY_STAMP) $(NPM_STAMP)
+
+build: $(WEB_DIST)
+
+# System packages: checked once per venv (dpkg-query), installed only when missing.
+$(SYSTEM_STAMP): .ci/system-packages
+	@.ci/system-packages
+	@$(PYTHON) -c 'import sys; assert sys.version_info >= (3, 11), "heightcast needs Python 3.11+, got " + sys.version'
+	@mkdir -p $(VENV) && touch $@
+
+$(VENV)/bin/python: | $(SYSTEM_STAMP)
+	$(PYTHON) -m venv $(VENV)
+
+# The Python package, editable, with the C++ extension (rebuilt when its sources change).
+$(PY_STAMP): pyproject.toml $(EXT_SOURCES) $(SYSTEM_STAMP) | $(VENV)/bin/python
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q scikit-build-core nanobind
+	$(PY) -m pip install -q --no-build-isolation -e ".[dev]"
+	@touch $@
+
+$(NPM_STAMP): package.json package-lock.json
+	npm ci --no-audit --no-fund
+	@touch $@
+
+$(WEB_DIST): $(NPM_STAMP) $(WEB_SOURCES)
+	npx vite build --logLevel warn
+
+samples: $(PY_STAMP)
+	$(PY) -c 'import ingest.samples as s; s.write_samples("$(DATA)")'
+
+serve: setup build
+	$(VENV)/bin/heightcast serve --data $(DATA) --host $(HOST) --port $(PORT)
+
+# Every test: pytest (unit, ingest, parity, server, headless render), vitest, browser.
+# Each runner runs even if an earlier one failed; the target fails if any did.
+test: setup build
+	@rc=0; \
+	$(MAKE) --no-print-directory test-python || rc=1; \
+	$(MAKE) --no-print-directory test-web || rc=1; \
+	$(MAKE) --no-print-directory test-browser || rc=1; \
+	exit $$rc
+
+test-python: setup
+	$(VENV)/bin/pytest -q
+
+test-web: $(NPM_STAMP)
+	npx vitest run
+
+test-browser: setup build
+	node --test --test-concurrency=1 tests/browser/
+
+bench: setup build
+	@for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+
+goldens: setup
+	$(PY) -m tests.render.regenerate_goldens
+
+clean:
+	rm -rf $(VENV) build node_modules web/dist
