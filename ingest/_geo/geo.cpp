@@ -1,63 +1,46 @@
 // heightcast._geo: GeographicLib bound with nanobind, vectorised over numpy arrays.
 //
 // Every function takes 1-D float64 arrays of equal length and returns new arrays; the loop
-// over points runs in C++ with the GIL released, split across hardware threads.
-// Angles are degrees, lengths metres, throughout.
-#include <nanobind/nanobind.h>
-#include <nanobind/ndarray.h>
+// over points runs in C++ with the GIL released, split across threads (parallel_for).
+// Angles are degrees, lengths metres, throughout; (a, f) name the ellipsoid: equatorial radius
+// in metres and flattening.
+#include "common.hpp"
+
 #include <nanobind/stl/pair.h>
 #include <nanobind/stl/tuple.h>
 
+#include <GeographicLib/Geocentric.hpp>
+#include <GeographicLib/LambertConformalConic.hpp>
+#include <GeographicLib/LocalCartesian.hpp>
 #include <GeographicLib/TransverseMercator.hpp>
 #include <GeographicLib/UTMUPS.hpp>
 
-#include <algorithm>
-#include <cstddef>
-#include <stdexcept>
-#include <string>
-#include <thread>
-#include <vector>
+#include <atomic>
+#include <cmath>
+#include <tuple>
 
 namespace nb = nanobind;
 using namespace nb::literals;
+using geo::InArray;
+using geo::OutArray;
+using geo::check_same_length;
+using geo::new_array;
+using geo::parallel_for;
 
-using InArray = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using OutArray = nb::ndarray<nb::numpy, double, nb::ndim<1>>;
+namespace geo {
+std::atomic<size_t> g_threads{0};
+size_t thread_count() {
+  const size_t t = g_threads.load();
+  if (t > 0) return t;
+  return std::max<size_t>(1, std::thread::hardware_concurrency());
+}
+void register_warp(nb::module_& m);  // warp.cpp
+}  // namespace geo
 
 namespace {
 
-// A new float64 numpy array of n elements, owned by a capsule.
-OutArray new_array(size_t n, double** data) {
-  double* buf = new double[n > 0 ? n : 1];
-  nb::capsule owner(buf, [](void* p) noexcept { delete[] static_cast<double*>(p); });
-  *data = buf;
-  return OutArray(buf, {n}, owner);
-}
-
-// Runs body(begin, end) over [0, n) in contiguous chunks on up to hardware_concurrency threads.
-template <class Body>
-void parallel_for(size_t n, Body body) {
-  const size_t min_chunk = 4096;
-  size_t threads = std::max<size_t>(1, std::thread::hardware_concurrency());
-  threads = std::min(threads, std::max<size_t>(1, n / min_chunk));
-  if (threads <= 1) {
-    body(size_t{0}, n);
-    return;
-  }
-  std::vector<std::thread> pool;
-  const size_t chunk = (n + threads - 1) / threads;
-  for (size_t t = 0; t < threads; ++t) {
-    const size_t b = t * chunk, e = std::min(n, b + chunk);
-    if (b < e) pool.emplace_back([=] { body(b, e); });
-  }
-  for (auto& th : pool) th.join();
-}
-
-void check_same_length(const InArray& a, const InArray& b, const char* what) {
-  if (a.shape(0) != b.shape(0))
-    throw std::invalid_argument(std::string(what) + ": arrays differ in length (" +
-                                std::to_string(a.shape(0)) + " vs " + std::to_string(b.shape(0)) + ")");
-}
+using Pair = std::pair<OutArray, OutArray>;
+using Triple = std::tuple<OutArray, OutArray, OutArray>;
 
 // UTM zone (1..60) to central meridian in degrees.
 double utm_central_meridian(int zone) {
@@ -65,23 +48,26 @@ double utm_central_meridian(int zone) {
   return 6.0 * zone - 183.0;
 }
 
-// Transverse Mercator forward: lon/lat (degrees) -> easting/northing (metres) with false origin.
-std::pair<OutArray, OutArray> tm_forward(double a, double f, double k0, double lon0, double fe, double fn,
-                                         InArray lon, InArray lat) {
-  check_same_length(lon, lat, "tm_forward");
+// Transverse Mercator forward: lon/lat (degrees) -> easting/northing (metres) with false origin
+// at (lon0, lat0).
+Pair tm_forward(double a, double f, double k0, double lon0, double fe, double fn, InArray lon, InArray lat,
+                double lat0) {
+  check_same_length(lon.shape(0), lat.shape(0), "tm_forward");
   const size_t n = lon.shape(0);
   double *x, *y;
   OutArray xo = new_array(n, &x), yo = new_array(n, &y);
   const double* lo = lon.data();
   const double* la = lat.data();
   const GeographicLib::TransverseMercator tm(a, f, k0);
+  double x0 = 0, y0 = 0;
+  if (lat0 != 0) tm.Forward(lon0, lat0, lon0, x0, y0);  // y0: scaled meridian arc to lat0
   {
     nb::gil_scoped_release release;
     parallel_for(n, [&](size_t b, size_t e) {
       for (size_t i = b; i < e; ++i) {
         tm.Forward(lon0, la[i], lo[i], x[i], y[i]);
         x[i] += fe;
-        y[i] += fn;
+        y[i] += fn - y0;
       }
     });
   }
@@ -89,22 +75,171 @@ std::pair<OutArray, OutArray> tm_forward(double a, double f, double k0, double l
 }
 
 // Transverse Mercator reverse: easting/northing (metres) with false origin -> lon/lat (degrees).
-std::pair<OutArray, OutArray> tm_reverse(double a, double f, double k0, double lon0, double fe, double fn,
-                                         InArray x, InArray y) {
-  check_same_length(x, y, "tm_reverse");
+Pair tm_reverse(double a, double f, double k0, double lon0, double fe, double fn, InArray x, InArray y,
+                double lat0) {
+  check_same_length(x.shape(0), y.shape(0), "tm_reverse");
   const size_t n = x.shape(0);
   double *lon, *lat;
   OutArray lono = new_array(n, &lon), lato = new_array(n, &lat);
   const double* xi = x.data();
   const double* yi = y.data();
   const GeographicLib::TransverseMercator tm(a, f, k0);
+  double x0 = 0, y0 = 0;
+  if (lat0 != 0) tm.Forward(lon0, lat0, lon0, x0, y0);
   {
     nb::gil_scoped_release release;
     parallel_for(n, [&](size_t b, size_t e) {
-      for (size_t i = b; i < e; ++i) tm.Reverse(lon0, xi[i] - fe, yi[i] - fn, lat[i], lon[i]);
+      for (size_t i = b; i < e; ++i) tm.Reverse(lon0, xi[i] - fe, yi[i] - fn + y0, lat[i], lon[i]);
     });
   }
   return {lono, lato};
+}
+
+// Lambert Conformal Conic. stdlat2 NaN (or equal to stdlat1) = one standard parallel with scale
+// k0 there; otherwise two standard parallels with scale k0 on both (1 for State Plane).
+// GeographicLib measures y from its own origin latitude; the false northing fn applies at lat0.
+GeographicLib::LambertConformalConic make_lcc(double a, double f, double stdlat1, double stdlat2, double k0) {
+  if (std::isnan(stdlat2) || stdlat2 == stdlat1) return GeographicLib::LambertConformalConic(a, f, stdlat1, k0);
+  return GeographicLib::LambertConformalConic(a, f, stdlat1, stdlat2, k0);
+}
+
+Pair lcc_forward(double a, double f, double stdlat1, double stdlat2, double k0, double lat0, double lon0,
+                 double fe, double fn, InArray lon, InArray lat) {
+  check_same_length(lon.shape(0), lat.shape(0), "lcc_forward");
+  const size_t n = lon.shape(0);
+  double *x, *y;
+  OutArray xo = new_array(n, &x), yo = new_array(n, &y);
+  const double* lo = lon.data();
+  const double* la = lat.data();
+  const auto lcc = make_lcc(a, f, stdlat1, stdlat2, k0);
+  double x0, y0;
+  lcc.Forward(lon0, lat0, lon0, x0, y0);
+  {
+    nb::gil_scoped_release release;
+    parallel_for(n, [&](size_t b, size_t e) {
+      for (size_t i = b; i < e; ++i) {
+        lcc.Forward(lon0, la[i], lo[i], x[i], y[i]);
+        x[i] += fe - x0;
+        y[i] += fn - y0;
+      }
+    });
+  }
+  return {xo, yo};
+}
+
+Pair lcc_reverse(double a, double f, double stdlat1, double stdlat2, double k0, double lat0, double lon0,
+                 double fe, double fn, InArray x, InArray y) {
+  check_same_length(x.shape(0), y.shape(0), "lcc_reverse");
+  const size_t n = x.shape(0);
+  double *lon, *lat;
+  OutArray lono = new_array(n, &lon), lato = new_array(n, &lat);
+  const double* xi = x.data();
+  const double* yi = y.data();
+  const auto lcc = make_lcc(a, f, stdlat1, stdlat2, k0);
+  double x0, y0;
+  lcc.Forward(lon0, lat0, lon0, x0, y0);
+  {
+    nb::gil_scoped_release release;
+    parallel_for(n, [&](size_t b, size_t e) {
+      for (size_t i = b; i < e; ++i) lcc.Reverse(lon0, xi[i] - fe + x0, yi[i] - fn + y0, lat[i], lon[i]);
+    });
+  }
+  return {lono, lato};
+}
+
+// Geodetic (lat, lon degrees, h metres above the ellipsoid) -> geocentric X, Y, Z metres.
+Triple geocentric_forward(double a, double f, InArray lat, InArray lon, InArray h) {
+  check_same_length(lat.shape(0), lon.shape(0), "geocentric_forward");
+  check_same_length(lat.shape(0), h.shape(0), "geocentric_forward");
+  const size_t n = lat.shape(0);
+  double *X, *Y, *Z;
+  OutArray xo = new_array(n, &X), yo = new_array(n, &Y), zo = new_array(n, &Z);
+  const double *la = lat.data(), *lo = lon.data(), *hi = h.data();
+  const GeographicLib::Geocentric earth(a, f);
+  {
+    nb::gil_scoped_release release;
+    parallel_for(n, [&](size_t b, size_t e) {
+      for (size_t i = b; i < e; ++i) earth.Forward(la[i], lo[i], hi[i], X[i], Y[i], Z[i]);
+    });
+  }
+  return {xo, yo, zo};
+}
+
+Triple geocentric_reverse(double a, double f, InArray X, InArray Y, InArray Z) {
+  check_same_length(X.shape(0), Y.shape(0), "geocentric_reverse");
+  check_same_length(X.shape(0), Z.shape(0), "geocentric_reverse");
+  const size_t n = X.shape(0);
+  double *lat, *lon, *h;
+  OutArray lao = new_array(n, &lat), loo = new_array(n, &lon), ho = new_array(n, &h);
+  const double *xi = X.data(), *yi = Y.data(), *zi = Z.data();
+  const GeographicLib::Geocentric earth(a, f);
+  {
+    nb::gil_scoped_release release;
+    parallel_for(n, [&](size_t b, size_t e) {
+      for (size_t i = b; i < e; ++i) earth.Reverse(xi[i], yi[i], zi[i], lat[i], lon[i], h[i]);
+    });
+  }
+  return {lao, loo, ho};
+}
+
+// Local east-north-up Cartesian frame at (lat0, lon0, h0) on the ellipsoid.
+Triple local_cartesian_forward(double lat0, double lon0, double h0, InArray lat, InArray lon, InArray h, double a,
+                               double f) {
+  check_same_length(lat.shape(0), lon.shape(0), "local_cartesian_forward");
+  check_same_length(lat.shape(0), h.shape(0), "local_cartesian_forward");
+  const size_t n = lat.shape(0);
+  double *E, *N, *U;
+  OutArray eo = new_array(n, &E), no = new_array(n, &N), uo = new_array(n, &U);
+  const double *la = lat.data(), *lo = lon.data(), *hi = h.data();
+  const GeographicLib::LocalCartesian lc(lat0, lon0, h0, GeographicLib::Geocentric(a, f));
+  {
+    nb::gil_scoped_release release;
+    parallel_for(n, [&](size_t b, size_t e) {
+      for (size_t i = b; i < e; ++i) lc.Forward(la[i], lo[i], hi[i], E[i], N[i], U[i]);
+    });
+  }
+  return {eo, no, uo};
+}
+
+Triple local_cartesian_reverse(double lat0, double lon0, double h0, InArray E, InArray N, InArray U, double a,
+                               double f) {
+  check_same_length(E.shape(0), N.shape(0), "local_cartesian_reverse");
+  check_same_length(E.shape(0), U.shape(0), "local_cartesian_reverse");
+  const size_t n = E.shape(0);
+  double *lat, *lon, *h;
+  OutArray lao = new_array(n, &lat), loo = new_array(n, &lon), ho = new_array(n, &h);
+  const double *ei = E.data(), *ni = N.data(), *ui = U.data();
+  const GeographicLib::LocalCartesian lc(lat0, lon0, h0, GeographicLib::Geocentric(a, f));
+  {
+    nb::gil_scoped_release release;
+    parallel_for(n, [&](size_t b, size_t e) {
+      for (size_t i = b; i < e; ++i) lc.Reverse(ei[i], ni[i], ui[i], lat[i], lon[i], h[i]);
+    });
+  }
+  return {lao, loo, ho};
+}
+
+// Geocentric 3-parameter datum shift: geodetic on ellipsoid 1 (height 0) -> X,Y,Z + (dx,dy,dz)
+// -> geodetic on ellipsoid 2 (height dropped). Degrees in and out.
+Pair datum_shift_3(double a1, double f1, double a2, double f2, double dx, double dy, double dz, InArray lon,
+                   InArray lat) {
+  check_same_length(lon.shape(0), lat.shape(0), "datum_shift_3");
+  const size_t n = lon.shape(0);
+  double *lono, *lato;
+  OutArray lon_out = new_array(n, &lono), lat_out = new_array(n, &lato);
+  const double *lo = lon.data(), *la = lat.data();
+  const GeographicLib::Geocentric e1(a1, f1), e2(a2, f2);
+  {
+    nb::gil_scoped_release release;
+    parallel_for(n, [&](size_t b, size_t e) {
+      double X, Y, Z, h;
+      for (size_t i = b; i < e; ++i) {
+        e1.Forward(la[i], lo[i], 0.0, X, Y, Z);
+        e2.Reverse(X + dx, Y + dy, Z + dz, lato[i], lono[i], h);
+      }
+    });
+  }
+  return {lon_out, lat_out};
 }
 
 }  // namespace
@@ -113,17 +248,22 @@ NB_MODULE(_geo, m) {
   m.doc() = "GeographicLib (C++) bound with nanobind: vectorised, threaded projections. Degrees and metres.";
   m.attr("geographiclib_version") = GEOGRAPHICLIB_VERSION_STRING;
 
+  m.def(
+      "set_threads", [](size_t n) { geo::g_threads.store(n); }, "n"_a,
+      "Use n threads per call (0: one per hardware thread, the default).");
+  m.def("get_threads", &geo::thread_count, "Threads a call uses now.");
+
   m.def("tm_forward", &tm_forward, "a"_a, "f"_a, "k0"_a, "lon0"_a, "false_easting"_a, "false_northing"_a,
-        "lon"_a, "lat"_a,
-        "Transverse Mercator forward on the ellipsoid (a metres, flattening f): lon/lat degrees -> x/y metres.");
+        "lon"_a, "lat"_a, "lat0"_a = 0.0,
+        "Transverse Mercator forward on the ellipsoid (a metres, flattening f): lon/lat degrees -> x/y metres,\n"
+        "false origin (false_easting, false_northing) at (lon0, lat0).");
   m.def("tm_reverse", &tm_reverse, "a"_a, "f"_a, "k0"_a, "lon0"_a, "false_easting"_a, "false_northing"_a,
-        "x"_a, "y"_a,
-        "Transverse Mercator reverse: x/y metres (with false origin) -> lon/lat degrees.");
+        "x"_a, "y"_a, "lat0"_a = 0.0, "Transverse Mercator reverse: x/y metres (with false origin) -> lon/lat degrees.");
   m.def(
       "utm_forward",
       [](int zone, bool north, double a, double f, InArray lon, InArray lat) {
         return tm_forward(a, f, GeographicLib::Constants::UTM_k0(), utm_central_meridian(zone), 500000.0,
-                          north ? 0.0 : 10000000.0, lon, lat);
+                          north ? 0.0 : 10000000.0, lon, lat, 0.0);
       },
       "zone"_a, "north"_a, "a"_a, "f"_a, "lon"_a, "lat"_a,
       "UTM forward in zone 1..60 on the given ellipsoid: lon/lat degrees -> easting/northing metres.");
@@ -131,8 +271,28 @@ NB_MODULE(_geo, m) {
       "utm_reverse",
       [](int zone, bool north, double a, double f, InArray x, InArray y) {
         return tm_reverse(a, f, GeographicLib::Constants::UTM_k0(), utm_central_meridian(zone), 500000.0,
-                          north ? 0.0 : 10000000.0, x, y);
+                          north ? 0.0 : 10000000.0, x, y, 0.0);
       },
       "zone"_a, "north"_a, "a"_a, "f"_a, "x"_a, "y"_a,
       "UTM reverse in zone 1..60 on the given ellipsoid: easting/northing metres -> lon/lat degrees.");
+  m.def("lcc_forward", &lcc_forward, "a"_a, "f"_a, "stdlat1"_a, "stdlat2"_a, "k0"_a, "lat0"_a, "lon0"_a,
+        "false_easting"_a, "false_northing"_a, "lon"_a, "lat"_a,
+        "Lambert Conformal Conic forward: lon/lat degrees -> x/y metres. stdlat2 NaN: one standard parallel\n"
+        "(scale k0 on it); else two (scale k0 on both). False origin at (lon0, lat0).");
+  m.def("lcc_reverse", &lcc_reverse, "a"_a, "f"_a, "stdlat1"_a, "stdlat2"_a, "k0"_a, "lat0"_a, "lon0"_a,
+        "false_easting"_a, "false_northing"_a, "x"_a, "y"_a,
+        "Lambert Conformal Conic reverse: x/y metres (with false origin) -> lon/lat degrees.");
+  m.def("geocentric_forward", &geocentric_forward, "a"_a, "f"_a, "lat"_a, "lon"_a, "h"_a,
+        "Geodetic lat/lon degrees, h metres -> geocentric (ECEF) X, Y, Z metres on the ellipsoid.");
+  m.def("geocentric_reverse", &geocentric_reverse, "a"_a, "f"_a, "X"_a, "Y"_a, "Z"_a,
+        "Geocentric X, Y, Z metres -> geodetic (lat, lon degrees, h metres) on the ellipsoid.");
+  m.def("local_cartesian_forward", &local_cartesian_forward, "lat0"_a, "lon0"_a, "h0"_a, "lat"_a, "lon"_a, "h"_a,
+        "a"_a, "f"_a,
+        "Geodetic lat/lon degrees, h metres -> local east, north, up metres at origin (lat0, lon0, h0).");
+  m.def("local_cartesian_reverse", &local_cartesian_reverse, "lat0"_a, "lon0"_a, "h0"_a, "e"_a, "n"_a, "u"_a,
+        "a"_a, "f"_a, "Local east, north, up metres at (lat0, lon0, h0) -> geodetic (lat, lon degrees, h metres).");
+  m.def("datum_shift_3", &datum_shift_3, "a1"_a, "f1"_a, "a2"_a, "f2"_a, "dx"_a, "dy"_a, "dz"_a, "lon"_a, "lat"_a,
+        "Geocentric translation datum shift: lon/lat degrees on ellipsoid 1 (h = 0) -> ECEF + (dx, dy, dz) metres\n"
+        "-> lon/lat degrees on ellipsoid 2 (height dropped), as PROJ's +towgs84=dx,dy,dz does for 2-D points.");
+  geo::register_warp(m);
 }

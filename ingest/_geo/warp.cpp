@@ -1,0 +1,300 @@
+// The per-pixel hot loop of reprojection, fused into one threaded C++ pass:
+//   Web Mercator pixel centre -> WGS84 lon/lat -> datum shift -> source CRS -> bilinear sample.
+//
+// A Frame is a source CRS reduced to numbers (built by ingest.reproject from a SourceCRS); its
+// to_wgs84 / from_wgs84 are the same chain the tile loop runs, so point transforms and tiles
+// cannot disagree. Bilinear sampling follows GDAL's warper (GWKBilinearResample4Sample): source
+// pixel coordinate px = (x - gt0) / gt1, kernel centred at px - 0.5, neighbours outside the grid or
+// void (NaN) dropped and the rest renormalised, void when the valid weight is below 1e-4, and a
+// point outside [0, cols) x [0, rows) is void.
+#include "common.hpp"
+
+#include <nanobind/stl/pair.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/tuple.h>
+
+#include <GeographicLib/Geocentric.hpp>
+#include <GeographicLib/LambertConformalConic.hpp>
+#include <GeographicLib/TransverseMercator.hpp>
+
+#include <array>
+#include <cmath>
+#include <limits>
+#include <memory>
+
+namespace nb = nanobind;
+using namespace nb::literals;
+
+namespace geo {
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kDeg = kPi / 180.0;
+constexpr double kWgs84A = 6378137.0;
+constexpr double kWgs84F = 1.0 / 298.257223563;
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+using Elevation = nb::ndarray<const float, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using OutImage = nb::ndarray<nb::numpy, float, nb::ndim<2>>;
+using OutFloat = nb::ndarray<nb::numpy, float, nb::ndim<1>>;
+
+enum class Kind { Geographic, TM, LCC, WebMercator };
+
+Kind parse_kind(const std::string& s) {
+  if (s == "geographic") return Kind::Geographic;
+  if (s == "tm") return Kind::TM;
+  if (s == "lcc") return Kind::LCC;
+  if (s == "webmercator") return Kind::WebMercator;
+  throw std::invalid_argument("unknown frame kind: '" + s + "' (geographic, tm, lcc, webmercator)");
+}
+
+}  // namespace
+
+// A source CRS as numbers. Units: `unit` is source ground units per metre (projected) or per
+// degree (geographic: 3600 for arc-seconds). (dx, dy, dz): geocentric translation source -> WGS84.
+class Frame {
+ public:
+  Frame(const std::string& kind, double a, double f, double dx, double dy, double dz, double unit, double k0,
+        double lon0, double lat0, double fe, double fn, double stdlat1, double stdlat2)
+      : kind_(parse_kind(kind)), kind_name_(kind), a_(a), f_(f), dx_(dx), dy_(dy), dz_(dz), unit_(unit), k0_(k0),
+        lon0_(lon0), lat0_(lat0), fe_(fe), fn_(fn), stdlat1_(stdlat1), stdlat2_(stdlat2),
+        src_(a, f), wgs_(kWgs84A, kWgs84F) {
+    if (!(unit > 0)) throw std::invalid_argument("Frame: unit must be > 0, got " + std::to_string(unit));
+    // A zero translation is the identity on lon/lat (NAD83 taken as WGS84, as PROJ does), not an
+    // ECEF round trip between two ellipsoids.
+    shift_ = dx != 0 || dy != 0 || dz != 0;
+    if (kind_ == Kind::TM) {
+      tm_ = std::make_unique<GeographicLib::TransverseMercator>(a, f, k0);
+      double x0;
+      if (lat0 != 0) tm_->Forward(lon0, lat0, lon0, x0, y0_);
+    } else if (kind_ == Kind::LCC) {
+      if (std::isnan(stdlat2) || stdlat2 == stdlat1)
+        lcc_ = std::make_unique<GeographicLib::LambertConformalConic>(a, f, stdlat1, k0);
+      else
+        lcc_ = std::make_unique<GeographicLib::LambertConformalConic>(a, f, stdlat1, stdlat2, k0);
+      lcc_->Forward(lon0, lat0, lon0, x0_, y0_);
+    }
+  }
+
+  // WGS84 lon/lat degrees -> source ground units.
+  void from_wgs84(double lon, double lat, double& x, double& y) const {
+    if (shift_) {
+      double X, Y, Z, h;
+      wgs_.Forward(lat, lon, 0.0, X, Y, Z);
+      src_.Reverse(X - dx_, Y - dy_, Z - dz_, lat, lon, h);
+    }
+    switch (kind_) {
+      case Kind::Geographic:
+        x = lon * unit_;
+        y = lat * unit_;
+        return;
+      case Kind::TM:
+        tm_->Forward(lon0_, lat, lon, x, y);
+        x = (x + fe_) * unit_;
+        y = (y - y0_ + fn_) * unit_;
+        return;
+      case Kind::LCC:
+        lcc_->Forward(lon0_, lat, lon, x, y);
+        x = (x - x0_ + fe_) * unit_;
+        y = (y - y0_ + fn_) * unit_;
+        return;
+      case Kind::WebMercator:
+        x = a_ * lon * kDeg * unit_;
+        y = a_ * std::log(std::tan(kPi / 4 + lat * kDeg / 2)) * unit_;
+        return;
+    }
+  }
+
+  // Source ground units -> WGS84 lon/lat degrees.
+  void to_wgs84(double x, double y, double& lon, double& lat) const {
+    x /= unit_;
+    y /= unit_;
+    switch (kind_) {
+      case Kind::Geographic:
+        lon = x;
+        lat = y;
+        break;
+      case Kind::TM:
+        tm_->Reverse(lon0_, x - fe_, y - fn_ + y0_, lat, lon);
+        break;
+      case Kind::LCC:
+        lcc_->Reverse(lon0_, x - fe_ + x0_, y - fn_ + y0_, lat, lon);
+        break;
+      case Kind::WebMercator:
+        lon = x / a_ / kDeg;
+        lat = std::atan(std::sinh(y / a_)) / kDeg;
+        break;
+    }
+    if (shift_) {
+      double X, Y, Z, h;
+      src_.Forward(lat, lon, 0.0, X, Y, Z);
+      wgs_.Reverse(X + dx_, Y + dy_, Z + dz_, lat, lon, h);
+    }
+  }
+
+  std::pair<OutArray, OutArray> from_wgs84_v(InArray lon, InArray lat) const {
+    check_same_length(lon.shape(0), lat.shape(0), "Frame.from_wgs84");
+    const size_t n = lon.shape(0);
+    double *x, *y;
+    OutArray xo = new_array(n, &x), yo = new_array(n, &y);
+    const double *lo = lon.data(), *la = lat.data();
+    {
+      nb::gil_scoped_release release;
+      parallel_for(n, [&](size_t b, size_t e) {
+        for (size_t i = b; i < e; ++i) from_wgs84(lo[i], la[i], x[i], y[i]);
+      });
+    }
+    return {xo, yo};
+  }
+
+  std::pair<OutArray, OutArray> to_wgs84_v(InArray x, InArray y) const {
+    check_same_length(x.shape(0), y.shape(0), "Frame.to_wgs84");
+    const size_t n = x.shape(0);
+    double *lon, *lat;
+    OutArray lono = new_array(n, &lon), lato = new_array(n, &lat);
+    const double *xi = x.data(), *yi = y.data();
+    {
+      nb::gil_scoped_release release;
+      parallel_for(n, [&](size_t b, size_t e) {
+        for (size_t i = b; i < e; ++i) to_wgs84(xi[i], yi[i], lon[i], lat[i]);
+      });
+    }
+    return {lono, lato};
+  }
+
+  std::string repr() const {
+    return "Frame(kind='" + kind_name_ + "', a=" + std::to_string(a_) + ", f=" + std::to_string(f_) +
+           ", towgs84=(" + std::to_string(dx_) + ", " + std::to_string(dy_) + ", " + std::to_string(dz_) +
+           "), unit=" + std::to_string(unit_) + ")";
+  }
+
+ private:
+  Kind kind_;
+  std::string kind_name_;
+  double a_, f_, dx_, dy_, dz_, unit_, k0_, lon0_, lat0_, fe_, fn_, stdlat1_, stdlat2_;
+  double x0_ = 0, y0_ = 0;
+  bool shift_ = false;
+  GeographicLib::Geocentric src_, wgs_;
+  std::unique_ptr<GeographicLib::TransverseMercator> tm_;
+  std::unique_ptr<GeographicLib::LambertConformalConic> lcc_;
+};
+
+namespace {
+
+// A north-up grid in its geotransform (area convention) with GDAL's bilinear kernel.
+struct Sampler {
+  const float* z;
+  long rows, cols;
+  double gt0, gt1, gt3, gt5;
+
+  // Height at source coordinates (x, y), NaN for void or outside.
+  double operator()(double x, double y) const {
+    const double px = (x - gt0) / gt1, py = (y - gt3) / gt5;
+    if (!(px >= 0 && py >= 0 && px < cols && py < rows)) return kNaN;  // also rejects NaN
+    const double sx = px - 0.5, sy = py - 0.5;
+    const long ix = static_cast<long>(std::floor(sx)), iy = static_cast<long>(std::floor(sy));
+    const double rx = 1.0 - (sx - ix), ry = 1.0 - (sy - iy);  // weight of the left / upper neighbour
+    double acc = 0, wsum = 0;
+    const long xs[2] = {ix, ix + 1};
+    const long ys[2] = {iy, iy + 1};
+    const double wx[2] = {rx, 1.0 - rx};
+    const double wy[2] = {ry, 1.0 - ry};
+    for (int j = 0; j < 2; ++j) {
+      if (ys[j] < 0 || ys[j] >= rows) continue;
+      for (int i = 0; i < 2; ++i) {
+        if (xs[i] < 0 || xs[i] >= cols) continue;
+        const float v = z[ys[j] * cols + xs[i]];
+        if (std::isnan(v)) continue;
+        const double w = wx[i] * wy[j];
+        acc += w * v;
+        wsum += w;
+      }
+    }
+    if (wsum < 1e-4) return kNaN;  // GDAL's threshold for "no valid neighbour"
+    if (wsum < 0.99999 || wsum > 1.00001) acc /= wsum;
+    return acc;
+  }
+};
+
+Sampler make_sampler(const Elevation& elev, const std::array<double, 6>& gt) {
+  if (gt[2] != 0 || gt[4] != 0)
+    throw std::invalid_argument("rotated geotransform not supported (gt[2]=" + std::to_string(gt[2]) +
+                                ", gt[4]=" + std::to_string(gt[4]) + ")");
+  if (gt[1] == 0 || gt[5] == 0) throw std::invalid_argument("geotransform has a zero pixel size");
+  return Sampler{elev.data(), static_cast<long>(elev.shape(0)), static_cast<long>(elev.shape(1)),
+                 gt[0], gt[1], gt[3], gt[5]};
+}
+
+OutFloat sample_bilinear(Elevation elev, std::array<double, 6> gt, InArray x, InArray y) {
+  check_same_length(x.shape(0), y.shape(0), "sample_bilinear");
+  const Sampler s = make_sampler(elev, gt);
+  const size_t n = x.shape(0);
+  float* out = new float[n > 0 ? n : 1];
+  nb::capsule owner(out, [](void* p) noexcept { delete[] static_cast<float*>(p); });
+  const double *xi = x.data(), *yi = y.data();
+  {
+    nb::gil_scoped_release release;
+    parallel_for(n, [&](size_t b, size_t e) {
+      for (size_t i = b; i < e; ++i) out[i] = static_cast<float>(s(xi[i], yi[i]));
+    });
+  }
+  return OutFloat(out, {n}, owner);
+}
+
+// Fills a (height, width) float32 image whose pixel (i, j) has its centre at Web Mercator
+// (mx0 + (j + 0.5) res, my0 - (i + 0.5) res) metres: each sampled from the grid through frame.
+OutImage warp_mercator(const Frame& frame, Elevation elev, std::array<double, 6> gt, double mx0, double my0,
+                       double res, size_t width, size_t height) {
+  const Sampler s = make_sampler(elev, gt);
+  const size_t n = width * height;
+  float* out = new float[n > 0 ? n : 1];
+  nb::capsule owner(out, [](void* p) noexcept { delete[] static_cast<float*>(p); });
+  {
+    nb::gil_scoped_release release;
+    parallel_for(
+        height,
+        [&](size_t b, size_t e) {
+          for (size_t i = b; i < e; ++i) {
+            const double my = my0 - (i + 0.5) * res;
+            const double lat = std::atan(std::sinh(my / kWgs84A)) / kDeg;
+            for (size_t j = 0; j < width; ++j) {
+              const double mx = mx0 + (j + 0.5) * res;
+              const double lon = mx / kWgs84A / kDeg;
+              double x, y;
+              frame.from_wgs84(lon, lat, x, y);
+              out[i * width + j] = static_cast<float>(s(x, y));
+            }
+          }
+        },
+        16);
+  }
+  return OutImage(out, {height, width}, owner);
+}
+
+}  // namespace
+
+void register_warp(nb::module_& m) {
+  nb::class_<Frame>(m, "Frame",
+                    "A source CRS as numbers: kind ('geographic', 'tm', 'lcc', 'webmercator'), ellipsoid (a, f),\n"
+                    "geocentric shift (dx, dy, dz) metres source -> WGS84, unit = ground units per metre\n"
+                    "(projected) or per degree (geographic), and the projection constants (degrees, metres).")
+      .def(nb::init<const std::string&, double, double, double, double, double, double, double, double, double,
+                    double, double, double, double>(),
+           "kind"_a, "a"_a, "f"_a, "dx"_a = 0.0, "dy"_a = 0.0, "dz"_a = 0.0, "unit"_a = 1.0, "k0"_a = 1.0,
+           "lon0"_a = 0.0, "lat0"_a = 0.0, "false_easting"_a = 0.0, "false_northing"_a = 0.0,
+           "stdlat1"_a = kNaN, "stdlat2"_a = kNaN)
+      .def("from_wgs84", &Frame::from_wgs84_v, "lon"_a, "lat"_a,
+           "WGS84 lon/lat degrees -> source ground units (x, y), datum shift included.")
+      .def("to_wgs84", &Frame::to_wgs84_v, "x"_a, "y"_a,
+           "Source ground units -> WGS84 lon/lat degrees, datum shift included.")
+      .def("__repr__", &Frame::repr);
+  m.def("sample_bilinear", &sample_bilinear, "elevation"_a, "geotransform"_a, "x"_a, "y"_a,
+        "Bilinear heights (float32, NaN void) at source coordinates, GDAL's warper kernel and edge rules.");
+  m.def("warp_mercator", &warp_mercator, "frame"_a, "elevation"_a, "geotransform"_a, "mx0"_a, "my0"_a, "res"_a,
+        "width"_a, "height"_a,
+        "Sample the grid at the pixel centres of a north-up Web Mercator image whose north-west corner is\n"
+        "(mx0, my0) metres with res metres per pixel: float32 (height, width), NaN void.");
+}
+
+}  // namespace geo

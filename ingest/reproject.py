@@ -1,0 +1,222 @@
+"""Move grids between frames: source CRS <-> WGS84 lon/lat, and source grid -> Web Mercator tiles.
+
+Every point transform and every tile runs through one C++ chain (``ingest._geo.Frame``, built on
+GeographicLib): WGS84 lon/lat -> geocentric 3-parameter datum shift -> the source datum's
+ellipsoid -> the source projection (UTM / Transverse Mercator, Lambert Conformal Conic, or
+geographic) -> source ground units. The reverse runs the same steps backwards.
+
+Datum shifts are approximations; ``ingest.crs`` says how good (NAD27: CONUS mean shift, about
+±5 m; WGS72: translation only, up to ~17 m; NAD83 taken as WGS84, 1–2 m).
+
+Sampling follows GDAL's warper with ``-r bilinear`` exactly where it matters for parity:
+- the geotransform is GDAL's area convention (``Grid.geotransform``); a point sample stored at a
+  pixel centre (USGS DEM posts, ``Grid.pixel_is_point``) is treated like an area pixel whose
+  centre is the post, as GDAL does after it has shifted a point-convention georeference by half a
+  pixel — so ``pixel_is_point`` does not change where we sample;
+- source pixel coordinate ``px = (x - gt0) / gt1`` (likewise y); the bilinear kernel is centred
+  at ``px - 0.5``; a point outside ``[0, cols) x [0, rows)`` is void;
+- neighbours that are void (NaN) or outside the grid are dropped and the remaining weights
+  renormalised; void when the valid weight is below 1e-4 (GDAL's threshold).
+
+Web Mercator tiles are XYZ (y from the north), pixel-is-area: pixel (i, j) of tile (z, x, y)
+is sampled at its centre.
+"""
+from __future__ import annotations
+
+import functools
+import math
+from typing import Sequence
+
+import numpy as np
+
+from . import _geo
+from .crs import UNIT_DEGREES, UNIT_METRES, SourceCRS, datum_info
+from .errors import ProjectionError
+from .grid import Grid
+
+WEB_MERCATOR_RADIUS = 6378137.0
+"""Sphere radius of EPSG:3857, metres."""
+WEB_MERCATOR_HALF = math.pi * WEB_MERCATOR_RADIUS
+"""Half the width of the Web Mercator world square, metres."""
+
+__all__ = [
+    "frame_of", "source_to_lonlat", "lonlat_to_source", "grid_bounds_lonlat", "sample_bilinear",
+    "tile_bounds_mercator", "tile_lonlat", "warp_tile", "WEB_MERCATOR_RADIUS",
+]
+
+
+@functools.lru_cache(maxsize=256)
+def frame_of(crs: SourceCRS) -> "_geo.Frame":
+    """The C++ transform chain for a SourceCRS; ProjectionError naming what is unsupported."""
+    info = datum_info(crs.datum)
+    ell = info.ellipsoid
+    dx, dy, dz = info.towgs84
+    common = dict(a=ell.a, f=ell.f, dx=dx, dy=dy, dz=dz)
+    if crs.system == "geographic":
+        if crs.units not in UNIT_DEGREES:
+            raise ProjectionError(f"geographic grid in unsupported ground units {crs.units!r}")
+        return _geo.Frame("geographic", unit=1.0 / UNIT_DEGREES[crs.units], **common)
+    if crs.units not in UNIT_METRES:
+        raise ProjectionError(f"{crs.system} grid in unsupported ground units {crs.units!r}")
+    unit = 1.0 / UNIT_METRES[crs.units]  # ground units per metre
+    if crs.system == "utm":
+        zone = crs.zone
+        if zone is None or not 1 <= abs(zone) <= 60:
+            raise ProjectionError(f"UTM zone {zone!r} out of range 1..60 (negative: south)")
+        return _geo.Frame("tm", unit=unit, k0=0.9996, lon0=6.0 * abs(zone) - 183.0, lat0=0.0,
+                          false_easting=500_000.0, false_northing=0.0 if zone > 0 else 10_000_000.0, **common)
+    if crs.system == "stateplane":
+        from .stateplane import zone as spcs_zone
+
+        if crs.zone is None:
+            raise ProjectionError("State Plane grid without a zone code")
+        z = spcs_zone(crs.datum, crs.zone)
+        if z.projection == "lcc":
+            return _geo.Frame("lcc", unit=unit, k0=1.0, lon0=z.lon0, lat0=z.lat0, false_easting=z.false_easting,
+                              false_northing=z.false_northing, stdlat1=z.stdlat1, stdlat2=z.stdlat2, **common)
+        return _geo.Frame("tm", unit=unit, k0=z.k0, lon0=z.lon0, lat0=z.lat0, false_easting=z.false_easting,
+                          false_northing=z.false_northing, **common)
+    if crs.system == "webmercator":
+        if crs.datum != "WGS84":
+            raise ProjectionError(f"Web Mercator on datum {crs.datum!r}: only WGS84 is defined")
+        return _geo.Frame("webmercator", a=WEB_MERCATOR_RADIUS, f=0.0, unit=unit)
+    if crs.system == "local":
+        lat0, lon0 = (tuple(crs.params[:2]) + (0.0, 0.0))[:2] if crs.params else (0.0, 0.0)
+        return _geo.Frame("tm", unit=unit, k0=1.0, lon0=float(lon0), lat0=float(lat0), **common)
+    raise ProjectionError(f"coordinate system {crs.system!r} is not supported")
+
+
+def _flat(a) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(a, dtype=np.float64).ravel())
+
+
+def source_to_lonlat(crs: SourceCRS, x, y) -> tuple[np.ndarray, np.ndarray]:
+    """Source CRS ground units -> WGS84 (lon, lat) degrees, datum shift included. Any array shape."""
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    x, y = np.broadcast_arrays(x, y)
+    lon, lat = frame_of(crs).to_wgs84(_flat(x), _flat(y))
+    return lon.reshape(x.shape), lat.reshape(x.shape)
+
+
+def lonlat_to_source(crs: SourceCRS, lon, lat) -> tuple[np.ndarray, np.ndarray]:
+    """WGS84 (lon, lat) degrees -> source CRS ground units (x, y), datum shift included. Any array shape."""
+    lon = np.asarray(lon, dtype=np.float64)
+    lat = np.asarray(lat, dtype=np.float64)
+    lon, lat = np.broadcast_arrays(lon, lat)
+    x, y = frame_of(crs).from_wgs84(_flat(lon), _flat(lat))
+    return x.reshape(lon.shape), y.reshape(lon.shape)
+
+
+def _north_up_geotransform(grid: Grid) -> tuple[float, ...]:
+    gt = tuple(float(v) for v in grid.geotransform)
+    if len(gt) != 6:
+        raise ProjectionError(f"geotransform must have 6 numbers, got {len(gt)}")
+    if gt[2] != 0 or gt[4] != 0:
+        raise ProjectionError(f"rotated geotransform not supported (gt[2]={gt[2]}, gt[4]={gt[4]})")
+    if gt[1] == 0 or gt[5] == 0:
+        raise ProjectionError(f"geotransform with zero pixel size: {gt}")
+    return gt
+
+
+def grid_bounds_lonlat(grid: Grid, densify: int = 64) -> tuple[float, float, float, float]:
+    """(west, south, east, north) WGS84 degrees of the grid's area extent, after the datum shift.
+
+    The outline is densified (``densify`` points per edge) so curved edges of a projected grid are
+    bounded, not just its corners.
+    """
+    gt = _north_up_geotransform(grid)
+    rows, cols = grid.shape
+    t = np.linspace(0.0, 1.0, densify + 1)
+    px = np.concatenate([t * cols, np.full_like(t, cols), t[::-1] * cols, np.zeros_like(t)])
+    py = np.concatenate([np.zeros_like(t), t * rows, np.full_like(t, rows), t[::-1] * rows])
+    lon, lat = source_to_lonlat(grid.crs, gt[0] + px * gt[1], gt[3] + py * gt[5])
+    return float(lon.min()), float(lat.min()), float(lon.max()), float(lat.max())
+
+
+def _elevation(grid: Grid) -> np.ndarray:
+    z = grid.elevation
+    if z.ndim != 2:
+        raise ProjectionError(f"elevation must be 2-D, got shape {z.shape}")
+    return np.ascontiguousarray(z, dtype=np.float32)
+
+
+def sample_bilinear(grid: Grid, x, y) -> np.ndarray:
+    """Heights (float32 metres, NaN void) at source CRS coordinates (x, y); any array shape.
+
+    GDAL's bilinear kernel and edge rules (see the module doc); void neighbours renormalised.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    x, y = np.broadcast_arrays(x, y)
+    h = _geo.sample_bilinear(_elevation(grid), _north_up_geotransform(grid), _flat(x), _flat(y))
+    return h.reshape(x.shape)
+
+
+def tile_bounds_mercator(z: int, x: int, y: int) -> tuple[float, float, float, float]:
+    """(xmin, ymin, xmax, ymax) Web Mercator metres of XYZ tile (z, x, y), y counted from the north."""
+    _check_tile(z, x, y)
+    span = 2 * WEB_MERCATOR_HALF / (1 << z)
+    xmin = -WEB_MERCATOR_HALF + x * span
+    ymax = WEB_MERCATOR_HALF - y * span
+    return xmin, ymax - span, xmin + span, ymax
+
+
+def _check_tile(z: int, x: int, y: int) -> None:
+    if not (isinstance(z, (int, np.integer)) and 0 <= z <= 30):
+        raise ValueError(f"tile zoom {z!r} out of range 0..30")
+    n = 1 << int(z)
+    if not (0 <= x < n and 0 <= y < n):
+        raise ValueError(f"tile ({z}, {x}, {y}) outside the zoom-{z} grid 0..{n - 1}")
+
+
+def tile_lonlat(z: int, x: int, y: int, size: int = 256) -> tuple[np.ndarray, np.ndarray]:
+    """WGS84 (lon, lat) degrees of the pixel centres of tile (z, x, y): two (size, size) arrays, row 0 north."""
+    xmin, _, xmax, ymax = tile_bounds_mercator(z, x, y)
+    res = (xmax - xmin) / size
+    mx = xmin + (np.arange(size) + 0.5) * res
+    my = ymax - (np.arange(size) + 0.5) * res
+    lon = np.degrees(mx / WEB_MERCATOR_RADIUS)
+    lat = np.degrees(np.arctan(np.sinh(my / WEB_MERCATOR_RADIUS)))
+    return np.broadcast_to(lon[None, :], (size, size)).copy(), np.broadcast_to(lat[:, None], (size, size)).copy()
+
+
+def _lonlat_to_mercator_bounds(b: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    w, s, e, n = b
+    clamp = 85.06
+    s, n = max(min(s, clamp), -clamp), max(min(n, clamp), -clamp)
+    r = WEB_MERCATOR_RADIUS
+    return (math.radians(w) * r, r * math.log(math.tan(math.pi / 4 + math.radians(s) / 2)),
+            math.radians(e) * r, r * math.log(math.tan(math.pi / 4 + math.radians(n) / 2)))
+
+
+def warp_tile(grids: Sequence[Grid], z: int, x: int, y: int, size: int = 256) -> np.ndarray:
+    """Tile (z, x, y) in Web Mercator: float32 (size, size) metres, NaN void, row 0 north.
+
+    Several grids (adjacent quads) mosaic: each pixel takes the first grid, in list order, that
+    gives it a valid height. Grids whose extent misses the tile are not sampled.
+    """
+    if isinstance(grids, Grid):
+        grids = [grids]
+    if size < 1:
+        raise ValueError(f"tile size must be >= 1, got {size}")
+    xmin, ymin, xmax, ymax = tile_bounds_mercator(z, x, y)
+    res = (xmax - xmin) / size
+    out: np.ndarray | None = None
+    for grid in grids:
+        gxmin, gymin, gxmax, gymax = _lonlat_to_mercator_bounds(grid_bounds_lonlat(grid, densify=16))
+        pad = 2 * res
+        if gxmax < xmin - pad or gxmin > xmax + pad or gymax < ymin - pad or gymin > ymax + pad:
+            continue
+        h = _geo.warp_mercator(frame_of(grid.crs), _elevation(grid), _north_up_geotransform(grid),
+                               xmin, ymax, res, size, size)
+        if out is None:
+            out = h
+        else:
+            hole = np.isnan(out)
+            if not hole.any():
+                break
+            out[hole] = h[hole]
+    if out is None:
+        out = np.full((size, size), np.nan, dtype=np.float32)
+    return out

@@ -1,0 +1,50 @@
+"""The C++ extension builds, imports and round-trips points through UTM (issue 2's proof of build)."""
+from __future__ import annotations
+
+import numpy as np
+
+from ingest import _geo
+
+WGS84 = (6378137.0, 1 / 298.257223563)
+
+
+def test_extension_reports_geographiclib_version():
+    major = int(_geo.geographiclib_version.split(".")[0])
+    assert major >= 2
+
+
+def test_utm_round_trip_is_sub_nanometre_across_a_zone():
+    rng = np.random.default_rng(3)
+    lon = rng.uniform(-126.0, -120.0, 20_000)  # UTM 10, a little past its edges
+    lat = rng.uniform(0.0, 80.0, 20_000)
+    e, n = _geo.utm_forward(10, True, *WGS84, lon, lat)
+    assert np.all((e > 100_000) & (e < 900_000)), "eastings outside the zone's plausible range"
+    lon2, lat2 = _geo.utm_reverse(10, True, *WGS84, e, n)
+    np.testing.assert_allclose(lon2, lon, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(lat2, lat, rtol=0, atol=1e-11)
+
+
+def test_utm_known_point_matches_the_definition():
+    # On the central meridian at the equator: easting is the false easting, northing 0.
+    e, n = _geo.utm_forward(31, True, *WGS84, np.array([3.0]), np.array([0.0]))
+    assert e[0] == 500_000.0 and abs(n[0]) < 1e-9
+    e, n = _geo.utm_forward(31, False, *WGS84, np.array([3.0]), np.array([0.0]))
+    assert n[0] == 10_000_000.0
+
+
+def test_mismatched_lengths_raise_naming_both():
+    try:
+        _geo.utm_forward(10, True, *WGS84, np.zeros(3), np.zeros(4))
+    except ValueError as e:
+        assert "3 vs 4" in str(e)
+    else:
+        raise AssertionError("no error for arrays of different length")
+
+
+def test_bad_utm_zone_is_refused_with_the_value():
+    try:
+        _geo.utm_forward(61, True, *WGS84, np.zeros(1), np.zeros(1))
+    except ValueError as e:
+        assert "61" in str(e)
+    else:
+        raise AssertionError("zone 61 accepted")
