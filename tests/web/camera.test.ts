@@ -1,0 +1,116 @@
+import { mat4, vec3, vec4 } from "gl-matrix";
+import { describe, expect, it } from "vitest";
+import {
+  cameraJson,
+  defaultView,
+  eyeOf,
+  MAX_ELEVATION,
+  orbit,
+  pan,
+  pixelToNdc,
+  rayAt,
+  viewProjection,
+  zoom,
+  type ViewState,
+} from "../../web/src/camera";
+
+const box = { width: 400, height: 300, zmin: 0, zmax: 50 };
+const scene = Math.hypot(400, 300, 50);
+
+function distanceToRay(p: vec3, o: vec3, d: vec3): number {
+  const op = vec3.subtract(vec3.create(), p, o);
+  const along = vec3.dot(op, d);
+  return vec3.length(vec3.scaleAndAdd(vec3.create(), op, d, -along));
+}
+
+function project(v: ViewState, aspect: number, p: vec3): [number, number] {
+  const q = vec4.transformMat4(vec4.create(), vec4.fromValues(p[0], p[1], p[2], 1), viewProjection(v, aspect, scene));
+  return [q[0] / q[3], q[1] / q[3]];
+}
+
+describe("camera", () => {
+  it("puts the default eye south of the box, 45° up, looking at its centre", () => {
+    const v = defaultView(box);
+    const eye = eyeOf(v);
+    expect(eye[0]).toBeCloseTo(200, 6);
+    expect(eye[1]).toBeLessThan(0);
+    expect(eye[2] - v.target[2]).toBeCloseTo(v.distance * Math.SQRT1_2, 6);
+    expect(v.target[1] - eye[1]).toBeCloseTo(v.distance * Math.SQRT1_2, 6);
+    expect(vec3.distance(eye, vec3.fromValues(...v.target))).toBeCloseTo(v.distance, 6);
+  });
+
+  for (const projection of ["perspective", "orthographic"] as const) {
+    it(`casts the centre ray through the target (${projection})`, () => {
+      const v: ViewState = { ...defaultView(box), projection, azimuth: 30, elevation: 20 };
+      const r = rayAt(v, 1.5, scene, 0, 0);
+      expect(vec3.length(r.direction)).toBeCloseTo(1, 9);
+      expect(distanceToRay(vec3.fromValues(...v.target), r.origin, r.direction)).toBeLessThan(1e-6 * scene);
+    });
+
+    it(`casts, through the NDC where a point projects, a ray that passes through it (${projection})`, () => {
+      const v: ViewState = { ...defaultView(box), projection, azimuth: -120, elevation: 35 };
+      for (const p of [vec3.fromValues(10, 20, 5), vec3.fromValues(390, 280, 40), vec3.fromValues(200, 0, 0)]) {
+        const [nx, ny] = project(v, 1.25, p);
+        const r = rayAt(v, 1.25, scene, nx, ny);
+        expect(distanceToRay(p, r.origin, r.direction)).toBeLessThan(1e-6 * scene);
+        // in front of the origin
+        expect(vec3.dot(vec3.subtract(vec3.create(), p, r.origin), r.direction)).toBeGreaterThan(0);
+      }
+    });
+  }
+
+  it("makes orthographic rays parallel and perspective rays diverge from the eye", () => {
+    const v = defaultView(box);
+    const o = { ...v, projection: "orthographic" as const };
+    const a = rayAt(o, 1, scene, -0.9, 0.7);
+    const b = rayAt(o, 1, scene, 0.8, -0.6);
+    expect(vec3.dot(a.direction, b.direction)).toBeCloseTo(1, 9);
+    const pa = rayAt(v, 1, scene, -0.9, 0.7);
+    const pb = rayAt(v, 1, scene, 0.8, -0.6);
+    expect(vec3.distance(pa.origin, eyeOf(v))).toBeLessThan(1e-9 * scene);
+    expect(vec3.dot(pa.direction, pb.direction)).toBeLessThan(0.99);
+  });
+
+  it("orbits by the drag and clamps the elevation short of the pole", () => {
+    const v = defaultView(box);
+    const o = orbit(v, 100, 0);
+    expect(o.azimuth).toBeCloseTo(v.azimuth - 30, 9);
+    expect(orbit(v, 0, 10000).elevation).toBe(MAX_ELEVATION);
+    expect(orbit(v, 0, -10000).elevation).toBe(-MAX_ELEVATION);
+    expect(Math.abs(orbit(v, 3000, 0).azimuth)).toBeLessThanOrEqual(180);
+  });
+
+  it("pans so that the point on the target plane under the cursor follows the drag", () => {
+    const v: ViewState = { ...defaultView(box), azimuth: 10, elevation: 40 };
+    const heightPx = 600;
+    const aspect = 1.5;
+    const target = vec3.fromValues(...v.target);
+    const p = pan(v, 30, -20, heightPx);
+    const [nx, ny] = project(p, aspect, target);
+    // NDC per pixel is 2 / height vertically; x uses the same pixel size scaled by aspect
+    expect(nx * (heightPx * aspect) / 2).toBeCloseTo(30, 6);
+    expect(ny * heightPx / 2).toBeCloseTo(20, 6);
+  });
+
+  it("zooms by a factor within limits", () => {
+    const v = defaultView(box);
+    expect(zoom(v, 0.5).distance).toBeCloseTo(v.distance / 2, 9);
+    expect(zoom(v, 1e-9).distance).toBeGreaterThan(0);
+    expect(zoom(v, 10, 1000).distance).toBe(1000);
+  });
+
+  it("maps pixel centres to NDC with +y up", () => {
+    expect(pixelToNdc(0, 0, 100, 50)).toEqual([-0.99, 0.98]);
+    expect(pixelToNdc(99, 49, 100, 50)).toEqual([0.99, -0.98]);
+  });
+
+  it("describes itself as the headless renderer's CAMERA.json", () => {
+    const v = defaultView(box);
+    const c = cameraJson(v) as { eye: number[]; target: number[]; fovy_deg: number; projection: string };
+    expect(c.projection).toBe("perspective");
+    expect(c.fovy_deg).toBe(45);
+    const o = cameraJson({ ...v, projection: "orthographic" }) as { ortho_height: number };
+    expect(o.ortho_height).toBeCloseTo(2 * v.distance * Math.tan(Math.PI / 8), 9);
+    expect(mat4).toBeDefined();
+  });
+});

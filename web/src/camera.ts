@@ -1,0 +1,168 @@
+/**
+ * The orbit camera (pure math, gl-matrix). All positions are in heightfield space: texel units,
+ * x = column (east), y = row from the south (north), z up; right-handed.
+ */
+import { glMatrix, mat4, vec3, vec4 } from "gl-matrix";
+
+// Float64 matrices: the cursor readouts unproject through these, and float32 loses sub-texel
+// precision on big maps. (WebGL takes plain arrays for uniforms just as well.)
+glMatrix.setMatrixArrayType(Array);
+
+export type Projection = "perspective" | "orthographic";
+
+export interface ViewState {
+  /** The orbit centre, heightfield space (texels). */
+  target: [number, number, number];
+  /** Eye-to-target distance in texels (also sets the orthographic height with `fovy`). */
+  distance: number;
+  /** Direction from target to eye, degrees counter-clockwise from +x (east); −90 = eye to the south. */
+  azimuth: number;
+  /** Eye angle above the horizontal through the target, degrees, within ±MAX_ELEVATION. */
+  elevation: number;
+  /** Vertical field of view, degrees. */
+  fovy: number;
+  projection: Projection;
+}
+
+export const MAX_ELEVATION = 89.5;
+export const MIN_DISTANCE = 0.5;
+
+export interface Ray {
+  /** Ray origin, heightfield space. */
+  origin: vec3;
+  /** Unit direction, heightfield space. */
+  direction: vec3;
+}
+
+/** The size of the scene the camera frames: the heightfield box [0,w]×[0,h]×[zmin,zmax] in texels. */
+export interface SceneBox {
+  width: number;
+  height: number;
+  zmin: number;
+  zmax: number;
+}
+
+const DEG = Math.PI / 180;
+
+/** A view of the whole box from the south at 45°. */
+export function defaultView(box: SceneBox): ViewState {
+  const fovy = 45;
+  const radius = 0.5 * Math.hypot(box.width, box.height, box.zmax - box.zmin);
+  return {
+    target: [box.width / 2, box.height / 2, (box.zmin + box.zmax) / 2],
+    distance: (1.1 * radius) / Math.sin((fovy * DEG) / 2),
+    azimuth: -90,
+    elevation: 45,
+    fovy,
+    projection: "perspective",
+  };
+}
+
+/** The eye position, heightfield space. */
+export function eyeOf(v: ViewState): vec3 {
+  const el = v.elevation * DEG;
+  const az = v.azimuth * DEG;
+  return vec3.fromValues(
+    v.target[0] + v.distance * Math.cos(el) * Math.cos(az),
+    v.target[1] + v.distance * Math.cos(el) * Math.sin(az),
+    v.target[2] + v.distance * Math.sin(el),
+  );
+}
+
+/** Half the orthographic view height in texels: the perspective view's height at the target. */
+export function orthoHalfHeight(v: ViewState): number {
+  return v.distance * Math.tan((v.fovy * DEG) / 2);
+}
+
+export function viewMatrix(v: ViewState): mat4 {
+  return mat4.lookAt(mat4.create(), eyeOf(v), vec3.fromValues(...v.target), vec3.fromValues(0, 0, 1));
+}
+
+/**
+ * Projection for a box of diagonal `sceneSize` texels. Perspective: near grows with distance so
+ * depth keeps its precision; orthographic: the near plane sits behind the eye so the whole scene
+ * is in front of it.
+ */
+export function projectionMatrix(v: ViewState, aspect: number, sceneSize: number): mat4 {
+  const far = v.distance + 2 * sceneSize;
+  if (v.projection === "orthographic") {
+    const hh = orthoHalfHeight(v);
+    return mat4.ortho(mat4.create(), -hh * aspect, hh * aspect, -hh, hh, -2 * sceneSize, far);
+  }
+  const near = Math.max(1e-3 * v.distance, 1e-2);
+  return mat4.perspective(mat4.create(), v.fovy * DEG, aspect, near, far);
+}
+
+export function viewProjection(v: ViewState, aspect: number, sceneSize: number): mat4 {
+  return mat4.multiply(mat4.create(), projectionMatrix(v, aspect, sceneSize), viewMatrix(v));
+}
+
+/**
+ * The view ray through normalised device coordinates (ndcX, ndcY ∈ [−1, 1], +y up): unprojected
+ * from the near and far planes, so it matches what the box's fragments see. Perspective rays start
+ * at the eye; orthographic rays start on the near plane.
+ */
+export function rayAt(v: ViewState, aspect: number, sceneSize: number, ndcX: number, ndcY: number): Ray {
+  const inv = mat4.invert(mat4.create(), viewProjection(v, aspect, sceneSize));
+  if (!inv) throw new Error(`camera matrix is singular (distance ${v.distance}, fovy ${v.fovy})`);
+  const unproject = (z: number): vec3 => {
+    const p = vec4.transformMat4(vec4.create(), vec4.fromValues(ndcX, ndcY, z, 1), inv);
+    return vec3.fromValues(p[0] / p[3], p[1] / p[3], p[2] / p[3]);
+  };
+  const near = unproject(-1);
+  const far = unproject(1);
+  const direction = vec3.normalize(vec3.create(), vec3.subtract(vec3.create(), far, near));
+  const origin = v.projection === "perspective" ? eyeOf(v) : near;
+  return { origin, direction };
+}
+
+/** Pixel (x right, y down, CSS pixels of a canvas w×h) → NDC, at the pixel's centre. */
+export function pixelToNdc(px: number, py: number, w: number, h: number): [number, number] {
+  return [((px + 0.5) / w) * 2 - 1, 1 - ((py + 0.5) / h) * 2];
+}
+
+function clampElevation(e: number): number {
+  return Math.max(-MAX_ELEVATION, Math.min(MAX_ELEVATION, e));
+}
+
+/** Orbit by a drag of (dx, dy) pixels: 0.3° a pixel; dragging right turns the scene right. */
+export function orbit(v: ViewState, dx: number, dy: number, degPerPixel = 0.3): ViewState {
+  let az = (v.azimuth - dx * degPerPixel) % 360;
+  if (az > 180) az -= 360;
+  if (az <= -180) az += 360;
+  return { ...v, azimuth: az, elevation: clampElevation(v.elevation + dy * degPerPixel) };
+}
+
+/**
+ * Pan so that the point under the cursor follows a drag of (dx, dy) CSS pixels on a viewport
+ * `viewportHeight` pixels tall: the target moves in the camera's screen plane.
+ */
+export function pan(v: ViewState, dx: number, dy: number, viewportHeight: number): ViewState {
+  const perPixel = (2 * orthoHalfHeight(v)) / Math.max(1, viewportHeight);
+  const m = viewMatrix(v); // rows of the rotation are the camera's right, up, back axes
+  const right = [m[0], m[4], m[8]];
+  const up = [m[1], m[5], m[9]];
+  const t = v.target;
+  return {
+    ...v,
+    target: [
+      t[0] - (dx * right[0] - dy * up[0]) * perPixel,
+      t[1] - (dx * right[1] - dy * up[1]) * perPixel,
+      t[2] - (dx * right[2] - dy * up[2]) * perPixel,
+    ],
+  };
+}
+
+/** Zoom: multiply the distance by `factor` (< 1 moves in), kept within [MIN_DISTANCE, maxDistance]. */
+export function zoom(v: ViewState, factor: number, maxDistance = Infinity): ViewState {
+  return { ...v, distance: Math.max(MIN_DISTANCE, Math.min(maxDistance, v.distance * factor)) };
+}
+
+/** The camera as the headless renderer's CAMERA.json describes one (heightfield space). */
+export function cameraJson(v: ViewState): Record<string, unknown> {
+  const eye = eyeOf(v);
+  const base = { eye: [eye[0], eye[1], eye[2]], target: [...v.target], up: [0, 0, 1] };
+  return v.projection === "orthographic"
+    ? { projection: "orthographic", ...base, ortho_height: 2 * orthoHalfHeight(v) }
+    : { projection: "perspective", ...base, fovy_deg: v.fovy };
+}

@@ -1,0 +1,100 @@
+/**
+ * The view state in the URL hash, so a link reproduces the view: `#ds=ID&v=tx,ty,tz,dist,az,el,fov&p=o`
+ * plus one key per changed setting. Unknown keys and unreadable values are ignored (the default
+ * stays), so an old or hand-edited link still opens.
+ */
+import type { ViewState } from "./camera";
+import {
+  DEBUG_VIEWS,
+  LIGHTS,
+  MODES,
+  RAMPS,
+  SHADOWS,
+  SURFACES,
+  defaultSettings,
+  type Settings,
+} from "./settings";
+
+export interface HashState {
+  dataset: string | null;
+  view: ViewState | null;
+  settings: Settings;
+}
+
+/** Numbers in the hash keep 6 significant digits (sub-texel for maps up to 10^5 texels). */
+export function fmt(x: number): string {
+  return String(Number(x.toPrecision(6)));
+}
+
+const ENUMS: Partial<Record<keyof Settings, readonly string[]>> = {
+  mode: MODES,
+  surface: SURFACES,
+  shadows: SHADOWS,
+  light: LIGHTS,
+  debug: DEBUG_VIEWS,
+  ramp: RAMPS,
+};
+const NUMBERS: (keyof Settings)[] = ["exaggeration", "sunAzimuth", "sunElevation", "waterLevel"];
+
+/** The hash string (with its leading '#') for a state; settings equal to the defaults are left out. */
+export function formatHash(state: HashState): string {
+  const parts: string[] = [];
+  if (state.dataset) parts.push(`ds=${encodeURIComponent(state.dataset)}`);
+  const v = state.view;
+  if (v) {
+    parts.push(`v=${[...v.target, v.distance, v.azimuth, v.elevation, v.fovy].map(fmt).join(",")}`);
+    parts.push(`p=${v.projection === "orthographic" ? "o" : "p"}`);
+  }
+  const d = defaultSettings();
+  const s = state.settings;
+  for (const key of Object.keys(ENUMS) as (keyof Settings)[]) {
+    if (s[key] !== d[key]) parts.push(`${key}=${s[key]}`);
+  }
+  for (const key of NUMBERS) {
+    if (s[key] !== d[key]) parts.push(`${key}=${fmt(s[key] as number)}`);
+  }
+  if (s.water !== d.water) parts.push(`water=${s.water ? 1 : 0}`);
+  if (s.pointLight) parts.push(`pl=${s.pointLight.map(fmt).join(",")}`);
+  return "#" + parts.join("&");
+}
+
+function numbers(text: string, n: number): number[] | null {
+  const xs = text.split(",").map(Number);
+  return xs.length === n && xs.every(Number.isFinite) ? xs : null;
+}
+
+/** Read a hash (with or without '#'); anything missing or unreadable takes its default. */
+export function parseHash(hash: string): HashState {
+  const params = new URLSearchParams(hash.replace(/^#/, ""));
+  const settings = defaultSettings();
+  const record = settings as unknown as Record<string, unknown>;
+  for (const [key, list] of Object.entries(ENUMS)) {
+    const value = params.get(key);
+    if (value !== null && list!.includes(value)) record[key] = value;
+  }
+  for (const key of NUMBERS) {
+    const value = params.get(key);
+    if (value !== null && value.trim() !== "" && Number.isFinite(Number(value))) record[key] = Number(value);
+  }
+  const water = params.get("water");
+  if (water === "1" || water === "0") settings.water = water === "1";
+  const pl = params.get("pl");
+  const plv = pl ? numbers(pl, 3) : null;
+  if (plv) settings.pointLight = [plv[0], plv[1], plv[2]];
+
+  let view: ViewState | null = null;
+  const vText = params.get("v");
+  const vv = vText ? numbers(vText, 7) : null;
+  if (vv && vv[3] > 0 && vv[6] > 0 && vv[6] < 180) {
+    view = {
+      target: [vv[0], vv[1], vv[2]],
+      distance: vv[3],
+      azimuth: vv[4],
+      elevation: vv[5],
+      fovy: vv[6],
+      projection: params.get("p") === "o" ? "orthographic" : "perspective",
+    };
+  }
+  const ds = params.get("ds");
+  return { dataset: ds && ds.length > 0 ? ds : null, view, settings };
+}

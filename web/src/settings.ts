@@ -1,0 +1,58 @@
+/**
+ * The viewer's render settings: what the panel edits, the URL hash stores and the renderer reads.
+ * Units: exaggeration is a factor on heights; angles in degrees; the water level in metres (the
+ * dataset's own heights); the point light in heightfield space (texels).
+ */
+
+export const MODES = ["classic", "dda", "maxmip"] as const;
+export const SURFACES = ["voxel", "bilinear"] as const;
+export const SHADOWS = ["off", "hard", "translucent", "penumbra"] as const;
+export const LIGHTS = ["sun", "point"] as const;
+export const DEBUG_VIEWS = ["none", "fetches", "exhausted", "normals"] as const;
+export const RAMPS = ["dataset", "terrain", "grey", "viridis"] as const;
+
+export type Mode = (typeof MODES)[number];
+export type Surface = (typeof SURFACES)[number];
+export type Shadows = (typeof SHADOWS)[number];
+export type LightType = (typeof LIGHTS)[number];
+export type DebugView = (typeof DEBUG_VIEWS)[number];
+export type Ramp = (typeof RAMPS)[number];
+
+export interface Settings {
+  mode: Mode;
+  surface: Surface;
+  exaggeration: number;
+  light: LightType;
+  sunAzimuth: number;
+  sunElevation: number;
+  /** Point light position, heightfield space (texels); null = above the box centre. */
+  pointLight: [number, number, number] | null;
+  shadows: Shadows;
+  water: boolean;
+  /** Water level in metres. */
+  waterLevel: number;
+  ramp: Ramp;
+  debug: DebugView;
+}
+
+export function defaultSettings(): Settings {
+  return {
+    mode: "maxmip",
+    surface: "bilinear",
+    exaggeration: 2,
+    light: "sun",
+    sunAzimuth: 315,
+    sunElevation: 35,
+    pointLight: null,
+    shadows: "hard",
+    water: false,
+    waterLevel: 0,
+    ramp: "dataset",
+    debug: "none",
+  };
+}
+
+/** Integer codes the shaders take for each choice (index in the lists above). */
+export function code<T extends string>(list: readonly T[], value: T): number {
+  return list.indexOf(value);
+}
