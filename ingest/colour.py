@@ -1,0 +1,133 @@
+"""Colour tiles: hypsometric tints from a few named ramps, and hillshade.
+
+A ramp is a list of stops ``(t, (r, g, b))`` over the **normalised** height
+``t = (h - lo) / (hi - lo)`` in [0, 1], where ``lo, hi`` are the data set's min and max heights
+(metres, from the whole source, so every tile of a set uses one scale). The ``terrain`` ramp is
+the exception: it is hypsometric in absolute metres when the data reaches below sea level (blue
+below 0 m), otherwise it spans lo..hi like the others.
+
+Ramps (``RAMPS``):
+- ``terrain``: green lowlands, tan and brown hills, grey rock, white peaks (classic hypsometric tint).
+- ``grey``: black to white.
+- ``viridis``: matplotlib's perceptually uniform ramp (sampled at 9 stops).
+- ``earth``: dark olive to sand to snow, muted.
+
+Hillshade follows Horn (1981), as ``gdaldem hillshade`` does: sun azimuth 315 degrees (from the
+north, clockwise), altitude 45 degrees, gradients over 3 x 3 neighbourhoods in ground metres.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import IngestError
+
+RAMPS: dict[str, list[tuple[float, tuple[int, int, int]]]] = {
+    "terrain": [
+        (0.00, (46, 110, 62)),
+        (0.15, (92, 150, 76)),
+        (0.35, (192, 186, 112)),
+        (0.55, (166, 124, 76)),
+        (0.75, (130, 112, 104)),
+        (0.90, (200, 196, 192)),
+        (1.00, (255, 255, 255)),
+    ],
+    "grey": [(0.0, (0, 0, 0)), (1.0, (255, 255, 255))],
+    "viridis": [
+        (0.000, (68, 1, 84)),
+        (0.125, (71, 45, 123)),
+        (0.250, (59, 82, 139)),
+        (0.375, (44, 114, 142)),
+        (0.500, (33, 145, 140)),
+        (0.625, (40, 174, 128)),
+        (0.750, (94, 201, 98)),
+        (0.875, (173, 220, 48)),
+        (1.000, (253, 231, 37)),
+    ],
+    "earth": [
+        (0.0, (60, 72, 40)),
+        (0.3, (120, 128, 74)),
+        (0.6, (196, 172, 124)),
+        (0.85, (230, 220, 200)),
+        (1.0, (250, 250, 250)),
+    ],
+}
+# Below sea level in the ``terrain`` ramp: deep to shallow blue over [lo, 0) metres.
+SEA = [(0.0, (16, 48, 112)), (1.0, (96, 160, 208))]
+
+
+class ColourError(IngestError):
+    """An unknown ramp name or a bad colour image."""
+
+
+def check_ramp(name: str) -> str:
+    """Return ``name`` if it is a known ramp, else raise ColourError naming the choices."""
+    if name not in RAMPS:
+        raise ColourError(f"unknown colour ramp {name!r}; choose one of {', '.join(sorted(RAMPS))}")
+    return name
+
+
+def _interp(stops, t: np.ndarray) -> np.ndarray:
+    ts = np.array([s[0] for s in stops])
+    cs = np.array([s[1] for s in stops], dtype=np.float64)
+    return np.stack([np.interp(t, ts, cs[:, k]) for k in range(3)], axis=-1)
+
+
+def apply_ramp(h: np.ndarray, name: str, lo: float, hi: float) -> np.ndarray:
+    """Heights (metres, NaN void) -> float64 (H, W, 3) RGB in 0..255 (voids black)."""
+    stops = RAMPS[check_ramp(name)]
+    h = np.asarray(h, dtype=np.float64)
+    valid = np.isfinite(h)
+    hv = np.where(valid, h, lo)
+    span = hi - lo if hi > lo else 1.0
+    if name == "terrain" and lo < 0.0:
+        land = np.clip(hv / hi, 0.0, 1.0) if hi > 0 else np.zeros_like(hv)
+        rgb = _interp(stops, land)
+        sea = _interp(SEA, np.clip((hv - lo) / (0.0 - lo), 0.0, 1.0))
+        rgb = np.where((hv < 0.0)[..., None], sea, rgb)
+    else:
+        rgb = _interp(stops, np.clip((hv - lo) / span, 0.0, 1.0))
+    rgb[~valid] = 0.0
+    return rgb
+
+
+def hillshade(h: np.ndarray, dx: float | np.ndarray, dy: float, *, azimuth: float = 315.0,
+              altitude: float = 45.0) -> np.ndarray:
+    """Horn hillshade in [0, 1] of a north-up height array (metres).
+
+    dx: ground metres per pixel east-west (a scalar, or one value per row: Web Mercator pixels
+        shrink with latitude); dy: ground metres per pixel north-south (scalar).
+    Edges and voids replicate the nearest valid value (``edge`` padding; voids count as flat).
+    """
+    h = np.asarray(h, dtype=np.float64)
+    valid = np.isfinite(h)
+    if not valid.any():
+        return np.ones(h.shape)
+    hv = np.where(valid, h, np.nanmean(h))
+    p = np.pad(hv, 1, mode="edge")
+    # Horn's 3x3 weights; rows go south, so dz/dy (north) is minus the row derivative.
+    dzdx = ((p[:-2, 2:] + 2 * p[1:-1, 2:] + p[2:, 2:]) - (p[:-2, :-2] + 2 * p[1:-1, :-2] + p[2:, :-2]))
+    dzdy = ((p[:-2, :-2] + 2 * p[:-2, 1:-1] + p[:-2, 2:]) - (p[2:, :-2] + 2 * p[2:, 1:-1] + p[2:, 2:]))
+    dx_a = np.asarray(dx, dtype=np.float64)
+    if dx_a.ndim == 1:
+        dx_a = dx_a[:, None]
+    dzdx = dzdx / (8.0 * dx_a)
+    dzdy = dzdy / (8.0 * dy)
+    az = np.radians(azimuth)
+    alt = np.radians(altitude)
+    # Unit normal (-dz/dx, -dz/dy, 1)/|.| dotted with the sun vector (east, north, up).
+    sun = (np.sin(az) * np.cos(alt), np.cos(az) * np.cos(alt), np.sin(alt))
+    shade = (-dzdx * sun[0] - dzdy * sun[1] + sun[2]) / np.sqrt(1.0 + dzdx**2 + dzdy**2)
+    return np.clip(shade, 0.0, 1.0)
+
+
+def colour_tile(h: np.ndarray, name: str, lo: float, hi: float, *, shade: np.ndarray | None = None,
+                strength: float = 0.6) -> np.ndarray:
+    """Heights -> uint8 (H, W, 4) RGBA colour tile: the ramp, optionally multiplied by a
+    hillshade (``(1 - strength) + strength * shade``); alpha 0 at voids."""
+    rgb = apply_ramp(h, name, lo, hi)
+    if shade is not None:
+        rgb = rgb * ((1.0 - strength) + strength * shade)[..., None]
+    out = np.empty(h.shape + (4,), dtype=np.uint8)
+    out[..., :3] = np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
+    out[..., 3] = np.where(np.isfinite(h), 255, 0)
+    return out

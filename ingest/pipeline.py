@@ -1,0 +1,443 @@
+"""``run_ingest``: elevation files -> a complete tile set folder.
+
+Steps (each reported through ``progress(fraction, "step: detail")``):
+
+1. ``read``: every input through ``ingest.sources.open_grid`` (or a ready ``Grid``).
+2. ``plan``: WGS84 bounds (``ingest.reproject.grid_bounds_lonlat``, datum shift included), min/max
+   and void count of the sources, source spacing in ground metres, the zooms (``ingest.pyramid``).
+3. ``tiles``: the max-zoom tile range is cut into aligned blocks of 2^k x 2^k tiles (k <= 2). One
+   task per block: warp each tile (``ingest.reproject.warp_tile``), colour it, write its PNGs, and
+   build the k zooms below it inside the block (NaN-aware averages). A task gets only the window
+   of each source grid that its block needs, so tasks are small and independent and run on any
+   ``concurrent.futures`` executor (``ingest.executor``: local processes, threads, dask). At most
+   ``2 x workers`` tasks are in flight, which bounds memory to the source grids plus a fixed tile
+   budget. The message during this step is ``"tiles: DONE/TOTAL"`` (counts of tiles written).
+4. ``pyramid``: zooms below the blocks' lowest level, from the level below, in the caller.
+5. ``write``: tilejson.json and metadata.json; the staging folder is renamed into place.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import time
+from concurrent.futures import FIRST_COMPLETED, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from . import colour as _colour
+from . import pyramid as _pyr
+from .errors import IngestError
+from .executor import max_in_flight, open_executor
+from .grid import Grid
+from .tiles import (TILE_SIZE, encode_terrarium, mercator_to_lonlat, tile_bounds, tile_range,
+                    tile_resolution)
+from .tileset import COLOR_DIR, HEIGHT_DIR, make_tilejson, staging, write_json, write_tile
+
+Progress = Callable[[float, str], None]
+BLOCK_LEVELS = 2  # a task covers up to 4 x 4 max-zoom tiles and writes 4 x 4 + 2 x 2 + 1 tiles
+WINDOW_MARGIN = 2  # source pixels kept around a block's footprint (bilinear needs 1)
+HILLSHADE_STRENGTH = 0.6
+
+
+# ---------------------------------------------------------------------------------------------
+# Task description (pickled to workers)
+
+@dataclass
+class BlockTask:
+    """One independent unit of work: the tiles of block (bz, bx, by) at zoom ``z``.
+
+    z: the max zoom; k: levels built inside the block (the block is tile (z - k, bx, by));
+    rng: the inclusive max-zoom tile range of the whole set (tiles outside it are not written);
+    grids: source windows (float32 metres); colour_grids: one grid per colour channel (0..255)
+    or empty for a ramp; lo/hi: the ramp's height scale (metres).
+    """
+
+    z: int
+    k: int
+    bx: int
+    by: int
+    rng: tuple[int, int, int, int]
+    root: str
+    grids: list[Grid]
+    colour_grids: list[Grid] = field(default_factory=list)
+    ramp: str = "terrain"
+    lo: float = 0.0
+    hi: float = 1.0
+    hillshade: bool = True
+
+
+@dataclass
+class BlockResult:
+    """What a block task hands back: its lowest level tile (zoom z - k) and counts."""
+
+    bx: int
+    by: int
+    heights: np.ndarray  # float32 (256, 256) metres, NaN void
+    colour: np.ndarray | None  # uint8 (256, 256, 4) when the colour comes from an image
+    tiles_written: int
+
+
+def _warp(grids: list[Grid], z: int, x: int, y: int) -> np.ndarray:
+    from .reproject import warp_tile  # team geo; imported late so tiles work without it
+
+    if not grids:
+        return np.full((TILE_SIZE, TILE_SIZE), np.nan, np.float32)
+    return np.asarray(warp_tile(grids, z, x, y, size=TILE_SIZE), dtype=np.float32)
+
+
+def _ground_dx(z: int, ty0: int, rows: int) -> np.ndarray:
+    """Ground metres per pixel for each row of a block whose top tile row is ``ty0`` at ``z``."""
+    res = tile_resolution(z)
+    top = tile_bounds(z, 0, ty0).ymax
+    my = top - (np.arange(rows) + 0.5) * res
+    _, lat = mercator_to_lonlat(np.zeros_like(my), my)
+    return res * np.cos(np.radians(lat))
+
+
+def colourise(h: np.ndarray, z: int, ty0: int, ramp: str, lo: float, hi: float,
+              hillshade: bool) -> np.ndarray:
+    """Ramp (+ hillshade) colour of a north-up height array whose top row is tile row ``ty0``."""
+    shade = None
+    if hillshade:
+        dx = _ground_dx(z, ty0, h.shape[0])
+        shade = _colour.hillshade(h, dx, float(dx.mean()))
+    return _colour.colour_tile(h, ramp, lo, hi, shade=shade, strength=HILLSHADE_STRENGTH)
+
+
+def _in_range(x: int, y: int, rng: tuple[int, int, int, int]) -> bool:
+    return rng[0] <= x <= rng[2] and rng[1] <= y <= rng[3]
+
+
+def run_block(task: BlockTask) -> BlockResult:
+    """Warp, colour and write every tile of one block, and the k zooms below it in the block."""
+    root = Path(task.root)
+    n = 1 << task.k
+    size = n * TILE_SIZE
+    heights = np.full((size, size), np.nan, np.float32)
+    ortho = np.zeros((size, size, 4), np.uint8) if task.colour_grids else None
+    x_first, y_first = task.bx * n, task.by * n
+    for j in range(n):
+        for i in range(n):
+            tx, ty = x_first + i, y_first + j
+            if not _in_range(tx, ty, task.rng):
+                continue
+            sl = (slice(j * TILE_SIZE, (j + 1) * TILE_SIZE), slice(i * TILE_SIZE, (i + 1) * TILE_SIZE))
+            heights[sl] = _warp(task.grids, task.z, tx, ty)
+            if ortho is not None:
+                chans = [_warp([g], task.z, tx, ty) for g in task.colour_grids]
+                ortho[sl] = _ortho_rgba(chans, heights[sl])
+    written = 0
+    level_h, level_c = heights, ortho
+    for lvl in range(task.k + 1):
+        z = task.z - lvl
+        m = n >> lvl  # tiles per block side at this zoom
+        rng = tuple(v >> lvl for v in task.rng)
+        colour = level_c if level_c is not None else colourise(
+            level_h, z, task.by * m, task.ramp, task.lo, task.hi, task.hillshade)
+        for j in range(m):
+            for i in range(m):
+                tx, ty = task.bx * m + i, task.by * m + j
+                if not _in_range(tx, ty, rng):  # type: ignore[arg-type]
+                    continue
+                sl = (slice(j * TILE_SIZE, (j + 1) * TILE_SIZE), slice(i * TILE_SIZE, (i + 1) * TILE_SIZE))
+                write_tile(root, HEIGHT_DIR, z, tx, ty, encode_terrarium(level_h[sl]))
+                write_tile(root, COLOR_DIR, z, tx, ty, colour[sl])
+                written += 1
+        if lvl < task.k:
+            level_h = _pyr.downsample_heights(level_h)
+            if level_c is not None:
+                level_c = _pyr.downsample_colour(level_c)
+    return BlockResult(task.bx, task.by, level_h, level_c, written)
+
+
+def _ortho_rgba(chans: list[np.ndarray], heights: np.ndarray) -> np.ndarray:
+    """Warped colour channels (0..255 float, NaN outside the image) -> RGBA uint8; alpha 0 where
+    the colour or the height is void. One channel is grey."""
+    if len(chans) == 1:
+        chans = chans * 3
+    rgb = np.stack(chans[:3], axis=-1)
+    valid = np.isfinite(rgb).all(axis=-1) & np.isfinite(heights)
+    out = np.zeros(heights.shape + (4,), np.uint8)
+    out[..., :3] = np.clip(np.rint(np.nan_to_num(rgb)), 0, 255).astype(np.uint8)
+    out[..., 3] = np.where(valid, 255, 0)
+    out[~valid, :3] = 0
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Planning
+
+def _window(grid: Grid, merc: tuple[float, float, float, float]) -> Grid | None:
+    """The part of ``grid`` (plus a margin) whose posts a block with mercator bounds needs, or
+    None when the block misses the grid."""
+    from .reproject import lonlat_to_source  # team geo
+
+    xmin, ymin, xmax, ymax = merc
+    t = np.linspace(0.0, 1.0, 17)
+    ex = np.concatenate([xmin + t * (xmax - xmin), np.full(17, xmax), xmax - t * (xmax - xmin), np.full(17, xmin)])
+    ey = np.concatenate([np.full(17, ymax), ymax - t * (ymax - ymin), np.full(17, ymin), ymin + t * (ymax - ymin)])
+    lon, lat = mercator_to_lonlat(ex, ey)
+    with np.errstate(all="ignore"):
+        sx, sy = lonlat_to_source(grid.crs, lon, lat)
+        sx, sy = np.asarray(sx, np.float64), np.asarray(sy, np.float64)
+    ok = np.isfinite(sx) & np.isfinite(sy)
+    if not ok.any():
+        return None
+    gt = grid.geotransform
+    if gt[2] != 0 or gt[4] != 0:
+        return grid  # rotated grids: hand over the whole grid (rare; correctness first)
+    cols = (sx[ok] - gt[0]) / gt[1]
+    rows = (sy[ok] - gt[3]) / gt[5]
+    nrows, ncols = grid.shape
+    c0 = max(int(math.floor(cols.min())) - WINDOW_MARGIN, 0)
+    c1 = min(int(math.ceil(cols.max())) + WINDOW_MARGIN, ncols)
+    r0 = max(int(math.floor(rows.min())) - WINDOW_MARGIN, 0)
+    r1 = min(int(math.ceil(rows.max())) + WINDOW_MARGIN, nrows)
+    if c0 >= c1 or r0 >= r1:
+        return None
+    if (r0, c0, r1, c1) == (0, 0, nrows, ncols):
+        sub = grid.elevation
+    else:
+        sub = np.ascontiguousarray(grid.elevation[r0:r1, c0:c1])
+    new_gt = (gt[0] + c0 * gt[1], gt[1], 0.0, gt[3] + r0 * gt[5], 0.0, gt[5])
+    return Grid(sub, new_gt, grid.crs, grid.pixel_is_point, grid.source, {})
+
+
+def _union(bounds: list[tuple[float, float, float, float]]) -> tuple[float, float, float, float]:
+    return (min(b[0] for b in bounds), min(b[1] for b in bounds),
+            max(b[2] for b in bounds), max(b[3] for b in bounds))
+
+
+def _open_inputs(inputs: Sequence[Path | str | Grid], extent, height_scale) -> list[Grid]:
+    from .sources import open_grid  # team reader
+
+    if not inputs:
+        raise IngestError("no input files given")
+    grids = []
+    for item in inputs:
+        if isinstance(item, Grid):
+            grids.append(item)
+            continue
+        p = Path(item)
+        if not p.is_file():
+            raise IngestError(f"input file not found: {p}")
+        kwargs: dict[str, Any] = {}
+        if extent is not None:
+            kwargs["extent"] = extent
+        if height_scale is not None:
+            kwargs["height_scale"] = height_scale
+        grids.append(open_grid(p, **kwargs))
+    return grids
+
+
+def _colour_grids(path: Path | str, grid: Grid) -> list[Grid]:
+    """A colour image covering exactly ``grid``'s extent -> one Grid per channel (0..255 float,
+    NaN where the image's alpha is 0), pixel-is-area in the grid's CRS."""
+    import OpenImageIO as oiio
+
+    p = Path(path)
+    if not p.is_file():
+        raise _colour.ColourError(f"colour image not found: {p}")
+    inp = oiio.ImageInput.open(str(p))
+    if inp is None:
+        raise _colour.ColourError(f"cannot read colour image {p}: {oiio.geterror()}")
+    try:
+        spec = inp.spec()
+        pix = inp.read_image("float")
+    finally:
+        inp.close()
+    if pix is None or pix.ndim != 3:
+        raise _colour.ColourError(f"cannot read colour image {p}")
+    pix = pix.astype(np.float32) * 255.0
+    nch = spec.nchannels
+    if nch not in (1, 2, 3, 4):
+        raise _colour.ColourError(f"colour image {p} has {nch} channels; need 1 (grey), 3 or 4")
+    alpha = pix[..., -1] if nch in (2, 4) else None
+    colour_ch = [pix[..., c] for c in range(1 if nch <= 2 else 3)]
+    if alpha is not None:
+        colour_ch = [np.where(alpha > 0, c, np.nan).astype(np.float32) for c in colour_ch]
+    gt = grid.geotransform
+    rows, cols = grid.shape
+    h, w = pix.shape[:2]
+    cgt = (gt[0], gt[1] * cols / w, 0.0, gt[3], 0.0, gt[5] * rows / h)
+    return [Grid(np.ascontiguousarray(c), cgt, grid.crs, False, str(p), {}) for c in colour_ch]
+
+
+def _crs_dict(grid: Grid) -> dict:
+    c = grid.crs
+    return {"system": c.system, "zone": c.zone, "datum": c.datum, "units": c.units, "epsg": c.epsg}
+
+
+# ---------------------------------------------------------------------------------------------
+
+def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: str | None = None,
+               ramp: str = "terrain", color: Path | str | None = None, executor=None,
+               progress: Progress | None = None, extent=None, height_scale: float | None = None,
+               hillshade: bool = True, wrap: bool = False,
+               extra_metadata: dict | None = None) -> Path:
+    """Ingest elevation files (or ready ``Grid`` objects) into a tile set folder at ``out``.
+
+    inputs: files of one area (adjacent quads mosaic into one set; where they overlap the first
+        valid value wins as ``warp_tile`` decides); extent / height_scale pass to
+        ``open_grid`` for plain images. ramp: a name in ``ingest.colour.RAMPS``; color: an image
+        with exactly the (first) input's extent, used instead of the ramp. executor: see
+        ``ingest.executor.open_executor``. wrap: mark the set tileable (the fractal sample).
+    Returns ``out``. Raises ``IngestError`` on bad input; on any failure ``out`` is untouched.
+    """
+    t_start = time.perf_counter()
+    out = Path(out)
+    report = progress or (lambda f, m: None)
+    _colour.check_ramp(ramp)
+    if out.exists() and not out.is_dir():
+        raise IngestError(f"output {out} exists and is not a folder")
+
+    report(0.0, f"read: {len(inputs)} input(s)")
+    grids = _open_inputs(inputs, extent, height_scale)
+    colour_grids = _colour_grids(color, grids[0]) if color is not None else []
+    if color is not None and len(grids) > 1:
+        raise IngestError(f"--color needs exactly one elevation input (got {len(grids)}): the image "
+                          "takes that input's georeference")
+
+    from .reproject import grid_bounds_lonlat  # team geo
+
+    report(0.02, "plan: bounds and zooms")
+    bounds = _union([tuple(grid_bounds_lonlat(g)) for g in grids])
+    valid_counts = [int(np.isfinite(g.elevation).sum()) for g in grids]
+    if sum(valid_counts) == 0:
+        raise IngestError(f"no valid elevations in {', '.join(g.source or '<grid>' for g in grids)}")
+    lo = float(min(np.nanmin(g.elevation) for g, n in zip(grids, valid_counts) if n))
+    hi = float(max(np.nanmax(g.elevation) for g, n in zip(grids, valid_counts) if n))
+    voids = int(sum(g.elevation.size - n for g, n in zip(grids, valid_counts)))
+    centre_lat = (bounds[1] + bounds[3]) / 2.0
+    spacing_m = min(_pyr.spacing_metres(g.crs.units, g.crs.system, g.spacing, centre_lat) for g in grids)
+    maxzoom = _pyr.choose_max_zoom(spacing_m, centre_lat)
+    minzoom = _pyr.choose_min_zoom(bounds, maxzoom)
+    k = min(BLOCK_LEVELS, maxzoom - minzoom)
+    rng = tile_range(bounds, maxzoom)
+    counts = {z: _count(tile_range(bounds, z)) for z in range(minzoom, maxzoom + 1)}
+    total = sum(counts.values())
+
+    with staging(out) as stage:
+        done = 0
+        report(0.05, f"tiles: 0/{total}")
+        n = 1 << k
+        blocks = [(bx, by) for by in range(rng[1] // n, rng[3] // n + 1)
+                  for bx in range(rng[0] // n, rng[2] // n + 1)]
+        lowest: dict[tuple[int, int], BlockResult] = {}
+        with open_executor(executor) as ex:
+            limit = max_in_flight(ex)
+            pending = set()
+            it = iter(blocks)
+
+            def submit_next() -> bool:
+                try:
+                    bx, by = next(it)
+                except StopIteration:
+                    return False
+                merc = _block_mercator(maxzoom, k, bx, by)
+                wins = [w for w in (_window(g, merc) for g in grids) if w is not None]
+                cwins = [_window(g, merc) or _empty_like(g) for g in colour_grids]
+                task = BlockTask(maxzoom, k, bx, by, rng, str(stage), wins, cwins, ramp, lo, hi, hillshade)
+                pending.add(ex.submit(run_block, task))
+                return True
+
+            while len(pending) < limit and submit_next():
+                pass
+            while pending:
+                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    pending.discard(f)
+                    res: BlockResult = f.result()
+                    lowest[(res.bx, res.by)] = res
+                    done += res.tiles_written
+                    report(0.05 + 0.9 * done / total, f"tiles: {done}/{total}")
+                while len(pending) < limit and submit_next():
+                    pass
+
+        # Zooms below the blocks' lowest level, built here from the level below.
+        level = {key: (r.heights, r.colour) for key, r in lowest.items()}
+        for z in range(maxzoom - k - 1, minzoom - 1, -1):
+            report(0.05 + 0.9 * done / total, f"pyramid: z{z}")
+            zr = tile_range(bounds, z)
+            nxt: dict[tuple[int, int], tuple[np.ndarray, np.ndarray | None]] = {}
+            for ty in range(zr[1], zr[3] + 1):
+                for tx in range(zr[0], zr[2] + 1):
+                    kids = {(dx, dy): level[(2 * tx + dx, 2 * ty + dy)]
+                            for dy in (0, 1) for dx in (0, 1) if (2 * tx + dx, 2 * ty + dy) in level}
+                    hh = _pyr.assemble({q: v[0] for q, v in kids.items()}, TILE_SIZE, np.nan) if kids else \
+                        np.full((2 * TILE_SIZE,) * 2, np.nan, np.float32)
+                    h = _pyr.downsample_heights(hh)
+                    if colour_grids:
+                        cc = _pyr.assemble({q: v[1] for q, v in kids.items()}, TILE_SIZE, 0) if kids else \
+                            np.zeros((2 * TILE_SIZE,) * 2 + (4,), np.uint8)
+                        c = _pyr.downsample_colour(cc)
+                    else:
+                        c = None
+                    shown = c if c is not None else colourise(h, z, ty, ramp, lo, hi, hillshade)
+                    write_tile(stage, HEIGHT_DIR, z, tx, ty, encode_terrarium(h))
+                    write_tile(stage, COLOR_DIR, z, tx, ty, shown)
+                    nxt[(tx, ty)] = (h, c)
+                    done += 1
+            level = nxt
+        report(0.96, f"write: {out.name}")
+
+        set_name = name or (Path(grids[0].source).stem if grids[0].source else out.name)
+        tj = make_tilejson(set_name, bounds, minzoom, maxzoom, wrap=wrap,
+                           description=f"heightcast tile set of {', '.join(_src(g) for g in grids)}")
+        write_json(stage / "tilejson.json", tj)
+        g0 = grids[0]
+        metadata = {
+            "name": set_name,
+            "source": [_src(g) for g in grids],
+            "crs": _crs_dict(g0),
+            "crs_all": [_crs_dict(g) for g in grids],
+            "datum": g0.crs.datum,
+            "datum_shift": "NAD27/WGS72 -> WGS84 by a 3-parameter geocentric shift (about +-5 m); "
+                           "NAD83 taken as WGS84",
+            "vertical_units": "metre",
+            "spacing": list(g0.spacing),
+            "spacing_units": g0.crs.units,
+            "spacing_m": spacing_m,
+            "shape": [list(g.shape) for g in grids],
+            "pixel_is_point": g0.pixel_is_point,
+            "min": lo,
+            "max": hi,
+            "void_count": voids,
+            "bounds": list(bounds),
+            "minzoom": minzoom,
+            "maxzoom": maxzoom,
+            "tile_count": done,
+            "encoding": "terrarium",
+            "void_encoding": "RGBA alpha 0 with RGB (0,0,0) (-32768 m without alpha); unassociated alpha",
+            "colour": {"ramp": None if color is not None else ramp, "image": str(color) if color else None,
+                       "hillshade": bool(hillshade and color is None)},
+            "wrap": bool(wrap),
+            "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "time_s": round(time.perf_counter() - t_start, 3),
+        }
+        if extra_metadata:
+            metadata.update(extra_metadata)
+        write_json(stage / "metadata.json", metadata)
+    report(1.0, f"done: {total} tiles, z{minzoom}-{maxzoom}, {time.perf_counter() - t_start:.1f} s")
+    return out
+
+
+def _src(g: Grid) -> str:
+    return Path(g.source).name if g.source else "<grid>"
+
+
+def _count(rng: tuple[int, int, int, int]) -> int:
+    return (rng[2] - rng[0] + 1) * (rng[3] - rng[1] + 1)
+
+
+def _block_mercator(z: int, k: int, bx: int, by: int) -> tuple[float, float, float, float]:
+    b = tile_bounds(z - k, bx, by)
+    return (b.xmin, b.ymin, b.xmax, b.ymax)
+
+
+def _empty_like(g: Grid) -> Grid:
+    """A 2 x 2 all-void stand-in for a colour channel that a block does not touch."""
+    return Grid(np.full((2, 2), np.nan, np.float32), g.geotransform, g.crs, False, g.source, {})

@@ -1,0 +1,111 @@
+"""Which zooms a tile set has, and how a lower zoom is built from the level below.
+
+- Max zoom: the first zoom whose ground pixel size at the data set's centre latitude is no larger
+  than the source spacing (ground metres per post, the finer of x and y).
+- Min zoom: the largest zoom (<= max zoom) at which the data set's bounds fit in one tile.
+- Lower zooms average 2 x 2 blocks of the level below, NaN-aware: a parent pixel is the mean of
+  its valid children and void only when all four are void (heights "averaged for display"; the
+  renderer builds its own max levels).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .tiles import ground_resolution, tile_range
+
+WGS84_A = 6378137.0
+WGS84_F = 1 / 298.257223563
+FOOT = 0.3048
+US_FOOT = 1200.0 / 3937.0
+MAX_ZOOM_LIMIT = 24
+
+
+def metres_per_degree(lat: float) -> tuple[float, float]:
+    """(east-west, north-south) ground metres per degree at latitude ``lat`` on WGS84."""
+    e2 = WGS84_F * (2 - WGS84_F)
+    s = math.sin(math.radians(lat))
+    w = math.sqrt(1 - e2 * s * s)
+    n_radius = WGS84_A / w  # prime vertical
+    m_radius = WGS84_A * (1 - e2) / w**3  # meridian
+    return (math.radians(1) * n_radius * math.cos(math.radians(lat)), math.radians(1) * m_radius)
+
+
+def spacing_metres(units: str, system: str, spacing: tuple[float, float], centre_lat: float) -> float:
+    """Ground metres per post (the finer of x and y) from a grid's spacing in its own units.
+
+    units/system: as in ``ingest.crs.SourceCRS``; spacing: (x, y) in those units;
+    centre_lat: degrees, used for geographic grids and the Web Mercator scale factor.
+    """
+    sx, sy = spacing
+    if units in ("arcsecond", "degree", "radian"):
+        per = {"arcsecond": 1 / 3600.0, "degree": 1.0, "radian": math.degrees(1.0)}[units]
+        mx, my = metres_per_degree(centre_lat)
+        return min(sx * per * mx, sy * per * my)
+    scale = {"metre": 1.0, "foot": FOOT, "us_foot": US_FOOT}.get(units)
+    if scale is None:
+        raise ValueError(f"unknown ground units {units!r}")
+    s = min(sx, sy) * scale
+    if system == "webmercator":  # mercator metres are ground metres / cos(lat)
+        s *= math.cos(math.radians(centre_lat))
+    return s
+
+
+def choose_max_zoom(spacing_m: float, centre_lat: float) -> int:
+    """The first zoom whose ground pixel size at ``centre_lat`` (degrees) is <= ``spacing_m``."""
+    if not (spacing_m > 0 and math.isfinite(spacing_m)):
+        raise ValueError(f"source spacing must be positive metres, got {spacing_m!r}")
+    for z in range(MAX_ZOOM_LIMIT + 1):
+        # A relative tolerance keeps a grid laid exactly on a zoom's pixels at that zoom.
+        if ground_resolution(z, centre_lat) <= spacing_m * (1 + 1e-9):
+            return z
+    return MAX_ZOOM_LIMIT
+
+
+def choose_min_zoom(bounds_lonlat: tuple[float, float, float, float], max_zoom: int) -> int:
+    """The largest zoom <= ``max_zoom`` at which (w, s, e, n) degrees fit in one tile."""
+    for z in range(max_zoom, -1, -1):
+        x0, y0, x1, y1 = tile_range(bounds_lonlat, z)
+        if x0 == x1 and y0 == y1:
+            return z
+    return 0
+
+
+def downsample_heights(a: np.ndarray) -> np.ndarray:
+    """(2H, 2W) float32 metres -> (H, W): NaN-aware mean of each 2 x 2 block."""
+    h2, w2 = a.shape
+    b = a.reshape(h2 // 2, 2, w2 // 2, 2)
+    valid = np.isfinite(b)
+    n = valid.sum(axis=(1, 3))
+    s = np.where(valid, b, 0.0).sum(axis=(1, 3), dtype=np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = (s / n).astype(np.float32)
+    out[n == 0] = np.nan
+    return out
+
+
+def downsample_colour(c: np.ndarray) -> np.ndarray:
+    """(2H, 2W, 4) uint8 RGBA (unassociated alpha) -> (H, W, 4): alpha-weighted mean colour,
+    mean alpha (a void child contributes no colour)."""
+    h2, w2, _ = c.shape
+    b = c.reshape(h2 // 2, 2, w2 // 2, 2, 4).astype(np.float64)
+    a = b[..., 3]
+    wsum = a.sum(axis=(1, 3))
+    rgb = (b[..., :3] * a[..., None]).sum(axis=(1, 3))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rgb = np.where(wsum[..., None] > 0, rgb / wsum[..., None], 0.0)
+    out = np.empty((h2 // 2, w2 // 2, 4), dtype=np.uint8)
+    out[..., :3] = np.clip(np.rint(rgb), 0, 255)
+    out[..., 3] = np.clip(np.rint(wsum / 4.0), 0, 255)
+    return out
+
+
+def assemble(children: dict[tuple[int, int], np.ndarray], size: int, fill) -> np.ndarray:
+    """Place up to four child arrays keyed by (dx, dy) in {0,1}^2 (dx east, dy south) into one
+    (2*size, 2*size, ...) array; missing children are ``fill``."""
+    first = next(iter(children.values()))
+    out = np.full((2 * size, 2 * size) + first.shape[2:], fill, dtype=first.dtype)
+    for (dx, dy), arr in children.items():
+        out[dy * size:(dy + 1) * size, dx * size:(dx + 1) * size] = arr
+    return out

@@ -1,0 +1,232 @@
+"""A tile set folder: writing it atomically, and reading it back.
+
+Layout::
+
+    NAME/
+      tilejson.json              TileJSON 3.0.0 (relative tile URL templates)
+      metadata.json              what was ingested (source, CRS, datum, spacing, min/max, voids, time)
+      height/{z}/{x}/{y}.png     Terrarium RGBA, 256 x 256 (see ingest.tiles: alpha 0 = void)
+      color/{z}/{x}/{y}.png      RGBA colour, 256 x 256 (alpha 0 = void)
+
+Every tile of the inclusive tile range of ``bounds`` exists at every zoom from ``minzoom`` to
+``maxzoom`` (a tile with no data is written fully transparent), so a client never meets a 404
+inside the bounds.
+
+TileJSON keys beyond the 3.0.0 core: ``encoding`` ("terrarium", as MapLibre's ``raster-dem``
+source reads it), ``tileSize`` (256), ``color_tiles`` (the colour templates) and ``wrap`` (the
+data set is tileable: the renderer may repeat it).
+
+Atomicity: a writer fills ``.NAME.staging-*`` beside the target and renames it into place when
+complete; a failed write removes its staging folder. Replacing an existing set renames the old
+one aside first (two renames, no reader ever sees a half set).
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import uuid
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+
+from .errors import IngestError
+from .tiles import TILE_SIZE, decode_terrarium, tile_bounds, tile_range
+
+PNG_COMPRESSION = 2  # zlib level: 1-3 are ~4x faster than 6 and ~8 % larger on height tiles
+HEIGHT_DIR = "height"
+COLOR_DIR = "color"
+
+
+class TileSetError(IngestError):
+    """A tile set folder that is missing, incomplete or unreadable (the message names the path)."""
+
+
+# ---------------------------------------------------------------------------------------------
+# PNG through OpenImageIO
+
+def write_png(path: Path | str, pixels: np.ndarray) -> None:
+    """Write uint8 (H, W, C) pixels as PNG. RGBA is written as **unassociated** alpha: OIIO
+    would otherwise treat RGB as premultiplied (and zero the colour under alpha 0)."""
+    pixels = np.ascontiguousarray(pixels, dtype=np.uint8)
+    h, w = pixels.shape[:2]
+    c = 1 if pixels.ndim == 2 else pixels.shape[2]
+    spec = oiio.ImageSpec(w, h, c, "uint8")
+    spec.attribute("oiio:UnassociatedAlpha", 1)
+    spec.attribute("png:compressionLevel", PNG_COMPRESSION)
+    path = str(path)
+    out = oiio.ImageOutput.create(path)
+    if out is None or not out.open(path, spec):
+        raise TileSetError(f"cannot write {path}: {oiio.geterror()}")
+    try:
+        if not out.write_image(pixels):
+            raise TileSetError(f"cannot write {path}: {out.geterror()}")
+    finally:
+        out.close()
+
+
+def read_png(path: Path | str) -> np.ndarray:
+    """Read a PNG as uint8 (H, W, C), keeping unassociated alpha as stored."""
+    config = oiio.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)
+    inp = oiio.ImageInput.open(str(path), config)
+    if inp is None:
+        raise TileSetError(f"cannot read {path}: {oiio.geterror()}")
+    try:
+        pixels = inp.read_image("uint8")
+    finally:
+        inp.close()
+    if pixels is None:
+        raise TileSetError(f"cannot read {path}")
+    return pixels if pixels.ndim == 3 else pixels[..., None]
+
+
+def tile_path(root: Path, layer: str, z: int, x: int, y: int) -> Path:
+    """``root/layer/z/x/y.png``."""
+    return root / layer / str(z) / str(x) / f"{y}.png"
+
+
+def write_tile(root: Path, layer: str, z: int, x: int, y: int, pixels: np.ndarray) -> Path:
+    """Write one tile PNG under ``root`` (creating its folders)."""
+    p = tile_path(root, layer, z, x, y)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    write_png(p, pixels)
+    return p
+
+
+# ---------------------------------------------------------------------------------------------
+# Writing a set
+
+def make_tilejson(name: str, bounds: tuple[float, float, float, float], minzoom: int, maxzoom: int,
+                  *, description: str = "", wrap: bool = False) -> dict:
+    """TileJSON 3.0.0 for a heightcast tile set; ``bounds`` (w, s, e, n) WGS84 degrees."""
+    w, s, e, n = bounds
+    centre_zoom = min(maxzoom, minzoom + 1)
+    return {
+        "tilejson": "3.0.0",
+        "name": name,
+        "description": description,
+        "version": "1.0.0",
+        "scheme": "xyz",
+        "tiles": [f"{HEIGHT_DIR}/{{z}}/{{x}}/{{y}}.png"],
+        "color_tiles": [f"{COLOR_DIR}/{{z}}/{{x}}/{{y}}.png"],
+        "encoding": "terrarium",
+        "tileSize": TILE_SIZE,
+        "bounds": [w, s, e, n],
+        "center": [(w + e) / 2.0, (s + n) / 2.0, centre_zoom],
+        "minzoom": minzoom,
+        "maxzoom": maxzoom,
+        "wrap": bool(wrap),
+    }
+
+
+@contextmanager
+def staging(out: Path):
+    """Yield a fresh staging folder beside ``out``; on success rename it to ``out``.
+
+    On an exception the staging folder is removed and ``out`` is left as it was.
+    """
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tag = f"{os.getpid()}-{uuid.uuid4().hex[:8]}"
+    stage = out.parent / f".{out.name}.staging-{tag}"
+    stage.mkdir()
+    try:
+        yield stage
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+    old = None
+    if out.exists():
+        old = out.parent / f".{out.name}.old-{tag}"
+        os.rename(out, old)
+    os.rename(stage, out)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def write_json(path: Path, obj: dict) -> None:
+    """Write JSON (UTF-8, indented)."""
+    Path(path).write_text(json.dumps(obj, indent=1, sort_keys=False) + "\n", encoding="utf-8")
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading a set
+
+class TileSet:
+    """A finished tile set folder, read-only.
+
+    tilejson / metadata: the two JSON documents; minzoom / maxzoom / bounds (degrees) from the
+    TileJSON.
+    """
+
+    def __init__(self, folder: Path | str):
+        self.folder = Path(folder)
+        tj = self.folder / "tilejson.json"
+        md = self.folder / "metadata.json"
+        for p in (tj, md):
+            if not p.is_file():
+                raise TileSetError(f"not a tile set: {p} is missing")
+        try:
+            self.tilejson = json.loads(tj.read_text(encoding="utf-8"))
+            self.metadata = json.loads(md.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            raise TileSetError(f"unreadable JSON in {self.folder}: {exc}") from None
+
+    @property
+    def minzoom(self) -> int:
+        return int(self.tilejson["minzoom"])
+
+    @property
+    def maxzoom(self) -> int:
+        return int(self.tilejson["maxzoom"])
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """(west, south, east, north) WGS84 degrees."""
+        return tuple(self.tilejson["bounds"])  # type: ignore[return-value]
+
+    def tile_range(self, zoom: int) -> tuple[int, int, int, int]:
+        """Inclusive (x0, y0, x1, y1) tiles of the set at ``zoom``."""
+        return tile_range(self.bounds, zoom)
+
+    def height_tile(self, z: int, x: int, y: int) -> np.ndarray:
+        """Decoded float32 metres (256, 256), NaN void (a missing tile is all void)."""
+        p = tile_path(self.folder, HEIGHT_DIR, z, x, y)
+        if not p.is_file():
+            return np.full((TILE_SIZE, TILE_SIZE), np.nan, np.float32)
+        return decode_terrarium(read_png(p))
+
+    def colour_tile(self, z: int, x: int, y: int) -> np.ndarray:
+        """uint8 (256, 256, 4) RGBA (a missing tile is transparent)."""
+        p = tile_path(self.folder, COLOR_DIR, z, x, y)
+        if not p.is_file():
+            return np.zeros((TILE_SIZE, TILE_SIZE, 4), np.uint8)
+        c = read_png(p)
+        if c.shape[2] == 3:
+            c = np.concatenate([c, np.full(c.shape[:2] + (1,), 255, np.uint8)], axis=2)
+        return c
+
+    def mosaic(self, zoom: int):
+        """All tiles of ``zoom`` as one raster.
+
+        Returns (heights float32 metres rows x cols north-up NaN void,
+        colour uint8 rows x cols x 4, bounds_mercator (xmin, ymin, xmax, ymax) metres).
+        """
+        if not (self.minzoom <= zoom <= self.maxzoom):
+            raise TileSetError(f"zoom {zoom} outside {self.minzoom}..{self.maxzoom} in {self.folder}")
+        x0, y0, x1, y1 = self.tile_range(zoom)
+        nx, ny = x1 - x0 + 1, y1 - y0 + 1
+        s = TILE_SIZE
+        heights = np.empty((ny * s, nx * s), np.float32)
+        colour = np.empty((ny * s, nx * s, 4), np.uint8)
+        for ty in range(y0, y1 + 1):
+            for tx in range(x0, x1 + 1):
+                r, c = (ty - y0) * s, (tx - x0) * s
+                heights[r:r + s, c:c + s] = self.height_tile(zoom, tx, ty)
+                colour[r:r + s, c:c + s] = self.colour_tile(zoom, tx, ty)
+        nw = tile_bounds(zoom, x0, y0)
+        se = tile_bounds(zoom, x1, y1)
+        return heights, colour, (nw.xmin, se.ymin, se.xmax, nw.ymax)
