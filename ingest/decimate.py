@@ -1,0 +1,340 @@
+"""Error-bounded simplification of a height grid: a right-triangulated irregular network (RTIN).
+
+The scheme is Mapbox's Martini (after Evans, Kirkpatrick & Townsend 2001): the grid is padded to
+``(2^k + 1)²`` posts, split into two right isosceles triangles, and each triangle is split at the
+midpoint of its hypotenuse, level by level, until the triangles are one post wide. A triangle is
+kept whole when every post inside it lies within the error threshold of its plane, so the mesh is
+an adaptive, crack-free subset of the grid's posts.
+
+Differences from Martini, for correctness here:
+
+- The error of a triangle is **exact**: the largest vertical distance between any post inside it
+  (edges included) and the plane through its three corners (Martini uses the midpoint's deviation
+  from the hypotenuse, maxed over descendants, which can under-estimate by up to a factor of two).
+  So ``max_error`` is a guarantee over every post the mesh covers, and the achieved maximum is
+  reported exactly.
+- Voids (NaN) become holes: a triangle with a void post anywhere in it has infinite error, so it
+  splits down to one-post triangles, and those touching a void post are dropped. No triangle ever
+  touches a void; heights are never filled with zero. The padding is void too, so it is cut away
+  the same way.
+- Every level is computed with numpy over all triangles of the level at once (triangles of a
+  level share one shape in at most eight orientations, so the barycentric weights of the posts
+  they contain are computed once per orientation).
+
+Frames: everything here is in grid space — x = column, y = row (row 0 is the first row of the
+array, the north for north-up grids), heights in the grid's units (metres).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import IngestError
+
+# Posts gathered per numpy chunk when measuring triangle errors (bounds the temporaries: ~8 bytes
+# per post for each of a few arrays).
+_CHUNK_POSTS = 1 << 22
+
+
+class DecimationError(IngestError):
+    """A request the simplifier cannot meet (the message names the offending value)."""
+
+
+@dataclass(frozen=True)
+class Hierarchy:
+    """The RTIN error hierarchy of one padded grid.
+
+    size: posts per side of the padded grid (2^k + 1).
+    heights: float64 (size, size) padded heights, NaN void (padding is void).
+    errors: float64 (size*size,) per-post split error in height units: the largest exact error of
+        any hierarchy triangle whose hypotenuse midpoint is this post, or of its descendants
+        (``inf`` when a void lies in one of them; 0 at the four corners).
+    level_errors: per hierarchy level (0 = the two root triangles), the exact error of each
+        triangle of the level, in the order ``children(level) = left halves + right halves``.
+    rows, cols: the unpadded grid's shape.
+    """
+
+    size: int
+    heights: np.ndarray
+    errors: np.ndarray
+    level_errors: list[np.ndarray]
+    rows: int
+    cols: int
+
+
+@dataclass(frozen=True)
+class Simplified:
+    """A simplified mesh over a grid.
+
+    rows, cols: int32 (V,) grid position of each vertex (pixels of the input array).
+    heights: float64 (V,) grid height at each vertex (metres; never NaN).
+    triangles: int32 (T, 3) vertex indices, counter-clockwise seen from above when x = column
+        runs east and row 0 is north (so right-handed with +z up in east/north/up).
+    max_error: the largest |grid height - mesh height| over every valid post the mesh covers
+        (metres, exact; the mesh is linear over each triangle in grid space).
+    threshold: the split threshold used (metres): every triangle kept has error <= threshold.
+    dropped_posts: valid posts that no triangle covers (every triangle around them touches a void).
+    """
+
+    rows: np.ndarray
+    cols: np.ndarray
+    heights: np.ndarray
+    triangles: np.ndarray
+    max_error: float
+    threshold: float
+    dropped_posts: int
+
+    @property
+    def vertex_count(self) -> int:
+        return int(self.rows.shape[0])
+
+
+def _children(ax, ay, bx, by, cx, cy):
+    """Split triangles (a, b, c; right angle at c) at their hypotenuse midpoints m.
+
+    Returns the left halves (c, a, m) followed by the right halves (b, c, m), as Martini does.
+    """
+    mx = (ax + bx) >> 1
+    my = (ay + by) >> 1
+    return (
+        np.concatenate([cx, bx]), np.concatenate([cy, by]),
+        np.concatenate([ax, cx]), np.concatenate([ay, cy]),
+        np.concatenate([mx, mx]), np.concatenate([my, my]),
+    )
+
+
+def _roots(tile: int):
+    """The two root triangles of a (tile + 1)² grid, as Martini orders them."""
+    t = tile
+    ax = np.array([t, 0], dtype=np.int64)
+    ay = np.array([t, 0], dtype=np.int64)
+    bx = np.array([0, t], dtype=np.int64)
+    by = np.array([0, t], dtype=np.int64)
+    cx = np.array([0, t], dtype=np.int64)
+    cy = np.array([t, 0], dtype=np.int64)
+    return ax, ay, bx, by, cx, cy
+
+
+def _offsets(ux: int, uy: int, vx: int, vy: int):
+    """Integer posts of the triangle c + s*u + r*v (s, r >= 0, s + r <= 1), relative to c.
+
+    u = a - c and v = b - c are orthogonal legs of equal length. Returns (ox, oy, wa, wb, wc):
+    offsets and the barycentric weights of a, b and c at each post.
+    """
+    xs = np.arange(min(0, ux, vx), max(0, ux, vx) + 1)
+    ys = np.arange(min(0, uy, vy), max(0, uy, vy) + 1)
+    px, py = np.meshgrid(xs, ys)
+    px = px.ravel()
+    py = py.ravel()
+    uu = ux * ux + uy * uy
+    # Exact rational tests in integers: s = (p.u)/|u|², r = (p.v)/|v|², |u| = |v|.
+    pu = px * ux + py * uy
+    pv = px * vx + py * vy
+    inside = (pu >= 0) & (pv >= 0) & (pu + pv <= uu)
+    pu, pv = pu[inside], pv[inside]
+    wa = pu / uu
+    wb = pv / uu
+    return px[inside], py[inside], wa, wb, 1.0 - wa - wb
+
+
+def _groups(size: int, ax, ay, bx, by, cx, cy):
+    """Group triangles by shape: yields (indices, flat post offsets from c, wa, wb, wc)."""
+    ux, uy, vx, vy = ax - cx, ay - cy, bx - cx, by - cy
+    # Triangles of one level are congruent, so the signs of their legs name the orientation.
+    key = (np.sign(ux) + 1) + 3 * (np.sign(uy) + 1) + 9 * (np.sign(vx) + 1) + 27 * (np.sign(vy) + 1)
+    shapes, inverse = np.unique(key, return_inverse=True)
+    for g in range(shapes.shape[0]):
+        sel = np.flatnonzero(inverse == g)
+        i0 = sel[0]
+        ox, oy, wa, wb, wc = _offsets(int(ux[i0]), int(uy[i0]), int(vx[i0]), int(vy[i0]))
+        yield sel, oy * size + ox, wa, wb, wc
+
+
+def _level_errors(h: np.ndarray, size: int, ax, ay, bx, by, cx, cy) -> np.ndarray:
+    """Exact error of each triangle: max |h(p) - plane(p)| over the posts p in it; inf on a void."""
+    flat = h.ravel()
+    n = ax.shape[0]
+    out = np.empty(n, dtype=np.float64)
+    for sel, off, wa, wb, wc in _groups(size, ax, ay, bx, by, cx, cy):
+        step = max(1, _CHUNK_POSTS // off.shape[0])
+        for s in range(0, sel.shape[0], step):
+            idx = sel[s:s + step]
+            base = cy[idx] * size + cx[idx]
+            ha = flat[ay[idx] * size + ax[idx]]
+            hb = flat[by[idx] * size + bx[idx]]
+            hc = flat[base]
+            plane = ha[:, None] * wa + hb[:, None] * wb + hc[:, None] * wc
+            out[idx] = np.abs(flat[base[:, None] + off] - plane).max(axis=1)
+    out[np.isnan(out)] = np.inf
+    return out
+
+
+def pad_size(rows: int, cols: int) -> int:
+    """Posts per side of the smallest (2^k + 1)² grid holding rows x cols posts (k >= 1)."""
+    k = max(1, int(np.ceil(np.log2(max(rows, cols, 2) - 1))))
+    return (1 << k) + 1
+
+
+def build_hierarchy(heights: np.ndarray) -> Hierarchy:
+    """Exact RTIN errors for a height grid (metres, NaN void), padded with void to (2^k + 1)².
+
+    The grid sits at the padded grid's origin (row 0, column 0), so only the last rows and
+    columns are padding.
+    """
+    heights = np.asarray(heights)
+    if heights.ndim != 2 or min(heights.shape) < 2:
+        raise DecimationError(f"need a 2-D grid of at least 2 x 2 posts, got shape {heights.shape}")
+    rows, cols = heights.shape
+    size = pad_size(rows, cols)
+    tile = size - 1
+    h = np.full((size, size), np.nan)
+    h[:rows, :cols] = heights
+    # Levels 0 .. 2k-1 have a post at their hypotenuse midpoint; level 2k (one-post legs) does not.
+    levels = 2 * int(np.log2(tile))
+    tris = _roots(tile)
+    geometry = []
+    level_errors = []
+    for _ in range(levels):
+        level_errors.append(_level_errors(h, size, *tris))
+        geometry.append(tris)
+        tris = _children(*tris)
+    errors = np.zeros(size * size)
+    for lvl in range(levels - 1, -1, -1):
+        ax, ay, bx, by, cx, cy = geometry[lvl]
+        e = level_errors[lvl]
+        if lvl < levels - 1:
+            # A triangle must split whenever a descendant must: keep errors monotone upwards.
+            left = ((ay + cy) >> 1) * size + ((ax + cx) >> 1)
+            right = ((by + cy) >> 1) * size + ((bx + cx) >> 1)
+            e = np.maximum(e, np.maximum(errors[left], errors[right]))
+        mid = ((ay + by) >> 1) * size + ((ax + bx) >> 1)
+        # The two triangles of a diamond share the midpoint: the larger error decides for both.
+        np.maximum.at(errors, mid, e)
+    return Hierarchy(size=size, heights=h, errors=errors, level_errors=level_errors, rows=rows,
+                     cols=cols)
+
+
+def threshold_for_budget(hier: Hierarchy, max_vertices: int) -> float:
+    """The smallest split threshold (metres) whose mesh has at most ``max_vertices`` vertices.
+
+    The vertices of the mesh at threshold t are the corners and every post with error > t; void
+    posts never become vertices and are not counted, so the count is an upper bound.
+    """
+    if max_vertices < 3:
+        raise DecimationError(f"max_vertices must be at least 3, got {max_vertices}")
+    valid = ~np.isnan(hier.heights.ravel())
+    s = hier.size
+    corners = np.array([0, s - 1, (s - 1) * s, s * s - 1])
+    valid_corners = int(valid[corners].sum())
+    mask = valid.copy()
+    mask[corners] = False
+    errs = np.sort(hier.errors[mask])[::-1]
+    room = max_vertices - valid_corners
+    if room >= errs.shape[0]:
+        return 0.0
+    t = float(errs[room])  # at most `room` errors are strictly greater than this
+    if not np.isfinite(t):
+        need = int(np.isinf(errs).sum()) + valid_corners
+        raise DecimationError(
+            f"max_vertices={max_vertices} is too small: cutting the voids out at full "
+            f"resolution needs {need} vertices (use a coarser zoom or a larger budget)")
+    return t
+
+
+def extract(hier: Hierarchy, threshold: float) -> Simplified:
+    """The RTIN mesh at ``threshold`` (metres): triangles split while their error exceeds it."""
+    if not threshold >= 0.0:
+        raise DecimationError(f"threshold must be >= 0 metres, got {threshold}")
+    s = hier.size
+    flat = hier.heights.ravel()
+    levels = len(hier.level_errors)
+    tris = _roots(s - 1)
+    idx = np.arange(2)
+    out_a, out_b, out_c = [], [], []
+    kept = []
+    achieved = 0.0
+    for lvl in range(levels + 1):
+        ax, ay, bx, by, cx, cy = tris
+        if lvl < levels:
+            mid = ((ay + by) >> 1) * s + ((ax + bx) >> 1)
+            split = hier.errors[mid] > threshold
+        else:
+            split = np.zeros(ax.shape[0], dtype=bool)
+        keep = ~split
+        ka, kb, kc = ay[keep] * s + ax[keep], by[keep] * s + bx[keep], cy[keep] * s + cx[keep]
+        # Only one-post triangles can touch a void (bigger ones have infinite error); drop them.
+        ok = ~(np.isnan(flat[ka]) | np.isnan(flat[kb]) | np.isnan(flat[kc]))
+        if lvl < levels and ok.any():
+            achieved = max(achieved, float(hier.level_errors[lvl][idx[keep][ok]].max()))
+        kept.append(tuple(v[keep][ok] for v in tris))
+        out_a.append(ka[ok])
+        out_b.append(kb[ok])
+        out_c.append(kc[ok])
+        if not split.any():
+            break
+        n = hier.level_errors[lvl].shape[0] if lvl < levels else 0
+        tris = _children(ax[split], ay[split], bx[split], by[split], cx[split], cy[split])
+        idx = np.concatenate([idx[split], idx[split] + n])
+    a = np.concatenate(out_a)
+    b = np.concatenate(out_b)
+    c = np.concatenate(out_c)
+    tri_posts = np.stack([a, b, c], axis=1)
+    used, inverse = np.unique(tri_posts.ravel(), return_inverse=True)
+    triangles = inverse.reshape(-1, 3).astype(np.int32)
+    vr = (used // s).astype(np.int32)
+    vc = (used % s).astype(np.int32)
+    triangles = _counter_clockwise(triangles, vc, vr)
+    valid_posts = int((~np.isnan(flat)).sum())
+    covered = _covered_posts(hier, kept)
+    return Simplified(rows=vr, cols=vc, heights=flat[used], triangles=triangles,
+                      max_error=achieved, threshold=float(threshold),
+                      dropped_posts=valid_posts - covered)
+
+
+def _counter_clockwise(tris: np.ndarray, x: np.ndarray, row: np.ndarray) -> np.ndarray:
+    """Reorder each triangle to be counter-clockwise in (east, north) = (column, -row)."""
+    y = -row.astype(np.int64)
+    x = x.astype(np.int64)
+    p0, p1, p2 = tris[:, 0], tris[:, 1], tris[:, 2]
+    cross = (x[p1] - x[p0]) * (y[p2] - y[p0]) - (y[p1] - y[p0]) * (x[p2] - x[p0])
+    flip = cross < 0
+    out = tris.copy()
+    out[flip, 1], out[flip, 2] = tris[flip, 2], tris[flip, 1]
+    return out
+
+
+def _covered_posts(hier: Hierarchy, kept: list[tuple]) -> int:
+    """How many valid posts lie in (or on) some kept triangle; kept triangles hold no voids."""
+    s = hier.size
+    covered = np.zeros(s * s, dtype=bool)
+    for ax, ay, bx, by, cx, cy in kept:
+        for sel, off, _wa, _wb, _wc in _groups(s, ax, ay, bx, by, cx, cy):
+            step = max(1, _CHUNK_POSTS // off.shape[0])
+            for i in range(0, sel.shape[0], step):
+                idx = sel[i:i + step]
+                covered[(cy[idx] * s + cx[idx])[:, None] + off] = True
+    return int(covered.sum())
+
+
+def simplify(heights: np.ndarray, *, max_error: float | None = None,
+             max_vertices: int | None = None) -> Simplified:
+    """Simplify a height grid (metres, NaN void) to an error bound and/or a vertex budget.
+
+    max_error: metres; every covered post lies within it of the mesh.
+    max_vertices: the mesh has at most this many vertices; the threshold is the smallest that
+        fits. With both, the budget must be reachable within the error bound, else
+        DecimationError names the error the budget needs.
+    With neither, the mesh is exact (threshold 0: only posts off their triangle's plane split).
+    """
+    if max_error is not None and not (np.isfinite(max_error) and max_error >= 0.0):
+        raise DecimationError(f"max_error must be a finite number of metres >= 0, got {max_error}")
+    hier = build_hierarchy(heights)
+    t = float(max_error) if max_error is not None else 0.0
+    if max_vertices is not None:
+        tb = threshold_for_budget(hier, int(max_vertices))
+        if max_error is not None and tb > max_error:
+            raise DecimationError(
+                f"max_vertices={max_vertices} needs an error of {tb:.3f} m, over max_error={max_error} m")
+        t = max(t, tb)
+    return extract(hier, t)
