@@ -212,8 +212,6 @@ def _union(bounds: list[tuple[float, float, float, float]]) -> tuple[float, floa
 
 
 def _open_inputs(inputs: Sequence[Path | str | Grid], extent, height_scale) -> list[Grid]:
-    from .sources import open_grid  # team reader
-
     if not inputs:
         raise IngestError("no input files given")
     grids = []
@@ -221,6 +219,8 @@ def _open_inputs(inputs: Sequence[Path | str | Grid], extent, height_scale) -> l
         if isinstance(item, Grid):
             grids.append(item)
             continue
+        from .sources import open_grid  # team reader
+
         p = Path(item)
         if not p.is_file():
             raise IngestError(f"input file not found: {p}")

@@ -1,0 +1,70 @@
+"""Colour ramps and hillshade: documented stops, voids transparent, Horn hillshade vs gdaldem."""
+from __future__ import annotations
+
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from conftest import require
+from ingest import colour as C
+
+
+def test_ramp_ends_are_its_first_and_last_stops():
+    h = np.array([[10.0, 110.0]], np.float32)
+    for name, stops in C.RAMPS.items():
+        rgb = C.apply_ramp(h, name, 10.0, 110.0)
+        np.testing.assert_allclose(rgb[0, 0], stops[0][1])
+        np.testing.assert_allclose(rgb[0, 1], stops[-1][1])
+
+
+def test_terrain_ramp_is_blue_below_sea_level():
+    rgb = C.apply_ramp(np.array([[-50.0, 10.0]]), "terrain", -100.0, 500.0)
+    r, g, b = rgb[0, 0]
+    assert b > r and b > g
+    r, g, b = rgb[0, 1]
+    assert g >= b
+
+
+def test_unknown_ramp_names_the_choices():
+    with pytest.raises(C.ColourError, match="'nope'.*terrain"):
+        C.check_ramp("nope")
+
+
+def test_colour_tile_voids_are_transparent():
+    h = np.array([[np.nan, 5.0]], np.float32)
+    c = C.colour_tile(h, "grey", 0.0, 10.0)
+    assert c.dtype == np.uint8 and c.shape == (1, 2, 4)
+    assert c[0, 0, 3] == 0 and c[0, 1, 3] == 255
+    assert tuple(c[0, 1, :3]) == (128, 128, 128)
+
+
+def test_hillshade_flat_is_sin_altitude_and_faces_the_sun():
+    flat = np.zeros((8, 8))
+    np.testing.assert_allclose(C.hillshade(flat, 10.0, 10.0), np.sin(np.radians(45)))
+    y, x = np.mgrid[0:16, 0:16].astype(float)
+    # Rising to the south-east: the slope faces north-west, towards the 315-degree sun.
+    facing = C.hillshade(x * 5 + y * 5, 10.0, 10.0)
+    away = C.hillshade(-(x * 5 + y * 5), 10.0, 10.0)
+    assert facing[8, 8] > np.sin(np.radians(45)) > away[8, 8]
+
+
+def test_hillshade_matches_gdaldem(tmp_path):
+    require(shutil.which("gdaldem") is not None and shutil.which("gdal_translate") is not None,
+            "gdaldem (Debian gdal-bin) not installed")
+    rng = np.random.default_rng(0)
+    yy, xx = np.mgrid[0:64, 0:64].astype(float)
+    h = (200 * np.sin(xx / 9) * np.cos(yy / 7) + rng.normal(0, 3, xx.shape)).astype(np.float32)
+    src = tmp_path / "h.bin"
+    h.tofile(src)
+    (tmp_path / "h.hdr").write_text("ENVI\nsamples = 64\nlines = 64\nbands = 1\nheader offset = 0\n"
+                                    "data type = 4\ninterleave = bsq\nbyte order = 0\n"
+                                    "map info = {UTM, 1, 1, 500000, 4000000, 30, 30, 10, North, WGS-84}\n")
+    subprocess.run(["gdaldem", "hillshade", "-q", "-compute_edges", "-of", "ENVI", "-z", "1",
+                    str(src), str(tmp_path / "hs.bin")], check=True)
+    # gdaldem writes Byte 1..255: 1 + 254 * shade.
+    gd = np.fromfile(tmp_path / "hs.bin", dtype=np.uint8).reshape(64, 64).astype(float)
+    ours = 1 + 254 * C.hillshade(h, 30.0, 30.0)
+    inner = (slice(1, -1), slice(1, -1))
+    assert np.abs(gd[inner] - ours[inner]).max() <= 1.0

@@ -1,0 +1,57 @@
+"""Zoom choice and NaN-aware downsampling."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ingest import pyramid as P
+from ingest.tiles import ground_resolution, tile_bounds_lonlat
+
+
+def test_max_zoom_is_first_whose_ground_pixel_fits_the_spacing():
+    # San Francisco North: 30 m at 37.8 N -> z12 is 30.2 m (too coarse), z13 is 15.1 m.
+    assert ground_resolution(12, 37.8) > 30.0 >= ground_resolution(13, 37.8)
+    assert P.choose_max_zoom(30.0, 37.8) == 13
+    # 3 arc-seconds at 36.6 N: the finer (east-west) spacing is ~74.4 m -> z11 (61 m).
+    sp = P.spacing_metres("arcsecond", "geographic", (3.0, 3.0), 36.6)
+    assert sp == pytest.approx(74.4, abs=0.3)
+    assert P.choose_max_zoom(sp, 36.6) == 11
+
+
+def test_spacing_units():
+    assert P.spacing_metres("foot", "stateplane", (10.0, 10.0), 40.0) == pytest.approx(3.048)
+    ns = P.spacing_metres("degree", "geographic", (10.0, 1.0), 45.0)
+    assert ns == pytest.approx(111132.95, rel=1e-4)  # metres per degree of latitude at 45 N
+
+
+def test_grid_on_the_tile_grid_gets_that_zoom():
+    lat = 0.17
+    assert P.choose_max_zoom(ground_resolution(12, lat), lat) == 12
+
+
+def test_min_zoom_fits_one_tile():
+    b = tuple(tile_bounds_lonlat(10, 512, 511))
+    assert P.choose_min_zoom(b, 12) == 10
+    straddle = (-0.01, 0.01, 0.01, 0.02)  # across the prime meridian: only z0 holds it
+    assert P.choose_min_zoom(straddle, 12) == 0
+
+
+def test_downsample_heights_is_nan_aware_mean():
+    a = np.array([[1, 3, np.nan, np.nan], [5, 7, np.nan, 4]], np.float32)
+    d = P.downsample_heights(a)
+    np.testing.assert_array_equal(d, [[4.0, 4.0]])
+    assert np.isnan(P.downsample_heights(np.full((2, 2), np.nan, np.float32))).all()
+
+
+def test_downsample_colour_ignores_transparent_children():
+    c = np.zeros((2, 2, 4), np.uint8)
+    c[0, 0] = (200, 100, 50, 255)
+    c[1, 1] = (100, 100, 150, 255)
+    d = P.downsample_colour(c)
+    assert tuple(d[0, 0]) == (150, 100, 100, 128)
+
+
+def test_assemble_places_children():
+    kids = {(1, 0): np.ones((2, 2), np.float32), (0, 1): 2 * np.ones((2, 2), np.float32)}
+    a = P.assemble(kids, 2, np.nan)
+    assert np.isnan(a[:2, :2]).all() and (a[:2, 2:] == 1).all() and (a[2:, :2] == 2).all()
