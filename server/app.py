@@ -1,0 +1,291 @@
+"""``create_app(settings) -> FastAPI``: the heightcast server.
+
+The data folder holds everything the server keeps::
+
+    token             the write token (mode 0600), unless HEIGHTCAST_TOKEN is set
+    catalogue.sqlite  datasets and jobs (WAL)
+    uploads/          uploaded files, named <dataset id>.<ext> by the server (.part while streaming)
+    work/<job id>/    a job's output while it runs (never served)
+    datasets/<id>/    published tile set folders (tilejson.json, height/, color/, metadata.json,
+                      thumbnail.png, export.usdz), moved here by one rename when complete
+    trash/            folders of deleted datasets on their way out
+    anything else     tile set folders written by ``ingest.samples.write_samples`` (adopted at start)
+"""
+from __future__ import annotations
+
+import json
+import logging
+import os
+import shutil
+import sys
+import threading
+from collections import OrderedDict
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.middleware.cors import CORSMiddleware
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from . import auth
+from .catalogue import Catalogue, Job
+from .ratelimit import RateLimiter
+from .settings import Settings
+from .worker import Supervisor
+
+log = logging.getLogger("heightcast.server")
+MANAGED = {"uploads", "work", "datasets", "trash"}
+ADOPT_DEPTH = 2  # sample tile sets may sit at data/NAME or data/GROUP/NAME
+
+
+class TileCache:
+    """Least-recently-used tile bytes with their ETags, bounded in total bytes (thread-safe)."""
+
+    def __init__(self, max_bytes: int):
+        self.max_bytes = max_bytes
+        self.size = 0
+        self._items: OrderedDict[tuple, tuple[bytes, str]] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, key: tuple) -> tuple[bytes, str] | None:
+        with self._lock:
+            item = self._items.get(key)
+            if item is not None:
+                self._items.move_to_end(key)
+            return item
+
+    def put(self, key: tuple, data: bytes, etag: str) -> None:
+        if len(data) > self.max_bytes // 8:
+            return
+        with self._lock:
+            if key in self._items:
+                return
+            self._items[key] = (data, etag)
+            self.size += len(data)
+            while self.size > self.max_bytes:
+                _, (old, _) = self._items.popitem(last=False)
+                self.size -= len(old)
+
+    def drop_dataset(self, dataset_id: str) -> None:
+        with self._lock:
+            for key in [k for k in self._items if k[0] == dataset_id]:
+                self.size -= len(self._items.pop(key)[0])
+
+
+class ServerState:
+    """What the routes share: settings, catalogue, supervisor, token, limiter, caches."""
+
+    def __init__(self, settings: Settings):
+        self.settings = settings
+        self.data_dir = Path(settings.data_dir).resolve()
+        self.data_dir.mkdir(parents=True, exist_ok=True)
+        was_empty = not any(self.data_dir.iterdir())
+        self.token, created = auth.load_or_create_token(self.data_dir, settings.token)
+        if created:  # printed once: the file keeps it from now on
+            print(f"heightcast: write token (saved to {self.data_dir / auth.TOKEN_FILE}, mode 0600): "
+                  f"{self.token}", file=sys.stderr, flush=True)
+        self.catalogue = Catalogue(self.data_dir / "catalogue.sqlite")
+        self.first_start = was_empty
+        for sub in MANAGED:
+            (self.data_dir / sub).mkdir(exist_ok=True)
+        self.limiter = RateLimiter(settings.write_burst, settings.write_rate)
+        self.tiles = TileCache(settings.tile_cache_bytes)
+        self.folders: dict[str, Path] = {}  # published dataset id -> folder (a cache of the catalogue)
+        self.event_streams = 0
+        self.supervisor = Supervisor(
+            self.catalogue, self.data_dir, workers=settings.workers,
+            job_timeout_s=settings.job_timeout_s, max_rss_bytes=settings.worker_max_rss_bytes,
+            finalize=self.finalize, on_terminal=self.on_terminal,
+            test_delay_s=settings.test_job_delay_s)
+
+    # -- start-up --------------------------------------------------------------------------------
+    def recover(self) -> None:
+        """Resolve what a previous run left: interrupted jobs, partial files, unpublished folders."""
+        for job_id, what in self.catalogue.recover(self.settings.max_attempts):
+            log.warning("job %s %s after restart", job_id, what)
+        for sub in ("work", "trash"):
+            for p in (self.data_dir / sub).iterdir():
+                shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
+        for p in (self.data_dir / "uploads").glob("*.part"):
+            p.unlink(missing_ok=True)
+        live = {d.id: d for d in self.catalogue.datasets(include_deleted=True)}
+        for p in (self.data_dir / "datasets").iterdir():
+            d = live.get(p.name)
+            if d is None or d.state != "ready" or d.folder != f"datasets/{p.name}":
+                shutil.rmtree(p, ignore_errors=True)  # renamed in but never published, or deleted
+        pending = {j.input for j in self.catalogue.jobs() if j.state in ("queued", "running") and j.input}
+        for p in (self.data_dir / "uploads").iterdir():
+            if f"uploads/{p.name}" not in pending:
+                p.unlink(missing_ok=True)
+        self.adopt()
+        if self.first_start and self.settings.samples:
+            self.catalogue.add_job("samples")
+
+    def adopt(self) -> list[str]:
+        """Register tile set folders in the data folder that the catalogue does not know (samples)."""
+        known = self.catalogue.folders()
+        added = []
+
+        def visit(folder: Path, depth: int) -> None:
+            for p in sorted(folder.iterdir()):
+                if not p.is_dir() or (depth == 0 and p.name in MANAGED) or p.name.startswith("."):
+                    continue
+                if (p / "tilejson.json").is_file() and (p / "metadata.json").is_file():
+                    rel = str(p.relative_to(self.data_dir))
+                    if rel not in known:
+                        meta = _read_json(p / "metadata.json")
+                        name = str(meta.get("name") or p.name)[:200]
+                        added.append(self.catalogue.add_published(name=name, folder=rel, metadata=meta,
+                                                                  sample=True))
+                        self.catalogue.add_job("artifacts", dataset_id=added[-1])
+                elif depth + 1 < ADOPT_DEPTH:
+                    visit(p, depth + 1)
+
+        visit(self.data_dir, 0)
+        if added:
+            log.info("adopted %d tile set(s) from the data folder", len(added))
+        return added
+
+    # -- supervisor callbacks (supervisor thread) --------------------------------------------------
+    def finalize(self, job: Job, result: dict) -> str | None:
+        """Publish a finished job's output; an error message if that fails."""
+        if job.kind == "samples":
+            self.adopt()
+            return None
+        if job.kind == "artifacts":
+            return self._place_artifacts(job, result)
+        if job.kind != "ingest":
+            return None
+        ds = self.catalogue.dataset(job.dataset_id)
+        src = self.data_dir / result["folder"]
+        if ds is None or ds.state != "processing":  # deleted meanwhile: discard
+            shutil.rmtree(self.data_dir / "work" / job.id, ignore_errors=True)
+            return "cancelled: the dataset was deleted"
+        missing = [n for n in ("tilejson.json", "metadata.json") if not (src / n).is_file()]
+        if missing:
+            return f"ingest produced no {', '.join(missing)} in its tile set folder"
+        dest = self.data_dir / "datasets" / job.dataset_id
+        if dest.exists():  # a previous attempt moved it but died before the catalogue update
+            shutil.rmtree(dest)
+        os.replace(src, dest)  # one rename: the folder appears complete or not at all
+        shutil.rmtree(self.data_dir / "work" / job.id, ignore_errors=True)
+        meta = _read_json(dest / "metadata.json")
+        if result.get("notes"):
+            log.warning("dataset %s: %s", job.dataset_id, "; ".join(result["notes"]))
+        self.catalogue.publish(job.dataset_id, f"datasets/{job.dataset_id}", meta)
+        return None
+
+    def _place_artifacts(self, job: Job, result: dict) -> str | None:
+        ds = self.catalogue.dataset(job.dataset_id)
+        if ds is None or ds.state != "ready" or not ds.folder:
+            return None
+        work = self.data_dir / "work" / job.id
+        for name in ("thumbnail.png", "export.usdz"):
+            if (work / name).is_file():
+                os.replace(work / name, self.data_dir / ds.folder / name)
+        shutil.rmtree(work, ignore_errors=True)
+        return None
+
+    def on_terminal(self, job: Job) -> None:
+        if job.input:  # the upload has served its purpose (done) or cannot (failed)
+            (self.data_dir / job.input).unlink(missing_ok=True)
+
+    # -- lookups for routes ----------------------------------------------------------------------
+    def folder_of(self, dataset_id: str) -> Path | None:
+        """The published folder of a ready dataset, or None."""
+        folder = self.folders.get(dataset_id)
+        if folder is not None:
+            return folder
+        ds = self.catalogue.dataset(dataset_id)
+        if ds is None or ds.state != "ready" or not ds.folder:
+            return None
+        folder = self.data_dir / ds.folder
+        self.folders[dataset_id] = folder
+        return folder
+
+    def forget(self, dataset_id: str) -> None:
+        self.folders.pop(dataset_id, None)
+        self.tiles.drop_dataset(dataset_id)
+
+
+class NoSniffMiddleware:
+    """Adds ``X-Content-Type-Options: nosniff`` to every response (pure ASGI: streams pass through)."""
+
+    def __init__(self, app):
+        self.app = app
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+
+        async def send_with_header(message):
+            if message["type"] == "http.response.start":
+                message["headers"] = [*message.get("headers", ()), (b"x-content-type-options", b"nosniff")]
+            await send(message)
+
+        await self.app(scope, receive, send_with_header)
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        value = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return value if isinstance(value, dict) else {}
+
+
+def _one_line(value) -> str:
+    return " ".join(str(value).split())
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """The FastAPI application over ``settings.data_dir`` (workers start with the app's lifespan)."""
+    from .routes import datasets, jobs, tiles, viewer
+
+    settings = settings or Settings.from_env()
+    state = ServerState(settings)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        state.recover()
+        state.supervisor.start()
+        try:
+            yield
+        finally:
+            state.supervisor.stop()
+
+    app = FastAPI(title="heightcast", version="0.1.0", lifespan=lifespan,
+                  description="Heightfield tile sets: upload elevation files, follow their ingest "
+                              "jobs, read their tiles.")
+    app.state.hc = state
+
+    @app.exception_handler(StarletteHTTPException)
+    async def http_error(request: Request, exc: StarletteHTTPException):
+        return JSONResponse({"detail": _one_line(exc.detail)}, status_code=exc.status_code,
+                            headers=getattr(exc, "headers", None))
+
+    @app.exception_handler(RequestValidationError)
+    async def validation_error(request: Request, exc: RequestValidationError):
+        parts = []
+        for err in exc.errors()[:3]:
+            where = ".".join(str(x) for x in err.get("loc", ()))
+            parts.append(f"{where}: {err.get('msg', 'invalid')}")
+        return JSONResponse({"detail": _one_line("invalid request: " + "; ".join(parts))}, status_code=422)
+
+    @app.exception_handler(Exception)
+    async def internal_error(request: Request, exc: Exception):
+        log.exception("unhandled error on %s %s", request.method, request.url.path)
+        return JSONResponse({"detail": _one_line(f"internal error: {type(exc).__name__}")}, status_code=500)
+
+    app.include_router(datasets.router)
+    app.include_router(jobs.router)
+    app.include_router(tiles.router)
+    app.include_router(viewer.router)
+    app.add_middleware(NoSniffMiddleware)
+    # Reads are open to pages elsewhere (web maps using the tiles); writes are not CORS-enabled.
+    app.add_middleware(CORSMiddleware, allow_origins=["*"], allow_methods=["GET"],
+                       allow_headers=["Authorization", "If-None-Match"], expose_headers=["ETag"],
+                       max_age=600)
+    return app

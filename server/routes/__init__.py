@@ -1,0 +1,1 @@
+"""HTTP routes, one module per resource: datasets (+ upload), jobs (+ events), tiles, the viewer."""

@@ -1,0 +1,141 @@
+"""``/api/datasets``: list, one, delete, and the upload that creates one."""
+from __future__ import annotations
+
+import asyncio
+import os
+import shutil
+import unicodedata
+
+from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response
+from fastapi.responses import JSONResponse
+from starlette.requests import ClientDisconnect
+
+from .. import uploads
+from ..catalogue import Dataset, new_id
+from .deps import check_id, hc, require_read, require_write
+
+router = APIRouter(prefix="/api/datasets", tags=["datasets"])
+MAX_QUEUED = 500
+CORS = {"Access-Control-Allow-Origin": "*"}
+
+
+def dataset_json(state, ds: Dataset) -> dict:
+    """A dataset as the API shows it: its metadata.json fields, then state and URLs (relative)."""
+    base = f"/api/datasets/{ds.id}"
+    folder = state.data_dir / ds.folder if ds.folder and ds.state == "ready" else None
+    out = dict(ds.metadata or {})
+    out.update({
+        "id": ds.id,
+        "name": ds.name,
+        "state": ds.state,
+        "error": ds.error,
+        "sample": ds.sample,
+        "created": ds.created,
+        "source": {"filename": ds.source_name, "kind": ds.source_kind, "bytes": ds.source_bytes},
+        "url": base,
+        "job_id": ds.job_id,
+        "job_url": f"/api/jobs/{ds.job_id}" if ds.job_id else None,
+        "tilejson_url": f"{base}/tilejson.json" if folder else None,
+        "thumbnail_url": f"{base}/thumbnail.png" if folder and (folder / "thumbnail.png").is_file() else None,
+        "export_url": f"{base}/export.usdz" if folder and (folder / "export.usdz").is_file() else None,
+    })
+    return out
+
+
+def _clean_name(value: str | None) -> str | None:
+    """A display name as plain text: control characters dropped, at most 200 characters."""
+    if value is None:
+        return None
+    text = "".join(c for c in value if unicodedata.category(c)[0] != "C").strip()
+    return text[:200] or None
+
+
+@router.get("", summary="All datasets")
+def list_datasets(state=Depends(require_read)):
+    return JSONResponse([dataset_json(state, d) for d in state.catalogue.datasets()], headers=CORS)
+
+
+@router.get("/{dataset_id}", summary="One dataset: its metadata, state and URLs",
+            responses={404: {"description": "no such dataset"}})
+def get_dataset(dataset_id: str, state=Depends(require_read)):
+    check_id(dataset_id, "dataset")
+    ds = state.catalogue.dataset(dataset_id)
+    if ds is None or ds.state == "deleted":
+        raise HTTPException(404, f"no dataset {dataset_id}")
+    return JSONResponse(dataset_json(state, ds), headers=CORS)
+
+
+@router.delete("/{dataset_id}", status_code=204, summary="Delete a dataset (token)",
+               responses={401: {"description": "no token"}, 404: {"description": "no such dataset"},
+                          429: {"description": "too many writes"}})
+async def delete_dataset(dataset_id: str, state=Depends(require_write)):
+    check_id(dataset_id, "dataset")
+    before = state.catalogue.mark_deleted(dataset_id)
+    if before is None:
+        raise HTTPException(404, f"no dataset {dataset_id}")
+    state.forget(dataset_id)
+    if before.job_id:
+        job = state.catalogue.job(before.job_id)
+        if job and job.state in ("queued", "running"):
+            state.catalogue.finish_job(job.id, error="cancelled: the dataset was deleted")
+            state.supervisor.cancel(job.id)
+    if before.folder and not before.sample:  # sample folders belong to write_samples; just unlisted
+        folder = state.data_dir / before.folder
+        if folder.exists():
+            trash = state.data_dir / "trash" / f"{dataset_id}-{new_id()}"
+            os.replace(folder, trash)  # unpublished at once; the removal can take its time
+            await asyncio.to_thread(shutil.rmtree, trash, True)
+    return Response(status_code=204)
+
+
+UPLOAD_BODY = {
+    "requestBody": {
+        "required": True,
+        "content": {
+            "application/octet-stream": {"schema": {"type": "string", "format": "binary"}},
+            "multipart/form-data": {"schema": {
+                "type": "object", "required": ["file"],
+                "properties": {"file": {"type": "string", "format": "binary"},
+                               "name": {"type": "string", "maxLength": 200}}}},
+        },
+    }
+}
+
+
+@router.post("", status_code=202, summary="Upload an elevation file (token); queues its ingest",
+             openapi_extra=UPLOAD_BODY,
+             responses={202: {"description": "accepted: the dataset id and its job URL"},
+                        400: {"description": "empty or malformed body"}, 401: {"description": "no token"},
+                        413: {"description": "larger than the upload limit"},
+                        415: {"description": "not a USGS DEM, GeoTIFF or heightmap image"},
+                        429: {"description": "too many writes"}})
+async def upload(request: Request,
+                 filename: str | None = Query(None, max_length=255, description="the original file name"),
+                 name: str | None = Query(None, max_length=200, description="a display name"),
+                 state=Depends(require_write)):
+    if len(state.catalogue.jobs("queued")) >= MAX_QUEUED:
+        raise HTTPException(503, f"the ingest queue is full ({MAX_QUEUED} jobs); retry later",
+                            headers={"Retry-After": "30"})
+    dataset_id, job_id = new_id(), new_id()
+    try:
+        up = await uploads.receive(
+            request.stream(), content_type=request.headers.get("content-type"),
+            content_length=request.headers.get("content-length"), filename=filename,
+            dest_dir=state.data_dir / "uploads", stem=dataset_id,
+            max_bytes=state.settings.max_upload_bytes)
+    except uploads.UploadError as exc:
+        raise HTTPException(exc.status, exc.message) from None
+    except ClientDisconnect:
+        raise HTTPException(400, "the client went away before the upload was complete") from None
+    display = _clean_name(name) or _clean_name(up.fields.get("name"))
+    if display is None and up.filename:
+        display = _clean_name(os.path.splitext(os.path.basename(up.filename.replace("\\", "/")))[0])
+    state.catalogue.add_upload(dataset_id=dataset_id, job_id=job_id, name=display or "upload",
+                               source_name=_clean_name(up.filename), source_kind=up.kind,
+                               source_bytes=up.size, input_rel=f"uploads/{up.path.name}")
+    state.supervisor.wake()
+    job_url = f"/api/jobs/{job_id}"
+    return JSONResponse(
+        {"id": dataset_id, "url": f"/api/datasets/{dataset_id}", "kind": up.kind, "bytes": up.size,
+         "job_id": job_id, "job_url": job_url, "events_url": f"{job_url}/events"},
+        status_code=202, headers={"Location": job_url})

@@ -1,0 +1,154 @@
+"""A published dataset's files: TileJSON (URLs rewritten to this server), height and colour tiles
+(Terrarium / RGBA PNG, XYZ Web Mercator tile z/x/y with y counted from the north), thumbnail, USDZ.
+
+Published folders never change (a new upload is a new dataset id), so responses carry an ETag of
+their bytes and ``Cache-Control: immutable``; ``If-None-Match`` gets 304. Tile bytes are kept in an
+LRU cache so a hot tile costs no file system call.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+from fastapi import APIRouter, HTTPException, Request, Response
+from fastapi.responses import FileResponse, JSONResponse
+
+from ..auth import bearer_ok
+from ..catalogue import is_id
+from .deps import UNAUTHORIZED
+
+router = APIRouter(prefix="/api/datasets", tags=["tiles"])
+MAX_ZOOM = 30
+PNG = {"content": {"image/png": {}}}
+NOT_FOUND = {"description": "no such dataset or tile (outside the pyramid)"}
+
+
+def _etag(data: bytes) -> str:
+    return '"' + hashlib.blake2b(data, digest_size=12).hexdigest() + '"'
+
+
+def _matches(if_none_match: str | None, etag: str) -> bool:
+    if not if_none_match:
+        return False
+    for tag in if_none_match.split(","):
+        tag = tag.strip()
+        if tag == "*" or tag.removeprefix("W/") == etag:
+            return True
+    return False
+
+
+def _cache_control(state) -> str:
+    scope = "private" if state.settings.private else "public"
+    return f"{scope}, max-age=31536000, immutable"
+
+
+def _folder(request: Request, dataset_id: str):
+    """(state, published folder) or 401/404."""
+    state = request.app.state.hc
+    if state.settings.private and not bearer_ok(request.headers.get("authorization"), state.token):
+        raise HTTPException(401, "this server is private: Authorization: Bearer <token>", headers=UNAUTHORIZED)
+    folder = state.folder_of(dataset_id) if is_id(dataset_id) else None
+    if folder is None:
+        raise HTTPException(404, f"no published dataset {dataset_id[:40]!r}")
+    return state, folder
+
+
+def _bytes_response(request: Request, state, data: bytes, etag: str, media_type: str) -> Response:
+    headers = {"ETag": etag, "Cache-Control": _cache_control(state)}
+    if _matches(request.headers.get("if-none-match"), etag):
+        return Response(status_code=304, headers=headers)
+    return Response(content=data, media_type=media_type, headers=headers)
+
+
+def _tile(request: Request, dataset_id: str, layer: str, z: int, x: int, y: int) -> Response:
+    state, folder = _folder(request, dataset_id)
+    if not (0 <= z <= MAX_ZOOM and 0 <= x < (1 << z) and 0 <= y < (1 << z)):
+        raise HTTPException(404, f"tile {z}/{x}/{y} is outside the XYZ tile grid")
+    key = (dataset_id, layer, z, x, y)
+    hit = state.tiles.get(key)
+    if hit is None:
+        path = folder / layer / str(z) / str(x) / f"{y}.png"
+        try:
+            data = path.read_bytes()
+        except (FileNotFoundError, NotADirectoryError):
+            raise HTTPException(404, f"no {layer} tile {z}/{x}/{y} in dataset {dataset_id}") from None
+        hit = (data, _etag(data))
+        state.tiles.put(key, *hit)
+    return _bytes_response(request, state, hit[0], hit[1], "image/png")
+
+
+@router.get("/{dataset_id}/height/{z}/{x}/{y}.png", summary="A height tile (Terrarium PNG)",
+            response_class=Response, responses={200: PNG, 304: {"description": "not modified"}, 404: NOT_FOUND})
+async def height_tile(request: Request, dataset_id: str, z: int, x: int, y: int):
+    return _tile(request, dataset_id, "height", z, x, y)
+
+
+@router.get("/{dataset_id}/color/{z}/{x}/{y}.png", summary="A colour tile (RGBA PNG)",
+            response_class=Response, responses={200: PNG, 304: {"description": "not modified"}, 404: NOT_FOUND})
+async def color_tile(request: Request, dataset_id: str, z: int, x: int, y: int):
+    return _tile(request, dataset_id, "color", z, x, y)
+
+
+def rewrite_tilejson(tilejson: dict, base: str, dataset_id: str) -> dict:
+    """The tile set's TileJSON with every tile URL template pointing at this server's tile paths.
+
+    A template that names ``color`` becomes the colour path, any other the height path.
+    """
+    root = f"{base.rstrip('/')}/api/datasets/{dataset_id}"
+
+    def url_for(template: str) -> str:
+        layer = "color" if "color" in template or "colour" in template else "height"
+        return f"{root}/{layer}/{{z}}/{{x}}/{{y}}.png"
+
+    def walk(value):
+        if isinstance(value, str) and "{z}" in value and "{x}" in value and "{y}" in value:
+            return url_for(value)
+        if isinstance(value, list):
+            return [walk(v) for v in value]
+        if isinstance(value, dict):
+            return {k: walk(v) for k, v in value.items()}
+        return value
+
+    out = walk(tilejson)
+    out["tiles"] = [f"{root}/height/{{z}}/{{x}}/{{y}}.png"]
+    return out
+
+
+@router.get("/{dataset_id}/tilejson.json", summary="TileJSON 3.0.0 with this server's tile URLs",
+            responses={404: NOT_FOUND})
+async def tilejson(request: Request, dataset_id: str):
+    state, folder = _folder(request, dataset_id)
+    try:
+        tj = json.loads((folder / "tilejson.json").read_text())
+    except (OSError, ValueError) as exc:
+        raise HTTPException(404, f"dataset {dataset_id} has no readable tilejson.json: {exc}") from None
+    body = json.dumps(rewrite_tilejson(tj, str(request.base_url), dataset_id)).encode()
+    return _bytes_response(request, state, body, _etag(body), "application/json")
+
+
+def _file(request: Request, dataset_id: str, name: str, media_type: str, what: str) -> Response:
+    state, folder = _folder(request, dataset_id)
+    path: Path = folder / name
+    if not path.is_file():
+        raise HTTPException(404, f"dataset {dataset_id} has no {what} (yet)")
+    st = path.stat()
+    etag = f'"{st.st_size:x}-{st.st_mtime_ns:x}"'
+    headers = {"ETag": etag, "Cache-Control": _cache_control(state).replace(", immutable", "")}
+    if _matches(request.headers.get("if-none-match"), etag):
+        return Response(status_code=304, headers=headers)
+    return FileResponse(path, media_type=media_type, headers=headers,
+                        filename=f"{dataset_id}.usdz" if name.endswith(".usdz") else None)
+
+
+@router.get("/{dataset_id}/thumbnail.png", summary="A thumbnail rendered headlessly after ingest",
+            response_class=Response, responses={200: PNG, 404: NOT_FOUND})
+async def thumbnail(request: Request, dataset_id: str):
+    return _file(request, dataset_id, "thumbnail.png", "image/png", "thumbnail")
+
+
+@router.get("/{dataset_id}/export.usdz", summary="The terrain as a USDZ package",
+            response_class=Response,
+            responses={200: {"content": {"model/vnd.usdz+zip": {}}}, 404: NOT_FOUND})
+async def export_usdz(request: Request, dataset_id: str):
+    return _file(request, dataset_id, "export.usdz", "model/vnd.usdz+zip", "USDZ export")
