@@ -1,0 +1,86 @@
+"""An OpenGL ES 3 context without a window: EGL, surfaceless (Mesa) or device platform (vendor).
+
+Import this module before anything imports ``OpenGL``: it sets PYOPENGL_PLATFORM=egl (and
+EGL_PLATFORM=surfaceless for Mesa) unless the environment already chose.
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+os.environ.setdefault("EGL_PLATFORM", "surfaceless")
+
+_CONTEXT: "EglContext | None" = None
+
+
+class EglUnavailable(RuntimeError):
+    """No EGL display / GLES 3 context could be made; the message says which step failed."""
+
+
+class EglContext:
+    """A current GLES 3 context with no surface (render into framebuffer objects only)."""
+
+    def __init__(self) -> None:
+        from OpenGL import EGL
+
+        self._egl = EGL
+        display = EGL.eglGetDisplay(EGL.EGL_DEFAULT_DISPLAY)
+        major, minor = EGL.EGLint(), EGL.EGLint()
+        ok = display != EGL.EGL_NO_DISPLAY and EGL.eglInitialize(display, ctypes.pointer(major), ctypes.pointer(minor))
+        if not ok:
+            display = self._device_display()
+            if not EGL.eglInitialize(display, ctypes.pointer(major), ctypes.pointer(minor)):
+                raise EglUnavailable("eglInitialize failed on the default and the device displays")
+        self.display = display
+        self.egl_version = (major.value, minor.value)
+        if not EGL.eglBindAPI(EGL.EGL_OPENGL_ES_API):
+            raise EglUnavailable("eglBindAPI(EGL_OPENGL_ES_API) failed")
+        attribs = (EGL.EGLint * 5)(EGL.EGL_RENDERABLE_TYPE, 0x40, EGL.EGL_SURFACE_TYPE, 0, EGL.EGL_NONE)
+        config = EGL.EGLConfig()
+        count = EGL.EGLint()
+        # 0x40 = EGL_OPENGL_ES3_BIT; SURFACE_TYPE 0: no window/pbuffer needed
+        if not EGL.eglChooseConfig(display, attribs, ctypes.pointer(config), 1, ctypes.pointer(count)) or count.value < 1:
+            config = EGL.EGLConfig()   # EGL_KHR_no_config_context
+        ctx_attribs = (EGL.EGLint * 5)(EGL.EGL_CONTEXT_MAJOR_VERSION, 3, EGL.EGL_CONTEXT_MINOR_VERSION, 0, EGL.EGL_NONE)
+        self.context = EGL.eglCreateContext(display, config, EGL.EGL_NO_CONTEXT, ctx_attribs)
+        if self.context == EGL.EGL_NO_CONTEXT:
+            raise EglUnavailable(f"eglCreateContext(GLES 3.0) failed: EGL error 0x{EGL.eglGetError():x}")
+        if not EGL.eglMakeCurrent(display, EGL.EGL_NO_SURFACE, EGL.EGL_NO_SURFACE, self.context):
+            raise EglUnavailable(f"eglMakeCurrent (surfaceless) failed: EGL error 0x{EGL.eglGetError():x}")
+        from OpenGL import GLES3 as gl
+
+        def s(v) -> str:
+            if not isinstance(v, bytes):
+                v = ctypes.cast(v, ctypes.c_char_p).value or b""
+            return v.decode(errors="replace")
+
+        self.renderer = s(gl.glGetString(gl.GL_RENDERER))
+        self.version = s(gl.glGetString(gl.GL_VERSION))
+        self.vendor = s(gl.glGetString(gl.GL_VENDOR))
+        count = int(gl.glGetIntegerv(gl.GL_NUM_EXTENSIONS))
+        self.extensions = {s(gl.glGetStringi(gl.GL_EXTENSIONS, i)) for i in range(count)}
+
+    def _device_display(self):
+        """EGL_EXT_platform_device: the first GPU (vendor drivers without a surfaceless platform)."""
+        EGL = self._egl
+        from OpenGL.EGL.EXT.device_base import eglQueryDevicesEXT  # noqa: F401  (loads the entry point)
+        from OpenGL.EGL.EXT.platform_device import EGL_PLATFORM_DEVICE_EXT
+
+        devices = (EGL.EGLDeviceEXT * 4)()
+        n = EGL.EGLint()
+        if not eglQueryDevicesEXT(4, devices, ctypes.pointer(n)) or n.value < 1:
+            raise EglUnavailable("no EGL display: the default display failed and no EGL device was found")
+        return EGL.eglGetPlatformDisplayEXT(EGL_PLATFORM_DEVICE_EXT, devices[0], None)
+
+    def describe(self) -> dict[str, str]:
+        """GL_RENDERER / GL_VERSION / GL_VENDOR, for benchmark records."""
+        return {"renderer": self.renderer, "version": self.version, "vendor": self.vendor}
+
+
+def context() -> EglContext:
+    """The process's shared context (made on first use, then kept current)."""
+    global _CONTEXT
+    if _CONTEXT is None:
+        _CONTEXT = EglContext()
+    return _CONTEXT

@@ -1,0 +1,422 @@
+#version 300 es
+#include "_prelude.glsl"
+// raycast.fragment.glsl: the heightfield ray caster. Everything is in heightfield space (texels:
+// x = column, y = row with row 0 the SOUTHERN row, z up). One traverse() serves the view ray,
+// the shadow ray and the reflected ray; classic / dda / maxmip are its three bodies. The fetch
+// counter and the budget-exhausted flag live beside it (gFetches, gExhausted) and feed the debug
+// views and the dump outputs alike. Uniform names and units: see README.md.
+
+// ---- data -------------------------------------------------------------------------------
+uniform sampler2D uHeights;      // unit 0: R32F samples W x H, one level, VOID_HEIGHT for holes
+uniform sampler2D uMaxMip;       // unit 1: R32F chain, levels 0..uLevels, power-of-two padded
+uniform lowp sampler2D uColour;  // unit 2: RGBA8 W x H, read at the hit only
+uniform bool uHasColour;         // false: an elevation ramp instead of uColour
+uniform ivec2 uSize;             // samples (W, H)
+uniform ivec2 uCells;            // leaf cells (voxel: W, H; bilinear: W-1, H-1, or W, H with wrap)
+uniform ivec2 uChainSize;        // level 0 size of uMaxMip (powers of two >= uCells)
+uniform int uLevels;             // index of the top (1 x 1) level of uMaxMip
+uniform float uHeightScale;      // texels of height per texture unit (exaggeration / ground m per texel)
+uniform int uSurface;            // 0 voxel, 1 bilinear
+uniform int uMode;               // 0 classic, 1 dda, 2 maxmip
+uniform bool uWrap;              // tileable map: texel coordinates wrap (GL_REPEAT behaviour)
+uniform vec3 uBoxMin;            // the box the rays are clipped to (texels)
+uniform vec3 uBoxMax;
+uniform int uMaxSteps;           // iteration budget of one exact traverse() call
+uniform int uClassicSteps;       // the classic mode's fixed iteration count
+
+// ---- camera -----------------------------------------------------------------------------
+uniform mat4 uViewProj;          // heightfield space -> clip space (also for gl_FragDepth)
+uniform mat4 uInvViewProj;       // clip space -> heightfield space
+uniform vec2 uViewport;          // pixels (width, height)
+uniform vec3 uCameraTexel;       // eye (texels)
+uniform bool uOrtho;             // orthographic projection
+uniform vec3 uViewDir;           // orthographic view direction (unit)
+
+// ---- shading ----------------------------------------------------------------------------
+uniform int uShadowMode;         // 0 none, 1 hard, 2 translucent, 3 penumbra
+uniform int uLightKind;          // 0 sun (directional), 1 point light
+uniform vec3 uLightTexel;        // sun: unit direction TOWARDS the sun; point: position (texels)
+uniform float uAmbient;          // 0..1
+uniform float uTranslucency;     // light removed per occluding cell (translucent shadows)
+uniform float uPenumbraK;        // Quilez's k (larger = harder)
+uniform float uPenumbraMinT;     // leaves ending before this ray parameter do not soften
+uniform bool uWater;
+uniform float uWaterLevel;       // texels
+uniform vec3 uWaterColour;       // linear RGB of deep water
+uniform float uWaterTint;        // extinction per texel of path below the surface (0 = clear)
+uniform int uDebug;              // 0 shaded, 1 fetch heat map, 2 budget exhausted, 3 normals
+uniform float uHeatMax;          // fetch count shown as full heat
+
+// ---- outputs (MRT) ----------------------------------------------------------------------
+layout(location = 0) out vec4 oColour;      // RGBA8: the image
+layout(location = 1) out vec4 oOriginT;     // RGBA32F: ray origin xyz, t of the hit (-1: miss)
+layout(location = 2) out vec4 oDirFetches;  // RGBA32F: unit direction xyz, fetches
+layout(location = 3) out vec4 oPosFlags;    // RGBA32F: hit position xyz, flags (README)
+
+const float SHADOW_OFFSET = 1.0e-3;  // texels along the normal before a shadow/reflected ray
+
+struct Ray { vec3 o; vec3 d; };
+struct Hit {
+    bool hit;        // the first occluder was found
+    float t;         // its ray parameter
+    ivec2 cell;      // its leaf cell (unwrapped)
+    int occluders;   // occluding leaves met (up to the wanted count)
+    float penumbra;  // min of k * clearance / t over the leaves (penumbra mode)
+};
+
+int gFetches;        // texel fetches made by traverse() for this pixel
+bool gExhausted;     // some traverse() ran out of its budget
+
+// ---- fetches ----------------------------------------------------------------------------
+float rawHeight(ivec2 ij) {
+    ij = uWrap ? imod(ij, uSize) : clamp(ij, ivec2(0), uSize - 1);
+    float h = texelFetch(uHeights, ij, 0).r;
+    return isVoid(h) ? VOID_HEIGHT : h * uHeightScale;
+}
+float sampleHeight(ivec2 ij) { gFetches += 1; return rawHeight(ij); }
+float nodeMax(ivec2 n, int level) {
+    gFetches += 1;
+    if (uWrap) n = imod(n, max(uChainSize >> level, ivec2(1)));
+    float m = texelFetch(uMaxMip, n, level).r;
+    return isVoid(m) ? VOID_HEIGHT : m * uHeightScale;
+}
+
+// ---- box --------------------------------------------------------------------------------
+float safeInv(float d) { return abs(d) < 1.0e-30 ? (d < 0.0 ? -BIG : BIG) : 1.0 / d; }
+
+// Ray parameter interval inside the box, clipped to t >= 0 (empty when x > y).
+vec2 boxInterval(Ray r) {
+    vec3 inv = vec3(safeInv(r.d.x), safeInv(r.d.y), safeInv(r.d.z));
+    vec3 ta = (uBoxMin - r.o) * inv, tb = (uBoxMax - r.o) * inv;
+    vec3 lo = min(ta, tb), hi = max(ta, tb);
+    return vec2(max(max(max(lo.x, lo.y), lo.z), 0.0), min(min(hi.x, hi.y), hi.z));
+}
+
+// ---- the exact test in one leaf cell over [ta, tb] ----------------------------------------
+// Returns true and th on a hit. cellMax receives the leaf's max (for the penumbra).
+bool leafTest(Ray r, ivec2 cell, float ta, float tb, out float th, out float cellMax) {
+    th = ta;
+    if (uSurface == 0) {
+        // voxel: the column [j, j+1] x [i, i+1] x (-inf, h]
+        float h = sampleHeight(cell);
+        cellMax = h;
+        if (isVoid(h)) return false;
+        float za = r.o.z + r.d.z * ta;
+        if (za <= h) return true;                         // entered through a wall
+        float zb = r.o.z + r.d.z * tb;
+        if (zb <= h) { th = clamp((h - r.o.z) / r.d.z, ta, tb); return true; }  // top face
+        return false;
+    }
+    // bilinear: the patch of the four corner samples, z(t) = h(u(t), v(t)) is a quadratic
+    float h00 = sampleHeight(cell), h10 = sampleHeight(cell + ivec2(1, 0));
+    float h01 = sampleHeight(cell + ivec2(0, 1)), h11 = sampleHeight(cell + ivec2(1, 1));
+    cellMax = max(max(h00, h10), max(h01, h11));
+    if (isVoid(h00) || isVoid(h10) || isVoid(h01) || isVoid(h11)) { cellMax = VOID_HEIGHT; return false; }
+    vec3 pa = r.o + r.d * ta;
+    float u0 = pa.x - float(cell.x), v0 = pa.y - float(cell.y);
+    float b = h10 - h00, c = h01 - h00, e = h00 - h10 - h01 + h11;
+    float du = r.d.x, dv = r.d.y;
+    // f(s) = z - h along the ray, s = t - ta: f = A s^2 + B s + C
+    float A = -e * du * dv;
+    float B = r.d.z - (b * du + c * dv + e * (u0 * dv + v0 * du));
+    float C = pa.z - (h00 + b * u0 + c * v0 + e * u0 * v0);
+    float L = tb - ta;
+    if (C <= 0.0) return true;                            // already below the surface
+    float s = -1.0;
+    if (A == 0.0) {
+        if (B < 0.0) s = -C / B;
+    } else {
+        float D = B * B - 4.0 * A * C;
+        if (D >= 0.0) {
+            float q = -0.5 * (B + (B >= 0.0 ? sqrt(D) : -sqrt(D)));   // stable roots
+            float r1 = q / A, r2 = q != 0.0 ? C / q : -1.0;
+            float lo = min(r1, r2), hi = max(r1, r2);
+            s = lo > 0.0 ? lo : hi;
+        }
+    }
+    if (s > 0.0 && s <= L) { th = ta + s; return true; }
+    return false;
+}
+
+// Leaf bookkeeping shared by dda and maxmip. Returns true when traversal should stop.
+bool visitLeaf(Ray r, ivec2 cell, float ta, float tb, int want, bool pen, inout Hit h) {
+    float th, m;
+    if (leafTest(r, cell, ta, tb, th, m)) {
+        if (h.occluders == 0) { h.hit = true; h.t = th; h.cell = cell; }
+        h.occluders += 1;
+        return h.occluders >= want;
+    }
+    if (pen && tb > uPenumbraMinT && !isVoid(m)) {
+        float zmin = r.o.z + r.d.z * (r.d.z < 0.0 ? tb : ta);
+        h.penumbra = min(h.penumbra, uPenumbraK * max(zmin - m, 0.0) / tb);
+    }
+    return false;
+}
+
+Hit noHit() { return Hit(false, -1.0, ivec2(0), 0, 1.0); }
+
+bool outsideMap(ivec2 c) {
+    return !uWrap && (any(lessThan(c, ivec2(0))) || any(greaterThanEqual(c, uCells)));
+}
+
+ivec2 startCell(Ray r, float t0) {
+    ivec2 c = ivec2(floor((r.o + r.d * t0).xy));
+    return uWrap ? c : clamp(c, ivec2(0), uCells - 1);
+}
+
+// ---- classic: fixed step normalised to the largest component, fixed iteration count --------
+Hit traverseClassic(Ray r, float t0, float t1, int want) {
+    Hit h = noHit();
+    float dt = 1.0 / max(max(abs(r.d.x), abs(r.d.y)), abs(r.d.z));
+    for (int i = 0; i < uClassicSteps; ++i) {
+        float t = t0 + float(i) * dt;
+        if (t > t1) return h;
+        vec3 p = r.o + r.d * t;
+        ivec2 c = ivec2(floor(p.xy));
+        float s;
+        if (uSurface == 0) {
+            s = sampleHeight(c);
+        } else {
+            vec2 f = p.xy - vec2(c);
+            float a = sampleHeight(c), b = sampleHeight(c + ivec2(1, 0));
+            float d = sampleHeight(c + ivec2(0, 1)), e = sampleHeight(c + ivec2(1, 1));
+            s = (isVoid(a) || isVoid(b) || isVoid(d) || isVoid(e)) ? VOID_HEIGHT
+                : mix(mix(a, b, f.x), mix(d, e, f.x), f.y);
+        }
+        if (!isVoid(s) && p.z < s) {
+            if (h.occluders == 0) { h.hit = true; h.t = t; h.cell = c; }
+            h.occluders += 1;
+            if (h.occluders >= want) return h;
+        }
+    }
+    gExhausted = true;
+    return h;
+}
+
+// ---- dda: Amanatides & Woo over the leaf cells --------------------------------------------
+Hit traverseDDA(Ray r, float t0, float t1, int want, bool pen) {
+    Hit h = noHit();
+    ivec2 cell = startCell(r, t0);
+    ivec2 stp = ivec2(r.d.x >= 0.0 ? 1 : -1, r.d.y >= 0.0 ? 1 : -1);
+    vec2 inv = vec2(safeInv(r.d.x), safeInv(r.d.y));
+    float t = t0;
+    for (int i = 0; i < uMaxSteps; ++i) {
+        // exits recomputed from the integer cell each step: no accumulated error
+        vec2 bnd = vec2(cell + max(stp, ivec2(0)));
+        vec2 tm = vec2(abs(r.d.x) < 1.0e-30 ? BIG : (bnd.x - r.o.x) * inv.x,
+                       abs(r.d.y) < 1.0e-30 ? BIG : (bnd.y - r.o.y) * inv.y);
+        float tn = max(min(min(tm.x, tm.y), t1), t);
+        if (visitLeaf(r, cell, t, tn, want, pen, h)) return h;
+        if (pen && h.penumbra <= 0.0) return h;
+        if (tn >= t1) return h;
+        if (tm.x < tm.y) cell.x += stp.x; else cell.y += stp.y;
+        t = tn;
+        if (outsideMap(cell)) return h;
+    }
+    gExhausted = true;
+    return h;
+}
+
+// ---- maxmip: Tevs, Ihrke & Seidel 2008, with ascend ----------------------------------------
+Hit traverseMaxMip(Ray r, float t0, float t1, int want, bool pen) {
+    Hit h = noHit();
+    ivec2 c = startCell(r, t0);            // leaf cell holding the ray at t
+    ivec2 stp = ivec2(r.d.x >= 0.0 ? 1 : -1, r.d.y >= 0.0 ? 1 : -1);
+    vec2 inv = vec2(safeInv(r.d.x), safeInv(r.d.y));
+    int k = uLevels;
+    float t = t0;
+    for (int i = 0; i < uMaxSteps; ++i) {
+        ivec2 n = c >> k;                  // node at level k (>> floors negatives: wrap mode)
+        float m = nodeMax(n, k);
+        vec2 bnd = vec2((n + max(stp, ivec2(0))) << k);
+        vec2 tm = vec2(abs(r.d.x) < 1.0e-30 ? BIG : (bnd.x - r.o.x) * inv.x,
+                       abs(r.d.y) < 1.0e-30 ? BIG : (bnd.y - r.o.y) * inv.y);
+        float te = max(min(min(tm.x, tm.y), t1), t);
+        float za = r.o.z + r.d.z * t, zb = r.o.z + r.d.z * te;
+        float zmin = min(za, zb);
+        bool skip = isVoid(m) || zmin > m;   // the ray stays above everything in the node
+        if (skip && pen && te > uPenumbraMinT && !isVoid(m))
+            skip = uPenumbraK * (zmin - m) >= h.penumbra * te;   // cannot lower the penumbra
+        if (!skip) {
+            if (k > 0) {
+                // descend; first move t to where a descending ray reaches the node's max
+                if (!pen && r.d.z < 0.0 && za > m) {
+                    float tz = min((m - r.o.z) / r.d.z, te);
+                    if (tz > t) {
+                        t = tz;
+                        ivec2 lo = n << k, hi = ((n + 1) << k) - 1;
+                        c = clamp(ivec2(floor((r.o + r.d * t).xy)), lo, hi);
+                    }
+                }
+                k -= 1;
+                continue;
+            }
+            if (visitLeaf(r, c, t, te, want, pen, h)) return h;
+            if (pen && h.penumbra <= 0.0) return h;
+        }
+        // advance to the neighbouring node at this level
+        if (te >= t1) return h;
+        ivec2 lo = n << k, hi = ((n + 1) << k) - 1;
+        if (tm.x < tm.y) {
+            c.x = stp.x > 0 ? hi.x + 1 : lo.x - 1;
+            c.y = clamp(int(floor(r.o.y + r.d.y * te)), lo.y, hi.y);
+        } else {
+            c.y = stp.y > 0 ? hi.y + 1 : lo.y - 1;
+            c.x = clamp(int(floor(r.o.x + r.d.x * te)), lo.x, hi.x);
+        }
+        t = te;
+        if (outsideMap(c)) return h;
+        // ascend while the step left the parent: one spike does not pin us to fine levels
+        ivec2 nOld = n, nNew = c >> k;
+        while (k < uLevels && any(notEqual(nNew >> 1, nOld >> 1))) {
+            k += 1; nNew = nNew >> 1; nOld = nOld >> 1;
+        }
+    }
+    gExhausted = true;
+    return h;
+}
+
+// want: occluders to find before stopping (1 for view rays and hard shadows); pen: penumbra.
+Hit traverse(Ray r, float t0, float t1, int want, bool pen) {
+    if (uMode == 0) return traverseClassic(r, t0, t1, want);
+    if (uMode == 1) return traverseDDA(r, t0, t1, want, pen);
+    return traverseMaxMip(r, t0, t1, want, pen);
+}
+
+// ---- shading ----------------------------------------------------------------------------
+vec3 normalAt(vec3 p, ivec2 cell) {
+    if (uSurface == 1) {
+        float h00 = rawHeight(cell), h10 = rawHeight(cell + ivec2(1, 0));
+        float h01 = rawHeight(cell + ivec2(0, 1)), h11 = rawHeight(cell + ivec2(1, 1));
+        vec2 f = clamp(p.xy - vec2(cell), 0.0, 1.0);
+        float e = h00 - h10 - h01 + h11;
+        float dx = (h10 - h00) + e * f.y, dy = (h01 - h00) + e * f.x;
+        return normalize(vec3(-dx, -dy, 1.0));
+    }
+    // voxel: the face of the column the hit lies on (the nearest of the five faces)
+    float h = rawHeight(cell);
+    vec2 f = p.xy - vec2(cell);
+    float dTop = abs(p.z - h);
+    vec4 dWall = vec4(f.x, 1.0 - f.x, f.y, 1.0 - f.y);
+    float best = min(min(dWall.x, dWall.y), min(dWall.z, dWall.w));
+    if (dTop <= best) return vec3(0.0, 0.0, 1.0);
+    if (best == dWall.x) return vec3(-1.0, 0.0, 0.0);
+    if (best == dWall.y) return vec3(1.0, 0.0, 0.0);
+    if (best == dWall.z) return vec3(0.0, -1.0, 0.0);
+    return vec3(0.0, 1.0, 0.0);
+}
+
+vec3 baseColour(vec3 p, ivec2 cell) {
+    if (uHasColour) {
+        ivec2 ij = uSurface == 1 ? ivec2(floor(p.xy + 0.5)) : cell;
+        ij = uWrap ? imod(ij, uSize) : clamp(ij, ivec2(0), uSize - 1);
+        return texelFetch(uColour, ij, 0).rgb;
+    }
+    float s = clamp((p.z - uBoxMin.z) / max(uBoxMax.z - uBoxMin.z, 1.0e-6), 0.0, 1.0);
+    return mix(vec3(0.32, 0.45, 0.22), vec3(0.85, 0.80, 0.72), s);
+}
+
+vec3 sky(vec3 d) { return mix(vec3(0.75, 0.82, 0.90), vec3(0.30, 0.48, 0.78), clamp(d.z, 0.0, 1.0)); }
+
+// Fraction of the light reaching p (1 lit, 0 shadowed), by uShadowMode.
+float lightVisibility(vec3 p, vec3 n, out vec3 L) {
+    float tl = BIG;
+    if (uLightKind == 1) { vec3 dl = uLightTexel - p; tl = length(dl); L = dl / max(tl, 1.0e-20); }
+    else L = uLightTexel;
+    if (uShadowMode == 0) return 1.0;
+    Ray s = Ray(p + n * SHADOW_OFFSET, L);
+    vec2 tb = boxInterval(s);
+    tb.y = min(tb.y, tl);
+    if (tb.x > tb.y) return 1.0;
+    if (uShadowMode == 1) return traverse(s, tb.x, tb.y, 1, false).hit ? 0.0 : 1.0;
+    if (uShadowMode == 2) {
+        int want = int(ceil(1.0 / max(uTranslucency, 1.0e-3)));
+        Hit h = traverse(s, tb.x, tb.y, want, false);
+        return max(0.0, 1.0 - float(h.occluders) * uTranslucency);
+    }
+    Hit h = traverse(s, tb.x, tb.y, 1, uMode != 0);
+    return h.hit ? 0.0 : clamp(h.penumbra, 0.0, 1.0);
+}
+
+vec3 shade(Ray r, Hit h, out float light, out vec3 n) {
+    vec3 p = r.o + r.d * h.t;
+    n = normalAt(p, h.cell);
+    vec3 L;
+    light = lightVisibility(p, n, L);
+    float diffuse = max(dot(n, L), 0.0) * light;
+    return baseColour(p, h.cell) * (uAmbient + (1.0 - uAmbient) * diffuse);
+}
+
+vec3 heat(float x) {
+    x = clamp(x, 0.0, 1.0);
+    return clamp(vec3(1.5 * x, 1.5 * x - 0.5, 3.0 * x - 2.0) + vec3(0.0, 0.0, 0.25 * (1.0 - x)), 0.0, 1.0);
+}
+
+Ray primaryRay() {
+    vec2 ndc = gl_FragCoord.xy / uViewport * 2.0 - 1.0;
+    vec4 a = uInvViewProj * vec4(ndc, -1.0, 1.0);
+    vec4 b = uInvViewProj * vec4(ndc, 1.0, 1.0);
+    vec3 pn = a.xyz / a.w, pf = b.xyz / b.w;
+    if (uOrtho) {
+        // origin on the plane through the eye perpendicular to the view direction
+        return Ray(pn - uViewDir * dot(pn - uCameraTexel, uViewDir), uViewDir);
+    }
+    return Ray(uCameraTexel, normalize(pf - uCameraTexel));
+}
+
+void main() {
+    gFetches = 0;
+    gExhausted = false;
+    Ray r = primaryRay();
+    vec2 tb = boxInterval(r);
+    Hit h = noHit();
+    if (tb.x <= tb.y) h = traverse(r, tb.x, tb.y, 1, false);
+
+    // water: the plane z = uWaterLevel inside the box, met before the terrain
+    float tw = -1.0;
+    if (uWater && tb.x <= tb.y && r.o.z > uWaterLevel && r.d.z < 0.0) {
+        float t = (uWaterLevel - r.o.z) / r.d.z;
+        if (t >= tb.x && t <= tb.y && (!h.hit || t < h.t)) tw = t;
+    }
+
+    vec3 colour = sky(r.d);
+    float light = 1.0;
+    vec3 n = vec3(0.0, 0.0, 1.0);
+    if (h.hit) colour = shade(r, h, light, n);
+    float depthT = h.hit ? h.t : -1.0;
+    if (tw >= 0.0) {
+        vec3 pw = r.o + r.d * tw;
+        Ray rr = Ray(pw + vec3(0.0, 0.0, SHADOW_OFFSET), reflect(r.d, vec3(0.0, 0.0, 1.0)));
+        vec2 rb = boxInterval(rr);
+        vec3 refl = sky(rr.d);
+        if (rb.x <= rb.y) {
+            Hit hr = traverse(rr, rb.x, rb.y, 1, false);
+            float lr; vec3 nr;
+            if (hr.hit) refl = shade(rr, hr, lr, nr);
+        }
+        float depth = h.hit ? h.t - tw : BIG;
+        vec3 bed = mix(colour, uWaterColour, 1.0 - exp(-uWaterTint * depth));
+        if (!h.hit) bed = uWaterColour;
+        float cosi = clamp(-r.d.z, 0.0, 1.0);
+        float fresnel = 0.02 + 0.98 * pow(1.0 - cosi, 5.0);   // Schlick, F0 = 0.02
+        colour = mix(bed, refl, fresnel);
+        depthT = tw;
+    }
+
+    if (uDebug == 1) colour = heat(float(gFetches) / max(uHeatMax, 1.0));
+    else if (uDebug == 2) colour = gExhausted ? vec3(1.0, 0.0, 0.0) : vec3(0.25) + 0.5 * colour;
+    else if (uDebug == 3) colour = h.hit ? n * 0.5 + 0.5 : vec3(0.0);
+
+    if (depthT >= 0.0) {
+        vec4 clip = uViewProj * vec4(r.o + r.d * depthT, 1.0);
+        gl_FragDepth = clamp(clip.z / clip.w * 0.5 + 0.5, 0.0, 1.0);
+    } else {
+        gl_FragDepth = 1.0;
+    }
+    oColour = vec4(colour, 1.0);
+    oOriginT = vec4(r.o, h.hit ? h.t : -1.0);
+    oDirFetches = vec4(r.d, float(gFetches));
+    float flags = (h.hit ? 1.0 : 0.0) + (gExhausted ? 2.0 : 0.0) + (tw >= 0.0 ? 4.0 : 0.0)
+                + 8.0 * floor(clamp(light, 0.0, 1.0) * 1000.0 + 0.5);
+    oPosFlags = vec4(h.hit ? r.o + r.d * h.t : vec3(0.0), flags);
+}
