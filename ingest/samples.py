@@ -30,7 +30,7 @@ from .crs import SourceCRS
 from .grid import Grid
 from .tiles import TILE_SIZE, tile_bounds
 
-SAMPLES_VERSION = 1  # bump when a sample's content or the tile format changes
+SAMPLES_VERSION = 2  # bump when a sample's content or the tile format changes
 FRACTAL_SIZE = 1024
 FRACTAL_SEED = 1
 FRACTAL_TILE = (10, 512, 511)  # (z, x, y) the fractal covers exactly
@@ -44,7 +44,7 @@ def fractal_grid(size: int = FRACTAL_SIZE, seed: int = FRACTAL_SEED,
     z, x, y = tile
     if size % TILE_SIZE:
         raise ValueError(f"fractal size must be a multiple of {TILE_SIZE}, got {size}")
-    h = spectral_terrain(size, seed=seed, relief=1500.0, base=20.0)
+    h = spectral_terrain(size, seed=seed, beta=1.8, relief=1500.0, base=20.0)
     b = tile_bounds(z, x, y)
     res = (b.xmax - b.xmin) / size
     crs = SourceCRS(system="webmercator", datum="WGS84", units="metre", epsg=3857)
