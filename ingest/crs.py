@@ -16,10 +16,11 @@ heights 0 on the source ellipsoid; PROJ's ``+towgs84=dX,dY,dZ``):
 - **NAD27** (Clarke 1866): the NIMA TR8350.2 CONUS mean, dX −8, dY +160, dZ +176 m. Good to
   about ±5 m in the conterminous US; NADCON differs from it by more in Alaska, Hawaii and the
   edges of CONUS. A 30 m DEM post is 30 m, so this is below a pixel.
-- **WGS72** (WGS 72 ellipsoid): dX 0, dY 0, dZ +4.5 m. The standard WGS72 -> WGS84 transformation
-  (EPSG:1238) also has a rotation of 0.554" about Z and a scale change of +0.219 ppm; we ignore
-  both, which moves points by up to about 17 m in longitude (0.554" of arc times the distance
-  from the Earth's axis; 14 m at 35° N) and ~1.4 m radially.
+- **WGS72** (WGS 72 ellipsoid): dX 0, dY 0, dZ +4.5 m only. The standard WGS72 -> WGS84
+  transformations (EPSG:1237 and 1238) add a rotation of 0.554" about Z and a scale change of
+  +0.2263 / +0.219 ppm; we ignore both, which leaves points off by up to 17 m, mostly in
+  longitude (0.554" of arc at the distance from the Earth's axis: 17 m at the equator, 14 m at
+  35° N; measured against PROJ's EPSG:1237 in tests/python/test_crs.py).
 - **NAD83** (GRS80) is taken as WGS84 (no shift): they differ by about 1–2 m.
 - **Old Hawaiian** (Clarke 1866): dX +61, dY −285, dZ −181 m (TR8350.2 mean, ±25 m).
 - **Puerto Rico** (Clarke 1866): dX +11, dY +72, dZ −101 m (TR8350.2, ±3 m).

@@ -15,8 +15,11 @@ Sampling follows GDAL's warper with ``-r bilinear`` exactly where it matters for
   pixel — so ``pixel_is_point`` does not change where we sample;
 - source pixel coordinate ``px = (x - gt0) / gt1`` (likewise y); the bilinear kernel is centred
   at ``px - 0.5``; a point outside ``[0, cols) x [0, rows)`` is void;
-- neighbours that are void (NaN) or outside the grid are dropped and the remaining weights
-  renormalised; void when the valid weight is below 1e-4 (GDAL's threshold).
+- a point inside a void (NaN) pixel is void: GDAL's warper tests the pixel containing the point
+  before it resamples, so a void pixel's whole area stays void;
+- otherwise neighbours that are void or outside the grid are dropped and the remaining weights
+  renormalised (void below a valid weight of 1e-4, GDAL's threshold — unreachable once the
+  containing pixel is valid, as its weight is at least 1/4).
 
 Web Mercator tiles are XYZ (y from the north), pixel-is-area: pixel (i, j) of tile (z, x, y)
 is sampled at its centre.

@@ -295,4 +295,5 @@ NB_MODULE(_geo, m) {
         "Geocentric translation datum shift: lon/lat degrees on ellipsoid 1 (h = 0) -> ECEF + (dx, dy, dz) metres\n"
         "-> lon/lat degrees on ellipsoid 2 (height dropped), as PROJ's +towgs84=dx,dy,dz does for 2-D points.");
   geo::register_warp(m);
+  void register_usgsdem(nanobind::module_&); register_usgsdem(m);  // usgsdem_fields.cpp (team reader)
 }

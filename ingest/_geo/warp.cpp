@@ -4,11 +4,12 @@
 // A Frame is a source CRS reduced to numbers (built by ingest.reproject from a SourceCRS); its
 // to_wgs84 / from_wgs84 are the same chain the tile loop runs, so point transforms and tiles
 // cannot disagree. Bilinear sampling follows GDAL's warper (GWKBilinearResample4Sample): source
-// pixel coordinate px = (x - gt0) / gt1, kernel centred at px - 0.5, neighbours outside the grid or
-// void (NaN) dropped and the rest renormalised, void when the valid weight is below 1e-4, and a
-// point outside [0, cols) x [0, rows) is void.
+// pixel coordinate px = (x - gt0) / gt1; a point outside [0, cols) x [0, rows) or inside a void
+// (NaN) pixel is void; otherwise the kernel is centred at px - 0.5, neighbours outside the grid or
+// void are dropped and the rest renormalised (void below a valid weight of 1e-4, GDAL's threshold).
 #include "common.hpp"
 
+#include <nanobind/stl/array.h>
 #include <nanobind/stl/pair.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
@@ -192,6 +193,10 @@ struct Sampler {
   double operator()(double x, double y) const {
     const double px = (x - gt0) / gt1, py = (y - gt3) / gt5;
     if (!(px >= 0 && py >= 0 && px < cols && py < rows)) return kNaN;  // also rejects NaN
+    // GDAL's warper skips a destination pixel whose *containing* source pixel is invalid before it
+    // looks at the kernel, so a void pixel's whole area stays void (and data never bleeds half a
+    // pixel into a void collar).
+    if (std::isnan(z[static_cast<long>(py) * cols + static_cast<long>(px)])) return kNaN;
     const double sx = px - 0.5, sy = py - 0.5;
     const long ix = static_cast<long>(std::floor(sx)), iy = static_cast<long>(std::floor(sy));
     const double rx = 1.0 - (sx - ix), ry = 1.0 - (sy - iy);  // weight of the left / upper neighbour
