@@ -199,31 +199,30 @@ def _looks_like_b_header(data: bytes, p: int) -> bool:
     return m >= 0 and x is not None
 
 
-def _layout(data: bytes) -> _Layout:
-    size = len(data)
+def _layout(data: np.ndarray, size: int) -> _Layout:
+    """Blocks of the file. data: uint8, the file's bytes then at least 1024 blanks."""
     if size < 864:
         raise DemFormatError(size, "A record", f"{size} bytes", "file too short for an A record (864 bytes)")
-    nl = data.find(b"\n", 0, 1026)
+    head = data[: min(size, 1300)].tobytes()
+    nl = head.find(b"\n", 0, 1026)
     if nl >= 0:
-        return _line_layout(data, nl)
+        return _line_layout(data[:size].tobytes(), nl)
     start = None
-    if _looks_like_b_header(data, 1024):
+    if _looks_like_b_header(head, 1024):
         start = 1024
     else:
         for p in range(864, min(size, 1200)):
-            if _looks_like_b_header(data, p):
+            if _looks_like_b_header(head, p):
                 start = p
                 break
     if start is None:
-        raise DemFormatError(1024, "first B record", data[1024:1048],
+        raise DemFormatError(1024, "first B record", head[1024:1048],
                              "no B record header (row 1, column, posts, 1) between bytes 864 and 1200")
     n = (size - start + F.BLOCK - 1) // F.BLOCK
-    body = data[start:]
-    if len(body) < n * F.BLOCK:
-        body = body + b" " * (n * F.BLOCK - len(body))
-    blocks = np.frombuffer(body, dtype=np.uint8).reshape(n, F.BLOCK)
+    # ``data`` carries at least 1024 blanks beyond ``size`` (see ``_padded``): a view, no copy
+    blocks = data[start : start + n * F.BLOCK].reshape(n, F.BLOCK)
     offsets = start + F.BLOCK * np.arange(n, dtype=np.int64)
-    a = data[:start].ljust(F.BLOCK)[: F.BLOCK] if start < F.BLOCK else data[: F.BLOCK]
+    a = head[:start].ljust(F.BLOCK)[: F.BLOCK]
     return _Layout(a, blocks, offsets, start, "blocked", size)
 
 
@@ -600,30 +599,42 @@ def read(path: str | os.PathLike, *, max_posts: int | None = None, native: bool 
     """
     path = str(path)
     try:
-        data = Path(path).read_bytes()
+        with open(path, "rb") as f:
+            size = os.fstat(f.fileno()).st_size
+            # read straight into a blank-padded buffer (np.empty: no zeroing, no copies)
+            buf = np.empty(size + F.BLOCK, dtype=np.uint8)
+            got = f.readinto(memoryview(buf)[:size])
     except OSError as e:
         raise IngestError(f"{path}: cannot read: {e.strerror}") from None
-    return parse(data, path=path, max_posts=max_posts, native=native)
+    buf[got:] = 32
+    return _parse_checked(buf, got, path, max_posts, native)
 
 
 def parse(data: bytes, *, path: str = "", max_posts: int | None = None, native: bool | None = None) -> UsgsDem:
     """``read`` on bytes already in memory."""
+    buf = np.full(len(data) + F.BLOCK, 32, dtype=np.uint8)
+    buf[: len(data)] = np.frombuffer(bytes(data), dtype=np.uint8)
+    return _parse_checked(buf, len(data), path, max_posts, native)
+
+
+def _parse_checked(buf: np.ndarray, size: int, path: str, max_posts: int | None,
+                   native: bool | None) -> UsgsDem:
     limit = globals()["max_posts"] if max_posts is None else max_posts
     try:
-        return _parse(data, path, limit, native)
+        return _parse(buf, size, path, limit, native)
     except DemFormatError as e:
         if e.path is None and path:
             raise DemFormatError(e.offset, e.field, e.value, e.reason, path) from None
         raise
 
 
-def _parse(data: bytes, path: str, limit: int, native: bool | None) -> UsgsDem:
-    if len(data) >= 864:
+def _parse(data: np.ndarray, size: int, path: str, limit: int, native: bool | None) -> UsgsDem:
+    if size >= 864:
         # magic: GDAL's test, pattern code at 150 and planimetric system at 156
-        head = data[:1024]
-        if b"\x00" in head or not re.fullmatch(rb" {5}[14]", data[150:156]):
-            raise DemFormatError(150, "elevation pattern", data[150:156], "not a USGS DEM A record")
-    lay = _layout(data)
+        head = data[: min(size, 1024)].tobytes()
+        if b"\x00" in head or not re.fullmatch(rb" {5}[14]", head[150:156]):
+            raise DemFormatError(150, "elevation pattern", head[150:156], "not a USGS DEM A record")
+    lay = _layout(data, size)
     h = _header(lay.a, lay)
     crs, epsg = _source_crs(h)
     # first x from the first block (GDAL takes it from the first profile)
