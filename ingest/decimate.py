@@ -26,7 +26,7 @@ array, the north for north-up grids), heights in the grid's units (metres).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -41,26 +41,56 @@ class DecimationError(IngestError):
     """A request the simplifier cannot meet (the message names the offending value)."""
 
 
-@dataclass(frozen=True)
+@dataclass
 class Hierarchy:
     """The RTIN error hierarchy of one padded grid.
 
     size: posts per side of the padded grid (2^k + 1).
     heights: float64 (size, size) padded heights, NaN void (padding is void).
-    errors: float64 (size*size,) per-post split error in height units: the largest exact error of
-        any hierarchy triangle whose hypotenuse midpoint is this post, or of its descendants
-        (``inf`` when a void lies in one of them; 0 at the four corners).
-    level_errors: per hierarchy level (0 = the two root triangles), the exact error of each
-        triangle of the level, in the order ``children(level) = left halves + right halves``.
+    level_errors: per hierarchy level (0 = the two root triangles, 2k - 1 the last with a post at
+        the hypotenuse midpoint), the exact error of each triangle of the level (metres, inf
+        when a void lies in it), in the order ``children(level) = left halves + right halves``.
+    level_mids, level_left, level_right: per level, the flat post index of each triangle's
+        hypotenuse midpoint and of its left and right children's midpoints.
+    level_of: int8 (size*size,) the level at which each post is a midpoint (-1 at the corners).
     rows, cols: the unpadded grid's shape.
     """
 
     size: int
     heights: np.ndarray
-    errors: np.ndarray
     level_errors: list[np.ndarray]
+    level_mids: list[np.ndarray]
+    level_left: list[np.ndarray]
+    level_right: list[np.ndarray]
+    level_of: np.ndarray
     rows: int
     cols: int
+    _errors: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def levels(self) -> int:
+        """Levels that can split (2k); triangles of level 2k are one post wide."""
+        return len(self.level_errors)
+
+    def errors(self, depth: int | None = None) -> np.ndarray:
+        """Per-post split error (metres) when triangles may split down to level ``depth``.
+
+        The error of a post is the largest exact error of the (one or two) triangles whose
+        hypotenuse midpoint it is, or of any of their descendants above ``depth``, so a triangle
+        splits whenever a descendant must and the errors grow monotonically towards the root.
+        0 at the four corners and at posts of levels >= depth.
+        """
+        depth = self.levels if depth is None else int(depth)
+        if depth not in self._errors:
+            errors = np.zeros(self.size * self.size)
+            for lvl in range(depth - 1, -1, -1):
+                e = self.level_errors[lvl]
+                if lvl < depth - 1:
+                    e = np.maximum(e, np.maximum(errors[self.level_left[lvl]], errors[self.level_right[lvl]]))
+                # The two triangles of a diamond share the midpoint: the larger error decides for both.
+                np.maximum.at(errors, self.level_mids[lvl], e)
+            self._errors[depth] = errors
+        return self._errors[depth]
 
 
 @dataclass(frozen=True)
@@ -75,6 +105,9 @@ class Simplified:
         (metres, exact; the mesh is linear over each triangle in grid space).
     threshold: the split threshold used (metres): every triangle kept has error <= threshold.
     dropped_posts: valid posts that no triangle covers (every triangle around them touches a void).
+    depth: the level triangles were allowed to split down to (``levels`` = one-post triangles);
+        a budget too small to cut voids out at full resolution lowers it (holes then grow).
+    levels: the hierarchy's full depth (2k).
     """
 
     rows: np.ndarray
@@ -84,6 +117,8 @@ class Simplified:
     max_error: float
     threshold: float
     dropped_posts: int
+    depth: int
+    levels: int
 
     @property
     def vertex_count(self) -> int:
@@ -193,62 +228,60 @@ def build_hierarchy(heights: np.ndarray) -> Hierarchy:
     # Levels 0 .. 2k-1 have a post at their hypotenuse midpoint; level 2k (one-post legs) does not.
     levels = 2 * int(np.log2(tile))
     tris = _roots(tile)
-    geometry = []
-    level_errors = []
-    for _ in range(levels):
+    level_errors, mids, lefts, rights = [], [], [], []
+    level_of = np.full(size * size, -1, dtype=np.int8)
+    for lvl in range(levels):
+        ax, ay, bx, by, cx, cy = tris
         level_errors.append(_level_errors(h, size, *tris))
-        geometry.append(tris)
+        mids.append(((ay + by) >> 1) * size + ((ax + bx) >> 1))
+        lefts.append(((ay + cy) >> 1) * size + ((ax + cx) >> 1))
+        rights.append(((by + cy) >> 1) * size + ((bx + cx) >> 1))
+        level_of[mids[-1]] = lvl
         tris = _children(*tris)
-    errors = np.zeros(size * size)
-    for lvl in range(levels - 1, -1, -1):
-        ax, ay, bx, by, cx, cy = geometry[lvl]
-        e = level_errors[lvl]
-        if lvl < levels - 1:
-            # A triangle must split whenever a descendant must: keep errors monotone upwards.
-            left = ((ay + cy) >> 1) * size + ((ax + cx) >> 1)
-            right = ((by + cy) >> 1) * size + ((bx + cx) >> 1)
-            e = np.maximum(e, np.maximum(errors[left], errors[right]))
-        mid = ((ay + by) >> 1) * size + ((ax + bx) >> 1)
-        # The two triangles of a diamond share the midpoint: the larger error decides for both.
-        np.maximum.at(errors, mid, e)
-    return Hierarchy(size=size, heights=h, errors=errors, level_errors=level_errors, rows=rows,
-                     cols=cols)
+    return Hierarchy(size=size, heights=h, level_errors=level_errors, level_mids=mids, level_left=lefts,
+                     level_right=rights, level_of=level_of, rows=rows, cols=cols)
 
 
-def threshold_for_budget(hier: Hierarchy, max_vertices: int) -> float:
-    """The smallest split threshold (metres) whose mesh has at most ``max_vertices`` vertices.
+def threshold_for_budget(hier: Hierarchy, max_vertices: int) -> tuple[float, int]:
+    """The finest (threshold metres, depth) whose mesh has at most ``max_vertices`` vertices.
 
-    The vertices of the mesh at threshold t are the corners and every post with error > t; void
-    posts never become vertices and are not counted, so the count is an upper bound.
+    The vertices of the mesh at (t, depth) are the valid corners and every valid post of a level
+    above ``depth`` with error > t (void posts never become vertices; posts whose triangles are
+    all dropped still count, so the count is an upper bound). Cutting voids out at full
+    resolution can need more vertices than the budget: then the depth is reduced, level by
+    level, until the void edges fit — triangles of the last level that hold a void are dropped
+    whole, so the holes grow by up to that level's triangle size.
     """
     if max_vertices < 3:
-        raise DecimationError(f"max_vertices must be at least 3, got {max_vertices}")
+        raise DecimationError(f"max_vertices={max_vertices} is below the 3 vertices of a triangle")
     valid = ~np.isnan(hier.heights.ravel())
     s = hier.size
     corners = np.array([0, s - 1, (s - 1) * s, s * s - 1])
     valid_corners = int(valid[corners].sum())
-    mask = valid.copy()
-    mask[corners] = False
-    errs = np.sort(hier.errors[mask])[::-1]
     room = max_vertices - valid_corners
-    if room >= errs.shape[0]:
-        return 0.0
-    t = float(errs[room])  # at most `room` errors are strictly greater than this
-    if not np.isfinite(t):
-        need = int(np.isinf(errs).sum()) + valid_corners
-        raise DecimationError(
-            f"max_vertices={max_vertices} is too small: cutting the voids out at full "
-            f"resolution needs {need} vertices (use a coarser zoom or a larger budget)")
-    return t
+    for depth in range(hier.levels, 0, -1):
+        mask = valid & (hier.level_of >= 0) & (hier.level_of < depth)
+        errs = np.sort(hier.errors(depth)[mask])[::-1]
+        if room >= errs.shape[0]:
+            return 0.0, depth
+        t = float(errs[room])  # at most `room` errors are strictly greater than this
+        if np.isfinite(t):
+            return t, depth
+    raise DecimationError(f"max_vertices={max_vertices} is too small for this grid's voids")
 
 
-def extract(hier: Hierarchy, threshold: float) -> Simplified:
-    """The RTIN mesh at ``threshold`` (metres): triangles split while their error exceeds it."""
+def extract(hier: Hierarchy, threshold: float, depth: int | None = None) -> Simplified:
+    """The RTIN mesh at ``threshold`` (metres): triangles split while their error exceeds it.
+
+    depth: the last level that may split is ``depth - 1`` (default: all, down to one-post
+    triangles). Kept triangles that hold a void are dropped.
+    """
     if not threshold >= 0.0:
         raise DecimationError(f"threshold must be >= 0 metres, got {threshold}")
     s = hier.size
     flat = hier.heights.ravel()
-    levels = len(hier.level_errors)
+    levels = hier.levels if depth is None else int(depth)
+    errors = hier.errors(levels)
     tris = _roots(s - 1)
     idx = np.arange(2)
     out_a, out_b, out_c = [], [], []
@@ -258,22 +291,27 @@ def extract(hier: Hierarchy, threshold: float) -> Simplified:
         ax, ay, bx, by, cx, cy = tris
         if lvl < levels:
             mid = ((ay + by) >> 1) * s + ((ax + bx) >> 1)
-            split = hier.errors[mid] > threshold
+            split = errors[mid] > threshold
         else:
             split = np.zeros(ax.shape[0], dtype=bool)
         keep = ~split
         ka, kb, kc = ay[keep] * s + ax[keep], by[keep] * s + bx[keep], cy[keep] * s + cx[keep]
-        # Only one-post triangles can touch a void (bigger ones have infinite error); drop them.
-        ok = ~(np.isnan(flat[ka]) | np.isnan(flat[kb]) | np.isnan(flat[kc]))
-        if lvl < levels and ok.any():
-            achieved = max(achieved, float(hier.level_errors[lvl][idx[keep][ok]].max()))
+        if lvl < hier.levels:
+            # A triangle's exact error is inf when it holds a void anywhere: drop it.
+            e = hier.level_errors[lvl][idx[keep]]
+            ok = np.isfinite(e)
+            if ok.any():
+                achieved = max(achieved, float(e[ok].max()))
+        else:
+            # One-post triangles: a void can only be at a corner.
+            ok = ~(np.isnan(flat[ka]) | np.isnan(flat[kb]) | np.isnan(flat[kc]))
         kept.append(tuple(v[keep][ok] for v in tris))
         out_a.append(ka[ok])
         out_b.append(kb[ok])
         out_c.append(kc[ok])
         if not split.any():
             break
-        n = hier.level_errors[lvl].shape[0] if lvl < levels else 0
+        n = hier.level_errors[lvl].shape[0]
         tris = _children(ax[split], ay[split], bx[split], by[split], cx[split], cy[split])
         idx = np.concatenate([idx[split], idx[split] + n])
     a = np.concatenate(out_a)
@@ -289,7 +327,7 @@ def extract(hier: Hierarchy, threshold: float) -> Simplified:
     covered = _covered_posts(hier, kept)
     return Simplified(rows=vr, cols=vc, heights=flat[used], triangles=triangles,
                       max_error=achieved, threshold=float(threshold),
-                      dropped_posts=valid_posts - covered)
+                      dropped_posts=valid_posts - covered, depth=levels, levels=hier.levels)
 
 
 def _counter_clockwise(tris: np.ndarray, x: np.ndarray, row: np.ndarray) -> np.ndarray:
@@ -331,10 +369,13 @@ def simplify(heights: np.ndarray, *, max_error: float | None = None,
         raise DecimationError(f"max_error must be a finite number of metres >= 0, got {max_error}")
     hier = build_hierarchy(heights)
     t = float(max_error) if max_error is not None else 0.0
+    depth = hier.levels
     if max_vertices is not None:
-        tb = threshold_for_budget(hier, int(max_vertices))
-        if max_error is not None and tb > max_error:
-            raise DecimationError(
-                f"max_vertices={max_vertices} needs an error of {tb:.3f} m, over max_error={max_error} m")
+        tb, depth = threshold_for_budget(hier, int(max_vertices))
         t = max(t, tb)
-    return extract(hier, t)
+    mesh = extract(hier, t, depth)
+    if max_error is not None and mesh.max_error > max_error:
+        raise DecimationError(
+            f"max_vertices={max_vertices} needs an error of {mesh.max_error:.3f} m, over "
+            f"max_error={max_error} m")
+    return mesh

@@ -1,0 +1,63 @@
+"""``heightcast export-usd INPUT --out terrain.usdz``: the thin CLI over ``ingest.usd.export_usd``."""
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 3:
+        raise argparse.ArgumentTypeError(f"must be at least 3 vertices, got {v}")
+    return v
+
+
+def _non_negative_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not v >= 0.0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    v = _non_negative_float(text)
+    if v == 0.0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+    return v
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "export-usd",
+        help="export a terrain as a USD stage (.usdz, .usda or .usdc)",
+        description="Export a tile set or any file ingest reads as a decimated, textured USD mesh "
+                    "(east/north/up metres around the dataset's centre, Z up, metres).")
+    p.add_argument("input", metavar="INPUT", help="a tile set folder or a DEM / GeoTIFF / heightmap file")
+    p.add_argument("--out", required=True, help="output path; the suffix picks .usdz, .usda or .usdc")
+    p.add_argument("--max-vertices", type=_positive_int, default=None,
+                   help="vertex budget (default 100000 when --max-error is not given)")
+    p.add_argument("--max-error", type=_non_negative_float, default=None, metavar="METRES",
+                   help="largest vertical error allowed, metres")
+    p.add_argument("--exaggeration", type=_positive_float, default=1.0, help="vertical exaggeration")
+    p.add_argument("--zoom", type=int, default=None, help="tile set zoom to export (default: maxzoom)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from .usd import export_usd
+
+    report = export_usd(args.input, args.out, max_vertices=args.max_vertices, max_error=args.max_error,
+                        exaggeration=args.exaggeration, zoom=args.zoom)
+    if args.json:
+        print(json.dumps(report.to_json(), indent=1))
+    else:
+        print(f"{report.path}: {report.vertices} vertices, {report.triangles} triangles, "
+              f"max vertical error {report.max_error_m:.3f} m, {report.seconds:.2f} s")
+    return 0

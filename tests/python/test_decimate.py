@@ -1,0 +1,154 @@
+"""ingest.decimate: the exact-error RTIN keeps every post within the bound, carves voids out as
+holes, is a conforming tiling, and beats plain subsampling at the same vertex count.
+
+The referee for "height of the mesh at a post" is matplotlib's own triangulation interpolator
+(``matplotlib.tri.LinearTriInterpolator``), not our code.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from matplotlib.tri import LinearTriInterpolator, Triangulation
+
+from ingest import decimate
+from ingest.errors import IngestError
+
+
+def _sf_heights(usgsdem_dir):
+    return np.load(usgsdem_dir / "reference" / "San_Fran_North.dem.npy").astype(np.float64)
+
+
+def _mesh_at_posts(mesh: decimate.Simplified, shape):
+    """The mesh's height at every post (NaN where no triangle covers it), by matplotlib."""
+    tri = Triangulation(mesh.cols.astype(float), mesh.rows.astype(float), mesh.triangles)
+    interp = LinearTriInterpolator(tri, mesh.heights)
+    rr, cc = np.mgrid[0:shape[0], 0:shape[1]]
+    z = interp(cc.ravel().astype(float), rr.ravel().astype(float))
+    return np.ma.filled(z, np.nan).reshape(shape)
+
+
+def _edge_counts(tris: np.ndarray) -> dict[tuple[int, int], int]:
+    edges = np.sort(np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]]), axis=1)
+    uniq, counts = np.unique(edges, axis=0, return_counts=True)
+    return uniq, counts
+
+
+def test_every_post_lies_within_the_bound_and_the_reported_error_is_exact(usgsdem_dir):
+    h = _sf_heights(usgsdem_dir)
+    for bound in (1.0, 5.0, 20.0):
+        mesh = decimate.simplify(h, max_error=bound)
+        z = _mesh_at_posts(mesh, h.shape)
+        covered = np.isfinite(z) & np.isfinite(h)
+        err = np.abs(z - h)[covered]
+        assert err.max() <= bound + 1e-6, (bound, err.max())
+        # The reported maximum is the measured one (exact, not an estimate or the threshold).
+        assert mesh.max_error == pytest.approx(err.max(), abs=1e-6)
+        # Every valid post is covered or counted as dropped next to a void.
+        assert int((np.isfinite(h) & ~np.isfinite(z)).sum()) == mesh.dropped_posts
+        assert mesh.vertex_count < np.isfinite(h).sum()
+
+
+def test_vertex_budget_is_met_and_error_falls_as_the_budget_grows(usgsdem_dir):
+    h = _sf_heights(usgsdem_dir)
+    errors = []
+    for budget in (2_000, 10_000, 40_000):
+        mesh = decimate.simplify(h, max_vertices=budget)
+        assert mesh.vertex_count <= budget
+        assert mesh.vertex_count > 0.8 * budget  # the budget is used, not wasted
+        errors.append(mesh.max_error)
+    assert errors[0] > errors[1] > errors[2]
+
+
+def test_keeps_shape_better_than_plain_subsampling_at_the_same_vertex_count(usgsdem_dir):
+    h = _sf_heights(usgsdem_dir)
+    # A void-free window of real terrain (the hills of the quad), 257 x 257 posts.
+    win = h[100:357, 60:317]
+    assert np.isfinite(win).all()
+    mesh = decimate.simplify(win, max_vertices=2_000)
+    z = _mesh_at_posts(mesh, win.shape)
+    rtin = np.nanmax(np.abs(z - win))
+    # Plain subsampling with at least as many vertices: every step-th post, bilinear in between.
+    step = max(s for s in range(1, 64) if (256 // s + 1) ** 2 >= mesh.vertex_count and 256 % s == 0)
+    sub = win[::step, ::step]
+    assert sub.size >= mesh.vertex_count
+    rr = np.arange(win.shape[0]) / step
+    cc = np.arange(win.shape[1]) / step
+    r0 = np.minimum(np.floor(rr).astype(int), sub.shape[0] - 2)
+    c0 = np.minimum(np.floor(cc).astype(int), sub.shape[1] - 2)
+    fr = (rr - r0)[:, None]
+    fc = (cc - c0)[None, :]
+    s00 = sub[r0][:, c0]
+    s01 = sub[r0][:, c0 + 1]
+    s10 = sub[r0 + 1][:, c0]
+    s11 = sub[r0 + 1][:, c0 + 1]
+    bil = (1 - fr) * ((1 - fc) * s00 + fc * s01) + fr * ((1 - fc) * s10 + fc * s11)
+    inside = (rr <= (sub.shape[0] - 1))[:, None] & (cc <= (sub.shape[1] - 1))[None, :]
+    subsampled = np.abs(bil - win)[inside].max()
+    assert rtin < 0.5 * subsampled, (rtin, subsampled, step)
+
+
+def test_voids_become_holes_and_no_triangle_touches_a_void():
+    rng = np.random.default_rng(7)
+    rows, cols = 90, 70
+    yy, xx = np.mgrid[0:rows, 0:cols]
+    h = 1000.0 + 40.0 * np.sin(xx / 9.0) * np.cos(yy / 13.0) + rng.normal(0, 0.5, (rows, cols))
+    void = (xx - 35) ** 2 + (yy - 45) ** 2 < 12 ** 2
+    void |= (xx < 5) & (yy > 80)  # a void at a corner
+    h[void] = np.nan
+    mesh = decimate.simplify(h, max_error=2.0)
+    # No vertex sits on a void post and no height is filled in (no spike to zero).
+    assert np.isfinite(mesh.heights).all()
+    assert not void[mesh.rows, mesh.cols].any()
+    assert mesh.heights.min() > 900.0
+    # Every void post lies in the hole: no triangle covers it.
+    z = _mesh_at_posts(mesh, h.shape)
+    assert np.isnan(z[void]).all()
+    # Valid posts away from the void are covered, within the bound.
+    ok = np.isfinite(z)
+    assert np.abs(z - h)[ok].max() <= 2.0 + 1e-9
+    assert ok.sum() + mesh.dropped_posts == np.isfinite(h).sum()
+
+
+def test_mesh_is_a_conforming_tiling_of_a_void_free_grid():
+    rng = np.random.default_rng(3)
+    for rows, cols in ((33, 33), (40, 27)):
+        h = np.cumsum(np.cumsum(rng.normal(0, 1, (rows, cols)), 0), 1)
+        mesh = decimate.simplify(h, max_error=3.0)
+        x = mesh.cols.astype(np.int64)
+        y = -mesh.rows.astype(np.int64)  # north up
+        t = mesh.triangles
+        cross = (x[t[:, 1]] - x[t[:, 0]]) * (y[t[:, 2]] - y[t[:, 0]]) - \
+                (y[t[:, 1]] - y[t[:, 0]]) * (x[t[:, 2]] - x[t[:, 0]])
+        assert (cross > 0).all()  # counter-clockwise seen from above, none degenerate
+        # Areas add up to the grid's rectangle: together with conformity, a tiling without overlap.
+        assert cross.sum() / 2 == (rows - 1) * (cols - 1)
+        # Crack-free: an edge used by one triangle only lies on the outer boundary (no T-junctions).
+        edges, counts = _edge_counts(t)
+        once = edges[counts == 1]
+        r, c = mesh.rows[once], mesh.cols[once]
+        on_boundary = ((r[:, 0] == r[:, 1]) & ((r[:, 0] == 0) | (r[:, 0] == rows - 1))) | \
+                      ((c[:, 0] == c[:, 1]) & ((c[:, 0] == 0) | (c[:, 0] == cols - 1)))
+        assert on_boundary.all()
+        assert counts.max() == 2
+
+
+def test_a_plane_needs_only_its_corners():
+    yy, xx = np.mgrid[0:65, 0:65]
+    mesh = decimate.simplify(3.0 * xx - 2.0 * yy + 10.0, max_error=0.0)
+    assert mesh.vertex_count == 4
+    assert mesh.triangles.shape == (2, 3)
+    assert mesh.max_error == pytest.approx(0.0, abs=1e-9)
+
+
+def test_bad_requests_name_the_offending_value(usgsdem_dir):
+    h = _sf_heights(usgsdem_dir)
+    with pytest.raises(IngestError, match="-1"):
+        decimate.simplify(h, max_error=-1.0)
+    with pytest.raises(IngestError, match="max_vertices=2"):
+        decimate.simplify(h, max_vertices=2)
+    with pytest.raises(IngestError, match="max_error=0.5"):
+        decimate.simplify(h, max_vertices=3_000, max_error=0.5)
+    with pytest.raises(IngestError, match=r"\(5,\)"):
+        decimate.simplify(np.zeros(5))
