@@ -1,0 +1,259 @@
+"""The server over real HTTP: tile serving, caching headers, CORS, the viewer page, auth, bad input.
+
+A hand-made tile set (written here with OpenImageIO, heights we choose) sits in the data folder
+before the server starts, so these tests need no ingest: the server adopts it as a sample would be.
+"""
+from __future__ import annotations
+
+import json
+import socket
+import time
+
+import httpx
+import numpy as np
+import pytest
+
+from server_harness import ServerProcess, decode_png, terrarium_decode, write_png
+
+HEIGHTS = {(0, 0, 0): 100.0, (1, 0, 0): 1000.0, (1, 1, 0): -50.5, (1, 0, 1): 8848.0, (1, 1, 1): 0.25}
+
+
+def terrarium(h: np.ndarray) -> np.ndarray:
+    """metres -> Terrarium RGB, written out from the spec (value + 32768 = R*256 + G + B/256)."""
+    v = h.astype(np.float64) + 32768.0
+    r = np.floor(v / 256.0)
+    g = np.floor(v - r * 256.0)
+    b = np.round((v - r * 256.0 - g) * 256.0)
+    return np.stack([r, g, b], axis=-1).clip(0, 255).astype(np.uint8)
+
+
+def make_tileset(folder):
+    """A two-zoom tile set: each tile one constant height, with a ramp across x for orientation."""
+    for (z, x, y), h in HEIGHTS.items():
+        heights = np.full((256, 256), h, np.float32) + np.arange(256, dtype=np.float32)[None, :] * 0.5
+        write_png(folder / "height" / str(z) / str(x) / f"{y}.png", terrarium(heights))
+        write_png(folder / "color" / str(z) / str(x) / f"{y}.png",
+                  np.full((256, 256, 4), (z * 60, x * 100, y * 100, 255), np.uint8))
+    (folder / "tilejson.json").write_text(json.dumps({
+        "tilejson": "3.0.0", "name": "handmade", "tiles": ["height/{z}/{x}/{y}.png"],
+        "minzoom": 0, "maxzoom": 1, "bounds": [-180, -85.05, 180, 85.05]}))
+    (folder / "metadata.json").write_text(json.dumps({"name": "handmade", "minzoom": 0, "maxzoom": 1,
+                                                      "bounds": [-180, -85.05, 180, 85.05]}))
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    root = tmp_path_factory.mktemp("srv_a")
+    make_tileset(root / "data" / "samples" / "handmade")
+    dist = root / "dist"
+    (dist / "assets").mkdir(parents=True)
+    (dist / "index.html").write_text('<!doctype html><script type="module" src="/assets/app.js"></script>')
+    (dist / "assets" / "app.js").write_text("console.log('viewer')")
+    (root / "data" / "secret.txt").write_text("do not serve")
+    with ServerProcess(root / "data", env={"HEIGHTCAST_VIEWER_DIR": str(dist)}) as srv:
+        yield srv
+
+
+@pytest.fixture(scope="module")
+def client(server):
+    with server.client() as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def handmade(server, client):
+    listing = client.get("/api/datasets").json()
+    [ds] = [d for d in listing if d["name"] == "handmade"]
+    return ds
+
+
+def test_adopted_tileset_is_listed_ready_with_urls(handmade, client):
+    assert handmade["state"] == "ready" and handmade["sample"] is True
+    assert handmade["maxzoom"] == 1  # metadata.json fields are part of the dataset
+    one = client.get(f"/api/datasets/{handmade['id']}").json()
+    assert one["tilejson_url"] == f"/api/datasets/{handmade['id']}/tilejson.json"
+
+
+def test_tilejson_tile_urls_are_the_servers(server, client, handmade):
+    tj = client.get(handmade["tilejson_url"]).json()
+    assert tj["tiles"] == [f"{server.url}/api/datasets/{handmade['id']}/height/{{z}}/{{x}}/{{y}}.png"]
+    assert tj["maxzoom"] == 1
+
+
+@pytest.mark.parametrize("zxy", sorted(HEIGHTS))
+def test_height_tiles_decode_to_the_heights_written(client, handmade, zxy):
+    z, x, y = zxy
+    r = client.get(f"/api/datasets/{handmade['id']}/height/{z}/{x}/{y}.png")
+    assert r.status_code == 200 and r.headers["content-type"] == "image/png"
+    h = terrarium_decode(decode_png(r.content)[..., :3])
+    expected = HEIGHTS[zxy] + np.arange(256) * 0.5
+    np.testing.assert_allclose(h[17], expected, atol=1 / 256)
+
+
+def test_colour_tile_is_the_one_on_disk(client, handmade):
+    r = client.get(f"/api/datasets/{handmade['id']}/color/1/1/0.png")
+    assert r.status_code == 200
+    assert tuple(decode_png(r.content)[5, 5]) == (60, 100, 0, 255)
+
+
+def test_tiles_have_etag_immutable_and_304(client, handmade):
+    url = f"/api/datasets/{handmade['id']}/height/1/0/1.png"
+    r = client.get(url)
+    etag = r.headers["etag"]
+    assert "immutable" in r.headers["cache-control"] and "max-age=31536000" in r.headers["cache-control"]
+    again = client.get(url, headers={"If-None-Match": etag})
+    assert again.status_code == 304 and again.content == b"" and again.headers["etag"] == etag
+    other = client.get(f"/api/datasets/{handmade['id']}/height/1/0/0.png", headers={"If-None-Match": etag})
+    assert other.status_code == 200 and other.headers["etag"] != etag
+
+
+def test_cors_is_open_for_reads_only(client, handmade):
+    url = f"/api/datasets/{handmade['id']}/height/0/0/0.png"
+    r = client.get(url, headers={"Origin": "https://maps.example"})
+    assert r.headers["access-control-allow-origin"] == "*"
+    pre = client.options(url, headers={"Origin": "https://maps.example", "Access-Control-Request-Method": "GET"})
+    assert pre.status_code == 200 and "GET" in pre.headers["access-control-allow-methods"]
+    post = client.options("/api/datasets", headers={"Origin": "https://evil.example",
+                                                    "Access-Control-Request-Method": "POST"})
+    assert "POST" not in post.headers.get("access-control-allow-methods", "")
+
+
+@pytest.mark.parametrize("path", ["height/2/0/0.png", "height/1/2/0.png", "height/1/0/-1.png",
+                                  "color/31/0/0.png", "height/0/0/0.jpg"])
+def test_outside_the_pyramid_is_404_with_a_message(client, handmade, path):
+    r = client.get(f"/api/datasets/{handmade['id']}/{path}")
+    assert r.status_code == 404 and r.json()["detail"]
+
+
+@pytest.mark.parametrize("dataset_id", ["0123456789abcdef", "..", "handmade", "x" * 300])
+def test_unknown_datasets_are_404(client, dataset_id):
+    r = client.get(f"/api/datasets/{dataset_id}/height/0/0/0.png")
+    assert r.status_code == 404 and "detail" in r.json()
+    assert client.get(f"/api/datasets/{dataset_id}").status_code == 404
+
+
+def test_viewer_page_has_a_csp_allowing_only_its_own_scripts(client):
+    r = client.get("/")
+    assert r.status_code == 200 and "app.js" in r.text
+    csp = {d.split()[0]: d.split()[1:] for d in r.headers["content-security-policy"].split("; ")}
+    assert csp["script-src"] == ["'self'"] and csp["default-src"] == ["'self'"]
+    assert csp["connect-src"] == ["'self'"] and csp["object-src"] == ["'none'"]
+    js = client.get("/assets/app.js")
+    assert js.status_code == 200 and "javascript" in js.headers["content-type"]
+
+
+@pytest.mark.parametrize("path", ["/assets/%2e%2e/%2e%2e/data/secret.txt", "/..%2fdata%2fsecret.txt",
+                                  "/%2e%2e/%2e%2e/%2e%2e/etc/passwd"])
+def test_viewer_does_not_serve_outside_dist(server, path):
+    with socket.create_connection(("127.0.0.1", server.port)) as s:  # raw: no client-side normalising
+        s.sendall(f"GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n".encode())
+        reply = b""
+        while chunk := s.recv(65536):
+            reply += chunk
+    assert reply.split(b"\r\n", 1)[0].split()[1] in (b"404", b"400") and b"do not serve" not in reply
+
+
+def test_missing_viewer_build_is_a_clear_503(tmp_path):
+    with ServerProcess(tmp_path / "data", env={"HEIGHTCAST_VIEWER_DIR": str(tmp_path / "nowhere")}) as srv:
+        r = httpx.get(srv.url + "/")
+        assert r.status_code == 503 and "make build" in r.text and "not built" in r.text
+        assert httpx.get(srv.url + "/api/datasets").json() == []
+
+
+def test_writes_need_the_token(server, client, handmade):
+    for headers in ({}, {"Authorization": "Bearer wrong-token-0123456789"}, {"Authorization": server.token}):
+        r = client.post("/api/datasets", content=b"x" * 10, headers=headers)
+        assert r.status_code == 401 and r.headers["www-authenticate"] == "Bearer" and r.json()["detail"]
+        r = client.delete(f"/api/datasets/{handmade['id']}", headers=headers)
+        assert r.status_code == 401
+    assert client.get(f"/api/datasets/{handmade['id']}").json()["state"] == "ready"
+
+
+def test_declared_oversize_upload_is_413_before_reading(server):
+    with socket.create_connection(("127.0.0.1", server.port)) as s:
+        s.sendall((f"POST /api/datasets?filename=big.dem HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer "
+                   f"{server.token}\r\nContent-Type: application/octet-stream\r\nContent-Length: "
+                   f"{3 << 30}\r\n\r\n").encode())
+        s.settimeout(10)
+        reply = s.recv(65536)
+    assert reply.startswith(b"HTTP/1.1 413") and b"limit" in reply
+
+
+@pytest.mark.parametrize("case", ["random", "empty", "zip", "png_as_dem", "json_type"])
+def test_bad_uploads_are_4xx_with_a_message_and_the_server_stays_up(server, client, case):
+    rng = np.random.default_rng(7)
+    png = (server.data_dir / "samples" / "handmade" / "height" / "0" / "0" / "0.png").read_bytes()
+    body, filename, ctype = {
+        "random": (rng.integers(0, 256, 8192, dtype=np.uint8).tobytes(), "noise.bin", "application/octet-stream"),
+        "empty": (b"", "empty.dem", "application/octet-stream"),
+        "zip": (b"PK\x03\x04" + bytes(4000), "quad.zip", "application/octet-stream"),
+        "png_as_dem": (png, "quad.dem", "application/octet-stream"),
+        "json_type": (b'{"a": 1}', "x.json", "application/json"),
+    }[case]
+    r = client.post("/api/datasets", params={"filename": filename}, content=body,
+                    headers={**server.auth, "Content-Type": ctype})
+    assert 400 <= r.status_code < 500, r.text
+    detail = r.json()["detail"]
+    assert isinstance(detail, str) and "\n" not in detail and len(detail) > 10
+    if case != "empty":
+        assert r.status_code == 415 and "expected" in detail or "says" in detail
+    assert client.get("/api/datasets").status_code == 200
+    assert not list((server.data_dir / "uploads").iterdir())  # nothing kept from a refused upload
+
+
+def test_delete_unpublishes_at_once(server, client, handmade):
+    tile = f"/api/datasets/{handmade['id']}/height/0/0/0.png"
+    assert client.get(tile).status_code == 200
+    assert client.delete(f"/api/datasets/{handmade['id']}", headers=server.auth).status_code == 204
+    assert client.get(tile).status_code == 404
+    assert client.get(f"/api/datasets/{handmade['id']}").status_code == 404
+    assert handmade["id"] not in [d["id"] for d in client.get("/api/datasets").json()]
+    assert client.delete(f"/api/datasets/{handmade['id']}", headers=server.auth).status_code == 404
+
+
+# -- a constrained server: --private, small upload limit, tight write rate ------------------------
+@pytest.fixture(scope="module")
+def strict(tmp_path_factory):
+    root = tmp_path_factory.mktemp("srv_b")
+    make_tileset(root / "data" / "samples" / "handmade")
+    env = {"HEIGHTCAST_MAX_UPLOAD_BYTES": "100000", "HEIGHTCAST_WRITE_BURST": "6",
+           "HEIGHTCAST_WRITE_RATE": "0.01"}
+    with ServerProcess(root / "data", env=env, args=("--private",)) as srv:
+        yield srv
+
+
+def test_private_server_needs_the_token_for_reads(strict):
+    with strict.client() as c:
+        assert c.get("/api/datasets").status_code == 401
+        listing = c.get("/api/datasets", headers=strict.auth).json()
+        ds = listing[0]
+        tile = f"/api/datasets/{ds['id']}/height/0/0/0.png"
+        assert c.get(tile).status_code == 401
+        r = c.get(tile, headers=strict.auth)
+        assert r.status_code == 200 and r.headers["cache-control"].startswith("private")
+
+
+def test_streamed_upload_over_the_limit_is_413(strict):
+    def chunks():  # no Content-Length: the limit has to be enforced while streaming
+        for _ in range(30):
+            yield b"\0" * 10000
+
+    with strict.client() as c:
+        try:
+            r = c.post("/api/datasets", params={"filename": "big.dem"}, content=chunks(),
+                       headers={**strict.auth, "Content-Type": "application/octet-stream"})
+            assert r.status_code in (413, 415), r.text  # 415 if sniffing refuses the zeros first
+        except httpx.TransportError:
+            pass  # the server may close the connection while the client is still sending
+        assert c.get("/api/datasets", headers=strict.auth).status_code == 200
+        assert not list((strict.data_dir / "uploads").iterdir())
+
+
+def test_writes_are_rate_limited_per_client(strict):
+    with strict.client() as c:
+        codes = [c.delete("/api/datasets/0123456789abcdef", headers=strict.auth).status_code
+                 for _ in range(12)]
+        assert codes.count(429) >= 6 and set(codes) <= {404, 429}, codes
+        r = c.delete("/api/datasets/0123456789abcdef", headers=strict.auth)
+        assert r.status_code == 429 and int(r.headers["retry-after"]) >= 1 and "too many" in r.json()["detail"]
+        assert c.get("/api/datasets", headers=strict.auth).status_code == 200  # reads unaffected
