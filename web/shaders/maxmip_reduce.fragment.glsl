@@ -1,8 +1,9 @@
 #version 300 es
 #include "_prelude.glsl"
 // maxmip_reduce.fragment.glsl: builds the max-mip chain, one level per full-viewport draw into
-// level k of the R32F chain texture (vertex stage: fullscreen.vertex.glsl). Each texel of level k > 0 is the MAXIMUM of its 2x2 children in level
-// k - 1 (never generateMipmap, which averages). Level 0 holds one texel per leaf cell:
+// level k of the R32F chain texture (vertex stage: fullscreen.vertex.glsl). Each texel of
+// level k > 0 is the MAXIMUM of its 2x2 children in level k - 1 (never generateMipmap, which
+// averages). Level 0 holds one texel per leaf cell:
 //   uReduceMode 0 (voxel):    the cell's height sample;
 //   uReduceMode 1 (bilinear): the max of the cell's four corner samples, void if any is void;
 //   uReduceMode 2:            max of the 2x2 children of level uSourceLevel of uSource.

@@ -1,0 +1,265 @@
+"""CPU reference ray caster in numpy (float64), vectorised over rays: the referee of the shader.
+
+Frames: heightfield space, texels (x = column, y = row with row 0 = south, z up). ``heights`` is
+the texture-order array the shader saw (``RenderResult.heights`` / the dump's ``heights``), NaN
+for void. Surface models as in raycast.fragment.glsl:
+- voxel: cell (i, j) is the column [j, j+1] x [i, i+1] x (-inf, H(i, j)];
+- bilinear: samples at grid points (x = j, y = i), the cell [j, j+1] x [i, i+1] is the bilinear
+  patch of its four corners; a ray hits where z_ray <= h(x, y) first holds (solid below).
+The traversal is a plain 2-D DDA (every cell the ray crosses, in order); nothing here looks at
+the max-mip chain, so a wrong chain or a skipped cell in the shader shows as a mismatch.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+SHADOW_OFFSET = 1.0e-3
+
+
+@dataclass
+class Trace:
+    """Per ray: the first occluder and what was met on the way."""
+
+    hit: np.ndarray        # bool (N,)
+    t: np.ndarray          # float64 (N,), NaN on a miss
+    cell: np.ndarray       # int64 (N, 2) leaf cell (x, y) of the first hit (unwrapped)
+    occluders: np.ndarray  # int64 (N,): occluding cells met (up to ``want``)
+    penumbra: np.ndarray   # float64 (N,): min over leaves of k * clearance / t (1 when none)
+
+
+def cells_of(heights: np.ndarray, surface: str, wrap: bool) -> tuple[int, int]:
+    """Leaf cells (x, y) for the surface model."""
+    rows, cols = heights.shape
+    if wrap or surface == "voxel":
+        return cols, rows
+    return max(cols - 1, 0), max(rows - 1, 0)
+
+
+def box_interval(box_min, box_max, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(t0, t1) of each ray inside the box, t0 clipped at 0 (empty where t0 > t1)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = np.where(np.abs(d) < 1e-30, np.copysign(1e30, np.where(d == 0, 1.0, d)), 1.0 / np.where(d == 0, 1.0, d))
+        ta = (np.asarray(box_min) - o) * inv
+        tb = (np.asarray(box_max) - o) * inv
+    lo, hi = np.minimum(ta, tb), np.maximum(ta, tb)
+    return np.maximum(lo.max(axis=1), 0.0), hi.min(axis=1)
+
+
+def _corners(h: np.ndarray, cell: np.ndarray, wrap: bool):
+    rows, cols = h.shape
+    out = []
+    for dx, dy in ((0, 0), (1, 0), (0, 1), (1, 1)):
+        x, y = cell[:, 0] + dx, cell[:, 1] + dy
+        if wrap:
+            x, y = np.mod(x, cols), np.mod(y, rows)
+        else:
+            x, y = np.clip(x, 0, cols - 1), np.clip(y, 0, rows - 1)
+        out.append(h[y, x])
+    return out
+
+
+def leaf_test(h: np.ndarray, surface: str, wrap: bool, o, d, cell, ta, tb):
+    """Exact test of each ray in its leaf cell over [ta, tb]: (hit, t_hit, cell max)."""
+    if surface == "voxel":
+        hv = _corners(h, cell, wrap)[0]
+        valid = np.isfinite(hv)
+        za = o[:, 2] + d[:, 2] * ta
+        zb = o[:, 2] + d[:, 2] * tb
+        wall = valid & (za <= hv)
+        top = valid & ~wall & (zb <= hv)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tt = np.clip((hv - o[:, 2]) / d[:, 2], ta, tb)
+        th = np.where(wall, ta, np.where(top, tt, np.nan))
+        return wall | top, th, np.where(valid, hv, np.nan)
+    h00, h10, h01, h11 = _corners(h, cell, wrap)
+    valid = np.isfinite(h00) & np.isfinite(h10) & np.isfinite(h01) & np.isfinite(h11)
+    cmax = np.where(valid, np.maximum(np.maximum(h00, h10), np.maximum(h01, h11)), np.nan)
+    pa = o + d * ta[:, None]
+    u0, v0 = pa[:, 0] - cell[:, 0], pa[:, 1] - cell[:, 1]
+    b, c, e = h10 - h00, h01 - h00, h00 - h10 - h01 + h11
+    du, dv = d[:, 0], d[:, 1]
+    A = -e * du * dv
+    B = d[:, 2] - (b * du + c * dv + e * (u0 * dv + v0 * du))
+    C = pa[:, 2] - (h00 + b * u0 + c * v0 + e * u0 * v0)
+    L = tb - ta
+    below = valid & (C <= 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lin = np.where(B < 0, -C / B, -1.0)
+        D = B * B - 4 * A * C
+        sq = np.sqrt(np.maximum(D, 0.0))
+        q = -0.5 * (B + np.where(B >= 0, sq, -sq))
+        r1 = q / A
+        r2 = np.where(q != 0, C / q, -1.0)
+        lo, hi = np.minimum(r1, r2), np.maximum(r1, r2)
+        quad = np.where(D >= 0, np.where(lo > 0, lo, hi), -1.0)
+    s = np.where(A == 0, lin, quad)
+    cross = valid & ~below & (s > 0) & (s <= L)
+    th = np.where(below, ta, np.where(cross, ta + s, np.nan))
+    return below | cross, th, cmax
+
+
+def trace(heights: np.ndarray, surface: str, o: np.ndarray, d: np.ndarray, t0: np.ndarray, t1: np.ndarray,
+          *, wrap: bool = False, want: int = 1, penumbra_k: float | None = None,
+          penumbra_min_t: float = 1.0) -> Trace:
+    """DDA every ray over [t0, t1] (arrays (N,3), (N,3), (N,), (N,)), float64."""
+    h = np.asarray(heights, dtype=np.float64)
+    o = np.asarray(o, dtype=np.float64).reshape(-1, 3)
+    d = np.asarray(d, dtype=np.float64).reshape(-1, 3)
+    t0 = np.asarray(t0, dtype=np.float64).ravel().copy()
+    t1 = np.asarray(t1, dtype=np.float64).ravel()
+    n = o.shape[0]
+    cx, cy = cells_of(h, surface, wrap)
+    res = Trace(np.zeros(n, bool), np.full(n, np.nan), np.zeros((n, 2), np.int64),
+                np.zeros(n, np.int64), np.ones(n))
+    if cx == 0 or cy == 0:
+        return res
+    p = o + d * t0[:, None]
+    cell = np.floor(p[:, :2]).astype(np.int64)
+    if not wrap:
+        cell = np.clip(cell, 0, [cx - 1, cy - 1])
+    stp = np.where(d[:, :2] >= 0, 1, -1)
+    t = t0
+    idx = np.nonzero(t0 <= t1)[0]
+    while idx.size:
+        oi, di, ci, ti = o[idx], d[idx], cell[idx], t[idx]
+        bnd = (ci + np.maximum(stp[idx], 0)).astype(np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tm = np.where(np.abs(di[:, :2]) < 1e-30, 1e30, (bnd - oi[:, :2]) / di[:, :2])
+        tn = np.maximum(np.minimum(tm.min(axis=1), t1[idx]), ti)
+        hit, th, cmax = leaf_test(h, surface, wrap, oi, di, ci, ti, tn)
+        first = hit & (res.occluders[idx] == 0)
+        res.hit[idx[first]] = True
+        res.t[idx[first]] = th[first]
+        res.cell[idx[first]] = ci[first]
+        res.occluders[idx[hit]] += 1
+        done = res.occluders[idx] >= want
+        if penumbra_k is not None:
+            ok = ~hit & (tn > penumbra_min_t) & np.isfinite(cmax)
+            zmin = oi[:, 2] + di[:, 2] * np.where(di[:, 2] < 0, tn, ti)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                val = penumbra_k * np.maximum(zmin - cmax, 0.0) / tn
+            res.penumbra[idx[ok]] = np.minimum(res.penumbra[idx[ok]], val[ok])
+            done |= res.penumbra[idx] <= 0
+        done |= tn >= t1[idx]
+        stepx = tm[:, 0] < tm[:, 1]
+        ci = ci.copy()
+        ci[stepx, 0] += stp[idx[stepx], 0]
+        ci[~stepx, 1] += stp[idx[~stepx], 1]
+        cell[idx] = ci
+        t[idx] = tn
+        if not wrap:
+            done |= (ci[:, 0] < 0) | (ci[:, 1] < 0) | (ci[:, 0] >= cx) | (ci[:, 1] >= cy)
+        idx = idx[~done]
+    return res
+
+
+def normals(heights: np.ndarray, surface: str, wrap: bool, p: np.ndarray, cell: np.ndarray) -> np.ndarray:
+    """Surface normals at hit points p (N,3) in leaf cells (N,2), as normalAt() in the shader."""
+    h = np.asarray(heights, dtype=np.float64)
+    if surface == "bilinear":
+        h00, h10, h01, h11 = _corners(h, cell, wrap)
+        f = np.clip(p[:, :2] - cell, 0, 1)
+        e = h00 - h10 - h01 + h11
+        dx = (h10 - h00) + e * f[:, 1]
+        dy = (h01 - h00) + e * f[:, 0]
+        nv = np.stack([-dx, -dy, np.ones_like(dx)], axis=1)
+        return nv / np.linalg.norm(nv, axis=1, keepdims=True)
+    hv = _corners(h, cell, wrap)[0]
+    f = p[:, :2] - cell
+    dist = np.stack([np.abs(p[:, 2] - hv), f[:, 0], 1 - f[:, 0], f[:, 1], 1 - f[:, 1]], axis=1)
+    faces = np.array([[0, 0, 1], [-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0]], np.float64)
+    return faces[np.argmin(dist, axis=1)]
+
+
+def perpendicular(d: np.ndarray) -> np.ndarray:
+    """A unit vector perpendicular to each direction (a generic one, for perturbation tests)."""
+    g = np.array([0.5773, -0.6214, 0.7801])
+    e = g - d * (d @ g)[:, None]
+    bad = np.linalg.norm(e, axis=1) < 1e-6
+    e[bad] = np.cross(d[bad], [1.0, 0.0, 0.0])
+    return e / np.linalg.norm(e, axis=1, keepdims=True)
+
+
+@dataclass
+class ViewReference:
+    """Reference results for the view rays of a dump (flattened to N = H * W)."""
+
+    hit: np.ndarray
+    t: np.ndarray
+    position: np.ndarray
+    cell: np.ndarray
+    ambiguous: np.ndarray  # a perturbation of the origin by +-delta (perpendicular) changes the answer
+    water: np.ndarray
+
+
+def view_reference(heights, surface: str, origin, direction, box_min, box_max, *, wrap: bool = False,
+                   delta: float = 2e-4, water_level: float | None = None) -> ViewReference:
+    """Trace the view rays of a dump; flag rays whose answer changes under a +-delta nudge."""
+    o = np.asarray(origin, np.float64).reshape(-1, 3)
+    d = np.asarray(direction, np.float64).reshape(-1, 3)
+    results = []
+    e = perpendicular(d)
+    for shift in (0.0, delta, -delta):
+        oo = o + e * shift
+        t0, t1 = box_interval(box_min, box_max, oo, d)
+        results.append(trace(heights, surface, oo, d, t0, t1, wrap=wrap))
+    base = results[0]
+    pos = o + d * base.t[:, None]
+    amb = np.zeros(o.shape[0], bool)
+    for r in results[1:]:
+        amb |= r.hit != base.hit
+        both = r.hit & base.hit
+        p2 = o + d * r.t[:, None]
+        amb[both] |= np.linalg.norm(p2[both] - pos[both], axis=1) > 0.05
+    water = np.zeros(o.shape[0], bool)
+    if water_level is not None:
+        t0, t1 = box_interval(box_min, box_max, o, d)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tw = (water_level - o[:, 2]) / d[:, 2]
+        water = (o[:, 2] > water_level) & (d[:, 2] < 0) & (t0 <= t1) & (tw >= t0) & (tw <= t1) \
+            & (~base.hit | (tw < base.t))
+    return ViewReference(base.hit, base.t, pos, base.cell, amb, water)
+
+
+def light_reference(heights, surface: str, p: np.ndarray, cell: np.ndarray, box_min, box_max, *,
+                    kind: str, light: np.ndarray, shadows: str, wrap: bool = False,
+                    translucency: float = 0.2, penumbra_k: float = 8.0, penumbra_min_t: float = 1.0,
+                    delta: float = 2e-4) -> tuple[np.ndarray, np.ndarray]:
+    """Light visibility at hit points (as lightVisibility() in the shader) and an ambiguity flag.
+
+    A point is ambiguous when moving its shadow ray's origin by +-delta (perpendicular) changes
+    the (hard / translucent) answer.
+    """
+    p = np.asarray(p, np.float64)
+    nrm = normals(heights, surface, wrap, p, cell)
+    if kind == "point":
+        dl = np.asarray(light, np.float64) - p
+        tl = np.linalg.norm(dl, axis=1)
+        L = dl / np.maximum(tl, 1e-20)[:, None]
+    else:
+        L = np.broadcast_to(np.asarray(light, np.float64), p.shape).copy()
+        tl = np.full(p.shape[0], 1e30)
+    o = p + nrm * SHADOW_OFFSET
+    e = perpendicular(L)
+    out = []
+    for shift in (0.0, delta, -delta):
+        oo = o + e * shift
+        t0, t1 = box_interval(box_min, box_max, oo, L)
+        t1 = np.minimum(t1, tl)
+        if shadows == "hard":
+            r = trace(heights, surface, oo, L, t0, t1, wrap=wrap)
+            v = np.where(r.hit, 0.0, 1.0)
+        elif shadows == "translucent":
+            want = int(np.ceil(1.0 / max(translucency, 1e-3)))
+            r = trace(heights, surface, oo, L, t0, t1, wrap=wrap, want=want)
+            v = np.maximum(0.0, 1.0 - r.occluders * translucency)
+        else:
+            r = trace(heights, surface, oo, L, t0, t1, wrap=wrap, penumbra_k=penumbra_k,
+                      penumbra_min_t=penumbra_min_t)
+            v = np.where(r.hit, 0.0, np.clip(r.penumbra, 0, 1))
+        v = np.where(t0 <= t1, v, 1.0)
+        out.append(v)
+    amb = (np.abs(out[1] - out[0]) > 1e-9) | (np.abs(out[2] - out[0]) > 1e-9)
+    return out[0], amb
