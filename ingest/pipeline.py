@@ -219,11 +219,11 @@ def _open_inputs(inputs: Sequence[Path | str | Grid], extent, height_scale) -> l
         if isinstance(item, Grid):
             grids.append(item)
             continue
-        from .sources import open_grid  # team reader
-
         p = Path(item)
         if not p.is_file():
             raise IngestError(f"input file not found: {p}")
+        from .sources import open_grid  # team reader
+
         kwargs: dict[str, Any] = {}
         if extent is not None:
             kwargs["extent"] = extent
@@ -344,18 +344,26 @@ def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: st
                 pending.add(ex.submit(run_block, task))
                 return True
 
-            while len(pending) < limit and submit_next():
-                pass
-            while pending:
-                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for f in finished:
-                    pending.discard(f)
-                    res: BlockResult = f.result()
-                    lowest[(res.bx, res.by)] = res
-                    done += res.tiles_written
-                    report(0.05 + 0.9 * done / total, f"tiles: {done}/{total}")
+            try:
                 while len(pending) < limit and submit_next():
                     pass
+                while pending:
+                    finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+                    for f in finished:
+                        pending.discard(f)
+                        res: BlockResult = f.result()
+                        lowest[(res.bx, res.by)] = res
+                        done += res.tiles_written
+                        report(0.05 + 0.9 * done / total, f"tiles: {done}/{total}")
+                    while len(pending) < limit and submit_next():
+                        pass
+            except BaseException:
+                # Let running tasks finish before the staging folder goes: a task still writing
+                # would otherwise re-create parts of it.
+                for f in pending:
+                    f.cancel()
+                wait(pending)
+                raise
 
         # Zooms below the blocks' lowest level, built here from the level below.
         level = {key: (r.heights, r.colour) for key, r in lowest.items()}

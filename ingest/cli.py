@@ -1,0 +1,151 @@
+"""``heightcast ingest`` and ``heightcast info``: a thin front over ``ingest.pipeline`` and the readers.
+
+On a terminal ``ingest`` shows a tqdm bar (tiles done of total, rate, time left); otherwise it logs
+one line per step on stderr. Bad input is an ``IngestError``: ``server.cli.main`` prints it as one
+line and exits 2.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+import time
+from pathlib import Path
+
+from .errors import IngestError
+
+_TILES = re.compile(r"^tiles: (\d+)/(\d+)")
+
+
+def add_parser(subparsers) -> None:
+    """Register ``ingest`` and ``info`` on the heightcast subcommand registry."""
+    p = subparsers.add_parser("ingest", help="elevation file(s) -> a tile set folder",
+                              description="Read elevation files (USGS DEM, GeoTIFF, heightmap images), "
+                              "reproject them to Web Mercator and write Terrarium height tiles, colour "
+                              "tiles, tilejson.json and metadata.json into DIR. Several files of one "
+                              "area mosaic into one tile set.")
+    p.add_argument("files", nargs="+", type=Path, metavar="FILE")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="tile set folder to write")
+    p.add_argument("--name", help="data set name (default: the first file's stem)")
+    p.add_argument("--ramp", default="terrain",
+                   help="colour ramp: terrain, grey, viridis, earth (default terrain)")
+    p.add_argument("--color", "--colour", dest="color", type=Path, metavar="IMAGE",
+                   help="colour image (orthophoto) covering exactly the input's extent, instead of a ramp")
+    p.add_argument("--no-hillshade", dest="hillshade", action="store_false", help="ramp colours without hillshade")
+    p.add_argument("--executor", default=None,
+                   help="local (default: processes), processes:N, threads[:N], serial, or dask://HOST:PORT")
+    p.add_argument("--extent", type=_extent, metavar="W,S,E,N",
+                   help="for plain heightmap images: the extent (see the image reader for its frame)")
+    p.add_argument("--height-scale", type=float, metavar="F",
+                   help="for plain heightmap images: metres per pixel value")
+    p.add_argument("--wrap", action="store_true", help="mark the set tileable (the renderer may repeat it)")
+    p.set_defaults(func=run_ingest_command)
+
+    q = subparsers.add_parser("info", help="print a file's header fields as JSON",
+                              description="Print the header fields of an elevation file as JSON.")
+    q.add_argument("file", type=Path, metavar="FILE")
+    q.set_defaults(func=run_info_command)
+
+
+def _extent(text: str) -> tuple[float, float, float, float]:
+    try:
+        parts = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"extent must be four numbers W,S,E,N, got {text!r}") from None
+    if len(parts) != 4:
+        raise argparse.ArgumentTypeError(f"extent must be four numbers W,S,E,N, got {text!r}")
+    return tuple(parts)  # type: ignore[return-value]
+
+
+class _Reporter:
+    """progress(fraction, message) -> a tqdm bar on a terminal, else one log line per step."""
+
+    def __init__(self, stream=None):
+        self.stream = stream or sys.stderr
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.bar = None
+        self.step = None
+        self.t0 = time.perf_counter()
+
+    def __call__(self, fraction: float, message: str) -> None:
+        m = _TILES.match(message)
+        step = message.split(":", 1)[0]
+        if m and self.tty:
+            done, total = int(m.group(1)), int(m.group(2))
+            if self.bar is None:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=total, unit="tile", file=self.stream, dynamic_ncols=True)
+            self.bar.update(done - self.bar.n)
+            return
+        if self.bar is not None and step != "tiles":
+            self.bar.close()
+            self.bar = None
+        if m and step == self.step:
+            return  # not on a terminal: one line for the whole tiles step
+        self.step = step
+        self.stream.write(f"[{time.perf_counter() - self.t0:7.2f}s {fraction * 100:5.1f}%] {message}\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+def run_ingest_command(args) -> int:
+    from .pipeline import run_ingest
+
+    rep = _Reporter()
+    try:
+        out = run_ingest(args.files, args.out, name=args.name, ramp=args.ramp, color=args.color,
+                         executor=args.executor, progress=rep, extent=args.extent,
+                         height_scale=args.height_scale, hillshade=args.hillshade, wrap=args.wrap)
+    finally:
+        rep.close()
+    print(out)
+    return 0
+
+
+def run_info_command(args) -> int:
+    path: Path = args.file
+    if not path.is_file():
+        raise IngestError(f"file not found: {path}")
+    print(json.dumps(header_of(path), indent=1, default=_jsonable))
+    return 0
+
+
+def header_of(path: Path) -> dict:
+    """Header fields of any file ingest reads: the reader's ``header_dict`` for USGS DEMs, else the
+    Grid's header plus its georeference."""
+    from .sources import open_grid, sniff
+
+    with open(path, "rb") as fh:
+        kind = sniff(fh.read(4096))
+    if kind == "usgsdem":
+        from .usgsdem import header_dict, read
+
+        return {"format": "usgsdem", **header_dict(read(path))}
+    grid = open_grid(path)
+    c = grid.crs
+    return {"format": kind, **grid.header, "rows": grid.shape[0], "cols": grid.shape[1],
+            "geotransform": list(grid.geotransform), "pixel_is_point": grid.pixel_is_point,
+            "crs": {"system": c.system, "zone": c.zone, "datum": c.datum, "units": c.units, "epsg": c.epsg}}
+
+
+def _jsonable(v):
+    try:
+        import numpy as np
+
+        if isinstance(v, np.generic):
+            return v.item()
+        if isinstance(v, np.ndarray):
+            return v.tolist()
+    except ImportError:  # pragma: no cover
+        pass
+    if isinstance(v, (set, tuple)):
+        return list(v)
+    if isinstance(v, bytes):
+        return v.decode("latin-1")
+    return str(v)

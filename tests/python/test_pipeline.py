@@ -1,0 +1,163 @@
+"""run_ingest end to end on real grids: zooms, every tile present, lower zooms averaged from the
+level below, metadata, mosaics of adjacent grids, colour images, atomic output, bad input."""
+from __future__ import annotations
+
+from concurrent.futures import Executor, Future, ThreadPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ingest.colour import ColourError
+from ingest.errors import IngestError
+from ingest.grid import Grid
+from ingest.pipeline import run_ingest
+from ingest.pyramid import downsample_heights
+from ingest.samples import jacksboro_grid
+from ingest.tiles import tiles_in_range
+from ingest.tileset import TileSet, read_png, tile_path, write_png
+
+
+@pytest.fixture(scope="module")
+def jacksboro_set(tmp_path_factory):
+    events = []
+    out = run_ingest([jacksboro_grid()], tmp_path_factory.mktemp("jb") / "jacksboro",
+                     progress=lambda f, m: events.append((f, m)))  # default: local process pool
+    return out, events
+
+
+def test_zooms_and_every_tile_of_the_range_exist(jacksboro_set):
+    out, _ = jacksboro_set
+    ts = TileSet(out)
+    assert (ts.minzoom, ts.maxzoom) == (5, 11)  # 3" at 36.6 N -> z11; one tile holds it at z5
+    for z in range(ts.minzoom, ts.maxzoom + 1):
+        for t in tiles_in_range(ts.tile_range(z), z):
+            for layer in ("height", "color"):
+                assert tile_path(out, layer, z, t.x, t.y).is_file(), (layer, t)
+    assert not list(out.parent.glob(".*staging*"))
+
+
+def test_lower_zoom_is_the_nan_aware_average_of_the_level_below(jacksboro_set):
+    ts = TileSet(jacksboro_set[0])
+    for z in (ts.maxzoom - 1, ts.maxzoom - 3):  # one built inside a block task, one in the caller
+        fine, _, fb = ts.mosaic(z + 1)
+        coarse, _, cb = ts.mosaic(z)
+        # Cut the fine mosaic to the coarse one's footprint (ranges nest), then average.
+        fx0, fy0, _, _ = ts.tile_range(z + 1)
+        cx0, cy0, cx1, cy1 = ts.tile_range(z)
+        ox, oy = (2 * cx0 - fx0) * 256, (2 * cy0 - fy0) * 256
+        want_rows, want_cols = coarse.shape[0] * 2, coarse.shape[1] * 2
+        pad = np.full((want_rows, want_cols), np.nan, np.float32)
+        sub = fine[max(oy, 0):oy + want_rows, max(ox, 0):ox + want_cols]
+        pad[max(-oy, 0):max(-oy, 0) + sub.shape[0], max(-ox, 0):max(-ox, 0) + sub.shape[1]] = sub
+        expect = downsample_heights(pad)
+        np.testing.assert_array_equal(np.isnan(coarse), np.isnan(expect))
+        assert np.nanmax(np.abs(coarse - expect)) <= 2 / 256  # Terrarium steps at both levels
+
+
+def test_metadata_and_progress(jacksboro_set):
+    out, events = jacksboro_set
+    md = TileSet(out).metadata
+    assert md["source"] == ["jacksboro_fault_dem.npz"] and md["datum"] == "NAD27"
+    assert md["min"] == 236.0 and md["max"] == 1076.0 and md["void_count"] == 0
+    assert md["vertical_units"] == "metre" and md["spacing_units"] == "degree"
+    assert md["spacing"] == pytest.approx([1 / 1200, 1 / 1200]) and md["time_s"] > 0
+    fractions = [f for f, _ in events]
+    assert fractions == sorted(fractions) and fractions[-1] == 1.0
+    assert any(m.startswith("tiles: ") for _, m in events)
+
+
+def test_decoded_max_zoom_keeps_source_range(jacksboro_set):
+    h, c, _ = TileSet(jacksboro_set[0]).mosaic(11)
+    assert 236.0 - 0.01 <= np.nanmin(h) and np.nanmax(h) <= 1076.0 + 0.01
+    assert ((c[..., 3] == 0) == np.isnan(h)).all()
+
+
+def _split(grid: Grid, col: int) -> list[Grid]:
+    """Two adjacent "quads" sharing the posts of column ``col`` (as real neighbouring quads do)."""
+    gt = grid.geotransform
+    west = replace(grid, elevation=np.ascontiguousarray(grid.elevation[:, :col + 1]))
+    east = replace(grid, elevation=np.ascontiguousarray(grid.elevation[:, col:]),
+                   geotransform=(gt[0] + col * gt[1],) + tuple(gt[1:]))
+    return [west, east]
+
+
+def test_adjacent_grids_mosaic_like_the_whole(usgsdem_dir, tmp_path):
+    from ingest.usgsdem import read
+
+    whole = read(usgsdem_dir / "San_Fran_North.dem").to_grid()
+    one = TileSet(run_ingest([whole], tmp_path / "one", executor="threads:2"))
+    two = TileSet(run_ingest(_split(whole, 185), tmp_path / "two", executor="threads:2"))
+    assert two.tilejson["bounds"] == pytest.approx(one.tilejson["bounds"], abs=1e-9)
+    a, _, _ = one.mosaic(13)
+    b, _, _ = two.mosaic(13)
+    np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
+    # Identical except in the half-post strip beyond the shared column, where the west grid's
+    # edge rule (GDAL's: renormalise over the neighbours inside) decides.
+    diff = np.abs(a - b)[np.isfinite(a)]
+    assert np.percentile(diff, 99) < 0.01 and (diff > 0.01).mean() < 0.01
+    assert len(two.metadata["source"]) == 2
+
+
+def test_colour_image_replaces_the_ramp(tmp_path):
+    g = jacksboro_grid()
+    img = np.zeros((100, 120, 3), np.uint8)
+    img[:, :60] = (255, 0, 0)
+    img[:, 60:] = (0, 0, 255)
+    write_png(tmp_path / "ortho.png", img)
+    ts = TileSet(run_ingest([g], tmp_path / "set", color=tmp_path / "ortho.png", executor="threads:2"))
+    _, c, (xmin, _, xmax, _) = ts.mosaic(ts.maxzoom)
+    from ingest.tiles import lonlat_to_mercator
+    w, _, e, _ = ts.tilejson["bounds"]
+    mid, _ = lonlat_to_mercator((w + e) / 2, 36.6)
+    colcut = int((float(mid) - xmin) / (xmax - xmin) * c.shape[1])
+    valid = c[..., 3] == 255
+    left = c[:, : colcut - 8][valid[:, : colcut - 8]]
+    right = c[:, colcut + 8:][valid[:, colcut + 8:]]
+    assert (left[:, 0] > 200).all() and (left[:, 2] < 50).all()
+    assert (right[:, 2] > 200).all() and (right[:, 0] < 50).all()
+    assert ts.metadata["colour"]["image"].endswith("ortho.png")
+    # lower zooms average the image colour, still red in the west
+    _, c5, _ = ts.mosaic(ts.minzoom)
+    px = c5[c5[..., 3] > 0]
+    assert len(px) and px[:, 0].max() > 200
+
+
+class _FailingExecutor(Executor):
+    """Runs tasks on threads but fails the second: a crash in the middle of writing tiles."""
+
+    def __init__(self):
+        self.inner = ThreadPoolExecutor(1)
+        self.n = 0
+
+    def submit(self, fn, *args, **kwargs) -> Future:
+        self.n += 1
+        if self.n == 2:
+            f: Future = Future()
+            f.set_exception(RuntimeError("worker died"))
+            return f
+        return self.inner.submit(fn, *args, **kwargs)
+
+
+def test_a_crash_leaves_no_half_tile_set(usgsdem_dir, tmp_path):
+    from ingest.usgsdem import read
+
+    g = read(usgsdem_dir / "San_Fran_North.dem").to_grid()
+    with pytest.raises(RuntimeError, match="worker died"):
+        run_ingest([g], tmp_path / "set", executor=_FailingExecutor())
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_bad_input_is_an_ingest_error(tmp_path):
+    g = jacksboro_grid()
+    with pytest.raises(ColourError, match="'rainbow'"):
+        run_ingest([g], tmp_path / "a", ramp="rainbow")
+    with pytest.raises(IngestError, match="not found: .*nope.dem"):
+        run_ingest([tmp_path / "nope.dem"], tmp_path / "b")
+    void = replace(g, elevation=np.full((4, 4), np.nan, np.float32))
+    with pytest.raises(IngestError, match="no valid elevations"):
+        run_ingest([void], tmp_path / "c")
+    with pytest.raises(IngestError, match="no input"):
+        run_ingest([], tmp_path / "d")
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
