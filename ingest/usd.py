@@ -63,6 +63,8 @@ class ExportReport:
         grid without georeference.
     extent: ((xmin, ymin, zmin), (xmax, ymax, zmax)) stage metres (east, north, up).
     grid_shape: (rows, cols) posts that were decimated (after cropping void margins).
+    window: (row0, col0) of the decimated grid in the input raster (its void margins cropped);
+        ``primvars:st`` maps post (r, c) of that grid to ((c + 0.5) / cols, 1 - (r + 0.5) / rows).
     dropped_posts: valid posts no triangle covers (each triangle around them touched a void).
     exaggeration: the vertical factor applied to heights.
     seconds: wall time of the export.
@@ -77,6 +79,7 @@ class ExportReport:
     origin: tuple[float, float, float] | None
     extent: tuple[tuple[float, float, float], tuple[float, float, float]]
     grid_shape: tuple[int, int]
+    window: tuple[int, int]
     dropped_posts: int
     exaggeration: float
     seconds: float
@@ -363,6 +366,9 @@ def export_usd(input_path_or_tileset, out_path, *, max_vertices: int | None = No
         "threshold_m": mesh.threshold,
         "exaggeration": exaggeration,
         "grid_shape": [rows, cols],
+        "window": [rs.start, cs.start],
+        "vertices": mesh.vertex_count,
+        "dropped_posts": mesh.dropped_posts,
     }
     out.parent.mkdir(parents=True, exist_ok=True)
     if suffix == ".usdz":
@@ -385,5 +391,6 @@ def export_usd(input_path_or_tileset, out_path, *, max_vertices: int | None = No
         path=out, texture=texture_name, vertices=mesh.vertex_count, triangles=int(mesh.triangles.shape[0]),
         max_error_m=mesh.max_error, threshold_m=mesh.threshold, origin=terrain.origin,
         extent=(tuple(float(v) for v in lo), tuple(float(v) for v in hi)), grid_shape=(rows, cols),
+        window=(rs.start, cs.start),
         dropped_posts=mesh.dropped_posts, exaggeration=float(exaggeration),
         seconds=time.perf_counter() - t0)
