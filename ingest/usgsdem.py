@@ -531,20 +531,23 @@ def _profile_reals(lay: _Layout, starts: np.ndarray, path: str) -> np.ndarray:
     try:
         vals = strs.astype(np.float64)
     except ValueError:
-        vals = None
-    if vals is None or not np.isfinite(vals).all():
-        # find the offender for the message
-        for idx, s in enumerate(strs):
+        # a blank (min/max may be) or malformed field: one by one, blank -> NaN
+        vals = np.empty(len(strs), dtype=np.float64)
+        for idx, txt in enumerate(strs):
             try:
-                v = float(s) if s.strip() else 0.0
-                if math.isfinite(v):
-                    continue
+                vals[idx] = float(txt) if txt.strip() else np.nan
             except ValueError:
-                pass
-            p, j = divmod(idx, 5)
-            raise DemFormatError(int(lay.offsets[starts[p]]) + 24 + 24 * j, f"profile {p + 1} header real",
-                                 bytes(s), "not a number", path)
-    return vals.reshape(-1, 5)  # type: ignore[union-attr]
+                p, j = divmod(idx, 5)
+                raise DemFormatError(int(lay.offsets[starts[p]]) + 24 + 24 * j, f"profile {p + 1} header real",
+                                     bytes(txt), "not a number", path) from None
+    vals = vals.reshape(-1, 5)
+    need = ~np.isfinite(vals[:, :3])  # first x, first y, datum elevation are required
+    if need.any():
+        p, j = np.argwhere(need)[0]
+        names = ("first x", "first y", "local datum elevation")
+        raise DemFormatError(int(lay.offsets[starts[p]]) + 24 + 24 * j, f"profile {p + 1} {names[j]}",
+                             bytes(strs[p * 5 + j]), "blank or not finite", path)
+    return vals
 
 
 def _c_record(lay: _Layout, k: int) -> dict[str, int] | None:
@@ -610,6 +613,23 @@ def read(path: str | os.PathLike, *, max_posts: int | None = None, native: bool 
     return _parse_checked(buf, got, path, max_posts, native)
 
 
+def read_header(path: str | os.PathLike) -> DemHeader:
+    """The A record alone (and the layout it was found in): for ``heightcast info`` on a file
+    whose profiles may be damaged or missing."""
+    path = str(path)
+    try:
+        data = Path(path).read_bytes()
+    except OSError as e:
+        raise IngestError(f"{path}: cannot read: {e.strerror}") from None
+    buf = np.full(len(data) + F.BLOCK, 32, dtype=np.uint8)
+    buf[: len(data)] = np.frombuffer(data, dtype=np.uint8)
+    try:
+        _magic(buf, len(data))
+        return _header(*(lambda lay: (lay.a, lay))(_layout(buf, len(data))))
+    except DemFormatError as e:
+        raise DemFormatError(e.offset, e.field, e.value, e.reason, path) from None
+
+
 def parse(data: bytes, *, path: str = "", max_posts: int | None = None, native: bool | None = None) -> UsgsDem:
     """``read`` on bytes already in memory."""
     buf = np.full(len(data) + F.BLOCK, 32, dtype=np.uint8)
@@ -628,12 +648,16 @@ def _parse_checked(buf: np.ndarray, size: int, path: str, max_posts: int | None,
         raise
 
 
-def _parse(data: np.ndarray, size: int, path: str, limit: int, native: bool | None) -> UsgsDem:
+def _magic(data: np.ndarray, size: int) -> None:
+    """GDAL's identification: pattern code 1 (or 4) at bytes 150..155, and no NUL bytes."""
     if size >= 864:
-        # magic: GDAL's test, pattern code at 150 and planimetric system at 156
         head = data[: min(size, 1024)].tobytes()
         if b"\x00" in head or not re.fullmatch(rb" {5}[14]", head[150:156]):
             raise DemFormatError(150, "elevation pattern", head[150:156], "not a USGS DEM A record")
+
+
+def _parse(data: np.ndarray, size: int, path: str, limit: int, native: bool | None) -> UsgsDem:
+    _magic(data, size)
     lay = _layout(data, size)
     h = _header(lay.a, lay)
     crs, epsg = _source_crs(h)
