@@ -62,8 +62,11 @@ def default_workers() -> int:
 
 
 @contextmanager
-def open_executor(spec: str | Executor | None = None) -> Iterator[Executor]:
-    """Yield an executor for ``spec`` (see the module docstring) and shut down what we made."""
+def open_executor(spec: str | Executor | None = None, *, connect_timeout: float = 10.0) -> Iterator[Executor]:
+    """Yield an executor for ``spec`` (see the module docstring) and shut down what we made.
+
+    connect_timeout: seconds to wait for a dask scheduler.
+    """
     if isinstance(spec, Executor):
         yield spec
         return
@@ -97,7 +100,7 @@ def open_executor(spec: str | Executor | None = None) -> Iterator[Executor]:
         except ImportError:  # pragma: no cover - dask[distributed] is a dependency
             raise ExecutorError(f"executor {spec!r} needs dask[distributed] installed") from None
         try:
-            client = Client(address, timeout=10, set_as_default=False)
+            client = Client(address, timeout=connect_timeout, set_as_default=False)
         except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, CommClosedError...
             raise ExecutorError(f"cannot reach dask scheduler {address}: {exc}") from None
         try:
