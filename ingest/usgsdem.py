@@ -677,6 +677,11 @@ def _parse(data: np.ndarray, size: int, path: str, limit: int, native: bool | No
         raise DemFormatError(858, "profile count", cols,
                              f"{rows} x {cols} = {rows * cols} posts exceeds the limit of {limit}", path)
     starts, counts = _walk(lay, cols, path)
+    declared = int(counts.sum())
+    if rows * cols > 16 * declared + 1_000_000:
+        # refuse to amplify a small file into a huge, all-void grid
+        raise DemFormatError(546, "corners", h.corners,
+                             f"they give {rows} x {cols} posts but the profiles hold only {declared}", path)
     reals = _profile_reals(lay, starts, path)
     y0 = reals[:, 1]
     if h.planimetric_system == 0:
