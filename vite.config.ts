@@ -1,4 +1,5 @@
 /// <reference types="vitest/config" />
+import { fileURLToPath } from "node:url";
 import { defineConfig } from "vite";
 
 // The client lives in web/; shaders are imported from web/shaders as raw text (?raw), the same
@@ -7,6 +8,11 @@ import { defineConfig } from "vite";
 export default defineConfig({
   root: "web",
   base: "/",
+  // lil-gui's stylesheet is not in its package exports; the viewer links it as a file (a <style>
+  // injected at run time would need 'unsafe-inline' in the CSP)
+  resolve: {
+    alias: { "lil-gui/lil-gui.css": fileURLToPath(new URL("node_modules/lil-gui/dist/lil-gui.css", import.meta.url)) },
+  },
   build: { outDir: "dist", emptyOutDir: true, target: "es2022", assetsInlineLimit: 0, modulePreload: { polyfill: false } },
   worker: { format: "es" },
   test: { root: ".", include: ["tests/web/**/*.test.ts"], environment: "node" },

@@ -44,9 +44,9 @@ describe("hash state", () => {
     expect(parseHash("#v=1,2,3,-5,0,0,45").view).toBeNull(); // negative distance
   });
 
-  it("keeps 6 significant digits", () => {
-    expect(fmt(1234.56789)).toBe("1234.57");
-    expect(fmt(-0.000123456789)).toBe("-0.000123457");
+  it("keeps 10 significant digits (lon/lat to about a centimetre)", () => {
+    expect(fmt(-84.123456789123)).toBe("-84.12345679");
+    expect(fmt(-0.000123456789123)).toBe("-0.0001234567891");
     expect(fmt(100)).toBe("100");
   });
 });

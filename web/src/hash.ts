@@ -1,6 +1,8 @@
 /**
- * The view state in the URL hash, so a link reproduces the view: `#ds=ID&v=tx,ty,tz,dist,az,el,fov&p=o`
- * plus one key per changed setting. Unknown keys and unreadable values are ignored (the default
+ * The view state in the URL hash, so a link reproduces the view: `#ds=ID&v=lon,lat,h,dist,az,el,fov&p=o`
+ * plus one key per changed setting. The view is stored in a frame that does not depend on the zoom
+ * a device loads: target lon/lat (degrees) and height (metres), distance in metres, angles in
+ * degrees (the viewer converts to and from texels). Unknown keys and unreadable values are ignored (the default
  * stays), so an old or hand-edited link still opens.
  */
 import type { ViewState } from "./camera";
@@ -21,9 +23,9 @@ export interface HashState {
   settings: Settings;
 }
 
-/** Numbers in the hash keep 6 significant digits (sub-texel for maps up to 10^5 texels). */
+/** Numbers in the hash keep 10 significant digits (lon/lat to ~1 cm). */
 export function fmt(x: number): string {
-  return String(Number(x.toPrecision(6)));
+  return String(Number(x.toPrecision(10)));
 }
 
 const ENUMS: Partial<Record<keyof Settings, readonly string[]>> = {

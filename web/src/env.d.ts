@@ -1,0 +1,1 @@
+declare module "lil-gui/lil-gui.css";

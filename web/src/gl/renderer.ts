@@ -1,0 +1,405 @@
+/**
+ * All WebGL state lives here: the context, the two programs, the height / colour / max-mip
+ * textures, the reduction pass that builds the max mips, and the draw of the box.
+ *
+ * Texture units (web/shaders/README.md): 0 heights (R32F W×H, metres, VOID_HEIGHT for holes),
+ * 1 max-mip chain (R32F, power-of-two padded, levels 0..L), 2 colour (RGBA8 W×H).
+ * Heightfield space: texels, x = column, y = row from the south, z up; heights become texels
+ * through uHeightScale = exaggeration / ground metres per texel.
+ */
+import { mat4, vec3 } from "gl-matrix";
+import { eyeOf, viewProjection, type ViewState } from "../camera";
+import { code, DEBUG_VIEWS, MODES, SHADOWS, SURFACES, type Settings, type Surface } from "../settings";
+import { linkProgram, type Program } from "./programs";
+
+/** The sentinel the shaders take for a void sample (see _prelude.glsl). */
+export const VOID_HEIGHT = -1.0e30;
+
+/** WebGL2 or a needed extension is missing; the message says which, for the page to show. */
+export class GLUnavailableError extends Error {
+  constructor(message: string) {
+    super(message);
+    this.name = "GLUnavailableError";
+  }
+}
+
+export interface TerrainData {
+  /** Samples per row and rows. */
+  width: number;
+  height: number;
+  /** Metres, row 0 = south, NaN = void. */
+  heights: Float32Array;
+  /** RGBA8, same layout; null = the shader's own elevation ramp. */
+  colour: Uint8Array | null;
+  /** Tileable map: texel coordinates wrap. */
+  wrap: boolean;
+  /** min / max finite height, metres. */
+  min: number;
+  max: number;
+}
+
+export interface DrawParams {
+  view: ViewState;
+  settings: Settings;
+  /** Texels of height per metre (exaggeration / ground metres per texel). */
+  heightScale: number;
+}
+
+export interface FrameInfo {
+  /** Milliseconds from the draw call to the GPU having finished (a 1-pixel read-back syncs). */
+  ms: number;
+  width: number;
+  height: number;
+}
+
+function nextPow2(n: number): number {
+  let p = 1;
+  while (p < n) p *= 2;
+  return p;
+}
+
+/** Leaf cells of a map per surface model (shader's uCells). */
+export function leafCells(width: number, height: number, surface: Surface, wrap: boolean): [number, number] {
+  if (surface === "voxel" || wrap) return [width, height];
+  return [Math.max(1, width - 1), Math.max(1, height - 1)];
+}
+
+export class Renderer {
+  readonly gl: WebGL2RenderingContext;
+  readonly maxTextureSize: number;
+  private raycast: Program;
+  private reduce: Program;
+  private vao: WebGLVertexArrayObject;
+  private heightsTex: WebGLTexture | null = null;
+  private colourTex: WebGLTexture | null = null;
+  private chainTex: WebGLTexture | null = null;
+  private chainSize: [number, number] = [1, 1];
+  private chainLevels = 0;
+  private chainSurface: Surface | null = null;
+  private fbo: WebGLFramebuffer;
+  terrain: TerrainData | null = null;
+
+  constructor(readonly canvas: HTMLCanvasElement) {
+    const gl = canvas.getContext("webgl2", {
+      antialias: false,
+      preserveDrawingBuffer: true, // screenshots and test read-backs read the last frame
+      premultipliedAlpha: false,
+      depth: true,
+    });
+    if (!gl) {
+      throw new GLUnavailableError(
+        "This browser cannot create a WebGL2 context, which the viewer needs. Use a current Chrome, Chromium, Firefox or Safari with hardware acceleration (or WebGL) enabled.",
+      );
+    }
+    if (!gl.getExtension("EXT_color_buffer_float")) {
+      throw new GLUnavailableError(
+        "WebGL2 is available but EXT_color_buffer_float is not: the viewer renders its max-mip chain into float textures and cannot run here.",
+      );
+    }
+    this.gl = gl;
+    this.maxTextureSize = gl.getParameter(gl.MAX_TEXTURE_SIZE) as number;
+    this.raycast = linkProgram(gl, "box.vertex.glsl", "raycast.fragment.glsl");
+    this.reduce = linkProgram(gl, "fullscreen.vertex.glsl", "maxmip_reduce.fragment.glsl");
+    this.vao = gl.createVertexArray()!;
+    this.fbo = gl.createFramebuffer()!;
+  }
+
+  /** Upload a terrain (replacing the last) and build its max mips for `surface`. */
+  setTerrain(t: TerrainData, surface: Surface): void {
+    const gl = this.gl;
+    if (t.width > this.maxTextureSize || t.height > this.maxTextureSize) {
+      throw new Error(`terrain ${t.width}×${t.height} exceeds MAX_TEXTURE_SIZE ${this.maxTextureSize}`);
+    }
+    for (const tex of [this.heightsTex, this.colourTex]) if (tex) gl.deleteTexture(tex);
+    this.heightsTex = gl.createTexture()!;
+    gl.bindTexture(gl.TEXTURE_2D, this.heightsTex);
+    gl.texStorage2D(gl.TEXTURE_2D, 1, gl.R32F, t.width, t.height);
+    this.setNearest();
+    gl.pixelStorei(gl.UNPACK_ALIGNMENT, 4);
+    // NaN → VOID_HEIGHT in strips, so a big map needs no second full-size copy
+    const rows = Math.max(1, Math.floor((1 << 20) / t.width));
+    const strip = new Float32Array(rows * t.width);
+    for (let y0 = 0; y0 < t.height; y0 += rows) {
+      const n = Math.min(rows, t.height - y0);
+      const src = t.heights.subarray(y0 * t.width, (y0 + n) * t.width);
+      for (let i = 0; i < src.length; i++) strip[i] = Number.isNaN(src[i]) ? VOID_HEIGHT : src[i];
+      gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, y0, t.width, n, gl.RED, gl.FLOAT, strip, 0);
+    }
+    this.colourTex = gl.createTexture()!;
+    gl.bindTexture(gl.TEXTURE_2D, this.colourTex);
+    gl.texStorage2D(gl.TEXTURE_2D, 1, gl.RGBA8, t.width, t.height);
+    this.setNearest();
+    if (t.colour) gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, t.width, t.height, gl.RGBA, gl.UNSIGNED_BYTE, t.colour);
+    this.terrain = t;
+    this.chainSurface = null;
+    this.buildMaxMips(surface);
+  }
+
+  /** Replace the colour texture's contents (a client-side ramp), or drop back to the shader ramp. */
+  setColour(colour: Uint8Array | null): void {
+    const t = this.terrain;
+    if (!t || !this.colourTex) return;
+    t.colour = colour;
+    if (!colour) return;
+    const gl = this.gl;
+    gl.bindTexture(gl.TEXTURE_2D, this.colourTex);
+    gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, t.width, t.height, gl.RGBA, gl.UNSIGNED_BYTE, colour);
+  }
+
+  private setNearest(): void {
+    const gl = this.gl;
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE);
+  }
+
+  /**
+   * The max-mip chain through maxmip_reduce.fragment.glsl: level 0 from the samples (per
+   * surface model), then each level the max of its 2×2 children. While level k−1 is read its
+   * BASE = MAX level is k−1, so texelFetch's lod (relative to the base level) is 0.
+   */
+  buildMaxMips(surface: Surface): void {
+    const t = this.terrain;
+    if (!t || this.chainSurface === surface) return;
+    const gl = this.gl;
+    const [cx, cy] = leafCells(t.width, t.height, surface, t.wrap);
+    const w = nextPow2(cx);
+    const h = nextPow2(cy);
+    const levels = Math.log2(Math.max(w, h));
+    if (this.chainTex) gl.deleteTexture(this.chainTex);
+    const chain = gl.createTexture()!;
+    this.chainTex = chain;
+    gl.bindTexture(gl.TEXTURE_2D, chain);
+    gl.texStorage2D(gl.TEXTURE_2D, levels + 1, gl.R32F, w, h);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST_MIPMAP_NEAREST);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE);
+
+    const p = this.reduce;
+    gl.useProgram(p.program);
+    gl.bindVertexArray(this.vao);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, this.fbo);
+    gl.disable(gl.DEPTH_TEST);
+    gl.disable(gl.CULL_FACE);
+    gl.disable(gl.BLEND);
+    gl.uniform1i(p.loc("uSource"), 0);
+    gl.uniform2i(p.loc("uCells"), cx, cy);
+    gl.uniform1i(p.loc("uWrap"), t.wrap ? 1 : 0);
+    for (let k = 0; k <= levels; k++) {
+      const lw = Math.max(1, w >> k);
+      const lh = Math.max(1, h >> k);
+      gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, chain, k);
+      const status = gl.checkFramebufferStatus(gl.FRAMEBUFFER);
+      if (status !== gl.FRAMEBUFFER_COMPLETE) throw new Error(`max-mip level ${k} framebuffer incomplete (0x${status.toString(16)})`);
+      gl.activeTexture(gl.TEXTURE0);
+      if (k === 0) {
+        gl.bindTexture(gl.TEXTURE_2D, this.heightsTex);
+        gl.uniform1i(p.loc("uReduceMode"), code(SURFACES, surface));
+        gl.uniform2i(p.loc("uSourceSize"), t.width, t.height);
+        gl.uniform1i(p.loc("uSourceLevel"), 0);
+      } else {
+        gl.bindTexture(gl.TEXTURE_2D, chain);
+        gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_BASE_LEVEL, k - 1);
+        gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAX_LEVEL, k - 1);
+        gl.uniform1i(p.loc("uReduceMode"), 2);
+        gl.uniform2i(p.loc("uSourceSize"), Math.max(1, w >> (k - 1)), Math.max(1, h >> (k - 1)));
+        gl.uniform1i(p.loc("uSourceLevel"), 0);
+      }
+      gl.viewport(0, 0, lw, lh);
+      gl.drawArrays(gl.TRIANGLES, 0, 3);
+    }
+    gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, null, 0);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    gl.bindTexture(gl.TEXTURE_2D, chain);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_BASE_LEVEL, 0);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAX_LEVEL, levels);
+    this.chainSize = [w, h];
+    this.chainLevels = levels;
+    this.chainSurface = surface;
+  }
+
+  /** Read back one level of the max-mip chain (R32F values, texture units = metres). */
+  readChainLevel(level: number): { width: number; height: number; data: Float32Array } {
+    const gl = this.gl;
+    const w = Math.max(1, this.chainSize[0] >> level);
+    const h = Math.max(1, this.chainSize[1] >> level);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, this.fbo);
+    gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, this.chainTex, level);
+    const rgba = new Float32Array(w * h * 4);
+    gl.readPixels(0, 0, w, h, gl.RGBA, gl.FLOAT, rgba);
+    gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, null, 0);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    const data = new Float32Array(w * h);
+    for (let i = 0; i < w * h; i++) data[i] = rgba[i * 4];
+    return { width: w, height: h, data };
+  }
+
+  get levels(): number {
+    return this.chainLevels;
+  }
+
+  /** The box the rays are clipped to, texels: [0, cells] in x/y, heights (and water) in z. */
+  rayBox(p: DrawParams): { min: [number, number, number]; max: [number, number, number] } {
+    const t = this.terrain!;
+    const [cx, cy] = leafCells(t.width, t.height, p.settings.surface, t.wrap);
+    const s = p.heightScale;
+    let zmin = t.min * s;
+    let zmax = t.max * s;
+    if (p.settings.water) {
+      zmin = Math.min(zmin, p.settings.waterLevel * s);
+      zmax = Math.max(zmax, p.settings.waterLevel * s);
+    }
+    const pad = 1e-3 * Math.max(1, zmax - zmin);
+    return { min: [0, 0, zmin - pad], max: [cx, cy, zmax + pad] };
+  }
+
+  /** Direction towards the sun, heightfield space: azimuth clockwise from north, elevation up. */
+  static sunDirection(azimuthDeg: number, elevationDeg: number): [number, number, number] {
+    const a = (azimuthDeg * Math.PI) / 180;
+    const e = (elevationDeg * Math.PI) / 180;
+    return [Math.sin(a) * Math.cos(e), Math.cos(a) * Math.cos(e), Math.sin(e)];
+  }
+
+  /** The point light's default place: above the box centre, half a map side over the top. */
+  defaultPointLight(p: DrawParams): [number, number, number] {
+    const b = this.rayBox(p);
+    return [b.max[0] / 2, b.max[1] / 2, b.max[2] + 0.5 * Math.max(b.max[0], b.max[1])];
+  }
+
+  /**
+   * Draw one frame into `target` (the canvas when null) of size w×h pixels.
+   * Returns the frame time.
+   */
+  draw(p: DrawParams, size?: { width: number; height: number; framebuffer: WebGLFramebuffer | null }): FrameInfo {
+    const gl = this.gl;
+    const t = this.terrain;
+    const width = size?.width ?? gl.drawingBufferWidth;
+    const height = size?.height ?? gl.drawingBufferHeight;
+    const start = performance.now();
+    gl.bindFramebuffer(gl.FRAMEBUFFER, size?.framebuffer ?? null);
+    gl.viewport(0, 0, width, height);
+    gl.clearColor(0.75, 0.82, 0.9, 1);
+    gl.clearDepth(1);
+    gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
+    if (t && this.heightsTex && this.chainTex) {
+      this.buildMaxMips(p.settings.surface);
+      const s = p.settings;
+      const box = this.rayBox(p);
+      const diag = Math.hypot(box.max[0], box.max[1], box.max[2] - box.min[2]);
+      const vp = viewProjection(p.view, width / height, diag);
+      const inv = mat4.invert(mat4.create(), vp)!;
+      const eye = eyeOf(p.view);
+      const dir = vec3.normalize(vec3.create(), vec3.subtract(vec3.create(), vec3.fromValues(...p.view.target), eye));
+      const [cx, cy] = leafCells(t.width, t.height, s.surface, t.wrap);
+      const prog = this.raycast;
+      const u = prog.loc;
+      gl.useProgram(prog.program);
+      gl.bindVertexArray(this.vao);
+      gl.activeTexture(gl.TEXTURE0);
+      gl.bindTexture(gl.TEXTURE_2D, this.heightsTex);
+      gl.activeTexture(gl.TEXTURE1);
+      gl.bindTexture(gl.TEXTURE_2D, this.chainTex);
+      gl.activeTexture(gl.TEXTURE2);
+      gl.bindTexture(gl.TEXTURE_2D, this.colourTex);
+      gl.uniform1i(u("uHeights"), 0);
+      gl.uniform1i(u("uMaxMip"), 1);
+      gl.uniform1i(u("uColour"), 2);
+      gl.uniform1i(u("uHasColour"), t.colour ? 1 : 0);
+      gl.uniform2i(u("uSize"), t.width, t.height);
+      gl.uniform2i(u("uCells"), cx, cy);
+      gl.uniform2i(u("uChainSize"), this.chainSize[0], this.chainSize[1]);
+      gl.uniform1i(u("uLevels"), this.chainLevels);
+      gl.uniform1f(u("uHeightScale"), p.heightScale);
+      gl.uniform1i(u("uSurface"), code(SURFACES, s.surface));
+      gl.uniform1i(u("uMode"), code(MODES, s.mode));
+      gl.uniform1i(u("uWrap"), t.wrap ? 1 : 0);
+      gl.uniform3fv(u("uBoxMin"), box.min);
+      gl.uniform3fv(u("uBoxMax"), box.max);
+      const pad = 0.01 * diag + 1;
+      gl.uniform3f(u("uDrawMin"), box.min[0] - pad, box.min[1] - pad, box.min[2] - pad);
+      gl.uniform3f(u("uDrawMax"), box.max[0] + pad, box.max[1] + pad, box.max[2] + pad);
+      // budgets: an exact traversal crosses at most cx + cy + 2 leaves; maxmip adds up/down steps
+      gl.uniform1i(u("uMaxSteps"), 4 * (cx + cy) + 16 * (this.chainLevels + 2));
+      gl.uniform1i(u("uClassicSteps"), 1024); // as the headless renderer: a fixed count, faithful to the original
+      gl.uniformMatrix4fv(u("uViewProj"), false, vp as Float32List);
+      gl.uniformMatrix4fv(u("uInvViewProj"), false, inv as Float32List);
+      gl.uniform2f(u("uViewport"), width, height);
+      gl.uniform3f(u("uCameraTexel"), eye[0], eye[1], eye[2]);
+      gl.uniform1i(u("uOrtho"), p.view.projection === "orthographic" ? 1 : 0);
+      gl.uniform3f(u("uViewDir"), dir[0], dir[1], dir[2]);
+      gl.uniform1i(u("uShadowMode"), code(SHADOWS, s.shadows));
+      gl.uniform1i(u("uLightKind"), s.light === "point" ? 1 : 0);
+      const light = s.light === "point" ? (s.pointLight ?? this.defaultPointLight(p)) : Renderer.sunDirection(s.sunAzimuth, s.sunElevation);
+      gl.uniform3fv(u("uLightTexel"), light);
+      gl.uniform1f(u("uAmbient"), 0.3);
+      gl.uniform1f(u("uTranslucency"), 0.2);
+      gl.uniform1f(u("uPenumbraK"), 8);
+      gl.uniform1f(u("uPenumbraMinT"), 0.5);
+      gl.uniform1i(u("uWater"), s.water ? 1 : 0);
+      gl.uniform1f(u("uWaterLevel"), s.waterLevel * p.heightScale);
+      gl.uniform3f(u("uWaterColour"), 0.05, 0.18, 0.28);
+      gl.uniform1f(u("uWaterTint"), 0.08);
+      gl.uniform1i(u("uDebug"), code(DEBUG_VIEWS, s.debug));
+      gl.uniform1f(u("uHeatMax"), 8 * (this.chainLevels + 1));
+      gl.enable(gl.DEPTH_TEST);
+      gl.depthFunc(gl.LESS);
+      // back faces only: they cover the box's silhouette from outside and surround the eye
+      // inside; the shader recomputes every ray analytically either way
+      gl.enable(gl.CULL_FACE);
+      gl.cullFace(gl.FRONT);
+      gl.drawArrays(gl.TRIANGLES, 0, 36);
+    }
+    const px = new Uint8Array(4);
+    gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px); // waits for the GPU
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    return { ms: performance.now() - start, width, height };
+  }
+
+  /** The canvas pixels, RGBA, rows top-down (as an image). */
+  readPixels(): { width: number; height: number; data: Uint8Array } {
+    const gl = this.gl;
+    const w = gl.drawingBufferWidth;
+    const h = gl.drawingBufferHeight;
+    return { width: w, height: h, data: flipRows(readRgba(gl, w, h), w, h) };
+  }
+
+  /** Render at a chosen size off screen and return the RGBA pixels, rows top-down. */
+  renderOffscreen(p: DrawParams, width: number, height: number): Uint8Array {
+    const gl = this.gl;
+    const fb = gl.createFramebuffer()!;
+    const colour = gl.createRenderbuffer()!;
+    const depth = gl.createRenderbuffer()!;
+    gl.bindRenderbuffer(gl.RENDERBUFFER, colour);
+    gl.renderbufferStorage(gl.RENDERBUFFER, gl.RGBA8, width, height);
+    gl.bindRenderbuffer(gl.RENDERBUFFER, depth);
+    gl.renderbufferStorage(gl.RENDERBUFFER, gl.DEPTH_COMPONENT24, width, height);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, fb);
+    gl.framebufferRenderbuffer(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.RENDERBUFFER, colour);
+    gl.framebufferRenderbuffer(gl.FRAMEBUFFER, gl.DEPTH_ATTACHMENT, gl.RENDERBUFFER, depth);
+    try {
+      this.draw(p, { width, height, framebuffer: fb });
+      gl.bindFramebuffer(gl.FRAMEBUFFER, fb);
+      return flipRows(readRgba(gl, width, height), width, height);
+    } finally {
+      gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+      gl.deleteFramebuffer(fb);
+      gl.deleteRenderbuffer(colour);
+      gl.deleteRenderbuffer(depth);
+    }
+  }
+}
+
+function readRgba(gl: WebGL2RenderingContext, w: number, h: number): Uint8Array {
+  const data = new Uint8Array(w * h * 4);
+  gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, data);
+  return data;
+}
+
+function flipRows(data: Uint8Array, w: number, h: number): Uint8Array {
+  const out = new Uint8Array(data.length);
+  const row = w * 4;
+  for (let y = 0; y < h; y++) out.set(data.subarray((h - 1 - y) * row, (h - y) * row), y * row);
+  return out;
+}

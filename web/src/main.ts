@@ -1,0 +1,594 @@
+/**
+ * The viewer: one App object wiring the catalogue, the tile loader, the renderer, the camera
+ * controls, the panel, the readouts, the URL hash and the upload. GL lives in gl/renderer.ts,
+ * camera math in camera.ts, the pieces of UI in ui/.
+ */
+import "lil-gui/lil-gui.css";
+import "./style.css";
+import { ApiError, getTileJson, listDatasets, type DatasetInfo } from "./api";
+import {
+  defaultView,
+  eyeOf,
+  orthoHalfHeight,
+  pixelToNdc,
+  rayAt,
+  type ViewState,
+} from "./camera";
+import { loadLevel, zoomPlan, type Level } from "./dataset";
+import { GLUnavailableError, Renderer, type DrawParams } from "./gl/renderer";
+import { formatHash, parseHash } from "./hash";
+import { colourByElevation } from "./ramps";
+import { castRay, type CpuHit, type Heightfield } from "./raycast_cpu";
+import { defaultSettings, type Settings } from "./settings";
+import { lonLatToTexel, texelToLonLat } from "./tiles";
+import { TilePool } from "./tile_pool";
+import { attachControls } from "./ui/controls";
+import { createPanel, type Panel } from "./ui/panel";
+import { renderPicker } from "./ui/picker";
+import { attachUpload, type Uploader } from "./ui/upload";
+
+function el<T extends HTMLElement>(id: string): T {
+  const e = document.getElementById(id);
+  if (!e) throw new Error(`the page has no #${id}`);
+  return e as T;
+}
+
+/** A view in a zoom-independent frame: lon/lat degrees, metres (what the hash stores). */
+type GeoView = ViewState;
+
+export interface Readout {
+  elevation: number;
+  lon: number;
+  lat: number;
+  /** Eye (perspective) or view plane (orthographic) to the hit, metres. */
+  distance: number;
+  /** Hit point, heightfield space (texels). */
+  position: [number, number, number];
+  cell: [number, number];
+}
+
+class App {
+  renderer: Renderer | null = null;
+  settings: Settings = defaultSettings();
+  view: ViewState | null = null;
+  level: Level | null = null;
+  dataset: DatasetInfo | null = null;
+  datasets: DatasetInfo[] = [];
+  pool: TilePool | null = null;
+  panel: Panel | null = null;
+  uploader: Uploader | null = null;
+  loading = false;
+  loadStage = "";
+  loadError: string | null = null;
+  serverError: string | null = null;
+  glError: string | null = null;
+  frames = 0;
+  lastFrameMs = 0;
+  openStartedAt = 0;
+  firstFrameMs: number | null = null;
+  finalFrameMs: number | null = null;
+  zoom: number | null = null;
+  finalLevel = false;
+  private loadSignal = { cancelled: true };
+  private pendingGeo: GeoView | null = null;
+  private renderQueued = false;
+  private cursor: { x: number; y: number } | null = null;
+  lastReadout: Readout | null = null;
+  private hashWritten = "";
+  private hashTimer = 0;
+  private idleWaiters: (() => void)[] = [];
+  readonly canvas = el<HTMLCanvasElement>("view");
+
+  start(): void {
+    try {
+      this.renderer = new Renderer(this.canvas);
+      this.pool = new TilePool();
+    } catch (e) {
+      this.glError = (e as Error).message;
+      this.showMessage(e instanceof GLUnavailableError ? e.message : `The renderer could not start: ${(e as Error).message}`);
+    }
+    const fromHash = parseHash(location.hash);
+    this.settings = fromHash.settings;
+    this.pendingGeo = fromHash.view;
+    if (this.renderer) {
+      this.panel = createPanel(el("stage"), this.settings, (key) => this.onSetting(key));
+      attachControls(this.canvas, {
+        view: () => this.view,
+        apply: (v) => this.setView(v),
+        hover: (x, y) => {
+          this.cursor = { x, y };
+          this.updateReadout();
+        },
+        leave: () => {
+          this.cursor = null;
+          this.updateReadout();
+        },
+        maxDistance: () => this.sceneSize() * 20,
+      });
+      new ResizeObserver(() => this.resize()).observe(this.canvas);
+      this.resize();
+    }
+    el("reset-view").addEventListener("click", () => this.resetView());
+    el("toggle-projection").addEventListener("click", () => this.toggleProjection());
+    el("screenshot").addEventListener("click", () => void this.screenshot());
+    this.uploader = attachUpload({
+      onDone: (id) => void this.refreshCatalogue().then(() => this.open(id)),
+      onCatalogueChanged: () => void this.refreshCatalogue(),
+    });
+    window.addEventListener("hashchange", () => this.onHashChange());
+    void this.refreshCatalogue().then(() => {
+      if (this.serverError) return;
+      const want = fromHash.dataset ?? this.datasets.find((d) => d.state === "published")?.id ?? null;
+      if (want) void this.open(want, this.pendingGeo);
+      else this.settle();
+    });
+  }
+
+  // ---- messages ----------------------------------------------------------------------------
+  showMessage(text: string, retry?: () => void): void {
+    const box = el<HTMLElement>("message");
+    box.replaceChildren(document.createTextNode(text));
+    if (retry) {
+      const b = Object.assign(document.createElement("button"), { type: "button", textContent: "Retry" });
+      b.addEventListener("click", () => {
+        box.hidden = true;
+        retry();
+      });
+      box.append(document.createElement("br"), b);
+    }
+    box.hidden = false;
+  }
+
+  clearMessage(): void {
+    if (!this.glError) el<HTMLElement>("message").hidden = true;
+  }
+
+  // ---- catalogue ---------------------------------------------------------------------------
+  async refreshCatalogue(): Promise<void> {
+    try {
+      this.datasets = await listDatasets();
+      if (this.serverError) {
+        this.serverError = null;
+        this.clearMessage();
+      }
+    } catch (e) {
+      this.serverError =
+        e instanceof ApiError && e.status === 0
+          ? `The heightcast server does not answer at ${location.origin}. Is \`heightcast serve\` running?`
+          : `The catalogue could not be read: ${(e as Error).message}`;
+      el("dataset-list").replaceChildren(Object.assign(document.createElement("li"), { className: "error", textContent: this.serverError }));
+      this.showMessage(this.serverError, () => void this.refreshCatalogue().then(() => {
+        if (!this.serverError && !this.dataset) {
+          const first = this.datasets.find((d) => d.state === "published");
+          if (first) void this.open(first.id);
+        }
+      }));
+      this.settle();
+      return;
+    }
+    renderPicker(el("dataset-list"), this.datasets, this.dataset?.id ?? null, (d) => void this.open(d.id));
+  }
+
+  // ---- opening a dataset -------------------------------------------------------------------
+  async open(id: string, geo: GeoView | null = null): Promise<void> {
+    const r = this.renderer;
+    if (!r || !this.pool) return;
+    this.loadSignal.cancelled = true;
+    const signal = { cancelled: false };
+    this.loadSignal = signal;
+    this.loading = true;
+    this.loadError = null;
+    this.finalLevel = false;
+    this.firstFrameMs = null;
+    this.finalFrameMs = null;
+    this.openStartedAt = performance.now();
+    this.clearMessage();
+    const info = this.datasets.find((d) => d.id === id);
+    const loadBox = el<HTMLElement>("load");
+    const label = el<HTMLElement>("load-label");
+    const bar = el<HTMLProgressElement>("load-progress");
+    loadBox.hidden = false;
+    bar.value = 0;
+    try {
+      if (!info) throw new Error(`there is no dataset ${id} in the catalogue`);
+      if (info.state !== "published") throw new Error(`${info.name} is ${info.state}${info.error ? `: ${info.error}` : ""}`);
+      const same = this.dataset?.id === id;
+      this.dataset = info;
+      renderPicker(el("dataset-list"), this.datasets, id, (d) => void this.open(d.id));
+      // keep the camera when re-opening the same dataset; else the link's or a fresh one
+      const keep = geo ?? (same && this.view && this.level ? this.toGeo(this.view, this.level) : null);
+      this.view = null;
+      this.level = null;
+      label.textContent = `Opening ${info.name}…`;
+      const tj = await getTileJson(info.tilejsonUrl);
+      if (signal.cancelled) return;
+      const plan = zoomPlan(tj, r.maxTextureSize);
+      const zooms = plan.overview === null ? [plan.fine] : [plan.overview, plan.fine];
+      for (const [k, z] of zooms.entries()) {
+        const stage = k === zooms.length - 1 ? "final" : "overview";
+        this.loadStage = stage;
+        label.textContent = `${info.name}: loading ${stage === "overview" ? "an overview" : "the detail"} (zoom ${z})`;
+        const level = await loadLevel(this.pool, tj, new URL(info.tilejsonUrl, location.href).href, z, (done, total) => {
+          bar.value = (k + done / total) / zooms.length;
+        }, signal);
+        if (signal.cancelled) return;
+        this.install(level, z, this.view && this.level ? this.toGeo(this.view, this.level) : keep);
+        this.finalLevel = stage === "final";
+        await this.renderNow();
+      }
+      this.loading = false;
+      loadBox.hidden = true;
+      this.writeHash();
+      this.settle();
+    } catch (e) {
+      if (signal.cancelled) return;
+      this.loading = false;
+      loadBox.hidden = true;
+      this.loadError = `The dataset ${info?.name ?? id} could not be opened: ${(e as Error).message}`;
+      this.showMessage(this.loadError, () => void this.open(id, geo));
+      this.settle();
+    }
+  }
+
+  /** Make `level` the one on screen, keeping the camera at the same place on the ground. */
+  private install(level: Level, zoom: number, geo: GeoView | null): void {
+    const r = this.renderer!;
+    this.level = level;
+    this.zoom = zoom;
+    r.setTerrain(
+      { width: level.win.width, height: level.win.height, heights: level.heights, colour: this.colourFor(level), wrap: level.wrap, min: level.min, max: level.max },
+      this.settings.surface,
+    );
+    this.panel?.setHeightRange(level.min, level.max);
+    this.view = geo ? this.fromGeo(geo, level) : defaultView(this.box());
+  }
+
+  private colourFor(level: Level): Uint8Array | null {
+    const ramp = this.settings.ramp;
+    if (ramp === "dataset") return level.colour;
+    return colourByElevation(level.heights, level.min, level.max, ramp);
+  }
+
+  // ---- frames: texels ↔ ground -------------------------------------------------------------
+  heightScale(level = this.level): number {
+    return level ? this.settings.exaggeration / level.metresPerTexel : 1;
+  }
+
+  /** The texel offset of a sample's footprint centre: bilinear samples stand at grid points. */
+  private sampleOffset(): number {
+    return this.settings.surface === "bilinear" ? 0.5 : 0;
+  }
+
+  toGeo(v: ViewState, level: Level): GeoView {
+    const o = this.sampleOffset();
+    const [lon, lat] = texelToLonLat(level.win, v.target[0] + o, v.target[1] + o);
+    return { ...v, target: [lon, lat, v.target[2] / this.heightScale(level)], distance: v.distance * level.metresPerTexel };
+  }
+
+  fromGeo(g: GeoView, level: Level): ViewState {
+    const o = this.sampleOffset();
+    const [x, y] = lonLatToTexel(level.win, g.target[0], g.target[1]);
+    return { ...g, target: [x - o, y - o, g.target[2] * this.heightScale(level)], distance: g.distance / level.metresPerTexel };
+  }
+
+  box() {
+    const l = this.level!;
+    const s = this.heightScale();
+    return { width: l.win.width, height: l.win.height, zmin: l.min * s, zmax: l.max * s };
+  }
+
+  sceneSize(): number {
+    if (!this.level || !this.renderer) return 1000;
+    const b = this.renderer.rayBox(this.drawParams()!);
+    return Math.hypot(b.max[0], b.max[1], b.max[2] - b.min[2]);
+  }
+
+  drawParams(): DrawParams | null {
+    if (!this.view || !this.level) return null;
+    return { view: this.view, settings: this.settings, heightScale: this.heightScale() };
+  }
+
+  // ---- view ----------------------------------------------------------------------------------
+  setView(v: ViewState): void {
+    this.view = v;
+    this.requestRender();
+    this.scheduleHash();
+  }
+
+  resetView(): void {
+    if (!this.level) return;
+    const projection = this.view?.projection ?? "perspective";
+    this.setView({ ...defaultView(this.box()), projection });
+  }
+
+  toggleProjection(): void {
+    if (!this.view) return;
+    this.setView({ ...this.view, projection: this.view.projection === "perspective" ? "orthographic" : "perspective" });
+  }
+
+  private onSetting(key: keyof Settings): void {
+    const geo = this.view && this.level ? this.toGeo(this.view, this.level) : null;
+    if (key === "ramp" && this.level && this.renderer) this.renderer.setColour(this.colourFor(this.level));
+    if ((key === "exaggeration" || key === "surface") && geo && this.level) {
+      // exaggeration and the sample offset change texel coordinates: keep the ground point
+      this.view = this.fromGeo(geo, this.level);
+    }
+    this.requestRender();
+    this.scheduleHash();
+  }
+
+  // ---- hash ----------------------------------------------------------------------------------
+  private hashNow(): string {
+    const geo = this.view && this.level ? this.toGeo(this.view, this.level) : this.pendingGeo;
+    return formatHash({ dataset: this.dataset?.id ?? null, view: geo, settings: this.settings });
+  }
+
+  writeHash(): void {
+    window.clearTimeout(this.hashTimer);
+    const h = this.hashNow();
+    if (h === this.hashWritten && location.hash === h) return;
+    this.hashWritten = h;
+    history.replaceState(null, "", h === "#" ? location.pathname + location.search : h);
+  }
+
+  private scheduleHash(): void {
+    window.clearTimeout(this.hashTimer);
+    this.hashTimer = window.setTimeout(() => this.writeHash(), 150);
+  }
+
+  private onHashChange(): void {
+    if (location.hash === this.hashWritten) return;
+    const s = parseHash(location.hash);
+    Object.assign(this.settings, s.settings);
+    this.panel?.refresh();
+    if (s.dataset && s.dataset !== this.dataset?.id) {
+      void this.open(s.dataset, s.view);
+      return;
+    }
+    if (this.level && this.renderer) {
+      this.renderer.setColour(this.colourFor(this.level));
+      this.view = s.view ? this.fromGeo(s.view, this.level) : defaultView(this.box());
+    }
+    this.hashWritten = location.hash;
+    this.requestRender();
+  }
+
+  // ---- rendering -----------------------------------------------------------------------------
+  private resize(): void {
+    const dpr = window.devicePixelRatio || 1;
+    const w = Math.max(1, Math.round(this.canvas.clientWidth * dpr));
+    const h = Math.max(1, Math.round(this.canvas.clientHeight * dpr));
+    if (this.canvas.width !== w || this.canvas.height !== h) {
+      this.canvas.width = w;
+      this.canvas.height = h;
+      this.requestRender();
+    }
+  }
+
+  requestRender(): void {
+    if (this.renderQueued) return;
+    this.renderQueued = true;
+    requestAnimationFrame(() => {
+      this.renderQueued = false;
+      this.drawFrame();
+    });
+  }
+
+  /** Draw now (not waiting for an animation frame) and yield once to the event loop. */
+  renderNow(): Promise<void> {
+    this.drawFrame();
+    return new Promise((r) => setTimeout(r, 0));
+  }
+
+  private drawFrame(): void {
+    const r = this.renderer;
+    const p = this.drawParams();
+    if (!r || !p) return;
+    const info = r.draw(p);
+    this.frames++;
+    this.lastFrameMs = info.ms;
+    if (this.firstFrameMs === null) {
+      this.firstFrameMs = performance.now() - this.openStartedAt;
+      console.info(`heightcast: first frame of ${this.dataset?.name} after ${this.firstFrameMs.toFixed(0)} ms`);
+    }
+    if (this.finalLevel && this.finalFrameMs === null) this.finalFrameMs = performance.now() - this.openStartedAt;
+    el("frame-time").textContent = `${info.ms.toFixed(1)} ms · ${info.width}×${info.height} · zoom ${this.zoom}`;
+    this.updateScaleBar();
+    this.updateReadout();
+    this.settle();
+  }
+
+  private updateScaleBar(): void {
+    if (!this.view || !this.level) return;
+    // ground metres per CSS pixel at the target's depth
+    const perPx = ((2 * orthoHalfHeight(this.view)) / Math.max(1, this.canvas.clientHeight)) * this.level.metresPerTexel;
+    const want = perPx * 120;
+    const pow = 10 ** Math.floor(Math.log10(want));
+    const nice = [5, 2, 1].map((k) => k * pow).find((x) => x <= want) ?? pow;
+    el("scalebar-bar").style.width = `${Math.round(nice / perPx)}px`;
+    el("scalebar-label").textContent = nice >= 1000 ? `${nice / 1000} km` : `${nice} m`;
+  }
+
+  // ---- readouts ------------------------------------------------------------------------------
+  /** CPU ray cast through CSS pixel (x, y) of the canvas against the heights on screen. */
+  pick(x: number, y: number): Readout | null {
+    const r = this.renderer;
+    const p = this.drawParams();
+    const level = this.level;
+    if (!r || !p || !level) return null;
+    const box = r.rayBox(p);
+    const diag = Math.hypot(box.max[0], box.max[1], box.max[2] - box.min[2]);
+    const [nx, ny] = pixelToNdc(x, y, this.canvas.clientWidth, this.canvas.clientHeight);
+    const ray = rayAt(p.view, this.canvas.width / this.canvas.height, diag, nx, ny);
+    const hf: Heightfield = {
+      heights: level.heights,
+      width: level.win.width,
+      height: level.win.height,
+      scale: p.heightScale,
+      min: level.min,
+      max: level.max,
+    };
+    const hit: CpuHit | null = castRay(hf, p.settings.surface, ray.origin, ray.direction);
+    if (!hit) return null;
+    const o = this.sampleOffset();
+    const [lon, lat] = texelToLonLat(level.win, hit.position[0] + o, hit.position[1] + o);
+    const from = p.view.projection === "perspective" ? eyeOf(p.view) : ray.origin;
+    const m = level.metresPerTexel;
+    const d = [(hit.position[0] - from[0]) * m, (hit.position[1] - from[1]) * m, (hit.position[2] - from[2]) / p.heightScale];
+    if (p.view.projection === "orthographic") {
+      // distance from the eye's plane, along the view direction
+      const e = eyeOf(p.view);
+      d[0] = (hit.position[0] - e[0]) * m;
+      d[1] = (hit.position[1] - e[1]) * m;
+      d[2] = (hit.position[2] - e[2]) / p.heightScale;
+    }
+    return {
+      elevation: hit.position[2] / p.heightScale,
+      lon,
+      lat,
+      distance: Math.hypot(d[0], d[1], d[2]),
+      position: hit.position,
+      cell: hit.cell,
+    };
+  }
+
+  private updateReadout(): void {
+    const box = el<HTMLElement>("readout");
+    const c = this.cursor;
+    const rd = c ? this.pick(c.x, c.y) : null;
+    this.lastReadout = rd;
+    if (!rd) {
+      box.textContent = c && this.level ? "no terrain under the cursor" : "";
+      return;
+    }
+    const ns = rd.lat >= 0 ? "N" : "S";
+    const ew = rd.lon >= 0 ? "E" : "W";
+    const dist = rd.distance >= 10000 ? `${(rd.distance / 1000).toFixed(2)} km` : `${rd.distance.toFixed(0)} m`;
+    box.textContent =
+      `elevation ${rd.elevation.toFixed(1)} m\n` +
+      `${Math.abs(rd.lat).toFixed(5)}° ${ns}  ${Math.abs(rd.lon).toFixed(5)}° ${ew}\n` +
+      `distance ${dist}`;
+  }
+
+  // ---- screenshot ----------------------------------------------------------------------------
+  /** A PNG of the view: the canvas as it is, or rendered at `width`×`height`. */
+  async screenshotBlob(width?: number, height?: number): Promise<Blob | null> {
+    const r = this.renderer;
+    const p = this.drawParams();
+    if (!r || !p) return null;
+    let source: HTMLCanvasElement = this.canvas;
+    if (width && height && (width !== this.canvas.width || height !== this.canvas.height)) {
+      const px = r.renderOffscreen(p, width, height);
+      source = document.createElement("canvas");
+      source.width = width;
+      source.height = height;
+      source.getContext("2d")!.putImageData(new ImageData(new Uint8ClampedArray(px.buffer as ArrayBuffer), width, height), 0, 0);
+    } else {
+      this.drawFrame();
+    }
+    return new Promise((resolve) => source.toBlob(resolve, "image/png"));
+  }
+
+  async screenshot(width?: number, height?: number): Promise<void> {
+    const blob = await this.screenshotBlob(width, height);
+    if (!blob) return;
+    const a = document.createElement("a");
+    a.href = URL.createObjectURL(blob);
+    a.download = `${(this.dataset?.name ?? "heightcast").replace(/[^\w.-]+/g, "_")}.png`;
+    document.body.append(a);
+    a.click();
+    a.remove();
+    setTimeout(() => URL.revokeObjectURL(a.href), 10000);
+  }
+
+  // ---- readiness for tests -------------------------------------------------------------------
+  idle(): boolean {
+    return !this.loading && !this.renderQueued;
+  }
+
+  private settle(): void {
+    if (!this.idle()) return;
+    const w = this.idleWaiters;
+    this.idleWaiters = [];
+    for (const f of w) f();
+  }
+
+  whenIdle(): Promise<void> {
+    if (this.idle()) return Promise.resolve();
+    return new Promise((r) => this.idleWaiters.push(r));
+  }
+}
+
+const app = new App();
+app.start();
+installTestHook(app);
+
+/** `window.__heightcast`: state and read-backs, so browser tests wait on facts, not sleeps. */
+function installTestHook(a: App): void {
+  const hook = {
+    app: a,
+    state: () => ({
+      webgl2: a.renderer !== null,
+      glError: a.glError,
+      serverError: a.serverError,
+      loadError: a.loadError,
+      loading: a.loading,
+      dataset: a.dataset?.id ?? null,
+      datasetName: a.dataset?.name ?? null,
+      datasets: a.datasets.map((d) => ({ id: d.id, name: d.name, state: d.state })),
+      zoom: a.zoom,
+      finalLevel: a.finalLevel,
+      texture: a.level ? [a.level.win.width, a.level.win.height] : null,
+      maxTextureSize: a.renderer?.maxTextureSize ?? null,
+      frames: a.frames,
+      lastFrameMs: a.lastFrameMs,
+      firstFrameMs: a.firstFrameMs,
+      finalFrameMs: a.finalFrameMs,
+      view: a.view,
+      geoView: a.view && a.level ? a.toGeo(a.view, a.level) : null,
+      settings: { ...a.settings },
+      upload: a.uploader ? { state: a.uploader.state, error: a.uploader.error } : null,
+      hash: location.hash,
+      canvas: [a.canvas.width, a.canvas.height],
+    }),
+    whenIdle: () => a.whenIdle(),
+    /** Change settings (and render); resolves after the frame. */
+    set: async (s: Partial<Settings>) => {
+      const geo = a.view && a.level ? a.toGeo(a.view, a.level) : null;
+      Object.assign(a.settings, s);
+      a.panel?.refresh();
+      if (a.level && a.renderer) a.renderer.setColour(a.level && a.settings.ramp === "dataset" ? a.level.colour : a.level ? colourByElevation(a.level.heights, a.level.min, a.level.max, a.settings.ramp as "terrain") : null);
+      if (geo && a.level) a.view = a.fromGeo(geo, a.level);
+      a.writeHash();
+      await a.renderNow();
+    },
+    /** Set the view (texels) and render. */
+    setView: async (v: Partial<ViewState>) => {
+      if (!a.view) return;
+      a.view = { ...a.view, ...v };
+      a.writeHash();
+      await a.renderNow();
+    },
+    /** The canvas pixels (RGBA, top-down) as base64, after a fresh frame. */
+    capture: async () => {
+      await a.renderNow();
+      const px = a.renderer!.readPixels();
+      let s = "";
+      for (let i = 0; i < px.data.length; i += 0x8000) s += String.fromCharCode(...px.data.subarray(i, i + 0x8000));
+      return { width: px.width, height: px.height, base64: btoa(s) };
+    },
+    pick: (x: number, y: number) => a.pick(x, y),
+    readout: () => ({ text: el("readout").textContent, value: a.lastReadout }),
+    /** Max of the chain's top level vs the CPU's max of the heights (metres). */
+    chainTop: () => {
+      const r = a.renderer!;
+      const top = r.readChainLevel(r.levels).data[0];
+      return { top, cpuMax: a.level?.max ?? null, levels: r.levels };
+    },
+    screenshotSize: async (w: number, h: number) => {
+      const b = await a.screenshotBlob(w, h);
+      return b ? { type: b.type, bytes: b.size } : null;
+    },
+  };
+  (window as unknown as { __heightcast: typeof hook }).__heightcast = hook;
+}

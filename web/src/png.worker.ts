@@ -1,0 +1,27 @@
+/**
+ * Tile worker: fetch a PNG and decode it exactly (png.ts), off the main thread. Messages:
+ * in `{ id, url }`, out `{ id, width, height, rgba }` (rgba transferred) or `{ id, error, status }`.
+ */
+import { decodePng } from "./png";
+
+interface Request {
+  id: number;
+  url: string;
+  headers: Record<string, string>;
+}
+
+self.onmessage = async (ev: MessageEvent<Request>) => {
+  const { id, url, headers } = ev.data;
+  try {
+    const res = await fetch(url, { headers });
+    if (!res.ok) {
+      const text = await res.text();
+      postMessage({ id, error: `${url}: HTTP ${res.status} ${text.slice(0, 300)}`, status: res.status });
+      return;
+    }
+    const img = await decodePng(new Uint8Array(await res.arrayBuffer()));
+    (self as unknown as Worker).postMessage({ id, width: img.width, height: img.height, rgba: img.rgba }, [img.rgba.buffer]);
+  } catch (e) {
+    postMessage({ id, error: `${url}: ${(e as Error).message}`, status: 0 });
+  }
+};

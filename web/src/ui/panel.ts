@@ -1,0 +1,41 @@
+/**
+ * The settings panel (lil-gui): traversal mode, surface model, exaggeration, light, shadows,
+ * water, colour ramp, debug views. It edits a Settings object and calls `onChange`.
+ */
+import GUI from "lil-gui";
+import { DEBUG_VIEWS, LIGHTS, MODES, RAMPS, SHADOWS, SURFACES, type Settings } from "../settings";
+
+export interface Panel {
+  gui: GUI;
+  /** Refresh the controls after the settings changed elsewhere (the hash). */
+  refresh(): void;
+  /** Set the water-level slider's range (metres) to the dataset's heights. */
+  setHeightRange(min: number, max: number): void;
+}
+
+export function createPanel(container: HTMLElement, settings: Settings, onChange: (key: keyof Settings) => void): Panel {
+  // styles come from lil-gui's CSS file (imported in main.ts): injecting a <style> would break the CSP
+  const gui = new GUI({ container, title: "Render", injectStyles: false, width: 260 });
+  const changed = (key: keyof Settings) => () => onChange(key);
+  gui.add(settings, "mode", [...MODES]).name("traversal").onChange(changed("mode"));
+  gui.add(settings, "surface", [...SURFACES]).name("surface model").onChange(changed("surface"));
+  gui.add(settings, "exaggeration", 0.1, 20, 0.1).name("vertical exaggeration").onChange(changed("exaggeration"));
+  const light = gui.addFolder("Light");
+  light.add(settings, "light", [...LIGHTS]).name("kind").onChange(changed("light"));
+  light.add(settings, "sunAzimuth", 0, 360, 1).name("sun azimuth °").onChange(changed("sunAzimuth"));
+  light.add(settings, "sunElevation", 1, 90, 1).name("sun elevation °").onChange(changed("sunElevation"));
+  light.add(settings, "shadows", [...SHADOWS]).name("shadows").onChange(changed("shadows"));
+  const water = gui.addFolder("Water");
+  water.add(settings, "water").name("on").onChange(changed("water"));
+  const level = water.add(settings, "waterLevel", 0, 1000, 0.5).name("level (m)").onChange(changed("waterLevel"));
+  gui.add(settings, "ramp", [...RAMPS]).name("colour ramp").onChange(changed("ramp"));
+  gui.add(settings, "debug", [...DEBUG_VIEWS]).name("debug view").onChange(changed("debug"));
+  return {
+    gui,
+    refresh: () => gui.controllersRecursive().forEach((c) => c.updateDisplay()),
+    setHeightRange: (min, max) => {
+      level.min(Math.floor(min)).max(Math.ceil(max)).step(Math.max(0.01, (max - min) / 500));
+      level.updateDisplay();
+    },
+  };
+}
