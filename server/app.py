@@ -288,4 +288,5 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(CORSMiddleware, allow_origins=["*"], allow_methods=["GET"],
                        allow_headers=["Authorization", "If-None-Match"], expose_headers=["ETag"],
                        max_age=600)
+    app.add_middleware(tiles.TileFastPath, state=state)  # outermost: cached tiles skip the rest
     return app

@@ -152,3 +152,51 @@ async def thumbnail(request: Request, dataset_id: str):
             responses={200: {"content": {"model/vnd.usdz+zip": {}}}, 404: NOT_FOUND})
 async def export_usdz(request: Request, dataset_id: str):
     return _file(request, dataset_id, "export.usdz", "model/vnd.usdz+zip", "USDZ export")
+
+
+class TileFastPath:
+    """ASGI middleware answering cached tile GETs before routing (the hot path of a map client).
+
+    Only a cache hit of ``GET /api/datasets/{id}/{height|color}/{z}/{x}/{y}.png`` is answered here,
+    with exactly the headers the routed handler gives (ETag, Cache-Control, CORS, nosniff, 304);
+    everything else — misses, auth failures, other paths — goes on to the application unchanged.
+    """
+
+    def __init__(self, app, state):
+        self.app = app
+        self.state = state
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http" or scope["method"] != "GET":
+            return await self.app(scope, receive, send)
+        path: str = scope["path"]
+        parts = path.split("/")  # "", "api", "datasets", id, layer, z, x, "y.png"
+        if (len(parts) != 8 or parts[1] != "api" or parts[2] != "datasets" or parts[4] not in ("height", "color")
+                or not parts[7].endswith(".png")):
+            return await self.app(scope, receive, send)
+        try:
+            key = (parts[3], parts[4], int(parts[5]), int(parts[6]), int(parts[7][:-4]))
+        except ValueError:
+            return await self.app(scope, receive, send)
+        hit = self.state.tiles.get(key)
+        if hit is None or key[0] not in self.state.folders:
+            return await self.app(scope, receive, send)
+        headers = dict(scope["headers"]) if len(scope["headers"]) < 64 else {}
+        if self.state.settings.private:
+            auth = headers.get(b"authorization")
+            if not bearer_ok(auth.decode("latin-1") if auth else None, self.state.token):
+                return await self.app(scope, receive, send)
+        data, etag = hit
+        out = [(b"etag", etag.encode()), (b"cache-control", _cache_control(self.state).encode()),
+               (b"x-content-type-options", b"nosniff")]
+        if b"origin" in headers:
+            out.append((b"access-control-allow-origin", b"*"))
+            out.append((b"access-control-expose-headers", b"ETag"))
+        inm = headers.get(b"if-none-match")
+        if inm is not None and _matches(inm.decode("latin-1"), etag):
+            await send({"type": "http.response.start", "status": 304, "headers": out})
+            await send({"type": "http.response.body", "body": b""})
+            return
+        out += [(b"content-type", b"image/png"), (b"content-length", str(len(data)).encode())]
+        await send({"type": "http.response.start", "status": 200, "headers": out})
+        await send({"type": "http.response.body", "body": data})

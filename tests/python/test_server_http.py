@@ -175,7 +175,12 @@ def test_declared_oversize_upload_is_413_before_reading(server):
                    f"{server.token}\r\nContent-Type: application/octet-stream\r\nContent-Length: "
                    f"{3 << 30}\r\n\r\n").encode())
         s.settimeout(10)
-        reply = s.recv(65536)
+        reply = b""
+        while b"\r\n\r\n" not in reply or not reply.rstrip().endswith(b"}"):
+            chunk = s.recv(65536)
+            if not chunk:
+                break
+            reply += chunk
     assert reply.startswith(b"HTTP/1.1 413") and b"limit" in reply
 
 
