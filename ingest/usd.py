@@ -68,6 +68,8 @@ class ExportReport:
     dropped_posts: valid posts no triangle covers (each triangle around them touched a void).
     exaggeration: the vertical factor applied to heights.
     seconds: wall time of the export.
+    timings: seconds per stage: load (read / mosaic + colour), decimate, frame (LocalCartesian,
+        normals, colours), write (texture + stage), package (usdz only).
     """
 
     path: Path
@@ -83,6 +85,7 @@ class ExportReport:
     dropped_posts: int
     exaggeration: float
     seconds: float
+    timings: dict[str, float]
 
     def to_json(self) -> dict:
         d = dict(self.__dict__)
@@ -211,8 +214,14 @@ def load_terrain(source, *, zoom: int | None = None, exaggeration: float = 1.0) 
         return terrain_from_tileset(TileSet(path), zoom, exaggeration)
     if not path.is_file():
         raise UnsupportedInputError(f"no such file or tile set folder: {path}")
-    from .sources import open_grid
+    try:
+        from .sources import open_grid
+    except ModuleNotFoundError as exc:  # team reader's dispatcher not landed: USGS DEM only
+        if exc.name != "ingest.sources":
+            raise
+        from . import usgsdem
 
+        return terrain_from_grid(usgsdem.read(path).to_grid(), exaggeration)
     return terrain_from_grid(open_grid(path), exaggeration)
 
 
@@ -341,13 +350,23 @@ def export_usd(input_path_or_tileset, out_path, *, max_vertices: int | None = No
     if max_vertices is None and max_error is None:
         max_vertices = DEFAULT_MAX_VERTICES
 
+    timings: dict[str, float] = {}
+    mark = [t0]
+
+    def lap(name: str) -> None:
+        now = time.perf_counter()
+        timings[name] = now - mark[0]
+        mark[0] = now
+
     terrain = load_terrain(input_path_or_tileset, zoom=zoom, exaggeration=exaggeration)
+    lap("load")
     rs, cs = _crop(terrain.heights)
     heights = terrain.heights[rs, cs]
     colour = terrain.colour[rs, cs]
     mesh = decimate.simplify(heights, max_error=max_error, max_vertices=max_vertices)
     if mesh.triangles.shape[0] == 0:
         raise UsdExportError("the terrain has no triangle without a void (every post is next to one)")
+    lap("decimate")
 
     rows, cols = heights.shape
     e, n, u = terrain.to_local(mesh.rows + rs.start, mesh.cols + cs.start, mesh.heights)
@@ -355,6 +374,7 @@ def export_usd(input_path_or_tileset, out_path, *, max_vertices: int | None = No
     st = np.stack([(mesh.cols + 0.5) / cols, 1.0 - (mesh.rows + 0.5) / rows], axis=1).astype(np.float32)
     display = _srgb_to_linear(colour[mesh.rows, mesh.cols, :3]).astype(np.float32)
     normals = _vertex_normals(points.astype(np.float64), mesh.triangles)
+    lap("frame")
 
     texture_name = (out.stem + "_colour.png") if suffix != ".usdz" else "colour.png"
     metadata = {
@@ -378,13 +398,16 @@ def export_usd(input_path_or_tileset, out_path, *, max_vertices: int | None = No
             layer = Path(tmp) / (out.stem + ".usdc")
             write_png(Path(tmp) / texture_name, colour)
             _write_stage(layer, texture_name, points, mesh.triangles, st, display, normals, metadata)
+            lap("write")
             partial = out.with_name(out.name + ".partial.usdz")
             if not UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(layer)), str(partial)):
                 raise UsdExportError(f"UsdUtils could not package {out}")
             partial.replace(out)
+            lap("package")
     else:
         write_png(out.with_name(texture_name), colour)
         _write_stage(out, texture_name, points, mesh.triangles, st, display, normals, metadata)
+        lap("write")
 
     lo, hi = points.min(axis=0), points.max(axis=0)
     return ExportReport(
@@ -393,4 +416,4 @@ def export_usd(input_path_or_tileset, out_path, *, max_vertices: int | None = No
         extent=(tuple(float(v) for v in lo), tuple(float(v) for v in hi)), grid_shape=(rows, cols),
         window=(rs.start, cs.start),
         dropped_posts=mesh.dropped_posts, exaggeration=float(exaggeration),
-        seconds=time.perf_counter() - t0)
+        seconds=time.perf_counter() - t0, timings=timings)

@@ -152,3 +152,36 @@ def test_bad_requests_name_the_offending_value(usgsdem_dir):
         decimate.simplify(h, max_vertices=3_000, max_error=0.5)
     with pytest.raises(IngestError, match=r"\(5,\)"):
         decimate.simplify(np.zeros(5))
+
+
+def test_splits_at_least_where_mapbox_martini_does(usgsdem_dir):
+    """Our per-triangle error is exact, Martini's a lower estimate of it: at one threshold our
+    mesh holds every vertex of pymartini's (an independent port of Mapbox's Martini), and
+    pymartini's mesh can exceed the threshold where ours never does."""
+    import importlib.util
+
+    from conftest import require
+
+    require(importlib.util.find_spec("pymartini") is not None, "pymartini not installed (pip install pymartini)")
+    from pymartini import Martini
+
+    win = _sf_heights(usgsdem_dir)[100:357, 60:317].astype(np.float32)
+    tile = Martini(257).create_tile(win)
+    over = []
+    for t in (1.0, 5.0, 20.0):
+        verts, tris = tile.get_mesh(t)
+        verts = verts.reshape(-1, 2).astype(np.int64)  # (x = column, y = row)
+        mesh = decimate.simplify(win, max_error=t)
+        ours = set(zip(mesh.cols.tolist(), mesh.rows.tolist()))
+        theirs = set(zip(verts[:, 0].tolist(), verts[:, 1].tolist()))
+        assert theirs <= ours
+        peer = decimate.Simplified(rows=verts[:, 1].astype(np.int32), cols=verts[:, 0].astype(np.int32),
+                                   heights=win[verts[:, 1], verts[:, 0]].astype(np.float64),
+                                   triangles=tris.reshape(-1, 3).astype(np.int32), max_error=0.0,
+                                   threshold=t, dropped_posts=0, depth=0, levels=0)
+        z = _mesh_at_posts(peer, win.shape)
+        over.append(np.nanmax(np.abs(z - win)) / t)
+        ours_z = _mesh_at_posts(mesh, win.shape)
+        assert np.nanmax(np.abs(ours_z - win)) <= t + 1e-6
+    print("pymartini measured error / threshold:", over)
+    assert max(over) > 1.0  # Martini's estimate is exceeded somewhere: why ours is exact
