@@ -31,6 +31,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from . import auth
 from .catalogue import Catalogue, Job
+from .probe import Prober
 from .ratelimit import RateLimiter
 from .settings import Settings
 from .worker import Supervisor
@@ -94,6 +95,7 @@ class ServerState:
         self.tiles = TileCache(settings.tile_cache_bytes)
         self.folders: dict[str, Path] = {}  # published dataset id -> folder (a cache of the catalogue)
         self.event_streams = 0
+        self.prober = Prober()
         self.supervisor = Supervisor(
             self.catalogue, self.data_dir, workers=settings.workers,
             job_timeout_s=settings.job_timeout_s, max_rss_bytes=settings.worker_max_rss_bytes,
@@ -251,10 +253,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI):
         state.recover()
         state.supervisor.start()
+        state.prober.warm()
         try:
             yield
         finally:
             state.supervisor.stop()
+            state.prober.close()
 
     app = FastAPI(title="heightcast", version="0.1.0", lifespan=lifespan,
                   description="Heightfield tile sets: upload elevation files, follow their ingest "

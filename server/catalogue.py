@@ -44,6 +44,7 @@ CREATE TABLE IF NOT EXISTS jobs (
     error        TEXT,
     input        TEXT,                 -- the uploaded file relative to the data folder
     attempts     INTEGER NOT NULL DEFAULT 0,
+    worker_pid   INTEGER,              -- the process running it (operators, tests; not in the API)
     created      REAL NOT NULL,
     started      REAL,
     finished     REAL
@@ -76,6 +77,7 @@ class Job:
     error: str | None
     input: str | None
     attempts: int
+    worker_pid: int | None
     created: float
     started: float | None
     finished: float | None
@@ -227,6 +229,9 @@ class Catalogue:
             " message='started' WHERE id=(SELECT id FROM jobs WHERE state='queued'"
             " ORDER BY created, id LIMIT 1) RETURNING *", (time.time(),)).fetchone()
         return _job(row)
+
+    def set_worker(self, job_id: str, pid: int | None) -> None:
+        self._write("UPDATE jobs SET worker_pid=? WHERE id=?", (pid, job_id))
 
     def set_progress(self, job_id: str, fraction: float, message: str) -> None:
         fraction = min(1.0, max(0.0, float(fraction)))

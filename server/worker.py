@@ -280,6 +280,7 @@ class Supervisor:
                         payload["name"] = ds.name if ds else None
                         payload["folder"] = ds.folder if ds else None
                     slot.job, slot.started = job, time.monotonic()
+                    self.catalogue.set_worker(job.id, slot.proc.pid)
                     self._changed()
                     try:
                         slot.conn.send(("job", payload))

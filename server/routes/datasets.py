@@ -108,6 +108,7 @@ UPLOAD_BODY = {
                         400: {"description": "empty or malformed body"}, 401: {"description": "no token"},
                         413: {"description": "larger than the upload limit"},
                         415: {"description": "not a USGS DEM, GeoTIFF or heightmap image"},
+                        422: {"description": "sniffed as supported, but the reader refuses it"},
                         429: {"description": "too many writes"}})
 async def upload(request: Request,
                  filename: str | None = Query(None, max_length=255, description="the original file name"),
@@ -127,6 +128,10 @@ async def upload(request: Request,
         raise HTTPException(exc.status, exc.message) from None
     except ClientDisconnect:
         raise HTTPException(400, "the client went away before the upload was complete") from None
+    problem = await state.prober.check(up.path, up.kind)
+    if problem is not None:
+        up.path.unlink(missing_ok=True)
+        raise HTTPException(422, f"{uploads.KIND_NAMES[up.kind]} that ingest cannot read: {problem}")
     display = _clean_name(name) or _clean_name(up.fields.get("name"))
     if display is None and up.filename:
         display = _clean_name(os.path.splitext(os.path.basename(up.filename.replace("\\", "/")))[0])

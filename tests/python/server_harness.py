@@ -108,7 +108,7 @@ class ServerProcess:
             self._log = None
 
     def worker_pids(self) -> list[int]:
-        """The server's ingest worker processes (spawned multiprocessing children)."""
+        """The server's spawned children: its ingest workers and its upload prober."""
         out = []
         for child in psutil.Process(self.proc.pid).children(recursive=False):
             try:

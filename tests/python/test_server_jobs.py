@@ -42,15 +42,16 @@ def test_killed_worker_fails_its_job_and_the_server_keeps_serving(slow):
     with slow.client() as c:
         job_id = queue_test_job(slow)
         wait_state(slow, c, job_id, ("running",))
-        [pid] = slow.worker_pids()
+        pid = Catalogue(slow.data_dir / "catalogue.sqlite").job(job_id).worker_pid
+        assert pid in slow.worker_pids()
         os.kill(pid, signal.SIGKILL)
         job = wait_state(slow, c, job_id, ("done", "failed"))
         assert job["state"] == "failed" and "killed by SIGKILL" in job["error"], job
         assert c.get("/api/datasets").status_code == 200
         deadline = time.monotonic() + 20
-        while time.monotonic() < deadline and not (slow.worker_pids() and slow.worker_pids() != [pid]):
+        while time.monotonic() < deadline and len(slow.worker_pids()) < 2:  # the worker and the prober
             time.sleep(0.1)
-        assert slow.worker_pids() and pid not in slow.worker_pids()  # replaced
+        assert len(slow.worker_pids()) == 2 and pid not in slow.worker_pids()  # replaced
 
 
 def test_restart_requeues_the_running_job_and_keeps_the_catalogue(slow):
