@@ -73,6 +73,7 @@ class RenderResult:
     exhausted: np.ndarray   # bool H x W: a traversal ran out of its iteration budget
     water: np.ndarray       # bool H x W: the view ray met the water plane before the terrain
     light: np.ndarray       # float32 H x W: light visibility at the hit (1 lit, 0 shadowed), 1e-3 steps
+    drawn: np.ndarray       # bool H x W: the box covered the pixel (else origin/direction from numpy)
     scene: Scene
     gl_renderer: str
     seconds: float          # wall time of the draw + readback
@@ -343,6 +344,12 @@ def upload_colour(colour: np.ndarray | None, shape: tuple[int, int]) -> int:
     return tex
 
 
+def draw_box(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """The box drawn: the ray box padded so that no pixel along its silhouette is lost (texels)."""
+    margin = 0.01 * float(np.max(scene.box_max - scene.box_min)) + 0.5
+    return scene.box_min - margin, scene.box_max + margin
+
+
 def set_raycast_uniforms(prog, scene: Scene, cam: Camera, size: tuple[int, int], vp: np.ndarray,
                          has_colour: bool, debug: str, heat_max: float) -> bool:
     """Every uniform of raycast.fragment.glsl / box.vertex.glsl; returns whether the eye is inside."""
@@ -350,8 +357,7 @@ def set_raycast_uniforms(prog, scene: Scene, cam: Camera, size: tuple[int, int],
 
     f32 = lambda m: np.ascontiguousarray(m.astype(np.float32))  # noqa: E731
     rows, cols = scene.heights.shape
-    margin = 0.01 * float(np.max(scene.box_max - scene.box_min)) + 0.5
-    draw_min, draw_max = scene.box_min - margin, scene.box_max + margin
+    draw_min, draw_max = draw_box(scene)
     u = prog.loc
     gl.glUniform1i(u("uHeights"), 0)
     gl.glUniform1i(u("uMaxMip"), 1)
@@ -445,7 +451,7 @@ def render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict, 
         gl.glClearBufferfv(gl.GL_COLOR, 3, np.zeros(4, np.float32))
         gl.glClearBufferfv(gl.GL_DEPTH, 0, np.ones(1, np.float32))
 
-        vp = view_projection(cam, (width, height), scene.box_min, scene.box_max)
+        vp = view_projection(cam, (width, height), *draw_box(scene))
         gl.glUseProgram(r.raycast.handle)
         inside = set_raycast_uniforms(r.raycast, scene, cam, (width, height), vp, colour is not None,
                                       debug, heat_max or 8.0 * max(scene.levels, 1) * (4 if surface == "bilinear" else 1))
@@ -497,7 +503,7 @@ def render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict, 
         exhausted=drawn & ((flags >> 1) & 1).astype(bool),
         water=drawn & ((flags >> 2) & 1).astype(bool),
         light=np.where(drawn, (flags >> 3) / 1000.0, 1.0).astype(np.float32),
-        scene=scene, gl_renderer=r.ctx.renderer, seconds=seconds,
+        drawn=drawn, scene=scene, gl_renderer=r.ctx.renderer, seconds=seconds,
     )
 
 

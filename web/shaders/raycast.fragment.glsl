@@ -278,6 +278,7 @@ Hit traverseMaxMip(Ray r, float t0, float t1, int want, bool pen) {
 
 // want: occluders to find before stopping (1 for view rays and hard shadows); pen: penumbra.
 Hit traverse(Ray r, float t0, float t1, int want, bool pen) {
+    if (any(lessThanEqual(uCells, ivec2(0)))) return noHit();   // e.g. a 1 x N map, bilinear
     if (uMode == 0) return traverseClassic(r, t0, t1, want);
     if (uMode == 1) return traverseDDA(r, t0, t1, want, pen);
     return traverseMaxMip(r, t0, t1, want, pen);

@@ -1,0 +1,74 @@
+"""The GPU reduction pass builds the max chain: each texel the max of its 2x2 children."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from render_cases import gl_context_or_skip, plateaus, smooth_with_holes, strip
+from server.headless import render as R
+
+VOID = float(R.VOID_HEIGHT)
+
+
+def cpu_chain(tex: np.ndarray, surface: str, cells, chain_size, levels, wrap=False) -> list[np.ndarray]:
+    """The max chain in numpy (texture order, VOID for holes)."""
+    h = np.where(np.isfinite(tex), tex, np.nan).astype(np.float64)
+    rows, cols = h.shape
+    cx, cy = cells
+    if surface == "voxel":
+        leaf = h[:cy, :cx]
+    else:
+        yy, xx = np.mgrid[0:cy, 0:cx]
+        def at(dx, dy):
+            x, y = xx + dx, yy + dy
+            if wrap:
+                x, y = x % cols, y % rows
+            return h[y, x]
+        c = np.stack([at(0, 0), at(1, 0), at(0, 1), at(1, 1)])
+        leaf = np.where(np.isnan(c).any(axis=0), np.nan, np.nanmax(np.where(np.isnan(c), -np.inf, c), axis=0))
+    px, py = chain_size
+    level = np.full((py, px), -np.inf)
+    level[:cy, :cx] = np.where(np.isnan(leaf), -np.inf, leaf)
+    out = [level]
+    for _ in range(levels):
+        a = out[-1]
+        if a.shape[0] > 1:
+            a = np.maximum(a[0::2], a[1::2])
+        if a.shape[1] > 1:
+            a = np.maximum(a[:, 0::2], a[:, 1::2])
+        out.append(a)
+    return [np.where(np.isinf(a), VOID, a).astype(np.float32) for a in out]
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("surface", ["voxel", "bilinear"])
+@pytest.mark.parametrize("name,h", [("holes", smooth_with_holes(37, 23)), ("plateaus", plateaus(64)), ("strip", strip(97))])
+def test_gpu_max_chain_matches_numpy(surface, name, h):
+    gl_context_or_skip()
+    cam = {"eye": [0, 0, 50], "target": [1, 1, 0]}
+    scene = R.make_scene(h, cam, mode="maxmip", surface=surface)
+    R.renderer()
+    htex = R.upload_heights(scene)
+    chain = R.build_maxmip(scene, htex)
+    got = R.read_chain(scene, chain)
+    want = cpu_chain(scene.heights, surface, scene.cells, scene.chain_size, scene.levels)
+    assert len(got) == len(want) == scene.levels + 1
+    for k, (g, w) in enumerate(zip(got, want)):
+        assert g.shape == w.shape, (name, k)
+        np.testing.assert_array_equal(g, w, err_msg=f"{name} {surface} level {k}")
+    top = np.float32(np.nanmax(h)) if min(scene.cells) > 0 else np.float32(VOID)  # 1 x N bilinear: no cells
+    assert got[-1].shape == (1, 1) and got[-1][0, 0] == top
+
+
+@pytest.mark.gl
+def test_wrapped_bilinear_chain_uses_the_opposite_edge():
+    gl_context_or_skip()
+    h = np.zeros((8, 8), np.float32)
+    h[0, 0] = 5.0          # north-west corner sample: texture row 7, column 0
+    scene = R.make_scene(h, {"eye": [0, 0, 50], "target": [1, 1, 0]}, mode="maxmip", surface="bilinear", wrap=True)
+    htex = R.upload_heights(scene)
+    got = R.read_chain(scene, R.build_maxmip(scene, htex))
+    want = cpu_chain(scene.heights, "bilinear", scene.cells, scene.chain_size, scene.levels, wrap=True)
+    np.testing.assert_array_equal(got[0], want[0])
+    # cells touching sample (x=0, y=7) include the wrapped ones at x = 7 and y = 7
+    assert got[0][7, 7] == 5.0 and got[0][6, 7] == 5.0 and got[0][7, 0] == 5.0

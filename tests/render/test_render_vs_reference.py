@@ -1,0 +1,101 @@
+"""GPU hits against the CPU reference ray caster, pixel by pixel.
+
+For dda and maxmip, both surface models, orthographic and perspective cameras, grazing views and a
+camera inside the box, on synthetic, adversarial and real maps: hit or miss agrees on every pixel and
+hit points agree within 1e-3 texel. Pixels whose reference answer flips when the ray origin moves by
+2e-4 texel sideways (knife edges a float32 renderer cannot decide) are excluded and counted; they
+must stay under 1 % of the image. classic is expected to differ: the test reports by how much.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import render_cases as rc
+from conftest import require
+from server.headless import reference as ref
+from server.headless import render as R
+
+SIZE = (96, 72)
+POS_TOL = 1e-3
+
+
+def _maps():
+    out = [("holes", rc.smooth_with_holes(), False), ("spikes", rc.spikes(), False), ("walls", rc.walls(), False),
+           ("plateaus", rc.plateaus(), False), ("strip", rc.strip(), False), ("fractal_wrap", rc.fractal(64), True)]
+    return out
+
+
+MAPS = _maps()
+CAMERAS = ["perspective", "ortho", "grazing", "inside"]
+
+
+def compare(h, cam, mode, surface, wrap=False):
+    """Render, trace the same rays on the CPU, return (result, reference, stats dict)."""
+    r = R.render(h, None, cam, mode=mode, surface=surface, size=SIZE, wrap=wrap)
+    s = r.scene
+    v = ref.view_reference(r.heights, surface, r.origin, r.direction, s.box_min, s.box_max, wrap=wrap)
+    gh = r.hit.ravel()
+    ok = ~v.ambiguous
+    both = gh & v.hit & ok
+    err = np.linalg.norm(r.position.reshape(-1, 3)[both].astype(np.float64) - v.position[both], axis=1)
+    stats = {
+        "pixels": gh.size, "ambiguous": int(v.ambiguous.sum()), "gpu_hits": int(gh.sum()),
+        "ref_hits": int(v.hit.sum()), "hit_mismatch": int(((gh != v.hit) & ok).sum()),
+        "max_pos_err": float(err.max()) if err.size else 0.0,
+        "pos_err_over_tol": int((err > POS_TOL).sum()), "exhausted": int(r.exhausted.sum()),
+        "mean_fetches": float(r.fetches.mean()),
+    }
+    return r, v, stats
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("surface", ["voxel", "bilinear"])
+@pytest.mark.parametrize("mode", ["dda", "maxmip"])
+@pytest.mark.parametrize("camera", CAMERAS)
+@pytest.mark.parametrize("name,h,wrap", MAPS, ids=[m[0] for m in MAPS])
+def test_exact_modes_match_reference(name, h, wrap, camera, mode, surface):
+    rc.gl_context_or_skip()
+    cam = rc.cameras_for(h)[camera]
+    r, v, st = compare(h, cam, mode, surface, wrap)
+    assert st["exhausted"] == 0, st
+    assert st["ambiguous"] <= 0.01 * st["pixels"], st
+    assert st["hit_mismatch"] == 0, st
+    assert st["pos_err_over_tol"] == 0, st
+    if not (name == "strip" and surface == "bilinear"):    # a 1 x N map has no bilinear cells
+        assert st["ref_hits"] > min(0.02 * st["pixels"], 50), f"view sees almost no terrain: {st}"
+    else:
+        assert st["ref_hits"] == 0 and st["gpu_hits"] == 0
+
+
+@pytest.mark.gl
+def test_maxmip_matches_reference_on_san_francisco(usgsdem_dir):
+    rc.gl_context_or_skip()
+    h = rc.san_francisco()
+    require(h is not None, f"{rc.SF_NPY} (GDAL's reading of San_Fran_North.dem)")
+    assert np.isnan(h).any(), "the crop should include part of the void collar"
+    for camera in ("perspective", "grazing", "inside"):
+        for surface in ("voxel", "bilinear"):
+            _, _, st = compare(h, rc.cameras_for(h)[camera], "maxmip", surface)
+            assert st["exhausted"] == 0 and st["hit_mismatch"] == 0 and st["pos_err_over_tol"] == 0, (camera, surface, st)
+            assert st["ambiguous"] <= 0.01 * st["pixels"], st
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("surface", ["voxel", "bilinear"])
+def test_classic_differs_from_reference_and_reports_by_how_much(surface, record_property, capsys):
+    rc.gl_context_or_skip()
+    h = rc.spikes()
+    rows = []
+    for camera in ("perspective", "grazing"):
+        _, _, st = compare(h, rc.cameras_for(h)[camera], "classic", surface)
+        share = st["hit_mismatch"] / st["pixels"]
+        rows.append((camera, share, st["max_pos_err"]))
+        record_property(f"classic_{surface}_{camera}_hit_mismatch_share", share)
+        record_property(f"classic_{surface}_{camera}_max_pos_err_texels", st["max_pos_err"])
+    with capsys.disabled():
+        for camera, share, err in rows:
+            print(f"\nclassic/{surface}/{camera}: {100 * share:.2f}% of pixels hit/miss differ, "
+                  f"max hit-point error {err:.3g} texels")
+    # the reference can tell: the fixed step misses thin spikes somewhere
+    assert any(share > 0 or err > POS_TOL for _, share, err in rows)
