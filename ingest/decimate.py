@@ -50,8 +50,8 @@ class Hierarchy:
     level_errors: per hierarchy level (0 = the two root triangles, 2k - 1 the last with a post at
         the hypotenuse midpoint), the exact error of each triangle of the level (metres, inf
         when a void lies in it), in the order ``children(level) = left halves + right halves``.
-    level_mids, level_left, level_right: per level, the flat post index of each triangle's
-        hypotenuse midpoint and of its left and right children's midpoints.
+    level_mids: per level, the flat post index (int32) of each triangle's hypotenuse midpoint
+        (the children of triangle i of level L are i and i + n_L of level L + 1).
     level_of: int8 (size*size,) the level at which each post is a midpoint (-1 at the corners).
     rows, cols: the unpadded grid's shape.
     """
@@ -60,8 +60,6 @@ class Hierarchy:
     heights: np.ndarray
     level_errors: list[np.ndarray]
     level_mids: list[np.ndarray]
-    level_left: list[np.ndarray]
-    level_right: list[np.ndarray]
     level_of: np.ndarray
     rows: int
     cols: int
@@ -86,7 +84,9 @@ class Hierarchy:
             for lvl in range(depth - 1, -1, -1):
                 e = self.level_errors[lvl]
                 if lvl < depth - 1:
-                    e = np.maximum(e, np.maximum(errors[self.level_left[lvl]], errors[self.level_right[lvl]]))
+                    child = errors[self.level_mids[lvl + 1]]
+                    n = e.shape[0]
+                    e = np.maximum(e, np.maximum(child[:n], child[n:]))
                 # The two triangles of a diamond share the midpoint: the larger error decides for both.
                 np.maximum.at(errors, self.level_mids[lvl], e)
             self._errors[depth] = errors
@@ -228,18 +228,17 @@ def build_hierarchy(heights: np.ndarray) -> Hierarchy:
     # Levels 0 .. 2k-1 have a post at their hypotenuse midpoint; level 2k (one-post legs) does not.
     levels = 2 * int(np.log2(tile))
     tris = _roots(tile)
-    level_errors, mids, lefts, rights = [], [], [], []
+    level_errors, mids = [], []
+    index = np.int32 if size * size < 2**31 else np.int64
     level_of = np.full(size * size, -1, dtype=np.int8)
     for lvl in range(levels):
         ax, ay, bx, by, cx, cy = tris
         level_errors.append(_level_errors(h, size, *tris))
-        mids.append(((ay + by) >> 1) * size + ((ax + bx) >> 1))
-        lefts.append(((ay + cy) >> 1) * size + ((ax + cx) >> 1))
-        rights.append(((by + cy) >> 1) * size + ((bx + cx) >> 1))
+        mids.append((((ay + by) >> 1) * size + ((ax + bx) >> 1)).astype(index))
         level_of[mids[-1]] = lvl
         tris = _children(*tris)
-    return Hierarchy(size=size, heights=h, level_errors=level_errors, level_mids=mids, level_left=lefts,
-                     level_right=rights, level_of=level_of, rows=rows, cols=cols)
+    return Hierarchy(size=size, heights=h, level_errors=level_errors, level_mids=mids,
+                     level_of=level_of, rows=rows, cols=cols)
 
 
 def threshold_for_budget(hier: Hierarchy, max_vertices: int) -> tuple[float, int]:
