@@ -5,6 +5,7 @@
 // Angles are degrees, lengths metres, throughout; (a, f) name the ellipsoid: equatorial radius
 // in metres and flattening.
 #include "common.hpp"
+#include "krueger.hpp"
 
 #include <nanobind/stl/pair.h>
 #include <nanobind/stl/tuple.h>
@@ -49,9 +50,10 @@ double utm_central_meridian(int zone) {
 }
 
 // Transverse Mercator forward: lon/lat (degrees) -> easting/northing (metres) with false origin
-// at (lon0, lat0).
+// at (lon0, lat0). reference=false runs the inlined Krüger series (krueger.hpp, GeographicLib's
+// algorithm, 4-6x faster); reference=true calls GeographicLib::TransverseMercator per point.
 Pair tm_forward(double a, double f, double k0, double lon0, double fe, double fn, InArray lon, InArray lat,
-                double lat0) {
+                double lat0, bool reference) {
   check_same_length(lon.shape(0), lat.shape(0), "tm_forward");
   const size_t n = lon.shape(0);
   double *x, *y;
@@ -59,13 +61,17 @@ Pair tm_forward(double a, double f, double k0, double lon0, double fe, double fn
   const double* lo = lon.data();
   const double* la = lat.data();
   const GeographicLib::TransverseMercator tm(a, f, k0);
+  const geo::KruegerTM fast(a, f, k0);
   double x0 = 0, y0 = 0;
   if (lat0 != 0) tm.Forward(lon0, lat0, lon0, x0, y0);  // y0: scaled meridian arc to lat0
   {
     nb::gil_scoped_release release;
     parallel_for(n, [&](size_t b, size_t e) {
       for (size_t i = b; i < e; ++i) {
-        tm.Forward(lon0, la[i], lo[i], x[i], y[i]);
+        if (reference)
+          tm.Forward(lon0, la[i], lo[i], x[i], y[i]);
+        else
+          fast.Forward(lon0, la[i], lo[i], x[i], y[i]);
         x[i] += fe;
         y[i] += fn - y0;
       }
@@ -76,7 +82,7 @@ Pair tm_forward(double a, double f, double k0, double lon0, double fe, double fn
 
 // Transverse Mercator reverse: easting/northing (metres) with false origin -> lon/lat (degrees).
 Pair tm_reverse(double a, double f, double k0, double lon0, double fe, double fn, InArray x, InArray y,
-                double lat0) {
+                double lat0, bool reference) {
   check_same_length(x.shape(0), y.shape(0), "tm_reverse");
   const size_t n = x.shape(0);
   double *lon, *lat;
@@ -84,12 +90,18 @@ Pair tm_reverse(double a, double f, double k0, double lon0, double fe, double fn
   const double* xi = x.data();
   const double* yi = y.data();
   const GeographicLib::TransverseMercator tm(a, f, k0);
+  const geo::KruegerTM fast(a, f, k0);
   double x0 = 0, y0 = 0;
   if (lat0 != 0) tm.Forward(lon0, lat0, lon0, x0, y0);
   {
     nb::gil_scoped_release release;
     parallel_for(n, [&](size_t b, size_t e) {
-      for (size_t i = b; i < e; ++i) tm.Reverse(lon0, xi[i] - fe, yi[i] - fn + y0, lat[i], lon[i]);
+      for (size_t i = b; i < e; ++i) {
+        if (reference)
+          tm.Reverse(lon0, xi[i] - fe, yi[i] - fn + y0, lat[i], lon[i]);
+        else
+          fast.Reverse(lon0, xi[i] - fe, yi[i] - fn + y0, lat[i], lon[i]);
+      }
     });
   }
   return {lono, lato};
@@ -254,26 +266,28 @@ NB_MODULE(_geo, m) {
   m.def("get_threads", &geo::thread_count, "Threads a call uses now.");
 
   m.def("tm_forward", &tm_forward, "a"_a, "f"_a, "k0"_a, "lon0"_a, "false_easting"_a, "false_northing"_a,
-        "lon"_a, "lat"_a, "lat0"_a = 0.0,
+        "lon"_a, "lat"_a, "lat0"_a = 0.0, "reference"_a = false,
         "Transverse Mercator forward on the ellipsoid (a metres, flattening f): lon/lat degrees -> x/y metres,\n"
-        "false origin (false_easting, false_northing) at (lon0, lat0).");
+        "false origin (false_easting, false_northing) at (lon0, lat0). reference=True: GeographicLib's\n"
+        "TransverseMercator class per point instead of the inlined series (same algorithm, ~1e-8 m apart).");
   m.def("tm_reverse", &tm_reverse, "a"_a, "f"_a, "k0"_a, "lon0"_a, "false_easting"_a, "false_northing"_a,
-        "x"_a, "y"_a, "lat0"_a = 0.0, "Transverse Mercator reverse: x/y metres (with false origin) -> lon/lat degrees.");
+        "x"_a, "y"_a, "lat0"_a = 0.0, "reference"_a = false,
+        "Transverse Mercator reverse: x/y metres (with false origin) -> lon/lat degrees.");
   m.def(
       "utm_forward",
-      [](int zone, bool north, double a, double f, InArray lon, InArray lat) {
+      [](int zone, bool north, double a, double f, InArray lon, InArray lat, bool reference) {
         return tm_forward(a, f, GeographicLib::Constants::UTM_k0(), utm_central_meridian(zone), 500000.0,
-                          north ? 0.0 : 10000000.0, lon, lat, 0.0);
+                          north ? 0.0 : 10000000.0, lon, lat, 0.0, reference);
       },
-      "zone"_a, "north"_a, "a"_a, "f"_a, "lon"_a, "lat"_a,
+      "zone"_a, "north"_a, "a"_a, "f"_a, "lon"_a, "lat"_a, "reference"_a = false,
       "UTM forward in zone 1..60 on the given ellipsoid: lon/lat degrees -> easting/northing metres.");
   m.def(
       "utm_reverse",
-      [](int zone, bool north, double a, double f, InArray x, InArray y) {
+      [](int zone, bool north, double a, double f, InArray x, InArray y, bool reference) {
         return tm_reverse(a, f, GeographicLib::Constants::UTM_k0(), utm_central_meridian(zone), 500000.0,
-                          north ? 0.0 : 10000000.0, x, y, 0.0);
+                          north ? 0.0 : 10000000.0, x, y, 0.0, reference);
       },
-      "zone"_a, "north"_a, "a"_a, "f"_a, "x"_a, "y"_a,
+      "zone"_a, "north"_a, "a"_a, "f"_a, "x"_a, "y"_a, "reference"_a = false,
       "UTM reverse in zone 1..60 on the given ellipsoid: easting/northing metres -> lon/lat degrees.");
   m.def("lcc_forward", &lcc_forward, "a"_a, "f"_a, "stdlat1"_a, "stdlat2"_a, "k0"_a, "lat0"_a, "lon0"_a,
         "false_easting"_a, "false_northing"_a, "lon"_a, "lat"_a,

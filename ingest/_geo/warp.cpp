@@ -8,6 +8,7 @@
 // (NaN) pixel is void; otherwise the kernel is centred at px - 0.5, neighbours outside the grid or
 // void are dropped and the rest renormalised (void below a valid weight of 1e-4, GDAL's threshold).
 #include "common.hpp"
+#include "krueger.hpp"
 
 #include <nanobind/stl/array.h>
 #include <nanobind/stl/pair.h>
@@ -66,9 +67,10 @@ class Frame {
     // ECEF round trip between two ellipsoids.
     shift_ = dx != 0 || dy != 0 || dz != 0;
     if (kind_ == Kind::TM) {
-      tm_ = std::make_unique<GeographicLib::TransverseMercator>(a, f, k0);
+      tm_ = std::make_unique<KruegerTM>(a, f, k0);
+      const GeographicLib::TransverseMercator ref(a, f, k0);
       double x0;
-      if (lat0 != 0) tm_->Forward(lon0, lat0, lon0, x0, y0_);
+      if (lat0 != 0) ref.Forward(lon0, lat0, lon0, x0, y0_);
     } else if (kind_ == Kind::LCC) {
       if (std::isnan(stdlat2) || stdlat2 == stdlat1)
         lcc_ = std::make_unique<GeographicLib::LambertConformalConic>(a, f, stdlat1, k0);
@@ -78,13 +80,28 @@ class Frame {
     }
   }
 
+  bool shifts() const { return shift_; }
+
+  // WGS84 lon/lat degrees -> lon/lat degrees on the source datum (the exact 3-parameter shift).
+  void unshift(double lon, double lat, double& slon, double& slat) const {
+    if (!shift_) {
+      slon = lon;
+      slat = lat;
+      return;
+    }
+    double X, Y, Z, h;
+    wgs_.Forward(lat, lon, 0.0, X, Y, Z);
+    src_.Reverse(X - dx_, Y - dy_, Z - dz_, slat, slon, h);
+  }
+
   // WGS84 lon/lat degrees -> source ground units.
   void from_wgs84(double lon, double lat, double& x, double& y) const {
-    if (shift_) {
-      double X, Y, Z, h;
-      wgs_.Forward(lat, lon, 0.0, X, Y, Z);
-      src_.Reverse(X - dx_, Y - dy_, Z - dz_, lat, lon, h);
-    }
+    unshift(lon, lat, lon, lat);
+    project(lon, lat, x, y);
+  }
+
+  // Source-datum lon/lat degrees -> source ground units (the projection alone).
+  void project(double lon, double lat, double& x, double& y) const {
     switch (kind_) {
       case Kind::Geographic:
         x = lon * unit_;
@@ -177,7 +194,7 @@ class Frame {
   double x0_ = 0, y0_ = 0;
   bool shift_ = false;
   GeographicLib::Geocentric src_, wgs_;
-  std::unique_ptr<GeographicLib::TransverseMercator> tm_;
+  std::unique_ptr<KruegerTM> tm_;
   std::unique_ptr<GeographicLib::LambertConformalConic> lcc_;
 };
 
@@ -247,27 +264,100 @@ OutFloat sample_bilinear(Elevation elev, std::array<double, 6> gt, InArray x, In
   return OutFloat(out, {n}, owner);
 }
 
+// The datum shift as a smooth field over a lon/lat box: exact at the nodes of a lattice no coarser
+// than kShiftStep degrees, bilinear between them. A constant ECEF translation of |d| metres moves
+// points by a field whose second derivative is at most about |d| per radian^2, so the
+// interpolation error is below |d| * (step in radians)^2 / 8: 240 m * (0.05 deg)^2 / 8 = 2e-5 m.
+// It replaces an exact geocentric reverse (the costliest step of the chain) per pixel.
+class ShiftField {
+ public:
+  static constexpr double kShiftStep = 0.05;  // degrees
+
+  ShiftField(const Frame& frame, double lon_w, double lon_e, double lat_s, double lat_n)
+      : lon_w_(lon_w), lat_s_(lat_s) {
+    nx_ = std::max<long>(2, static_cast<long>(std::ceil((lon_e - lon_w) / kShiftStep)) + 1);
+    ny_ = std::max<long>(2, static_cast<long>(std::ceil((lat_n - lat_s) / kShiftStep)) + 1);
+    dx_ = (lon_e - lon_w) / (nx_ - 1);
+    dy_ = (lat_n - lat_s) / (ny_ - 1);
+    dlon_.resize(nx_ * ny_);
+    dlat_.resize(nx_ * ny_);
+    for (long r = 0; r < ny_; ++r)
+      for (long c = 0; c < nx_; ++c) {
+        const double lon = lon_w + c * dx_, lat = lat_s + r * dy_;
+        double slon, slat;
+        frame.unshift(lon, lat, slon, slat);
+        dlon_[r * nx_ + c] = std::remainder(slon - lon, 360.0);
+        dlat_[r * nx_ + c] = slat - lat;
+      }
+  }
+
+  // Row position for a latitude: lattice row and weight, computed once per image row.
+  void row(double lat, long& r, double& wy) const { cell(lat - lat_s_, dy_, ny_, r, wy); }
+  void col(double lon, long& c, double& wx) const { cell(lon - lon_w_, dx_, nx_, c, wx); }
+
+  void at(long r, double wy, long c, double wx, double& dlon, double& dlat) const {
+    const long i = r * nx_ + c;
+    dlon = lerp2(dlon_, i, wx, wy);
+    dlat = lerp2(dlat_, i, wx, wy);
+  }
+
+ private:
+  static void cell(double off, double step, long n, long& k, double& w) {
+    double u = step > 0 ? off / step : 0.0;
+    u = std::min(std::max(u, 0.0), static_cast<double>(n - 1));
+    k = std::min(static_cast<long>(u), n - 2);
+    w = u - k;
+  }
+  double lerp2(const std::vector<double>& v, long i, double wx, double wy) const {
+    const double top = v[i] + wx * (v[i + 1] - v[i]);
+    const double bot = v[i + nx_] + wx * (v[i + nx_ + 1] - v[i + nx_]);
+    return top + wy * (bot - top);
+  }
+
+  double lon_w_, lat_s_, dx_ = 0, dy_ = 0;
+  long nx_ = 2, ny_ = 2;
+  std::vector<double> dlon_, dlat_;
+};
+
 // Fills a (height, width) float32 image whose pixel (i, j) has its centre at Web Mercator
 // (mx0 + (j + 0.5) res, my0 - (i + 0.5) res) metres: each sampled from the grid through frame.
+// exact_shift=false (the default) interpolates the datum shift from a ShiftField (error < 2e-5 m);
+// true runs the exact geocentric shift per pixel.
 OutImage warp_mercator(const Frame& frame, Elevation elev, std::array<double, 6> gt, double mx0, double my0,
-                       double res, size_t width, size_t height) {
+                       double res, size_t width, size_t height, bool exact_shift) {
   const Sampler s = make_sampler(elev, gt);
   const size_t n = width * height;
   float* out = new float[n > 0 ? n : 1];
   nb::capsule owner(out, [](void* p) noexcept { delete[] static_cast<float*>(p); });
   {
     nb::gil_scoped_release release;
+    std::vector<double> lons(width), lats(height);
+    for (size_t j = 0; j < width; ++j) lons[j] = (mx0 + (j + 0.5) * res) / kWgs84A / kDeg;
+    for (size_t i = 0; i < height; ++i) lats[i] = std::atan(std::sinh((my0 - (i + 0.5) * res) / kWgs84A)) / kDeg;
+    std::unique_ptr<ShiftField> field;
+    if (frame.shifts() && !exact_shift && width > 0 && height > 0)
+      field = std::make_unique<ShiftField>(frame, lons.front(), lons.back(), lats.back(), lats.front());
+    std::vector<long> cols(width);
+    std::vector<double> wxs(width);
+    if (field)
+      for (size_t j = 0; j < width; ++j) field->col(lons[j], cols[j], wxs[j]);
     parallel_for(
         height,
         [&](size_t b, size_t e) {
           for (size_t i = b; i < e; ++i) {
-            const double my = my0 - (i + 0.5) * res;
-            const double lat = std::atan(std::sinh(my / kWgs84A)) / kDeg;
+            const double lat = lats[i];
+            long r = 0;
+            double wy = 0;
+            if (field) field->row(lat, r, wy);
             for (size_t j = 0; j < width; ++j) {
-              const double mx = mx0 + (j + 0.5) * res;
-              const double lon = mx / kWgs84A / kDeg;
               double x, y;
-              frame.from_wgs84(lon, lat, x, y);
+              if (field) {
+                double dlon, dlat;
+                field->at(r, wy, cols[j], wxs[j], dlon, dlat);
+                frame.project(lons[j] + dlon, lat + dlat, x, y);
+              } else {
+                frame.from_wgs84(lons[j], lat, x, y);
+              }
               out[i * width + j] = static_cast<float>(s(x, y));
             }
           }
@@ -297,9 +387,10 @@ void register_warp(nb::module_& m) {
   m.def("sample_bilinear", &sample_bilinear, "elevation"_a, "geotransform"_a, "x"_a, "y"_a,
         "Bilinear heights (float32, NaN void) at source coordinates, GDAL's warper kernel and edge rules.");
   m.def("warp_mercator", &warp_mercator, "frame"_a, "elevation"_a, "geotransform"_a, "mx0"_a, "my0"_a, "res"_a,
-        "width"_a, "height"_a,
+        "width"_a, "height"_a, "exact_shift"_a = false,
         "Sample the grid at the pixel centres of a north-up Web Mercator image whose north-west corner is\n"
-        "(mx0, my0) metres with res metres per pixel: float32 (height, width), NaN void.");
+        "(mx0, my0) metres with res metres per pixel: float32 (height, width), NaN void. The datum shift is\n"
+        "interpolated from an exact lattice every 0.05 degrees (< 2e-5 m); exact_shift=True computes it per pixel.");
 }
 
 }  // namespace geo

@@ -151,3 +151,20 @@ def test_three_parameter_shift_matches_proj_towgs84(ellps, towgs84, a, f):
     assert np.max(_ground_error_m(plon, plat, lon2, lat2)) < MM
     # the shift is real: tens of metres for NAD27, metres for WGS72
     assert np.median(_ground_error_m(lon, lat, lon2, lat2)) > 1.0
+
+
+def test_inlined_series_equals_geographiclib_class_everywhere():
+    # The fast path (krueger.hpp) against GeographicLib::TransverseMercator over the whole sphere,
+    # including where the fast path hands over to the library (|dlon| > 60, poles).
+    e = ELLIPSOIDS["clarke1866"]
+    rng = np.random.default_rng(11)
+    lon = np.concatenate([rng.uniform(-180, 180, 50_000), [-123.0, -123.0, -63.0, -183.0 + 0.5]])
+    lat = np.concatenate([rng.uniform(-90, 90, 50_000), [90.0, -90.0, 0.0, 10.0]])
+    fx, fy = _geo.tm_forward(e.a, e.f, 0.9996, -123.0, 500_000.0, 0.0, lon, lat)
+    rx, ry = _geo.tm_forward(e.a, e.f, 0.9996, -123.0, 500_000.0, 0.0, lon, lat, reference=True)
+    near = np.abs(((lon + 123.0 + 180.0) % 360.0) - 180.0) < 80  # the series' nm-accurate region
+    assert np.max(np.hypot(fx - rx, fy - ry)[near]) < 1e-8
+    np.testing.assert_allclose(fx, rx, rtol=1e-12, atol=1e-6)
+    lon2, lat2 = _geo.tm_reverse(e.a, e.f, 0.9996, -123.0, 500_000.0, 0.0, rx[near], ry[near])
+    rlon2, rlat2 = _geo.tm_reverse(e.a, e.f, 0.9996, -123.0, 500_000.0, 0.0, rx[near], ry[near], reference=True)
+    assert np.max(_ground_error_m(rlon2, rlat2, lon2, lat2)) < 1e-8

@@ -265,3 +265,29 @@ def test_unsupported_inputs_are_refused_by_name():
         rp.source_to_lonlat(SourceCRS("utm", zone=10, units="radian"), [0.0], [0.0])
     with pytest.raises(ValueError, match="out of range|outside"):
         rp.warp_tile([g], 3, 8, 0)
+
+
+@pytest.mark.parametrize("z", [13, 7])
+def test_interpolated_datum_shift_equals_the_exact_shift_per_pixel(z):
+    # Heights equal to the source easting (a slope-1 plane) turn a position error into a height error.
+    from ingest import _geo
+
+    lon, lat = -122.5, 37.8
+    x, y = _tile_containing(lon, lat, z)
+    xmin, ymin, xmax, ymax = rp.tile_bounds_mercator(z, x, y)
+    crs = SourceCRS("utm", datum="NAD27", zone=10)
+    # a grid covering the tile, spacing ~ the tile's pixel size
+    (x0, x1), (y0, y1) = [
+        (float(v.min()), float(v.max())) for v in rp.lonlat_to_source(crs, *rp.tile_lonlat(z, x, y, 8))]
+    step = (xmax - xmin) / 256
+    cols, rows = int((x1 - x0) / step) + 40, int((y1 - y0) / step) + 40
+    gt = (x0 - 20 * step, step, 0.0, y1 + 20 * step, 0.0, -step)
+    xc = gt[0] + cols * step / 2
+    cx = gt[0] + (np.arange(cols) + 0.5) * step
+    g = Grid(np.broadcast_to((cx - xc)[None, :], (rows, cols)).astype(np.float32).copy(), gt, crs)
+    fast = rp.warp_tile([g], z, x, y)
+    exact = _geo.warp_mercator(rp.frame_of(crs), g.elevation, gt, xmin, ymax, (xmax - xmin) / 256, 256, 256,
+                               exact_shift=True)
+    assert np.isnan(fast).sum() == 0 and np.isnan(exact).sum() == 0
+    ulp = np.spacing(np.float32(np.abs(exact).max()))
+    assert np.max(np.abs(fast - exact)) <= 4 * ulp + 2e-5, (np.max(np.abs(fast - exact)), ulp)

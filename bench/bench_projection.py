@@ -1,0 +1,142 @@
+"""UTM forward/reverse: our GeographicLib binding against pyproj (PROJ) on 10^7 points, same run.
+
+Also times one Web Mercator tile warp (256 x 256 pixels: WGS84 -> NAD27 shift -> UTM -> bilinear)
+through the fused C++ pass against the same chain composed from numpy and single binding calls,
+the measurement behind keeping ``_geo.warp_mercator``.
+
+Writes bench/results/projection.json and bench/results/projection.png.
+Usage: .venv/bin/python bench/bench_projection.py [--points 10000000] [--repeats 5]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def best_of(fn, repeats: int) -> tuple[float, list[float]]:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times), times
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--points", type=int, default=10_000_000)
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+
+    from pyproj import Transformer
+
+    from ingest import _geo
+    from ingest import reproject as rp
+    from ingest.crs import ELLIPSOIDS, SourceCRS
+    from ingest.grid import Grid
+
+    n, reps = args.points, args.repeats
+    rng = np.random.default_rng(0)
+    lon = rng.uniform(-126.0, -120.0, n)
+    lat = rng.uniform(0.0, 84.0, n)
+    e = ELLIPSOIDS["wgs84"]
+    t = Transformer.from_crs("+proj=longlat +ellps=WGS84", "+proj=utm +zone=10 +ellps=WGS84 +units=m", always_xy=True)
+    x, y = _geo.utm_forward(10, True, e.a, e.f, lon, lat)
+    px, py = t.transform(lon, lat)
+    agreement_m = float(np.max(np.hypot(x - px, y - py)))
+
+    hw = os.cpu_count() or 1
+    thread_counts = sorted({1, 2, hw})
+    rows = []
+    for name, ours, theirs in [
+        ("utm_forward", lambda: _geo.utm_forward(10, True, e.a, e.f, lon, lat), lambda: t.transform(lon, lat)),
+        ("utm_reverse", lambda: _geo.utm_reverse(10, True, e.a, e.f, x, y),
+         lambda: t.transform(x, y, direction="INVERSE")),
+    ]:
+        p_best, p_all = best_of(theirs, reps)
+        row = {"op": name, "points": n, "pyproj_s": p_best, "pyproj_all_s": p_all, "ours": {}}
+        for th in thread_counts:
+            _geo.set_threads(th)
+            o_best, o_all = best_of(ours, reps)
+            row["ours"][str(th)] = {"s": o_best, "all_s": o_all, "speedup_vs_pyproj": p_best / o_best}
+        _geo.set_threads(0)
+        rows.append(row)
+        print(f"{name}: pyproj {n / p_best / 1e6:.2f} Mpt/s; ours " +
+              ", ".join(f"{th} thr {n / row['ours'][str(th)]['s'] / 1e6:.2f} Mpt/s "
+                        f"({row['ours'][str(th)]['speedup_vs_pyproj']:.2f}x)" for th in thread_counts))
+
+    # --- one tile: fused C++ pass vs the same chain composed in numpy + binding calls
+    gt = (540_000.0, 30.0, 0.0, 4_190_000.0, 0.0, -30.0)
+    zgrid = rng.uniform(0, 300, (400, 400)).astype(np.float32)
+    grid = Grid(zgrid, gt, SourceCRS("utm", datum="NAD27", zone=10))
+    z, tx, ty = 13, 1308, 3165
+    clarke = ELLIPSOIDS["clarke1866"]
+
+    def composed():
+        tlon, tlat = rp.tile_lonlat(z, tx, ty, 256)
+        X, Y, Z = _geo.geocentric_forward(e.a, e.f, tlat.ravel(), tlon.ravel(), np.zeros(tlon.size))
+        slat, slon, _ = _geo.geocentric_reverse(clarke.a, clarke.f, X + 8.0, Y - 160.0, Z - 176.0)
+        sx, sy = _geo.utm_forward(10, True, clarke.a, clarke.f, slon, slat)
+        return rp.sample_bilinear(grid, sx, sy).reshape(256, 256)
+
+    fused = lambda: rp.warp_tile([grid], z, tx, ty)  # noqa: E731
+    diff = float(np.nanmax(np.abs(composed() - fused())))
+    tiles = {"tile_pixels": 256 * 256, "max_abs_diff_m": diff}
+    for th in thread_counts:
+        _geo.set_threads(th)
+        f_best, _ = best_of(fused, 20)
+        c_best, _ = best_of(composed, 20)
+        tiles[str(th)] = {"fused_ms": f_best * 1e3, "composed_ms": c_best * 1e3, "ratio": c_best / f_best}
+        print(f"tile warp, {th} thr: fused {f_best * 1e3:.2f} ms, composed {c_best * 1e3:.2f} ms "
+              f"({c_best / f_best:.2f}x)")
+    _geo.set_threads(0)
+
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    out = {
+        "benchmark": "UTM zone 10 on WGS84, lon -126..-120, lat 0..84; best of repeats",
+        "machine": {"cpus": hw, "platform": platform.platform(), "python": platform.python_version()},
+        "geographiclib": _geo.geographiclib_version,
+        "pyproj": __import__("pyproj").__version__, "proj": __import__("pyproj").proj_version_str,
+        "repeats": reps, "max_disagreement_m": agreement_m, "results": rows, "tile_warp": tiles,
+        "command": "python bench/bench_projection.py " + f"--points {n} --repeats {reps}",
+    }
+    (RESULTS / "projection.json").write_text(json.dumps(out, indent=1))
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    labels = ["pyproj"] + [f"ours {th} thr" for th in thread_counts]
+    w = 0.8 / len(labels)
+    for k, lab in enumerate(labels):
+        vals = [n / (r["pyproj_s"] if k == 0 else r["ours"][str(thread_counts[k - 1])]["s"]) / 1e6 for r in rows]
+        bars = ax.bar(np.arange(len(rows)) + k * w, vals, w, label=lab)
+        ax.bar_label(bars, fmt="%.1f", fontsize=8)
+    ax.set_xticks(np.arange(len(rows)) + w * (len(labels) - 1) / 2, [r["op"] for r in rows])
+    ax.set_ylabel("million points / s (higher is better)")
+    ax.set_title(f"UTM on {n:.0e} points ({hw} CPUs)")
+    ax.legend(fontsize=8)
+    tl = [str(th) for th in thread_counts]
+    ax2.bar(np.arange(len(tl)) - 0.2, [tiles[t]["composed_ms"] for t in tl], 0.4, label="numpy + binding calls")
+    ax2.bar(np.arange(len(tl)) + 0.2, [tiles[t]["fused_ms"] for t in tl], 0.4, label="fused C++ warp_mercator")
+    ax2.set_xticks(np.arange(len(tl)), [f"{t} thr" for t in tl])
+    ax2.set_ylabel("ms per 256x256 tile (lower is better)")
+    ax2.set_title("one tile: WGS84 -> NAD27 -> UTM -> bilinear")
+    ax2.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(RESULTS / "projection.png", dpi=110)
+    print(f"wrote {RESULTS / 'projection.json'} and projection.png; max disagreement {agreement_m * 1e3:.6f} mm")
+
+
+if __name__ == "__main__":
+    main()
