@@ -69,6 +69,7 @@ def parse_slots_numpy(blocks: np.ndarray) -> np.ndarray:
     acc = np.zeros((n, SLOTS_PER_BLOCK), dtype=np.int32)
     seen_digit = np.zeros((n, SLOTS_PER_BLOCK), dtype=bool)
     neg = np.zeros((n, SLOTS_PER_BLOCK), dtype=bool)
+    signed = np.zeros((n, SLOTS_PER_BLOCK), dtype=bool)
     bad = np.zeros((n, SLOTS_PER_BLOCK), dtype=bool)
     for j in range(6):
         c = f[:, :, j]
@@ -77,7 +78,8 @@ def parse_slots_numpy(blocks: np.ndarray) -> np.ndarray:
         acc = np.where(is_digit, acc * 10 + d, acc)
         is_sign = (c == 45) | (c == 43)
         # a sign after a digit, or a second sign, is invalid
-        bad |= is_sign & (seen_digit | neg)
+        bad |= is_sign & (seen_digit | signed)
+        signed |= is_sign
         neg |= c == 45
         bad |= ~(is_digit | is_sign | (c == 32))
         seen_digit |= is_digit
@@ -85,6 +87,43 @@ def parse_slots_numpy(blocks: np.ndarray) -> np.ndarray:
     acc[~seen_digit] = BLANK
     acc[bad] = INVALID
     return acc
+
+
+def parse_fields_numpy(fields: np.ndarray) -> np.ndarray:
+    """Parse (n, 6) uint8 I6 fields to int32 with the same rules as ``parse_slots_numpy``.
+
+    Fast path for the usual right-justified fields (blanks, an optional sign right before the
+    digits, then only digits), one column at a time (numpy is slow along a 6-long axis); the rest
+    (embedded blanks, junk) goes through the general parser.
+    """
+    n = fields.shape[0]
+    v = np.zeros(n, dtype=np.int32)
+    seen = np.zeros(n, dtype=bool)
+    ok = np.ones(n, dtype=bool)
+    neg = np.zeros(n, dtype=bool)
+    prev_sign = np.zeros(n, dtype=bool)
+    for j in range(6):
+        c = fields[:, j]
+        d = c - np.uint8(48)
+        dig = d < 10
+        minus = c == 45
+        sign = minus | (c == 43)
+        # before the digits: blanks, or one sign directly before the first digit
+        ok &= dig | (~seen & ((c == 32) | sign))
+        ok &= ~(prev_sign & ~dig)
+        neg |= minus
+        v *= 10
+        v += np.where(dig, d, np.uint8(0))
+        seen |= dig
+        prev_sign = sign
+    ok &= seen
+    np.negative(v, out=v, where=neg)
+    if not ok.all():
+        bad = np.flatnonzero(~ok)
+        rows = np.zeros((len(bad), 1024), dtype=np.uint8)
+        rows[:, :6] = fields[bad]
+        v[bad] = parse_slots_numpy(rows)[:, 0]
+    return v
 
 
 def _native():

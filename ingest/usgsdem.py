@@ -567,12 +567,13 @@ def _c_record(lay: _Layout, k: int) -> dict[str, int] | None:
 
 def _fill_numpy(lay: _Layout, starts, counts, tops, zoff, zres, out) -> int:
     """Parse and place every elevation; returns the flat slot index of the first bad one or -1."""
-    slots = F.parse_slots_numpy(lay.blocks).reshape(-1)
     total = int(counts.sum())
     first = starts * F.SLOTS_PER_BLOCK + F.HEADER_SLOTS
     cum = np.concatenate(([0], np.cumsum(counts)[:-1]))
     idx = np.repeat(first - cum, counts) + np.arange(total, dtype=np.int64)
-    raw = slots[idx]
+    # gather only the slots that hold posts, then parse them in one pass
+    slots6 = lay.blocks[:, : F.SLOTS_PER_BLOCK * 6].reshape(-1, 6)
+    raw = F.parse_fields_numpy(slots6[idx])
     bad = raw <= F.BLANK
     if bad.any():
         return int(idx[np.argmax(bad)])

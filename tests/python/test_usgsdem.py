@@ -315,3 +315,31 @@ def test_truncated_files_raise_dem_format_error(usgsdem_dir, cut):
 def test_missing_file_is_an_ingest_error(tmp_path):
     with pytest.raises(IngestError):
         usgsdem.read(tmp_path / "nope.dem")
+
+
+@pytest.mark.skipif(native_fill is None, reason="C++ kernel not built")
+def test_field_rules_agree_between_numpy_and_cpp():
+    """Every odd I6 field (signs, blanks, junk) parses the same in both kernels."""
+    from ingest import _usgsdem_fields as F
+
+    fields = [b"-32767", b"   -12", b"  12  ", b"+  123", b" ++12 ", b"1-2   ", b"      ", b"   -  ",
+              b"  12x4", b"999999", b"-99999", b" 1 2 3", b"    +0", b"\x00\x00\x00\x00\x00\x00"]
+    rng = np.random.default_rng(5)
+    alphabet = np.frombuffer(b" 0123456789-+x", dtype=np.uint8)
+    rand = alphabet[rng.integers(0, len(alphabet), (5000, 6))]
+    six = np.concatenate([np.frombuffer(b"".join(fields), dtype=np.uint8).reshape(-1, 6), rand])
+    # one profile per field: block k holds the field in its first post slot (byte 144)
+    blocks = np.full((len(six), 1024), 32, dtype=np.uint8)
+    blocks[:, 144:150] = six
+    numpy_values = F.parse_fields_numpy(six)
+    general = F.parse_slots_numpy(blocks)[:, F.HEADER_SLOTS]
+    np.testing.assert_array_equal(numpy_values, general)
+    for k in range(len(six)):  # the C++ kernel reports unparsable slots, places the rest
+        out = np.full((1, 1), np.nan, dtype=np.float32)
+        bad = native_fill(blocks, np.array([k]), np.array([1]), np.array([0]), np.zeros(1), 1.0, out)
+        if general[k] <= F.BLANK:
+            assert bad == k * F.SLOTS_PER_BLOCK + F.HEADER_SLOTS, six[k].tobytes()
+        else:
+            assert bad == -1
+            expect = np.nan if general[k] == -32767 else np.float32(general[k])
+            np.testing.assert_array_equal(out[0, 0], expect)
