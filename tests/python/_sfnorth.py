@@ -1,6 +1,8 @@
-"""A private stand-in reader for tests: San Francisco North as GDAL read it (reference .npy + .json).
+"""Real DEMs as Grids for the reprojection tests, two ways.
 
-Used until ``ingest.usgsdem.read`` exists; then the tests switch to the real reader.
+``reference_grid``: GDAL's own reading (the reference .npy + .json geotransform), so a test of
+the reprojection does not depend on our reader. ``reader_grid``: ``ingest.usgsdem.read`` end to
+end. Tests run on both.
 """
 from __future__ import annotations
 
@@ -14,11 +16,21 @@ from ingest.grid import Grid
 
 
 def reference_grid(usgsdem_dir: Path, name: str = "San_Fran_North.dem") -> Grid:
-    """GDAL's reading of a UTM NAD27 metre DEM as a Grid (its geotransform, its array, NaN void)."""
+    """GDAL's reading of a NAD27 metre DEM (UTM or geographic) as a Grid: its geotransform, its array."""
     meta = json.loads((usgsdem_dir / "reference" / f"{name}.json").read_text())
     z = np.load(usgsdem_dir / "reference" / f"{name}.npy").astype(np.float32)
     assert meta["units"] in ("m", ""), meta["units"]
     assert "1927" in meta["datum"], meta["datum"]
-    crs = SourceCRS("utm", datum="NAD27", units="metre", zone=int(meta["utm_zone"]))
+    if meta["utm_zone"]:
+        crs = SourceCRS("utm", datum="NAD27", units="metre", zone=int(meta["utm_zone"]))
+    else:
+        crs = SourceCRS("geographic", datum="NAD27", units="degree")
     return Grid(elevation=z, geotransform=tuple(meta["geotransform"]), crs=crs, pixel_is_point=True,
                 source=str(usgsdem_dir / name))
+
+
+def reader_grid(usgsdem_dir: Path, name: str = "San_Fran_North.dem") -> Grid:
+    """The same file through ingest.usgsdem.read."""
+    from ingest.usgsdem import read
+
+    return read(usgsdem_dir / name).to_grid()
