@@ -78,6 +78,7 @@ def main() -> None:
     ap.add_argument("--size", type=int, default=3000)
     ap.add_argument("--repeats", type=int, default=7)
     args = ap.parse_args()
+    load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="bench_usgsdem_") as tmp:
         tif, dem = Path(tmp) / "src.tif", Path(tmp) / "big.dem"
         subprocess.run([SYSTEM_PYTHON, "-c", MAKE, str(args.size), str(tif)], check=True)
@@ -113,6 +114,8 @@ def main() -> None:
         "threads": os.environ.get("HEIGHTCAST_GEO_THREADS", str(os.cpu_count())),
         "same_values_as_gdal": same,
         "machine": f"{platform.machine()} {os.cpu_count()} cores, {platform.python_version()}",
+        # the machine is shared: a load above the core count slows the threaded kernel most
+        "load_average_1min_before_after": [load0, os.getloadavg()[0]],
     }
     out = ROOT / "bench" / "results"
     out.mkdir(parents=True, exist_ok=True)
