@@ -61,7 +61,11 @@ def _corners(h: np.ndarray, cell: np.ndarray, wrap: bool):
 
 
 def leaf_test(h: np.ndarray, surface: str, wrap: bool, o, d, cell, ta, tb):
-    """Exact test of each ray in its leaf cell over [ta, tb]: (hit, t_hit, cell max)."""
+    """Exact test of each ray in its leaf cell over [ta, tb]: (hit, t_hit, clearance).
+
+    clearance: the least height of the ray above the surface over [ta, tb] where there is no hit
+    (NaN over a hole or on a hit).
+    """
     if surface == "voxel":
         hv = _corners(h, cell, wrap)[0]
         valid = np.isfinite(hv)
@@ -72,10 +76,10 @@ def leaf_test(h: np.ndarray, surface: str, wrap: bool, o, d, cell, ta, tb):
         with np.errstate(divide="ignore", invalid="ignore"):
             tt = np.clip((hv - o[:, 2]) / d[:, 2], ta, tb)
         th = np.where(wall, ta, np.where(top, tt, np.nan))
-        return wall | top, th, np.where(valid, hv, np.nan)
+        hit = wall | top
+        return hit, th, np.where(valid & ~hit, np.minimum(za, zb) - hv, np.nan)
     h00, h10, h01, h11 = _corners(h, cell, wrap)
     valid = np.isfinite(h00) & np.isfinite(h10) & np.isfinite(h01) & np.isfinite(h11)
-    cmax = np.where(valid, np.maximum(np.maximum(h00, h10), np.maximum(h01, h11)), np.nan)
     pa = o + d * ta[:, None]
     u0, v0 = pa[:, 0] - cell[:, 0], pa[:, 1] - cell[:, 1]
     b, c, e = h10 - h00, h01 - h00, h00 - h10 - h01 + h11
@@ -97,7 +101,13 @@ def leaf_test(h: np.ndarray, surface: str, wrap: bool, o, d, cell, ta, tb):
     s = np.where(A == 0, lin, quad)
     cross = valid & ~below & (s > 0) & (s <= L)
     th = np.where(below, ta, np.where(cross, ta + s, np.nan))
-    return below | cross, th, cmax
+    hit = below | cross
+    clr = np.minimum(C, (A * L + B) * L + C)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sv = np.where(A > 0, -B / (2 * A), -1.0)
+    inner = (sv > 0) & (sv < L)
+    clr = np.where(inner, np.minimum(clr, (A * sv + B) * sv + C), clr)
+    return hit, th, np.where(valid & ~hit, clr, np.nan)
 
 
 def trace(heights: np.ndarray, surface: str, o: np.ndarray, d: np.ndarray, t0: np.ndarray, t1: np.ndarray,
@@ -128,7 +138,7 @@ def trace(heights: np.ndarray, surface: str, o: np.ndarray, d: np.ndarray, t0: n
         with np.errstate(divide="ignore", invalid="ignore"):
             tm = np.where(np.abs(di[:, :2]) < 1e-30, 1e30, (bnd - oi[:, :2]) / di[:, :2])
         tn = np.maximum(np.minimum(tm.min(axis=1), t1[idx]), ti)
-        hit, th, cmax = leaf_test(h, surface, wrap, oi, di, ci, ti, tn)
+        hit, th, clr = leaf_test(h, surface, wrap, oi, di, ci, ti, tn)
         first = hit & (res.occluders[idx] == 0)
         res.hit[idx[first]] = True
         res.t[idx[first]] = th[first]
@@ -136,10 +146,9 @@ def trace(heights: np.ndarray, surface: str, o: np.ndarray, d: np.ndarray, t0: n
         res.occluders[idx[hit]] += 1
         done = res.occluders[idx] >= want
         if penumbra_k is not None:
-            ok = ~hit & (tn > penumbra_min_t) & np.isfinite(cmax)
-            zmin = oi[:, 2] + di[:, 2] * np.where(di[:, 2] < 0, tn, ti)
+            ok = ~hit & (tn > penumbra_min_t) & np.isfinite(clr)
             with np.errstate(divide="ignore", invalid="ignore"):
-                val = penumbra_k * np.maximum(zmin - cmax, 0.0) / tn
+                val = penumbra_k * np.maximum(clr, 0.0) / tn
             res.penumbra[idx[ok]] = np.minimum(res.penumbra[idx[ok]], val[ok])
             done |= res.penumbra[idx] <= 0
         done |= tn >= t1[idx]

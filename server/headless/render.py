@@ -52,7 +52,7 @@ class Scene:
     ambient: float = 0.25
     translucency: float = 0.2
     penumbra_k: float = 8.0
-    penumbra_min_t: float = 1.0
+    penumbra_min_t: float = 2.0
     water: bool = False
     water_level: float = 0.0
     water_colour: tuple[float, float, float] = (0.05, 0.18, 0.28)
@@ -190,7 +190,7 @@ def make_scene(heights_texels: np.ndarray, camera: dict, *, mode: str, surface: 
         box_max=box_max, levels=levels, chain_size=chain, max_steps=max_steps,
         classic_steps=int(classic_steps or 1024), shadows=shadows, light_kind=kind, light=lv,
         ambient=float(light.get("ambient", 0.25)), translucency=float(light.get("translucency", 0.2)),
-        penumbra_k=float(light.get("penumbra_k", 8.0)), penumbra_min_t=float(light.get("penumbra_min_t", 1.0)),
+        penumbra_k=float(light.get("penumbra_k", 8.0)), penumbra_min_t=float(light.get("penumbra_min_t", 2.0)),
         water=water is not None, water_level=wl,
         water_colour=tuple(water.get("colour", (0.05, 0.18, 0.28))) if water else (0.05, 0.18, 0.28),
         water_tint=float(water.get("tint", 0.15)) if water else 0.15,

@@ -126,3 +126,49 @@ def gl_context_or_skip():
     require("GL_EXT_color_buffer_float" in ctx.extensions,
             f"{ctx.renderer} lacks GL_EXT_color_buffer_float (R32F / RGBA32F render targets)")
     return ctx
+
+
+def _ramp_colour(h: np.ndarray) -> np.ndarray:
+    """A deterministic RGBA8 colour map for a height map (north-up), green to white."""
+    lo, hi = np.nanmin(h), np.nanmax(h)
+    s = np.nan_to_num((h - lo) / max(hi - lo, 1e-6))
+    rgb = (1 - s)[..., None] * np.array([60, 120, 50]) + s[..., None] * np.array([235, 230, 220])
+    out = np.empty(h.shape + (4,), np.uint8)
+    out[..., :3] = np.clip(rgb, 0, 255).astype(np.uint8)
+    out[..., 3] = 255
+    return out
+
+
+def golden_views() -> dict[str, tuple[np.ndarray, np.ndarray | None, dict, dict]]:
+    """Fixed views for the screenshot tests: name -> (heights, colour, camera, render kwargs)."""
+    holes = smooth_with_holes()
+    frac = fractal(64)
+    sp = spikes()
+    wl = walls()
+    level = float(np.nanpercentile(holes, 40))
+    return {
+        "hills_sun_water_maxmip_bilinear": (
+            holes, _ramp_colour(holes),
+            dict(cameras_for(holes)["perspective"], light={"kind": "sun", "direction": [0.55, 0.25, 0.35], "shadows": "hard"},
+                 water={"level": level, "tint": 0.1}),
+            {"mode": "maxmip", "surface": "bilinear"}),
+        "fractal_wrap_penumbra_maxmip_bilinear": (
+            frac, None,
+            {"projection": "perspective", "eye": [-20.0, -30.0, 30.0], "target": [40.0, 50.0, 2.0], "fovy_deg": 60,
+             "light": {"kind": "sun", "direction": [-0.6, 0.3, 0.3], "shadows": "penumbra"}},
+            {"mode": "maxmip", "surface": "bilinear", "wrap": True}),
+        "walls_point_translucent_dda_voxel": (
+            wl, None,
+            dict(cameras_for(wl)["perspective"], light={"kind": "point", "position": [30.0, 40.0, 20.0], "shadows": "translucent"}),
+            {"mode": "dda", "surface": "voxel"}),
+        "spikes_heat_maxmip_voxel": (
+            sp, None, cameras_for(sp)["grazing"], {"mode": "maxmip", "surface": "voxel", "debug": "heat"}),
+        "spikes_classic_voxel": (
+            sp, None, cameras_for(sp)["perspective"], {"mode": "classic", "surface": "voxel"}),
+        "holes_normals_ortho_bilinear": (
+            holes, None, cameras_for(holes)["ortho"], {"mode": "dda", "surface": "bilinear", "debug": "normals"}),
+    }
+
+
+GOLDEN_DIR = REPO / "tests" / "golden"
+GOLDEN_SIZE = (160, 120)

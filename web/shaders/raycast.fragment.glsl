@@ -93,25 +93,26 @@ vec2 boxInterval(Ray r) {
 }
 
 // ---- the exact test in one leaf cell over [ta, tb] ----------------------------------------
-// Returns true and th on a hit. cellMax receives the leaf's max (for the penumbra).
-bool leafTest(Ray r, ivec2 cell, float ta, float tb, out float th, out float cellMax) {
+// Returns true and th on a hit; otherwise clearance receives the least height of the ray above
+// the surface over [ta, tb] (BIG over a hole), for the penumbra.
+bool leafTest(Ray r, ivec2 cell, float ta, float tb, out float th, out float clearance) {
     th = ta;
+    clearance = BIG;
     if (uSurface == 0) {
         // voxel: the column [j, j+1] x [i, i+1] x (-inf, h]
         float h = sampleHeight(cell);
-        cellMax = h;
         if (isVoid(h)) return false;
         float za = r.o.z + r.d.z * ta;
         if (za <= h) return true;                         // entered through a wall
         float zb = r.o.z + r.d.z * tb;
         if (zb <= h) { th = clamp((h - r.o.z) / r.d.z, ta, tb); return true; }  // top face
+        clearance = min(za, zb) - h;
         return false;
     }
     // bilinear: the patch of the four corner samples, z(t) = h(u(t), v(t)) is a quadratic
     float h00 = sampleHeight(cell), h10 = sampleHeight(cell + ivec2(1, 0));
     float h01 = sampleHeight(cell + ivec2(0, 1)), h11 = sampleHeight(cell + ivec2(1, 1));
-    cellMax = max(max(h00, h10), max(h01, h11));
-    if (isVoid(h00) || isVoid(h10) || isVoid(h01) || isVoid(h11)) { cellMax = VOID_HEIGHT; return false; }
+    if (isVoid(h00) || isVoid(h10) || isVoid(h01) || isVoid(h11)) return false;
     vec3 pa = r.o + r.d * ta;
     float u0 = pa.x - float(cell.x), v0 = pa.y - float(cell.y);
     float b = h10 - h00, c = h01 - h00, e = h00 - h10 - h01 + h11;
@@ -135,21 +136,25 @@ bool leafTest(Ray r, ivec2 cell, float ta, float tb, out float th, out float cel
         }
     }
     if (s > 0.0 && s <= L) { th = ta + s; return true; }
+    // no crossing: the least of f over [0, L] (its ends, or the vertex of an upward parabola)
+    clearance = min(C, (A * L + B) * L + C);
+    float sv = A > 0.0 ? -B / (2.0 * A) : -1.0;
+    if (sv > 0.0 && sv < L) clearance = min(clearance, (A * sv + B) * sv + C);
     return false;
 }
 
 // Leaf bookkeeping shared by dda and maxmip. Returns true when traversal should stop.
 bool visitLeaf(Ray r, ivec2 cell, float ta, float tb, int want, bool pen, inout Hit h) {
-    float th, m;
-    if (leafTest(r, cell, ta, tb, th, m)) {
+    float th, clr;
+    if (leafTest(r, cell, ta, tb, th, clr)) {
         if (h.occluders == 0) { h.hit = true; h.t = th; h.cell = cell; }
         h.occluders += 1;
         return h.occluders >= want;
     }
-    if (pen && tb > uPenumbraMinT && !isVoid(m)) {
-        float zmin = r.o.z + r.d.z * (r.d.z < 0.0 ? tb : ta);
-        h.penumbra = min(h.penumbra, uPenumbraK * max(zmin - m, 0.0) / tb);
-    }
+    // penumbra (Quilez): k * clearance / distance; tb >= the distance of the least clearance, and
+    // maxmip's node test bounds exactly this from below, so both exact modes agree
+    if (pen && tb > uPenumbraMinT && clr < BIG)
+        h.penumbra = min(h.penumbra, uPenumbraK * max(clr, 0.0) / tb);
     return false;
 }
 
