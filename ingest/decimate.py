@@ -49,9 +49,9 @@ class Hierarchy:
     heights: float64 (size, size) padded heights, NaN void (padding is void).
     level_errors: per hierarchy level (0 = the two root triangles, 2k - 1 the last with a post at
         the hypotenuse midpoint), the exact error of each triangle of the level (metres, inf
-        when a void lies in it), in the order ``children(level) = left halves + right halves``.
+        when a void lies in it), in ``_children`` order.
     level_mids: per level, the flat post index (int32) of each triangle's hypotenuse midpoint
-        (the children of triangle i of level L are i and i + n_L of level L + 1).
+        (the children of triangle i of level L are 2i and 2i + 1 of level L + 1).
     level_of: int8 (size*size,) the level at which each post is a midpoint (-1 at the corners).
     rows, cols: the unpadded grid's shape.
     """
@@ -85,8 +85,7 @@ class Hierarchy:
                 e = self.level_errors[lvl]
                 if lvl < depth - 1:
                     child = errors[self.level_mids[lvl + 1]]
-                    n = e.shape[0]
-                    e = np.maximum(e, np.maximum(child[:n], child[n:]))
+                    e = np.maximum(e, np.maximum(child[0::2], child[1::2]))
                 # The two triangles of a diamond share the midpoint: the larger error decides for both.
                 np.maximum.at(errors, self.level_mids[lvl], e)
             self._errors[depth] = errors
@@ -128,26 +127,31 @@ class Simplified:
 def _children(ax, ay, bx, by, cx, cy):
     """Split triangles (a, b, c; right angle at c) at their hypotenuse midpoints m.
 
-    Returns the left halves (c, a, m) followed by the right halves (b, c, m), as Martini does.
+    The children of triangle i are 2i (the left half, c a m) and 2i + 1 (the right half, b c m),
+    as in Martini; interleaving keeps neighbours in space close in memory at every level.
     """
     mx = (ax + bx) >> 1
     my = (ay + by) >> 1
-    return (
-        np.concatenate([cx, bx]), np.concatenate([cy, by]),
-        np.concatenate([ax, cx]), np.concatenate([ay, cy]),
-        np.concatenate([mx, mx]), np.concatenate([my, my]),
-    )
+
+    def pair(left, right):
+        out = np.empty(2 * left.shape[0], dtype=left.dtype)
+        out[0::2] = left
+        out[1::2] = right
+        return out
+
+    return pair(cx, bx), pair(cy, by), pair(ax, cx), pair(ay, cy), pair(mx, mx), pair(my, my)
 
 
 def _roots(tile: int):
     """The two root triangles of a (tile + 1)² grid, as Martini orders them."""
     t = tile
-    ax = np.array([t, 0], dtype=np.int64)
-    ay = np.array([t, 0], dtype=np.int64)
-    bx = np.array([0, t], dtype=np.int64)
-    by = np.array([0, t], dtype=np.int64)
-    cx = np.array([0, t], dtype=np.int64)
-    cy = np.array([t, 0], dtype=np.int64)
+    dt = np.int32 if (t + 1) ** 2 < 2**31 else np.int64
+    ax = np.array([t, 0], dtype=dt)
+    ay = np.array([t, 0], dtype=dt)
+    bx = np.array([0, t], dtype=dt)
+    by = np.array([0, t], dtype=dt)
+    cx = np.array([0, t], dtype=dt)
+    cy = np.array([t, 0], dtype=dt)
     return ax, ay, bx, by, cx, cy
 
 
@@ -157,8 +161,9 @@ def _offsets(ux: int, uy: int, vx: int, vy: int):
     u = a - c and v = b - c are orthogonal legs of equal length. Returns (ox, oy, wa, wb, wc):
     offsets and the barycentric weights of a, b and c at each post.
     """
-    xs = np.arange(min(0, ux, vx), max(0, ux, vx) + 1)
-    ys = np.arange(min(0, uy, vy), max(0, uy, vy) + 1)
+    dt = np.int32 if max(abs(ux), abs(uy)) <= 8192 else np.int64  # p.u + p.v must fit
+    xs = np.arange(min(0, ux, vx), max(0, ux, vx) + 1, dtype=dt)
+    ys = np.arange(min(0, uy, vy), max(0, uy, vy) + 1, dtype=dt)
     px, py = np.meshgrid(xs, ys)
     px = px.ravel()
     py = py.ravel()
@@ -178,9 +183,8 @@ def _groups(size: int, ax, ay, bx, by, cx, cy):
     ux, uy, vx, vy = ax - cx, ay - cy, bx - cx, by - cy
     # Triangles of one level are congruent, so the signs of their legs name the orientation.
     key = (np.sign(ux) + 1) + 3 * (np.sign(uy) + 1) + 9 * (np.sign(vx) + 1) + 27 * (np.sign(vy) + 1)
-    shapes, inverse = np.unique(key, return_inverse=True)
-    for g in range(shapes.shape[0]):
-        sel = np.flatnonzero(inverse == g)
+    for g in np.flatnonzero(np.bincount(key, minlength=81)):
+        sel = np.flatnonzero(key == g)
         i0 = sel[0]
         ox, oy, wa, wb, wc = _offsets(int(ux[i0]), int(uy[i0]), int(vx[i0]), int(vy[i0]))
         yield sel, oy * size + ox, wa, wb, wc
@@ -192,15 +196,31 @@ def _level_errors(h: np.ndarray, size: int, ax, ay, bx, by, cx, cy) -> np.ndarra
     n = ax.shape[0]
     out = np.empty(n, dtype=np.float64)
     for sel, off, wa, wb, wc in _groups(size, ax, ay, bx, by, cx, cy):
-        step = max(1, _CHUNK_POSTS // off.shape[0])
+        off = off.astype(ax.dtype)
+        k_posts = off.shape[0]
+        step = max(1, _CHUNK_POSTS // k_posts)
         for s in range(0, sel.shape[0], step):
             idx = sel[s:s + step]
             base = cy[idx] * size + cx[idx]
             ha = flat[ay[idx] * size + ax[idx]]
             hb = flat[by[idx] * size + bx[idx]]
             hc = flat[base]
-            plane = ha[:, None] * wa + hb[:, None] * wb + hc[:, None] * wc
-            out[idx] = np.abs(flat[base[:, None] + off] - plane).max(axis=1)
+            if k_posts <= 32:
+                # Many small triangles: one pass per post position, all triangles at once
+                # (a short inner axis makes numpy's axis reductions slow).
+                acc = np.zeros(idx.shape[0])
+                for k in range(k_posts):
+                    d = flat[base + off[k]]
+                    d -= ha * wa[k]
+                    d -= hb * wb[k]
+                    d -= hc * wc[k]
+                    np.abs(d, out=d)
+                    np.maximum(acc, d, out=acc)
+                    acc[np.isnan(d)] = np.nan  # np.maximum keeps NaN, but say so
+                out[idx] = acc
+            else:
+                plane = ha[:, None] * wa + hb[:, None] * wb + hc[:, None] * wc
+                out[idx] = np.abs(flat[base[:, None] + off] - plane).max(axis=1)
     out[np.isnan(out)] = np.inf
     return out
 
@@ -229,12 +249,11 @@ def build_hierarchy(heights: np.ndarray) -> Hierarchy:
     levels = 2 * int(np.log2(tile))
     tris = _roots(tile)
     level_errors, mids = [], []
-    index = np.int32 if size * size < 2**31 else np.int64
     level_of = np.full(size * size, -1, dtype=np.int8)
     for lvl in range(levels):
         ax, ay, bx, by, cx, cy = tris
         level_errors.append(_level_errors(h, size, *tris))
-        mids.append((((ay + by) >> 1) * size + ((ax + bx) >> 1)).astype(index))
+        mids.append(((ay + by) >> 1) * size + ((ax + bx) >> 1))
         level_of[mids[-1]] = lvl
         tris = _children(*tris)
     return Hierarchy(size=size, heights=h, level_errors=level_errors, level_mids=mids,
@@ -310,9 +329,11 @@ def extract(hier: Hierarchy, threshold: float, depth: int | None = None) -> Simp
         out_c.append(kc[ok])
         if not split.any():
             break
-        n = hier.level_errors[lvl].shape[0]
         tris = _children(ax[split], ay[split], bx[split], by[split], cx[split], cy[split])
-        idx = np.concatenate([idx[split], idx[split] + n])
+        parents = idx[split]
+        idx = np.empty(2 * parents.shape[0], dtype=np.int64)
+        idx[0::2] = 2 * parents
+        idx[1::2] = 2 * parents + 1
     a = np.concatenate(out_a)
     b = np.concatenate(out_b)
     c = np.concatenate(out_c)
