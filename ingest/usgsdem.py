@@ -27,6 +27,11 @@ Where the A record's datum digits are misplaced (some SDTS2DEM and CDED writers 
 three bytes off the standard columns), the reader finds the (vertical, horizontal) datum pair
 near its columns; ``header["horizontal_datum_offset"]`` says where it was read.
 
+Differences from GDAL 3.6's driver, on purpose: elevations are float32 metres (GDAL keeps feet,
+and for metre files with z resolution >= 1 it stores Int16, truncating ``raw x res + offset``
+toward zero; we keep the exact value); the misplaced datum digits above (GDAL reads the standard
+columns only); CRLF records (GDAL 3.6 cannot read them).
+
 Bad input raises ``DemFormatError(offset, field, value)``, never anything else.
 """
 from __future__ import annotations

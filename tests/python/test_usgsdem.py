@@ -343,3 +343,73 @@ def test_field_rules_agree_between_numpy_and_cpp():
             assert bad == -1
             expect = np.nan if general[k] == -32767 else np.float32(general[k])
             np.testing.assert_array_equal(out[0, 0], expect)
+
+
+# ---------------------------------------------------------------------------------- live GDAL on variants
+
+GDAL_READ = r"""
+import json, sys
+import numpy as np
+from osgeo import gdal
+gdal.UseExceptions()
+ds = gdal.Open(sys.argv[1])
+b = ds.GetRasterBand(1)
+a = b.ReadAsArray().astype(np.float32)
+a[a == -32767] = np.nan
+np.save(sys.argv[2], a)
+print(json.dumps({"gt": list(ds.GetGeoTransform()), "units": b.GetUnitType(), "wkt": ds.GetProjection(),
+                  "type": gdal.GetDataTypeName(b.DataType)}))
+"""
+
+
+def gdal_read(path: Path, tmp: Path) -> tuple[dict, np.ndarray]:
+    require(Path("/usr/bin/python3").exists() and shutil.which("gdalinfo") is not None, "python3-gdal")
+    out = subprocess.run(["/usr/bin/python3", "-c", GDAL_READ, str(path), str(tmp / "g.npy")], check=True,
+                         capture_output=True, text=True)
+    return json.loads(out.stdout), np.load(tmp / "g.npy")
+
+
+@pytest.mark.gdal
+def test_feet_variant_equals_gdal_times_0_3048(usgsdem_dir, tmp_path):
+    data = _sf(usgsdem_dir)
+    data[534:540] = b"     1"  # elevation units: feet
+    f = tmp_path / "ft.dem"
+    f.write_bytes(bytes(data))
+    ref, arr = gdal_read(f, tmp_path)
+    assert ref["units"] == "ft" and ref["type"] == "Float32"  # GDAL keeps feet
+    dem = usgsdem.read(f)
+    assert dem.geotransform == tuple(ref["gt"])
+    np.testing.assert_array_equal(np.isnan(dem.elevation), np.isnan(arr))
+    np.testing.assert_allclose(dem.elevation, arr * 0.3048, rtol=1e-6)
+
+
+@pytest.mark.gdal
+def test_state_plane_variant_geometry_like_gdal(usgsdem_dir, tmp_path):
+    data = _sf(usgsdem_dir)
+    data[156:168] = b"     2   403"  # State Plane, zone 0403 (California III)
+    f = tmp_path / "sp.dem"
+    f.write_bytes(bytes(data))
+    ref, arr = gdal_read(f, tmp_path)
+    assert "California zone III" in ref["wkt"]
+    dem = usgsdem.read(f)
+    assert dem.source_crs.system == "stateplane" and dem.source_crs.zone == 403
+    assert dem.source_crs.datum == "NAD27" and dem.source_crs.units == "metre"
+    assert dem.geotransform == tuple(ref["gt"])
+    np.testing.assert_array_equal(dem.elevation, arr)
+
+
+@pytest.mark.gdal
+def test_fractional_datum_elevation_is_kept_where_gdal_truncates_to_int16(usgsdem_dir, tmp_path):
+    """GDAL stores metre DEMs with z resolution >= 1 as Int16 and truncates raw x res + offset;
+    we keep the exact value (float32 metres). Truncating ours gives GDAL's."""
+    data = _sf(usgsdem_dir)
+    data[1024 + 72 : 1024 + 96] = b"  5.000000000000000D-001"  # profile 1 local datum elevation 0.5 m
+    f = tmp_path / "frac.dem"
+    f.write_bytes(bytes(data))
+    ref, arr = gdal_read(f, tmp_path)
+    assert ref["type"] == "Int16"
+    dem = usgsdem.read(f)
+    col = dem.elevation[:, 0]
+    orig = usgsdem.read(usgsdem_dir / "San_Fran_North.dem").elevation[:, 0]
+    np.testing.assert_array_equal(col[~np.isnan(col)], orig[~np.isnan(orig)] + np.float32(0.5))
+    np.testing.assert_array_equal(np.trunc(dem.elevation), arr)
