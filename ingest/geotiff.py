@@ -26,6 +26,22 @@ from .grid import Grid
 
 FEET = {9002: 0.3048, 9003: 1200.0 / 3937.0}  # EPSG linear unit codes -> metres
 LINEAR_UNITS = {9001: "metre", 9002: "foot", 9003: "us_foot"}
+# Vertical CRSs in feet that GDAL writes as VerticalCSTypeGeoKey alone (no VerticalUnitsGeoKey):
+# EPSG 6360 NAVD88 height (ftUS), 8228 NAVD88 height (ft), 6359 NGVD29 height (ftUS).
+VERTICAL_CS_UNIT = {6360: 9003, 8228: 9002, 6359: 9003}
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, (str, bool)) or v is None:
+        return v
+    if isinstance(v, int):
+        return int(v)  # IntEnum -> int
+    if isinstance(v, float):
+        return v
+    try:
+        return np.asarray(v, dtype=np.float64).tolist()
+    except (TypeError, ValueError):
+        return str(v)
 
 
 class GeoTiffError(IngestError):
@@ -170,7 +186,7 @@ def read(path: str | os.PathLike, *, max_posts: int | None = None) -> Grid:
             raise GeoTiffError(f"{path}: GDAL_NODATA tag {nodata!r} is not a number") from None
         if not np.isnan(nd):  # NaN nodata is NaN already
             elev[raw == nd] = np.nan
-    vunit = _int(keys.get("VerticalUnitsGeoKey"))
+    vunit = _int(keys.get("VerticalUnitsGeoKey")) or VERTICAL_CS_UNIT.get(_int(keys.get("VerticalCSTypeGeoKey")) or 0)
     if vunit in FEET:
         elev *= np.float32(FEET[vunit])
     header = {
@@ -183,8 +199,6 @@ def read(path: str | os.PathLike, *, max_posts: int | None = None) -> Grid:
         "nodata": None if nodata is None else str(nodata),
         "dtype": str(raw.dtype),
         "vertical_units": {9001: "metre", **{k: LINEAR_UNITS[k] for k in FEET}}.get(vunit or 9001, str(vunit)),
-        "geokeys": {k: (int(v) if isinstance(v, int) else v if isinstance(v, (str, float)) else
-                        [float(x) for x in v] if isinstance(v, (list, tuple)) else str(v))
-                    for k, v in keys.items()},
+        "geokeys": {k: _jsonable(v) for k, v in keys.items()},
     }
     return Grid(elev, gt, crs, pixel_is_point=point, source=path, header=header)

@@ -115,3 +115,43 @@ def test_oversized_geotiff_is_refused_before_reading_pixels(usgsdem_dir, tmp_pat
     subprocess.run(["gdal_translate", "-q", str(usgsdem_dir / "San_Fran_North.dem"), str(tif)], check=True)
     with pytest.raises(geotiff.GeoTiffError, match="exceeds the limit of 1000"):
         geotiff.read(tif, max_posts=1000)
+
+
+MAKE = r"""
+import sys
+import numpy as np
+from osgeo import gdal, osr
+path, srs, gt = sys.argv[1], sys.argv[2], [float(v) for v in sys.argv[3].split(",")]
+ds = gdal.GetDriverByName("GTiff").Create(path, 40, 30, 1, gdal.GDT_Float32)
+ds.SetGeoTransform(gt)
+s = osr.SpatialReference(); s.SetFromUserInput(srs); ds.SetProjection(s.ExportToWkt())
+ds.GetRasterBand(1).WriteArray(np.arange(1200, dtype=np.float32).reshape(30, 40) * 0.25)
+ds = None
+"""
+
+
+def gdal_make(path: Path, srs: str, gt: str) -> None:
+    subprocess.run([SYSTEM_PYTHON, "-c", MAKE, str(path), srs, gt], check=True)
+
+
+@pytest.mark.gdal
+def test_model_transformation_with_rotation_gives_gdal_geotransform(tmp_path):
+    require(gdal_available(), "python3-gdal")
+    tif = tmp_path / "rot.tif"
+    gdal_make(tif, "EPSG:32610", "500000,10,2,4200000,1.5,-10")  # GDAL writes ModelTransformation
+    ref, arr = gdal_read(tif, tmp_path)
+    g = geotiff.read(tif)
+    assert g.geotransform == tuple(ref["gt"]) and g.crs.epsg == 32610
+    np.testing.assert_array_equal(g.elevation, arr)
+    json.dumps(g.header)  # the 4x4 matrix is serialisable
+
+
+@pytest.mark.gdal
+def test_vertical_us_feet_are_converted_to_metres(tmp_path):
+    require(gdal_available(), "python3-gdal")
+    tif = tmp_path / "vft.tif"
+    gdal_make(tif, "EPSG:26910+6360", "500000,10,0,4200000,0,-10")  # NAD83 / UTM 10N + NAVD88 (ftUS)
+    ref, arr = gdal_read(tif, tmp_path)  # GDAL returns feet
+    g = geotiff.read(tif)
+    assert g.crs.epsg == 26910 and g.header["vertical_units"] == "us_foot"
+    np.testing.assert_allclose(g.elevation, arr * (1200 / 3937), rtol=1e-6)
