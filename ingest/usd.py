@@ -42,6 +42,10 @@ WGS84_F = 1.0 / 298.257223563
 WEB_MERCATOR_RADIUS = 6378137.0
 DEFAULT_MAX_VERTICES = 100_000
 """Vertex budget when neither ``max_vertices`` nor ``max_error`` is given."""
+AUTO_ZOOM_MAX_POSTS = 1 << 22
+"""A tile set without ``zoom`` exports its deepest zoom whose mosaic has at most this many posts."""
+MAX_SIDE = 4097
+"""Largest padded side (posts) of the decimation grid: 4097² posts take ~0.6 GB and ~1 min."""
 SUFFIXES = (".usdz", ".usda", ".usdc", ".usd")
 
 
@@ -54,6 +58,7 @@ class ExportReport:
     """What ``export_usd`` wrote.
 
     path: the file written (.usdz, .usda, .usdc or .usd).
+    source: what was exported (the input file, or the tile set folder and zoom as "FOLDER zZ").
     texture: the colour PNG next to a .usda/.usdc (inside a .usdz: its name in the package).
     vertices, triangles: mesh size.
     max_error_m: the largest vertical error achieved, DEM metres (before exaggeration), exact
@@ -73,6 +78,7 @@ class ExportReport:
     """
 
     path: Path
+    source: str
     texture: str
     vertices: int
     triangles: int
@@ -169,7 +175,14 @@ def terrain_from_grid(grid: Grid, exaggeration: float = 1.0) -> Terrain:
 
 def terrain_from_tileset(tileset, zoom: int | None = None, exaggeration: float = 1.0) -> Terrain:
     """A Terrain from a tile set's mosaic at ``zoom`` (default its maxzoom): Web Mercator posts."""
-    z = tileset.maxzoom if zoom is None else int(zoom)
+    if zoom is None:
+        z = tileset.minzoom
+        for cand in range(tileset.minzoom, tileset.maxzoom + 1):
+            x0, y0, x1, y1 = tileset.tile_range(cand)
+            if (x1 - x0 + 1) * (y1 - y0 + 1) * 256 * 256 <= AUTO_ZOOM_MAX_POSTS:
+                z = cand
+    else:
+        z = int(zoom)
     heights, colour, (xmin, ymin, xmax, ymax) = tileset.mosaic(z)
     rows, cols = heights.shape
     dx = (xmax - xmin) / cols
@@ -363,6 +376,11 @@ def export_usd(input_path_or_tileset, out_path, *, max_vertices: int | None = No
     rs, cs = _crop(terrain.heights)
     heights = terrain.heights[rs, cs]
     colour = terrain.colour[rs, cs]
+    side = decimate.pad_size(*heights.shape)
+    if side > MAX_SIDE:
+        raise UsdExportError(
+            f"a grid of {heights.shape[0]} x {heights.shape[1]} posts needs a {side}² decimation grid, "
+            f"over the {MAX_SIDE}² limit: export a tile set at a lower --zoom")
     mesh = decimate.simplify(heights, max_error=max_error, max_vertices=max_vertices)
     if mesh.triangles.shape[0] == 0:
         raise UsdExportError("the terrain has no triangle without a void (every post is next to one)")
@@ -411,7 +429,7 @@ def export_usd(input_path_or_tileset, out_path, *, max_vertices: int | None = No
 
     lo, hi = points.min(axis=0), points.max(axis=0)
     return ExportReport(
-        path=out, texture=texture_name, vertices=mesh.vertex_count, triangles=int(mesh.triangles.shape[0]),
+        path=out, source=terrain.source, texture=texture_name, vertices=mesh.vertex_count, triangles=int(mesh.triangles.shape[0]),
         max_error_m=mesh.max_error, threshold_m=mesh.threshold, origin=terrain.origin,
         extent=(tuple(float(v) for v in lo), tuple(float(v) for v in hi)), grid_shape=(rows, cols),
         window=(rs.start, cs.start),

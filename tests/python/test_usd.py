@@ -293,5 +293,9 @@ def test_bad_requests_raise_one_line_errors(sf_grid, tmp_path):
                  crs=SourceCRS(system="local"))
     with pytest.raises(IngestError, match="void"):
         export_usd(empty, tmp_path / "x.usdz")
+    long = Grid(elevation=np.zeros((4100, 3), np.float32), geotransform=(0, 1, 0, 0, 0, -1),
+                crs=SourceCRS(system="local"))
+    with pytest.raises(IngestError, match="4100 x 3"):
+        export_usd(long, tmp_path / "x.usdz")
     with pytest.raises(IngestError, match="no-such"):
         export_usd(tmp_path / "no-such.dem", tmp_path / "x.usdz")

@@ -79,3 +79,18 @@ def test_bad_input_is_one_line_and_exit_code_2(usgsdem_dir, tmp_path):
     r = run_cli(str(usgsdem_dir / "San_Fran_North.dem"), "--out", str(tmp_path / "x.usdz"),
                 "--exaggeration", "-1")
     assert r.returncode == 2 and "-1" in r.stderr
+
+
+def test_a_tile_set_without_zoom_exports_the_deepest_zoom_under_the_post_limit(sf_tileset, tmp_path,
+                                                                                monkeypatch):
+    from ingest import usd
+    from ingest.tileset import TileSet
+
+    ts = TileSet(sf_tileset)
+    x0, y0, x1, y1 = ts.tile_range(ts.maxzoom - 1)
+    monkeypatch.setattr(usd, "AUTO_ZOOM_MAX_POSTS", (x1 - x0 + 1) * (y1 - y0 + 1) * 256 * 256)
+    report = usd.export_usd(sf_tileset, tmp_path / "auto.usdz", max_error=5.0)
+    assert report.source.endswith(f" z{ts.maxzoom - 1}")
+    monkeypatch.setattr(usd, "AUTO_ZOOM_MAX_POSTS", 1 << 40)
+    report = usd.export_usd(sf_tileset, tmp_path / "auto.usdz", max_error=5.0)
+    assert report.source.endswith(f" z{ts.maxzoom}")
