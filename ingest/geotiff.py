@@ -134,8 +134,9 @@ def georeference(path: str | os.PathLike) -> dict[str, Any]:
             return {"keys": keys, "nodata": None if nodata is None else nodata.value,
                     "width": int(page.imagewidth), "height": int(page.imagelength),
                     "samples": int(page.samplesperpixel)}
-    except (tifffile.TiffFileError, ValueError, KeyError, IndexError, OSError, struct.error) as e:
-        raise GeoTiffError(f"{path}: not a readable TIFF ({e})") from None
+    except (tifffile.TiffFileError, ValueError, KeyError, IndexError, OSError, struct.error, TypeError,
+            OverflowError, AttributeError, RuntimeError) as e:  # damaged files raise any of these
+        raise GeoTiffError(f"{path}: not a readable TIFF ({type(e).__name__}: {e})") from None
 
 
 def read_pixels(path: str) -> np.ndarray:
