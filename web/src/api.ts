@@ -113,23 +113,29 @@ function num(x: unknown): number | null {
   return typeof x === "number" && Number.isFinite(x) ? x : null;
 }
 
+/** States in which a dataset's tiles can be read. */
+export const OPEN_STATES = ["ready", "published"];
+
 /** Normalise one catalogue entry (tolerant of the optional fields). */
 export function toDatasetInfo(raw: Record<string, unknown>): DatasetInfo {
   const id = String(raw.id);
-  const meta = (raw.metadata && typeof raw.metadata === "object" ? raw.metadata : {}) as Record<string, unknown>;
+  const meta = (raw.metadata && typeof raw.metadata === "object" ? raw.metadata : raw) as Record<string, unknown>;
   const bounds = (Array.isArray(raw.bounds) ? raw.bounds : Array.isArray(meta.bounds) ? meta.bounds : null) as number[] | null;
-  const shape = (meta.shape ?? meta.source_shape ?? raw.shape) as unknown;
+  // shape: [rows, cols], or a list of them (one per input grid)
+  let shape = (raw.shape ?? meta.shape) as unknown;
+  if (Array.isArray(shape) && Array.isArray(shape[0])) shape = shape[0];
   let posts: [number, number] | null = null;
   if (Array.isArray(shape) && shape.length >= 2) posts = [Number(shape[1]), Number(shape[0])];
-  else if (num(meta.cols) && num(meta.rows)) posts = [meta.cols as number, meta.rows as number];
+  const source = (raw.source && typeof raw.source === "object" ? raw.source : {}) as Record<string, unknown>;
   return {
     id,
     name: str(raw.name) ?? id,
     state: str(raw.state) ?? "unknown",
-    thumbnailUrl: str(raw.thumbnail_url) ?? str(raw.thumbnail) ?? `/api/datasets/${id}/thumbnail.png`,
-    tilejsonUrl: str(raw.tilejson_url) ?? str(raw.tilejson) ?? `/api/datasets/${id}/tilejson.json`,
+    // only a URL the server gives: a guessed one may 404 (and log an error) while it renders
+    thumbnailUrl: str(raw.thumbnail_url),
+    tilejsonUrl: str(raw.tilejson_url) ?? `/api/datasets/${id}/tilejson.json`,
     bounds: bounds && bounds.length === 4 ? bounds.map(Number) : null,
-    bytes: num(raw.source_bytes) ?? num(raw.size_bytes) ?? num(raw.bytes) ?? num(meta.source_bytes),
+    bytes: num(source.bytes) ?? num(raw.source_bytes) ?? num(raw.bytes),
     posts,
     error: str(raw.error),
     raw,

@@ -5,7 +5,7 @@
  */
 import "lil-gui/lil-gui.css";
 import "./style.css";
-import { ApiError, getTileJson, listDatasets, type DatasetInfo } from "./api";
+import { ApiError, getTileJson, listDatasets, OPEN_STATES, type DatasetInfo } from "./api";
 import {
   defaultView,
   eyeOf,
@@ -79,9 +79,14 @@ class App {
   private idleWaiters: (() => void)[] = [];
   readonly canvas = el<HTMLCanvasElement>("view");
 
+  /** Milliseconds spent in each step of start-up and the last open (for the test log). */
+  timings: Record<string, number> = {};
+
   start(): void {
     try {
+      const t0 = performance.now();
       this.renderer = new Renderer(this.canvas);
+      this.timings.renderer = performance.now() - t0;
       this.pool = new TilePool();
     } catch (e) {
       this.glError = (e as Error).message;
@@ -90,6 +95,7 @@ class App {
     const fromHash = parseHash(location.hash);
     this.settings = fromHash.settings;
     this.pendingGeo = fromHash.view;
+    this.renderer?.warmUp(this.settings);
     if (this.renderer) {
       this.panel = createPanel(el("stage"), this.settings, (key) => this.onSetting(key));
       attachControls(this.canvas, {
@@ -118,7 +124,7 @@ class App {
     window.addEventListener("hashchange", () => this.onHashChange());
     void this.refreshCatalogue().then(() => {
       if (this.serverError) return;
-      const want = fromHash.dataset ?? this.datasets.find((d) => d.state === "published")?.id ?? null;
+      const want = fromHash.dataset ?? this.datasets.find((d) => OPEN_STATES.includes(d.state))?.id ?? null;
       if (want) void this.open(want, this.pendingGeo);
       else this.settle();
     });
@@ -159,7 +165,7 @@ class App {
       el("dataset-list").replaceChildren(Object.assign(document.createElement("li"), { className: "error", textContent: this.serverError }));
       this.showMessage(this.serverError, () => void this.refreshCatalogue().then(() => {
         if (!this.serverError && !this.dataset) {
-          const first = this.datasets.find((d) => d.state === "published");
+          const first = this.datasets.find((d) => OPEN_STATES.includes(d.state));
           if (first) void this.open(first.id);
         }
       }));
@@ -191,7 +197,7 @@ class App {
     bar.value = 0;
     try {
       if (!info) throw new Error(`there is no dataset ${id} in the catalogue`);
-      if (info.state !== "published") throw new Error(`${info.name} is ${info.state}${info.error ? `: ${info.error}` : ""}`);
+      if (!OPEN_STATES.includes(info.state)) throw new Error(`${info.name} is ${info.state}${info.error ? `: ${info.error}` : ""}`);
       const same = this.dataset?.id === id;
       this.dataset = info;
       renderPicker(el("dataset-list"), this.datasets, id, (d) => void this.open(d.id));
@@ -201,6 +207,7 @@ class App {
       this.level = null;
       label.textContent = `Opening ${info.name}…`;
       const tj = await getTileJson(info.tilejsonUrl);
+      this.timings.tilejson = performance.now() - this.openStartedAt;
       if (signal.cancelled) return;
       const plan = zoomPlan(tj, r.maxTextureSize);
       const zooms = plan.overview === null ? [plan.fine] : [plan.overview, plan.fine];
@@ -212,9 +219,16 @@ class App {
           bar.value = (k + done / total) / zooms.length;
         }, signal);
         if (signal.cancelled) return;
+        this.timings[`${stage}Tiles`] = performance.now() - this.openStartedAt;
+        const t1 = performance.now();
         this.install(level, z, this.view && this.level ? this.toGeo(this.view, this.level) : keep);
+        this.timings[`${stage}Install`] = performance.now() - t1;
         this.finalLevel = stage === "final";
-        await this.renderNow();
+        const t2 = performance.now();
+        // the first frame of a dataset: a third of the resolution (a ninth of the pixels) when
+        // the GPU is slow or not yet measured, refined right after
+        await this.renderNow(k === 0 && (this.fullFrameMs === 0 || this.fullFrameMs > 60) ? 1 / 3 : 1);
+        this.timings[`${stage}Draw`] = performance.now() - t2;
       }
       this.loading = false;
       loadBox.hidden = true;
@@ -365,26 +379,48 @@ class App {
     }
   }
 
-  requestRender(): void {
+  /**
+   * Queue a frame. Interactive frames on a slow GPU are drawn at a lower resolution (sized from
+   * the last full frame's time to about 40 ms); a full-resolution frame follows once input pauses.
+   */
+  requestRender(quick = true): void {
+    if (quick && this.fullFrameMs > 60) this.nextScale = Math.max(0.25, Math.min(1, Math.sqrt(40 / this.fullFrameMs)));
+    else if (!quick) this.nextScale = 1;
+    window.clearTimeout(this.refineTimer);
     if (this.renderQueued) return;
     this.renderQueued = true;
     requestAnimationFrame(() => {
       this.renderQueued = false;
-      this.drawFrame();
+      this.drawFrame(this.nextScale);
     });
   }
 
-  /** Draw now (not waiting for an animation frame) and yield once to the event loop. */
-  renderNow(): Promise<void> {
-    this.drawFrame();
+  /** Draw now at `scale` (not waiting for an animation frame) and yield once to the event loop. */
+  renderNow(scale = 1): Promise<void> {
+    window.clearTimeout(this.refineTimer);
+    this.drawFrame(scale);
     return new Promise((r) => setTimeout(r, 0));
   }
 
-  private drawFrame(): void {
+  private nextScale = 1;
+  private fullFrameMs = 0;
+  private refineTimer = 0;
+  /** True while the canvas shows a reduced-resolution frame that a full one will replace. */
+  private coarse = false;
+
+  private drawFrame(scale = 1): void {
     const r = this.renderer;
     const p = this.drawParams();
     if (!r || !p) return;
-    const info = r.draw(p);
+    const info = scale < 1 ? r.drawScaled(p, scale) : r.draw(p);
+    if (scale < 1) {
+      this.coarse = true;
+      this.nextScale = 1;
+      this.refineTimer = window.setTimeout(() => this.requestRender(false), 120);
+    } else {
+      this.coarse = false;
+      this.fullFrameMs = info.ms;
+    }
     this.frames++;
     this.lastFrameMs = info.ms;
     if (this.firstFrameMs === null) {
@@ -503,7 +539,7 @@ class App {
 
   // ---- readiness for tests -------------------------------------------------------------------
   idle(): boolean {
-    return !this.loading && !this.renderQueued;
+    return !this.loading && !this.renderQueued && !this.coarse;
   }
 
   private settle(): void {
@@ -550,6 +586,7 @@ function installTestHook(a: App): void {
       upload: a.uploader ? { state: a.uploader.state, error: a.uploader.error } : null,
       hash: location.hash,
       canvas: [a.canvas.width, a.canvas.height],
+      timings: { ...a.timings },
     }),
     whenIdle: () => a.whenIdle(),
     /** Change settings (and render); resolves after the frame. */

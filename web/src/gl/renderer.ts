@@ -104,6 +104,22 @@ export class Renderer {
     this.fbo = gl.createFramebuffer()!;
   }
 
+  /**
+   * Draw both programs once on a 2×2 terrain into a 1×1 viewport, without waiting: drivers
+   * such as SwiftShader compile a pipeline at its first draw, which then overlaps the tile
+   * downloads instead of delaying the first real frame.
+   */
+  warmUp(settings: Settings): void {
+    const heights = new Float32Array([0, 1, 2, 3]);
+    this.setTerrain({ width: 2, height: 2, heights, colour: null, wrap: false, min: 0, max: 3 }, settings.surface);
+    const view: ViewState = { target: [1, 1, 1], distance: 5, azimuth: -90, elevation: 45, fovy: 45, projection: "perspective" };
+    const p = { view, settings, heightScale: 1 };
+    this.draw(p, { width: 1, height: 1, framebuffer: null }, false);
+    // the reduced-resolution path renders into an RGBA8 renderbuffer: compile for it too
+    this.drawScaled(p, 1 / Math.max(this.gl.drawingBufferWidth, this.gl.drawingBufferHeight), false);
+    this.terrain = null;
+  }
+
   /** Upload a terrain (replacing the last) and build its max mips for `surface`. */
   setTerrain(t: TerrainData, surface: Surface): void {
     const gl = this.gl;
@@ -272,7 +288,7 @@ export class Renderer {
    * Draw one frame into `target` (the canvas when null) of size w×h pixels.
    * Returns the frame time.
    */
-  draw(p: DrawParams, size?: { width: number; height: number; framebuffer: WebGLFramebuffer | null }): FrameInfo {
+  draw(p: DrawParams, size?: { width: number; height: number; framebuffer: WebGLFramebuffer | null }, sync = true): FrameInfo {
     const gl = this.gl;
     const t = this.terrain;
     const width = size?.width ?? gl.drawingBufferWidth;
@@ -351,10 +367,57 @@ export class Renderer {
       gl.cullFace(gl.FRONT);
       gl.drawArrays(gl.TRIANGLES, 0, 36);
     }
-    const px = new Uint8Array(4);
-    gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px); // waits for the GPU
+    if (sync) {
+      const px = new Uint8Array(4);
+      gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px); // waits for the GPU
+    }
     gl.bindFramebuffer(gl.FRAMEBUFFER, null);
     return { ms: performance.now() - start, width, height };
+  }
+
+  private low: { fb: WebGLFramebuffer; colour: WebGLRenderbuffer; depth: WebGLRenderbuffer; w: number; h: number } | null = null;
+
+  /**
+   * Draw at `scale` of the canvas resolution into an off-screen buffer and stretch it onto the
+   * canvas: a quick frame (first frame, dragging) on a slow GPU. Scale 1 draws directly.
+   */
+  drawScaled(p: DrawParams, scale: number, sync = true): FrameInfo {
+    const gl = this.gl;
+    const W = gl.drawingBufferWidth;
+    const H = gl.drawingBufferHeight;
+    const w = Math.max(1, Math.round(W * scale));
+    const h = Math.max(1, Math.round(H * scale));
+    if (scale >= 1 || (w === W && h === H)) return this.draw(p);
+    const start = performance.now();
+    if (!this.low || this.low.w !== w || this.low.h !== h) {
+      if (this.low) {
+        gl.deleteFramebuffer(this.low.fb);
+        gl.deleteRenderbuffer(this.low.colour);
+        gl.deleteRenderbuffer(this.low.depth);
+      }
+      const fb = gl.createFramebuffer()!;
+      const colour = gl.createRenderbuffer()!;
+      const depth = gl.createRenderbuffer()!;
+      gl.bindRenderbuffer(gl.RENDERBUFFER, colour);
+      gl.renderbufferStorage(gl.RENDERBUFFER, gl.RGBA8, w, h);
+      gl.bindRenderbuffer(gl.RENDERBUFFER, depth);
+      gl.renderbufferStorage(gl.RENDERBUFFER, gl.DEPTH_COMPONENT24, w, h);
+      gl.bindFramebuffer(gl.FRAMEBUFFER, fb);
+      gl.framebufferRenderbuffer(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.RENDERBUFFER, colour);
+      gl.framebufferRenderbuffer(gl.FRAMEBUFFER, gl.DEPTH_ATTACHMENT, gl.RENDERBUFFER, depth);
+      gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+      this.low = { fb, colour, depth, w, h };
+    }
+    this.draw(p, { width: w, height: h, framebuffer: this.low.fb }, false);
+    gl.bindFramebuffer(gl.READ_FRAMEBUFFER, this.low.fb);
+    gl.bindFramebuffer(gl.DRAW_FRAMEBUFFER, null);
+    gl.blitFramebuffer(0, 0, w, h, 0, 0, W, H, gl.COLOR_BUFFER_BIT, gl.LINEAR);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    if (sync) {
+      const px = new Uint8Array(4);
+      gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px); // waits for the GPU
+    }
+    return { ms: performance.now() - start, width: w, height: h };
   }
 
   /** The canvas pixels, RGBA, rows top-down (as an image). */

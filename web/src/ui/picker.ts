@@ -1,5 +1,5 @@
 /** The dataset picker: one row per catalogue entry (thumbnail, name, extent, size, state). */
-import type { DatasetInfo } from "../api";
+import { OPEN_STATES, type DatasetInfo } from "../api";
 
 function fmtBytes(n: number): string {
   if (n < 1024) return `${n} B`;
@@ -30,7 +30,7 @@ export function renderPicker(
   }
   for (const d of datasets) {
     const li = document.createElement("li");
-    const usable = d.state === "published";
+    const usable = OPEN_STATES.includes(d.state);
     li.className = `dataset${d.id === activeId ? " active" : ""}${usable ? "" : " unavailable"}`;
     li.dataset.id = d.id;
     li.title = usable ? `Open ${d.name}` : d.error ?? d.state;

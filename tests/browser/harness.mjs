@@ -1,0 +1,219 @@
+// Browser-test harness: the real server on a free loopback port with a fresh data folder, the
+// built viewer, and Debian's Chromium driven by playwright-core (never a downloaded browser).
+// Under CI=true a missing part (chromium, the venv's heightcast) fails with the reason; locally
+// it skips with the reason.
+import { spawn, spawnSync } from "node:child_process";
+import { existsSync, mkdtempSync, rmSync } from "node:fs";
+import { createServer } from "node:net";
+import { tmpdir } from "node:os";
+import { join, resolve } from "node:path";
+import { fileURLToPath } from "node:url";
+
+export const REPO = resolve(fileURLToPath(new URL("../..", import.meta.url)));
+export const CHROMIUM = process.env.HEIGHTCAST_CHROMIUM ?? "/usr/bin/chromium";
+export const HEIGHTCAST = join(REPO, ".venv", "bin", "heightcast");
+export const PYTHON = join(REPO, ".venv", "bin", "python");
+export const TOKEN = "browser-test-token-0123456789abcdef";
+export const TEST_DATA = process.env.HEIGHTCAST_TEST_DATA ?? resolve(REPO, "..", "shared", "data", "usgsdem");
+export const ON_CI = ["1", "true", "yes"].includes((process.env.CI ?? "").toLowerCase());
+
+/** Skip (locally) or fail (CI=true) when a system part is missing; returns true when present. */
+export function require(t, condition, reason) {
+  if (condition) return true;
+  if (ON_CI) throw new Error(`missing system part (CI=true forbids skipping): ${reason}`);
+  t.skip(reason);
+  return false;
+}
+
+/** Chrome flags that work here (SwiftShader WebGL2, no network side traffic). */
+export const CHROME_ARGS = [
+  "--headless",
+  "--no-sandbox",
+  "--disable-gpu",
+  "--disable-quic",
+  "--no-first-run",
+  "--disable-background-networking",
+  "--disable-component-update",
+  "--disable-sync",
+  "--enable-unsafe-swiftshader",
+];
+
+function freePort() {
+  return new Promise((ok, fail) => {
+    const s = createServer();
+    s.once("error", fail);
+    s.listen(0, "127.0.0.1", () => {
+      const { port } = s.address();
+      s.close(() => ok(port));
+    });
+  });
+}
+
+/** Build web/dist once (vite, a fraction of a second) so the test serves what the sources say. */
+export function buildViewer() {
+  const r = spawnSync(process.execPath, [join(REPO, "node_modules", "vite", "bin", "vite.js"), "build", "--logLevel", "error"], {
+    cwd: REPO,
+    encoding: "utf8",
+  });
+  if (r.status !== 0) throw new Error(`vite build failed: ${r.stderr || r.stdout}`);
+}
+
+/**
+ * Start `heightcast serve` with a temporary data folder; resolves when the samples are listed
+ * and readable. Returns { url, dataDir, stop() }.
+ */
+export async function startServer({ samples = ["jacksboro"], timeoutMs = 120000 } = {}) {
+  const port = await freePort();
+  const dataDir = mkdtempSync(join(tmpdir(), "heightcast-browser-"));
+  const log = [];
+  const child = spawn(HEIGHTCAST, ["serve", "--data", join(dataDir, "data"), "--port", String(port), "--host", "127.0.0.1", "--workers", "1"], {
+    cwd: REPO,
+    env: { ...process.env, HEIGHTCAST_TOKEN: TOKEN },
+    stdio: ["ignore", "pipe", "pipe"],
+  });
+  child.stdout.on("data", (b) => log.push(String(b)));
+  child.stderr.on("data", (b) => log.push(String(b)));
+  let exited = null;
+  child.on("exit", (code) => (exited = code));
+  const url = `http://127.0.0.1:${port}`;
+  const stop = async () => {
+    if (exited === null) {
+      child.kill("SIGTERM");
+      await new Promise((r) => {
+        const timer = setTimeout(() => {
+          child.kill("SIGKILL");
+          r();
+        }, 8000);
+        child.once("exit", () => {
+          clearTimeout(timer);
+          r();
+        });
+      });
+    }
+    rmSync(dataDir, { recursive: true, force: true });
+  };
+  const deadline = Date.now() + timeoutMs;
+  for (;;) {
+    if (exited !== null) throw new Error(`heightcast serve exited with ${exited}:\n${log.join("").slice(-3000)}`);
+    if (Date.now() > deadline) {
+      await stop();
+      throw new Error(`the server's samples were not ready after ${timeoutMs} ms:\n${log.join("").slice(-3000)}`);
+    }
+    try {
+      const res = await fetch(`${url}/api/datasets`);
+      if (res.ok) {
+        const list = await res.json();
+        const ready = samples.every((name) => list.some((d) => d.name === name && ["ready", "published"].includes(d.state)));
+        if (ready) return { url, dataDir, stop, log, datasets: list };
+      }
+    } catch {
+      /* not listening yet */
+    }
+    await new Promise((r) => setTimeout(r, 250));
+  }
+}
+
+/** Launch Chromium with a fresh profile; returns { context, close() }. */
+export async function launchBrowser() {
+  const { chromium } = await import("playwright-core");
+  const profile = mkdtempSync(join(tmpdir(), "heightcast-chromium-"));
+  // launchPersistentContext passes the fresh --user-data-dir itself
+  const context = await chromium.launchPersistentContext(profile, {
+    executablePath: CHROMIUM,
+    headless: true,
+    args: CHROME_ARGS,
+    viewport: { width: 960, height: 600 },
+    acceptDownloads: true,
+  });
+  return {
+    context,
+    close: async () => {
+      await context.close();
+      rmSync(profile, { recursive: true, force: true });
+    },
+  };
+}
+
+export function partsPresent() {
+  return {
+    chromium: existsSync(CHROMIUM),
+    heightcast: existsSync(HEIGHTCAST),
+  };
+}
+
+/**
+ * Record console errors, page errors and failed requests of a page. `allow(text)` entries
+ * registered with `expectError` are consumed once each (a step that expects a 415 says so).
+ */
+export function watchConsole(page) {
+  const errors = [];
+  const expected = [];
+  const note = (kind, text) => {
+    const i = expected.findIndex((re) => re.test(text));
+    if (i >= 0) {
+      expected.splice(i, 1);
+      return;
+    }
+    errors.push(`${kind}: ${text}`);
+  };
+  page.on("console", (m) => {
+    if (m.type() === "error") note("console", m.text());
+  });
+  page.on("pageerror", (e) => note("pageerror", String(e)));
+  return {
+    errors,
+    expectError: (re) => expected.push(re),
+  };
+}
+
+/** Pixel statistics of a captured RGBA image (top-down): mean / std of luminance, distinct colours. */
+export function pixelStats(img) {
+  const px = Buffer.from(img.base64, "base64");
+  const n = img.width * img.height;
+  let sum = 0;
+  let sum2 = 0;
+  const colours = new Set();
+  for (let i = 0; i < n; i++) {
+    const l = 0.299 * px[i * 4] + 0.587 * px[i * 4 + 1] + 0.114 * px[i * 4 + 2];
+    sum += l;
+    sum2 += l * l;
+    if (colours.size < 100000) colours.add((px[i * 4] << 16) | (px[i * 4 + 1] << 8) | px[i * 4 + 2]);
+  }
+  const mean = sum / n;
+  return { mean, std: Math.sqrt(Math.max(0, sum2 / n - mean * mean)), distinct: colours.size };
+}
+
+/** Compare two captures: share of pixels differing at all, and by more than `tol` in any channel. */
+export function diffImages(a, b, tol = 2) {
+  const pa = Buffer.from(a.base64, "base64");
+  const pb = Buffer.from(b.base64, "base64");
+  if (pa.length !== pb.length) throw new Error(`images differ in size: ${a.width}x${a.height} vs ${b.width}x${b.height}`);
+  const n = a.width * a.height;
+  let any = 0;
+  let beyond = 0;
+  for (let i = 0; i < n; i++) {
+    let d = 0;
+    for (let c = 0; c < 3; c++) d = Math.max(d, Math.abs(pa[i * 4 + c] - pb[i * 4 + c]));
+    if (d > 0) any++;
+    if (d > tol) beyond++;
+  }
+  return { any: any / n, beyond: beyond / n };
+}
+
+/** Wait until the viewer has its dataset loaded at the final zoom and nothing pending. */
+export async function waitReady(page, datasetId = null, timeout = 60000) {
+  await page.waitForFunction(
+    (id) => {
+      const h = window.__heightcast;
+      if (!h) return false;
+      const s = h.state();
+      if (s.glError || s.serverError || s.loadError) return true; // fail fast with the reason
+      return !s.loading && s.finalLevel && s.frames > 0 && (id === null || s.dataset === id);
+    },
+    datasetId,
+    { timeout },
+  );
+  const s = await page.evaluate(() => window.__heightcast.state());
+  if (s.glError || s.serverError || s.loadError) throw new Error(`viewer error: ${s.glError ?? s.serverError ?? s.loadError}`);
+  return s;
+}
