@@ -156,7 +156,7 @@ class ServerState:
         if job.kind == "samples":
             self.adopt()
             return None
-        if job.kind == "artifacts":
+        if job.kind in ("artifacts", "export"):
             return self._place_artifacts(job, result)
         if job.kind != "ingest":
             return None

@@ -222,6 +222,11 @@ class Catalogue:
             rows = self._conn().execute("SELECT * FROM jobs WHERE state=? ORDER BY created, id", (state,))
         return [_job(r) for r in rows]
 
+    def latest_job(self, dataset_id: str, kind: str) -> Job | None:
+        return _job(self._conn().execute(
+            "SELECT * FROM jobs WHERE dataset_id=? AND kind=? ORDER BY created DESC LIMIT 1",
+            (dataset_id, kind)).fetchone())
+
     def claim_next(self) -> Job | None:
         """Move the oldest queued job to running (attempts + 1) and return it, or None."""
         row = self._write(

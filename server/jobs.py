@@ -13,8 +13,8 @@ from typing import Callable
 
 Progress = Callable[[float, str], None]
 
-# Share of the progress bar per stage of an ingest job.
-INGEST_SHARE, THUMB_SHARE = 0.85, 0.07
+# Share of the progress bar per stage of an ingest job (the rest: the thumbnail).
+INGEST_SHARE = 0.9
 USD_MAX_VERTICES = 250_000
 
 
@@ -27,7 +27,10 @@ def _test_delay(seconds: float, progress: Progress) -> None:
 
 
 def run_ingest_job(data_dir: Path, job: dict, progress: Progress, *, test_delay_s: float = 0.0) -> dict:
-    """Ingest ``job['input']`` into ``work/<job id>/tiles``, then its thumbnail and USDZ (best effort).
+    """Ingest ``job['input']`` into ``work/<job id>/tiles``, then its thumbnail (best effort).
+
+    The USDZ export is not made here: it can take far longer than the ingest, so it is its own job
+    (``export``), queued when a client first asks for it.
 
     Returns {"folder": work folder relative to data_dir, "notes": [...]}; raises IngestError on bad input.
     """
@@ -57,14 +60,6 @@ def run_ingest_job(data_dir: Path, job: dict, progress: Progress, *, test_delay_
         (out / "thumbnail.png").write_bytes(png)
     except Exception as exc:  # the dataset is still good without a thumbnail
         notes.append(f"thumbnail: {type(exc).__name__}: {exc}")
-    progress(INGEST_SHARE + THUMB_SHARE, "exporting USDZ")
-    try:
-        from ingest.usd import export_usd
-
-        export_usd(out, out / "export.usdz", max_vertices=USD_MAX_VERTICES)
-    except Exception as exc:
-        (out / "export.usdz").unlink(missing_ok=True)
-        notes.append(f"usd: {type(exc).__name__}: {exc}")
     progress(1.0, "finished")
     return {"folder": str(out.relative_to(data_dir)), "notes": notes}
 
@@ -82,23 +77,29 @@ def run_samples_job(data_dir: Path, job: dict, progress: Progress, *, test_delay
 
 
 def run_artifacts_job(data_dir: Path, job: dict, progress: Progress, *, test_delay_s: float = 0.0) -> dict:
-    """Thumbnail and USDZ for an adopted tile set (the samples), into ``work/<job id>/``."""
+    """A thumbnail for an adopted tile set (the samples), into ``work/<job id>/thumbnail.png``."""
     if not job.get("folder"):
         return {}
-    work = data_dir / "work" / job["id"]
-    work.mkdir(parents=True, exist_ok=True)
-    folder = data_dir / job["folder"]
-    progress(0.0, "rendering thumbnail")
     from server.headless.render import render_thumbnail
 
-    (work / "thumbnail.png").write_bytes(render_thumbnail(folder))
-    progress(0.5, "exporting USDZ")
-    try:
-        from ingest.usd import export_usd
+    work = data_dir / "work" / job["id"]
+    work.mkdir(parents=True, exist_ok=True)
+    progress(0.0, "rendering thumbnail")
+    (work / "thumbnail.png").write_bytes(render_thumbnail(data_dir / job["folder"]))
+    progress(1.0, "finished")
+    return {}
 
-        export_usd(folder, work / "export.usdz", max_vertices=USD_MAX_VERTICES)
-    except Exception:
-        (work / "export.usdz").unlink(missing_ok=True)
+
+def run_export_job(data_dir: Path, job: dict, progress: Progress, *, test_delay_s: float = 0.0) -> dict:
+    """The dataset's terrain as USDZ (``ingest.usd.export_usd``), into ``work/<job id>/export.usdz``."""
+    from ingest.usd import export_usd
+
+    if test_delay_s > 0:
+        _test_delay(test_delay_s, progress)
+    work = data_dir / "work" / job["id"]
+    work.mkdir(parents=True, exist_ok=True)
+    progress(0.0, "exporting USDZ")
+    export_usd(data_dir / job["folder"], work / "export.usdz", max_vertices=USD_MAX_VERTICES)
     progress(1.0, "finished")
     return {}
 
@@ -110,4 +111,4 @@ def run_test_job(data_dir: Path, job: dict, progress: Progress, *, test_delay_s:
 
 
 BODIES = {"ingest": run_ingest_job, "samples": run_samples_job, "artifacts": run_artifacts_job,
-          "test": run_test_job}
+          "export": run_export_job, "test": run_test_job}

@@ -518,11 +518,14 @@ def _sky(d: np.ndarray) -> np.ndarray:
 
 
 def render_thumbnail(tileset_dir: str | Path, size: tuple[int, int] = (320, 200)) -> bytes:
-    """A PNG thumbnail of a tile set: its finest zoom that fits 1024^2, seen obliquely from the south."""
+    """PNG bytes of a tile set seen obliquely from the south, sunlit with hard shadows.
+
+    Uses the finest zoom whose mosaic fits 1024^2 texels and a vertical exaggeration of 2.
+    """
     from .scenes import default_camera, load_input
 
-    heights, colour, _ = load_input(Path(tileset_dir), max_texels=1024 * 1024)
+    heights, colour, info = load_input(Path(tileset_dir), max_texels=1024 * 1024, exaggeration=2.0)
     cam = default_camera(heights, size)
-    cam["light"] = {"kind": "sun", "direction": [-0.5, 0.4, 0.6], "shadows": "hard"}
-    result = render(heights, colour, cam, mode="maxmip", surface="bilinear", size=size)
+    cam["light"] = {"kind": "sun", "direction": [-0.5, -0.4, 0.75], "shadows": "hard"}
+    result = render(heights, colour, cam, mode="maxmip", surface="bilinear", size=size, wrap=info.get("wrap", False))
     return result.png_bytes()

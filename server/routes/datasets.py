@@ -37,7 +37,7 @@ def dataset_json(state, ds: Dataset) -> dict:
         "job_url": f"/api/jobs/{ds.job_id}" if ds.job_id else None,
         "tilejson_url": f"{base}/tilejson.json" if folder else None,
         "thumbnail_url": f"{base}/thumbnail.png" if folder and (folder / "thumbnail.png").is_file() else None,
-        "export_url": f"{base}/export.usdz" if folder and (folder / "export.usdz").is_file() else None,
+        "export_url": f"{base}/export.usdz" if folder else None,  # made on first request
     })
     return out
 

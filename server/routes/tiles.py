@@ -149,9 +149,25 @@ async def thumbnail(request: Request, dataset_id: str):
 
 @router.get("/{dataset_id}/export.usdz", summary="The terrain as a USDZ package",
             response_class=Response,
-            responses={200: {"content": {"model/vnd.usdz+zip": {}}}, 404: NOT_FOUND})
+            responses={200: {"content": {"model/vnd.usdz+zip": {}}},
+                       202: {"description": "the export is being made: its job URL; retry later"},
+                       404: NOT_FOUND})
 async def export_usdz(request: Request, dataset_id: str):
-    return _file(request, dataset_id, "export.usdz", "model/vnd.usdz+zip", "USDZ export")
+    """Served when made; the first request queues the export job (one per dataset) and gets 202."""
+    state, folder = _folder(request, dataset_id)
+    if (folder / "export.usdz").is_file():
+        return _file(request, dataset_id, "export.usdz", "model/vnd.usdz+zip", "USDZ export")
+    job = state.catalogue.latest_job(dataset_id, "export")
+    if job is not None and job.state == "failed":
+        raise HTTPException(404, f"the USDZ export of dataset {dataset_id} failed: {job.error}")
+    if job is None or job.state == "done":  # done but no file: the folder was replaced; make it again
+        job_id = state.catalogue.add_job("export", dataset_id=dataset_id)
+        state.supervisor.wake()
+    else:
+        job_id = job.id
+    return JSONResponse({"detail": "the USDZ export is being made", "job_id": job_id,
+                         "job_url": f"/api/jobs/{job_id}"}, status_code=202,
+                        headers={"Retry-After": "5", "Location": f"/api/jobs/{job_id}", "Cache-Control": "no-store"})
 
 
 class TileFastPath:
