@@ -314,6 +314,7 @@ def _write_stage(layer_path: Path, texture_name: str, points: np.ndarray, tris: 
         Vt.Vec2fArray.FromNumpy(st))
     mesh.CreateDisplayColorPrimvar(UsdGeom.Tokens.vertex).Set(Vt.Vec3fArray.FromNumpy(display))
 
+    UsdGeom.Scope.Define(stage, "/Terrain/Looks")
     material = UsdShade.Material.Define(stage, "/Terrain/Looks/TerrainMaterial")
     surface = UsdShade.Shader.Define(stage, "/Terrain/Looks/TerrainMaterial/PreviewSurface")
     surface.CreateIdAttr("UsdPreviewSurface")
@@ -418,7 +419,8 @@ def export_usd(input_path_or_tileset, out_path, *, max_vertices: int | None = No
             _write_stage(layer, texture_name, points, mesh.triangles, st, display, normals, metadata)
             lap("write")
             partial = out.with_name(out.name + ".partial.usdz")
-            if not UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(layer)), str(partial)):
+            # The ARKit variant: one usdc root layer and its textures, what Quick Look accepts.
+            if not UsdUtils.CreateNewARKitUsdzPackage(Sdf.AssetPath(str(layer)), str(partial)):
                 raise UsdExportError(f"UsdUtils could not package {out}")
             partial.replace(out)
             lap("package")

@@ -209,6 +209,37 @@ def test_mesh_stays_within_the_error_bound_at_every_post(sf_usdz, sf_grid):
     assert report.vertices < 0.5 * np.isfinite(dem).sum()
 
 
+def test_mesh_stays_within_the_bound_between_posts_too(sf_usdz, sf_grid):
+    """A dense off-post sample against the DEM's bilinear surface (``ingest.reproject``'s GDAL-like
+    kernel): within the bound plus the bilinear-vs-linear term of the cell, |h00 - h10 - h01 +
+    h11| / 4, which even the full-resolution triangulation of the posts carries."""
+    from ingest.reproject import sample_bilinear
+
+    out, report = sf_usdz
+    _, points, tris, st, meta = _read(out)
+    _, _, h = _enu_to_geodetic(meta["origin_lat_lon_h"], points)
+    row, col = _posts(st, meta)
+    interp = LinearTriInterpolator(Triangulation(col.astype(float), row.astype(float), tris), h)
+    rng = np.random.default_rng(1)
+    n = 200_000
+    r = rng.uniform(0, sf_grid.shape[0] - 1, n)
+    c = rng.uniform(0, sf_grid.shape[1] - 1, n)
+    z = np.ma.filled(interp(c, r), np.nan)
+    dem = sf_grid.elevation.astype(np.float64)
+    r0, c0 = np.floor(r).astype(int), np.floor(c).astype(int)
+    h00, h01, h10, h11 = dem[r0, c0], dem[r0, c0 + 1], dem[r0 + 1, c0], dem[r0 + 1, c0 + 1]
+    full_cell = np.isfinite(h00 + h01 + h10 + h11) & np.isfinite(z)
+    twist = np.abs(h00 - h01 - h10 + h11) / 4.0
+    gt = sf_grid.geotransform
+    x = gt[0] + (c + 0.5) * gt[1]
+    y = gt[3] + (r + 0.5) * gt[5]
+    b = np.asarray(sample_bilinear(sf_grid, x, y), dtype=np.float64)
+    assert full_cell.sum() > 0.9 * n
+    err = np.abs(z - b)[full_cell]
+    assert (err <= BOUND_M + twist[full_cell] + 0.01).all()
+    assert err.max() > 0  # the sample does probe between posts
+
+
 def test_usd_validation_reports_no_errors(sf_usdz, tmp_path):
     out, _ = sf_usdz
     validators = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
@@ -222,6 +253,30 @@ def test_usd_validation_reports_no_errors(sf_usdz, tmp_path):
     UsdGeom.Mesh.Define(stage, "/M")
     stage.GetRootLayer().Save()
     assert len(context.Validate(Usd.Stage.Open(str(bare)))) > 0
+
+
+def test_package_follows_the_arkit_rules(sf_usdz):
+    """The rules of usd-core's ARKit compliance checker (not shipped in the wheel), checked here:
+    a single usdc root layer first in the package, png textures inside it, only the prim types
+    and shaders Quick Look renders, shaders inside materials, extents on every mesh."""
+    out, _ = sf_usdz
+    with zipfile.ZipFile(out) as z:
+        infos = z.infolist()
+    assert infos[0].filename.endswith(".usdc")
+    assert [i.filename for i in infos if i.filename.endswith((".usd", ".usda", ".usdc"))] == [infos[0].filename]
+    assert all(i.compress_type == zipfile.ZIP_STORED for i in infos)  # usdz: stored, not deflated
+    assert all(i.filename.endswith((".usdc", ".png", ".jpg")) for i in infos)
+    stage = Usd.Stage.Open(str(out))
+    assert len(stage.GetUsedLayers()) <= 2  # the root layer (and the session layer)
+    allowed_types = {"Xform", "Scope", "Mesh", "Material", "Shader", "GeomSubset"}
+    allowed_shaders = {"UsdPreviewSurface", "UsdUVTexture", "UsdPrimvarReader_float2", "UsdTransform2d"}
+    for prim in stage.Traverse():
+        assert prim.GetTypeName() in allowed_types, prim.GetPath()
+        if prim.IsA(UsdShade.Shader):
+            assert UsdShade.Shader(prim).GetIdAttr().Get() in allowed_shaders
+            assert any(p.IsA(UsdShade.Material) for p in [prim.GetParent()]), prim.GetPath()
+        if prim.IsA(UsdGeom.Mesh):
+            assert UsdGeom.Mesh(prim).GetExtentAttr().HasAuthoredValue()
 
 
 def test_usda_and_usdc_by_suffix_with_the_texture_beside(sf_grid, tmp_path):
