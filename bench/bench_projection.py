@@ -55,23 +55,32 @@ def main() -> None:
 
     hw = os.cpu_count() or 1
     thread_counts = sorted({1, 2, hw})
+    load_before = os.getloadavg()
     rows = []
     for name, ours, theirs in [
         ("utm_forward", lambda: _geo.utm_forward(10, True, e.a, e.f, lon, lat), lambda: t.transform(lon, lat)),
         ("utm_reverse", lambda: _geo.utm_reverse(10, True, e.a, e.f, x, y),
          lambda: t.transform(x, y, direction="INVERSE")),
     ]:
-        p_best, p_all = best_of(theirs, reps)
-        row = {"op": name, "points": n, "pyproj_s": p_best, "pyproj_all_s": p_all, "ours": {}}
+        # Interleaved: each repeat times pyproj and then ours at each thread count back to back, so a
+        # busy shared machine slows both alike; the per-repeat ratios are reported with their median.
+        p_all: list[float] = []
+        o_all: dict[int, list[float]] = {th: [] for th in thread_counts}
+        for _ in range(reps):
+            p_all.append(best_of(theirs, 1)[0])
+            for th in thread_counts:
+                _geo.set_threads(th)
+                o_all[th].append(best_of(ours, 1)[0])
+            _geo.set_threads(0)
+        row = {"op": name, "points": n, "pyproj_s": min(p_all), "pyproj_all_s": p_all, "ours": {}}
         for th in thread_counts:
-            _geo.set_threads(th)
-            o_best, o_all = best_of(ours, reps)
-            row["ours"][str(th)] = {"s": o_best, "all_s": o_all, "speedup_vs_pyproj": p_best / o_best}
-        _geo.set_threads(0)
+            ratios = [p / o for p, o in zip(p_all, o_all[th])]
+            row["ours"][str(th)] = {"s": min(o_all[th]), "all_s": o_all[th],
+                                    "speedup_vs_pyproj": float(np.median(ratios)), "ratios": ratios}
         rows.append(row)
-        print(f"{name}: pyproj {n / p_best / 1e6:.2f} Mpt/s; ours " +
+        print(f"{name}: pyproj {n / row['pyproj_s'] / 1e6:.2f} Mpt/s; ours " +
               ", ".join(f"{th} thr {n / row['ours'][str(th)]['s'] / 1e6:.2f} Mpt/s "
-                        f"({row['ours'][str(th)]['speedup_vs_pyproj']:.2f}x)" for th in thread_counts))
+                        f"(median ratio {row['ours'][str(th)]['speedup_vs_pyproj']:.2f}x)" for th in thread_counts))
 
     # --- one tile: fused C++ pass vs the same chain composed in numpy + binding calls
     gt = (540_000.0, 30.0, 0.0, 4_190_000.0, 0.0, -30.0)
@@ -92,8 +101,8 @@ def main() -> None:
     tiles = {"tile_pixels": 256 * 256, "max_abs_diff_m": diff}
     for th in thread_counts:
         _geo.set_threads(th)
-        f_best, _ = best_of(fused, 20)
-        c_best, _ = best_of(composed, 20)
+        f_best, _ = best_of(fused, 30)
+        c_best, _ = best_of(composed, 30)
         tiles[str(th)] = {"fused_ms": f_best * 1e3, "composed_ms": c_best * 1e3, "ratio": c_best / f_best}
         print(f"tile warp, {th} thr: fused {f_best * 1e3:.2f} ms, composed {c_best * 1e3:.2f} ms "
               f"({c_best / f_best:.2f}x)")
@@ -106,6 +115,7 @@ def main() -> None:
         "geographiclib": _geo.geographiclib_version,
         "pyproj": __import__("pyproj").__version__, "proj": __import__("pyproj").proj_version_str,
         "repeats": reps, "max_disagreement_m": agreement_m, "results": rows, "tile_warp": tiles,
+        "load_average_before_after": [load_before, os.getloadavg()],
         "command": "python bench/bench_projection.py " + f"--points {n} --repeats {reps}",
     }
     (RESULTS / "projection.json").write_text(json.dumps(out, indent=1))
@@ -124,7 +134,7 @@ def main() -> None:
         ax.bar_label(bars, fmt="%.1f", fontsize=8)
     ax.set_xticks(np.arange(len(rows)) + w * (len(labels) - 1) / 2, [r["op"] for r in rows])
     ax.set_ylabel("million points / s (higher is better)")
-    ax.set_title(f"UTM on {n:.0e} points ({hw} CPUs)")
+    ax.set_title(f"UTM on {n:.0e} points ({hw} CPUs, load {load_before[0]:.1f})")
     ax.legend(fontsize=8)
     tl = [str(th) for th in thread_counts]
     ax2.bar(np.arange(len(tl)) - 0.2, [tiles[t]["composed_ms"] for t in tl], 0.4, label="numpy + binding calls")
