@@ -17,6 +17,7 @@
 #include <GeographicLib/UTMUPS.hpp>
 
 #include <atomic>
+#include <cstdlib>
 #include <cmath>
 #include <tuple>
 
@@ -30,9 +31,20 @@ using geo::parallel_for;
 
 namespace geo {
 std::atomic<size_t> g_threads{0};
+// HEIGHTCAST_GEO_THREADS (read once) caps threads per call: worker processes that already run
+// one per core set it to 1. set_threads(n > 0) overrides it.
+size_t env_threads() {
+  static const size_t n = [] {
+    const char* v = std::getenv("HEIGHTCAST_GEO_THREADS");
+    const long k = v ? std::strtol(v, nullptr, 10) : 0;
+    return k > 0 ? static_cast<size_t>(k) : size_t{0};
+  }();
+  return n;
+}
 size_t thread_count() {
   const size_t t = g_threads.load();
   if (t > 0) return t;
+  if (env_threads() > 0) return env_threads();
   return std::max<size_t>(1, std::thread::hardware_concurrency());
 }
 void register_warp(nb::module_& m);  // warp.cpp
@@ -262,7 +274,7 @@ NB_MODULE(_geo, m) {
 
   m.def(
       "set_threads", [](size_t n) { geo::g_threads.store(n); }, "n"_a,
-      "Use n threads per call (0: one per hardware thread, the default).");
+      "Use n threads per call (0: HEIGHTCAST_GEO_THREADS if set, else one per hardware thread).");
   m.def("get_threads", &geo::thread_count, "Threads a call uses now.");
 
   m.def("tm_forward", &tm_forward, "a"_a, "f"_a, "k0"_a, "lon0"_a, "false_easting"_a, "false_northing"_a,

@@ -48,3 +48,25 @@ def test_bad_utm_zone_is_refused_with_the_value():
         assert "61" in str(e)
     else:
         raise AssertionError("zone 61 accepted")
+
+
+def test_threaded_results_equal_single_threaded_and_env_caps_threads():
+    import os
+    import subprocess
+    import sys
+
+    rng = np.random.default_rng(5)
+    lon = rng.uniform(-126.0, -120.0, 100_000)
+    lat = rng.uniform(0.0, 80.0, 100_000)
+    try:
+        _geo.set_threads(1)
+        one = _geo.utm_forward(10, True, *WGS84, lon, lat)
+        _geo.set_threads(2)
+        two = _geo.utm_forward(10, True, *WGS84, lon, lat)
+    finally:
+        _geo.set_threads(0)
+    np.testing.assert_array_equal(one[0], two[0])
+    np.testing.assert_array_equal(one[1], two[1])
+    out = subprocess.run([sys.executable, "-c", "from ingest import _geo; print(_geo.get_threads())"],
+                         env={**os.environ, "HEIGHTCAST_GEO_THREADS": "1"}, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "1"
