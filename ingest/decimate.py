@@ -277,6 +277,8 @@ def threshold_for_budget(hier: Hierarchy, max_vertices: int) -> tuple[float, int
     corners = np.array([0, s - 1, (s - 1) * s, s * s - 1])
     valid_corners = int(valid[corners].sum())
     room = max_vertices - valid_corners
+    if room < 0:
+        raise DecimationError(f"max_vertices={max_vertices} is below the {valid_corners} corners of the mesh")
     for depth in range(hier.levels, 0, -1):
         mask = valid & (hier.level_of >= 0) & (hier.level_of < depth)
         errs = np.sort(hier.errors(depth)[mask])[::-1]
@@ -394,6 +396,10 @@ def simplify(heights: np.ndarray, *, max_error: float | None = None,
         tb, depth = threshold_for_budget(hier, int(max_vertices))
         t = max(t, tb)
     mesh = extract(hier, t, depth)
+    if mesh.triangles.shape[0] == 0 and max_vertices is not None and depth < hier.levels:
+        raise DecimationError(
+            f"max_vertices={max_vertices} is too small: cutting this grid's voids and edges out "
+            f"within it leaves no triangle")
     if max_error is not None and mesh.max_error > max_error:
         raise DecimationError(
             f"max_vertices={max_vertices} needs an error of {mesh.max_error:.3f} m, over "

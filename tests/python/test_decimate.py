@@ -185,3 +185,20 @@ def test_splits_at_least_where_mapbox_martini_does(usgsdem_dir):
         assert np.nanmax(np.abs(ours_z - win)) <= t + 1e-6
     print("pymartini measured error / threshold:", over)
     assert max(over) > 1.0  # Martini's estimate is exceeded somewhere: why ours is exact
+
+
+def test_any_budget_is_met_or_refused_in_one_line():
+    rng = np.random.default_rng(11)
+    for shape in ((2, 2), (3, 3), (17, 17), (18, 3), (40, 27)):
+        h = rng.normal(0, 5, shape)
+        if shape == (40, 27):
+            h[10:14, 5:9] = np.nan
+        for budget in (3, 4, 5, 9, 50, 400, 10_000):
+            try:
+                mesh = decimate.simplify(h, max_vertices=budget)
+            except IngestError as exc:
+                assert f"max_vertices={budget}" in str(exc) and "\n" not in str(exc)
+                continue
+            assert 3 <= mesh.vertex_count <= budget, (shape, budget, mesh.vertex_count)
+            assert mesh.triangles.shape[0] > 0
+            assert np.isfinite(mesh.heights).all()
