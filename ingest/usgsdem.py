@@ -470,8 +470,10 @@ def _walk(lay: _Layout, count: int, path: str) -> tuple[np.ndarray, np.ndarray]:
     A loop per profile (cheap); a block that does not start with a B header (junk written
     after a profile) is skipped up to the next header carrying the expected column id.
     """
-    mv = memoryview(np.ascontiguousarray(lay.blocks)).cast("B")
     nblocks = lay.blocks.shape[0]
+    # the four I6 fields that open every block, parsed for all blocks at once (sentinels where
+    # a block holds posts or junk); the loop below only looks them up
+    heads = F.parse_fields_numpy(np.ascontiguousarray(lay.blocks[:, :24]).reshape(-1, 6)).reshape(-1, 4)
     starts = np.empty(count, dtype=np.int64)
     counts = np.empty(count, dtype=np.int64)
     k = 0
@@ -480,15 +482,14 @@ def _walk(lay: _Layout, count: int, path: str) -> tuple[np.ndarray, np.ndarray]:
         if k >= nblocks:
             raise DemFormatError(lay.size, f"profile {i + 1} header", b"",
                                  f"file ends after {i} of {count} profiles", path)
-        hdr = _b_ints(mv, k)
+        hdr = _b_ints(heads, k)
         if hdr is None:
-            k2 = _resync(mv, k, nblocks, None if first_col is None else first_col + i)
+            k2 = _resync(heads, k, nblocks, None if first_col is None else first_col + i)
             if k2 is None:
-                base = k * F.BLOCK
-                raise DemFormatError(int(lay.offsets[k]), f"profile {i + 1} header", bytes(mv[base : base + 24]),
+                raise DemFormatError(int(lay.offsets[k]), f"profile {i + 1} header", lay.blocks[k, :24].tobytes(),
                                      "not a B record header (row, column, posts, 1)", path)
             k = k2
-            hdr = _b_ints(mv, k)
+            hdr = _b_ints(heads, k)
         row, col, m, _n = hdr  # type: ignore[misc]
         if first_col is None:
             first_col = col
@@ -502,20 +503,17 @@ def _walk(lay: _Layout, count: int, path: str) -> tuple[np.ndarray, np.ndarray]:
     return starts, counts
 
 
-def _b_ints(mv: memoryview, k: int) -> tuple[int, int, int, int] | None:
-    base = k * F.BLOCK
-    try:
-        row, col, m, n = (int(bytes(mv[base + 6 * j : base + 6 * j + 6])) for j in range(4))
-    except ValueError:
-        return None
+def _b_ints(heads: np.ndarray, k: int) -> tuple[int, int, int, int] | None:
+    row, col, m, n = heads[k].tolist()
+    # sentinels (blank, invalid) are negative, so this also rejects unparsable fields
     if n != 1 or m < 0 or row < 1 or col < 0:
         return None
     return row, col, m, n
 
 
-def _resync(mv: memoryview, k: int, nblocks: int, col: int | None) -> int | None:
+def _resync(heads: np.ndarray, k: int, nblocks: int, col: int | None) -> int | None:
     for k2 in range(k + 1, min(nblocks, k + 65)):
-        h = _b_ints(mv, k2)
+        h = _b_ints(heads, k2)
         if h is not None and (col is None or h[1] == col):
             return k2
     return None

@@ -83,22 +83,37 @@ int64_t usgsdem_fill(Blocks blocks, I64 starts, I64 counts, I64 tops, F64 zoff, 
       throw nb::value_error("usgsdem_fill: a profile runs past the blocks");
   }
   std::atomic<int64_t> first_bad{std::numeric_limits<int64_t>::max()};
+  // Posts of one profile go down a column of the row-major output (a stride of cols floats).
+  // Walking 16 neighbouring profiles together, 512 posts at a time, fills whole cache lines and
+  // keeps the pages touched few enough for the TLB: several times faster than profile by profile.
+  constexpr int64_t kGroup = 16, kChunk = 512;
   auto body = [&](int64_t p0, int64_t p1) {
     int64_t bad = std::numeric_limits<int64_t>::max();
-    for (int64_t p = p0; p < p1 && p < cols; ++p) {
-      const int64_t s0 = st[p] * kSlots + kHeaderSlots, m = ct[p], top = tp[p];
-      const double off = zo[p];
-      for (int64_t e = 0; e < m; ++e) {
-        const int64_t s = s0 + e;
-        const int32_t raw = parse6(base + (s / kSlots) * kBlock + (s % kSlots) * 6);
-        if (raw <= kBlank) {
-          bad = std::min(bad, s);
-          break;
+    p1 = std::min(p1, cols);
+    for (int64_t g = p0; g < p1; g += kGroup) {
+      const int64_t g1 = std::min(p1, g + kGroup);
+      int64_t longest = 0;
+      for (int64_t p = g; p < g1; ++p) longest = std::max(longest, ct[p]);
+      bool stop[kGroup] = {};
+      for (int64_t c = 0; c < longest; c += kChunk) {
+        for (int64_t p = g; p < g1; ++p) {
+          if (stop[p - g]) continue;
+          const int64_t s0 = st[p] * kSlots + kHeaderSlots, m = std::min(ct[p], c + kChunk), top = tp[p];
+          const double off = zo[p];
+          for (int64_t e = c; e < m; ++e) {
+            const int64_t s = s0 + e;
+            const int32_t raw = parse6(base + (s / kSlots) * kBlock + (s % kSlots) * 6);
+            if (raw <= kBlank) {
+              bad = std::min(bad, s);
+              stop[p - g] = true;
+              break;
+            }
+            const int64_t r = top - e;
+            if (r < 0 || r >= rows) continue;
+            dst[r * cols + p] = raw == kVoid ? std::numeric_limits<float>::quiet_NaN()
+                                             : static_cast<float>(static_cast<double>(raw) * zres + off);
+          }
         }
-        const int64_t r = top - e;
-        if (r < 0 || r >= rows) continue;
-        dst[r * cols + p] = raw == kVoid ? std::numeric_limits<float>::quiet_NaN()
-                                         : static_cast<float>(static_cast<double>(raw) * zres + off);
       }
     }
     int64_t cur = first_bad.load();
