@@ -413,3 +413,37 @@ def test_fractional_datum_elevation_is_kept_where_gdal_truncates_to_int16(usgsde
     orig = usgsdem.read(usgsdem_dir / "San_Fran_North.dem").elevation[:, 0]
     np.testing.assert_array_equal(col[~np.isnan(col)], orig[~np.isnan(orig)] + np.float32(0.5))
     np.testing.assert_array_equal(np.trunc(dem.elevation), arr)
+
+
+def test_fortran_fields():
+    from ingest._usgsdem_fields import float_field, int_field
+
+    assert float_field(b"  0.5D+003") == 500.0
+    assert float_field(b"3.00000e+001") == 30.0
+    assert float_field(b" 1.5d-2 ") == 0.015
+    assert float_field(b"  0.000000000000000D+000") == 0.0
+    assert float_field(b"   -2.412000e+05") == -241200.0
+    assert float_field(b"       ") is None and int_field(b"      ") is None
+    assert int_field(b"   370") == 370 and int_field(b"  1   ") == 1 and int_field(b"-32767") == -32767
+    for bad in (b"1.0 2.0", b"inf", b"nan", b"1_0", b"0x10", b"1.0E"):
+        with pytest.raises(ValueError):
+            float_field(bad)
+    for bad in (b"  1x  ", b"1_000", b" 1.5  "):
+        with pytest.raises(ValueError):
+            int_field(bad)
+
+
+@pytest.mark.gdal
+def test_b_records_at_byte_864_after_an_old_a_record(usgsdem_dir, tmp_path):
+    """A true old-format file: the A record's 864 bytes, then the profiles (GDAL's data start 864)."""
+    data = (usgsdem_dir / "4619old_truncated.dem").read_bytes()
+    assert not data[864:1024].strip()
+    f = tmp_path / "old864.dem"
+    f.write_bytes(data[:864] + data[1024:])
+    ref, arr = gdal_read(f, tmp_path)
+    dem = usgsdem.read(f)
+    assert dem.header.data_start == 864 and dem.header.old_format
+    assert dem.geotransform == tuple(ref["gt"])
+    np.testing.assert_array_equal(dem.elevation, arr)
+    _, orig = reference(usgsdem_dir, "4619old_truncated.dem")
+    np.testing.assert_array_equal(dem.elevation, orig)
