@@ -76,7 +76,8 @@ class RenderResult:
     drawn: np.ndarray       # bool H x W: the box covered the pixel (else origin/direction from numpy)
     scene: Scene
     gl_renderer: str
-    seconds: float          # wall time of the draw + readback
+    seconds: float          # wall time of upload + max-mip build + draw + readback
+    draw_seconds: float = float("nan")   # wall time of the raycast draw alone (glFinish before and after)
 
     @property
     def heights(self) -> np.ndarray:
@@ -463,7 +464,11 @@ def render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict, 
         gl.glEnable(gl.GL_DEPTH_TEST)
         gl.glDepthFunc(gl.GL_LEQUAL)
         gl.glBindVertexArray(r.vao)
+        gl.glFinish()
+        t_draw = time.perf_counter()
         gl.glDrawArrays(gl.GL_TRIANGLES, 0, 36)
+        gl.glFinish()
+        draw_seconds = time.perf_counter() - t_draw
 
         def read(i: int, fmt, typ, dtype, ch=4) -> np.ndarray:
             gl.glReadBuffer(gl.GL_COLOR_ATTACHMENT0 + i)
@@ -503,7 +508,7 @@ def render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict, 
         exhausted=drawn & ((flags >> 1) & 1).astype(bool),
         water=drawn & ((flags >> 2) & 1).astype(bool),
         light=np.where(drawn, (flags >> 3) / 1000.0, 1.0).astype(np.float32),
-        drawn=drawn, scene=scene, gl_renderer=r.ctx.renderer, seconds=seconds,
+        drawn=drawn, scene=scene, gl_renderer=r.ctx.renderer, seconds=seconds, draw_seconds=draw_seconds,
     )
 
 
