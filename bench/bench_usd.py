@@ -57,13 +57,19 @@ def subsample_mesh(n: int, step: int):
     return cc.ravel(), rr.ravel(), tris
 
 
+CPU_TIMES: list[float] = []
+
+
 def timed(fn, repeats):
+    """Median wall seconds over ``repeats`` runs (process CPU seconds go to CPU_TIMES)."""
     times = []
+    CPU_TIMES.clear()
     out = None
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
         times.append(time.perf_counter() - t0)
+        CPU_TIMES.append(time.process_time() - c0)
     return statistics.median(times), times, out
 
 
@@ -80,7 +86,8 @@ def main() -> None:
 
     dem_path = DATA / "San_Fran_North.dem"
     result: dict = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
-                                "python": platform.python_version()}, "input": str(dem_path)}
+                                "python": platform.python_version(),
+                                "load_average_at_start": os.getloadavg()}, "input": str(dem_path)}
 
     # 1. End to end.
     export = []
@@ -89,13 +96,16 @@ def main() -> None:
             out = Path(tmp) / f"sf_{budget}.usdz"
             med, times, rep = timed(lambda: export_usd(dem_path, out, max_vertices=budget), args.repeats)
             export.append({"max_vertices": budget, "median_s": med, "times_s": times,
+                           "median_cpu_s": statistics.median(CPU_TIMES),
                            "vertices": rep.vertices, "triangles": rep.triangles,
                            "max_error_m": rep.max_error_m, "timings_s": rep.timings,
                            "usdz_bytes": out.stat().st_size})
-            print(f"export max_vertices={budget}: {med:.3f} s median, {rep.vertices} vertices, "
+            print(f"export max_vertices={budget}: {med:.3f} s median ({statistics.median(CPU_TIMES):.3f} s CPU), "
+                  f"{rep.vertices} vertices, "
                   f"max error {rep.max_error_m:.2f} m, stages {json.dumps({k: round(v, 3) for k, v in rep.timings.items()})}")
     result["export"] = export
     result["target_s"] = 2.0
+    result["machine"]["load_average_after_export"] = os.getloadavg()
 
     grid = usgsdem.read(dem_path).to_grid()
     h = grid.elevation.astype(np.float64)
