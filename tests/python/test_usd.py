@@ -148,6 +148,15 @@ def test_package_opens_with_z_up_metres_and_a_textured_mesh(sf_usdz, sf_grid):
     window = sf_grid.elevation[r0:r0 + img.shape[0], c0:c0 + img.shape[1]]
     # Voids are transparent in the texture, data opaque.
     assert ((img[..., 3] == 0) == np.isnan(window)).all()
+    # st puts every vertex on its own texel (t up, image row 0 at the top), whose colour is the
+    # vertex displayColor (linear) back in sRGB.
+    st_v = np.array(st.Get(), dtype=np.float64)
+    tr = np.rint((1.0 - st_v[:, 1]) * img.shape[0] - 0.5).astype(int)
+    tc = np.rint(st_v[:, 0] * img.shape[1] - 0.5).astype(int)
+    assert (img[tr, tc, 3] == 255).all()
+    lin = c.astype(np.float64)
+    srgb = np.where(lin <= 0.0031308, lin * 12.92, 1.055 * lin ** (1 / 2.4) - 0.055) * 255.0
+    assert np.abs(srgb - img[tr, tc, :3]).max() < 0.6
 
 
 def test_vertices_sit_on_the_dem_and_the_frame_is_true_to_scale(sf_usdz, sf_grid):
