@@ -66,26 +66,47 @@ def check_ramp(name: str) -> str:
     return name
 
 
+LUT_SIZE = 4096  # ramp lookup entries: steps of (hi - lo) / 4095, far below a colour step
+
+
 def _interp(stops, t: np.ndarray) -> np.ndarray:
     ts = np.array([s[0] for s in stops])
     cs = np.array([s[1] for s in stops], dtype=np.float64)
     return np.stack([np.interp(t, ts, cs[:, k]) for k in range(3)], axis=-1)
 
 
+def _lut(stops) -> np.ndarray:
+    return _interp(stops, np.linspace(0.0, 1.0, LUT_SIZE)).astype(np.float32)
+
+
+_LUTS: dict[str, np.ndarray] = {}
+
+
+def _lookup(stops_name: str, stops, t: np.ndarray) -> np.ndarray:
+    lut = _LUTS.get(stops_name)
+    if lut is None:
+        lut = _LUTS[stops_name] = _lut(stops)
+    idx = np.clip(t * (LUT_SIZE - 1) + 0.5, 0, LUT_SIZE - 1).astype(np.int32)
+    return np.take(lut, idx, axis=0)
+
+
 def apply_ramp(h: np.ndarray, name: str, lo: float, hi: float) -> np.ndarray:
-    """Heights (metres, NaN void) -> float64 (H, W, 3) RGB in 0..255 (voids black)."""
+    """Heights (metres, NaN void) -> float32 (H, W, 3) RGB in 0..255 (voids black).
+
+    The ramp is sampled through a 4096-entry table (linear interpolation between stops).
+    """
     stops = RAMPS[check_ramp(name)]
-    h = np.asarray(h, dtype=np.float64)
+    h = np.asarray(h, dtype=np.float32)
     valid = np.isfinite(h)
-    hv = np.where(valid, h, lo)
+    hv = np.where(valid, h, np.float32(lo))
     span = hi - lo if hi > lo else 1.0
     if name == "terrain" and lo < 0.0:
-        land = np.clip(hv / hi, 0.0, 1.0) if hi > 0 else np.zeros_like(hv)
-        rgb = _interp(stops, land)
-        sea = _interp(SEA, np.clip((hv - lo) / (0.0 - lo), 0.0, 1.0))
+        land = hv / np.float32(hi) if hi > 0 else np.zeros_like(hv)
+        rgb = _lookup(name, stops, land)
+        sea = _lookup("_sea", SEA, (hv - np.float32(lo)) / np.float32(0.0 - lo))
         rgb = np.where((hv < 0.0)[..., None], sea, rgb)
     else:
-        rgb = _interp(stops, np.clip((hv - lo) / span, 0.0, 1.0))
+        rgb = _lookup(name, stops, (hv - np.float32(lo)) / np.float32(span))
     rgb[~valid] = 0.0
     return rgb
 
@@ -98,36 +119,61 @@ def hillshade(h: np.ndarray, dx: float | np.ndarray, dy: float, *, azimuth: floa
         shrink with latitude); dy: ground metres per pixel north-south (scalar).
     Edges and voids replicate the nearest valid value (``edge`` padding; voids count as flat).
     """
-    h = np.asarray(h, dtype=np.float64)
+    h = np.asarray(h, dtype=np.float32)
     valid = np.isfinite(h)
     if not valid.any():
-        return np.ones(h.shape)
-    hv = np.where(valid, h, np.nanmean(h))
+        return np.ones(h.shape, np.float32)
+    hv = np.where(valid, h, np.float32(np.nanmean(h)))
     p = np.pad(hv, 1, mode="edge")
     # Horn's 3x3 weights; rows go south, so dz/dy (north) is minus the row derivative.
     dzdx = ((p[:-2, 2:] + 2 * p[1:-1, 2:] + p[2:, 2:]) - (p[:-2, :-2] + 2 * p[1:-1, :-2] + p[2:, :-2]))
     dzdy = ((p[:-2, :-2] + 2 * p[:-2, 1:-1] + p[:-2, 2:]) - (p[2:, :-2] + 2 * p[2:, 1:-1] + p[2:, 2:]))
-    dx_a = np.asarray(dx, dtype=np.float64)
+    dx_a = np.asarray(dx, dtype=np.float32)
     if dx_a.ndim == 1:
         dx_a = dx_a[:, None]
     dzdx = dzdx / (8.0 * dx_a)
-    dzdy = dzdy / (8.0 * dy)
+    dzdy = dzdy / np.float32(8.0 * dy)
     az = np.radians(azimuth)
     alt = np.radians(altitude)
     # Unit normal (-dz/dx, -dz/dy, 1)/|.| dotted with the sun vector (east, north, up).
-    sun = (np.sin(az) * np.cos(alt), np.cos(az) * np.cos(alt), np.sin(alt))
-    shade = (-dzdx * sun[0] - dzdy * sun[1] + sun[2]) / np.sqrt(1.0 + dzdx**2 + dzdy**2)
-    return np.clip(shade, 0.0, 1.0)
+    sun = [np.float32(v) for v in (np.sin(az) * np.cos(alt), np.cos(az) * np.cos(alt), np.sin(alt))]
+    shade = (sun[2] - dzdx * sun[0] - dzdy * sun[1]) / np.sqrt(np.float32(1.0) + dzdx * dzdx + dzdy * dzdy)
+    return np.clip(shade, 0.0, 1.0, out=shade)
+
+
+def _ramp_index(h: np.ndarray, name: str, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
+    """(LUT, int32 index per pixel) for ``h``: the table lookup of ``apply_ramp`` without the
+    float colour array (voids index any entry; the caller masks them)."""
+    stops = RAMPS[check_ramp(name)]
+    h = np.asarray(h, dtype=np.float32)
+    if name == "terrain" and lo < 0.0:
+        return None, None  # two tables: use the general path
+    lut = _LUTS.get(name)
+    if lut is None:
+        lut = _LUTS[name] = _lut(stops)
+    span = hi - lo if hi > lo else 1.0
+    scale = np.float32((LUT_SIZE - 1) / span)
+    t = (h - np.float32(lo)) * scale + np.float32(0.5)
+    np.nan_to_num(t, copy=False, nan=0.0)
+    np.clip(t, 0, LUT_SIZE - 1, out=t)
+    return lut, t.astype(np.int32)
 
 
 def colour_tile(h: np.ndarray, name: str, lo: float, hi: float, *, shade: np.ndarray | None = None,
                 strength: float = 0.6) -> np.ndarray:
     """Heights -> uint8 (H, W, 4) RGBA colour tile: the ramp, optionally multiplied by a
-    hillshade (``(1 - strength) + strength * shade``); alpha 0 at voids."""
-    rgb = apply_ramp(h, name, lo, hi)
+    hillshade (``(1 - strength) + strength * shade``); alpha 0 and RGB 0 at voids."""
+    lut, idx = _ramp_index(h, name, lo, hi)
+    if lut is None:
+        rgb = apply_ramp(h, name, lo, hi)
+    else:
+        rgb = np.take(lut, idx, axis=0)
     if shade is not None:
-        rgb = rgb * ((1.0 - strength) + strength * shade)[..., None]
+        rgb *= (np.float32(1.0 - strength) + np.float32(strength) * shade)[..., None]
+    rgb += np.float32(0.5)
     out = np.empty(h.shape + (4,), dtype=np.uint8)
-    out[..., :3] = np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
-    out[..., 3] = np.where(np.isfinite(h), 255, 0)
+    valid = np.isfinite(h)
+    out[..., :3] = np.clip(rgb, 0, 255, out=rgb)
+    out[..., 3] = valid * np.uint8(255)
+    out[~valid, :3] = 0
     return out
