@@ -703,8 +703,9 @@ def _parse(data: np.ndarray, size: int, path: str, limit: int, native: bool | No
     if h.elevation_units == 1:  # feet -> metres, applied to raw x res + offset
         zres *= FEET_TO_METRES
         zoff *= FEET_TO_METRES
-    out = np.full((rows, cols), np.nan, dtype=np.float32)
     use_native = F.native_fill is not None if native is None else native
+    # the C++ kernel writes every cell (NaN outside the profiles); numpy fills only the posts
+    out = np.empty((rows, cols), dtype=np.float32) if use_native else np.full((rows, cols), np.nan, np.float32)
     if use_native and F.native_fill is None:
         raise IngestError("the C++ USGS DEM kernel is not built (ingest._geo.usgsdem_fill)")
     blocks = np.ascontiguousarray(lay.blocks)

@@ -63,7 +63,8 @@ size_t threads_for(size_t work) {
   return std::max<size_t>(1, std::min(n, work));
 }
 
-// Returns the flat slot index of the first unparsable elevation, or -1.
+// Writes every cell of out (NaN outside the profiles). Returns the flat slot index of the first
+// unparsable elevation, or -1.
 int64_t usgsdem_fill(Blocks blocks, I64 starts, I64 counts, I64 tops, F64 zoff, double zres, Out out) {
   const int64_t nprof = static_cast<int64_t>(starts.shape(0));
   if (counts.shape(0) != starts.shape(0) || tops.shape(0) != starts.shape(0) || zoff.shape(0) != starts.shape(0))
@@ -95,6 +96,17 @@ int64_t usgsdem_fill(Blocks blocks, I64 starts, I64 counts, I64 tops, F64 zoff, 
       int64_t longest = 0;
       for (int64_t p = g; p < g1; ++p) longest = std::max(longest, ct[p]);
       bool stop[kGroup] = {};
+      // rows outside each profile's posts (the void collar): NaN, so out needs no prior fill
+      for (int64_t p = g; p < g1; ++p) {
+        const int64_t lo = std::max<int64_t>(0, tp[p] - ct[p] + 1), hi = std::min(rows - 1, tp[p]);
+        for (int64_t r = 0; r < rows; ++r) {
+          if (r >= lo && r <= hi) {
+            r = hi;
+            continue;
+          }
+          dst[r * cols + p] = std::numeric_limits<float>::quiet_NaN();
+        }
+      }
       for (int64_t c = 0; c < longest; c += kChunk) {
         for (int64_t p = g; p < g1; ++p) {
           if (stop[p - g]) continue;
@@ -145,5 +157,6 @@ void register_usgsdem(nb::module_& m) {
   m.def("usgsdem_fill", &usgsdem_fill, "blocks"_a, "starts"_a, "counts"_a, "tops"_a, "zoff"_a, "zres"_a, "out"_a,
         "USGS DEM posts -> out (float32 rows x cols, north-up): profile p's posts are the I6 slots\n"
         "starts[p]*170 + 24 + e of the (n, 1024) uint8 blocks, south to north from row tops[p];\n"
-        "value = raw * zres + zoff[p], -32767 -> NaN. Returns the first bad flat slot index or -1.");
+        "value = raw * zres + zoff[p], -32767 -> NaN, NaN outside the profiles (every cell is written).\n"
+        "Returns the first bad flat slot index or -1.");
 }
