@@ -26,7 +26,7 @@ _TIFF = (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+")
 _PNM = re.compile(rb"^P([1-6]|[fF])\s")
 _DEM_PATTERN = (b"     1", b"     4")
 _DEM_SYSTEM = (b"     0", b"     1", b"     2", b"     3", b" -9999")
-_TEXT = bytes(range(32, 127)) + b"\r\n"
+_TEXT = bytes(range(32, 127)) + bytes(range(128, 256)) + b"\r\n\t"  # Latin-1 names occur (CDED)
 
 
 def sniff(head: bytes) -> str | None:
@@ -40,7 +40,7 @@ def sniff(head: bytes) -> str | None:
         return "image"
     if head[:4] in _TIFF:
         return _sniff_tiff(head)
-    # GDAL's test for a USGS DEM A record, plus: the A record is printable ASCII
+    # GDAL's test for a USGS DEM A record, plus: the A record is text (no control bytes)
     if len(head) >= 162 and head[150:156] in _DEM_PATTERN and head[156:162] in _DEM_SYSTEM:
         if not head[:1024].translate(None, _TEXT):
             return "usgsdem"

@@ -90,3 +90,11 @@ def test_open_grid_refuses_oversized_dem_by_the_sources_limit(usgsdem_dir, monke
 
 def test_default_limit_is_the_contract_value():
     assert sources.max_posts == 400_000_000 and usgsdem.max_posts == 400_000_000
+
+
+def test_dem_with_latin1_name_still_sniffs(usgsdem_dir):
+    data = bytearray(head(usgsdem_dir / "San_Fran_North.dem"))
+    data[0:8] = "MONTRÉAL".encode("latin-1")
+    assert sources.sniff(bytes(data)) == "usgsdem"
+    data[20] = 0  # a NUL byte is not text
+    assert sources.sniff(bytes(data)) is None
