@@ -126,15 +126,37 @@ def grid_bounds_lonlat(grid: Grid, densify: int = 64) -> tuple[float, float, flo
     """(west, south, east, north) WGS84 degrees of the grid's area extent, after the datum shift.
 
     The outline is densified (``densify`` points per edge) so curved edges of a projected grid are
-    bounded, not just its corners.
+    bounded, not just its corners. Longitudes are unwrapped around the grid's centre (so a grid
+    whose edge sits on +-180 is not mistaken for one spanning the globe), points on a pole add no
+    longitude, and the result is clamped to [-180, 180] x [-90, 90]: a grid that crosses the
+    antimeridian is cut at it.
     """
     gt = _north_up_geotransform(grid)
     rows, cols = grid.shape
     t = np.linspace(0.0, 1.0, densify + 1)
-    px = np.concatenate([t * cols, np.full_like(t, cols), t[::-1] * cols, np.zeros_like(t)])
-    py = np.concatenate([np.zeros_like(t), t * rows, np.full_like(t, rows), t[::-1] * rows])
+    px = np.concatenate([t * cols, np.full_like(t, cols), t[::-1] * cols, np.zeros_like(t), [cols / 2]])
+    py = np.concatenate([np.zeros_like(t), t * rows, np.full_like(t, rows), t[::-1] * rows, [rows / 2]])
     lon, lat = source_to_lonlat(grid.crs, gt[0] + px * gt[1], gt[3] + py * gt[5])
-    return float(lon.min()), float(lat.min()), float(lon.max()), float(lat.max())
+    ok = np.isfinite(lon) & np.isfinite(lat)
+    if not ok.any():
+        raise ProjectionError(f"grid extent maps to no finite WGS84 point (geotransform {gt})")
+    centre = lon[-1] if ok[-1] else lon[ok][0]
+    on_pole = np.abs(lat) > 90.0 - 1e-3
+    use = ok & ~on_pole
+    ulon = centre + np.remainder(lon[use] - centre + 180.0, 360.0) - 180.0 if use.any() else np.array([centre])
+    # a grid that spans the globe in longitude (or reaches a pole) covers every longitude
+    src_lon_span = abs(cols * gt[1]) * (_degrees_per_unit(grid.crs) or 0.0)
+    if src_lon_span >= 360.0 - 1e-9 or on_pole[ok].any():
+        west, east = -180.0, 180.0
+    else:
+        west, east = float(ulon.min()), float(ulon.max())
+    south, north = float(lat[ok].min()), float(lat[ok].max())
+    return max(west, -180.0), max(south, -90.0), min(east, 180.0), min(north, 90.0)
+
+
+def _degrees_per_unit(crs: SourceCRS) -> float | None:
+    """Degrees per ground unit for geographic grids, None otherwise."""
+    return UNIT_DEGREES.get(crs.units) if crs.system == "geographic" else None
 
 
 def _elevation(grid: Grid) -> np.ndarray:

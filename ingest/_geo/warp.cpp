@@ -273,10 +273,15 @@ class ShiftField {
  public:
   static constexpr double kShiftStep = 0.05;  // degrees
 
+  static long count(double span) { return std::max<long>(2, static_cast<long>(std::ceil(span / kShiftStep)) + 1); }
+  static size_t nodes(double lon_w, double lon_e, double lat_s, double lat_n) {
+    return static_cast<size_t>(count(lon_e - lon_w)) * static_cast<size_t>(count(lat_n - lat_s));
+  }
+
   ShiftField(const Frame& frame, double lon_w, double lon_e, double lat_s, double lat_n)
       : lon_w_(lon_w), lat_s_(lat_s) {
-    nx_ = std::max<long>(2, static_cast<long>(std::ceil((lon_e - lon_w) / kShiftStep)) + 1);
-    ny_ = std::max<long>(2, static_cast<long>(std::ceil((lat_n - lat_s) / kShiftStep)) + 1);
+    nx_ = count(lon_e - lon_w);
+    ny_ = count(lat_n - lat_s);
     dx_ = (lon_e - lon_w) / (nx_ - 1);
     dy_ = (lat_n - lat_s) / (ny_ - 1);
     dlon_.resize(nx_ * ny_);
@@ -335,7 +340,10 @@ OutImage warp_mercator(const Frame& frame, Elevation elev, std::array<double, 6>
     for (size_t j = 0; j < width; ++j) lons[j] = (mx0 + (j + 0.5) * res) / kWgs84A / kDeg;
     for (size_t i = 0; i < height; ++i) lats[i] = std::atan(std::sinh((my0 - (i + 0.5) * res) / kWgs84A)) / kDeg;
     std::unique_ptr<ShiftField> field;
-    if (frame.shifts() && !exact_shift && width > 0 && height > 0)
+    if (frame.shifts() && !exact_shift && width > 0 && height > 0 &&
+        ShiftField::nodes(lons.front(), lons.back(), lats.back(), lats.front()) * 4 <= n)
+      // (a lattice with more than a quarter as many nodes as pixels saves nothing: low zooms
+      // shift each pixel exactly)
       field = std::make_unique<ShiftField>(frame, lons.front(), lons.back(), lats.back(), lats.front());
     std::vector<long> cols(width);
     std::vector<double> wxs(width);

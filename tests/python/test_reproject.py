@@ -291,3 +291,18 @@ def test_interpolated_datum_shift_equals_the_exact_shift_per_pixel(z):
     assert np.isnan(fast).sum() == 0 and np.isnan(exact).sum() == 0
     ulp = np.spacing(np.float32(np.abs(exact).max()))
     assert np.max(np.abs(fast - exact)) <= 4 * ulp + 2e-5, (np.max(np.abs(fast - exact)), ulp)
+
+
+def test_global_geographic_grid_bounds_and_low_zoom_tiles_are_whole():
+    g = Grid(np.ones((180, 360), np.float32), (-180.0, 1.0, 0.0, 90.0, 0.0, -1.0),
+             SourceCRS("geographic", datum="NAD27", units="degree"))
+    w, s, e, n = rp.grid_bounds_lonlat(g)
+    assert (w, e) == (-180.0, 180.0) and s < -89.99 and n > 89.99
+    for z, x, y in [(0, 0, 0), (3, 0, 0), (3, 7, 7)]:
+        assert not np.isnan(rp.warp_tile([g], z, x, y)).any(), (z, x, y)
+
+
+def test_grid_ending_on_the_antimeridian_keeps_its_own_bounds():
+    g = Grid(np.ones((10, 10), np.float32), (179.0, 0.1, 0.0, 60.0, 0.0, -0.1),
+             SourceCRS("geographic", datum="WGS84", units="degree"))
+    assert rp.grid_bounds_lonlat(g) == pytest.approx((179.0, 59.0, 180.0, 60.0))
