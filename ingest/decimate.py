@@ -21,6 +21,13 @@ Differences from Martini, for correctness here:
   level share one shape in at most eight orientations, so the barycentric weights of the posts
   they contain are computed once per orientation).
 
+Cost of the padding: an RTIN edge can only follow a grid line at a multiple of a power of two, so
+the data's far edges (and every void's edge) are cut at one-post resolution, with a graded band
+beside them. For smooth terrain and a loose bound this dominates: a 257² grid meets 5 m with 284
+vertices, a 300² crop of the same surface needs 1562. A vertex budget too small for that is met
+by stopping the splits earlier (``threshold_for_budget``): triangles of the last level that
+hold a void or padding are dropped whole, and the report counts the posts lost.
+
 Frames: everything here is in grid space — x = column, y = row (row 0 is the first row of the
 array, the north for north-up grids), heights in the grid's units (metres).
 """
