@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from .crs import SourceCRS
-from .errors import IngestError, UnsupportedInputError
+from .errors import IngestError
 from .grid import Grid
 
 FEET = {9002: 0.3048, 9003: 1200.0 / 3937.0}  # EPSG linear unit codes -> metres

@@ -1,7 +1,6 @@
 """Dispatch by content: sniff() on the first bytes and open_grid() on any supported file."""
 from __future__ import annotations
 
-import os
 import subprocess
 import shutil
 import zipfile

@@ -7,7 +7,6 @@ shape) or raises ``DemFormatError`` with a byte offset inside (or just past) the
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
