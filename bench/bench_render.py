@@ -3,7 +3,7 @@
 Fixed views of the San Francisco North quad (466 x 370, GDAL's reading), the Jacksboro DEM
 (344 x 403), a 1201^2 crop and the full 4096^2 tileable fractal, at 1280 x 720, bilinear surface,
 no shadows (view rays only), each in classic, dda and maxmip. Records mean/max texel fetches per pixel,
-the draw time on this machine's GL (GL_RENDERER recorded: llvmpipe here, the vendor driver through
+the draw time on this machine's GL (fastest of --repeats draws) (GL_RENDERER recorded: llvmpipe here, the vendor driver through
 EGL on a GPU machine), the share of pixels where classic differs from the exact image, and checks the
 goals: maxmip >= 5x fewer mean fetches than dda on the 1201^2 map, >= 20x on 4096^2, and under
 4 log2(N) per pixel. Writes bench/results/render.json and bench/results/render.png.
@@ -74,7 +74,7 @@ def differs(classic: R.RenderResult, exact: R.RenderResult) -> dict:
     return {"image_share": float((img > 12).mean()), "geometry_share": float(geo.mean())}
 
 
-def run(size: tuple[int, int], fetch_size: tuple[int, int] | None) -> dict:
+def run(size: tuple[int, int], fetch_size: tuple[int, int] | None, repeats: int = 3) -> dict:
     from server.headless import egl
 
     ctx = egl.context()
@@ -85,7 +85,7 @@ def run(size: tuple[int, int], fetch_size: tuple[int, int] | None) -> dict:
         results = {}
         for mode in MODES:
             t0 = time.perf_counter()
-            r = R.render(h, None, cam, mode=mode, surface="bilinear", size=size)
+            r = R.render(h, None, cam, mode=mode, surface="bilinear", size=size, repeats=repeats)
             fr = R.render(h, None, cam, mode=mode, surface="bilinear", size=fetch_size) if fetch_size else r
             results[mode] = r
             rec = {"map": name, "n": n, "mode": mode, "size": list(size),
@@ -123,6 +123,7 @@ def run(size: tuple[int, int], fetch_size: tuple[int, int] | None) -> dict:
                           "maxmip_mean_fetches": rec["mean_fetches"], "bound_4log2N": 4 * math.log2(rec["n"]),
                           "bound_met": rec["mean_fetches"] < 4 * math.log2(rec["n"])})
     return {"gl_renderer": ctx.renderer, "gl_version": ctx.version, "surface": "bilinear", "shadows": "none",
+            "draw_repeats": repeats, "command": " ".join(sys.argv),
             "records": records, "goals": goals}
 
 
@@ -157,10 +158,11 @@ def main() -> int:
     parse = lambda s: tuple(int(v) for v in s.lower().split("x"))  # noqa: E731
     ap.add_argument("--size", type=parse, default=(1280, 720))
     ap.add_argument("--fetch-size", type=parse, default=None)
+    ap.add_argument("--repeats", type=int, default=3, help="draws per frame; the fastest is reported")
     args = ap.parse_args()
     RESULTS.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    report = run(args.size, args.fetch_size)
+    report = run(args.size, args.fetch_size, args.repeats)
     report["bench_wall_s"] = time.perf_counter() - t0
     (RESULTS / "render.json").write_text(json.dumps(report, indent=1))
     plot(report, RESULTS / "render.png")

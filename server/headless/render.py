@@ -132,7 +132,8 @@ def _pow2(n: int) -> int:
 
 
 def make_scene(heights_texels: np.ndarray, camera: dict, *, mode: str, surface: str,
-               wrap: bool = False, wrap_periods: float = 2.0, classic_steps: int | None = None) -> Scene:
+               wrap: bool = False, wrap_periods: float = 2.0, classic_steps: int | None = None,
+               max_steps: int | None = None) -> Scene:
     """Validate arguments and compute the box, mip geometry and budgets (heights north-up)."""
     if mode not in MODES:
         raise RenderError(f"mode must be one of {sorted(MODES)}, got {mode!r}")
@@ -185,7 +186,8 @@ def make_scene(heights_texels: np.ndarray, camera: dict, *, mode: str, surface: 
     chain = (_pow2(max(cells[0], 1)), _pow2(max(cells[1], 1)))
     levels = int(math.log2(max(chain)))
     span = (box_max[:2] - box_min[:2])
-    max_steps = int(3 * (span[0] + span[1]) + 4 * (levels + 2) + 16)
+    # the worst case: every cell a line can cross, with an ascend and a descend per cell
+    max_steps = int(max_steps or 3 * (span[0] + span[1]) + 4 * (levels + 2) + 16)
     return Scene(
         heights=tex, surface=surface, mode=mode, wrap=wrap, cells=cells, box_min=box_min,
         box_max=box_max, levels=levels, chain_size=chain, max_steps=max_steps,
@@ -403,13 +405,15 @@ def set_raycast_uniforms(prog, scene: Scene, cam: Camera, size: tuple[int, int],
 def render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict, *,
            mode: str = "maxmip", surface: str = "bilinear", size: tuple[int, int] = (320, 200),
            wrap: bool = False, debug: str = "none", classic_steps: int | None = None,
-           heat_max: float | None = None) -> RenderResult:
+           heat_max: float | None = None, max_steps: int | None = None, repeats: int = 1) -> RenderResult:
     """Render heights (texels, north-up, NaN void) seen by ``camera`` (a CAMERA.json dict).
 
     size: (width, height) pixels. camera may carry ``light`` ({kind: sun|point, direction |
     position, shadows: none|hard|translucent|penumbra, ambient, translucency, penumbra_k}) and
     ``water`` ({level (texels), colour, tint}); its ``exaggeration`` is NOT applied here (the
-    caller converts metres to texels, see cli.heights_to_texels).
+    caller converts metres to texels, see scenes.load_input). max_steps / classic_steps override
+    the iteration budgets (tests of the exhausted counter). repeats: draw the frame that many
+    times and report the fastest draw as draw_seconds (benchmarks).
     """
     from OpenGL import GLES3 as gl
 
@@ -419,7 +423,8 @@ def render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict, 
     if width < 1 or height < 1:
         raise RenderError(f"size must be positive, got {size!r}")
     cam = parse_camera(camera)
-    scene = make_scene(heights_texels, camera, mode=mode, surface=surface, wrap=wrap, classic_steps=classic_steps)
+    scene = make_scene(heights_texels, camera, mode=mode, surface=surface, wrap=wrap, classic_steps=classic_steps,
+                       max_steps=max_steps)
     r = renderer()
     t_start = time.perf_counter()
     textures = []
@@ -464,11 +469,13 @@ def render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict, 
         gl.glEnable(gl.GL_DEPTH_TEST)
         gl.glDepthFunc(gl.GL_LEQUAL)
         gl.glBindVertexArray(r.vao)
-        gl.glFinish()
-        t_draw = time.perf_counter()
-        gl.glDrawArrays(gl.GL_TRIANGLES, 0, 36)
-        gl.glFinish()
-        draw_seconds = time.perf_counter() - t_draw
+        draw_seconds = float("inf")
+        for _ in range(max(1, int(repeats))):
+            gl.glFinish()
+            t_draw = time.perf_counter()
+            gl.glDrawArrays(gl.GL_TRIANGLES, 0, 36)
+            gl.glFinish()
+            draw_seconds = min(draw_seconds, time.perf_counter() - t_draw)
 
         def read(i: int, fmt, typ, dtype, ch=4) -> np.ndarray:
             gl.glReadBuffer(gl.GL_COLOR_ATTACHMENT0 + i)

@@ -1,0 +1,70 @@
+"""The budget-exhausted counter and the debug views read the same numbers as the dump."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import render_cases as rc
+from server.headless import render as R
+from server.headless.camera import parse_camera, pixel_rays, view_projection
+
+SIZE = (96, 72)
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("mode", ["dda", "maxmip"])
+def test_a_tiny_budget_is_counted_and_shown_red(mode):
+    rc.gl_context_or_skip()
+    h = rc.smooth_with_holes()
+    cam = rc.cameras_for(h)["grazing"]
+    full = R.render(h, None, cam, mode=mode, surface="bilinear", size=SIZE)
+    assert full.exhausted.sum() == 0
+    short = R.render(h, None, cam, mode=mode, surface="bilinear", size=SIZE, max_steps=6, debug="exhausted")
+    ex = short.exhausted
+    assert 0 < ex.sum() < ex.size
+    red = (short.image[..., 0] == 255) & (short.image[..., 1] == 0) & (short.image[..., 2] == 0)
+    assert np.array_equal(red, ex)
+    # a ray that ran out never claims a hit beyond what it visited, and never more fetches than allowed
+    assert short.fetches.max() <= 6 * 4 + 4
+
+
+@pytest.mark.gl
+def test_classic_fixed_iteration_count_runs_out_on_long_rays():
+    rc.gl_context_or_skip()
+    h = rc.smooth_with_holes()
+    cam = rc.cameras_for(h)["grazing"]
+    r = R.render(h, None, cam, mode="classic", surface="voxel", size=SIZE, classic_steps=8)
+    assert r.exhausted.any()
+    assert r.fetches.max() <= 8
+
+
+@pytest.mark.gl
+def test_heat_map_grows_with_fetches_and_normals_view_shows_normals():
+    rc.gl_context_or_skip()
+    h = rc.spikes()
+    cam = rc.cameras_for(h)["grazing"]
+    r = R.render(h, None, cam, mode="dda", surface="voxel", size=SIZE, debug="heat", heat_max=200.0)
+    drawn = r.drawn
+    red = r.image[..., 0][drawn].astype(float)
+    f = r.fetches[drawn].astype(float)
+    assert np.corrcoef(red, np.minimum(f, 200 / 1.5))[0, 1] > 0.95
+    n = R.render(rc.plateaus(), None, rc.cameras_for(rc.plateaus())["ortho"], mode="maxmip", surface="voxel",
+                 size=SIZE, debug="normals")
+    top = n.hit & (np.abs(n.position[..., 2] - np.round(n.position[..., 2])) < 1e-9)
+    # flat plateau tops at whole heights: normal (0, 0, 1) -> colour (128, 128, 255)
+    px = n.image[top][:, :3].astype(int)
+    assert px.size and np.all(np.abs(px - [128, 128, 255]) <= 1)
+
+
+@pytest.mark.gl
+def test_numpy_rays_for_uncovered_pixels_equal_the_shader_rays():
+    rc.gl_context_or_skip()
+    h = rc.walls()
+    for name, cam in rc.cameras_for(h).items():
+        r = R.render(h, None, cam, mode="maxmip", surface="voxel", size=SIZE)
+        c = parse_camera(cam)
+        vp = view_projection(c, SIZE, *R.draw_box(r.scene))
+        o, d = pixel_rays(c, np.linalg.inv(vp), SIZE)
+        assert r.drawn.any()
+        np.testing.assert_allclose(d[r.drawn], r.direction[r.drawn], atol=1e-5, err_msg=name)
+        np.testing.assert_allclose(o[r.drawn], r.origin[r.drawn], atol=1e-3, err_msg=name)
