@@ -6,7 +6,6 @@ The referee for "height of the mesh at a post" is matplotlib's own triangulation
 """
 from __future__ import annotations
 
-import json
 
 import numpy as np
 import pytest
