@@ -61,6 +61,7 @@ class ServerProcess:
             env.pop("HEIGHTCAST_TOKEN", None)
         cmd = [sys.executable, "-m", "server.cli", "serve", "--data", str(self.data_dir), "--host", "127.0.0.1",
                "--port", str(self.port), "--log-level", "warning", *self.args]
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
         self._log = open(self.log_path, "ab")
         self.proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=self._log, stderr=subprocess.STDOUT)
         deadline = time.monotonic() + timeout

@@ -1,0 +1,285 @@
+"""Uploads through the real ingest: every shared USGS DEM over HTTP, its tiles against GDAL, bad
+files refused, a worker killed mid-ingest, 20 concurrent uploads under tile reads, schemathesis.
+
+Referees: gdalwarp (bilinear, ``-et 0``, the same pinned 3-parameter NAD27 -> WGS84 shift as the
+tiles parity test, so the comparison is of heights, not of datum choices) on the grids wide enough
+to warp; GDAL's own reading (``reference/*.npy``, converted to metres) for the value range of all.
+"""
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import subprocess
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import require
+from server.catalogue import Catalogue
+from server_harness import ServerProcess, decode_png, terrarium_decode
+
+NAD27 = "+ellps=clrk66 +towgs84=-8,160,176"
+DATUMS = {"North_American_Datum_1927": NAD27, "North_American_Datum_1983": "+ellps=GRS80 +towgs84=0,0,0",
+          "World_Geodetic_System_1972": "+ellps=WGS72 +towgs84=0,0,4.5,0,0,0.554,0.2263"}
+WARPABLE = {"San_Fran_North.dem", "San_Fran_North_unblocked.dem", "jacksboro_geo.dem"}
+FEET = 0.3048
+
+
+def shared_dems(usgsdem_dir: Path) -> list[Path]:
+    return sorted(p for p in usgsdem_dir.iterdir() if p.is_file() and p.suffix != ".md")
+
+
+@pytest.fixture(scope="module")
+def srv(tmp_path_factory):
+    root = tmp_path_factory.mktemp("srv_ingest")
+    with ServerProcess(root / "data", workers=2) as s:
+        yield s
+
+
+@pytest.fixture(scope="module")
+def uploaded(srv, usgsdem_dir):
+    """Every shared DEM uploaded once, up front, so their jobs run while the tests look."""
+    out = {}
+    with srv.client() as c:
+        for path in shared_dems(usgsdem_dir):
+            out[path.name] = srv.upload(c, path)
+    return out
+
+
+def lonlat_to_tile(lon: float, lat: float, z: int) -> tuple[int, int]:
+    n = 1 << z
+    x = int((lon + 180.0) / 360.0 * n)
+    lat_r = math.radians(max(-85.0511, min(85.0511, lat)))
+    y = int((1.0 - math.asinh(math.tan(lat_r)) / math.pi) / 2.0 * n)
+    return min(max(x, 0), n - 1), min(max(y, 0), n - 1)
+
+
+def tile_bounds_3857(z: int, x: int, y: int) -> tuple[float, float, float, float]:
+    """(xmin, ymin, xmax, ymax) Web Mercator metres of XYZ tile (y from the north)."""
+    half = math.pi * 6378137.0
+    size = 2 * half / (1 << z)
+    return -half + x * size, half - (y + 1) * size, -half + (x + 1) * size, half - y * size
+
+
+def fetch_mosaic(c, ds_id: str, z: int, xr: range, yr: range) -> np.ndarray:
+    rows = []
+    for y in yr:
+        row = []
+        for x in xr:
+            r = c.get(f"/api/datasets/{ds_id}/height/{z}/{x}/{y}.png")
+            if r.status_code == 404:
+                row.append(np.full((256, 256), np.nan, np.float32))
+                continue
+            assert r.status_code == 200, r.text
+            px = decode_png(r.content)
+            h = terrarium_decode(px[..., :3])
+            if px.shape[-1] == 4:
+                h[px[..., 3] == 0] = np.nan  # transparent = void
+            row.append(h)
+        rows.append(np.hstack(row))
+    return np.vstack(rows)
+
+
+def gdal_mosaic(src: Path, ref: dict, z: int, xr: range, yr: range, tmp: Path) -> np.ndarray:
+    datum = DATUMS[ref["datum"]]
+    if ref.get("utm_zone"):
+        s_srs = f"+proj=utm +zone={ref['utm_zone']} {datum} +units=m +no_defs"
+    else:
+        s_srs = f"+proj=longlat {datum} +no_defs"
+    xmin, _, _, ymax = tile_bounds_3857(z, xr.start, yr.start)
+    _, ymin, xmax, _ = tile_bounds_3857(z, xr.stop - 1, yr.stop - 1)
+    cols, rows = len(xr) * 256, len(yr) * 256
+    out = tmp / f"{src.name}.bin"
+    subprocess.run(["gdalwarp", "-q", "-overwrite", "-s_srs", s_srs, "-t_srs", "EPSG:3857", "-r", "bilinear",
+                    "-et", "0", "-te", repr(xmin), repr(ymin), repr(xmax), repr(ymax), "-ts", str(cols), str(rows),
+                    "-ot", "Float32", "-dstnodata", "-99999", "-of", "ENVI", str(src), str(out)], check=True)
+    a = np.fromfile(out, dtype=np.float32).reshape(rows, cols)
+    a[a == -99999] = np.nan
+    return a * (FEET if ref.get("units") == "ft" else 1.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["022gdeme_truncated", "114p01_0100_deme_truncated.dem", "39079G6_truncated.dem",
+                                  "4619old_truncated.dem", "San_Fran_North.dem", "San_Fran_North_unblocked.dem",
+                                  "fema06-140cm_2995441b_truncated.dem", "jacksboro_geo.dem", "record_1025_crlf.dem",
+                                  "record_1025_ending_with_linefeed.dem", "usgsdem_with_spaces_after_byte_864.dem"])
+def test_shared_dem_upload_ingests_and_tiles_hold_its_heights(srv, uploaded, usgsdem_dir, tmp_path, name):
+    r = uploaded[name]
+    ref_name = name if (usgsdem_dir / "reference" / f"{name}.npy").exists() else name.replace("_crlf", "_ending_with_linefeed")
+    ref_npy = usgsdem_dir / "reference" / f"{ref_name}.npy"
+    if not ref_npy.exists():  # GDAL cannot read it either (the header-only FEMA file): refused, with why
+        assert r.status_code == 422 and "byte" in r.json()["detail"], r.text
+        return
+    ref = json.loads((usgsdem_dir / "reference" / f"{ref_name}.json").read_text())
+    heights = np.load(ref_npy) * (FEET if ref.get("units") == "ft" else 1.0)
+    assert r.status_code == 202, r.text
+    with srv.client() as c:
+        job = srv.wait_job(c, r.json()["job_id"], timeout=150)
+        if not np.isfinite(heights).any():  # all void: nothing to tile, and the job says so
+            assert job["state"] == "failed" and "no valid elevations" in job["error"], job
+            assert c.get(r.json()["url"]).json()["state"] == "failed"
+            return
+        assert job["state"] == "done", job
+        ds = c.get(r.json()["url"]).json()
+        assert ds["state"] == "ready" and ds["source"]["filename"] == name
+        tj = c.get(ds["tilejson_url"]).json()
+        z = tj["maxzoom"]
+        west, south, east, north = tj["bounds"]
+        x0, y0 = lonlat_to_tile(west, north, z)
+        x1, y1 = lonlat_to_tile(east, south, z)
+        xr, yr = range(x0, min(x1, x0 + 7) + 1), range(y0, min(y1, y0 + 7) + 1)
+        ours = fetch_mosaic(c, ds["id"], z, xr, yr)
+    valid = ours[np.isfinite(ours)]
+    assert valid.size > 0
+    lo, hi = float(np.nanmin(heights)), float(np.nanmax(heights))
+    assert lo - 0.01 <= valid.min() and valid.max() <= hi + 0.01, (valid.min(), valid.max(), lo, hi)
+    if name in WARPABLE:
+        require(shutil.which("gdalwarp") is not None, "gdalwarp (Debian gdal-bin) not installed")
+        theirs = gdal_mosaic(usgsdem_dir / name, ref, z, xr, yr, tmp_path)
+        both = np.isfinite(ours) & np.isfinite(theirs)
+        assert both.sum() > 0.5 * np.isfinite(theirs).sum()
+        p95 = float(np.percentile(np.abs(ours[both] - theirs[both]), 95))
+        assert p95 < 0.5, f"{name}: p95 |served - gdalwarp| = {p95:.3f} m over {both.sum()} px"
+
+
+def _sf(usgsdem_dir) -> bytearray:
+    return bytearray((usgsdem_dir / "San_Fran_North.dem").read_bytes())
+
+
+@pytest.mark.parametrize("case", ["truncated", "posts_1e9"])
+def test_unreadable_dem_is_422_with_the_readers_message(srv, usgsdem_dir, tmp_path, case):
+    data = _sf(usgsdem_dir)
+    if case == "truncated":
+        data = data[:1500]  # the A record and the start of the first profile
+        expect = "profile"
+    else:
+        data[858:864] = b"999999"  # 999999 profiles ...
+        data[618:642] = b"  4.208000000000000D+006"  # ... of ~1000 rows (NW corner 16 km further north)
+        expect = "limit"
+        data = data[:200_000]
+    path = tmp_path / f"{case}.dem"
+    path.write_bytes(bytes(data))
+    with srv.client() as c:
+        r = srv.upload(c, path)
+        assert r.status_code == 422, r.text
+        detail = r.json()["detail"]
+        assert expect in detail and "byte" in detail and str(tmp_path) not in detail, detail
+        assert c.get("/api/datasets").status_code == 200
+
+
+def test_filename_is_text_only(srv, usgsdem_dir):
+    with srv.client() as c:
+        r = c.post("/api/datasets", params={"filename": "../../../etc/passwd.dem", "name": "x\x00\x1b[31mred"},
+                   content=(usgsdem_dir / "usgsdem_with_spaces_after_byte_864.dem").read_bytes(),
+                   headers={**srv.auth, "Content-Type": "application/octet-stream"})
+        assert r.status_code == 202, r.text
+        ds = c.get(r.json()["url"]).json()
+        assert ds["source"]["filename"] == "../../../etc/passwd.dem" and ds["name"] == "x[31mred"
+        srv.wait_job(c, r.json()["job_id"])
+    assert not (srv.data_dir.parent / "etc").exists()
+
+
+def test_multipart_upload_is_accepted(srv, usgsdem_dir):
+    path = usgsdem_dir / "39079G6_truncated.dem"
+    with srv.client() as c:
+        r = c.post("/api/datasets", files={"file": (path.name, path.read_bytes(), "application/octet-stream")},
+                   data={"name": "multipart quad"}, headers=srv.auth)
+        assert r.status_code == 202, r.text
+        assert r.json()["kind"] == "usgsdem" and r.json()["bytes"] == path.stat().st_size
+        job = srv.wait_job(c, r.json()["job_id"])
+        assert job["state"] == "done", job
+        assert c.get(r.json()["url"]).json()["name"] == "multipart quad"
+
+
+def test_worker_killed_mid_ingest_fails_the_job_and_the_next_upload_works(srv, usgsdem_dir):
+    path = usgsdem_dir / "record_1025_ending_with_linefeed.dem"  # z17: seconds of tiles to cut
+    cat = Catalogue(srv.data_dir / "catalogue.sqlite")
+    with srv.client() as c:
+        r = srv.upload(c, path)
+        job_id = r.json()["job_id"]
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            job = c.get(f"/api/jobs/{job_id}").json()
+            if job["state"] == "running" and job["message"].startswith("tiles"):
+                break
+            assert job["state"] in ("queued", "running"), job
+            time.sleep(0.02)
+        import os
+        import signal
+
+        os.kill(cat.job(job_id).worker_pid, signal.SIGKILL)
+        job = srv.wait_job(c, job_id)
+        assert job["state"] == "failed" and "SIGKILL" in job["error"], job
+        assert c.get(r.json()["url"]).json()["state"] == "failed"
+        assert not (srv.data_dir / "datasets" / r.json()["id"]).exists()  # nothing half-written published
+        assert not (srv.data_dir / "work" / job_id).exists()
+        again = srv.upload(c, usgsdem_dir / "usgsdem_with_spaces_after_byte_864.dem")
+        assert srv.wait_job(c, again.json()["job_id"])["state"] == "done"
+
+
+def test_twenty_concurrent_uploads_under_tile_reads_all_complete(srv, usgsdem_dir):
+    small = [usgsdem_dir / "usgsdem_with_spaces_after_byte_864.dem", usgsdem_dir / "39079G6_truncated.dem"]
+    with srv.client() as c:
+        first = srv.upload(c, small[0])
+        srv.wait_job(c, first.json()["job_id"])
+        tj = c.get(f"/api/datasets/{first.json()['id']}/tilejson.json").json()
+        tile_url = tj["tiles"][0].format(z=tj["minzoom"], x=0, y=0).replace(srv.url, "")
+        z = tj["minzoom"]
+        west, _, _, north = tj["bounds"]
+        x, y = lonlat_to_tile(west, north, z)
+        tile_url = f"/api/datasets/{first.json()['id']}/height/{z}/{x}/{y}.png"
+        reference = c.get(tile_url)
+        assert reference.status_code == 200
+    stop = threading.Event()
+    reads = {"ok": 0, "bad": []}
+
+    def reader():
+        with srv.client() as rc:
+            while not stop.is_set():
+                resp = rc.get(tile_url)
+                if resp.status_code == 200 and resp.content == reference.content:
+                    reads["ok"] += 1
+                else:
+                    reads["bad"].append(resp.status_code)
+
+    def upload(i):
+        with srv.client(timeout=60) as uc:
+            return srv.upload(uc, small[i % 2], name=f"concurrent {i}")
+
+    readers = [threading.Thread(target=reader) for _ in range(2)]
+    for t in readers:
+        t.start()
+    try:
+        with ThreadPoolExecutor(20) as pool:
+            responses = list(pool.map(upload, range(20)))
+        assert [r.status_code for r in responses] == [202] * 20, [r.text for r in responses if r.status_code != 202]
+        ids = {r.json()["id"] for r in responses}
+        assert len(ids) == 20
+        with srv.client() as c:
+            jobs = [srv.wait_job(c, r.json()["job_id"], timeout=150) for r in responses]
+            listing = {d["id"]: d for d in c.get("/api/datasets").json()}
+    finally:
+        stop.set()
+        for t in readers:
+            t.join()
+    assert [j["state"] for j in jobs] == ["done"] * 20, [j["error"] for j in jobs if j["state"] != "done"]
+    assert ids <= set(listing) and all(listing[i]["state"] == "ready" for i in ids)
+    assert sorted(listing[i]["name"] for i in ids) == sorted(f"concurrent {i}" for i in range(20))
+    assert reads["bad"] == [] and reads["ok"] > 20
+
+
+def test_schemathesis_finds_no_server_errors(srv, uploaded):
+    st = Path(shutil.which("schemathesis") or Path(__file__).parents[2] / ".venv" / "bin" / "schemathesis")
+    require(st.exists(), "schemathesis not installed in the venv")
+    proc = subprocess.run([str(st), "run", f"{srv.url}/openapi.json", "--checks", "not_a_server_error",
+                           "--max-examples", "10", "--max-time", "15", "--generation-deterministic",
+                           "--request-timeout", "10", "-w", "2", "-H", f"Authorization: Bearer {srv.token}"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
+    with srv.client() as c:
+        assert c.get("/api/datasets").status_code == 200
