@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import tempfile
 import time
 from dataclasses import dataclass
@@ -346,8 +347,9 @@ def export_usd(input_path_or_tileset, out_path, *, max_vertices: int | None = No
                zoom: int | None = None) -> ExportReport:
     """Export a terrain to ``out_path`` (.usdz packaged with UsdUtils; .usda / .usdc / .usd layers).
 
-    input_path_or_tileset: a tile set folder or ``TileSet`` (its mosaic at ``zoom``, default the
-        maxzoom), a file ``ingest.sources.open_grid`` reads, or a ``Grid``.
+    input_path_or_tileset: a tile set folder or ``TileSet`` (its mosaic at ``zoom``; by default
+        the deepest zoom with at most ``AUTO_ZOOM_MAX_POSTS`` posts), a file
+        ``ingest.sources.open_grid`` reads, or a ``Grid``.
     max_vertices / max_error (metres): the decimation budget and/or bound (see
         ``ingest.decimate.simplify``); with neither, a budget of ``DEFAULT_MAX_VERTICES``.
     exaggeration: vertical factor applied to heights in the stage (errors stay in DEM metres).
@@ -417,11 +419,17 @@ def export_usd(input_path_or_tileset, out_path, *, max_vertices: int | None = No
             write_png(Path(tmp) / texture_name, colour)
             _write_stage(layer, texture_name, points, mesh.triangles, st, display, normals, metadata)
             lap("write")
-            partial = out.with_name(out.name + ".partial.usdz")
+            # Packaged beside the target, then renamed: a reader never sees half a package.
+            partial = Path(tmp) / out.name
             # The ARKit variant: one usdc root layer and its textures, what Quick Look accepts.
             if not UsdUtils.CreateNewARKitUsdzPackage(Sdf.AssetPath(str(layer)), str(partial)):
                 raise UsdExportError(f"UsdUtils could not package {out}")
-            partial.replace(out)
+            staged = out.with_name(f".{out.name}.partial")
+            try:
+                shutil.copyfile(partial, staged)
+                staged.replace(out)
+            finally:
+                staged.unlink(missing_ok=True)
             lap("package")
     else:
         write_png(out.with_name(texture_name), colour)
@@ -430,7 +438,8 @@ def export_usd(input_path_or_tileset, out_path, *, max_vertices: int | None = No
 
     lo, hi = points.min(axis=0), points.max(axis=0)
     return ExportReport(
-        path=out, source=terrain.source, texture=texture_name, vertices=mesh.vertex_count, triangles=int(mesh.triangles.shape[0]),
+        path=out, source=terrain.source, texture=texture_name, vertices=mesh.vertex_count,
+        triangles=int(mesh.triangles.shape[0]),
         max_error_m=mesh.max_error, threshold_m=mesh.threshold, origin=terrain.origin,
         extent=(tuple(float(v) for v in lo), tuple(float(v) for v in hi)), grid_shape=(rows, cols),
         window=(rs.start, cs.start),
