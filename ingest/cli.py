@@ -36,7 +36,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--executor", default=None,
                    help="local (default: processes), processes:N, threads[:N], serial, or dask://HOST:PORT")
     p.add_argument("--extent", type=_extent, metavar="W,S,E,N",
-                   help="for plain heightmap images: the extent (see the image reader for its frame)")
+                   help="for plain heightmap images: the extent, in --extent-crs units (default: metres "
+                   "of the image reader's local frame)")
+    p.add_argument("--extent-crs", type=int, metavar="EPSG",
+                   help="for plain heightmap images: EPSG code of --extent (4326 for degrees, 32610, ...)")
     p.add_argument("--height-scale", type=float, metavar="F",
                    help="for plain heightmap images: metres per pixel value")
     p.add_argument("--wrap", action="store_true", help="mark the set tileable (the renderer may repeat it)")
@@ -74,9 +77,15 @@ class _Reporter:
         if m and self.tty:
             done, total = int(m.group(1)), int(m.group(2))
             if self.bar is None:
+                import shutil
+
                 from tqdm import tqdm
 
-                self.bar = tqdm(total=total, unit="tile", file=self.stream, dynamic_ncols=True)
+                # A terminal that reports 0 x 0 (a fresh pty) makes tqdm hide the bar (no rows);
+                # get_terminal_size falls back to 100 x 20 there.
+                size = shutil.get_terminal_size((100, 20))
+                self.bar = tqdm(total=total, unit="tile", file=self.stream, ncols=size.columns,
+                                nrows=max(size.lines, 2))
             self.bar.update(done - self.bar.n)
             return
         if self.bar is not None and step != "tiles":
@@ -101,7 +110,8 @@ def run_ingest_command(args) -> int:
     try:
         out = run_ingest(args.files, args.out, name=args.name, ramp=args.ramp, color=args.color,
                          executor=args.executor, progress=rep, extent=args.extent,
-                         height_scale=args.height_scale, hillshade=args.hillshade, wrap=args.wrap)
+                         height_scale=args.height_scale, hillshade=args.hillshade, wrap=args.wrap,
+                         crs=args.extent_crs)
     finally:
         rep.close()
     print(out)

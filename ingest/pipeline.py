@@ -211,7 +211,7 @@ def _union(bounds: list[tuple[float, float, float, float]]) -> tuple[float, floa
             max(b[2] for b in bounds), max(b[3] for b in bounds))
 
 
-def _open_inputs(inputs: Sequence[Path | str | Grid], extent, height_scale) -> list[Grid]:
+def _open_inputs(inputs: Sequence[Path | str | Grid], extent, height_scale, crs=None) -> list[Grid]:
     if not inputs:
         raise IngestError("no input files given")
     grids = []
@@ -229,6 +229,8 @@ def _open_inputs(inputs: Sequence[Path | str | Grid], extent, height_scale) -> l
             kwargs["extent"] = extent
         if height_scale is not None:
             kwargs["height_scale"] = height_scale
+        if crs is not None:
+            kwargs["crs"] = crs
         grids.append(open_grid(p, **kwargs))
     return grids
 
@@ -276,13 +278,14 @@ def _crs_dict(grid: Grid) -> dict:
 def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: str | None = None,
                ramp: str = "terrain", color: Path | str | None = None, executor=None,
                progress: Progress | None = None, extent=None, height_scale: float | None = None,
-               hillshade: bool = True, wrap: bool = False,
+               hillshade: bool = True, wrap: bool = False, crs=None,
                extra_metadata: dict | None = None) -> Path:
     """Ingest elevation files (or ready ``Grid`` objects) into a tile set folder at ``out``.
 
     inputs: files of one area (adjacent quads mosaic into one set; where they overlap the first
         valid value wins as ``warp_tile`` decides); extent / height_scale pass to
-        ``open_grid`` for plain images. ramp: a name in ``ingest.colour.RAMPS``; color: an image
+        ``open_grid`` for plain images (crs: the frame of that extent, an EPSG code or a
+        SourceCRS; None is the image reader's local metric frame). ramp: a name in ``ingest.colour.RAMPS``; color: an image
         with exactly the (first) input's extent, used instead of the ramp. executor: see
         ``ingest.executor.open_executor``. wrap: mark the set tileable (the fractal sample).
     Returns ``out``. Raises ``IngestError`` on bad input; on any failure ``out`` is untouched.
@@ -295,7 +298,7 @@ def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: st
         raise IngestError(f"output {out} exists and is not a folder")
 
     report(0.0, f"read: {len(inputs)} input(s)")
-    grids = _open_inputs(inputs, extent, height_scale)
+    grids = _open_inputs(inputs, extent, height_scale, crs)
     colour_grids = _colour_grids(color, grids[0]) if color is not None else []
     if color is not None and len(grids) > 1:
         raise IngestError(f"--color needs exactly one elevation input (got {len(grids)}): the image "
