@@ -68,3 +68,22 @@ def test_numpy_rays_for_uncovered_pixels_equal_the_shader_rays():
         assert r.drawn.any()
         np.testing.assert_allclose(d[r.drawn], r.direction[r.drawn], atol=1e-5, err_msg=name)
         np.testing.assert_allclose(o[r.drawn], r.origin[r.drawn], atol=1e-3, err_msg=name)
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("surface", ["voxel", "bilinear"])
+def test_north_up_input_row_0_is_the_northern_edge(surface):
+    """Heightfield y grows north: the input's first row (north) sits at the box's largest y."""
+    rc.gl_context_or_skip()
+    h = np.zeros((16, 16), np.float32)
+    h[0:2, 0:2] = 9.0                     # north-west corner of a north-up grid
+    cam = {"projection": "orthographic", "eye": [8.0, 8.0, 50.0], "target": [8.0, 8.0001, 0.0],
+           "up": [0, 1, 0], "ortho_height": 20.0}
+    r = R.render(h, None, cam, mode="maxmip", surface=surface, size=(64, 64))
+    tall = r.hit & (r.position[..., 2] > 8.5)
+    assert tall.any()
+    xy = r.position[tall][:, :2]
+    assert xy[:, 0].max() <= 2.0 + 1e-4 and xy[:, 1].min() >= 16 - 2 - 1 - 1e-4, xy
+    # and it is drawn at the top-left of an image whose up is +y (north)
+    rows, cols = np.nonzero(tall)
+    assert rows.mean() < 32 and cols.mean() < 32
