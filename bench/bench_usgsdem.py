@@ -52,24 +52,30 @@ import numpy as np
 from osgeo import gdal
 gdal.UseExceptions()
 path, repeats, dump = sys.argv[1], int(sys.argv[2]), sys.argv[3]
-times = []
+times, cpu = [], []
 for _ in range(repeats):
+    c = time.process_time()
     t = time.perf_counter()
     ds = gdal.Open(path)
     a = ds.GetRasterBand(1).ReadAsArray()
     times.append(time.perf_counter() - t)
+    cpu.append(time.process_time() - c)
     ds = None
 np.save(dump, a.astype(np.float32))
-print(json.dumps({"times": times, "version": gdal.__version__}))
+print(json.dumps({"times": times, "cpu": cpu, "version": gdal.__version__}))
 """
 
 
-def timed(fn, repeats: int) -> list[float]:
+def timed(fn, repeats: int, cpu: list[float] | None = None) -> list[float]:
+    """Wall seconds per call; CPU seconds (all threads of this process) appended to ``cpu``."""
     out = []
     for _ in range(repeats):
+        c = time.process_time()
         t = time.perf_counter()
         fn()
         out.append(time.perf_counter() - t)
+        if cpu is not None:
+            cpu.append(time.process_time() - c)
     return out
 
 
@@ -85,7 +91,8 @@ def main() -> None:
         subprocess.run(["gdal_translate", "-q", "-of", "USGSDEM", str(tif), str(dem)], check=True)
         size_mb = dem.stat().st_size / 1e6
         usgsdem.read(dem)  # warm the page cache and the allocator
-        ours = timed(lambda: usgsdem.read(dem), args.repeats)
+        ours_cpu: list[float] = []
+        ours = timed(lambda: usgsdem.read(dem), args.repeats, ours_cpu)
         numpy_path = timed(lambda: usgsdem.read(dem, native=False), 1)
         g = subprocess.run([SYSTEM_PYTHON, "-c", GDAL_TIME, str(dem), str(args.repeats), str(Path(tmp) / "g.npy")],
                            check=True, capture_output=True, text=True)
@@ -110,6 +117,10 @@ def main() -> None:
         "throughput_ours_mposts_s": shape[0] * shape[1] / med_ours / 1e6,
         "throughput_gdal_mposts_s": shape[0] * shape[1] / med_gdal / 1e6,
         "ratio_gdal_over_ours": med_gdal / med_ours,
+        # CPU seconds per read (all threads): robust to other jobs on a shared machine
+        "ours_cpu_s": ours_cpu,
+        "gdal_cpu_s": gres["cpu"],
+        "ratio_cpu_gdal_over_ours": statistics.median(gres["cpu"]) / statistics.median(ours_cpu),
         "native_kernel": native_fill is not None,
         "threads": os.environ.get("HEIGHTCAST_GEO_THREADS", str(os.cpu_count())),
         "same_values_as_gdal": same,
@@ -121,7 +132,7 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "usgsdem.json").write_text(json.dumps(result, indent=1))
     plot(result, out / "usgsdem.png")
-    print(json.dumps({k: v for k, v in result.items() if not k.endswith("_s") or k.startswith("median")}, indent=1))
+    print(json.dumps({k: v for k, v in result.items() if not k.endswith("_s") or k.startswith("median")}))
 
 
 def plot(r: dict, path: Path) -> None:
@@ -138,7 +149,9 @@ def plot(r: dict, path: Path) -> None:
         ax.text(v, b.get_y() + b.get_height() / 2, f" {v * 1000:.0f} ms", va="center")
     ax.set_xlabel("seconds to read (median)")
     ax.set_title(f"USGS DEM read, {r['posts'] / 1e6:.1f} M posts ({r['file_mb']} MB): "
-                 f"{r['ratio_gdal_over_ours']:.1f}x GDAL", fontsize=10)
+                 f"{r['ratio_gdal_over_ours']:.1f}x GDAL wall, {r['ratio_cpu_gdal_over_ours']:.1f}x CPU\n"
+                 f"(load average {r['load_average_1min_before_after'][0]:.1f} on {os.cpu_count()} cores)",
+                 fontsize=9)
     ax.set_xlim(0, max(vals) * 1.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

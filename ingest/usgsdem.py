@@ -37,6 +37,7 @@ Bad input raises ``DemFormatError(offset, field, value)``, never anything else.
 from __future__ import annotations
 
 import math
+import mmap
 import os
 import re
 from dataclasses import asdict, dataclass, field
@@ -224,8 +225,12 @@ def _layout(data: np.ndarray, size: int) -> _Layout:
         raise DemFormatError(1024, "first B record", head[1024:1048],
                              "no B record header (row 1, column, posts, 1) between bytes 864 and 1200")
     n = (size - start + F.BLOCK - 1) // F.BLOCK
-    # ``data`` carries at least 1024 blanks beyond ``size`` (see ``_padded``): a view, no copy
-    blocks = data[start : start + n * F.BLOCK].reshape(n, F.BLOCK)
+    if len(data) >= start + n * F.BLOCK:
+        # whole blocks (or a blank-padded buffer): a view, no copy
+        blocks = data[start : start + n * F.BLOCK].reshape(n, F.BLOCK)
+    else:  # a memory-mapped file ending inside a block: pad a copy with blanks
+        blocks = np.full((n, F.BLOCK), 32, dtype=np.uint8)
+        blocks.reshape(-1)[: size - start] = data[start:size]
     offsets = start + F.BLOCK * np.arange(n, dtype=np.int64)
     a = head[:start].ljust(F.BLOCK)[: F.BLOCK]
     return _Layout(a, blocks, offsets, start, "blocked", size)
@@ -608,12 +613,18 @@ def read(path: str | os.PathLike, *, max_posts: int | None = None, native: bool 
     try:
         with open(path, "rb") as f:
             size = os.fstat(f.fileno()).st_size
-            # read straight into a blank-padded buffer (np.empty: no zeroing, no copies)
-            buf = np.empty(size + F.BLOCK, dtype=np.uint8)
-            got = f.readinto(memoryview(buf)[:size])
-    except OSError as e:
-        raise IngestError(f"{path}: cannot read: {e.strerror}") from None
-    buf[got:] = 32
+            if size >= 2 * F.BLOCK and Path(path).is_file():
+                # map the file: blocked DEMs are parsed in place, no copy of the file's bytes
+                flags = mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE", 0)
+                mm = mmap.mmap(f.fileno(), size, flags=flags, prot=mmap.PROT_READ)
+                buf = np.frombuffer(mm, dtype=np.uint8)
+                got = size
+            else:
+                buf = np.empty(size + F.BLOCK, dtype=np.uint8)
+                got = f.readinto(memoryview(buf)[:size])
+                buf[got:] = 32
+    except (OSError, ValueError) as e:
+        raise IngestError(f"{path}: cannot read: {getattr(e, 'strerror', None) or e}") from None
     return _parse_checked(buf, got, path, max_posts, native)
 
 
