@@ -6,6 +6,7 @@
 // in metres and flattening.
 #include "common.hpp"
 #include "krueger.hpp"
+#include "lcc.hpp"
 
 #include <nanobind/stl/pair.h>
 #include <nanobind/stl/tuple.h>
@@ -122,13 +123,14 @@ Pair tm_reverse(double a, double f, double k0, double lon0, double fe, double fn
 // Lambert Conformal Conic. stdlat2 NaN (or equal to stdlat1) = one standard parallel with scale
 // k0 there; otherwise two standard parallels with scale k0 on both (1 for State Plane).
 // GeographicLib measures y from its own origin latitude; the false northing fn applies at lat0.
+// reference=false runs the inlined closed form (lcc.hpp); true, GeographicLib's class per point.
 GeographicLib::LambertConformalConic make_lcc(double a, double f, double stdlat1, double stdlat2, double k0) {
   if (std::isnan(stdlat2) || stdlat2 == stdlat1) return GeographicLib::LambertConformalConic(a, f, stdlat1, k0);
   return GeographicLib::LambertConformalConic(a, f, stdlat1, stdlat2, k0);
 }
 
 Pair lcc_forward(double a, double f, double stdlat1, double stdlat2, double k0, double lat0, double lon0,
-                 double fe, double fn, InArray lon, InArray lat) {
+                 double fe, double fn, InArray lon, InArray lat, bool reference) {
   check_same_length(lon.shape(0), lat.shape(0), "lcc_forward");
   const size_t n = lon.shape(0);
   double *x, *y;
@@ -136,13 +138,17 @@ Pair lcc_forward(double a, double f, double stdlat1, double stdlat2, double k0, 
   const double* lo = lon.data();
   const double* la = lat.data();
   const auto lcc = make_lcc(a, f, stdlat1, stdlat2, k0);
+  const geo::FastLCC fast(a, f, stdlat1, stdlat2, k0);
   double x0, y0;
   lcc.Forward(lon0, lat0, lon0, x0, y0);
   {
     nb::gil_scoped_release release;
     parallel_for(n, [&](size_t b, size_t e) {
       for (size_t i = b; i < e; ++i) {
-        lcc.Forward(lon0, la[i], lo[i], x[i], y[i]);
+        if (reference)
+          lcc.Forward(lon0, la[i], lo[i], x[i], y[i]);
+        else
+          fast.Forward(lon0, la[i], lo[i], x[i], y[i]);
         x[i] += fe - x0;
         y[i] += fn - y0;
       }
@@ -152,7 +158,7 @@ Pair lcc_forward(double a, double f, double stdlat1, double stdlat2, double k0, 
 }
 
 Pair lcc_reverse(double a, double f, double stdlat1, double stdlat2, double k0, double lat0, double lon0,
-                 double fe, double fn, InArray x, InArray y) {
+                 double fe, double fn, InArray x, InArray y, bool reference) {
   check_same_length(x.shape(0), y.shape(0), "lcc_reverse");
   const size_t n = x.shape(0);
   double *lon, *lat;
@@ -160,12 +166,18 @@ Pair lcc_reverse(double a, double f, double stdlat1, double stdlat2, double k0, 
   const double* xi = x.data();
   const double* yi = y.data();
   const auto lcc = make_lcc(a, f, stdlat1, stdlat2, k0);
+  const geo::FastLCC fast(a, f, stdlat1, stdlat2, k0);
   double x0, y0;
   lcc.Forward(lon0, lat0, lon0, x0, y0);
   {
     nb::gil_scoped_release release;
     parallel_for(n, [&](size_t b, size_t e) {
-      for (size_t i = b; i < e; ++i) lcc.Reverse(lon0, xi[i] - fe + x0, yi[i] - fn + y0, lat[i], lon[i]);
+      for (size_t i = b; i < e; ++i) {
+        if (reference)
+          lcc.Reverse(lon0, xi[i] - fe + x0, yi[i] - fn + y0, lat[i], lon[i]);
+        else
+          fast.Reverse(lon0, xi[i] - fe + x0, yi[i] - fn + y0, lat[i], lon[i]);
+      }
     });
   }
   return {lono, lato};
@@ -302,11 +314,12 @@ NB_MODULE(_geo, m) {
       "zone"_a, "north"_a, "a"_a, "f"_a, "x"_a, "y"_a, "reference"_a = false,
       "UTM reverse in zone 1..60 on the given ellipsoid: easting/northing metres -> lon/lat degrees.");
   m.def("lcc_forward", &lcc_forward, "a"_a, "f"_a, "stdlat1"_a, "stdlat2"_a, "k0"_a, "lat0"_a, "lon0"_a,
-        "false_easting"_a, "false_northing"_a, "lon"_a, "lat"_a,
+        "false_easting"_a, "false_northing"_a, "lon"_a, "lat"_a, "reference"_a = false,
         "Lambert Conformal Conic forward: lon/lat degrees -> x/y metres. stdlat2 NaN: one standard parallel\n"
-        "(scale k0 on it); else two (scale k0 on both). False origin at (lon0, lat0).");
+        "(scale k0 on it); else two (scale k0 on both). False origin at (lon0, lat0). reference=True:\n"
+        "GeographicLib's LambertConformalConic per point instead of the inlined closed form (~1e-8 m apart).");
   m.def("lcc_reverse", &lcc_reverse, "a"_a, "f"_a, "stdlat1"_a, "stdlat2"_a, "k0"_a, "lat0"_a, "lon0"_a,
-        "false_easting"_a, "false_northing"_a, "x"_a, "y"_a,
+        "false_easting"_a, "false_northing"_a, "x"_a, "y"_a, "reference"_a = false,
         "Lambert Conformal Conic reverse: x/y metres (with false origin) -> lon/lat degrees.");
   m.def("geocentric_forward", &geocentric_forward, "a"_a, "f"_a, "lat"_a, "lon"_a, "h"_a,
         "Geodetic lat/lon degrees, h metres -> geocentric (ECEF) X, Y, Z metres on the ellipsoid.");

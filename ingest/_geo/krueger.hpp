@@ -21,9 +21,56 @@
 
 namespace geo {
 
+// sum_{j=1..6} c[j] sin(2 j theta), given sin(2 theta) and cos(2 theta) (Clenshaw, real).
+inline double sin_series6(const double* c, double s2, double c2) {
+  const double a = 2 * c2;
+  double b1 = 0, b2 = 0;
+  for (int j = 6; j >= 1; --j) {
+    const double b0 = a * b1 - b2 + c[j];
+    b2 = b1;
+    b1 = b0;
+  }
+  return b1 * s2;
+}
+
+// Geodetic <-> conformal latitude by the n^6 series (n third flattening) that GeographicLib's
+// TransverseMercator.cpp documents: phi' = phi + sum c_j sin(2 j phi), phi = phi' + sum d_j sin(2 j phi').
+struct ConformalSeries {
+  double c[7] = {0, 0, 0, 0, 0, 0, 0};
+  double d[7] = {0, 0, 0, 0, 0, 0, 0};
+  explicit ConformalSeries(double f) {
+    const double n = f / (2 - f), n2 = n * n, n3 = n2 * n, n4 = n3 * n, n5 = n4 * n, n6 = n5 * n;
+    c[1] = -2 * n + 2 * n2 / 3 + 4 * n3 / 3 - 82 * n4 / 45 + 32 * n5 / 45 + 4642 * n6 / 4725;
+    c[2] = 5 * n2 / 3 - 16 * n3 / 15 - 13 * n4 / 9 + 904 * n5 / 315 - 1522 * n6 / 945;
+    c[3] = -26 * n3 / 15 + 34 * n4 / 21 + 8 * n5 / 5 - 12686 * n6 / 2835;
+    c[4] = 1237 * n4 / 630 - 12 * n5 / 5 - 24832 * n6 / 14175;
+    c[5] = -734 * n5 / 315 + 109598 * n6 / 31185;
+    c[6] = 444337 * n6 / 155925;
+    d[1] = 2 * n - 2 * n2 / 3 - 2 * n3 + 116 * n4 / 45 + 26 * n5 / 45 - 2854 * n6 / 675;
+    d[2] = 7 * n2 / 3 - 8 * n3 / 5 - 227 * n4 / 45 + 2704 * n5 / 315 + 2323 * n6 / 945;
+    d[3] = 56 * n3 / 15 - 136 * n4 / 35 - 1262 * n5 / 105 + 73814 * n6 / 2835;
+    d[4] = 4279 * n4 / 630 - 332 * n5 / 35 - 399572 * n6 / 14175;
+    d[5] = 4174 * n5 / 315 - 144838 * n6 / 6237;
+    d[6] = 601676 * n6 / 22275;
+  }
+
+  // sin and cos of the conformal latitude, from sin and cos of the geodetic one.
+  void to_conformal(double sphi, double cphi, double& schi, double& cchi) const {
+    const double S = sin_series6(c, 2 * sphi * cphi, cphi * cphi - sphi * sphi);  // |S| < 0.004 rad
+    const double S2 = S * S, sS = S * (1 - S2 / 6 * (1 - S2 / 20)), cS = 1 - S2 / 2 * (1 - S2 / 12);
+    schi = sphi * cS + cphi * sS;
+    cchi = cphi * cS - sphi * sS;
+  }
+
+  // geodetic latitude (radians) from the conformal one given as its sine and cosine.
+  double to_geodetic(double schi, double cchi) const {
+    return std::atan2(schi, cchi) + sin_series6(d, 2 * schi * cchi, cchi * cchi - schi * schi);
+  }
+};
+
 class KruegerTM {
  public:
-  KruegerTM(double a, double f, double k0) : ref_(a, f, k0) {
+  KruegerTM(double a, double f, double k0) : ref_(a, f, k0), conf_(f) {
     const double n = f / (2 - f), n2 = n * n, n3 = n2 * n, n4 = n3 * n, n5 = n4 * n, n6 = n5 * n;
     ak_ = a / (1 + n) * (1 + n2 / 4 + n4 / 64 + n6 / 256) * k0;  // rectifying radius times k0
     // Krüger's alpha (forward) and beta (reverse), Karney 2011 eqs. (35) and (36).
@@ -39,19 +86,6 @@ class KruegerTM {
     bet_[4] = 4397 * n4 / 161280 - 11 * n5 / 504 - 830251 * n6 / 7257600;
     bet_[5] = 4583 * n5 / 161280 - 108847 * n6 / 3991680;
     bet_[6] = 20648693 * n6 / 638668800;
-    // Conformal latitude phi' = phi + sum c_j sin(2 j phi), and back: phi = phi' + sum d_j sin(2 j phi').
-    c_[1] = -2 * n + 2 * n2 / 3 + 4 * n3 / 3 - 82 * n4 / 45 + 32 * n5 / 45 + 4642 * n6 / 4725;
-    c_[2] = 5 * n2 / 3 - 16 * n3 / 15 - 13 * n4 / 9 + 904 * n5 / 315 - 1522 * n6 / 945;
-    c_[3] = -26 * n3 / 15 + 34 * n4 / 21 + 8 * n5 / 5 - 12686 * n6 / 2835;
-    c_[4] = 1237 * n4 / 630 - 12 * n5 / 5 - 24832 * n6 / 14175;
-    c_[5] = -734 * n5 / 315 + 109598 * n6 / 31185;
-    c_[6] = 444337 * n6 / 155925;
-    d_[1] = 2 * n - 2 * n2 / 3 - 2 * n3 + 116 * n4 / 45 + 26 * n5 / 45 - 2854 * n6 / 675;
-    d_[2] = 7 * n2 / 3 - 8 * n3 / 5 - 227 * n4 / 45 + 2704 * n5 / 315 + 2323 * n6 / 945;
-    d_[3] = 56 * n3 / 15 - 136 * n4 / 35 - 1262 * n5 / 105 + 73814 * n6 / 2835;
-    d_[4] = 4279 * n4 / 630 - 332 * n5 / 35 - 399572 * n6 / 14175;
-    d_[5] = 4174 * n5 / 315 - 144838 * n6 / 6237;
-    d_[6] = 601676 * n6 / 22275;
   }
 
   // lon/lat degrees -> x/y metres (no false origin), central meridian lon0.
@@ -62,11 +96,8 @@ class KruegerTM {
       return;
     }
     const double phi = lat * kDeg, lam = lam_d * kDeg;
-    const double sphi = std::sin(phi), cphi = std::cos(phi);
-    // conformal latitude chi = phi + S, with sin/cos by angle addition (|S| < 0.004 rad)
-    const double S = sin_series(c_, 2 * sphi * cphi, cphi * cphi - sphi * sphi);
-    const double S2 = S * S, sS = S * (1 - S2 / 6 * (1 - S2 / 20)), cS = 1 - S2 / 2 * (1 - S2 / 12);
-    const double schi = sphi * cS + cphi * sS, cchi = cphi * cS - sphi * sS;
+    double schi, cchi;  // conformal latitude
+    conf_.to_conformal(std::sin(phi), std::cos(phi), schi, cchi);
     const double slam = std::sin(lam), clam = std::cos(lam);
     // Gauss-Schreiber: xi' = atan2(sin chi, cos chi cos lam), eta' = atanh(cos chi sin lam)
     const double X = cchi * clam, Y = schi;
@@ -99,9 +130,7 @@ class KruegerTM {
     const double sh = (E - iE) / 2, ch = (E + iE) / 2;
     // chi from tan chi = sin xi' / hypot(sinh eta', cos xi'); the pair normalised by cosh eta'
     const double D = std::sqrt(sh * sh + cxip * cxip);
-    const double schi = sxip / ch, cchi = D / ch;
-    const double chi = std::atan2(sxip, D);
-    const double phi = chi + sin_series(d_, 2 * schi * cchi, cchi * cchi - schi * schi);
+    const double phi = conf_.to_geodetic(sxip / ch, D / ch);
     lat = phi / kDeg;
     lon = std::atan2(sh, cxip) / kDeg + lon0;
     if (!(lon <= 180 && lon > -180)) lon = std::remainder(lon, 360.0);
@@ -111,18 +140,6 @@ class KruegerTM {
  private:
   static constexpr double kPi = 3.14159265358979323846;
   static constexpr double kDeg = kPi / 180.0;
-
-  // sum_{j=1..6} c[j] sin(2 j theta), given sin(2 theta) and cos(2 theta) (Clenshaw, real).
-  static double sin_series(const double* c, double s2, double c2) {
-    const double a = 2 * c2;
-    double b1 = 0, b2 = 0;
-    for (int j = 6; j >= 1; --j) {
-      const double b0 = a * b1 - b2 + c[j];
-      b2 = b1;
-      b1 = b0;
-    }
-    return b1 * s2;
-  }
 
   // zeta' -> zeta = zeta' + sign * sum_j c_j sin(2 j zeta') for complex zeta' = xi0 + i eta0, given
   // sin/cos(2 xi0) and cosh/sinh(2 eta0): Clenshaw in complex arithmetic written out in reals.
@@ -146,11 +163,10 @@ class KruegerTM {
   }
 
   GeographicLib::TransverseMercator ref_;
+  ConformalSeries conf_;
   double ak_;
   double alp_[7] = {0, 0, 0, 0, 0, 0, 0};
   double bet_[7] = {0, 0, 0, 0, 0, 0, 0};
-  double c_[7] = {0, 0, 0, 0, 0, 0, 0};
-  double d_[7] = {0, 0, 0, 0, 0, 0, 0};
 };
 
 }  // namespace geo

@@ -9,6 +9,7 @@
 // void are dropped and the rest renormalised (void below a valid weight of 1e-4, GDAL's threshold).
 #include "common.hpp"
 #include "krueger.hpp"
+#include "lcc.hpp"
 
 #include <nanobind/stl/array.h>
 #include <nanobind/stl/pair.h>
@@ -72,11 +73,11 @@ class Frame {
       double x0;
       if (lat0 != 0) ref.Forward(lon0, lat0, lon0, x0, y0_);
     } else if (kind_ == Kind::LCC) {
-      if (std::isnan(stdlat2) || stdlat2 == stdlat1)
-        lcc_ = std::make_unique<GeographicLib::LambertConformalConic>(a, f, stdlat1, k0);
-      else
-        lcc_ = std::make_unique<GeographicLib::LambertConformalConic>(a, f, stdlat1, stdlat2, k0);
-      lcc_->Forward(lon0, lat0, lon0, x0_, y0_);
+      lcc_ = std::make_unique<FastLCC>(a, f, stdlat1, stdlat2, k0);
+      const auto ref = (std::isnan(stdlat2) || stdlat2 == stdlat1)
+                           ? GeographicLib::LambertConformalConic(a, f, stdlat1, k0)
+                           : GeographicLib::LambertConformalConic(a, f, stdlat1, stdlat2, k0);
+      ref.Forward(lon0, lat0, lon0, x0_, y0_);
     }
   }
 
@@ -195,7 +196,7 @@ class Frame {
   bool shift_ = false;
   GeographicLib::Geocentric src_, wgs_;
   std::unique_ptr<KruegerTM> tm_;
-  std::unique_ptr<GeographicLib::LambertConformalConic> lcc_;
+  std::unique_ptr<FastLCC> lcc_;
 };
 
 namespace {

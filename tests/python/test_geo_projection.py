@@ -168,3 +168,24 @@ def test_inlined_series_equals_geographiclib_class_everywhere():
     lon2, lat2 = _geo.tm_reverse(e.a, e.f, 0.9996, -123.0, 500_000.0, 0.0, rx[near], ry[near])
     rlon2, rlat2 = _geo.tm_reverse(e.a, e.f, 0.9996, -123.0, 500_000.0, 0.0, rx[near], ry[near], reference=True)
     assert np.max(_ground_error_m(rlon2, rlat2, lon2, lat2)) < 1e-8
+
+
+@pytest.mark.parametrize("stdlats", [(34.0, 36.0), (33.5, float("nan")), (-36.0, -34.0), (40.0, 41.6666666667)])
+def test_inlined_lcc_equals_geographiclib_class(stdlats):
+    e = ELLIPSOIDS["grs80"]
+    s1, s2 = stdlats
+    lat0 = s1 if np.isnan(s2) else (s1 + s2) / 2 - 1
+    args = (e.a, e.f, s1, s2, 0.9999 if np.isnan(s2) else 1.0, lat0, -118.0, 2_000_000.0, 500_000.0)
+    rng = np.random.default_rng(12)
+    hemi = np.sign(s1)
+    # the cone's hemisphere out to 100 degrees of longitude (the fast path hands over past 90), and its pole
+    lon = np.concatenate([-118.0 + rng.uniform(-100, 100, 40_000), [-118.0]])
+    lat = np.concatenate([rng.uniform(0.0, 89.9, 40_000), [90.0]]) * hemi
+    fx, fy = _geo.lcc_forward(*args, lon, lat)
+    rx, ry = _geo.lcc_forward(*args, lon, lat, reference=True)
+    both = np.isfinite(rx) & np.isfinite(ry)
+    assert both.sum() > 39_000
+    assert np.max(np.hypot(fx - rx, fy - ry)[both]) < 1e-7  # coordinates up to 1e7 m: rounding
+    lon2, lat2 = _geo.lcc_reverse(*args, rx[both], ry[both])
+    rlon2, rlat2 = _geo.lcc_reverse(*args, rx[both], ry[both], reference=True)
+    assert np.max(_ground_error_m(rlon2, rlat2, lon2, lat2)) < 1e-7
