@@ -6,7 +6,8 @@ no shadows (view rays only), each in classic, dda and maxmip. Records mean/max t
 the draw time on this machine's GL (fastest of --repeats draws) (GL_RENDERER recorded: llvmpipe here, the vendor driver through
 EGL on a GPU machine), the share of pixels where classic differs from the exact image, and checks the
 goals: maxmip >= 5x fewer mean fetches than dda on the 1201^2 map, >= 20x on 4096^2, and under
-4 log2(N) per pixel. Writes bench/results/render.json and bench/results/render.png.
+4 log2(N) per pixel. Writes bench/results/render.json and bench/results/render.png (the frames go to
+bench/results/tmp/).
 
     .venv/bin/python bench/bench_render.py [--size 1280x720] [--fetch-size WxH]
 
@@ -31,6 +32,7 @@ from server.headless import render as R  # noqa: E402
 
 DATA = REPO.parent / "shared" / "data" / "usgsdem" / "reference"
 RESULTS = REPO / "bench" / "results"
+FRAMES = RESULTS / "tmp"        # the rendered frames, for looking at (git-ignored)
 MODES = ("classic", "dda", "maxmip")
 
 
@@ -97,7 +99,7 @@ def run(size: tuple[int, int], fetch_size: tuple[int, int] | None, repeats: int 
             records.append(rec)
             print(f"{name:24s} {mode:8s} mean {rec['mean_fetches']:8.1f} max {rec['max_fetches']:6d} fetches/px  "
                   f"draw {rec['draw_s']:6.2f} s  exhausted {rec['exhausted']}", flush=True)
-            R.write_png(r.image, RESULTS / f"render_{name}_{mode}.png")
+            R.write_png(r.image, FRAMES / f"render_{name}_{mode}.png")
         cmp = differs(results["classic"], results["maxmip"])
         for rec in records:
             if rec["map"] == name and rec["mode"] == "classic":
@@ -160,7 +162,7 @@ def main() -> int:
     ap.add_argument("--fetch-size", type=parse, default=None)
     ap.add_argument("--repeats", type=int, default=3, help="draws per frame; the fastest is reported")
     args = ap.parse_args()
-    RESULTS.mkdir(parents=True, exist_ok=True)
+    FRAMES.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     report = run(args.size, args.fetch_size, args.repeats)
     report["bench_wall_s"] = time.perf_counter() - t0

@@ -44,7 +44,10 @@ def parse_camera(spec: dict) -> Camera:
         v = spec.get(name, default)
         if v is None:
             raise CameraError(f"camera.{name} is required (3 numbers, texels)")
-        a = np.asarray(v, dtype=np.float64)
+        try:
+            a = np.asarray(v, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise CameraError(f"camera.{name} must be 3 finite numbers, got {v!r}") from None
         if a.shape != (3,) or not np.all(np.isfinite(a)):
             raise CameraError(f"camera.{name} must be 3 finite numbers, got {v!r}")
         return a
@@ -55,10 +58,16 @@ def parse_camera(spec: dict) -> Camera:
         raise CameraError(f"camera.eye equals camera.target ({eye.tolist()})")
     if np.linalg.norm(np.cross(f, up)) < 1e-9 * np.linalg.norm(f) * max(np.linalg.norm(up), 1e-300):
         raise CameraError(f"camera.up {up.tolist()} is parallel to the view direction {f.tolist()}")
-    fovy = float(spec.get("fovy_deg", 45.0))
+    def num(name: str, default: float) -> float:
+        try:
+            return float(spec.get(name, default))
+        except (TypeError, ValueError):
+            raise CameraError(f"camera.{name} must be a number, got {spec.get(name)!r}") from None
+
+    fovy = num("fovy_deg", 45.0)
     if proj == "perspective" and not 0.0 < fovy < 179.0:
         raise CameraError(f"camera.fovy_deg must be in (0, 179), got {fovy}")
-    oh = float(spec.get("ortho_height", 100.0))
+    oh = num("ortho_height", 100.0)
     if proj == "orthographic" and not oh > 0.0:
         raise CameraError(f"camera.ortho_height must be > 0 texels, got {oh}")
     return Camera(proj, eye, target, up, fovy, oh)

@@ -1,0 +1,63 @@
+"""CAMERA.json validation and INPUT loading (texel heights from metres and ground spacing)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from conftest import require
+from server.headless.camera import CameraError, parse_camera
+from server.headless.render import RenderError, make_scene
+from server.headless.scenes import load_input
+
+
+@pytest.mark.parametrize("spec,field", [
+    ({"projection": "fisheye", "eye": [0, 0, 1], "target": [1, 0, 0]}, "fisheye"),
+    ({"eye": [0, 0, 1]}, "camera.target"),
+    ({"eye": [0, 0, 1], "target": [0, 0, 1]}, "equals"),
+    ({"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 0, 1]}, "parallel"),
+    ({"eye": [0, 0, "x"], "target": [1, 0, 0]}, "camera.eye"),
+    ({"eye": [0, 0, 1], "target": [1, 0, 0], "fovy_deg": 190}, "190"),
+    ({"projection": "orthographic", "eye": [0, 0, 1], "target": [1, 0, 0], "ortho_height": -2}, "-2"),
+])
+def test_bad_camera_names_the_field_and_value(spec, field):
+    with pytest.raises((CameraError, ValueError), match=field):
+        parse_camera(spec)
+
+
+def test_bad_scene_arguments_name_the_value():
+    h = np.zeros((4, 4), np.float32)
+    cam = {"eye": [0, 0, 5], "target": [1, 1, 0]}
+    with pytest.raises(RenderError, match="'raymarch'"):
+        make_scene(h, cam, mode="raymarch", surface="voxel")
+    with pytest.raises(RenderError, match="6 x 4"):
+        make_scene(np.zeros((4, 6), np.float32), cam, mode="dda", surface="voxel", wrap=True)
+    with pytest.raises(RenderError, match="'moon'"):
+        make_scene(h, dict(cam, light={"kind": "moon"}), mode="dda", surface="voxel")
+
+
+def test_npy_input_is_scaled_by_exaggeration_over_spacing(tmp_path):
+    m = np.arange(12, dtype=np.float32).reshape(3, 4) * 10
+    np.save(tmp_path / "m.npy", m)
+    h, colour, info = load_input(tmp_path / "m.npy", spacing=5.0, exaggeration=3.0)
+    np.testing.assert_allclose(h, m * 3.0 / 5.0)
+    assert colour is None and info["metres_per_texel"] == 5.0
+
+
+def test_geographic_dem_posts_are_sized_in_metres(usgsdem_dir):
+    try:
+        import ingest.sources  # noqa: F401
+    except ImportError as exc:
+        require(False, f"ingest.sources (team reader): {exc}")
+    h, _, info = load_input(usgsdem_dir / "jacksboro_geo.dem")
+    # 3 arc-seconds at 36.6 N: 92.7 m north-south, 74.4 m east-west; the renderer uses the mean
+    want = 0.5 * (3 / 3600 * math.pi / 180 * 6371008.8) * (1 + math.cos(math.radians(36.59)))
+    assert abs(info["metres_per_texel"] - want) < 0.5
+    gdal = np.load(usgsdem_dir / "reference" / "jacksboro_geo.dem.npy")
+    np.testing.assert_allclose(h, gdal / info["metres_per_texel"], rtol=1e-5)
+
+
+def test_missing_input_is_an_error(tmp_path):
+    with pytest.raises(RenderError, match="neither"):
+        load_input(tmp_path / "nothing_here")
