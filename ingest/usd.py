@@ -273,6 +273,23 @@ def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
+def _upward(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
+    """Triangles counter-clockwise seen from +z in the stage frame (right-handed, normals up).
+
+    The decimator orders them for a north-up grid; a south-up or mirrored geotransform turns
+    them over in east/north, so check in the frame itself.
+    """
+    p = points.astype(np.float64)
+    a, b, c = p[tris[:, 0]], p[tris[:, 1]], p[tris[:, 2]]
+    z = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    flip = z < 0
+    if not flip.any():
+        return tris
+    out = tris.copy()
+    out[flip, 1], out[flip, 2] = tris[flip, 2], tris[flip, 1]
+    return out
+
+
 def _vertex_normals(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
     """Area-weighted unit vertex normals (float32) of a counter-clockwise mesh."""
     p0, p1, p2 = points[tris[:, 0]], points[tris[:, 1]], points[tris[:, 2]]
@@ -393,7 +410,8 @@ def export_usd(input_path_or_tileset, out_path, *, max_vertices: int | None = No
     points = np.stack([e, n, u], axis=1).astype(np.float32)
     st = np.stack([(mesh.cols + 0.5) / cols, 1.0 - (mesh.rows + 0.5) / rows], axis=1).astype(np.float32)
     display = _srgb_to_linear(colour[mesh.rows, mesh.cols, :3]).astype(np.float32)
-    normals = _vertex_normals(points.astype(np.float64), mesh.triangles)
+    triangles = _upward(points, mesh.triangles)
+    normals = _vertex_normals(points.astype(np.float64), triangles)
     lap("frame")
 
     texture_name = (out.stem + "_colour.png") if suffix != ".usdz" else "colour.png"
@@ -417,7 +435,7 @@ def export_usd(input_path_or_tileset, out_path, *, max_vertices: int | None = No
         with tempfile.TemporaryDirectory(prefix="heightcast-usd-") as tmp:
             layer = Path(tmp) / (out.stem + ".usdc")
             write_png(Path(tmp) / texture_name, colour)
-            _write_stage(layer, texture_name, points, mesh.triangles, st, display, normals, metadata)
+            _write_stage(layer, texture_name, points, triangles, st, display, normals, metadata)
             lap("write")
             # Packaged beside the target, then renamed: a reader never sees half a package.
             partial = Path(tmp) / out.name
@@ -433,7 +451,7 @@ def export_usd(input_path_or_tileset, out_path, *, max_vertices: int | None = No
             lap("package")
     else:
         write_png(out.with_name(texture_name), colour)
-        _write_stage(out, texture_name, points, mesh.triangles, st, display, normals, metadata)
+        _write_stage(out, texture_name, points, triangles, st, display, normals, metadata)
         lap("write")
 
     lo, hi = points.min(axis=0), points.max(axis=0)

@@ -348,6 +348,29 @@ def test_voids_become_holes_never_spikes(tmp_path):
     assert (inside[~void] >= 0).sum() + report.dropped_posts == (~void).sum()
 
 
+def test_triangles_face_up_for_north_up_and_south_up_grids(sf_usdz, tmp_path):
+    def cross_z(points, tris):
+        a, b, c = points[tris[:, 0]], points[tris[:, 1]], points[tris[:, 2]]
+        return (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+
+    _, points, tris, _, _ = _read(sf_usdz[0])
+    assert (cross_z(points, tris) > 0).all()  # right-handed, counter-clockwise from +z
+    yy, xx = np.mgrid[0:30, 0:40]
+    h = (100.0 + 5.0 * np.sin(xx / 4.0) + yy).astype(np.float32)
+    for i, gt in enumerate(((0.0, 10.0, 0.0, 0.0, 0.0, -10.0), (0.0, 10.0, 0.0, 0.0, 0.0, 10.0))):
+        grid = Grid(elevation=h, geotransform=gt, crs=SourceCRS(system="local"))
+        # A new name each time: USD's layer registry would hand back the layer already open.
+        report = export_usd(grid, tmp_path / f"g{i}.usda", max_error=0.5)
+        stage, points, tris, _, _ = _read(report.path)
+        assert (cross_z(points, tris) > 0).all(), gt
+        normals = np.array(_mesh(stage).GetNormalsAttr().Get())
+        assert (normals[:, 2] > 0.5).all()
+        # South-up: row 0 is the southern row, so heights rise to the north instead.
+        north = points[:, 1] > 0
+        rising = points[north, 2].mean() > points[~north, 2].mean()
+        assert rising == (gt[5] > 0)
+
+
 def test_bad_requests_raise_one_line_errors(sf_grid, tmp_path):
     with pytest.raises(IngestError, match=r"'\.obj'"):
         export_usd(sf_grid, tmp_path / "x.obj")
