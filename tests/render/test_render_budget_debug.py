@@ -87,3 +87,23 @@ def test_north_up_input_row_0_is_the_northern_edge(surface):
     # and it is drawn at the top-left of an image whose up is +y (north)
     rows, cols = np.nonzero(tall)
     assert rows.mean() < 32 and cols.mean() < 32
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("surface", ["voxel", "bilinear"])
+def test_colour_texture_is_read_at_the_hit(surface):
+    rc.gl_context_or_skip()
+    h = np.full((16, 16), 2.0, np.float32)
+    colour = np.zeros((16, 16, 4), np.uint8)
+    colour[..., 3] = 255
+    colour[:, :8, 0] = 255          # west half red
+    colour[:, 8:, 2] = 255          # east half blue
+    cam = {"projection": "orthographic", "eye": [8.0, 8.0, 40.0], "target": [8.0, 8.0001, 0.0],
+           "up": [0, 1, 0], "ortho_height": 18.0, "light": {"kind": "sun", "direction": [0, 0, 1], "ambient": 1.0}}
+    r = R.render(h, colour, cam, mode="maxmip", surface=surface, size=(48, 48))
+    x = r.position[..., 0]
+    west = r.hit & (x < 6.5)
+    east = r.hit & (x > 9.5)
+    assert west.sum() > 50 and east.sum() > 50
+    assert np.all(r.image[west][:, 0] > 200) and np.all(r.image[west][:, 2] < 30)
+    assert np.all(r.image[east][:, 2] > 200) and np.all(r.image[east][:, 0] < 30)
