@@ -57,6 +57,7 @@ class Hierarchy:
     level_errors: per hierarchy level (0 = the two root triangles, 2k - 1 the last with a post at
         the hypotenuse midpoint), the exact error of each triangle of the level (metres, inf
         when a void lies in it), in ``_children`` order.
+    level_void: per level, True for triangles holding no valid post (dropped without splitting).
     level_mids: per level, the flat post index (int32) of each triangle's hypotenuse midpoint
         (the children of triangle i of level L are 2i and 2i + 1 of level L + 1).
     level_of: int8 (size*size,) the level at which each post is a midpoint (-1 at the corners).
@@ -66,6 +67,7 @@ class Hierarchy:
     size: int
     heights: np.ndarray
     level_errors: list[np.ndarray]
+    level_void: list[np.ndarray]
     level_mids: list[np.ndarray]
     level_of: np.ndarray
     rows: int
@@ -197,39 +199,58 @@ def _groups(size: int, ax, ay, bx, by, cx, cy):
         yield sel, oy * size + ox, wa, wb, wc
 
 
-def _level_errors(h: np.ndarray, size: int, ax, ay, bx, by, cx, cy) -> np.ndarray:
-    """Exact error of each triangle: max |h(p) - plane(p)| over the posts p in it; inf on a void."""
+def _level_errors(h: np.ndarray, size: int, rows: int, cols: int, ax, ay, bx, by, cx, cy):
+    """Exact error of each triangle, and whether it holds no valid post at all.
+
+    Returns (errors, void_only): errors = max |h(p) - plane(p)| over the posts p in the closed
+    triangle (metres; inf when any of them is void); void_only = every post in it is void.
+    Triangles wholly in the padding (beyond ``rows`` x ``cols``) are not measured.
+    """
     flat = h.ravel()
     n = ax.shape[0]
-    out = np.empty(n, dtype=np.float64)
-    for sel, off, wa, wb, wc in _groups(size, ax, ay, bx, by, cx, cy):
+    out = np.full(n, np.inf)
+    void_only = np.ones(n, dtype=bool)
+    inside = (np.minimum(np.minimum(ax, bx), cx) < cols) & (np.minimum(np.minimum(ay, by), cy) < rows)
+    todo = np.flatnonzero(inside)
+    if todo.shape[0] == 0:
+        return out, void_only
+    sub = [v[todo] for v in (ax, ay, bx, by, cx, cy)]
+    sax, say, sbx, sby, scx, scy = sub
+    for sel, off, wa, wb, wc in _groups(size, *sub):
         off = off.astype(ax.dtype)
         k_posts = off.shape[0]
         step = max(1, _CHUNK_POSTS // k_posts)
         for s in range(0, sel.shape[0], step):
             idx = sel[s:s + step]
-            base = cy[idx] * size + cx[idx]
-            ha = flat[ay[idx] * size + ax[idx]]
-            hb = flat[by[idx] * size + bx[idx]]
+            base = scy[idx] * size + scx[idx]
+            ha = flat[say[idx] * size + sax[idx]]
+            hb = flat[sby[idx] * size + sbx[idx]]
             hc = flat[base]
             if k_posts <= 32:
                 # Many small triangles: one pass per post position, all triangles at once
                 # (a short inner axis makes numpy's axis reductions slow).
                 acc = np.zeros(idx.shape[0])
+                valid = np.zeros(idx.shape[0], dtype=bool)
                 for k in range(k_posts):
                     d = flat[base + off[k]]
+                    nan = np.isnan(d)
+                    valid |= ~nan
                     d -= ha * wa[k]
                     d -= hb * wb[k]
                     d -= hc * wc[k]
                     np.abs(d, out=d)
                     np.maximum(acc, d, out=acc)
-                    acc[np.isnan(d)] = np.nan  # np.maximum keeps NaN, but say so
-                out[idx] = acc
+                    acc[nan] = np.nan
+                e = acc
             else:
+                posts = flat[base[:, None] + off]
+                valid = ~np.isnan(posts).all(axis=1)
                 plane = ha[:, None] * wa + hb[:, None] * wb + hc[:, None] * wc
-                out[idx] = np.abs(flat[base[:, None] + off] - plane).max(axis=1)
-    out[np.isnan(out)] = np.inf
-    return out
+                e = np.abs(posts - plane).max(axis=1)
+            e[np.isnan(e)] = np.inf
+            out[todo[idx]] = e
+            void_only[todo[idx]] = ~valid
+    return out, void_only
 
 
 def pad_size(rows: int, cols: int) -> int:
@@ -255,16 +276,18 @@ def build_hierarchy(heights: np.ndarray) -> Hierarchy:
     # Levels 0 .. 2k-1 have a post at their hypotenuse midpoint; level 2k (one-post legs) does not.
     levels = 2 * int(np.log2(tile))
     tris = _roots(tile)
-    level_errors, mids = [], []
+    level_errors, level_void, mids = [], [], []
     level_of = np.full(size * size, -1, dtype=np.int8)
     for lvl in range(levels):
         ax, ay, bx, by, cx, cy = tris
-        level_errors.append(_level_errors(h, size, *tris))
+        err, void_only = _level_errors(h, size, rows, cols, *tris)
+        level_errors.append(err)
+        level_void.append(void_only)
         mids.append(((ay + by) >> 1) * size + ((ax + bx) >> 1))
         level_of[mids[-1]] = lvl
         tris = _children(*tris)
-    return Hierarchy(size=size, heights=h, level_errors=level_errors, level_mids=mids,
-                     level_of=level_of, rows=rows, cols=cols)
+    return Hierarchy(size=size, heights=h, level_errors=level_errors, level_void=level_void,
+                     level_mids=mids, level_of=level_of, rows=rows, cols=cols)
 
 
 def threshold_for_budget(hier: Hierarchy, max_vertices: int) -> tuple[float, int]:
@@ -316,6 +339,13 @@ def extract(hier: Hierarchy, threshold: float, depth: int | None = None) -> Simp
     achieved = 0.0
     for lvl in range(levels + 1):
         ax, ay, bx, by, cx, cy = tris
+        if lvl < hier.levels:
+            # A triangle with no valid post is a hole as a whole: no need to split it.
+            live = ~hier.level_void[lvl][idx]
+            if not live.all():
+                tris = tuple(v[live] for v in tris)
+                ax, ay, bx, by, cx, cy = tris
+                idx = idx[live]
         if lvl < levels:
             mid = ((ay + by) >> 1) * s + ((ax + bx) >> 1)
             split = errors[mid] > threshold
