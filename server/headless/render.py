@@ -405,7 +405,8 @@ def set_raycast_uniforms(prog, scene: Scene, cam: Camera, size: tuple[int, int],
 def render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict, *,
            mode: str = "maxmip", surface: str = "bilinear", size: tuple[int, int] = (320, 200),
            wrap: bool = False, debug: str = "none", classic_steps: int | None = None,
-           heat_max: float | None = None, max_steps: int | None = None, repeats: int = 1) -> RenderResult:
+           heat_max: float | None = None, max_steps: int | None = None, repeats: int = 1,
+           depth_probe: float | None = None) -> RenderResult:
     """Render heights (texels, north-up, NaN void) seen by ``camera`` (a CAMERA.json dict).
 
     size: (width, height) pixels. camera may carry ``light`` ({kind: sun|point, direction |
@@ -413,7 +414,9 @@ def render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict, 
     ``water`` ({level (texels), colour, tint}); its ``exaggeration`` is NOT applied here (the
     caller converts metres to texels, see scenes.load_input). max_steps / classic_steps override
     the iteration budgets (tests of the exhausted counter). repeats: draw the frame that many
-    times and report the fastest draw as draw_seconds (benchmarks).
+    times and report the fastest draw as draw_seconds (benchmarks). depth_probe: clear the depth
+    buffer to this value and draw with GL_LESS, so that only fragments whose gl_FragDepth is
+    nearer are ``drawn`` (the test of gl_FragDepth).
     """
     from OpenGL import GLES3 as gl
 
@@ -455,7 +458,7 @@ def render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict, 
         gl.glClearBufferfv(gl.GL_COLOR, 1, np.array([0, 0, 0, -2], np.float32))  # t = -2: not drawn
         gl.glClearBufferfv(gl.GL_COLOR, 2, np.zeros(4, np.float32))
         gl.glClearBufferfv(gl.GL_COLOR, 3, np.zeros(4, np.float32))
-        gl.glClearBufferfv(gl.GL_DEPTH, 0, np.ones(1, np.float32))
+        gl.glClearBufferfv(gl.GL_DEPTH, 0, np.array([1.0 if depth_probe is None else depth_probe], np.float32))
 
         vp = view_projection(cam, (width, height), *draw_box(scene))
         gl.glUseProgram(r.raycast.handle)
@@ -467,7 +470,7 @@ def render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict, 
         gl.glEnable(gl.GL_CULL_FACE)
         gl.glCullFace(gl.GL_FRONT if inside else gl.GL_BACK)
         gl.glEnable(gl.GL_DEPTH_TEST)
-        gl.glDepthFunc(gl.GL_LEQUAL)
+        gl.glDepthFunc(gl.GL_LEQUAL if depth_probe is None else gl.GL_LESS)
         gl.glBindVertexArray(r.vao)
         draw_seconds = float("inf")
         for _ in range(max(1, int(repeats))):

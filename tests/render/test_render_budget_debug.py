@@ -107,3 +107,26 @@ def test_colour_texture_is_read_at_the_hit(surface):
     assert west.sum() > 50 and east.sum() > 50
     assert np.all(r.image[west][:, 0] > 200) and np.all(r.image[west][:, 2] < 30)
     assert np.all(r.image[east][:, 2] > 200) and np.all(r.image[east][:, 0] < 30)
+
+
+@pytest.mark.gl
+def test_frag_depth_is_the_depth_of_the_hit():
+    """Draw over a depth buffer cleared to D with GL_LESS: exactly the pixels whose hit (or water
+    surface) projects nearer than D survive, as computed in numpy from the dumped positions."""
+    rc.gl_context_or_skip()
+    h = rc.smooth_with_holes()
+    level = float(np.nanpercentile(h, 30))
+    cam = dict(rc.cameras_for(h)["perspective"], water={"level": level})
+    full = R.render(h, None, cam, mode="maxmip", surface="bilinear", size=SIZE)
+    c = parse_camera(cam)
+    vp = view_projection(c, SIZE, *R.draw_box(full.scene))
+    t_w = (level - full.origin[..., 2]) / full.direction[..., 2]
+    p = np.where(full.water[..., None], full.origin + full.direction * t_w[..., None], full.position)
+    clip = np.concatenate([p, np.ones(p.shape[:2] + (1,))], axis=-1) @ vp.T
+    depth = np.where(full.hit | full.water, clip[..., 2] / clip[..., 3] * 0.5 + 0.5, 1.0)
+    d = float(np.median(depth[full.hit]))
+    probe = R.render(h, None, cam, mode="maxmip", surface="bilinear", size=SIZE, depth_probe=d)
+    expect = full.drawn & (depth < d)
+    margin = np.abs(depth - d) > 1e-6          # 24-bit depth: skip pixels within its resolution
+    assert 0.2 < expect.sum() / (full.hit | full.water).sum() < 0.8
+    assert np.array_equal(probe.drawn[margin], expect[margin])
