@@ -122,7 +122,8 @@ export async function launchBrowser() {
     executablePath: CHROMIUM,
     headless: true,
     args: CHROME_ARGS,
-    viewport: { width: 960, height: 600 },
+    // small: SwiftShader's cost is per pixel (the canvas is the viewport less the 290 px sidebar)
+    viewport: { width: 900, height: 420 },
     acceptDownloads: true,
   });
   return {

@@ -3,7 +3,7 @@
 // SwiftShader. One server and one browser for the whole file; tests run in order.
 import assert from "node:assert/strict";
 import { spawnSync } from "node:child_process";
-import { existsSync } from "node:fs";
+import { existsSync, readFileSync } from "node:fs";
 import { join } from "node:path";
 import { after, before, describe, test } from "node:test";
 import {
@@ -191,6 +191,35 @@ describe("viewer in Chromium against the real server", () => {
     const img3 = await capture(other.page);
     const d = diffImages(img2, img3);
     assert.ok(d.beyond < 0.002, `the same view gives the same picture (${d.beyond} of pixels differ)`);
+    // keyboard: + zooms in, an arrow orbits
+    const k0 = (await state(other.page)).view;
+    await other.page.locator("#view").focus();
+    await other.page.keyboard.press("+");
+    await other.page.keyboard.press("ArrowLeft");
+    await other.page.evaluate(() => window.__heightcast.whenIdle());
+    const k1 = (await state(other.page)).view;
+    assert.ok(k1.distance < k0.distance, "+ zoomed in");
+    assert.notEqual(k1.azimuth, k0.azimuth, "ArrowLeft orbited");
+    // ctrl-drag places the point light above the terrain under the cursor
+    const obox = await other.page.locator("#view").boundingBox();
+    await other.page.keyboard.down("Control");
+    await other.page.mouse.move(obox.x + obox.width / 2, obox.y + obox.height / 2);
+    await other.page.mouse.down();
+    await other.page.mouse.move(obox.x + obox.width / 2 + 30, obox.y + obox.height / 2, { steps: 2 });
+    await other.page.mouse.up();
+    await other.page.keyboard.up("Control");
+    const lit = (await state(other.page)).settings;
+    assert.equal(lit.light, "point");
+    assert.ok(Array.isArray(lit.pointLight) && lit.pointLight.length === 3, "the point light has a place");
+    // the screenshot button downloads a PNG of the view
+    const [download] = await Promise.all([other.page.waitForEvent("download"), other.page.locator("#screenshot").click()]);
+    assert.match(download.suggestedFilename(), /\.png$/);
+    const file = await download.path();
+    const head = readFileSync(file).subarray(0, 8);
+    assert.deepEqual([...head], [137, 80, 78, 71, 13, 10, 26, 10]);
+    const sized = await other.page.evaluate(() => window.__heightcast.screenshotSize(200, 120));
+    assert.equal(sized.type, "image/png");
+    assert.ok(sized.bytes > 1000);
     assert.deepEqual(watch.errors, []);
     assert.deepEqual(other.watch.errors, []);
     await other.page.close();

@@ -97,7 +97,7 @@ class App {
     this.pendingGeo = fromHash.view;
     this.renderer?.warmUp(this.settings);
     if (this.renderer) {
-      this.panel = createPanel(el("stage"), this.settings, (key) => this.onSetting(key));
+      this.panel = createPanel(el("stage"), this.settings, (key) => this.onSetting(key), (w, h) => void this.screenshot(w, h));
       attachControls(this.canvas, {
         view: () => this.view,
         apply: (v) => this.setView(v),
@@ -110,6 +110,7 @@ class App {
           this.updateReadout();
         },
         maxDistance: () => this.sceneSize() * 20,
+        placeLight: (x, y) => this.placeLight(x, y),
       });
       new ResizeObserver(() => this.resize()).observe(this.canvas);
       this.resize();
@@ -320,6 +321,18 @@ class App {
     this.setView({ ...this.view, projection: this.view.projection === "perspective" ? "orthographic" : "perspective" });
   }
 
+  /** Put the point light above the terrain under CSS pixel (x, y) and switch to it. */
+  placeLight(x: number, y: number): void {
+    const hit = this.pick(x, y);
+    if (!hit || !this.level) return;
+    const lift = 0.15 * Math.max(this.level.win.width, this.level.win.height);
+    this.settings.pointLight = [hit.position[0], hit.position[1], hit.position[2] + lift];
+    this.settings.light = "point";
+    this.panel?.refresh();
+    this.requestRender();
+    this.scheduleHash();
+  }
+
   private onSetting(key: keyof Settings): void {
     const geo = this.view && this.level ? this.toGeo(this.view, this.level) : null;
     if (key === "ramp" && this.level && this.renderer) this.renderer.setColour(this.colourFor(this.level));
@@ -384,6 +397,7 @@ class App {
    * the last full frame's time to about 40 ms); a full-resolution frame follows once input pauses.
    */
   requestRender(quick = true): void {
+    this.dirty = true;
     if (quick && this.fullFrameMs > 60) this.nextScale = Math.max(0.25, Math.min(1, Math.sqrt(40 / this.fullFrameMs)));
     else if (!quick) this.nextScale = 1;
     window.clearTimeout(this.refineTimer);
@@ -406,13 +420,16 @@ class App {
   private fullFrameMs = 0;
   private refineTimer = 0;
   /** True while the canvas shows a reduced-resolution frame that a full one will replace. */
-  private coarse = false;
+  coarse = false;
+  /** True when the view or settings changed since the last frame. */
+  dirty = true;
 
   private drawFrame(scale = 1): void {
     const r = this.renderer;
     const p = this.drawParams();
     if (!r || !p) return;
     const info = scale < 1 ? r.drawScaled(p, scale) : r.draw(p);
+    this.dirty = false;
     if (scale < 1) {
       this.coarse = true;
       this.nextScale = 1;
@@ -513,14 +530,17 @@ class App {
     const p = this.drawParams();
     if (!r || !p) return null;
     let source: HTMLCanvasElement = this.canvas;
+    // one side given: keep the canvas's aspect
+    if (width && !height) height = Math.max(1, Math.round((width * this.canvas.height) / this.canvas.width));
+    if (height && !width) width = Math.max(1, Math.round((height * this.canvas.width) / this.canvas.height));
     if (width && height && (width !== this.canvas.width || height !== this.canvas.height)) {
       const px = r.renderOffscreen(p, width, height);
       source = document.createElement("canvas");
       source.width = width;
       source.height = height;
       source.getContext("2d")!.putImageData(new ImageData(new Uint8ClampedArray(px.buffer as ArrayBuffer), width, height), 0, 0);
-    } else {
-      this.drawFrame();
+    } else if (this.dirty || this.coarse) {
+      this.drawFrame(); // the canvas keeps its last frame (preserveDrawingBuffer): redraw only if stale
     }
     return new Promise((resolve) => source.toBlob(resolve, "image/png"));
   }
@@ -608,7 +628,7 @@ function installTestHook(a: App): void {
     },
     /** The canvas pixels (RGBA, top-down) as base64, after a fresh frame. */
     capture: async () => {
-      await a.renderNow();
+      if (a.dirty || a.coarse || !a.idle()) await a.renderNow();
       const px = a.renderer!.readPixels();
       let s = "";
       for (let i = 0; i < px.data.length; i += 0x8000) s += String.fromCharCode(...px.data.subarray(i, i + 0x8000));

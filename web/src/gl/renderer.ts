@@ -294,13 +294,14 @@ export class Renderer {
     const width = size?.width ?? gl.drawingBufferWidth;
     const height = size?.height ?? gl.drawingBufferHeight;
     const start = performance.now();
+    // a surface change rebuilds the chain first: that pass sets its own framebuffer and viewport
+    if (t) this.buildMaxMips(p.settings.surface);
     gl.bindFramebuffer(gl.FRAMEBUFFER, size?.framebuffer ?? null);
     gl.viewport(0, 0, width, height);
     gl.clearColor(0.75, 0.82, 0.9, 1);
     gl.clearDepth(1);
     gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
     if (t && this.heightsTex && this.chainTex) {
-      this.buildMaxMips(p.settings.surface);
       const s = p.settings;
       const box = this.rayBox(p);
       const diag = Math.hypot(box.max[0], box.max[1], box.max[2] - box.min[2]);

@@ -1,6 +1,7 @@
 /**
  * Pointer and keyboard controls on the canvas: orbit (left drag / one finger), pan (right or
- * middle drag, shift-drag, two fingers), zoom (wheel, pinch, +/−), arrows orbit, shift+arrows pan.
+ * middle drag, shift-drag, two fingers), zoom (wheel, pinch, +/−), arrows orbit, shift+arrows pan,
+ * Ctrl- or Alt-drag places the point light.
  * Each gesture maps to a pure camera function; `apply` receives the new view.
  */
 import { orbit, pan, zoom, type ViewState } from "../camera";
@@ -12,16 +13,23 @@ export interface ControlTarget {
   hover(x: number, y: number): void;
   leave(): void;
   maxDistance(): number;
+  /** Ctrl/Alt-drag: put the point light above the terrain under (x, y) CSS pixels. */
+  placeLight(x: number, y: number): void;
 }
 
 export function attachControls(canvas: HTMLCanvasElement, t: ControlTarget): void {
-  const pointers = new Map<number, { x: number; y: number; button: number; shift: boolean }>();
+  const pointers = new Map<number, { x: number; y: number; button: number; shift: boolean; light: boolean }>();
   let pinch: { d: number; cx: number; cy: number } | null = null;
   canvas.addEventListener("contextmenu", (e) => e.preventDefault());
   canvas.addEventListener("pointerdown", (e) => {
     canvas.setPointerCapture(e.pointerId);
-    pointers.set(e.pointerId, { x: e.clientX, y: e.clientY, button: e.button, shift: e.shiftKey });
+    const light = e.button === 0 && (e.ctrlKey || e.altKey);
+    pointers.set(e.pointerId, { x: e.clientX, y: e.clientY, button: e.button, shift: e.shiftKey, light });
     canvas.focus();
+    if (light) {
+      const rect = canvas.getBoundingClientRect();
+      t.placeLight(e.clientX - rect.left, e.clientY - rect.top);
+    }
     if (pointers.size === 2) pinch = pinchOf(pointers);
   });
   const end = (e: PointerEvent) => {
@@ -47,6 +55,8 @@ export function attachControls(canvas: HTMLCanvasElement, t: ControlTarget): voi
       next = pan(next, now.cx - pinch.cx, now.cy - pinch.cy, rect.height);
       pinch = now;
       t.apply(next);
+    } else if (pointers.size === 1 && p.light) {
+      t.placeLight(e.clientX - rect.left, e.clientY - rect.top);
     } else if (pointers.size === 1) {
       const panning = p.button === 2 || p.button === 1 || p.shift;
       t.apply(panning ? pan(v, dx, dy, rect.height) : orbit(v, dx, dy));

@@ -13,7 +13,12 @@ export interface Panel {
   setHeightRange(min: number, max: number): void;
 }
 
-export function createPanel(container: HTMLElement, settings: Settings, onChange: (key: keyof Settings) => void): Panel {
+export function createPanel(
+  container: HTMLElement,
+  settings: Settings,
+  onChange: (key: keyof Settings) => void,
+  onScreenshot: (width: number, height: number) => void,
+): Panel {
   // styles come from lil-gui's CSS file (imported in main.ts): injecting a <style> would break the CSP
   const gui = new GUI({ container, title: "Render", injectStyles: false, width: 260 });
   const changed = (key: keyof Settings) => () => onChange(key);
@@ -21,7 +26,7 @@ export function createPanel(container: HTMLElement, settings: Settings, onChange
   gui.add(settings, "surface", [...SURFACES]).name("surface model").onChange(changed("surface"));
   gui.add(settings, "exaggeration", 0.1, 20, 0.1).name("vertical exaggeration").onChange(changed("exaggeration"));
   const light = gui.addFolder("Light");
-  light.add(settings, "light", [...LIGHTS]).name("kind").onChange(changed("light"));
+  light.add(settings, "light", [...LIGHTS]).name("kind (ctrl-drag: point)").onChange(changed("light"));
   light.add(settings, "sunAzimuth", 0, 360, 1).name("sun azimuth °").onChange(changed("sunAzimuth"));
   light.add(settings, "sunElevation", 1, 90, 1).name("sun elevation °").onChange(changed("sunElevation"));
   light.add(settings, "shadows", [...SHADOWS]).name("shadows").onChange(changed("shadows"));
@@ -30,6 +35,12 @@ export function createPanel(container: HTMLElement, settings: Settings, onChange
   const level = water.add(settings, "waterLevel", 0, 1000, 0.5).name("level (m)").onChange(changed("waterLevel"));
   gui.add(settings, "ramp", [...RAMPS]).name("colour ramp").onChange(changed("ramp"));
   gui.add(settings, "debug", [...DEBUG_VIEWS]).name("debug view").onChange(changed("debug"));
+  const shot = { width: 0, height: 0, save: () => onScreenshot(shot.width, shot.height) };
+  const shots = gui.addFolder("Screenshot (0 = canvas size)");
+  shots.add(shot, "width", 0, 8192, 1).name("width px");
+  shots.add(shot, "height", 0, 8192, 1).name("height px");
+  shots.add(shot, "save").name("save PNG");
+  shots.close();
   return {
     gui,
     refresh: () => gui.controllersRecursive().forEach((c) => c.updateDisplay()),

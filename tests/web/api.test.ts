@@ -1,0 +1,46 @@
+import { describe, expect, it } from "vitest";
+import { serverMessage, toDatasetInfo, toJobStatus } from "../../web/src/api";
+
+describe("server messages", () => {
+  it("takes FastAPI's detail string as the server's words", () => {
+    expect(serverMessage(415, '{"detail":"not a USGS DEM, GeoTIFF or image: first bytes 0x00"}')).toBe(
+      "not a USGS DEM, GeoTIFF or image: first bytes 0x00",
+    );
+  });
+  it("joins validation errors and falls back to the body text, then the status", () => {
+    expect(serverMessage(422, '{"detail":[{"msg":"field required"},{"msg":"bad"}]}')).toBe("field required; bad");
+    expect(serverMessage(502, "Bad gateway\n")).toBe("Bad gateway");
+    expect(serverMessage(500, "")).toBe("HTTP 500");
+  });
+});
+
+describe("catalogue entries", () => {
+  it("reads the server's dataset fields (shape list, nested source bytes, null thumbnail)", () => {
+    const d = toDatasetInfo({
+      id: "b49a85542dd9e77d",
+      name: "jacksboro",
+      state: "ready",
+      shape: [[344, 403]],
+      bounds: [-84.41, 36.44, -84.07, 36.73],
+      source: { bytes: 1239040 },
+      tilejson_url: "/api/datasets/b49a85542dd9e77d/tilejson.json",
+      thumbnail_url: null,
+    });
+    expect(d.posts).toEqual([403, 344]);
+    expect(d.bytes).toBe(1239040);
+    expect(d.thumbnailUrl).toBeNull();
+    expect(d.tilejsonUrl).toBe("/api/datasets/b49a85542dd9e77d/tilejson.json");
+    expect(d.bounds).toEqual([-84.41, 36.44, -84.07, 36.73]);
+  });
+  it("fills what is missing with safe defaults", () => {
+    const d = toDatasetInfo({ id: "abc" });
+    expect(d.name).toBe("abc");
+    expect(d.state).toBe("unknown");
+    expect(d.tilejsonUrl).toBe("/api/datasets/abc/tilejson.json");
+    expect(d.posts).toBeNull();
+  });
+  it("reads job states", () => {
+    const j = toJobStatus({ id: "j1", state: "failed", progress: 0.4, message: "reading", error: "DEM record 3: bad", dataset_id: "d" });
+    expect(j).toEqual({ id: "j1", state: "failed", progress: 0.4, message: "reading", error: "DEM record 3: bad", datasetId: "d" });
+  });
+});
