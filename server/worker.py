@@ -61,6 +61,8 @@ def worker_main(conn, data_dir: str, test_delay_s: float) -> None:
     """The worker loop: receive a job dict, run its body, send ("progress"|"done"|"failed", ...)."""
     _die_with_parent()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the server; it stops us
+    os.environ.setdefault("EGL_PLATFORM", "surfaceless")  # thumbnails: headless EGL, no display
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     from ingest.errors import IngestError
 
     from . import jobs

@@ -283,3 +283,52 @@ def test_schemathesis_finds_no_server_errors(srv, uploaded):
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
     with srv.client() as c:
         assert c.get("/api/datasets").status_code == 200
+
+
+def test_thumbnail_is_rendered_and_usdz_made_on_first_request(srv, uploaded):
+    r = uploaded["San_Fran_North.dem"]
+    with srv.client() as c:
+        assert srv.wait_job(c, r.json()["job_id"])["state"] == "done"
+        ds = c.get(r.json()["url"]).json()
+        assert ds["thumbnail_url"], "no thumbnail: " + srv.log()[-2000:]
+        thumb = c.get(ds["thumbnail_url"])
+        assert thumb.status_code == 200 and thumb.headers["content-type"] == "image/png"
+        px = decode_png(thumb.content)
+        assert px.shape[:2] == (200, 320) and px[..., :3].std() > 1.0  # a picture, not a blank
+        first = c.get(ds["export_url"])
+        assert first.status_code == 202 and first.json()["job_url"]
+        again = c.get(ds["export_url"])  # one export job per dataset
+        assert again.status_code in (200, 202) and (again.status_code == 200 or
+                                                    again.json()["job_id"] == first.json()["job_id"])
+        job = srv.wait_job(c, first.json()["job_id"], timeout=120)
+        assert job["state"] == "done", job
+        usdz = c.get(ds["export_url"])
+        assert usdz.status_code == 200 and usdz.content[:4] == b"PK\x03\x04"
+        assert usdz.headers["content-type"] == "model/vnd.usdz+zip"
+
+
+def test_first_start_registers_the_samples_without_blocking(tmp_path):
+    t0 = time.monotonic()
+    s = ServerProcess(tmp_path / "data", samples=True).start()
+    try:
+        started = time.monotonic() - t0
+        with s.client() as c:
+            assert c.get("/api/datasets").status_code == 200  # answering while the samples ingest
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline:
+                names = {d["name"]: d for d in c.get("/api/datasets").json()}
+                if {"fractal", "jacksboro"} <= set(names):
+                    break
+                time.sleep(0.2)
+            assert {"fractal", "jacksboro"} <= set(names), s.log()
+            assert all(names[n]["state"] == "ready" and names[n]["sample"] for n in ("fractal", "jacksboro"))
+            tj = c.get(names["jacksboro"]["tilejson_url"]).json()
+            assert tj["tiles"][0].startswith(s.url)
+        s.stop()
+        s.start()  # a second start: the same two, not two more
+        with s.client() as c:
+            again = [d["name"] for d in c.get("/api/datasets").json()]
+        assert sorted(again) == ["fractal", "jacksboro"]
+        assert started < 30
+    finally:
+        s.stop()
