@@ -262,3 +262,23 @@ def test_writes_are_rate_limited_per_client(strict):
         r = c.delete("/api/datasets/0123456789abcdef", headers=strict.auth)
         assert r.status_code == 429 and int(r.headers["retry-after"]) >= 1 and "too many" in r.json()["detail"]
         assert c.get("/api/datasets", headers=strict.auth).status_code == 200  # reads unaffected
+
+
+def test_token_is_made_on_first_start_printed_once_and_used(tmp_path):
+    import os
+    import stat
+
+    srv = ServerProcess(tmp_path / "data", token=None)
+    with srv:
+        token_file = tmp_path / "data" / "token"
+        token = token_file.read_text().strip()
+        assert stat.S_IMODE(os.stat(token_file).st_mode) == 0o600 and len(token) >= 32
+        assert srv.log().count(token) == 1
+        srv.token = token
+        with srv.client() as c:  # the file's token is the one the server checks
+            assert c.delete("/api/datasets/0123456789abcdef", headers=srv.auth).status_code == 404
+            assert c.delete("/api/datasets/0123456789abcdef",
+                            headers={"Authorization": "Bearer " + token[:-1]}).status_code == 401
+    with srv:  # second start: same token, not printed again
+        assert token_file.read_text().strip() == token
+        assert srv.log().count(token) == 1
