@@ -1,4 +1,5 @@
-import { mkdirSync, readdirSync, readFileSync, writeFileSync } from "node:fs";
+import { mkdirSync, mkdtempSync, readdirSync, readFileSync, writeFileSync } from "node:fs";
+import { tmpdir } from "node:os";
 import { join, resolve } from "node:path";
 import { describe, expect, it } from "vitest";
 import { expandSource, ShaderSourceError } from "../../web/src/gl/shader_source";
@@ -44,13 +45,16 @@ describe("expandSource", () => {
   });
 
   // The parity test (tests/render/test_shader_source_parity.py) sets HEIGHTCAST_SHADER_DUMP to a
-  // folder and compares what this writes with the Python expansion of the same files.
-  it.runIf(!!process.env.HEIGHTCAST_SHADER_DUMP)("writes the expansions for the Python parity test", () => {
-    const out = process.env.HEIGHTCAST_SHADER_DUMP!;
+  // folder and compares what this writes with the Python expansion of the same files; without it
+  // the expansions go to a temporary folder (the test still runs, never skips).
+  it("writes the expansions for the Python parity test", () => {
+    const out = process.env.HEIGHTCAST_SHADER_DUMP ?? mkdtempSync(join(tmpdir(), "heightcast-shaders-"));
     mkdirSync(out, { recursive: true });
-    for (const f of readdirSync(SHADERS).filter((f) => f.endsWith(".glsl"))) {
+    const files = readdirSync(SHADERS).filter((f) => f.endsWith(".glsl"));
+    for (const f of files) {
       writeFileSync(join(out, f), expandSource(f, fromDisk));
       if (!f.startsWith("_")) writeFileSync(join(out, f + ".defines"), expandSource(f, fromDisk, { HEIGHTCAST_A: "1", B: "x y" }));
     }
+    expect(readdirSync(out).filter((f) => f.endsWith(".glsl")).sort()).toEqual(files.sort());
   });
 });
