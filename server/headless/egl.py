@@ -25,12 +25,22 @@ class EglContext:
         from OpenGL import EGL
 
         self._egl = EGL
-        display = EGL.eglGetDisplay(EGL.EGL_DEFAULT_DISPLAY)
         major, minor = EGL.EGLint(), EGL.EGLint()
-        ok = display != EGL.EGL_NO_DISPLAY and EGL.eglInitialize(display, ctypes.pointer(major), ctypes.pointer(minor))
-        if not ok:
-            display = self._device_display()
-            if not EGL.eglInitialize(display, ctypes.pointer(major), ctypes.pointer(minor)):
+
+        def initialise(display) -> bool:
+            # PyOpenGL raises EGLError where EGL returns EGL_FALSE; either means "not this one"
+            try:
+                return bool(display) and bool(EGL.eglInitialize(display, ctypes.pointer(major), ctypes.pointer(minor)))
+            except Exception:  # noqa: BLE001
+                return False
+
+        display = EGL.eglGetDisplay(EGL.EGL_DEFAULT_DISPLAY)
+        if not initialise(display):
+            try:
+                display = self._device_display()
+            except Exception as exc:  # noqa: BLE001
+                raise EglUnavailable(f"no EGL display: default display failed, device platform: {exc}") from None
+            if not initialise(display):
                 raise EglUnavailable("eglInitialize failed on the default and the device displays")
         self.display = display
         self.egl_version = (major.value, minor.value)
