@@ -61,3 +61,17 @@ def test_geographic_dem_posts_are_sized_in_metres(usgsdem_dir):
 def test_missing_input_is_an_error(tmp_path):
     with pytest.raises(RenderError, match="neither"):
         load_input(tmp_path / "nothing_here")
+
+
+@pytest.mark.slow
+def test_tileable_sample_tile_set_is_rendered_wrapped(tmp_path):
+    try:
+        from ingest.samples import write_samples
+    except ImportError as exc:
+        require(False, f"ingest.samples (team tiles): {exc}")
+    sets = write_samples(tmp_path)
+    h, colour, info = load_input(sets["fractal"])
+    assert info["kind"] == "tileset" and info["wrap"] is True
+    assert colour is not None and colour.shape[:2] == h.shape
+    _, _, info_j = load_input(sets["jacksboro"])
+    assert info_j["wrap"] is False
