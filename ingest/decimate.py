@@ -10,7 +10,8 @@ Differences from Martini, for correctness here:
 
 - The error of a triangle is **exact**: the largest vertical distance between any post inside it
   (edges included) and the plane through its three corners (Martini uses the midpoint's deviation
-  from the hypotenuse, maxed over descendants, which can under-estimate by up to a factor of two).
+  from the hypotenuse, maxed over descendants, which under-estimates: pymartini's meshes of the
+  San Francisco quad miss their threshold by up to 2x, see tests/python/test_decimate.py).
   So ``max_error`` is a guarantee over every post the mesh covers, and the achieved maximum is
   reported exactly.
 - Voids (NaN) become holes: a triangle with a void post anywhere in it has infinite error, so it
@@ -111,7 +112,8 @@ class Simplified:
         runs east and row 0 is north (so right-handed with +z up in east/north/up).
     max_error: the largest |grid height - mesh height| over every valid post the mesh covers
         (metres, exact; the mesh is linear over each triangle in grid space).
-    threshold: the split threshold used (metres): every triangle kept has error <= threshold.
+    threshold: the split threshold used (metres): every triangle kept has error <= threshold
+        (when ``depth == levels``; a lowered depth can keep coarser ones, and max_error says so).
     dropped_posts: valid posts that no triangle covers (every triangle around them touches a void).
     depth: the level triangles were allowed to split down to (``levels`` = one-post triangles);
         a budget too small to cut voids out at full resolution lowers it (holes then grow).
