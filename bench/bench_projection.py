@@ -1,5 +1,7 @@
 """UTM forward/reverse: our GeographicLib binding against pyproj (PROJ) on 10^7 points, same run.
 
+Also State Plane LCC forward/reverse and the NAD27 -> WGS84 3-parameter shift on the same count.
+
 Also times one Web Mercator tile warp (256 x 256 pixels: WGS84 -> NAD27 shift -> UTM -> bilinear)
 through the fused C++ pass against the same chain composed from numpy and single binding calls,
 the measurement behind keeping ``_geo.warp_mercator``.
@@ -57,11 +59,29 @@ def main() -> None:
     thread_counts = sorted({1, 2, hw})
     load_before = os.getloadavg()
     rows = []
-    for name, ours, theirs in [
+    # State Plane (NAD83 California 3, LCC) and the NAD27 -> WGS84 3-parameter shift, same points
+    # moved into California.
+    clon = -120.5 + (lon + 123.0) / 3.0 * 2.5
+    clat = 36.5 + lat / 84.0 * 2.5
+    g80 = ELLIPSOIDS["grs80"]
+    lcc_args = (g80.a, g80.f, 37.0 + 4 / 60, 38.0 + 26 / 60, 1.0, 36.5, -120.5, 2_000_000.0, 500_000.0)
+    tl = Transformer.from_crs("+proj=longlat +ellps=GRS80", "+proj=lcc +lat_0=36.5 +lon_0=-120.5 "
+                              f"+lat_1={38 + 26 / 60} +lat_2={37 + 4 / 60} +x_0=2000000 +y_0=500000 +ellps=GRS80",
+                              always_xy=True)
+    lx, ly = tl.transform(clon, clat)
+    c66 = ELLIPSOIDS["clarke1866"]
+    ts = Transformer.from_crs("+proj=longlat +ellps=clrk66 +towgs84=-8,160,176", "+proj=longlat +datum=WGS84",
+                              always_xy=True)
+    ops = [
         ("utm_forward", lambda: _geo.utm_forward(10, True, e.a, e.f, lon, lat), lambda: t.transform(lon, lat)),
         ("utm_reverse", lambda: _geo.utm_reverse(10, True, e.a, e.f, x, y),
          lambda: t.transform(x, y, direction="INVERSE")),
-    ]:
+        ("lcc_forward", lambda: _geo.lcc_forward(*lcc_args, clon, clat), lambda: tl.transform(clon, clat)),
+        ("lcc_reverse", lambda: _geo.lcc_reverse(*lcc_args, lx, ly), lambda: tl.transform(lx, ly, direction="INVERSE")),
+        ("nad27_to_wgs84", lambda: _geo.datum_shift_3(c66.a, c66.f, e.a, e.f, -8.0, 160.0, 176.0, clon, clat),
+         lambda: ts.transform(clon, clat)),
+    ]
+    for name, ours, theirs in ops:
         # Interleaved: each repeat times pyproj and then ours at each thread count back to back, so a
         # busy shared machine slows both alike; the per-repeat ratios are reported with their median.
         p_all: list[float] = []
@@ -125,7 +145,7 @@ def main() -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(14, 4.6), gridspec_kw={"width_ratios": [2.2, 1]})
     labels = ["pyproj"] + [f"ours {th} thr" for th in thread_counts]
     w = 0.8 / len(labels)
     for k, lab in enumerate(labels):
@@ -134,7 +154,7 @@ def main() -> None:
         ax.bar_label(bars, fmt="%.1f", fontsize=8)
     ax.set_xticks(np.arange(len(rows)) + w * (len(labels) - 1) / 2, [r["op"] for r in rows])
     ax.set_ylabel("million points / s (higher is better)")
-    ax.set_title(f"UTM on {n:.0e} points ({hw} CPUs, load {load_before[0]:.1f})")
+    ax.set_title(f"{n:.0e} points ({hw} CPUs, load average {load_before[0]:.1f})")
     ax.legend(fontsize=8)
     tl = [str(th) for th in thread_counts]
     ax2.bar(np.arange(len(tl)) - 0.2, [tiles[t]["composed_ms"] for t in tl], 0.4, label="numpy + binding calls")

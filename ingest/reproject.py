@@ -1,12 +1,24 @@
 """Move grids between frames: source CRS <-> WGS84 lon/lat, and source grid -> Web Mercator tiles.
 
 Every point transform and every tile runs through one C++ chain (``ingest._geo.Frame``, built on
-GeographicLib): WGS84 lon/lat -> geocentric 3-parameter datum shift -> the source datum's
-ellipsoid -> the source projection (UTM / Transverse Mercator, Lambert Conformal Conic, or
-geographic) -> source ground units. The reverse runs the same steps backwards.
+GeographicLib): WGS84 lon/lat -> geocentric 3-parameter datum shift (GeographicLib::Geocentric)
+-> the source datum's ellipsoid -> the source projection (UTM / Transverse Mercator, Lambert
+Conformal Conic, geographic, Web Mercator) -> source ground units. The reverse runs the same
+steps backwards. The TM and LCC run GeographicLib's series and Snyder's closed form inlined in the
+loop (``_geo/krueger.hpp``, ``_geo/lcc.hpp``; within 1e-8 m of GeographicLib's classes, which
+handle the points those fast paths do not). Agreement with PROJ: 1 mm, tested.
+
+In a tile (``warp_tile``) the datum shift is interpolated from exact values on a 0.05-degree
+lattice (error below 2e-5 m); point transforms shift every point exactly.
 
 Datum shifts are approximations; ``ingest.crs`` says how good (NAD27: CONUS mean shift, about
 ±5 m; WGS72: translation only, up to ~17 m; NAD83 taken as WGS84, 1–2 m).
+
+Grids without a georeference (``SourceCRS(system="local")``, metres) are placed on a Transverse
+Mercator plane of scale 1 centred on (lat0, lon0) = ``crs.params[:2]``, or (0, 0).
+
+Threads: each call uses one thread per core; set ``HEIGHTCAST_GEO_THREADS=1`` (or call
+``ingest._geo.set_threads(1)``) in worker processes that already run one per core.
 
 Sampling follows GDAL's warper with ``-r bilinear`` exactly where it matters for parity:
 - the geotransform is GDAL's area convention (``Grid.geotransform``); a point sample stored at a
