@@ -17,6 +17,8 @@ north, clockwise), altitude 45 degrees, gradients over 3 x 3 neighbourhoods in g
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from .errors import IngestError
@@ -66,7 +68,7 @@ def check_ramp(name: str) -> str:
     return name
 
 
-LUT_SIZE = 4096  # ramp lookup entries: steps of (hi - lo) / 4095, far below a colour step
+LUT_SIZE = 4096  # table entries over [lo, hi]: steps of (hi - lo) / 4095, below a colour step
 
 
 def _interp(stops, t: np.ndarray) -> np.ndarray:
@@ -75,39 +77,38 @@ def _interp(stops, t: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(t, ts, cs[:, k]) for k in range(3)], axis=-1)
 
 
-def _lut(stops) -> np.ndarray:
-    return _interp(stops, np.linspace(0.0, 1.0, LUT_SIZE)).astype(np.float32)
+def ramp_exact(h: np.ndarray, name: str, lo: float, hi: float) -> np.ndarray:
+    """The ramp's definition: float64 (..., 3) RGB 0..255 for finite heights ``h`` (metres)."""
+    stops = RAMPS[check_ramp(name)]
+    h = np.asarray(h, dtype=np.float64)
+    span = hi - lo if hi > lo else 1.0
+    if name == "terrain" and lo < 0.0:
+        land = np.clip(h / hi, 0.0, 1.0) if hi > 0 else np.zeros_like(h)
+        sea = _interp(SEA, np.clip((h - lo) / (0.0 - lo), 0.0, 1.0))
+        return np.where((h < 0.0)[..., None], sea, _interp(stops, land))
+    return _interp(stops, np.clip((h - lo) / span, 0.0, 1.0))
 
 
-_LUTS: dict[str, np.ndarray] = {}
+@functools.lru_cache(maxsize=64)
+def _table(name: str, lo: float, hi: float) -> np.ndarray:
+    return ramp_exact(np.linspace(lo, hi, LUT_SIZE), name, lo, hi).astype(np.float32)
 
 
-def _lookup(stops_name: str, stops, t: np.ndarray) -> np.ndarray:
-    lut = _LUTS.get(stops_name)
-    if lut is None:
-        lut = _LUTS[stops_name] = _lut(stops)
-    idx = np.clip(t * (LUT_SIZE - 1) + 0.5, 0, LUT_SIZE - 1).astype(np.int32)
-    return np.take(lut, idx, axis=0)
+def _index(h: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    span = hi - lo if hi > lo else 1.0
+    t = (np.asarray(h, dtype=np.float32) - np.float32(lo)) * np.float32((LUT_SIZE - 1) / span) + np.float32(0.5)
+    np.nan_to_num(t, copy=False, nan=0.0)
+    np.clip(t, 0, LUT_SIZE - 1, out=t)
+    return t.astype(np.int32)
 
 
 def apply_ramp(h: np.ndarray, name: str, lo: float, hi: float) -> np.ndarray:
     """Heights (metres, NaN void) -> float32 (H, W, 3) RGB in 0..255 (voids black).
 
-    The ramp is sampled through a 4096-entry table (linear interpolation between stops).
+    Looked up in a 4096-entry table of ``ramp_exact`` over [lo, hi] (nearest entry).
     """
-    stops = RAMPS[check_ramp(name)]
-    h = np.asarray(h, dtype=np.float32)
-    valid = np.isfinite(h)
-    hv = np.where(valid, h, np.float32(lo))
-    span = hi - lo if hi > lo else 1.0
-    if name == "terrain" and lo < 0.0:
-        land = hv / np.float32(hi) if hi > 0 else np.zeros_like(hv)
-        rgb = _lookup(name, stops, land)
-        sea = _lookup("_sea", SEA, (hv - np.float32(lo)) / np.float32(0.0 - lo))
-        rgb = np.where((hv < 0.0)[..., None], sea, rgb)
-    else:
-        rgb = _lookup(name, stops, (hv - np.float32(lo)) / np.float32(span))
-    rgb[~valid] = 0.0
+    rgb = np.take(_table(check_ramp(name), float(lo), float(hi)), _index(h, lo, hi), axis=0)
+    rgb[~np.isfinite(h)] = 0.0
     return rgb
 
 
@@ -123,11 +124,16 @@ def hillshade(h: np.ndarray, dx: float | np.ndarray, dy: float, *, azimuth: floa
     valid = np.isfinite(h)
     if not valid.any():
         return np.ones(h.shape, np.float32)
-    hv = np.where(valid, h, np.float32(np.nanmean(h)))
+    hv = h if valid.all() else np.where(valid, h, np.float32(h[valid].mean()))
     p = np.pad(hv, 1, mode="edge")
-    # Horn's 3x3 weights; rows go south, so dz/dy (north) is minus the row derivative.
-    dzdx = ((p[:-2, 2:] + 2 * p[1:-1, 2:] + p[2:, 2:]) - (p[:-2, :-2] + 2 * p[1:-1, :-2] + p[2:, :-2]))
-    dzdy = ((p[:-2, :-2] + 2 * p[:-2, 1:-1] + p[:-2, 2:]) - (p[2:, :-2] + 2 * p[2:, 1:-1] + p[2:, 2:]))
+    # Horn's 3x3 weights, separably: [1 2 1] smoothing across, central difference along.
+    # Rows go south, so dz/dy (north) is the upper row minus the lower one.
+    v = p[:-2] + p[2:]
+    v += 2 * p[1:-1]
+    dzdx = v[:, 2:] - v[:, :-2]
+    w = p[:, :-2] + p[:, 2:]
+    w += 2 * p[:, 1:-1]
+    dzdy = w[:-2] - w[2:]
     dx_a = np.asarray(dx, dtype=np.float32)
     if dx_a.ndim == 1:
         dx_a = dx_a[:, None]
@@ -141,39 +147,27 @@ def hillshade(h: np.ndarray, dx: float | np.ndarray, dy: float, *, azimuth: floa
     return np.clip(shade, 0.0, 1.0, out=shade)
 
 
-def _ramp_index(h: np.ndarray, name: str, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
-    """(LUT, int32 index per pixel) for ``h``: the table lookup of ``apply_ramp`` without the
-    float colour array (voids index any entry; the caller masks them)."""
-    stops = RAMPS[check_ramp(name)]
-    h = np.asarray(h, dtype=np.float32)
-    if name == "terrain" and lo < 0.0:
-        return None, None  # two tables: use the general path
-    lut = _LUTS.get(name)
-    if lut is None:
-        lut = _LUTS[name] = _lut(stops)
-    span = hi - lo if hi > lo else 1.0
-    scale = np.float32((LUT_SIZE - 1) / span)
-    t = (h - np.float32(lo)) * scale + np.float32(0.5)
-    np.nan_to_num(t, copy=False, nan=0.0)
-    np.clip(t, 0, LUT_SIZE - 1, out=t)
-    return lut, t.astype(np.int32)
-
-
 def colour_tile(h: np.ndarray, name: str, lo: float, hi: float, *, shade: np.ndarray | None = None,
                 strength: float = 0.6) -> np.ndarray:
     """Heights -> uint8 (H, W, 4) RGBA colour tile: the ramp, optionally multiplied by a
     hillshade (``(1 - strength) + strength * shade``); alpha 0 and RGB 0 at voids."""
-    lut, idx = _ramp_index(h, name, lo, hi)
-    if lut is None:
-        rgb = apply_ramp(h, name, lo, hi)
-    else:
-        rgb = np.take(lut, idx, axis=0)
-    if shade is not None:
-        rgb *= (np.float32(1.0 - strength) + np.float32(strength) * shade)[..., None]
-    rgb += np.float32(0.5)
+    table = _table8(check_ramp(name), float(lo), float(hi))
     out = np.empty(h.shape + (4,), dtype=np.uint8)
+    rgb = np.take(table, _index(h, lo, hi), axis=0)
+    if shade is not None:
+        # 8.8 fixed point: colour x factor (<= 256) fits uint16; +128 rounds.
+        f = (np.float32(256.0 * (1.0 - strength) + 0.5) + np.float32(256.0 * strength) * shade).astype(np.uint16)
+        rgb = rgb.astype(np.uint16)
+        rgb *= f[..., None]
+        rgb += 128
+        rgb >>= 8
     valid = np.isfinite(h)
-    out[..., :3] = np.clip(rgb, 0, 255, out=rgb)
+    out[..., :3] = rgb
     out[..., 3] = valid * np.uint8(255)
     out[~valid, :3] = 0
     return out
+
+
+@functools.lru_cache(maxsize=64)
+def _table8(name: str, lo: float, hi: float) -> np.ndarray:
+    return np.clip(np.rint(_table(name, lo, hi)), 0, 255).astype(np.uint8)

@@ -74,15 +74,16 @@ def choose_min_zoom(bounds_lonlat: tuple[float, float, float, float], max_zoom: 
 
 def downsample_heights(a: np.ndarray) -> np.ndarray:
     """(2H, 2W) float32 metres -> (H, W): NaN-aware mean of each 2 x 2 block."""
-    h2, w2 = a.shape
-    b = a.reshape(h2 // 2, 2, w2 // 2, 2)
-    valid = np.isfinite(b)
-    n = valid.sum(axis=(1, 3))
-    s = np.where(valid, b, 0.0).sum(axis=(1, 3), dtype=np.float64)
+    valid = np.isfinite(a)
+    z = np.where(valid, a, np.float32(0.0)).astype(np.float32, copy=False)
+    s = z[0::2, 0::2] + z[1::2, 0::2]
+    s += z[0::2, 1::2]
+    s += z[1::2, 1::2]
+    v = valid.view(np.uint8)
+    n = v[0::2, 0::2] + v[1::2, 0::2] + v[0::2, 1::2] + v[1::2, 1::2]
     with np.errstate(invalid="ignore", divide="ignore"):
-        out = (s / n).astype(np.float32)
-    out[n == 0] = np.nan
-    return out
+        s /= n
+    return s  # 0 / 0 is NaN: all four children void
 
 
 def downsample_colour(c: np.ndarray) -> np.ndarray:

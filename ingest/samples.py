@@ -73,10 +73,10 @@ def jacksboro_grid() -> Grid:
 
 
 def _key(name: str) -> str:
-    from .tileset import PNG_COMPRESSION
+    from .tileset import PNG_COMPRESSION, PNG_FILTER
 
     extra = f"fractal{FRACTAL_SIZE}-{FRACTAL_SEED}-{FRACTAL_TILE}" if name == "fractal" else "npz"
-    return f"{name}-v{SAMPLES_VERSION}-{extra}-png{PNG_COMPRESSION}"
+    return f"{name}-v{SAMPLES_VERSION}-{extra}-png{PNG_COMPRESSION}f{PNG_FILTER}"
 
 
 def _up_to_date(folder: Path, key: str) -> bool:

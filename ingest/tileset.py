@@ -36,6 +36,7 @@ from .errors import IngestError
 from .tiles import TILE_SIZE, decode_terrarium, tile_bounds, tile_range
 
 PNG_COMPRESSION = 2  # zlib level: 1-3 are ~4x faster than 6 and ~8 % larger on height tiles
+PNG_FILTER = 32  # libpng PNG_FILTER_UP only: half the encode time of adaptive filtering, ~1 % larger
 HEIGHT_DIR = "height"
 COLOR_DIR = "color"
 
@@ -56,6 +57,7 @@ def write_png(path: Path | str, pixels: np.ndarray) -> None:
     spec = oiio.ImageSpec(w, h, c, "uint8")
     spec.attribute("oiio:UnassociatedAlpha", 1)
     spec.attribute("png:compressionLevel", PNG_COMPRESSION)
+    spec.attribute("png:filter", PNG_FILTER)
     path = str(path)
     out = oiio.ImageOutput.create(path)
     if out is None or not out.open(path, spec):

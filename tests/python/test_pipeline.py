@@ -161,3 +161,27 @@ def test_bad_input_is_an_ingest_error(tmp_path):
     with pytest.raises(IngestError, match="no input"):
         run_ingest([], tmp_path / "d")
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_tasks_get_only_the_source_window_they_need(usgsdem_dir):
+    """Memory bound: a block task carries a window of the grid, and warping the window gives
+    the same tile as warping the whole grid."""
+    from ingest.pipeline import _block_mercator, _window
+    from ingest.reproject import warp_tile
+    from ingest.tiles import tile_for_lonlat
+    from ingest.usgsdem import read
+
+    g = read(usgsdem_dir / "San_Fran_North.dem").to_grid()
+    t = tile_for_lonlat(-122.45, 37.78, 15)
+    bx, by = t.x >> 2, t.y >> 2
+    w = _window(g, _block_mercator(15, 2, bx, by))
+    # The block is 4 x 256 z15 pixels = ~3.82 km on the ground at 37.78 N = ~127 posts of 30 m
+    # (a little more across the UTM grid's rotation), plus a 2-post margin each side.
+    assert w is not None and max(w.shape) <= 140 and min(w.shape) >= 125, w.shape
+    for dx, dy in [(0, 0), (3, 3), (1, 2)]:
+        full = warp_tile([g], 15, 4 * bx + dx, 4 * by + dy)
+        part = warp_tile([w], 15, 4 * bx + dx, 4 * by + dy)
+        np.testing.assert_array_equal(np.isnan(full), np.isnan(part))
+        np.testing.assert_array_equal(full[np.isfinite(full)], part[np.isfinite(part)])
+    far = _window(g, _block_mercator(15, 2, 0, 0))  # a block on the other side of the world
+    assert far is None or far.elevation.size < 0.2 * g.elevation.size
