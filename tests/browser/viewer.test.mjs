@@ -8,6 +8,7 @@ import { join } from "node:path";
 import { after, before, describe, test } from "node:test";
 import {
   buildViewer,
+  CHROMIUM,
   diffImages,
   launchBrowser,
   partsPresent,
@@ -46,7 +47,7 @@ after(async () => {
 
 /** Every test starts here: the parts are present (or CI fails), the setup worked. */
 function ready(t) {
-  if (!require(t, parts.chromium, `no Chromium at /usr/bin/chromium (apt-get install chromium)`)) return false;
+  if (!require(t, parts.chromium, `no Chromium at ${CHROMIUM} (apt-get install chromium)`)) return false;
   if (!require(t, parts.heightcast, `no .venv/bin/heightcast (make the venv: pip install -e .)`)) return false;
   if (setupError) throw setupError;
   return true;

@@ -300,7 +300,15 @@ class App {
 
   drawParams(): DrawParams | null {
     if (!this.view || !this.level) return null;
-    return { view: this.view, settings: this.settings, heightScale: this.heightScale() };
+    const scale = this.heightScale();
+    const pl = this.settings.pointLight;
+    let pointLight: [number, number, number] | null = null;
+    if (pl) {
+      const o = this.sampleOffset();
+      const [x, y] = lonLatToTexel(this.level.win, pl[0], pl[1]);
+      pointLight = [x - o, y - o, pl[2] * scale];
+    }
+    return { view: this.view, settings: { ...this.settings, pointLight }, heightScale: scale };
   }
 
   // ---- view ----------------------------------------------------------------------------------
@@ -325,8 +333,8 @@ class App {
   placeLight(x: number, y: number): void {
     const hit = this.pick(x, y);
     if (!hit || !this.level) return;
-    const lift = 0.15 * Math.max(this.level.win.width, this.level.win.height);
-    this.settings.pointLight = [hit.position[0], hit.position[1], hit.position[2] + lift];
+    const lift = (0.15 * Math.max(this.level.win.width, this.level.win.height)) / this.heightScale(); // metres
+    this.settings.pointLight = [hit.lon, hit.lat, hit.elevation + lift];
     this.settings.light = "point";
     this.panel?.refresh();
     this.requestRender();

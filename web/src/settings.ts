@@ -1,7 +1,8 @@
 /**
  * The viewer's render settings: what the panel edits, the URL hash stores and the renderer reads.
  * Units: exaggeration is a factor on heights; angles in degrees; the water level in metres (the
- * dataset's own heights); the point light in heightfield space (texels).
+ * dataset's own heights); the point light as lon, lat (degrees) and height (metres), so that it
+ * stays put across zoom levels (the renderer gets it in texels).
  */
 
 export const MODES = ["classic", "dda", "maxmip"] as const;
@@ -25,7 +26,7 @@ export interface Settings {
   light: LightType;
   sunAzimuth: number;
   sunElevation: number;
-  /** Point light position, heightfield space (texels); null = above the box centre. */
+  /** Point light: [lon°, lat°, height m]; null = above the box centre. */
   pointLight: [number, number, number] | null;
   shadows: Shadows;
   water: boolean;

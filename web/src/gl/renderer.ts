@@ -40,6 +40,7 @@ export interface TerrainData {
 
 export interface DrawParams {
   view: ViewState;
+  /** The settings, except that `pointLight` is in heightfield space (texels) here. */
   settings: Settings;
   /** Texels of height per metre (exaggeration / ground metres per texel). */
   heightScale: number;

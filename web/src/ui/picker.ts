@@ -9,8 +9,8 @@ function fmtBytes(n: number): string {
 }
 
 function fmtExtent(b: number[]): string {
-  const lat = (v: number) => `${Math.abs(v).toFixed(3)}°${v >= 0 ? "N" : "S"}`;
-  const lon = (v: number) => `${Math.abs(v).toFixed(3)}°${v >= 0 ? "E" : "W"}`;
+  const lat = (v: number) => `${Math.abs(v).toFixed(3)}°${v >= -5e-4 ? "N" : "S"}`;
+  const lon = (v: number) => `${Math.abs(v).toFixed(3)}°${v >= -5e-4 ? "E" : "W"}`;
   return `${lat(b[1])}–${lat(b[3])}, ${lon(b[0])}–${lon(b[2])}`;
 }
 
