@@ -227,14 +227,8 @@ def load_terrain(source, *, zoom: int | None = None, exaggeration: float = 1.0) 
         return terrain_from_tileset(TileSet(path), zoom, exaggeration)
     if not path.is_file():
         raise UnsupportedInputError(f"no such file or tile set folder: {path}")
-    try:
-        from .sources import open_grid
-    except ModuleNotFoundError as exc:  # team reader's dispatcher not landed: USGS DEM only
-        if exc.name != "ingest.sources":
-            raise
-        from . import usgsdem
+    from .sources import open_grid
 
-        return terrain_from_grid(usgsdem.read(path).to_grid(), exaggeration)
     return terrain_from_grid(open_grid(path), exaggeration)
 
 
