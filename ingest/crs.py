@@ -13,7 +13,8 @@ GeographicLib has no grid shifts (NADCON, NTv2), so every datum other than WGS84
 through one *geocentric 3-parameter translation* (dX, dY, dZ metres, applied to ECEF coordinates,
 heights 0 on the source ellipsoid; PROJ's ``+towgs84=dX,dY,dZ``):
 
-- **NAD27** (Clarke 1866): the NIMA TR8350.2 CONUS mean, dX −8, dY +160, dZ +176 m. Good to
+- **NAD27** (Clarke 1866): the NIMA TR8350.2 CONUS mean, dX −8, dY +160, dZ +176 m (EPSG:1173,
+  "NAD27 to WGS 84 (4)"). Good to
   about ±5 m in the conterminous US; NADCON differs from it by more in Alaska, Hawaii and the
   edges of CONUS. A 30 m DEM post is 30 m, so this is below a pixel.
 - **WGS72** (WGS 72 ellipsoid): dX 0, dY 0, dZ +4.5 m only. The standard WGS72 -> WGS84
@@ -22,8 +23,8 @@ heights 0 on the source ellipsoid; PROJ's ``+towgs84=dX,dY,dZ``):
   longitude (0.554" of arc at the distance from the Earth's axis: 17 m at the equator, 14 m at
   35° N; measured against PROJ's EPSG:1237 in tests/python/test_crs.py).
 - **NAD83** (GRS80) is taken as WGS84 (no shift): they differ by about 1–2 m.
-- **Old Hawaiian** (Clarke 1866): dX +61, dY −285, dZ −181 m (TR8350.2 mean, ±25 m).
-- **Puerto Rico** (Clarke 1866): dX +11, dY +72, dZ −101 m (TR8350.2, ±3 m).
+- **Old Hawaiian** (Clarke 1866): dX +61, dY −285, dZ −181 m (TR8350.2 mean, ±25 m; EPSG:15824).
+- **Puerto Rico** (Clarke 1866): dX +11, dY +72, dZ −101 m (TR8350.2, ±3 m; EPSG:1893).
 - **UNKNOWN** is refused (``ProjectionError``): guessing a datum silently moves a map by 100+ m.
 """
 from __future__ import annotations

@@ -122,3 +122,21 @@ def test_wgs72_translation_only_error_is_as_documented():
     err = 6_371_000 * np.hypot(np.radians(olat - flat), np.radians(olon - flon) * np.cos(np.radians(lat)))
     assert err.max() < 18.0
     assert err.max() > 10.0  # the doc would be wrong the other way too
+
+
+@pytest.mark.parametrize("datum,code", [("NAD27", 1173), ("OLD_HAWAIIAN", 15824), ("PUERTO_RICO", 1893),
+                                        ("WGS72", 1237)])
+def test_datum_translations_are_the_cited_epsg_transformations(datum, code):
+    import json
+    import re
+
+    from pyproj.transformer import TransformerGroup
+
+    info = DATUMS[datum]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        group = TransformerGroup(f"EPSG:{info.epsg_geographic}", "EPSG:4326", allow_ballpark=False)
+    (t,) = [t for t in group.transformers if json.loads(t.to_json()).get("id", {}).get("code") == code]
+    m = re.search(r"helmert x=(\S+) y=(\S+) z=(\S+)", t.definition)
+    assert m, t.definition
+    assert tuple(float(v) for v in m.groups()) == info.towgs84
