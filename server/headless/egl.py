@@ -5,13 +5,17 @@ EGL_PLATFORM=surfaceless for Mesa) unless the environment already chose.
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
+import threading
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 os.environ.setdefault("EGL_PLATFORM", "surfaceless")
 
 _CONTEXT: "EglContext | None" = None
+_LOCK = threading.RLock()
+_DEPTH = threading.local()
 
 
 class EglUnavailable(RuntimeError):
@@ -83,14 +87,44 @@ class EglContext:
             raise EglUnavailable("no EGL display: the default display failed and no EGL device was found")
         return EGL.eglGetPlatformDisplayEXT(EGL_PLATFORM_DEVICE_EXT, devices[0], None)
 
+    def make_current(self) -> None:
+        if not self._egl.eglMakeCurrent(self.display, self._egl.EGL_NO_SURFACE, self._egl.EGL_NO_SURFACE, self.context):
+            raise EglUnavailable(f"eglMakeCurrent failed: EGL error 0x{self._egl.eglGetError():x}")
+
+    def release(self) -> None:
+        self._egl.eglMakeCurrent(self.display, self._egl.EGL_NO_SURFACE, self._egl.EGL_NO_SURFACE,
+                                 self._egl.EGL_NO_CONTEXT)
+
     def describe(self) -> dict[str, str]:
         """GL_RENDERER / GL_VERSION / GL_VENDOR, for benchmark records."""
         return {"renderer": self.renderer, "version": self.version, "vendor": self.vendor}
 
 
 def context() -> EglContext:
-    """The process's shared context (made on first use, then kept current)."""
+    """The process's shared context (made on first use; current on the thread that made it)."""
     global _CONTEXT
-    if _CONTEXT is None:
-        _CONTEXT = EglContext()
-    return _CONTEXT
+    with _LOCK:
+        if _CONTEXT is None:
+            _CONTEXT = EglContext()
+        return _CONTEXT
+
+
+@contextlib.contextmanager
+def current():
+    """Hold the shared context, current on this thread, for a block of GL calls.
+
+    One thread at a time (an EGL context is current in at most one thread): the server may call
+    the renderer from any worker thread. Re-entrant; the outermost exit releases the context.
+    """
+    with _LOCK:
+        ctx = context()
+        depth = getattr(_DEPTH, "n", 0)
+        if depth == 0:
+            ctx.make_current()
+        _DEPTH.n = depth + 1
+        try:
+            yield ctx
+        finally:
+            _DEPTH.n = depth
+            if depth == 0:
+                ctx.release()

@@ -186,8 +186,11 @@ def make_scene(heights_texels: np.ndarray, camera: dict, *, mode: str, surface: 
     chain = (_pow2(max(cells[0], 1)), _pow2(max(cells[1], 1)))
     levels = int(math.log2(max(chain)))
     span = (box_max[:2] - box_min[:2])
-    # the worst case: every cell a line can cross, with an ascend and a descend per cell
-    max_steps = int(max_steps or 3 * (span[0] + span[1]) + 4 * (levels + 2) + 16)
+    # Worst case of one traverse() over a span of sx x sy cells: every iteration advances past a
+    # grid line (at most sx + sy + 2 of them), ascends at most once per level-(j+1) line crossed
+    # (<= sx + sy + 2L in all) and descends at most L more times than it ascends:
+    # <= 3 (sx + sy) + 5 L + 2. dda needs sx + sy + 2.
+    max_steps = int(max_steps or 3 * (span[0] + span[1]) + 5 * levels + 8)
     return Scene(
         heights=tex, surface=surface, mode=mode, wrap=wrap, cells=cells, box_min=box_min,
         box_max=box_max, levels=levels, chain_size=chain, max_steps=max_steps,
@@ -402,7 +405,17 @@ def set_raycast_uniforms(prog, scene: Scene, cam: Camera, size: tuple[int, int],
     return bool(np.all(cam.eye > draw_min) and np.all(cam.eye < draw_max))
 
 
-def render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict, *,
+def render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict, **kwargs) -> RenderResult:
+    """Render heights (texels, north-up, NaN void) seen by ``camera`` (a CAMERA.json dict).
+
+    Keyword arguments as for ``_render`` below (mode, surface, size, wrap, debug, ...). Safe to call
+    from any thread: the GL work holds the shared EGL context (egl.current()).
+    """
+    with egl.current():
+        return _render(heights_texels, colour, camera, **kwargs)
+
+
+def _render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict, *,
            mode: str = "maxmip", surface: str = "bilinear", size: tuple[int, int] = (320, 200),
            wrap: bool = False, debug: str = "none", classic_steps: int | None = None,
            heat_max: float | None = None, max_steps: int | None = None, repeats: int = 1,

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from render_cases import gl_context_or_skip, plateaus, smooth_with_holes, strip
+from server.headless import egl
 from server.headless import render as R
 
 VOID = float(R.VOID_HEIGHT)
@@ -47,10 +48,11 @@ def test_gpu_max_chain_matches_numpy(surface, name, h):
     gl_context_or_skip()
     cam = {"eye": [0, 0, 50], "target": [1, 1, 0]}
     scene = R.make_scene(h, cam, mode="maxmip", surface=surface)
-    R.renderer()
-    htex = R.upload_heights(scene)
-    chain = R.build_maxmip(scene, htex)
-    got = R.read_chain(scene, chain)
+    with egl.current():
+        R.renderer()
+        htex = R.upload_heights(scene)
+        chain = R.build_maxmip(scene, htex)
+        got = R.read_chain(scene, chain)
     want = cpu_chain(scene.heights, surface, scene.cells, scene.chain_size, scene.levels)
     assert len(got) == len(want) == scene.levels + 1
     for k, (g, w) in enumerate(zip(got, want)):
@@ -66,8 +68,10 @@ def test_wrapped_bilinear_chain_uses_the_opposite_edge():
     h = np.zeros((8, 8), np.float32)
     h[0, 0] = 5.0          # north-west corner sample: texture row 7, column 0
     scene = R.make_scene(h, {"eye": [0, 0, 50], "target": [1, 1, 0]}, mode="maxmip", surface="bilinear", wrap=True)
-    htex = R.upload_heights(scene)
-    got = R.read_chain(scene, R.build_maxmip(scene, htex))
+    with egl.current():
+        R.renderer()
+        htex = R.upload_heights(scene)
+        got = R.read_chain(scene, R.build_maxmip(scene, htex))
     want = cpu_chain(scene.heights, "bilinear", scene.cells, scene.chain_size, scene.levels, wrap=True)
     np.testing.assert_array_equal(got[0], want[0])
     # cells touching sample (x=0, y=7) include the wrapped ones at x = 7 and y = 7

@@ -4,7 +4,7 @@ from __future__ import annotations
 import pytest
 
 from render_cases import gl_context_or_skip
-from server.headless import programs
+from server.headless import egl, programs
 
 
 @pytest.fixture(scope="module")
@@ -20,7 +20,8 @@ def test_every_stage_file_belongs_to_a_program():
 @pytest.mark.gl
 @pytest.mark.parametrize("name", sorted(programs.PROGRAMS))
 def test_program_compiles_and_links(ctx, name):
-    prog = programs.link_program(name)
+    with egl.current():
+        prog = programs.link_program(name)
     assert prog.handle > 0
 
 
@@ -29,7 +30,7 @@ def test_compile_error_carries_the_driver_log(ctx):
     from OpenGL import GLES3 as gl
 
     bad = "#version 300 es\nprecision highp float;\nout vec4 o;\nvoid main() { o = vec4(undeclared_thing); }\n"
-    with pytest.raises(programs.ShaderCompileError, match="undeclared_thing"):
+    with egl.current(), pytest.raises(programs.ShaderCompileError, match="undeclared_thing"):
         programs._compile(gl.GL_FRAGMENT_SHADER, bad, "bad.fragment.glsl")
 
 
@@ -50,3 +51,29 @@ def test_include_expands_once_and_rejects_cycles():
 def test_missing_include_names_the_file():
     with pytest.raises(programs.ShaderSourceError, match="no_such_file.glsl"):
         programs.expand_source("no_such_file.glsl")
+
+
+@pytest.mark.gl
+def test_renderer_runs_from_another_thread(ctx):
+    """The server may render thumbnails from a worker thread: the context moves with the call."""
+    import threading
+
+    import numpy as np
+
+    from server.headless import render as R
+
+    out = {}
+
+    def work():
+        try:
+            out["r"] = R.render(np.ones((8, 8), np.float32), None, {"eye": [4, -6, 9], "target": [4, 4, 1]},
+                                size=(16, 12))
+        except Exception as exc:  # noqa: BLE001
+            out["e"] = exc
+
+    R.render(np.ones((8, 8), np.float32), None, {"eye": [4, -6, 9], "target": [4, 4, 1]}, size=(16, 12))
+    th = threading.Thread(target=work)
+    th.start()
+    th.join(60)
+    assert "e" not in out, out.get("e")
+    assert out["r"].hit.any()
