@@ -70,6 +70,8 @@ describe("viewer in Chromium against the real server", () => {
     assert.equal(response.status(), 200);
     const csp = response.headers()["content-security-policy"] ?? "";
     assert.match(csp, /script-src 'self'(;|$)/, `the page's CSP allows only its own scripts: ${csp}`);
+    const html = await response.text();
+    for (const tag of html.match(/<script\b[^>]*>/g) ?? []) assert.match(tag, /\bsrc=/, `no inline script: ${tag}`);
     const s = await waitReady(page);
     assert.equal(s.webgl2, true);
     const probe = await page.evaluate(() => {

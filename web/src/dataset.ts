@@ -5,7 +5,7 @@
 import type { TileJson } from "./api";
 import { decodeTerrarium } from "./terrarium";
 import { finiteRange } from "./raycast_cpu";
-import { TilePool } from "./tile_pool";
+import { TileError, TilePool } from "./tile_pool";
 import {
   chooseZoom,
   groundMetresPerTexel,
@@ -66,17 +66,28 @@ export async function loadLevel(
   const jobs: (() => Promise<void>)[] = [];
   let done = 0;
   const total = list.length * (colour ? 2 : 1);
+  // a tile the server does not have (404) is void; any other failure fails the load
+  const fetchTile = async (url: string) => {
+    try {
+      return await pool.decode(url);
+    } catch (e) {
+      if (e instanceof TileError && e.status === 404) return null;
+      throw e;
+    }
+  };
   for (const p of list) {
     jobs.push(async () => {
-      const img = await pool.decode(resolveTile(tj.tiles[0], tilejsonUrl, p.z, p.x, p.y));
+      const img = await fetchTile(resolveTile(tj.tiles[0], tilejsonUrl, p.z, p.x, p.y));
       if (signal.cancelled) return;
+      if (!img) return void onProgress(++done, total);
       placeTile(heights, win, decodeTerrarium(img.rgba), img.width, p, 1);
       onProgress(++done, total);
     });
     if (colour && colourTemplate) {
       jobs.push(async () => {
-        const img = await pool.decode(resolveTile(colourTemplate, tilejsonUrl, p.z, p.x, p.y));
+        const img = await fetchTile(resolveTile(colourTemplate, tilejsonUrl, p.z, p.x, p.y));
         if (signal.cancelled) return;
+        if (!img) return void onProgress(++done, total);
         placeTile(colour, win, img.rgba, img.width, p, 4);
         onProgress(++done, total);
       });

@@ -113,6 +113,11 @@ class App {
         placeLight: (x, y) => this.placeLight(x, y),
       });
       new ResizeObserver(() => this.resize()).observe(this.canvas);
+      this.canvas.addEventListener("webglcontextlost", (e) => {
+        e.preventDefault();
+        this.glError = "The WebGL context was lost (the GPU was reset or ran out of memory). Reload the page to continue.";
+        this.showMessage(this.glError, () => location.reload());
+      });
       this.resize();
     }
     el("reset-view").addEventListener("click", () => this.resetView());
@@ -314,6 +319,7 @@ class App {
   // ---- view ----------------------------------------------------------------------------------
   setView(v: ViewState): void {
     this.view = v;
+    el("toggle-projection").textContent = v.projection === "perspective" ? "Orthographic" : "Perspective";
     this.requestRender();
     this.scheduleHash();
   }

@@ -57,14 +57,15 @@ export function mercatorToLonLat(x: number, y: number): [number, number] {
 
 /**
  * The texel window covering lon/lat `bounds` [west, south, east, north] at `zoom`. Edges within
- * 1e-6 pixel of a pixel boundary snap to it, so float noise in the bounds adds no void column.
+ * 1e-6 tile of a pixel boundary snap to it (the tiler's own tolerance for its tile range), so
+ * float noise in the bounds adds neither a void column nor a tile that does not exist.
  */
 export function windowForBounds(bounds: readonly number[], zoom: number, tileSize = 256): TexelWindow {
   const [w, s, e, n] = bounds;
   const res = resolution(zoom, tileSize);
   const [xw, yn] = lonLatToMercator(w, n);
   const [xe, ys] = lonLatToMercator(e, s);
-  const eps = 1e-6;
+  const eps = 1e-6 * tileSize;
   const px0 = Math.floor((xw + ORIGIN_SHIFT) / res + eps);
   const px1 = Math.ceil((xe + ORIGIN_SHIFT) / res - eps);
   const py0 = Math.floor((ORIGIN_SHIFT - yn) / res + eps);
