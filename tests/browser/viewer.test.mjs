@@ -116,6 +116,18 @@ describe("viewer in Chromium against the real server", () => {
     assert.equal(chain.top, chain.cpuMax);
     assert.deepEqual(watch.errors, []);
     await page.close();
+
+    // a device with small textures gets a coarser zoom that fits them
+    const small = await browser.context.newPage();
+    const w2 = watchConsole(small);
+    await small.goto(`${server.url}/?maxtexture=200#ds=${jacksboro.id}`);
+    const s2 = await waitReady(small, jacksboro.id);
+    t.diagnostic(`texture limit 200: zoom ${s2.zoom}, texture ${s2.texture.join("x")}`);
+    assert.ok(s2.zoom < s.zoom, `zoom ${s2.zoom} is coarser than ${s.zoom}`);
+    assert.ok(Math.max(...s2.texture) <= 200, `texture ${s2.texture} fits 200`);
+    assert.ok(Math.max(...s2.texture) > 100, `and it is the finest that fits (${s2.texture} at zoom ${s2.zoom}; one finer would double it)`);
+    assert.deepEqual(w2.errors, []);
+    await small.close();
   });
 
   test("on a grazing view classic differs from dda, and dda equals maxmip (no budget exhausted)", async (t) => {

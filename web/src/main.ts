@@ -215,7 +215,7 @@ class App {
       const tj = await getTileJson(info.tilejsonUrl);
       this.timings.tilejson = performance.now() - this.openStartedAt;
       if (signal.cancelled) return;
-      const plan = zoomPlan(tj, r.maxTextureSize);
+      const plan = zoomPlan(tj, this.textureLimit());
       const zooms = plan.overview === null ? [plan.fine] : [plan.overview, plan.fine];
       for (const [k, z] of zooms.entries()) {
         const stage = k === zooms.length - 1 ? "final" : "overview";
@@ -248,6 +248,16 @@ class App {
       this.showMessage(this.loadError, () => void this.open(id, geo));
       this.settle();
     }
+  }
+
+  /**
+   * The texture side to plan for: the device's MAX_TEXTURE_SIZE, or less when the page's query
+   * says `?maxtexture=N` (to try a small device's behaviour on a big one).
+   */
+  textureLimit(): number {
+    const max = this.renderer?.maxTextureSize ?? 4096;
+    const asked = Number(new URLSearchParams(location.search).get("maxtexture"));
+    return Number.isFinite(asked) && asked >= 1 ? Math.min(max, Math.floor(asked)) : max;
   }
 
   /** Make `level` the one on screen, keeping the camera at the same place on the ground. */
@@ -396,7 +406,8 @@ class App {
 
   // ---- rendering -----------------------------------------------------------------------------
   private resize(): void {
-    const dpr = window.devicePixelRatio || 1;
+    // at most 2 device pixels per CSS pixel: the ray caster's cost is per pixel
+    const dpr = Math.min(2, window.devicePixelRatio || 1);
     const w = Math.max(1, Math.round(this.canvas.clientWidth * dpr));
     const h = Math.max(1, Math.round(this.canvas.clientHeight * dpr));
     if (this.canvas.width !== w || this.canvas.height !== h) {
