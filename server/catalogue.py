@@ -43,6 +43,7 @@ CREATE TABLE IF NOT EXISTS jobs (
     message      TEXT NOT NULL DEFAULT '',
     error        TEXT,
     input        TEXT,                 -- the uploaded file relative to the data folder
+    options      TEXT,                 -- JSON: how to read it (extent, height_scale, crs of images)
     attempts     INTEGER NOT NULL DEFAULT 0,
     worker_pid   INTEGER,              -- the process running it (operators, tests; not in the API)
     created      REAL NOT NULL,
@@ -76,6 +77,7 @@ class Job:
     message: str
     error: str | None
     input: str | None
+    options: dict | None
     attempts: int
     worker_pid: int | None
     created: float
@@ -110,7 +112,11 @@ def _dataset(row: sqlite3.Row | None) -> Dataset | None:
 
 
 def _job(row: sqlite3.Row | None) -> Job | None:
-    return None if row is None else Job(**dict(row))
+    if row is None:
+        return None
+    d = dict(row)
+    d["options"] = json.loads(d["options"]) if d["options"] else None
+    return Job(**d)
 
 
 class Catalogue:
@@ -157,15 +163,16 @@ class Catalogue:
 
     # -- datasets -------------------------------------------------------------------------------
     def add_upload(self, *, dataset_id: str, job_id: str, name: str, source_name: str | None,
-                   source_kind: str, source_bytes: int, input_rel: str) -> None:
+                   source_kind: str, source_bytes: int, input_rel: str, options: dict | None = None) -> None:
         """Register an uploaded file and queue its ingest job, atomically."""
         now = time.time()
         self._transaction([
             ("INSERT INTO datasets (id, name, state, source_name, source_kind, source_bytes, job_id,"
              " created, updated) VALUES (?, ?, 'processing', ?, ?, ?, ?, ?, ?)",
              (dataset_id, name, source_name, source_kind, source_bytes, job_id, now, now)),
-            ("INSERT INTO jobs (id, dataset_id, kind, state, input, created) VALUES (?, ?, 'ingest',"
-             " 'queued', ?, ?)", (job_id, dataset_id, input_rel, now)),
+            ("INSERT INTO jobs (id, dataset_id, kind, state, input, options, created) VALUES (?, ?,"
+             " 'ingest', 'queued', ?, ?, ?)",
+             (job_id, dataset_id, input_rel, json.dumps(options) if options else None, now)),
         ])
 
     def add_published(self, *, name: str, folder: str, metadata: dict, sample: bool = False) -> str:

@@ -50,7 +50,10 @@ def run_ingest_job(data_dir: Path, job: dict, progress: Progress, *, test_delay_
 
     # Threads, not processes: the server already runs one worker process per core, and a worker
     # killed on timeout must not leave pool processes behind.
-    run_ingest([source], out, name=job.get("name") or None, executor="threads", progress=ingest_progress)
+    opts = job.get("options") or {}
+    run_ingest([source], out, name=job.get("name") or None, executor="threads", progress=ingest_progress,
+               extent=tuple(opts["extent"]) if opts.get("extent") else None,
+               height_scale=opts.get("height_scale"), crs=opts.get("crs"))
     notes = []
     progress(INGEST_SHARE, "rendering thumbnail")
     try:

@@ -7,7 +7,8 @@ DEM, a header declaring an absurd raster (refused by the reader before allocatin
 TIFF. Files up to ``FULL_READ_BYTES`` are read completely (``ingest.sources.open_grid``, a fraction
 of a second for a 7.5-minute quad); for larger ones only a DEM's A record is checked here and the
 rest is left to the ingest job. The probe runs in its own process (one, spawned), never in the
-request handler: a crash or a hang (``timeout_s``) refuses the upload and the process is replaced.
+request handler: a crash or a hang (``timeout_s``) refuses the upload and the process is replaced,
+and its address space is capped (``max_bytes``) so that a decompression bomb ends in MemoryError.
 """
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ FULL_READ_BYTES = 64 << 20
 HEAD_BYTES = 64 << 10
 
 
-def probe_file(path: str, kind: str) -> str | None:
+def probe_file(path: str, kind: str, options: dict | None = None) -> str | None:
     """In the probe process: None when the reader accepts ``path``, else its one-line message."""
     from ingest.errors import IngestError
 
@@ -31,7 +32,9 @@ def probe_file(path: str, kind: str) -> str | None:
         if os.path.getsize(path) <= FULL_READ_BYTES:
             from ingest.sources import open_grid
 
-            open_grid(path)
+            opts = options or {}
+            open_grid(path, extent=tuple(opts["extent"]) if opts.get("extent") else None,
+                      height_scale=opts.get("height_scale"), crs=opts.get("crs"))
         elif kind == "usgsdem":  # the A record (declared size, corners) from the file's head
             from ingest import usgsdem
 
@@ -50,6 +53,17 @@ def probe_file(path: str, kind: str) -> str | None:
         return f"cannot read the file: {' '.join(str(exc).split())}"
 
 
+def _init_probe(max_bytes: int) -> None:
+    """Probe process start: die with the server; cap its address space (a bomb fails, the host lives)."""
+    import resource
+
+    from .worker import _die_with_parent
+
+    _die_with_parent()
+    if max_bytes > 0:
+        resource.setrlimit(resource.RLIMIT_AS, (max_bytes, max_bytes))
+
+
 def _warm() -> None:
     try:
         import ingest.sources  # noqa: F401
@@ -60,17 +74,16 @@ def _warm() -> None:
 class Prober:
     """One probe process (spawned lazily, replaced after a crash or a timeout)."""
 
-    def __init__(self, timeout_s: float = 30.0):
+    def __init__(self, timeout_s: float = 30.0, max_bytes: int = 8 << 30):
         self.timeout_s = timeout_s
+        self.max_bytes = max_bytes
         self._pool: ProcessPoolExecutor | None = None
         self._lock = asyncio.Lock()
 
     def _get(self) -> ProcessPoolExecutor:
         if self._pool is None:
-            from .worker import _die_with_parent
-
             self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=_die_with_parent)
+                                             initializer=_init_probe, initargs=(self.max_bytes,))
         return self._pool
 
     def warm(self) -> None:
@@ -83,10 +96,10 @@ class Prober:
                 proc.kill()
             pool.shutdown(wait=False, cancel_futures=True)
 
-    async def check(self, path: Path, kind: str) -> str | None:
+    async def check(self, path: Path, kind: str, options: dict | None = None) -> str | None:
         """None if ingest can read ``path``; else why not (one line)."""
         async with self._lock:  # one probe at a time: the process is single-threaded anyway
-            fut = self._get().submit(probe_file, str(path), kind)
+            fut = self._get().submit(probe_file, str(path), kind, options)
             try:
                 return await asyncio.wait_for(asyncio.wrap_future(fut), self.timeout_s)
             except asyncio.TimeoutError:

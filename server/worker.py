@@ -276,7 +276,7 @@ class Supervisor:
                     if job is None:
                         break
                     payload = {"id": job.id, "kind": job.kind, "input": job.input,
-                               "dataset_id": job.dataset_id}
+                               "dataset_id": job.dataset_id, "options": job.options or {}}
                     if job.dataset_id:
                         ds = self.catalogue.dataset(job.dataset_id)
                         payload["name"] = ds.name if ds else None

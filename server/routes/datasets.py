@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import asyncio
+import math
 import os
 import shutil
 import unicodedata
@@ -48,6 +49,28 @@ def _clean_name(value: str | None) -> str | None:
         return None
     text = "".join(c for c in value if unicodedata.category(c)[0] != "C").strip()
     return text[:200] or None
+
+
+def _read_options(extent: str | None, extent_crs: int | None, height_scale: float | None) -> dict:
+    """The reading options of a heightmap image upload, checked (422 naming the bad value)."""
+    out: dict = {}
+    if extent is not None:
+        try:
+            values = [float(v) for v in extent.split(",")]
+        except ValueError:
+            values = []
+        if len(values) != 4 or not all(math.isfinite(v) for v in values):
+            raise HTTPException(422, f"extent {extent[:80]!r} must be four finite numbers: west,south,east,north")
+        if not (values[2] > values[0] and values[3] > values[1]):
+            raise HTTPException(422, f"extent {extent[:80]!r} must have east > west and north > south")
+        out["extent"] = values
+    if extent_crs is not None:
+        out["crs"] = extent_crs
+    if height_scale is not None:
+        if not math.isfinite(height_scale):
+            raise HTTPException(422, f"height_scale {height_scale!r} must be a finite number")
+        out["height_scale"] = height_scale
+    return out
 
 
 @router.get("", summary="All datasets")
@@ -113,7 +136,15 @@ UPLOAD_BODY = {
 async def upload(request: Request,
                  filename: str | None = Query(None, max_length=255, description="the original file name"),
                  name: str | None = Query(None, max_length=200, description="a display name"),
+                 extent: str | None = Query(None, max_length=200, description=(
+                     "heightmap images only: west,south,east,north of the image's outer pixel edges, in "
+                     "extent_crs units (no extent_crs: metres in a local frame)")),
+                 extent_crs: int | None = Query(None, ge=1024, le=999999, description=(
+                     "heightmap images only: EPSG code of the extent (4326: degrees)")),
+                 height_scale: float | None = Query(None, gt=0, le=1e6, description=(
+                     "heightmap images only: metres per stored unit (default 1)")),
                  state=Depends(require_write)):
+    options = _read_options(extent, extent_crs, height_scale)
     if len(state.catalogue.jobs("queued")) >= MAX_QUEUED:
         raise HTTPException(503, f"the ingest queue is full ({MAX_QUEUED} jobs); retry later",
                             headers={"Retry-After": "30"})
@@ -128,16 +159,18 @@ async def upload(request: Request,
         raise HTTPException(exc.status, exc.message) from None
     except ClientDisconnect:
         raise HTTPException(400, "the client went away before the upload was complete") from None
-    problem = await state.prober.check(up.path, up.kind)
+    problem = await state.prober.check(up.path, up.kind, options)
     if problem is not None:
         up.path.unlink(missing_ok=True)
+        if "--extent" in problem:  # the reader speaks CLI; say it in this API's terms
+            problem = problem.replace("give --extent W S E N", "give ?extent=W,S,E,N (and extent_crs, height_scale)")
         raise HTTPException(422, f"{uploads.KIND_NAMES[up.kind]} that ingest cannot read: {problem}")
     display = _clean_name(name) or _clean_name(up.fields.get("name"))
     if display is None and up.filename:
         display = _clean_name(os.path.splitext(os.path.basename(up.filename.replace("\\", "/")))[0])
     state.catalogue.add_upload(dataset_id=dataset_id, job_id=job_id, name=display or "upload",
                                source_name=_clean_name(up.filename), source_kind=up.kind,
-                               source_bytes=up.size, input_rel=f"uploads/{up.path.name}")
+                               source_bytes=up.size, input_rel=f"uploads/{up.path.name}", options=options)
     state.supervisor.wake()
     job_url = f"/api/jobs/{job_id}"
     return JSONResponse(

@@ -273,18 +273,6 @@ def test_twenty_concurrent_uploads_under_tile_reads_all_complete(srv, usgsdem_di
     assert reads["bad"] == [] and reads["ok"] > 20
 
 
-def test_schemathesis_finds_no_server_errors(srv, uploaded):
-    st = Path(shutil.which("schemathesis") or Path(__file__).parents[2] / ".venv" / "bin" / "schemathesis")
-    require(st.exists(), "schemathesis not installed in the venv")
-    proc = subprocess.run([str(st), "run", f"{srv.url}/openapi.json", "--checks", "not_a_server_error",
-                           "--max-examples", "10", "--max-time", "15", "--generation-deterministic",
-                           "--request-timeout", "10", "-w", "2", "-H", f"Authorization: Bearer {srv.token}"],
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
-    with srv.client() as c:
-        assert c.get("/api/datasets").status_code == 200
-
-
 def test_thumbnail_is_rendered_and_usdz_made_on_first_request(srv, uploaded):
     r = uploaded["San_Fran_North.dem"]
     with srv.client() as c:
@@ -332,3 +320,49 @@ def test_first_start_registers_the_samples_without_blocking(tmp_path):
         assert started < 30
     finally:
         s.stop()
+
+
+def test_heightmap_image_needs_an_extent_and_then_ingests(srv, tmp_path):
+    import OpenImageIO as oiio
+
+    path = tmp_path / "plateau.png"  # 16-bit grey: a ramp from 1000 to 1630 units across columns
+    img = (1000 + 10 * np.arange(64, dtype=np.uint16))[None, :].repeat(64, axis=0)
+    out = oiio.ImageOutput.create(str(path))
+    out.open(str(path), oiio.ImageSpec(64, 64, 1, oiio.UINT16))
+    out.write_image(np.ascontiguousarray(img[..., None]))
+    out.close()
+    with srv.client() as c:
+        r = srv.upload(c, path)
+        assert r.status_code == 422 and "extent=" in r.json()["detail"], r.text
+        r = c.post("/api/datasets", params={"filename": path.name, "extent": "10,45,10.01,45.01",
+                                            "extent_crs": 4326, "height_scale": 0.5},
+                   content=path.read_bytes(), headers={**srv.auth, "Content-Type": "application/octet-stream"})
+        assert r.status_code == 202, r.text
+        job = srv.wait_job(c, r.json()["job_id"])
+        assert job["state"] == "done", job
+        tj = c.get(f"/api/datasets/{r.json()['id']}/tilejson.json").json()
+        z = tj["maxzoom"]
+        west, south, east, north = tj["bounds"]
+        assert abs(west - 10) < 1e-3 and abs(north - 45.01) < 1e-3
+        x0, y0 = lonlat_to_tile(west, north, z)
+        x1, y1 = lonlat_to_tile(east, south, z)
+        ours = fetch_mosaic(c, r.json()["id"], z, range(x0, x1 + 1), range(y0, y1 + 1))
+        valid = ours[np.isfinite(ours)]
+        assert valid.size > 1000
+        assert 500 - 0.01 <= valid.min() and valid.max() <= 815 + 0.01  # 0.5 m per unit of 1000..1630
+        bad = c.post("/api/datasets", params={"filename": path.name, "extent": "10,45,9,46"},
+                     content=path.read_bytes(), headers={**srv.auth, "Content-Type": "application/octet-stream"})
+        assert bad.status_code == 422 and "east > west" in bad.json()["detail"]
+
+
+# Last: with the token, schemathesis also deletes what it finds.
+def test_schemathesis_finds_no_server_errors(srv, uploaded):
+    st = Path(shutil.which("schemathesis") or Path(__file__).parents[2] / ".venv" / "bin" / "schemathesis")
+    require(st.exists(), "schemathesis not installed in the venv")
+    proc = subprocess.run([str(st), "run", f"{srv.url}/openapi.json", "--checks", "not_a_server_error",
+                           "--max-examples", "10", "--max-time", "15", "--generation-deterministic",
+                           "--request-timeout", "10", "-w", "2", "-H", f"Authorization: Bearer {srv.token}"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
+    with srv.client() as c:
+        assert c.get("/api/datasets").status_code == 200
