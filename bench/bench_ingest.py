@@ -238,7 +238,7 @@ def plot(r: dict) -> None:
     fig.suptitle(f"{r['input']['posts'] / 1e6:.1f} M posts, z{r['zooms'][0]}-{r['zooms'][1]}, "
                  f"{r['machine']['cpus']} CPUs, load {r['machine']['load_avg_at_end'][0]:.1f}")
     m = r["memory"]
-    b.bar(["heightcast", "peer (max step)", "fixed budget", "fixed + 4 x grid"],
+    b.bar(["heightcast", "peer\n(max step)", "fixed\nbudget", "fixed +\n4 x grid"],
           [m["ours_peak_pss_bytes"] / 2**20, m["peer_peak_pss_bytes"] / 2**20, m["fixed_budget_pss_bytes"] / 2**20,
            (m["fixed_budget_pss_bytes"] + 4 * r["input"]["grid_float32_bytes"]) / 2**20],
           color=["#2a7", "#c64", "#ccc", "#999"])

@@ -2,7 +2,8 @@
 
 Specs (the CLI's ``--executor``):
 - ``None`` / ``"local"`` / ``"processes"``: a ``ProcessPoolExecutor`` with one worker per CPU
-  (``"processes:N"`` for N workers). Workers start through ``forkserver`` so that a caller with
+  (``"processes:N"`` for N workers). ``local`` inside a daemonic process (which may not have
+  children, e.g. a multiprocessing worker of the server) falls back to ``threads``. Workers start through ``forkserver`` so that a caller with
   threads (the server) never forks a locked interpreter.
 - ``"threads"`` / ``"threads:N"``: a ``ThreadPoolExecutor`` (numpy and PNG encoding release the GIL
   for much of the work; no process start-up cost, handy for tiny sets and tests).
@@ -71,6 +72,9 @@ def open_executor(spec: str | Executor | None = None, *, connect_timeout: float 
         yield spec
         return
     spec = (spec or "local").strip()
+    if spec == "local" and multiprocessing.current_process().daemon:
+        # A daemonic process (a server's worker) may not start children: threads instead.
+        spec = "threads"
     if spec in ("local", "processes") or spec.startswith("processes:"):
         ctx = multiprocessing.get_context("forkserver")
         try:

@@ -55,3 +55,28 @@ def test_unreachable_scheduler_is_an_ingest_error():
     with pytest.raises(ExecutorError, match="cannot reach dask scheduler tcp://127.0.0.1:9"):
         with open_executor("dask://127.0.0.1:9", connect_timeout=1):
             pass
+
+
+def _executor_kind(q):
+    with open_executor(None) as ex:
+        q.put((type(ex).__name__, ex.submit(_square, 7).result()))
+
+
+def test_local_inside_a_daemonic_worker_falls_back_to_threads():
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    q = ctx.Queue()
+    p = ctx.Process(target=_executor_kind, args=(q,), daemon=True)
+    p.start()
+    kind, value = q.get(timeout=60)
+    p.join(30)
+    assert (kind, value) == ("ThreadPoolExecutor", 49)
+
+
+def test_local_default_is_a_process_pool():
+    from concurrent.futures import ProcessPoolExecutor
+
+    with open_executor(None) as ex:
+        assert isinstance(ex, ProcessPoolExecutor)
+        assert ex.submit(_square, 3).result() == 9
