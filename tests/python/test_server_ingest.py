@@ -355,6 +355,19 @@ def test_heightmap_image_needs_an_extent_and_then_ingests(srv, tmp_path):
         assert bad.status_code == 422 and "east > west" in bad.json()["detail"]
 
 
+def test_geotiff_upload_ingests(srv, usgsdem_dir, tmp_path):
+    require(shutil.which("gdal_translate") is not None, "gdal_translate (Debian gdal-bin) not installed")
+    tif = tmp_path / "sf.tif"
+    subprocess.run(["gdal_translate", "-q", "-of", "GTiff", "-co", "COMPRESS=DEFLATE",
+                    str(usgsdem_dir / "San_Fran_North.dem"), str(tif)], check=True)
+    with srv.client() as c:
+        r = srv.upload(c, tif)
+        assert r.status_code == 202 and r.json()["kind"] == "geotiff", r.text
+        job = srv.wait_job(c, r.json()["job_id"])
+        assert job["state"] == "done", job
+        assert c.get(r.json()["url"]).json()["maxzoom"] >= 12
+
+
 # Last: with the token, schemathesis also deletes what it finds.
 def test_schemathesis_finds_no_server_errors(srv, uploaded):
     st = Path(shutil.which("schemathesis") or Path(__file__).parents[2] / ".venv" / "bin" / "schemathesis")
