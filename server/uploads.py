@@ -237,7 +237,10 @@ async def receive(body: AsyncIterator[bytes], *, content_type: str | None, conte
     ctype = ctype.decode("latin-1").lower()
     dest_dir.mkdir(parents=True, exist_ok=True)
     part = dest_dir / f"{stem}.part"
-    sink = _Sink(part, max_bytes)
+    try:
+        sink = _Sink(part, max_bytes)
+    except OSError as exc:
+        raise UploadError(507, f"cannot store the upload: {exc.strerror or exc}") from None
     sink.filename = filename
     try:
         if ctype == "multipart/form-data":
@@ -252,6 +255,10 @@ async def receive(body: AsyncIterator[bytes], *, content_type: str | None, conte
         path = dest_dir / (stem + extension_for(sink.kind, bytes(sink.head)))
         os.replace(part, path)
         return Upload(path=path, kind=sink.kind, size=sink.size, filename=sink.filename, fields=fields)
+    except OSError as exc:  # the disk, not the client: full, read-only, quota
+        sink.close()
+        part.unlink(missing_ok=True)
+        raise UploadError(507, f"cannot store the upload: {exc.strerror or exc}") from None
     except BaseException:
         sink.close()
         part.unlink(missing_ok=True)

@@ -259,11 +259,21 @@ class Supervisor:
             pass
 
     def _run(self) -> None:
-        try:
-            self._loop()
-        except Exception:
-            log.exception("supervisor crashed")
-            raise
+        """The supervisor thread: the loop, restarted (workers replaced, their jobs failed) on a bug."""
+        while not self._stop.is_set():
+            try:
+                self._loop()
+                return
+            except Exception:
+                log.exception("supervisor loop failed; restarting its workers")
+                for slot in self._slots:
+                    job, slot.job = slot.job, None
+                    self._kill(slot)
+                    if job is not None:
+                        self.catalogue.finish_job(job.id, error="internal error in the job supervisor")
+                        if job.dataset_id:
+                            self.catalogue.fail_dataset(job.dataset_id, "internal error in the job supervisor")
+                time.sleep(1.0)
 
     def _loop(self) -> None:
         for slot in self._slots:
