@@ -96,8 +96,9 @@ describe("viewer in Chromium against the real server", () => {
     );
     console.log(`# heightcast time to first frame, Jacksboro: ${s.firstFrameMs.toFixed(0)} ms (goal < 2000 ms)`);
     assert.ok(s.firstFrameMs < 30000, `first frame after ${s.firstFrameMs} ms`);
-    // the finest zoom that fits the texture size was loaded
+    // the finest zoom that fits the texture size was loaded, after an overview
     assert.equal(s.zoom, 11, "Jacksboro's finest zoom fits the texture");
+    assert.ok(s.timings.overviewTiles < s.timings.finalTiles, `an overview came first: ${JSON.stringify(s.timings)}`);
     const img = await capture(page);
     const st = pixelStats(img);
     t.diagnostic(`pixel stats ${JSON.stringify(st)}`);
@@ -312,6 +313,9 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
       { timeout: 60000 },
     ).then((h) => h.jsonValue());
     assert.ok(s.datasets.some((d) => d.id === s.dataset), "the new dataset is in the picker");
+    assert.equal(await page.locator("#upload-progress").evaluate((e) => e.value), 1, "the progress bar ran to the end");
+    assert.match(await page.locator("#upload-label").textContent(), /is ready/);
+    assert.equal(await page.locator(`#dataset-list li.active`).getAttribute("data-id"), s.dataset, "the picker marks it open");
     assert.equal(await page.evaluate(() => sessionStorage.getItem("heightcast.token")), TOKEN, "the token is kept for the session");
     const st = pixelStats(await capture(page));
     assert.ok(st.std > 10 && st.distinct > 500, `the new dataset shows terrain: ${JSON.stringify(st)}`);

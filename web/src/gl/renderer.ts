@@ -338,8 +338,8 @@ export class Renderer {
       const pad = 0.01 * diag + 1;
       gl.uniform3f(u("uDrawMin"), box.min[0] - pad, box.min[1] - pad, box.min[2] - pad);
       gl.uniform3f(u("uDrawMax"), box.max[0] + pad, box.max[1] + pad, box.max[2] + pad);
-      // budgets: an exact traversal crosses at most cx + cy + 2 leaves; maxmip adds up/down steps
-      gl.uniform1i(u("uMaxSteps"), 4 * (cx + cy) + 16 * (this.chainLevels + 2));
+      // the worst-case bound of web/shaders/README.md (maxmip ≥ dda's cx + cy + 2)
+      gl.uniform1i(u("uMaxSteps"), 3 * (cx + cy) + 5 * this.chainLevels + 8);
       gl.uniform1i(u("uClassicSteps"), 1024); // as the headless renderer: a fixed count, faithful to the original
       gl.uniformMatrix4fv(u("uViewProj"), false, vp as Float32List);
       gl.uniformMatrix4fv(u("uInvViewProj"), false, inv as Float32List);
@@ -351,16 +351,16 @@ export class Renderer {
       gl.uniform1i(u("uLightKind"), s.light === "point" ? 1 : 0);
       const light = s.light === "point" ? (s.pointLight ?? this.defaultPointLight(p)) : Renderer.sunDirection(s.sunAzimuth, s.sunElevation);
       gl.uniform3fv(u("uLightTexel"), light);
-      gl.uniform1f(u("uAmbient"), 0.3);
+      gl.uniform1f(u("uAmbient"), 0.25); // the headless renderer's defaults, so both draw alike
       gl.uniform1f(u("uTranslucency"), 0.2);
       gl.uniform1f(u("uPenumbraK"), 8);
-      gl.uniform1f(u("uPenumbraMinT"), 0.5);
+      gl.uniform1f(u("uPenumbraMinT"), 2);
       gl.uniform1i(u("uWater"), s.water ? 1 : 0);
       gl.uniform1f(u("uWaterLevel"), s.waterLevel * p.heightScale);
       gl.uniform3f(u("uWaterColour"), 0.05, 0.18, 0.28);
-      gl.uniform1f(u("uWaterTint"), 0.08);
+      gl.uniform1f(u("uWaterTint"), 0.15);
       gl.uniform1i(u("uDebug"), code(DEBUG_VIEWS, s.debug));
-      gl.uniform1f(u("uHeatMax"), 8 * (this.chainLevels + 1));
+      gl.uniform1f(u("uHeatMax"), 8 * Math.max(this.chainLevels, 1) * (s.surface === "bilinear" ? 4 : 1));
       gl.enable(gl.DEPTH_TEST);
       gl.depthFunc(gl.LESS);
       // back faces only: they cover the box's silhouette from outside and surround the eye
