@@ -80,12 +80,93 @@ class BlockResult:
     tiles_written: int
 
 
-def _warp(grids: list[Grid], z: int, x: int, y: int) -> np.ndarray:
-    from .reproject import warp_tile  # team geo; imported late so tiles work without it
+APPROX_STEP = 16  # pixels between exactly transformed lattice nodes (0: transform every pixel)
+APPROX_MAX_ERROR = 0.002  # source pixels: a tile whose lattice misses by more is warped exactly
 
+
+def _interp_weights(size: int, nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """(k, f): pixel centre i (0..size-1) lies between lattice nodes k and k + 1 at fraction f,
+    for nodes spanning the pixel centres 0.5 .. size - 0.5."""
+    t = np.arange(size) * ((nodes - 1) / (size - 1))
+    k = np.minimum(np.floor(t).astype(np.intp), nodes - 2)
+    return k, t - k
+
+
+def _interp2(v: np.ndarray, k: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Separable linear interpolation of a (nodes, nodes) lattice to (len(k), len(k)).
+
+    Plain element-wise numpy on purpose: BLAS matrix products would start (and spin) a thread
+    pool in every worker process for a few thousand multiply-adds.
+    """
+    cols = v[:, k] * (1.0 - f) + v[:, k + 1] * f  # (nodes, size)
+    return cols[k, :] * (1.0 - f)[:, None] + cols[k + 1, :] * f[:, None]
+
+
+def warp_tile_approx(grids: list[Grid], z: int, x: int, y: int, size: int = TILE_SIZE,
+                     step: int = APPROX_STEP, max_error: float = APPROX_MAX_ERROR) -> np.ndarray:
+    """``ingest.reproject.warp_tile`` with GDAL's approximate-transformer strategy.
+
+    The WGS84 -> source transform (team geo's ``lonlat_to_source``, datum shift included) runs
+    exactly on a lattice every ``step`` pixels; source coordinates in between are interpolated
+    (bilinear in the lattice; separable, so two small matrix products) and sampled with geo's
+    ``sample_bilinear`` (the same GDAL kernel ``warp_tile`` uses). Before use the lattice is checked
+    at the centres of its cells against the exact transform; a grid whose interpolation misses by
+    more than ``max_error`` source pixels there (GDAL allows 0.125) is warped exactly instead.
+    Mosaics like ``warp_tile``: each pixel takes the first grid that gives it a valid height.
+    """
+    from .reproject import grid_bounds_lonlat, lonlat_to_source, sample_bilinear, warp_tile
+
+    b = tile_bounds(z, x, y)
+    res = (b.xmax - b.xmin) / size
+    out: np.ndarray | None = None
+    nodes = size // step + 1 if step else 0
+    if nodes >= 2:
+        u = 0.5 + np.arange(nodes) * ((size - 1) / (nodes - 1))  # node positions in pixels
+        lon, lat = mercator_to_lonlat((b.xmin + u * res)[None, :], (b.ymax - u * res)[:, None])
+        lon, lat = np.broadcast_arrays(lon, lat)
+        um = 0.5 + (np.arange(nodes - 1) + 0.5) * ((size - 1) / (nodes - 1))  # cell centres
+        clon, clat = mercator_to_lonlat((b.xmin + um * res)[None, :], (b.ymax - um * res)[:, None])
+        clon, clat = np.broadcast_arrays(clon, clat)
+        k, f = _interp_weights(size, nodes)
+        km, fm = _interp_weights(2 * nodes - 1, nodes)
+        km, fm = km[1::2], fm[1::2]  # the cell centres
+    for grid in grids:
+        from .reproject import _lonlat_to_mercator_bounds  # noqa: PLC0415 - geo's helper
+
+        gx0, gy0, gx1, gy1 = _lonlat_to_mercator_bounds(grid_bounds_lonlat(grid, densify=16))
+        pad = 2 * res
+        if gx1 < b.xmin - pad or gx0 > b.xmax + pad or gy1 < b.ymin - pad or gy0 > b.ymax + pad:
+            continue
+        h = None
+        if nodes >= 2:
+            with np.errstate(all="ignore"):
+                sx, sy = lonlat_to_source(grid.crs, lon, lat)
+                ex, ey = lonlat_to_source(grid.crs, clon, clat)
+            if np.isfinite(sx).all() and np.isfinite(sy).all() and np.isfinite(ex).all() and np.isfinite(ey).all():
+                gt = grid.geotransform
+                err = max(float(np.abs(_interp2(sx, km, fm) - ex).max() / abs(gt[1])),
+                          float(np.abs(_interp2(sy, km, fm) - ey).max() / abs(gt[5])))
+                if err <= max_error:
+                    h = sample_bilinear(grid, _interp2(sx, k, f), _interp2(sy, k, f))
+        if h is None:
+            h = warp_tile([grid], z, x, y, size=size)
+        h = np.asarray(h, dtype=np.float32)
+        if out is None:
+            out = h
+        else:
+            hole = np.isnan(out)
+            if not hole.any():
+                break
+            out[hole] = h[hole]
+    if out is None:
+        out = np.full((size, size), np.nan, dtype=np.float32)
+    return out
+
+
+def _warp(grids: list[Grid], z: int, x: int, y: int) -> np.ndarray:
     if not grids:
         return np.full((TILE_SIZE, TILE_SIZE), np.nan, np.float32)
-    return np.asarray(warp_tile(grids, z, x, y, size=TILE_SIZE), dtype=np.float32)
+    return warp_tile_approx(grids, z, x, y)
 
 
 def _ground_dx(z: int, ty0: int, rows: int) -> np.ndarray:
