@@ -32,8 +32,8 @@ from . import pyramid as _pyr
 from .errors import IngestError
 from .executor import max_in_flight, open_executor
 from .grid import Grid
-from .tiles import (TILE_SIZE, encode_terrarium, mercator_to_lonlat, tile_bounds, tile_range,
-                    tile_resolution)
+from .tiles import (TILE_SIZE, encode_terrarium, lonlat_to_mercator, mercator_to_lonlat, tile_bounds,
+                    tile_range, tile_resolution)
 from .tileset import COLOR_DIR, HEIGHT_DIR, make_tilejson, staging, write_json, write_tile
 
 Progress = Callable[[float, str], None]
@@ -131,9 +131,8 @@ def warp_tile_approx(grids: list[Grid], z: int, x: int, y: int, size: int = TILE
         km, fm = _interp_weights(2 * nodes - 1, nodes)
         km, fm = km[1::2], fm[1::2]  # the cell centres
     for grid in grids:
-        from .reproject import _lonlat_to_mercator_bounds  # noqa: PLC0415 - geo's helper
-
-        gx0, gy0, gx1, gy1 = _lonlat_to_mercator_bounds(grid_bounds_lonlat(grid, densify=16))
+        w, s_, e, n = grid_bounds_lonlat(grid, densify=16)
+        (gx0, gx1), (gy0, gy1) = lonlat_to_mercator([w, e], [s_, n])
         pad = 2 * res
         if gx1 < b.xmin - pad or gx0 > b.xmax + pad or gy1 < b.ymin - pad or gy0 > b.ymax + pad:
             continue
