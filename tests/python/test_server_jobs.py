@@ -116,3 +116,19 @@ def test_unknown_job_is_404(hung):
     assert httpx.get(f"{hung.url}/api/jobs/0123456789abcdef").status_code == 404
     assert httpx.get(f"{hung.url}/api/jobs/0123456789abcdef/events").status_code == 404
     assert httpx.get(f"{hung.url}/api/jobs/nope").status_code == 404
+
+
+def test_restart_fails_a_job_out_of_attempts_with_the_reason(tmp_path):
+    srv = ServerProcess(tmp_path / "data", env={"HEIGHTCAST_TEST_JOB_DELAY_S": "30", "HEIGHTCAST_MAX_ATTEMPTS": "1"})
+    srv.start()
+    try:
+        job_id = queue_test_job(srv)
+        with srv.client() as c:
+            wait_state(srv, c, job_id, ("running",))
+        srv.kill()
+        srv.start()
+        with srv.client() as c:
+            job = c.get(f"/api/jobs/{job_id}").json()
+        assert job["state"] == "failed" and "server restarted while the job was running" in job["error"], job
+    finally:
+        srv.stop()
