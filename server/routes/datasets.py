@@ -13,7 +13,7 @@ from starlette.requests import ClientDisconnect
 
 from .. import uploads
 from ..catalogue import Dataset, new_id
-from .deps import check_id, hc, require_read, require_write
+from .deps import check_id, require_read, require_write
 
 router = APIRouter(prefix="/api/datasets", tags=["datasets"])
 MAX_QUEUED = 500

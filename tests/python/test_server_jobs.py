@@ -132,3 +132,13 @@ def test_restart_fails_a_job_out_of_attempts_with_the_reason(tmp_path):
         assert job["state"] == "failed" and "server restarted while the job was running" in job["error"], job
     finally:
         srv.stop()
+
+
+def test_worker_over_the_memory_bound_is_killed_and_its_job_failed(tmp_path):
+    env = {"HEIGHTCAST_TEST_JOB_DELAY_S": "30", "HEIGHTCAST_WORKER_MAX_RSS_BYTES": str(20 << 20)}
+    with ServerProcess(tmp_path / "data", env=env) as srv:  # a worker with numpy loaded is > 20 MiB
+        job_id = queue_test_job(srv)
+        with srv.client() as c:
+            job = wait_state(srv, c, job_id, ("done", "failed"))
+            assert job["state"] == "failed" and "more than the limit of 20971520 bytes" in job["error"], job
+            assert c.get("/api/datasets").status_code == 200
