@@ -207,6 +207,10 @@ describe("viewer in Chromium against the real server", () => {
     const img3 = await capture(other.page);
     const d = diffImages(img2, img3);
     assert.ok(d.beyond < 0.002, `the same view gives the same picture (${d.beyond} of pixels differ)`);
+    // an edited hash (a pasted link) applies at once
+    await other.page.evaluate(() => (location.hash = location.hash.replace(/&?mode=[a-z]+/, "") + "&mode=dda"));
+    await other.page.waitForFunction(() => window.__heightcast.state().settings.mode === "dda");
+    await other.page.evaluate(() => window.__heightcast.whenIdle());
     // keyboard: + zooms in, an arrow orbits
     const k0 = (await state(other.page)).view;
     await other.page.locator("#view").focus();

@@ -211,6 +211,8 @@ class App {
       const keep = geo ?? (same && this.view && this.level ? this.toGeo(this.view, this.level) : null);
       this.view = null;
       this.level = null;
+      this.pendingGeo = keep;
+      this.writeHash(); // a reload while loading reopens this dataset
       label.textContent = `Opening ${info.name}…`;
       const tj = await getTileJson(info.tilejsonUrl);
       this.timings.tilejson = performance.now() - this.openStartedAt;
@@ -357,6 +359,18 @@ class App {
     this.scheduleHash();
   }
 
+  /** Change several settings at once (the test hook, a pasted hash), keeping the camera's ground point. */
+  applySettings(s: Partial<Settings>): void {
+    const geo = this.view && this.level ? this.toGeo(this.view, this.level) : null;
+    Object.assign(this.settings, s);
+    this.panel?.refresh();
+    if (this.level && this.renderer) {
+      this.renderer.setColour(this.colourFor(this.level));
+      if (geo) this.view = this.fromGeo(geo, this.level);
+    }
+    this.requestRender();
+  }
+
   private onSetting(key: keyof Settings): void {
     const geo = this.view && this.level ? this.toGeo(this.view, this.level) : null;
     if (key === "ramp" && this.level && this.renderer) this.renderer.setColour(this.colourFor(this.level));
@@ -390,16 +404,14 @@ class App {
   private onHashChange(): void {
     if (location.hash === this.hashWritten) return;
     const s = parseHash(location.hash);
-    Object.assign(this.settings, s.settings);
-    this.panel?.refresh();
     if (s.dataset && s.dataset !== this.dataset?.id) {
+      Object.assign(this.settings, s.settings);
+      this.panel?.refresh();
       void this.open(s.dataset, s.view);
       return;
     }
-    if (this.level && this.renderer) {
-      this.renderer.setColour(this.colourFor(this.level));
-      this.view = s.view ? this.fromGeo(s.view, this.level) : defaultView(this.box());
-    }
+    this.applySettings(s.settings);
+    if (this.level) this.view = s.view ? this.fromGeo(s.view, this.level) : defaultView(this.box());
     this.hashWritten = location.hash;
     this.requestRender();
   }
@@ -636,11 +648,7 @@ function installTestHook(a: App): void {
     whenIdle: () => a.whenIdle(),
     /** Change settings (and render); resolves after the frame. */
     set: async (s: Partial<Settings>) => {
-      const geo = a.view && a.level ? a.toGeo(a.view, a.level) : null;
-      Object.assign(a.settings, s);
-      a.panel?.refresh();
-      if (a.level && a.renderer) a.renderer.setColour(a.level && a.settings.ramp === "dataset" ? a.level.colour : a.level ? colourByElevation(a.level.heights, a.level.min, a.level.max, a.settings.ramp as "terrain") : null);
-      if (geo && a.level) a.view = a.fromGeo(geo, a.level);
+      a.applySettings(s);
       a.writeHash();
       await a.renderNow();
     },
