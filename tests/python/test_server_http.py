@@ -235,6 +235,9 @@ def test_private_server_needs_the_token_for_reads(strict):
         assert c.get(tile).status_code == 401
         r = c.get(tile, headers=strict.auth)
         assert r.status_code == 200 and r.headers["cache-control"].startswith("private")
+        assert c.get(tile, headers=strict.auth).status_code == 200  # now from the tile cache's fast path
+        assert c.get(tile).status_code == 401  # which checks the token too
+        assert c.get(tile, headers={"Authorization": "Bearer nope-nope-nope-nope"}).status_code == 401
 
 
 def test_streamed_upload_over_the_limit_is_413(strict):
