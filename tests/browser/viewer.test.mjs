@@ -131,7 +131,7 @@ describe("viewer in Chromium against the real server", () => {
     await small.close();
   });
 
-  test("on a grazing view classic differs from dda, and dda equals maxmip (no budget exhausted)", async (t) => {
+  test("on a grazing view classic differs from dda, and dda equals maxmip (no budget exhausted); an eye inside the box sees terrain", async (t) => {
     if (!ready(t)) return;
     const { page, watch } = await openPage(`#ds=${jacksboro.id}`);
     const s = await waitReady(page, jacksboro.id);
@@ -150,6 +150,22 @@ describe("viewer in Chromium against the real server", () => {
     t.diagnostic(`classic vs dda: ${(100 * cd.any).toFixed(2)} % pixels differ; dda vs maxmip: ${(100 * dm.any).toFixed(3)} % differ, ${(100 * dm.beyond).toFixed(3)} % by more than 2/255`);
     assert.ok(cd.beyond > 0.005, `classic should differ from dda on a grazing view (got ${cd.beyond})`);
     assert.ok(dm.beyond < 0.0005, `dda and maxmip should give the same image (got ${dm.beyond} beyond 2/255)`);
+    // the eye inside the box (below the highest peak, a few texels over the ground): still terrain
+    await page.evaluate(() => window.__heightcast.set({ mode: "maxmip" }));
+    const inside = await page.evaluate(async () => {
+      const a = window.__heightcast.app;
+      const l = a.level;
+      const [w, h] = [l.win.width, l.win.height];
+      const i = Math.floor(h / 2) * w + Math.floor(w / 2);
+      const z = l.heights[i] * a.heightScale() + 3;
+      await window.__heightcast.setView({ target: [w / 2, h / 2, z], distance: 2, elevation: 5, azimuth: 30 });
+      const p = a.drawParams();
+      const box = a.renderer.rayBox(p);
+      return { z: z + 2 * Math.sin((5 * Math.PI) / 180), top: box.max[2], img: await window.__heightcast.capture() };
+    });
+    assert.ok(inside.z < inside.top, `the eye (${inside.z}) is inside the box (top ${inside.top})`);
+    const ist = pixelStats(inside.img);
+    assert.ok(ist.std > 5 && ist.distinct > 200, `terrain seen from inside the box: ${JSON.stringify(ist)}`);
     for (const mode of ["dda", "maxmip"]) {
       await page.evaluate((mode) => window.__heightcast.set({ mode, debug: "exhausted" }), mode);
       const img = await capture(page);

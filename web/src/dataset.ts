@@ -2,7 +2,7 @@
  * Opening a dataset: TileJSON → the zooms to load → every tile fetched and decoded exactly in the
  * workers → one height array (metres, NaN void, row 0 south) and one RGBA colour array.
  */
-import type { TileJson } from "./api";
+import { getToken, type TileJson } from "./api";
 import { decodeTerrarium } from "./terrarium";
 import { finiteRange } from "./raycast_cpu";
 import { TileError, TilePool } from "./tile_pool";
@@ -67,9 +67,11 @@ export async function loadLevel(
   let done = 0;
   const total = list.length * (colour ? 2 : 1);
   // a tile the server does not have (404) is void; any other failure fails the load
+  const token = getToken();
+  const headers: Record<string, string> = token ? { Authorization: `Bearer ${token}` } : {}; // --private servers
   const fetchTile = async (url: string) => {
     try {
-      return await pool.decode(url);
+      return await pool.decode(url, headers);
     } catch (e) {
       if (e instanceof TileError && e.status === 404) return null;
       throw e;
