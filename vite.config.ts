@@ -15,5 +15,7 @@ export default defineConfig({
   },
   build: { outDir: "dist", emptyOutDir: true, target: "es2022", assetsInlineLimit: 0, modulePreload: { polyfill: false } },
   worker: { format: "es" },
+  // `npm run dev`: the API of a `heightcast serve` on its default port behind the dev server
+  server: { proxy: { "/api": process.env.HEIGHTCAST_API ?? "http://127.0.0.1:8000" } },
   test: { root: ".", include: ["tests/web/**/*.test.ts"], environment: "node" },
 });
