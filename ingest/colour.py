@@ -151,23 +151,25 @@ def colour_tile(h: np.ndarray, name: str, lo: float, hi: float, *, shade: np.nda
                 strength: float = 0.6) -> np.ndarray:
     """Heights -> uint8 (H, W, 4) RGBA colour tile: the ramp, optionally multiplied by a
     hillshade (``(1 - strength) + strength * shade``); alpha 0 and RGB 0 at voids."""
-    table = _table8(check_ramp(name), float(lo), float(hi))
-    out = np.empty(h.shape + (4,), dtype=np.uint8)
-    rgb = np.take(table, _index(h, lo, hi), axis=0)
+    out = np.take(_table8(check_ramp(name), float(lo), float(hi)), _index(h, lo, hi), axis=0)
     if shade is not None:
-        # 8.8 fixed point: colour x factor (<= 256) fits uint16; +128 rounds.
+        # 8.8 fixed point, one channel at a time (contiguous temporaries are several times
+        # faster than a broadcast over (H, W, 3)): colour x factor (<= 256) fits uint16.
         f = (np.float32(256.0 * (1.0 - strength) + 0.5) + np.float32(256.0 * strength) * shade).astype(np.uint16)
-        rgb = rgb.astype(np.uint16)
-        rgb *= f[..., None]
-        rgb += 128
-        rgb >>= 8
+        for c in range(3):
+            ch = out[..., c].astype(np.uint16)
+            ch *= f
+            ch += 128
+            ch >>= 8
+            out[..., c] = ch
     valid = np.isfinite(h)
-    out[..., :3] = rgb
-    out[..., 3] = valid * np.uint8(255)
-    out[~valid, :3] = 0
+    if not valid.all():
+        out[~valid] = 0
     return out
 
 
 @functools.lru_cache(maxsize=64)
 def _table8(name: str, lo: float, hi: float) -> np.ndarray:
-    return np.clip(np.rint(_table(name, lo, hi)), 0, 255).astype(np.uint8)
+    """(LUT_SIZE, 4) uint8 RGBA (alpha 255) of ``_table``."""
+    rgb = np.clip(np.rint(_table(name, lo, hi)), 0, 255).astype(np.uint8)
+    return np.ascontiguousarray(np.concatenate([rgb, np.full((LUT_SIZE, 1), 255, np.uint8)], axis=1))

@@ -2,9 +2,10 @@
 
 Specs (the CLI's ``--executor``):
 - ``None`` / ``"local"`` / ``"processes"``: a ``ProcessPoolExecutor`` with one worker per CPU
-  (``"processes:N"`` for N workers). ``local`` inside a daemonic process (which may not have
-  children, e.g. a multiprocessing worker of the server) falls back to ``threads``. Workers start through ``forkserver`` so that a caller with
-  threads (the server) never forks a locked interpreter.
+  (``"processes:N"`` for N workers), forked directly from a single-threaded caller, else through
+  ``forkserver`` so that a caller with threads (the server) never forks a locked interpreter.
+  ``local`` inside a daemonic process (which may not have children, e.g. a multiprocessing
+  worker of the server) falls back to ``threads``.
 - ``"threads"`` / ``"threads:N"``: a ``ThreadPoolExecutor`` (numpy and PNG encoding release the GIL
   for much of the work; no process start-up cost, handy for tiny sets and tests).
 - ``"serial"``: runs each task in the caller at submit time (debugging, profiling).
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import threading
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
 from contextlib import contextmanager
 from typing import Iterator
@@ -63,10 +65,14 @@ def default_workers() -> int:
 
 
 @contextmanager
-def open_executor(spec: str | Executor | None = None, *, connect_timeout: float = 10.0) -> Iterator[Executor]:
+def open_executor(spec: str | Executor | None = None, *, connect_timeout: float = 10.0,
+                  fork_ok: bool = True) -> Iterator[Executor]:
     """Yield an executor for ``spec`` (see the module docstring) and shut down what we made.
 
-    connect_timeout: seconds to wait for a dask scheduler.
+    connect_timeout: seconds to wait for a dask scheduler. fork_ok: the caller has started no
+    native thread pools (OpenImageIO's, after reading an image) that a forked child would
+    inherit broken; local workers are then forked directly when the caller runs a single
+    Python thread (no interpreter start-up), else started through ``forkserver``.
     """
     if isinstance(spec, Executor):
         yield spec
@@ -76,11 +82,14 @@ def open_executor(spec: str | Executor | None = None, *, connect_timeout: float 
         # A daemonic process (a server's worker) may not start children: threads instead.
         spec = "threads"
     if spec in ("local", "processes") or spec.startswith("processes:"):
-        ctx = multiprocessing.get_context("forkserver")
-        try:
-            ctx.set_forkserver_preload(["ingest.pipeline"])
-        except Exception:  # noqa: BLE001 - preload is an optimisation only
-            pass
+        if fork_ok and threading.active_count() == 1:
+            ctx = multiprocessing.get_context("fork")  # no other Python thread to hold a lock
+        else:
+            ctx = multiprocessing.get_context("forkserver")
+            try:
+                ctx.set_forkserver_preload(["ingest.pipeline"])
+            except Exception:  # noqa: BLE001 - preload is an optimisation only
+                pass
         ex: Executor = ProcessPoolExecutor(max_workers=_count(spec, default_workers()), mp_context=ctx)
         try:
             yield ex

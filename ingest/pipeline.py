@@ -410,7 +410,7 @@ def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: st
         blocks = [(bx, by) for by in range(rng[1] // n, rng[3] // n + 1)
                   for bx in range(rng[0] // n, rng[2] // n + 1)]
         lowest: dict[tuple[int, int], BlockResult] = {}
-        with open_executor(executor) as ex:
+        with open_executor(executor, fork_ok=color is None) as ex:
             limit = max_in_flight(ex)
             pending = set()
             it = iter(blocks)
