@@ -187,6 +187,15 @@ def colourise(h: np.ndarray, z: int, ty0: int, ramp: str, lo: float, hi: float,
     return _colour.colour_tile(h, ramp, lo, hi, shade=shade, strength=HILLSHADE_STRENGTH)
 
 
+def write_tiles(root: Path, z: int, x: int, y: int, heights: np.ndarray, colour: np.ndarray) -> None:
+    """The height and colour PNGs of one tile. A tile without voids is written as RGB (12 % smaller,
+    a little faster); one with voids as RGBA with alpha 0 there (see ``ingest.tiles``)."""
+    full = bool(np.isfinite(heights).all())
+    write_tile(root, HEIGHT_DIR, z, x, y, encode_terrarium(heights, alpha=not full))
+    opaque = full and bool((colour[..., 3] == 255).all())
+    write_tile(root, COLOR_DIR, z, x, y, colour[..., :3] if opaque else colour)
+
+
 def _in_range(x: int, y: int, rng: tuple[int, int, int, int]) -> bool:
     return rng[0] <= x <= rng[2] and rng[1] <= y <= rng[3]
 
@@ -223,8 +232,7 @@ def run_block(task: BlockTask) -> BlockResult:
                 if not _in_range(tx, ty, rng):  # type: ignore[arg-type]
                     continue
                 sl = (slice(j * TILE_SIZE, (j + 1) * TILE_SIZE), slice(i * TILE_SIZE, (i + 1) * TILE_SIZE))
-                write_tile(root, HEIGHT_DIR, z, tx, ty, encode_terrarium(level_h[sl]))
-                write_tile(root, COLOR_DIR, z, tx, ty, colour[sl])
+                write_tiles(root, z, tx, ty, level_h[sl], colour[sl])
                 written += 1
         if lvl < task.k:
             level_h = _pyr.downsample_heights(level_h)
@@ -468,8 +476,7 @@ def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: st
                     else:
                         c = None
                     shown = c if c is not None else colourise(h, z, ty, ramp, lo, hi, hillshade)
-                    write_tile(stage, HEIGHT_DIR, z, tx, ty, encode_terrarium(h))
-                    write_tile(stage, COLOR_DIR, z, tx, ty, shown)
+                    write_tiles(stage, z, tx, ty, h, shown)
                     nxt[(tx, ty)] = (h, c)
                     done += 1
             level = nxt

@@ -11,7 +11,8 @@ Terrarium (Mapzen/AWS "terrarium", what MapLibre's ``raster-dem`` source with
 ``encoding: "terrarium"`` reads): ``h = R * 256 + G + B / 256 - 32768`` metres, i.e. heights are
 stored in 1/256 m steps from -32768 m to +32767.996 m.
 
-Voids: height tiles are RGBA PNGs. A valid pixel has alpha 255; a void has alpha 0 **and**
+Voids: a height tile with voids is an RGBA PNG (a tile without any is plain RGB). A valid pixel
+has alpha 255; a void has alpha 0 **and**
 RGB (0, 0, 0), which decodes to -32768 m without the alpha channel: a reader that ignores alpha
 sees an impossible depth, never sea level (0 m is (128, 0, 0)). ``decode_terrarium`` turns alpha 0
 into NaN.

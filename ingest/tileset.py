@@ -5,8 +5,9 @@ Layout::
     NAME/
       tilejson.json              TileJSON 3.0.0 (relative tile URL templates)
       metadata.json              what was ingested (source, CRS, datum, spacing, min/max, voids, time)
-      height/{z}/{x}/{y}.png     Terrarium RGBA, 256 x 256 (see ingest.tiles: alpha 0 = void)
-      color/{z}/{x}/{y}.png      RGBA colour, 256 x 256 (alpha 0 = void)
+      height/{z}/{x}/{y}.png     Terrarium, 256 x 256: RGB, or RGBA where the tile has voids
+                                 (alpha 0 = void, see ingest.tiles)
+      color/{z}/{x}/{y}.png      colour, 256 x 256: RGB, or RGBA where the tile has voids (alpha 0)
 
 Every tile of the inclusive tile range of ``bounds`` exists at every zoom from ``minzoom`` to
 ``maxzoom`` (a tile with no data is written fully transparent), so a client never meets a 404

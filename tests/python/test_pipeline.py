@@ -208,3 +208,17 @@ def test_approximate_warp_equals_exact_warp(usgsdem_dir, which, lon, lat, zooms)
         if np.isfinite(exact).any():
             # 0.002 source pixels of position error on slopes of up to ~45 degrees (30 m posts).
             assert np.nanmax(np.abs(exact - approx)) < 0.1, z
+
+
+def test_tiles_with_voids_are_rgba_and_full_tiles_rgb(jacksboro_set):
+    out, _ = jacksboro_set
+    ts = TileSet(out)
+    seen = set()
+    for t in tiles_in_range(ts.tile_range(ts.maxzoom), ts.maxzoom):
+        px = read_png(tile_path(out, "height", t.z, t.x, t.y))
+        h = ts.height_tile(t.z, t.x, t.y)
+        seen.add(px.shape[2])
+        assert (px.shape[2] == 4) == bool(np.isnan(h).any())
+        if px.shape[2] == 4:
+            assert (px[np.isnan(h)] == 0).all()  # void: RGBA (0, 0, 0, 0)
+    assert seen == {3, 4}
