@@ -15,7 +15,7 @@ PY_STAMP     := $(VENV)/.stamp-python
 NPM_STAMP    := node_modules/.stamp-npm
 WEB_DIST     := web/dist/index.html
 EXT_SOURCES  := CMakeLists.txt $(wildcard ingest/_geo/*.cpp ingest/_geo/*.hpp)
-WEB_SOURCES  := $(shell find web/src web/shaders web/index.html -type f 2>/dev/null) vite.config.ts tsconfig.json
+WEB_SOURCES  := $(shell find web/src web/shaders web/public web/index.html -type f 2>/dev/null) vite.config.ts tsconfig.json
 
 .PHONY: demo test test-python test-web test-browser bench setup build samples serve goldens clean
 
