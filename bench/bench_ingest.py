@@ -199,6 +199,8 @@ def main() -> None:
             "best_ours_wall_s": o["ours_wall_s"], "best_peer_wall_s": pr["peer_wall_s"],
             "speedup_wall": pr["peer_wall_s"] / o["ours_wall_s"],
             "speedup_cpu": pr["peer_cpu_s"] / o["ours_cpu_s"], "goal_speedup": 3.0,
+            "speedup_wall_per_run": [r["peer_wall_s"] / r["ours_wall_s"] for r in runs],
+            "speedup_cpu_per_run": [r["peer_cpu_s"] / r["ours_cpu_s"] for r in runs],
             "memory": {"ours_peak_pss_bytes": o["ours_peak_pss"], "peer_peak_pss_bytes": pr["peer_peak_pss"],
                        "fixed_budget_pss_bytes": small_pss,
                        "ours_above_fixed_over_grid": (o["ours_peak_pss"] - small_pss) / grid_bytes,
@@ -211,7 +213,8 @@ def main() -> None:
         (RESULTS / "ingest.json").write_text(json.dumps(result, indent=1) + "\n")
         plot(result)
         print(json.dumps({k: result[k] for k in ("best_ours_wall_s", "best_peer_wall_s", "speedup_wall",
-                                                 "speedup_cpu")}, indent=1))
+                                                 "speedup_cpu", "speedup_wall_per_run", "speedup_cpu_per_run")},
+                         indent=1))
         print(json.dumps(result["memory"], indent=1))
         print(json.dumps(agree))
     finally:
