@@ -124,8 +124,14 @@ def hillshade(h: np.ndarray, dx: float | np.ndarray, dy: float, *, azimuth: floa
     valid = np.isfinite(h)
     if not valid.any():
         return np.ones(h.shape, np.float32)
-    hv = h if valid.all() else np.where(valid, h, np.float32(h[valid].mean()))
-    p = np.pad(hv, 1, mode="edge")
+    rows, cols = h.shape
+    p = np.empty((rows + 2, cols + 2), np.float32)  # edge padding, by hand (np.pad is slower)
+    p[1:-1, 1:-1] = h
+    if not valid.all():
+        inner = p[1:-1, 1:-1]
+        inner[~valid] = h[valid].mean()
+    p[0, 1:-1], p[-1, 1:-1] = p[1, 1:-1], p[-2, 1:-1]
+    p[:, 0], p[:, -1] = p[:, 1], p[:, -2]
     # Horn's 3x3 weights, separably: [1 2 1] smoothing across, central difference along.
     # Rows go south, so dz/dy (north) is the upper row minus the lower one.
     v = p[:-2] + p[2:]
@@ -135,15 +141,21 @@ def hillshade(h: np.ndarray, dx: float | np.ndarray, dy: float, *, azimuth: floa
     w += 2 * p[:, 1:-1]
     dzdy = w[:-2] - w[2:]
     dx_a = np.asarray(dx, dtype=np.float32)
-    if dx_a.ndim == 1:
-        dx_a = dx_a[:, None]
-    dzdx = dzdx / (8.0 * dx_a)
-    dzdy = dzdy / np.float32(8.0 * dy)
+    dzdx *= (np.float32(0.125) / dx_a)[:, None] if dx_a.ndim == 1 else np.float32(0.125 / float(dx_a))
+    dzdy *= np.float32(0.125 / dy)
     az = np.radians(azimuth)
     alt = np.radians(altitude)
     # Unit normal (-dz/dx, -dz/dy, 1)/|.| dotted with the sun vector (east, north, up).
     sun = [np.float32(v) for v in (np.sin(az) * np.cos(alt), np.cos(az) * np.cos(alt), np.sin(alt))]
-    shade = (sun[2] - dzdx * sun[0] - dzdy * sun[1]) / np.sqrt(np.float32(1.0) + dzdx * dzdx + dzdy * dzdy)
+    shade = dzdx * -sun[0]
+    shade -= dzdy * sun[1]
+    shade += sun[2]
+    dzdx *= dzdx
+    dzdy *= dzdy
+    dzdx += dzdy
+    dzdx += np.float32(1.0)
+    np.sqrt(dzdx, out=dzdx)
+    shade /= dzdx
     return np.clip(shade, 0.0, 1.0, out=shade)
 
 
