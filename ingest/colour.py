@@ -3,8 +3,9 @@
 A ramp is a list of stops ``(t, (r, g, b))`` over the **normalised** height
 ``t = (h - lo) / (hi - lo)`` in [0, 1], where ``lo, hi`` are the data set's min and max heights
 (metres, from the whole source, so every tile of a set uses one scale). The ``terrain`` ramp is
-the exception: it is hypsometric in absolute metres when the data reaches below sea level (blue
-below 0 m), otherwise it spans lo..hi like the others.
+the exception: when the data reaches sea level it is hypsometric in absolute metres: water blue
+at and below 0 m (deeper is darker), land tints over 0..hi; otherwise it spans lo..hi like the
+others.
 
 Ramps (``RAMPS``):
 - ``terrain``: green lowlands, tan and brown hills, grey rock, white peaks (classic hypsometric tint).
@@ -53,7 +54,7 @@ RAMPS: dict[str, list[tuple[float, tuple[int, int, int]]]] = {
         (1.0, (250, 250, 250)),
     ],
 }
-# Below sea level in the ``terrain`` ramp: deep to shallow blue over [lo, 0) metres.
+# At and below sea level in the ``terrain`` ramp: deep to shallow blue over [lo, 0] metres.
 SEA = [(0.0, (16, 48, 112)), (1.0, (96, 160, 208))]
 
 
@@ -82,10 +83,10 @@ def ramp_exact(h: np.ndarray, name: str, lo: float, hi: float) -> np.ndarray:
     stops = RAMPS[check_ramp(name)]
     h = np.asarray(h, dtype=np.float64)
     span = hi - lo if hi > lo else 1.0
-    if name == "terrain" and lo < 0.0:
+    if name == "terrain" and lo <= 0.0:
         land = np.clip(h / hi, 0.0, 1.0) if hi > 0 else np.zeros_like(h)
-        sea = _interp(SEA, np.clip((h - lo) / (0.0 - lo), 0.0, 1.0))
-        return np.where((h < 0.0)[..., None], sea, _interp(stops, land))
+        depth = np.clip((h - lo) / (0.0 - lo), 0.0, 1.0) if lo < 0.0 else np.ones_like(h)
+        return np.where((h <= 0.0)[..., None], _interp(SEA, depth), _interp(stops, land))
     return _interp(stops, np.clip((h - lo) / span, 0.0, 1.0))
 
 

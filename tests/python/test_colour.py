@@ -68,3 +68,11 @@ def test_hillshade_matches_gdaldem(tmp_path):
     ours = 1 + 254 * C.hillshade(h, 30.0, 30.0)
     inner = (slice(1, -1), slice(1, -1))
     assert np.abs(gd[inner] - ours[inner]).max() <= 1.0
+
+
+def test_terrain_ramp_paints_sea_level_water_when_the_data_reaches_it():
+    rgb = C.apply_ramp(np.array([[0.0, 0.5, 300.0]], np.float32), "terrain", 0.0, 300.0)
+    assert tuple(rgb[0, 0]) == C.SEA[-1][1]  # 0 m: shallow water
+    assert rgb[0, 1, 1] > rgb[0, 1, 2]  # just above: land green
+    above = C.apply_ramp(np.array([[10.0]], np.float32), "terrain", 10.0, 300.0)
+    np.testing.assert_allclose(above[0, 0], C.RAMPS["terrain"][0][1])  # no sea in the data
