@@ -31,7 +31,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--ramp", default="terrain",
                    help="colour ramp: terrain, grey, viridis, earth (default terrain)")
     p.add_argument("--color", "--colour", dest="color", type=Path, metavar="IMAGE",
-                   help="colour image (orthophoto) covering exactly the input's extent, instead of a ramp")
+                   help="colour image (orthophoto) instead of a ramp: a GeoTIFF with its own georeference, "
+                   "or any image covering exactly the (first) input's extent")
     p.add_argument("--no-hillshade", dest="hillshade", action="store_false", help="ramp colours without hillshade")
     p.add_argument("--executor", default=None,
                    help="local (default: processes), processes:N, threads[:N], serial, or dask://HOST:PORT")

@@ -324,8 +324,13 @@ def _open_inputs(inputs: Sequence[Path | str | Grid], extent, height_scale, crs=
 
 
 def _colour_grids(path: Path | str, grid: Grid) -> list[Grid]:
-    """A colour image covering exactly ``grid``'s extent -> one Grid per channel (0..255 float,
-    NaN where the image's alpha is 0), pixel-is-area in the grid's CRS."""
+    """A colour image -> one Grid per channel (0..255 float, NaN where its alpha is 0),
+    pixel-is-area.
+
+    Georeference: a GeoTIFF's own (team reader's ``ingest.geotiff.read`` of its first band gives
+    the geotransform and CRS); any other image is taken to cover exactly ``grid``'s extent, in
+    ``grid``'s CRS.
+    """
     import OpenImageIO as oiio
 
     p = Path(path)
@@ -349,11 +354,23 @@ def _colour_grids(path: Path | str, grid: Grid) -> list[Grid]:
     colour_ch = [pix[..., c] for c in range(1 if nch <= 2 else 3)]
     if alpha is not None:
         colour_ch = [np.where(alpha > 0, c, np.nan).astype(np.float32) for c in colour_ch]
-    gt = grid.geotransform
-    rows, cols = grid.shape
+    from .sources import sniff  # team reader
+
+    with open(p, "rb") as fh:
+        kind = sniff(fh.read(4096))
     h, w = pix.shape[:2]
-    cgt = (gt[0], gt[1] * cols / w, 0.0, gt[3], 0.0, gt[5] * rows / h)
-    return [Grid(np.ascontiguousarray(c), cgt, grid.crs, False, str(p), {}) for c in colour_ch]
+    if kind == "geotiff":
+        from .geotiff import read as read_geotiff
+
+        ref = read_geotiff(p)
+        if ref.shape != (h, w):
+            raise _colour.ColourError(f"colour GeoTIFF {p}: band 1 is {ref.shape}, pixels {(h, w)}")
+        cgt, crs, own = ref.geotransform, ref.crs, True
+    else:
+        gt = grid.geotransform
+        rows, cols = grid.shape
+        cgt, crs, own = (gt[0], gt[1] * cols / w, 0.0, gt[3], 0.0, gt[5] * rows / h), grid.crs, False
+    return [Grid(np.ascontiguousarray(c), cgt, crs, False, str(p), {"georeferenced": own}) for c in colour_ch]
 
 
 def _crs_dict(grid: Grid) -> dict:
@@ -373,8 +390,9 @@ def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: st
     inputs: files of one area (adjacent quads mosaic into one set; where they overlap the first
         valid value wins as ``warp_tile`` decides); extent / height_scale pass to
         ``open_grid`` for plain images (crs: the frame of that extent, an EPSG code or a
-        SourceCRS; None is the image reader's local metric frame). ramp: a name in ``ingest.colour.RAMPS``; color: an image
-        with exactly the (first) input's extent, used instead of the ramp. executor: see
+        SourceCRS; None is the image reader's local metric frame). ramp: a name in
+        ``ingest.colour.RAMPS``; color: a colour image used instead of the ramp: a GeoTIFF with
+        its own georeference, or any image with exactly the (first) input's extent. executor: see
         ``ingest.executor.open_executor``. wrap: mark the set tileable (the fractal sample).
     Returns ``out``. Raises ``IngestError`` on bad input; on any failure ``out`` is untouched.
     """
@@ -388,9 +406,9 @@ def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: st
     report(0.0, f"read: {len(inputs)} input(s)")
     grids = _open_inputs(inputs, extent, height_scale, crs)
     colour_grids = _colour_grids(color, grids[0]) if color is not None else []
-    if color is not None and len(grids) > 1:
-        raise IngestError(f"--color needs exactly one elevation input (got {len(grids)}): the image "
-                          "takes that input's georeference")
+    if color is not None and len(grids) > 1 and not colour_grids[0].header["georeferenced"]:
+        raise IngestError(f"--color with {len(grids)} elevation inputs needs a GeoTIFF image (its own "
+                          f"georeference); {color} would take the first input's extent")
 
     from .reproject import grid_bounds_lonlat  # team geo
 

@@ -222,3 +222,34 @@ def test_tiles_with_voids_are_rgba_and_full_tiles_rgb(jacksboro_set):
         if px.shape[2] == 4:
             assert (px[np.isnan(h)] == 0).all()  # void: RGBA (0, 0, 0, 0)
     assert seen == {3, 4}
+
+
+def test_colour_geotiff_uses_its_own_georeference(tmp_path):
+    """An orthophoto GeoTIFF covering only the western half of the DEM colours that half; the
+    rest of the colour tiles is transparent."""
+    import shutil
+    import subprocess
+
+    from conftest import require
+
+    require(shutil.which("gdal_translate") is not None, "gdal_translate (Debian gdal-bin) not installed")
+    g = jacksboro_grid()
+    w, n = g.geotransform[0], g.geotransform[3]
+    e = w + g.shape[1] * g.geotransform[1]
+    s = n + g.shape[0] * g.geotransform[5]
+    mid = (w + e) / 2
+    img = np.zeros((50, 60, 3), np.uint8)
+    img[...] = (20, 200, 40)
+    write_png(tmp_path / "o.png", img)
+    subprocess.run(["gdal_translate", "-q", "-of", "GTiff", "-a_srs", "EPSG:4267", "-a_ullr", repr(w), repr(n),
+                    repr(mid), repr(s), str(tmp_path / "o.png"), str(tmp_path / "o.tif")], check=True)
+    ts = TileSet(run_ingest([g], tmp_path / "set", color=tmp_path / "o.tif", executor="threads:2"))
+    _, c, (xmin, _, xmax, _) = ts.mosaic(ts.maxzoom)
+    from ingest.tiles import lonlat_to_mercator
+
+    mx, _ = lonlat_to_mercator(mid, 36.6)
+    cut = int((float(mx) - xmin) / (xmax - xmin) * c.shape[1])
+    west = c[:, : cut - 8]
+    east = c[:, cut + 8:]
+    assert (west[west[..., 3] == 255][:, :3] == (20, 200, 40)).all() and (west[..., 3] == 255).sum() > 1000
+    assert (east[..., 3] == 0).all()
