@@ -114,12 +114,13 @@ def apply_ramp(h: np.ndarray, name: str, lo: float, hi: float) -> np.ndarray:
 
 
 def hillshade(h: np.ndarray, dx: float | np.ndarray, dy: float, *, azimuth: float = 315.0,
-              altitude: float = 45.0) -> np.ndarray:
+              altitude: float = 45.0, wrap: bool = False) -> np.ndarray:
     """Horn hillshade in [0, 1] of a north-up height array (metres).
 
     dx: ground metres per pixel east-west (a scalar, or one value per row: Web Mercator pixels
         shrink with latitude); dy: ground metres per pixel north-south (scalar).
-    Edges and voids replicate the nearest valid value (``edge`` padding; voids count as flat).
+    Edges replicate the nearest value (``edge`` padding), or continue from the opposite edge
+    with ``wrap`` (a tileable map); voids take the mean height.
     """
     h = np.asarray(h, dtype=np.float32)
     valid = np.isfinite(h)
@@ -131,8 +132,12 @@ def hillshade(h: np.ndarray, dx: float | np.ndarray, dy: float, *, azimuth: floa
     if not valid.all():
         inner = p[1:-1, 1:-1]
         inner[~valid] = h[valid].mean()
-    p[0, 1:-1], p[-1, 1:-1] = p[1, 1:-1], p[-2, 1:-1]
-    p[:, 0], p[:, -1] = p[:, 1], p[:, -2]
+    if wrap:
+        p[0, 1:-1], p[-1, 1:-1] = p[-2, 1:-1], p[1, 1:-1]
+        p[:, 0], p[:, -1] = p[:, -2], p[:, 1]
+    else:
+        p[0, 1:-1], p[-1, 1:-1] = p[1, 1:-1], p[-2, 1:-1]
+        p[:, 0], p[:, -1] = p[:, 1], p[:, -2]
     # Horn's 3x3 weights, separably: [1 2 1] smoothing across, central difference along.
     # Rows go south, so dz/dy (north) is the upper row minus the lower one.
     v = p[:-2] + p[2:]

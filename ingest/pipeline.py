@@ -67,6 +67,7 @@ class BlockTask:
     lo: float = 0.0
     hi: float = 1.0
     hillshade: bool = True
+    wrap: bool = False  # the set is tileable and this block is all of it at max zoom
 
 
 @dataclass
@@ -178,12 +179,16 @@ def _ground_dx(z: int, ty0: int, rows: int) -> np.ndarray:
 
 
 def colourise(h: np.ndarray, z: int, ty0: int, ramp: str, lo: float, hi: float,
-              hillshade: bool) -> np.ndarray:
-    """Ramp (+ hillshade) colour of a north-up height array whose top row is tile row ``ty0``."""
+              hillshade: bool, wrap: bool = False) -> np.ndarray:
+    """Ramp (+ hillshade) colour of a north-up height array whose top row is tile row ``ty0``.
+
+    wrap: ``h`` is a whole tileable data set; the hillshade wraps around its edges so the colour
+    tiles as well as the heights.
+    """
     shade = None
     if hillshade:
         dx = _ground_dx(z, ty0, h.shape[0])
-        shade = _colour.hillshade(h, dx, float(dx.mean()))
+        shade = _colour.hillshade(h, dx, float(dx.mean()), wrap=wrap)
     return _colour.colour_tile(h, ramp, lo, hi, shade=shade, strength=HILLSHADE_STRENGTH)
 
 
@@ -225,7 +230,7 @@ def run_block(task: BlockTask) -> BlockResult:
         m = n >> lvl  # tiles per block side at this zoom
         rng = tuple(v >> lvl for v in task.rng)
         colour = level_c if level_c is not None else colourise(
-            level_h, z, task.by * m, task.ramp, task.lo, task.hi, task.hillshade)
+            level_h, z, task.by * m, task.ramp, task.lo, task.hi, task.hillshade, task.wrap)
         for j in range(m):
             for i in range(m):
                 tx, ty = task.bx * m + i, task.by * m + j
@@ -449,7 +454,9 @@ def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: st
                 merc = _block_mercator(maxzoom, k, bx, by)
                 wins = [w for w in (_window(g, merc) for g in grids) if w is not None]
                 cwins = [_window(g, merc) or _empty_like(g) for g in colour_grids]
-                task = BlockTask(maxzoom, k, bx, by, rng, str(stage), wins, cwins, ramp, lo, hi, hillshade)
+                # Wrap the hillshade only where the block is the whole tileable set.
+                whole = wrap and rng == (bx * n, by * n, bx * n + n - 1, by * n + n - 1)
+                task = BlockTask(maxzoom, k, bx, by, rng, str(stage), wins, cwins, ramp, lo, hi, hillshade, whole)
                 pending.add(ex.submit(run_block, task))
                 return True
 
@@ -493,7 +500,8 @@ def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: st
                         c = _pyr.downsample_colour(cc)
                     else:
                         c = None
-                    shown = c if c is not None else colourise(h, z, ty, ramp, lo, hi, hillshade)
+                    shown = c if c is not None else colourise(h, z, ty, ramp, lo, hi, hillshade,
+                                                              wrap and zr[0] == zr[2] and zr[1] == zr[3])
                     write_tiles(stage, z, tx, ty, h, shown)
                     nxt[(tx, ty)] = (h, c)
                     done += 1

@@ -30,7 +30,7 @@ from .crs import SourceCRS
 from .grid import Grid
 from .tiles import TILE_SIZE, tile_bounds
 
-SAMPLES_VERSION = 4  # bump when a sample's content or the tile format changes
+SAMPLES_VERSION = 5  # bump when a sample's content or the tile format changes
 FRACTAL_SIZE = 1024
 FRACTAL_SEED = 1
 FRACTAL_TILE = (10, 512, 511)  # (z, x, y) the fractal covers exactly

@@ -76,3 +76,13 @@ def test_terrain_ramp_paints_sea_level_water_when_the_data_reaches_it():
     assert rgb[0, 1, 1] > rgb[0, 1, 2]  # just above: land green
     above = C.apply_ramp(np.array([[10.0]], np.float32), "terrain", 10.0, 300.0)
     np.testing.assert_allclose(above[0, 0], C.RAMPS["terrain"][0][1])  # no sea in the data
+
+
+def test_wrapped_hillshade_is_periodic():
+    from ingest.fractal import spectral_terrain
+
+    h = spectral_terrain(64, seed=2)
+    a = C.hillshade(h, 30.0, 30.0, wrap=True)
+    b = C.hillshade(np.roll(h, (17, 29), axis=(0, 1)), 30.0, 30.0, wrap=True)
+    np.testing.assert_allclose(np.roll(a, (17, 29), axis=(0, 1)), b, atol=1e-6)
+    assert not np.allclose(C.hillshade(h, 30.0, 30.0)[0], a[0])  # edges differ without wrap

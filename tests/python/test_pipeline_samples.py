@@ -62,3 +62,12 @@ def test_jacksboro_sample_matches_the_gdal_written_dem(samples, usgsdem_dir, tmp
     np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
     assert np.nanmax(np.abs(a - b)) == 0.0
     assert jacksboro_grid().elevation.shape == (344, 403)
+
+
+def test_fractal_colour_tiles_wrap(samples):
+    """The colour mosaic's opposite edges continue as its interior does (wrapped hillshade)."""
+    _, c, _ = TileSet(samples[1]["fractal"]).mosaic(12)
+    rgb = c[..., :3].astype(float)
+    inner = np.abs(np.diff(rgb, axis=1)).mean()
+    seam = np.abs(rgb[:, 0] - rgb[:, -1]).mean()
+    assert seam < 2 * inner
