@@ -36,7 +36,7 @@ import OpenImageIO as oiio
 from .errors import IngestError
 from .tiles import TILE_SIZE, decode_terrarium, tile_bounds, tile_range
 
-PNG_COMPRESSION = 2  # zlib level: 1-3 are ~4x faster than 6 and ~8 % larger on height tiles
+PNG_COMPRESSION = 1  # zlib level: 1 is ~4x faster than 6 and ~10 % larger (~3 % larger than 2)
 PNG_FILTER = 32  # libpng PNG_FILTER_UP only: half the encode time of adaptive filtering, ~1 % larger
 HEIGHT_DIR = "height"
 COLOR_DIR = "color"
