@@ -159,15 +159,23 @@ def encode_terrarium(h: np.ndarray, *, alpha: bool = True) -> np.ndarray:
     """
     h = np.asarray(h, dtype=np.float32)
     void = ~np.isfinite(h)
-    v = np.where(void, -TERRARIUM_OFFSET, h).astype(np.float64)
-    u = np.rint((v + TERRARIUM_OFFSET) * 256.0)
-    u = np.clip(u, 0, (1 << 24) - 1).astype(np.uint32)
-    out = np.empty(h.shape + (4 if alpha else 3,), dtype=np.uint8)
-    out[..., 0] = u >> 16
-    out[..., 1] = (u >> 8) & 0xFF
-    out[..., 2] = u & 0xFF
-    if alpha:
-        out[..., 3] = np.where(void, 0, 255)
+    any_void = bool(void.any())
+    v = h.astype(np.float64)
+    v += TERRARIUM_OFFSET
+    v *= 256.0
+    np.rint(v, out=v)
+    np.clip(v, 0, (1 << 24) - 1, out=v)
+    if any_void:
+        v[void] = 0.0
+    # The 24-bit integer's big-endian bytes 1..3 are exactly (R, G, B).
+    b = v.astype(">u4").view(np.uint8).reshape(h.shape + (4,))
+    if not alpha:
+        return np.ascontiguousarray(b[..., 1:])
+    out = np.empty(h.shape + (4,), dtype=np.uint8)
+    out[..., :3] = b[..., 1:]
+    out[..., 3] = 255
+    if any_void:
+        out[void, 3] = 0
     return out
 
 
