@@ -6,7 +6,9 @@ Steps (each reported through ``progress(fraction, "step: detail")``):
 2. ``plan``: WGS84 bounds (``ingest.reproject.grid_bounds_lonlat``, datum shift included), min/max
    and void count of the sources, source spacing in ground metres, the zooms (``ingest.pyramid``).
 3. ``tiles``: the max-zoom tile range is cut into aligned blocks of 2^k x 2^k tiles (k <= 2). One
-   task per block: warp each tile (``ingest.reproject.warp_tile``), colour it, write its PNGs, and
+   task per block: warp each tile (``warp_tile_approx``: team geo's exact transform on a lattice,
+   interpolated between, sampled by geo's GDAL-exact bilinear kernel; geo's ``warp_tile`` where the
+   lattice is not accurate enough), colour it, write its PNGs, and
    build the k zooms below it inside the block (NaN-aware averages). A task gets only the window
    of each source grid that its block needs, so tasks are small and independent and run on any
    ``concurrent.futures`` executor (``ingest.executor``: local processes, threads, dask). At most
