@@ -6,8 +6,8 @@ Steps (each reported through ``progress(fraction, "step: detail")``):
 2. ``plan``: WGS84 bounds (``ingest.reproject.grid_bounds_lonlat``, datum shift included), min/max
    and void count of the sources, source spacing in ground metres, the zooms (``ingest.pyramid``).
 3. ``tiles``: the max-zoom tile range is cut into aligned blocks of 2^k x 2^k tiles (k <= 2). One
-   task per block: warp each tile (``warp_tile_approx``: team geo's exact transform on a lattice,
-   interpolated between, sampled by geo's GDAL-exact bilinear kernel; geo's ``warp_tile`` where the
+   task per block: warp each tile (``ingest.reproject.warp_tile(..., approx=True)``: the exact
+   transform on a lattice, interpolated between, GDAL's bilinear kernel; exact per pixel where the
    lattice is not accurate enough), colour it, write its PNGs, and
    build the k zooms below it inside the block (NaN-aware averages). A task gets only the window
    of each source grid that its block needs, so tasks are small and independent and run on any
@@ -34,7 +34,7 @@ from . import pyramid as _pyr
 from .errors import IngestError
 from .executor import max_in_flight, open_executor
 from .grid import Grid
-from .tiles import (TILE_SIZE, encode_terrarium, lonlat_to_mercator, mercator_to_lonlat, tile_bounds,
+from .tiles import (TILE_SIZE, encode_terrarium, mercator_to_lonlat, tile_bounds,
                     tile_range, tile_resolution)
 from .tileset import COLOR_DIR, HEIGHT_DIR, make_tilejson, staging, write_json, write_tile
 
@@ -83,92 +83,12 @@ class BlockResult:
     tiles_written: int
 
 
-APPROX_STEP = 16  # pixels between exactly transformed lattice nodes (0: transform every pixel)
-APPROX_MAX_ERROR = 0.002  # source pixels: a tile whose lattice misses by more is warped exactly
-
-
-def _interp_weights(size: int, nodes: int) -> tuple[np.ndarray, np.ndarray]:
-    """(k, f): pixel centre i (0..size-1) lies between lattice nodes k and k + 1 at fraction f,
-    for nodes spanning the pixel centres 0.5 .. size - 0.5."""
-    t = np.arange(size) * ((nodes - 1) / (size - 1))
-    k = np.minimum(np.floor(t).astype(np.intp), nodes - 2)
-    return k, t - k
-
-
-def _interp2(v: np.ndarray, k: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """Separable linear interpolation of a (nodes, nodes) lattice to (len(k), len(k)).
-
-    Plain element-wise numpy on purpose: BLAS matrix products would start (and spin) a thread
-    pool in every worker process for a few thousand multiply-adds.
-    """
-    cols = v[:, k] * (1.0 - f) + v[:, k + 1] * f  # (nodes, size)
-    return cols[k, :] * (1.0 - f)[:, None] + cols[k + 1, :] * f[:, None]
-
-
-def warp_tile_approx(grids: list[Grid], z: int, x: int, y: int, size: int = TILE_SIZE,
-                     step: int = APPROX_STEP, max_error: float = APPROX_MAX_ERROR) -> np.ndarray:
-    """``ingest.reproject.warp_tile`` with GDAL's approximate-transformer strategy.
-
-    The WGS84 -> source transform (team geo's ``lonlat_to_source``, datum shift included) runs
-    exactly on a lattice every ``step`` pixels; source coordinates in between are interpolated
-    (bilinear in the lattice; separable, so two small matrix products) and sampled with geo's
-    ``sample_bilinear`` (the same GDAL kernel ``warp_tile`` uses). Before use the lattice is checked
-    at the centres of its cells against the exact transform; a grid whose interpolation misses by
-    more than ``max_error`` source pixels there (GDAL allows 0.125) is warped exactly instead.
-    Mosaics like ``warp_tile``: each pixel takes the first grid that gives it a valid height.
-    """
-    from .reproject import grid_bounds_lonlat, lonlat_to_source, sample_bilinear, warp_tile
-
-    b = tile_bounds(z, x, y)
-    res = (b.xmax - b.xmin) / size
-    out: np.ndarray | None = None
-    nodes = size // step + 1 if step else 0
-    if nodes >= 2:
-        u = 0.5 + np.arange(nodes) * ((size - 1) / (nodes - 1))  # node positions in pixels
-        lon, lat = mercator_to_lonlat((b.xmin + u * res)[None, :], (b.ymax - u * res)[:, None])
-        lon, lat = np.broadcast_arrays(lon, lat)
-        um = 0.5 + (np.arange(nodes - 1) + 0.5) * ((size - 1) / (nodes - 1))  # cell centres
-        clon, clat = mercator_to_lonlat((b.xmin + um * res)[None, :], (b.ymax - um * res)[:, None])
-        clon, clat = np.broadcast_arrays(clon, clat)
-        k, f = _interp_weights(size, nodes)
-        km, fm = _interp_weights(2 * nodes - 1, nodes)
-        km, fm = km[1::2], fm[1::2]  # the cell centres
-    for grid in grids:
-        w, s_, e, n = grid_bounds_lonlat(grid, densify=16)
-        (gx0, gx1), (gy0, gy1) = lonlat_to_mercator([w, e], [s_, n])
-        pad = 2 * res
-        if gx1 < b.xmin - pad or gx0 > b.xmax + pad or gy1 < b.ymin - pad or gy0 > b.ymax + pad:
-            continue
-        h = None
-        if nodes >= 2:
-            with np.errstate(all="ignore"):
-                sx, sy = lonlat_to_source(grid.crs, lon, lat)
-                ex, ey = lonlat_to_source(grid.crs, clon, clat)
-            if np.isfinite(sx).all() and np.isfinite(sy).all() and np.isfinite(ex).all() and np.isfinite(ey).all():
-                gt = grid.geotransform
-                err = max(float(np.abs(_interp2(sx, km, fm) - ex).max() / abs(gt[1])),
-                          float(np.abs(_interp2(sy, km, fm) - ey).max() / abs(gt[5])))
-                if err <= max_error:
-                    h = sample_bilinear(grid, _interp2(sx, k, f), _interp2(sy, k, f))
-        if h is None:
-            h = warp_tile([grid], z, x, y, size=size)
-        h = np.asarray(h, dtype=np.float32)
-        if out is None:
-            out = h
-        else:
-            hole = np.isnan(out)
-            if not hole.any():
-                break
-            out[hole] = h[hole]
-    if out is None:
-        out = np.full((size, size), np.nan, dtype=np.float32)
-    return out
-
-
 def _warp(grids: list[Grid], z: int, x: int, y: int) -> np.ndarray:
     if not grids:
         return np.full((TILE_SIZE, TILE_SIZE), np.nan, np.float32)
-    return warp_tile_approx(grids, z, x, y)
+    from .reproject import warp_tile  # team geo
+
+    return warp_tile(grids, z, x, y, approx=True)
 
 
 def _ground_dx(z: int, ty0: int, rows: int) -> np.ndarray:

@@ -56,7 +56,7 @@ WEB_MERCATOR_HALF = math.pi * WEB_MERCATOR_RADIUS
 
 __all__ = [
     "frame_of", "source_to_lonlat", "lonlat_to_source", "grid_bounds_lonlat", "sample_bilinear",
-    "tile_bounds_mercator", "tile_lonlat", "warp_tile", "WEB_MERCATOR_RADIUS",
+    "tile_bounds_mercator", "tile_lonlat", "warp_tile", "WEB_MERCATOR_RADIUS", "APPROX_STEP", "APPROX_TOLERANCE",
 ]
 
 
@@ -227,26 +227,50 @@ def _lonlat_to_mercator_bounds(b: tuple[float, float, float, float]) -> tuple[fl
             math.radians(e) * r, r * math.log(math.tan(math.pi / 4 + math.radians(n) / 2)))
 
 
-def warp_tile(grids: Sequence[Grid], z: int, x: int, y: int, size: int = 256) -> np.ndarray:
+APPROX_STEP = 16
+"""Pixels between exactly transformed lattice nodes in ``warp_tile(..., approx=True)``."""
+APPROX_TOLERANCE = 0.002
+"""Source pixels: the most the approximate lattice may miss the exact transform by (GDAL: 0.125)."""
+
+
+def warp_tile(grids: Sequence[Grid], z: int, x: int, y: int, size: int = 256, *, approx: bool = False,
+              tolerance: float = APPROX_TOLERANCE, step: int = APPROX_STEP) -> np.ndarray:
     """Tile (z, x, y) in Web Mercator: float32 (size, size) metres, NaN void, row 0 north.
 
     Several grids (adjacent quads) mosaic: each pixel takes the first grid, in list order, that
     gives it a valid height. Grids whose extent misses the tile are not sampled.
+
+    approx: GDAL's approximate-transformer strategy, in the same C++ pass: the exact WGS84 ->
+    source transform (datum shift included) on a lattice of nodes every ``step`` pixels, source
+    coordinates bilinear between them, sampled by the same GDAL kernel (containing-pixel void
+    rule included). The lattice is checked first at the centre of each of its cells against the
+    exact transform; for a grid where it misses by more than ``tolerance`` source pixels (or meets
+    a non-finite point) that grid is warped exactly, per pixel.
     """
+    return _warp_tile(grids, z, x, y, size, approx, tolerance, step)[0]
+
+
+def _warp_tile(grids, z, x, y, size, approx, tolerance, step) -> tuple[np.ndarray, list[bool]]:
+    """``warp_tile`` and, per grid sampled, whether its approximate lattice was used."""
     if isinstance(grids, Grid):
         grids = [grids]
     if size < 1:
         raise ValueError(f"tile size must be >= 1, got {size}")
+    if approx and (step < 1 or not tolerance > 0):
+        raise ValueError(f"approx warp needs step >= 1 and tolerance > 0, got step={step}, tolerance={tolerance}")
     xmin, ymin, xmax, ymax = tile_bounds_mercator(z, x, y)
     res = (xmax - xmin) / size
     out: np.ndarray | None = None
+    used: list[bool] = []
     for grid in grids:
         gxmin, gymin, gxmax, gymax = _lonlat_to_mercator_bounds(grid_bounds_lonlat(grid, densify=16))
         pad = 2 * res
         if gxmax < xmin - pad or gxmin > xmax + pad or gymax < ymin - pad or gymin > ymax + pad:
             continue
-        h = _geo.warp_mercator(frame_of(grid.crs), _elevation(grid), _north_up_geotransform(grid),
-                               xmin, ymax, res, size, size)
+        h, lattice = _geo.warp_mercator_lattice(frame_of(grid.crs), _elevation(grid), _north_up_geotransform(grid),
+                                                xmin, ymax, res, size, size, approx_step=step if approx else 0,
+                                                max_error=float(tolerance))
+        used.append(bool(lattice))
         if out is None:
             out = h
         else:
@@ -256,4 +280,4 @@ def warp_tile(grids: Sequence[Grid], z: int, x: int, y: int, size: int = 256) ->
             out[hole] = h[hole]
     if out is None:
         out = np.full((size, size), np.nan, dtype=np.float32)
-    return out
+    return out, used

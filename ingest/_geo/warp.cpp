@@ -325,36 +325,136 @@ class ShiftField {
   std::vector<double> dlon_, dlat_;
 };
 
+// GDAL's approximate-transformer idea for one image: the exact WGS84 -> source transform on a
+// lattice of nodes every `step` pixels (the first and last pixel centres are nodes), source
+// coordinates bilinear in between. Checked before use: at the centre of every lattice cell the
+// interpolation must land within `max_error` source pixels of the exact transform (GDAL allows
+// 0.125); otherwise (or where any node is not finite) it refuses and the caller warps exactly.
+class Lattice {
+ public:
+  // lons / lats: the pixel centres' longitudes (width) and latitudes (height), degrees.
+  bool build(const Frame& frame, const std::vector<double>& lons, const std::vector<double>& lats, size_t step,
+             double px_x, double px_y, double max_error) {
+    const size_t w = lons.size(), h = lats.size();
+    if (step == 0 || w < 2 || h < 2) return false;
+    nx_ = std::max<size_t>(2, (w - 1 + step - 1) / step + 1);
+    ny_ = std::max<size_t>(2, (h - 1 + step - 1) / step + 1);
+    // Node c sits at pixel-centre index c * (w - 1) / (nx - 1) (fractional): its lon is linear in
+    // Mercator x, i.e. in the index; its lat comes from the Mercator y of that index.
+    auto at_index = [](const std::vector<double>& v, double t) {
+      const size_t k = std::min(static_cast<size_t>(t), v.size() - 2);
+      return v[k] + (t - k) * (v[k + 1] - v[k]);
+    };
+    sx_.resize(nx_ * ny_);
+    sy_.resize(nx_ * ny_);
+    fx_ = (nx_ - 1) / static_cast<double>(w - 1);
+    fy_ = (ny_ - 1) / static_cast<double>(h - 1);
+    std::vector<double> nlon(2 * nx_ - 1), nlat(2 * ny_ - 1);  // nodes and cell centres
+    for (size_t c = 0; c < nlon.size(); ++c) nlon[c] = at_index(lons, 0.5 * c / fx_);
+    for (size_t r = 0; r < nlat.size(); ++r) nlat[r] = mercator_lat(lats, 0.5 * r / fy_);
+    for (size_t r = 0; r < ny_; ++r)
+      for (size_t c = 0; c < nx_; ++c) {
+        double x, y;
+        frame.from_wgs84(nlon[2 * c], nlat[2 * r], x, y);
+        if (!std::isfinite(x) || !std::isfinite(y)) return false;
+        sx_[r * nx_ + c] = x;
+        sy_[r * nx_ + c] = y;
+      }
+    for (size_t r = 0; r + 1 < ny_; ++r)
+      for (size_t c = 0; c + 1 < nx_; ++c) {
+        double x, y;
+        frame.from_wgs84(nlon[2 * c + 1], nlat[2 * r + 1], x, y);
+        const size_t i = r * nx_ + c;
+        const double ix = 0.25 * (sx_[i] + sx_[i + 1] + sx_[i + nx_] + sx_[i + nx_ + 1]);
+        const double iy = 0.25 * (sy_[i] + sy_[i + 1] + sy_[i + nx_] + sy_[i + nx_ + 1]);
+        if (!(std::abs(ix - x) <= max_error * px_x && std::abs(iy - y) <= max_error * px_y)) return false;
+      }
+    return true;
+  }
+
+  // Lattice row and weight for image row i (likewise columns).
+  void row(size_t i, size_t& r, double& w) const { cell(i * fy_, ny_, r, w); }
+  void col(size_t j, size_t& c, double& w) const { cell(j * fx_, nx_, c, w); }
+
+  void at(size_t r, double wy, size_t c, double wx, double& x, double& y) const {
+    const size_t i = r * nx_ + c;
+    x = lerp2(sx_, i, wx, wy);
+    y = lerp2(sy_, i, wx, wy);
+  }
+
+ private:
+  // Latitude of fractional row index t: Mercator y is linear in the index, latitude is not.
+  static double mercator_lat(const std::vector<double>& lats, double t) {
+    const size_t k = std::min(static_cast<size_t>(t), lats.size() - 2);
+    const double y0 = std::asinh(std::tan(lats[k] * kDeg)), y1 = std::asinh(std::tan(lats[k + 1] * kDeg));
+    return std::atan(std::sinh(y0 + (t - k) * (y1 - y0))) / kDeg;
+  }
+  static void cell(double t, size_t n, size_t& k, double& w) {
+    k = std::min(static_cast<size_t>(t), n - 2);
+    w = t - k;
+  }
+  double lerp2(const std::vector<double>& v, size_t i, double wx, double wy) const {
+    const double top = v[i] + wx * (v[i + 1] - v[i]);
+    const double bot = v[i + nx_] + wx * (v[i + nx_ + 1] - v[i + nx_]);
+    return top + wy * (bot - top);
+  }
+
+  size_t nx_ = 0, ny_ = 0;
+  double fx_ = 0, fy_ = 0;
+  std::vector<double> sx_, sy_;
+};
+
 // Fills a (height, width) float32 image whose pixel (i, j) has its centre at Web Mercator
 // (mx0 + (j + 0.5) res, my0 - (i + 0.5) res) metres: each sampled from the grid through frame.
 // exact_shift=false (the default) interpolates the datum shift from a ShiftField (error < 2e-5 m);
-// true runs the exact geocentric shift per pixel.
-OutImage warp_mercator(const Frame& frame, Elevation elev, std::array<double, 6> gt, double mx0, double my0,
-                       double res, size_t width, size_t height, bool exact_shift) {
+// true runs the exact geocentric shift per pixel. approx_step > 0 first tries a Lattice of exact
+// transforms every approx_step pixels checked to max_error source pixels (the per-pixel path when
+// the check fails). Returns the image and whether the lattice was used.
+std::pair<OutImage, bool> warp_mercator_impl(const Frame& frame, Elevation elev, std::array<double, 6> gt,
+                                             double mx0, double my0, double res, size_t width, size_t height,
+                                             bool exact_shift, size_t approx_step, double max_error) {
   const Sampler s = make_sampler(elev, gt);
   const size_t n = width * height;
   float* out = new float[n > 0 ? n : 1];
   nb::capsule owner(out, [](void* p) noexcept { delete[] static_cast<float*>(p); });
+  bool used = false;
   {
     nb::gil_scoped_release release;
     std::vector<double> lons(width), lats(height);
     for (size_t j = 0; j < width; ++j) lons[j] = (mx0 + (j + 0.5) * res) / kWgs84A / kDeg;
     for (size_t i = 0; i < height; ++i) lats[i] = std::atan(std::sinh((my0 - (i + 0.5) * res) / kWgs84A)) / kDeg;
+    Lattice lattice;
+    used = approx_step > 0 && lattice.build(frame, lons, lats, approx_step, std::abs(gt[1]), std::abs(gt[5]),
+                                            max_error);
     std::unique_ptr<ShiftField> field;
-    if (frame.shifts() && !exact_shift && width > 0 && height > 0 &&
+    if (!used && frame.shifts() && !exact_shift && width > 0 && height > 0 &&
         ShiftField::nodes(lons.front(), lons.back(), lats.back(), lats.front()) * 4 <= n)
       // (a lattice with more than a quarter as many nodes as pixels saves nothing: low zooms
       // shift each pixel exactly)
       field = std::make_unique<ShiftField>(frame, lons.front(), lons.back(), lats.back(), lats.front());
     std::vector<long> cols(width);
     std::vector<double> wxs(width);
+    std::vector<size_t> lcols(used ? width : 0);
     if (field)
       for (size_t j = 0; j < width; ++j) field->col(lons[j], cols[j], wxs[j]);
+    if (used)
+      for (size_t j = 0; j < width; ++j) lattice.col(j, lcols[j], wxs[j]);
     parallel_for(
         height,
         [&](size_t b, size_t e) {
           for (size_t i = b; i < e; ++i) {
             const double lat = lats[i];
+            if (used) {
+              size_t r;
+              double wy;
+              lattice.row(i, r, wy);
+              for (size_t j = 0; j < width; ++j) {
+                double x, y;
+                lattice.at(r, wy, lcols[j], wxs[j], x, y);
+                out[i * width + j] = static_cast<float>(s(x, y));
+              }
+              continue;
+            }
             long r = 0;
             double wy = 0;
             if (field) field->row(lat, r, wy);
@@ -373,7 +473,14 @@ OutImage warp_mercator(const Frame& frame, Elevation elev, std::array<double, 6>
         },
         16);
   }
-  return OutImage(out, {height, width}, owner);
+  return {OutImage(out, {height, width}, owner), used};
+}
+
+OutImage warp_mercator(const Frame& frame, Elevation elev, std::array<double, 6> gt, double mx0, double my0,
+                       double res, size_t width, size_t height, bool exact_shift, size_t approx_step,
+                       double max_error) {
+  return warp_mercator_impl(frame, elev, gt, mx0, my0, res, width, height, exact_shift, approx_step, max_error)
+      .first;
 }
 
 }  // namespace
@@ -396,10 +503,16 @@ void register_warp(nb::module_& m) {
   m.def("sample_bilinear", &sample_bilinear, "elevation"_a, "geotransform"_a, "x"_a, "y"_a,
         "Bilinear heights (float32, NaN void) at source coordinates, GDAL's warper kernel and edge rules.");
   m.def("warp_mercator", &warp_mercator, "frame"_a, "elevation"_a, "geotransform"_a, "mx0"_a, "my0"_a, "res"_a,
-        "width"_a, "height"_a, "exact_shift"_a = false,
+        "width"_a, "height"_a, "exact_shift"_a = false, "approx_step"_a = 0, "max_error"_a = 0.002,
         "Sample the grid at the pixel centres of a north-up Web Mercator image whose north-west corner is\n"
         "(mx0, my0) metres with res metres per pixel: float32 (height, width), NaN void. The datum shift is\n"
-        "interpolated from an exact lattice every 0.05 degrees (< 2e-5 m); exact_shift=True computes it per pixel.");
+        "interpolated from an exact lattice every 0.05 degrees (< 2e-5 m); exact_shift=True computes it per pixel.\n"
+        "approx_step > 0: GDAL's approximate transformer -- the exact transform every approx_step pixels, bilinear\n"
+        "between, used only if it is within max_error source pixels of exact at every lattice cell centre.");
+  m.def("warp_mercator_lattice", &warp_mercator_impl, "frame"_a, "elevation"_a, "geotransform"_a, "mx0"_a,
+        "my0"_a, "res"_a, "width"_a, "height"_a, "exact_shift"_a = false, "approx_step"_a = 16,
+        "max_error"_a = 0.002,
+        "warp_mercator, returning (image, lattice_used): whether the approximate lattice passed its check.");
 }
 
 }  // namespace geo

@@ -187,29 +187,6 @@ def test_tasks_get_only_the_source_window_they_need(usgsdem_dir):
     assert far is None or far.elevation.size < 0.2 * g.elevation.size
 
 
-@pytest.mark.parametrize("which,lon,lat,zooms", [
-    ("sfnorth", -122.45, 37.78, (10, 12, 13, 15)),
-    ("jacksboro", -84.2, 36.6, (5, 8, 11)),
-])
-def test_approximate_warp_equals_exact_warp(usgsdem_dir, which, lon, lat, zooms):
-    """The lattice-interpolated transform (GDAL's approximate-transformer idea) gives geo's exact
-    warp_tile to well under the Terrarium step where it is used, and the same void mask."""
-    from ingest.pipeline import warp_tile_approx
-    from ingest.reproject import warp_tile
-    from ingest.tiles import tile_for_lonlat
-    from ingest.usgsdem import read
-
-    g = read(usgsdem_dir / "San_Fran_North.dem").to_grid() if which == "sfnorth" else jacksboro_grid()
-    for z in zooms:
-        t = tile_for_lonlat(lon, lat, z)
-        exact = warp_tile([g], *t)
-        approx = warp_tile_approx([g], *t)
-        np.testing.assert_array_equal(np.isnan(exact), np.isnan(approx))
-        if np.isfinite(exact).any():
-            # 0.002 source pixels of position error on slopes of up to ~45 degrees (30 m posts).
-            assert np.nanmax(np.abs(exact - approx)) < 0.1, z
-
-
 def test_tiles_with_voids_are_rgba_and_full_tiles_rgb(jacksboro_set):
     out, _ = jacksboro_set
     ts = TileSet(out)

@@ -306,3 +306,45 @@ def test_grid_ending_on_the_antimeridian_keeps_its_own_bounds():
     g = Grid(np.ones((10, 10), np.float32), (179.0, 0.1, 0.0, 60.0, 0.0, -0.1),
              SourceCRS("geographic", datum="WGS84", units="degree"))
     assert rp.grid_bounds_lonlat(g) == pytest.approx((179.0, 59.0, 180.0, 60.0))
+
+
+@pytest.mark.parametrize("which,lon,lat,zooms", [
+    ("sfnorth", -122.45, 37.78, (10, 12, 13, 15)),
+    ("jacksboro", -84.2, 36.6, (5, 8, 11)),
+])
+def test_approximate_warp_equals_exact_warp_and_keeps_the_void_mask(usgsdem_dir, which, lon, lat, zooms):
+    """warp_tile(approx=True) (exact transform on a 16-pixel lattice, bilinear between) gives the
+    exact warp to well under the Terrarium step, with the same voids (GDAL's containing-pixel
+    rule), and really uses the lattice at the max zooms (else this would test the fallback)."""
+    from ingest.samples import jacksboro_grid
+    from ingest.usgsdem import read
+
+    g = read(usgsdem_dir / "San_Fran_North.dem").to_grid() if which == "sfnorth" else jacksboro_grid()
+    for z in zooms:
+        x, y = _tile_containing(lon, lat, z)
+        exact = rp.warp_tile([g], z, x, y)
+        approx, used = rp._warp_tile([g], z, x, y, 256, True, rp.APPROX_TOLERANCE, rp.APPROX_STEP)
+        if z == zooms[-1]:
+            assert used == [True], z
+        np.testing.assert_array_equal(np.isnan(exact), np.isnan(approx))
+        assert np.isfinite(exact).any()
+        # 0.002 source pixels of position error on slopes of up to ~45 degrees (30 m posts).
+        assert np.nanmax(np.abs(exact - approx)) < 0.1, z
+
+
+def test_approximate_warp_falls_back_to_exact_where_the_lattice_misses(usgsdem_dir):
+    """A tolerance no lattice can meet: the check refuses it and the tile is the exact warp, bit
+    for bit; a lattice that passes differs from exact (so the fallback is really taken)."""
+    from ingest.usgsdem import read
+
+    g = read(usgsdem_dir / "San_Fran_North.dem").to_grid()
+    z = 13
+    x, y = _tile_containing(-122.45, 37.78, z)
+    exact = rp.warp_tile([g], z, x, y)
+    strict, used = rp._warp_tile([g], z, x, y, 256, True, 1e-12, 16)
+    assert used == [False]
+    np.testing.assert_array_equal(strict, exact)
+    loose, used = rp._warp_tile([g], z, x, y, 256, True, 0.002, 16)
+    assert used == [True] and not np.array_equal(loose, exact)
+    with pytest.raises(ValueError, match="step"):
+        rp.warp_tile([g], z, x, y, approx=True, step=0)
