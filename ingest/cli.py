@@ -137,12 +137,46 @@ def header_of(path: Path) -> dict:
     if kind == "usgsdem":
         from .usgsdem import header_dict, read
 
-        return {"format": "usgsdem", **header_dict(read(path))}
+        try:
+            return {"format": "usgsdem", **header_dict(read(path))}
+        except IngestError as exc:  # damaged or missing profiles: the A record may still be good
+            return _usgsdem_header_only(path, exc)
     grid = open_grid(path)
     c = grid.crs
     return {"format": kind, **grid.header, "rows": grid.shape[0], "cols": grid.shape[1],
             "geotransform": list(grid.geotransform), "pixel_is_point": grid.pixel_is_point,
             "crs": {"system": c.system, "zone": c.zone, "datum": c.datum, "units": c.units, "epsg": c.epsg}}
+
+
+def _usgsdem_header_only(path: Path, data_error: IngestError) -> dict:
+    """The A record of a USGS DEM whose profiles cannot be read (``usgsdem.read_header``), with a
+    ``note`` naming why the data could not be read. Raises ``data_error`` (one line, exit 2) when
+    even the A record is bad."""
+    from dataclasses import asdict
+
+    from . import usgsdem as U
+
+    try:
+        hdr = U.read_header(path)
+    except IngestError:
+        raise data_error from None
+    h = asdict(hdr)
+    h["corners"] = [list(c) for c in hdr.corners]
+    h["projection_params"] = list(hdr.projection_params)
+    h["resolution"] = list(hdr.resolution)
+    h["planimetric_system_name"] = U.PLANIMETRIC.get(hdr.planimetric_system, "unknown")
+    h["ground_units_name"] = U.GROUND_UNITS.get(hdr.ground_units, "unknown")
+    h["elevation_units_name"] = U.ELEVATION_UNITS.get(hdr.elevation_units, "metre")
+    h["vertical_datum_name"] = U.VERTICAL_DATUMS.get(hdr.vertical_datum or 0)
+    try:  # the reader's own datum / EPSG rules (as header_dict uses them)
+        crs, epsg = U._source_crs(hdr)
+        h["horizontal_datum_name"], h["epsg"] = crs.datum, epsg
+    except IngestError as exc:
+        h["horizontal_datum_name"], h["epsg"] = None, None
+        h["crs_error"] = str(exc)
+    h["format"] = "usgsdem"
+    h["note"] = f"header only: the elevation data could not be read ({data_error})"
+    return {"format": "usgsdem", **h}
 
 
 def _jsonable(v):

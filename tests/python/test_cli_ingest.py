@@ -98,3 +98,42 @@ def test_ingest_heightmap_image_with_extent(tmp_path):
     assert np.nanmax(h) <= 3000.01 and np.nanmin(h) >= -0.01
     r = heightcast("ingest", str(tmp_path / "h.png"), "--out", str(tmp_path / "img2"))
     assert r.returncode == 2 and "extent" in r.stderr
+
+
+def test_info_on_damaged_profiles_prints_the_a_record_with_a_note(usgsdem_dir, tmp_path):
+    """Profiles damaged, A record intact: ``info`` falls back to the header alone (exit 0, a note
+    naming the data error); every A-record field equals the intact file's. A bad A record: exit 2
+    with one line."""
+    from ingest.usgsdem import DemFormatError, header_dict, read
+
+    src = usgsdem_dir / "San_Fran_North.dem"
+    data = bytearray(src.read_bytes())
+    data[1024 + 300:1024 + 306] = b"  X?Y!"  # inside profile 1's elevations
+    bad = tmp_path / "damaged.dem"
+    bad.write_bytes(bytes(data))
+    try:
+        read(bad)
+        raise AssertionError("the damaged file should not read")
+    except DemFormatError:
+        pass
+    r = heightcast("info", str(bad))
+    assert r.returncode == 0, r.stderr
+    h = json.loads(r.stdout)
+    assert "could not be read" in h["note"] and "damaged.dem" in h["note"]
+    full = json.loads(json.dumps(header_dict(read(src)), default=str))
+    for key in ("name", "zone", "planimetric_system", "projection_params", "corners", "resolution",
+                "profile_count", "elevation_min", "elevation_max", "horizontal_datum", "horizontal_datum_name",
+                "epsg", "vertical_datum_name", "ground_units_name", "data_start", "layout"):
+        assert h[key] == full[key], key
+    # the real truncated FEMA file: GDAL refuses it, its header is still there
+    r = heightcast("info", str(usgsdem_dir / "fema06-140cm_2995441b_truncated.dem"))
+    assert r.returncode == 0, r.stderr
+    h = json.loads(r.stdout)
+    assert h["name"] == "u299544_1_a" and h["zone"] == 15 and "file ends inside profile 1" in h["note"]
+    # an A record cut short: nothing to print
+    short = tmp_path / "short.dem"
+    short.write_bytes(src.read_bytes()[:300])
+    r = heightcast("info", str(short))
+    assert r.returncode == 2 and r.stdout == ""
+    err = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(err) == 1 and "short.dem" in err[0] and "Traceback" not in r.stderr, r.stderr
