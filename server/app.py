@@ -95,7 +95,9 @@ class ServerState:
         self.tiles = TileCache(settings.tile_cache_bytes)
         self.folders: dict[str, Path] = {}  # published dataset id -> folder (a cache of the catalogue)
         self.event_streams = 0
-        self.prober = Prober(max_bytes=settings.worker_max_rss_bytes)
+        self.prober = Prober(max_bytes=settings.worker_max_rss_bytes,
+                             max_ratio=settings.max_decompression_ratio,
+                             floor_bytes=settings.decompression_floor_bytes)
         self.supervisor = Supervisor(
             self.catalogue, self.data_dir, workers=settings.workers,
             job_timeout_s=settings.job_timeout_s, max_rss_bytes=settings.worker_max_rss_bytes,

@@ -51,6 +51,9 @@ class Settings:
     job_timeout_s: an ingest job running longer is killed and failed.
     worker_max_rss_bytes: a worker whose resident memory passes this is killed and its job failed
         (the backstop behind the readers' own bounds on declared raster size and decompression).
+    max_decompression_ratio / decompression_floor_bytes: a compressed raster upload (TIFF, PNG, EXR)
+        whose header declares more than ``decompression_floor_bytes`` of samples may declare at most
+        ``max_decompression_ratio`` times its file size (422 otherwise, before any pixel is decoded).
     max_attempts: how many times a job interrupted by a server restart is started before it fails.
     write_burst / write_rate: token bucket per client address for POST/DELETE (429 when empty).
     samples: on first start with an empty data folder, ingest the sample datasets in a worker.
@@ -70,6 +73,8 @@ class Settings:
     max_upload_bytes: int = 2 * GIB
     job_timeout_s: float = 900.0
     worker_max_rss_bytes: int = 8 * GIB
+    max_decompression_ratio: float = 100.0
+    decompression_floor_bytes: int = 64 << 20
     max_attempts: int = 2
     write_burst: int = 60
     write_rate: float = 2.0
@@ -90,6 +95,8 @@ class Settings:
             max_upload_bytes=int(_env_float("HEIGHTCAST_MAX_UPLOAD_BYTES", 2 * GIB)),
             job_timeout_s=_env_float("HEIGHTCAST_JOB_TIMEOUT_S", 900.0),
             worker_max_rss_bytes=int(_env_float("HEIGHTCAST_WORKER_MAX_RSS_BYTES", 8 * GIB)),
+            max_decompression_ratio=_env_float("HEIGHTCAST_MAX_DECOMPRESSION_RATIO", 100.0),
+            decompression_floor_bytes=int(_env_float("HEIGHTCAST_DECOMPRESSION_FLOOR_BYTES", 64 << 20)),
             max_attempts=int(_env_float("HEIGHTCAST_MAX_ATTEMPTS", 2)),
             write_burst=int(_env_float("HEIGHTCAST_WRITE_BURST", 60)),
             write_rate=_env_float("HEIGHTCAST_WRITE_RATE", 2.0),

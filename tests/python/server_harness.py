@@ -178,3 +178,39 @@ def write_png(path: Path, pixels: np.ndarray) -> None:
     out.open(str(path), oiio.ImageSpec(w, h, c, oiio.UINT8))
     out.write_image(np.ascontiguousarray(pixels))
     out.close()
+
+
+def bomb_geotiff(path: Path, side: int = 16384, tile: int = 1024) -> Path:
+    """A deflate GeoTIFF (UTM 10N) declaring side x side float32 zeros: ~1000:1, a decompression bomb.
+
+    Written from one pre-compressed tile repeated (tifffile takes encoded tiles), so making a 1 GiB
+    raster costs a few milliseconds and about a megabyte.
+    """
+    import zlib
+
+    import tifffile
+
+    encoded = zlib.compress(bytes(tile * tile * 4), 9)
+    geokeys = [1, 1, 0, 3, 1024, 0, 1, 1, 1025, 0, 1, 1, 3072, 0, 1, 32610]
+    tifffile.imwrite(path, data=(encoded for _ in range((side // tile) ** 2)), shape=(side, side),
+                     dtype="float32", tile=(tile, tile), compression="zlib", photometric="minisblack",
+                     extratags=[(33550, "d", 3, (1.0, 1.0, 0.0), True),
+                                (33922, "d", 6, (0.0, 0.0, 0.0, 500000.0, 4200000.0, 0.0), True),
+                                (34735, "H", len(geokeys), geokeys, True)])
+    return path
+
+
+def bomb_png(path: Path, side: int = 8192) -> Path:
+    """A 16-bit grey PNG of side x side zeros, its IDAT one zlib stream (~1000:1), written by hand."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    row = bytes(1 + 2 * side)  # filter byte 0, then the samples
+    z = zlib.compressobj(1)
+    idat = b"".join(z.compress(row) for _ in range(side)) + z.flush()
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", side, side, 16, 0, 0, 0, 0))
+                     + chunk(b"IDAT", idat) + chunk(b"IEND", b""))
+    return path

@@ -21,7 +21,7 @@ import pytest
 
 from conftest import require
 from server.catalogue import Catalogue
-from server_harness import ServerProcess, decode_png, terrarium_decode
+from server_harness import ServerProcess, bomb_geotiff, bomb_png, decode_png, terrarium_decode
 
 NAD27 = "+ellps=clrk66 +towgs84=-8,160,176"
 DATUMS = {"North_American_Datum_1927": NAD27, "North_American_Datum_1983": "+ellps=GRS80 +towgs84=0,0,0",
@@ -170,6 +170,27 @@ def test_unreadable_dem_is_422_with_the_readers_message(srv, usgsdem_dir, tmp_pa
         detail = r.json()["detail"]
         assert expect in detail and "byte" in detail and str(tmp_path) not in detail, detail
         assert c.get("/api/datasets").status_code == 200
+
+
+@pytest.mark.parametrize("kind", ["geotiff", "png"])
+def test_decompression_bomb_is_refused_before_its_pixels_are_decoded(srv, tmp_path, kind):
+    """A ~1 MB deflate GeoTIFF declaring 1 GiB of float32 (or a 128 KB PNG declaring 128 MiB): 422 at
+    once, naming the ratio; before this bound the probe decoded it (~10 s, 2 GB) and accepted it."""
+    if kind == "geotiff":
+        path, params = bomb_geotiff(tmp_path / "bomb.tif"), {}
+    else:
+        path, params = bomb_png(tmp_path / "bomb.png"), {"extent": "0,0,1000,1000"}
+    with srv.client() as c:
+        t0 = time.monotonic()
+        r = c.post("/api/datasets", params={"filename": path.name, **params}, content=path.read_bytes(),
+                   headers={**srv.auth, "Content-Type": "application/octet-stream"})
+        elapsed = time.monotonic() - t0
+        assert r.status_code == 422, r.text
+        detail = r.json()["detail"]
+        assert "decompression bomb" in detail and ":1 compression" in detail and str(path.stat().st_size) in detail
+        assert elapsed < 5.0, f"refusing took {elapsed:.1f} s: the pixels were decoded"
+        assert c.get("/api/datasets").status_code == 200
+    assert not list((srv.data_dir / "uploads").glob(f"*{path.suffix}"))
 
 
 def test_filename_is_text_only(srv, usgsdem_dir):

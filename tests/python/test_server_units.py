@@ -186,3 +186,24 @@ def test_tilejson_urls_point_at_this_server():
 def test_if_none_match_parsing():
     assert _matches('"a", W/"b"', '"b"') and _matches("*", '"x"')
     assert not _matches('"a"', '"b"') and not _matches(None, '"b"')
+
+
+def test_decompression_bound_refuses_high_ratios_only_above_the_floor(tmp_path):
+    import numpy as np
+    import tifffile
+
+    from server.probe import check_decompression
+    from server_harness import bomb_geotiff
+
+    bomb = bomb_geotiff(tmp_path / "bomb.tif", side=4096, tile=1024)  # 64 MiB declared, ~1000:1
+    assert check_decompression(str(bomb)) is None  # at the floor: any ratio
+    msg = check_decompression(str(bomb), floor_bytes=1 << 20)
+    assert msg and "4096 x 4096 x 1 float" in msg and "(67108864 bytes)" in msg and "100:1 (a" in msg
+    noisy = tmp_path / "noisy.tif"  # real-looking data compresses ~1:1
+    tifffile.imwrite(noisy, np.random.default_rng(1).normal(500, 50, (512, 512)).astype(np.float32),
+                     compression="zlib")
+    assert check_decompression(str(noisy), floor_bytes=0) is None
+    assert check_decompression(str(noisy), floor_bytes=0, max_ratio=0.5) is not None
+    not_an_image = tmp_path / "x.tif"
+    not_an_image.write_bytes(b"II*\x00garbage")
+    assert check_decompression(str(not_an_image), floor_bytes=0) is None  # the reader says why, not this
