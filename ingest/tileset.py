@@ -33,11 +33,12 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 
+from . import png as _png
 from .errors import IngestError
 from .tiles import TILE_SIZE, decode_terrarium, tile_bounds, tile_range
 
-PNG_COMPRESSION = 1  # zlib level: 1 is ~4x faster than 6 and ~10 % larger (~3 % larger than 2)
-PNG_FILTER = 32  # libpng PNG_FILTER_UP only: half the encode time of adaptive filtering, ~1 % larger
+PNG_COMPRESSION = _png.LEVEL  # deflate level of tile PNGs (see ingest.png)
+PNG_FILTER = f"up-{_png.DEFLATE}"  # every row filtered "Up"; the deflate library (part of sample cache keys)
 HEIGHT_DIR = "height"
 COLOR_DIR = "color"
 
@@ -47,27 +48,20 @@ class TileSetError(IngestError):
 
 
 # ---------------------------------------------------------------------------------------------
-# PNG through OpenImageIO
+# PNG: written by ingest.png, read through OpenImageIO
 
 def write_png(path: Path | str, pixels: np.ndarray) -> None:
-    """Write uint8 (H, W, C) pixels as PNG. RGBA is written as **unassociated** alpha: OIIO
-    would otherwise treat RGB as premultiplied (and zero the colour under alpha 0)."""
-    pixels = np.ascontiguousarray(pixels, dtype=np.uint8)
-    h, w = pixels.shape[:2]
-    c = 1 if pixels.ndim == 2 else pixels.shape[2]
-    spec = oiio.ImageSpec(w, h, c, "uint8")
-    spec.attribute("oiio:UnassociatedAlpha", 1)
-    spec.attribute("png:compressionLevel", PNG_COMPRESSION)
-    spec.attribute("png:filter", PNG_FILTER)
-    path = str(path)
-    out = oiio.ImageOutput.create(path)
-    if out is None or not out.open(path, spec):
-        raise TileSetError(f"cannot write {path}: {oiio.geterror()}")
+    """Write uint8 (H, W, C) pixels as a lossless PNG (``ingest.png``; RGBA with **unassociated**
+    alpha, as PNG stores it: the colour under alpha 0 is kept)."""
     try:
-        if not out.write_image(pixels):
-            raise TileSetError(f"cannot write {path}: {out.geterror()}")
-    finally:
-        out.close()
+        data = _png.encode_png(np.ascontiguousarray(pixels, dtype=np.uint8))
+    except ValueError as exc:
+        raise TileSetError(f"cannot write {path}: {exc}") from None
+    try:
+        with open(path, "wb") as fh:
+            fh.write(data)
+    except OSError as exc:
+        raise TileSetError(f"cannot write {path}: {exc.strerror}") from None
 
 
 def read_png(path: Path | str) -> np.ndarray:
