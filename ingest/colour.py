@@ -186,6 +186,23 @@ def colour_tile(h: np.ndarray, name: str, lo: float, hi: float, *, shade: np.nda
     return out
 
 
+def shaded_colour_tile(h: np.ndarray, name: str, lo: float, hi: float, dx: np.ndarray, dy: float, *,
+                       strength: float = 0.6, shade: bool = True, azimuth: float = 315.0,
+                       altitude: float = 45.0, wrap: bool = False) -> np.ndarray:
+    """``colour_tile(h, name, lo, hi, shade=hillshade(h, dx, dy, ...), strength=strength)`` in one
+    C++ pass (``ingest._geo.shaded_colour``; the same float32 arithmetic, equal to within one
+    colour step where a rounding falls the other way). dx: ground metres per pixel east-west, one
+    per row (or a scalar); dy: north-south metres per pixel. shade=False: the ramp alone."""
+    from . import _geo
+
+    h = np.ascontiguousarray(h, dtype=np.float32)
+    dx_rows = np.ascontiguousarray(np.broadcast_to(np.asarray(dx, np.float32), (h.shape[0],)))
+    az, alt = np.radians(azimuth), np.radians(altitude)
+    sun = [float(np.float32(v)) for v in (np.sin(az) * np.cos(alt), np.cos(az) * np.cos(alt), np.sin(alt))]
+    return _geo.shaded_colour(h, dx_rows, float(dy), _table8(check_ramp(name), float(lo), float(hi)),
+                              float(lo), float(hi), float(strength), *sun, shade=shade, wrap=wrap)
+
+
 @functools.lru_cache(maxsize=64)
 def _table8(name: str, lo: float, hi: float) -> np.ndarray:
     """(LUT_SIZE, 4) uint8 RGBA (alpha 255) of ``_table``."""

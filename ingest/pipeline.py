@@ -102,16 +102,15 @@ def _ground_dx(z: int, ty0: int, rows: int) -> np.ndarray:
 
 def colourise(h: np.ndarray, z: int, ty0: int, ramp: str, lo: float, hi: float,
               hillshade: bool, wrap: bool = False) -> np.ndarray:
-    """Ramp (+ hillshade) colour of a north-up height array whose top row is tile row ``ty0``.
+    """Ramp (+ hillshade) colour of a north-up height array whose top row is tile row ``ty0``
+    (``ingest.colour.shaded_colour_tile``: the ramp and the Horn hillshade fused in C++).
 
     wrap: ``h`` is a whole tileable data set; the hillshade wraps around its edges so the colour
     tiles as well as the heights.
     """
-    shade = None
-    if hillshade:
-        dx = _ground_dx(z, ty0, h.shape[0])
-        shade = _colour.hillshade(h, dx, float(dx.mean()), wrap=wrap)
-    return _colour.colour_tile(h, ramp, lo, hi, shade=shade, strength=HILLSHADE_STRENGTH)
+    dx = _ground_dx(z, ty0, h.shape[0])
+    return _colour.shaded_colour_tile(h, ramp, lo, hi, dx, float(dx.mean()), strength=HILLSHADE_STRENGTH,
+                                      shade=hillshade, wrap=wrap)
 
 
 def write_tiles(root: Path, z: int, x: int, y: int, heights: np.ndarray, colour: np.ndarray) -> None:

@@ -10,6 +10,7 @@
 #include "common.hpp"
 #include "krueger.hpp"
 #include "lcc.hpp"
+#include "shade.hpp"
 
 #include <nanobind/stl/array.h>
 #include <nanobind/stl/pair.h>
@@ -486,6 +487,7 @@ OutImage warp_mercator(const Frame& frame, Elevation elev, std::array<double, 6>
 }  // namespace
 
 void register_warp(nb::module_& m) {
+  register_shade(m);  // shade.hpp: colour tiles (ingest.colour), compiled here
   nb::class_<Frame>(m, "Frame",
                     "A source CRS as numbers: kind ('geographic', 'tm', 'lcc', 'webmercator'), ellipsoid (a, f),\n"
                     "geocentric shift (dx, dy, dz) metres source -> WGS84, unit = ground units per metre\n"

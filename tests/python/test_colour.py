@@ -86,3 +86,28 @@ def test_wrapped_hillshade_is_periodic():
     b = C.hillshade(np.roll(h, (17, 29), axis=(0, 1)), 30.0, 30.0, wrap=True)
     np.testing.assert_allclose(np.roll(a, (17, 29), axis=(0, 1)), b, atol=1e-6)
     assert not np.allclose(C.hillshade(h, 30.0, 30.0)[0], a[0])  # edges differ without wrap
+
+
+@pytest.mark.parametrize("wrap,shade", [(False, True), (True, True), (False, False)])
+def test_fused_shaded_colour_equals_the_numpy_ramp_and_hillshade(usgsdem_dir, wrap, shade):
+    """The C++ one-pass colour (what ingest writes) against the numpy reference (which is held to
+    gdaldem above): a warped block of San Francisco North with its void collar, per-row dx."""
+    from ingest.reproject import warp_tile
+    from ingest.tiles import tile_for_lonlat
+    from ingest.usgsdem import read
+
+    g = read(usgsdem_dir / "San_Fran_North.dem").to_grid()
+    t = tile_for_lonlat(-122.52, 37.875, 13)  # the north-west corner: collar voids and sea
+    h = np.block([[warp_tile([g], 13, t.x + i, t.y + j) for i in (0, 1)] for j in (0, 1)])
+    assert np.isnan(h).any() and np.isfinite(h).sum() > 10_000
+    dx = np.linspace(13.1, 12.9, h.shape[0]).astype(np.float32)
+    lo, hi = float(np.nanmin(h)), float(np.nanmax(h))
+    ref = C.colour_tile(h, "terrain", lo, hi, shade=C.hillshade(h, dx, 13.0, wrap=wrap) if shade else None,
+                        strength=0.6)
+    got = C.shaded_colour_tile(h, "terrain", lo, hi, dx, 13.0, strength=0.6, shade=shade, wrap=wrap)
+    assert got.shape == ref.shape and got.dtype == np.uint8
+    np.testing.assert_array_equal(got[..., 3], ref[..., 3])
+    diff = np.abs(got.astype(int) - ref.astype(int))
+    assert diff.max() <= 1 and (diff == 0).mean() > 0.999, (diff.max(), (diff == 0).mean())
+    if not shade:
+        np.testing.assert_array_equal(got, ref)
