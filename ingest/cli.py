@@ -24,7 +24,10 @@ def add_parser(subparsers) -> None:
                               description="Read elevation files (USGS DEM, GeoTIFF, heightmap images), "
                               "reproject them to Web Mercator and write Terrarium height tiles, colour "
                               "tiles, tilejson.json and metadata.json into DIR. Several files of one "
-                              "area mosaic into one tile set.")
+                              "area mosaic into one tile set. Datums: NAD27 and WGS72 go to WGS84 by a "
+                              "3-parameter geocentric shift (NAD27: the CONUS mean -8, +160, +176 m, good "
+                              "to about 5 m; no grid shifts); NAD83 is taken as WGS84 (1-2 m). "
+                              "metadata.json records the shift used.")
     p.add_argument("files", nargs="+", type=Path, metavar="FILE")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="tile set folder to write")
     p.add_argument("--name", help="data set name (default: the first file's stem)")
@@ -47,7 +50,8 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=run_ingest_command)
 
     q = subparsers.add_parser("info", help="print a file's header fields as JSON",
-                              description="Print the header fields of an elevation file as JSON.")
+                              description="Print the header fields of an elevation file as JSON. A USGS DEM "
+                              "whose profiles cannot be read still prints its A record, with a 'note'.")
     q.add_argument("file", type=Path, metavar="FILE")
     q.set_defaults(func=run_info_command)
 

@@ -38,14 +38,15 @@ def _chunk(kind: bytes, data: bytes) -> bytes:
 
 def filter_up(pixels: np.ndarray) -> np.ndarray:
     """uint8 (H, W, C) -> the PNG filtered stream as uint8 (H, 1 + W*C): each row's filter byte
-    (0 for row 0, 2 "Up" after) and the row minus the row above, modulo 256."""
-    h = pixels.shape[0]
-    raw = pixels.reshape(h, -1)
-    out = np.empty((h, raw.shape[1] + 1), np.uint8)
+    (0 for row 0, 2 "Up" after) and the row minus the row above, modulo 256. ``pixels`` may be
+    any strided view (a tile cut from a block, RGB of RGBA): it is read once, never copied."""
+    h, w, c = pixels.shape
+    out = np.empty((h, 1 + w * c), np.uint8)
     out[:, 0] = 2
     out[0, 0] = 0
-    out[0, 1:] = raw[0]
-    np.subtract(raw[1:], raw[:-1], out=out[1:, 1:])  # uint8 arithmetic wraps: modulo 256
+    body = out[:, 1:].reshape(h, w, c)  # a view: each row's bytes are contiguous
+    body[0] = pixels[0]
+    np.subtract(pixels[1:], pixels[:-1], out=body[1:])  # uint8 arithmetic wraps: modulo 256
     return out
 
 
@@ -60,5 +61,5 @@ def encode_png(pixels: np.ndarray, level: int = LEVEL) -> bytes:
         raise ValueError(f"PNG pixels must be (H, W) or (H, W, 1..4) with H, W >= 1, got shape {a.shape}")
     h, w, c = a.shape
     ihdr = struct.pack(">IIBBBBB", w, h, 8, _COLOUR_TYPE[c], 0, 0, 0)
-    idat = _deflate_mod.compress(filter_up(np.ascontiguousarray(a)).tobytes(), level)
+    idat = _deflate_mod.compress(filter_up(a).tobytes(), level)
     return _SIGNATURE + _chunk(b"IHDR", ihdr) + _chunk(b"IDAT", idat) + _chunk(b"IEND", b"")

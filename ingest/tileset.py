@@ -54,7 +54,7 @@ def write_png(path: Path | str, pixels: np.ndarray) -> None:
     """Write uint8 (H, W, C) pixels as a lossless PNG (``ingest.png``; RGBA with **unassociated**
     alpha, as PNG stores it: the colour under alpha 0 is kept)."""
     try:
-        data = _png.encode_png(np.ascontiguousarray(pixels, dtype=np.uint8))
+        data = _png.encode_png(np.asarray(pixels, dtype=np.uint8))  # strided views are fine
     except ValueError as exc:
         raise TileSetError(f"cannot write {path}: {exc}") from None
     try:

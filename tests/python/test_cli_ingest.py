@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import os
 import pty
+import re
 import subprocess
 import sys
 
@@ -68,6 +69,14 @@ def test_progress_bar_on_a_terminal(usgsdem_dir, tmp_path):
     assert os.waitstatus_to_exitcode(status) == 0, text
     assert "tile/s" in text or "s/tile" in text, text
     assert "/29" in text, text  # 29 tiles: z10-13 of San Francisco North
+    assert re.search(r"\d\d:\d\d<\d\d:\d\d", text), text  # elapsed<time left
+
+
+def test_ingest_help_documents_the_datum_approximations():
+    r = heightcast("ingest", "--help")
+    assert r.returncode == 0
+    text = " ".join(r.stdout.split())
+    assert "3-parameter geocentric shift" in text and "NAD83 is taken as WGS84" in text
 
 
 def test_info_prints_header_json(usgsdem_dir):

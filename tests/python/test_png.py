@@ -60,3 +60,13 @@ def test_bad_pixels_are_refused_with_the_offending_shape(tmp_path, bad):
         write_png(tmp_path / "t.png", bad)
     with pytest.raises(ValueError, match="float32"):
         png.encode_png(bad.astype(np.float32))
+
+
+def test_strided_views_encode_like_their_contiguous_copies(tmp_path):
+    """Tiles are cut from blocks and RGB from RGBA without copying: the bytes must not change."""
+    block = np.random.default_rng(3).integers(0, 256, size=(64, 80, 4), dtype=np.uint8)
+    view = block[16:48, 8:72, :3]
+    assert not view.flags.c_contiguous
+    assert png.encode_png(view) == png.encode_png(np.ascontiguousarray(view))
+    write_png(tmp_path / "v.png", view)
+    np.testing.assert_array_equal(read_png(tmp_path / "v.png"), view)
