@@ -246,7 +246,7 @@ def _one_line(value) -> str:
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The FastAPI application over ``settings.data_dir`` (workers start with the app's lifespan)."""
-    from .routes import datasets, jobs, tiles, viewer
+    from .routes import datasets, jobs, tickets, tiles, viewer
 
     settings = settings or Settings.from_env()
     state = ServerState(settings)
@@ -288,6 +288,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(datasets.router)
     app.include_router(jobs.router)
     app.include_router(tiles.router)
+    app.include_router(tickets.router)
     app.include_router(viewer.router)
     app.add_middleware(NoSniffMiddleware)
     # Reads are open to pages elsewhere (web maps using the tiles); writes are not CORS-enabled.

@@ -2,16 +2,27 @@
 
 Writes (upload, delete) always need it; with ``--private`` reads do too. Comparison is constant-time
 (``hmac.compare_digest``) so response timing says nothing about how much of a guess was right.
+
+Read tickets: a browser cannot put a header on an ``EventSource`` (job events) or an ``<img>`` (a
+thumbnail), nor can a web map elsewhere on its tile requests. So a client holding the token can
+trade it (``GET /api/read-ticket``, bearer header) for a short-lived ticket that GET requests may
+carry as ``?ticket=``. A ticket is ``<expiry, hex unix seconds>.<HMAC-SHA256(token, "heightcast-read:"
++ expiry), 128 bits>``: the server keeps no state, it opens reads only (never a write, never another
+ticket), and it dies at its expiry or when the token changes.
 """
 from __future__ import annotations
 
+import hashlib
 import hmac
 import os
 import secrets
 import stat
+import time
 from pathlib import Path
 
 TOKEN_FILE = "token"
+TICKET_TTL_S = 300
+TICKET_PARAM = "ticket"
 
 
 def load_or_create_token(data_dir: Path, given: str | None = None) -> tuple[str, bool]:
@@ -49,3 +60,36 @@ def bearer_ok(authorization: str | None, token: str) -> bool:
     if scheme.lower() != "bearer":
         return False
     return hmac.compare_digest(value.strip().encode("utf-8", "replace"), token.encode("utf-8"))
+
+
+def _ticket_mac(token: str, expires: int) -> str:
+    return hmac.new(token.encode("utf-8"), f"heightcast-read:{expires}".encode(), hashlib.sha256).hexdigest()[:32]
+
+
+def make_ticket(token: str, *, ttl_s: float = TICKET_TTL_S, now: float | None = None) -> tuple[str, int]:
+    """A read ticket for ``token`` and its expiry (unix seconds), ``ttl_s`` from ``now``."""
+    expires = int((time.time() if now is None else now) + ttl_s)
+    return f"{expires:x}.{_ticket_mac(token, expires)}", expires
+
+
+def ticket_ok(ticket: str | None, token: str, *, now: float | None = None) -> bool:
+    """True when ``ticket`` was made from ``token`` and has not expired (MAC compared in constant time)."""
+    if not ticket or len(ticket) > 64:
+        return False
+    head, _, mac = ticket.partition(".")
+    try:
+        expires = int(head, 16)
+    except ValueError:
+        return False
+    if expires < (time.time() if now is None else now):
+        return False
+    return hmac.compare_digest(mac.encode("utf-8", "replace"), _ticket_mac(token, expires).encode())
+
+
+def ticket_in_query(query_string: bytes) -> str | None:
+    """The ``ticket`` parameter of a raw query string (the tile fast path has no parsed request)."""
+    for part in query_string.split(b"&"):
+        name, _, value = part.partition(b"=")
+        if name == TICKET_PARAM.encode():
+            return value.decode("latin-1")
+    return None

@@ -59,6 +59,7 @@ class Settings:
     samples: on first start with an empty data folder, ingest the sample datasets in a worker.
     viewer_dir: the built viewer (``web/dist``) served at ``/``.
     tile_cache_bytes: the in-memory cache of published tile bytes.
+    ticket_ttl_s: lifetime of a read ticket (``/api/read-ticket``; ``?ticket=`` on GET requests).
     max_event_streams: concurrent ``/api/jobs/{id}/events`` streams (503 beyond).
     test_job_delay_s: TEST HOOK ONLY — each job sleeps this long (reporting progress) before its
         real work, so tests can kill a worker or restart the server mid-job.
@@ -82,6 +83,7 @@ class Settings:
     viewer_dir: Path = REPO / "web" / "dist"
     tile_cache_bytes: int = 128 << 20
     max_event_streams: int = 256
+    ticket_ttl_s: float = 300.0
     test_job_delay_s: float = 0.0
 
     @classmethod
@@ -103,11 +105,14 @@ class Settings:
             samples=_env_bool("HEIGHTCAST_SAMPLES", True),
             viewer_dir=Path(os.environ.get("HEIGHTCAST_VIEWER_DIR", REPO / "web" / "dist")),
             tile_cache_bytes=int(_env_float("HEIGHTCAST_TILE_CACHE_BYTES", 128 << 20)),
+            ticket_ttl_s=_env_float("HEIGHTCAST_TICKET_TTL_S", 300.0),
             test_job_delay_s=_env_float("HEIGHTCAST_TEST_JOB_DELAY_S", 0.0),
         )
         s = replace(s, **{k: v for k, v in overrides.items() if v is not None})
         if s.workers < 1:
             raise ValueError(f"workers={s.workers}: need at least 1")
+        if s.ticket_ttl_s <= 0:
+            raise ValueError(f"ticket_ttl_s={s.ticket_ttl_s}: need a positive lifetime")
         if s.max_upload_bytes < 1:
             raise ValueError(f"max_upload_bytes={s.max_upload_bytes}: need at least 1")
         return s

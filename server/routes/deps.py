@@ -4,7 +4,7 @@ from __future__ import annotations
 from fastapi import HTTPException, Request
 
 from ..app import ServerState
-from ..auth import bearer_ok
+from ..auth import TICKET_PARAM, bearer_ok, ticket_ok
 from ..catalogue import is_id
 
 UNAUTHORIZED = {"WWW-Authenticate": "Bearer"}
@@ -31,11 +31,32 @@ def require_write(request: Request) -> ServerState:
     return state
 
 
+PRIVATE = ("this server is private: Authorization: Bearer <token>, or ?ticket= from /api/read-ticket "
+           "(expired or wrong tickets are refused)")
+
+
+def read_allowed(request: Request, state: ServerState) -> bool:
+    """A read may proceed: the server is public, or the request carries the token (header) or, for
+    GET/HEAD, a live read ticket (``?ticket=``)."""
+    if not state.settings.private or bearer_ok(request.headers.get("authorization"), state.token):
+        return True
+    return request.method in ("GET", "HEAD") and ticket_ok(request.query_params.get(TICKET_PARAM), state.token)
+
+
 def require_read(request: Request) -> ServerState:
     """Reads: public unless the server runs with --private."""
     state = hc(request)
-    if state.settings.private and not bearer_ok(request.headers.get("authorization"), state.token):
-        raise HTTPException(401, "this server is private: Authorization: Bearer <token>", headers=UNAUTHORIZED)
+    if not read_allowed(request, state):
+        raise HTTPException(401, PRIVATE, headers=UNAUTHORIZED)
+    return state
+
+
+def require_token(request: Request) -> ServerState:
+    """The bearer header itself, whatever the mode (a ticket never stands in for it)."""
+    state = hc(request)
+    if not bearer_ok(request.headers.get("authorization"), state.token):
+        raise HTTPException(401, "this request needs the token: Authorization: Bearer <token>",
+                            headers=UNAUTHORIZED)
     return state
 
 

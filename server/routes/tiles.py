@@ -14,9 +14,9 @@ from pathlib import Path
 from fastapi import APIRouter, HTTPException, Request, Response
 from fastapi.responses import FileResponse, JSONResponse
 
-from ..auth import bearer_ok
+from ..auth import TICKET_PARAM, bearer_ok, ticket_in_query, ticket_ok
 from ..catalogue import is_id
-from .deps import UNAUTHORIZED
+from .deps import PRIVATE, UNAUTHORIZED, read_allowed
 
 router = APIRouter(prefix="/api/datasets", tags=["tiles"])
 MAX_ZOOM = 30
@@ -46,8 +46,8 @@ def _cache_control(state) -> str:
 def _folder(request: Request, dataset_id: str):
     """(state, published folder) or 401/404."""
     state = request.app.state.hc
-    if state.settings.private and not bearer_ok(request.headers.get("authorization"), state.token):
-        raise HTTPException(401, "this server is private: Authorization: Bearer <token>", headers=UNAUTHORIZED)
+    if not read_allowed(request, state):
+        raise HTTPException(401, PRIVATE, headers=UNAUTHORIZED)
     folder = state.folder_of(dataset_id) if is_id(dataset_id) else None
     if folder is None:
         raise HTTPException(404, f"no published dataset {dataset_id[:40]!r}")
@@ -90,16 +90,19 @@ async def color_tile(request: Request, dataset_id: str, z: int, x: int, y: int):
     return _tile(request, dataset_id, "color", z, x, y)
 
 
-def rewrite_tilejson(tilejson: dict, base: str, dataset_id: str) -> dict:
+def rewrite_tilejson(tilejson: dict, base: str, dataset_id: str, ticket: str | None = None) -> dict:
     """The tile set's TileJSON with every tile URL template pointing at this server's tile paths.
 
-    A template that names ``color`` becomes the colour path, any other the height path.
+    A template that names ``color`` becomes the colour path, any other the height path. With a read
+    ticket (a private server asked with ``?ticket=``) the templates carry it, so a web map that
+    cannot send headers can still read the tiles until the ticket expires.
     """
     root = f"{base.rstrip('/')}/api/datasets/{dataset_id}"
+    query = f"?{TICKET_PARAM}={ticket}" if ticket else ""
 
     def url_for(template: str) -> str:
         layer = "color" if "color" in template or "colour" in template else "height"
-        return f"{root}/{layer}/{{z}}/{{x}}/{{y}}.png"
+        return f"{root}/{layer}/{{z}}/{{x}}/{{y}}.png{query}"
 
     def walk(value):
         if isinstance(value, str) and "{z}" in value and "{x}" in value and "{y}" in value:
@@ -111,7 +114,7 @@ def rewrite_tilejson(tilejson: dict, base: str, dataset_id: str) -> dict:
         return value
 
     out = walk(tilejson)
-    out["tiles"] = [f"{root}/height/{{z}}/{{x}}/{{y}}.png"]
+    out["tiles"] = [f"{root}/height/{{z}}/{{x}}/{{y}}.png{query}"]
     return out
 
 
@@ -123,7 +126,10 @@ async def tilejson(request: Request, dataset_id: str):
         tj = json.loads((folder / "tilejson.json").read_text())
     except (OSError, ValueError) as exc:
         raise HTTPException(404, f"dataset {dataset_id} has no readable tilejson.json: {exc}") from None
-    body = json.dumps(rewrite_tilejson(tj, str(request.base_url), dataset_id)).encode()
+    ticket = request.query_params.get(TICKET_PARAM)
+    if not (state.settings.private and ticket and ticket_ok(ticket, state.token)):
+        ticket = None  # public servers need none; an invalid one never reaches the templates
+    body = json.dumps(rewrite_tilejson(tj, str(request.base_url), dataset_id, ticket)).encode()
     return _bytes_response(request, state, body, _etag(body), "application/json")
 
 
@@ -200,7 +206,8 @@ class TileFastPath:
         headers = dict(scope["headers"]) if len(scope["headers"]) < 64 else {}
         if self.state.settings.private:
             auth = headers.get(b"authorization")
-            if not bearer_ok(auth.decode("latin-1") if auth else None, self.state.token):
+            if not (bearer_ok(auth.decode("latin-1") if auth else None, self.state.token)
+                    or ticket_ok(ticket_in_query(scope.get("query_string", b"")), self.state.token)):
                 return await self.app(scope, receive, send)
         data, etag = hit
         out = [(b"etag", etag.encode()), (b"cache-control", _cache_control(self.state).encode()),

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import socket
+import time
 
 import httpx
 import numpy as np
@@ -238,6 +239,75 @@ def test_private_server_needs_the_token_for_reads(strict):
         assert c.get(tile, headers=strict.auth).status_code == 200  # now from the tile cache's fast path
         assert c.get(tile).status_code == 401  # which checks the token too
         assert c.get(tile, headers={"Authorization": "Bearer nope-nope-nope-nope"}).status_code == 401
+
+
+def _ticket(srv) -> str:
+    r = httpx.get(srv.url + "/api/read-ticket", headers=srv.auth)
+    assert r.status_code == 200 and r.headers["cache-control"] == "no-store", r.text
+    body = r.json()
+    assert body["param"] == "ticket" and body["ttl_s"] == 300 and body["private"] is True
+    assert abs(body["expires"] - time.time() - 300) < 30
+    return body["ticket"]
+
+
+def test_read_ticket_opens_private_reads_but_never_writes(strict):
+    with strict.client() as c:
+        assert c.get("/api/read-ticket").status_code == 401  # the token itself is needed to get one
+        ticket = _ticket(strict)
+        assert c.get("/api/read-ticket", params={"ticket": ticket}).status_code == 401  # no renewal by ticket
+        ds = c.get("/api/datasets", params={"ticket": ticket}).json()[0]
+        tile = f"/api/datasets/{ds['id']}/color/1/1/0.png"
+        assert c.get(f"/api/datasets/{ds['id']}", params={"ticket": ticket}).status_code == 200
+        for _ in range(2):  # routed, then from the tile cache's fast path
+            r = c.get(tile, params={"ticket": ticket})
+            assert r.status_code == 200 and r.content[:4] == b"\x89PNG"
+        forged = ticket[:-1] + ("0" if ticket[-1] != "0" else "1")
+        expired = f"{int(time.time()) - 1:x}.{ticket.partition('.')[2]}"
+        for bad in (forged, expired, "", "zz." + "0" * 32, ticket + "0"):
+            r = c.get(tile, params={"ticket": bad})
+            assert r.status_code == 401 and "ticket" in r.json()["detail"], bad
+        assert c.get("/api/datasets", params={"ticket": forged}).status_code == 401
+        # writes: a ticket is neither a token in the header nor accepted in the query
+        r = c.delete(f"/api/datasets/{ds['id']}", params={"ticket": ticket})
+        assert r.status_code == 401
+        r = c.delete(f"/api/datasets/{ds['id']}", headers={"Authorization": f"Bearer {ticket}"})
+        assert r.status_code == 401
+        assert c.get(f"/api/datasets/{ds['id']}", headers=strict.auth).json()["state"] == "ready"
+
+
+def test_event_source_follows_a_job_on_a_private_server_with_a_ticket(strict):
+    """What a browser's EventSource sends: a plain GET, Accept: text/event-stream, no headers of ours."""
+    from server.catalogue import Catalogue
+
+    job_id = Catalogue(strict.data_dir / "catalogue.sqlite").add_job("test")
+    url = f"{strict.url}/api/jobs/{job_id}/events"
+    sse = {"Accept": "text/event-stream"}
+    assert httpx.get(url, headers=sse).status_code == 401
+    events = []
+    with httpx.stream("GET", url, params={"ticket": _ticket(strict)}, headers=sse, timeout=30) as r:
+        assert r.status_code == 200 and r.headers["content-type"].startswith("text/event-stream")
+        for line in r.iter_lines():
+            if line.startswith("data: "):
+                events.append(json.loads(line[6:]))
+    assert events and events[-1]["state"] == "done" and events[-1]["id"] == job_id, events
+
+
+def test_tilejson_asked_with_a_ticket_hands_it_to_the_tile_urls(strict):
+    with strict.client() as c:
+        ticket = _ticket(strict)
+        ds = c.get("/api/datasets", headers=strict.auth).json()[0]
+        tj = c.get(f"/api/datasets/{ds['id']}/tilejson.json", params={"ticket": ticket}).json()
+        assert tj["tiles"][0].endswith(f"/height/{{z}}/{{x}}/{{y}}.png?ticket={ticket}")
+        r = httpx.get(tj["tiles"][0].format(z=1, x=0, y=1))  # a web map elsewhere: no headers at all
+        assert r.status_code == 200 and r.headers["content-type"] == "image/png"
+        plain = c.get(f"/api/datasets/{ds['id']}/tilejson.json", headers=strict.auth).json()
+        assert "ticket" not in plain["tiles"][0]  # the token is never written into a URL
+
+
+def test_public_server_hands_out_tickets_only_for_the_token(server):
+    assert httpx.get(server.url + "/api/read-ticket").status_code == 401
+    r = httpx.get(server.url + "/api/read-ticket", headers=server.auth)
+    assert r.status_code == 200 and r.json()["private"] is False
 
 
 def test_streamed_upload_over_the_limit_is_413(strict):

@@ -218,23 +218,26 @@ def test_multipart_upload_is_accepted(srv, usgsdem_dir):
 
 
 def test_worker_killed_mid_ingest_fails_the_job_and_the_next_upload_works(srv, usgsdem_dir):
-    path = usgsdem_dir / "record_1025_ending_with_linefeed.dem"  # z17: seconds of tiles to cut
-    cat = Catalogue(srv.data_dir / "catalogue.sqlite")
-    with srv.client() as c:
-        r = srv.upload(c, path)
-        job_id = r.json()["job_id"]
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            job = c.get(f"/api/jobs/{job_id}").json()
-            if job["state"] == "running" and job["message"].startswith("tiles"):
-                break
-            assert job["state"] in ("queued", "running"), job
-            time.sleep(0.02)
-        import os
-        import signal
+    import os
+    import signal
 
-        os.kill(cat.job(job_id).worker_pid, signal.SIGKILL)
-        job = srv.wait_job(c, job_id)
+    path = usgsdem_dir / "record_1025_ending_with_linefeed.dem"  # z17: a second or two of tiles to cut
+    cat = Catalogue(srv.data_dir / "catalogue.sqlite")  # read straight from SQLite: no HTTP round trip
+    with srv.client() as c:
+        for _attempt in range(4):  # the ingest is fast: if it finishes before the kill lands, again
+            r = srv.upload(c, path)
+            job_id = r.json()["job_id"]
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline:
+                job = cat.job(job_id)
+                if job.state == "running" and job.message.startswith("tiles") and job.worker_pid:
+                    break
+                assert job.state in ("queued", "running"), job
+                time.sleep(0.005)
+            os.kill(job.worker_pid, signal.SIGKILL)
+            job = srv.wait_job(c, job_id)
+            if job["state"] == "failed":
+                break
         assert job["state"] == "failed" and "SIGKILL" in job["error"], job
         assert c.get(r.json()["url"]).json()["state"] == "failed"
         assert not (srv.data_dir / "datasets" / r.json()["id"]).exists()  # nothing half-written published

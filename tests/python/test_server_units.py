@@ -207,3 +207,18 @@ def test_decompression_bound_refuses_high_ratios_only_above_the_floor(tmp_path):
     not_an_image = tmp_path / "x.tif"
     not_an_image.write_bytes(b"II*\x00garbage")
     assert check_decompression(str(not_an_image), floor_bytes=0) is None  # the reader says why, not this
+
+
+def test_read_ticket_expires_and_is_bound_to_the_token():
+    tok = "k" * 32
+    ticket, expires = auth.make_ticket(tok, ttl_s=300, now=1_000_000.0)
+    assert expires == 1_000_300 and ticket.startswith(f"{1_000_300:x}.")
+    assert auth.ticket_ok(ticket, tok, now=1_000_299.0) and auth.ticket_ok(ticket, tok, now=1_000_300.0)
+    assert not auth.ticket_ok(ticket, tok, now=1_000_301.0)  # expired
+    assert not auth.ticket_ok(ticket, "j" * 32, now=1_000_000.0)  # another token (rotated)
+    later = f"{1_000_900:x}.{ticket.partition('.')[2]}"  # a longer life, same MAC: forged
+    assert not auth.ticket_ok(later, tok, now=1_000_000.0)
+    for bad in (None, "", ".", "x.y", "f" * 65, tok, f"Bearer {ticket}"):
+        assert not auth.ticket_ok(bad, tok, now=1_000_000.0)
+    assert auth.ticket_in_query(f"a=1&ticket={ticket}&b=2".encode()) == ticket
+    assert auth.ticket_in_query(b"tickets=1&xticket=2") is None
