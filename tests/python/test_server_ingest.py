@@ -17,6 +17,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
+import psutil
 import pytest
 
 from conftest import require
@@ -191,6 +192,58 @@ def test_decompression_bomb_is_refused_before_its_pixels_are_decoded(srv, tmp_pa
         assert elapsed < 5.0, f"refusing took {elapsed:.1f} s: the pixels were decoded"
         assert c.get("/api/datasets").status_code == 200
     assert not list((srv.data_dir / "uploads").glob(f"*{path.suffix}"))
+
+
+class _RssPeak(threading.Thread):
+    """The peak resident memory of one process, sampled every 10 ms until stopped."""
+
+    def __init__(self, pid: int):
+        super().__init__(daemon=True)
+        self.proc, self.peak, self.done = psutil.Process(pid), 0, threading.Event()
+
+    def run(self):
+        while not self.done.is_set():
+            self.peak = max(self.peak, self.proc.memory_info().rss)
+            time.sleep(0.01)
+
+
+@pytest.mark.parametrize("form", ["raw", "multipart"])
+def test_large_upload_streams_to_disk_with_flat_server_memory(srv, usgsdem_dir, form):
+    """A 256 MiB body (a real DEM, then blank padding, generated on the fly) raises the server's RSS by
+    far less than its size; the stored file is every byte. (bench_upload.py: the 1 GiB figure.)"""
+    head, total, chunk = (usgsdem_dir / "San_Fran_North.dem").read_bytes(), 256 << 20, b" " * (1 << 20)
+    boundary = b"hcboundary0123456789"
+    pre = (b"--" + boundary + b'\r\nContent-Disposition: form-data; name="file"; filename="big.dem"\r\n'
+           b"Content-Type: application/octet-stream\r\n\r\n") if form == "multipart" else b""
+    post = b"\r\n--" + boundary + b"--\r\n" if form == "multipart" else b""
+
+    def body():
+        yield pre + head
+        sent = len(head)
+        while sent < total:
+            n = min(len(chunk), total - sent)
+            yield chunk[:n]
+            sent += n
+        yield post
+
+    ctype = f"multipart/form-data; boundary={boundary.decode()}" if form == "multipart" else "application/octet-stream"
+    time.sleep(0.3)
+    idle = psutil.Process(srv.proc.pid).memory_info().rss
+    sampler = _RssPeak(srv.proc.pid)
+    sampler.start()
+    try:
+        with srv.client(timeout=120) as c:
+            r = c.post("/api/datasets", params={"filename": "big.dem"}, content=body(),
+                       headers={**srv.auth, "Content-Type": ctype, "Content-Length": str(len(pre) + total + len(post))})
+    finally:
+        sampler.done.set()
+        sampler.join()
+    assert r.status_code == 202, r.text
+    assert r.json()["bytes"] == total
+    with srv.client() as c:  # the ingest of 256 MiB of padding is not what this test is about
+        assert c.delete(r.json()["url"], headers=srv.auth).status_code == 204
+    grew = sampler.peak - idle
+    assert grew < 48 << 20, f"server RSS grew {grew / 2**20:.0f} MiB during a {total >> 20} MiB upload"
 
 
 def test_filename_is_text_only(srv, usgsdem_dir):
