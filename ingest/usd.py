@@ -44,8 +44,8 @@ DEFAULT_MAX_VERTICES = 100_000
 """Vertex budget when neither ``max_vertices`` nor ``max_error`` is given."""
 AUTO_ZOOM_MAX_POSTS = 1 << 22
 """A tile set without ``zoom`` exports its deepest zoom whose mosaic has at most this many posts."""
-MAX_SIDE = 4097
-"""Largest padded side (posts) of the decimation grid: 4097² posts take ~0.6 GB and ~1 min."""
+MAX_PADDED_POSTS = 4097 * 4097
+"""Largest padded decimation grid (posts, ``decimate.padded_shape``): 4097² take ~2 GB and ~15 s."""
 SUFFIXES = (".usdz", ".usda", ".usdc", ".usd")
 
 
@@ -389,11 +389,15 @@ def export_usd(input_path_or_tileset, out_path, *, max_vertices: int | None = No
     rs, cs = _crop(terrain.heights)
     heights = terrain.heights[rs, cs]
     colour = terrain.colour[rs, cs]
-    side = decimate.pad_size(*heights.shape)
-    if side > MAX_SIDE:
+    if min(heights.shape) < 2:
         raise UsdExportError(
-            f"a grid of {heights.shape[0]} x {heights.shape[1]} posts needs a {side}² decimation grid, "
-            f"over the {MAX_SIDE}² limit: export a tile set at a lower --zoom")
+            f"the terrain's valid posts span {heights.shape[0]} x {heights.shape[1]} (rows x columns): "
+            f"a mesh needs at least 2 of each (a single profile or row has no area)")
+    ph, pw, _tile = decimate.padded_shape(*heights.shape)
+    if ph * pw > MAX_PADDED_POSTS:
+        raise UsdExportError(
+            f"a grid of {heights.shape[0]} x {heights.shape[1]} posts needs a {ph} x {pw} decimation grid, "
+            f"over the limit of {MAX_PADDED_POSTS} posts: export a tile set at a lower --zoom")
     mesh = decimate.simplify(heights, max_error=max_error, max_vertices=max_vertices)
     if mesh.triangles.shape[0] == 0:
         raise UsdExportError("the terrain has no triangle without a void (every post is next to one)")

@@ -201,3 +201,89 @@ def test_any_budget_is_met_or_refused_in_one_line():
             assert 3 <= mesh.vertex_count <= budget, (shape, budget, mesh.vertex_count)
             assert mesh.triangles.shape[0] > 0
             assert np.isfinite(mesh.heights).all()
+
+
+def test_mesh_is_a_conforming_tiling_across_blocks_and_clipped_edges():
+    """Grids of several (2^k + 1)² blocks with padding beyond the last row and column: the mesh
+    still tiles the rectangle exactly, crack-free across block borders and along the clip."""
+    rng = np.random.default_rng(5)
+    for rows, cols in ((150, 300), (1201, 2), (5, 90), (97, 161)):
+        h_, w_, tile = decimate.padded_shape(rows, cols)
+        assert (h_ - 1) % tile == 0 and (w_ - 1) % tile == 0 and h_ >= rows and w_ >= cols
+        h = np.cumsum(np.cumsum(rng.normal(0, 1, (rows, cols)), 0), 1)
+        mesh = decimate.simplify(h, max_error=2.0)
+        x = mesh.cols.astype(np.int64)
+        y = -mesh.rows.astype(np.int64)
+        t = mesh.triangles
+        cross = (x[t[:, 1]] - x[t[:, 0]]) * (y[t[:, 2]] - y[t[:, 0]]) - \
+                (y[t[:, 1]] - y[t[:, 0]]) * (x[t[:, 2]] - x[t[:, 0]])
+        assert (cross > 0).all()
+        assert cross.sum() / 2 == (rows - 1) * (cols - 1), (rows, cols)
+        assert mesh.rows.max() == rows - 1 and mesh.cols.max() == cols - 1
+        edges, counts = _edge_counts(t)
+        once = edges[counts == 1]
+        r, c = mesh.rows[once], mesh.cols[once]
+        on_boundary = ((r[:, 0] == r[:, 1]) & ((r[:, 0] == 0) | (r[:, 0] == rows - 1))) | \
+                      ((c[:, 0] == c[:, 1]) & ((c[:, 0] == 0) | (c[:, 0] == cols - 1)))
+        assert on_boundary.all() and counts.max() == 2
+        z = _mesh_at_posts(mesh, h.shape)
+        assert np.isfinite(z).all()
+        assert np.abs(z - h).max() <= 2.0 + 1e-6
+        assert mesh.max_error == pytest.approx(np.abs(z - h).max(), abs=1e-6)
+        # Vertices off the far edges sit on the grid; clip points within the error of it.
+        d = np.abs(mesh.heights - h[mesh.rows, mesh.cols])
+        inner = (mesh.rows < rows - 1) & (mesh.cols < cols - 1)
+        assert d[inner].max() == 0.0 and d.max() <= mesh.max_error + 1e-9
+
+
+def test_padding_stays_small_for_long_thin_and_odd_grids():
+    # Before: one (2^k + 1)² square, 2049² posts for a 1201 x 2 profile pair, 4097² for 3000².
+    h_, w_, _ = decimate.padded_shape(1201, 2)
+    assert h_ * w_ <= 65536
+    h_, w_, _ = decimate.padded_shape(3000, 3000)
+    assert (h_, w_) == (3073, 3073)
+    for rows, cols in ((466, 370), (2117, 3), (1223, 1217), (17, 17)):
+        h_, w_, _ = decimate.padded_shape(rows, cols)
+        assert h_ * w_ <= max(1.3 * rows * cols, 65536)
+
+
+def test_far_edges_cost_little_more_than_on_a_power_of_two_grid():
+    """Padding is "don't care": a 300² crop of a smooth surface needs about the vertices its
+    257² corner does, scaled by area (one-post cuts along the far edges cost 4.3x before)."""
+    yy, xx = np.mgrid[0:300, 0:300]
+    h = 300.0 * np.sin(xx / 60.0) * np.cos(yy / 45.0) + 0.002 * (xx - 150) ** 2
+    small = decimate.simplify(h[:257, :257], max_error=5.0).vertex_count
+    big = decimate.simplify(h, max_error=5.0).vertex_count
+    assert big < 1.7 * small, (small, big)
+
+
+def test_native_kernel_matches_numpy():
+    """ingest._geo.rtin_errors (C++) gives numpy's exact triangle errors, voids and padding too."""
+    from conftest import require
+
+    require(decimate._native() is not None, "ingest._geo lacks rtin_errors: rebuild with pip install -e .")
+    rng = np.random.default_rng(5)
+    for shape in ((40, 27), (129, 129), (300, 211), (5, 90)):
+        h = np.cumsum(np.cumsum(rng.normal(0, 1, shape), 0), 1)
+        h[rng.random(shape) < 0.02] = np.nan
+        h[3:9, 2:7] = np.nan
+        hier = decimate.build_hierarchy(h)
+        H, W = hier.shape
+        corner = hier.heights.ravel()
+        ok = hier.valid.reshape(H, W)
+        meas = np.where(hier.valid, corner, np.nan)
+        meas[~hier.valid & np.isnan(corner) & (np.arange(H * W) % W < shape[1])
+             & (np.arange(H * W) // W < shape[0])] = np.inf
+        sat = np.zeros((H + 1, W + 1), np.int32)
+        sat[1:, 1:] = np.cumsum(np.cumsum(ok, 0), 1)
+        tris = decimate._roots(hier.tile, (H - 1) // hier.tile, (W - 1) // hier.tile)
+        for _lvl in range(hier.levels):
+            a, va = decimate._level_errors(corner, meas, sat, W, *tris)
+            b, vb = decimate._level_errors(corner, meas, sat, W, *tris, native=False)
+            # numpy's void test is the bounding box's (conservative), the kernel's exact.
+            assert not (vb & ~va).any()
+            both = ~va
+            assert (np.isinf(a[both]) == np.isinf(b[both])).all()
+            f = both & np.isfinite(a)
+            np.testing.assert_allclose(a[f], b[f], rtol=0, atol=1e-9)
+            tris = decimate._children(*tris)

@@ -19,6 +19,7 @@ from pxr import Usd, UsdGeom, UsdShade, UsdValidation
 from ingest.crs import SourceCRS
 from ingest.errors import IngestError
 from ingest.grid import Grid
+from ingest import usd
 from ingest.usd import export_usd
 
 BOUND_M = 2.0
@@ -166,8 +167,14 @@ def test_vertices_sit_on_the_dem_and_the_frame_is_true_to_scale(sf_usdz, sf_grid
     row, col = _posts(st, meta)
     dem = sf_grid.elevation[row, col].astype(np.float64)
     assert np.isfinite(dem).all()  # no vertex on a void
-    # Every vertex height is the DEM's at its post (float32 points: millimetres).
-    assert np.abs(h - dem).max() <= 0.01
+    # Every vertex height is the DEM's at its post (float32 points: millimetres), except clip
+    # points on the window's last row or column: there it is the clipped triangle's plane,
+    # within the reported error of the DEM (ingest.decimate: padding is "don't care").
+    rows, cols = meta["grid_shape"]
+    r0, c0 = meta["window"]
+    far_edge = (row == r0 + rows - 1) | (col == c0 + cols - 1)
+    assert np.abs(h - dem)[~far_edge].max() <= 0.01
+    assert np.abs(h - dem).max() <= report.max_error_m + 0.01
 
     # Where on earth: PROJ's NAD27 -> WGS84 for the posts (no NADCON grids here: a few metres).
     from pyproj import Geod, Transformer
@@ -307,11 +314,11 @@ def test_exaggeration_scales_heights_not_ground_distances(sf_grid, tmp_path):
     _, pa, ta, sa, ma = _read(a.path)
     _, pb, tb, sb, mb = _read(b.path)
     assert np.array_equal(ta, tb) and np.allclose(sa, sb)  # decimation in DEM metres: same mesh
-    row, col = _posts(sa, ma)
-    dem = sf_grid.elevation[row, col].astype(np.float64)
     # Each vertex moves by the extra height along its own ellipsoid normal (which tilts away
     # from the frame's up with distance from the centre: ~0.6 m sideways for 680 m at 7 km).
-    lon, lat, _ = _enu_to_geodetic(ma["origin_lat_lon_h"], pa)
+    # The height is the vertex's own (the DEM's, or a clip point's plane on the far edges).
+    lon, lat, dem = _enu_to_geodetic(ma["origin_lat_lon_h"], pa)
+    dem = np.asarray(dem, np.float64)
     phi, lam = np.radians(lat), np.radians(lon)
     normal_ecef = np.stack([np.cos(phi) * np.cos(lam), np.cos(phi) * np.sin(lam), np.sin(phi)], axis=1)
     lat0, lon0, _ = ma["origin_lat_lon_h"]
@@ -371,7 +378,7 @@ def test_triangles_face_up_for_north_up_and_south_up_grids(sf_usdz, tmp_path):
         assert rising == (gt[5] > 0)
 
 
-def test_bad_requests_raise_one_line_errors(sf_grid, tmp_path):
+def test_bad_requests_raise_one_line_errors(sf_grid, tmp_path, monkeypatch):
     with pytest.raises(IngestError, match=r"'\.obj'"):
         export_usd(sf_grid, tmp_path / "x.obj")
     with pytest.raises(IngestError, match="exaggeration"):
@@ -380,9 +387,17 @@ def test_bad_requests_raise_one_line_errors(sf_grid, tmp_path):
                  crs=SourceCRS(system="local"))
     with pytest.raises(IngestError, match="void"):
         export_usd(empty, tmp_path / "x.usdz")
-    long = Grid(elevation=np.zeros((4100, 3), np.float32), geotransform=(0, 1, 0, 0, 0, -1),
-                crs=SourceCRS(system="local"))
-    with pytest.raises(IngestError, match="4100 x 3"):
-        export_usd(long, tmp_path / "x.usdz")
+    # A single profile has no area: refused in one line naming its shape (the server's job error).
+    profile = Grid(elevation=np.arange(1201, dtype=np.float32).reshape(1201, 1),
+                   geotransform=(0, 1, 0, 0, 0, -1), crs=SourceCRS(system="local"))
+    with pytest.raises(IngestError, match="1201 x 1") as exc:
+        export_usd(profile, tmp_path / "x.usdz")
+    assert "\n" not in str(exc.value)
+    # Over the decimation grid's size limit: refused before any work, naming the shape.
+    monkeypatch.setattr(usd, "MAX_PADDED_POSTS", 10_000)
+    big = Grid(elevation=np.zeros((300, 200), np.float32), geotransform=(0, 1, 0, 0, 0, -1),
+               crs=SourceCRS(system="local"))
+    with pytest.raises(IngestError, match="300 x 200"):
+        export_usd(big, tmp_path / "x.usdz")
     with pytest.raises(IngestError, match="no-such"):
         export_usd(tmp_path / "no-such.dem", tmp_path / "x.usdz")
