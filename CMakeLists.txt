@@ -15,7 +15,7 @@ find_package(nanobind CONFIG REQUIRED)
 list(APPEND CMAKE_MODULE_PATH /usr/share/cmake/geographiclib /usr/lib/x86_64-linux-gnu/cmake/GeographicLib)
 find_package(GeographicLib REQUIRED)
 
-nanobind_add_module(_geo NB_STATIC ingest/_geo/geo.cpp ingest/_geo/warp.cpp ingest/_geo/usgsdem_fields.cpp)
+nanobind_add_module(_geo NB_STATIC ingest/_geo/geo.cpp ingest/_geo/warp.cpp ingest/_geo/usgsdem_fields.cpp ingest/_geo/rtin.cpp)
 target_include_directories(_geo PRIVATE ${GeographicLib_INCLUDE_DIRS})
 target_link_libraries(_geo PRIVATE ${GeographicLib_LIBRARIES} Threads::Threads)
 install(TARGETS _geo LIBRARY DESTINATION ingest)
