@@ -127,7 +127,13 @@ UPLOAD_BODY = {
 
 @router.post("", status_code=202, summary="Upload an elevation file (token); queues its ingest",
              openapi_extra=UPLOAD_BODY,
-             responses={202: {"description": "accepted: the dataset id and its job URL"},
+             responses={202: {"description": "accepted: the dataset id and its job URL", "links": {
+                 "job": {"operationId": "get_job_api_jobs__job_id__get",
+                         "parameters": {"job_id": "$response.body#/job_id"}},
+                 "events": {"operationId": "job_events_api_jobs__job_id__events_get",
+                            "parameters": {"job_id": "$response.body#/job_id"}},
+                 "dataset": {"operationId": "get_dataset_api_datasets__dataset_id__get",
+                             "parameters": {"dataset_id": "$response.body#/id"}}}},
                         400: {"description": "empty or malformed body"}, 401: {"description": "no token"},
                         413: {"description": "larger than the upload limit"},
                         415: {"description": "not a USGS DEM, GeoTIFF or heightmap image"},

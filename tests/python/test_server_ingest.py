@@ -38,7 +38,8 @@ def shared_dems(usgsdem_dir: Path) -> list[Path]:
 @pytest.fixture(scope="module")
 def srv(tmp_path_factory):
     root = tmp_path_factory.mktemp("srv_ingest")
-    with ServerProcess(root / "data", workers=2) as s:
+    # no write rate limit here (test_server_http proves it): schemathesis must reach POST/DELETE's logic
+    with ServerProcess(root / "data", workers=2, env={"HEIGHTCAST_WRITE_BURST": "100000"}) as s:
         yield s
 
 
