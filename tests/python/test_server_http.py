@@ -118,6 +118,22 @@ def test_cors_is_open_for_reads_only(client, handmade):
     assert "POST" not in post.headers.get("access-control-allow-methods", "")
 
 
+def test_every_read_is_open_to_other_origins_and_304s_keep_cors(client, handmade):
+    origin = {"Origin": "https://maps.example"}
+    base = f"/api/datasets/{handmade['id']}"
+    for url in ("/api/datasets", base, f"{base}/tilejson.json", f"{base}/color/1/0/0.png"):
+        r = client.get(url, headers=origin)
+        assert r.status_code == 200 and r.headers["access-control-allow-origin"] == "*", url
+    tj = client.get(f"{base}/tilejson.json")
+    assert tj.headers["etag"] and "immutable" in tj.headers["cache-control"]
+    tile = f"{base}/color/1/0/0.png"  # cached by now: the fast path answers
+    etag = client.get(tile).headers["etag"]
+    for url, tag in ((tile, etag), (f"{base}/tilejson.json", tj.headers["etag"])):
+        r = client.get(url, headers={**origin, "If-None-Match": tag})
+        assert r.status_code == 304 and r.headers["access-control-allow-origin"] == "*", url
+        assert "ETag" in r.headers["access-control-expose-headers"]
+
+
 @pytest.mark.parametrize("path", ["height/2/0/0.png", "height/1/2/0.png", "height/1/0/-1.png",
                                   "color/31/0/0.png", "height/0/0/0.jpg"])
 def test_outside_the_pyramid_is_404_with_a_message(client, handmade, path):

@@ -222,3 +222,16 @@ def test_read_ticket_expires_and_is_bound_to_the_token():
         assert not auth.ticket_ok(bad, tok, now=1_000_000.0)
     assert auth.ticket_in_query(f"a=1&ticket={ticket}&b=2".encode()) == ticket
     assert auth.ticket_in_query(b"tickets=1&xticket=2") is None
+
+
+def test_default_workers_are_cores_minus_one_at_least_one(monkeypatch):
+    from server import settings
+
+    monkeypatch.setattr(settings.os, "sched_getaffinity", lambda pid: set(range(8)))
+    assert settings.default_workers() == 7
+    monkeypatch.setattr(settings.os, "sched_getaffinity", lambda pid: {0})
+    assert settings.default_workers() == 1
+    monkeypatch.delenv("HEIGHTCAST_WORKERS", raising=False)
+    assert settings.Settings.from_env().workers == 1
+    with pytest.raises(ValueError, match="workers=0"):
+        settings.Settings.from_env(workers=0)
