@@ -13,8 +13,15 @@ decimation against two peers in the same run.
    - plain subsampling (every k-th post, split into right triangles).
    And decimation time on the full quad (voids filled with 0 for the peers).
 
-Writes bench/results/usd.json and bench/results/usd.png.
-Usage: .venv/bin/python bench/bench_usd.py [--repeats 5]
+3. Real-world grids (``--part grids``): every shared DEM that reads, exported at the default
+   budget, straight from the file and (for the thin ones) from the tile set the server exports
+   from; and a 3000 x 3000 synthetic DEM to 100k vertices. Decimation side by side with the
+   decimator before the block layout (``ingest/decimate.py`` at commit 76e00d9: one
+   (2^k + 1)² square, padding void, numpy errors), on the same heights in the same run. Also
+   vertices at 5 m on a smooth 257² grid and its 300² extension, before and after.
+
+Writes bench/results/usd.json and usd.png (parts 1-2), usd_grids.json and usd_grids.png (part 3).
+Usage: .venv/bin/python bench/bench_usd.py [--repeats 5] [--part all|quad|grids]
 """
 from __future__ import annotations
 
@@ -76,7 +83,12 @@ def timed(fn, repeats):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--part", choices=("all", "quad", "grids"), default="all")
     args = ap.parse_args()
+    if args.part in ("all", "grids"):
+        grids(args)
+    if args.part == "grids":
+        return
 
     from pydelatin import Delatin
     from pymartini import Martini
@@ -196,6 +208,139 @@ def main() -> None:
     fig.tight_layout()
     fig.savefig(RESULTS / "usd.png", dpi=110)
     print("wrote", RESULTS / "usd.json", RESULTS / "usd.png")
+
+
+BEFORE_COMMIT = "76e00d9"  # the last ingest/decimate.py before the block layout
+
+
+def _decimator_before():
+    """ingest/decimate.py as of BEFORE_COMMIT, imported from git as ``ingest.decimate_before``."""
+    import importlib.util
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    src = subprocess.run(["git", "show", f"{BEFORE_COMMIT}:ingest/decimate.py"], cwd=root, check=True,
+                         capture_output=True, text=True).stdout
+    path = Path(tempfile.mkdtemp(prefix="heightcast-bench-")) / "decimate_before.py"
+    path.write_text(src)
+    spec = importlib.util.spec_from_file_location("ingest.decimate_before", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _synthetic(n: int) -> np.ndarray:
+    """An n x n DEM (metres): two ridges systems and 1 m noise, deterministic."""
+    rng = np.random.default_rng(1)
+    y, x = np.mgrid[0:n, 0:n] / n
+    return (500 * np.sin(6 * x) * np.cos(5 * y) + 200 * np.sin(23 * x + 3 * y)
+            + rng.normal(0, 1, (n, n))).astype(np.float32)
+
+
+def _clock(fn):
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return time.perf_counter() - t0, time.process_time() - c0, out
+
+
+def grids(args) -> None:
+    """Part 3: real-world grids and a 3000² DEM, before / after, into usd_grids.json / .png."""
+    from ingest import decimate
+    from ingest.crs import SourceCRS
+    from ingest.grid import Grid
+    from ingest.pipeline import run_ingest
+    from ingest.usd import DEFAULT_MAX_VERTICES, export_usd, load_terrain
+
+    before = _decimator_before()
+    result: dict = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
+                                "load_average_at_start": os.getloadavg()},
+                    "before": f"ingest/decimate.py at {BEFORE_COMMIT}", "cases": []}
+    names = ["San_Fran_North.dem", "San_Fran_North_unblocked.dem", "jacksboro_geo.dem", "39079G6_truncated.dem",
+             "4619old_truncated.dem", "record_1025_ending_with_linefeed.dem", "record_1025_crlf.dem",
+             "usgsdem_with_spaces_after_byte_864.dem", "022gdeme_truncated", "114p01_0100_deme_truncated.dem",
+             "fema06-140cm_2995441b_truncated.dem"]
+    with tempfile.TemporaryDirectory(prefix="heightcast-bench-") as tmp:
+        tmp = Path(tmp)
+        inputs = [(n, DATA / n) for n in names]
+        for n in ("4619old_truncated.dem", "record_1025_ending_with_linefeed.dem"):
+            folder = tmp / (n + ".tiles")
+            try:
+                run_ingest([DATA / n], folder)
+                inputs.append((n + " (tile set)", folder))
+            except Exception as exc:  # noqa: BLE001 - reported, not fatal
+                print(n, "ingest failed:", exc)
+        big = Grid(elevation=_synthetic(3000), geotransform=(0, 10, 0, 0, 0, -10), crs=SourceCRS(system="local"),
+                   source="synthetic 3000 x 3000")
+        inputs.append(("synthetic 3000 x 3000", big))
+        for label, src in inputs:
+            case: dict = {"input": label}
+            try:
+                wall, cpu, rep = _clock(lambda: export_usd(src, tmp / "x.usdz"))
+            except Exception as exc:  # noqa: BLE001 - refusals are part of the figure
+                case["refused"] = " ".join(str(exc).split())
+                print(f"{label}: refused: {case['refused']}")
+                result["cases"].append(case)
+                continue
+            case.update(export_s=wall, export_cpu_s=cpu, vertices=rep.vertices, max_error_m=rep.max_error_m,
+                        grid_shape=list(rep.grid_shape), timings_s=rep.timings,
+                        padded_shape=list(decimate.padded_shape(*rep.grid_shape)[:2]))
+            t = load_terrain(src)
+            valid = np.isfinite(t.heights)
+            rr = np.flatnonzero(valid.any(axis=1))
+            cc = np.flatnonzero(valid.any(axis=0))
+            h = t.heights[rr[0]:rr[-1] + 1, cc[0]:cc[-1] + 1]
+            side = before.pad_size(*h.shape)
+            case["before_padded_side"] = side
+            if side <= 4097:
+                bw, bc, bm = _clock(lambda: before.simplify(h, max_vertices=DEFAULT_MAX_VERTICES))
+                case.update(before_decimate_s=bw, before_decimate_cpu_s=bc, before_vertices=bm.vertex_count,
+                            before_max_error_m=bm.max_error)
+            print(f"{label}: {rep.grid_shape} -> padded {case['padded_shape']} (before {side}²): export "
+                  f"{wall:.2f} s ({cpu:.2f} s CPU), decimate {rep.timings['decimate']:.2f} s, {rep.vertices} v, "
+                  f"{rep.max_error_m:.2f} m; before: decimate {case.get('before_decimate_s', float('nan')):.2f} s "
+                  f"({case.get('before_decimate_cpu_s', float('nan')):.2f} s CPU), {case.get('before_vertices')} v, "
+                  f"{case.get('before_max_error_m', float('nan')):.2f} m", flush=True)
+            result["cases"].append(case)
+
+    # Vertices at 5 m: a 257² smooth surface and its 300² extension (the far edges' cost).
+    yy, xx = np.mgrid[0:300, 0:300]
+    smooth = 300.0 * np.sin(xx / 60.0) * np.cos(yy / 45.0) + 0.002 * (xx - 150) ** 2
+    eff = {}
+    for name, mod in (("before", before), ("after", decimate)):
+        eff[name] = {"257": mod.simplify(smooth[:257, :257], max_error=5.0).vertex_count,
+                     "300": mod.simplify(smooth, max_error=5.0).vertex_count}
+    result["edge_cost_smooth_5m"] = eff
+    result["machine"]["load_average_at_end"] = os.getloadavg()
+    print("vertices at 5 m, smooth 257² / 300²:", eff)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    (RESULTS / "usd_grids.json").write_text(json.dumps(result, indent=1) + "\n")
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    done = [c for c in result["cases"] if "export_s" in c]
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 5), gridspec_kw={"width_ratios": [3, 1]})
+    y = np.arange(len(done))
+    a1.barh(y - 0.2, [c["timings_s"]["decimate"] for c in done], 0.4, label="decimate, after")
+    a1.barh(y + 0.2, [c.get("before_decimate_s", np.nan) for c in done], 0.4, label=f"decimate, before ({BEFORE_COMMIT})")
+    a1.plot([c["export_s"] for c in done], y, "k|", ms=14, label="whole export, after")
+    a1.set_yticks(y, [f"{c['input']}\n{c['grid_shape'][0]}x{c['grid_shape'][1]}" for c in done], fontsize=7)
+    a1.set_xscale("log")
+    a1.set_xlabel(f"seconds (wall, 1 run, load {result['machine']['load_average_at_start'][0]:.1f} at start)")
+    a1.set_title(f"export_usd at {DEFAULT_MAX_VERTICES} vertices ({os.cpu_count()} cores)")
+    a1.legend(fontsize=8)
+    a2.bar(["257² b", "300² b", "257² a", "300² a"],
+           [eff["before"]["257"], eff["before"]["300"], eff["after"]["257"], eff["after"]["300"]],
+           color=["C1", "C1", "C0", "C0"])
+    a2.set_ylabel("vertices at 5 m")
+    a2.set_title("far edges: smooth surface")
+    fig.tight_layout()
+    fig.savefig(RESULTS / "usd_grids.png", dpi=110)
+    print("wrote", RESULTS / "usd_grids.json", RESULTS / "usd_grids.png")
 
 
 if __name__ == "__main__":

@@ -387,7 +387,8 @@ def build_hierarchy(heights: np.ndarray) -> Hierarchy:
         level_void.append(void_only)
         mids.append(((ay + by) >> 1) * W + ((ax + bx) >> 1))
         level_of[mids[-1]] = lvl
-        tris = _children(*tris)
+        if lvl + 1 < levels:  # the one-post triangles of level 2k are never measured
+            tris = _children(*tris)
     return Hierarchy(shape=(H, W), tile=tile, heights=h, valid=ok.ravel(), level_errors=level_errors,
                      level_void=level_void, level_mids=mids, level_of=level_of, rows=rows, cols=cols)
 
@@ -431,12 +432,14 @@ def threshold_for_budget(hier: Hierarchy, max_vertices: int) -> tuple[float, int
     raise DecimationError(f"max_vertices={max_vertices} is too small for this grid's voids")
 
 
-def extract(hier: Hierarchy, threshold: float, depth: int | None = None) -> Simplified:
+def extract(hier: Hierarchy, threshold: float, depth: int | None = None, *,
+            count_dropped: bool = True) -> Simplified:
     """The RTIN mesh at ``threshold`` (metres): triangles split while their error exceeds it.
 
     depth: the last level that may split is ``depth - 1`` (default: all, down to one-post
     triangles). Kept triangles that hold a void are dropped; those reaching into the padding
-    are clipped to the grid's rectangle.
+    are clipped to the grid's rectangle. count_dropped=False skips counting the valid posts no
+    triangle covers (``dropped_posts`` is then -1): for trial meshes.
     """
     if not threshold >= 0.0:
         raise DecimationError(f"threshold must be >= 0 metres, got {threshold}")
@@ -497,11 +500,10 @@ def extract(hier: Hierarchy, threshold: float, depth: int | None = None) -> Simp
     vr = (used // W).astype(np.int32)
     vc = (used % W).astype(np.int32)
     triangles = _counter_clockwise(triangles, vc, vr)
-    valid_posts = int(hier.valid.sum())
-    covered = _covered_posts(hier, kept)
+    dropped = int(hier.valid.sum()) - _covered_posts(hier, kept) if count_dropped else -1
     return Simplified(rows=vr, cols=vc, heights=post_z.ravel()[first], triangles=triangles,
                       max_error=achieved, threshold=float(threshold),
-                      dropped_posts=valid_posts - covered, depth=levels, levels=hier.levels)
+                      dropped_posts=dropped, depth=levels, levels=hier.levels)
 
 
 def _clip(ax, ay, bx, by, cx, cy, flat, width, C, R):
@@ -593,17 +595,18 @@ def simplify(heights: np.ndarray, *, max_error: float | None = None,
         budget = int(max_vertices)
         tb, depth = threshold_for_budget(hier, budget)
         t = max(t, tb)
-        mesh = extract(hier, t, depth)
-        # Clip points on the last row/column are not in the estimate: raise t while over.
+        mesh = extract(hier, t, depth, count_dropped=False)
+        # Clip points on the last row/column are not in the estimate: raise t while over, asking
+        # for the overshoot and a bit more each time (ties among the errors make steps uneven).
         room = budget - _valid_corners(hier)
         errs = None
-        for _ in range(32):
+        for attempt in range(16):
             over = mesh.vertex_count - budget
             if over <= 0:
                 break
             if errs is None:
                 errs = _budget_errors(hier, depth)
-            room -= over
+            room -= over + max(1, over // 4) * (attempt + 1) // 2 + budget // 200
             if room < 0:
                 raise DecimationError(
                     f"max_vertices={max_vertices} is too small: the coarsest mesh of this grid "
@@ -612,9 +615,10 @@ def simplify(heights: np.ndarray, *, max_error: float | None = None,
             if not np.isfinite(t):
                 raise DecimationError(
                     f"max_vertices={max_vertices} is too small for this grid's voids and edges")
-            mesh = extract(hier, t, depth)
+            mesh = extract(hier, t, depth, count_dropped=False)
         else:
             raise DecimationError(f"max_vertices={max_vertices}: no threshold found that fits it")
+        mesh = extract(hier, t, depth)
     if mesh.triangles.shape[0] == 0 and max_vertices is not None and depth < hier.levels:
         raise DecimationError(
             f"max_vertices={max_vertices} is too small: cutting this grid's voids out "
