@@ -31,8 +31,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("files", nargs="+", type=Path, metavar="FILE")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="tile set folder to write")
     p.add_argument("--name", help="data set name (default: the first file's stem)")
+    from .colour import RAMPS  # the help lists exactly the ramps there are
+
     p.add_argument("--ramp", default="terrain",
-                   help="colour ramp: terrain, grey, viridis, earth (default terrain)")
+                   help=f"colour ramp: {', '.join(RAMPS)} (default terrain; stops in ingest/colour.py)")
     p.add_argument("--color", "--colour", dest="color", type=Path, metavar="IMAGE",
                    help="colour image (orthophoto) instead of a ramp: a GeoTIFF with its own georeference, "
                    "or any image covering exactly the (first) input's extent")

@@ -77,6 +77,9 @@ def test_ingest_help_documents_the_datum_approximations():
     assert r.returncode == 0
     text = " ".join(r.stdout.split())
     assert "3-parameter geocentric shift" in text and "NAD83 is taken as WGS84" in text
+    from ingest.colour import RAMPS
+
+    assert f"colour ramp: {', '.join(RAMPS)} (default terrain" in text
 
 
 def test_info_prints_header_json(usgsdem_dir):

@@ -63,6 +63,8 @@ def test_metadata_and_progress(jacksboro_set):
     assert md["min"] == 236.0 and md["max"] == 1076.0 and md["void_count"] == 0
     assert md["vertical_units"] == "metre" and md["spacing_units"] == "degree"
     assert md["spacing"] == pytest.approx([1 / 1200, 1 / 1200]) and md["time_s"] > 0
+    assert md["crs"]["system"] == "geographic" and md["crs"]["datum"] == "NAD27" and md["crs"]["units"] == "degree"
+    assert "3-parameter" in md["datum_shift"] and "NAD83 taken as WGS84" in md["datum_shift"]
     fractions = [f for f, _ in events]
     assert fractions == sorted(fractions) and fractions[-1] == 1.0
     assert any(m.startswith("tiles: ") for _, m in events)
