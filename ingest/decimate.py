@@ -595,7 +595,7 @@ def simplify(heights: np.ndarray, *, max_error: float | None = None,
         budget = int(max_vertices)
         tb, depth = threshold_for_budget(hier, budget)
         t = max(t, tb)
-        mesh = extract(hier, t, depth, count_dropped=False)
+        mesh = extract(hier, t, depth)
         # Clip points on the last row/column are not in the estimate: raise t while over, asking
         # for the overshoot and a bit more each time (ties among the errors make steps uneven).
         room = budget - _valid_corners(hier)
@@ -618,7 +618,8 @@ def simplify(heights: np.ndarray, *, max_error: float | None = None,
             mesh = extract(hier, t, depth, count_dropped=False)
         else:
             raise DecimationError(f"max_vertices={max_vertices}: no threshold found that fits it")
-        mesh = extract(hier, t, depth)
+        if mesh.dropped_posts < 0:  # a trial mesh fitted: count its dropped posts
+            mesh = extract(hier, t, depth)
     if mesh.triangles.shape[0] == 0 and max_vertices is not None and depth < hier.levels:
         raise DecimationError(
             f"max_vertices={max_vertices} is too small: cutting this grid's voids out "

@@ -17,9 +17,13 @@ a vertex ``displayColor`` (linear RGB) from the colour image, the extent authore
 ``UsdPreviewSurface`` material whose ``diffuseColor`` reads a ``UsdUVTexture`` of the colour
 image (a PNG written with OpenImageIO), bound with ``MaterialBindingAPI``.
 
-Decimation is ``ingest.decimate`` (exact-error RTIN); voids are holes. The reported
-``max_error_m`` is in the DEM's metres, before vertical exaggeration, over every post the mesh
-covers, with the mesh taken linear over each triangle in grid space.
+Decimation is ``ingest.decimate`` (exact-error RTIN over a rectangle of (2^k + 1)² blocks);
+voids are holes. The reported ``max_error_m`` is in the DEM's metres, before vertical
+exaggeration, over every post the mesh covers, with the mesh taken linear over each triangle in
+grid space. Vertices sit on the DEM's posts at the DEM's height, except clip points on the last
+row and column of the (void-cropped) grid, whose height is their triangle's plane, within
+``max_error_m`` of the DEM. From a tile set the DEM is the mosaic (Web Mercator posts, Terrarium
+heights), so the error is measured against that, not against the files ingested.
 """
 from __future__ import annotations
 
@@ -45,7 +49,8 @@ DEFAULT_MAX_VERTICES = 100_000
 AUTO_ZOOM_MAX_POSTS = 1 << 22
 """A tile set without ``zoom`` exports its deepest zoom whose mosaic has at most this many posts."""
 MAX_PADDED_POSTS = 4097 * 4097
-"""Largest padded decimation grid (posts, ``decimate.padded_shape``): 4097² take ~2 GB and ~15 s."""
+"""Largest padded decimation grid (posts, ``decimate.padded_shape``): 3073² took 1.4 GB peak and
+6 s CPU here (a 3000² DEM), so this is ~2.5 GB."""
 SUFFIXES = (".usdz", ".usda", ".usdc", ".usd")
 
 
