@@ -31,7 +31,6 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
-import OpenImageIO as oiio
 
 from . import png as _png
 from .errors import IngestError
@@ -66,6 +65,8 @@ def write_png(path: Path | str, pixels: np.ndarray) -> None:
 
 def read_png(path: Path | str) -> np.ndarray:
     """Read a PNG as uint8 (H, W, C), keeping unassociated alpha as stored."""
+    import OpenImageIO as oiio  # here, not at import: writing a tile set never needs it (~60 ms)
+
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
     inp = oiio.ImageInput.open(str(path), config)
