@@ -291,6 +291,8 @@ def grids(args) -> None:
             rr = np.flatnonzero(valid.any(axis=1))
             cc = np.flatnonzero(valid.any(axis=0))
             h = t.heights[rr[0]:rr[-1] + 1, cc[0]:cc[-1] + 1]
+            aw, ac, am = _clock(lambda: decimate.simplify(h, max_vertices=DEFAULT_MAX_VERTICES))
+            case.update(after_decimate_s=aw, after_decimate_cpu_s=ac, after_vertices=am.vertex_count)
             side = before.pad_size(*h.shape)
             case["before_padded_side"] = side
             if side <= 4097:
@@ -298,7 +300,7 @@ def grids(args) -> None:
                 case.update(before_decimate_s=bw, before_decimate_cpu_s=bc, before_vertices=bm.vertex_count,
                             before_max_error_m=bm.max_error)
             print(f"{label}: {rep.grid_shape} -> padded {case['padded_shape']} (before {side}²): export "
-                  f"{wall:.2f} s ({cpu:.2f} s CPU), decimate {rep.timings['decimate']:.2f} s, {rep.vertices} v, "
+                  f"{wall:.2f} s ({cpu:.2f} s CPU), decimate {aw:.2f} s ({ac:.2f} s CPU), {rep.vertices} v, "
                   f"{rep.max_error_m:.2f} m; before: decimate {case.get('before_decimate_s', float('nan')):.2f} s "
                   f"({case.get('before_decimate_cpu_s', float('nan')):.2f} s CPU), {case.get('before_vertices')} v, "
                   f"{case.get('before_max_error_m', float('nan')):.2f} m", flush=True)
@@ -325,12 +327,14 @@ def grids(args) -> None:
     done = [c for c in result["cases"] if "export_s" in c]
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 5), gridspec_kw={"width_ratios": [3, 1]})
     y = np.arange(len(done))
-    a1.barh(y - 0.2, [c["timings_s"]["decimate"] for c in done], 0.4, label="decimate, after")
-    a1.barh(y + 0.2, [c.get("before_decimate_s", np.nan) for c in done], 0.4, label=f"decimate, before ({BEFORE_COMMIT})")
-    a1.plot([c["export_s"] for c in done], y, "k|", ms=14, label="whole export, after")
+    a1.barh(y - 0.2, [c["after_decimate_cpu_s"] for c in done], 0.4, label="decimate, after")
+    a1.barh(y + 0.2, [c.get("before_decimate_cpu_s", np.nan) for c in done], 0.4,
+            label=f"decimate, before ({BEFORE_COMMIT})")
+    a1.plot([c["export_cpu_s"] for c in done], y, "k|", ms=14, label="whole export, after")
     a1.set_yticks(y, [f"{c['input']}\n{c['grid_shape'][0]}x{c['grid_shape'][1]}" for c in done], fontsize=7)
     a1.set_xscale("log")
-    a1.set_xlabel(f"seconds (wall, 1 run, load {result['machine']['load_average_at_start'][0]:.1f} at start)")
+    a1.set_xlabel(f"CPU seconds, 1 run (wall is in the JSON; load {result['machine']['load_average_at_start'][0]:.1f} "
+                  f"at start on a shared machine)")
     a1.set_title(f"export_usd at {DEFAULT_MAX_VERTICES} vertices ({os.cpu_count()} cores)")
     a1.legend(fontsize=8)
     a2.bar(["257² b", "300² b", "257² a", "300² a"],
