@@ -60,6 +60,12 @@ async function openPage(hash = "") {
   return { page, watch, response };
 }
 
+/** [width, height] from a PNG's IHDR chunk. */
+function pngSize(buf) {
+  assert.deepEqual([...buf.subarray(0, 8)], [137, 80, 78, 71, 13, 10, 26, 10], "a PNG signature");
+  return [buf.readUInt32BE(16), buf.readUInt32BE(20)];
+}
+
 const capture = (page) => page.evaluate(() => window.__heightcast.capture());
 const state = (page) => page.evaluate(() => window.__heightcast.state());
 
@@ -82,6 +88,40 @@ describe("viewer in Chromium against the real server", () => {
     assert.match(probe.version, /WebGL 2/);
     assert.equal(probe.floatRT, true);
     t.diagnostic(`WebGL: ${probe.version}; max texture ${s.maxTextureSize}`);
+    assert.deepEqual(watch.errors, []);
+    await page.close();
+  });
+
+  test("the picker shows a sample's thumbnail once the server has one (it polls while thumbnails are missing)", async (t) => {
+    if (!ready(t)) return;
+    const page = await browser.context.newPage();
+    const watch = watchConsole(page);
+    // the first two catalogue answers have no thumbnails yet, as before the server's artifacts job ran
+    let answers = 0;
+    await page.route("**/api/datasets", async (route) => {
+      const res = await route.fetch();
+      const list = await res.json();
+      answers++;
+      if (answers <= 2) for (const d of list) d.thumbnail_url = null;
+      await route.fulfill({ response: res, json: list });
+    });
+    await page.goto(`${server.url}/#ds=${jacksboro.id}`);
+    await page.waitForFunction(() => document.querySelectorAll("#dataset-list li.dataset .thumb-none").length >= 2);
+    const t0 = Date.now();
+    await page.waitForFunction(
+      () => {
+        const imgs = [...document.querySelectorAll("#dataset-list li.dataset img")];
+        return imgs.length >= 2 && imgs.every((i) => i.complete && i.naturalWidth > 0);
+      },
+      null,
+      { timeout: 15000 },
+    );
+    t.diagnostic(`thumbnails shown ${Date.now() - t0} ms after the picker drew placeholders, after ${answers} catalogue answers`);
+    assert.ok(answers >= 3, `the catalogue was asked again (${answers} answers)`);
+    // and the polling stops once nothing is missing
+    const settled = answers;
+    await new Promise((r) => setTimeout(r, 3000)); // over one POLL_MS
+    assert.equal(answers, settled, "no more catalogue requests once every thumbnail is there");
     assert.deepEqual(watch.errors, []);
     await page.close();
   });
@@ -236,29 +276,266 @@ describe("viewer in Chromium against the real server", () => {
     const k1 = (await state(other.page)).view;
     assert.ok(k1.distance < k0.distance, "+ zoomed in");
     assert.notEqual(k1.azimuth, k0.azimuth, "ArrowLeft orbited");
-    // ctrl-drag places the point light above the terrain under the cursor
+    // ctrl-drag places the point light above the terrain under the cursor (a spot with terrain
+    // under it and 30 px to its right: the orbit centre need not be over the map)
     const obox = await other.page.locator("#view").boundingBox();
+    const spot = await other.page.evaluate(() => {
+      const a = window.__heightcast.app;
+      const [w, h] = [a.canvas.clientWidth, a.canvas.clientHeight];
+      for (let y = h / 2; y < h; y += 10) for (let x = w / 4; x < (3 * w) / 4; x += 10) if (a.pick(x, y) && a.pick(x + 30, y)) return [x, y];
+      return null;
+    });
+    assert.ok(spot, "terrain somewhere on the canvas");
+    const unlit = await capture(other.page);
     await other.page.keyboard.down("Control");
-    await other.page.mouse.move(obox.x + obox.width / 2, obox.y + obox.height / 2);
+    await other.page.mouse.move(obox.x + spot[0], obox.y + spot[1]);
     await other.page.mouse.down();
-    await other.page.mouse.move(obox.x + obox.width / 2 + 30, obox.y + obox.height / 2, { steps: 2 });
+    await other.page.mouse.move(obox.x + spot[0] + 30, obox.y + spot[1], { steps: 2 });
     await other.page.mouse.up();
     await other.page.keyboard.up("Control");
     const lit = (await state(other.page)).settings;
     assert.equal(lit.light, "point");
     assert.ok(Array.isArray(lit.pointLight) && lit.pointLight.length === 3, "the point light has a place");
+    assert.ok(diffImages(unlit, await capture(other.page)).beyond > 0.05, "the point light changes the picture");
     // the screenshot button downloads a PNG of the view
     const [download] = await Promise.all([other.page.waitForEvent("download"), other.page.locator("#screenshot").click()]);
     assert.match(download.suggestedFilename(), /\.png$/);
     const file = await download.path();
     const head = readFileSync(file).subarray(0, 8);
     assert.deepEqual([...head], [137, 80, 78, 71, 13, 10, 26, 10]);
+    const canvasSize = (await state(other.page)).canvas;
+    assert.deepEqual(pngSize(readFileSync(file)), canvasSize, "the button's PNG has the canvas's size");
+    // the panel's screenshot folder: a chosen width, the height from the canvas's aspect
+    await other.page.evaluate(() => {
+      const c = window.__heightcast.app.panel.gui.controllersRecursive();
+      c.find((x) => x._name === "width px").setValue(320);
+      c.find((x) => x._name === "height px").setValue(0);
+    });
+    const [sizedDownload] = await Promise.all([
+      other.page.waitForEvent("download"),
+      other.page.evaluate(() => window.__heightcast.app.panel.gui.controllersRecursive().find((x) => x._name === "save PNG").$button.click()),
+    ]);
+    assert.deepEqual(pngSize(readFileSync(await sizedDownload.path())), [320, Math.round((320 * canvasSize[1]) / canvasSize[0])], "the panel's PNG has the chosen width");
     const sized = await other.page.evaluate(() => window.__heightcast.screenshotSize(200, 120));
     assert.equal(sized.type, "image/png");
     assert.ok(sized.bytes > 1000);
     assert.deepEqual(watch.errors, []);
     assert.deepEqual(other.watch.errors, []);
     await other.page.close();
+    await page.close();
+  });
+
+  test("layout: the default view frames the map beside the open panel, the page shows the canvas under the panel's column, reset and projection buttons", async (t) => {
+    if (!ready(t)) return;
+    const page = await browser.context.newPage();
+    const watch = watchConsole(page);
+    // tall enough that the panel (about 380 px) leaves canvas below it
+    await page.setViewportSize({ width: 880, height: 560 });
+    await page.goto(`${server.url}/#ds=${jacksboro.id}`);
+    await waitReady(page, jacksboro.id);
+    await page.evaluate(() => window.__heightcast.whenIdle());
+    const img = await capture(page);
+    const geo = await page.evaluate(() => {
+      const c = document.getElementById("view").getBoundingClientRect();
+      const p = document.querySelector(".lil-root").getBoundingClientRect();
+      return { cx: c.left, cy: c.top, cw: c.width, px: p.left, py: p.top, pw: p.width, pb: p.bottom };
+    });
+    assert.ok(geo.pb < 560, `the panel (bottom ${geo.pb}) leaves canvas below it`);
+    // 1. no terrain under the panel's column: the default view fits the free part of the canvas
+    const px = Buffer.from(img.base64, "base64");
+    const sky = [px[0], px[1], px[2]];
+    const isSky = (x, y) => {
+      const i = (y * img.width + x) * 4;
+      return Math.abs(px[i] - sky[0]) + Math.abs(px[i + 1] - sky[1]) + Math.abs(px[i + 2] - sky[2]) <= 6;
+    };
+    const x0 = Math.floor(geo.px - geo.cx);
+    let covered = 0;
+    for (let y = 0; y < img.height; y++) for (let x = x0; x < img.width; x++) if (!isSky(x, y)) covered++;
+    let terrain = 0;
+    for (let y = 0; y < img.height; y++) for (let x = 0; x < x0; x++) if (!isSky(x, y)) terrain++;
+    t.diagnostic(`terrain pixels under the panel's column ${covered}; beside it ${((100 * terrain) / (x0 * img.height)).toFixed(1)} % of the free area`);
+    assert.equal(covered, 0, "no terrain behind the panel");
+    assert.ok(terrain > 0.25 * x0 * img.height, `the map fills the free part (${terrain} px)`);
+    // 2. what the page shows below the panel is the canvas (Chromium once culled it: a band of page background)
+    const shot = (await page.screenshot()).toString("base64");
+    const band = await page.evaluate(
+      async ([shot, g, cap]) => {
+        // (no fetch of a data: URL: the page's CSP allows connections to its own origin only)
+        const png = Uint8Array.from(atob(shot), (ch) => ch.charCodeAt(0));
+        const bmp = await createImageBitmap(new Blob([png], { type: "image/png" }));
+        const c = new OffscreenCanvas(bmp.width, bmp.height);
+        const ctx = c.getContext("2d");
+        ctx.drawImage(bmp, 0, 0);
+        const page = ctx.getImageData(0, 0, bmp.width, bmp.height).data;
+        const canvas = Uint8Array.from(atob(cap.base64), (ch) => ch.charCodeAt(0));
+        let n = 0;
+        let bad = 0;
+        for (let y = Math.ceil(g.pb) + 2; y < g.cy + cap.height - 2; y += 2) {
+          for (let x = Math.ceil(g.px) + 2; x < g.px + g.pw - 2; x += 2) {
+            const i = (y * bmp.width + x) * 4;
+            const j = ((y - g.cy) * cap.width + (x - g.cx)) * 4;
+            n++;
+            if (Math.abs(page[i] - canvas[j]) + Math.abs(page[i + 1] - canvas[j + 1]) + Math.abs(page[i + 2] - canvas[j + 2]) > 9) bad++;
+          }
+        }
+        return { n, bad };
+      },
+      [shot, geo, img],
+    );
+    assert.ok(band.n > 1000, `compared ${band.n} pixels below the panel`);
+    assert.equal(band.bad, 0, `${band.bad} of ${band.n} page pixels below the panel are not the canvas's`);
+    // 3. reset view after orbiting returns to the default view; the projection button flips it
+    const v0 = (await state(page)).view;
+    await page.evaluate(() => window.__heightcast.setView({ azimuth: 20, elevation: 70, distance: 300 }));
+    await page.locator("#reset-view").click();
+    const v1 = (await state(page)).view;
+    for (const k of ["distance", "azimuth", "elevation"]) assert.ok(Math.abs(v1[k] - v0[k]) < 1e-6 * Math.max(1, Math.abs(v0[k])), `reset ${k}: ${v1[k]} vs ${v0[k]}`);
+    for (let k = 0; k < 3; k++) assert.ok(Math.abs(v1.target[k] - v0.target[k]) < 1e-6 * Math.max(1, Math.abs(v0.target[k])));
+    assert.equal(await page.locator("#toggle-projection").textContent(), "Orthographic");
+    await page.locator("#toggle-projection").click();
+    assert.equal((await state(page)).view.projection, "orthographic");
+    assert.equal(await page.locator("#toggle-projection").textContent(), "Perspective");
+    const ortho = await capture(page);
+    assert.ok(diffImages(img, ortho).beyond > 0.05, "the orthographic picture differs from the perspective one");
+    await page.waitForFunction(() => location.hash.includes("p=o"));
+    assert.deepEqual(watch.errors, []);
+    await page.close();
+  });
+
+  test("every panel control changes the picture as it should (driven through the panel's own controls)", async (t) => {
+    if (!ready(t)) return;
+    // a small canvas (300×300 beside the sidebar): SwiftShader's cost is per pixel, and this takes ~20 frames
+    const page = await browser.context.newPage();
+    const watch = watchConsole(page);
+    await page.setViewportSize({ width: 590, height: 300 });
+    await page.goto(`${server.url}/#ds=${jacksboro.id}`);
+    const s = await waitReady(page, jacksboro.id);
+    // the panel's controllers by label: setValue fires the same onChange a user's edit does
+    const setCtl = (name, value) =>
+      page.evaluate(
+        ([name, value]) => {
+          const c = window.__heightcast.app.panel.gui.controllersRecursive().find((c) => c._name === name);
+          if (!c) throw new Error(`no panel control named ${name}`);
+          c.setValue(value);
+        },
+        [name, value],
+      );
+    const select = (label, value) => page.locator(".lil-controller", { hasText: label }).locator("select").selectOption(value);
+    const px = (img) => Buffer.from(img.base64, "base64");
+    // a top-down orthographic view of the whole map: every canvas pixel maps to one ground point
+    const [w, h] = s.texture;
+    await page.evaluate(
+      ([w, h]) => window.__heightcast.setView({ target: [w / 2, h / 2, 0], distance: 0.75 * Math.max(w, h), elevation: 60, azimuth: -90, projection: "orthographic" }),
+      [w, h],
+    );
+    await select("shadows", "off");
+    await setCtl("sun elevation °", 12);
+    const base = await capture(page);
+    const differs = async (what, min = 0.02) => {
+      const img = await capture(page);
+      const d = diffImages(base, img);
+      t.diagnostic(`${what}: ${(100 * d.beyond).toFixed(1)} % of pixels changed`);
+      assert.ok(d.beyond > min, `${what} changes the picture (${(100 * d.beyond).toFixed(2)} % of pixels)`);
+      return img;
+    };
+    // shadows: each kind darkens something, and the three kinds are not the same picture
+    const shadow = {};
+    for (const kind of ["hard", "translucent", "penumbra"]) {
+      await select("shadows", kind);
+      shadow[kind] = await differs(`shadows ${kind}`);
+    }
+    assert.ok(diffImages(shadow.hard, shadow.translucent).beyond > 0.01, "translucent shadows differ from hard ones");
+    assert.ok(diffImages(shadow.hard, shadow.penumbra).beyond > 0.01, "penumbra shadows differ from hard ones");
+    await select("shadows", "off");
+    await setCtl("sun azimuth °", 135);
+    await differs("sun azimuth 315° → 135°");
+    await setCtl("sun azimuth °", 315);
+    await setCtl("vertical exaggeration", 6);
+    await differs("exaggeration 2 → 6");
+    await setCtl("vertical exaggeration", 2);
+    await select("surface model", "voxel");
+    await differs("surface bilinear → voxel", 0.01);
+    await select("surface model", "bilinear");
+    // colour ramp: grey makes every terrain pixel grey (the sky is the corner's colour)
+    await select("colour ramp", "grey");
+    const grey = px(await differs("ramp dataset → grey"));
+    const sky = [grey[0], grey[1], grey[2]];
+    let terrain = 0;
+    let greyish = 0;
+    for (let i = 0; i < grey.length; i += 4) {
+      if (grey[i] === sky[0] && grey[i + 1] === sky[1] && grey[i + 2] === sky[2]) continue;
+      terrain++;
+      if (Math.max(grey[i], grey[i + 1], grey[i + 2]) - Math.min(grey[i], grey[i + 1], grey[i + 2]) <= 3) greyish++;
+    }
+    assert.ok(terrain > 0.3 * (grey.length / 4) && greyish > 0.97 * terrain, `grey ramp: ${greyish} of ${terrain} terrain pixels grey`);
+    await select("colour ramp", "dataset");
+    // water: on at mid height changes the pixels whose ground is below the level, not those above
+    const level = (await page.evaluate(() => [window.__heightcast.app.level.min, window.__heightcast.app.level.max])).reduce((a, b) => a + b) / 2;
+    await setCtl("level (m)", level);
+    const dry = await capture(page);
+    assert.deepEqual(diffImages(base, dry), { any: 0, beyond: 0 }, "the level alone (water off) changes nothing");
+    await setCtl("on", true);
+    const wet = await capture(page);
+    const grid = await page.evaluate(() => {
+      const a = window.__heightcast.app;
+      const out = [];
+      const [cw, ch] = [a.canvas.clientWidth, a.canvas.clientHeight];
+      for (let y = 8; y < ch; y += 16) for (let x = 8; x < cw; x += 16) {
+        const r = a.pick(x, y);
+        if (r) out.push([Math.round((x * a.canvas.width) / cw), Math.round((y * a.canvas.height) / ch), r.elevation]);
+      }
+      return out;
+    });
+    const pd = px(dry);
+    const pw = px(wet);
+    const changed = ([x, y]) => {
+      const i = (y * dry.width + x) * 4;
+      return Math.max(Math.abs(pd[i] - pw[i]), Math.abs(pd[i + 1] - pw[i + 1]), Math.abs(pd[i + 2] - pw[i + 2])) > 2;
+    };
+    // a margin around the level: the CPU pick and the shader differ at the shoreline's pixels
+    const below = grid.filter((g) => g[2] < level - 15);
+    const above = grid.filter((g) => g[2] > level + 15);
+    const wetBelow = below.filter(changed).length / below.length;
+    const wetAbove = above.filter(changed).length / above.length;
+    t.diagnostic(`water at ${level.toFixed(1)} m: ${(100 * wetBelow).toFixed(1)} % of ${below.length} points below changed, ${(100 * wetAbove).toFixed(1)} % of ${above.length} above`);
+    assert.ok(below.length > 20 && above.length > 20, `points on both sides of the level (${below.length} / ${above.length})`);
+    assert.ok(wetBelow > 0.95, `water covers the ground below its level (${wetBelow})`);
+    assert.ok(wetAbove < 0.05, `and leaves the ground above it (${wetAbove})`);
+    await setCtl("on", false);
+    // debug views
+    await select("debug view", "exhausted");
+    const ex = px(await differs("debug exhausted"));
+    const pb = px(base);
+    let lifted = 0;
+    for (let i = 0; i < pb.length; i += 4) {
+      let ok = true;
+      for (let c = 0; c < 3; c++) if (Math.abs(ex[i + c] - (64 + 0.5 * pb[i + c])) > 2.5) ok = false;
+      if (ok) lifted++;
+    }
+    assert.ok(lifted > 0.97 * (pb.length / 4), `the budget view shows 0.25 + 0.5 × the shaded colour where no ray ran out (${lifted} of ${pb.length / 4})`);
+    await select("debug view", "normals");
+    const nm = px(await differs("debug normals"));
+    let up = 0;
+    let n = 0;
+    for (let i = 0; i < nm.length; i += 4) {
+      if (nm[i] === 0 && nm[i + 1] === 0 && nm[i + 2] === 0) continue; // a miss
+      n++;
+      if (nm[i + 2] >= 126) up++; // n.z ≥ 0 on a heightfield
+    }
+    assert.ok(n > 0.3 * (nm.length / 4) && up > 0.99 * n, `normals face up: ${up} of ${n}`);
+    await select("debug view", "fetches");
+    const heatMaxmip = await differs("debug fetches (maxmip)");
+    await select("traversal", "dda");
+    const heatDda = await capture(page);
+    const hd = diffImages(heatMaxmip, heatDda);
+    t.diagnostic(`fetch heat map dda vs maxmip: ${(100 * hd.beyond).toFixed(1)} % of pixels differ`);
+    assert.ok(hd.beyond > 0.2, `dda fetches more than maxmip: the heat maps differ (${hd.beyond})`);
+    // the panel edits reached the settings and the hash
+    const end = await state(page);
+    assert.equal(end.settings.mode, "dda");
+    assert.equal(end.settings.debug, "fetches");
+    await page.waitForFunction(() => location.hash.includes("mode=dda"));
+    assert.deepEqual(watch.errors, []);
     await page.close();
   });
 
@@ -307,6 +584,24 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     t.diagnostic(`readout ${r.elevation} m at ${r.lat}, ${r.lon}; tile pixel (${ref.col}, ${ref.row}) = ${ref.height} m`);
     assert.notEqual(ref.height, null);
     assert.ok(Math.abs(r.elevation - ref.height) < 1e-3, `readout ${r.elevation} m vs the tile's ${ref.height} m`);
+    // the scale bar: its length on screen spans its label's ground distance (measured by two CPU picks)
+    const bar = await page.evaluate(() => ({
+      px: document.getElementById("scalebar-bar").getBoundingClientRect().width,
+      label: document.getElementById("scalebar-label").textContent,
+      metresPerTexel: window.__heightcast.app.level.metresPerTexel,
+    }));
+    const m = bar.label.match(/^([\d.]+) (m|km)$/);
+    assert.ok(m, `scale bar label ${bar.label}`);
+    const labelled = Number(m[1]) * (m[2] === "km" ? 1000 : 1);
+    const ends = await page.evaluate((half) => {
+      const a = window.__heightcast.app;
+      const [cx, cy] = [a.canvas.clientWidth / 2, a.canvas.clientHeight / 2];
+      return [a.pick(cx - half, cy), a.pick(cx + half, cy)];
+    }, bar.px / 2);
+    const ground = Math.hypot(ends[1].position[0] - ends[0].position[0], ends[1].position[1] - ends[0].position[1]) * bar.metresPerTexel;
+    t.diagnostic(`scale bar ${bar.label} over ${bar.px} px; two picks that far apart are ${ground.toFixed(2)} m apart`);
+    assert.ok(Math.abs(ground - labelled) < 0.03 * labelled, `scale bar ${bar.label} spans ${ground} m`);
+    assert.match(await page.locator("#frame-time").textContent(), /^\d+\.\d ms · \d+×\d+ · zoom \d+$/);
     assert.deepEqual(watch.errors, []);
     await page.close();
   });
@@ -391,6 +686,21 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     assert.ok(await noGl.locator("#message").isVisible());
     assert.deepEqual(w1.errors, []);
     await noGl.close();
+    // WebGL2 without float render targets
+    const noFloat = await browser.context.newPage();
+    const w1f = watchConsole(noFloat);
+    await noFloat.addInitScript(() => {
+      const orig = WebGL2RenderingContext.prototype.getExtension;
+      WebGL2RenderingContext.prototype.getExtension = function (name) {
+        return name === "EXT_color_buffer_float" ? null : orig.call(this, name);
+      };
+    });
+    await noFloat.goto(`${server.url}/`);
+    await noFloat.waitForFunction(() => window.__heightcast?.state().glError);
+    assert.match(await noFloat.locator("#message").textContent(), /EXT_color_buffer_float/);
+    assert.ok(await noFloat.locator("#message").isVisible());
+    assert.deepEqual(w1f.errors, []);
+    await noFloat.close();
 
     // a dataset whose TileJSON cannot be read
     const broken = await browser.context.newPage();

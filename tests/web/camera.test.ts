@@ -4,10 +4,12 @@ import {
   cameraJson,
   defaultView,
   eyeOf,
+  fitView,
   MAX_ELEVATION,
   orbit,
   pan,
   pixelToNdc,
+  projectedBounds,
   rayAt,
   viewProjection,
   zoom,
@@ -40,6 +42,27 @@ describe("camera", () => {
   });
 
   for (const projection of ["perspective", "orthographic"] as const) {
+    it(`fits the default view into the visible part of the canvas, centred, filling it (${projection})`, () => {
+      // a 990×800 canvas with a panel over its right 280 px: NDC x up to 1 − 2·280/990
+      for (const b of [box, { width: 1024, height: 1024, zmin: 10, zmax: 200 }, { width: 1200, height: 1500, zmin: -5, zmax: 30 }]) {
+        const framing = { aspect: 990 / 800, visible: { x0: -1, x1: 1 - (2 * 280) / 990, y0: -1, y1: 1 } };
+        const v = fitView({ ...defaultView(b), projection }, b, framing);
+        const p = projectedBounds(v, b, framing.aspect);
+        const r = framing.visible;
+        expect(p.x0).toBeGreaterThanOrEqual(r.x0);
+        expect(p.x1).toBeLessThanOrEqual(r.x1);
+        expect(p.y0).toBeGreaterThanOrEqual(r.y0);
+        expect(p.y1).toBeLessThanOrEqual(r.y1);
+        // centred, and filling the room's width or height to the 5 % margin
+        expect((p.x0 + p.x1) / 2).toBeCloseTo((r.x0 + r.x1) / 2, 3);
+        expect((p.y0 + p.y1) / 2).toBeCloseTo((r.y0 + r.y1) / 2, 3);
+        expect(Math.max((p.x1 - p.x0) / (r.x1 - r.x0), (p.y1 - p.y0) / (r.y1 - r.y0))).toBeCloseTo(0.95, 3);
+        // the orientation is the default one
+        expect(v.azimuth).toBe(-90);
+        expect(v.elevation).toBe(45);
+      }
+    });
+
     it(`casts the centre ray through the target (${projection})`, () => {
       const v: ViewState = { ...defaultView(box), projection, azimuth: 30, elevation: 20 };
       const r = rayAt(v, 1.5, scene, 0, 0);

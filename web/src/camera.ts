@@ -44,11 +44,27 @@ export interface SceneBox {
 
 const DEG = Math.PI / 180;
 
-/** A view of the whole box from the south at 45°. */
-export function defaultView(box: SceneBox): ViewState {
+/**
+ * Where on the canvas the view may put the scene: the canvas's aspect (width / height) and the
+ * unobstructed rectangle in NDC (x0 < x1, y0 < y1 within [−1, 1]; a panel over part of the canvas
+ * leaves the rest).
+ */
+export interface Framing {
+  aspect: number;
+  visible: { x0: number; x1: number; y0: number; y1: number };
+}
+
+/**
+ * The default view (from the south at 45°) fitted to the visible part of the canvas: the box's eight
+ * corners project inside `framing.visible`, filling its width or its height to a 5 % margin, and
+ * centred in it. The target moves sideways in the screen plane (so the box need not sit at the
+ * canvas centre); the distance is what makes it fit. Without a framing: the whole box from 1.1×
+ * the bounding sphere, target at the box centre.
+ */
+export function defaultView(box: SceneBox, framing?: Framing): ViewState {
   const fovy = 45;
   const radius = 0.5 * Math.hypot(box.width, box.height, box.zmax - box.zmin);
-  return {
+  const v: ViewState = {
     target: [box.width / 2, box.height / 2, (box.zmin + box.zmax) / 2],
     distance: (1.1 * radius) / Math.sin((fovy * DEG) / 2),
     azimuth: -90,
@@ -56,6 +72,60 @@ export function defaultView(box: SceneBox): ViewState {
     fovy,
     projection: "perspective",
   };
+  return framing ? fitView(v, box, framing) : v;
+}
+
+/** The corners' NDC bounding rectangle under view `v` (perspective or orthographic). */
+export function projectedBounds(v: ViewState, box: SceneBox, aspect: number): { x0: number; x1: number; y0: number; y1: number } {
+  const size = Math.hypot(box.width, box.height, box.zmax - box.zmin);
+  const vp = viewProjection(v, aspect, size);
+  const b = { x0: Infinity, x1: -Infinity, y0: Infinity, y1: -Infinity };
+  for (const x of [0, box.width])
+    for (const y of [0, box.height])
+      for (const z of [box.zmin, box.zmax]) {
+        const q = vec4.transformMat4(vec4.create(), vec4.fromValues(x, y, z, 1), vp);
+        const nx = q[0] / q[3];
+        const ny = q[1] / q[3];
+        b.x0 = Math.min(b.x0, nx);
+        b.x1 = Math.max(b.x1, nx);
+        b.y0 = Math.min(b.y0, ny);
+        b.y1 = Math.max(b.y1, ny);
+      }
+  return b;
+}
+
+/**
+ * Keep `v`'s orientation and fit the box into `framing.visible` with a 5 % margin: scale the
+ * distance by the projected size's ratio to the room and slide the target in the screen plane
+ * until the projected rectangle's centre is the room's centre (a few fixed-point steps; the
+ * perspective makes each step approximate).
+ */
+export function fitView(v: ViewState, box: SceneBox, framing: Framing): ViewState {
+  const { aspect, visible: r } = framing;
+  const roomW = 0.95 * (r.x1 - r.x0);
+  const roomH = 0.95 * (r.y1 - r.y0);
+  if (!(roomW > 0 && roomH > 0 && aspect > 0)) return v;
+  let cur = { ...v, target: [...v.target] as [number, number, number] };
+  for (let i = 0; i < 30; i++) {
+    const b = projectedBounds(cur, box, aspect);
+    const grow = Math.max((b.x1 - b.x0) / roomW, (b.y1 - b.y0) / roomH);
+    const dx = (r.x0 + r.x1) / 2 - (b.x0 + b.x1) / 2; // NDC the picture must move by
+    const dy = (r.y0 + r.y1) / 2 - (b.y0 + b.y1) / 2;
+    if (Math.abs(grow - 1) < 1e-4 && Math.abs(dx) < 1e-4 && Math.abs(dy) < 1e-4) break;
+    // moving the target by +1 texel along the camera's right moves the picture by −1/(hh·aspect) NDC
+    const hh = orthoHalfHeight(cur);
+    const m = viewMatrix(cur);
+    const right = [m[0], m[4], m[8]];
+    const up = [m[1], m[5], m[9]];
+    const sx = -dx * hh * aspect;
+    const sy = -dy * hh;
+    cur = {
+      ...cur,
+      distance: cur.distance * grow,
+      target: [0, 1, 2].map((k) => cur.target[k] + sx * right[k] + sy * up[k]) as [number, number, number],
+    };
+  }
+  return cur;
 }
 
 /** The eye position, heightfield space. */

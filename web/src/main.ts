@@ -9,6 +9,7 @@ import { ApiError, getTileJson, listDatasets, OPEN_STATES, type DatasetInfo } fr
 import {
   defaultView,
   eyeOf,
+  type Framing,
   orthoHalfHeight,
   pixelToNdc,
   rayAt,
@@ -26,6 +27,15 @@ import { attachControls } from "./ui/controls";
 import { createPanel, type Panel } from "./ui/panel";
 import { renderPicker } from "./ui/picker";
 import { attachUpload, type Uploader } from "./ui/upload";
+
+/** Catalogue polling while thumbnails or ingests are pending: interval and most polls in a row. */
+const POLL_MS = 2000;
+const POLL_LIMIT = 90;
+
+/** What the picker shows of the catalogue: it is redrawn only when this changes. */
+function pickerKey(list: DatasetInfo[]): string {
+  return JSON.stringify(list.map((d) => [d.id, d.name, d.state, d.thumbnailUrl, d.bounds, d.posts, d.bytes, d.error]));
+}
 
 function el<T extends HTMLElement>(id: string): T {
   const e = document.getElementById(id);
@@ -68,6 +78,8 @@ class App {
   firstFrameMs: number | null = null;
   finalFrameMs: number | null = null;
   zoom: number | null = null;
+  /** The view on screen is the fitted default one (no input moved it since). */
+  viewIsDefault = false;
   finalLevel = false;
   private loadSignal = { cancelled: true };
   private pendingGeo: GeoView | null = null;
@@ -168,6 +180,7 @@ class App {
         e instanceof ApiError && e.status === 0
           ? `The heightcast server does not answer at ${location.origin}. Is \`heightcast serve\` running?`
           : `The catalogue could not be read: ${(e as Error).message}`;
+      this.pickerShown = "";
       el("dataset-list").replaceChildren(Object.assign(document.createElement("li"), { className: "error", textContent: this.serverError }));
       this.showMessage(this.serverError, () => void this.refreshCatalogue().then(() => {
         if (!this.serverError && !this.dataset) {
@@ -178,7 +191,32 @@ class App {
       this.settle();
       return;
     }
-    renderPicker(el("dataset-list"), this.datasets, this.dataset?.id ?? null, (d) => void this.open(d.id));
+    const shown = pickerKey(this.datasets);
+    if (shown !== this.pickerShown) {
+      this.pickerShown = shown;
+      renderPicker(el("dataset-list"), this.datasets, this.dataset?.id ?? null, (d) => void this.open(d.id));
+    }
+    this.schedulePoll();
+  }
+
+  private pickerShown = "";
+  private pollTimer = 0;
+  private polls = 0;
+
+  /**
+   * While a dataset is still processing, or is open but has no thumbnail yet (the server renders
+   * thumbnails in a job after the tiles), ask the catalogue again every 2 s, at most POLL_LIMIT
+   * times in a row: a thumbnail that never comes (its render failed) stops the polling.
+   */
+  private schedulePoll(): void {
+    window.clearTimeout(this.pollTimer);
+    const waiting = this.datasets.some((d) => (OPEN_STATES.includes(d.state) ? !d.thumbnailUrl : d.state === "processing"));
+    if (!waiting || this.polls >= POLL_LIMIT) {
+      if (!waiting) this.polls = 0;
+      return;
+    }
+    this.polls++;
+    this.pollTimer = window.setTimeout(() => void this.refreshCatalogue(), POLL_MS);
   }
 
   // ---- opening a dataset -------------------------------------------------------------------
@@ -229,7 +267,8 @@ class App {
         if (signal.cancelled) return;
         this.timings[`${stage}Tiles`] = performance.now() - this.openStartedAt;
         const t1 = performance.now();
-        this.install(level, z, this.view && this.level ? this.toGeo(this.view, this.level) : keep);
+        // an untouched default view is fitted again to the finer level's box (its heights differ)
+        this.install(level, z, this.view && this.level && !this.viewIsDefault ? this.toGeo(this.view, this.level) : keep);
         this.timings[`${stage}Install`] = performance.now() - t1;
         this.finalLevel = stage === "final";
         const t2 = performance.now();
@@ -272,7 +311,8 @@ class App {
       this.settings.surface,
     );
     this.panel?.setHeightRange(level.min, level.max);
-    this.view = geo ? this.fromGeo(geo, level) : defaultView(this.box());
+    this.view = geo ? this.fromGeo(geo, level) : defaultView(this.box(), this.framing());
+    this.viewIsDefault = !geo;
   }
 
   private colourFor(level: Level): Uint8Array | null {
@@ -309,6 +349,23 @@ class App {
     return { width: l.win.width, height: l.win.height, zmin: l.min * s, zmax: l.max * s };
   }
 
+  /**
+   * The part of the canvas the default view may use: all of it, less the column of the settings
+   * panel where the panel lies over the canvas (it floats at the top right), unless that would leave
+   * under 40 % of the width (a narrow window: the panel is then the user's to close).
+   */
+  framing(): Framing {
+    const c = this.canvas.getBoundingClientRect();
+    const aspect = Math.max(1, this.canvas.width) / Math.max(1, this.canvas.height);
+    const visible = { x0: -1, x1: 1, y0: -1, y1: 1 };
+    const panel = this.panel?.gui.domElement.getBoundingClientRect();
+    if (panel && c.width > 0 && panel.width > 0 && panel.left < c.right && panel.right > c.left && panel.bottom > c.top) {
+      const free = panel.left - c.left - 10; // CSS px left of the panel, less a gap
+      if (free >= 0.4 * c.width) visible.x1 = -1 + (2 * free) / c.width;
+    }
+    return { aspect, visible };
+  }
+
   sceneSize(): number {
     if (!this.level || !this.renderer) return 1000;
     const b = this.renderer.rayBox(this.drawParams()!);
@@ -329,8 +386,9 @@ class App {
   }
 
   // ---- view ----------------------------------------------------------------------------------
-  setView(v: ViewState): void {
+  setView(v: ViewState, isDefault = false): void {
     this.view = v;
+    this.viewIsDefault = isDefault;
     el("toggle-projection").textContent = v.projection === "perspective" ? "Orthographic" : "Perspective";
     this.requestRender();
     this.scheduleHash();
@@ -339,7 +397,7 @@ class App {
   resetView(): void {
     if (!this.level) return;
     const projection = this.view?.projection ?? "perspective";
-    this.setView({ ...defaultView(this.box()), projection });
+    this.setView({ ...defaultView(this.box(), this.framing()), projection }, true);
   }
 
   toggleProjection(): void {
@@ -411,7 +469,10 @@ class App {
       return;
     }
     this.applySettings(s.settings);
-    if (this.level) this.view = s.view ? this.fromGeo(s.view, this.level) : defaultView(this.box());
+    if (this.level) {
+      this.view = s.view ? this.fromGeo(s.view, this.level) : defaultView(this.box(), this.framing());
+      this.viewIsDefault = !s.view;
+    }
     this.hashWritten = location.hash;
     this.requestRender();
   }
@@ -656,6 +717,7 @@ function installTestHook(a: App): void {
     setView: async (v: Partial<ViewState>) => {
       if (!a.view) return;
       a.view = { ...a.view, ...v };
+      a.viewIsDefault = false;
       a.writeHash();
       await a.renderNow();
     },
