@@ -264,7 +264,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app = FastAPI(title="heightcast", version="0.1.0", lifespan=lifespan,
                   description="Heightfield tile sets: upload elevation files, follow their ingest "
-                              "jobs, read their tiles.")
+                              "jobs, read their tiles. Writes need `Authorization: Bearer <token>`. On a "
+                              "`--private` server reads do too, or, for GET requests that cannot send a "
+                              "header (EventSource, <img>, web maps), `?ticket=` from `GET /api/read-ticket`.")
     app.state.hc = state
 
     @app.exception_handler(StarletteHTTPException)
