@@ -200,6 +200,23 @@ def test_declared_oversize_upload_is_413_before_reading(server):
     assert reply.startswith(b"HTTP/1.1 413") and b"limit" in reply
 
 
+def test_unsupported_body_is_415_after_its_first_bytes_not_its_whole_length(server):
+    """The client declares 1 GiB and sends 8 KiB of zip: the answer comes without the rest."""
+    with socket.create_connection(("127.0.0.1", server.port)) as s:
+        s.sendall((f"POST /api/datasets?filename=quad.zip HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer "
+                   f"{server.token}\r\nContent-Type: application/octet-stream\r\nContent-Length: "
+                   f"{1 << 30}\r\n\r\n").encode() + b"PK\x03\x04" + bytes(8188))
+        s.settimeout(10)
+        reply = b""
+        while not reply.rstrip().endswith(b"}"):
+            chunk = s.recv(65536)
+            if not chunk:
+                break
+            reply += chunk
+    assert reply.startswith(b"HTTP/1.1 415") and b"zip archive" in reply and b"expected" in reply, reply[:300]
+    assert not list((server.data_dir / "uploads").iterdir())
+
+
 @pytest.mark.parametrize("case", ["random", "empty", "zip", "png_as_dem", "json_type"])
 def test_bad_uploads_are_4xx_with_a_message_and_the_server_stays_up(server, client, case):
     rng = np.random.default_rng(7)
