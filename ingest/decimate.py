@@ -25,7 +25,8 @@ Differences from Martini, for correctness and speed here:
   45° or 90°, so every clip point is itself a post on the last column or row; its height is the
   triangle's plane there (within the triangle's error of the DEM), so the bound stays exact and
   the mesh covers exactly the data's rectangle. Smooth terrain no longer pays one-post cuts along
-  the far edges: a 300² crop costs about what a 257² grid does.
+  the far edges: at 5 m a smooth 257² surface needs 394 vertices and its 300² extension 591
+  (1675 with void padding; bench/bench_usd.py --part grids).
 - Voids (NaN) become holes: a triangle with a void post anywhere in it has infinite error, so it
   splits until its parts hold no valid post (dropped whole, found with a summed-area table of the
   valid posts over the triangle's bounding box) or are one post wide (dropped when a corner is
