@@ -447,6 +447,10 @@ describe("viewer in Chromium against the real server", () => {
     assert.ok(diffImages(shadow.hard, shadow.translucent).beyond > 0.01, "translucent shadows differ from hard ones");
     assert.ok(diffImages(shadow.hard, shadow.penumbra).beyond > 0.01, "penumbra shadows differ from hard ones");
     await select("shadows", "off");
+    await select("kind (ctrl-drag: point)", "point");
+    await differs("light sun → point (above the box centre)");
+    assert.equal((await state(page)).settings.light, "point");
+    await select("kind (ctrl-drag: point)", "sun");
     await setCtl("sun azimuth °", 135);
     await differs("sun azimuth 315° → 135°");
     await setCtl("sun azimuth °", 315);
@@ -584,6 +588,11 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     t.diagnostic(`readout ${r.elevation} m at ${r.lat}, ${r.lon}; tile pixel (${ref.col}, ${ref.row}) = ${ref.height} m`);
     assert.notEqual(ref.height, null);
     assert.ok(Math.abs(r.elevation - ref.height) < 1e-3, `readout ${r.elevation} m vs the tile's ${ref.height} m`);
+    // the distance readout: eye plane to the hit, metres (the eye is 60 texels from a target at z = 0)
+    const sc = await page.evaluate(() => ({ hs: window.__heightcast.app.heightScale(), mpt: window.__heightcast.app.level.metresPerTexel }));
+    const el = (89.5 * Math.PI) / 180;
+    const expected = Math.hypot(60 * Math.cos(el) * sc.mpt, (60 * Math.sin(el)) / sc.hs - r.elevation);
+    assert.ok(Math.abs(r.distance - expected) < 0.01 * expected, `distance readout ${r.distance} m vs ${expected} m`);
     // the scale bar: its length on screen spans its label's ground distance (measured by two CPU picks)
     const bar = await page.evaluate(() => ({
       px: document.getElementById("scalebar-bar").getBoundingClientRect().width,
