@@ -182,6 +182,50 @@ def normals(heights: np.ndarray, surface: str, wrap: bool, p: np.ndarray, cell: 
     return faces[np.argmin(dist, axis=1)]
 
 
+def entry_face_normals(box_min, box_max, o: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Outward normal (N,3) of the box face each ray enters through (as entryFaceNormal())."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = np.where(np.abs(d) < 1e-30, np.copysign(1e30, np.where(d == 0, 1.0, d)), 1.0 / np.where(d == 0, 1.0, d))
+        lo = np.minimum((np.asarray(box_min) - o) * inv, (np.asarray(box_max) - o) * inv)
+    axis = np.where((lo[:, 2] >= lo[:, 0]) & (lo[:, 2] >= lo[:, 1]), 2, np.where(lo[:, 0] >= lo[:, 1], 0, 1))
+    n = np.zeros_like(o, dtype=np.float64)
+    rows = np.arange(o.shape[0])
+    n[rows, axis] = np.where(d[rows, axis] > 0, -1.0, 1.0)
+    return n
+
+
+def hit_normals(heights: np.ndarray, surface: str, wrap: bool, o: np.ndarray, d: np.ndarray, t: np.ndarray,
+                cell: np.ndarray, box_min, box_max) -> np.ndarray:
+    """Shading normals of hits at o + d t (as hitNormal()): a hit at the box entry (t0 > 0) lies on
+    the box's cut face (the ray was inside the terrain when it entered) and takes that face's
+    normal; any other hit the surface's (normals())."""
+    o, d = np.asarray(o, np.float64), np.asarray(d, np.float64)
+    p = o + d * t[:, None]
+    n = normals(heights, surface, wrap, p, cell)
+    t0, _ = box_interval(box_min, box_max, o, d)
+    entry = (t0 > 0) & (t <= t0)
+    n[entry] = entry_face_normals(box_min, box_max, o[entry], d[entry])
+    return n
+
+
+def bed_exists(heights: np.ndarray, surface: str, wrap: bool, p: np.ndarray) -> np.ndarray:
+    """Whether a surface exists under each point p (N,3) (as bedAt()): water lies only there."""
+    h = np.asarray(heights, dtype=np.float64)
+    cx, cy = cells_of(h, surface, wrap)
+    c = np.floor(p[:, :2]).astype(np.int64)
+    inside = np.ones(p.shape[0], bool)
+    if not wrap:
+        inside = (c[:, 0] >= 0) & (c[:, 1] >= 0) & (c[:, 0] <= cx) & (c[:, 1] <= cy)
+        c = np.minimum(np.maximum(c, 0), [max(cx - 1, 0), max(cy - 1, 0)])
+    corners = _corners(h, c, wrap)
+    if surface == "voxel":
+        corners = corners[:1]
+    ok = inside
+    for v in corners:
+        ok = ok & np.isfinite(v)
+    return ok
+
+
 def perpendicular(d: np.ndarray) -> np.ndarray:
     """A unit vector perpendicular to each direction (a generic one, for perturbation tests)."""
     g = np.array([0.5773, -0.6214, 0.7801])
@@ -229,20 +273,23 @@ def view_reference(heights, surface: str, origin, direction, box_min, box_max, *
             tw = (water_level - o[:, 2]) / d[:, 2]
         water = (o[:, 2] > water_level) & (d[:, 2] < 0) & (t0 <= t1) & (tw >= t0) & (tw <= t1) \
             & (~base.hit | (tw < base.t))
+        pw = o + d * np.where(water, tw, 0.0)[:, None]
+        water &= bed_exists(heights, surface, wrap, pw)   # voids are holes: no water over them
     return ViewReference(base.hit, base.t, pos, base.cell, amb, water)
 
 
 def light_reference(heights, surface: str, p: np.ndarray, cell: np.ndarray, box_min, box_max, *,
                     kind: str, light: np.ndarray, shadows: str, wrap: bool = False,
                     translucency: float = 0.2, penumbra_k: float = 8.0, penumbra_min_t: float = 1.0,
-                    delta: float = 2e-4) -> tuple[np.ndarray, np.ndarray]:
+                    delta: float = 2e-4, normal: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Light visibility at hit points (as lightVisibility() in the shader) and an ambiguity flag.
 
     A point is ambiguous when moving its shadow ray's origin by +-delta (perpendicular) changes
-    the (hard / translucent) answer.
+    the (hard / translucent) answer. normal: the shading normals (N,3) at p (default normals(); pass
+    hit_normals() for view hits, whose box-entry hits take the box face's normal as in the shader).
     """
     p = np.asarray(p, np.float64)
-    nrm = normals(heights, surface, wrap, p, cell)
+    nrm = normals(heights, surface, wrap, p, cell) if normal is None else np.asarray(normal, np.float64)
     if kind == "point":
         dl = np.asarray(light, np.float64) - p
         tl = np.linalg.norm(dl, axis=1)

@@ -24,7 +24,11 @@ def light_compare(h, cam, mode, surface, shadows, light):
     s = r.scene
     v = ref.view_reference(r.heights, surface, r.origin, r.direction, s.box_min, s.box_max)
     both = r.hit.ravel() & v.hit & ~v.ambiguous
+    nrm = ref.hit_normals(r.heights, surface, False, r.origin.reshape(-1, 3)[both].astype(np.float64),
+                          r.direction.reshape(-1, 3)[both].astype(np.float64), v.t[both], v.cell[both],
+                          s.box_min, s.box_max)
     lv, amb = ref.light_reference(r.heights, surface, v.position[both], v.cell[both], s.box_min, s.box_max,
+                                  normal=nrm,
                                   kind=s.light_kind, light=s.light, shadows=shadows,
                                   translucency=s.translucency, penumbra_k=s.penumbra_k,
                                   penumbra_min_t=s.penumbra_min_t)

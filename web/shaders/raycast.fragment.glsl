@@ -223,21 +223,47 @@ Hit traverseDDA(Ray r, float t0, float t1, int want, bool pen) {
 }
 
 // ---- maxmip: Tevs, Ihrke & Seidel 2008, with ascend ----------------------------------------
+// Per-iteration work is kept small: the reciprocals and the axis steps are per-ray constants,
+// node bounds come from integer shifts of the current cell, and the traversal starts at the
+// smallest node holding the whole segment (after clipping it to where the ray lies at or below
+// the map's max), not at the 1 x 1 top: the levels above hold the same segment with a larger max,
+// so their tests could only descend. (A loop-free ascend through commonLevel() hung llvmpipe's
+// draw on Mesa 22.3; the ascend keeps its short while loop.)
+int commonLevel(ivec2 a, ivec2 b) {
+    // findMSB(x) + 1 (GLSL ES 3.00 has no findMSB): the exponent of float(x), exact below 2^24
+    // (unwrapped cells of different sign give x >= 2^31: level 32, clamped by the callers)
+    ivec2 d = a ^ b;
+    int x = d.x | d.y;
+    return x < 0 ? 32 : (x == 0 ? 0 : (floatBitsToInt(float(x)) >> 23) - 126);
+}
+
 Hit traverseMaxMip(Ray r, float t0, float t1, int want, bool pen) {
     Hit h = noHit();
-    ivec2 c = startCell(r, t0);            // leaf cell holding the ray at t
     ivec2 stp = ivec2(r.d.x >= 0.0 ? 1 : -1, r.d.y >= 0.0 ? 1 : -1);
+    ivec2 fwd = max(stp, ivec2(0));        // the node face the ray leaves through: lo (0) or hi (1)
+    bvec2 par = lessThan(abs(r.d.xy), vec2(1.0e-30));   // parallel to a grid axis: never crosses
     vec2 inv = vec2(safeInv(r.d.x), safeInv(r.d.y));
-    int k = uLevels;
+    float invDz = safeInv(r.d.z);
+    if (!pen) {
+        // clip to where the ray lies at or below the top node's max (no occluder elsewhere);
+        // penumbra rays keep the whole segment: clearance above the max still softens
+        float mTop = nodeMax(ivec2(0), uLevels);
+        if (isVoid(mTop)) return h;
+        if (r.d.z < 0.0) t0 = max(t0, min((mTop - r.o.z) * invDz, t1));
+        else if (r.d.z > 0.0) t1 = min(t1, max((mTop - r.o.z) * invDz, t0));
+        else if (r.o.z > mTop) return h;
+    }
+    ivec2 c = startCell(r, t0);            // leaf cell holding the ray at t
+    int k = min(uLevels, commonLevel(c, startCell(r, t1)));
     float t = t0;
+    float za = r.o.z + r.d.z * t;
     for (int i = 0; i < uMaxSteps; ++i) {
         ivec2 n = c >> k;                  // node at level k (>> floors negatives: wrap mode)
         float m = nodeMax(n, k);
-        vec2 bnd = vec2((n + max(stp, ivec2(0))) << k);
-        vec2 tm = vec2(abs(r.d.x) < 1.0e-30 ? BIG : (bnd.x - r.o.x) * inv.x,
-                       abs(r.d.y) < 1.0e-30 ? BIG : (bnd.y - r.o.y) * inv.y);
+        vec2 tm = (vec2((n + fwd) << k) - r.o.xy) * inv;
+        tm = mix(tm, vec2(BIG), par);
         float te = max(min(min(tm.x, tm.y), t1), t);
-        float za = r.o.z + r.d.z * t, zb = r.o.z + r.d.z * te;
+        float zb = r.o.z + r.d.z * te;
         float zmin = min(za, zb);
         bool skip = isVoid(m) || zmin > m;   // the ray stays above everything in the node
         if (skip && pen && te > uPenumbraMinT && !isVoid(m))
@@ -246,11 +272,12 @@ Hit traverseMaxMip(Ray r, float t0, float t1, int want, bool pen) {
             if (k > 0) {
                 // descend; first move t to where a descending ray reaches the node's max
                 if (!pen && r.d.z < 0.0 && za > m) {
-                    float tz = min((m - r.o.z) / r.d.z, te);
+                    float tz = min((m - r.o.z) * invDz, te);
                     if (tz > t) {
                         t = tz;
-                        ivec2 lo = n << k, hi = ((n + 1) << k) - 1;
-                        c = clamp(ivec2(floor((r.o + r.d * t).xy)), lo, hi);
+                        za = r.o.z + r.d.z * t;
+                        ivec2 lo = n << k;
+                        c = clamp(ivec2(floor(r.o.xy + r.d.xy * t)), lo, lo + ((1 << k) - 1));
                     }
                 }
                 k -= 1;
@@ -261,7 +288,8 @@ Hit traverseMaxMip(Ray r, float t0, float t1, int want, bool pen) {
         }
         // advance to the neighbouring node at this level
         if (te >= t1) return h;
-        ivec2 lo = n << k, hi = ((n + 1) << k) - 1;
+        ivec2 lo = n << k, hi = lo + ((1 << k) - 1);
+        ivec2 cOld = c;
         if (tm.x < tm.y) {
             c.x = stp.x > 0 ? hi.x + 1 : lo.x - 1;
             c.y = clamp(int(floor(r.o.y + r.d.y * te)), lo.y, hi.y);
@@ -270,9 +298,10 @@ Hit traverseMaxMip(Ray r, float t0, float t1, int want, bool pen) {
             c.x = clamp(int(floor(r.o.x + r.d.x * te)), lo.x, hi.x);
         }
         t = te;
+        za = zb;
         if (outsideMap(c)) return h;
         // ascend while the step left the parent: one spike does not pin us to fine levels
-        ivec2 nOld = n, nNew = c >> k;
+        ivec2 nOld = cOld >> k, nNew = c >> k;
         while (k < uLevels && any(notEqual(nNew >> 1, nOld >> 1))) {
             k += 1; nNew = nNew >> 1; nOld = nOld >> 1;
         }
@@ -322,6 +351,19 @@ vec3 baseColour(vec3 p, ivec2 cell) {
     return mix(vec3(0.32, 0.45, 0.22), vec3(0.85, 0.80, 0.72), s);
 }
 
+// Water lies only over a bed: a leaf cell under p whose surface exists (voids are holes, and
+// a hole holds no water; nor does the box outside the map).
+bool bedAt(vec3 p) {
+    ivec2 c = ivec2(floor(p.xy));
+    if (!uWrap) {
+        if (any(lessThan(c, ivec2(0))) || any(greaterThan(c, uCells))) return false;
+        c = min(c, uCells - 1);                    // p on the map's far edge
+    }
+    if (uSurface == 0) return !isVoid(rawHeight(c));
+    return !(isVoid(rawHeight(c)) || isVoid(rawHeight(c + ivec2(1, 0)))
+             || isVoid(rawHeight(c + ivec2(0, 1))) || isVoid(rawHeight(c + ivec2(1, 1))));
+}
+
 vec3 sky(vec3 d) { return mix(vec3(0.75, 0.82, 0.90), vec3(0.30, 0.48, 0.78), clamp(d.z, 0.0, 1.0)); }
 
 // Fraction of the light reaching p (1 lit, 0 shadowed), by uShadowMode.
@@ -344,9 +386,27 @@ float lightVisibility(vec3 p, vec3 n, out vec3 L) {
     return h.hit ? 0.0 : clamp(h.penumbra, 0.0, 1.0);
 }
 
+// Outward normal of the box face a ray enters through (the axis of the latest entry parameter).
+vec3 entryFaceNormal(Ray r) {
+    vec3 inv = vec3(safeInv(r.d.x), safeInv(r.d.y), safeInv(r.d.z));
+    vec3 lo = min((uBoxMin - r.o) * inv, (uBoxMax - r.o) * inv);
+    if (lo.z >= lo.x && lo.z >= lo.y) return vec3(0.0, 0.0, r.d.z > 0.0 ? -1.0 : 1.0);
+    if (lo.x >= lo.y) return vec3(r.d.x > 0.0 ? -1.0 : 1.0, 0.0, 0.0);
+    return vec3(0.0, r.d.y > 0.0 ? -1.0 : 1.0, 0.0);
+}
+
+// A hit exactly at the box entry (t0 > 0) lies where the ray was already inside the terrain
+// when it entered: on the box's cut face (e.g. the bottom face, seen from a camera below the
+// terrain), whose normal is the face's, not the surface's.
+vec3 hitNormal(Ray r, Hit h, vec3 p) {
+    vec2 tb = boxInterval(r);
+    if (tb.x > 0.0 && h.t <= tb.x) return entryFaceNormal(r);
+    return normalAt(p, h.cell);
+}
+
 vec3 shade(Ray r, Hit h, out float light, out vec3 n) {
     vec3 p = r.o + r.d * h.t;
-    n = normalAt(p, h.cell);
+    n = hitNormal(r, h, p);
     vec3 L;
     light = lightVisibility(p, n, L);
     float diffuse = max(dot(n, L), 0.0) * light;
@@ -382,7 +442,7 @@ void main() {
     float tw = -1.0;
     if (uWater && tb.x <= tb.y && r.o.z > uWaterLevel && r.d.z < 0.0) {
         float t = (uWaterLevel - r.o.z) / r.d.z;
-        if (t >= tb.x && t <= tb.y && (!h.hit || t < h.t)) tw = t;
+        if (t >= tb.x && t <= tb.y && (!h.hit || t < h.t) && bedAt(r.o + r.d * t)) tw = t;
     }
 
     vec3 colour = sky(r.d);

@@ -1,0 +1,94 @@
+"""Two shading fixes against the CPU reference, per pixel.
+
+Normals at the box's cut faces: a camera below the terrain sees the box's bottom face (the view
+ray is inside the terrain when it enters the box), and a camera low beside the map sees its side
+faces; the normal there is the face's, not the surface's (reference.hit_normals). Checked through
+the normals debug view (colour = n * 0.5 + 0.5) for both surface models and both exact modes.
+
+Water over voids: voids are holes, and a hole holds no water (reference.bed_exists): the per-pixel
+water flag matches the reference, and pixels whose view ray meets the plane over the void are dry.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import render_cases as rc
+from server.headless import reference as ref
+from server.headless import render as R
+
+SIZE = (96, 72)
+
+
+def normals_compare(h, cam, mode, surface):
+    r = R.render(h, None, cam, mode=mode, surface=surface, size=SIZE, debug="normals")
+    s = r.scene
+    v = ref.view_reference(r.heights, surface, r.origin, r.direction, s.box_min, s.box_max)
+    both = r.hit.ravel() & v.hit & ~v.ambiguous
+    o = r.origin.reshape(-1, 3).astype(np.float64)[both]
+    d = r.direction.reshape(-1, 3).astype(np.float64)[both]
+    n = ref.hit_normals(r.heights, surface, False, o, d, v.t[both], v.cell[both], s.box_min, s.box_max)
+    t0, _ = ref.box_interval(s.box_min, s.box_max, o, d)
+    entry = (t0 > 0) & (v.t[both] <= t0)
+    got = r.image[..., :3].reshape(-1, 3)[both].astype(float) / 255.0 * 2.0 - 1.0
+    return got, n, entry
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("surface", ["voxel", "bilinear"])
+@pytest.mark.parametrize("mode", ["dda", "maxmip"])
+def test_normals_seen_from_below_the_terrain(mode, surface):
+    rc.gl_context_or_skip()
+    h = rc.smooth_with_holes()
+    rows, cols = h.shape
+    low = float(np.nanmin(h))
+    cam = {"projection": "perspective", "eye": [cols * 0.45, rows * 0.4, low - 30.0],
+           "target": [cols * 0.5, rows * 0.5, low + 5.0], "up": [0, 1, 0], "fovy_deg": 70}
+    got, n, entry = normals_compare(h, cam, mode, surface)
+    # most hits are on the bottom face; some go up through the hole and meet the terrain inside
+    assert entry.mean() > 0.5 and (~entry).sum() > 10
+    assert np.all(n[entry] == [0.0, 0.0, -1.0])
+    assert np.abs(got - n).max() <= 2.5 / 255 * 2
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("surface", ["voxel", "bilinear"])
+def test_normals_on_the_side_faces(surface):
+    rc.gl_context_or_skip()
+    h = rc.fractal()
+    rows, cols = h.shape
+    low, top = float(np.nanmin(h)), float(np.nanmax(h))
+    cam = {"projection": "perspective", "eye": [-25.0, -20.0, low + 0.4 * (top - low)],
+           "target": [cols * 0.5, rows * 0.5, low + 0.3 * (top - low)], "up": [0, 0, 1], "fovy_deg": 60}
+    got, n, entry = normals_compare(h, cam, "maxmip", surface)
+    side = entry & (n[:, 2] == 0)
+    assert side.sum() > 100
+    assert np.abs(got - n).max() <= 2.5 / 255 * 2
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("surface", ["voxel", "bilinear"])
+@pytest.mark.parametrize("mode", ["dda", "maxmip"])
+def test_no_water_over_voids(mode, surface):
+    rc.gl_context_or_skip()
+    h = rc.smooth_with_holes()
+    h[5:30, 8:40] = np.nan                        # a large hole reaching below the water level
+    level = float(np.nanpercentile(h, 60))
+    cam = dict(rc.cameras_for(h)["perspective"], water={"level": level, "tint": 0.1})
+    r = R.render(h, None, cam, mode=mode, surface=surface, size=SIZE)
+    s = r.scene
+    v = ref.view_reference(r.heights, surface, r.origin, r.direction, s.box_min, s.box_max, water_level=level)
+    ok = ~v.ambiguous
+    assert np.array_equal(r.water.ravel()[ok], v.water[ok])
+    # the view rays that meet the plane inside the box before the terrain, over the hole
+    o = r.origin.reshape(-1, 3).astype(np.float64)
+    d = r.direction.reshape(-1, 3).astype(np.float64)
+    t0, t1 = ref.box_interval(s.box_min, s.box_max, o, d)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tw = (level - o[:, 2]) / d[:, 2]
+    plane = (o[:, 2] > level) & (d[:, 2] < 0) & (tw >= t0) & (tw <= t1) & (~v.hit | (tw < v.t))
+    pw = o + d * np.where(plane, tw, 0.0)[:, None]
+    over_void = plane & ~ref.bed_exists(r.heights, surface, False, pw)
+    assert over_void.sum() > 50, "the view should see the plane over the hole"
+    assert not r.water.ravel()[over_void & ok].any()
+    assert r.water.mean() > 0.05
