@@ -92,3 +92,41 @@ def test_no_water_over_voids(mode, surface):
     assert over_void.sum() > 50, "the view should see the plane over the hole"
     assert not r.water.ravel()[over_void & ok].any()
     assert r.water.mean() > 0.05
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("tint", [0.0, 0.2])
+def test_water_colour_is_schlick_fresnel_of_bed_and_sky(tint):
+    """Over a flat bed the reflected ray always sees the sky, so every water pixel must equal
+    mix(mix(bed, water colour, 1 - exp(-tint * depth)), sky(reflected), F), F = 0.02 + 0.98 (1 - cos)^5,
+    with bed the same pixel rendered dry and depth the path length below the surface (texels)."""
+    rc.gl_context_or_skip()
+    n = 48
+    h = np.zeros((n, n), np.float32)
+    y, x = np.mgrid[0:n, 0:n]
+    colour = np.zeros((n, n, 4), np.uint8)
+    colour[..., 0] = 60 + 120 * ((x // 6 + y // 6) % 2)
+    colour[..., 1] = 90 + 2 * x
+    colour[..., 2] = 40 + 2 * y
+    colour[..., 3] = 255
+    level, wc = 3.0, (0.05, 0.18, 0.28)
+    base = {"projection": "perspective", "eye": [-20.0, -25.0, 30.0], "target": [n / 2, n / 2, 0.0],
+            "up": [0, 0, 1], "fovy_deg": 50}
+    dry = R.render(h, colour, base, mode="maxmip", surface="bilinear", size=SIZE)
+    wet = R.render(h, colour, dict(base, water={"level": level, "tint": tint, "colour": list(wc)}),
+                   mode="maxmip", surface="bilinear", size=SIZE)
+    px = wet.water & dry.hit & wet.hit
+    assert px.sum() > 500
+    d = wet.direction[px].astype(np.float64)
+    o = wet.origin[px].astype(np.float64)
+    tw = (level - o[:, 2]) / d[:, 2]
+    depth = wet.t[px].astype(np.float64) - tw
+    bed = dry.image[px][:, :3] / 255.0
+    bed = bed + (np.array(wc) - bed) * (1 - np.exp(-tint * depth))[:, None]
+    cosi = np.clip(-d[:, 2], 0, 1)
+    f = 0.02 + 0.98 * (1 - cosi) ** 5
+    refl = d * [1, 1, -1]
+    sky = R._sky(refl[None])[0, :, :3] / 255.0
+    expect = bed + (sky - bed) * f[:, None]
+    got = wet.image[px][:, :3] / 255.0
+    assert np.abs(got - expect).max() <= 2.5 / 255
