@@ -48,15 +48,33 @@ def sniff(head: bytes) -> str | None:
 
 
 def _sniff_tiff(head: bytes) -> str:
+    """"geotiff" or "image" for a TIFF, from its first bytes only.
+
+    A large GeoTIFF keeps its tag *values* (strip offsets, GeoKeys) past the head, where tifffile
+    cannot read them; it logs each tag it drops. When it dropped any, the head cannot tell a GeoTIFF
+    from a plain TIFF, so the answer is "geotiff" and ``open_grid`` decides on the whole file (a TIFF
+    without GeoTIFF keys is then read as a heightmap image).
+    """
+    import logging
+
     import tifffile
 
+    dropped: list[logging.LogRecord] = []
+    collector = logging.Handler(logging.WARNING)
+    collector.emit = dropped.append  # type: ignore[method-assign]
+    log = tifffile.logger()
+    log.addHandler(collector)
+    propagate, log.propagate = log.propagate, False  # the head's missing tags are expected, not news
     try:
         with tifffile.TiffFile(io.BytesIO(head)) as tf:
             tags = tf.pages[0].tags
             geo = any(t in tags for t in (33550, 33922, 34264, 34735))
     except Exception:  # noqa: BLE001 - IFD beyond the head, or damaged: let open_grid decide
         return "geotiff"
-    return "geotiff" if geo else "image"
+    finally:
+        log.removeHandler(collector)
+        log.propagate = propagate
+    return "geotiff" if geo or dropped else "image"
 
 
 def open_grid(path: str | os.PathLike, *, extent: tuple[float, float, float, float] | None = None,

@@ -81,6 +81,26 @@ def test_open_grid_geotiff_and_plain_tiff(usgsdem_dir, tmp_path):
     assert sources.open_grid(plain, extent=(0, 0, 4, 3), height_scale=2).elevation.max() == 2.0
 
 
+def test_large_geotiff_whose_geokeys_lie_past_the_head_is_still_a_geotiff(tmp_path):
+    """3DEP-sized files keep their tag values (strip offsets, GeoKeys) beyond the sniffed head."""
+    import tifffile
+
+    require(shutil.which("gdal_create") is not None, "gdal-bin")
+    tif, plain = tmp_path / "big.tif", tmp_path / "big_plain.tif"
+    subprocess.run(["gdal_create", "-q", "-outsize", "3612", "3612", "-ot", "Float32", "-burn", "100",
+                    "-co", "COMPRESS=LZW", "-a_srs", "EPSG:4269", "-a_ullr", "-123", "38", "-122", "37", str(tif)],
+                   check=True)
+    with tifffile.TiffFile(tif) as tf:  # the premise: the GeoKey directory's values are past 4096 bytes
+        assert tf.pages[0].tags[34735].valueoffset > 4096
+    assert sources.sniff(head(tif)) == "geotiff"
+    g = sources.open_grid(tif)
+    assert g.crs.epsg == 4269 and g.shape == (3612, 3612)
+    # the same size without GeoTIFF keys: not decidable from the head, a heightmap image on the whole file
+    tifffile.imwrite(plain, np.zeros((3612, 3612), dtype=np.uint16), rowsperstrip=1)
+    with pytest.raises(sources.IngestError, match="needs an extent"):
+        sources.open_grid(plain)
+
+
 def test_open_grid_refuses_oversized_dem_by_the_sources_limit(usgsdem_dir, monkeypatch):
     monkeypatch.setattr(sources, "max_posts", 100)
     with pytest.raises(DemFormatError, match="exceeds the limit of 100"):
