@@ -12,7 +12,10 @@ bench/results/tmp/).
     .venv/bin/python bench/bench_render.py [--size 1280x720] [--fetch-size WxH]
 
 --fetch-size renders the fetch counts at a smaller size too (the mean per pixel barely depends on
-it) for quick runs; by default every figure comes from the 1280 x 720 frame.
+it) for quick runs; by default every figure comes from the 1280 x 720 frame. --maps NAME,... keeps
+a subset of the maps. --baseline REV also draws dda and maxmip with the raycast shader of git
+revision REV in the same run (interleaved with the current shader, same GL), for before/after
+figures: records under "baseline".
 """
 from __future__ import annotations
 
@@ -76,16 +79,54 @@ def differs(classic: R.RenderResult, exact: R.RenderResult) -> dict:
     return {"image_share": float((img > 12).mean()), "geometry_share": float(geo.mean())}
 
 
-def run(size: tuple[int, int], fetch_size: tuple[int, int] | None, repeats: int = 3) -> dict:
+def baseline_program(rev: str):
+    """The raycast program linked from web/shaders at git revision ``rev`` (a temporary copy)."""
+    import subprocess
+    import tempfile
+
+    from server.headless import egl, programs
+
+    tmp = Path(tempfile.mkdtemp(prefix="heightcast-shaders-"))
+    for name in [*programs.shader_files(), "_prelude.glsl"]:
+        text = subprocess.run(["git", "-C", str(REPO), "show", f"{rev}:web/shaders/{name}"], check=True,
+                              capture_output=True, text=True).stdout
+        (tmp / name).write_text(text)
+    old = programs.SHADER_DIR
+    programs.SHADER_DIR = tmp
+    try:
+        with egl.current():
+            return programs.link_program("raycast")
+    finally:
+        programs.SHADER_DIR = old
+
+
+def run(size: tuple[int, int], fetch_size: tuple[int, int] | None, repeats: int = 3,
+        only: list[str] | None = None, baseline: str | None = None) -> dict:
     from server.headless import egl
 
     ctx = egl.context()
     records = []
+    base_records = []
+    current = base = None
+    if baseline:
+        with egl.current():
+            current = R.renderer().raycast
+        base = baseline_program(baseline)
     for name, h in maps().items():
+        if only and name not in only:
+            continue
         n = max(h.shape)
         cam = view(h)
         results = {}
         for mode in MODES:
+            if base is not None and mode != "classic":
+                R.renderer().raycast = base
+                b = R.render(h, None, cam, mode=mode, surface="bilinear", size=size, repeats=repeats)
+                R.renderer().raycast = current
+                base_records.append({"map": name, "mode": mode, "rev": baseline, "mean_fetches": float(b.fetches.mean()),
+                                     "draw_s": b.draw_seconds, "exhausted": int(b.exhausted.sum())})
+                print(f"{name:24s} {mode:8s} mean {base_records[-1]['mean_fetches']:8.1f} fetches/px  "
+                      f"draw {b.draw_seconds:6.2f} s  (baseline {baseline})", flush=True)
             t0 = time.perf_counter()
             r = R.render(h, None, cam, mode=mode, surface="bilinear", size=size, repeats=repeats)
             fr = R.render(h, None, cam, mode=mode, surface="bilinear", size=fetch_size) if fetch_size else r
@@ -126,7 +167,7 @@ def run(size: tuple[int, int], fetch_size: tuple[int, int] | None, repeats: int 
                           "bound_met": rec["mean_fetches"] < 4 * math.log2(rec["n"])})
     return {"gl_renderer": ctx.renderer, "gl_version": ctx.version, "surface": "bilinear", "shadows": "none",
             "draw_repeats": repeats, "command": " ".join(sys.argv),
-            "records": records, "goals": goals}
+            "records": records, "goals": goals, "baseline": base_records}
 
 
 def plot(report: dict, path: Path) -> None:
@@ -161,10 +202,12 @@ def main() -> int:
     ap.add_argument("--size", type=parse, default=(1280, 720))
     ap.add_argument("--fetch-size", type=parse, default=None)
     ap.add_argument("--repeats", type=int, default=3, help="draws per frame; the fastest is reported")
+    ap.add_argument("--maps", default=None, help="comma-separated subset of the map names")
+    ap.add_argument("--baseline", default=None, help="git revision whose raycast shader is drawn alongside")
     args = ap.parse_args()
     FRAMES.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    report = run(args.size, args.fetch_size, args.repeats)
+    report = run(args.size, args.fetch_size, args.repeats, args.maps.split(",") if args.maps else None, args.baseline)
     report["bench_wall_s"] = time.perf_counter() - t0
     (RESULTS / "render.json").write_text(json.dumps(report, indent=1))
     plot(report, RESULTS / "render.png")
