@@ -1,10 +1,14 @@
 """The one console script: every subcommand the issues ask for exists and answers --help."""
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
+
+from conftest import require
 
 SUBCOMMANDS = ["ingest", "info", "serve", "render", "export-usd"]
 
@@ -25,3 +29,13 @@ def test_subcommand_help_exits_zero(name):
     result = run_cli(name, "--help")
     assert result.returncode == 0, f"heightcast {name} --help failed:\n{result.stderr}"
     assert "usage: heightcast " + name in result.stdout
+
+
+def test_installed_console_script_runs():
+    """The `heightcast` entry point that pip installed (not only `python -m server.cli`)."""
+    script = Path(sys.executable).with_name("heightcast")
+    found = str(script) if script.exists() else shutil.which("heightcast")
+    require(found is not None, "the heightcast console script is not installed (pip install -e .)")
+    result = subprocess.run([found, "--help"], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert all(name in result.stdout for name in SUBCOMMANDS)

@@ -189,9 +189,9 @@ def test_to_grid_keeps_gdal_geotransform_and_units(usgsdem_dir):
     assert g.elevation is dem.elevation
 
 
-@pytest.mark.skipif(native_fill is None, reason="C++ kernel not built")
 @pytest.mark.parametrize("name", ["San_Fran_North.dem", "114p01_0100_deme_truncated.dem", "39079G6_truncated.dem"])
 def test_cpp_kernel_equals_numpy_path(usgsdem_dir, name):
+    require(native_fill is not None, "the C++ USGS DEM kernel (ingest._geo) is not built")
     a = usgsdem.read(usgsdem_dir / name, native=True)
     b = usgsdem.read(usgsdem_dir / name, native=False)
     np.testing.assert_array_equal(a.elevation, b.elevation)
@@ -317,9 +317,9 @@ def test_missing_file_is_an_ingest_error(tmp_path):
         usgsdem.read(tmp_path / "nope.dem")
 
 
-@pytest.mark.skipif(native_fill is None, reason="C++ kernel not built")
 def test_field_rules_agree_between_numpy_and_cpp():
     """Every odd I6 field (signs, blanks, junk) parses the same in both kernels."""
+    require(native_fill is not None, "the C++ USGS DEM kernel (ingest._geo) is not built")
     from ingest import _usgsdem_fields as F
 
     fields = [b"-32767", b"   -12", b"  12  ", b"+  123", b" ++12 ", b"1-2   ", b"      ", b"   -  ",
