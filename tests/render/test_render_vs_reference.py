@@ -99,3 +99,20 @@ def test_classic_differs_from_reference_and_reports_by_how_much(surface, record_
                   f"max hit-point error {err:.3g} texels")
     # the reference can tell: the fixed step misses thin spikes somewhere
     assert any(share > 0 or err > POS_TOL for _, share, err in rows)
+
+
+@pytest.mark.gl
+def test_exact_modes_match_reference_on_jacksboro(usgsdem_dir):
+    """A second real DEM (3 arc-second geographic posts; GDAL's reading), a crop in texels of ~83 m."""
+    rc.gl_context_or_skip()
+    npy = rc.TEST_DATA / "reference" / "jacksboro_geo.dem.npy"
+    require(npy.is_file(), f"{npy} (GDAL's reading of the Jacksboro DEM)")
+    h = np.load(npy).astype(np.float32)[100:196, 120:240] / np.float32(83.0)
+    for camera in ("perspective", "grazing"):
+        for mode in ("dda", "maxmip"):
+            for surface in ("voxel", "bilinear"):
+                _, _, st = compare(h, rc.cameras_for(h)[camera], mode, surface)
+                assert st["exhausted"] == 0 and st["hit_mismatch"] == 0 and st["pos_err_over_tol"] == 0, \
+                    (camera, mode, surface, st)
+                assert st["ambiguous"] <= 0.01 * st["pixels"], st
+                assert st["ref_hits"] > 0.05 * st["pixels"], st
