@@ -60,13 +60,16 @@ export function buildViewer() {
 
 /**
  * Start `heightcast serve` with a temporary data folder; resolves when the samples are listed
- * and readable. Returns { url, dataDir, stop() }.
+ * and readable. `privateReads` starts it with `--private` (reads need the token too; the harness
+ * itself reads with the bearer header). Returns { url, dataDir, stop() }.
  */
-export async function startServer({ samples = ["jacksboro"], timeoutMs = 120000 } = {}) {
+export async function startServer({ samples = ["jacksboro"], timeoutMs = 120000, privateReads = false } = {}) {
   const port = await freePort();
   const dataDir = mkdtempSync(join(tmpdir(), "heightcast-browser-"));
   const log = [];
-  const child = spawn(HEIGHTCAST, ["serve", "--data", join(dataDir, "data"), "--port", String(port), "--host", "127.0.0.1", "--workers", "1"], {
+  const args = ["serve", "--data", join(dataDir, "data"), "--port", String(port), "--host", "127.0.0.1", "--workers", "1"];
+  if (privateReads) args.push("--private");
+  const child = spawn(HEIGHTCAST, args, {
     cwd: REPO,
     env: { ...process.env, HEIGHTCAST_TOKEN: TOKEN },
     stdio: ["ignore", "pipe", "pipe"],
@@ -100,7 +103,7 @@ export async function startServer({ samples = ["jacksboro"], timeoutMs = 120000 
       throw new Error(`the server's samples were not ready after ${timeoutMs} ms:\n${log.join("").slice(-3000)}`);
     }
     try {
-      const res = await fetch(`${url}/api/datasets`);
+      const res = await fetch(`${url}/api/datasets`, { headers: privateReads ? { Authorization: `Bearer ${TOKEN}` } : {} });
       if (res.ok) {
         const list = await res.json();
         const ready = samples.every((name) => list.some((d) => d.name === name && ["ready", "published"].includes(d.state)));
@@ -143,14 +146,15 @@ export function partsPresent() {
 }
 
 /**
- * Record console errors, page errors and failed requests of a page. `allow(text)` entries
- * registered with `expectError` are consumed once each (a step that expects a 415 says so).
+ * Record console errors, page errors and failed requests of a page. Entries registered with
+ * `expectError(re, urlRe?)` are consumed once each (a step that expects a 415 says so); `urlRe`,
+ * when given, must also match the URL the browser names as the message's source.
  */
 export function watchConsole(page) {
   const errors = [];
   const expected = [];
-  const note = (kind, text) => {
-    const i = expected.findIndex((re) => re.test(text));
+  const note = (kind, text, url = "") => {
+    const i = expected.findIndex(([re, urlRe]) => re.test(text) && (!urlRe || urlRe.test(url)));
     if (i >= 0) {
       expected.splice(i, 1);
       return;
@@ -158,12 +162,14 @@ export function watchConsole(page) {
     errors.push(`${kind}: ${text}`);
   };
   page.on("console", (m) => {
-    if (m.type() === "error") note("console", m.text());
+    if (m.type() === "error") note("console", m.text(), m.location()?.url ?? "");
   });
   page.on("pageerror", (e) => note("pageerror", String(e)));
   return {
     errors,
-    expectError: (re) => expected.push(re),
+    expectError: (re, urlRe = null) => expected.push([re, urlRe]),
+    /** Expected messages not seen (yet). */
+    unmet: () => expected.map(([re, urlRe]) => `${re}${urlRe ? ` at ${urlRe}` : ""}`),
   };
 }
 

@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { serverMessage, toDatasetInfo, toJobStatus } from "../../web/src/api";
+import { readAccess, serverMessage, toDatasetInfo, toJobStatus, withQuery } from "../../web/src/api";
 
 describe("server messages", () => {
   it("takes FastAPI's detail string as the server's words", () => {
@@ -42,5 +42,26 @@ describe("catalogue entries", () => {
   it("reads job states", () => {
     const j = toJobStatus({ id: "j1", state: "failed", progress: 0.4, message: "reading", error: "DEM record 3: bad", dataset_id: "d" });
     expect(j).toEqual({ id: "j1", state: "failed", progress: 0.4, message: "reading", error: "DEM record 3: bad", datasetId: "d" });
+  });
+});
+
+describe("read tickets in URLs (a --private server)", () => {
+  it("adds the ticket to a bare path, to a query, and before a fragment, encoded", () => {
+    expect(withQuery("/api/datasets/ab/thumbnail.png", "ticket", "6770a1b2.ff00")).toBe("/api/datasets/ab/thumbnail.png?ticket=6770a1b2.ff00");
+    expect(withQuery("http://h:1/x.png?v=2", "ticket", "a b")).toBe("http://h:1/x.png?v=2&ticket=a%20b");
+    expect(withQuery("/x#frag", "ticket", "t&u")).toBe("/x?ticket=t%26u#frag");
+  });
+
+  it("leaves URLs alone while the server is not known to be private, even with a ticket at hand", () => {
+    const t = { ticket: "1.2", expires: 2e9, ttl_s: 300, param: "ticket", private: false };
+    expect(readAccess.isPrivate).toBe(false);
+    expect(readAccess.withTicket("/api/jobs/1/events", t)).toBe("/api/jobs/1/events");
+    readAccess.isPrivate = true;
+    try {
+      expect(readAccess.withTicket("/api/jobs/1/events", t)).toBe("/api/jobs/1/events?ticket=1.2");
+      expect(readAccess.withTicket("/api/jobs/1/events", null)).toBe("/api/jobs/1/events");
+    } finally {
+      readAccess.isPrivate = false;
+    }
   });
 });

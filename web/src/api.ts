@@ -100,9 +100,106 @@ export function setToken(token: string | null): void {
   }
 }
 
-function authHeaders(): Record<string, string> {
+export function authHeaders(): Record<string, string> {
   const t = getToken();
   return t ? { Authorization: `Bearer ${t}` } : {};
+}
+
+/** A read ticket as `GET /api/read-ticket` gives it (server/routes/tickets.py). */
+export interface ReadTicket {
+  ticket: string;
+  /** Unix seconds. */
+  expires: number;
+  ttl_s: number;
+  /** The query parameter GET requests carry it in ("ticket"). */
+  param: string;
+  /** The server runs with `--private` (reads need the token or a ticket). */
+  private: boolean;
+}
+
+/** A ticket is renewed this many seconds before it expires (and never used closer to it). */
+export const TICKET_MARGIN_S = 60;
+
+/**
+ * Read access to a `--private` server for what cannot send the bearer header: the job events'
+ * EventSource and thumbnails' `<img>` carry `?ticket=` (tile and JSON fetches send the header).
+ * Tickets come from `GET /api/read-ticket` with the token, are cached until TICKET_MARGIN_S before
+ * their expiry, and renewed by a timer while the server is known to be private.
+ */
+class ReadAccess {
+  private current: ReadTicket | null = null;
+  private tokenOfCurrent: string | null = null;
+  private inflight: Promise<ReadTicket | null> | null = null;
+  private timer: ReturnType<typeof setTimeout> | null = null;
+  /** True once the server said it is private (a 401 on a read, or the ticket's `private`). */
+  isPrivate = false;
+  /** Called with each new ticket (the picker re-points thumbnails that have not loaded). */
+  onRenew: ((t: ReadTicket) => void) | null = null;
+
+  /** A live ticket, fetched when none is cached; null without a token or on a public server. */
+  async ticket(now = Date.now() / 1000): Promise<ReadTicket | null> {
+    const token = getToken();
+    if (!token) return null;
+    const c = this.current;
+    if (c && this.tokenOfCurrent === token && c.expires - now > TICKET_MARGIN_S) return c;
+    if (!this.inflight) this.inflight = this.fetchTicket(token).finally(() => (this.inflight = null));
+    return this.inflight;
+  }
+
+  /** The cached ticket when still usable (synchronous, for `<img src>`). */
+  ticketNow(now = Date.now() / 1000): ReadTicket | null {
+    const c = this.current;
+    return c && this.tokenOfCurrent === getToken() && c.expires - now > TICKET_MARGIN_S ? c : null;
+  }
+
+  /** `url` with the live ticket when the server is private, else `url` unchanged. */
+  withTicket(url: string, t: ReadTicket | null = this.ticketNow()): string {
+    return this.isPrivate && t ? withQuery(url, t.param, t.ticket) : url;
+  }
+
+  /** Forget the ticket (the token changed or was refused). */
+  reset(): void {
+    this.current = null;
+    this.tokenOfCurrent = null;
+    if (this.timer) clearTimeout(this.timer);
+    this.timer = null;
+  }
+
+  /** Fetch the next ticket now; on failure (the server is away) try again in 20 s. */
+  private renew(): void {
+    this.ticket(Infinity).catch(() => {
+      this.timer = setTimeout(() => this.renew(), 20000);
+    });
+  }
+
+  private async fetchTicket(token: string): Promise<ReadTicket | null> {
+    const t = await getJson<ReadTicket>("/api/read-ticket");
+    if (getToken() !== token) return null;
+    this.current = t;
+    this.tokenOfCurrent = token;
+    this.isPrivate = Boolean(t.private);
+    if (this.timer) clearTimeout(this.timer);
+    this.timer = null;
+    if (this.isPrivate) {
+      // renew ahead of the margin so ticketNow() always has one while the page is open
+      const inS = Math.max(5, t.expires - Date.now() / 1000 - TICKET_MARGIN_S - 5);
+      this.timer = setTimeout(() => this.renew(), inS * 1000);
+    }
+    this.onRenew?.(t);
+    return t;
+  }
+}
+
+/** The page's one read-access state. */
+export const readAccess = new ReadAccess();
+
+/** `url` (absolute or path) with `name=value` added to its query. */
+export function withQuery(url: string, name: string, value: string): string {
+  const hash = url.indexOf("#");
+  const base = hash >= 0 ? url.slice(0, hash) : url;
+  const frag = hash >= 0 ? url.slice(hash) : "";
+  const sep = base.includes("?") ? "&" : "?";
+  return `${base}${sep}${encodeURIComponent(name)}=${encodeURIComponent(value)}${frag}`;
 }
 
 function str(x: unknown): string | null {
@@ -211,9 +308,14 @@ export function uploadFile(file: File, onProgress: (sent: number, total: number)
   });
 }
 
+/** Which transport delivered job statuses (counts, for the test hook): Server-Sent Events or polling. */
+export const jobTransport = { sse: 0, poll: 0 };
+
 /**
  * Follow a job to its end: SSE from `${jobUrl}/events`, falling back to polling `jobUrl` when the
- * stream breaks. Resolves with the final status (state "done" or "failed").
+ * stream breaks. On a private server the stream carries a read ticket (`?ticket=`: an EventSource
+ * sends no headers); polling sends the bearer header. Resolves with the final status (state "done"
+ * or "failed").
  */
 export function followJob(jobUrl: string, onStatus: (s: JobStatus) => void): Promise<JobStatus> {
   return new Promise((resolve) => {
@@ -223,8 +325,9 @@ export function followJob(jobUrl: string, onStatus: (s: JobStatus) => void): Pro
       finished = true;
       resolve(s);
     };
-    const handle = (raw: Record<string, unknown>) => {
+    const handle = (raw: Record<string, unknown>, via: "sse" | "poll") => {
       const s = toJobStatus(raw);
+      jobTransport[via]++;
       onStatus(s);
       if (s.state === "done" || s.state === "failed") finish(s);
       return s;
@@ -232,7 +335,7 @@ export function followJob(jobUrl: string, onStatus: (s: JobStatus) => void): Pro
     const poll = async () => {
       while (!finished) {
         try {
-          handle(await getJson<Record<string, unknown>>(jobUrl));
+          handle(await getJson<Record<string, unknown>>(jobUrl), "poll");
         } catch (e) {
           if (e instanceof ApiError && e.status === 404) {
             finish({ id: "", state: "failed", progress: 0, message: "", error: e.message, datasetId: null });
@@ -245,20 +348,34 @@ export function followJob(jobUrl: string, onStatus: (s: JobStatus) => void): Pro
       void poll();
       return;
     }
-    const es = new EventSource(`${jobUrl}/events`);
-    const onMessage = (ev: MessageEvent) => {
-      try {
-        handle(JSON.parse(ev.data) as Record<string, unknown>);
-      } catch {
-        /* a keep-alive or a non-JSON line */
+    const stream = (url: string) => {
+      const es = new EventSource(url);
+      const onMessage = (ev: MessageEvent) => {
+        try {
+          handle(JSON.parse(ev.data) as Record<string, unknown>, "sse");
+        } catch {
+          /* a keep-alive or a non-JSON line */
+        }
+        if (finished) es.close();
+      };
+      es.onmessage = onMessage;
+      for (const name of ["progress", "status", "job", "done", "failed", "state"]) es.addEventListener(name, onMessage as EventListener);
+      es.onerror = () => {
+        es.close();
+        if (!finished) void poll();
+      };
+    };
+    const open = async () => {
+      let t: ReadTicket | null = null;
+      if (getToken()) {
+        try {
+          t = await readAccess.ticket();
+        } catch {
+          /* no ticket: a private server refuses the stream and the poll (bearer header) takes over */
+        }
       }
-      if (finished) es.close();
+      if (!finished) stream(readAccess.withTicket(`${jobUrl}/events`, t));
     };
-    es.onmessage = onMessage;
-    for (const name of ["progress", "status", "job", "done", "failed", "state"]) es.addEventListener(name, onMessage as EventListener);
-    es.onerror = () => {
-      es.close();
-      if (!finished) void poll();
-    };
+    void open();
   });
 }

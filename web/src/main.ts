@@ -5,7 +5,7 @@
  */
 import "lil-gui/lil-gui.css";
 import "./style.css";
-import { ApiError, getTileJson, listDatasets, OPEN_STATES, type DatasetInfo } from "./api";
+import { ApiError, getTileJson, getToken, jobTransport, listDatasets, OPEN_STATES, readAccess, setToken, type DatasetInfo } from "./api";
 import {
   defaultView,
   eyeOf,
@@ -26,6 +26,7 @@ import { TilePool } from "./tile_pool";
 import { attachControls } from "./ui/controls";
 import { createPanel, type Panel } from "./ui/panel";
 import { renderPicker } from "./ui/picker";
+import { askToken } from "./ui/token";
 import { attachUpload, type Uploader } from "./ui/upload";
 
 /** Catalogue polling while thumbnails or ingests are pending: interval and most polls in a row. */
@@ -170,7 +171,7 @@ class App {
   // ---- catalogue ---------------------------------------------------------------------------
   async refreshCatalogue(): Promise<void> {
     try {
-      this.datasets = await listDatasets();
+      this.datasets = await this.readCatalogue();
       if (this.serverError) {
         this.serverError = null;
         this.clearMessage();
@@ -197,6 +198,48 @@ class App {
       renderPicker(el("dataset-list"), this.datasets, this.dataset?.id ?? null, (d) => void this.open(d.id));
     }
     this.schedulePoll();
+  }
+
+  /** True while the token dialog is open for reading (a --private server). */
+  askingReadToken = false;
+  private tokenAsk: Promise<string | null> | null = null;
+
+  /**
+   * The catalogue, asking for the token when the server refuses the read (401: it runs with
+   * `--private`) and asking again while the token given is refused; the user's cancel is an error.
+   * With a token, a read ticket is fetched before the picker is drawn: it says whether the server
+   * is private, and thumbnails' `<img>` need it there.
+   */
+  private async readCatalogue(): Promise<DatasetInfo[]> {
+    for (;;) {
+      try {
+        const list = await listDatasets();
+        if (getToken()) {
+          try {
+            await readAccess.ticket();
+          } catch {
+            /* a public server refusing a stale token: reads need none */
+          }
+        }
+        return list;
+      } catch (e) {
+        if (!(e instanceof ApiError && e.status === 401)) throw e;
+        readAccess.isPrivate = true;
+        // two reads refused at once (a poll beside an upload's refresh) share one dialog
+        if (!this.tokenAsk) {
+          readAccess.reset();
+          setToken(null);
+          this.askingReadToken = true;
+          this.tokenAsk = askToken("read").finally(() => {
+            this.askingReadToken = false;
+            this.tokenAsk = null;
+          });
+        }
+        const token = await this.tokenAsk;
+        if (!token) throw new ApiError(`${e.message} (no token given)`, 401);
+        setToken(token);
+      }
+    }
   }
 
   private pickerShown = "";
@@ -702,11 +745,16 @@ function installTestHook(a: App): void {
       geoView: a.view && a.level ? a.toGeo(a.view, a.level) : null,
       settings: { ...a.settings },
       upload: a.uploader ? { state: a.uploader.state, error: a.uploader.error } : null,
+      private: readAccess.isPrivate,
+      askingToken: a.askingReadToken,
+      jobTransport: { ...jobTransport },
       hash: location.hash,
       canvas: [a.canvas.width, a.canvas.height],
       timings: { ...a.timings },
     }),
     whenIdle: () => a.whenIdle(),
+    /** The read tickets of a --private server (api.ts). */
+    readAccess,
     /** Change settings (and render); resolves after the frame. */
     set: async (s: Partial<Settings>) => {
       a.applySettings(s);

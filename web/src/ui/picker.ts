@@ -1,5 +1,5 @@
 /** The dataset picker: one row per catalogue entry (thumbnail, name, extent, size, state). */
-import { OPEN_STATES, type DatasetInfo } from "../api";
+import { OPEN_STATES, readAccess, type DatasetInfo } from "../api";
 
 function fmtBytes(n: number): string {
   if (n < 1024) return `${n} B`;
@@ -38,9 +38,20 @@ export function renderPicker(
       const img = document.createElement("img");
       img.alt = "";
       img.loading = "lazy";
-      img.src = d.thumbnailUrl;
-      // a missing thumbnail is not an error worth a broken image
-      img.addEventListener("error", () => img.replaceWith(Object.assign(document.createElement("div"), { className: "thumb-none" })));
+      const url = d.thumbnailUrl;
+      // an <img> sends no header: on a private server it carries a read ticket
+      img.src = readAccess.withTicket(url);
+      let retried = false;
+      img.addEventListener("error", () => {
+        if (readAccess.isPrivate && !retried) {
+          // the ticket may have expired before a lazy image loaded: once more with a fresh one
+          retried = true;
+          void readAccess.ticket().then((t) => (img.src = readAccess.withTicket(url, t)), () => undefined);
+          return;
+        }
+        // a missing thumbnail is not an error worth a broken image
+        img.replaceWith(Object.assign(document.createElement("div"), { className: "thumb-none" }));
+      });
       li.append(img);
     } else {
       li.append(Object.assign(document.createElement("div"), { className: "thumb-none" }));

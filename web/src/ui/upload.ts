@@ -3,7 +3,8 @@
  * XHR upload with a progress bar → the ingest job's progress (SSE) → `onDone(datasetId)`.
  * Server errors are shown in the server's words.
  */
-import { ApiError, followJob, getToken, setToken, uploadFile } from "../api";
+import { ApiError, followJob, getToken, readAccess, setToken, uploadFile } from "../api";
+import { askToken } from "./token";
 
 export interface UploadHooks {
   onDone(datasetId: string): void;
@@ -12,37 +13,6 @@ export interface UploadHooks {
 
 function el<T extends HTMLElement>(id: string): T {
   return document.getElementById(id) as T;
-}
-
-/** Ask for the token in the page's dialog; null when the user cancels. */
-function askToken(): Promise<string | null> {
-  const dialog = el<HTMLDialogElement>("token-dialog");
-  const form = el<HTMLFormElement>("token-form");
-  const input = el<HTMLInputElement>("token-input");
-  return new Promise((resolve) => {
-    const finish = (value: string | null) => {
-      form.removeEventListener("submit", onSubmit);
-      cancel.removeEventListener("click", onCancel);
-      dialog.removeEventListener("cancel", onCancel);
-      if (dialog.open) dialog.close();
-      resolve(value);
-    };
-    const onSubmit = (e: Event) => {
-      e.preventDefault();
-      finish(input.value.trim() || null);
-    };
-    const onCancel = (e: Event) => {
-      e.preventDefault();
-      finish(null);
-    };
-    const cancel = el<HTMLButtonElement>("token-cancel");
-    form.addEventListener("submit", onSubmit);
-    cancel.addEventListener("click", onCancel);
-    dialog.addEventListener("cancel", onCancel);
-    input.value = "";
-    dialog.showModal();
-    input.focus();
-  });
 }
 
 export interface Uploader {
@@ -74,7 +44,7 @@ export function attachUpload(hooks: UploadHooks): Uploader {
       uploader.error = null;
       for (let attempt = 0; attempt < 2; attempt++) {
         if (!getToken()) {
-          const token = await askToken();
+          const token = await askToken("upload");
           if (!token) {
             uploader.state = "idle";
             return;
@@ -114,6 +84,7 @@ export function attachUpload(hooks: UploadHooks): Uploader {
           const err = e as ApiError;
           if (err.status === 401 && attempt === 0) {
             setToken(null); // wrong or stale token: ask again once
+            readAccess.reset();
             continue;
           }
           uploader.state = "failed";
