@@ -546,7 +546,10 @@ class App {
     this.renderQueued = true;
     requestAnimationFrame(() => {
       this.renderQueued = false;
-      this.drawFrame(this.nextScale);
+      // a frame drawn since the request (renderNow) already shows it: drawing again here at a
+      // reduced scale would replace a full-resolution frame with a coarse one
+      if (this.dirty) this.drawFrame(this.nextScale);
+      else this.settle();
     });
   }
 
