@@ -1,8 +1,9 @@
 // Browser tests of the viewer against a `heightcast serve --private` server (reads need the token
 // or a read ticket): the page asks for the token, lists the catalogue with thumbnails (<img> with
 // ?ticket=), opens a sample (tiles with the bearer header) and follows an upload's job over
-// Server-Sent Events (EventSource with ?ticket=), with no console error but the one 401 that tells
-// the page the server is private.
+// Server-Sent Events (EventSource with ?ticket=), renews tickets, and asks again when the session's
+// token is refused later; no console error but the 401s that tell the page to ask (each expected
+// by its exact message and URL).
 import assert from "node:assert/strict";
 import { existsSync } from "node:fs";
 import { join } from "node:path";
@@ -36,7 +37,7 @@ before(async () => {
   if (!parts.chromium || !parts.heightcast) return;
   try {
     buildViewer();
-    server = await startServer({ samples: ["jacksboro"], privateReads: true });
+    server = await startServer({ samples: ["jacksboro", "fractal"], privateReads: true });
     jacksboro = server.datasets.find((d) => d.name === "jacksboro");
     browser = await launchBrowser();
   } catch (e) {
@@ -182,6 +183,38 @@ describe("viewer against a --private server", () => {
     assert.equal(asked(), n0 + 1, "a ticket near its expiry is fetched anew, not reused");
     assert.ok(r.freshExpires >= r.oldExpires, `the renewed ticket lives at least as long: ${JSON.stringify(r)}`);
     assert.equal(r.status, 200, "the renewed ticket opens a read without the header");
+    assert.deepEqual(watch.errors, []);
+  });
+
+  test("a token refused while the page is open (changed on the server) is asked again, and the dataset reopens", async (t) => {
+    if (!ready(t)) return;
+    assert.ok(page, "the first test opened the page");
+    const from = responses.length;
+    // a dataset this page has not opened yet (an opened one's TileJSON and tiles are in the HTTP cache)
+    const other = (await state(page)).datasets.find((d) => d.name === "fractal" && ["ready", "published"].includes(d.state));
+    assert.ok(other, "the fractal sample is listed");
+    const id = other.id;
+    // the session's token is now wrong, as after the server's token was changed
+    await page.evaluate(() => {
+      sessionStorage.setItem("heightcast.token", "not-the-token-0123456789");
+      window.__heightcast.readAccess.reset();
+    });
+    // opening asks for a read ticket first: its refusal is the one expected console error of this step
+    watch.expectError(/^Failed to load resource: the server responded with a status of 401 \(Unauthorized\)$/, /\/api\/read-ticket$/);
+    await page.locator(`#dataset-list li[data-id="${id}"]`).click();
+    await page.waitForSelector("#token-dialog[open]", { timeout: 20000 });
+    assert.equal(await page.locator("#token-dialog").getAttribute("data-reason"), "read");
+    await page.locator("#token-input").fill(TOKEN);
+    await page.locator("#token-ok").click();
+    const s = await waitReady(page, id, 60000);
+    assert.equal(s.dataset, id);
+    assert.equal(await page.evaluate(() => sessionStorage.getItem("heightcast.token")), TOKEN, "the new token is kept");
+    const refused = responses.slice(from).filter((r) => r.status === 401).map((r) => pathOf(r.url));
+    assert.equal(refused.length, 1, `one refused read: ${refused}`);
+    assert.equal(refused[0], "/api/read-ticket");
+    const st = pixelStats(await capture(page));
+    assert.ok(st.std > 10 && st.distinct > 500, `terrain drawn again: ${JSON.stringify(st)}`);
+    assert.deepEqual(watch.unmet(), []);
     assert.deepEqual(watch.errors, []);
   });
 });

@@ -22,7 +22,7 @@ import { colourByElevation } from "./ramps";
 import { castRay, type CpuHit, type Heightfield } from "./raycast_cpu";
 import { defaultSettings, type Settings } from "./settings";
 import { lonLatToTexel, texelToLonLat } from "./tiles";
-import { TilePool } from "./tile_pool";
+import { TileError, TilePool } from "./tile_pool";
 import { attachControls } from "./ui/controls";
 import { createPanel, type Panel } from "./ui/panel";
 import { renderPicker } from "./ui/picker";
@@ -224,22 +224,30 @@ class App {
         return list;
       } catch (e) {
         if (!(e instanceof ApiError && e.status === 401)) throw e;
-        readAccess.isPrivate = true;
-        // two reads refused at once (a poll beside an upload's refresh) share one dialog
-        if (!this.tokenAsk) {
-          readAccess.reset();
-          setToken(null);
-          this.askingReadToken = true;
-          this.tokenAsk = askToken("read").finally(() => {
-            this.askingReadToken = false;
-            this.tokenAsk = null;
-          });
-        }
-        const token = await this.tokenAsk;
-        if (!token) throw new ApiError(`${e.message} (no token given)`, 401);
-        setToken(token);
+        if (!(await this.askReadToken())) throw new ApiError(`${e.message} (no token given)`, 401);
       }
     }
+  }
+
+  /**
+   * A read was refused (401): the server is private and the session's token is missing or no
+   * longer right. Ask for it (one dialog however many reads were refused at once); true when the
+   * user gave one (it is then the session's token), false when they cancelled.
+   */
+  private async askReadToken(): Promise<boolean> {
+    readAccess.isPrivate = true;
+    if (!this.tokenAsk) {
+      readAccess.reset();
+      setToken(null);
+      this.askingReadToken = true;
+      this.tokenAsk = askToken("read").finally(() => {
+        this.askingReadToken = false;
+        this.tokenAsk = null;
+      });
+    }
+    const token = await this.tokenAsk;
+    if (token) setToken(token);
+    return token !== null;
   }
 
   private pickerShown = "";
@@ -263,7 +271,8 @@ class App {
   }
 
   // ---- opening a dataset -------------------------------------------------------------------
-  async open(id: string, geo: GeoView | null = null): Promise<void> {
+  /** Open dataset `id` (at `geo`, else a fitted view); `retried`: the token was asked after a 401. */
+  async open(id: string, geo: GeoView | null = null, retried = false): Promise<void> {
     const r = this.renderer;
     if (!r || !this.pool) return;
     this.loadSignal.cancelled = true;
@@ -285,6 +294,10 @@ class App {
     try {
       if (!info) throw new Error(`there is no dataset ${id} in the catalogue`);
       if (!OPEN_STATES.includes(info.state)) throw new Error(`${info.name} is ${info.state}${info.error ? `: ${info.error}` : ""}`);
+      // a private server: a live ticket before the picker's thumbnails are drawn again (a refused
+      // token shows here first, as a 401, and is asked again below)
+      if (readAccess.isPrivate) await readAccess.ticket();
+      if (signal.cancelled) return;
       const same = this.dataset?.id === id;
       this.dataset = info;
       renderPicker(el("dataset-list"), this.datasets, id, (d) => void this.open(d.id));
@@ -326,6 +339,13 @@ class App {
       this.settle();
     } catch (e) {
       if (signal.cancelled) return;
+      const status = e instanceof ApiError || e instanceof TileError ? e.status : 0;
+      if (status === 401 && !retried) {
+        // the token was changed or revoked while the page was open: ask again, then reopen
+        loadBox.hidden = true;
+        this.loading = false;
+        if (await this.askReadToken()) return this.open(id, geo, true);
+      }
       this.loading = false;
       loadBox.hidden = true;
       this.loadError = `The dataset ${info?.name ?? id} could not be opened: ${(e as Error).message}`;

@@ -40,7 +40,13 @@ export function renderPicker(
       img.loading = "lazy";
       const url = d.thumbnailUrl;
       // an <img> sends no header: on a private server it carries a read ticket
-      img.src = readAccess.withTicket(url);
+      const none = () => img.replaceWith(Object.assign(document.createElement("div"), { className: "thumb-none" }));
+      if (readAccess.isPrivate && !readAccess.ticketNow()) {
+        // no live ticket at hand: a bare URL would certainly be refused (401)
+        void readAccess.ticket().then((t) => (t ? (img.src = readAccess.withTicket(url, t)) : none()), none);
+      } else {
+        img.src = readAccess.withTicket(url);
+      }
       let retried = false;
       img.addEventListener("error", () => {
         if (readAccess.isPrivate && !retried) {
@@ -50,7 +56,7 @@ export function renderPicker(
           return;
         }
         // a missing thumbnail is not an error worth a broken image
-        img.replaceWith(Object.assign(document.createElement("div"), { className: "thumb-none" }));
+        none();
       });
       li.append(img);
     } else {
