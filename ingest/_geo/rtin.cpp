@@ -10,6 +10,8 @@
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 
+#include "common.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -44,15 +46,8 @@ inline void half_line(int64_t k, int64_t m, int64_t& lo, int64_t& hi) {
   }
 }
 
-size_t threads_for(size_t work) {
-  size_t n = std::thread::hardware_concurrency();
-  if (const char* env = std::getenv("HEIGHTCAST_GEO_THREADS")) {
-    const long v = std::atol(env);
-    if (v >= 1) n = static_cast<size_t>(v);
-  }
-  if (n == 0) n = 1;
-  return std::max<size_t>(1, std::min(n, work));
-}
+// The module's thread setting (set_threads / HEIGHTCAST_GEO_THREADS), capped by the work.
+size_t threads_for(size_t work) { return std::max<size_t>(1, std::min(geo::thread_count(), work)); }
 
 nb::ndarray<nb::numpy, double, nb::ndim<1>> rtin_errors(F64 corner, F64 meas, int64_t width, int64_t height,
                                                         I32 ax, I32 ay, I32 bx, I32 by, I32 cx, I32 cy) {

@@ -9,6 +9,8 @@
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 
+#include "common.hpp"
+
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -53,15 +55,8 @@ inline int32_t parse6(const uint8_t* p) {
   return neg ? -acc : acc;
 }
 
-size_t threads_for(size_t work) {
-  size_t n = std::thread::hardware_concurrency();
-  if (const char* env = std::getenv("HEIGHTCAST_GEO_THREADS")) {
-    const long v = std::atol(env);
-    if (v >= 1) n = static_cast<size_t>(v);
-  }
-  if (n == 0) n = 1;
-  return std::max<size_t>(1, std::min(n, work));
-}
+// The module's thread setting (set_threads / HEIGHTCAST_GEO_THREADS), capped by the work.
+size_t threads_for(size_t work) { return std::max<size_t>(1, std::min(geo::thread_count(), work)); }
 
 // Writes every cell of out (NaN outside the profiles). Returns the flat slot index of the first
 // unparsable elevation, or -1.
