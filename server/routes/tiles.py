@@ -157,7 +157,8 @@ async def thumbnail(request: Request, dataset_id: str):
             response_class=Response,
             responses={200: {"content": {"model/vnd.usdz+zip": {}}},
                        202: {"description": "the export is being made: its job URL; retry later"},
-                       404: NOT_FOUND})
+                       404: NOT_FOUND,
+                       422: {"description": "the export failed: the terrain cannot be made a mesh (message says why)"}})
 async def export_usdz(request: Request, dataset_id: str):
     """Served when made; the first request queues the export job (one per dataset) and gets 202."""
     state, folder = _folder(request, dataset_id)
@@ -165,7 +166,8 @@ async def export_usdz(request: Request, dataset_id: str):
         return _file(request, dataset_id, "export.usdz", "model/vnd.usdz+zip", "USDZ export")
     job = state.catalogue.latest_job(dataset_id, "export")
     if job is not None and job.state == "failed":
-        raise HTTPException(404, f"the USDZ export of dataset {dataset_id} failed: {job.error}")
+        # the dataset exists but its terrain cannot be a mesh (e.g. one profile wide): the data's fault
+        raise HTTPException(422, f"the USDZ export of dataset {dataset_id} failed: {job.error}")
     if job is None or job.state == "done":  # done but no file: the folder was replaced; make it again
         job_id = state.catalogue.add_job("export", dataset_id=dataset_id)
         state.supervisor.wake()

@@ -351,7 +351,7 @@ def test_twenty_concurrent_uploads_under_tile_reads_all_complete(srv, usgsdem_di
     assert reads["bad"] == [] and reads["ok"] > 20
 
 
-def test_thumbnail_is_rendered_and_usdz_made_on_first_request(srv, uploaded):
+def test_thumbnail_is_rendered_and_usdz_made_on_first_request(srv, uploaded, tmp_path):
     r = uploaded["San_Fran_North.dem"]
     with srv.client() as c:
         assert srv.wait_job(c, r.json()["job_id"])["state"] == "done"
@@ -371,6 +371,31 @@ def test_thumbnail_is_rendered_and_usdz_made_on_first_request(srv, uploaded):
         usdz = c.get(ds["export_url"])
         assert usdz.status_code == 200 and usdz.content[:4] == b"PK\x03\x04"
         assert usdz.headers["content-type"] == "model/vnd.usdz+zip"
+    from pxr import Usd, UsdGeom
+
+    package = tmp_path / "served.usdz"
+    package.write_bytes(usdz.content)
+    stage = Usd.Stage.Open(str(package))
+    assert UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z and UsdGeom.GetStageMetersPerUnit(stage) == 1.0
+    meshes = [p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)]
+    assert len(meshes) == 1 and len(UsdGeom.Mesh(meshes[0]).GetPointsAttr().Get()) > 1000
+
+
+def test_export_of_a_one_profile_dem_fails_as_422_naming_the_shape(srv, uploaded):
+    """A dataset whose terrain is one profile wide ingests, but cannot be a mesh: 422 with the exporter's line."""
+    r = uploaded["022gdeme_truncated"]  # one CDED profile: its tile set is one post wide
+    with srv.client() as c:
+        assert srv.wait_job(c, r.json()["job_id"])["state"] == "done"
+        ds = c.get(r.json()["url"]).json()
+        first = c.get(ds["export_url"])
+        assert first.status_code == 202, first.text
+        job = srv.wait_job(c, first.json()["job_id"], timeout=120)
+        assert job["state"] == "failed" and job["error"], job
+        failed = c.get(ds["export_url"])
+        assert failed.status_code == 422, failed.text
+        detail = failed.json()["detail"]
+        assert "export" in detail and "\n" not in detail and job["error"] in detail
+        assert c.get("/api/datasets").status_code == 200  # and the server still answers
 
 
 def test_first_start_registers_the_samples_without_blocking(tmp_path):
