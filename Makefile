@@ -13,6 +13,8 @@ export PYOPENGL_PLATFORM ?= egl
 SYSTEM_STAMP := $(VENV)/.stamp-system
 PY_STAMP     := $(VENV)/.stamp-python
 NPM_STAMP    := node_modules/.stamp-npm
+GECKODRIVER  := .cargo-tools/bin/geckodriver
+GECKODRIVER_VERSION := 0.37.1
 WEB_DIST     := web/dist/index.html
 EXT_SOURCES  := CMakeLists.txt $(wildcard ingest/_geo/*.cpp ingest/_geo/*.hpp)
 WEB_SOURCES  := $(shell find web/src web/shaders web/public web/index.html -type f 2>/dev/null) vite.config.ts tsconfig.json
@@ -23,7 +25,7 @@ demo: setup build samples
 	@echo "heightcast: serving on http://$(HOST):$(PORT)"
 	$(VENV)/bin/heightcast serve --data $(DATA) --host $(HOST) --port $(PORT)
 
-setup: $(PY_STAMP) $(NPM_STAMP)
+setup: $(PY_STAMP) $(NPM_STAMP) $(GECKODRIVER)
 
 build: $(WEB_DIST)
 
@@ -42,6 +44,11 @@ $(PY_STAMP): pyproject.toml $(EXT_SOURCES) $(SYSTEM_STAMP) | $(VENV)/bin/python
 	$(PY) -m pip install -q scikit-build-core nanobind
 	$(PY) -m pip install -q --no-build-isolation -e ".[dev]"
 	@touch $@
+
+# WebDriver for Debian's firefox-esr, built from crates.io (the Firefox test drives it; ~3 min once).
+$(GECKODRIVER): | $(SYSTEM_STAMP)
+	@command -v cargo >/dev/null || { echo "the Firefox test needs cargo (rustup) to build geckodriver" >&2; exit 1; }
+	cargo install geckodriver --version $(GECKODRIVER_VERSION) --locked --root .cargo-tools --quiet
 
 $(NPM_STAMP): package.json package-lock.json
 	npm ci --no-audit --no-fund
@@ -65,7 +72,7 @@ test: setup build
 	$(MAKE) --no-print-directory test-browser || rc=1; \
 	exit $$rc
 
-test-python: setup
+test-python: setup build
 	$(VENV)/bin/pytest -q
 
 test-web: $(NPM_STAMP)
@@ -81,4 +88,4 @@ goldens: setup
 	$(PY) -m tests.render.regenerate_goldens
 
 clean:
-	rm -rf $(VENV) build node_modules web/dist
+	rm -rf $(VENV) build node_modules web/dist .cargo-tools
