@@ -10,6 +10,8 @@
 #include <stdexcept>
 #include <string>
 #include <thread>
+#include <tuple>
+#include <utility>
 #include <vector>
 
 namespace geo {
@@ -54,4 +56,41 @@ inline void check_same_length(size_t a, size_t b, const char* what) {
                                 std::to_string(b) + ")");
 }
 
+// Vectorised point maps, the shape of every per-point binding: check the inputs' lengths, allocate
+// the outputs, then run point(in..., out...) for every index on parallel_for with the GIL released.
+template <class Point>
+std::pair<OutArray, OutArray> map_points(const char* what, const InArray& a, const InArray& b, Point point) {
+  check_same_length(a.shape(0), b.shape(0), what);
+  const size_t n = a.shape(0);
+  double *p, *q;
+  OutArray po = new_array(n, &p), qo = new_array(n, &q);
+  const double *ai = a.data(), *bi = b.data();
+  {
+    nb::gil_scoped_release release;
+    parallel_for(n, [&](size_t s, size_t e) {
+      for (size_t i = s; i < e; ++i) point(ai[i], bi[i], p[i], q[i]);
+    });
+  }
+  return {po, qo};
+}
+
+template <class Point>
+std::tuple<OutArray, OutArray, OutArray> map_points(const char* what, const InArray& a, const InArray& b,
+                                                    const InArray& c, Point point) {
+  check_same_length(a.shape(0), b.shape(0), what);
+  check_same_length(a.shape(0), c.shape(0), what);
+  const size_t n = a.shape(0);
+  double *p, *q, *r;
+  OutArray po = new_array(n, &p), qo = new_array(n, &q), ro = new_array(n, &r);
+  const double *ai = a.data(), *bi = b.data(), *ci = c.data();
+  {
+    nb::gil_scoped_release release;
+    parallel_for(n, [&](size_t s, size_t e) {
+      for (size_t i = s; i < e; ++i) point(ai[i], bi[i], ci[i], p[i], q[i], r[i]);
+    });
+  }
+  return {po, qo, ro};
+}
+
 }  // namespace geo
+

@@ -26,9 +26,7 @@ namespace nb = nanobind;
 using namespace nb::literals;
 using geo::InArray;
 using geo::OutArray;
-using geo::check_same_length;
-using geo::new_array;
-using geo::parallel_for;
+using geo::map_points;
 
 namespace geo {
 std::atomic<size_t> g_threads{0};
@@ -67,57 +65,33 @@ double utm_central_meridian(int zone) {
 // algorithm, 4-6x faster); reference=true calls GeographicLib::TransverseMercator per point.
 Pair tm_forward(double a, double f, double k0, double lon0, double fe, double fn, InArray lon, InArray lat,
                 double lat0, bool reference) {
-  check_same_length(lon.shape(0), lat.shape(0), "tm_forward");
-  const size_t n = lon.shape(0);
-  double *x, *y;
-  OutArray xo = new_array(n, &x), yo = new_array(n, &y);
-  const double* lo = lon.data();
-  const double* la = lat.data();
   const GeographicLib::TransverseMercator tm(a, f, k0);
   const geo::KruegerTM fast(a, f, k0);
   double x0 = 0, y0 = 0;
   if (lat0 != 0) tm.Forward(lon0, lat0, lon0, x0, y0);  // y0: scaled meridian arc to lat0
-  {
-    nb::gil_scoped_release release;
-    parallel_for(n, [&](size_t b, size_t e) {
-      for (size_t i = b; i < e; ++i) {
-        if (reference)
-          tm.Forward(lon0, la[i], lo[i], x[i], y[i]);
-        else
-          fast.Forward(lon0, la[i], lo[i], x[i], y[i]);
-        x[i] += fe;
-        y[i] += fn - y0;
-      }
-    });
-  }
-  return {xo, yo};
+  return map_points("tm_forward", lon, lat, [&](double lo, double la, double& x, double& y) {
+    if (reference)
+      tm.Forward(lon0, la, lo, x, y);
+    else
+      fast.Forward(lon0, la, lo, x, y);
+    x += fe;
+    y += fn - y0;
+  });
 }
 
 // Transverse Mercator reverse: easting/northing (metres) with false origin -> lon/lat (degrees).
 Pair tm_reverse(double a, double f, double k0, double lon0, double fe, double fn, InArray x, InArray y,
                 double lat0, bool reference) {
-  check_same_length(x.shape(0), y.shape(0), "tm_reverse");
-  const size_t n = x.shape(0);
-  double *lon, *lat;
-  OutArray lono = new_array(n, &lon), lato = new_array(n, &lat);
-  const double* xi = x.data();
-  const double* yi = y.data();
   const GeographicLib::TransverseMercator tm(a, f, k0);
   const geo::KruegerTM fast(a, f, k0);
   double x0 = 0, y0 = 0;
   if (lat0 != 0) tm.Forward(lon0, lat0, lon0, x0, y0);
-  {
-    nb::gil_scoped_release release;
-    parallel_for(n, [&](size_t b, size_t e) {
-      for (size_t i = b; i < e; ++i) {
-        if (reference)
-          tm.Reverse(lon0, xi[i] - fe, yi[i] - fn + y0, lat[i], lon[i]);
-        else
-          fast.Reverse(lon0, xi[i] - fe, yi[i] - fn + y0, lat[i], lon[i]);
-      }
-    });
-  }
-  return {lono, lato};
+  return map_points("tm_reverse", x, y, [&](double xi, double yi, double& lon, double& lat) {
+    if (reference)
+      tm.Reverse(lon0, xi - fe, yi - fn + y0, lat, lon);
+    else
+      fast.Reverse(lon0, xi - fe, yi - fn + y0, lat, lon);
+  });
 }
 
 // Lambert Conformal Conic. stdlat2 NaN (or equal to stdlat1) = one standard parallel with scale
@@ -131,151 +105,80 @@ GeographicLib::LambertConformalConic make_lcc(double a, double f, double stdlat1
 
 Pair lcc_forward(double a, double f, double stdlat1, double stdlat2, double k0, double lat0, double lon0,
                  double fe, double fn, InArray lon, InArray lat, bool reference) {
-  check_same_length(lon.shape(0), lat.shape(0), "lcc_forward");
-  const size_t n = lon.shape(0);
-  double *x, *y;
-  OutArray xo = new_array(n, &x), yo = new_array(n, &y);
-  const double* lo = lon.data();
-  const double* la = lat.data();
   const auto lcc = make_lcc(a, f, stdlat1, stdlat2, k0);
   const geo::FastLCC fast(a, f, stdlat1, stdlat2, k0);
   double x0, y0;
   lcc.Forward(lon0, lat0, lon0, x0, y0);
-  {
-    nb::gil_scoped_release release;
-    parallel_for(n, [&](size_t b, size_t e) {
-      for (size_t i = b; i < e; ++i) {
-        if (reference)
-          lcc.Forward(lon0, la[i], lo[i], x[i], y[i]);
-        else
-          fast.Forward(lon0, la[i], lo[i], x[i], y[i]);
-        x[i] += fe - x0;
-        y[i] += fn - y0;
-      }
-    });
-  }
-  return {xo, yo};
+  return map_points("lcc_forward", lon, lat, [&](double lo, double la, double& x, double& y) {
+    if (reference)
+      lcc.Forward(lon0, la, lo, x, y);
+    else
+      fast.Forward(lon0, la, lo, x, y);
+    x += fe - x0;
+    y += fn - y0;
+  });
 }
 
 Pair lcc_reverse(double a, double f, double stdlat1, double stdlat2, double k0, double lat0, double lon0,
                  double fe, double fn, InArray x, InArray y, bool reference) {
-  check_same_length(x.shape(0), y.shape(0), "lcc_reverse");
-  const size_t n = x.shape(0);
-  double *lon, *lat;
-  OutArray lono = new_array(n, &lon), lato = new_array(n, &lat);
-  const double* xi = x.data();
-  const double* yi = y.data();
   const auto lcc = make_lcc(a, f, stdlat1, stdlat2, k0);
   const geo::FastLCC fast(a, f, stdlat1, stdlat2, k0);
   double x0, y0;
   lcc.Forward(lon0, lat0, lon0, x0, y0);
-  {
-    nb::gil_scoped_release release;
-    parallel_for(n, [&](size_t b, size_t e) {
-      for (size_t i = b; i < e; ++i) {
-        if (reference)
-          lcc.Reverse(lon0, xi[i] - fe + x0, yi[i] - fn + y0, lat[i], lon[i]);
-        else
-          fast.Reverse(lon0, xi[i] - fe + x0, yi[i] - fn + y0, lat[i], lon[i]);
-      }
-    });
-  }
-  return {lono, lato};
+  return map_points("lcc_reverse", x, y, [&](double xi, double yi, double& lon, double& lat) {
+    if (reference)
+      lcc.Reverse(lon0, xi - fe + x0, yi - fn + y0, lat, lon);
+    else
+      fast.Reverse(lon0, xi - fe + x0, yi - fn + y0, lat, lon);
+  });
 }
 
 // Geodetic (lat, lon degrees, h metres above the ellipsoid) -> geocentric X, Y, Z metres.
 Triple geocentric_forward(double a, double f, InArray lat, InArray lon, InArray h) {
-  check_same_length(lat.shape(0), lon.shape(0), "geocentric_forward");
-  check_same_length(lat.shape(0), h.shape(0), "geocentric_forward");
-  const size_t n = lat.shape(0);
-  double *X, *Y, *Z;
-  OutArray xo = new_array(n, &X), yo = new_array(n, &Y), zo = new_array(n, &Z);
-  const double *la = lat.data(), *lo = lon.data(), *hi = h.data();
   const GeographicLib::Geocentric earth(a, f);
-  {
-    nb::gil_scoped_release release;
-    parallel_for(n, [&](size_t b, size_t e) {
-      for (size_t i = b; i < e; ++i) earth.Forward(la[i], lo[i], hi[i], X[i], Y[i], Z[i]);
-    });
-  }
-  return {xo, yo, zo};
+  return map_points("geocentric_forward", lat, lon, h,
+                    [&](double la, double lo, double hi, double& X, double& Y, double& Z) {
+                      earth.Forward(la, lo, hi, X, Y, Z);
+                    });
 }
 
 Triple geocentric_reverse(double a, double f, InArray X, InArray Y, InArray Z) {
-  check_same_length(X.shape(0), Y.shape(0), "geocentric_reverse");
-  check_same_length(X.shape(0), Z.shape(0), "geocentric_reverse");
-  const size_t n = X.shape(0);
-  double *lat, *lon, *h;
-  OutArray lao = new_array(n, &lat), loo = new_array(n, &lon), ho = new_array(n, &h);
-  const double *xi = X.data(), *yi = Y.data(), *zi = Z.data();
   const GeographicLib::Geocentric earth(a, f);
-  {
-    nb::gil_scoped_release release;
-    parallel_for(n, [&](size_t b, size_t e) {
-      for (size_t i = b; i < e; ++i) earth.Reverse(xi[i], yi[i], zi[i], lat[i], lon[i], h[i]);
-    });
-  }
-  return {lao, loo, ho};
+  return map_points("geocentric_reverse", X, Y, Z,
+                    [&](double x, double y, double z, double& lat, double& lon, double& h) {
+                      earth.Reverse(x, y, z, lat, lon, h);
+                    });
 }
 
 // Local east-north-up Cartesian frame at (lat0, lon0, h0) on the ellipsoid.
 Triple local_cartesian_forward(double lat0, double lon0, double h0, InArray lat, InArray lon, InArray h, double a,
                                double f) {
-  check_same_length(lat.shape(0), lon.shape(0), "local_cartesian_forward");
-  check_same_length(lat.shape(0), h.shape(0), "local_cartesian_forward");
-  const size_t n = lat.shape(0);
-  double *E, *N, *U;
-  OutArray eo = new_array(n, &E), no = new_array(n, &N), uo = new_array(n, &U);
-  const double *la = lat.data(), *lo = lon.data(), *hi = h.data();
   const GeographicLib::LocalCartesian lc(lat0, lon0, h0, GeographicLib::Geocentric(a, f));
-  {
-    nb::gil_scoped_release release;
-    parallel_for(n, [&](size_t b, size_t e) {
-      for (size_t i = b; i < e; ++i) lc.Forward(la[i], lo[i], hi[i], E[i], N[i], U[i]);
-    });
-  }
-  return {eo, no, uo};
+  return map_points("local_cartesian_forward", lat, lon, h,
+                    [&](double la, double lo, double hi, double& E, double& N, double& U) {
+                      lc.Forward(la, lo, hi, E, N, U);
+                    });
 }
 
 Triple local_cartesian_reverse(double lat0, double lon0, double h0, InArray E, InArray N, InArray U, double a,
                                double f) {
-  check_same_length(E.shape(0), N.shape(0), "local_cartesian_reverse");
-  check_same_length(E.shape(0), U.shape(0), "local_cartesian_reverse");
-  const size_t n = E.shape(0);
-  double *lat, *lon, *h;
-  OutArray lao = new_array(n, &lat), loo = new_array(n, &lon), ho = new_array(n, &h);
-  const double *ei = E.data(), *ni = N.data(), *ui = U.data();
   const GeographicLib::LocalCartesian lc(lat0, lon0, h0, GeographicLib::Geocentric(a, f));
-  {
-    nb::gil_scoped_release release;
-    parallel_for(n, [&](size_t b, size_t e) {
-      for (size_t i = b; i < e; ++i) lc.Reverse(ei[i], ni[i], ui[i], lat[i], lon[i], h[i]);
-    });
-  }
-  return {lao, loo, ho};
+  return map_points("local_cartesian_reverse", E, N, U,
+                    [&](double e, double n, double u, double& lat, double& lon, double& h) {
+                      lc.Reverse(e, n, u, lat, lon, h);
+                    });
 }
 
 // Geocentric 3-parameter datum shift: geodetic on ellipsoid 1 (height 0) -> X,Y,Z + (dx,dy,dz)
 // -> geodetic on ellipsoid 2 (height dropped). Degrees in and out.
 Pair datum_shift_3(double a1, double f1, double a2, double f2, double dx, double dy, double dz, InArray lon,
                    InArray lat) {
-  check_same_length(lon.shape(0), lat.shape(0), "datum_shift_3");
-  const size_t n = lon.shape(0);
-  double *lono, *lato;
-  OutArray lon_out = new_array(n, &lono), lat_out = new_array(n, &lato);
-  const double *lo = lon.data(), *la = lat.data();
   const GeographicLib::Geocentric e1(a1, f1), e2(a2, f2);
-  {
-    nb::gil_scoped_release release;
-    parallel_for(n, [&](size_t b, size_t e) {
-      double X, Y, Z, h;
-      for (size_t i = b; i < e; ++i) {
-        e1.Forward(la[i], lo[i], 0.0, X, Y, Z);
-        e2.Reverse(X + dx, Y + dy, Z + dz, lato[i], lono[i], h);
-      }
-    });
-  }
-  return {lon_out, lat_out};
+  return map_points("datum_shift_3", lon, lat, [&](double lo, double la, double& lon_out, double& lat_out) {
+    double X, Y, Z, h;
+    e1.Forward(la, lo, 0.0, X, Y, Z);
+    e2.Reverse(X + dx, Y + dy, Z + dz, lat_out, lon_out, h);
+  });
 }
 
 }  // namespace

@@ -154,33 +154,13 @@ class Frame {
   }
 
   std::pair<OutArray, OutArray> from_wgs84_v(InArray lon, InArray lat) const {
-    check_same_length(lon.shape(0), lat.shape(0), "Frame.from_wgs84");
-    const size_t n = lon.shape(0);
-    double *x, *y;
-    OutArray xo = new_array(n, &x), yo = new_array(n, &y);
-    const double *lo = lon.data(), *la = lat.data();
-    {
-      nb::gil_scoped_release release;
-      parallel_for(n, [&](size_t b, size_t e) {
-        for (size_t i = b; i < e; ++i) from_wgs84(lo[i], la[i], x[i], y[i]);
-      });
-    }
-    return {xo, yo};
+    return map_points("Frame.from_wgs84", lon, lat,
+                      [this](double lo, double la, double& x, double& y) { from_wgs84(lo, la, x, y); });
   }
 
   std::pair<OutArray, OutArray> to_wgs84_v(InArray x, InArray y) const {
-    check_same_length(x.shape(0), y.shape(0), "Frame.to_wgs84");
-    const size_t n = x.shape(0);
-    double *lon, *lat;
-    OutArray lono = new_array(n, &lon), lato = new_array(n, &lat);
-    const double *xi = x.data(), *yi = y.data();
-    {
-      nb::gil_scoped_release release;
-      parallel_for(n, [&](size_t b, size_t e) {
-        for (size_t i = b; i < e; ++i) to_wgs84(xi[i], yi[i], lon[i], lat[i]);
-      });
-    }
-    return {lono, lato};
+    return map_points("Frame.to_wgs84", x, y,
+                      [this](double xi, double yi, double& lon, double& lat) { to_wgs84(xi, yi, lon, lat); });
   }
 
   std::string repr() const {
