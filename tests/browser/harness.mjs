@@ -7,6 +7,7 @@ import { existsSync, mkdtempSync, rmSync } from "node:fs";
 import { createServer } from "node:net";
 import { tmpdir } from "node:os";
 import { join, resolve } from "node:path";
+import { after, before } from "node:test";
 import { fileURLToPath } from "node:url";
 
 export const REPO = resolve(fileURLToPath(new URL("../..", import.meta.url)));
@@ -223,4 +224,43 @@ export async function waitReady(page, datasetId = null, timeout = 60000) {
   const s = await page.evaluate(() => window.__heightcast.state());
   if (s.glError || s.serverError || s.loadError) throw new Error(`viewer error: ${s.glError ?? s.serverError ?? s.loadError}`);
   return s;
+}
+
+/**
+ * One real server and one browser for a whole test file. Registers the file's node:test before and
+ * after hooks and returns `{ server, browser, jacksboro, started(), ready(t) }`. Node runs a file's
+ * top-level before hooks concurrently, so a hook of the file that needs them awaits `started()`
+ * (the one setup, whoever asks first). `ready(t)` is every test's first step: the parts are present
+ * (or, under CI, the test fails with the reason) and the setup worked (or its error is thrown).
+ * `beforeClose` runs first at the end.
+ */
+export function serverAndBrowser(serverOptions, { beforeClose = async () => {} } = {}) {
+  const parts = partsPresent();
+  const suite = { server: null, browser: null, jacksboro: null, error: null };
+  let setup = null;
+  suite.started = () => (setup ??= (async () => {
+    if (!parts.chromium || !parts.heightcast) return suite;
+    try {
+      buildViewer();
+      suite.server = await startServer(serverOptions);
+      suite.jacksboro = suite.server.datasets.find((d) => d.name === "jacksboro");
+      suite.browser = await launchBrowser();
+    } catch (e) {
+      suite.error = e;
+    }
+    return suite;
+  })());
+  before(() => suite.started());
+  after(async () => {
+    await beforeClose();
+    await suite.browser?.close();
+    await suite.server?.stop();
+  });
+  suite.ready = (t) => {
+    if (!require(t, parts.chromium, `no Chromium at ${CHROMIUM} (apt-get install chromium)`)) return false;
+    if (!require(t, parts.heightcast, `no .venv/bin/heightcast (make the venv: pip install -e .)`)) return false;
+    if (suite.error) throw suite.error;
+    return true;
+  };
+  return suite;
 }

@@ -7,56 +7,31 @@
 import assert from "node:assert/strict";
 import { existsSync } from "node:fs";
 import { join } from "node:path";
-import { after, before, describe, test } from "node:test";
+import { before, describe, test } from "node:test";
 import {
-  buildViewer,
-  CHROMIUM,
-  launchBrowser,
-  partsPresent,
   pixelStats,
   require,
-  startServer,
+  serverAndBrowser,
   TEST_DATA,
   TOKEN,
   waitReady,
   watchConsole,
 } from "./harness.mjs";
 
-const parts = partsPresent();
-let server = null;
-let browser = null;
-let jacksboro = null;
-let setupError = null;
 /** One page for the file: the token is kept in its sessionStorage from the first test on. */
 let page = null;
 let watch = null;
 /** Every response the page got: { url, status, type }. */
 const responses = [];
 
-before(async () => {
-  if (!parts.chromium || !parts.heightcast) return;
-  try {
-    buildViewer();
-    server = await startServer({ samples: ["jacksboro", "fractal"], privateReads: true });
-    jacksboro = server.datasets.find((d) => d.name === "jacksboro");
-    browser = await launchBrowser();
-  } catch (e) {
-    setupError = e;
-  }
-});
+const suite = serverAndBrowser({ samples: ["jacksboro", "fractal"], privateReads: true },
+                               { beforeClose: async () => page?.close() });
+let server = null;
+let browser = null;
+let jacksboro = null;
+before(async () => ({ server, browser, jacksboro } = await suite.started()));
 
-after(async () => {
-  await page?.close();
-  await browser?.close();
-  await server?.stop();
-});
-
-function ready(t) {
-  if (!require(t, parts.chromium, `no Chromium at ${CHROMIUM} (apt-get install chromium)`)) return false;
-  if (!require(t, parts.heightcast, `no .venv/bin/heightcast (make the venv: pip install -e .)`)) return false;
-  if (setupError) throw setupError;
-  return true;
-}
+const ready = (t) => suite.ready(t);
 
 const state = (p) => p.evaluate(() => window.__heightcast.state());
 const capture = (p) => p.evaluate(() => window.__heightcast.capture());

@@ -5,53 +5,27 @@ import assert from "node:assert/strict";
 import { spawnSync } from "node:child_process";
 import { existsSync, readFileSync } from "node:fs";
 import { join } from "node:path";
-import { after, before, describe, test } from "node:test";
+import { before, describe, test } from "node:test";
 import {
-  buildViewer,
-  CHROMIUM,
   diffImages,
-  launchBrowser,
-  partsPresent,
   pixelStats,
   PYTHON,
   require,
-  startServer,
+  serverAndBrowser,
   TEST_DATA,
   TOKEN,
   waitReady,
   watchConsole,
 } from "./harness.mjs";
 
-const parts = partsPresent();
+const suite = serverAndBrowser({ samples: ["jacksboro", "fractal"] });
 let server = null;
 let browser = null;
 let jacksboro = null;
-let setupError = null;
-
-before(async () => {
-  if (!parts.chromium || !parts.heightcast) return;
-  try {
-    buildViewer();
-    server = await startServer({ samples: ["jacksboro", "fractal"] });
-    jacksboro = server.datasets.find((d) => d.name === "jacksboro");
-    browser = await launchBrowser();
-  } catch (e) {
-    setupError = e;
-  }
-});
-
-after(async () => {
-  await browser?.close();
-  await server?.stop();
-});
+before(async () => ({ server, browser, jacksboro } = await suite.started()));
 
 /** Every test starts here: the parts are present (or CI fails), the setup worked. */
-function ready(t) {
-  if (!require(t, parts.chromium, `no Chromium at ${CHROMIUM} (apt-get install chromium)`)) return false;
-  if (!require(t, parts.heightcast, `no .venv/bin/heightcast (make the venv: pip install -e .)`)) return false;
-  if (setupError) throw setupError;
-  return true;
-}
+const ready = (t) => suite.ready(t);
 
 async function openPage(hash = "") {
   const page = await browser.context.newPage();
