@@ -79,13 +79,20 @@ def differs(classic: R.RenderResult, exact: R.RenderResult) -> dict:
     return {"image_share": float((img > 12).mean()), "geometry_share": float(geo.mean())}
 
 
-def baseline_program(rev: str):
-    """The raycast program linked from web/shaders at git revision ``rev`` (a temporary copy)."""
+_BASELINES: dict = {}
+
+
+def baseline_program(rev: str, defines: dict[str, str]):
+    """The raycast program linked from web/shaders at git revision ``rev`` (a temporary copy), with
+    the current renderer's specialisation ``defines`` (a revision before specialisation ignores them)."""
     import subprocess
     import tempfile
 
     from server.headless import egl, programs
 
+    key = (rev, tuple(sorted(defines.items())))
+    if key in _BASELINES:
+        return _BASELINES[key]
     tmp = Path(tempfile.mkdtemp(prefix="heightcast-shaders-"))
     for name in [*programs.shader_files(), "_prelude.glsl"]:
         text = subprocess.run(["git", "-C", str(REPO), "show", f"{rev}:web/shaders/{name}"], check=True,
@@ -95,7 +102,8 @@ def baseline_program(rev: str):
     programs.SHADER_DIR = tmp
     try:
         with egl.current():
-            return programs.link_program("raycast")
+            _BASELINES[key] = programs.link_program("raycast", defines)
+            return _BASELINES[key]
     finally:
         programs.SHADER_DIR = old
 
@@ -107,11 +115,6 @@ def run(size: tuple[int, int], fetch_size: tuple[int, int] | None, repeats: int 
     ctx = egl.context()
     records = []
     base_records = []
-    current = base = None
-    if baseline:
-        with egl.current():
-            current = R.renderer().raycast
-        base = baseline_program(baseline)
     for name, h in maps().items():
         if only and name not in only:
             continue
@@ -119,10 +122,10 @@ def run(size: tuple[int, int], fetch_size: tuple[int, int] | None, repeats: int 
         cam = view(h)
         results = {}
         for mode in MODES:
-            if base is not None and mode != "classic":
-                R.renderer().raycast = base
-                b = R.render(h, None, cam, mode=mode, surface="bilinear", size=size, repeats=repeats)
-                R.renderer().raycast = current
+            if baseline and mode != "classic":
+                spec = R.specialisation(R.make_scene(h, cam, mode=mode, surface="bilinear"), "none")
+                b = R.render(h, None, cam, mode=mode, surface="bilinear", size=size, repeats=repeats,
+                             program=baseline_program(baseline, spec))
                 base_records.append({"map": name, "mode": mode, "rev": baseline, "mean_fetches": float(b.fetches.mean()),
                                      "draw_s": b.draw_seconds, "exhausted": int(b.exhausted.sum())})
                 print(f"{name:24s} {mode:8s} mean {base_records[-1]['mean_fetches']:8.1f} fetches/px  "

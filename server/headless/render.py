@@ -18,6 +18,7 @@ import numpy as np
 
 from . import egl  # noqa: F401  (sets PYOPENGL_PLATFORM before OpenGL is imported)
 from .camera import Camera, parse_camera, pixel_rays, view_projection
+from .programs import Program
 
 MODES = {"classic": 0, "dda": 1, "maxmip": 2}
 SURFACES = {"voxel": 0, "bilinear": 1}
@@ -205,6 +206,14 @@ def make_scene(heights_texels: np.ndarray, camera: dict, *, mode: str, surface: 
 
 # ---- GL ------------------------------------------------------------------------------------
 
+def specialisation(scene: Scene, debug: str) -> dict[str, str]:
+    """The #defines that fix raycast.fragment.glsl's mode, surface, wrap, shadows, water and debug
+    view for ``scene`` at compile time (web/shaders/README.md, "Specialisation")."""
+    return {"MODE": str(MODES[scene.mode]), "SURFACE": str(SURFACES[scene.surface]),
+            "WRAP": "true" if scene.wrap else "false", "SHADOWS": str(SHADOWS[scene.shadows]),
+            "WATER": "true" if scene.water else "false", "DEBUG_VIEW": str(DEBUG[debug])}
+
+
 class _Renderer:
     """Programs and the empty vertex array, made once per process in the shared context."""
 
@@ -214,9 +223,19 @@ class _Renderer:
         from .programs import link_program
 
         self.ctx = egl.context()
-        self.raycast = link_program("raycast")
         self.reduce = link_program("maxmip_reduce")
         self.vao = gl.glGenVertexArrays(1)
+        self._raycast: dict[tuple[tuple[str, str], ...], Program] = {}
+
+    def raycast(self, defines: dict[str, str] | None = None) -> Program:
+        """The raycast program specialised by ``defines`` (none: the one program for everything,
+        every setting a uniform), linked on first use and kept."""
+        from .programs import link_program
+
+        key = tuple(sorted((defines or {}).items()))
+        if key not in self._raycast:
+            self._raycast[key] = link_program("raycast", dict(key))
+        return self._raycast[key]
 
 
 _RENDERER: _Renderer | None = None
@@ -419,7 +438,7 @@ def _render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict,
            mode: str = "maxmip", surface: str = "bilinear", size: tuple[int, int] = (320, 200),
            wrap: bool = False, debug: str = "none", classic_steps: int | None = None,
            heat_max: float | None = None, max_steps: int | None = None, repeats: int = 1,
-           depth_probe: float | None = None) -> RenderResult:
+           depth_probe: float | None = None, program: Program | None = None) -> RenderResult:
     """Render heights (texels, north-up, NaN void) seen by ``camera`` (a CAMERA.json dict).
 
     size: (width, height) pixels. camera may carry ``light`` ({kind: sun|point, direction |
@@ -429,7 +448,9 @@ def _render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict,
     the iteration budgets (tests of the exhausted counter). repeats: draw the frame that many
     times and report the fastest draw as draw_seconds (benchmarks). depth_probe: clear the depth
     buffer to this value and draw with GL_LESS, so that only fragments whose gl_FragDepth is
-    nearer are ``drawn`` (the test of gl_FragDepth).
+    nearer are ``drawn`` (the test of gl_FragDepth). program: draw with this raycast program
+    instead of the one specialised for the scene (the unspecialised program in tests, another
+    revision's shader in benchmarks); every uniform is set either way.
     """
     from OpenGL import GLES3 as gl
 
@@ -474,8 +495,9 @@ def _render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict,
         gl.glClearBufferfv(gl.GL_DEPTH, 0, np.array([1.0 if depth_probe is None else depth_probe], np.float32))
 
         vp = view_projection(cam, (width, height), *draw_box(scene))
-        gl.glUseProgram(r.raycast.handle)
-        inside = set_raycast_uniforms(r.raycast, scene, cam, (width, height), vp, colour is not None,
+        prog = program or r.raycast(specialisation(scene, debug))
+        gl.glUseProgram(prog.handle)
+        inside = set_raycast_uniforms(prog, scene, cam, (width, height), vp, colour is not None,
                                       debug, heat_max or 8.0 * max(scene.levels, 1) * (4 if surface == "bilinear" else 1))
         for unit, tex in enumerate((htex, chain, ctex)):
             gl.glActiveTexture(gl.GL_TEXTURE0 + unit)

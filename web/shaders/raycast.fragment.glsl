@@ -16,9 +16,6 @@ uniform ivec2 uCells;            // leaf cells (voxel: W, H; bilinear: W-1, H-1,
 uniform ivec2 uChainSize;        // level 0 size of uMaxMip (powers of two >= uCells)
 uniform int uLevels;             // index of the top (1 x 1) level of uMaxMip
 uniform float uHeightScale;      // texels of height per texture unit (exaggeration / ground m per texel)
-uniform int uSurface;            // 0 voxel, 1 bilinear
-uniform int uMode;               // 0 classic, 1 dda, 2 maxmip
-uniform bool uWrap;              // tileable map: texel coordinates wrap (GL_REPEAT behaviour)
 uniform vec3 uBoxMin;            // the box the rays are clipped to (texels)
 uniform vec3 uBoxMax;
 uniform int uMaxSteps;           // iteration budget of one exact traverse() call
@@ -33,19 +30,49 @@ uniform bool uOrtho;             // orthographic projection
 uniform vec3 uViewDir;           // orthographic view direction (unit)
 
 // ---- shading ----------------------------------------------------------------------------
-uniform int uShadowMode;         // 0 none, 1 hard, 2 translucent, 3 penumbra
 uniform int uLightKind;          // 0 sun (directional), 1 point light
 uniform vec3 uLightTexel;        // sun: unit direction TOWARDS the sun; point: position (texels)
 uniform float uAmbient;          // 0..1
 uniform float uTranslucency;     // light removed per occluding cell (translucent shadows)
 uniform float uPenumbraK;        // Quilez's k (larger = harder)
 uniform float uPenumbraMinT;     // leaves ending before this ray parameter do not soften
-uniform bool uWater;
 uniform float uWaterLevel;       // texels
 uniform vec3 uWaterColour;       // linear RGB of deep water
 uniform float uWaterTint;        // extinction per texel of path below the surface (0 = clear)
-uniform int uDebug;              // 0 shaded, 1 fetch heat map, 2 budget exhausted, 3 normals
 uniform float uHeatMax;          // fetch count shown as full heat
+
+// ---- specialisation -----------------------------------------------------------------------
+// The host fixes these at compile time with #define (server/headless/render.py and
+// web/src/gl/renderer.ts compile one program per combination in use); each one left undefined
+// is read from its uniform instead, so the file also compiles as one program for everything.
+// Why: llvmpipe and SwiftShader run both sides of every branch under a lane mask, uniform
+// condition or not, so a program holding all three traversals, both surfaces and every effect
+// pays for all of them at every pixel (maxmip on the San Francisco view: 0.30 s -> 0.09 s per
+// 1280 x 720 frame on llvmpipe); on a GPU it saves registers.
+#ifndef MODE
+uniform int uMode;               // 0 classic, 1 dda, 2 maxmip
+#define MODE uMode
+#endif
+#ifndef SURFACE
+uniform int uSurface;            // 0 voxel, 1 bilinear
+#define SURFACE uSurface
+#endif
+#ifndef WRAP
+uniform bool uWrap;              // tileable map: texel coordinates wrap (GL_REPEAT behaviour)
+#define WRAP uWrap
+#endif
+#ifndef SHADOWS
+uniform int uShadowMode;         // 0 none, 1 hard, 2 translucent, 3 penumbra
+#define SHADOWS uShadowMode
+#endif
+#ifndef WATER
+uniform bool uWater;             // the water plane at uWaterLevel
+#define WATER uWater
+#endif
+#ifndef DEBUG_VIEW
+uniform int uDebug;              // 0 shaded, 1 fetch heat map, 2 budget exhausted, 3 normals
+#define DEBUG_VIEW uDebug
+#endif
 
 // ---- outputs (MRT) ----------------------------------------------------------------------
 layout(location = 0) out vec4 oColour;      // RGBA8: the image
@@ -69,14 +96,14 @@ bool gExhausted;     // some traverse() ran out of its budget
 
 // ---- fetches ----------------------------------------------------------------------------
 float rawHeight(ivec2 ij) {
-    ij = uWrap ? imod(ij, uSize) : clamp(ij, ivec2(0), uSize - 1);
+    ij = WRAP ? imod(ij, uSize) : clamp(ij, ivec2(0), uSize - 1);
     float h = texelFetch(uHeights, ij, 0).r;
     return isVoid(h) ? VOID_HEIGHT : h * uHeightScale;
 }
 float sampleHeight(ivec2 ij) { gFetches += 1; return rawHeight(ij); }
 float nodeMax(ivec2 n, int level) {
     gFetches += 1;
-    if (uWrap) n = imod(n, max(uChainSize >> level, ivec2(1)));
+    if (WRAP) n = imod(n, max(uChainSize >> level, ivec2(1)));
     float m = texelFetch(uMaxMip, n, level).r;
     return isVoid(m) ? VOID_HEIGHT : m * uHeightScale;
 }
@@ -98,7 +125,7 @@ vec2 boxInterval(Ray r) {
 bool leafTest(Ray r, ivec2 cell, float ta, float tb, out float th, out float clearance) {
     th = ta;
     clearance = BIG;
-    if (uSurface == 0) {
+    if (SURFACE == 0) {
         // voxel: the column [j, j+1] x [i, i+1] x (-inf, h]
         float h = sampleHeight(cell);
         if (isVoid(h)) return false;
@@ -161,12 +188,12 @@ bool visitLeaf(Ray r, ivec2 cell, float ta, float tb, int want, bool pen, inout 
 Hit noHit() { return Hit(false, -1.0, ivec2(0), 0, 1.0); }
 
 bool outsideMap(ivec2 c) {
-    return !uWrap && (any(lessThan(c, ivec2(0))) || any(greaterThanEqual(c, uCells)));
+    return !WRAP && (any(lessThan(c, ivec2(0))) || any(greaterThanEqual(c, uCells)));
 }
 
 ivec2 startCell(Ray r, float t0) {
     ivec2 c = ivec2(floor((r.o + r.d * t0).xy));
-    return uWrap ? c : clamp(c, ivec2(0), uCells - 1);
+    return WRAP ? c : clamp(c, ivec2(0), uCells - 1);
 }
 
 // ---- classic: fixed step normalised to the largest component, fixed iteration count --------
@@ -179,7 +206,7 @@ Hit traverseClassic(Ray r, float t0, float t1, int want) {
         vec3 p = r.o + r.d * t;
         ivec2 c = ivec2(floor(p.xy));
         float s;
-        if (uSurface == 0) {
+        if (SURFACE == 0) {
             s = sampleHeight(c);
         } else {
             vec2 f = p.xy - vec2(c);
@@ -313,14 +340,14 @@ Hit traverseMaxMip(Ray r, float t0, float t1, int want, bool pen) {
 // want: occluders to find before stopping (1 for view rays and hard shadows); pen: penumbra.
 Hit traverse(Ray r, float t0, float t1, int want, bool pen) {
     if (any(lessThanEqual(uCells, ivec2(0)))) return noHit();   // e.g. a 1 x N map, bilinear
-    if (uMode == 0) return traverseClassic(r, t0, t1, want);
-    if (uMode == 1) return traverseDDA(r, t0, t1, want, pen);
+    if (MODE == 0) return traverseClassic(r, t0, t1, want);
+    if (MODE == 1) return traverseDDA(r, t0, t1, want, pen);
     return traverseMaxMip(r, t0, t1, want, pen);
 }
 
 // ---- shading ----------------------------------------------------------------------------
 vec3 normalAt(vec3 p, ivec2 cell) {
-    if (uSurface == 1) {
+    if (SURFACE == 1) {
         float h00 = rawHeight(cell), h10 = rawHeight(cell + ivec2(1, 0));
         float h01 = rawHeight(cell + ivec2(0, 1)), h11 = rawHeight(cell + ivec2(1, 1));
         vec2 f = clamp(p.xy - vec2(cell), 0.0, 1.0);
@@ -343,8 +370,8 @@ vec3 normalAt(vec3 p, ivec2 cell) {
 
 vec3 baseColour(vec3 p, ivec2 cell) {
     if (uHasColour) {
-        ivec2 ij = uSurface == 1 ? ivec2(floor(p.xy + 0.5)) : cell;
-        ij = uWrap ? imod(ij, uSize) : clamp(ij, ivec2(0), uSize - 1);
+        ivec2 ij = SURFACE == 1 ? ivec2(floor(p.xy + 0.5)) : cell;
+        ij = WRAP ? imod(ij, uSize) : clamp(ij, ivec2(0), uSize - 1);
         return texelFetch(uColour, ij, 0).rgb;
     }
     float s = clamp((p.z - uBoxMin.z) / max(uBoxMax.z - uBoxMin.z, 1.0e-6), 0.0, 1.0);
@@ -355,34 +382,34 @@ vec3 baseColour(vec3 p, ivec2 cell) {
 // a hole holds no water; nor does the box outside the map).
 bool bedAt(vec3 p) {
     ivec2 c = ivec2(floor(p.xy));
-    if (!uWrap) {
+    if (!WRAP) {
         if (any(lessThan(c, ivec2(0))) || any(greaterThan(c, uCells))) return false;
         c = min(c, uCells - 1);                    // p on the map's far edge
     }
-    if (uSurface == 0) return !isVoid(rawHeight(c));
+    if (SURFACE == 0) return !isVoid(rawHeight(c));
     return !(isVoid(rawHeight(c)) || isVoid(rawHeight(c + ivec2(1, 0)))
              || isVoid(rawHeight(c + ivec2(0, 1))) || isVoid(rawHeight(c + ivec2(1, 1))));
 }
 
 vec3 sky(vec3 d) { return mix(vec3(0.75, 0.82, 0.90), vec3(0.30, 0.48, 0.78), clamp(d.z, 0.0, 1.0)); }
 
-// Fraction of the light reaching p (1 lit, 0 shadowed), by uShadowMode.
+// Fraction of the light reaching p (1 lit, 0 shadowed), by SHADOWS.
 float lightVisibility(vec3 p, vec3 n, out vec3 L) {
     float tl = BIG;
     if (uLightKind == 1) { vec3 dl = uLightTexel - p; tl = length(dl); L = dl / max(tl, 1.0e-20); }
     else L = uLightTexel;
-    if (uShadowMode == 0) return 1.0;
+    if (SHADOWS == 0) return 1.0;
     Ray s = Ray(p + n * SHADOW_OFFSET, L);
     vec2 tb = boxInterval(s);
     tb.y = min(tb.y, tl);
     if (tb.x > tb.y) return 1.0;
-    if (uShadowMode == 1) return traverse(s, tb.x, tb.y, 1, false).hit ? 0.0 : 1.0;
-    if (uShadowMode == 2) {
+    if (SHADOWS == 1) return traverse(s, tb.x, tb.y, 1, false).hit ? 0.0 : 1.0;
+    if (SHADOWS == 2) {
         int want = int(ceil(1.0 / max(uTranslucency, 1.0e-3)));
         Hit h = traverse(s, tb.x, tb.y, want, false);
         return max(0.0, 1.0 - float(h.occluders) * uTranslucency);
     }
-    Hit h = traverse(s, tb.x, tb.y, 1, uMode != 0);
+    Hit h = traverse(s, tb.x, tb.y, 1, MODE != 0);
     return h.hit ? 0.0 : clamp(h.penumbra, 0.0, 1.0);
 }
 
@@ -440,7 +467,7 @@ void main() {
 
     // water: the plane z = uWaterLevel inside the box, met before the terrain
     float tw = -1.0;
-    if (uWater && tb.x <= tb.y && r.o.z > uWaterLevel && r.d.z < 0.0) {
+    if (WATER && tb.x <= tb.y && r.o.z > uWaterLevel && r.d.z < 0.0) {
         float t = (uWaterLevel - r.o.z) / r.d.z;
         if (t >= tb.x && t <= tb.y && (!h.hit || t < h.t) && bedAt(r.o + r.d * t)) tw = t;
     }
@@ -469,9 +496,9 @@ void main() {
         depthT = tw;
     }
 
-    if (uDebug == 1) colour = heat(float(gFetches) / max(uHeatMax, 1.0));
-    else if (uDebug == 2) colour = gExhausted ? vec3(1.0, 0.0, 0.0) : vec3(0.25) + 0.5 * colour;
-    else if (uDebug == 3) colour = h.hit ? n * 0.5 + 0.5 : vec3(0.0);
+    if (DEBUG_VIEW == 1) colour = heat(float(gFetches) / max(uHeatMax, 1.0));
+    else if (DEBUG_VIEW == 2) colour = gExhausted ? vec3(1.0, 0.0, 0.0) : vec3(0.25) + 0.5 * colour;
+    else if (DEBUG_VIEW == 3) colour = h.hit ? n * 0.5 + 0.5 : vec3(0.0);
 
     if (depthT >= 0.0) {
         vec4 clip = uViewProj * vec4(r.o + r.d * depthT, 1.0);

@@ -23,9 +23,9 @@ export class ShaderError extends Error {
   }
 }
 
-function compile(gl: WebGL2RenderingContext, type: number, name: string): WebGLShader {
+function compile(gl: WebGL2RenderingContext, type: number, name: string, defines?: Record<string, string>): WebGLShader {
   const sh = gl.createShader(type)!;
-  gl.shaderSource(sh, expandSource(name, readShader));
+  gl.shaderSource(sh, expandSource(name, readShader, defines));
   gl.compileShader(sh);
   if (!gl.getShaderParameter(sh, gl.COMPILE_STATUS) && !gl.isContextLost()) {
     const log = gl.getShaderInfoLog(sh);
@@ -41,11 +41,19 @@ export interface Program {
   loc: (name: string) => WebGLUniformLocation | null;
 }
 
-/** Compile and link web/shaders/VERTEX + FRAGMENT; errors carry the driver's info log. */
-export function linkProgram(gl: WebGL2RenderingContext, vertex: string, fragment: string): Program {
+/**
+ * Compile and link web/shaders/VERTEX + FRAGMENT, with `defines` as `#define NAME VALUE` lines
+ * after `#version` in both (as server/headless/programs.py); errors carry the driver's info log.
+ */
+export function linkProgram(
+  gl: WebGL2RenderingContext,
+  vertex: string,
+  fragment: string,
+  defines?: Record<string, string>,
+): Program {
   const program = gl.createProgram()!;
-  gl.attachShader(program, compile(gl, gl.VERTEX_SHADER, vertex));
-  gl.attachShader(program, compile(gl, gl.FRAGMENT_SHADER, fragment));
+  gl.attachShader(program, compile(gl, gl.VERTEX_SHADER, vertex, defines));
+  gl.attachShader(program, compile(gl, gl.FRAGMENT_SHADER, fragment, defines));
   gl.linkProgram(program);
   if (!gl.getProgramParameter(program, gl.LINK_STATUS) && !gl.isContextLost()) {
     throw new ShaderError(`${vertex} + ${fragment} do not link: ${gl.getProgramInfoLog(program)}`);

@@ -1,5 +1,6 @@
 /**
- * All WebGL state lives here: the context, the two programs, the height / colour / max-mip
+ * All WebGL state lives here: the context, the programs (the reduction, and one raycast program
+ * per specialisation in use), the height / colour / max-mip
  * textures, the reduction pass that builds the max mips, and the draw of the box.
  *
  * Texture units (web/shaders/README.md): 0 heights (R32F W×H, metres, VOID_HEIGHT for holes),
@@ -65,10 +66,28 @@ export function leafCells(width: number, height: number, surface: Surface, wrap:
   return [Math.max(1, width - 1), Math.max(1, height - 1)];
 }
 
+/**
+ * The #defines that fix raycast.fragment.glsl's mode, surface, wrap, shadows, water and debug
+ * view at compile time (web/shaders/README.md, "Specialisation"; the same names and values as
+ * server/headless/render.py's specialisation()). Software WebGL (SwiftShader) runs both sides of
+ * every branch, so one program per combination in use draws much faster than one for all.
+ */
+export function specialisation(s: Settings, wrap: boolean): Record<string, string> {
+  return {
+    MODE: String(code(MODES, s.mode)),
+    SURFACE: String(code(SURFACES, s.surface)),
+    WRAP: wrap ? "true" : "false",
+    SHADOWS: String(code(SHADOWS, s.shadows)),
+    WATER: s.water ? "true" : "false",
+    DEBUG_VIEW: String(code(DEBUG_VIEWS, s.debug)),
+  };
+}
+
 export class Renderer {
   readonly gl: WebGL2RenderingContext;
   readonly maxTextureSize: number;
-  private raycast: Program;
+  /** Raycast programs by their specialisation (linked on first use, kept). */
+  private raycastPrograms = new Map<string, Program>();
   private reduce: Program;
   private vao: WebGLVertexArrayObject;
   private heightsTex: WebGLTexture | null = null;
@@ -99,10 +118,21 @@ export class Renderer {
     }
     this.gl = gl;
     this.maxTextureSize = gl.getParameter(gl.MAX_TEXTURE_SIZE) as number;
-    this.raycast = linkProgram(gl, "box.vertex.glsl", "raycast.fragment.glsl");
     this.reduce = linkProgram(gl, "fullscreen.vertex.glsl", "maxmip_reduce.fragment.glsl");
     this.vao = gl.createVertexArray()!;
     this.fbo = gl.createFramebuffer()!;
+  }
+
+  /** The raycast program specialised for these settings and terrain (linked on first use). */
+  raycastProgram(s: Settings, wrap: boolean): Program {
+    const defines = specialisation(s, wrap);
+    const key = JSON.stringify(defines);
+    let prog = this.raycastPrograms.get(key);
+    if (!prog) {
+      prog = linkProgram(this.gl, "box.vertex.glsl", "raycast.fragment.glsl", defines);
+      this.raycastPrograms.set(key, prog);
+    }
+    return prog;
   }
 
   /**
@@ -311,7 +341,7 @@ export class Renderer {
       const eye = eyeOf(p.view);
       const dir = vec3.normalize(vec3.create(), vec3.subtract(vec3.create(), vec3.fromValues(...p.view.target), eye));
       const [cx, cy] = leafCells(t.width, t.height, s.surface, t.wrap);
-      const prog = this.raycast;
+      const prog = this.raycastProgram(s, t.wrap);
       const u = prog.loc;
       gl.useProgram(prog.program);
       gl.bindVertexArray(this.vao);
