@@ -254,8 +254,8 @@ Hit traverseDDA(Ray r, float t0, float t1, int want, bool pen) {
 // node bounds come from integer shifts of the current cell, and the traversal starts at the
 // smallest node holding the whole segment (after clipping it to where the ray lies at or below
 // the map's max), not at the 1 x 1 top: the levels above hold the same segment with a larger max,
-// so their tests could only descend. (A loop-free ascend through commonLevel() hung llvmpipe's
-// draw on Mesa 22.3; the ascend keeps its short while loop.)
+// so their tests could only descend. The ascend is loop-free too: commonLevel() of the cells
+// before and after a step is the lowest level at which they share a node.
 int commonLevel(ivec2 a, ivec2 b) {
     // findMSB(x) + 1 (GLSL ES 3.00 has no findMSB): the exponent of float(x), exact below 2^24
     // (unwrapped cells of different sign give x >= 2^31: level 32, clamped by the callers)
@@ -264,6 +264,35 @@ int commonLevel(ivec2 a, ivec2 b) {
     return x < 0 ? 32 : (x == 0 ? 0 : (floatBitsToInt(float(x)) >> 23) - 126);
 }
 
+// Leave node (n, k), which the ray exits at te through the face tm names, for the next node
+// at level k, then ascend while that step left the parent (so that one spike does not pin the
+// traversal to fine levels). Returns false where the traversal ends: the segment ends in the
+// node, or the next cell lies outside the map.
+bool stepOut(Ray r, ivec2 stp, vec2 tm, float te, float zb, float t1, ivec2 n,
+             inout ivec2 c, inout int k, inout float t, inout float za) {
+    if (te >= t1) return false;
+    ivec2 lo = n << k, hi = lo + ((1 << k) - 1);
+    ivec2 cOld = c;
+    if (tm.x < tm.y) {
+        c.x = stp.x > 0 ? hi.x + 1 : lo.x - 1;
+        c.y = clamp(int(floor(r.o.y + r.d.y * te)), lo.y, hi.y);
+    } else {
+        c.y = stp.y > 0 ? hi.y + 1 : lo.y - 1;
+        c.x = clamp(int(floor(r.o.x + r.d.x * te)), lo.x, hi.x);
+    }
+    t = te;
+    za = zb;
+    if (outsideMap(c)) return false;
+    k = min(uLevels, max(k, commonLevel(cOld, c) - 1));   // the level below their lowest shared node
+    return true;
+}
+
+// The loop structure is "while-while" (Aila & Laine 2009): the inner loop takes node steps
+// (skip, descend, step out) until it reaches a leaf cell the ray may meet, and the exact leaf
+// test runs after it. Hardware that runs a branch's body for all lanes under a mask (llvmpipe,
+// SwiftShader) would otherwise pay the four-fetch patch test on every node step; on a GPU the
+// lanes of a warp then test their leaves together. Nodes are visited in the same order, and
+// counted against uMaxSteps the same way (one per node visit), as a single loop would.
 Hit traverseMaxMip(Ray r, float t0, float t1, int want, bool pen) {
     Hit h = noHit();
     ivec2 stp = ivec2(r.d.x >= 0.0 ? 1 : -1, r.d.y >= 0.0 ? 1 : -1);
@@ -284,54 +313,45 @@ Hit traverseMaxMip(Ray r, float t0, float t1, int want, bool pen) {
     int k = min(uLevels, commonLevel(c, startCell(r, t1)));
     float t = t0;
     float za = r.o.z + r.d.z * t;
-    for (int i = 0; i < uMaxSteps; ++i) {
-        ivec2 n = c >> k;                  // node at level k (>> floors negatives: wrap mode)
-        float m = nodeMax(n, k);
-        vec2 tm = (vec2((n + fwd) << k) - r.o.xy) * inv;
-        tm = mix(tm, vec2(BIG), par);
-        float te = max(min(min(tm.x, tm.y), t1), t);
-        float zb = r.o.z + r.d.z * te;
-        float zmin = min(za, zb);
-        bool skip = isVoid(m) || zmin > m;   // the ray stays above everything in the node
-        if (skip && pen && te > uPenumbraMinT && !isVoid(m))
-            skip = uPenumbraK * (zmin - m) >= h.penumbra * te;   // cannot lower the penumbra
-        if (!skip) {
-            if (k > 0) {
-                // descend; first move t to where a descending ray reaches the node's max
-                if (!pen && r.d.z < 0.0 && za > m) {
-                    float tz = min((m - r.o.z) * invDz, te);
-                    if (tz > t) {
-                        t = tz;
-                        za = r.o.z + r.d.z * t;
-                        ivec2 lo = n << k;
-                        c = clamp(ivec2(floor(r.o.xy + r.d.xy * t)), lo, lo + ((1 << k) - 1));
-                    }
-                }
-                k -= 1;
+    ivec2 n;                               // the node (level k) last examined, its exit
+    vec2 tm;                               // parameters per axis, te and the ray's z there
+    float te, zb;
+    int i = 0;
+    while (i < uMaxSteps) {
+        bool leaf = false;
+        for (; i < uMaxSteps; ++i) {
+            n = c >> k;                    // node at level k (>> floors negatives: wrap mode)
+            float m = nodeMax(n, k);
+            tm = (vec2((n + fwd) << k) - r.o.xy) * inv;
+            tm = mix(tm, vec2(BIG), par);
+            te = max(min(min(tm.x, tm.y), t1), t);
+            zb = r.o.z + r.d.z * te;
+            float zmin = min(za, zb);
+            bool skip = isVoid(m) || zmin > m;   // the ray stays above everything in the node
+            if (skip && pen && te > uPenumbraMinT && !isVoid(m))
+                skip = uPenumbraK * (zmin - m) >= h.penumbra * te;   // cannot lower the penumbra
+            if (skip) {
+                if (!stepOut(r, stp, tm, te, zb, t1, n, c, k, t, za)) return h;
                 continue;
             }
-            if (visitLeaf(r, c, t, te, want, pen, h)) return h;
-            if (pen && h.penumbra <= 0.0) return h;
+            if (k == 0) { leaf = true; break; }
+            // descend; first move t to where a descending ray reaches the node's max
+            if (!pen && r.d.z < 0.0 && za > m) {
+                float tz = min((m - r.o.z) * invDz, te);
+                if (tz > t) {
+                    t = tz;
+                    za = r.o.z + r.d.z * t;
+                    ivec2 lo = n << k;
+                    c = clamp(ivec2(floor(r.o.xy + r.d.xy * t)), lo, lo + ((1 << k) - 1));
+                }
+            }
+            k -= 1;
         }
-        // advance to the neighbouring node at this level
-        if (te >= t1) return h;
-        ivec2 lo = n << k, hi = lo + ((1 << k) - 1);
-        ivec2 cOld = c;
-        if (tm.x < tm.y) {
-            c.x = stp.x > 0 ? hi.x + 1 : lo.x - 1;
-            c.y = clamp(int(floor(r.o.y + r.d.y * te)), lo.y, hi.y);
-        } else {
-            c.y = stp.y > 0 ? hi.y + 1 : lo.y - 1;
-            c.x = clamp(int(floor(r.o.x + r.d.x * te)), lo.x, hi.x);
-        }
-        t = te;
-        za = zb;
-        if (outsideMap(c)) return h;
-        // ascend while the step left the parent: one spike does not pin us to fine levels
-        ivec2 nOld = cOld >> k, nNew = c >> k;
-        while (k < uLevels && any(notEqual(nNew >> 1, nOld >> 1))) {
-            k += 1; nNew = nNew >> 1; nOld = nOld >> 1;
-        }
+        if (!leaf) break;
+        i += 1;                            // the leaf cell's node visit
+        if (visitLeaf(r, c, t, te, want, pen, h)) return h;
+        if (pen && h.penumbra <= 0.0) return h;
+        if (!stepOut(r, stp, tm, te, zb, t1, n, c, k, t, za)) return h;
     }
     gExhausted = true;
     return h;
