@@ -311,6 +311,9 @@ Hit traverseMaxMip(Ray r, float t0, float t1, int want, bool pen) {
     }
     ivec2 c = startCell(r, t0);            // leaf cell holding the ray at t
     int k = min(uLevels, commonLevel(c, startCell(r, t1)));
+    // the clip above tested the top node already: the ray is at or below its max at t0, so the
+    // loop would only descend from it (and t0 is where a descending ray reaches that max)
+    if (!pen && k == uLevels && k > 0) k -= 1;
     float t = t0;
     float za = r.o.z + r.d.z * t;
     ivec2 n;                               // the node (level k) last examined, its exit
