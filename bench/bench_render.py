@@ -6,7 +6,10 @@ no shadows (view rays only), each in classic, dda and maxmip. Records mean/max t
 the draw time on this machine's GL (fastest of --repeats draws) (GL_RENDERER recorded: llvmpipe here, the vendor driver through
 EGL on a GPU machine), the share of pixels where classic differs from the exact image, and checks the
 goals: maxmip >= 5x fewer mean fetches than dda on the 1201^2 map, >= 20x on 4096^2, and under
-4 log2(N) per pixel. Writes bench/results/render.json and bench/results/render.png (the frames go to
+4 log2(N) per pixel, and whether the draw-time ratio dda / maxmip meets the same 5x / 20x (frame
+time falling in proportion; on llvmpipe it follows loop steps rather than fetches, see
+web/shaders/README.md "Specialisation"). Programs are specialised per mode as the renderer draws
+them. Writes bench/results/render.json and bench/results/render.png (the frames go to
 bench/results/tmp/).
 
     .venv/bin/python bench/bench_render.py [--size 1280x720] [--fetch-size WxH]
@@ -161,12 +164,15 @@ def run(size: tuple[int, int], fetch_size: tuple[int, int] | None, repeats: int 
             goals.append({"map": name, "dda_over_maxmip_fetches": ratio, "goal_ratio": need, "ratio_met": ratio >= need,
                           "maxmip_mean_fetches": mm["mean_fetches"], "bound_4log2N": bound,
                           "bound_met": mm["mean_fetches"] < bound,
-                          "dda_over_maxmip_draw_time": dda["draw_s"] / mm["draw_s"]})
+                          "dda_over_maxmip_draw_time": dda["draw_s"] / mm["draw_s"],
+                          # "frame time falls in proportion": the draw-time ratio against the same goal
+                          "draw_time_ratio_met": dda["draw_s"] / mm["draw_s"] >= need})
     for rec in records:
         if rec["mode"] == "maxmip" and rec["map"] not in ("fractal_crop_1201", "fractal_4096"):
             dda = by[(rec["map"], "dda")]
             goals.append({"map": rec["map"], "dda_over_maxmip_fetches": dda["mean_fetches"] / rec["mean_fetches"],
                           "maxmip_mean_fetches": rec["mean_fetches"], "bound_4log2N": 4 * math.log2(rec["n"]),
+                          "dda_over_maxmip_draw_time": dda["draw_s"] / rec["draw_s"],
                           "bound_met": rec["mean_fetches"] < 4 * math.log2(rec["n"])})
     return {"gl_renderer": ctx.renderer, "gl_version": ctx.version, "surface": "bilinear", "shadows": "none",
             "draw_repeats": repeats, "command": " ".join(sys.argv),

@@ -47,7 +47,7 @@ uniform float uHeatMax;          // fetch count shown as full heat
 // is read from its uniform instead, so the file also compiles as one program for everything.
 // Why: llvmpipe and SwiftShader run both sides of every branch under a lane mask, uniform
 // condition or not, so a program holding all three traversals, both surfaces and every effect
-// pays for all of them at every pixel (maxmip on the San Francisco view: 0.30 s -> 0.09 s per
+// pays for all of them at every pixel (maxmip on the San Francisco view: 0.28 s -> 0.07 s per
 // 1280 x 720 frame on llvmpipe); on a GPU it saves registers.
 #ifndef MODE
 uniform int uMode;               // 0 classic, 1 dda, 2 maxmip
