@@ -22,11 +22,23 @@ POS_TOL = 1e-3
 
 def _maps():
     out = [("holes", rc.smooth_with_holes(), False), ("spikes", rc.spikes(), False), ("walls", rc.walls(), False),
-           ("plateaus", rc.plateaus(), False), ("strip", rc.strip(), False), ("fractal_wrap", rc.fractal(64), True)]
+           ("plateaus", rc.plateaus(), False), ("strip", rc.strip(), False),
+           ("column", np.ascontiguousarray(rc.strip().T), False),           # N x 1: one column
+           ("two_rows", np.vstack([rc.strip(), rc.strip()[:, ::-1]]), False),   # the thinnest bilinear map
+           ("fractal_wrap", rc.fractal(64), True)]
     return out
 
 
 MAPS = _maps()
+
+
+def cameras(name: str, h: np.ndarray) -> dict[str, dict]:
+    """render_cases' views of ``h``; the column gets the strip's views with x and y swapped, so that
+    it is seen broadside as the strip is (its own would look along it, end-on)."""
+    if name != "column":
+        return rc.cameras_for(h)
+    swap = lambda p: [p[1], p[0], p[2]]  # noqa: E731
+    return {k: dict(c, eye=swap(c["eye"]), target=swap(c["target"])) for k, c in rc.cameras_for(rc.strip()).items()}
 CAMERAS = ["perspective", "ortho", "grazing", "inside"]
 
 
@@ -56,13 +68,13 @@ def compare(h, cam, mode, surface, wrap=False):
 @pytest.mark.parametrize("name,h,wrap", MAPS, ids=[m[0] for m in MAPS])
 def test_exact_modes_match_reference(name, h, wrap, camera, mode, surface):
     rc.gl_context_or_skip()
-    cam = rc.cameras_for(h)[camera]
+    cam = cameras(name, h)[camera]
     r, v, st = compare(h, cam, mode, surface, wrap)
     assert st["exhausted"] == 0, st
     assert st["ambiguous"] <= 0.01 * st["pixels"], st
     assert st["hit_mismatch"] == 0, st
     assert st["pos_err_over_tol"] == 0, st
-    if not (name == "strip" and surface == "bilinear"):    # a 1 x N map has no bilinear cells
+    if not (name in ("strip", "column") and surface == "bilinear"):    # 1 x N, N x 1: no bilinear cells
         assert st["ref_hits"] > min(0.02 * st["pixels"], 50), f"view sees almost no terrain: {st}"
     else:
         assert st["ref_hits"] == 0 and st["gpu_hits"] == 0
