@@ -194,14 +194,43 @@ def entry_face_normals(box_min, box_max, o: np.ndarray, d: np.ndarray) -> np.nda
     return n
 
 
+WALL_EPS = 1e-3   # as in raycast.fragment.glsl: texels below its patch that make a bilinear hit a wall hit
+
+
+def wall_normals(heights: np.ndarray, wrap: bool, o: np.ndarray, d: np.ndarray, t: np.ndarray,
+                 cell: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bilinear hits on the side of their cell the ray entered through and below the patch there
+    (the ray came up through a void cell's open side: a wall of the solid terrain), as wallNormal():
+    (mask (N,), outward normals of those sides (N,3))."""
+    h = np.asarray(heights, dtype=np.float64)
+    p = o + d * t[:, None]
+    h00, h10, h01, h11 = _corners(h, cell, wrap)
+    f = np.clip(p[:, :2] - cell, 0, 1)
+    z = (h00 * (1 - f[:, 0]) + h10 * f[:, 0]) * (1 - f[:, 1]) + (h01 * (1 - f[:, 0]) + h11 * f[:, 0]) * f[:, 1]
+    below = z - p[:, 2] > WALL_EPS
+    side = cell + np.where(d[:, :2] > 0, 0.0, 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ts = np.where(np.abs(d[:, :2]) < 1e-30, -1e30, (side - o[:, :2]) / np.where(d[:, :2] == 0, 1.0, d[:, :2]))
+    on_side = np.abs(t - ts.max(axis=1)) <= 1e-4 * np.maximum(1.0, t)
+    n = np.zeros_like(p)
+    xs = ts[:, 0] >= ts[:, 1]
+    n[xs, 0] = np.where(d[xs, 0] > 0, -1.0, 1.0)
+    n[~xs, 1] = np.where(d[~xs, 1] > 0, -1.0, 1.0)
+    return below & on_side, n
+
+
 def hit_normals(heights: np.ndarray, surface: str, wrap: bool, o: np.ndarray, d: np.ndarray, t: np.ndarray,
                 cell: np.ndarray, box_min, box_max) -> np.ndarray:
     """Shading normals of hits at o + d t (as hitNormal()): a hit at the box entry (t0 > 0) lies on
     the box's cut face (the ray was inside the terrain when it entered) and takes that face's
-    normal; any other hit the surface's (normals())."""
+    normal; a bilinear hit on a wall seen through a void (wall_normals()) the wall's; any other
+    hit the surface's (normals())."""
     o, d = np.asarray(o, np.float64), np.asarray(d, np.float64)
     p = o + d * t[:, None]
     n = normals(heights, surface, wrap, p, cell)
+    if surface == "bilinear" and len(t):
+        wall, wn = wall_normals(heights, wrap, o, d, t, cell)
+        n[wall] = wn[wall]
     t0, _ = box_interval(box_min, box_max, o, d)
     entry = (t0 > 0) & (t <= t0)
     n[entry] = entry_face_normals(box_min, box_max, o[entry], d[entry])

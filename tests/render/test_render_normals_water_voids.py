@@ -2,8 +2,10 @@
 
 Normals at the box's cut faces: a camera below the terrain sees the box's bottom face (the view
 ray is inside the terrain when it enters the box), and a camera low beside the map sees its side
-faces; the normal there is the face's, not the surface's (reference.hit_normals). Checked through
-the normals debug view (colour = n * 0.5 + 0.5) for both surface models and both exact modes.
+faces; the normal there is the face's, not the surface's (reference.hit_normals). Bilinear walls
+seen through a hole: a ray that enters a cell under its patch from a void cell hits the cell's side,
+whose normal it takes. Checked through the normals debug view (colour = n * 0.5 + 0.5) for both
+surface models and both exact modes.
 
 Water over voids: voids are holes, and a hole holds no water (reference.bed_exists): the per-pixel
 water flag matches the reference, and pixels whose view ray meets the plane over the void are dry.
@@ -63,6 +65,34 @@ def test_normals_on_the_side_faces(surface):
     got, n, entry = normals_compare(h, cam, "maxmip", surface)
     side = entry & (n[:, 2] == 0)
     assert side.sum() > 100
+    assert np.abs(got - n).max() <= 2.5 / 255 * 2
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("mode", ["dda", "maxmip"])
+def test_bilinear_walls_seen_through_a_hole(mode):
+    """Rays that go down into a large hole and on under the surface enter the cells beyond it
+    through their open sides: those hits take the side's normal (reference.wall_normals), every
+    other hit the patch normal, as the reference says."""
+    rc.gl_context_or_skip()
+    h = rc.smooth_with_holes()
+    h[10:46, 20:52] = np.nan                      # a hole much larger than the hills are high
+    rows, cols = h.shape
+    top = float(np.nanmax(h))
+    cam = {"projection": "perspective", "eye": [cols * 0.5, rows * 0.5 + 8.0, top + 12.0],
+           "target": [cols * 0.5, rows * 0.5 - 14.0, 0.0], "up": [0, 0, 1], "fovy_deg": 70}
+    got, n, entry = normals_compare(h, cam, mode, "bilinear")
+    r = R.render(h, None, cam, mode=mode, surface="bilinear", size=SIZE)
+    s = r.scene
+    v = ref.view_reference(r.heights, "bilinear", r.origin, r.direction, s.box_min, s.box_max)
+    both = r.hit.ravel() & v.hit & ~v.ambiguous
+    o = r.origin.reshape(-1, 3).astype(np.float64)[both]
+    d = r.direction.reshape(-1, 3).astype(np.float64)[both]
+    wall, _ = ref.wall_normals(r.heights, False, o, d, v.t[both], v.cell[both])
+    wall &= ~entry
+    assert wall.sum() > 50, f"the view should see the hole's far walls ({wall.sum()} pixels)"
+    assert (~wall & ~entry).sum() > 50, "and the surface around the hole"
+    assert np.all(n[wall][:, 2] == 0.0) and np.all(np.abs(n[wall]).sum(axis=1) == 1.0)
     assert np.abs(got - n).max() <= 2.5 / 255 * 2
 
 

@@ -445,12 +445,36 @@ vec3 entryFaceNormal(Ray r) {
     return vec3(0.0, r.d.y > 0.0 ? -1.0 : 1.0, 0.0);
 }
 
+const float WALL_EPS = 1.0e-3;   // texels below its patch that make a bilinear hit a wall hit
+
+// Bilinear: a hit on the side of its cell through which the ray entered, and below the patch there,
+// lies on a wall of the solid terrain: the ray entered the cell under the surface, coming from a
+// void cell (a hole, whose sides are open). It takes that side's outward normal. A ray that meets
+// the surface just at a cell side lies on the patch within float error and keeps the patch normal;
+// an eye inside the terrain (t = 0, not on a side) keeps it too.
+bool wallNormal(Ray r, Hit h, vec3 p, out vec3 n) {
+    n = vec3(0.0, 0.0, 1.0);
+    ivec2 c = h.cell;
+    float h00 = rawHeight(c), h10 = rawHeight(c + ivec2(1, 0));
+    float h01 = rawHeight(c + ivec2(0, 1)), h11 = rawHeight(c + ivec2(1, 1));
+    vec2 f = clamp(p.xy - vec2(c), 0.0, 1.0);
+    if (mix(mix(h00, h10, f.x), mix(h01, h11, f.x), f.y) - p.z <= WALL_EPS) return false;
+    vec2 side = vec2(c) + vec2(r.d.x > 0.0 ? 0.0 : 1.0, r.d.y > 0.0 ? 0.0 : 1.0);
+    vec2 ts = vec2(abs(r.d.x) < 1.0e-30 ? -BIG : (side.x - r.o.x) / r.d.x,
+                   abs(r.d.y) < 1.0e-30 ? -BIG : (side.y - r.o.y) / r.d.y);
+    if (abs(h.t - max(ts.x, ts.y)) > 1.0e-4 * max(1.0, h.t)) return false;
+    n = ts.x >= ts.y ? vec3(r.d.x > 0.0 ? -1.0 : 1.0, 0.0, 0.0) : vec3(0.0, r.d.y > 0.0 ? -1.0 : 1.0, 0.0);
+    return true;
+}
+
 // A hit exactly at the box entry (t0 > 0) lies where the ray was already inside the terrain
 // when it entered: on the box's cut face (e.g. the bottom face, seen from a camera below the
 // terrain), whose normal is the face's, not the surface's.
 vec3 hitNormal(Ray r, Hit h, vec3 p) {
     vec2 tb = boxInterval(r);
     if (tb.x > 0.0 && h.t <= tb.x) return entryFaceNormal(r);
+    vec3 n;
+    if (SURFACE == 1 && wallNormal(r, h, p, n)) return n;
     return normalAt(p, h.cell);
 }
 
