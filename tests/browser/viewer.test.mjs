@@ -3,13 +3,15 @@
 // SwiftShader. One server and one browser for the whole file; tests run in order.
 import assert from "node:assert/strict";
 import { spawnSync } from "node:child_process";
-import { existsSync, readFileSync } from "node:fs";
+import { existsSync, mkdtempSync, readFileSync, rmSync, writeFileSync } from "node:fs";
+import { tmpdir } from "node:os";
 import { join } from "node:path";
 import { before, describe, test } from "node:test";
 import {
   diffImages,
   pixelStats,
   PYTHON,
+  REPO,
   require,
   serverAndBrowser,
   TEST_DATA,
@@ -648,6 +650,113 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     const shown = await page.locator("#upload-error").textContent();
     assert.ok(shown.includes(detail), `the page shows the server's words: ${shown} / ${detail}`);
     assert.ok(await page.locator("#upload-error").isVisible());
+    assert.deepEqual(watch.errors, []);
+    await page.close();
+  });
+
+  test("the viewer's renderer draws the headless CLI's pixels for the same heights and view", async (t) => {
+    if (!ready(t)) return;
+    const dem = join(TEST_DATA, "San_Fran_North.dem");
+    if (!require(t, existsSync(dem), `${dem} (the USGS San Francisco North quad)`)) return;
+    const page = await browser.context.newPage();
+    const watch = watchConsole(page);
+    await page.goto(`${server.url}/`);
+    await page.waitForFunction(() => window.__heightcast !== undefined);
+    // The same shader files in two GL implementations (Chromium's SwiftShader, Mesa's llvmpipe) and
+    // two hosts (renderer.ts, server/headless): one real DEM through the real CLI, its dump's heights
+    // drawn again by the viewer's Renderer. Float rounding differs between the two, so the test
+    // leaves out what rounding decides: normals at hits on a cell side (where two cells' normals
+    // meet), and for the fetch counts it asks for the same count on most pixels and the same mean.
+    // One view (texels), given to the browser as a ViewState and to the CLI as CAMERA.json (the eye
+    // and the sun direction as camera.ts eyeOf and Renderer.sunDirection compute them).
+    const view = { target: [240, 170, 3], distance: 330, azimuth: -65, elevation: 32, fovy: 45, projection: "perspective" };
+    const rad = Math.PI / 180;
+    const eye = [
+      view.target[0] + view.distance * Math.cos(view.elevation * rad) * Math.cos(view.azimuth * rad),
+      view.target[1] + view.distance * Math.cos(view.elevation * rad) * Math.sin(view.azimuth * rad),
+      view.target[2] + view.distance * Math.sin(view.elevation * rad),
+    ];
+    const sun = { azimuth: 135, elevation: 25 };
+    const sunDir = [
+      Math.sin(sun.azimuth * rad) * Math.cos(sun.elevation * rad),
+      Math.cos(sun.azimuth * rad) * Math.cos(sun.elevation * rad),
+      Math.sin(sun.elevation * rad),
+    ];
+    const size = [240, 150];
+    const dir = mkdtempSync(join(tmpdir(), "heightcast-parity-"));
+    // normals: geometry and shading normals; heat: the fetch count per pixel, view and shadow rays
+    const cases = [
+      { mode: "maxmip", surface: "bilinear", debug: "normals", shadows: "off" },
+      { mode: "dda", surface: "voxel", debug: "normals", shadows: "off" },
+      { mode: "dda", surface: "bilinear", debug: "heat", shadows: "off" },
+      { mode: "maxmip", surface: "bilinear", debug: "heat", shadows: "hard" },
+    ];
+    const viewsDebug = { normals: "normals", heat: "fetches" };
+    for (const c of cases) {
+      const label = `${c.mode}/${c.surface}/${c.debug}/shadows ${c.shadows}`;
+      const out = join(dir, label.replace(/[^\w]+/g, "_"));
+      const camera = { projection: "perspective", eye, target: view.target, up: [0, 0, 1], fovy_deg: view.fovy };
+      if (c.shadows === "hard") camera.light = { kind: "sun", direction: sunDir, shadows: "hard" };
+      writeFileSync(join(dir, "camera.json"), JSON.stringify(camera));
+      const run = spawnSync(PYTHON, [join("tests", "browser", "headless_frame.py"), dem, join(dir, "camera.json"), out,
+        "--mode", c.mode, "--surface", c.surface, "--debug", c.debug, "--size", `${size[0]}x${size[1]}`], { cwd: REPO, encoding: "utf-8" });
+      assert.equal(run.status, 0, `headless render ${label}: ${run.stderr}`);
+      const meta = JSON.parse(readFileSync(join(out, "frame.json"), "utf-8"));
+      const heights = readFileSync(join(out, "heights.f32")).toString("base64");
+      const headless = readFileSync(join(out, "frame.rgba"));
+      const hit = readFileSync(join(out, "hit.u8"));
+      const settings = { mode: c.mode, surface: c.surface, debug: viewsDebug[c.debug], shadows: c.shadows, light: "sun",
+        sunAzimuth: sun.azimuth, sunElevation: sun.elevation, water: false };
+      const img = await page.evaluate((f) => window.__heightcast.renderArray(f),
+        { width: meta.cols, height: meta.rows, heights, view, settings, size });
+      const px = Buffer.from(img.base64, "base64");
+      const edge = readFileSync(join(out, "edge.u8"));
+      assert.equal(px.length, headless.length, `${label}: frame sizes`);
+      const n = size[0] * size[1];
+      const hits = hit.reduce((k, v) => k + v, 0);
+      assert.ok(hits > 0.3 * n, `${label}: the view should be mostly terrain (${hits} pixels)`);
+      const where = `headless on ${meta.gl_renderer}, ${meta.mean_fetches.toFixed(1)} fetches/px`;
+      if (c.debug === "normals") {
+        // the same normals wherever the hit is not on a cell side (a normal's knife edge)
+        let edges = 0;
+        let beyond = 0;
+        for (let i = 0; i < n; i++) {
+          if (!hit[i]) continue;
+          if (edge[i]) {
+            edges++;
+            continue;
+          }
+          let d = 0;
+          for (let k = 0; k < 3; k++) d = Math.max(d, Math.abs(px[i * 4 + k] - headless[i * 4 + k]));
+          if (d > 2) beyond++;
+        }
+        t.diagnostic(`${label}: ${hits} terrain pixels, ${edges} on a cell side; of the others ${beyond} differ by more than 2/255; ${where}`);
+        assert.ok(edges < 0.1 * hits, `${label}: ${edges} of ${hits} hits on a cell side`);
+        assert.ok(beyond <= 0.005 * (hits - edges), `${label}: ${beyond} of ${hits - edges} terrain pixels off a cell side differ by more than 2/255`);
+      } else {
+        // heat: red = 1.5 * fetches / heat_max up to 2/3 of full scale, so fetches = R / 255 / 1.5 * heat_max
+        const fetches = (v) => (v / 255 / 1.5) * meta.heat_max;
+        let counted = 0;
+        let same = 0;
+        let sumB = 0;
+        let sumH = 0;
+        for (let i = 0; i < n; i++) {
+          if (!hit[i] || px[i * 4] >= 250 || headless[i * 4] >= 250) continue;
+          counted++;
+          const fb = fetches(px[i * 4]);
+          const fh = fetches(headless[i * 4]);
+          sumB += fb;
+          sumH += fh;
+          if (Math.abs(fb - fh) < 0.5) same++;
+        }
+        t.diagnostic(`${label}: ${counted} terrain pixels below the heat map's saturation, ${same} with the same fetch count; ` +
+          `mean fetches browser ${(sumB / counted).toFixed(2)}, headless ${(sumH / counted).toFixed(2)}; ${where}`);
+        assert.ok(counted > 0.9 * hits, `${label}: ${counted} of ${hits} hits decodable`);
+        assert.ok(same >= 0.85 * counted, `${label}: only ${same} of ${counted} pixels made the same number of fetches`);
+        assert.ok(Math.abs(sumB - sumH) <= 0.01 * sumH, `${label}: mean fetches ${sumB / counted} vs ${sumH / counted}`);
+      }
+    }
+    rmSync(dir, { recursive: true, force: true });
     assert.deepEqual(watch.errors, []);
     await page.close();
   });

@@ -743,6 +743,51 @@ const app = new App();
 app.start();
 installTestHook(app);
 
+/** RGBA bytes as base64 (for page.evaluate results). */
+function toBase64(px: Uint8Array): string {
+  let s = "";
+  for (let i = 0; i < px.length; i += 0x8000) s += String.fromCharCode(...px.subarray(i, i + 0x8000));
+  return btoa(s);
+}
+
+/** A heightfield and a view to draw as the headless renderer would (tests/browser, parity test). */
+interface ArrayFrame {
+  /** Samples per row, rows. */
+  width: number;
+  height: number;
+  /** Float32 little-endian, base64: texels, row 0 = south, NaN = void (the dump's `heights`). */
+  heights: string;
+  view: ViewState;
+  settings: Partial<Settings>;
+  /** Pixels [width, height]. */
+  size: [number, number];
+}
+
+let arrayRenderer: Renderer | null = null;
+
+/**
+ * Draw `f` with the viewer's Renderer (a second one, on a canvas of its own, so the app's state is
+ * untouched) off screen, heights already in texels (height scale 1); RGBA rows top-down, base64.
+ */
+function renderArray(f: ArrayFrame): { width: number; height: number; base64: string } {
+  const bytes = Uint8Array.from(atob(f.heights), (c) => c.charCodeAt(0));
+  const heights = new Float32Array(bytes.buffer);
+  if (heights.length !== f.width * f.height) throw new Error(`heights: ${heights.length} values for ${f.width}×${f.height}`);
+  let min = Infinity;
+  let max = -Infinity;
+  for (const v of heights) {
+    if (Number.isFinite(v)) {
+      min = Math.min(min, v);
+      max = Math.max(max, v);
+    }
+  }
+  arrayRenderer ??= new Renderer(document.createElement("canvas"));
+  const settings = { ...defaultSettings(), ...f.settings };
+  arrayRenderer.setTerrain({ width: f.width, height: f.height, heights, colour: null, wrap: false, min, max }, settings.surface);
+  const px = arrayRenderer.renderOffscreen({ view: f.view, settings, heightScale: 1 }, f.size[0], f.size[1]);
+  return { width: f.size[0], height: f.size[1], base64: toBase64(px) };
+}
+
 /** `window.__heightcast`: state and read-backs, so browser tests wait on facts, not sleeps. */
 function installTestHook(a: App): void {
   const hook = {
@@ -796,10 +841,9 @@ function installTestHook(a: App): void {
     capture: async () => {
       if (a.dirty || a.coarse || !a.idle()) await a.renderNow();
       const px = a.renderer!.readPixels();
-      let s = "";
-      for (let i = 0; i < px.data.length; i += 0x8000) s += String.fromCharCode(...px.data.subarray(i, i + 0x8000));
-      return { width: px.width, height: px.height, base64: btoa(s) };
+      return { width: px.width, height: px.height, base64: toBase64(px.data) };
     },
+    renderArray,
     pick: (x: number, y: number) => a.pick(x, y),
     readout: () => ({ text: el("readout").textContent, value: a.lastReadout }),
     /** Max of the chain's top level vs the CPU's max of the heights (metres). */

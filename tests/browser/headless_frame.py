@@ -1,0 +1,71 @@
+"""The headless half of the browser/headless parity test (viewer.test.mjs).
+
+    python tests/browser/headless_frame.py INPUT CAMERA.json OUTDIR --mode M --surface S --debug D --size WxH
+
+Renders INPUT with the real CLI (``python -m server.cli render ... --out frame.png --dump dump.npz``)
+and turns what it wrote into files a Node test reads without numpy: ``heights.f32`` (float32 little
+endian, texels as the shader saw them, row 0 = south, NaN void), ``frame.rgba`` (the PNG's RGBA8,
+rows top-down), ``hit.u8`` (1 where the view ray met the terrain, rows top-down), ``edge.u8`` (hits
+within 0.01 texel of a cell side) and ``frame.json`` (sizes, the heat map's full-scale fetch count,
+the GL renderer).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("input")
+    ap.add_argument("camera")
+    ap.add_argument("outdir", type=Path)
+    ap.add_argument("--mode", required=True)
+    ap.add_argument("--surface", required=True)
+    ap.add_argument("--debug", default="none")
+    ap.add_argument("--size", required=True)
+    a = ap.parse_args()
+    a.outdir.mkdir(parents=True, exist_ok=True)
+    png, dump = a.outdir / "frame.png", a.outdir / "dump.npz"
+    cmd = [sys.executable, "-m", "server.cli", "render", a.input, "--camera", a.camera, "--mode", a.mode,
+           "--surface", a.surface, "--debug", a.debug, "--size", a.size, "--out", str(png), "--dump", str(dump)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=Path(__file__).resolve().parents[2])
+    if proc.returncode != 0:
+        print(proc.stdout + proc.stderr, file=sys.stderr)
+        return proc.returncode
+
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(png))
+    image = inp.read_image(0, 0, 0, 4, "uint8")
+    inp.close()
+    d = np.load(dump)
+    heights = np.ascontiguousarray(d["heights"], dtype="<f4")
+    heights.tofile(a.outdir / "heights.f32")
+    np.ascontiguousarray(image, dtype=np.uint8).tofile(a.outdir / "frame.rgba")
+    np.ascontiguousarray(d["hit"], dtype=np.uint8).tofile(a.outdir / "hit.u8")
+    # hits within 0.01 texel of a cell side, where the side's two cells (two patches, or a voxel's
+    # top and wall) give different normals and float rounding decides which one a renderer takes
+    frac = np.abs(d["position"][..., :2] - np.round(d["position"][..., :2]))
+    edge = d["hit"] & (frac < 0.01).any(axis=-1)
+    np.ascontiguousarray(edge, dtype=np.uint8).tofile(a.outdir / "edge.u8")
+    from server.headless.render import make_scene
+
+    camera = json.loads(Path(a.camera).read_text(encoding="utf-8"))
+    scene = make_scene(heights[::-1], camera, mode=a.mode, surface=a.surface)
+    heat_max = 8.0 * max(scene.levels, 1) * (4 if a.surface == "bilinear" else 1)   # as render() sets uHeatMax
+    meta = {"cols": int(heights.shape[1]), "rows": int(heights.shape[0]), "heat_max": heat_max,
+            "width": int(image.shape[1]), "height": int(image.shape[0]),
+            "gl_renderer": str(d["gl_renderer"]), "mean_fetches": float(d["fetches"].mean()),
+            "cli": proc.stdout.strip()}
+    (a.outdir / "frame.json").write_text(json.dumps(meta))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
