@@ -79,6 +79,7 @@ class RenderResult:
     gl_renderer: str
     seconds: float          # wall time of upload + max-mip build + draw + readback
     draw_seconds: float = float("nan")   # wall time of the raycast draw alone (glFinish before and after)
+    heat_max: float = float("nan")       # fetch count the heat map shows as full heat (uHeatMax)
 
     @property
     def heights(self) -> np.ndarray:
@@ -94,6 +95,7 @@ class RenderResult:
             "water": self.water, "light": self.light, "heights": s.heights,
             "surface": np.array(s.surface), "mode": np.array(s.mode), "wrap": np.array(s.wrap),
             "box_min": s.box_min, "box_max": s.box_max, "gl_renderer": np.array(self.gl_renderer),
+            "heat_max": np.array(self.heat_max),
         }
 
     def save_dump(self, path: str | Path) -> None:
@@ -497,8 +499,8 @@ def _render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict,
         vp = view_projection(cam, (width, height), *draw_box(scene))
         prog = program or r.raycast(specialisation(scene, debug))
         gl.glUseProgram(prog.handle)
-        inside = set_raycast_uniforms(prog, scene, cam, (width, height), vp, colour is not None,
-                                      debug, heat_max or 8.0 * max(scene.levels, 1) * (4 if surface == "bilinear" else 1))
+        heat_max = float(heat_max or 8.0 * max(scene.levels, 1) * (4 if surface == "bilinear" else 1))
+        inside = set_raycast_uniforms(prog, scene, cam, (width, height), vp, colour is not None, debug, heat_max)
         for unit, tex in enumerate((htex, chain, ctex)):
             gl.glActiveTexture(gl.GL_TEXTURE0 + unit)
             gl.glBindTexture(gl.GL_TEXTURE_2D, tex)
@@ -554,6 +556,7 @@ def _render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict,
         water=drawn & ((flags >> 2) & 1).astype(bool),
         light=np.where(drawn, (flags >> 3) / 1000.0, 1.0).astype(np.float32),
         drawn=drawn, scene=scene, gl_renderer=r.ctx.renderer, seconds=seconds, draw_seconds=draw_seconds,
+        heat_max=heat_max,
     )
 
 

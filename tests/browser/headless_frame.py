@@ -54,12 +54,7 @@ def main() -> int:
     frac = np.abs(d["position"][..., :2] - np.round(d["position"][..., :2]))
     edge = d["hit"] & (frac < 0.01).any(axis=-1)
     np.ascontiguousarray(edge, dtype=np.uint8).tofile(a.outdir / "edge.u8")
-    from server.headless.render import make_scene
-
-    camera = json.loads(Path(a.camera).read_text(encoding="utf-8"))
-    scene = make_scene(heights[::-1], camera, mode=a.mode, surface=a.surface)
-    heat_max = 8.0 * max(scene.levels, 1) * (4 if a.surface == "bilinear" else 1)   # as render() sets uHeatMax
-    meta = {"cols": int(heights.shape[1]), "rows": int(heights.shape[0]), "heat_max": heat_max,
+    meta = {"cols": int(heights.shape[1]), "rows": int(heights.shape[0]), "heat_max": float(d["heat_max"]),
             "width": int(image.shape[1]), "height": int(image.shape[0]),
             "gl_renderer": str(d["gl_renderer"]), "mean_fetches": float(d["fetches"].mean()),
             "cli": proc.stdout.strip()}

@@ -707,8 +707,15 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
       const hit = readFileSync(join(out, "hit.u8"));
       const settings = { mode: c.mode, surface: c.surface, debug: viewsDebug[c.debug], shadows: c.shadows, light: "sun",
         sunAzimuth: sun.azimuth, sunElevation: sun.elevation, water: false };
-      const img = await page.evaluate((f) => window.__heightcast.renderArray(f),
-        { width: meta.cols, height: meta.rows, heights, view, settings, size });
+      const frame = { width: meta.cols, height: meta.rows, heights, view, settings, size };
+      const timed = (f) => page.evaluate((g) => {
+        const t0 = performance.now();
+        const out = window.__heightcast.renderArray(g);
+        return { ...out, ms: performance.now() - t0 };
+      }, f);
+      const img = await timed(frame);            // links this combination's program, then draws
+      const again = await timed(frame);          // the same program again
+      t.diagnostic(`${label}: browser frame ${img.ms.toFixed(0)} ms with the program's link, ${again.ms.toFixed(0)} ms after`);
       const px = Buffer.from(img.base64, "base64");
       const edge = readFileSync(join(out, "edge.u8"));
       assert.equal(px.length, headless.length, `${label}: frame sizes`);

@@ -12,6 +12,8 @@ water flag matches the reference, and pixels whose view ray meets the plane over
 """
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -23,6 +25,9 @@ SIZE = (96, 72)
 
 
 def normals_compare(h, cam, mode, surface):
+    """The normals view against reference.hit_normals on the pixels where both hit (and the
+    reference is decidable): got and expected normals, the box-entry mask, and the rays and
+    reference hits of those pixels (o, d, t, cell) for further checks."""
     r = R.render(h, None, cam, mode=mode, surface=surface, size=SIZE, debug="normals")
     s = r.scene
     v = ref.view_reference(r.heights, surface, r.origin, r.direction, s.box_min, s.box_max)
@@ -33,7 +38,7 @@ def normals_compare(h, cam, mode, surface):
     t0, _ = ref.box_interval(s.box_min, s.box_max, o, d)
     entry = (t0 > 0) & (v.t[both] <= t0)
     got = r.image[..., :3].reshape(-1, 3)[both].astype(float) / 255.0 * 2.0 - 1.0
-    return got, n, entry
+    return SimpleNamespace(got=got, n=n, entry=entry, o=o, d=d, t=v.t[both], cell=v.cell[both], heights=r.heights)
 
 
 @pytest.mark.gl
@@ -46,11 +51,11 @@ def test_normals_seen_from_below_the_terrain(mode, surface):
     low = float(np.nanmin(h))
     cam = {"projection": "perspective", "eye": [cols * 0.45, rows * 0.4, low - 30.0],
            "target": [cols * 0.5, rows * 0.5, low + 5.0], "up": [0, 1, 0], "fovy_deg": 70}
-    got, n, entry = normals_compare(h, cam, mode, surface)
+    c = normals_compare(h, cam, mode, surface)
     # most hits are on the bottom face; some go up through the hole and meet the terrain inside
-    assert entry.mean() > 0.5 and (~entry).sum() > 10
-    assert np.all(n[entry] == [0.0, 0.0, -1.0])
-    assert np.abs(got - n).max() <= 2.5 / 255 * 2
+    assert c.entry.mean() > 0.5 and (~c.entry).sum() > 10
+    assert np.all(c.n[c.entry] == [0.0, 0.0, -1.0])
+    assert np.abs(c.got - c.n).max() <= 2.5 / 255 * 2
 
 
 @pytest.mark.gl
@@ -62,10 +67,10 @@ def test_normals_on_the_side_faces(surface):
     low, top = float(np.nanmin(h)), float(np.nanmax(h))
     cam = {"projection": "perspective", "eye": [-25.0, -20.0, low + 0.4 * (top - low)],
            "target": [cols * 0.5, rows * 0.5, low + 0.3 * (top - low)], "up": [0, 0, 1], "fovy_deg": 60}
-    got, n, entry = normals_compare(h, cam, "maxmip", surface)
-    side = entry & (n[:, 2] == 0)
+    c = normals_compare(h, cam, "maxmip", surface)
+    side = c.entry & (c.n[:, 2] == 0)
     assert side.sum() > 100
-    assert np.abs(got - n).max() <= 2.5 / 255 * 2
+    assert np.abs(c.got - c.n).max() <= 2.5 / 255 * 2
 
 
 @pytest.mark.gl
@@ -81,19 +86,32 @@ def test_bilinear_walls_seen_through_a_hole(mode):
     top = float(np.nanmax(h))
     cam = {"projection": "perspective", "eye": [cols * 0.5, rows * 0.5 + 8.0, top + 12.0],
            "target": [cols * 0.5, rows * 0.5 - 14.0, 0.0], "up": [0, 0, 1], "fovy_deg": 70}
-    got, n, entry = normals_compare(h, cam, mode, "bilinear")
-    r = R.render(h, None, cam, mode=mode, surface="bilinear", size=SIZE)
-    s = r.scene
-    v = ref.view_reference(r.heights, "bilinear", r.origin, r.direction, s.box_min, s.box_max)
-    both = r.hit.ravel() & v.hit & ~v.ambiguous
-    o = r.origin.reshape(-1, 3).astype(np.float64)[both]
-    d = r.direction.reshape(-1, 3).astype(np.float64)[both]
-    wall, _ = ref.wall_normals(r.heights, False, o, d, v.t[both], v.cell[both])
-    wall &= ~entry
+    c = normals_compare(h, cam, mode, "bilinear")
+    wall, _ = ref.wall_normals(c.heights, False, c.o, c.d, c.t, c.cell)
+    wall &= ~c.entry
     assert wall.sum() > 50, f"the view should see the hole's far walls ({wall.sum()} pixels)"
-    assert (~wall & ~entry).sum() > 50, "and the surface around the hole"
-    assert np.all(n[wall][:, 2] == 0.0) and np.all(np.abs(n[wall]).sum(axis=1) == 1.0)
-    assert np.abs(got - n).max() <= 2.5 / 255 * 2
+    assert (~wall & ~c.entry).sum() > 50, "and the surface around the hole"
+    assert np.all(c.n[wall][:, 2] == 0.0) and np.all(np.abs(c.n[wall]).sum(axis=1) == 1.0)
+    assert np.abs(c.got - c.n).max() <= 2.5 / 255 * 2
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("camera", ["perspective", "grazing"])
+def test_classic_hits_keep_the_patch_normal(camera):
+    """classic's hits are samples already below the surface, not cell entries: none may take a wall's
+    horizontal normal (on the grazing view, entering through the box's x face, its samples all lie on
+    cell sides)."""
+    rc.gl_context_or_skip()
+    h = rc.smooth_with_holes()
+    cam = rc.cameras_for(h)[camera]
+    r = R.render(h, None, cam, mode="classic", surface="bilinear", size=SIZE, debug="normals")
+    o = r.origin[r.hit].astype(np.float64)
+    d = r.direction[r.hit].astype(np.float64)
+    t0, _ = ref.box_interval(r.scene.box_min, r.scene.box_max, o, d)
+    inner = r.t[r.hit] > t0 + 1e-3                     # not on the box's cut faces
+    nz = r.image[..., 2][r.hit].astype(float) / 255.0 * 2.0 - 1.0
+    assert inner.sum() > 200, inner.sum()
+    assert nz[inner].min() > 0.05, f"{int((nz[inner] <= 0.05).sum())} classic hits shaded as walls"
 
 
 @pytest.mark.gl

@@ -81,6 +81,21 @@ def test_each_setting_links_its_own_program_once():
     assert a.handle != b.handle, "a different mode must link a different program"
 
 
+@pytest.mark.gl
+def test_the_defines_replace_the_uniforms():
+    """In a specialised program the six settings are constants: their uniforms do not exist (had the
+    defines been lost, the program would still read them, and draw the same frames)."""
+    rc.gl_context_or_skip()
+    h = rc.smooth_with_holes()
+    cam = dict(rc.cameras_for(h)["perspective"], light={"shadows": "hard"}, water={"level": 4.0})
+    with egl.current():
+        special = R.renderer().raycast(R.specialisation(R.make_scene(h, cam, mode="maxmip", surface="bilinear"), "heat"))
+        general = R.renderer().raycast()
+        for name in ("uMode", "uSurface", "uWrap", "uShadowMode", "uWater", "uDebug"):
+            assert special.loc(name) == -1, f"{name} is still a uniform of the specialised program"
+            assert general.loc(name) != -1, f"{name} should be a uniform of the unspecialised program"
+
+
 def test_specialisation_names_are_the_shaders():
     """Python's defines are exactly the names raycast.fragment.glsl lets the host fix
     (tests/web/specialisation.test.ts checks the browser's against the same file)."""

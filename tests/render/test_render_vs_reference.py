@@ -33,12 +33,15 @@ MAPS = _maps()
 
 
 def cameras(name: str, h: np.ndarray) -> dict[str, dict]:
-    """render_cases' views of ``h``; the column gets the strip's views with x and y swapped, so that
-    it is seen broadside as the strip is (its own would look along it, end-on)."""
+    """render_cases' views of ``h``; the column gets the strip's views carried over to it, so that it
+    is seen broadside as the strip is (its own would look along it, end-on). The column is the strip
+    transposed with north-up rows, so the strip's x = j becomes the column's y = N - j (mirrored) and
+    its y becomes x: the "inside" eye stays above the same sample."""
     if name != "column":
         return rc.cameras_for(h)
-    swap = lambda p: [p[1], p[0], p[2]]  # noqa: E731
-    return {k: dict(c, eye=swap(c["eye"]), target=swap(c["target"])) for k, c in rc.cameras_for(rc.strip()).items()}
+    n = rc.strip().shape[1]
+    carry = lambda p: [p[1], n - p[0], p[2]]  # noqa: E731
+    return {k: dict(c, eye=carry(c["eye"]), target=carry(c["target"])) for k, c in rc.cameras_for(rc.strip()).items()}
 CAMERAS = ["perspective", "ortho", "grazing", "inside"]
 
 

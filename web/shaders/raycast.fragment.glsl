@@ -89,6 +89,7 @@ struct Hit {
     ivec2 cell;      // its leaf cell (unwrapped)
     int occluders;   // occluding leaves met (up to the wanted count)
     float penumbra;  // min of k * clearance / t over the leaves (penumbra mode)
+    bool wall;       // bilinear: the ray entered the hit cell under its patch (see hitNormal)
 };
 
 int gFetches;        // texel fetches made by traverse() for this pixel
@@ -119,12 +120,16 @@ vec2 boxInterval(Ray r) {
     return vec2(max(max(max(lo.x, lo.y), lo.z), 0.0), min(min(hi.x, hi.y), hi.z));
 }
 
+const float WALL_EPS = 1.0e-3;   // texels below its patch at entry that make a bilinear hit a wall hit
+
 // ---- the exact test in one leaf cell over [ta, tb] ----------------------------------------
 // Returns true and th on a hit; otherwise clearance receives the least height of the ray above
-// the surface over [ta, tb] (BIG over a hole), for the penumbra.
-bool leafTest(Ray r, ivec2 cell, float ta, float tb, out float th, out float clearance) {
+// the surface over [ta, tb] (BIG over a hole), for the penumbra. wall: a bilinear hit at ta with
+// the ray more than WALL_EPS below the patch there (it came in under the surface).
+bool leafTest(Ray r, ivec2 cell, float ta, float tb, out float th, out float clearance, out bool wall) {
     th = ta;
     clearance = BIG;
+    wall = false;
     if (SURFACE == 0) {
         // voxel: the column [j, j+1] x [i, i+1] x (-inf, h]
         float h = sampleHeight(cell);
@@ -149,7 +154,7 @@ bool leafTest(Ray r, ivec2 cell, float ta, float tb, out float th, out float cle
     float B = r.d.z - (b * du + c * dv + e * (u0 * dv + v0 * du));
     float C = pa.z - (h00 + b * u0 + c * v0 + e * u0 * v0);
     float L = tb - ta;
-    if (C <= 0.0) return true;                            // already below the surface
+    if (C <= 0.0) { wall = C < -WALL_EPS; return true; }   // already below the surface
     float s = -1.0;
     if (A == 0.0) {
         if (B < 0.0) s = -C / B;
@@ -173,8 +178,9 @@ bool leafTest(Ray r, ivec2 cell, float ta, float tb, out float th, out float cle
 // Leaf bookkeeping shared by dda and maxmip. Returns true when traversal should stop.
 bool visitLeaf(Ray r, ivec2 cell, float ta, float tb, int want, bool pen, inout Hit h) {
     float th, clr;
-    if (leafTest(r, cell, ta, tb, th, clr)) {
-        if (h.occluders == 0) { h.hit = true; h.t = th; h.cell = cell; }
+    bool wall;
+    if (leafTest(r, cell, ta, tb, th, clr, wall)) {
+        if (h.occluders == 0) { h.hit = true; h.t = th; h.cell = cell; h.wall = wall; }
         h.occluders += 1;
         return h.occluders >= want;
     }
@@ -185,7 +191,7 @@ bool visitLeaf(Ray r, ivec2 cell, float ta, float tb, int want, bool pen, inout 
     return false;
 }
 
-Hit noHit() { return Hit(false, -1.0, ivec2(0), 0, 1.0); }
+Hit noHit() { return Hit(false, -1.0, ivec2(0), 0, 1.0, false); }
 
 bool outsideMap(ivec2 c) {
     return !WRAP && (any(lessThan(c, ivec2(0))) || any(greaterThanEqual(c, uCells)));
@@ -316,9 +322,9 @@ Hit traverseMaxMip(Ray r, float t0, float t1, int want, bool pen) {
     if (!pen && k == uLevels && k > 0) k -= 1;
     float t = t0;
     float za = r.o.z + r.d.z * t;
-    ivec2 n;                               // the node (level k) last examined, its exit
-    vec2 tm;                               // parameters per axis, te and the ray's z there
-    float te, zb;
+    ivec2 n = ivec2(0);                    // the node (level k) last examined, its exit
+    vec2 tm = vec2(BIG);                   // parameters per axis, te and the ray's z there
+    float te = t, zb = za;
     int i = 0;
     while (i < uMaxSteps) {
         bool leaf = false;
@@ -445,36 +451,25 @@ vec3 entryFaceNormal(Ray r) {
     return vec3(0.0, r.d.y > 0.0 ? -1.0 : 1.0, 0.0);
 }
 
-const float WALL_EPS = 1.0e-3;   // texels below its patch that make a bilinear hit a wall hit
-
-// Bilinear: a hit on the side of its cell through which the ray entered, and below the patch there,
-// lies on a wall of the solid terrain: the ray entered the cell under the surface, coming from a
-// void cell (a hole, whose sides are open). It takes that side's outward normal. A ray that meets
-// the surface just at a cell side lies on the patch within float error and keeps the patch normal;
-// an eye inside the terrain (t = 0, not on a side) keeps it too.
-bool wallNormal(Ray r, Hit h, vec3 p, out vec3 n) {
-    n = vec3(0.0, 0.0, 1.0);
-    ivec2 c = h.cell;
-    float h00 = rawHeight(c), h10 = rawHeight(c + ivec2(1, 0));
-    float h01 = rawHeight(c + ivec2(0, 1)), h11 = rawHeight(c + ivec2(1, 1));
-    vec2 f = clamp(p.xy - vec2(c), 0.0, 1.0);
-    if (mix(mix(h00, h10, f.x), mix(h01, h11, f.x), f.y) - p.z <= WALL_EPS) return false;
+// Outward normal of the side of a leaf cell that a ray enters through (the axis it crosses last).
+vec3 cellSideNormal(Ray r, ivec2 c) {
     vec2 side = vec2(c) + vec2(r.d.x > 0.0 ? 0.0 : 1.0, r.d.y > 0.0 ? 0.0 : 1.0);
     vec2 ts = vec2(abs(r.d.x) < 1.0e-30 ? -BIG : (side.x - r.o.x) / r.d.x,
                    abs(r.d.y) < 1.0e-30 ? -BIG : (side.y - r.o.y) / r.d.y);
-    if (abs(h.t - max(ts.x, ts.y)) > 1.0e-4 * max(1.0, h.t)) return false;
-    n = ts.x >= ts.y ? vec3(r.d.x > 0.0 ? -1.0 : 1.0, 0.0, 0.0) : vec3(0.0, r.d.y > 0.0 ? -1.0 : 1.0, 0.0);
-    return true;
+    return ts.x >= ts.y ? vec3(r.d.x > 0.0 ? -1.0 : 1.0, 0.0, 0.0) : vec3(0.0, r.d.y > 0.0 ? -1.0 : 1.0, 0.0);
 }
 
 // A hit exactly at the box entry (t0 > 0) lies where the ray was already inside the terrain
 // when it entered: on the box's cut face (e.g. the bottom face, seen from a camera below the
-// terrain), whose normal is the face's, not the surface's.
+// terrain), whose normal is the face's, not the surface's. Bilinear: a ray that went down through
+// a void cell (a hole) and on under the surface enters the next cell through its open side, below
+// the patch (h.wall): that hit lies on a wall of the solid terrain and takes the side's normal. A
+// ray that meets the surface just at a cell side is below the patch only by float error and keeps
+// the patch normal; so does an eye inside the terrain (a hit at the ray's start).
 vec3 hitNormal(Ray r, Hit h, vec3 p) {
     vec2 tb = boxInterval(r);
     if (tb.x > 0.0 && h.t <= tb.x) return entryFaceNormal(r);
-    vec3 n;
-    if (SURFACE == 1 && wallNormal(r, h, p, n)) return n;
+    if (SURFACE == 1 && h.wall && h.t > tb.x) return cellSideNormal(r, h.cell);
     return normalAt(p, h.cell);
 }
 

@@ -136,9 +136,10 @@ export class Renderer {
   }
 
   /**
-   * Draw both programs once on a 2×2 terrain into a 1×1 viewport, without waiting: drivers
-   * such as SwiftShader compile a pipeline at its first draw, which then overlaps the tile
-   * downloads instead of delaying the first real frame.
+   * Draw the reduction and the raycast program for `settings` once on a 2×2 terrain into a 1×1
+   * viewport, without waiting: drivers such as SwiftShader compile a pipeline at its first draw,
+   * which then overlaps the tile downloads instead of delaying the first real frame. (Another
+   * combination of settings links its own program at its first draw: 0.1–0.3 s on SwiftShader.)
    */
   warmUp(settings: Settings): void {
     const heights = new Float32Array([0, 1, 2, 3]);
