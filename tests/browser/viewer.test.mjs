@@ -301,6 +301,53 @@ describe("viewer in Chromium against the real server", () => {
     await page.close();
   });
 
+  test("touch: one finger orbits, two fingers pinch to zoom and move together to pan", async (t) => {
+    if (!ready(t)) return;
+    const { page, watch } = await openPage(`#ds=${jacksboro.id}`);
+    await waitReady(page, jacksboro.id);
+    // real touch input through the DevTools protocol: Chromium turns it into touch pointer events
+    const cdp = await page.context().newCDPSession(page);
+    await cdp.send("Emulation.setTouchEmulationEnabled", { enabled: true, maxTouchPoints: 5 });
+    const box = await page.locator("#view").boundingBox();
+    const cx = box.x + box.width * 0.4;
+    const cy = box.y + box.height * 0.5;
+    const touch = async (type, points) =>
+      cdp.send("Input.dispatchTouchEvent", { type, touchPoints: points.map(([x, y], id) => ({ x, y, id })) });
+    const gesture = async (from, to, steps = 6) => {
+      await touch("touchStart", from);
+      for (let k = 1; k <= steps; k++) {
+        await touch("touchMove", from.map(([x, y], i) => [x + ((to[i][0] - x) * k) / steps, y + ((to[i][1] - y) * k) / steps]));
+      }
+      await touch("touchEnd", []);
+      await page.evaluate(() => window.__heightcast.whenIdle());
+      return (await state(page)).view;
+    };
+    const v0 = (await state(page)).view;
+    const v1 = await gesture([[cx, cy]], [[cx + 90, cy + 40]]);
+    assert.notEqual(v1.azimuth, v0.azimuth, "a one-finger drag orbits (azimuth)");
+    assert.notEqual(v1.elevation, v0.elevation, "a one-finger drag orbits (elevation)");
+    assert.deepEqual(v1.target, v0.target, "orbiting keeps the target");
+    // fingers spreading apart about the canvas centre (where the target is): zoom in, no pan
+    const mx = box.x + box.width / 2;
+    const v2 = await gesture([[mx - 15, cy], [mx + 15, cy]], [[mx - 45, cy], [mx + 45, cy]]);   // clear of the panel
+    assert.ok(v2.distance < 0.5 * v1.distance, `a pinch out zooms in: ${v1.distance} -> ${v2.distance}`);
+    assert.equal(v2.azimuth, v1.azimuth, "a pinch does not orbit");
+    const drift = Math.hypot(...[0, 1, 2].map((k) => v2.target[k] - v1.target[k]));
+    assert.ok(drift < 1e-6 * v1.distance, `a pinch about the centre keeps the target (moved ${drift} texels)`);
+    // about a point left of the centre: the zoom goes towards the fingers, so the target moves
+    const v2b = await gesture([[cx - 40, cy], [cx + 40, cy]], [[cx - 80, cy], [cx + 80, cy]]);
+    assert.ok(Math.hypot(...[0, 1, 2].map((k) => v2b.target[k] - v2.target[k])) > 0.05 * v2b.distance,
+      "a pinch off the centre zooms towards the fingers");
+    // both fingers moving together: pan, no zoom
+    const v3 = await gesture([[cx - 40, cy], [cx + 40, cy]], [[cx + 20, cy + 50], [cx + 100, cy + 50]]);
+    assert.ok(Math.abs(v3.distance - v2b.distance) < 1e-9 * v2b.distance, "moving together keeps the distance");
+    assert.equal(v3.azimuth, v2b.azimuth, "moving together does not orbit");
+    const moved = Math.hypot(...[0, 1, 2].map((k) => v3.target[k] - v2b.target[k]));
+    assert.ok(moved > 0, "two fingers moving together pan the target");
+    assert.deepEqual(watch.errors, []);
+    await page.close();
+  });
+
   test("layout: the default view frames the map beside the open panel, the page shows the canvas under the panel's column, reset and projection buttons", async (t) => {
     if (!ready(t)) return;
     const page = await browser.context.newPage();

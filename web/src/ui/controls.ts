@@ -1,6 +1,6 @@
 /**
  * Pointer and keyboard controls on the canvas: orbit (left drag / one finger), pan (right or
- * middle drag, shift-drag, two fingers), zoom (wheel, pinch, +/−), arrows orbit, shift+arrows pan,
+ * middle drag, shift-drag, two fingers), zoom (wheel, +/−; pinch, about the fingers), arrows orbit, shift+arrows pan,
  * Ctrl- or Alt-drag places the point light.
  * Each gesture maps to a pure camera function; `apply` receives the new view.
  */
@@ -50,9 +50,16 @@ export function attachControls(canvas: HTMLCanvasElement, t: ControlTarget): voi
     p.x = e.clientX;
     p.y = e.clientY;
     if (pointers.size === 2 && pinch) {
+      // zoom about the fingers' midpoint and let it carry the ground with it: the point under the
+      // old midpoint (o0 pixels from the centre, where the target is) sits at o0 / f after the
+      // zoom by f and is dragged to the new midpoint o1. Each finger's move is one such step, so a
+      // pinch whose midpoint ends where it began leaves that point where it was.
       const now = pinchOf(pointers);
-      let next = zoom(v, pinch.d / Math.max(1, now.d), t.maxDistance());
-      next = pan(next, now.cx - pinch.cx, now.cy - pinch.cy, rect.height);
+      const zoomed = zoom(v, pinch.d / Math.max(1, now.d), t.maxDistance());
+      const f = zoomed.distance / v.distance;
+      const ox = rect.left + rect.width / 2;
+      const oy = rect.top + rect.height / 2;
+      const next = pan(zoomed, now.cx - ox - (pinch.cx - ox) / f, now.cy - oy - (pinch.cy - oy) / f, rect.height);
       pinch = now;
       t.apply(next);
     } else if (pointers.size === 1 && p.light) {
