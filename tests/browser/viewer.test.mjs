@@ -327,15 +327,17 @@ describe("viewer in Chromium against the real server", () => {
     assert.notEqual(v1.azimuth, v0.azimuth, "a one-finger drag orbits (azimuth)");
     assert.notEqual(v1.elevation, v0.elevation, "a one-finger drag orbits (elevation)");
     assert.deepEqual(v1.target, v0.target, "orbiting keeps the target");
-    // fingers spreading apart about the canvas centre (where the target is): zoom in, no pan
-    const mx = box.x + box.width / 2;
-    const v2 = await gesture([[mx - 15, cy], [mx + 15, cy]], [[mx - 45, cy], [mx + 45, cy]]);   // clear of the panel
+    // fingers spreading apart about where the target is drawn: zoom in, no pan
+    const [tx, ty] = (await state(page)).targetPixel;
+    const mx = box.x + tx;
+    const my = box.y + ty;
+    const v2 = await gesture([[mx - 15, my], [mx + 15, my]], [[mx - 45, my], [mx + 45, my]]);
     assert.ok(v2.distance < 0.5 * v1.distance, `a pinch out zooms in: ${v1.distance} -> ${v2.distance}`);
     assert.equal(v2.azimuth, v1.azimuth, "a pinch does not orbit");
     const drift = Math.hypot(...[0, 1, 2].map((k) => v2.target[k] - v1.target[k]));
     assert.ok(drift < 1e-6 * v1.distance, `a pinch about the centre keeps the target (moved ${drift} texels)`);
-    // about a point left of the centre: the zoom goes towards the fingers, so the target moves
-    const v2b = await gesture([[cx - 40, cy], [cx + 40, cy]], [[cx - 80, cy], [cx + 80, cy]]);
+    // about a point beside it: the zoom goes towards the fingers, so the target moves
+    const v2b = await gesture([[mx - 100, my + 60], [mx - 40, my + 60]], [[mx - 130, my + 60], [mx - 10, my + 60]]);
     assert.ok(Math.hypot(...[0, 1, 2].map((k) => v2b.target[k] - v2.target[k])) > 0.05 * v2b.distance,
       "a pinch off the centre zooms towards the fingers");
     // both fingers moving together: pan, no zoom
@@ -407,7 +409,15 @@ describe("viewer in Chromium against the real server", () => {
     );
     assert.ok(band.n > 1000, `compared ${band.n} pixels below the panel`);
     assert.equal(band.bad, 0, `${band.bad} of ${band.n} page pixels below the panel are not the canvas's`);
-    // 3. reset view after orbiting returns to the default view; the projection button flips it
+    // 3. the map sits beside the panel by a lens shift, not by moving the orbit centre off the map:
+    // the target is near the map's centre and is drawn at the centre of the free part
+    const s0 = await state(page);
+    const [w, h] = s0.texture;
+    t.diagnostic(`target ${s0.view.target.map((v) => v.toFixed(1))} on a ${w}x${h} map, drawn at ${s0.targetPixel.map((v) => v.toFixed(0))} px`);
+    assert.ok(Math.abs(s0.view.target[0] - w / 2) < 0.05 * Math.max(w, h), `target x ${s0.view.target[0]} near the map centre ${w / 2}`);
+    assert.ok(Math.abs(s0.view.target[1] - h / 2) < 0.1 * Math.max(w, h), `target y ${s0.view.target[1]} near the map centre ${h / 2}`);
+    assert.ok(Math.abs(s0.targetPixel[0] - x0 / 2) < 12, `the target is drawn at the free part's centre (${s0.targetPixel[0]} vs ${x0 / 2} px)`);
+    // 4. reset view after orbiting returns to the default view; the projection button flips it
     const v0 = (await state(page)).view;
     await page.evaluate(() => window.__heightcast.setView({ azimuth: 20, elevation: 70, distance: 300 }));
     await page.locator("#reset-view").click();
@@ -580,7 +590,8 @@ describe("viewer in Chromium against the real server", () => {
       cell,
     );
     const box = await page.locator("#view").boundingBox();
-    await page.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
+    const [tx, ty] = (await state(page)).targetPixel; // where the target is drawn (beside the panel)
+    await page.mouse.move(box.x + tx, box.y + ty);
     const r = await page.waitForFunction(() => window.__heightcast.readout().value, null, { timeout: 10000 }).then((h) => h.jsonValue());
     const text = await page.locator("#readout").textContent();
     assert.match(text, /elevation -?\d+\.\d m/);

@@ -5,6 +5,7 @@ import {
   defaultView,
   eyeOf,
   fitView,
+  framingShift,
   MAX_ELEVATION,
   orbit,
   pan,
@@ -25,8 +26,8 @@ function distanceToRay(p: vec3, o: vec3, d: vec3): number {
   return vec3.length(vec3.scaleAndAdd(vec3.create(), op, d, -along));
 }
 
-function project(v: ViewState, aspect: number, p: vec3): [number, number] {
-  const q = vec4.transformMat4(vec4.create(), vec4.fromValues(p[0], p[1], p[2], 1), viewProjection(v, aspect, scene));
+function project(v: ViewState, aspect: number, p: vec3, shift: [number, number] = [0, 0]): [number, number] {
+  const q = vec4.transformMat4(vec4.create(), vec4.fromValues(p[0], p[1], p[2], 1), viewProjection(v, aspect, scene, shift));
   return [q[0] / q[3], q[1] / q[3]];
 }
 
@@ -47,7 +48,7 @@ describe("camera", () => {
       for (const b of [box, { width: 1024, height: 1024, zmin: 10, zmax: 200 }, { width: 1200, height: 1500, zmin: -5, zmax: 30 }]) {
         const framing = { aspect: 990 / 800, visible: { x0: -1, x1: 1 - (2 * 280) / 990, y0: -1, y1: 1 } };
         const v = fitView({ ...defaultView(b), projection }, b, framing);
-        const p = projectedBounds(v, b, framing.aspect);
+        const p = projectedBounds(v, b, framing.aspect, framingShift(framing));
         const r = framing.visible;
         expect(p.x0).toBeGreaterThanOrEqual(r.x0);
         expect(p.x1).toBeLessThanOrEqual(r.x1);
@@ -60,6 +61,28 @@ describe("camera", () => {
         // the orientation is the default one
         expect(v.azimuth).toBe(-90);
         expect(v.elevation).toBe(45);
+        // the target, the orbit centre, stays near the box's centre (only the perspective's
+        // asymmetry moves it) and is drawn at the room's centre
+        const side = Math.max(b.width, b.height);
+        expect(Math.abs(v.target[0] - b.width / 2)).toBeLessThan(0.05 * side);
+        expect(Math.abs(v.target[1] - b.height / 2)).toBeLessThan(0.1 * side);
+        const [tx, ty] = project(v, framing.aspect, vec3.fromValues(...v.target), framingShift(framing));
+        expect(tx).toBeCloseTo((r.x0 + r.x1) / 2, 6);
+        expect(ty).toBeCloseTo((r.y0 + r.y1) / 2, 6);
+      }
+    });
+
+    it(`casts the ray through the shifted centre through the target (${projection})`, () => {
+      const v: ViewState = { ...defaultView(box), projection, azimuth: 30, elevation: 20 };
+      const shift: [number, number] = [-0.3, 0.1];
+      const r = rayAt(v, 1.5, scene, shift[0], shift[1], shift);
+      expect(distanceToRay(vec3.fromValues(...v.target), r.origin, r.direction)).toBeLessThan(1e-6 * scene);
+      // and a shift moves the whole picture by that much in NDC
+      for (const p of [vec3.fromValues(10, 20, 5), vec3.fromValues(390, 280, 40)]) {
+        const [a, b] = project(v, 1.5, p);
+        const [c, d] = project(v, 1.5, p, shift);
+        expect(c - a).toBeCloseTo(shift[0], 9);
+        expect(d - b).toBeCloseTo(shift[1], 9);
       }
     });
 

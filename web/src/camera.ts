@@ -55,6 +55,17 @@ export interface Framing {
 }
 
 /**
+ * Where the target is drawn, as an NDC offset from the canvas centre (a lens shift: the picture
+ * moves, the camera does not turn). Zero: the canvas centre.
+ */
+export type ScreenShift = [number, number];
+
+/** The shift that draws the target at the centre of the framing's unobstructed rectangle. */
+export function framingShift(f: Framing): ScreenShift {
+  return [(f.visible.x0 + f.visible.x1) / 2, (f.visible.y0 + f.visible.y1) / 2];
+}
+
+/**
  * The default view (from the south at 45°) fitted to the visible part of the canvas: the box's eight
  * corners project inside `framing.visible`, filling its width or its height to a 5 % margin, and
  * centred in it. The target moves sideways in the screen plane (so the box need not sit at the
@@ -76,9 +87,14 @@ export function defaultView(box: SceneBox, framing?: Framing): ViewState {
 }
 
 /** The corners' NDC bounding rectangle under view `v` (perspective or orthographic). */
-export function projectedBounds(v: ViewState, box: SceneBox, aspect: number): { x0: number; x1: number; y0: number; y1: number } {
+export function projectedBounds(
+  v: ViewState,
+  box: SceneBox,
+  aspect: number,
+  shift: ScreenShift = [0, 0],
+): { x0: number; x1: number; y0: number; y1: number } {
   const size = Math.hypot(box.width, box.height, box.zmax - box.zmin);
-  const vp = viewProjection(v, aspect, size);
+  const vp = viewProjection(v, aspect, size, shift);
   const b = { x0: Infinity, x1: -Infinity, y0: Infinity, y1: -Infinity };
   for (const x of [0, box.width])
     for (const y of [0, box.height])
@@ -95,19 +111,21 @@ export function projectedBounds(v: ViewState, box: SceneBox, aspect: number): { 
 }
 
 /**
- * Keep `v`'s orientation and fit the box into `framing.visible` with a 5 % margin: scale the
- * distance by the projected size's ratio to the room and slide the target in the screen plane
- * until the projected rectangle's centre is the room's centre (a few fixed-point steps; the
- * perspective makes each step approximate).
+ * Keep `v`'s orientation and fit the box into `framing.visible` with a 5 % margin, drawn with the
+ * framing's shift (so the target, about which the view orbits, stays at the box centre and is
+ * drawn at the room's centre): scale the distance by the projected size's ratio to the room and
+ * slide the target in the screen plane until the projected rectangle's centre is the room's
+ * centre (a few fixed-point steps; only the perspective's asymmetry moves it, a little).
  */
 export function fitView(v: ViewState, box: SceneBox, framing: Framing): ViewState {
   const { aspect, visible: r } = framing;
+  const shift = framingShift(framing);
   const roomW = 0.95 * (r.x1 - r.x0);
   const roomH = 0.95 * (r.y1 - r.y0);
   if (!(roomW > 0 && roomH > 0 && aspect > 0)) return v;
   let cur = { ...v, target: [...v.target] as [number, number, number] };
   for (let i = 0; i < 30; i++) {
-    const b = projectedBounds(cur, box, aspect);
+    const b = projectedBounds(cur, box, aspect, shift);
     const grow = Math.max((b.x1 - b.x0) / roomW, (b.y1 - b.y0) / roomH);
     const dx = (r.x0 + r.x1) / 2 - (b.x0 + b.x1) / 2; // NDC the picture must move by
     const dy = (r.y0 + r.y1) / 2 - (b.y0 + b.y1) / 2;
@@ -151,20 +169,25 @@ export function viewMatrix(v: ViewState): mat4 {
 /**
  * Projection for a box of diagonal `sceneSize` texels. Perspective: near grows with distance so
  * depth keeps its precision; orthographic: the near plane sits behind the eye so the whole scene
- * is in front of it.
+ * is in front of it. `shift` moves the picture by that NDC offset (x_ndc + shift[0]: a
+ * translation of clip x by shift[0]·w), so the target is drawn there.
  */
-export function projectionMatrix(v: ViewState, aspect: number, sceneSize: number): mat4 {
+export function projectionMatrix(v: ViewState, aspect: number, sceneSize: number, shift: ScreenShift = [0, 0]): mat4 {
   const far = v.distance + 2 * sceneSize;
+  let p: mat4;
   if (v.projection === "orthographic") {
     const hh = orthoHalfHeight(v);
-    return mat4.ortho(mat4.create(), -hh * aspect, hh * aspect, -hh, hh, -2 * sceneSize, far);
+    p = mat4.ortho(mat4.create(), -hh * aspect, hh * aspect, -hh, hh, -2 * sceneSize, far);
+  } else {
+    const near = Math.max(1e-3 * v.distance, 1e-2);
+    p = mat4.perspective(mat4.create(), v.fovy * DEG, aspect, near, far);
   }
-  const near = Math.max(1e-3 * v.distance, 1e-2);
-  return mat4.perspective(mat4.create(), v.fovy * DEG, aspect, near, far);
+  if (shift[0] === 0 && shift[1] === 0) return p;
+  return mat4.multiply(mat4.create(), mat4.fromTranslation(mat4.create(), [shift[0], shift[1], 0]), p);
 }
 
-export function viewProjection(v: ViewState, aspect: number, sceneSize: number): mat4 {
-  return mat4.multiply(mat4.create(), projectionMatrix(v, aspect, sceneSize), viewMatrix(v));
+export function viewProjection(v: ViewState, aspect: number, sceneSize: number, shift: ScreenShift = [0, 0]): mat4 {
+  return mat4.multiply(mat4.create(), projectionMatrix(v, aspect, sceneSize, shift), viewMatrix(v));
 }
 
 /**
@@ -172,8 +195,15 @@ export function viewProjection(v: ViewState, aspect: number, sceneSize: number):
  * from the near and far planes, so it matches what the box's fragments see. Perspective rays start
  * at the eye; orthographic rays start on the near plane.
  */
-export function rayAt(v: ViewState, aspect: number, sceneSize: number, ndcX: number, ndcY: number): Ray {
-  const inv = mat4.invert(mat4.create(), viewProjection(v, aspect, sceneSize));
+export function rayAt(
+  v: ViewState,
+  aspect: number,
+  sceneSize: number,
+  ndcX: number,
+  ndcY: number,
+  shift: ScreenShift = [0, 0],
+): Ray {
+  const inv = mat4.invert(mat4.create(), viewProjection(v, aspect, sceneSize, shift));
   if (!inv) throw new Error(`camera matrix is singular (distance ${v.distance}, fovy ${v.fovy})`);
   const unproject = (z: number): vec3 => {
     const p = vec4.transformMat4(vec4.create(), vec4.fromValues(ndcX, ndcY, z, 1), inv);

@@ -10,6 +10,7 @@ import {
   defaultView,
   eyeOf,
   type Framing,
+  framingShift,
   orthoHalfHeight,
   pixelToNdc,
   rayAt,
@@ -124,6 +125,7 @@ class App {
         },
         maxDistance: () => this.sceneSize() * 20,
         placeLight: (x, y) => this.placeLight(x, y),
+        targetPixel: () => this.targetPixel(),
       });
       new ResizeObserver(() => this.resize()).observe(this.canvas);
       this.canvas.addEventListener("webglcontextlost", (e) => {
@@ -445,7 +447,13 @@ class App {
       const [x, y] = lonLatToTexel(this.level.win, pl[0], pl[1]);
       pointLight = [x - o, y - o, pl[2] * scale];
     }
-    return { view: this.view, settings: { ...this.settings, pointLight }, heightScale: scale };
+    return { view: this.view, settings: { ...this.settings, pointLight }, heightScale: scale, shift: framingShift(this.framing()) };
+  }
+
+  /** Where the target (the orbit centre) is drawn: CSS pixels from the canvas's top left. */
+  targetPixel(): [number, number] {
+    const [sx, sy] = framingShift(this.framing());
+    return [((1 + sx) / 2) * this.canvas.clientWidth, ((1 - sy) / 2) * this.canvas.clientHeight];
   }
 
   // ---- view ----------------------------------------------------------------------------------
@@ -636,7 +644,7 @@ class App {
     const box = r.rayBox(p);
     const diag = Math.hypot(box.max[0], box.max[1], box.max[2] - box.min[2]);
     const [nx, ny] = pixelToNdc(x, y, this.canvas.clientWidth, this.canvas.clientHeight);
-    const ray = rayAt(p.view, this.canvas.width / this.canvas.height, diag, nx, ny);
+    const ray = rayAt(p.view, this.canvas.width / this.canvas.height, diag, nx, ny, p.shift);
     const hf: Heightfield = {
       heights: level.heights,
       width: level.win.width,
@@ -818,6 +826,7 @@ function installTestHook(a: App): void {
       jobTransport: { ...jobTransport },
       hash: location.hash,
       canvas: [a.canvas.width, a.canvas.height],
+      targetPixel: a.targetPixel(),
       timings: { ...a.timings },
     }),
     whenIdle: () => a.whenIdle(),

@@ -9,7 +9,7 @@
  * through uHeightScale = exaggeration / ground metres per texel.
  */
 import { mat4, vec3 } from "gl-matrix";
-import { eyeOf, viewProjection, type ViewState } from "../camera";
+import { eyeOf, type ScreenShift, viewProjection, type ViewState } from "../camera";
 import { code, DEBUG_VIEWS, MODES, SHADOWS, SURFACES, type Settings, type Surface } from "../settings";
 import { linkProgram, type Program } from "./programs";
 
@@ -45,6 +45,8 @@ export interface DrawParams {
   settings: Settings;
   /** Texels of height per metre (exaggeration / ground metres per texel). */
   heightScale: number;
+  /** Where the target is drawn (camera.ts ScreenShift; default the canvas centre). */
+  shift?: ScreenShift;
 }
 
 export interface FrameInfo {
@@ -337,7 +339,7 @@ export class Renderer {
       const s = p.settings;
       const box = this.rayBox(p);
       const diag = Math.hypot(box.max[0], box.max[1], box.max[2] - box.min[2]);
-      const vp = viewProjection(p.view, width / height, diag);
+      const vp = viewProjection(p.view, width / height, diag, p.shift);
       const inv = mat4.invert(mat4.create(), vp)!;
       const eye = eyeOf(p.view);
       const dir = vec3.normalize(vec3.create(), vec3.subtract(vec3.create(), vec3.fromValues(...p.view.target), eye));

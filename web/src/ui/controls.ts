@@ -15,6 +15,8 @@ export interface ControlTarget {
   maxDistance(): number;
   /** Ctrl/Alt-drag: put the point light above the terrain under (x, y) CSS pixels. */
   placeLight(x: number, y: number): void;
+  /** Where the target (the orbit centre) is drawn: CSS pixels from the canvas's top left. */
+  targetPixel(): [number, number];
 }
 
 export function attachControls(canvas: HTMLCanvasElement, t: ControlTarget): void {
@@ -51,14 +53,15 @@ export function attachControls(canvas: HTMLCanvasElement, t: ControlTarget): voi
     p.y = e.clientY;
     if (pointers.size === 2 && pinch) {
       // zoom about the fingers' midpoint and let it carry the ground with it: the point under the
-      // old midpoint (o0 pixels from the centre, where the target is) sits at o0 / f after the
-      // zoom by f and is dragged to the new midpoint o1. Each finger's move is one such step, so a
-      // pinch whose midpoint ends where it began leaves that point where it was.
+      // old midpoint (o0 pixels from where the target is drawn) sits at o0 / f after the zoom by
+      // f and is dragged to the new midpoint o1. Each finger's move is one such step, so a pinch
+      // whose midpoint ends where it began leaves that point where it was.
       const now = pinchOf(pointers);
       const zoomed = zoom(v, pinch.d / Math.max(1, now.d), t.maxDistance());
       const f = zoomed.distance / v.distance;
-      const ox = rect.left + rect.width / 2;
-      const oy = rect.top + rect.height / 2;
+      const [tx, ty] = t.targetPixel();
+      const ox = rect.left + tx;
+      const oy = rect.top + ty;
       const next = pan(zoomed, now.cx - ox - (pinch.cx - ox) / f, now.cy - oy - (pinch.cy - oy) / f, rect.height);
       pinch = now;
       t.apply(next);
