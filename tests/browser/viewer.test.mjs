@@ -722,9 +722,11 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     await page.waitForFunction(() => window.__heightcast !== undefined);
     // The same shader files in two GL implementations (Chromium's SwiftShader, Mesa's llvmpipe) and
     // two hosts (renderer.ts, server/headless): one real DEM through the real CLI, its dump's heights
-    // drawn again by the viewer's Renderer. Float rounding differs between the two, so the test
-    // leaves out what rounding decides: normals at hits on a cell side (where two cells' normals
-    // meet), and for the fetch counts it asks for the same count on most pixels and the same mean.
+    // drawn again by the viewer's Renderer. Each host builds its own camera matrices (its own near
+    // and far planes), so the rays differ in their last bits (Firefox on llvmpipe differs from the
+    // headless frame on the very same pixels as Chromium does), and the test leaves out what that
+    // decides: normals at hits on a cell side (where two cells' normals meet), and for the fetch
+    // counts it asks for the same count on most pixels and the same mean.
     // One view (texels), given to the browser as a ViewState and to the CLI as CAMERA.json (the eye
     // and the sun direction as camera.ts eyeOf and Renderer.sunDirection compute them).
     const view = { target: [240, 170, 3], distance: 330, azimuth: -65, elevation: 32, fovy: 45, projection: "perspective" };

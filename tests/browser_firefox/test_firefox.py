@@ -232,3 +232,78 @@ def test_firefox_webgl2_draws_jacksboro_and_dda_equals_maxmip(firefox_session):
     errors = driver.execute_script("return window.__ffErrors")
     assert errors == [], f"JavaScript errors in Firefox (page listener): {errors}"
     assert bidi_errors == [], f"JavaScript errors in Firefox (WebDriver BiDi): {bidi_errors}"
+
+
+def test_firefox_renderer_draws_the_headless_pixels(firefox_session, tmp_path):
+    """The viewer's Renderer in Firefox draws what the headless CLI draws for the same heights and
+    view (as tests/browser/viewer.test.mjs checks in Chromium): San Francisco North through
+    ``heightcast render --dump``, its heights drawn by ``__heightcast.renderArray``. Normals equal
+    off cell sides; fetch counts (decoded from the heat map) equal on most pixels and in the mean.
+    (The hosts' camera matrices differ in their near and far planes, so rays differ in the last
+    bits: Firefox on llvmpipe differs from the headless frames on the same pixels as Chromium.)"""
+    import json
+    import math
+
+    driver, server, jacksboro, bidi_errors = firefox_session
+    sys.path.insert(0, str(REPO / "tests" / "browser"))
+    from headless_frame import frame  # noqa: E402
+
+    from conftest import TEST_DATA
+
+    dem = TEST_DATA / "San_Fran_North.dem"
+    require(dem.is_file(), f"{dem} (the USGS San Francisco North quad)")
+    driver.get(f"{server.url}/")
+    driver.execute_async_script(
+        "const done = arguments[0]; (function wait() { window.__heightcast ? done(true) : setTimeout(wait, 50); })();")
+    # one view (texels): a ViewState for the browser, CAMERA.json for the CLI (eye as camera.ts eyeOf)
+    view = {"target": [240, 170, 3], "distance": 330, "azimuth": -65, "elevation": 32, "fovy": 45,
+            "projection": "perspective"}
+    az, el = math.radians(view["azimuth"]), math.radians(view["elevation"])
+    eye = [view["target"][0] + view["distance"] * math.cos(el) * math.cos(az),
+           view["target"][1] + view["distance"] * math.cos(el) * math.sin(az),
+           view["target"][2] + view["distance"] * math.sin(el)]
+    sun_az, sun_el = math.radians(135), math.radians(25)
+    sun = [math.sin(sun_az) * math.cos(sun_el), math.cos(sun_az) * math.cos(sun_el), math.sin(sun_el)]
+    size = (240, 150)
+    for mode, surface, debug, shadows in (("maxmip", "bilinear", "normals", "off"), ("dda", "voxel", "normals", "off"),
+                                          ("maxmip", "bilinear", "heat", "hard")):
+        label = f"{mode}/{surface}/{debug}/shadows {shadows}"
+        camera = {"projection": "perspective", "eye": eye, "target": view["target"], "up": [0, 0, 1],
+                  "fovy_deg": view["fovy"]}
+        if shadows == "hard":
+            camera["light"] = {"kind": "sun", "direction": sun, "shadows": "hard"}
+        cam_path = tmp_path / "camera.json"
+        cam_path.write_text(json.dumps(camera))
+        f = frame(str(dem), str(cam_path), tmp_path / label.replace("/", "_").replace(" ", "_"), mode=mode,
+                  surface=surface, debug=debug, size=f"{size[0]}x{size[1]}")
+        settings = {"mode": mode, "surface": surface, "debug": {"normals": "normals", "heat": "fetches"}[debug],
+                    "shadows": shadows, "light": "sun", "sunAzimuth": 135, "sunElevation": 25, "water": False}
+        spec = {"width": f["meta"]["cols"], "height": f["meta"]["rows"],
+                "heights": base64.b64encode(f["heights"].tobytes()).decode(), "view": view, "settings": settings,
+                "size": list(size)}
+        got = _rgba(driver.execute_script("return window.__heightcast.renderArray(arguments[0])", spec))
+        want, hit, edge = f["image"], f["hit"], f["edge"]
+        assert got.shape == want.shape, label
+        assert hit.mean() > 0.3, f"{label}: the view should be mostly terrain"
+        if debug == "normals":
+            d = np.abs(got[..., :3].astype(int) - want[..., :3].astype(int)).max(axis=-1)
+            off = hit & ~edge
+            beyond = int((d[off] > 2).sum())
+            print(f"# firefox parity {label}: {int(hit.sum())} terrain pixels, {int(edge.sum())} on a cell side; "
+                  f"of the others {beyond} differ by more than 2/255")
+            assert edge.sum() < 0.1 * hit.sum()
+            assert beyond <= 0.005 * off.sum(), f"{label}: {beyond} of {int(off.sum())} pixels differ"
+        else:
+            # heat: red = 1.5 * fetches / heat_max up to 2/3 of full scale
+            ok = hit & (got[..., 0] < 250) & (want[..., 0] < 250)
+            fb = got[..., 0][ok] / 255 / 1.5 * f["meta"]["heat_max"]
+            fh = want[..., 0][ok] / 255 / 1.5 * f["meta"]["heat_max"]
+            same = float((np.abs(fb - fh) < 0.5).mean())
+            print(f"# firefox parity {label}: {int(ok.sum())} pixels, {100 * same:.1f} % with the same fetch count, "
+                  f"mean fetches {fb.mean():.2f} vs {fh.mean():.2f}")
+            assert ok.sum() > 0.9 * hit.sum()
+            assert same >= 0.85, f"{label}: only {100 * same:.1f} % of pixels made the same number of fetches"
+            assert abs(fb.sum() - fh.sum()) <= 0.01 * fh.sum()
+    errors = driver.execute_script("return window.__ffErrors")
+    assert errors == [], f"JavaScript errors in Firefox (page listener): {errors}"
+    assert bidi_errors == [], f"JavaScript errors in Firefox (WebDriver BiDi): {bidi_errors}"
