@@ -18,7 +18,9 @@ bench/results/tmp/).
 it) for quick runs; by default every figure comes from the 1280 x 720 frame. --maps NAME,... keeps
 a subset of the maps. --baseline REV also draws dda and maxmip with the raycast shader of git
 revision REV in the same run (interleaved with the current shader, same GL), for before/after
-figures: records under "baseline".
+figures: records under "baseline". REV's shader must expect the textures this host binds (one
+R32F height texture with its max mips on unit 0: revisions since the height and max chain became
+one texture); an older shader reads an unbound unit and its figures mean nothing.
 """
 from __future__ import annotations
 

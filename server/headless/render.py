@@ -43,8 +43,8 @@ class Scene:
     cells: tuple[int, int]       # leaf cells (x, y)
     box_min: np.ndarray          # float64 (3,)
     box_max: np.ndarray
-    levels: int                  # top mip level index
-    chain_size: tuple[int, int]  # level-0 size of the max chain (x, y), powers of two
+    levels: int                  # top mip level index of the height texture
+    chain_size: tuple[int, int]  # its level-0 size (x, y), powers of two >= the samples
     max_steps: int
     classic_steps: int
     shadows: str = "none"
@@ -186,7 +186,7 @@ def make_scene(heights_texels: np.ndarray, camera: dict, *, mode: str, surface: 
         ext = wrap_periods * max(cols, rows)
         box_min[:2] = -ext
         box_max[:2] = np.array([cols, rows]) + ext
-    chain = (_pow2(max(cells[0], 1)), _pow2(max(cells[1], 1)))
+    chain = (_pow2(max(cols, cells[0], 1)), _pow2(max(rows, cells[1], 1)))   # level 0 holds the samples
     levels = int(math.log2(max(chain)))
     span = (box_max[:2] - box_min[:2])
     # Worst case of one traverse() over a span of sx x sy cells: every iteration advances past a
@@ -273,24 +273,28 @@ def _check_fbo(label: str) -> None:
 
 
 def upload_heights(scene: Scene) -> int:
-    """The R32F sample texture (unit 0), NaN -> VOID_HEIGHT."""
+    """The height texture (unit 0): R32F with levels 0..scene.levels of scene.chain_size, level 0
+    the samples (NaN -> VOID_HEIGHT; the power-of-two padding void too). build_maxmip() fills the
+    levels above."""
     from OpenGL import GLES3 as gl
 
     rows, cols = scene.heights.shape
-    data = np.where(np.isfinite(scene.heights), scene.heights, VOID_HEIGHT).astype(np.float32)
-    tex = _texture(cols, rows, gl.GL_R32F)
+    px, py = scene.chain_size
+    level0 = np.full((py, px), VOID_HEIGHT, np.float32)
+    level0[:rows, :cols] = np.where(np.isfinite(scene.heights), scene.heights, VOID_HEIGHT)
+    tex = _texture(px, py, gl.GL_R32F, scene.levels + 1)
     gl.glPixelStorei(gl.GL_UNPACK_ALIGNMENT, 4)
-    gl.glTexSubImage2D(gl.GL_TEXTURE_2D, 0, 0, 0, cols, rows, gl.GL_RED, gl.GL_FLOAT, np.ascontiguousarray(data))
+    gl.glTexSubImage2D(gl.GL_TEXTURE_2D, 0, 0, 0, px, py, gl.GL_RED, gl.GL_FLOAT, level0)
     return tex
 
 
 def build_maxmip(scene: Scene, heights_tex: int) -> int:
-    """The max chain (unit 1) by the reduction pass: level 0 per leaf cell, then 2x2 maxima."""
+    """The max mips of the height texture by the reduction pass, levels 1..L: level 1 the max of
+    2 x 2 leaf cells (per surface model), each level above the max of its 2 x 2 children."""
     from OpenGL import GLES3 as gl
 
     r = renderer()
     px, py = scene.chain_size
-    chain = _texture(px, py, gl.GL_R32F, scene.levels + 1)
     fbo = gl.glGenFramebuffers(1)
     gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, fbo)
     gl.glUseProgram(r.reduce.handle)
@@ -302,36 +306,33 @@ def build_maxmip(scene: Scene, heights_tex: int) -> int:
     gl.glUniform1i(r.reduce.loc("uWrap"), int(scene.wrap))
     gl.glUniform2i(r.reduce.loc("uCells"), *scene.cells)
     rows, cols = scene.heights.shape
-    for k in range(scene.levels + 1):
+    gl.glActiveTexture(gl.GL_TEXTURE0)
+    gl.glBindTexture(gl.GL_TEXTURE_2D, heights_tex)
+    for k in range(1, scene.levels + 1):
         w, h = max(px >> k, 1), max(py >> k, 1)
-        gl.glFramebufferTexture2D(gl.GL_FRAMEBUFFER, gl.GL_COLOR_ATTACHMENT0, gl.GL_TEXTURE_2D, chain, k)
+        gl.glFramebufferTexture2D(gl.GL_FRAMEBUFFER, gl.GL_COLOR_ATTACHMENT0, gl.GL_TEXTURE_2D, heights_tex, k)
         _check_fbo(f"max-mip level {k}")
         gl.glViewport(0, 0, w, h)
-        gl.glActiveTexture(gl.GL_TEXTURE0)
-        if k == 0:
-            gl.glBindTexture(gl.GL_TEXTURE_2D, heights_tex)
+        # sample only level k-1: no feedback loop with level k (texelFetch's lod counts from the base level)
+        gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_BASE_LEVEL, k - 1)
+        gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MAX_LEVEL, k - 1)
+        if k == 1:
             gl.glUniform1i(r.reduce.loc("uReduceMode"), SURFACES[scene.surface])
             gl.glUniform2i(r.reduce.loc("uSourceSize"), cols, rows)
         else:
-            # sample only level k-1 of the chain: no feedback loop with level k (texelFetch's lod
-            # counts from the base level, hence uSourceLevel 0)
-            gl.glBindTexture(gl.GL_TEXTURE_2D, chain)
-            gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_BASE_LEVEL, k - 1)
-            gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MAX_LEVEL, k - 1)
             gl.glUniform1i(r.reduce.loc("uReduceMode"), 2)
-            gl.glUniform1i(r.reduce.loc("uSourceLevel"), 0)
             gl.glUniform2i(r.reduce.loc("uSourceSize"), max(px >> (k - 1), 1), max(py >> (k - 1), 1))
         gl.glDrawArrays(gl.GL_TRIANGLES, 0, 3)
-    gl.glBindTexture(gl.GL_TEXTURE_2D, chain)
     gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_BASE_LEVEL, 0)
     gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MAX_LEVEL, scene.levels)
     gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, 0)
     gl.glDeleteFramebuffers(1, [fbo])
-    return chain
+    return heights_tex
 
 
 def read_chain(scene: Scene, chain: int) -> list[np.ndarray]:
-    """Read every level of the max chain back (float32, row 0 = south, VOID_HEIGHT void)."""
+    """Read every level of the height texture back (float32, row 0 = south, VOID_HEIGHT void):
+    level 0 the samples (padded), levels 1.. the max mips."""
     from OpenGL import GLES3 as gl
 
     fbo = gl.glGenFramebuffers(1)
@@ -387,7 +388,6 @@ def set_raycast_uniforms(prog, scene: Scene, cam: Camera, size: tuple[int, int],
     draw_min, draw_max = draw_box(scene)
     u = prog.loc
     gl.glUniform1i(u("uHeights"), 0)
-    gl.glUniform1i(u("uMaxMip"), 1)
     gl.glUniform1i(u("uColour"), 2)
     gl.glUniform1i(u("uHasColour"), int(has_colour))
     gl.glUniform2i(u("uSize"), cols, rows)
@@ -470,10 +470,8 @@ def _render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict,
     fbo = gl.glGenFramebuffers(1)
     rbs = gl.glGenRenderbuffers(5)
     try:
-        htex = upload_heights(scene)
+        htex = build_maxmip(scene, upload_heights(scene))   # one texture: samples and their max mips
         textures.append(htex)
-        chain = build_maxmip(scene, htex)
-        textures.append(chain)
         ctex = upload_colour(colour, scene.heights.shape)
         textures.append(ctex)
 
@@ -501,7 +499,7 @@ def _render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict,
         gl.glUseProgram(prog.handle)
         heat_max = float(heat_max or 8.0 * max(scene.levels, 1) * (4 if surface == "bilinear" else 1))
         inside = set_raycast_uniforms(prog, scene, cam, (width, height), vp, colour is not None, debug, heat_max)
-        for unit, tex in enumerate((htex, chain, ctex)):
+        for unit, tex in ((0, htex), (2, ctex)):
             gl.glActiveTexture(gl.GL_TEXTURE0 + unit)
             gl.glBindTexture(gl.GL_TEXTURE_2D, tex)
         gl.glEnable(gl.GL_CULL_FACE)

@@ -1,4 +1,5 @@
-"""The GPU reduction pass builds the max chain: each texel the max of its 2x2 children."""
+"""The GPU reduction pass builds the height texture's max mips: level 0 the samples, each texel
+above the max of its 2x2 children (at level 1 leaf cells, whose max the surface model gives)."""
 from __future__ import annotations
 
 import numpy as np
@@ -12,7 +13,7 @@ VOID = float(R.VOID_HEIGHT)
 
 
 def cpu_chain(tex: np.ndarray, surface: str, cells, chain_size, levels, wrap=False) -> list[np.ndarray]:
-    """The max chain in numpy (texture order, VOID for holes)."""
+    """The height texture's levels in numpy (texture order, VOID for holes and padding)."""
     h = np.where(np.isfinite(tex), tex, np.nan).astype(np.float64)
     rows, cols = h.shape
     cx, cy = cells
@@ -28,7 +29,9 @@ def cpu_chain(tex: np.ndarray, surface: str, cells, chain_size, levels, wrap=Fal
         c = np.stack([at(0, 0), at(1, 0), at(0, 1), at(1, 1)])
         leaf = np.where(np.isnan(c).any(axis=0), np.nan, np.nanmax(np.where(np.isnan(c), -np.inf, c), axis=0))
     px, py = chain_size
-    level = np.full((py, px), -np.inf)
+    samples = np.full((py, px), -np.inf)
+    samples[:rows, :cols] = np.where(np.isnan(h), -np.inf, h)
+    level = np.full((py, px), -np.inf)             # one max per leaf cell: what level 1 reduces
     level[:cy, :cx] = np.where(np.isnan(leaf), -np.inf, leaf)
     out = [level]
     for _ in range(levels):
@@ -38,6 +41,7 @@ def cpu_chain(tex: np.ndarray, surface: str, cells, chain_size, levels, wrap=Fal
         if a.shape[1] > 1:
             a = np.maximum(a[:, 0::2], a[:, 1::2])
         out.append(a)
+    out[0] = samples
     return [np.where(np.isinf(a), VOID, a).astype(np.float32) for a in out]
 
 
@@ -73,6 +77,7 @@ def test_wrapped_bilinear_chain_uses_the_opposite_edge():
         htex = R.upload_heights(scene)
         got = R.read_chain(scene, R.build_maxmip(scene, htex))
     want = cpu_chain(scene.heights, "bilinear", scene.cells, scene.chain_size, scene.levels, wrap=True)
-    np.testing.assert_array_equal(got[0], want[0])
-    # cells touching sample (x=0, y=7) include the wrapped ones at x = 7 and y = 7
-    assert got[0][7, 7] == 5.0 and got[0][6, 7] == 5.0 and got[0][7, 0] == 5.0
+    np.testing.assert_array_equal(got[1], want[1])
+    # cells touching sample (x=0, y=7) include the wrapped ones at x = 7 and y = 7: level 1 nodes
+    # (3, 3), (3, 0) and (0, 3) hold them
+    assert got[1][3, 3] == 5.0 and got[1][3, 0] == 5.0 and got[1][0, 0] == 0.0

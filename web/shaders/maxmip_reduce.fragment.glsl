@@ -1,18 +1,19 @@
 #version 300 es
 #include "_prelude.glsl"
-// maxmip_reduce.fragment.glsl: builds the max-mip chain, one level per full-viewport draw into
-// level k of the R32F chain texture (vertex stage: fullscreen.vertex.glsl). Each texel of
-// level k > 0 is the MAXIMUM of its 2x2 children in level k - 1 (never generateMipmap, which
-// averages). Level 0 holds one texel per leaf cell:
+// maxmip_reduce.fragment.glsl: builds the max mips of the height texture, one level per
+// full-viewport draw into level k >= 1 of that same R32F texture (vertex stage:
+// fullscreen.vertex.glsl); level 0 holds the height samples themselves. Each texel of level
+// k >= 1 is the MAXIMUM of its 2x2 children (never generateMipmap, which averages): at level 1
+// the children are leaf cells, whose max the surface model gives,
 //   uReduceMode 0 (voxel):    the cell's height sample;
 //   uReduceMode 1 (bilinear): the max of the cell's four corner samples, void if any is void;
-//   uReduceMode 2:            max of the 2x2 children of level uSourceLevel of uSource.
-// Texels outside the uCells leaves (power-of-two padding) are void. While reading level k - 1
-// of the chain, set its TEXTURE_BASE_LEVEL = TEXTURE_MAX_LEVEL = k - 1 (no feedback loop).
+// (cells outside the uCells leaves, the power-of-two padding, are void), and above it they are
+//   uReduceMode 2:            the 2x2 texels of level k - 1.
+// While reading level k - 1, set the texture's TEXTURE_BASE_LEVEL = TEXTURE_MAX_LEVEL = k - 1
+// (no feedback loop with level k; texelFetch's lod then counts from there, so it is 0).
 
-uniform sampler2D uSource;    // modes 0, 1: the height samples (unit 0); mode 2: the chain
-uniform int uSourceLevel;     // mode 2: the child level
-uniform ivec2 uSourceSize;    // size of that source level (texels)
+uniform sampler2D uSource;    // the height texture, restricted to level k - 1
+uniform ivec2 uSourceSize;    // modes 0, 1: the samples (W, H); mode 2: size of level k - 1
 uniform ivec2 uCells;         // modes 0, 1: leaf cells (x, y)
 uniform int uReduceMode;
 uniform bool uWrap;           // bilinear corners wrap around (tileable maps)
@@ -25,25 +26,29 @@ float sampleAt(ivec2 ij) {
     return isVoid(h) ? VOID_HEIGHT : h;
 }
 
+// The max of leaf cell c (VOID_HEIGHT outside the cells, and for a bilinear cell with a void corner).
+float cellMax(ivec2 c) {
+    if (any(greaterThanEqual(c, uCells))) return VOID_HEIGHT;
+    if (uReduceMode == 0) return sampleAt(c);
+    float a = sampleAt(c), b = sampleAt(c + ivec2(1, 0));
+    float d = sampleAt(c + ivec2(0, 1)), e = sampleAt(c + ivec2(1, 1));
+    bool hole = isVoid(a) || isVoid(b) || isVoid(d) || isVoid(e);
+    return hole ? VOID_HEIGHT : max(max(a, b), max(d, e));
+}
+
 void main() {
     ivec2 p = ivec2(gl_FragCoord.xy);
-    float m = VOID_HEIGHT;
+    float m;
     if (uReduceMode == 2) {
         ivec2 last = uSourceSize - 1;
-        float a = texelFetch(uSource, min(2 * p, last), uSourceLevel).r;
-        float b = texelFetch(uSource, min(2 * p + ivec2(1, 0), last), uSourceLevel).r;
-        float c = texelFetch(uSource, min(2 * p + ivec2(0, 1), last), uSourceLevel).r;
-        float d = texelFetch(uSource, min(2 * p + ivec2(1, 1), last), uSourceLevel).r;
+        float a = texelFetch(uSource, min(2 * p, last), 0).r;
+        float b = texelFetch(uSource, min(2 * p + ivec2(1, 0), last), 0).r;
+        float c = texelFetch(uSource, min(2 * p + ivec2(0, 1), last), 0).r;
+        float d = texelFetch(uSource, min(2 * p + ivec2(1, 1), last), 0).r;
         m = max(max(a, b), max(c, d));
-    } else if (all(lessThan(p, uCells))) {
-        if (uReduceMode == 0) {
-            m = sampleAt(p);
-        } else {
-            float a = sampleAt(p), b = sampleAt(p + ivec2(1, 0));
-            float c = sampleAt(p + ivec2(0, 1)), d = sampleAt(p + ivec2(1, 1));
-            bool hole = isVoid(a) || isVoid(b) || isVoid(c) || isVoid(d);
-            m = hole ? VOID_HEIGHT : max(max(a, b), max(c, d));
-        }
+    } else {
+        ivec2 c = 2 * p;
+        m = max(max(cellMax(c), cellMax(c + ivec2(1, 0))), max(cellMax(c + ivec2(0, 1)), cellMax(c + ivec2(1, 1))));
     }
     oMax = vec4(m, 0.0, 0.0, 1.0);
 }

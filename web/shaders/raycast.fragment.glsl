@@ -7,14 +7,14 @@
 // views and the dump outputs alike. Uniform names and units: see README.md.
 
 // ---- data -------------------------------------------------------------------------------
-uniform sampler2D uHeights;      // unit 0: R32F samples W x H, one level, VOID_HEIGHT for holes
-uniform sampler2D uMaxMip;       // unit 1: R32F chain, levels 0..uLevels, power-of-two padded
+uniform sampler2D uHeights;      // unit 0: R32F, level 0 the samples (W x H of uChainSize, VOID_HEIGHT
+                                 // for holes), levels 1..uLevels their max mips (maxmip_reduce)
 uniform lowp sampler2D uColour;  // unit 2: RGBA8 W x H, read at the hit only
 uniform bool uHasColour;         // false: an elevation ramp instead of uColour
 uniform ivec2 uSize;             // samples (W, H)
 uniform ivec2 uCells;            // leaf cells (voxel: W, H; bilinear: W-1, H-1, or W, H with wrap)
-uniform ivec2 uChainSize;        // level 0 size of uMaxMip (powers of two >= uCells)
-uniform int uLevels;             // index of the top (1 x 1) level of uMaxMip
+uniform ivec2 uChainSize;        // level 0 size of uHeights (powers of two >= uSize)
+uniform int uLevels;             // index of the top (1 x 1) level of uHeights
 uniform float uHeightScale;      // texels of height per texture unit (exaggeration / ground m per texel)
 uniform vec3 uBoxMin;            // the box the rays are clipped to (texels)
 uniform vec3 uBoxMax;
@@ -105,7 +105,7 @@ float sampleHeight(ivec2 ij) { gFetches += 1; return rawHeight(ij); }
 float nodeMax(ivec2 n, int level) {
     gFetches += 1;
     if (WRAP) n = imod(n, max(uChainSize >> level, ivec2(1)));
-    float m = texelFetch(uMaxMip, n, level).r;
+    float m = texelFetch(uHeights, n, level).r;
     return isVoid(m) ? VOID_HEIGHT : m * uHeightScale;
 }
 
@@ -330,11 +330,14 @@ Hit traverseMaxMip(Ray r, float t0, float t1, int want, bool pen) {
         bool leaf = false;
         for (; i < uMaxSteps; ++i) {
             n = c >> k;                    // node at level k (>> floors negatives: wrap mode)
-            float m = nodeMax(n, k);
             tm = (vec2((n + fwd) << k) - r.o.xy) * inv;
             tm = mix(tm, vec2(BIG), par);
             te = max(min(min(tm.x, tm.y), t1), t);
             zb = r.o.z + r.d.z * te;
+            // bilinear: level 0 holds the samples, and a cell's max is that of its four corners,
+            // which the patch test itself fetches: it decides the cell
+            if (SURFACE == 1 && k == 0) { leaf = true; break; }
+            float m = nodeMax(n, k);
             float zmin = min(za, zb);
             bool skip = isVoid(m) || zmin > m;   // the ray stays above everything in the node
             if (skip && pen && te > uPenumbraMinT && !isVoid(m))

@@ -1,10 +1,10 @@
 /**
  * All WebGL state lives here: the context, the programs (the reduction, and one raycast program
- * per specialisation in use), the height / colour / max-mip
- * textures, the reduction pass that builds the max mips, and the draw of the box.
+ * per specialisation in use), the height and colour textures, the reduction pass that builds the
+ * height texture's max mips, and the draw of the box.
  *
- * Texture units (web/shaders/README.md): 0 heights (R32F W×H, metres, VOID_HEIGHT for holes),
- * 1 max-mip chain (R32F, power-of-two padded, levels 0..L), 2 colour (RGBA8 W×H).
+ * Texture units (web/shaders/README.md): 0 heights (one R32F texture, power-of-two padded: level 0
+ * the samples in metres, VOID_HEIGHT for holes, levels 1..L their max mips), 2 colour (RGBA8 W×H).
  * Heightfield space: texels, x = column, y = row from the south, z up; heights become texels
  * through uHeightScale = exaggeration / ground metres per texel.
  */
@@ -94,7 +94,6 @@ export class Renderer {
   private vao: WebGLVertexArrayObject;
   private heightsTex: WebGLTexture | null = null;
   private colourTex: WebGLTexture | null = null;
-  private chainTex: WebGLTexture | null = null;
   private chainSize: [number, number] = [1, 1];
   private chainLevels = 0;
   private chainSurface: Surface | null = null;
@@ -161,10 +160,19 @@ export class Renderer {
       throw new Error(`terrain ${t.width}×${t.height} exceeds MAX_TEXTURE_SIZE ${this.maxTextureSize}`);
     }
     for (const tex of [this.heightsTex, this.colourTex]) if (tex) gl.deleteTexture(tex);
+    // one R32F texture: level 0 the samples (power-of-two padded), levels 1..L their max mips
+    const w = nextPow2(t.width);
+    const h = nextPow2(t.height);
+    const levels = Math.log2(Math.max(w, h));
     this.heightsTex = gl.createTexture()!;
     gl.bindTexture(gl.TEXTURE_2D, this.heightsTex);
-    gl.texStorage2D(gl.TEXTURE_2D, 1, gl.R32F, t.width, t.height);
-    this.setNearest();
+    gl.texStorage2D(gl.TEXTURE_2D, levels + 1, gl.R32F, w, h);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST_MIPMAP_NEAREST);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE);
+    this.chainSize = [w, h];
+    this.chainLevels = levels;
     gl.pixelStorei(gl.UNPACK_ALIGNMENT, 4);
     // NaN → VOID_HEIGHT in strips, so a big map needs no second full-size copy
     const rows = Math.max(1, Math.floor((1 << 20) / t.width));
@@ -205,28 +213,19 @@ export class Renderer {
   }
 
   /**
-   * The max-mip chain through maxmip_reduce.fragment.glsl: level 0 from the samples (per
-   * surface model), then each level the max of its 2×2 children. While level k−1 is read its
-   * BASE = MAX level is k−1, so texelFetch's lod (relative to the base level) is 0.
+   * The height texture's max mips through maxmip_reduce.fragment.glsl, levels 1..L: level 1 the
+   * max of 2×2 leaf cells (per surface model: a voxel's sample, a bilinear cell's four corners),
+   * each level above the max of its 2×2 children. While level k−1 is read its BASE = MAX level
+   * is k−1, so texelFetch's lod (relative to the base level) is 0. Level 0, the samples, stays.
    */
   buildMaxMips(surface: Surface): void {
     const t = this.terrain;
-    if (!t || this.chainSurface === surface) return;
+    const tex = this.heightsTex;
+    if (!t || !tex || this.chainSurface === surface) return;
     const gl = this.gl;
     const [cx, cy] = leafCells(t.width, t.height, surface, t.wrap);
-    const w = nextPow2(cx);
-    const h = nextPow2(cy);
-    const levels = Math.log2(Math.max(w, h));
-    if (this.chainTex) gl.deleteTexture(this.chainTex);
-    const chain = gl.createTexture()!;
-    this.chainTex = chain;
-    gl.bindTexture(gl.TEXTURE_2D, chain);
-    gl.texStorage2D(gl.TEXTURE_2D, levels + 1, gl.R32F, w, h);
-    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST_MIPMAP_NEAREST);
-    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
-    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE);
-    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE);
-
+    const [w, h] = this.chainSize;
+    const levels = this.chainLevels;
     const p = this.reduce;
     gl.useProgram(p.program);
     gl.bindVertexArray(this.vao);
@@ -237,46 +236,38 @@ export class Renderer {
     gl.uniform1i(p.loc("uSource"), 0);
     gl.uniform2i(p.loc("uCells"), cx, cy);
     gl.uniform1i(p.loc("uWrap"), t.wrap ? 1 : 0);
-    for (let k = 0; k <= levels; k++) {
-      const lw = Math.max(1, w >> k);
-      const lh = Math.max(1, h >> k);
-      gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, chain, k);
+    gl.activeTexture(gl.TEXTURE0);
+    gl.bindTexture(gl.TEXTURE_2D, tex);
+    for (let k = 1; k <= levels; k++) {
+      gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, tex, k);
       const status = gl.checkFramebufferStatus(gl.FRAMEBUFFER);
       if (status !== gl.FRAMEBUFFER_COMPLETE) throw new Error(`max-mip level ${k} framebuffer incomplete (0x${status.toString(16)})`);
-      gl.activeTexture(gl.TEXTURE0);
-      if (k === 0) {
-        gl.bindTexture(gl.TEXTURE_2D, this.heightsTex);
+      gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_BASE_LEVEL, k - 1);
+      gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAX_LEVEL, k - 1);
+      if (k === 1) {
         gl.uniform1i(p.loc("uReduceMode"), code(SURFACES, surface));
         gl.uniform2i(p.loc("uSourceSize"), t.width, t.height);
-        gl.uniform1i(p.loc("uSourceLevel"), 0);
       } else {
-        gl.bindTexture(gl.TEXTURE_2D, chain);
-        gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_BASE_LEVEL, k - 1);
-        gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAX_LEVEL, k - 1);
         gl.uniform1i(p.loc("uReduceMode"), 2);
         gl.uniform2i(p.loc("uSourceSize"), Math.max(1, w >> (k - 1)), Math.max(1, h >> (k - 1)));
-        gl.uniform1i(p.loc("uSourceLevel"), 0);
       }
-      gl.viewport(0, 0, lw, lh);
+      gl.viewport(0, 0, Math.max(1, w >> k), Math.max(1, h >> k));
       gl.drawArrays(gl.TRIANGLES, 0, 3);
     }
     gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, null, 0);
     gl.bindFramebuffer(gl.FRAMEBUFFER, null);
-    gl.bindTexture(gl.TEXTURE_2D, chain);
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_BASE_LEVEL, 0);
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAX_LEVEL, levels);
-    this.chainSize = [w, h];
-    this.chainLevels = levels;
     this.chainSurface = surface;
   }
 
-  /** Read back one level of the max-mip chain (R32F values, texture units = metres). */
+  /** Read back one level of the height texture (0: the samples; R32F values, texture units = metres). */
   readChainLevel(level: number): { width: number; height: number; data: Float32Array } {
     const gl = this.gl;
     const w = Math.max(1, this.chainSize[0] >> level);
     const h = Math.max(1, this.chainSize[1] >> level);
     gl.bindFramebuffer(gl.FRAMEBUFFER, this.fbo);
-    gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, this.chainTex, level);
+    gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, this.heightsTex, level);
     const rgba = new Float32Array(w * h * 4);
     gl.readPixels(0, 0, w, h, gl.RGBA, gl.FLOAT, rgba);
     gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, null, 0);
@@ -335,7 +326,7 @@ export class Renderer {
     gl.clearColor(0.75, 0.82, 0.9, 1);
     gl.clearDepth(1);
     gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
-    if (t && this.heightsTex && this.chainTex) {
+    if (t && this.heightsTex) {
       const s = p.settings;
       const box = this.rayBox(p);
       const diag = Math.hypot(box.max[0], box.max[1], box.max[2] - box.min[2]);
@@ -350,12 +341,9 @@ export class Renderer {
       gl.bindVertexArray(this.vao);
       gl.activeTexture(gl.TEXTURE0);
       gl.bindTexture(gl.TEXTURE_2D, this.heightsTex);
-      gl.activeTexture(gl.TEXTURE1);
-      gl.bindTexture(gl.TEXTURE_2D, this.chainTex);
       gl.activeTexture(gl.TEXTURE2);
       gl.bindTexture(gl.TEXTURE_2D, this.colourTex);
       gl.uniform1i(u("uHeights"), 0);
-      gl.uniform1i(u("uMaxMip"), 1);
       gl.uniform1i(u("uColour"), 2);
       gl.uniform1i(u("uHasColour"), t.colour ? 1 : 0);
       gl.uniform2i(u("uSize"), t.width, t.height);
