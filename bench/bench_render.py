@@ -102,6 +102,9 @@ def baseline_program(rev: str, defines: dict[str, str]):
     for name in [*programs.shader_files(), "_prelude.glsl"]:
         text = subprocess.run(["git", "-C", str(REPO), "show", f"{rev}:web/shaders/{name}"], check=True,
                               capture_output=True, text=True).stdout
+        if name == "raycast.fragment.glsl" and "uMaxMip" in text:
+            raise SystemExit(f"--baseline {rev}: its shader reads the max chain from a second texture (uMaxMip), "
+                             "which this host no longer binds; pick a revision since they became one texture")
         (tmp / name).write_text(text)
     old = programs.SHADER_DIR
     programs.SHADER_DIR = tmp

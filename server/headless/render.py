@@ -308,25 +308,28 @@ def build_maxmip(scene: Scene, heights_tex: int) -> int:
     rows, cols = scene.heights.shape
     gl.glActiveTexture(gl.GL_TEXTURE0)
     gl.glBindTexture(gl.GL_TEXTURE_2D, heights_tex)
-    for k in range(1, scene.levels + 1):
-        w, h = max(px >> k, 1), max(py >> k, 1)
-        gl.glFramebufferTexture2D(gl.GL_FRAMEBUFFER, gl.GL_COLOR_ATTACHMENT0, gl.GL_TEXTURE_2D, heights_tex, k)
-        _check_fbo(f"max-mip level {k}")
-        gl.glViewport(0, 0, w, h)
-        # sample only level k-1: no feedback loop with level k (texelFetch's lod counts from the base level)
-        gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_BASE_LEVEL, k - 1)
-        gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MAX_LEVEL, k - 1)
-        if k == 1:
-            gl.glUniform1i(r.reduce.loc("uReduceMode"), SURFACES[scene.surface])
-            gl.glUniform2i(r.reduce.loc("uSourceSize"), cols, rows)
-        else:
-            gl.glUniform1i(r.reduce.loc("uReduceMode"), 2)
-            gl.glUniform2i(r.reduce.loc("uSourceSize"), max(px >> (k - 1), 1), max(py >> (k - 1), 1))
-        gl.glDrawArrays(gl.GL_TRIANGLES, 0, 3)
-    gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_BASE_LEVEL, 0)
-    gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MAX_LEVEL, scene.levels)
-    gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, 0)
-    gl.glDeleteFramebuffers(1, [fbo])
+    try:
+        for k in range(1, scene.levels + 1):
+            w, h = max(px >> k, 1), max(py >> k, 1)
+            gl.glFramebufferTexture2D(gl.GL_FRAMEBUFFER, gl.GL_COLOR_ATTACHMENT0, gl.GL_TEXTURE_2D, heights_tex, k)
+            _check_fbo(f"max-mip level {k}")
+            gl.glViewport(0, 0, w, h)
+            # sample only level k-1: no feedback loop with level k (texelFetch's lod counts from the base level)
+            gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_BASE_LEVEL, k - 1)
+            gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MAX_LEVEL, k - 1)
+            if k == 1:
+                gl.glUniform1i(r.reduce.loc("uReduceMode"), SURFACES[scene.surface])
+                gl.glUniform2i(r.reduce.loc("uSourceSize"), cols, rows)
+            else:
+                gl.glUniform1i(r.reduce.loc("uReduceMode"), 2)
+                gl.glUniform2i(r.reduce.loc("uSourceSize"), max(px >> (k - 1), 1), max(py >> (k - 1), 1))
+            gl.glDrawArrays(gl.GL_TRIANGLES, 0, 3)
+    finally:
+        gl.glBindTexture(gl.GL_TEXTURE_2D, heights_tex)
+        gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_BASE_LEVEL, 0)
+        gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MAX_LEVEL, scene.levels)
+        gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, 0)
+        gl.glDeleteFramebuffers(1, [fbo])
     return heights_tex
 
 

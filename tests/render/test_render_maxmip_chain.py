@@ -47,7 +47,8 @@ def cpu_chain(tex: np.ndarray, surface: str, cells, chain_size, levels, wrap=Fal
 
 @pytest.mark.gl
 @pytest.mark.parametrize("surface", ["voxel", "bilinear"])
-@pytest.mark.parametrize("name,h", [("holes", smooth_with_holes(37, 23)), ("plateaus", plateaus(64)), ("strip", strip(97))])
+@pytest.mark.parametrize("name,h", [("holes", smooth_with_holes(37, 23)), ("plateaus", plateaus(64)), ("strip", strip(97)),
+                                    ("pow2_plus_1", smooth_with_holes(65, 33))])   # 64 + 1 samples: a 128 x 64 texture
 def test_gpu_max_chain_matches_numpy(surface, name, h):
     gl_context_or_skip()
     cam = {"eye": [0, 0, 50], "target": [1, 1, 0]}
@@ -78,6 +79,6 @@ def test_wrapped_bilinear_chain_uses_the_opposite_edge():
         got = R.read_chain(scene, R.build_maxmip(scene, htex))
     want = cpu_chain(scene.heights, "bilinear", scene.cells, scene.chain_size, scene.levels, wrap=True)
     np.testing.assert_array_equal(got[1], want[1])
-    # cells touching sample (x=0, y=7) include the wrapped ones at x = 7 and y = 7: level 1 nodes
-    # (3, 3), (3, 0) and (0, 3) hold them
-    assert got[1][3, 3] == 5.0 and got[1][3, 0] == 5.0 and got[1][0, 0] == 0.0
+    # the cells touching sample (x, y) = (0, 7) are (0, 7), (7, 7), (0, 6) and (7, 6) (x wraps to 7):
+    # level 1 nodes (x, y) = (0, 3) and (3, 3), i.e. [row 3, col 0] and [row 3, col 3]
+    assert got[1][3, 0] == 5.0 and got[1][3, 3] == 5.0 and got[1][0, 0] == 0.0

@@ -25,6 +25,7 @@ def _maps():
            ("plateaus", rc.plateaus(), False), ("strip", rc.strip(), False),
            ("column", np.ascontiguousarray(rc.strip().T), False),           # N x 1: one column
            ("two_rows", np.vstack([rc.strip(), rc.strip()[:, ::-1]]), False),   # the thinnest bilinear map
+           ("pow2_plus_1", rc.smooth_with_holes(65, 33), False),           # 65 x 33 samples in a 128 x 64 texture
            ("fractal_wrap", rc.fractal(64), True)]
     return out
 

@@ -173,6 +173,12 @@ export class Renderer {
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE);
     this.chainSize = [w, h];
     this.chainLevels = levels;
+    // the power-of-two padding is void, as in the headless renderer (new storage is zeros)
+    gl.bindFramebuffer(gl.FRAMEBUFFER, this.fbo);
+    gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, this.heightsTex, 0);
+    gl.clearBufferfv(gl.COLOR, 0, [VOID_HEIGHT, 0, 0, 0]);
+    gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, null, 0);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
     gl.pixelStorei(gl.UNPACK_ALIGNMENT, 4);
     // NaN → VOID_HEIGHT in strips, so a big map needs no second full-size copy
     const rows = Math.max(1, Math.floor((1 << 20) / t.width));
@@ -238,27 +244,32 @@ export class Renderer {
     gl.uniform1i(p.loc("uWrap"), t.wrap ? 1 : 0);
     gl.activeTexture(gl.TEXTURE0);
     gl.bindTexture(gl.TEXTURE_2D, tex);
-    for (let k = 1; k <= levels; k++) {
-      gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, tex, k);
-      const status = gl.checkFramebufferStatus(gl.FRAMEBUFFER);
-      if (status !== gl.FRAMEBUFFER_COMPLETE) throw new Error(`max-mip level ${k} framebuffer incomplete (0x${status.toString(16)})`);
-      gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_BASE_LEVEL, k - 1);
-      gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAX_LEVEL, k - 1);
-      if (k === 1) {
-        gl.uniform1i(p.loc("uReduceMode"), code(SURFACES, surface));
-        gl.uniform2i(p.loc("uSourceSize"), t.width, t.height);
-      } else {
-        gl.uniform1i(p.loc("uReduceMode"), 2);
-        gl.uniform2i(p.loc("uSourceSize"), Math.max(1, w >> (k - 1)), Math.max(1, h >> (k - 1)));
+    try {
+      for (let k = 1; k <= levels; k++) {
+        gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, tex, k);
+        const status = gl.checkFramebufferStatus(gl.FRAMEBUFFER);
+        if (status !== gl.FRAMEBUFFER_COMPLETE) throw new Error(`max-mip level ${k} framebuffer incomplete (0x${status.toString(16)})`);
+        gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_BASE_LEVEL, k - 1);
+        gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAX_LEVEL, k - 1);
+        if (k === 1) {
+          gl.uniform1i(p.loc("uReduceMode"), code(SURFACES, surface));
+          gl.uniform2i(p.loc("uSourceSize"), t.width, t.height);
+        } else {
+          gl.uniform1i(p.loc("uReduceMode"), 2);
+          gl.uniform2i(p.loc("uSourceSize"), Math.max(1, w >> (k - 1)), Math.max(1, h >> (k - 1)));
+        }
+        gl.viewport(0, 0, Math.max(1, w >> k), Math.max(1, h >> k));
+        gl.drawArrays(gl.TRIANGLES, 0, 3);
       }
-      gl.viewport(0, 0, Math.max(1, w >> k), Math.max(1, h >> k));
-      gl.drawArrays(gl.TRIANGLES, 0, 3);
+      this.chainSurface = surface;
+    } finally {
+      // the samples stay readable at level 0 whatever happened above
+      gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, null, 0);
+      gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+      gl.bindTexture(gl.TEXTURE_2D, tex);
+      gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_BASE_LEVEL, 0);
+      gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAX_LEVEL, levels);
     }
-    gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, null, 0);
-    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
-    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_BASE_LEVEL, 0);
-    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAX_LEVEL, levels);
-    this.chainSurface = surface;
   }
 
   /** Read back one level of the height texture (0: the samples; R32F values, texture units = metres). */
