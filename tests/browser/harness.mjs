@@ -208,6 +208,20 @@ export function diffImages(a, b, tol = 2) {
   return { any: any / n, beyond: beyond / n };
 }
 
+/** Wait until the viewer has opened, at its final zoom, a dataset whose name contains `name`; its state. */
+export async function waitForDatasetNamed(page, name, timeout = 60000) {
+  return page
+    .waitForFunction(
+      (n) => {
+        const s = window.__heightcast.state();
+        return s.datasetName && s.datasetName.includes(n) && s.finalLevel && !s.loading ? s : null;
+      },
+      name,
+      { timeout },
+    )
+    .then((h) => h.jsonValue());
+}
+
 /** Wait until the viewer has its dataset loaded at the final zoom and nothing pending. */
 export async function waitReady(page, datasetId = null, timeout = 60000) {
   await page.waitForFunction(

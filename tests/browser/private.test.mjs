@@ -15,6 +15,7 @@ import {
   TEST_DATA,
   TOKEN,
   waitReady,
+  waitForDatasetNamed,
   watchConsole,
 } from "./harness.mjs";
 
@@ -125,14 +126,7 @@ describe("viewer against a --private server", () => {
     t.diagnostic(`job statuses: ${via.sse} by SSE, ${via.poll} by polling`);
     assert.ok(via.sse >= 1 && via.poll === 0, `statuses came by SSE: ${JSON.stringify(via)}`);
 
-    const s = await page.waitForFunction(
-      () => {
-        const s = window.__heightcast.state();
-        return s.datasetName && s.datasetName.includes("San_Fran_North") && s.finalLevel && !s.loading ? s : null;
-      },
-      null,
-      { timeout: 60000 },
-    ).then((h) => h.jsonValue());
+    const s = await waitForDatasetNamed(page, "San_Fran_North");
     assert.equal(await page.locator("#upload-progress").evaluate((e) => e.value), 1, "the progress bar ran to the end");
     const st = pixelStats(await capture(page));
     assert.ok(st.std > 10 && st.distinct > 500, `the new dataset shows terrain: ${JSON.stringify(st)}`);

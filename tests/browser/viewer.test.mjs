@@ -17,6 +17,7 @@ import {
   TEST_DATA,
   TOKEN,
   waitReady,
+  waitForDatasetNamed,
   watchConsole,
 } from "./harness.mjs";
 
@@ -662,14 +663,7 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     await page.waitForFunction(() => ["done", "failed"].includes(window.__heightcast.state().upload.state), null, { timeout: 180000 });
     const up = (await state(page)).upload;
     assert.equal(up.state, "done", `upload ended ${up.state}: ${up.error}`);
-    const s = await page.waitForFunction(
-      () => {
-        const s = window.__heightcast.state();
-        return s.datasetName && s.datasetName.includes("San_Fran_North") && s.finalLevel && !s.loading ? s : null;
-      },
-      null,
-      { timeout: 60000 },
-    ).then((h) => h.jsonValue());
+    const s = await waitForDatasetNamed(page, "San_Fran_North");
     assert.ok(s.datasets.some((d) => d.id === s.dataset), "the new dataset is in the picker");
     assert.equal(await page.locator("#upload-progress").evaluate((e) => e.value), 1, "the progress bar ran to the end");
     assert.match(await page.locator("#upload-label").textContent(), /is ready/);

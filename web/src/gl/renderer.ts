@@ -409,7 +409,7 @@ export class Renderer {
     return { ms: performance.now() - start, width, height };
   }
 
-  private low: { fb: WebGLFramebuffer; colour: WebGLRenderbuffer; depth: WebGLRenderbuffer; w: number; h: number } | null = null;
+  private low: (Target & { w: number; h: number }) | null = null;
 
   /**
    * Draw at `scale` of the canvas resolution into an off-screen buffer and stretch it onto the
@@ -424,23 +424,8 @@ export class Renderer {
     if (scale >= 1 || (w === W && h === H)) return this.draw(p);
     const start = performance.now();
     if (!this.low || this.low.w !== w || this.low.h !== h) {
-      if (this.low) {
-        gl.deleteFramebuffer(this.low.fb);
-        gl.deleteRenderbuffer(this.low.colour);
-        gl.deleteRenderbuffer(this.low.depth);
-      }
-      const fb = gl.createFramebuffer()!;
-      const colour = gl.createRenderbuffer()!;
-      const depth = gl.createRenderbuffer()!;
-      gl.bindRenderbuffer(gl.RENDERBUFFER, colour);
-      gl.renderbufferStorage(gl.RENDERBUFFER, gl.RGBA8, w, h);
-      gl.bindRenderbuffer(gl.RENDERBUFFER, depth);
-      gl.renderbufferStorage(gl.RENDERBUFFER, gl.DEPTH_COMPONENT24, w, h);
-      gl.bindFramebuffer(gl.FRAMEBUFFER, fb);
-      gl.framebufferRenderbuffer(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.RENDERBUFFER, colour);
-      gl.framebufferRenderbuffer(gl.FRAMEBUFFER, gl.DEPTH_ATTACHMENT, gl.RENDERBUFFER, depth);
-      gl.bindFramebuffer(gl.FRAMEBUFFER, null);
-      this.low = { fb, colour, depth, w, h };
+      if (this.low) deleteTarget(gl, this.low);
+      this.low = { ...createTarget(gl, w, h), w, h };
     }
     this.draw(p, { width: w, height: h, framebuffer: this.low.fb }, false);
     gl.bindFramebuffer(gl.READ_FRAMEBUFFER, this.low.fb);
@@ -465,27 +450,44 @@ export class Renderer {
   /** Render at a chosen size off screen and return the RGBA pixels, rows top-down. */
   renderOffscreen(p: DrawParams, width: number, height: number): Uint8Array {
     const gl = this.gl;
-    const fb = gl.createFramebuffer()!;
-    const colour = gl.createRenderbuffer()!;
-    const depth = gl.createRenderbuffer()!;
-    gl.bindRenderbuffer(gl.RENDERBUFFER, colour);
-    gl.renderbufferStorage(gl.RENDERBUFFER, gl.RGBA8, width, height);
-    gl.bindRenderbuffer(gl.RENDERBUFFER, depth);
-    gl.renderbufferStorage(gl.RENDERBUFFER, gl.DEPTH_COMPONENT24, width, height);
-    gl.bindFramebuffer(gl.FRAMEBUFFER, fb);
-    gl.framebufferRenderbuffer(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.RENDERBUFFER, colour);
-    gl.framebufferRenderbuffer(gl.FRAMEBUFFER, gl.DEPTH_ATTACHMENT, gl.RENDERBUFFER, depth);
+    const target = createTarget(gl, width, height);
     try {
-      this.draw(p, { width, height, framebuffer: fb });
-      gl.bindFramebuffer(gl.FRAMEBUFFER, fb);
+      this.draw(p, { width, height, framebuffer: target.fb });
+      gl.bindFramebuffer(gl.FRAMEBUFFER, target.fb);
       return flipRows(readRgba(gl, width, height), width, height);
     } finally {
       gl.bindFramebuffer(gl.FRAMEBUFFER, null);
-      gl.deleteFramebuffer(fb);
-      gl.deleteRenderbuffer(colour);
-      gl.deleteRenderbuffer(depth);
+      deleteTarget(gl, target);
     }
   }
+}
+
+interface Target {
+  fb: WebGLFramebuffer;
+  colour: WebGLRenderbuffer;
+  depth: WebGLRenderbuffer;
+}
+
+/** An off-screen RGBA8 + 24-bit depth framebuffer of w×h pixels (left unbound). */
+function createTarget(gl: WebGL2RenderingContext, w: number, h: number): Target {
+  const fb = gl.createFramebuffer()!;
+  const colour = gl.createRenderbuffer()!;
+  const depth = gl.createRenderbuffer()!;
+  gl.bindRenderbuffer(gl.RENDERBUFFER, colour);
+  gl.renderbufferStorage(gl.RENDERBUFFER, gl.RGBA8, w, h);
+  gl.bindRenderbuffer(gl.RENDERBUFFER, depth);
+  gl.renderbufferStorage(gl.RENDERBUFFER, gl.DEPTH_COMPONENT24, w, h);
+  gl.bindFramebuffer(gl.FRAMEBUFFER, fb);
+  gl.framebufferRenderbuffer(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.RENDERBUFFER, colour);
+  gl.framebufferRenderbuffer(gl.FRAMEBUFFER, gl.DEPTH_ATTACHMENT, gl.RENDERBUFFER, depth);
+  gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+  return { fb, colour, depth };
+}
+
+function deleteTarget(gl: WebGL2RenderingContext, t: Target): void {
+  gl.deleteFramebuffer(t.fb);
+  gl.deleteRenderbuffer(t.colour);
+  gl.deleteRenderbuffer(t.depth);
 }
 
 function readRgba(gl: WebGL2RenderingContext, w: number, h: number): Uint8Array {
