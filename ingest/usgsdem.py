@@ -47,15 +47,14 @@ from typing import Any
 import numpy as np
 
 from . import _usgsdem_fields as F
-from .crs import SourceCRS
+from .crs import SourceCRS, epsg_of
 from .errors import IngestError
 from .grid import Grid
+from .units import INTERNATIONAL_FOOT_M
 
 max_posts: int = 400_000_000
 """A header declaring more posts (rows x profiles) than this is refused before allocation."""
 
-FEET_TO_METRES = 0.3048  # international foot: USGS elevation feet
-US_SURVEY_FOOT = 1200.0 / 3937.0
 VOID = -32767
 
 PLANIMETRIC = {0: "geographic", 1: "utm", 2: "stateplane"}
@@ -415,13 +414,7 @@ def _source_crs(h: DemHeader) -> tuple[SourceCRS, int | None]:
         return SourceCRS("utm", datum=datum, units=units, zone=zone, epsg=epsg, params=params), epsg  # type: ignore[arg-type]
     units = "us_foot" if h.ground_units == 1 else "metre"
     crs = SourceCRS("stateplane", datum=datum, units=units, zone=h.zone, params=params)  # type: ignore[arg-type]
-    epsg = None
-    try:  # the reprojection team's table of State Plane zones, when present
-        from .crs import epsg_of  # type: ignore[attr-defined]
-
-        epsg = epsg_of(crs)
-    except Exception:  # noqa: BLE001 - an unknown zone simply has no EPSG code
-        epsg = None
+    epsg = epsg_of(crs)  # None for a zone that has no EPSG code in its unit
     return SourceCRS("stateplane", datum=datum, units=units, zone=h.zone, epsg=epsg, params=params), epsg  # type: ignore[arg-type]
 
 
@@ -712,8 +705,8 @@ def _parse(data: np.ndarray, size: int, path: str, limit: int, native: bool | No
     zres = float(h.resolution[2])
     zoff = reals[:, 2].copy()
     if h.elevation_units == 1:  # feet -> metres, applied to raw x res + offset
-        zres *= FEET_TO_METRES
-        zoff *= FEET_TO_METRES
+        zres *= INTERNATIONAL_FOOT_M
+        zoff *= INTERNATIONAL_FOOT_M
     use_native = F.native_fill is not None if native is None else native
     # the C++ kernel writes every cell (NaN outside the profiles); numpy fills only the posts
     out = np.empty((rows, cols), dtype=np.float32) if use_native else np.full((rows, cols), np.nan, np.float32)
