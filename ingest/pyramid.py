@@ -3,6 +3,8 @@
 - Max zoom: the first zoom whose ground pixel size at the data set's centre latitude is no larger
   than the source spacing (ground metres per post, the finer of x and y).
 - Min zoom: the largest zoom (<= max zoom) at which the data set's bounds fit in one tile.
+- The zoom that fits (for readers of a finished set): ``finest_zoom_that_fits``, the finest zoom
+  whose mosaic fits a side (and optionally a total) in texels.
 - Lower zooms average 2 x 2 blocks of the level below, NaN-aware: a parent pixel is the mean of
   its valid children and void only when all four are void (heights "averaged for display"; the
   renderer builds its own max levels).
@@ -13,12 +15,9 @@ import math
 
 import numpy as np
 
-from .tiles import ground_resolution, tile_range
+from .tiles import TILE_SIZE, ground_resolution, tile_range
+from .units import LINEAR_UNIT_METRES, WGS84_A_M, WGS84_F
 
-WGS84_A = 6378137.0
-WGS84_F = 1 / 298.257223563
-FOOT = 0.3048
-US_FOOT = 1200.0 / 3937.0
 MAX_ZOOM_LIMIT = 24
 
 
@@ -27,8 +26,8 @@ def metres_per_degree(lat: float) -> tuple[float, float]:
     e2 = WGS84_F * (2 - WGS84_F)
     s = math.sin(math.radians(lat))
     w = math.sqrt(1 - e2 * s * s)
-    n_radius = WGS84_A / w  # prime vertical
-    m_radius = WGS84_A * (1 - e2) / w**3  # meridian
+    n_radius = WGS84_A_M / w  # prime vertical
+    m_radius = WGS84_A_M * (1 - e2) / w**3  # meridian
     return (math.radians(1) * n_radius * math.cos(math.radians(lat)), math.radians(1) * m_radius)
 
 
@@ -43,7 +42,7 @@ def spacing_metres(units: str, system: str, spacing: tuple[float, float], centre
         per = {"arcsecond": 1 / 3600.0, "degree": 1.0, "radian": math.degrees(1.0)}[units]
         mx, my = metres_per_degree(centre_lat)
         return min(sx * per * mx, sy * per * my)
-    scale = {"metre": 1.0, "foot": FOOT, "us_foot": US_FOOT}.get(units)
+    scale = LINEAR_UNIT_METRES.get(units)
     if scale is None:
         raise ValueError(f"unknown ground units {units!r}")
     s = min(sx, sy) * scale
@@ -70,6 +69,27 @@ def choose_min_zoom(bounds_lonlat: tuple[float, float, float, float], max_zoom: 
         if x0 == x1 and y0 == y1:
             return z
     return 0
+
+
+def finest_zoom_that_fits(tileset, max_side_texels: int | None, *, max_texels: int | None = None) -> int:
+    """The finest zoom of a tile set whose mosaic fits: at most ``max_side_texels`` texels on each
+    side (None: no limit on a side) and, when given, at most ``max_texels`` texels in all.
+
+    tileset: anything with ``minzoom``, ``maxzoom`` and ``tile_range(z)`` (an ``ingest.tileset.TileSet``);
+    a mosaic at zoom z is the set's whole tiles there, ``TILE_SIZE`` texels a side each. When no
+    zoom fits, the coarsest (``minzoom``). The one rule for "the zoom that fits" (the renderer's
+    4096^2 texture, USD export's post budget).
+    """
+    best = tileset.minzoom
+    for z in range(tileset.minzoom, tileset.maxzoom + 1):
+        x0, y0, x1, y1 = tileset.tile_range(z)
+        cols, rows = (x1 - x0 + 1) * TILE_SIZE, (y1 - y0 + 1) * TILE_SIZE
+        if max_side_texels is not None and max(cols, rows) > max_side_texels:
+            continue
+        if max_texels is not None and cols * rows > max_texels:
+            continue
+        best = z
+    return best
 
 
 def downsample_heights(a: np.ndarray) -> np.ndarray:

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from ingest import pyramid as P
-from ingest.tiles import ground_resolution, tile_bounds_lonlat
+from ingest.tiles import TILE_SIZE, ground_resolution, tile_bounds_lonlat
+from ingest.tileset import TileSet, make_tilejson, write_json
 
 
 def test_max_zoom_is_first_whose_ground_pixel_fits_the_spacing():
@@ -34,6 +35,38 @@ def test_min_zoom_fits_one_tile():
     assert P.choose_min_zoom(b, 12) == 10
     straddle = (-0.01, 0.01, 0.01, 0.02)  # across the prime meridian: only z0 holds it
     assert P.choose_min_zoom(straddle, 12) == 0
+
+
+def _tileset(tmp_path, bounds, minzoom, maxzoom) -> TileSet:
+    """A real tile set folder with its two JSON documents (the zoom choice reads no tiles)."""
+    write_json(tmp_path / "tilejson.json", make_tilejson("t", bounds, minzoom, maxzoom))
+    write_json(tmp_path / "metadata.json", {})
+    return TileSet(tmp_path)
+
+
+def _mosaic_texels(ts, z):
+    x0, y0, x1, y1 = ts.tile_range(z)
+    return (x1 - x0 + 1) * TILE_SIZE, (y1 - y0 + 1) * TILE_SIZE
+
+
+@pytest.mark.parametrize("max_side", [256, 512, 1024, 4096])
+def test_finest_zoom_that_fits_is_the_last_whose_mosaic_fits(tmp_path, max_side):
+    ts = _tileset(tmp_path, (-122.52, 37.70, -122.35, 37.83), 9, 16)  # San Francisco North
+    z = P.finest_zoom_that_fits(ts, max_side)
+    cols, rows = _mosaic_texels(ts, z)
+    assert max(cols, rows) <= max_side or z == ts.minzoom
+    for finer in range(z + 1, ts.maxzoom + 1):
+        assert max(_mosaic_texels(ts, finer)) > max_side
+    assert P.finest_zoom_that_fits(ts, None) == ts.maxzoom
+
+
+def test_finest_zoom_that_fits_a_texel_budget(tmp_path):
+    ts = _tileset(tmp_path, (-122.52, 37.70, -122.35, 37.83), 9, 16)
+    z = P.finest_zoom_that_fits(ts, 4096)
+    cols, rows = _mosaic_texels(ts, z)
+    assert P.finest_zoom_that_fits(ts, None, max_texels=cols * rows) == z
+    assert P.finest_zoom_that_fits(ts, None, max_texels=cols * rows - 1) < z
+    assert P.finest_zoom_that_fits(ts, 1, max_texels=1) == ts.minzoom  # nothing fits: the coarsest
 
 
 def test_downsample_heights_is_nan_aware_mean():
