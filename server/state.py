@@ -1,4 +1,5 @@
-"""``create_app(settings) -> FastAPI``: the heightcast server.
+"""``ServerState``: what the routes share (settings, catalogue, supervisor, token, limiter, caches),
+and the data folder's life: recovery at start, publication of finished jobs, deletion.
 
 The data folder holds everything the server keeps::
 
@@ -20,14 +21,7 @@ import shutil
 import sys
 import threading
 from collections import OrderedDict
-from contextlib import asynccontextmanager
 from pathlib import Path
-
-from fastapi import FastAPI, Request
-from fastapi.exceptions import RequestValidationError
-from fastapi.middleware.cors import CORSMiddleware
-from fastapi.responses import JSONResponse
-from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from . import auth
 from .catalogue import Catalogue, Job
@@ -214,24 +208,6 @@ class ServerState:
         self.tiles.drop_dataset(dataset_id)
 
 
-class NoSniffMiddleware:
-    """Adds ``X-Content-Type-Options: nosniff`` to every response (pure ASGI: streams pass through)."""
-
-    def __init__(self, app):
-        self.app = app
-
-    async def __call__(self, scope, receive, send):
-        if scope["type"] != "http":
-            return await self.app(scope, receive, send)
-
-        async def send_with_header(message):
-            if message["type"] == "http.response.start":
-                message["headers"] = [*message.get("headers", ()), (b"x-content-type-options", b"nosniff")]
-            await send(message)
-
-        await self.app(scope, receive, send_with_header)
-
-
 def _read_json(path: Path) -> dict:
     try:
         value = json.loads(path.read_text())
@@ -240,62 +216,3 @@ def _read_json(path: Path) -> dict:
     return value if isinstance(value, dict) else {}
 
 
-def _one_line(value) -> str:
-    return " ".join(str(value).split())
-
-
-def create_app(settings: Settings | None = None) -> FastAPI:
-    """The FastAPI application over ``settings.data_dir`` (workers start with the app's lifespan)."""
-    from .routes import datasets, jobs, tickets, tiles, viewer
-
-    settings = settings or Settings.from_env()
-    state = ServerState(settings)
-
-    @asynccontextmanager
-    async def lifespan(app: FastAPI):
-        state.recover()
-        state.supervisor.start()
-        state.prober.warm()
-        try:
-            yield
-        finally:
-            state.supervisor.stop()
-            state.prober.close()
-
-    app = FastAPI(title="heightcast", version="0.1.0", lifespan=lifespan,
-                  description="Heightfield tile sets: upload elevation files, follow their ingest "
-                              "jobs, read their tiles. Writes need `Authorization: Bearer <token>`. On a "
-                              "`--private` server reads do too, or, for GET requests that cannot send a "
-                              "header (EventSource, <img>, web maps), `?ticket=` from `GET /api/read-ticket`.")
-    app.state.hc = state
-
-    @app.exception_handler(StarletteHTTPException)
-    async def http_error(request: Request, exc: StarletteHTTPException):
-        return JSONResponse({"detail": _one_line(exc.detail)}, status_code=exc.status_code,
-                            headers=getattr(exc, "headers", None))
-
-    @app.exception_handler(RequestValidationError)
-    async def validation_error(request: Request, exc: RequestValidationError):
-        parts = []
-        for err in exc.errors()[:3]:
-            where = ".".join(str(x) for x in err.get("loc", ()))
-            parts.append(f"{where}: {err.get('msg', 'invalid')}")
-        return JSONResponse({"detail": _one_line("invalid request: " + "; ".join(parts))}, status_code=422)
-
-    @app.exception_handler(Exception)
-    async def internal_error(request: Request, exc: Exception):
-        log.exception("unhandled error on %s %s", request.method, request.url.path)
-        return JSONResponse({"detail": _one_line(f"internal error: {type(exc).__name__}")}, status_code=500)
-
-    app.include_router(datasets.router)
-    app.include_router(jobs.router)
-    app.include_router(tiles.router)
-    app.include_router(tickets.router)
-    app.include_router(viewer.router)
-    app.add_middleware(NoSniffMiddleware)
-    # Reads are open to pages elsewhere (web maps using the tiles); writes are not CORS-enabled.
-    app.add_middleware(CORSMiddleware, allow_origins=["*"], allow_methods=["GET"],
-                       allow_headers=["Authorization", "If-None-Match"], expose_headers=["ETag"],
-                       max_age=600)
-    app.add_middleware(tiles.TileFastPath, state=state)  # outermost: cached tiles skip the rest
-    return app

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from fastapi import HTTPException, Request
 
-from ..app import ServerState
+from ..state import ServerState
 from ..auth import TICKET_PARAM, bearer_ok, ticket_ok
 from ..catalogue import is_id
 
