@@ -129,7 +129,7 @@ def parse_fields_numpy(fields: np.ndarray) -> np.ndarray:
 def _native():
     """The C++ kernel ``usgsdem_fill`` when the extension exports it, else None."""
     try:
-        from . import _geo  # type: ignore[attr-defined]
+        from . import _geo  # type: ignore[attr-defined]  # here: an unbuilt checkout falls back to numpy
     except ImportError:
         return None
     return getattr(_geo, "usgsdem_fill", None)

@@ -22,6 +22,7 @@ import functools
 
 import numpy as np
 
+from . import _geo
 from .errors import IngestError
 
 RAMPS: dict[str, list[tuple[float, tuple[int, int, int]]]] = {
@@ -193,8 +194,6 @@ def shaded_colour_tile(h: np.ndarray, name: str, lo: float, hi: float, dx: np.nd
     C++ pass (``ingest._geo.shaded_colour``; the same float32 arithmetic, equal to within one
     colour step where a rounding falls the other way). dx: ground metres per pixel east-west, one
     per row (or a scalar); dy: north-south metres per pixel. shade=False: the ramp alone."""
-    from . import _geo
-
     h = np.ascontiguousarray(h, dtype=np.float32)
     dx_rows = np.ascontiguousarray(np.broadcast_to(np.asarray(dx, np.float32), (h.shape[0],)))
     az, alt = np.radians(azimuth), np.radians(altitude)

@@ -34,6 +34,8 @@ from dataclasses import dataclass
 from typing import Literal
 
 from .errors import ProjectionError
+from .stateplane import ZONES
+from .units import LINEAR_UNIT_METRES, WGS84_A_M, WGS84_F
 
 Datum = Literal["NAD27", "NAD83", "WGS84", "WGS72", "OLD_HAWAIIAN", "PUERTO_RICO", "UNKNOWN"]
 System = Literal["geographic", "utm", "stateplane", "webmercator", "local"]
@@ -81,7 +83,7 @@ ELLIPSOIDS: dict[str, Ellipsoid] = {
     # Defining constants as in the EPSG dataset (7008, 7019, 7030, 7043).
     "clarke1866": Ellipsoid("Clarke 1866", 6378206.4, 1 / 294.978698213898),
     "grs80": Ellipsoid("GRS 1980", 6378137.0, 1 / 298.257222101),
-    "wgs84": Ellipsoid("WGS 84", 6378137.0, 1 / 298.257223563),
+    "wgs84": Ellipsoid("WGS 84", WGS84_A_M, WGS84_F),
     "wgs72": Ellipsoid("WGS 72", 6378135.0, 1 / 298.26),
 }
 
@@ -121,12 +123,8 @@ def datum_info(datum: str) -> DatumInfo:
         ) from None
 
 
-UNIT_METRES: dict[str, float] = {
-    "metre": 1.0,
-    "foot": 0.3048,  # international foot
-    "us_foot": 1200.0 / 3937.0,  # US survey foot (SPCS 27)
-}
-"""Metres per ground unit, projected systems."""
+UNIT_METRES: dict[str, float] = LINEAR_UNIT_METRES
+"""Metres per ground unit, projected systems (``ingest.units.LINEAR_UNIT_METRES``)."""
 
 UNIT_DEGREES: dict[str, float] = {
     "degree": 1.0,
@@ -163,8 +161,6 @@ def epsg_of(crs: SourceCRS) -> int | None:
             return None
         return base + z
     if crs.system == "stateplane" and crs.zone is not None:
-        from .stateplane import ZONES
-
         z = ZONES.get((crs.datum, crs.zone))
         if z is not None and z.epsg is not None:
             # The EPSG CRS is in its native unit; it names the frame only when the units agree.
@@ -193,8 +189,6 @@ def from_epsg(code: int) -> SourceCRS:
                 continue
             return SourceCRS("utm", datum=datum, units="metre", zone=z if north else -z,  # type: ignore[arg-type]
                              epsg=code)
-    from .stateplane import ZONES
-
     for (datum, fips), z in ZONES.items():
         if z.epsg == code:
             units = "us_foot" if datum == "NAD27" else "metre"

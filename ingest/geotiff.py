@@ -19,12 +19,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import OpenImageIO as oiio
+import tifffile
 
+from . import crs as crs_mod
+from . import usgsdem
 from .crs import SourceCRS
 from .errors import IngestError
 from .grid import Grid
+from .units import INTERNATIONAL_FOOT_M, US_SURVEY_FOOT_M
 
-FEET = {9002: 0.3048, 9003: 1200.0 / 3937.0}  # EPSG linear unit codes -> metres
+FEET = {9002: INTERNATIONAL_FOOT_M, 9003: US_SURVEY_FOOT_M}  # EPSG linear unit codes -> metres
 LINEAR_UNITS = {9001: "metre", 9002: "foot", 9003: "us_foot"}
 # Vertical CRSs in feet that GDAL writes as VerticalCSTypeGeoKey alone (no VerticalUnitsGeoKey):
 # EPSG 6360 NAVD88 height (ftUS), 8228 NAVD88 height (ft), 6359 NGVD29 height (ftUS).
@@ -87,10 +92,8 @@ def _crs_from_keys(keys: dict[str, Any], path: str) -> SourceCRS:
 
 
 def _from_epsg(code: int, path: str) -> SourceCRS:
-    from . import crs as crs_mod
-
     try:
-        return crs_mod.from_epsg(code)  # the reprojection team's table: what it can reproject
+        return crs_mod.from_epsg(code)  # ingest.crs's table: what ingest can reproject
     except IngestError as e:
         raise GeoTiffError(f"{path}: EPSG:{code} is not supported ({e})") from None
 
@@ -123,8 +126,6 @@ def _geotransform(keys: dict[str, Any], width: int, height: int, path: str) -> t
 
 def georeference(path: str | os.PathLike) -> dict[str, Any]:
     """The GeoTIFF keys of the first image, its nodata value and size, through tifffile."""
-    import tifffile
-
     path = str(path)
     try:
         with tifffile.TiffFile(path) as tf:
@@ -141,8 +142,6 @@ def georeference(path: str | os.PathLike) -> dict[str, Any]:
 
 def read_pixels(path: str) -> np.ndarray:
     """First band of the first image through OpenImageIO, native sample type, (rows, cols)."""
-    import OpenImageIO as oiio
-
     inp = oiio.ImageInput.open(path)
     if inp is None:
         raise GeoTiffError(f"{path}: OpenImageIO cannot open it ({oiio.geterror()})")
@@ -161,8 +160,6 @@ def read(path: str | os.PathLike, *, max_posts: int | None = None) -> Grid:
 
     max_posts: refuse rasters with more pixels (default ``ingest.usgsdem.max_posts``).
     """
-    from . import usgsdem
-
     path = str(path)
     if not Path(path).is_file():
         raise IngestError(f"{path}: no such file")

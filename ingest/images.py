@@ -16,7 +16,10 @@ import os
 from pathlib import Path
 
 import numpy as np
+import OpenImageIO as oiio
 
+from . import crs as crs_mod
+from . import usgsdem
 from .crs import SourceCRS
 from .errors import IngestError, UnsupportedInputError
 from .grid import Grid
@@ -28,8 +31,6 @@ class ImageError(IngestError):
 
 def read_samples(path: str) -> np.ndarray:
     """All channels of the first image, native type, (rows, cols, channels), via OpenImageIO."""
-    import OpenImageIO as oiio
-
     inp = oiio.ImageInput.open(path)
     if inp is None:
         raise UnsupportedInputError(f"{path}: not an image OpenImageIO can read ({oiio.geterror().strip()})")
@@ -55,8 +56,6 @@ def read(path: str | os.PathLike, *, extent: tuple[float, float, float, float] |
 
     crs: None for a local frame in metres, an EPSG code (4326, 32610, ...) or a SourceCRS.
     """
-    from . import usgsdem
-
     path = str(path)
     if extent is None:
         raise ImageError(f"{path}: a heightmap image needs an extent (west, south, east, north); "
@@ -100,8 +99,6 @@ def _frame(crs: SourceCRS | int | None, path: str) -> SourceCRS:
         return SourceCRS("local", datum="WGS84", units="metre")
     if isinstance(crs, SourceCRS):
         return crs
-    from . import crs as crs_mod
-
     try:
         return crs_mod.from_epsg(int(crs))
     except IngestError as e:
@@ -109,8 +106,6 @@ def _frame(crs: SourceCRS | int | None, path: str) -> SourceCRS:
 
 
 def _check_size(path: str, limit: int) -> None:
-    import OpenImageIO as oiio
-
     inp = oiio.ImageInput.open(path)
     if inp is None:
         raise UnsupportedInputError(f"{path}: not an image OpenImageIO can read ({oiio.geterror().strip()})")

@@ -48,11 +48,12 @@ from . import _geo
 from .crs import UNIT_DEGREES, UNIT_METRES, SourceCRS, datum_info
 from .errors import ProjectionError
 from .grid import Grid
+from .stateplane import zone as spcs_zone
+from .tiles import tile_bounds
+from .units import WEB_MERCATOR_RADIUS_M
 
-WEB_MERCATOR_RADIUS = 6378137.0
-"""Sphere radius of EPSG:3857, metres."""
-WEB_MERCATOR_HALF = math.pi * WEB_MERCATOR_RADIUS
-"""Half the width of the Web Mercator world square, metres."""
+WEB_MERCATOR_RADIUS = WEB_MERCATOR_RADIUS_M
+"""Sphere radius of EPSG:3857, metres (``ingest.units``)."""
 
 __all__ = [
     "frame_of", "source_to_lonlat", "lonlat_to_source", "grid_bounds_lonlat", "sample_bilinear",
@@ -81,8 +82,6 @@ def frame_of(crs: SourceCRS) -> "_geo.Frame":
         return _geo.Frame("tm", unit=unit, k0=0.9996, lon0=6.0 * abs(zone) - 183.0, lat0=0.0,
                           false_easting=500_000.0, false_northing=0.0 if zone > 0 else 10_000_000.0, **common)
     if crs.system == "stateplane":
-        from .stateplane import zone as spcs_zone
-
         if crs.zone is None:
             raise ProjectionError("State Plane grid without a zone code")
         z = spcs_zone(crs.datum, crs.zone)
@@ -193,10 +192,7 @@ def sample_bilinear(grid: Grid, x, y) -> np.ndarray:
 def tile_bounds_mercator(z: int, x: int, y: int) -> tuple[float, float, float, float]:
     """(xmin, ymin, xmax, ymax) Web Mercator metres of XYZ tile (z, x, y), y counted from the north."""
     _check_tile(z, x, y)
-    span = 2 * WEB_MERCATOR_HALF / (1 << z)
-    xmin = -WEB_MERCATOR_HALF + x * span
-    ymax = WEB_MERCATOR_HALF - y * span
-    return xmin, ymax - span, xmin + span, ymax
+    return tuple(tile_bounds(int(z), int(x), int(y)))  # type: ignore[return-value]
 
 
 def _check_tile(z: int, x: int, y: int) -> None:

@@ -7,10 +7,14 @@ answers ``"usgsdem"``, ``"geotiff"``, ``"image"`` or ``None``; ``open_grid(path)
 from __future__ import annotations
 
 import io
+import logging
 import os
 import re
 from pathlib import Path
 
+import tifffile
+
+from . import geotiff, images, usgsdem
 from .crs import SourceCRS
 from .errors import IngestError, UnsupportedInputError
 from .grid import Grid
@@ -55,10 +59,6 @@ def _sniff_tiff(head: bytes) -> str:
     from a plain TIFF, so the answer is "geotiff" and ``open_grid`` decides on the whole file (a TIFF
     without GeoTIFF keys is then read as a heightmap image).
     """
-    import logging
-
-    import tifffile
-
     dropped: list[logging.LogRecord] = []
     collector = logging.Handler(logging.WARNING)
     collector.emit = dropped.append  # type: ignore[method-assign]
@@ -85,8 +85,6 @@ def open_grid(path: str | os.PathLike, *, extent: tuple[float, float, float, flo
     for heightmap images only; crs places an image's extent (None: a local frame in metres).
     Raises IngestError (UnsupportedInputError for an unknown format, DemFormatError, ...).
     """
-    from . import geotiff, images, usgsdem
-
     path = str(path)
     try:
         with open(path, "rb") as f:

@@ -22,9 +22,10 @@ from dataclasses import dataclass
 from typing import Literal
 
 from .errors import ProjectionError
+from .units import US_SURVEY_FOOT_M
 
-US_FOOT = 1200.0 / 3937.0
-"""Metres per US survey foot (exact, the SPCS 27 unit)."""
+US_FOOT = US_SURVEY_FOOT_M
+"""Metres per US survey foot (exact, the SPCS 27 unit; ``ingest.units``)."""
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,8 @@
 
 Frames:
 - lon/lat: WGS84 degrees (lon east, lat north).
-- Web Mercator: metres on the sphere of radius 6378137 m (x east, y north).
+- Web Mercator: metres on the sphere of radius ``ingest.units.WEB_MERCATOR_RADIUS_M`` (6378137 m;
+  x east, y north).
 - Tiles: XYZ scheme, 256 x 256 pixels, ``y`` counted from the **north**, pixel-is-area: pixel
   (row, col) of tile (z, x, y) covers the square whose north-west corner is
   ``tile_bounds(z, x, y).xmin + col * res, ymax - row * res`` (``res = tile_resolution(z)``).
@@ -24,8 +25,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .units import WEB_MERCATOR_RADIUS_M
+
 TILE_SIZE = 256  # pixels per tile side
-EARTH_RADIUS = 6378137.0  # metres, the Web Mercator sphere
+EARTH_RADIUS = WEB_MERCATOR_RADIUS_M  # metres, the Web Mercator sphere
 ORIGIN_SHIFT = math.pi * EARTH_RADIUS  # metres: half the mercator world width (20037508.34)
 MAX_LAT = 85.0511287798066  # degrees: the latitude where the mercator square ends
 TERRARIUM_OFFSET = 32768.0  # metres

@@ -35,6 +35,7 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kDeg = kPi / 180.0;
+// WGS 84 (EPSG 7030), as ingest/units.py (WGS84_A_M, WGS84_F) defines it for Python.
 constexpr double kWgs84A = 6378137.0;
 constexpr double kWgs84F = 1.0 / 298.257223563;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
