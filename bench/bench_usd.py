@@ -7,7 +7,7 @@ decimation against two peers in the same run.
 2. Quality: vertical error (metres, measured at every post by matplotlib's triangulation
    interpolator, not taken from any library's own claim) against vertex count, on a void-free
    257 x 257 window of the quad (the peers cannot cut voids), for
-   - ours (``ingest.decimate``: RTIN with exact per-triangle errors),
+   - ours (``usdexport.decimate``: RTIN with exact per-triangle errors),
    - pymartini (Cython port of Mapbox's Martini: RTIN with the midpoint error estimate),
    - pydelatin (C++ greedy insertion, hmm/Delatin), and
    - plain subsampling (every k-th post, split into right triangles).
@@ -93,8 +93,9 @@ def main() -> None:
     from pydelatin import Delatin
     from pymartini import Martini
 
-    from ingest import decimate, usgsdem
-    from ingest.usd import export_usd
+    from ingest import usgsdem
+    from usdexport import decimate
+    from usdexport.terrain import export_usd
 
     dem_path = DATA / "San_Fran_North.dem"
     result: dict = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
@@ -247,11 +248,11 @@ def _clock(fn):
 
 def grids(args) -> None:
     """Part 3: real-world grids and a 3000² DEM, before / after, into usd_grids.json / .png."""
-    from ingest import decimate
+    from usdexport import decimate
     from ingest.crs import SourceCRS
     from ingest.grid import Grid
     from ingest.pipeline import run_ingest
-    from ingest.usd import DEFAULT_MAX_VERTICES, export_usd, load_terrain
+    from usdexport.terrain import DEFAULT_MAX_VERTICES, export_usd, load_terrain
 
     before = _decimator_before()
     result: dict = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(),

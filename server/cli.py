@@ -14,7 +14,7 @@ import sys
 # issues land without this file changing shape.
 SUBCOMMAND_MODULES = [
     "ingest.cli",          # ingest, info
-    "ingest.usd_cli",      # export-usd
+    "usdexport.cli",       # export-usd
     "server.serve_cli",    # serve
     "server.headless.cli", # render
 ]

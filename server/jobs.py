@@ -94,8 +94,8 @@ def run_artifacts_job(data_dir: Path, job: dict, progress: Progress, *, test_del
 
 
 def run_export_job(data_dir: Path, job: dict, progress: Progress, *, test_delay_s: float = 0.0) -> dict:
-    """The dataset's terrain as USDZ (``ingest.usd.export_usd``), into ``work/<job id>/export.usdz``."""
-    from ingest.usd import export_usd
+    """The dataset's terrain as USDZ (``usdexport.terrain.export_usd``), into ``work/<job id>/export.usdz``."""
+    from usdexport.terrain import export_usd
 
     if test_delay_s > 0:
         _test_delay(test_delay_s, progress)

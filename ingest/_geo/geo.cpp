@@ -237,6 +237,6 @@ NB_MODULE(_geo, m) {
         "Geocentric translation datum shift: lon/lat degrees on ellipsoid 1 (h = 0) -> ECEF + (dx, dy, dz) metres\n"
         "-> lon/lat degrees on ellipsoid 2 (height dropped), as PROJ's +towgs84=dx,dy,dz does for 2-D points.");
   geo::register_warp(m);
-  void register_usgsdem(nanobind::module_&); register_usgsdem(m);  // usgsdem_fields.cpp (team reader)
-  void register_rtin(nanobind::module_&); register_rtin(m);  // rtin.cpp (team usd: decimate errors)
+  void register_usgsdem(nanobind::module_&); register_usgsdem(m);  // usgsdem_fields.cpp: the USGS DEM field parser
+  void register_rtin(nanobind::module_&); register_rtin(m);  // rtin.cpp: RTIN errors for USD export decimation
 }

@@ -1,4 +1,4 @@
-"""ingest.decimate: the exact-error RTIN keeps every post within the bound, carves voids out as
+"""usdexport.decimate: the exact-error RTIN keeps every post within the bound, carves voids out as
 holes, is a conforming tiling, and beats plain subsampling at the same vertex count.
 
 The referee for "height of the mesh at a post" is matplotlib's own triangulation interpolator
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from matplotlib.tri import LinearTriInterpolator, Triangulation
 
-from ingest import decimate
+from usdexport import decimate
 from ingest.errors import IngestError
 
 

@@ -1,4 +1,4 @@
-"""ingest.usd.export_usd: the San Francisco North quad as a usdz, opened and checked with pxr.
+"""usdexport.terrain.export_usd: the San Francisco North quad as a usdz, opened and checked with pxr.
 
 Referees: pxr itself (stage metadata, schema queries, UsdValidation), PROJ through pyproj (the
 local east/north/up frame back to geodetic, and the quad's UTM posts to the earth-centred frame
@@ -19,8 +19,8 @@ from pxr import Usd, UsdGeom, UsdShade, UsdValidation
 from ingest.crs import SourceCRS
 from ingest.errors import IngestError
 from ingest.grid import Grid
-from ingest import usd
-from ingest.usd import export_usd
+from usdexport import terrain as usd
+from usdexport.terrain import export_usd
 
 BOUND_M = 2.0
 
@@ -169,7 +169,7 @@ def test_vertices_sit_on_the_dem_and_the_frame_is_true_to_scale(sf_usdz, sf_grid
     assert np.isfinite(dem).all()  # no vertex on a void
     # Every vertex height is the DEM's at its post (float32 points: millimetres), except clip
     # points on the window's last row or column: there it is the clipped triangle's plane,
-    # within the reported error of the DEM (ingest.decimate: padding is "don't care").
+    # within the reported error of the DEM (usdexport.decimate: padding is "don't care").
     rows, cols = meta["grid_shape"]
     r0, c0 = meta["window"]
     far_edge = (row == r0 + rows - 1) | (col == c0 + cols - 1)

@@ -83,7 +83,7 @@ def test_bad_input_is_one_line_and_exit_code_2(usgsdem_dir, tmp_path):
 
 def test_a_tile_set_without_zoom_exports_the_deepest_zoom_under_the_post_limit(sf_tileset, tmp_path,
                                                                                 monkeypatch):
-    from ingest import usd
+    from usdexport import terrain as usd
     from ingest.tileset import TileSet
 
     ts = TileSet(sf_tileset)

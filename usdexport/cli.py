@@ -1,4 +1,4 @@
-"""``heightcast export-usd INPUT --out terrain.usdz``: the thin CLI over ``ingest.usd.export_usd``."""
+"""``heightcast export-usd INPUT --out terrain.usdz``: the thin CLI over ``usdexport.terrain.export_usd``."""
 from __future__ import annotations
 
 import argparse
@@ -45,13 +45,15 @@ def add_parser(subparsers) -> None:
     p.add_argument("--max-error", type=_non_negative_float, default=None, metavar="METRES",
                    help="largest vertical error allowed, metres")
     p.add_argument("--exaggeration", type=_positive_float, default=1.0, help="vertical exaggeration")
-    p.add_argument("--zoom", type=int, default=None, help="tile set zoom to export (default: maxzoom)")
+    p.add_argument("--zoom", type=int, default=None, help="tile set zoom to export (default: the finest whose mosaic has at most 4M posts)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    from .usd import export_usd
+    # Here, not at import: every ``heightcast`` command builds this parser, and usd-core (pxr)
+    # takes ~0.2 s to import; only export-usd needs it.
+    from .terrain import export_usd
 
     report = export_usd(args.input, args.out, max_vertices=args.max_vertices, max_error=args.max_error,
                         exaggeration=args.exaggeration, zoom=args.zoom)

@@ -17,7 +17,7 @@ a vertex ``displayColor`` (linear RGB) from the colour image, the extent authore
 ``UsdPreviewSurface`` material whose ``diffuseColor`` reads a ``UsdUVTexture`` of the colour
 image (a PNG written with OpenImageIO), bound with ``MaterialBindingAPI``.
 
-Decimation is ``ingest.decimate`` (exact-error RTIN over a rectangle of (2^k + 1)² blocks);
+Decimation is ``usdexport.decimate`` (exact-error RTIN over a rectangle of (2^k + 1)² blocks);
 voids are holes. The reported ``max_error_m`` is in the DEM's metres, before vertical
 exaggeration, over every post the mesh covers, with the mesh taken linear over each triangle in
 grid space. Vertices sit on the DEM's posts at the DEM's height, except clip points on the last
@@ -36,14 +36,23 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import OpenImageIO as oiio
+from pxr import Kind, Sdf, Usd, UsdGeom, UsdShade, UsdUtils, Vt
+
+from ingest import _geo
+from ingest.colour import apply_ramp
+from ingest.errors import IngestError, UnsupportedInputError
+from ingest.grid import Grid
+from ingest.pyramid import finest_zoom_that_fits
+from ingest.reproject import source_to_lonlat
+from ingest.sources import open_grid
+from ingest.tileset import TileSet
+from ingest.units import WEB_MERCATOR_RADIUS_M as WEB_MERCATOR_RADIUS
+from ingest.units import WGS84_A_M as WGS84_A
+from ingest.units import WGS84_F
 
 from . import decimate
-from .errors import IngestError, UnsupportedInputError
-from .grid import Grid
 
-WGS84_A = 6378137.0
-WGS84_F = 1.0 / 298.257223563
-WEB_MERCATOR_RADIUS = 6378137.0
 DEFAULT_MAX_VERTICES = 100_000
 """Vertex budget when neither ``max_vertices`` nor ``max_error`` is given."""
 AUTO_ZOOM_MAX_POSTS = 1 << 22
@@ -126,9 +135,7 @@ class Terrain:
 # Inputs
 
 def _ramp_colour(heights: np.ndarray) -> np.ndarray:
-    """Colour image (uint8 RGBA, alpha 0 on voids) of heights through team tiles' ``terrain`` ramp."""
-    from .colour import apply_ramp
-
+    """Colour image (uint8 RGBA, alpha 0 on voids) of heights through ``ingest.colour``'s ``terrain`` ramp."""
     valid = np.isfinite(heights)
     lo = float(np.nanmin(heights)) if valid.any() else 0.0
     hi = float(np.nanmax(heights)) if valid.any() else 1.0
@@ -141,8 +148,6 @@ def _ramp_colour(heights: np.ndarray) -> np.ndarray:
 
 def _local_cartesian(lat0: float, lon0: float, lat, lon, h):
     """WGS84 geodetic (degrees, metres) -> east, north, up metres at (lat0, lon0, 0)."""
-    from . import _geo
-
     f64 = lambda a: np.ascontiguousarray(np.asarray(a, dtype=np.float64).ravel())  # noqa: E731
     e, n, u = _geo.local_cartesian_forward(lat0, lon0, 0.0, f64(lat), f64(lon), f64(h), WGS84_A, WGS84_F)
     return np.asarray(e), np.asarray(n), np.asarray(u)
@@ -166,8 +171,6 @@ def terrain_from_grid(grid: Grid, exaggeration: float = 1.0) -> Terrain:
             return x - xc, y - yc, np.asarray(z, np.float64) * exaggeration
         origin = None
     else:
-        from .reproject import source_to_lonlat
-
         lon0, lat0 = (float(v) for v in source_to_lonlat(grid.crs, xc, yc))
 
         def to_local(r, c, z):
@@ -179,13 +182,10 @@ def terrain_from_grid(grid: Grid, exaggeration: float = 1.0) -> Terrain:
 
 
 def terrain_from_tileset(tileset, zoom: int | None = None, exaggeration: float = 1.0) -> Terrain:
-    """A Terrain from a tile set's mosaic at ``zoom`` (default its maxzoom): Web Mercator posts."""
+    """A Terrain from a tile set's mosaic at ``zoom`` (default: the finest zoom whose mosaic has at
+    most ``AUTO_ZOOM_MAX_POSTS`` posts): Web Mercator posts."""
     if zoom is None:
-        z = tileset.minzoom
-        for cand in range(tileset.minzoom, tileset.maxzoom + 1):
-            x0, y0, x1, y1 = tileset.tile_range(cand)
-            if (x1 - x0 + 1) * (y1 - y0 + 1) * 256 * 256 <= AUTO_ZOOM_MAX_POSTS:
-                z = cand
+        z = finest_zoom_that_fits(tileset, None, max_texels=AUTO_ZOOM_MAX_POSTS)
     else:
         z = int(zoom)
     heights, colour, (xmin, ymin, xmax, ymax) = tileset.mosaic(z)
@@ -227,13 +227,9 @@ def load_terrain(source, *, zoom: int | None = None, exaggeration: float = 1.0) 
         return terrain_from_tileset(source, zoom, exaggeration)
     path = Path(source)
     if path.is_dir():
-        from .tileset import TileSet
-
         return terrain_from_tileset(TileSet(path), zoom, exaggeration)
     if not path.is_file():
         raise UnsupportedInputError(f"no such file or tile set folder: {path}")
-    from .sources import open_grid
-
     return terrain_from_grid(open_grid(path), exaggeration)
 
 
@@ -252,8 +248,6 @@ def _crop(heights: np.ndarray) -> tuple[slice, slice]:
 
 def write_png(path: Path, rgba: np.ndarray) -> None:
     """Write uint8 (rows, cols, 4) as a PNG with OpenImageIO (row 0 at the top)."""
-    import OpenImageIO as oiio
-
     rgba = np.ascontiguousarray(rgba, dtype=np.uint8)
     out = oiio.ImageOutput.create(str(path))
     if out is None:
@@ -304,8 +298,6 @@ def _vertex_normals(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
 
 def _write_stage(layer_path: Path, texture_name: str, points: np.ndarray, tris: np.ndarray,
                  st: np.ndarray, display: np.ndarray, normals: np.ndarray, metadata: dict) -> None:
-    from pxr import Kind, Sdf, Usd, UsdGeom, UsdShade, Vt
-
     # In memory, then exported: no clash with a layer of that name already open in this process.
     stage = Usd.Stage.CreateInMemory()
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
@@ -367,7 +359,7 @@ def export_usd(input_path_or_tileset, out_path, *, max_vertices: int | None = No
         the deepest zoom with at most ``AUTO_ZOOM_MAX_POSTS`` posts), a file
         ``ingest.sources.open_grid`` reads, or a ``Grid``.
     max_vertices / max_error (metres): the decimation budget and/or bound (see
-        ``ingest.decimate.simplify``); with neither, a budget of ``DEFAULT_MAX_VERTICES``.
+        ``usdexport.decimate.simplify``); with neither, a budget of ``DEFAULT_MAX_VERTICES``.
     exaggeration: vertical factor applied to heights in the stage (errors stay in DEM metres).
     A .usda/.usdc is written with its texture beside it as ``<stem>_colour.png``.
     """
@@ -433,8 +425,6 @@ def export_usd(input_path_or_tileset, out_path, *, max_vertices: int | None = No
     }
     out.parent.mkdir(parents=True, exist_ok=True)
     if suffix == ".usdz":
-        from pxr import Sdf, UsdUtils
-
         with tempfile.TemporaryDirectory(prefix="heightcast-usd-") as tmp:
             layer = Path(tmp) / (out.stem + ".usdc")
             write_png(Path(tmp) / texture_name, colour)

@@ -49,7 +49,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import IngestError
+from ingest.errors import IngestError
 
 # Posts gathered per numpy chunk when measuring triangle errors (bounds the temporaries: ~8 bytes
 # per post for each of a few arrays).
@@ -234,7 +234,7 @@ def _groups(width: int, ax, ay, bx, by, cx, cy):
 def _native():
     """The C++ kernel ``ingest._geo.rtin_errors`` (ingest/_geo/rtin.cpp), or None."""
     try:
-        from . import _geo
+        from ingest import _geo
     except ImportError:  # an unbuilt checkout: numpy does the same, ~25x slower
         return None
     return getattr(_geo, "rtin_errors", None)
