@@ -4,6 +4,7 @@ What the routes share lives in ``server.state.ServerState``; the data folder's l
 """
 from __future__ import annotations
 
+import asyncio
 import logging
 from contextlib import asynccontextmanager
 
@@ -36,6 +37,45 @@ class NoSniffMiddleware:
             await send(message)
 
         await self.app(scope, receive, send_with_header)
+
+
+class HeadAsGet:
+    """``HEAD`` wherever there is a ``GET``: the request is routed as GET and the body dropped, so
+    the status and headers (Content-Length, ETag, Cache-Control) are exactly GET's (pure ASGI).
+
+    A streamed body (job events) is not run to its end: once the head is sent, the application's
+    ``receive`` reports the client gone, which stops the stream.
+    """
+
+    def __init__(self, app):
+        self.app = app
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http" or scope["method"] != "HEAD":
+            return await self.app(scope, receive, send)
+        finished = asyncio.Event()
+
+        async def send_head(message):
+            if finished.is_set():
+                return
+            if message["type"] == "http.response.body":
+                finished.set()
+                message = {"type": "http.response.body", "body": b"", "more_body": False}
+            await send(message)
+
+        async def receive_until_finished():
+            if finished.is_set():
+                return {"type": "http.disconnect"}
+            inner = asyncio.ensure_future(receive())
+            stop = asyncio.ensure_future(finished.wait())
+            done, _ = await asyncio.wait({inner, stop}, return_when=asyncio.FIRST_COMPLETED)
+            if inner in done:
+                stop.cancel()
+                return inner.result()
+            inner.cancel()
+            return {"type": "http.disconnect"}
+
+        await self.app({**scope, "method": "GET"}, receive_until_finished, send_head)
 
 
 def _one_line(value) -> str:
@@ -90,8 +130,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(viewer.router)
     app.add_middleware(NoSniffMiddleware)
     # Reads are open to pages elsewhere (web maps using the tiles); writes are not CORS-enabled.
-    app.add_middleware(CORSMiddleware, allow_origins=["*"], allow_methods=["GET"],
+    app.add_middleware(CORSMiddleware, allow_origins=["*"], allow_methods=["GET", "HEAD"],
                        allow_headers=["Authorization", "If-None-Match"], expose_headers=["ETag"],
                        max_age=600)
-    app.add_middleware(tiles.TileFastPath, state=state)  # outermost: cached tiles skip the rest
+    app.add_middleware(tiles.TileFastPath, state=state)  # cached tiles skip the rest
+    app.add_middleware(HeadAsGet)  # outermost: every layer below sees HEAD as the GET it mirrors
     return app

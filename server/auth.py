@@ -20,6 +20,8 @@ import stat
 import time
 from pathlib import Path
 
+from .settings import SettingsError, check_token
+
 TOKEN_FILE = "token"
 TICKET_TTL_S = 300
 TICKET_PARAM = "ticket"
@@ -32,9 +34,7 @@ def load_or_create_token(data_dir: Path, given: str | None = None) -> tuple[str,
     or created with mode 0600 (O_EXCL, so two starting servers cannot both create one).
     """
     if given:
-        if len(given) < 16:
-            raise ValueError(f"HEIGHTCAST_TOKEN is {len(given)} characters; use at least 16")
-        return given, False
+        return check_token(given, "HEIGHTCAST_TOKEN"), False
     path = Path(data_dir) / TOKEN_FILE
     try:
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
@@ -42,9 +42,15 @@ def load_or_create_token(data_dir: Path, given: str | None = None) -> tuple[str,
         mode = stat.S_IMODE(path.stat().st_mode)
         if mode & 0o077:  # readable by others: tighten it rather than serve with a leaked secret file
             os.chmod(path, 0o600)
-        token = path.read_text().strip()
-        if len(token) < 16:
-            raise ValueError(f"{path}: token is {len(token)} characters; delete the file to make a new one")
+        try:
+            token = path.read_text(encoding="ascii").strip()
+        except (UnicodeDecodeError, OSError) as exc:
+            raise SettingsError(str(path), f"cannot be read as an ASCII token ({exc}); delete it to make a "
+                                           "new one") from None
+        try:
+            check_token(token, str(path))
+        except SettingsError as exc:
+            raise SettingsError(str(path), f"{str(exc).partition(': ')[2]}; delete the file to make a new one") from None
         return token, False
     token = secrets.token_urlsafe(32)
     with os.fdopen(fd, "w") as f:

@@ -185,10 +185,13 @@ class Catalogue:
             (dataset_id, name, folder, json.dumps(metadata), int(sample), now, now))
         return dataset_id
 
-    def publish(self, dataset_id: str, folder: str, metadata: dict) -> None:
-        self._write("UPDATE datasets SET state='ready', folder=?, metadata=?, error=NULL, updated=?"
-                    " WHERE id=? AND state='processing'",
-                    (folder, json.dumps(metadata), time.time(), dataset_id))
+    def publish(self, dataset_id: str, folder: str, metadata: dict) -> bool:
+        """Mark a processing dataset ready in ``folder``; False when it is no longer processing
+        (deleted meanwhile), in which case nothing changed."""
+        cur = self._write("UPDATE datasets SET state='ready', folder=?, metadata=?, error=NULL, updated=?"
+                          " WHERE id=? AND state='processing'",
+                          (folder, json.dumps(metadata), time.time(), dataset_id))
+        return cur.rowcount == 1
 
     def fail_dataset(self, dataset_id: str, error: str) -> None:
         self._write("UPDATE datasets SET state='failed', error=?, updated=? WHERE id=?"
@@ -227,6 +230,12 @@ class Catalogue:
             rows = self._conn().execute("SELECT * FROM jobs ORDER BY created, id")
         else:
             rows = self._conn().execute("SELECT * FROM jobs WHERE state=? ORDER BY created, id", (state,))
+        return [_job(r) for r in rows]
+
+    def active_jobs(self, dataset_id: str) -> list[Job]:
+        """The dataset's jobs that are queued or running (ingest, artifacts, export)."""
+        rows = self._conn().execute("SELECT * FROM jobs WHERE dataset_id=? AND state IN ('queued','running')"
+                                    " ORDER BY created, id", (dataset_id,))
         return [_job(r) for r in rows]
 
     def latest_job(self, dataset_id: str, kind: str) -> Job | None:

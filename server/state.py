@@ -24,7 +24,7 @@ from collections import OrderedDict
 from pathlib import Path
 
 from . import auth
-from .catalogue import Catalogue, Job
+from .catalogue import Catalogue, Job, new_id
 from .probe import Prober
 from .ratelimit import RateLimiter
 from .settings import Settings
@@ -32,6 +32,7 @@ from .worker import Supervisor
 
 log = logging.getLogger("heightcast.server")
 MANAGED = {"uploads", "work", "datasets", "trash"}
+CANCELLED = "cancelled: the dataset was deleted"
 ADOPT_DEPTH = 2  # sample tile sets may sit at data/NAME or data/GROUP/NAME
 
 
@@ -86,6 +87,7 @@ class ServerState:
         for sub in MANAGED:
             (self.data_dir / sub).mkdir(exist_ok=True)
         self.limiter = RateLimiter(settings.write_burst, settings.write_rate)
+        self.auth_failures = RateLimiter(settings.write_burst, settings.write_rate)  # apart from writes
         self.tiles = TileCache(settings.tile_cache_bytes)
         self.folders: dict[str, Path] = {}  # published dataset id -> folder (a cache of the catalogue)
         self.event_streams = 0
@@ -160,7 +162,7 @@ class ServerState:
         src = self.data_dir / result["folder"]
         if ds is None or ds.state != "processing":  # deleted meanwhile: discard
             shutil.rmtree(self.data_dir / "work" / job.id, ignore_errors=True)
-            return "cancelled: the dataset was deleted"
+            return CANCELLED
         missing = [n for n in ("tilejson.json", "metadata.json") if not (src / n).is_file()]
         if missing:
             return f"ingest produced no {', '.join(missing)} in its tile set folder"
@@ -172,19 +174,58 @@ class ServerState:
         meta = _read_json(dest / "metadata.json")
         if result.get("notes"):
             log.warning("dataset %s: %s", job.dataset_id, "; ".join(result["notes"]))
-        self.catalogue.publish(job.dataset_id, f"datasets/{job.dataset_id}", meta)
+        if not self.catalogue.publish(job.dataset_id, f"datasets/{job.dataset_id}", meta):
+            shutil.rmtree(dest, ignore_errors=True)  # deleted between the check and the rename
+            return CANCELLED
         return None
 
     def _place_artifacts(self, job: Job, result: dict) -> str | None:
+        """Move a thumbnail or export into its dataset's folder; CANCELLED if the dataset went."""
         ds = self.catalogue.dataset(job.dataset_id)
-        if ds is None or ds.state != "ready" or not ds.folder:
-            return None
         work = self.data_dir / "work" / job.id
-        for name in ("thumbnail.png", "export.usdz"):
-            if (work / name).is_file():
-                os.replace(work / name, self.data_dir / ds.folder / name)
-        shutil.rmtree(work, ignore_errors=True)
+        try:
+            if ds is None or ds.state != "ready" or not ds.folder:
+                return CANCELLED
+            for name in ("thumbnail.png", "export.usdz"):
+                if (work / name).is_file():
+                    os.replace(work / name, self.data_dir / ds.folder / name)
+        except OSError:  # the folder was moved to trash meanwhile
+            return CANCELLED
+        finally:
+            shutil.rmtree(work, ignore_errors=True)
         return None
+
+    # -- deletion (request handler) ----------------------------------------------------------------
+    def delete_dataset(self, dataset_id: str, wait_s: float = 15.0) -> bool:
+        """Delete a dataset and everything the server keeps for it, whatever its state; False if none.
+
+        Unpublished at once; its queued jobs are failed and its running ones (ingest, thumbnail,
+        USDZ export) killed, waiting up to ``wait_s`` for the supervisor; then their uploads and work
+        folders and the published folder are removed (sample folders are only unlisted: they belong
+        to ``write_samples``). Blocking: call it in a thread.
+        """
+        before = self.catalogue.mark_deleted(dataset_id)
+        if before is None:
+            return False
+        self.forget(dataset_id)
+        cancelled = []
+        for job in self.catalogue.active_jobs(dataset_id):
+            self.catalogue.finish_job(job.id, error=CANCELLED)
+            cancelled.append((job, self.supervisor.cancel(job.id)))
+        for job, done in cancelled:
+            if not done.wait(wait_s):
+                log.warning("job %s: its worker was not stopped within %g s of the delete", job.id, wait_s)
+            if job.input:
+                (self.data_dir / job.input).unlink(missing_ok=True)
+            shutil.rmtree(self.data_dir / "work" / job.id, ignore_errors=True)
+        self.forget(dataset_id)  # a read that raced the delete may have cached the folder again
+        if before.folder and not before.sample:
+            folder = self.data_dir / before.folder
+            if folder.exists():
+                trash = self.data_dir / "trash" / f"{dataset_id}-{new_id()}"
+                os.replace(folder, trash)  # unpublished at once; then removed
+                shutil.rmtree(trash, ignore_errors=True)
+        return True
 
     def on_terminal(self, job: Job) -> None:
         if job.input:  # the upload has served its purpose (done) or cannot (failed)

@@ -28,6 +28,7 @@ EXTENSION_KINDS = {
 }
 MAX_MULTIPART_PARTS = 8
 MAX_TEXT_FIELD = 1024
+MAX_BOUNDARY = 70
 
 
 class UploadError(Exception):
@@ -201,12 +202,15 @@ async def _multipart(body: AsyncIterator[bytes], sink: _Sink, boundary: bytes) -
         if not state["is_file"] and state["name"]:
             fields[state["name"]] = state["text"].decode("utf-8", "replace")
 
-    parser = MultipartParser(boundary, {
-        "on_part_begin": on_part_begin, "on_header_field": on_header_field,
-        "on_header_value": on_header_value, "on_header_end": on_header_end,
-        "on_headers_finished": on_headers_finished, "on_part_data": on_part_data,
-        "on_part_end": on_part_end,
-    })
+    try:
+        parser = MultipartParser(boundary, {
+            "on_part_begin": on_part_begin, "on_header_field": on_header_field,
+            "on_header_value": on_header_value, "on_header_end": on_header_end,
+            "on_headers_finished": on_headers_finished, "on_part_data": on_part_data,
+            "on_part_end": on_part_end,
+        })
+    except Exception as exc:
+        raise UploadError(400, f"malformed multipart boundary: {exc}") from None
     try:
         async for chunk in body:
             parser.write(chunk)
@@ -247,6 +251,8 @@ async def receive(body: AsyncIterator[bytes], *, content_type: str | None, conte
             boundary = opts.get(b"boundary")
             if not boundary:
                 raise UploadError(400, "multipart/form-data without a boundary")
+            if len(boundary) > MAX_BOUNDARY:  # RFC 2046: 1 to 70 characters
+                raise UploadError(400, f"multipart boundary of {len(boundary)} characters: at most {MAX_BOUNDARY}")
             fields = await _multipart(body, sink, boundary)
         else:  # any other type is taken as the raw file: sniffing, not the label, decides
             fields = await _raw(body, sink)

@@ -57,6 +57,22 @@ def _one_line(exc: BaseException) -> str:
     return text or type(exc).__name__
 
 
+def public_message(text: str, root: Path, job: dict) -> str:
+    """A job's message as its readers may see it: the server's own paths replaced by names.
+
+    The upload becomes its client file name (``'quad.dem'``, or ``the upload``), anything else under
+    the data folder its path relative to it, and the data folder itself ``<data>``.
+    """
+    name = job.get("source_name")
+    shown = repr(name) if name else "the upload"
+    if job.get("input"):
+        for form in {str(root / job["input"]), str((root / job["input"]).resolve())}:
+            text = text.replace(form, shown)
+    for form in sorted({str(root.resolve()), str(root), str(root.absolute())}, key=len, reverse=True):
+        text = text.replace(form + "/", "").replace(form, "<data>")
+    return text
+
+
 def worker_main(conn, data_dir: str, test_delay_s: float) -> None:
     """The worker loop: receive a job dict, run its body, send ("progress"|"done"|"failed", ...)."""
     _die_with_parent()
@@ -94,12 +110,13 @@ def worker_main(conn, data_dir: str, test_delay_s: float) -> None:
             result = body(root, job, progress, test_delay_s=test_delay_s)
             conn.send(("done", job["id"], result))
         except IngestError as exc:
-            conn.send(("failed", job["id"], _one_line(exc)))
+            conn.send(("failed", job["id"], public_message(_one_line(exc), root, job)))
         except MemoryError:
             conn.send(("failed", job["id"], "ran out of memory"))
         except Exception as exc:
             log.error("job %s crashed:\n%s", job["id"], traceback.format_exc())
-            conn.send(("failed", job["id"], f"internal error: {type(exc).__name__}: {_one_line(exc)}"))
+            text = f"internal error: {type(exc).__name__}: {_one_line(exc)}"
+            conn.send(("failed", job["id"], public_message(text, root, job)))
 
 
 # -- the supervisor (server process) --------------------------------------------------------------
@@ -148,7 +165,7 @@ class Supervisor:
         self._slots = [_Slot(i) for i in range(workers)]
         self._wake_r, self._wake_w = self._ctx.Pipe(duplex=False)
         self._wake_lock = threading.Lock()
-        self._cancel: set[str] = set()
+        self._cancel: dict[str, list[threading.Event]] = {}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.version = 0  # bumped on every job state change
@@ -165,11 +182,15 @@ class Supervisor:
             except OSError:
                 pass
 
-    def cancel(self, job_id: str) -> None:
-        """Stop a running job (its worker is killed and replaced); a queued one is failed by the caller."""
+    def cancel(self, job_id: str) -> threading.Event:
+        """Stop a running job (its worker is killed and replaced; its work folder and input removed);
+        a queued one is failed by the caller first. The event is set once the supervisor has done so,
+        or has found the job running nowhere."""
+        done = threading.Event()
         with self._wake_lock:
-            self._cancel.add(job_id)
+            self._cancel.setdefault(job_id, []).append(done)
         self.wake()
+        return done
 
     def worker_pids(self) -> dict[int, str | None]:
         """Worker pid -> the job id it is running (None when idle)."""
@@ -291,6 +312,7 @@ class Supervisor:
                         ds = self.catalogue.dataset(job.dataset_id)
                         payload["name"] = ds.name if ds else None
                         payload["folder"] = ds.folder if ds else None
+                        payload["source_name"] = ds.source_name if ds else None
                     slot.job, slot.started = job, time.monotonic()
                     self.catalogue.set_worker(job.id, slot.proc.pid)
                     self._changed()
@@ -307,7 +329,7 @@ class Supervisor:
                 while self._wake_r.poll():
                     self._wake_r.recv_bytes()
             with self._wake_lock:
-                cancel, self._cancel = self._cancel, set()
+                cancel, self._cancel = self._cancel, {}
             now = time.monotonic()
             check_rss = now - last_rss > 0.25
             if check_rss:
@@ -345,3 +367,6 @@ class Supervisor:
                         self._fail_and_replace(
                             slot, f"worker used {rss} bytes of memory, more than the limit of "
                                   f"{self.max_rss_bytes} bytes")
+            for events in cancel.values():  # cancelled jobs are now killed, or were running nowhere
+                for done in events:
+                    done.set()

@@ -4,7 +4,6 @@ from __future__ import annotations
 import asyncio
 import math
 import os
-import shutil
 import unicodedata
 
 from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response
@@ -51,20 +50,70 @@ def _clean_name(value: str | None) -> str | None:
     return text[:200] or None
 
 
+MIN_SIDE = {"degree": 1e-8, "metre": 1e-6}  # the smallest extent side, in the extent's units
+MAX_PROJECTED = 1e8  # metres from a projected or local frame's origin (the Earth is 2e7 round)
+WEB_MERCATOR_HALF = 20037508.342789244
+
+
+def check_extent(extent: str, extent_crs: int | None) -> list[float]:
+    """``west,south,east,north`` of an image upload, checked against its frame: 422 naming the value.
+
+    Geographic (degrees): longitudes in [-180, 180], latitudes in [-90, 90]. Web Mercator: within
+    the square of half side 20037508.34 m. Other projected or local frames (metres or feet): within
+    1e8 units of the origin. Each side at least 1e-8 degree or 1e-6 unit: smaller extents are
+    numerically empty, not terrain.
+    """
+    from ingest.crs import from_epsg
+    from ingest.errors import IngestError
+
+    shown = repr(extent[:80])
+    try:
+        values = [float(v) for v in extent.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 4 or not all(math.isfinite(v) for v in values):
+        raise HTTPException(422, f"extent {shown} must be four finite numbers: west,south,east,north")
+    west, south, east, north = values
+    if not (east > west and north > south):
+        raise HTTPException(422, f"extent {shown} must have east > west and north > south")
+    system = "local"
+    if extent_crs is not None:
+        try:
+            system = from_epsg(extent_crs).system
+        except IngestError as exc:
+            raise HTTPException(422, f"extent_crs {extent_crs}: {exc}") from None
+    if system == "geographic":
+        if not (-180 <= west and east <= 180):
+            raise HTTPException(422, f"extent {shown}: longitudes must be within -180..180 degrees "
+                                     f"(EPSG:{extent_crs} is geographic)")
+        if not (-90 <= south and north <= 90):
+            raise HTTPException(422, f"extent {shown}: latitudes must be within -90..90 degrees "
+                                     f"(EPSG:{extent_crs} is geographic)")
+    else:
+        bound = WEB_MERCATOR_HALF if system == "webmercator" else MAX_PROJECTED
+        if max(abs(v) for v in values) > bound:
+            raise HTTPException(422, f"extent {shown} reaches beyond {bound:g} units from the origin of "
+                                     f"{'EPSG:%d' % extent_crs if extent_crs else 'the local frame'}")
+    unit = "degree" if system == "geographic" else "metre"
+    side = min(east - west, north - south)
+    if side < MIN_SIDE[unit] or side < 1e-12 * max(abs(v) for v in values):
+        raise HTTPException(422, f"extent {shown} is {side:g} {unit}s across: at least {MIN_SIDE[unit]:g} needed")
+    return values
+
+
 def _read_options(extent: str | None, extent_crs: int | None, height_scale: float | None) -> dict:
     """The reading options of a heightmap image upload, checked (422 naming the bad value)."""
     out: dict = {}
     if extent is not None:
-        try:
-            values = [float(v) for v in extent.split(",")]
-        except ValueError:
-            values = []
-        if len(values) != 4 or not all(math.isfinite(v) for v in values):
-            raise HTTPException(422, f"extent {extent[:80]!r} must be four finite numbers: west,south,east,north")
-        if not (values[2] > values[0] and values[3] > values[1]):
-            raise HTTPException(422, f"extent {extent[:80]!r} must have east > west and north > south")
-        out["extent"] = values
+        out["extent"] = check_extent(extent, extent_crs)
     if extent_crs is not None:
+        if extent is None:
+            from ingest.crs import from_epsg
+            from ingest.errors import IngestError
+            try:
+                from_epsg(extent_crs)
+            except IngestError as exc:
+                raise HTTPException(422, f"extent_crs {extent_crs}: {exc}") from None
         out["crs"] = extent_crs
     if height_scale is not None:
         if not math.isfinite(height_scale):
@@ -92,22 +141,11 @@ def get_dataset(dataset_id: str, state=Depends(require_read)):
                responses={401: {"description": "no token"}, 404: {"description": "no such dataset"},
                           429: {"description": "too many writes"}})
 async def delete_dataset(dataset_id: str, state=Depends(require_write)):
+    """Everything the dataset owns is gone when this answers: its queued or running jobs stopped,
+    its upload, work folders and published folder removed."""
     check_id(dataset_id, "dataset")
-    before = state.catalogue.mark_deleted(dataset_id)
-    if before is None:
+    if not await asyncio.to_thread(state.delete_dataset, dataset_id):
         raise HTTPException(404, f"no dataset {dataset_id}")
-    state.forget(dataset_id)
-    if before.job_id:
-        job = state.catalogue.job(before.job_id)
-        if job and job.state in ("queued", "running"):
-            state.catalogue.finish_job(job.id, error="cancelled: the dataset was deleted")
-            state.supervisor.cancel(job.id)
-    if before.folder and not before.sample:  # sample folders belong to write_samples; just unlisted
-        folder = state.data_dir / before.folder
-        if folder.exists():
-            trash = state.data_dir / "trash" / f"{dataset_id}-{new_id()}"
-            os.replace(folder, trash)  # unpublished at once; the removal can take its time
-            await asyncio.to_thread(shutil.rmtree, trash, True)
     return Response(status_code=204)
 
 

@@ -18,16 +18,27 @@ def client_of(request: Request) -> str:
     return request.client.host if request.client else "unknown"
 
 
-def require_write(request: Request) -> ServerState:
-    """Writes: rate-limited per client (429), then the bearer token (401)."""
-    state = hc(request)
-    allowed, wait = state.limiter.allow(client_of(request))
+def limited(limiter, client: str, what: str) -> None:
+    allowed, wait = limiter.allow(client)
     if not allowed:
-        raise HTTPException(429, f"too many write requests from {client_of(request)}; retry in {wait:.1f} s",
+        raise HTTPException(429, f"too many {what} from {client}; retry in {wait:.1f} s",
                             headers={"Retry-After": str(max(1, round(wait)))})
+
+
+def require_write(request: Request) -> ServerState:
+    """Writes: the bearer token (401), then the write rate limit per client (429).
+
+    A request without the right token draws on a separate per-client bucket of failures (429 when it
+    is empty), never on the write allowance: a bad client behind the owner's address (a shared proxy,
+    NAT) cannot use the owner's writes up.
+    """
+    state = hc(request)
+    client = client_of(request)
     if not bearer_ok(request.headers.get("authorization"), state.token):
+        limited(state.auth_failures, client, "requests without the token")
         raise HTTPException(401, "this request needs the write token: Authorization: Bearer <token>",
                             headers=UNAUTHORIZED)
+    limited(state.limiter, client, "write requests")
     return state
 
 

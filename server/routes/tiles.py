@@ -4,11 +4,19 @@
 Published folders never change (a new upload is a new dataset id), so responses carry an ETag of
 their bytes and ``Cache-Control: immutable``; ``If-None-Match`` gets 304. Tile bytes are kept in an
 LRU cache so a hot tile costs no file system call.
+
+Every one of these responses is the same for every origin (``Access-Control-Allow-Origin: *``, sent
+whether or not the request has an ``Origin``) and says ``Vary: Origin``, so a shared cache never keeps
+a copy without CORS for a web map to get. The TileJSON's tile URLs are absolute (TileJSON 3.0.0 asks
+for it; MapLibre needs it): made on ``--public-url`` when set (then immutable like the tiles), else on
+the request's ``Host`` — and then the body is sent ``no-cache`` with ``Vary: Host``, never immutable,
+so a forged ``Host`` can poison no cache for longer than one request.
 """
 from __future__ import annotations
 
 import hashlib
 import json
+import re
 from pathlib import Path
 
 from fastapi import APIRouter, HTTPException, Request, Response
@@ -16,12 +24,15 @@ from fastapi.responses import FileResponse, JSONResponse
 
 from ..auth import TICKET_PARAM, bearer_ok, ticket_in_query, ticket_ok
 from ..catalogue import is_id
-from .deps import PRIVATE, UNAUTHORIZED, read_allowed
+from .deps import PRIVATE, UNAUTHORIZED, limited, client_of, read_allowed
 
 router = APIRouter(prefix="/api/datasets", tags=["tiles"])
 MAX_ZOOM = 30
 PNG = {"content": {"image/png": {}}}
 NOT_FOUND = {"description": "no such dataset or tile (outside the pyramid)"}
+CORS_HEADERS = {"Access-Control-Allow-Origin": "*", "Access-Control-Expose-Headers": "ETag", "Vary": "Origin"}
+HOST = re.compile(r"(?:[A-Za-z0-9](?:[A-Za-z0-9-]{0,61}[A-Za-z0-9])?\.?)+(?::[0-9]{1,5})?"
+                  r"|\[[0-9A-Fa-f:.]{2,45}\](?::[0-9]{1,5})?")
 
 
 def _etag(data: bytes) -> str:
@@ -54,8 +65,9 @@ def _folder(request: Request, dataset_id: str):
     return state, folder
 
 
-def _bytes_response(request: Request, state, data: bytes, etag: str, media_type: str) -> Response:
-    headers = {"ETag": etag, "Cache-Control": _cache_control(state)}
+def _bytes_response(request: Request, state, data: bytes, etag: str, media_type: str, *,
+                    cache_control: str | None = None, vary: str = "Origin") -> Response:
+    headers = {**CORS_HEADERS, "ETag": etag, "Cache-Control": cache_control or _cache_control(state), "Vary": vary}
     if _matches(request.headers.get("if-none-match"), etag):
         return Response(status_code=304, headers=headers)
     return Response(content=data, media_type=media_type, headers=headers)
@@ -124,13 +136,24 @@ async def tilejson(request: Request, dataset_id: str):
     state, folder = _folder(request, dataset_id)
     try:
         tj = json.loads((folder / "tilejson.json").read_text())
-    except (OSError, ValueError) as exc:
-        raise HTTPException(404, f"dataset {dataset_id} has no readable tilejson.json: {exc}") from None
+    except (OSError, ValueError) as exc:  # the message names the error, never the server's path
+        raise HTTPException(404, f"dataset {dataset_id} has no readable tilejson.json "
+                                 f"({type(exc).__name__})") from None
     ticket = request.query_params.get(TICKET_PARAM)
     if not (state.settings.private and ticket and ticket_ok(ticket, state.token)):
         ticket = None  # public servers need none; an invalid one never reaches the templates
-    body = json.dumps(rewrite_tilejson(tj, str(request.base_url), dataset_id, ticket)).encode()
-    return _bytes_response(request, state, body, _etag(body), "application/json")
+    scope = "private" if state.settings.private else "public"
+    if state.settings.public_url:
+        base, cache, vary = state.settings.public_url, _cache_control(state), "Origin"
+    else:
+        host = request.headers.get("host", "")
+        if not HOST.fullmatch(host):
+            raise HTTPException(400, f"Host header {host[:80]!r} is not a host name (and port)")
+        base, cache, vary = str(request.base_url), f"{scope}, no-cache", "Origin, Host"
+    if ticket:  # a ticket in the body: never stored by a shared cache, and it expires
+        cache = "private, no-store"
+    body = json.dumps(rewrite_tilejson(tj, base, dataset_id, ticket)).encode()
+    return _bytes_response(request, state, body, _etag(body), "application/json", cache_control=cache, vary=vary)
 
 
 def _file(request: Request, dataset_id: str, name: str, media_type: str, what: str) -> Response:
@@ -140,7 +163,7 @@ def _file(request: Request, dataset_id: str, name: str, media_type: str, what: s
         raise HTTPException(404, f"dataset {dataset_id} has no {what} (yet)")
     st = path.stat()
     etag = f'"{st.st_size:x}-{st.st_mtime_ns:x}"'
-    headers = {"ETag": etag, "Cache-Control": _cache_control(state).replace(", immutable", "")}
+    headers = {**CORS_HEADERS, "ETag": etag, "Cache-Control": _cache_control(state).replace(", immutable", "")}
     if _matches(request.headers.get("if-none-match"), etag):
         return Response(status_code=304, headers=headers)
     return FileResponse(path, media_type=media_type, headers=headers,
@@ -157,18 +180,27 @@ async def thumbnail(request: Request, dataset_id: str):
             response_class=Response,
             responses={200: {"content": {"model/vnd.usdz+zip": {}}},
                        202: {"description": "the export is being made: its job URL; retry later"},
-                       404: NOT_FOUND,
+                       401: {"description": "not made yet, and making it needs the token"},
+                       404: NOT_FOUND, 429: {"description": "too many writes"},
                        422: {"description": "the export failed: the terrain cannot be made a mesh (message says why)"}})
 async def export_usdz(request: Request, dataset_id: str):
-    """Served when made; the first request queues the export job (one per dataset) and gets 202."""
+    """Served to any reader when made; the first request, which queues the export job (one per
+    dataset), needs the token and gets 202 with the job's URL; later ones get the same job until it ends."""
     state, folder = _folder(request, dataset_id)
     if (folder / "export.usdz").is_file():
         return _file(request, dataset_id, "export.usdz", "model/vnd.usdz+zip", "USDZ export")
     job = state.catalogue.latest_job(dataset_id, "export")
-    if job is not None and job.state == "failed":
+    if job is not None and job.state == "failed" and not (job.error or "").startswith("cancelled"):
         # the dataset exists but its terrain cannot be a mesh (e.g. one profile wide): the data's fault
         raise HTTPException(422, f"the USDZ export of dataset {dataset_id} failed: {job.error}")
-    if job is None or job.state == "done":  # done but no file: the folder was replaced; make it again
+    if job is None or job.state in ("done", "failed"):  # done but no file: the folder was replaced
+        # Queueing costs worker time (seconds to minutes on a large set): a write, for the token holder.
+        if not bearer_ok(request.headers.get("authorization"), state.token):
+            limited(state.auth_failures, client_of(request), "requests without the token")
+            raise HTTPException(401, f"the USDZ export of dataset {dataset_id} is not made yet; making it "
+                                     "needs the token: Authorization: Bearer <token> (once made, anyone "
+                                     "who can read the dataset can download it)", headers=UNAUTHORIZED)
+        limited(state.limiter, client_of(request), "write requests")
         job_id = state.catalogue.add_job("export", dataset_id=dataset_id)
         state.supervisor.wake()
     else:
@@ -178,10 +210,13 @@ async def export_usdz(request: Request, dataset_id: str):
                         headers={"Retry-After": "5", "Location": f"/api/jobs/{job_id}", "Cache-Control": "no-store"})
 
 
+FAST_CORS = [(k.lower().encode(), v.encode()) for k, v in CORS_HEADERS.items()]
+
+
 class TileFastPath:
     """ASGI middleware answering cached tile GETs before routing (the hot path of a map client).
 
-    Only a cache hit of ``GET /api/datasets/{id}/{height|color}/{z}/{x}/{y}.png`` is answered here,
+    Only a cache hit of ``GET|HEAD /api/datasets/{id}/{height|color}/{z}/{x}/{y}.png`` is answered here,
     with exactly the headers the routed handler gives (ETag, Cache-Control, CORS, nosniff, 304);
     everything else — misses, auth failures, other paths — goes on to the application unchanged.
     """
@@ -191,7 +226,7 @@ class TileFastPath:
         self.state = state
 
     async def __call__(self, scope, receive, send):
-        if scope["type"] != "http" or scope["method"] != "GET":
+        if scope["type"] != "http" or scope["method"] not in ("GET", "HEAD"):
             return await self.app(scope, receive, send)
         path: str = scope["path"]
         parts = path.split("/")  # "", "api", "datasets", id, layer, z, x, "y.png"
@@ -213,10 +248,7 @@ class TileFastPath:
                 return await self.app(scope, receive, send)
         data, etag = hit
         out = [(b"etag", etag.encode()), (b"cache-control", _cache_control(self.state).encode()),
-               (b"x-content-type-options", b"nosniff")]
-        if b"origin" in headers:
-            out.append((b"access-control-allow-origin", b"*"))
-            out.append((b"access-control-expose-headers", b"ETag"))
+               (b"x-content-type-options", b"nosniff"), *FAST_CORS]
         inm = headers.get(b"if-none-match")
         if inm is not None and _matches(inm.decode("latin-1"), etag):
             await send({"type": "http.response.start", "status": 304, "headers": out})
@@ -224,4 +256,4 @@ class TileFastPath:
             return
         out += [(b"content-type", b"image/png"), (b"content-length", str(len(data)).encode())]
         await send({"type": "http.response.start", "status": 200, "headers": out})
-        await send({"type": "http.response.body", "body": data})
+        await send({"type": "http.response.body", "body": b"" if scope["method"] == "HEAD" else data})

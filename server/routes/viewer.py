@@ -9,6 +9,7 @@ from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import FileResponse, HTMLResponse
 
 router = APIRouter(include_in_schema=False)
+NAME_MAX = 255  # bytes in one path segment (Linux NAME_MAX)
 
 # Scripts and workers only from this origin (Vite emits files, no inline script); tiles and API
 # from this origin; inline styles allowed because lil-gui injects its stylesheet at run time.
@@ -38,10 +39,16 @@ def _serve(request: Request, rel: str):
     if not index.is_file():
         return HTMLResponse(NOT_BUILT.format(dist=dist), status_code=503,
                             headers={"Content-Security-Policy": CSP, "Retry-After": "60"})
-    path = (dist / rel).resolve() if rel else index
-    if path.is_dir():
-        path = path / "index.html"
-    if not path.is_relative_to(dist) or not path.is_file():
+    if "\x00" in rel or any(len(part.encode()) > NAME_MAX for part in rel.split("/")):
+        raise HTTPException(404, f"no file {rel[:100]!r} in the viewer: not a file name this server has")
+    try:
+        path = (dist / rel).resolve() if rel else index
+        if path.is_dir():
+            path = path / "index.html"
+        found = path.is_relative_to(dist) and path.is_file()
+    except (OSError, ValueError):  # a name the file system refuses (too long a path, ...)
+        found = False
+    if not found:
         raise HTTPException(404, f"no file {rel[:100]!r} in the viewer")
     media = mimetypes.guess_type(path.name)[0] or "application/octet-stream"
     return FileResponse(path, media_type=media, headers=_headers(path))

@@ -125,7 +125,9 @@ def test_every_read_is_open_to_other_origins_and_304s_keep_cors(client, handmade
         r = client.get(url, headers=origin)
         assert r.status_code == 200 and r.headers["access-control-allow-origin"] == "*", url
     tj = client.get(f"{base}/tilejson.json")
-    assert tj.headers["etag"] and "immutable" in tj.headers["cache-control"]
+    # no --public-url: its tile URLs come from Host, so it is revalidated (ETag), never immutable
+    assert tj.headers["etag"] and tj.headers["cache-control"] == "public, no-cache"
+    assert {"Origin", "Host"} <= {v.strip() for v in tj.headers["vary"].split(",")}
     tile = f"{base}/color/1/0/0.png"  # cached by now: the fast path answers
     etag = client.get(tile).headers["etag"]
     for url, tag in ((tile, etag), (f"{base}/tilejson.json", tj.headers["etag"])):

@@ -233,5 +233,5 @@ def test_default_workers_are_cores_minus_one_at_least_one(monkeypatch):
     assert settings.default_workers() == 1
     monkeypatch.delenv("HEIGHTCAST_WORKERS", raising=False)
     assert settings.Settings.from_env().workers == 1
-    with pytest.raises(ValueError, match="workers=0"):
+    with pytest.raises(settings.SettingsError, match="--workers: 0 must be at least 1"):
         settings.Settings.from_env(workers=0)
