@@ -11,7 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import CameraError
+
+class CameraError(ValueError):
+    """A camera description that cannot be used; the message names the field and value."""
 
 
 @dataclass(frozen=True)
