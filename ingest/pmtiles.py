@@ -544,6 +544,9 @@ class Writer:
                                                  np.array(lens, np.uint64), np.array(offs, np.uint64)))
             if len(root) <= self.root_max_bytes:
                 return root, b"".join(leaves)
+            if len(heads) == 1:
+                raise PMTilesError(f"{self.path}: a root directory of one leaf takes {len(root)} bytes, "
+                                   f"over the budget of {self.root_max_bytes}")
             leaf_size *= 2
 
 
@@ -570,7 +573,7 @@ class Reader:
             raise PMTilesError(f"cannot open {self.path}: {exc.strerror}") from None
         try:
             self.size = os.fstat(self._fd).st_size
-            self.header = Header.unpack(self._read(0, HEADER_BYTES), str(self.path))
+            self.header = Header.unpack(os.pread(self._fd, HEADER_BYTES, 0), str(self.path))
             h = self.header
             for name, off, length in (("root directory", h.root_offset, h.root_length),
                                       ("metadata", h.metadata_offset, h.metadata_length),
