@@ -14,12 +14,15 @@ Steps (each reported through ``progress(fraction, "step: detail")``):
    ``concurrent.futures`` executor (``ingest.executor``: local processes, threads, dask). At most
    ``2 x workers`` tasks are in flight, which bounds memory to the source grids plus a fixed tile
    budget. The message during this step is ``"tiles: DONE/TOTAL"`` (counts of tiles written).
-4. ``pyramid``: zooms below the blocks' lowest level, from the level below, in the caller.
-5. ``write``: tilejson.json and metadata.json; the staging folder is renamed into place.
+4. ``pyramid``: zooms below the blocks' lowest level, from the level below, in the caller
+   (``ingest.pyramid.lower_zooms``).
+5. ``write``: tilejson.json and metadata.json (``ingest.tileset``); the staging folder is renamed
+   into place.
+
+A ``--color`` image is read by ``ingest.colour_image``.
 """
 from __future__ import annotations
 
-import datetime as _dt
 import math
 import time
 from concurrent.futures import FIRST_COMPLETED, wait
@@ -31,12 +34,16 @@ import numpy as np
 
 from . import colour as _colour
 from . import pyramid as _pyr
+from .colour_image import colour_grids
 from .errors import IngestError
 from .executor import max_in_flight, open_executor
 from .grid import Grid
+from .reproject import grid_bounds_lonlat, lonlat_to_source, warp_tile
+from .sources import open_grid
 from .tiles import (TILE_SIZE, encode_terrarium, mercator_to_lonlat, tile_bounds,
                     tile_range, tile_resolution)
-from .tileset import COLOR_DIR, HEIGHT_DIR, make_tilejson, staging, write_json, write_tile
+from .tileset import (COLOR_DIR, HEIGHT_DIR, make_metadata, make_tilejson, source_name, staging,
+                      write_json, write_tile)
 
 Progress = Callable[[float, str], None]
 BLOCK_LEVELS = 2  # a task covers up to 4 x 4 max-zoom tiles and writes 4 x 4 + 2 x 2 + 1 tiles
@@ -86,8 +93,6 @@ class BlockResult:
 def _warp(grids: list[Grid], z: int, x: int, y: int) -> np.ndarray:
     if not grids:
         return np.full((TILE_SIZE, TILE_SIZE), np.nan, np.float32)
-    from .reproject import warp_tile  # team geo
-
     return warp_tile(grids, z, x, y, approx=True)
 
 
@@ -187,8 +192,6 @@ def _ortho_rgba(chans: list[np.ndarray], heights: np.ndarray) -> np.ndarray:
 def _window(grid: Grid, merc: tuple[float, float, float, float]) -> Grid | None:
     """The part of ``grid`` (plus a margin) whose posts a block with mercator bounds needs, or
     None when the block misses the grid."""
-    from .reproject import lonlat_to_source  # team geo
-
     xmin, ymin, xmax, ymax = merc
     t = np.linspace(0.0, 1.0, 17)
     ex = np.concatenate([xmin + t * (xmax - xmin), np.full(17, xmax), xmax - t * (xmax - xmin), np.full(17, xmin)])
@@ -236,8 +239,6 @@ def _open_inputs(inputs: Sequence[Path | str | Grid], extent, height_scale, crs=
         p = Path(item)
         if not p.is_file():
             raise IngestError(f"input file not found: {p}")
-        from .sources import open_grid  # team reader
-
         kwargs: dict[str, Any] = {}
         if extent is not None:
             kwargs["extent"] = extent
@@ -247,61 +248,6 @@ def _open_inputs(inputs: Sequence[Path | str | Grid], extent, height_scale, crs=
             kwargs["crs"] = crs
         grids.append(open_grid(p, **kwargs))
     return grids
-
-
-def _colour_grids(path: Path | str, grid: Grid) -> list[Grid]:
-    """A colour image -> one Grid per channel (0..255 float, NaN where its alpha is 0),
-    pixel-is-area.
-
-    Georeference: a GeoTIFF's own (team reader's ``ingest.geotiff.read`` of its first band gives
-    the geotransform and CRS); any other image is taken to cover exactly ``grid``'s extent, in
-    ``grid``'s CRS.
-    """
-    import OpenImageIO as oiio
-
-    p = Path(path)
-    if not p.is_file():
-        raise _colour.ColourError(f"colour image not found: {p}")
-    inp = oiio.ImageInput.open(str(p))
-    if inp is None:
-        raise _colour.ColourError(f"cannot read colour image {p}: {oiio.geterror()}")
-    try:
-        spec = inp.spec()
-        pix = inp.read_image("float")
-    finally:
-        inp.close()
-    if pix is None or pix.ndim != 3:
-        raise _colour.ColourError(f"cannot read colour image {p}")
-    pix = pix.astype(np.float32) * 255.0
-    nch = spec.nchannels
-    if nch not in (1, 2, 3, 4):
-        raise _colour.ColourError(f"colour image {p} has {nch} channels; need 1 (grey), 3 or 4")
-    alpha = pix[..., -1] if nch in (2, 4) else None
-    colour_ch = [pix[..., c] for c in range(1 if nch <= 2 else 3)]
-    if alpha is not None:
-        colour_ch = [np.where(alpha > 0, c, np.nan).astype(np.float32) for c in colour_ch]
-    from .sources import sniff  # team reader
-
-    with open(p, "rb") as fh:
-        kind = sniff(fh.read(4096))
-    h, w = pix.shape[:2]
-    if kind == "geotiff":
-        from .geotiff import read as read_geotiff
-
-        ref = read_geotiff(p)
-        if ref.shape != (h, w):
-            raise _colour.ColourError(f"colour GeoTIFF {p}: band 1 is {ref.shape}, pixels {(h, w)}")
-        cgt, crs, own = ref.geotransform, ref.crs, True
-    else:
-        gt = grid.geotransform
-        rows, cols = grid.shape
-        cgt, crs, own = (gt[0], gt[1] * cols / w, 0.0, gt[3], 0.0, gt[5] * rows / h), grid.crs, False
-    return [Grid(np.ascontiguousarray(c), cgt, crs, False, str(p), {"georeferenced": own}) for c in colour_ch]
-
-
-def _crs_dict(grid: Grid) -> dict:
-    c = grid.crs
-    return {"system": c.system, "zone": c.zone, "datum": c.datum, "units": c.units, "epsg": c.epsg}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -331,12 +277,10 @@ def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: st
 
     report(0.0, f"read: {len(inputs)} input(s)")
     grids = _open_inputs(inputs, extent, height_scale, crs)
-    colour_grids = _colour_grids(color, grids[0]) if color is not None else []
-    if color is not None and len(grids) > 1 and not colour_grids[0].header["georeferenced"]:
+    colours = colour_grids(color, grids[0]) if color is not None else []
+    if color is not None and len(grids) > 1 and not colours[0].header["georeferenced"]:
         raise IngestError(f"--color with {len(grids)} elevation inputs needs a GeoTIFF image (its own "
                           f"georeference); {color} would take the first input's extent")
-
-    from .reproject import grid_bounds_lonlat  # team geo
 
     report(0.02, "plan: bounds and zooms")
     bounds = _union([tuple(grid_bounds_lonlat(g)) for g in grids])
@@ -374,7 +318,7 @@ def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: st
                     return False
                 merc = _block_mercator(maxzoom, k, bx, by)
                 wins = [w for w in (_window(g, merc) for g in grids) if w is not None]
-                cwins = [_window(g, merc) or _empty_like(g) for g in colour_grids]
+                cwins = [_window(g, merc) or _empty_like(g) for g in colours]
                 # Wrap the hillshade only where the block is the whole tileable set.
                 whole = wrap and rng == (bx * n, by * n, bx * n + n - 1, by * n + n - 1)
                 task = BlockTask(maxzoom, k, bx, by, rng, str(stage), wins, cwins, ramp, lo, hi, hillshade, whole)
@@ -402,76 +346,32 @@ def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: st
                 wait(pending)
                 raise
 
-        # Zooms below the blocks' lowest level, built here from the level below.
+        # Zooms below the blocks' lowest level (ingest.pyramid), coloured and written here.
         level = {key: (r.heights, r.colour) for key, r in lowest.items()}
-        for z in range(maxzoom - k - 1, minzoom - 1, -1):
-            report(0.05 + 0.9 * done / total, f"pyramid: z{z}")
-            zr = tile_range(bounds, z)
-            nxt: dict[tuple[int, int], tuple[np.ndarray, np.ndarray | None]] = {}
-            for ty in range(zr[1], zr[3] + 1):
-                for tx in range(zr[0], zr[2] + 1):
-                    kids = {(dx, dy): level[(2 * tx + dx, 2 * ty + dy)]
-                            for dy in (0, 1) for dx in (0, 1) if (2 * tx + dx, 2 * ty + dy) in level}
-                    hh = _pyr.assemble({q: v[0] for q, v in kids.items()}, TILE_SIZE, np.nan) if kids else \
-                        np.full((2 * TILE_SIZE,) * 2, np.nan, np.float32)
-                    h = _pyr.downsample_heights(hh)
-                    if colour_grids:
-                        cc = _pyr.assemble({q: v[1] for q, v in kids.items()}, TILE_SIZE, 0) if kids else \
-                            np.zeros((2 * TILE_SIZE,) * 2 + (4,), np.uint8)
-                        c = _pyr.downsample_colour(cc)
-                    else:
-                        c = None
-                    shown = c if c is not None else colourise(h, z, ty, ramp, lo, hi, hillshade,
-                                                              wrap and zr[0] == zr[2] and zr[1] == zr[3])
-                    write_tiles(stage, z, tx, ty, h, shown)
-                    nxt[(tx, ty)] = (h, c)
-                    done += 1
-            level = nxt
+        shown_zoom = None
+        for z, tx, ty, h, c in _pyr.lower_zooms(level, bounds, maxzoom - k - 1, minzoom, colour=bool(colours)):
+            if z != shown_zoom:
+                report(0.05 + 0.9 * done / total, f"pyramid: z{z}")
+                shown_zoom = z
+            whole = wrap and _count(tile_range(bounds, z)) == 1
+            shown = c if c is not None else colourise(h, z, ty, ramp, lo, hi, hillshade, whole)
+            write_tiles(stage, z, tx, ty, h, shown)
+            done += 1
         report(0.96, f"write: {out.name}")
 
         set_name = name or (Path(grids[0].source).stem if grids[0].source else out.name)
         tj = make_tilejson(set_name, bounds, minzoom, maxzoom, wrap=wrap,
-                           description=f"heightcast tile set of {', '.join(_src(g) for g in grids)}")
+                           description=f"heightcast tile set of {', '.join(source_name(g) for g in grids)}")
         write_json(stage / "tilejson.json", tj)
-        g0 = grids[0]
-        metadata = {
-            "name": set_name,
-            "source": [_src(g) for g in grids],
-            "crs": _crs_dict(g0),
-            "crs_all": [_crs_dict(g) for g in grids],
-            "datum": g0.crs.datum,
-            "datum_shift": "NAD27/WGS72 -> WGS84 by a 3-parameter geocentric shift (about +-5 m); "
-                           "NAD83 taken as WGS84",
-            "vertical_units": "metre",
-            "spacing": list(g0.spacing),
-            "spacing_units": g0.crs.units,
-            "spacing_m": spacing_m,
-            "shape": [list(g.shape) for g in grids],
-            "pixel_is_point": g0.pixel_is_point,
-            "min": lo,
-            "max": hi,
-            "void_count": voids,
-            "bounds": list(bounds),
-            "minzoom": minzoom,
-            "maxzoom": maxzoom,
-            "tile_count": done,
-            "encoding": "terrarium",
-            "void_encoding": "RGBA alpha 0 with RGB (0,0,0) (-32768 m without alpha); unassociated alpha",
-            "colour": {"ramp": None if color is not None else ramp, "image": str(color) if color else None,
-                       "hillshade": bool(hillshade and color is None)},
-            "wrap": bool(wrap),
-            "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-            "time_s": round(time.perf_counter() - t_start, 3),
-        }
+        metadata = make_metadata(set_name, grids, spacing_m=spacing_m, lo=lo, hi=hi, voids=voids,
+                                 bounds=bounds, minzoom=minzoom, maxzoom=maxzoom, tile_count=done,
+                                 ramp=ramp, color=color, hillshade=hillshade, wrap=wrap,
+                                 time_s=time.perf_counter() - t_start)
         if extra_metadata:
             metadata.update(extra_metadata)
         write_json(stage / "metadata.json", metadata)
     report(1.0, f"done: {total} tiles, z{minzoom}-{maxzoom}, {time.perf_counter() - t_start:.1f} s")
     return out
-
-
-def _src(g: Grid) -> str:
-    return Path(g.source).name if g.source else "<grid>"
 
 
 def _count(rng: tuple[int, int, int, int]) -> int:

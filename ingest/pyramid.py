@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import math
+from typing import Iterator
 
 import numpy as np
 
@@ -120,6 +121,37 @@ def downsample_colour(c: np.ndarray) -> np.ndarray:
     out[..., :3] = np.clip(np.rint(rgb), 0, 255)
     out[..., 3] = np.clip(np.rint(wsum / 4.0), 0, 255)
     return out
+
+
+def lower_zooms(level: dict[tuple[int, int], tuple[np.ndarray, np.ndarray | None]],
+                bounds_lonlat: tuple[float, float, float, float], top: int, bottom: int, *,
+                colour: bool) -> Iterator[tuple[int, int, int, np.ndarray, np.ndarray | None]]:
+    """Build zooms ``top`` down to ``bottom`` (inclusive) from the tiles of zoom ``top + 1``.
+
+    level: {(x, y): (heights float32 (256, 256) metres NaN void, colour uint8 (256, 256, 4) or
+    None)} for the tiles of zoom ``top + 1``; bounds_lonlat: (w, s, e, n) degrees of the set.
+    Yields (z, x, y, heights, colour) for every tile of the set's range at each zoom, finest zoom
+    first: heights the NaN-aware mean of its four children (all void where a child is missing),
+    colour their alpha-weighted mean when ``colour`` (the children carry colour), else None.
+    """
+    for z in range(top, bottom - 1, -1):
+        zr = tile_range(bounds_lonlat, z)
+        nxt: dict[tuple[int, int], tuple[np.ndarray, np.ndarray | None]] = {}
+        for ty in range(zr[1], zr[3] + 1):
+            for tx in range(zr[0], zr[2] + 1):
+                kids = {(dx, dy): level[(2 * tx + dx, 2 * ty + dy)]
+                        for dy in (0, 1) for dx in (0, 1) if (2 * tx + dx, 2 * ty + dy) in level}
+                hh = assemble({q: v[0] for q, v in kids.items()}, TILE_SIZE, np.nan) if kids else \
+                    np.full((2 * TILE_SIZE,) * 2, np.nan, np.float32)
+                h = downsample_heights(hh)
+                c = None
+                if colour:
+                    cc = assemble({q: v[1] for q, v in kids.items()}, TILE_SIZE, 0) if kids else \
+                        np.zeros((2 * TILE_SIZE,) * 2 + (4,), np.uint8)
+                    c = downsample_colour(cc)
+                yield z, tx, ty, h, c
+                nxt[(tx, ty)] = (h, c)
+        level = nxt
 
 
 def assemble(children: dict[tuple[int, int], np.ndarray], size: int, fill) -> np.ndarray:

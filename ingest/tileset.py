@@ -23,17 +23,20 @@ one aside first (two renames, no reader ever sees a half set).
 """
 from __future__ import annotations
 
+import datetime as _dt
 import json
 import os
 import shutil
 import uuid
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
 from . import png as _png
 from .errors import IngestError
+from .grid import Grid
 from .tiles import TILE_SIZE, decode_terrarium, tile_bounds, tile_range
 
 PNG_COMPRESSION = _png.LEVEL  # deflate level of tile PNGs (see ingest.png)
@@ -117,6 +120,56 @@ def make_tilejson(name: str, bounds: tuple[float, float, float, float], minzoom:
         "minzoom": minzoom,
         "maxzoom": maxzoom,
         "wrap": bool(wrap),
+    }
+
+
+def source_name(grid: Grid) -> str:
+    """The file name a grid came from (``<grid>`` for one built in memory)."""
+    return Path(grid.source).name if grid.source else "<grid>"
+
+
+def _crs_dict(grid: Grid) -> dict:
+    c = grid.crs
+    return {"system": c.system, "zone": c.zone, "datum": c.datum, "units": c.units, "epsg": c.epsg}
+
+
+def make_metadata(name: str, grids: Sequence[Grid], *, spacing_m: float, lo: float, hi: float, voids: int,
+                  bounds: tuple[float, float, float, float], minzoom: int, maxzoom: int, tile_count: int,
+                  ramp: str, color: Path | str | None, hillshade: bool, wrap: bool, time_s: float) -> dict:
+    """metadata.json of a tile set: what was ingested from ``grids`` (the first one's CRS, datum and
+    spacing; every one's CRS and shape), the heights' range ``lo``..``hi`` metres and void count,
+    ``spacing_m`` ground metres per post, ``bounds`` (w, s, e, n) degrees, the zooms, the colour
+    source (``ramp`` or the ``color`` image, hillshaded or not), ``time_s`` seconds taken, and the
+    UTC time now."""
+    g0 = grids[0]
+    return {
+        "name": name,
+        "source": [source_name(g) for g in grids],
+        "crs": _crs_dict(g0),
+        "crs_all": [_crs_dict(g) for g in grids],
+        "datum": g0.crs.datum,
+        "datum_shift": "NAD27/WGS72 -> WGS84 by a 3-parameter geocentric shift (about +-5 m); "
+                       "NAD83 taken as WGS84",
+        "vertical_units": "metre",
+        "spacing": list(g0.spacing),
+        "spacing_units": g0.crs.units,
+        "spacing_m": spacing_m,
+        "shape": [list(g.shape) for g in grids],
+        "pixel_is_point": g0.pixel_is_point,
+        "min": lo,
+        "max": hi,
+        "void_count": voids,
+        "bounds": list(bounds),
+        "minzoom": minzoom,
+        "maxzoom": maxzoom,
+        "tile_count": tile_count,
+        "encoding": "terrarium",
+        "void_encoding": "RGBA alpha 0 with RGB (0,0,0) (-32768 m without alpha); unassociated alpha",
+        "colour": {"ramp": None if color is not None else ramp, "image": str(color) if color else None,
+                   "hillshade": bool(hillshade and color is None)},
+        "wrap": bool(wrap),
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "time_s": round(time_s, 3),
     }
 
 
