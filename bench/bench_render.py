@@ -37,6 +37,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from server.headless import render as R  # noqa: E402
+from server.headless.frame import RenderResult, write_png  # noqa: E402
+from server.headless.scene import make_scene, specialisation  # noqa: E402
 
 DATA = REPO.parent / "shared" / "data" / "usgsdem" / "reference"
 RESULTS = REPO / "bench" / "results"
@@ -74,7 +76,7 @@ def view(h: np.ndarray) -> dict:
             "target": [0.55 * cols, 0.6 * rows, mid], "up": [0, 0, 1], "fovy_deg": 50}
 
 
-def differs(classic: R.RenderResult, exact: R.RenderResult) -> dict:
+def differs(classic: RenderResult, exact: RenderResult) -> dict:
     img = np.abs(classic.image[..., :3].astype(int) - exact.image[..., :3].astype(int)).max(axis=-1)
     geo = (classic.hit != exact.hit)
     both = classic.hit & exact.hit
@@ -131,7 +133,7 @@ def run(size: tuple[int, int], fetch_size: tuple[int, int] | None, repeats: int 
         results = {}
         for mode in MODES:
             if baseline and mode != "classic":
-                spec = R.specialisation(R.make_scene(h, cam, mode=mode, surface="bilinear"), "none")
+                spec = specialisation(make_scene(h, cam, mode=mode, surface="bilinear"), "none")
                 b = R.render(h, None, cam, mode=mode, surface="bilinear", size=size, repeats=repeats,
                              program=baseline_program(baseline, spec))
                 base_records.append({"map": name, "mode": mode, "rev": baseline, "mean_fetches": float(b.fetches.mean()),
@@ -151,7 +153,7 @@ def run(size: tuple[int, int], fetch_size: tuple[int, int] | None, repeats: int 
             records.append(rec)
             print(f"{name:24s} {mode:8s} mean {rec['mean_fetches']:8.1f} max {rec['max_fetches']:6d} fetches/px  "
                   f"draw {rec['draw_s']:6.2f} s  exhausted {rec['exhausted']}", flush=True)
-            R.write_png(r.image, FRAMES / f"render_{name}_{mode}.png")
+            write_png(r.image, FRAMES / f"render_{name}_{mode}.png")
         cmp = differs(results["classic"], results["maxmip"])
         for rec in records:
             if rec["map"] == name and rec["mode"] == "classic":

@@ -57,7 +57,7 @@ def run_ingest_job(data_dir: Path, job: dict, progress: Progress, *, test_delay_
     notes = []
     progress(INGEST_SHARE, "rendering thumbnail")
     try:
-        from server.headless.render import render_thumbnail
+        from server.headless.thumbnail import render_thumbnail
 
         png = render_thumbnail(out)
         (out / "thumbnail.png").write_bytes(png)
@@ -83,7 +83,7 @@ def run_artifacts_job(data_dir: Path, job: dict, progress: Progress, *, test_del
     """A thumbnail for an adopted tile set (the samples), into ``work/<job id>/thumbnail.png``."""
     if not job.get("folder"):
         return {}
-    from server.headless.render import render_thumbnail
+    from server.headless.thumbnail import render_thumbnail
 
     work = data_dir / "work" / job["id"]
     work.mkdir(parents=True, exist_ok=True)

@@ -11,9 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
-class CameraError(ValueError):
-    """A camera description that cannot be used; the message names the field and value."""
+from .errors import CameraError
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,11 @@ import json
 import sys
 from pathlib import Path
 
+from .errors import RenderError
+from .frame import write_png
+from .inputs import MAX_SIDE, default_camera, load_input
+from .modes import DEBUG, MODES, SURFACES
+
 
 def _size(text: str) -> tuple[int, int]:
     try:
@@ -25,23 +30,21 @@ def add_parser(subparsers) -> None:
     p.add_argument("input", type=Path, help="tile set folder, .npy (metres) or DEM / GeoTIFF / heightmap image")
     p.add_argument("--camera", type=Path, help="CAMERA.json (projection, eye, target, up, fovy_deg | ortho_height, "
                                                "light, water, exaggeration); default: oblique view from the south")
-    p.add_argument("--mode", choices=["classic", "dda", "maxmip"], default="maxmip")
-    p.add_argument("--surface", choices=["voxel", "bilinear"], default="bilinear")
+    p.add_argument("--mode", choices=list(MODES), default="maxmip")
+    p.add_argument("--surface", choices=list(SURFACES), default="bilinear")
     p.add_argument("--size", type=_size, default=(1280, 720), help="WIDTHxHEIGHT pixels (default 1280x720)")
     p.add_argument("--out", type=Path, required=True, help="PNG to write")
     p.add_argument("--dump", type=Path, help="write the per-pixel dump (.npz): origin, direction, hit, t, "
                                              "position, fetches, exhausted, heights, surface, ...")
-    p.add_argument("--zoom", type=int, help="tile set zoom (default: the finest that fits 4096^2 texels)")
+    p.add_argument("--zoom", type=int, help=f"tile set zoom (default: the finest whose mosaic fits {MAX_SIDE}^2 texels)")
     p.add_argument("--spacing", type=float, help="ground metres per post (default: from the file; 1 for .npy)")
     p.add_argument("--wrap", action="store_true", help="tileable map: wrap around (power-of-two sizes)")
-    p.add_argument("--debug", choices=["none", "heat", "exhausted", "normals"], default="none")
+    p.add_argument("--debug", choices=list(DEBUG), default="none")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from .camera import CameraError
-    from .render import RenderError, render, write_png
-    from .scenes import default_camera, load_input
+    from .render import render   # loads OpenGL: only when a frame is drawn, not for `heightcast --help`
 
     try:
         camera = json.loads(args.camera.read_text(encoding="utf-8")) if args.camera else None
@@ -57,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
         write_png(result.image, args.out)
         if args.dump:
             result.save_dump(args.dump)
-    except (RenderError, CameraError, json.JSONDecodeError) as exc:
+    except (RenderError, json.JSONDecodeError) as exc:   # RenderError includes CameraError
         print(f"heightcast render: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:

@@ -1,33 +1,28 @@
 """An OpenGL ES 3 context without a window: EGL, surfaceless (Mesa) or device platform (vendor).
 
-Import this module before anything imports ``OpenGL``: it sets PYOPENGL_PLATFORM=egl (and
-EGL_PLATFORM=surfaceless for Mesa) unless the environment already chose.
+The platform (PYOPENGL_PLATFORM=egl, EGL_PLATFORM=surfaceless for Mesa) is chosen by the package's
+``__init__`` before any module here imports ``OpenGL``.
 """
 from __future__ import annotations
 
 import contextlib
 import ctypes
-import os
 import threading
 
-os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
-os.environ.setdefault("EGL_PLATFORM", "surfaceless")
+from OpenGL import EGL
+from OpenGL import GLES3 as gl
+
+from .errors import EglUnavailable
 
 _CONTEXT: "EglContext | None" = None
 _LOCK = threading.RLock()
 _DEPTH = threading.local()
 
 
-class EglUnavailable(RuntimeError):
-    """No EGL display / GLES 3 context could be made; the message says which step failed."""
-
-
 class EglContext:
     """A current GLES 3 context with no surface (render into framebuffer objects only)."""
 
     def __init__(self) -> None:
-        from OpenGL import EGL
-
         self._egl = EGL
         major, minor = EGL.EGLint(), EGL.EGLint()
 
@@ -62,7 +57,6 @@ class EglContext:
             raise EglUnavailable(f"eglCreateContext(GLES 3.0) failed: EGL error 0x{EGL.eglGetError():x}")
         if not EGL.eglMakeCurrent(display, EGL.EGL_NO_SURFACE, EGL.EGL_NO_SURFACE, self.context):
             raise EglUnavailable(f"eglMakeCurrent (surfaceless) failed: EGL error 0x{EGL.eglGetError():x}")
-        from OpenGL import GLES3 as gl
 
         def s(v) -> str:
             if not isinstance(v, bytes):

@@ -13,6 +13,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from .errors import ShaderCompileError, ShaderSourceError
+
 SHADER_DIR = Path(__file__).resolve().parents[2] / "web" / "shaders"
 INCLUDE_RE = re.compile(r'^[ \t]*#include[ \t]+"([^"]+)"[ \t]*$')
 
@@ -21,10 +23,6 @@ PROGRAMS: dict[str, tuple[str, str]] = {
     "raycast": ("box.vertex.glsl", "raycast.fragment.glsl"),
     "maxmip_reduce": ("fullscreen.vertex.glsl", "maxmip_reduce.fragment.glsl"),
 }
-
-
-class ShaderSourceError(ValueError):
-    """An include names a missing file or escapes the shader folder."""
 
 
 def _normalise(text: str) -> str:
@@ -93,10 +91,6 @@ class Program:
         if uniform not in self._locations:
             self._locations[uniform] = gl.glGetUniformLocation(self.handle, uniform)
         return self._locations[uniform]
-
-
-class ShaderCompileError(RuntimeError):
-    """Compilation or linking failed; the message carries the driver's info log."""
 
 
 def _compile(kind: int, source: str, label: str) -> int:

@@ -14,6 +14,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import render_cases as rc  # noqa: E402
 from server.headless import render as R  # noqa: E402
+from server.headless.frame import write_png  # noqa: E402
 
 
 def main() -> int:
@@ -21,7 +22,7 @@ def main() -> int:
     for name, (h, colour, cam, kw) in rc.golden_views().items():
         result = R.render(h, colour, cam, size=rc.GOLDEN_SIZE, **kw)
         path = rc.GOLDEN_DIR / f"{name}.png"
-        R.write_png(result.image, path)
+        write_png(result.image, path)
         print(f"wrote {path} ({result.gl_renderer}, {result.seconds:.2f} s)")
     return 0
 

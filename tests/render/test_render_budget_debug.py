@@ -6,6 +6,7 @@ import pytest
 
 import render_cases as rc
 from server.headless import render as R
+from server.headless.scene import draw_box
 from server.headless.camera import parse_camera, pixel_rays, view_projection
 
 SIZE = (96, 72)
@@ -63,7 +64,7 @@ def test_numpy_rays_for_uncovered_pixels_equal_the_shader_rays():
     for name, cam in rc.cameras_for(h).items():
         r = R.render(h, None, cam, mode="maxmip", surface="voxel", size=SIZE)
         c = parse_camera(cam)
-        vp = view_projection(c, SIZE, *R.draw_box(r.scene))
+        vp = view_projection(c, SIZE, *draw_box(r.scene))
         o, d = pixel_rays(c, np.linalg.inv(vp), SIZE)
         assert r.drawn.any()
         np.testing.assert_allclose(d[r.drawn], r.direction[r.drawn], atol=1e-5, err_msg=name)
@@ -119,7 +120,7 @@ def test_frag_depth_is_the_depth_of_the_hit():
     cam = dict(rc.cameras_for(h)["perspective"], water={"level": level})
     full = R.render(h, None, cam, mode="maxmip", surface="bilinear", size=SIZE)
     c = parse_camera(cam)
-    vp = view_projection(c, SIZE, *R.draw_box(full.scene))
+    vp = view_projection(c, SIZE, *draw_box(full.scene))
     t_w = (level - full.origin[..., 2]) / full.direction[..., 2]
     p = np.where(full.water[..., None], full.origin + full.direction * t_w[..., None], full.position)
     clip = np.concatenate([p, np.ones(p.shape[:2] + (1,))], axis=-1) @ vp.T

@@ -10,7 +10,7 @@ import pytest
 import render_cases as rc
 from conftest import require
 from server.cli import main
-from server.headless import reference as ref
+import reference as ref
 
 
 def _camera(tmp_path, **extra):
@@ -88,7 +88,7 @@ def test_render_thumbnail_of_a_tile_set_is_a_png(tmp_path, usgsdem_dir):
         from ingest.pipeline import run_ingest
     except ImportError as exc:
         require(False, f"ingest.pipeline (team tiles): {exc}")
-    from server.headless.render import render_thumbnail
+    from server.headless.thumbnail import render_thumbnail
 
     ts = run_ingest([usgsdem_dir / "San_Fran_North.dem"], tmp_path / "sf", name="sf")
     png = render_thumbnail(ts, size=(120, 80))

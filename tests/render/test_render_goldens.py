@@ -13,6 +13,7 @@ import pytest
 
 import render_cases as rc
 from server.headless import render as R
+from server.headless.frame import write_png
 
 FAIL_THRESH = 0.1
 MAX_FAIL_SHARE = 0.01
@@ -29,7 +30,7 @@ def test_view_matches_golden(name, tmp_path):
     h, colour, cam, kw = VIEWS[name]
     result = R.render(h, colour, cam, size=rc.GOLDEN_SIZE, **kw)
     out = tmp_path / f"{name}.png"
-    R.write_png(result.image, out)
+    write_png(result.image, out)
     a, b = oiio.ImageBuf(str(out)), oiio.ImageBuf(str(golden))
     assert (a.spec().width, a.spec().height) == (b.spec().width, b.spec().height)
     cmp = oiio.ImageBufAlgo.compare(a, b, FAIL_THRESH, FAIL_THRESH / 2)
@@ -47,6 +48,6 @@ def test_compare_catches_a_changed_image(tmp_path):
     px = buf.get_pixels(oiio.UINT8).copy()
     px[: px.shape[0] // 4] = 255 - px[: px.shape[0] // 4]
     changed = tmp_path / "changed.png"
-    R.write_png(np.ascontiguousarray(px), changed)
+    write_png(np.ascontiguousarray(px), changed)
     cmp = oiio.ImageBufAlgo.compare(oiio.ImageBuf(str(changed)), buf, FAIL_THRESH, FAIL_THRESH / 2)
     assert cmp.nfail > MAX_FAIL_SHARE * buf.spec().width * buf.spec().height

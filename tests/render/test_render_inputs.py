@@ -8,8 +8,9 @@ import pytest
 
 from conftest import require
 from server.headless.camera import CameraError, parse_camera
-from server.headless.render import RenderError, make_scene
-from server.headless.scenes import load_input
+from server.headless.errors import RenderError
+from server.headless.inputs import load_input
+from server.headless.scene import make_scene
 
 
 @pytest.mark.parametrize("spec,field", [

@@ -7,9 +7,11 @@ import pytest
 
 from render_cases import gl_context_or_skip, plateaus, smooth_with_holes, strip
 from server.headless import egl
-from server.headless import render as R
+from server.headless import maxmip as M
+from server.headless.gpu import renderer
+from server.headless.scene import make_scene
 
-VOID = float(R.VOID_HEIGHT)
+VOID = float(M.VOID_HEIGHT)
 
 
 def cpu_chain(tex: np.ndarray, surface: str, cells, chain_size, levels, wrap=False) -> list[np.ndarray]:
@@ -52,12 +54,12 @@ def cpu_chain(tex: np.ndarray, surface: str, cells, chain_size, levels, wrap=Fal
 def test_gpu_max_chain_matches_numpy(surface, name, h):
     gl_context_or_skip()
     cam = {"eye": [0, 0, 50], "target": [1, 1, 0]}
-    scene = R.make_scene(h, cam, mode="maxmip", surface=surface)
+    scene = make_scene(h, cam, mode="maxmip", surface=surface)
     with egl.current():
-        R.renderer()
-        htex = R.upload_heights(scene)
-        chain = R.build_maxmip(scene, htex)
-        got = R.read_chain(scene, chain)
+        renderer()
+        htex = M.upload_heights(scene)
+        chain = M.build_maxmip(scene, htex)
+        got = M.read_chain(scene, chain)
     want = cpu_chain(scene.heights, surface, scene.cells, scene.chain_size, scene.levels)
     assert len(got) == len(want) == scene.levels + 1
     for k, (g, w) in enumerate(zip(got, want)):
@@ -72,11 +74,11 @@ def test_wrapped_bilinear_chain_uses_the_opposite_edge():
     gl_context_or_skip()
     h = np.zeros((8, 8), np.float32)
     h[0, 0] = 5.0          # north-west corner sample: texture row 7, column 0
-    scene = R.make_scene(h, {"eye": [0, 0, 50], "target": [1, 1, 0]}, mode="maxmip", surface="bilinear", wrap=True)
+    scene = make_scene(h, {"eye": [0, 0, 50], "target": [1, 1, 0]}, mode="maxmip", surface="bilinear", wrap=True)
     with egl.current():
-        R.renderer()
-        htex = R.upload_heights(scene)
-        got = R.read_chain(scene, R.build_maxmip(scene, htex))
+        renderer()
+        htex = M.upload_heights(scene)
+        got = M.read_chain(scene, M.build_maxmip(scene, htex))
     want = cpu_chain(scene.heights, "bilinear", scene.cells, scene.chain_size, scene.levels, wrap=True)
     np.testing.assert_array_equal(got[1], want[1])
     # the cells touching sample (x, y) = (0, 7) are (0, 7), (7, 7), (0, 6) and (7, 6) (x wraps to 7):

@@ -18,8 +18,9 @@ import numpy as np
 import pytest
 
 import render_cases as rc
-from server.headless import reference as ref
+import reference as ref
 from server.headless import render as R
+from server.headless import frame
 
 SIZE = (96, 72)
 
@@ -174,7 +175,7 @@ def test_water_colour_is_schlick_fresnel_of_bed_and_sky(tint):
     cosi = np.clip(-d[:, 2], 0, 1)
     f = 0.02 + 0.98 * (1 - cosi) ** 5
     refl = d * [1, 1, -1]
-    sky = R._sky(refl[None])[0, :, :3] / 255.0
+    sky = frame.sky(refl[None])[0, :, :3] / 255.0
     expect = bed + (sky - bed) * f[:, None]
     got = wet.image[px][:, :3] / 255.0
     assert np.abs(got - expect).max() <= 2.5 / 255

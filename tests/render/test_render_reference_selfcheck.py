@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from server.headless import reference as ref
+import reference as ref
 
 
 def _bilinear(h, x, y):

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import render_cases as rc
-from server.headless import reference as ref
+import reference as ref
 from server.headless import render as R
 
 SIZE = (96, 72)

@@ -13,16 +13,19 @@ import pytest
 import render_cases as rc
 from server.headless import egl
 from server.headless import render as R
+from server.headless.frame import RenderResult
+from server.headless.gpu import renderer
+from server.headless.scene import make_scene, specialisation
 
 SIZE = (64, 48)
 
 
 def _unspecialised():
     with egl.current():
-        return R.renderer().raycast()
+        return renderer().raycast()
 
 
-def _assert_same(a: R.RenderResult, b: R.RenderResult, label: str) -> None:
+def _assert_same(a: RenderResult, b: RenderResult, label: str) -> None:
     for name in ("image", "hit", "fetches", "exhausted", "water", "light", "drawn"):
         x, y = getattr(a, name), getattr(b, name)
         assert np.array_equal(x, y), f"{label}: {name} differs on {int((x != y).sum())} values"
@@ -70,11 +73,11 @@ def test_each_setting_links_its_own_program_once():
     rc.gl_context_or_skip()
     h = rc.smooth_with_holes()
     cam = rc.cameras_for(h)["perspective"]
-    r = R.renderer()
+    r = renderer()
     R.render(h, None, cam, mode="dda", surface="voxel", size=(8, 8))
     with egl.current():
-        a = r.raycast(R.specialisation(R.make_scene(h, cam, mode="dda", surface="voxel"), "none"))
-        b = r.raycast(R.specialisation(R.make_scene(h, cam, mode="maxmip", surface="voxel"), "none"))
+        a = r.raycast(specialisation(make_scene(h, cam, mode="dda", surface="voxel"), "none"))
+        b = r.raycast(specialisation(make_scene(h, cam, mode="maxmip", surface="voxel"), "none"))
         again = r.raycast({"MODE": "1", "SURFACE": "0", "WRAP": "false", "SHADOWS": "0", "WATER": "false",
                            "DEBUG_VIEW": "0"})
     assert a is again, "the same settings must reuse the linked program"
@@ -89,8 +92,8 @@ def test_the_defines_replace_the_uniforms():
     h = rc.smooth_with_holes()
     cam = dict(rc.cameras_for(h)["perspective"], light={"shadows": "hard"}, water={"level": 4.0})
     with egl.current():
-        special = R.renderer().raycast(R.specialisation(R.make_scene(h, cam, mode="maxmip", surface="bilinear"), "heat"))
-        general = R.renderer().raycast()
+        special = renderer().raycast(specialisation(make_scene(h, cam, mode="maxmip", surface="bilinear"), "heat"))
+        general = renderer().raycast()
         for name in ("uMode", "uSurface", "uWrap", "uShadowMode", "uWater", "uDebug"):
             assert special.loc(name) == -1, f"{name} is still a uniform of the specialised program"
             assert general.loc(name) != -1, f"{name} should be a uniform of the unspecialised program"
@@ -107,5 +110,5 @@ def test_specialisation_names_are_the_shaders():
     names = set(re.findall(r"^#ifndef (\w+)\n(?:.*\n)*?#define \1 u\w+\n#endif$", src, flags=re.M))
     assert names == {"MODE", "SURFACE", "WRAP", "SHADOWS", "WATER", "DEBUG_VIEW"}, names
     h = rc.smooth_with_holes()
-    scene = R.make_scene(h, rc.cameras_for(h)["perspective"], mode="maxmip", surface="bilinear")
-    assert set(R.specialisation(scene, "none")) == names
+    scene = make_scene(h, rc.cameras_for(h)["perspective"], mode="maxmip", surface="bilinear")
+    assert set(specialisation(scene, "none")) == names

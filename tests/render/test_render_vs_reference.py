@@ -13,7 +13,7 @@ import pytest
 
 import render_cases as rc
 from conftest import require
-from server.headless import reference as ref
+import reference as ref
 from server.headless import render as R
 
 SIZE = (96, 72)

@@ -1,7 +1,10 @@
 """Inputs for the headless renderer: a tile set folder or any file ingest reads, as TEXEL heights.
 
 Heightfield texels are square: heights in texels = metres x exaggeration / ground metres per texel.
-A source grid with different x and y spacing (geographic grids) uses the mean of the two.
+A tile set's mosaic has square pixels (Web Mercator, ``ingest.tiles.ground_resolution`` at its
+centre). A source grid's posts may not be square (geographic grids): the renderer takes the mean of
+their x and y ground sizes, each from ``ingest.pyramid.spacing_metres``, the one definition of a
+post's ground size (ingest takes the finer of the two to choose a tile set's max zoom).
 """
 from __future__ import annotations
 
@@ -10,58 +13,51 @@ from pathlib import Path
 
 import numpy as np
 
-from .render import RenderError
+from ingest.pyramid import finest_zoom_that_fits, spacing_metres
+from ingest.reproject import grid_bounds_lonlat
+from ingest.sources import open_grid
+from ingest.tiles import ground_resolution, mercator_to_lonlat
+from ingest.tileset import TileSet
 
-EARTH_RADIUS_M = 6_371_008.8   # mean radius, for the ground size of geographic posts
-MAX_TEXELS = 4096 * 4096
-_UNIT_METRES = {"metre": 1.0, "foot": 0.3048, "us_foot": 1200.0 / 3937.0}
+from .errors import RenderError
 
-
-def tileset_zoom(ts, max_side: int = 4096) -> int:
-    """The finest zoom of a tile set whose mosaic fits max_side x max_side texels."""
-    from ingest.tiles import TILE_SIZE
-
-    best = ts.minzoom
-    for z in range(ts.minzoom, ts.maxzoom + 1):
-        x0, y0, x1, y1 = ts.tile_range(z)
-        if (x1 - x0 + 1) * TILE_SIZE <= max_side and (y1 - y0 + 1) * TILE_SIZE <= max_side:
-            best = z
-    return best
+MAX_SIDE = 4096
+"""Texels a side the renderer takes (a tile set's default zoom is the finest whose mosaic fits)."""
 
 
 def grid_spacing_metres(grid) -> float:
-    """Ground metres per post of a Grid (mean of x and y), from its source CRS units."""
+    """Ground metres per post of a Grid, the mean of its x and y posts' ground sizes.
+
+    Each axis from ``ingest.pyramid.spacing_metres`` (its finer of (s, inf) is s), at the latitude
+    of the grid's centre (geographic grids, the Web Mercator scale factor).
+    """
+    _, south, _, north = grid_bounds_lonlat(grid)
+    lat = 0.5 * (south + north)
     sx, sy = grid.spacing
-    units = grid.crs.units
-    if units in _UNIT_METRES:
-        return 0.5 * (sx + sy) * _UNIT_METRES[units]
-    if units in ("arcsecond", "degree"):
-        per_deg = 3600.0 if units == "arcsecond" else 1.0
-        gt = grid.geotransform
-        lat = (gt[3] + gt[5] * grid.shape[0] / 2) / per_deg
-        m_per_deg = math.pi / 180.0 * EARTH_RADIUS_M
-        return 0.5 * (sx * math.cos(math.radians(lat)) + sy) / per_deg * m_per_deg
-    raise RenderError(f"cannot size the posts of a grid in {units!r} units")
+    units, system = grid.crs.units, grid.crs.system
+    try:
+        x = spacing_metres(units, system, (sx, math.inf), lat)
+        y = spacing_metres(units, system, (math.inf, sy), lat)
+    except ValueError:
+        raise RenderError(f"cannot size the posts of a grid in {units!r} units") from None
+    return 0.5 * (x + y)
 
 
 def load_input(path: Path | str, *, zoom: int | None = None, exaggeration: float = 1.0,
-               spacing: float | None = None, max_texels: int = MAX_TEXELS):
+               spacing: float | None = None, max_side: int = MAX_SIDE):
     """(heights in texels north-up NaN void, colour RGBA8 or None, info dict) for any INPUT.
 
-    path: a tile set folder (at ``zoom``, default the finest that fits 4096^2 texels), a ``.npy``
-    array of metres (``spacing`` metres per post, default 1) or any file ``ingest.sources`` opens.
+    path: a tile set folder (at ``zoom``, default the finest whose mosaic fits ``max_side``^2
+    texels), a ``.npy`` array of metres (``spacing`` metres per post, default 1) or any file
+    ``ingest.sources`` opens. Inputs over ``max_side``^2 texels are refused.
     """
     path = Path(path)
     if not exaggeration > 0:
         raise RenderError(f"exaggeration must be > 0, got {exaggeration}")
     colour = None
     if path.is_dir():
-        from ingest.tiles import ground_resolution, mercator_to_lonlat
-        from ingest.tileset import TileSet
-
         ts = TileSet(path)
-        side = int(math.isqrt(max_texels))
-        z = tileset_zoom(ts, side) if zoom is None else int(zoom)
+        z = finest_zoom_that_fits(ts, max_side) if zoom is None else int(zoom)
         metres, colour, (xmin, ymin, xmax, ymax) = ts.mosaic(z)
         _, lat = mercator_to_lonlat(0.5 * (xmin + xmax), 0.5 * (ymin + ymax))
         ground = ground_resolution(z, float(lat))
@@ -76,16 +72,14 @@ def load_input(path: Path | str, *, zoom: int | None = None, exaggeration: float
         ground = float(spacing or 1.0)
         info = {"kind": "npy", "metres_per_texel": ground}
     elif path.is_file():
-        from ingest.sources import open_grid
-
         grid = open_grid(path)
         metres = grid.elevation.astype(np.float32)
         ground = float(spacing) if spacing else grid_spacing_metres(grid)
         info = {"kind": "grid", "source": str(path), "metres_per_texel": ground}
     else:
         raise RenderError(f"input {path} is neither a tile set folder nor a file")
-    if metres.size > max_texels:
-        raise RenderError(f"{path}: {metres.shape[1]} x {metres.shape[0]} posts exceed {max_texels} texels")
+    if metres.size > max_side * max_side:
+        raise RenderError(f"{path}: {metres.shape[1]} x {metres.shape[0]} posts exceed {max_side * max_side} texels")
     if not ground > 0:
         raise RenderError(f"ground metres per texel must be > 0, got {ground}")
     heights = (metres * np.float32(exaggeration / ground)).astype(np.float32)

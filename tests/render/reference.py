@@ -7,13 +7,18 @@ for void. Surface models as in raycast.fragment.glsl:
 - bilinear: samples at grid points (x = j, y = i), the cell [j, j+1] x [i, i+1] is the bilinear
   patch of its four corners; a ray hits where z_ray <= h(x, y) first holds (solid below).
 The traversal is a plain 2-D DDA (every cell the ray crosses, in order); nothing here looks at
-the max-mip chain, so a wrong chain or a skipped cell in the shader shows as a mismatch.
+the max-mip chain, so a wrong chain or a skipped cell in the shader shows as a mismatch. The one
+thing it shares with the renderer is the count of leaf cells per surface model
+(``server.headless.scene.leaf_cells``), a definition rather than an algorithm.
+Used only by the tests (tests/render).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+
+from server.headless.scene import leaf_cells
 
 SHADOW_OFFSET = 1.0e-3
 
@@ -27,14 +32,6 @@ class Trace:
     cell: np.ndarray       # int64 (N, 2) leaf cell (x, y) of the first hit (unwrapped)
     occluders: np.ndarray  # int64 (N,): occluding cells met (up to ``want``)
     penumbra: np.ndarray   # float64 (N,): min over leaves of k * clearance / t (1 when none)
-
-
-def cells_of(heights: np.ndarray, surface: str, wrap: bool) -> tuple[int, int]:
-    """Leaf cells (x, y) for the surface model."""
-    rows, cols = heights.shape
-    if wrap or surface == "voxel":
-        return cols, rows
-    return max(cols - 1, 0), max(rows - 1, 0)
 
 
 def box_interval(box_min, box_max, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -120,7 +117,7 @@ def trace(heights: np.ndarray, surface: str, o: np.ndarray, d: np.ndarray, t0: n
     t0 = np.asarray(t0, dtype=np.float64).ravel().copy()
     t1 = np.asarray(t1, dtype=np.float64).ravel()
     n = o.shape[0]
-    cx, cy = cells_of(h, surface, wrap)
+    cx, cy = leaf_cells(h.shape, surface, wrap)
     res = Trace(np.zeros(n, bool), np.full(n, np.nan), np.zeros((n, 2), np.int64),
                 np.zeros(n, np.int64), np.ones(n))
     if cx == 0 or cy == 0:
@@ -240,7 +237,7 @@ def hit_normals(heights: np.ndarray, surface: str, wrap: bool, o: np.ndarray, d:
 def bed_exists(heights: np.ndarray, surface: str, wrap: bool, p: np.ndarray) -> np.ndarray:
     """Whether a surface exists under each point p (N,3) (as bedAt()): water lies only there."""
     h = np.asarray(heights, dtype=np.float64)
-    cx, cy = cells_of(h, surface, wrap)
+    cx, cy = leaf_cells(h.shape, surface, wrap)
     c = np.floor(p[:, :2]).astype(np.int64)
     inside = np.ones(p.shape[0], bool)
     if not wrap:
