@@ -1,0 +1,315 @@
+"""Big synthetic tile sets written straight as tiles (issue 13, item 7): no source file at all.
+
+The terrain is one continuous function of position, a sum of plane waves in octaves (random
+directions and phases from ``seed``; amplitude ~ wavelength^hurst, an fBm-like spectrum from the
+set's side down to 2 max-zoom pixels):
+
+    h(u, v) = base + sum_t a_t cos(kx_t u + ky_t v + phi_t)          (metres)
+
+with (u, v) the position in **max-zoom pixels** from the set's north-west corner (u east, v
+south). A tile pixel at zoom z is the exact **area mean** of h over its footprint (a square of
+s = 2^(maxzoom - z) max-zoom pixels): the mean of a cosine over a square is the cosine at the
+centre times sinc(kx s / 2) sinc(ky s / 2). So every tile of every zoom is evaluated on its own
+(any subset can be written, in any order, in parallel) and a parent pixel is *exactly* the mean
+of its 2 x 2 children, as ``ingest.pyramid.downsample_heights`` builds lower zooms of real data
+(up to float64 rounding and the 1/256 m Terrarium step). One evaluation is a complex matrix
+product: rows x terms times terms x columns.
+
+Geometry: the set is ``side / 256`` max-zoom tiles a side, aligned so that one tile of
+``minzoom`` holds it; its bounds are those tiles' edges (WGS84 degrees). Colour: the ``terrain``
+ramp with Horn hillshade (``ingest.colour.shaded_colour_tile``), computed with a one-pixel apron
+from the same function, so colour has no seams at tile edges either. ``metadata.json`` has the
+keys ``ingest.tileset.make_metadata`` writes; ``min``/``max`` are *bounds* of every post at
+every zoom (sampled extremes widened by the most the function can move between samples).
+
+Usage: ``python -m ingest.synthetic --side 32768 --out DIR [--seed N] [--maxzoom Z]
+[--zooms 15,16] [--bbox W,S,E,N] [--executor processes]``.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from . import colour as _colour
+from .executor import open_executor
+from .pyramid import choose_min_zoom
+from .tiles import (TILE_SIZE, Tile, encode_terrarium, mercator_to_lonlat, tile_bounds,
+                    tile_bounds_lonlat, tile_for_lonlat, tile_range, tile_resolution)
+from .tileset import COLOR_DIR, HEIGHT_DIR, make_tilejson, staging, write_json, write_tile
+
+HILLSHADE_STRENGTH = 0.6  # as ingest.pipeline shades real data
+RAMP = "terrain"
+
+
+@dataclass(frozen=True)
+class Terrain:
+    """The continuous function and where it lies.
+
+    kx, ky: radians per max-zoom pixel (u east, v south); amp: metres; phase: radians;
+    base: metres; maxzoom, x0, y0: the max-zoom tile at the set's north-west corner;
+    tiles: max-zoom tiles per side.
+    """
+
+    kx: np.ndarray
+    ky: np.ndarray
+    amp: np.ndarray
+    phase: np.ndarray
+    base: float
+    maxzoom: int
+    x0: int
+    y0: int
+    tiles: int
+    seed: int
+
+    @property
+    def side(self) -> int:
+        """Max-zoom posts per side."""
+        return self.tiles * TILE_SIZE
+
+    @property
+    def minzoom(self) -> int:
+        return choose_min_zoom(self.bounds, self.maxzoom)
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """(west, south, east, north) WGS84 degrees: the max-zoom tiles' outer edges."""
+        nw = tile_bounds_lonlat(self.maxzoom, self.x0, self.y0)
+        se = tile_bounds_lonlat(self.maxzoom, self.x0 + self.tiles - 1, self.y0 + self.tiles - 1)
+        return (nw.xmin, se.ymin, se.xmax, nw.ymax)
+
+    def tile_range(self, z: int) -> tuple[int, int, int, int]:
+        """Inclusive (x0, y0, x1, y1) tiles of the set at zoom ``z`` (exact: the set is aligned)."""
+        s = self.maxzoom - z
+        return (self.x0 >> s, self.y0 >> s, (self.x0 + self.tiles - 1) >> s, (self.y0 + self.tiles - 1) >> s)
+
+
+def make_terrain(side: int = 32768, *, seed: int = 1, maxzoom: int = 17, centre: tuple[float, float] = (-122.0, 37.0),
+                 relief: float = 1500.0, base: float = 100.0, hurst: float = 0.8, per_octave: int = 12) -> Terrain:
+    """The terrain of a ``side`` x ``side``-post set at ``maxzoom`` near ``centre`` (lon, lat degrees).
+
+    relief: about the max minus min height (six standard deviations of the wave sum), metres;
+    base: about the lowest height, metres; hurst: amplitude ~ wavelength^hurst; per_octave:
+    waves per octave. Raises ValueError naming a bad value.
+    """
+    if not (isinstance(side, int) and side >= TILE_SIZE and side % TILE_SIZE == 0):
+        raise ValueError(f"side must be a positive multiple of {TILE_SIZE} posts, got {side!r}")
+    if not (isinstance(maxzoom, int) and 0 <= maxzoom <= 24):
+        raise ValueError(f"maxzoom must be an integer 0..24, got {maxzoom!r}")
+    tiles = side // TILE_SIZE
+    align = 1 << max(0, (tiles - 1).bit_length())  # tiles of maxzoom under one tile of minzoom
+    if align > (1 << maxzoom):
+        raise ValueError(f"side {side} needs more than the {1 << maxzoom} tiles of zoom {maxzoom}")
+    if not (relief > 0 and math.isfinite(relief)):
+        raise ValueError(f"relief must be positive metres, got {relief!r}")
+    if not (isinstance(per_octave, int) and per_octave >= 1):
+        raise ValueError(f"per_octave must be an integer >= 1, got {per_octave!r}")
+    t = tile_for_lonlat(centre[0], centre[1], maxzoom)
+    n = 1 << maxzoom
+    x0 = min(max(t.x - tiles // 2, 0), n - tiles) // align * align
+    y0 = min(max(t.y - tiles // 2, 0), n - tiles) // align * align
+
+    rng = np.random.default_rng(seed)
+    octaves = max(1, int(math.log2(side)))  # wavelengths side, side/2, ..., 2 px
+    lam = side / 2.0 ** np.repeat(np.arange(octaves), per_octave)
+    lam = lam * 2.0 ** rng.uniform(-0.5, 0.5, lam.size)  # spread each octave over its band
+    lam = np.maximum(lam, 2.0)
+    theta = rng.uniform(0.0, 2 * math.pi, lam.size)
+    k = 2 * math.pi / lam
+    amp = (lam / side) ** hurst
+    phase = rng.uniform(0.0, 2 * math.pi, lam.size)
+    sigma = math.sqrt(float((amp ** 2).sum()) / 2.0)
+    amp = amp * (relief / (6.0 * sigma))
+    return Terrain(kx=k * np.cos(theta), ky=k * np.sin(theta), amp=amp, phase=phase,
+                   base=base + relief / 2.0, maxzoom=maxzoom, x0=x0, y0=y0, tiles=tiles, seed=seed)
+
+
+def evaluate(terrain: Terrain, z: int, x: int, y: int, apron: int = 0) -> np.ndarray:
+    """Tile (z, x, y)'s float64 heights (metres), north-up, (256 + 2 apron)^2: each pixel the area
+    mean of the function over its footprint (``apron`` extra pixels of the neighbours around)."""
+    s = float(1 << (terrain.maxzoom - z))
+    idx = np.arange(-apron, TILE_SIZE + apron, dtype=np.float64)
+    u = (x * TILE_SIZE + idx + 0.5) * s - terrain.x0 * TILE_SIZE
+    v = (y * TILE_SIZE + idx + 0.5) * s - terrain.y0 * TILE_SIZE
+    box = np.sinc(terrain.kx * s / (2 * math.pi)) * np.sinc(terrain.ky * s / (2 * math.pi))  # np.sinc(t) = sin(pi t)/(pi t)
+    rows = (terrain.amp * box) * np.exp(1j * (terrain.phase[None, :] + v[:, None] * terrain.ky[None, :]))
+    cols = np.exp(1j * (terrain.kx[:, None] * u[None, :]))
+    return terrain.base + (rows @ cols).real
+
+
+def height_bounds(terrain: Terrain, grid: int = 1024) -> tuple[float, float]:
+    """(lo, hi) metres bounding the function everywhere (so every area mean at every zoom):
+    extremes of point samples on a ``grid`` x ``grid`` lattice over the set, widened by the most
+    the function can change within half a lattice diagonal (sum of |a| |k| g / sqrt 2)."""
+    g = terrain.side / grid
+    c = (np.arange(grid) + 0.5) * g
+    rows = terrain.amp * np.exp(1j * (terrain.phase[None, :] + c[:, None] * terrain.ky[None, :]))
+    h = terrain.base + (rows @ np.exp(1j * (terrain.kx[:, None] * c[None, :]))).real
+    slack = float((np.abs(terrain.amp) * np.hypot(terrain.kx, terrain.ky)).sum()) * g / math.sqrt(2.0)
+    slack = min(slack, float(np.abs(terrain.amp).sum()))
+    return float(h.min()) - slack, float(h.max()) + slack
+
+
+def _ground_dx(z: int, y: int, rows: int, apron: int) -> np.ndarray:
+    """Ground metres per pixel for each row of tile row ``y`` at ``z``, apron rows included."""
+    res = tile_resolution(z)
+    my = tile_bounds(z, 0, y).ymax - (np.arange(-apron, rows - apron) + 0.5) * res
+    _, lat = mercator_to_lonlat(np.zeros_like(my), my)
+    return res * np.cos(np.radians(lat))
+
+
+def render_tile(terrain: Terrain, z: int, x: int, y: int, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
+    """(float32 heights (256, 256) metres, uint8 colour (256, 256, 4)) of tile (z, x, y)."""
+    h = evaluate(terrain, z, x, y, apron=1).astype(np.float32)
+    dx = _ground_dx(z, y, h.shape[0], 1)
+    dy = tile_resolution(z) * math.cos(math.radians((terrain.bounds[1] + terrain.bounds[3]) / 2))  # one per zoom
+    colour = _colour.shaded_colour_tile(h, RAMP, lo, hi, dx, dy, strength=HILLSHADE_STRENGTH)
+    return h[1:-1, 1:-1], colour[1:-1, 1:-1]
+
+
+def _write(root: Path, terrain: Terrain, lo: float, hi: float, tiles: Sequence[Tile]) -> int:
+    for t in tiles:
+        h, c = render_tile(terrain, t.z, t.x, t.y, lo, hi)
+        write_tile(root, HEIGHT_DIR, t.z, t.x, t.y, encode_terrarium(h, alpha=False))  # no voids: RGB
+        write_tile(root, COLOR_DIR, t.z, t.x, t.y, np.ascontiguousarray(c[..., :3]))
+    return len(tiles)
+
+
+def plan(terrain: Terrain, zooms: Iterable[int] | None = None,
+         bbox: tuple[float, float, float, float] | None = None) -> list[Tile]:
+    """The tiles to write: every tile of the set at each zoom of ``zooms`` (default all), only
+    those meeting ``bbox`` (w, s, e, n degrees) when given."""
+    zs = sorted(set(range(terrain.minzoom, terrain.maxzoom + 1) if zooms is None else zooms))
+    for z in zs:
+        if not terrain.minzoom <= z <= terrain.maxzoom:
+            raise ValueError(f"zoom {z} outside the set's {terrain.minzoom}..{terrain.maxzoom}")
+    out: list[Tile] = []
+    for z in zs:
+        x0, y0, x1, y1 = terrain.tile_range(z)
+        if bbox is not None:
+            bx0, by0, bx1, by1 = tile_range(bbox, z)
+            x0, y0, x1, y1 = max(x0, bx0), max(y0, by0), min(x1, bx1), min(y1, by1)
+        out.extend(Tile(z, tx, ty) for ty in range(y0, y1 + 1) for tx in range(x0, x1 + 1))
+    return out
+
+
+def write_synthetic(out: Path | str, side: int = 32768, *, seed: int = 1, maxzoom: int = 17,
+                    centre: tuple[float, float] = (-122.0, 37.0), zooms: Iterable[int] | None = None,
+                    bbox: tuple[float, float, float, float] | None = None, executor=None,
+                    batch: int = 64, progress=None) -> dict:
+    """Write a synthetic tile set folder at ``out`` (atomically, as ingest does) and return its
+    metadata. zooms / bbox: write only those tiles (``plan``; the TileJSON still describes the
+    whole set and metadata ``partial`` says so). executor: an ``ingest.executor`` spec (None: the
+    calling process; "processes" uses every CPU)."""
+    t0 = time.perf_counter()
+    terrain = make_terrain(side, seed=seed, maxzoom=maxzoom, centre=centre)
+    lo, hi = height_bounds(terrain)
+    todo = plan(terrain, zooms, bbox)
+    bounds, minzoom = terrain.bounds, terrain.minzoom
+    whole = len(todo) == sum((r[2] - r[0] + 1) * (r[3] - r[1] + 1)
+                             for r in (terrain.tile_range(z) for z in range(minzoom, maxzoom + 1)))
+    report = progress or (lambda done, total: None)
+    out = Path(out)
+    with staging(out) as stage:
+        chunks = [todo[i:i + batch] for i in range(0, len(todo), batch)]
+        done = 0
+        if executor is None:
+            for ch in chunks:
+                done += _write(stage, terrain, lo, hi, ch)
+                report(done, len(todo))
+        else:
+            with open_executor(executor) as ex:
+                for n in ex.map(_write, *zip(*[(stage, terrain, lo, hi, ch) for ch in chunks])):
+                    done += n
+                    report(done, len(todo))
+        name = out.name
+        tj = make_tilejson(name, bounds, minzoom, maxzoom,
+                           description=f"heightcast synthetic terrain, seed {seed}, {terrain.side}^2 posts at z{maxzoom}")
+        write_json(stage / "tilejson.json", tj)
+        centre_lat = (bounds[1] + bounds[3]) / 2
+        crs = {"system": "webmercator", "zone": None, "datum": "WGS84", "units": "metre", "epsg": 3857}
+        metadata = {
+            "name": name,
+            "source": [f"synthetic (ingest.synthetic, seed {seed})"],
+            "crs": crs,
+            "crs_all": [crs],
+            "datum": "WGS84",
+            "datum_shift": "none (synthetic)",
+            "vertical_units": "metre",
+            "spacing": [tile_resolution(maxzoom)] * 2,
+            "spacing_units": "metre",
+            "spacing_m": tile_resolution(maxzoom) * math.cos(math.radians(centre_lat)),
+            "shape": [[terrain.side, terrain.side]],
+            "pixel_is_point": False,
+            "min": lo,
+            "max": hi,
+            "void_count": 0,
+            "bounds": list(bounds),
+            "minzoom": minzoom,
+            "maxzoom": maxzoom,
+            "tile_count": len(todo),
+            "encoding": "terrarium",
+            "void_encoding": "RGBA alpha 0 with RGB (0,0,0) (-32768 m without alpha); unassociated alpha",
+            "colour": {"ramp": RAMP, "image": None, "hillshade": True},
+            "wrap": False,
+            "synthetic": {"seed": seed, "side": terrain.side, "waves": int(terrain.amp.size),
+                          "min_max": "bounds of every post at every zoom, not attained extremes"},
+            "partial": not whole,
+            "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "time_s": round(time.perf_counter() - t0, 3),
+        }
+        write_json(stage / "metadata.json", metadata)
+    return metadata
+
+
+def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
+    try:
+        v = tuple(float(p) for p in text.split(","))
+    except ValueError:
+        v = ()
+    if len(v) != n:
+        raise SystemExit(f"error: {what} must be {n} comma-separated numbers, got {text!r}")
+    return v
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m ingest.synthetic", description=__doc__.split("\n")[0])
+    ap.add_argument("--side", type=int, default=32768, help="max-zoom posts per side (multiple of 256)")
+    ap.add_argument("--out", required=True, help="the tile set folder to write")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--maxzoom", type=int, default=17)
+    ap.add_argument("--centre", default="-122,37", help="LON,LAT degrees near the set's centre")
+    ap.add_argument("--zooms", default=None, help="comma-separated zooms to write (default all)")
+    ap.add_argument("--bbox", default=None, help="W,S,E,N degrees: write only tiles meeting it")
+    ap.add_argument("--executor", default=None, help="ingest executor spec, e.g. processes or processes:4")
+    a = ap.parse_args(argv)
+    zooms = None
+    if a.zooms:
+        try:
+            zooms = [int(z) for z in a.zooms.split(",")]
+        except ValueError:
+            raise SystemExit(f"error: --zooms must be comma-separated integers, got {a.zooms!r}") from None
+    bbox = _floats(a.bbox, 4, "--bbox") if a.bbox else None
+    centre = _floats(a.centre, 2, "--centre")
+    t0 = time.perf_counter()
+    try:
+        md = write_synthetic(a.out, a.side, seed=a.seed, maxzoom=a.maxzoom, centre=centre, zooms=zooms,  # type: ignore[arg-type]
+                             bbox=bbox, executor=a.executor)  # type: ignore[arg-type]
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    dt = time.perf_counter() - t0
+    print(f"wrote {md['tile_count']} tiles (z{md['minzoom']}-{md['maxzoom']}, {md['shape'][0][0]}^2 posts) "
+          f"to {a.out} in {dt:.1f} s ({1000 * dt / max(1, md['tile_count']):.1f} ms a tile)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
