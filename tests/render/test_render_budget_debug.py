@@ -6,13 +6,14 @@ import pytest
 
 import render_cases as rc
 from server.headless import render as R
-from server.headless.scene import draw_box
 from server.headless.camera import parse_camera, pixel_rays, view_projection
+from server.headless.scene import draw_box
+
+pytestmark = pytest.mark.gl   # every test here draws through EGL
 
 SIZE = (96, 72)
 
 
-@pytest.mark.gl
 @pytest.mark.parametrize("mode", ["dda", "maxmip"])
 def test_a_tiny_budget_is_counted_and_shown_red(mode):
     rc.gl_context_or_skip()
@@ -29,7 +30,6 @@ def test_a_tiny_budget_is_counted_and_shown_red(mode):
     assert short.fetches.max() <= 6 * 4 + 4
 
 
-@pytest.mark.gl
 def test_classic_fixed_iteration_count_runs_out_on_long_rays():
     rc.gl_context_or_skip()
     h = rc.smooth_with_holes()
@@ -39,7 +39,6 @@ def test_classic_fixed_iteration_count_runs_out_on_long_rays():
     assert r.fetches.max() <= 8
 
 
-@pytest.mark.gl
 def test_heat_map_grows_with_fetches_and_normals_view_shows_normals():
     rc.gl_context_or_skip()
     h = rc.spikes()
@@ -57,7 +56,6 @@ def test_heat_map_grows_with_fetches_and_normals_view_shows_normals():
     assert px.size and np.all(np.abs(px - [128, 128, 255]) <= 1)
 
 
-@pytest.mark.gl
 def test_numpy_rays_for_uncovered_pixels_equal_the_shader_rays():
     rc.gl_context_or_skip()
     h = rc.walls()
@@ -71,7 +69,6 @@ def test_numpy_rays_for_uncovered_pixels_equal_the_shader_rays():
         np.testing.assert_allclose(o[r.drawn], r.origin[r.drawn], atol=1e-3, err_msg=name)
 
 
-@pytest.mark.gl
 @pytest.mark.parametrize("surface", ["voxel", "bilinear"])
 def test_north_up_input_row_0_is_the_northern_edge(surface):
     """Heightfield y grows north: the input's first row (north) sits at the box's largest y."""
@@ -90,7 +87,6 @@ def test_north_up_input_row_0_is_the_northern_edge(surface):
     assert rows.mean() < 32 and cols.mean() < 32
 
 
-@pytest.mark.gl
 @pytest.mark.parametrize("surface", ["voxel", "bilinear"])
 def test_colour_texture_is_read_at_the_hit(surface):
     rc.gl_context_or_skip()
@@ -110,7 +106,6 @@ def test_colour_texture_is_read_at_the_hit(surface):
     assert np.all(r.image[east][:, 2] > 200) and np.all(r.image[east][:, 0] < 30)
 
 
-@pytest.mark.gl
 def test_frag_depth_is_the_depth_of_the_hit():
     """Draw over a depth buffer cleared to D with GL_LESS: exactly the pixels whose hit (or water
     surface) projects nearer than D survive, as computed in numpy from the dumped positions."""

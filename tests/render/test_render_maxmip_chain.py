@@ -11,6 +11,8 @@ from server.headless import maxmip as M
 from server.headless.gpu import renderer
 from server.headless.scene import make_scene
 
+pytestmark = pytest.mark.gl   # every test here draws through EGL
+
 VOID = float(M.VOID_HEIGHT)
 
 
@@ -47,7 +49,6 @@ def cpu_chain(tex: np.ndarray, surface: str, cells, chain_size, levels, wrap=Fal
     return [np.where(np.isinf(a), VOID, a).astype(np.float32) for a in out]
 
 
-@pytest.mark.gl
 @pytest.mark.parametrize("surface", ["voxel", "bilinear"])
 @pytest.mark.parametrize("name,h", [("holes", smooth_with_holes(37, 23)), ("plateaus", plateaus(64)), ("strip", strip(97)),
                                     ("pow2_plus_1", smooth_with_holes(65, 33))])   # 64 + 1 samples: a 128 x 64 texture
@@ -69,7 +70,6 @@ def test_gpu_max_chain_matches_numpy(surface, name, h):
     assert got[-1].shape == (1, 1) and got[-1][0, 0] == top
 
 
-@pytest.mark.gl
 def test_wrapped_bilinear_chain_uses_the_opposite_edge():
     gl_context_or_skip()
     h = np.zeros((8, 8), np.float32)

@@ -19,8 +19,10 @@ import pytest
 
 import render_cases as rc
 import reference as ref
-from server.headless import render as R
 from server.headless import frame
+from server.headless import render as R
+
+pytestmark = pytest.mark.gl   # every test here draws through EGL
 
 SIZE = (96, 72)
 
@@ -42,7 +44,6 @@ def normals_compare(h, cam, mode, surface):
     return SimpleNamespace(got=got, n=n, entry=entry, o=o, d=d, t=v.t[both], cell=v.cell[both], heights=r.heights)
 
 
-@pytest.mark.gl
 @pytest.mark.parametrize("surface", ["voxel", "bilinear"])
 @pytest.mark.parametrize("mode", ["dda", "maxmip"])
 def test_normals_seen_from_below_the_terrain(mode, surface):
@@ -59,7 +60,6 @@ def test_normals_seen_from_below_the_terrain(mode, surface):
     assert np.abs(c.got - c.n).max() <= 2.5 / 255 * 2
 
 
-@pytest.mark.gl
 @pytest.mark.parametrize("surface", ["voxel", "bilinear"])
 def test_normals_on_the_side_faces(surface):
     rc.gl_context_or_skip()
@@ -74,7 +74,6 @@ def test_normals_on_the_side_faces(surface):
     assert np.abs(c.got - c.n).max() <= 2.5 / 255 * 2
 
 
-@pytest.mark.gl
 @pytest.mark.parametrize("mode", ["dda", "maxmip"])
 def test_bilinear_walls_seen_through_a_hole(mode):
     """Rays that go down into a large hole and on under the surface enter the cells beyond it
@@ -96,7 +95,6 @@ def test_bilinear_walls_seen_through_a_hole(mode):
     assert np.abs(c.got - c.n).max() <= 2.5 / 255 * 2
 
 
-@pytest.mark.gl
 @pytest.mark.parametrize("camera", ["perspective", "grazing"])
 def test_classic_hits_keep_the_patch_normal(camera):
     """classic's hits are samples already below the surface, not cell entries: none may take a wall's
@@ -115,7 +113,6 @@ def test_classic_hits_keep_the_patch_normal(camera):
     assert nz[inner].min() > 0.05, f"{int((nz[inner] <= 0.05).sum())} classic hits shaded as walls"
 
 
-@pytest.mark.gl
 @pytest.mark.parametrize("surface", ["voxel", "bilinear"])
 @pytest.mark.parametrize("mode", ["dda", "maxmip"])
 def test_no_water_over_voids(mode, surface):
@@ -143,7 +140,6 @@ def test_no_water_over_voids(mode, surface):
     assert r.water.mean() > 0.05
 
 
-@pytest.mark.gl
 @pytest.mark.parametrize("tint", [0.0, 0.2])
 def test_water_colour_is_schlick_fresnel_of_bed_and_sky(tint):
     """Over a flat bed the reflected ray always sees the sky, so every water pixel must equal

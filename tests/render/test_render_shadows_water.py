@@ -15,6 +15,8 @@ import render_cases as rc
 import reference as ref
 from server.headless import render as R
 
+pytestmark = pytest.mark.gl   # every test here draws through EGL
+
 SIZE = (96, 72)
 
 
@@ -39,7 +41,6 @@ def light_compare(h, cam, mode, surface, shadows, light):
 SUN = {"kind": "sun", "direction": [0.55, 0.25, 0.35]}
 
 
-@pytest.mark.gl
 @pytest.mark.parametrize("surface", ["voxel", "bilinear"])
 @pytest.mark.parametrize("mode", ["dda", "maxmip"])
 @pytest.mark.parametrize("light", ["sun", "point"])
@@ -57,7 +58,6 @@ def test_hard_shadows_match_reference(mode, surface, light):
     assert r.exhausted.sum() == 0
 
 
-@pytest.mark.gl
 @pytest.mark.parametrize("mode", ["dda", "maxmip"])
 def test_translucent_shadows_match_reference(mode):
     rc.gl_context_or_skip()
@@ -70,7 +70,6 @@ def test_translucent_shadows_match_reference(mode):
     assert np.abs(gl - lv)[~amb].max() <= 1e-3
 
 
-@pytest.mark.gl
 @pytest.mark.parametrize("surface", ["voxel", "bilinear"])
 def test_penumbra_matches_reference_and_is_dark_in_hard_shadow(surface):
     rc.gl_context_or_skip()
@@ -88,7 +87,6 @@ def test_penumbra_matches_reference_and_is_dark_in_hard_shadow(surface):
     np.testing.assert_allclose(pen, pen_dda, atol=2e-3)
 
 
-@pytest.mark.gl
 @pytest.mark.parametrize("mode", ["dda", "maxmip"])
 def test_water_flag_matches_reference(mode):
     rc.gl_context_or_skip()

@@ -16,6 +16,8 @@ from conftest import require
 import reference as ref
 from server.headless import render as R
 
+pytestmark = pytest.mark.gl   # every test here draws through EGL
+
 SIZE = (96, 72)
 POS_TOL = 1e-3
 
@@ -65,7 +67,6 @@ def compare(h, cam, mode, surface, wrap=False):
     return r, v, stats
 
 
-@pytest.mark.gl
 @pytest.mark.parametrize("surface", ["voxel", "bilinear"])
 @pytest.mark.parametrize("mode", ["dda", "maxmip"])
 @pytest.mark.parametrize("camera", CAMERAS)
@@ -84,7 +85,6 @@ def test_exact_modes_match_reference(name, h, wrap, camera, mode, surface):
         assert st["ref_hits"] == 0 and st["gpu_hits"] == 0
 
 
-@pytest.mark.gl
 def test_maxmip_matches_reference_on_san_francisco(usgsdem_dir):
     rc.gl_context_or_skip()
     h = rc.san_francisco()
@@ -97,7 +97,6 @@ def test_maxmip_matches_reference_on_san_francisco(usgsdem_dir):
             assert st["ambiguous"] <= 0.01 * st["pixels"], st
 
 
-@pytest.mark.gl
 @pytest.mark.parametrize("surface", ["voxel", "bilinear"])
 def test_classic_differs_from_reference_and_reports_by_how_much(surface, record_property, capsys):
     rc.gl_context_or_skip()
@@ -117,7 +116,6 @@ def test_classic_differs_from_reference_and_reports_by_how_much(surface, record_
     assert any(share > 0 or err > POS_TOL for _, share, err in rows)
 
 
-@pytest.mark.gl
 def test_exact_modes_match_reference_on_jacksboro(usgsdem_dir):
     """A second real DEM (3 arc-second geographic posts; GDAL's reading), a crop in texels of ~83 m."""
     rc.gl_context_or_skip()
