@@ -6,14 +6,23 @@ line and exits 2.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import re
+import shutil
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
+from tqdm import tqdm
+
+from . import usgsdem as U
+from .cli_options import extent
+from .colour import RAMPS
 from .errors import IngestError
+from .pipeline import run_ingest
+from .sources import open_grid, sniff
 
 _TILES = re.compile(r"^tiles: (\d+)/(\d+)")
 
@@ -31,8 +40,6 @@ def add_parser(subparsers) -> None:
     p.add_argument("files", nargs="+", type=Path, metavar="FILE")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="tile set folder to write")
     p.add_argument("--name", help="data set name (default: the first file's stem)")
-    from .colour import RAMPS  # the help lists exactly the ramps there are
-
     p.add_argument("--ramp", default="terrain",
                    help=f"colour ramp: {', '.join(RAMPS)} (default terrain; stops in ingest/colour.py)")
     p.add_argument("--color", "--colour", dest="color", type=Path, metavar="IMAGE",
@@ -41,7 +48,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--no-hillshade", dest="hillshade", action="store_false", help="ramp colours without hillshade")
     p.add_argument("--executor", default=None,
                    help="local (default: processes), processes:N, threads[:N], serial, or dask://HOST:PORT")
-    p.add_argument("--extent", type=_extent, metavar="W,S,E,N",
+    p.add_argument("--extent", type=extent, metavar="W,S,E,N",
                    help="for plain heightmap images: the extent, in --extent-crs units (default: metres "
                    "of the image reader's local frame)")
     p.add_argument("--extent-crs", type=int, metavar="EPSG",
@@ -56,16 +63,6 @@ def add_parser(subparsers) -> None:
                               "whose profiles cannot be read still prints its A record, with a 'note'.")
     q.add_argument("file", type=Path, metavar="FILE")
     q.set_defaults(func=run_info_command)
-
-
-def _extent(text: str) -> tuple[float, float, float, float]:
-    try:
-        parts = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"extent must be four numbers W,S,E,N, got {text!r}") from None
-    if len(parts) != 4:
-        raise argparse.ArgumentTypeError(f"extent must be four numbers W,S,E,N, got {text!r}")
-    return tuple(parts)  # type: ignore[return-value]
 
 
 class _Reporter:
@@ -84,10 +81,6 @@ class _Reporter:
         if m and self.tty:
             done, total = int(m.group(1)), int(m.group(2))
             if self.bar is None:
-                import shutil
-
-                from tqdm import tqdm
-
                 # A terminal that reports 0 x 0 (a fresh pty) makes tqdm hide the bar (no rows);
                 # get_terminal_size falls back to 100 x 20 there.
                 size = shutil.get_terminal_size((100, 20))
@@ -111,8 +104,6 @@ class _Reporter:
 
 
 def run_ingest_command(args) -> int:
-    from .pipeline import run_ingest
-
     rep = _Reporter()
     try:
         out = run_ingest(args.files, args.out, name=args.name, ramp=args.ramp, color=args.color,
@@ -136,15 +127,11 @@ def run_info_command(args) -> int:
 def header_of(path: Path) -> dict:
     """Header fields of any file ingest reads: the reader's ``header_dict`` for USGS DEMs, else the
     Grid's header plus its georeference."""
-    from .sources import open_grid, sniff
-
     with open(path, "rb") as fh:
         kind = sniff(fh.read(4096))
     if kind == "usgsdem":
-        from .usgsdem import header_dict, read
-
         try:
-            return {"format": "usgsdem", **header_dict(read(path))}
+            return {"format": "usgsdem", **U.header_dict(U.read(path))}
         except IngestError as exc:  # damaged or missing profiles: the A record may still be good
             return _usgsdem_header_only(path, exc)
     grid = open_grid(path)
@@ -158,10 +145,6 @@ def _usgsdem_header_only(path: Path, data_error: IngestError) -> dict:
     """The A record of a USGS DEM whose profiles cannot be read (``usgsdem.read_header``), with a
     ``note`` naming why the data could not be read. Raises ``data_error`` (one line, exit 2) when
     even the A record is bad."""
-    from dataclasses import asdict
-
-    from . import usgsdem as U
-
     try:
         hdr = U.read_header(path)
     except IngestError:
@@ -186,15 +169,10 @@ def _usgsdem_header_only(path: Path, data_error: IngestError) -> dict:
 
 
 def _jsonable(v):
-    try:
-        import numpy as np
-
-        if isinstance(v, np.generic):
-            return v.item()
-        if isinstance(v, np.ndarray):
-            return v.tolist()
-    except ImportError:  # pragma: no cover
-        pass
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, np.ndarray):
+        return v.tolist()
     if isinstance(v, (set, tuple)):
         return list(v)
     if isinstance(v, bytes):

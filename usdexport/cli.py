@@ -1,35 +1,9 @@
 """``heightcast export-usd INPUT --out terrain.usdz``: the thin CLI over ``usdexport.terrain.export_usd``."""
 from __future__ import annotations
 
-import argparse
 import json
 
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if v < 3:
-        raise argparse.ArgumentTypeError(f"must be at least 3 vertices, got {v}")
-    return v
-
-
-def _non_negative_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not v >= 0.0 or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
-    return v
-
-
-def _positive_float(text: str) -> float:
-    v = _non_negative_float(text)
-    if v == 0.0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
-    return v
+from ingest.cli_options import finite_float, integer
 
 
 def add_parser(subparsers) -> None:
@@ -40,11 +14,11 @@ def add_parser(subparsers) -> None:
                     "(east/north/up metres around the dataset's centre, Z up, metres).")
     p.add_argument("input", metavar="INPUT", help="a tile set folder or a DEM / GeoTIFF / heightmap file")
     p.add_argument("--out", required=True, help="output path; the suffix picks .usdz, .usda or .usdc")
-    p.add_argument("--max-vertices", type=_positive_int, default=None,
+    p.add_argument("--max-vertices", type=integer(minimum=3, what="vertices"), default=None,
                    help="vertex budget (default 100000 when --max-error is not given)")
-    p.add_argument("--max-error", type=_non_negative_float, default=None, metavar="METRES",
+    p.add_argument("--max-error", type=finite_float(minimum=0.0), default=None, metavar="METRES",
                    help="largest vertical error allowed, metres")
-    p.add_argument("--exaggeration", type=_positive_float, default=1.0, help="vertical exaggeration")
+    p.add_argument("--exaggeration", type=finite_float(minimum=0.0, above=True), default=1.0, help="vertical exaggeration")
     p.add_argument("--zoom", type=int, default=None, help="tile set zoom to export (default: the finest whose mosaic has at most 4M posts)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=run)

@@ -6,20 +6,12 @@ import json
 import sys
 from pathlib import Path
 
+from ingest.cli_options import image_size
+
 from .errors import RenderError
 from .frame import write_png
 from .inputs import MAX_SIDE, default_camera, load_input
 from .modes import DEBUG, MODES, SURFACES
-
-
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--size must be WIDTHxHEIGHT, got {text!r}") from None
-    if w < 1 or h < 1 or w * h > 8192 * 8192:
-        raise argparse.ArgumentTypeError(f"--size out of range: {text!r}")
-    return w, h
 
 
 def add_parser(subparsers) -> None:
@@ -32,7 +24,7 @@ def add_parser(subparsers) -> None:
                                                "light, water, exaggeration); default: oblique view from the south")
     p.add_argument("--mode", choices=list(MODES), default="maxmip")
     p.add_argument("--surface", choices=list(SURFACES), default="bilinear")
-    p.add_argument("--size", type=_size, default=(1280, 720), help="WIDTHxHEIGHT pixels (default 1280x720)")
+    p.add_argument("--size", type=image_size, default=(1280, 720), help="WIDTHxHEIGHT pixels (default 1280x720)")
     p.add_argument("--out", type=Path, required=True, help="PNG to write")
     p.add_argument("--dump", type=Path, help="write the per-pixel dump (.npz): origin, direction, hit, t, "
                                              "position, fetches, exhausted, heights, surface, ...")
