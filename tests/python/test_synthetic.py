@@ -165,3 +165,21 @@ def test_the_command_line_writes_a_set(tmp_path):
     assert "wrote 5 tiles (z16-17, 512^2 posts)" in r.stdout
     ts = TileSet(tmp_path / "s")
     assert ts.mosaic(16)[0].shape == (TILE_SIZE, TILE_SIZE)
+
+
+def test_heightcast_serve_serves_a_synthetic_set(tmp_path):
+    """The set in a server's data folder is adopted like a sample and its tiles come back over HTTP."""
+    from server_harness import ServerProcess, decode_png, terrarium_decode
+
+    S.write_synthetic(tmp_path / "data" / "samples" / "syn", 512, seed=4)
+    terrain = S.make_terrain(512, seed=4)
+    with ServerProcess(tmp_path / "data") as srv, srv.client() as client:
+        [ds] = [d for d in client.get("/api/datasets").json() if d["name"] == "syn"]
+        assert ds["state"] == "ready" and ds["maxzoom"] == 17
+        tj = client.get(ds["tilejson_url"]).json()
+        assert (tj["minzoom"], tj["maxzoom"], tj["encoding"]) == (16, 17, "terrarium")
+        x, y = terrain.x0 + 1, terrain.y0
+        r = client.get(f"/api/datasets/{ds['id']}/height/17/{x}/{y}.png")
+        assert r.status_code == 200 and r.headers["content-type"] == "image/png"
+        h = terrarium_decode(decode_png(r.content)[..., :3])
+        assert np.abs(h - S.evaluate(terrain, 17, x, y)).max() <= TERRARIUM_STEP / 2 + F32
