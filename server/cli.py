@@ -1,7 +1,9 @@
 """The ``heightcast`` console script: one thin argparse front over the library.
 
 Each subcommand lives in its own module and registers itself through ``add_parser(subparsers)``;
-bad input (any ``ingest.errors.IngestError``) becomes one line on stderr and exit code 2.
+bad input (any ``ingest.errors.IngestError``) becomes one line on stderr and exit code 2. So does a
+broken install: a subcommand module that cannot be imported (a missing dependency, a half-copied
+package) is named with its import error, never skipped, so it cannot pass for a missing command.
 """
 from __future__ import annotations
 
@@ -9,9 +11,9 @@ import argparse
 import importlib
 import sys
 
-# (module, attribute) pairs; each module exposes add_parser(subparsers) -> None and sets
-# ``func`` on its parser. Modules that are not written yet are skipped, so the CLI grows as the
-# issues land without this file changing shape.
+from ingest.errors import IngestError
+
+# Each module exposes add_parser(subparsers) -> None and sets ``func`` on its parser.
 SUBCOMMAND_MODULES = [
     "ingest.cli",          # ingest, info
     "usdexport.cli",       # export-usd
@@ -20,25 +22,32 @@ SUBCOMMAND_MODULES = [
 ]
 
 
+class BrokenInstall(Exception):
+    """A subcommand module that cannot be imported; the message names it and the import error."""
+
+
 def build_parser() -> argparse.ArgumentParser:
+    """The heightcast parser with every subcommand; BrokenInstall when a module cannot be imported."""
     parser = argparse.ArgumentParser(prog="heightcast", description=__doc__.splitlines()[0])
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     subparsers.required = True
     for name in SUBCOMMAND_MODULES:
         try:
             module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name and (name == exc.name or name.startswith(exc.name + ".")):  # not written yet
-                continue
-            raise
+        except ImportError as exc:
+            raise BrokenInstall(f"cannot import the subcommand module {name} "
+                                f"({type(exc).__name__}: {exc}); is the install complete?") from None
         module.add_parser(subparsers)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ingest.errors import IngestError
-
-    args = build_parser().parse_args(argv)
+    try:
+        parser = build_parser()
+    except BrokenInstall as exc:
+        print(f"heightcast: {exc}", file=sys.stderr)
+        return 2
+    args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except IngestError as exc:

@@ -39,3 +39,18 @@ def test_installed_console_script_runs():
     result = subprocess.run([found, "--help"], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert all(name in result.stdout for name in SUBCOMMANDS)
+
+
+@pytest.mark.parametrize("blocked, module", [("tqdm", "ingest.cli"), ("server.headless.inputs", "server.headless.cli")])
+def test_a_subcommand_module_that_cannot_import_fails_loudly(blocked, module):
+    """A broken install (here a dependency blocked the documented way, ``sys.modules[name] = None``)
+    is one line naming the subcommand module and the import error, and exit status 2 — not a
+    quietly missing command."""
+    code = ("import sys; sys.modules[sys.argv[1]] = None; from server.cli import main; "
+            "sys.exit(main(['--help']))")
+    result = subprocess.run([sys.executable, "-c", code, blocked], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2, result.stdout
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith(f"heightcast: cannot import the subcommand module {module} (")
+    assert f"ModuleNotFoundError: import of {blocked} halted" in lines[0]
