@@ -186,6 +186,33 @@ describe("screen-space error", () => {
   });
 });
 
+describe("cameras", () => {
+  it("orthographic: a texel spans t·H/(2·halfHeight) pixels at any distance", () => {
+    const v: ViewState = { ...oblique, projection: "orthographic" };
+    const c = cam(v);
+    const half = v.distance * Math.tan((v.fovy * Math.PI) / 360);
+    expect(c.pixelScale).toBeCloseTo(CH / (2 * half), 9);
+    const q = new Residency(P, { heightRange: HR, budgetMB: 1e6 }).update(c).queue;
+    expect(q.length).toBeGreaterThan(0);
+    for (const n of q) {
+      expect(n.texelPx).toBeCloseTo((texelSize(P, n.z) * CH) / (2 * half), 9);
+      if (!n.leaf) expect(n.texelPx).toBeGreaterThan(1);
+    }
+    // one zoom meets sse over the whole picture: every leaf that meets it is at that zoom
+    const zs = new Set(q.filter((n) => n.leaf && n.texelPx <= 1).map((n) => n.z));
+    expect(zs.size).toBe(1);
+  });
+
+  it("strict: folds the picture corner's sec²θ into f, so it wants at least as many pages", () => {
+    const loose = cam(oblique);
+    const strict = streamCamera(oblique, CW, CH, BOX, [0, 0], true);
+    const t = Math.tan((oblique.fovy * Math.PI) / 360);
+    expect(strict.pixelScale / loose.pixelScale).toBeCloseTo(1 + (t * CW) / CH * ((t * CW) / CH) + t * t, 9);
+    const n = (c: typeof loose) => new Residency(P, { heightRange: HR, budgetMB: 1e6 }).update(c, { maxRequests: 0 }).wanted.length;
+    expect(n(strict)).toBeGreaterThan(n(loose));
+  });
+});
+
 describe("culling", () => {
   it("wants nothing when the camera looks away from the set", () => {
     const r = new Residency(P, { heightRange: HR });
