@@ -109,7 +109,7 @@ def open_executor(spec: str | Executor | None = None, *, connect_timeout: float 
     if spec.startswith("dask://") or spec.startswith("tcp://"):
         address = "tcp://" + spec.split("://", 1)[1]
         try:
-            from distributed import Client
+            from distributed import Client  # here: ~0.7 s to import, and only dask:// needs it
         except ImportError:  # pragma: no cover - dask[distributed] is a dependency
             raise ExecutorError(f"executor {spec!r} needs dask[distributed] installed") from None
         try:

@@ -27,8 +27,11 @@ from pathlib import Path
 import numpy as np
 
 from .crs import SourceCRS
+from .fractal import spectral_terrain
 from .grid import Grid
+from .pipeline import run_ingest
 from .tiles import TILE_SIZE, tile_bounds
+from .tileset import PNG_COMPRESSION, PNG_FILTER
 
 SAMPLES_VERSION = 5  # bump when a sample's content or the tile format changes
 FRACTAL_SIZE = 1024
@@ -39,8 +42,6 @@ FRACTAL_TILE = (10, 512, 511)  # (z, x, y) the fractal covers exactly
 def fractal_grid(size: int = FRACTAL_SIZE, seed: int = FRACTAL_SEED,
                  tile: tuple[int, int, int] = FRACTAL_TILE) -> Grid:
     """The fractal sample as a Grid in Web Mercator metres covering exactly XYZ ``tile``."""
-    from .fractal import spectral_terrain
-
     z, x, y = tile
     if size % TILE_SIZE:
         raise ValueError(f"fractal size must be a multiple of {TILE_SIZE}, got {size}")
@@ -56,6 +57,8 @@ def fractal_grid(size: int = FRACTAL_SIZE, seed: int = FRACTAL_SEED,
 
 def jacksboro_grid() -> Grid:
     """matplotlib's Jacksboro Fault DEM as a Grid in NAD27 geographic degrees (see module doc)."""
+    # Here: matplotlib is a dev extra (the Jacksboro sample DEM ships in its sample data); only this
+    # sample needs it.
     from matplotlib import cbook
 
     d = cbook.get_sample_data("jacksboro_fault_dem.npz")
@@ -73,8 +76,6 @@ def jacksboro_grid() -> Grid:
 
 
 def _key(name: str) -> str:
-    from .tileset import PNG_COMPRESSION, PNG_FILTER
-
     extra = f"fractal{FRACTAL_SIZE}-{FRACTAL_SEED}-{FRACTAL_TILE}" if name == "fractal" else "npz"
     return f"{name}-v{SAMPLES_VERSION}-{extra}-png{PNG_COMPRESSION}f{PNG_FILTER}"
 
@@ -95,8 +96,6 @@ def write_samples(data_dir: Path | str, *, executor=None, force: bool = False,
     ``sample_key`` in its metadata.json) unless ``force``. executor: as for ``run_ingest``
     (default ``"threads"``: two small sets do not repay starting processes).
     """
-    from .pipeline import run_ingest
-
     root = Path(data_dir) / "samples"
     made: dict[str, Path] = {}
     specs = [
