@@ -59,6 +59,43 @@ def test_geographic_dem_posts_are_sized_in_metres(usgsdem_dir):
     np.testing.assert_allclose(h, gdal / info["metres_per_texel"], rtol=1e-5)
 
 
+def _geodesic_post_metres(crs_epsg: int, x: float, y: float, sx: float, sy: float) -> tuple[float, float]:
+    """(east-west, north-south) WGS84 geodesic metres of one post centred on (x, y) in EPSG:crs_epsg."""
+    from pyproj import Geod, Transformer
+
+    to_ll = Transformer.from_crs(crs_epsg, 4326, always_xy=True)
+    geod = Geod(ellps="WGS84")
+    (w, e), (ly, _) = to_ll.transform([x - sx / 2, x + sx / 2], [y, y])
+    (lx, _), (s_, n) = to_ll.transform([x, x], [y - sy / 2, y + sy / 2])
+    return geod.inv(w, ly, e, ly)[2], geod.inv(lx, s_, lx, n)[2]
+
+
+def test_a_grids_post_size_is_the_mean_of_its_geodesic_sides(usgsdem_dir):
+    """Ground metres per post (ingest.pyramid.spacing_metres per axis, then the mean) against
+    pyproj's WGS84 geodesic lengths of one post: a geographic DEM and a Web Mercator grid at 60 N,
+    whose 100 m posts are 50 m on the ground (the Mercator scale factor)."""
+    try:
+        from ingest.sources import open_grid
+    except ImportError as exc:
+        require(False, f"ingest.sources: {exc}")
+    from ingest.crs import SourceCRS
+    from ingest.grid import Grid
+    from server.headless.inputs import grid_spacing_metres
+
+    geo = open_grid(usgsdem_dir / "jacksboro_geo.dem")
+    gt, (rows, cols) = geo.geotransform, geo.shape
+    ew, ns = _geodesic_post_metres(4326, gt[0] + gt[1] * cols / 2, gt[3] + gt[5] * rows / 2, *geo.spacing)
+    assert ew < ns   # 3 arc-seconds at 36.6 N: the east-west side is the shorter
+    assert grid_spacing_metres(geo) == pytest.approx(0.5 * (ew + ns), rel=2e-3)
+
+    y60 = 6378137.0 * math.log(math.tan(math.pi / 4 + math.radians(60.0) / 2))
+    merc = Grid(np.zeros((10, 10), np.float32), (1.0e6, 100.0, 0.0, y60 + 500.0, 0.0, -100.0),
+                SourceCRS(system="webmercator", units="metre", epsg=3857))
+    ew, ns = _geodesic_post_metres(3857, 1.0e6 + 500.0, y60, 100.0, 100.0)
+    assert ew == pytest.approx(50.0, rel=5e-3)
+    assert grid_spacing_metres(merc) == pytest.approx(0.5 * (ew + ns), rel=5e-3)
+
+
 def test_missing_input_is_an_error(tmp_path):
     with pytest.raises(RenderError, match="neither"):
         load_input(tmp_path / "nothing_here")
