@@ -6,6 +6,9 @@ recursively; a file already included in this expansion is replaced by nothing (i
 line endings become ``\\n``; every included text ends with exactly one newline. Nothing else is
 rewritten. ``defines`` (name -> value) are inserted as ``#define NAME VALUE`` lines right after
 the ``#version`` line.
+
+Source expansion is pure text and needs no GL (the TS/Python parity test uses it alone); only
+compiling and linking load ``OpenGL``, so those functions import it where they run.
 """
 from __future__ import annotations
 

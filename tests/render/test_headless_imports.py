@@ -11,8 +11,8 @@ from pathlib import Path
 
 HEADLESS = Path(__file__).resolve().parents[2] / "server" / "headless"
 PACKAGE = "server.headless"
-PURE = ["errors", "modes", "camera", "scene", "frame", "inputs", "cli"]
-"""Modules importable without a GL library (the CLI's parser, input loading, scene maths)."""
+PURE = ["errors", "modes", "camera", "scene", "frame", "inputs", "programs", "cli"]
+"""Modules importable without a GL library (the CLI's parser, input loading, scene maths, shader text)."""
 
 
 def _imports(path: Path, *, module_level_only: bool) -> set[str]:
