@@ -54,7 +54,7 @@ describe("viewer against a --private server", () => {
     // the catalogue, refused with 401 (there is no unauthenticated way to ask; Chromium logs every
     // refused fetch as "Failed to load resource"). Only that message, at that URL, once.
     watch.expectError(/^Failed to load resource: the server responded with a status of 401 \(Unauthorized\)$/, /\/api\/datasets$/);
-    await page.goto(`${server.url}/#ds=${jacksboro.id}`);
+    await page.goto(`${server.url}/?testhook=1#ds=${jacksboro.id}`);
     await page.waitForSelector("#token-dialog[open]", { timeout: 20000 });
     assert.equal(await page.locator("#token-dialog").getAttribute("data-reason"), "read", "the dialog says why it asks");
     assert.match(await page.locator("#token-reason").textContent(), /private/);

@@ -33,7 +33,7 @@ const ready = (t) => suite.ready(t);
 async function openPage(hash = "") {
   const page = await browser.context.newPage();
   const watch = watchConsole(page);
-  const response = await page.goto(`${server.url}/${hash}`);
+  const response = await page.goto(`${server.url}/?testhook=1${hash}`);
   return { page, watch, response };
 }
 
@@ -69,6 +69,23 @@ describe("viewer in Chromium against the real server", () => {
     await page.close();
   });
 
+  test("without ?testhook=1 the page draws the terrain and neither fetches nor installs the test hook", async (t) => {
+    if (!ready(t)) return;
+    const page = await browser.context.newPage();
+    const watch = watchConsole(page);
+    const requested = [];
+    page.on("request", (r) => requested.push(r.url()));
+    await page.goto(`${server.url}/#ds=${jacksboro.id}`);
+    // a frame of the fine level was drawn: the frame-time line names its zoom, the progress is gone
+    await page.waitForFunction(() => /zoom 11$/.test(document.getElementById("frame-time").textContent) && document.getElementById("load").hidden, null, { timeout: 60000 });
+    assert.equal(await page.evaluate(() => typeof window.__heightcast), "undefined", "no test hook on the page");
+    const scripts = requested.filter((u) => /\.js(\?|$)/.test(u)).map((u) => new URL(u).pathname);
+    assert.ok(scripts.some((p) => /^\/assets\/index-.*\.js$/.test(p)), `the main chunk was loaded: ${scripts}`);
+    assert.deepEqual(scripts.filter((p) => p.includes("test_hook")), [], "the hook's chunk was never fetched");
+    assert.deepEqual(watch.errors, []);
+    await page.close();
+  });
+
   test("the picker shows a sample's thumbnail once the server has one (it polls while thumbnails are missing)", async (t) => {
     if (!ready(t)) return;
     const page = await browser.context.newPage();
@@ -82,7 +99,7 @@ describe("viewer in Chromium against the real server", () => {
       if (answers <= 2) for (const d of list) d.thumbnail_url = null;
       await route.fulfill({ response: res, json: list });
     });
-    await page.goto(`${server.url}/#ds=${jacksboro.id}`);
+    await page.goto(`${server.url}/?testhook=1#ds=${jacksboro.id}`);
     await page.waitForFunction(() => document.querySelectorAll("#dataset-list li.dataset .thumb-none").length >= 2);
     const t0 = Date.now();
     await page.waitForFunction(
@@ -138,7 +155,7 @@ describe("viewer in Chromium against the real server", () => {
     // a device with small textures gets a coarser zoom that fits them
     const small = await browser.context.newPage();
     const w2 = watchConsole(small);
-    await small.goto(`${server.url}/?maxtexture=200#ds=${jacksboro.id}`);
+    await small.goto(`${server.url}/?testhook=1&maxtexture=200#ds=${jacksboro.id}`);
     const s2 = await waitReady(small, jacksboro.id);
     t.diagnostic(`texture limit 200: zoom ${s2.zoom}, texture ${s2.texture.join("x")}`);
     assert.ok(s2.zoom < s.zoom, `zoom ${s2.zoom} is coarser than ${s.zoom}`);
@@ -231,7 +248,7 @@ describe("viewer in Chromium against the real server", () => {
     const other = await openPage(s1.hash);
     const s2 = await waitReady(other.page, jacksboro.id);
     assert.deepEqual(s2.settings, s1.settings);
-    for (let k = 0; k < 3; k++) assert.ok(Math.abs(s2.geoView.target[k] - s1.geoView.target[k]) <= 1e-6 * Math.max(1, Math.abs(s1.geoView.target[k])));
+    for (const k of ["lon", "lat", "height"]) assert.ok(Math.abs(s2.geoView.target[k] - s1.geoView.target[k]) <= 1e-6 * Math.max(1, Math.abs(s1.geoView.target[k])), `target ${k}`);
     for (const key of ["distance", "azimuth", "elevation", "fovy"]) {
       assert.ok(Math.abs(s2.geoView[key] - s1.geoView[key]) <= 1e-6 * Math.max(1, Math.abs(s1.geoView[key])), `${key}: ${s2.geoView[key]} vs ${s1.geoView[key]}`);
     }
@@ -357,7 +374,7 @@ describe("viewer in Chromium against the real server", () => {
     const watch = watchConsole(page);
     // tall enough that the panel (about 380 px) leaves canvas below it
     await page.setViewportSize({ width: 880, height: 560 });
-    await page.goto(`${server.url}/#ds=${jacksboro.id}`);
+    await page.goto(`${server.url}/?testhook=1#ds=${jacksboro.id}`);
     await waitReady(page, jacksboro.id);
     await page.evaluate(() => window.__heightcast.whenIdle());
     const img = await capture(page);
@@ -442,7 +459,7 @@ describe("viewer in Chromium against the real server", () => {
     const page = await browser.context.newPage();
     const watch = watchConsole(page);
     await page.setViewportSize({ width: 590, height: 300 });
-    await page.goto(`${server.url}/#ds=${jacksboro.id}`);
+    await page.goto(`${server.url}/?testhook=1#ds=${jacksboro.id}`);
     const s = await waitReady(page, jacksboro.id);
     // the panel's controllers by label: setValue fires the same onChange a user's edit does
     const setCtl = (name, value) =>
@@ -712,7 +729,7 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     if (!require(t, existsSync(dem), `${dem} (the USGS San Francisco North quad)`)) return;
     const page = await browser.context.newPage();
     const watch = watchConsole(page);
-    await page.goto(`${server.url}/`);
+    await page.goto(`${server.url}/?testhook=1`);
     await page.waitForFunction(() => window.__heightcast !== undefined);
     // The same shader files in two GL implementations (Chromium's SwiftShader, Mesa's llvmpipe) and
     // two hosts (renderer.ts, server/headless): one real DEM through the real CLI, its dump's heights
@@ -833,7 +850,7 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
         return kind === "webgl2" ? null : orig.call(this, kind, ...rest);
       };
     });
-    await noGl.goto(`${server.url}/`);
+    await noGl.goto(`${server.url}/?testhook=1`);
     await noGl.waitForFunction(() => window.__heightcast?.state().glError);
     assert.match(await noGl.locator("#message").textContent(), /WebGL2/);
     assert.ok(await noGl.locator("#message").isVisible());
@@ -848,7 +865,7 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
         return name === "EXT_color_buffer_float" ? null : orig.call(this, name);
       };
     });
-    await noFloat.goto(`${server.url}/`);
+    await noFloat.goto(`${server.url}/?testhook=1`);
     await noFloat.waitForFunction(() => window.__heightcast?.state().glError);
     assert.match(await noFloat.locator("#message").textContent(), /EXT_color_buffer_float/);
     assert.ok(await noFloat.locator("#message").isVisible());
@@ -860,7 +877,7 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     const w2 = watchConsole(broken);
     await broken.route("**/tilejson.json", (r) => r.fulfill({ status: 500, contentType: "application/json", body: '{"detail":"tile set unreadable (test)"}' }));
     w2.expectError(/status of 500/);
-    await broken.goto(`${server.url}/#ds=${jacksboro.id}`);
+    await broken.goto(`${server.url}/?testhook=1#ds=${jacksboro.id}`);
     await broken.waitForFunction(() => window.__heightcast?.state().loadError);
     const m2 = await broken.locator("#message").textContent();
     assert.match(m2, /could not be opened: tile set unreadable \(test\)/);
@@ -872,7 +889,7 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     const w3 = watchConsole(down);
     await down.route("**/api/datasets", (r) => r.abort("connectionrefused"));
     w3.expectError(/ERR_CONNECTION_REFUSED|Failed to load/);
-    await down.goto(`${server.url}/`);
+    await down.goto(`${server.url}/?testhook=1`);
     await down.waitForFunction(() => window.__heightcast?.state().serverError);
     assert.match(await down.locator("#message").textContent(), /server does not answer/);
     assert.deepEqual(w3.errors, []);

@@ -179,7 +179,7 @@ def firefox_session(tmp_path_factory):
 def test_firefox_webgl2_draws_jacksboro_and_dda_equals_maxmip(firefox_session):
     driver, server, jacksboro, bidi_errors = firefox_session
     t0 = time.monotonic()
-    driver.get(f"{server.url}/#ds={jacksboro}")
+    driver.get(f"{server.url}/?testhook=1#ds={jacksboro}")
     assert driver.execute_script("return Array.isArray(window.__ffErrors)"), "the preload listener is in the page"
     s = driver.execute_async_script(WAIT_READY, jacksboro, 60000)
     assert not s.get("timeout") and "exception" not in s, f"viewer not ready in Firefox: {s}"
@@ -252,7 +252,7 @@ def test_firefox_renderer_draws_the_headless_pixels(firefox_session, tmp_path):
 
     dem = TEST_DATA / "San_Fran_North.dem"
     require(dem.is_file(), f"{dem} (the USGS San Francisco North quad)")
-    driver.get(f"{server.url}/")
+    driver.get(f"{server.url}/?testhook=1")
     driver.execute_async_script(
         "const done = arguments[0]; (function wait() { window.__heightcast ? done(true) : setTimeout(wait, 50); })();")
     # one view (texels): a ViewState for the browser, CAMERA.json for the CLI (eye as camera.ts eyeOf)

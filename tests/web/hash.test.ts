@@ -6,7 +6,7 @@ describe("hash state", () => {
   it("round-trips a full state", () => {
     const state: HashState = {
       dataset: "ds 42/x",
-      view: { target: [123.5, 45.25, 7.125], distance: 812.75, azimuth: -37.5, elevation: 12.25, fovy: 40, projection: "orthographic" },
+      view: { target: { lon: 123.5, lat: 45.25, height: 7.125 }, distance: 812.75, azimuth: -37.5, elevation: 12.25, fovy: 40, projection: "orthographic" },
       settings: {
         ...defaultSettings(),
         mode: "classic",

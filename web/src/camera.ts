@@ -10,11 +10,8 @@ glMatrix.setMatrixArrayType(Array);
 
 export type Projection = "perspective" | "orthographic";
 
-export interface ViewState {
-  /** The orbit centre, heightfield space (texels). */
-  target: [number, number, number];
-  /** Eye-to-target distance in texels (also sets the orthographic height with `fovy`). */
-  distance: number;
+/** How a view looks, the same in either frame (texels or the ground). */
+export interface ViewAngles {
   /** Direction from target to eye, degrees counter-clockwise from +x (east); −90 = eye to the south. */
   azimuth: number;
   /** Eye angle above the horizontal through the target, degrees, within ±MAX_ELEVATION. */
@@ -22,6 +19,14 @@ export interface ViewState {
   /** Vertical field of view, degrees. */
   fovy: number;
   projection: Projection;
+}
+
+/** A view in heightfield space (texels): what the renderer and the controls work in. */
+export interface ViewState extends ViewAngles {
+  /** The orbit centre, heightfield space (texels). */
+  target: [number, number, number];
+  /** Eye-to-target distance in texels (also sets the orthographic height with `fovy`). */
+  distance: number;
 }
 
 export const MAX_ELEVATION = 89.5;

@@ -1,11 +1,11 @@
 /**
  * The view state in the URL hash, so a link reproduces the view: `#ds=ID&v=lon,lat,h,dist,az,el,fov&p=o`
  * plus one key per changed setting. The view is stored in a frame that does not depend on the zoom
- * a device loads: target lon/lat (degrees) and height (metres), distance in metres, angles in
- * degrees (the viewer converts to and from texels). Unknown keys and unreadable values are ignored (the default
- * stays), so an old or hand-edited link still opens.
+ * a device loads (a GeoView: target lon/lat in degrees and height in metres, distance in metres,
+ * angles in degrees; frames.ts converts to and from texels). Unknown keys and unreadable values
+ * are ignored (the default stays), so an old or hand-edited link still opens.
  */
-import type { ViewState } from "./camera";
+import type { GeoView } from "./frames";
 import {
   DEBUG_VIEWS,
   LIGHTS,
@@ -19,7 +19,7 @@ import {
 
 export interface HashState {
   dataset: string | null;
-  view: ViewState | null;
+  view: GeoView | null;
   settings: Settings;
 }
 
@@ -44,7 +44,8 @@ export function formatHash(state: HashState): string {
   if (state.dataset) parts.push(`ds=${encodeURIComponent(state.dataset)}`);
   const v = state.view;
   if (v) {
-    parts.push(`v=${[...v.target, v.distance, v.azimuth, v.elevation, v.fovy].map(fmt).join(",")}`);
+    const t = v.target;
+    parts.push(`v=${[t.lon, t.lat, t.height, v.distance, v.azimuth, v.elevation, v.fovy].map(fmt).join(",")}`);
     parts.push(`p=${v.projection === "orthographic" ? "o" : "p"}`);
   }
   const d = defaultSettings();
@@ -84,12 +85,12 @@ export function parseHash(hash: string): HashState {
   const plv = pl ? numbers(pl, 3) : null;
   if (plv) settings.pointLight = [plv[0], plv[1], plv[2]];
 
-  let view: ViewState | null = null;
+  let view: GeoView | null = null;
   const vText = params.get("v");
   const vv = vText ? numbers(vText, 7) : null;
   if (vv && vv[3] > 0 && vv[6] > 0 && vv[6] < 180) {
     view = {
-      target: [vv[0], vv[1], vv[2]],
+      target: { lon: vv[0], lat: vv[1], height: vv[2] },
       distance: vv[3],
       azimuth: vv[4],
       elevation: vv[5],

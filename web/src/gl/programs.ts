@@ -1,6 +1,7 @@
 /**
  * Shader programs from web/shaders (the only copy of shader code), imported as raw text by Vite
- * and expanded with the shared include convention (shader_source.ts, owned by the renderer team).
+ * and expanded with the shared include convention (shader_source.ts; server/headless/programs.py
+ * expands the same files the same way).
  */
 import { expandSource } from "./shader_source";
 

@@ -3,10 +3,7 @@
  * caller. Uploads ask for it (writes need it); a `--private` server's catalogue asks for it too
  * (reads need it there), each with its own reason in the dialog.
  */
-
-function el<T extends HTMLElement>(id: string): T {
-  return document.getElementById(id) as T;
-}
+import { el } from "../dom";
 
 /** Why the dialog asks, shown above the input. */
 export const TOKEN_REASONS = {

@@ -4,15 +4,12 @@
  * Server errors are shown in the server's words.
  */
 import { ApiError, followJob, getToken, readAccess, setToken, uploadFile } from "../api";
+import { el } from "../dom";
 import { askToken } from "./token";
 
 export interface UploadHooks {
   onDone(datasetId: string): void;
   onCatalogueChanged(): void;
-}
-
-function el<T extends HTMLElement>(id: string): T {
-  return document.getElementById(id) as T;
 }
 
 export interface Uploader {
