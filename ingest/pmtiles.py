@@ -154,17 +154,22 @@ def tileids(z: int, xs, ys) -> np.ndarray:
 # Varints and directories
 
 def encode_varints(values) -> bytes:
-    """Unsigned LEB128 varints of non-negative integers, concatenated (vectorised)."""
+    """Unsigned LEB128 varints of non-negative integers, concatenated (vectorised, in chunks of
+    64 Ki values so a million-entry directory needs a few MB of scratch, not hundreds)."""
     v = np.asarray(values, dtype=np.uint64).ravel()
+    if v.size > _VARINT_CHUNK:
+        return b"".join(encode_varints(v[i:i + _VARINT_CHUNK]) for i in range(0, v.size, _VARINT_CHUNK))
     if v.size == 0:
         return b""
     k = np.arange(10, dtype=np.uint64) * np.uint64(7)
-    parts = (v[:, None] >> k[None, :]) & np.uint64(0x7F)  # 7-bit groups, low first
-    rest = v[:, None] >> (k[None, :] + np.uint64(7))  # what follows each group (0: the last byte)
-    nbytes = np.maximum(1, np.count_nonzero(v[:, None] >> k[None, :], axis=1))
-    keep = np.arange(10)[None, :] < nbytes[:, None]
-    out = (parts | np.where(rest != 0, np.uint64(0x80), np.uint64(0))).astype(np.uint8)
-    return out[keep].tobytes()
+    shifted = v[:, None] >> k[None, :]  # the value from each 7-bit group up
+    nbytes = np.maximum(1, np.count_nonzero(shifted, axis=1))
+    out = (shifted & np.uint64(0x7F)).astype(np.uint8)
+    out[:, :-1] |= np.where(shifted[:, 1:] != 0, np.uint8(0x80), np.uint8(0))  # more groups follow
+    return out[np.arange(10)[None, :] < nbytes[:, None]].tobytes()
+
+
+_VARINT_CHUNK = 1 << 16
 
 
 def decode_varints(data: bytes, count: int | None = None) -> np.ndarray:
