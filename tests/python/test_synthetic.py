@@ -115,10 +115,10 @@ def test_tiles_of_one_zoom_agree_at_shared_edges(small):
     assert d.max() <= 1 and (d == 0).mean() > 0.999
 
 
-def test_same_seed_same_bytes_other_seed_other_terrain(tmp_path):
+def test_same_seed_same_bytes_in_parallel_too_other_seed_other_terrain(tmp_path):
     a, b, c = tmp_path / "a" / "set", tmp_path / "b" / "set", tmp_path / "c" / "set"
-    for out, seed in ((a, 5), (b, 5), (c, 6)):
-        S.write_synthetic(out, 512, seed=seed, zooms=[17])
+    for out, seed, executor in ((a, 5, None), (b, 5, "threads:2"), (c, 6, None)):
+        S.write_synthetic(out, 512, seed=seed, zooms=[17], executor=executor, batch=1)
     files = sorted(p.relative_to(a) for p in a.rglob("*.png"))
     assert len(files) == 2 * 4
     for f in files:

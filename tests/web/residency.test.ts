@@ -16,7 +16,7 @@ import { requestOrder, Residency, type NodeInfo, type ResidencyUpdate } from "..
 import { closestDistance, projectedTexelPx, streamCamera } from "../../web/src/stream/view";
 
 // A 0.35° × 0.3° set near 37° N (about 31 × 33 km), z8..z16: 16,311 × 17,399 max-zoom texels.
-const TJ = { bounds: [-122.3, 36.9, -121.95, 37.2], minzoom: 8, maxzoom: 16, tileSize: 256 };
+const TJ = { bounds: [-122.3, 36.9, -121.95, 37.2], minzoom: 8, maxzoom: 16, tileSize: 256, color_tiles: ["color/{z}/{x}/{y}.png"] };
 const P = pyramidFromTileJson(TJ);
 const W = P.win.width;
 const H = P.win.height;
@@ -113,6 +113,10 @@ describe("page bytes", () => {
     expect(pagesInBudget(192, bytesPerPage(256))).toBe(Math.floor((192 * MIB) / 611668));
     expect(() => bytesPerPage(0)).toThrow(/tile size .* got 0/);
     expect(() => pagesInBudget(-1, 100)).toThrow(/got -1/);
+    // a set without colour tiles: pages without the colour layer, more of them in the budget
+    const grey = new Residency(pyramidFromTileJson({ ...TJ, color_tiles: undefined }), { heightRange: HR });
+    expect(grey.pageBytes).toBe(bytesPerPage(256, { colour: false }));
+    expect(grey.capacity).toBeGreaterThan(new Residency(P, { heightRange: HR }).capacity);
   });
 });
 

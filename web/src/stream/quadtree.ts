@@ -36,6 +36,8 @@ export interface Pyramid {
   tileSize: number;
   /** The max-zoom texel window: the streaming frame (width × height frame units). */
   win: TexelWindow;
+  /** Whether the set has colour tiles (TileJSON `color_tiles`): pages carry a colour layer. */
+  colour: boolean;
   /** Ground metres per frame unit at the window's central latitude (the height scale). */
   metresPerTexel: number;
   /** ranges[z − minzoom]: the tiles of zoom z that overlap the window. */
@@ -43,7 +45,7 @@ export interface Pyramid {
 }
 
 /** What the pyramid needs of a TileJSON. */
-export type PyramidSource = Pick<TileJson, "bounds" | "minzoom" | "maxzoom"> & { tileSize?: number };
+export type PyramidSource = Pick<TileJson, "bounds" | "minzoom" | "maxzoom"> & { tileSize?: number; color_tiles?: string[] };
 
 /**
  * The pyramid of a TileJSON. Tile ranges come from `windowForBounds` at every zoom (the tiler's
@@ -74,7 +76,8 @@ export function pyramidFromTileJson(tj: PyramidSource): Pyramid {
     });
   }
   const win = windowForBounds(b, maxzoom, tileSize);
-  return { minzoom, maxzoom, tileSize, win, metresPerTexel: groundMetresPerTexel(win), ranges };
+  const colour = Array.isArray(tj.color_tiles) && tj.color_tiles.length > 0;
+  return { minzoom, maxzoom, tileSize, win, colour, metresPerTexel: groundMetresPerTexel(win), ranges };
 }
 
 /** "z/x/y": the key of a node (and of its page). */

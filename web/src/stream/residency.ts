@@ -70,7 +70,7 @@ export interface ResidencyOptions {
   budgetMB?: number;
   /** Screen-space error, pixels per texel (default 1). */
   sse?: number;
-  /** GPU bytes per page (default bytesPerPage(tileSize)). */
+  /** GPU bytes per page (default bytesPerPage(tileSize), without the colour layer for a set without colour tiles). */
   pageBytes?: number;
   /** Requests issued per update at most (default: no limit). */
   maxRequests?: number;
@@ -121,7 +121,7 @@ export class Residency {
     const [lo, hi] = opts.heightRange;
     if (!(Number.isFinite(lo) && Number.isFinite(hi) && lo <= hi)) throw new Error(`height range must be finite [lo, hi], got [${lo}, ${hi}]`);
     this.heightRange = [lo, hi];
-    this.pageBytes = opts.pageBytes ?? bytesPerPage(pyramid.tileSize);
+    this.pageBytes = opts.pageBytes ?? bytesPerPage(pyramid.tileSize, { colour: pyramid.colour });
     if (!(this.pageBytes > 0)) throw new Error(`page bytes must be positive, got ${this.pageBytes}`);
     const mb = opts.budgetMB ?? DEFAULT_BUDGET_MB;
     if (!(Number.isFinite(mb) && mb > 0)) throw new Error(`budget must be a positive number of MiB, got ${mb}`);
