@@ -31,7 +31,8 @@ MAX_ZOOM = 30
 PNG = {"content": {"image/png": {}}}
 NOT_FOUND = {"description": "no such dataset or tile (outside the pyramid)"}
 CORS_HEADERS = {"Access-Control-Allow-Origin": "*", "Access-Control-Expose-Headers": "ETag", "Vary": "Origin"}
-HOST = re.compile(r"(?:[A-Za-z0-9](?:[A-Za-z0-9-]{0,61}[A-Za-z0-9])?\.?)+(?::[0-9]{1,5})?"
+LABEL = r"[A-Za-z0-9](?:[A-Za-z0-9-]{0,61}[A-Za-z0-9])?"
+HOST = re.compile(rf"(?=.{{1,253}}(?::|$))(?:{LABEL})(?:\.{LABEL})*\.?(?::[0-9]{{1,5}})?"
                   r"|\[[0-9A-Fa-f:.]{2,45}\](?::[0-9]{1,5})?")
 
 

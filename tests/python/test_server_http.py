@@ -80,6 +80,19 @@ def test_tilejson_tile_urls_are_the_servers(server, client, handmade):
     assert tj["maxzoom"] == 1
 
 
+def test_a_forged_host_is_never_cached_as_immutable(server, client, handmade):
+    """No --public-url: the tile URLs follow the request's Host, so the TileJSON is revalidated each
+    time (no-cache, ETag) and varies on Host; a shared cache cannot keep evil.example's for a year."""
+    r = client.get(handmade["tilejson_url"], headers={"Host": "evil.example"})
+    assert r.status_code == 200 and r.json()["tiles"][0].startswith("http://evil.example/api/datasets/")
+    assert "immutable" not in r.headers["cache-control"] and "no-cache" in r.headers["cache-control"]
+    assert "max-age" not in r.headers["cache-control"]
+    assert "Host" in [v.strip() for v in r.headers["vary"].split(",")]
+    for host in ("evil.example/x", "a b", "x:y:z", "<script>"):
+        bad = client.get(handmade["tilejson_url"], headers={"Host": host})
+        assert bad.status_code == 400 and "Host" in bad.json()["detail"], (host, bad.text)
+
+
 @pytest.mark.parametrize("zxy", sorted(HEIGHTS))
 def test_height_tiles_decode_to_the_heights_written(client, handmade, zxy):
     z, x, y = zxy
@@ -369,6 +382,9 @@ def test_writes_are_rate_limited_per_client(strict):
         r = c.delete("/api/datasets/0123456789abcdef", headers=strict.auth)
         assert r.status_code == 429 and int(r.headers["retry-after"]) >= 1 and "too many" in r.json()["detail"]
         assert c.get("/api/datasets", headers=strict.auth).status_code == 200  # reads unaffected
+        # no --trusted-proxy: X-Forwarded-For does not give a client a fresh bucket
+        r = c.delete("/api/datasets/0123456789abcdef", headers={**strict.auth, "X-Forwarded-For": "203.0.113.7"})
+        assert r.status_code == 429 and "from 127.0.0.1" in r.json()["detail"], r.text
 
 
 def test_token_is_made_on_first_start_printed_once_and_used(tmp_path):

@@ -361,7 +361,8 @@ def test_thumbnail_is_rendered_and_usdz_made_on_first_request(srv, uploaded, tmp
         assert thumb.status_code == 200 and thumb.headers["content-type"] == "image/png"
         px = decode_png(thumb.content)
         assert px.shape[:2] == (200, 320) and px[..., :3].std() > 1.0  # a picture, not a blank
-        first = c.get(ds["export_url"])
+        assert c.get(ds["export_url"]).status_code == 401  # making it is work: the token's
+        first = c.get(ds["export_url"], headers=srv.auth)
         assert first.status_code == 202 and first.json()["job_url"]
         again = c.get(ds["export_url"])  # one export job per dataset
         assert again.status_code in (200, 202) and (again.status_code == 200 or
@@ -387,7 +388,7 @@ def test_export_of_a_one_profile_dem_fails_as_422_naming_the_shape(srv, uploaded
     with srv.client() as c:
         assert srv.wait_job(c, r.json()["job_id"])["state"] == "done"
         ds = c.get(r.json()["url"]).json()
-        first = c.get(ds["export_url"])
+        first = c.get(ds["export_url"], headers=srv.auth)
         assert first.status_code == 202, first.text
         job = srv.wait_job(c, first.json()["job_id"], timeout=120)
         assert job["state"] == "failed" and job["error"], job
