@@ -25,8 +25,6 @@ from .crs import SourceCRS
 from .errors import IngestError
 from .grid import Grid
 
-Span = "slice | tuple[int, int]"
-
 
 def span(v, n: int, what: str, *, boundless: bool = False) -> tuple[int, int]:
     """(start, stop) of a window side given as a slice (step 1) or a (start, stop) pair, inside
