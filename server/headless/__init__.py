@@ -2,23 +2,30 @@
 
 Importing the package picks PyOpenGL's EGL platform (PYOPENGL_PLATFORM=egl, and EGL_PLATFORM=
 surfaceless for Mesa) unless the environment already chose, so that every module here may import
-``OpenGL`` at its top. The layout, one job per module (arrows: "imports"):
+``OpenGL`` at its top.
 
-    errors     the error hierarchy (HeadlessError; RenderError for bad input)      <- every module
+The layout, one job per module (-> the package modules it imports, errors left out):
+
+    errors     the error hierarchy: HeadlessError; RenderError for bad input
     modes      the shader's settings by name and their integer codes
-    camera     CAMERA.json -> Camera, view/projection matrices, pixel rays (numpy)  -> errors
-    scene      Scene: validation, leaf cells, box, max-mip geometry, budgets      -> errors, modes
-    egl        the process's shared EGL context                                   -> errors
-    programs   web/shaders sources (the include convention), compile and link     -> errors
-    gpu        the GL objects made once per process: programs, vertex array       -> egl, programs
-    maxmip     the height texture and its max mips (upload, reduction, read-back) -> gpu, scene
-    frame      RenderResult: decoding the read-back targets, sky, PNG and dump    -> scene
-    render     render(): colour upload, uniforms, targets, draw, read-back        -> all above
-    inputs     INPUT (tile set, .npy, any ingest file) -> texel heights; default camera
-    thumbnail  the thumbnail policy (zoom, exaggeration, light) for ingest jobs   -> inputs, render
-    cli        ``heightcast render``                                              -> inputs, render
+    camera     CAMERA.json -> Camera, view/projection matrices, pixel rays (numpy)
+    scene      Scene: validation, leaf cells, box, max-mip geometry, budgets       -> modes
+    egl        the process's shared EGL context
+    programs   web/shaders sources (the include convention), compile and link
+    gpu        GL objects made once per process (programs, vertex array), helpers -> egl, programs
+    maxmip     the height texture and its max mips: upload, reduction, read-back  -> gpu, modes, scene
+    frame      RenderResult: the read-back targets decoded, sky, PNG (ingest.png) -> scene
+    render     render(): colour upload, uniforms, targets, draw, read-back        -> camera, egl, frame,
+                                                                                     gpu, maxmip, modes,
+                                                                                     programs, scene
+    inputs     INPUT (tile set, .npy, any file ingest reads) -> texel heights; the default camera
+    thumbnail  the ingest jobs' thumbnail policy (zoom, exaggeration, light)      -> inputs, render
+    cli        ``heightcast render`` (render imported when a frame is drawn)      -> frame, inputs, modes,
+                                                                                     render
 
-The CPU reference ray caster the tests compare against lives in tests/render/reference.py.
+No circles (tests/render/test_headless_imports.py); errors, modes, camera, scene, programs, frame,
+inputs and cli load no OpenGL when imported. The CPU reference ray caster the tests compare
+against lives in tests/render/reference.py.
 """
 import os
 

@@ -113,3 +113,36 @@ def test_every_headless_error_has_the_one_base():
                 bases = {getattr(b, "id", getattr(b, "attr", "")) for b in node.bases}
                 assert not any(b.endswith(("Error", "Exception", "Unavailable")) for b in bases), (
                     f"{path.name}: class {node.name}({', '.join(sorted(bases))}) belongs in errors.py")
+
+
+def _documented_layout() -> dict[str, set[str]]:
+    """module -> the imports the package docstring's layout table gives it ("-> a, b" columns)."""
+    import re
+
+    import server.headless as pkg
+
+    out: dict[str, set[str]] = {}
+    current = None
+    for line in (pkg.__doc__ or "").splitlines():
+        m = re.match(r"^    (\w+) {2,}\S", line)
+        if m:
+            current = m.group(1)
+            out[current] = set()
+            arrow = line.find("-> ", 70)   # the column of imports, right of the one-line job
+            line = line[arrow + 3:] if arrow >= 0 else ""
+        elif current and re.match(r"^ {20,}\w", line):
+            pass   # a continuation of the "->" column
+        else:
+            current = None
+            continue
+        out[current] |= {w for w in re.split(r"[,\s]+", line.strip()) if w}
+    return out
+
+
+def test_the_package_docstring_draws_the_real_import_graph():
+    graph = import_graph()
+    local = set(graph)
+    documented = _documented_layout()
+    assert set(documented) == local, set(documented) ^ local
+    for module, deps in graph.items():
+        assert documented[module] == (deps & local) - {"errors"}, module
