@@ -22,7 +22,10 @@
  *    keeps the finer pages until the coarser one lands).
  * 4. **Budget.** capacity = ⌊budget / bytesPerPage⌋ pages; resident + pending never exceed it.
  *    The target is the longest prefix of the needed order that fits together with the drawn
- *    cut, the pending pages and the pinned roots. Requests are the target's pages neither
+ *    cut, the pending pages and the pinned roots, less the refined nodes already drawn finer
+ *    (their children's cuts cover them: such a parent is evictable, last among the LRU, and not
+ *    fetched again; a small budget then holds the finest cut, not its ancestors). Requests are
+ *    the target's pages neither
  *    resident nor pending (in order, at most `maxRequests`); each is issued only when a page is
  *    free or one can be evicted: least recently needed first (then finer first), never a drawn,
  *    target, pending or root page. An issued request is pending until `landed` or `failed`.
@@ -244,6 +247,7 @@ export class Residency {
       }
       return out;
     };
+    const replaced = new Set<string>(); // refined nodes whose children's cuts cover them
     const cover = (n: NodeInfo): { cut: NodeInfo[]; complete: boolean } => {
       const kids = kidsOf.get(n.key);
       if (!kids) {
@@ -252,7 +256,10 @@ export class Residency {
         return r ? { cut: r, complete: true } : { cut: [], complete: false };
       }
       const parts = kids.map((k) => cover(nodes.get(k)!));
-      if (parts.every((q) => q.complete)) return { cut: parts.flatMap((q) => q.cut), complete: true };
+      if (parts.every((q) => q.complete)) {
+        replaced.add(n.key);
+        return { cut: parts.flatMap((q) => q.cut), complete: true };
+      }
       if (this.resident.has(n.key)) return { cut: [n], complete: true };
       return { cut: parts.flatMap((q) => q.cut), complete: false };
     };
@@ -264,6 +271,7 @@ export class Residency {
     for (const r of this.rootKeys) if (this.resident.has(r)) held.add(r);
     const target = new Set<string>();
     for (const n of needed) {
+      if (replaced.has(n.key) && !held.has(n.key)) continue; // drawn finer: neither fetched nor kept
       if (!held.has(n.key)) {
         if (held.size >= this.capacity) break;
         held.add(n.key);
