@@ -20,7 +20,7 @@ import numpy as np
 import psutil
 import pytest
 
-from conftest import require
+from tests.helpers import require
 from server.catalogue import Catalogue
 from server_harness import ServerProcess, bomb_geotiff, bomb_png, decode_png, terrarium_decode
 
@@ -472,14 +472,64 @@ def test_geotiff_upload_ingests(srv, usgsdem_dir, tmp_path):
         assert c.get(r.json()["url"]).json()["maxzoom"] >= 12
 
 
+FUZZ_HOOKS = """
+import os
+
+import schemathesis
+from hypothesis import strategies as st
+
+# Raw upload bodies are real small DEMs (not random bytes), so the fuzzer gets past the sniffer and
+# the probe to 202s, then follows the links to the job, its events and the dataset.
+DEMS = [open(p, "rb").read() for p in os.environ["HEIGHTCAST_FUZZ_DEMS"].split(os.pathsep)]
+schemathesis.openapi.media_type("application/octet-stream", st.sampled_from(DEMS))
+"""
+FUZZ_DEMS = ["39079G6_truncated.dem", "usgsdem_with_spaces_after_byte_864.dem", "022gdeme_truncated",
+             "4619old_truncated.dem", "114p01_0100_deme_truncated.dem", "fema06-140cm_2995441b_truncated.dem"]
+
+
+def _statuses(ndjson: Path) -> list[int]:
+    """Every response status in a schemathesis NDJSON event file."""
+    out = []
+
+    def walk(value):
+        if isinstance(value, dict):
+            response = value.get("response")
+            if isinstance(response, dict) and isinstance(response.get("status_code"), int):
+                out.append(response["status_code"])
+            for v in value.values():
+                walk(v)
+        elif isinstance(value, list):
+            for v in value:
+                walk(v)
+
+    for line in ndjson.read_text().splitlines():
+        if line.strip():
+            walk(json.loads(line))
+    return out
+
+
 # Last: with the token, schemathesis also deletes what it finds.
-def test_schemathesis_finds_no_server_errors(srv, uploaded):
+def test_schemathesis_finds_no_server_errors_and_reaches_real_uploads(srv, uploaded, usgsdem_dir, tmp_path):
     st = Path(shutil.which("schemathesis") or Path(__file__).parents[2] / ".venv" / "bin" / "schemathesis")
     require(st.exists(), "schemathesis not installed in the venv")
+    hooks = tmp_path / "fuzz_hooks.py"
+    hooks.write_text(FUZZ_HOOKS)
+    report = tmp_path / "events.ndjson"
+    started = time.time()
+    env = {**__import__("os").environ, "SCHEMATHESIS_HOOKS": str(hooks),
+           "HEIGHTCAST_FUZZ_DEMS": __import__("os").pathsep.join(str(usgsdem_dir / n) for n in FUZZ_DEMS)}
     proc = subprocess.run([str(st), "run", f"{srv.url}/openapi.json", "--checks", "not_a_server_error",
-                           "--max-examples", "10", "--max-time", "15", "--generation-deterministic",
-                           "--request-timeout", "10", "-w", "2", "-H", f"Authorization: Bearer {srv.token}"],
-                          capture_output=True, text=True, timeout=120)
+                           "--max-examples", "25", "--max-time", "40", "--generation-deterministic",
+                           "--request-timeout", "20", "-w", "2", "-H", f"Authorization: Bearer {srv.token}",
+                           "--report", "ndjson", "--report-ndjson-path", str(report), "--no-color"],
+                          capture_output=True, text=True, timeout=240, env=env, cwd=tmp_path)
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
+    statuses = _statuses(report)
+    fuzzed = Catalogue(srv.data_dir / "catalogue.sqlite").datasets(include_deleted=True)
+    made = [d for d in fuzzed if d.created >= started and d.source_kind == "usgsdem"]
+    print(f"\nschemathesis: {len(statuses)} responses, {sum(s >= 500 for s in statuses)} >= 500, "
+          f"{statuses.count(202)} x 202, {len(made)} datasets uploaded")
+    assert statuses and all(s < 500 for s in statuses), sorted(set(statuses))
+    assert statuses.count(202) >= 1 and len(made) >= 1  # it got past the sniffer and the probe
     with srv.client() as c:
         assert c.get("/api/datasets").status_code == 200
