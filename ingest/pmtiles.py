@@ -612,6 +612,10 @@ class Reader:
             raise PMTilesError(f"{self.path}: corrupt {what} at byte {offset}: {exc}") from None
         if len(d) > 1 and np.any(d.tile_id[1:] <= d.tile_id[:-1]):
             raise PMTilesError(f"{self.path}: corrupt {what} at byte {offset}: tile IDs not increasing")
+        ends = d.tile_id + d.run_length  # a run may not reach into the next entry or past zoom 31
+        if len(d) and (np.any(ends < d.tile_id) or np.any(ends[:-1] > d.tile_id[1:])
+                       or int(ends[-1]) > _BASE[MAX_ZOOM + 1]):
+            raise PMTilesError(f"{self.path}: corrupt {what} at byte {offset}: overlapping tile runs")
         return d
 
     def _leaf(self, offset: int, length: int) -> Directory:
@@ -697,8 +701,13 @@ class Reader:
         return self._read(off, length)
 
     def entries(self) -> Iterator[tuple[int, int, int]]:
-        """(tile_id, absolute offset, length) of every tile, in tile-ID order (runs expanded)."""
-        yield from self._walk(self.root, 0)
+        """(tile_id, absolute offset, length) of every tile, in tile-ID order (runs expanded).
+        Stops with PMTilesError where the directories address more tiles than the header says."""
+        limit = self.header.addressed_tiles
+        for n, e in enumerate(self._walk(self.root, 0), 1):
+            if limit and n > limit:
+                raise PMTilesError(f"{self.path}: corrupt directory: more tiles than the header's {limit}")
+            yield e
 
     def _walk(self, d: Directory, depth: int):
         if depth > 3:

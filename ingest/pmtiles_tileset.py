@@ -312,8 +312,13 @@ def archives_to_folder(archive: Path | str, out: Path | str) -> Path:
     (written atomically: a staging folder renamed into place). Returns ``out``."""
     with PMTilesTileSet(archive) as ts, staging(Path(out)) as stage:
         made: set[Path] = set()
+        ranges = {z: ts.tile_range(z) for z in range(ts.minzoom, ts.maxzoom + 1)}
         for layer in LAYERS:
             for (z, x, y), data in ts.tiles(layer):
+                r = ranges.get(z)
+                if r is None or not (r[0] <= x <= r[2] and r[1] <= y <= r[3]):
+                    raise TileSetError(f"{ts._reader(layer).path}: tile {z}/{x}/{y} lies outside the set's "
+                                       f"zooms {ts.minzoom}-{ts.maxzoom} and bounds {list(ts.bounds)}")
                 p = tile_path(stage, layer, z, x, y)
                 if p.parent not in made:
                     p.parent.mkdir(parents=True, exist_ok=True)

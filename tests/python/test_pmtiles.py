@@ -345,6 +345,15 @@ def test_tileset_needs_both_archives_and_our_metadata(sf_archive, tmp_path):
         open_tileset(foreign)
     with pytest.raises(TileSetError, match="NAME.pmtiles"):
         colour_archive_path(tmp_path / "x.mbtiles")
+    md = P.Reader(sf_archive).metadata
+    stray = tmp_path / "stray.pmtiles"
+    for p, layer in ((stray, "height"), (colour_archive_path(stray), "color")):
+        with P.Writer(p) as w:
+            w.add(0, 0, 0, b"a tile of zoom 0, outside the set's zooms")
+            w.finish(archive_metadata(md["heightcast"]["tilejson"], md["heightcast"]["metadata"], layer))
+    with pytest.raises(TileSetError, match="tile 0/0/0 lies outside the set's zooms 10-13"):
+        archives_to_folder(stray, tmp_path / "out")
+    assert not (tmp_path / "out").exists() and not list(tmp_path.glob(".out.staging*"))
 
 
 def test_failed_write_leaves_the_old_archive(tmp_path):
@@ -450,3 +459,34 @@ def test_writer_streams_tiles_without_holding_them(tmp_path):
     assert peak < 12 * 2**20, peak / 2**20
     with P.Reader(path) as r:
         assert len(r.get(z, 5, 3)) == size and r.header.addressed_tiles == n
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.data())
+def test_damaged_archives_raise_pmtiles_error_or_read(tmp_path_factory, data):
+    """Any byte damage or truncation of a small archive with leaves: opening and reading every
+    tile either works or raises PMTilesError -- never another exception, never a hang."""
+    d = tmp_path_factory.mktemp("dmg")
+    good = d / "good.pmtiles"
+    if not good.exists():
+        with P.Writer(good, root_max_bytes=40, leaf_start_entries=3) as w:
+            for i in range(40):
+                w.add(3, i % 8, i // 8, b"t%d" % (i % 7))
+            w.finish({"a": [1, 2]})
+    blob = bytearray(good.read_bytes())
+    for _ in range(data.draw(st.integers(1, 6))):
+        i = data.draw(st.integers(0, len(blob) - 1))
+        blob[i] = data.draw(st.integers(0, 255))
+    if data.draw(st.booleans()):
+        blob = blob[: data.draw(st.integers(0, len(blob)))]
+    p = d / "bad.pmtiles"
+    p.write_bytes(bytes(blob))
+    try:
+        with P.Reader(p) as r:
+            _ = r.metadata
+            tiles = list(r.tiles())
+            r.get(3, 1, 1)
+    except P.PMTilesError as exc:
+        assert "\n" not in str(exc) and str(p) in str(exc)
+    else:
+        assert len(tiles) <= 40
