@@ -138,7 +138,9 @@ def main() -> int:
         env = {**os.environ, "HEIGHTCAST_TOKEN": "bench-token-0123456789abcdef", "HEIGHTCAST_SAMPLES": "0"}
         log = open(tmp / "server.log", "wb")
         procs.append(subprocess.Popen([sys.executable, "-m", "server.cli", "serve", "--data", str(data),
-                                       "--port", str(port), "--workers", "1", "--log-level", "warning"],
+                                       "--port", str(port), "--workers", "1", "--log-level", "warning",
+                                       # wrk's connections all come from 127.0.0.1: let them all in
+                                       "--max-connections-per-client", str(max(64, args.connections + 8))],
                                       cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT))
         base = f"http://127.0.0.1:{port}"
         wait_http(base + "/openapi.json")
