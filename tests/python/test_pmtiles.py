@@ -490,3 +490,19 @@ def test_damaged_archives_raise_pmtiles_error_or_read(tmp_path_factory, data):
         assert "\n" not in str(exc) and str(p) in str(exc)
     else:
         assert len(tiles) <= 40
+
+
+def test_tile_order_does_not_change_the_archive(sf_set, sf_archive, tmp_path):
+    """ArchiveSetWriter (what an ingest writing straight to archives uses) takes tiles in any
+    order and writes the same bytes as converting the folder: archives are deterministic."""
+    ts = TileSet(sf_set)
+    items = [(layer, zxy, data) for layer in ("color", "height") for zxy, data in _folder_tiles(sf_set, layer).items()]
+    random.Random(11).shuffle(items)
+    out = tmp_path / "shuffled.pmtiles"
+    with ArchiveSetWriter(out) as w:
+        for layer, (z, x, y), data in items:
+            w.add(layer, z, x, y, data)
+        headers = w.finish(ts.tilejson, ts.metadata)
+    assert out.read_bytes() == sf_archive.read_bytes()
+    assert colour_archive_path(out).read_bytes() == colour_archive_path(sf_archive).read_bytes()
+    assert headers["height"].addressed_tiles == len(_folder_tiles(sf_set, "height"))
