@@ -102,7 +102,8 @@ def _number(raw, setting: str, *, integer: bool, minimum: float, inclusive: bool
     if not math.isfinite(value):
         raise SettingsError(setting, f"{value!r} must be a finite number")
     if value < minimum or (not inclusive and value == minimum):
-        rule = f"at least {minimum:g}" if inclusive else f"more than {minimum:g}"
+        shown = str(int(minimum)) if integer else f"{minimum:g}"
+        rule = f"at least {shown}" if inclusive else f"more than {shown}"
         raise SettingsError(setting, f"{value!r} must be {rule}")
     return int(value) if integer else float(value)
 
@@ -159,7 +160,7 @@ SPEC = {
     "job_timeout_s": ("--job-timeout", "HEIGHTCAST_JOB_TIMEOUT_S",
                       lambda v, s: _number(v, s, integer=False, minimum=0, inclusive=False)),
     "worker_max_rss_bytes": (None, "HEIGHTCAST_WORKER_MAX_RSS_BYTES",
-                             lambda v, s: _number(v, s, integer=True, minimum=1 << 26)),
+                             lambda v, s: _number(v, s, integer=True, minimum=1 << 20)),
     "max_decompression_ratio": (None, "HEIGHTCAST_MAX_DECOMPRESSION_RATIO",
                                 lambda v, s: _number(v, s, integer=False, minimum=1)),
     "decompression_floor_bytes": (None, "HEIGHTCAST_DECOMPRESSION_FLOOR_BYTES",

@@ -316,7 +316,7 @@ BAD_SETTINGS = [  # (flags, environment, the setting the line must name, a word 
     ((), {"HEIGHTCAST_TICKET_TTL_S": "-5"}, "HEIGHTCAST_TICKET_TTL_S", "more than 0"),
     ((), {"HEIGHTCAST_MAX_ATTEMPTS": "0"}, "HEIGHTCAST_MAX_ATTEMPTS", "at least 1"),
     ((), {"HEIGHTCAST_TILE_CACHE_BYTES": "1e999"}, "HEIGHTCAST_TILE_CACHE_BYTES", "integer"),
-    ((), {"HEIGHTCAST_WORKER_MAX_RSS_BYTES": "1000"}, "HEIGHTCAST_WORKER_MAX_RSS_BYTES", "at least"),
+    ((), {"HEIGHTCAST_WORKER_MAX_RSS_BYTES": "1000"}, "HEIGHTCAST_WORKER_MAX_RSS_BYTES", "at least 1048576"),
     ((), {"HEIGHTCAST_MAX_DECOMPRESSION_RATIO": "0.5"}, "HEIGHTCAST_MAX_DECOMPRESSION_RATIO", "at least 1"),
     ((), {"HEIGHTCAST_MAX_EVENT_STREAMS": "0"}, "HEIGHTCAST_MAX_EVENT_STREAMS", "at least 1"),
     (("--public-url", "tiles.example.org"), {}, "--public-url", "http"),
