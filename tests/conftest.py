@@ -1,23 +1,11 @@
-"""Shared test fixtures: where the real DEMs live, and the CI rule that nothing skips silently."""
+"""Shared test fixtures: where the real DEMs live (``tests.helpers`` has the helpers themselves)."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parent.parent
-TEST_DATA = Path(os.environ.get("HEIGHTCAST_TEST_DATA", REPO.parent / "shared" / "data" / "usgsdem"))
-ON_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
-
-
-def require(condition: bool, reason: str) -> None:
-    """Skip when a system part is missing locally; under CI=true fail with the reason instead."""
-    if condition:
-        return
-    if ON_CI:
-        pytest.fail(f"missing system part (CI=true forbids skipping): {reason}")
-    pytest.skip(reason)
+from tests.helpers import TEST_DATA, require
 
 
 @pytest.fixture(scope="session")

@@ -13,6 +13,7 @@ import numpy as np
 
 from ingest.crs import SourceCRS
 from ingest.grid import Grid
+from ingest.usgsdem import read
 
 
 def reference_grid(usgsdem_dir: Path, name: str = "San_Fran_North.dem") -> Grid:
@@ -31,6 +32,15 @@ def reference_grid(usgsdem_dir: Path, name: str = "San_Fran_North.dem") -> Grid:
 
 def reader_grid(usgsdem_dir: Path, name: str = "San_Fran_North.dem") -> Grid:
     """The same file through ingest.usgsdem.read."""
-    from ingest.usgsdem import read
-
     return read(usgsdem_dir / name).to_grid()
+
+
+def sf_grid_named(usgsdem_dir: Path) -> Grid:
+    """GDAL's reading of San Francisco North, named by its EPSG code (26710) and file name (the USD
+    export tests' input)."""
+    ref = usgsdem_dir / "reference" / "San_Fran_North.dem"
+    meta = json.loads(ref.with_name(ref.name + ".json").read_text())
+    h = np.load(ref.with_name(ref.name + ".npy"))
+    return Grid(elevation=h, geotransform=tuple(meta["geotransform"]),
+                crs=SourceCRS(system="utm", zone=10, datum="NAD27", epsg=26710),
+                pixel_is_point=True, source="San_Fran_North.dem")

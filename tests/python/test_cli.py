@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import require
+from tests.helpers import require
 
 SUBCOMMANDS = ["ingest", "info", "serve", "render", "export-usd"]
 

@@ -9,8 +9,11 @@ import subprocess
 import sys
 
 import numpy as np
+import OpenImageIO as oiio
 
+from ingest.colour import RAMPS
 from ingest.tileset import TileSet, write_png
+from ingest.usgsdem import DemFormatError, header_dict, read
 
 
 def heightcast(*args: str, **kw) -> subprocess.CompletedProcess[str]:
@@ -77,8 +80,6 @@ def test_ingest_help_documents_the_datum_approximations():
     assert r.returncode == 0
     text = " ".join(r.stdout.split())
     assert "3-parameter geocentric shift" in text and "NAD83 is taken as WGS84" in text
-    from ingest.colour import RAMPS
-
     assert f"colour ramp: {', '.join(RAMPS)} (default terrain" in text
 
 
@@ -93,8 +94,6 @@ def test_info_prints_header_json(usgsdem_dir):
 
 def test_ingest_heightmap_image_with_extent(tmp_path):
     img = (np.linspace(0, 60000, 64 * 64).reshape(64, 64)).astype(np.uint16)
-    import OpenImageIO as oiio
-
     spec = oiio.ImageSpec(64, 64, 1, "uint16")
     o = oiio.ImageOutput.create(str(tmp_path / "h.png"))
     o.open(str(tmp_path / "h.png"), spec)
@@ -116,8 +115,6 @@ def test_info_on_damaged_profiles_prints_the_a_record_with_a_note(usgsdem_dir, t
     """Profiles damaged, A record intact: ``info`` falls back to the header alone (exit 0, a note
     naming the data error); every A-record field equals the intact file's. A bad A record: exit 2
     with one line."""
-    from ingest.usgsdem import DemFormatError, header_dict, read
-
     src = usgsdem_dir / "San_Fran_North.dem"
     data = bytearray(src.read_bytes())
     data[1024 + 300:1024 + 306] = b"  X?Y!"  # inside profile 1's elevations

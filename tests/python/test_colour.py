@@ -7,7 +7,11 @@ import subprocess
 import numpy as np
 import pytest
 
-from conftest import require
+from ingest.fractal import spectral_terrain
+from ingest.reproject import warp_tile
+from ingest.tiles import tile_for_lonlat
+from ingest.usgsdem import read
+from tests.helpers import require
 from ingest import colour as C
 
 
@@ -79,8 +83,6 @@ def test_terrain_ramp_paints_sea_level_water_when_the_data_reaches_it():
 
 
 def test_wrapped_hillshade_is_periodic():
-    from ingest.fractal import spectral_terrain
-
     h = spectral_terrain(64, seed=2)
     a = C.hillshade(h, 30.0, 30.0, wrap=True)
     b = C.hillshade(np.roll(h, (17, 29), axis=(0, 1)), 30.0, 30.0, wrap=True)
@@ -92,10 +94,6 @@ def test_wrapped_hillshade_is_periodic():
 def test_fused_shaded_colour_equals_the_numpy_ramp_and_hillshade(usgsdem_dir, wrap, shade):
     """The C++ one-pass colour (what ingest writes) against the numpy reference (which is held to
     gdaldem above): a warped block of San Francisco North with its void collar, per-row dx."""
-    from ingest.reproject import warp_tile
-    from ingest.tiles import tile_for_lonlat
-    from ingest.usgsdem import read
-
     g = read(usgsdem_dir / "San_Fran_North.dem").to_grid()
     t = tile_for_lonlat(-122.52, 37.875, 13)  # the north-west corner: collar voids and sea
     h = np.block([[warp_tile([g], 13, t.x + i, t.y + j) for i in (0, 1)] for j in (0, 1)])

@@ -1,11 +1,14 @@
 """ingest.crs and ingest.stateplane: the numbers behind the names, checked against the EPSG dataset."""
 from __future__ import annotations
 
+import json
+import re
 import warnings
 
 import numpy as np
 import pytest
 from pyproj import CRS, Transformer
+from pyproj.transformer import TransformerGroup
 
 from ingest import reproject as rp
 from ingest import stateplane
@@ -127,11 +130,6 @@ def test_wgs72_translation_only_error_is_as_documented():
 @pytest.mark.parametrize("datum,code", [("NAD27", 1173), ("OLD_HAWAIIAN", 15824), ("PUERTO_RICO", 1893),
                                         ("WGS72", 1237)])
 def test_datum_translations_are_the_cited_epsg_transformations(datum, code):
-    import json
-    import re
-
-    from pyproj.transformer import TransformerGroup
-
     info = DATUMS[datum]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -6,13 +6,15 @@ The referee for "height of the mesh at a post" is matplotlib's own triangulation
 """
 from __future__ import annotations
 
+import importlib.util
 
 import numpy as np
 import pytest
 from matplotlib.tri import LinearTriInterpolator, Triangulation
 
-from usdexport import decimate
 from ingest.errors import IngestError
+from tests.helpers import require
+from usdexport import decimate
 
 
 def _sf_heights(usgsdem_dir):
@@ -157,12 +159,8 @@ def test_splits_at_least_where_mapbox_martini_does(usgsdem_dir):
     """Our per-triangle error is exact, Martini's a lower estimate of it: at one threshold our
     mesh holds every vertex of pymartini's (an independent port of Mapbox's Martini), and
     pymartini's mesh can exceed the threshold where ours never does."""
-    import importlib.util
-
-    from conftest import require
-
     require(importlib.util.find_spec("pymartini") is not None, "pymartini not installed (pip install pymartini)")
-    from pymartini import Martini
+    from pymartini import Martini  # here: a dev extra, checked by the require above
 
     win = _sf_heights(usgsdem_dir)[100:357, 60:317].astype(np.float32)
     tile = Martini(257).create_tile(win)
@@ -259,8 +257,6 @@ def test_far_edges_cost_little_more_than_on_a_power_of_two_grid():
 
 def test_native_kernel_matches_numpy():
     """ingest._geo.rtin_errors (C++) gives numpy's exact triangle errors, voids and padding too."""
-    from conftest import require
-
     require(decimate._native() is not None, "ingest._geo lacks rtin_errors: rebuild with pip install -e .")
     rng = np.random.default_rng(5)
     for shape in ((40, 27), (129, 129), (300, 211), (5, 90)):

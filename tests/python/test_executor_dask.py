@@ -2,6 +2,9 @@
 tile set as the local process pool; executor specs are parsed strictly."""
 from __future__ import annotations
 
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor
+
 import numpy as np
 import pytest
 
@@ -63,8 +66,6 @@ def _executor_kind(q):
 
 
 def test_local_inside_a_daemonic_worker_falls_back_to_threads():
-    import multiprocessing as mp
-
     ctx = mp.get_context("spawn")
     q = ctx.Queue()
     p = ctx.Process(target=_executor_kind, args=(q,), daemon=True)
@@ -75,8 +76,6 @@ def test_local_inside_a_daemonic_worker_falls_back_to_threads():
 
 
 def test_local_default_is_a_process_pool():
-    from concurrent.futures import ProcessPoolExecutor
-
     with open_executor(None) as ex:
         assert isinstance(ex, ProcessPoolExecutor)
         assert ex.submit(_square, 3).result() == 9

@@ -1,6 +1,10 @@
 """The C++ extension builds, imports and round-trips points through UTM (issue 2's proof of build)."""
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 
 from ingest import _geo
@@ -51,10 +55,6 @@ def test_bad_utm_zone_is_refused_with_the_value():
 
 
 def test_threaded_results_equal_single_threaded_and_env_caps_threads():
-    import os
-    import subprocess
-    import sys
-
     rng = np.random.default_rng(5)
     lon = rng.uniform(-126.0, -120.0, 100_000)
     lat = rng.uniform(0.0, 80.0, 100_000)

@@ -9,8 +9,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import tifffile
 
-from conftest import require
+from tests.helpers import require
 from ingest import geotiff
 
 SYSTEM_PYTHON = "/usr/bin/python3"
@@ -93,8 +94,6 @@ def test_pixel_is_point_flag_follows_the_raster_type_key(usgsdem_dir, tmp_path):
 
 
 def test_tiff_without_geokeys_is_refused_with_a_hint(tmp_path):
-    import tifffile
-
     f = tmp_path / "plain.tif"
     tifffile.imwrite(f, np.zeros((4, 5), dtype=np.uint16))
     with pytest.raises(geotiff.GeoTiffError, match="without GeoTIFF keys"):

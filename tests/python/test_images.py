@@ -2,8 +2,11 @@
 PNG, tifffile TIFF, OpenImageIO EXR) come back as height = sample x height_scale on the extent."""
 from __future__ import annotations
 
+import imagecodecs
 import numpy as np
+import OpenImageIO as oiio
 import pytest
+import tifffile
 
 from ingest import images
 from ingest.errors import IngestError
@@ -51,8 +54,6 @@ def test_ppm8_rgb_grey(tmp_path):
 
 
 def test_png16(tmp_path):
-    import imagecodecs
-
     f = tmp_path / "h.png"
     f.write_bytes(imagecodecs.png_encode(H16))
     np.testing.assert_array_equal(images.read(f, extent=EXTENT, height_scale=0.5).elevation,
@@ -60,8 +61,6 @@ def test_png16(tmp_path):
 
 
 def test_png_alpha_zero_is_void(tmp_path):
-    import imagecodecs
-
     la = np.stack([H16, np.where(H16 % 7 == 0, 0, 65535).astype(np.uint16)], axis=2)
     f = tmp_path / "la.png"
     f.write_bytes(imagecodecs.png_encode(la))
@@ -70,8 +69,6 @@ def test_png_alpha_zero_is_void(tmp_path):
 
 
 def test_float_tiff(tmp_path):
-    import tifffile
-
     a = RNG.normal(100, 30, size=(20, 30)).astype(np.float32)
     f = tmp_path / "h.tif"
     tifffile.imwrite(f, a)
@@ -79,8 +76,6 @@ def test_float_tiff(tmp_path):
 
 
 def test_exr(tmp_path):
-    import OpenImageIO as oiio
-
     a = RNG.normal(100, 30, size=(20, 30)).astype(np.float32)
     f = tmp_path / "h.exr"
     out = oiio.ImageOutput.create(str(f))

@@ -13,7 +13,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from conftest import require
+from tests.helpers import require
 from ingest.pipeline import run_ingest
 from ingest.tiles import tile_bounds
 from ingest.tileset import TileSet

@@ -2,6 +2,8 @@
 level below, metadata, mosaics of adjacent grids, colour images, atomic output, bad input."""
 from __future__ import annotations
 
+import shutil
+import subprocess
 from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
@@ -12,11 +14,14 @@ import pytest
 from ingest.colour import ColourError
 from ingest.errors import IngestError
 from ingest.grid import Grid
-from ingest.pipeline import run_ingest
+from ingest.pipeline import _block_mercator, _window, run_ingest
 from ingest.pyramid import downsample_heights
+from ingest.reproject import warp_tile
 from ingest.samples import jacksboro_grid
-from ingest.tiles import tiles_in_range
+from ingest.tiles import lonlat_to_mercator, tile_for_lonlat, tiles_in_range
 from ingest.tileset import TileSet, read_png, tile_path, write_png
+from ingest.usgsdem import read
+from tests.helpers import require
 
 
 @pytest.fixture(scope="module")
@@ -86,8 +91,6 @@ def _split(grid: Grid, col: int) -> list[Grid]:
 
 
 def test_adjacent_grids_mosaic_like_the_whole(usgsdem_dir, tmp_path):
-    from ingest.usgsdem import read
-
     whole = read(usgsdem_dir / "San_Fran_North.dem").to_grid()
     one = TileSet(run_ingest([whole], tmp_path / "one", executor="threads:2"))
     two = TileSet(run_ingest(_split(whole, 185), tmp_path / "two", executor="threads:2"))
@@ -110,7 +113,6 @@ def test_colour_image_replaces_the_ramp(tmp_path):
     write_png(tmp_path / "ortho.png", img)
     ts = TileSet(run_ingest([g], tmp_path / "set", color=tmp_path / "ortho.png", executor="threads:2"))
     _, c, (xmin, _, xmax, _) = ts.mosaic(ts.maxzoom)
-    from ingest.tiles import lonlat_to_mercator
     w, _, e, _ = ts.tilejson["bounds"]
     mid, _ = lonlat_to_mercator((w + e) / 2, 36.6)
     colcut = int((float(mid) - xmin) / (xmax - xmin) * c.shape[1])
@@ -143,8 +145,6 @@ class _FailingExecutor(Executor):
 
 
 def test_a_crash_leaves_no_half_tile_set(usgsdem_dir, tmp_path):
-    from ingest.usgsdem import read
-
     g = read(usgsdem_dir / "San_Fran_North.dem").to_grid()
     with pytest.raises(RuntimeError, match="worker died"):
         run_ingest([g], tmp_path / "set", executor=_FailingExecutor())
@@ -168,11 +168,6 @@ def test_bad_input_is_an_ingest_error(tmp_path):
 def test_tasks_get_only_the_source_window_they_need(usgsdem_dir):
     """Memory bound: a block task carries a window of the grid, and warping the window gives
     the same tile as warping the whole grid."""
-    from ingest.pipeline import _block_mercator, _window
-    from ingest.reproject import warp_tile
-    from ingest.tiles import tile_for_lonlat
-    from ingest.usgsdem import read
-
     g = read(usgsdem_dir / "San_Fran_North.dem").to_grid()
     t = tile_for_lonlat(-122.45, 37.78, 15)
     bx, by = t.x >> 2, t.y >> 2
@@ -206,11 +201,6 @@ def test_tiles_with_voids_are_rgba_and_full_tiles_rgb(jacksboro_set):
 def test_colour_geotiff_uses_its_own_georeference(tmp_path):
     """An orthophoto GeoTIFF covering only the western half of the DEM colours that half; the
     rest of the colour tiles is transparent."""
-    import shutil
-    import subprocess
-
-    from conftest import require
-
     require(shutil.which("gdal_translate") is not None, "gdal_translate (Debian gdal-bin) not installed")
     g = jacksboro_grid()
     w, n = g.geotransform[0], g.geotransform[3]
@@ -224,8 +214,6 @@ def test_colour_geotiff_uses_its_own_georeference(tmp_path):
                     repr(mid), repr(s), str(tmp_path / "o.png"), str(tmp_path / "o.tif")], check=True)
     ts = TileSet(run_ingest([g], tmp_path / "set", color=tmp_path / "o.tif", executor="threads:2"))
     _, c, (xmin, _, xmax, _) = ts.mosaic(ts.maxzoom)
-    from ingest.tiles import lonlat_to_mercator
-
     mx, _ = lonlat_to_mercator(mid, 36.6)
     cut = int((float(mx) - xmin) / (xmax - xmin) * c.shape[1])
     west = c[:, : cut - 8]

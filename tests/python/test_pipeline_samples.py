@@ -9,6 +9,7 @@ from ingest.fractal import spectral_terrain
 from ingest.pipeline import run_ingest
 from ingest.samples import fractal_grid, jacksboro_grid, write_samples
 from ingest.tileset import TileSet
+from ingest.usgsdem import read
 
 
 @pytest.fixture(scope="module")
@@ -50,8 +51,6 @@ def test_fractal_set_is_the_fractal_on_the_tile_grid_and_wraps(samples):
 
 
 def test_jacksboro_sample_matches_the_gdal_written_dem(samples, usgsdem_dir, tmp_path):
-    from ingest.usgsdem import read
-
     ours = TileSet(samples[1]["jacksboro"])
     gdal = TileSet(run_ingest([read(usgsdem_dir / "jacksboro_geo.dem").to_grid()], tmp_path / "g",
                               executor="threads:2"))

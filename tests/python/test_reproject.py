@@ -8,9 +8,12 @@ import pytest
 from pyproj import Transformer
 
 from ingest import reproject as rp
+from ingest import _geo
 from ingest.crs import SourceCRS
 from ingest.errors import ProjectionError
 from ingest.grid import Grid
+from ingest.samples import jacksboro_grid
+from ingest.usgsdem import read
 
 MM = 1e-3
 WGS84 = "+proj=longlat +datum=WGS84"
@@ -270,8 +273,6 @@ def test_unsupported_inputs_are_refused_by_name():
 @pytest.mark.parametrize("z", [13, 7])
 def test_interpolated_datum_shift_equals_the_exact_shift_per_pixel(z):
     # Heights equal to the source easting (a slope-1 plane) turn a position error into a height error.
-    from ingest import _geo
-
     lon, lat = -122.5, 37.8
     x, y = _tile_containing(lon, lat, z)
     xmin, ymin, xmax, ymax = rp.tile_bounds_mercator(z, x, y)
@@ -316,9 +317,6 @@ def test_approximate_warp_equals_exact_warp_and_keeps_the_void_mask(usgsdem_dir,
     """warp_tile(approx=True) (exact transform on a 16-pixel lattice, bilinear between) gives the
     exact warp to well under the Terrarium step, with the same voids (GDAL's containing-pixel
     rule), and really uses the lattice at the max zooms (else this would test the fallback)."""
-    from ingest.samples import jacksboro_grid
-    from ingest.usgsdem import read
-
     g = read(usgsdem_dir / "San_Fran_North.dem").to_grid() if which == "sfnorth" else jacksboro_grid()
     for z in zooms:
         x, y = _tile_containing(lon, lat, z)
@@ -335,8 +333,6 @@ def test_approximate_warp_equals_exact_warp_and_keeps_the_void_mask(usgsdem_dir,
 def test_approximate_warp_falls_back_to_exact_where_the_lattice_misses(usgsdem_dir):
     """A tolerance no lattice can meet: the check refuses it and the tile is the exact warp, bit
     for bit; a lattice that passes differs from exact (so the fallback is really taken)."""
-    from ingest.usgsdem import read
-
     g = read(usgsdem_dir / "San_Fran_North.dem").to_grid()
     z = 13
     x, y = _tile_containing(-122.45, 37.78, z)

@@ -16,10 +16,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import require
+from tests.helpers import require
 from ingest import reproject as rp
 
-from _sfnorth import reader_grid, reference_grid
+from tests.python._sfnorth import reader_grid, reference_grid
 
 pytestmark = pytest.mark.gdal
 

@@ -5,10 +5,12 @@ import subprocess
 import shutil
 import zipfile
 
+import imagecodecs
 import numpy as np
 import pytest
+import tifffile
 
-from conftest import require
+from tests.helpers import require
 from ingest import sources, usgsdem
 from ingest.errors import UnsupportedInputError
 from ingest.usgsdem import DemFormatError
@@ -31,8 +33,6 @@ def test_every_real_dem_sniffs_as_usgsdem(usgsdem_dir, name):
 
 
 def test_png_renamed_dem_is_an_image(tmp_path):
-    import imagecodecs
-
     f = tmp_path / "fake.dem"
     a = np.arange(12, dtype=np.uint16).reshape(3, 4)
     f.write_bytes(imagecodecs.png_encode(a))
@@ -68,8 +68,6 @@ def test_open_grid_dispatches_dem_by_content(usgsdem_dir, tmp_path):
 
 
 def test_open_grid_geotiff_and_plain_tiff(usgsdem_dir, tmp_path):
-    import tifffile
-
     require(shutil.which("gdal_translate") is not None, "gdal-bin")
     tif = tmp_path / "sf.bin"
     subprocess.run(["gdal_translate", "-q", "-of", "GTiff", str(usgsdem_dir / "San_Fran_North.dem"), str(tif)], check=True)
@@ -83,8 +81,6 @@ def test_open_grid_geotiff_and_plain_tiff(usgsdem_dir, tmp_path):
 
 def test_large_geotiff_whose_geokeys_lie_past_the_head_is_still_a_geotiff(tmp_path):
     """3DEP-sized files keep their tag values (strip offsets, GeoKeys) beyond the sniffed head."""
-    import tifffile
-
     require(shutil.which("gdal_create") is not None, "gdal-bin")
     tif, plain = tmp_path / "big.tif", tmp_path / "big_plain.tif"
     subprocess.run(["gdal_create", "-q", "-outsize", "3612", "3612", "-ot", "Float32", "-burn", "100",

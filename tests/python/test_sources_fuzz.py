@@ -4,12 +4,13 @@ from __future__ import annotations
 import shutil
 import subprocess
 
+import imagecodecs
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import require
+from tests.helpers import require
 from ingest import sources
 from ingest.errors import IngestError
 
@@ -18,8 +19,6 @@ _files: dict[str, bytes] = {}
 
 @pytest.fixture(scope="module")
 def seeds(usgsdem_dir, tmp_path_factory):
-    import imagecodecs
-
     require(shutil.which("gdal_translate") is not None, "gdal-bin")
     d = tmp_path_factory.mktemp("seeds")
     tif = d / "jb.tif"

@@ -11,32 +11,27 @@ import json
 import zipfile
 
 import numpy as np
+import OpenImageIO as oiio
 import pytest
 
 from matplotlib.tri import LinearTriInterpolator, Triangulation
 from pxr import Usd, UsdGeom, UsdShade, UsdValidation
+from pyproj import Geod, Transformer
 
 from ingest.crs import SourceCRS
 from ingest.errors import IngestError
 from ingest.grid import Grid
+from ingest.reproject import sample_bilinear
+from tests.python._sfnorth import sf_grid_named
 from usdexport import terrain as usd
 from usdexport.terrain import export_usd
 
 BOUND_M = 2.0
 
 
-def _sf_grid(usgsdem_dir) -> Grid:
-    ref = usgsdem_dir / "reference" / "San_Fran_North.dem"
-    meta = json.loads(ref.with_name(ref.name + ".json").read_text())
-    h = np.load(ref.with_name(ref.name + ".npy"))
-    return Grid(elevation=h, geotransform=tuple(meta["geotransform"]),
-                crs=SourceCRS(system="utm", zone=10, datum="NAD27", epsg=26710),
-                pixel_is_point=True, source="San_Fran_North.dem")
-
-
 @pytest.fixture(scope="module")
 def sf_grid(usgsdem_dir) -> Grid:
-    return _sf_grid(usgsdem_dir)
+    return sf_grid_named(usgsdem_dir)
 
 
 @pytest.fixture(scope="module")
@@ -67,8 +62,6 @@ def _read(path):
 
 def _enu_to_geodetic(origin, points):
     """Local east/north/up metres at (lat0, lon0, h0) on WGS84 -> (lon, lat, h), by PROJ."""
-    from pyproj import Transformer
-
     lat0, lon0, h0 = origin
     x0, y0, z0 = Transformer.from_crs(4979, 4978, always_xy=True).transform(lon0, lat0, h0)
     phi, lam = np.radians(lat0), np.radians(lon0)
@@ -138,8 +131,6 @@ def test_package_opens_with_z_up_metres_and_a_textured_mesh(sf_usdz, sf_grid):
         names = z.namelist()
         assert names[0].endswith(".usdc") and report.texture in names
         png = z.read(report.texture)
-    import OpenImageIO as oiio
-
     tmp = out.with_name("unpacked.png")
     tmp.write_bytes(png)
     buf = oiio.ImageBuf(str(tmp))
@@ -177,8 +168,6 @@ def test_vertices_sit_on_the_dem_and_the_frame_is_true_to_scale(sf_usdz, sf_grid
     assert np.abs(h - dem).max() <= report.max_error_m + 0.01
 
     # Where on earth: PROJ's NAD27 -> WGS84 for the posts (no NADCON grids here: a few metres).
-    from pyproj import Geod, Transformer
-
     gt = sf_grid.geotransform
     x = gt[0] + (col + 0.5) * gt[1]
     y = gt[3] + (row + 0.5) * gt[5]
@@ -229,8 +218,6 @@ def test_mesh_stays_within_the_bound_between_posts_too(sf_usdz, sf_grid):
     """A dense off-post sample against the DEM's bilinear surface (``ingest.reproject``'s GDAL-like
     kernel): within the bound plus the bilinear-vs-linear term of the cell, |h00 - h10 - h01 +
     h11| / 4, which even the full-resolution triangulation of the posts carries."""
-    from ingest.reproject import sample_bilinear
-
     out, report = sf_usdz
     _, points, tris, st, meta = _read(out)
     _, _, h = _enu_to_geodetic(meta["origin_lat_lon_h"], points)

@@ -9,6 +9,11 @@ import numpy as np
 import pytest
 from pxr import Usd, UsdGeom
 
+from ingest.pipeline import run_ingest
+from ingest.tileset import TileSet
+from tests.python._sfnorth import sf_grid_named
+from usdexport import terrain as usd
+
 
 def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "server.cli", "export-usd", *args],
@@ -39,16 +44,10 @@ def test_exports_a_usgs_dem_file_to_a_budget(usgsdem_dir, tmp_path):
 
 @pytest.fixture(scope="module")
 def sf_tileset(usgsdem_dir, tmp_path_factory):
-    from ingest.pipeline import run_ingest
-
-    from test_usd import _sf_grid
-
-    return run_ingest([_sf_grid(usgsdem_dir)], tmp_path_factory.mktemp("ts") / "sf", name="sf")
+    return run_ingest([sf_grid_named(usgsdem_dir)], tmp_path_factory.mktemp("ts") / "sf", name="sf")
 
 
 def test_exports_a_tile_set_at_a_chosen_zoom(sf_tileset, tmp_path, usgsdem_dir):
-    from ingest.tileset import TileSet
-
     ts = TileSet(sf_tileset)
     zoom = max(ts.minzoom, ts.maxzoom - 1)
     out = tmp_path / "ts.usdc"
@@ -83,9 +82,6 @@ def test_bad_input_is_one_line_and_exit_code_2(usgsdem_dir, tmp_path):
 
 def test_a_tile_set_without_zoom_exports_the_deepest_zoom_under_the_post_limit(sf_tileset, tmp_path,
                                                                                 monkeypatch):
-    from usdexport import terrain as usd
-    from ingest.tileset import TileSet
-
     ts = TileSet(sf_tileset)
     x0, y0, x1, y1 = ts.tile_range(ts.maxzoom - 1)
     monkeypatch.setattr(usd, "AUTO_ZOOM_MAX_POSTS", (x1 - x0 + 1) * (y1 - y0 + 1) * 256 * 256)

@@ -12,6 +12,8 @@ from pxr import Usd, UsdGeom
 
 from ingest.errors import IngestError
 from ingest.pipeline import run_ingest
+from server.jobs import run_export_job
+from server.worker import _one_line
 
 
 def _tileset(usgsdem_dir, data_dir, name):
@@ -20,8 +22,6 @@ def _tileset(usgsdem_dir, data_dir, name):
 
 
 def test_export_job_of_a_two_profile_dem_is_quick_and_opens(usgsdem_dir, tmp_path):
-    from server.jobs import run_export_job
-
     job = _tileset(usgsdem_dir, tmp_path, "4619old_truncated.dem")
     seen = []
     t0 = time.perf_counter()
@@ -38,9 +38,6 @@ def test_export_job_of_a_two_profile_dem_is_quick_and_opens(usgsdem_dir, tmp_pat
 
 
 def test_export_job_of_a_single_profile_fails_in_one_line_naming_the_shape(usgsdem_dir, tmp_path):
-    from server.jobs import run_export_job
-    from server.worker import _one_line
-
     job = _tileset(usgsdem_dir, tmp_path, "022gdeme_truncated")
     with pytest.raises(IngestError) as exc:
         run_export_job(tmp_path, job, lambda f, m: None)

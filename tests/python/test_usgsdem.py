@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import require
-from ingest import usgsdem
-from ingest._usgsdem_fields import native_fill
+from tests.helpers import require
+from ingest import _usgsdem_fields as F, usgsdem
+from ingest._usgsdem_fields import float_field, int_field, native_fill
 from ingest.errors import IngestError
 from ingest.grid import Grid
 from ingest.usgsdem import DemFormatError
@@ -320,8 +320,6 @@ def test_missing_file_is_an_ingest_error(tmp_path):
 def test_field_rules_agree_between_numpy_and_cpp():
     """Every odd I6 field (signs, blanks, junk) parses the same in both kernels."""
     require(native_fill is not None, "the C++ USGS DEM kernel (ingest._geo) is not built")
-    from ingest import _usgsdem_fields as F
-
     fields = [b"-32767", b"   -12", b"  12  ", b"+  123", b" ++12 ", b"1-2   ", b"      ", b"   -  ",
               b"  12x4", b"999999", b"-99999", b" 1 2 3", b"    +0", b"\x00\x00\x00\x00\x00\x00"]
     rng = np.random.default_rng(5)
@@ -416,8 +414,6 @@ def test_fractional_datum_elevation_is_kept_where_gdal_truncates_to_int16(usgsde
 
 
 def test_fortran_fields():
-    from ingest._usgsdem_fields import float_field, int_field
-
     assert float_field(b"  0.5D+003") == 500.0
     assert float_field(b"3.00000e+001") == 30.0
     assert float_field(b" 1.5d-2 ") == 0.015

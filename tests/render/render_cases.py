@@ -5,13 +5,10 @@ the south. Cameras are CAMERA.json dicts in heightfield space.
 """
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[2]
-TEST_DATA = Path(os.environ.get("HEIGHTCAST_TEST_DATA", REPO.parent / "shared" / "data" / "usgsdem"))
+from tests.helpers import REPO, TEST_DATA, require
+
 SF_NPY = TEST_DATA / "reference" / "San_Fran_North.dem.npy"
 
 
@@ -115,8 +112,6 @@ def cameras_for(h: np.ndarray) -> dict[str, dict]:
 
 def gl_context_or_skip():
     """The process's EGL GLES 3 context; a missing EGL fails under CI=true (never skips silently)."""
-    from conftest import require
-
     try:
         from server.headless import egl
 

@@ -8,7 +8,7 @@ import OpenImageIO as oiio
 import pytest
 
 import render_cases as rc
-from conftest import require
+from tests.helpers import require
 from server.cli import main
 import reference as ref
 

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import require
+from tests.helpers import require
 from server.headless.camera import CameraError, parse_camera
 from server.headless.errors import RenderError
 from server.headless.inputs import load_input

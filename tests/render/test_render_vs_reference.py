@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import render_cases as rc
-from conftest import require
+from tests.helpers import require
 import reference as ref
 from server.headless import render as R
 

@@ -5,7 +5,7 @@ import os
 import shutil
 import subprocess
 
-from conftest import require
+from tests.helpers import require
 from render_cases import REPO
 from server.headless import programs
 
