@@ -8,13 +8,10 @@ overwrites tests/golden/NAME.png. Review the images (git diff shows them changed
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import render_cases as rc  # noqa: E402
-from server.headless import render as R  # noqa: E402
-from server.headless.frame import write_png  # noqa: E402
+from server.headless import render as R
+from server.headless.frame import write_png
+from tests.render import render_cases as rc
 
 
 def main() -> int:
