@@ -171,7 +171,7 @@ describe("viewer in Chromium against the real server", () => {
     const s = await waitReady(page, jacksboro.id);
     const [w, h] = s.texture;
     await page.evaluate(
-      ([w, h]) => window.__heightcast.setView({ target: [w / 2, h / 2, 0], distance: 0.9 * Math.max(w, h), elevation: 4, azimuth: -70 }),
+      ([w, h]) => window.__heightcast.setView({ target: [w / 2, h / 2, 0], distance: 0.9 * Math.max(w, h), elevation: 4, azimuth: 160 }),
       [w, h],
     );
     const shots = {};
@@ -192,7 +192,7 @@ describe("viewer in Chromium against the real server", () => {
       const [w, h] = [l.win.width, l.win.height];
       const i = Math.floor(h / 2) * w + Math.floor(w / 2);
       const z = l.heights[i] * a.heightScale() + 3;
-      await window.__heightcast.setView({ target: [w / 2, h / 2, z], distance: 2, elevation: 5, azimuth: 30 });
+      await window.__heightcast.setView({ target: [w / 2, h / 2, z], distance: 2, elevation: 5, azimuth: 60 });
       const p = a.drawParams();
       const box = a.renderer.rayBox(p);
       return { z: z + 2 * Math.sin((5 * Math.PI) / 180), top: box.max[2], img: await window.__heightcast.capture() };
@@ -437,7 +437,7 @@ describe("viewer in Chromium against the real server", () => {
     assert.ok(Math.abs(s0.targetPixel[0] - x0 / 2) < 12, `the target is drawn at the free part's centre (${s0.targetPixel[0]} vs ${x0 / 2} px)`);
     // 4. reset view after orbiting returns to the default view; the projection button flips it
     const v0 = (await state(page)).view;
-    await page.evaluate(() => window.__heightcast.setView({ azimuth: 20, elevation: 70, distance: 300 }));
+    await page.evaluate(() => window.__heightcast.setView({ azimuth: 70, elevation: 70, distance: 300 }));
     await page.locator("#reset-view").click();
     const v1 = (await state(page)).view;
     for (const k of ["distance", "azimuth", "elevation"]) assert.ok(Math.abs(v1[k] - v0[k]) < 1e-6 * Math.max(1, Math.abs(v0[k])), `reset ${k}: ${v1[k]} vs ${v0[k]}`);
@@ -476,7 +476,7 @@ describe("viewer in Chromium against the real server", () => {
     // a top-down orthographic view of the whole map: every canvas pixel maps to one ground point
     const [w, h] = s.texture;
     await page.evaluate(
-      ([w, h]) => window.__heightcast.setView({ target: [w / 2, h / 2, 0], distance: 0.75 * Math.max(w, h), elevation: 60, azimuth: -90, projection: "orthographic" }),
+      ([w, h]) => window.__heightcast.setView({ target: [w / 2, h / 2, 0], distance: 0.75 * Math.max(w, h), elevation: 60, azimuth: 180, projection: "orthographic" }),
       [w, h],
     );
     await select("shadows", "off");
@@ -604,7 +604,7 @@ describe("viewer in Chromium against the real server", () => {
     // look almost straight down, orthographic, at the middle of one texel
     const cell = [Math.floor(w * 0.4) + 0.5, Math.floor(h * 0.6) + 0.5];
     await page.evaluate(
-      ([x, y]) => window.__heightcast.setView({ target: [x, y, 0], distance: 60, elevation: 89.5, azimuth: -90, projection: "orthographic" }),
+      ([x, y]) => window.__heightcast.setView({ target: [x, y, 0], distance: 60, elevation: 89.5, azimuth: 180, projection: "orthographic" }),
       cell,
     );
     const box = await page.locator("#view").boundingBox();
@@ -739,12 +739,13 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     // decides: normals at hits on a cell side (where two cells' normals meet), and for the fetch
     // counts it asks for the same count on most pixels and the same mean.
     // One view (texels), given to the browser as a ViewState and to the CLI as CAMERA.json (the eye
-    // and the sun direction as camera.ts eyeOf and Renderer.sunDirection compute them).
-    const view = { target: [240, 170, 3], distance: 330, azimuth: -65, elevation: 32, fovy: 45, projection: "perspective" };
+    // and the sun direction as camera.ts eyeOf and Renderer.sunDirection compute them; both
+    // azimuths are bearings, degrees clockwise from north).
+    const view = { target: [240, 170, 3], distance: 330, azimuth: 155, elevation: 32, fovy: 45, projection: "perspective" };
     const rad = Math.PI / 180;
     const eye = [
-      view.target[0] + view.distance * Math.cos(view.elevation * rad) * Math.cos(view.azimuth * rad),
-      view.target[1] + view.distance * Math.cos(view.elevation * rad) * Math.sin(view.azimuth * rad),
+      view.target[0] + view.distance * Math.cos(view.elevation * rad) * Math.sin(view.azimuth * rad),
+      view.target[1] + view.distance * Math.cos(view.elevation * rad) * Math.cos(view.azimuth * rad),
       view.target[2] + view.distance * Math.sin(view.elevation * rad),
     ];
     const sun = { azimuth: 135, elevation: 25 };

@@ -213,7 +213,7 @@ def test_firefox_webgl2_draws_jacksboro_and_dda_equals_maxmip(firefox_session):
     w, h = s["texture"]
     driver.execute_async_script(
         "const [v, done] = arguments; window.__heightcast.setView(v).then(() => done(true));",
-        {"target": [w / 2, h / 2, 0], "distance": 0.9 * max(w, h), "elevation": 4, "azimuth": -70})
+        {"target": [w / 2, h / 2, 0], "distance": 0.9 * max(w, h), "elevation": 4, "azimuth": 160})
     shots = {}
     for mode in ("classic", "dda", "maxmip"):
         driver.execute_async_script(
@@ -256,11 +256,11 @@ def test_firefox_renderer_draws_the_headless_pixels(firefox_session, tmp_path):
     driver.execute_async_script(
         "const done = arguments[0]; (function wait() { window.__heightcast ? done(true) : setTimeout(wait, 50); })();")
     # one view (texels): a ViewState for the browser, CAMERA.json for the CLI (eye as camera.ts eyeOf)
-    view = {"target": [240, 170, 3], "distance": 330, "azimuth": -65, "elevation": 32, "fovy": 45,
+    view = {"target": [240, 170, 3], "distance": 330, "azimuth": 155, "elevation": 32, "fovy": 45,
             "projection": "perspective"}
     az, el = math.radians(view["azimuth"]), math.radians(view["elevation"])
-    eye = [view["target"][0] + view["distance"] * math.cos(el) * math.cos(az),
-           view["target"][1] + view["distance"] * math.cos(el) * math.sin(az),
+    eye = [view["target"][0] + view["distance"] * math.cos(el) * math.sin(az),
+           view["target"][1] + view["distance"] * math.cos(el) * math.cos(az),
            view["target"][2] + view["distance"] * math.sin(el)]
     sun_az, sun_el = math.radians(135), math.radians(25)
     sun = [math.sin(sun_az) * math.cos(sun_el), math.cos(sun_az) * math.cos(sun_el), math.sin(sun_el)]

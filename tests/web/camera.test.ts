@@ -59,7 +59,7 @@ describe("camera", () => {
         expect((p.y0 + p.y1) / 2).toBeCloseTo((r.y0 + r.y1) / 2, 3);
         expect(Math.max((p.x1 - p.x0) / (r.x1 - r.x0), (p.y1 - p.y0) / (r.y1 - r.y0))).toBeCloseTo(0.95, 3);
         // the orientation is the default one
-        expect(v.azimuth).toBe(-90);
+        expect(v.azimuth).toBe(180);
         expect(v.elevation).toBe(45);
         // the target, the orbit centre, stays near the box's centre (only the perspective's
         // asymmetry moves it) and is drawn at the room's centre
@@ -73,7 +73,7 @@ describe("camera", () => {
     });
 
     it(`casts the ray through the shifted centre through the target (${projection})`, () => {
-      const v: ViewState = { ...defaultView(box), projection, azimuth: 30, elevation: 20 };
+      const v: ViewState = { ...defaultView(box), projection, azimuth: 60, elevation: 20 };
       const shift: [number, number] = [-0.3, 0.1];
       const r = rayAt(v, 1.5, scene, shift[0], shift[1], shift);
       expect(distanceToRay(vec3.fromValues(...v.target), r.origin, r.direction)).toBeLessThan(1e-6 * scene);
@@ -87,14 +87,14 @@ describe("camera", () => {
     });
 
     it(`casts the centre ray through the target (${projection})`, () => {
-      const v: ViewState = { ...defaultView(box), projection, azimuth: 30, elevation: 20 };
+      const v: ViewState = { ...defaultView(box), projection, azimuth: 60, elevation: 20 };
       const r = rayAt(v, 1.5, scene, 0, 0);
       expect(vec3.length(r.direction)).toBeCloseTo(1, 9);
       expect(distanceToRay(vec3.fromValues(...v.target), r.origin, r.direction)).toBeLessThan(1e-6 * scene);
     });
 
     it(`casts, through the NDC where a point projects, a ray that passes through it (${projection})`, () => {
-      const v: ViewState = { ...defaultView(box), projection, azimuth: -120, elevation: 35 };
+      const v: ViewState = { ...defaultView(box), projection, azimuth: 210, elevation: 35 };
       for (const p of [vec3.fromValues(10, 20, 5), vec3.fromValues(390, 280, 40), vec3.fromValues(200, 0, 0)]) {
         const [nx, ny] = project(v, 1.25, p);
         const r = rayAt(v, 1.25, scene, nx, ny);
@@ -118,16 +118,30 @@ describe("camera", () => {
   });
 
   it("orbits by the drag and clamps the elevation short of the pole", () => {
-    const v = defaultView(box);
+    const v = { ...defaultView(box), azimuth: 10 };
     const o = orbit(v, 100, 0);
-    expect(o.azimuth).toBeCloseTo(v.azimuth - 30, 9);
+    expect(o.azimuth).toBeCloseTo(v.azimuth + 30, 9);
     expect(orbit(v, 0, 10000).elevation).toBe(MAX_ELEVATION);
     expect(orbit(v, 0, -10000).elevation).toBe(-MAX_ELEVATION);
-    expect(Math.abs(orbit(v, 3000, 0).azimuth)).toBeLessThanOrEqual(180);
+    for (const dx of [3000, -3000, -700]) {
+      const a = orbit(v, dx, 0).azimuth;
+      expect(a).toBeGreaterThan(-180);
+      expect(a).toBeLessThanOrEqual(180);
+      expect(Math.cos(((a - v.azimuth - 0.3 * dx) * Math.PI) / 180)).toBeCloseTo(1, 9);
+    }
+  });
+
+  it("reads the azimuth as a bearing, clockwise from north, as the sun's", () => {
+    for (const [bearing, dx, dy] of [[0, 0, 1], [90, 1, 0], [180, 0, -1], [270, -1, 0], [45, Math.SQRT1_2, Math.SQRT1_2]]) {
+      const v: ViewState = { ...defaultView(box), azimuth: bearing, elevation: 0 };
+      const e = eyeOf(v);
+      expect((e[0] - v.target[0]) / v.distance).toBeCloseTo(dx, 9);
+      expect((e[1] - v.target[1]) / v.distance).toBeCloseTo(dy, 9);
+    }
   });
 
   it("pans so that the point on the target plane under the cursor follows the drag", () => {
-    const v: ViewState = { ...defaultView(box), azimuth: 10, elevation: 40 };
+    const v: ViewState = { ...defaultView(box), azimuth: 80, elevation: 40 };
     const heightPx = 600;
     const aspect = 1.5;
     const target = vec3.fromValues(...v.target);

@@ -1,6 +1,9 @@
 import { describe, expect, it } from "vitest";
-import { fmt, formatHash, parseHash, type HashState } from "../../web/src/hash";
+import { defaultView, eyeOf } from "../../web/src/camera";
+import { viewFromGeo, viewToGeo, type TexelFrame } from "../../web/src/frames";
+import { fmt, formatHash, hashAzimuth, parseHash, type HashState } from "../../web/src/hash";
 import { defaultSettings } from "../../web/src/settings";
+import { windowForBounds } from "../../web/src/tiles";
 
 describe("hash state", () => {
   it("round-trips a full state", () => {
@@ -48,5 +51,42 @@ describe("hash state", () => {
     expect(fmt(-84.123456789123)).toBe("-84.12345679");
     expect(fmt(-0.000123456789123)).toBe("-0.0001234567891");
     expect(fmt(100)).toBe("100");
+  });
+
+  it("keeps the v= azimuth of links written before the viewer used bearings (counter-clockwise from east)", () => {
+    // a link as the viewer has always written it: eye to the south is −90 in the hash
+    const s = parseHash("#v=-98.2,33.2,300,5000,-90,45,45");
+    expect(s.view!.azimuth).toBe(180);
+    const frame: TexelFrame = { win: windowForBounds([-98.3, 33.1, -98.1, 33.3], 11, 256), metresPerTexel: 70, exaggeration: 2, surface: "bilinear" };
+    // every hash azimuth puts the eye where the old code put it: cos/sin of the angle from east
+    for (const a of [-179.5, -90, -37.5, 0, 12.25, 90, 135, 180]) {
+      const v = viewFromGeo(parseHash(`#v=-98.2,33.2,300,5000,${a},30,45`).view!, frame);
+      const eye = eyeOf(v);
+      const r = (a * Math.PI) / 180;
+      const flat = v.distance * Math.cos((30 * Math.PI) / 180);
+      expect(eye[0] - v.target[0]).toBeCloseTo(flat * Math.cos(r), 6);
+      expect(eye[1] - v.target[1]).toBeCloseTo(flat * Math.sin(r), 6);
+      // and writes it back as it was
+      expect(formatHash({ dataset: null, view: viewToGeo(v, frame), settings: defaultSettings() })).toContain(`,${fmt(a)},30,45&`);
+    }
+    // the fitted default view (eye to the south) is written −90, as before
+    const geo = viewToGeo(defaultView({ width: 100, height: 80, zmin: 0, zmax: 10 }), frame);
+    expect(formatHash({ dataset: null, view: geo, settings: defaultSettings() }).split("v=")[1].split(",")[4]).toBe("-90");
+  });
+
+  it("converts azimuths both ways with one function, into (−180°, 180°]", () => {
+    for (const a of [-270, -180, -90, -37.5, 0, 90, 179, 180, 270, 450]) {
+      const b = hashAzimuth(a);
+      expect(b).toBeGreaterThan(-180);
+      expect(b).toBeLessThanOrEqual(180);
+      const back = hashAzimuth(b);
+      expect(Math.cos(((back - a) * Math.PI) / 180)).toBeCloseTo(1, 12);
+    }
+    // a bearing as orbit leaves it, within (−180°, 180°], comes back as it was
+    for (const b of [-179.5, -156, -90, 0, 45.25, 179, 180]) expect(hashAzimuth(hashAzimuth(b))).toBeCloseTo(b, 9);
+    expect(hashAzimuth(-90)).toBe(180);
+    expect(hashAzimuth(180)).toBe(-90);
+    expect(hashAzimuth(0)).toBe(90);
+    expect(hashAzimuth(90)).toBe(0);
   });
 });

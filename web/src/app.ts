@@ -57,8 +57,8 @@ export class App {
     begin: (info, geo) => this.begin(info, geo),
     textureLimit: () => this.textureLimit(),
     show: (level, zoom, stage, first) => this.show(level, zoom, stage, first),
-    ended: () => {
-      this.hash.write();
+    ended: (ok) => {
+      if (ok) this.hash.write();
       this.loop.settle();
     },
     askReadToken: () => this.catalogue.askReadToken(),
@@ -119,6 +119,7 @@ export class App {
       onDone: (id) => void this.catalogue.refresh().then(() => this.open(id)),
       onCatalogueChanged: () => void this.catalogue.refresh(),
     });
+    this.hash.listen();
     void this.catalogue.refresh().then(() => {
       if (this.catalogue.serverError) return;
       const want = fromHash.dataset ?? this.catalogue.firstOpenable()?.id ?? null;

@@ -10,9 +10,13 @@ glMatrix.setMatrixArrayType(Array);
 
 export type Projection = "perspective" | "orthographic";
 
-/** How a view looks, the same in either frame (texels or the ground). */
+/**
+ * How a view looks, the same in either frame (texels or the ground). Azimuths in the viewer are
+ * bearings, degrees clockwise from north, for the camera as for the sun (Settings.sunAzimuth);
+ * only the URL hash keeps its own (hash.ts `hashAzimuth` converts).
+ */
 export interface ViewAngles {
-  /** Direction from target to eye, degrees counter-clockwise from +x (east); −90 = eye to the south. */
+  /** Bearing of the eye seen from the target: degrees clockwise from north (+y); 180 = eye to the south. */
   azimuth: number;
   /** Eye angle above the horizontal through the target, degrees, within ±MAX_ELEVATION. */
   elevation: number;
@@ -71,7 +75,7 @@ export function framingShift(f: Framing): ScreenShift {
 }
 
 /**
- * The default view (from the south at 45°) fitted to the visible part of the canvas: the box's eight
+ * The default view (from the south at 45°: bearing 180°) fitted to the visible part of the canvas: the box's eight
  * corners project inside `framing.visible`, filling its width or its height to a 5 % margin, and
  * centred in it. The target moves sideways in the screen plane (so the box need not sit at the
  * canvas centre); the distance is what makes it fit. Without a framing: the whole box from 1.1×
@@ -83,7 +87,7 @@ export function defaultView(box: SceneBox, framing?: Framing): ViewState {
   const v: ViewState = {
     target: [box.width / 2, box.height / 2, (box.zmin + box.zmax) / 2],
     distance: (1.1 * radius) / Math.sin((fovy * DEG) / 2),
-    azimuth: -90,
+    azimuth: 180,
     elevation: 45,
     fovy,
     projection: "perspective",
@@ -156,8 +160,8 @@ export function eyeOf(v: ViewState): vec3 {
   const el = v.elevation * DEG;
   const az = v.azimuth * DEG;
   return vec3.fromValues(
-    v.target[0] + v.distance * Math.cos(el) * Math.cos(az),
-    v.target[1] + v.distance * Math.cos(el) * Math.sin(az),
+    v.target[0] + v.distance * Math.cos(el) * Math.sin(az),
+    v.target[1] + v.distance * Math.cos(el) * Math.cos(az),
     v.target[2] + v.distance * Math.sin(el),
   );
 }
@@ -230,9 +234,12 @@ function clampElevation(e: number): number {
   return Math.max(-MAX_ELEVATION, Math.min(MAX_ELEVATION, e));
 }
 
-/** Orbit by a drag of (dx, dy) pixels: 0.3° a pixel; dragging right turns the scene right. */
+/**
+ * Orbit by a drag of (dx, dy) pixels: 0.3° a pixel; dragging right turns the scene right (the
+ * eye's bearing grows). The bearing comes back within (−180°, 180°], as hash.ts reads it.
+ */
 export function orbit(v: ViewState, dx: number, dy: number, degPerPixel = 0.3): ViewState {
-  let az = (v.azimuth - dx * degPerPixel) % 360;
+  let az = (v.azimuth + dx * degPerPixel) % 360;
   if (az > 180) az -= 360;
   if (az <= -180) az += 360;
   return { ...v, azimuth: az, elevation: clampElevation(v.elevation + dy * degPerPixel) };

@@ -2,8 +2,10 @@
  * The view state in the URL hash, so a link reproduces the view: `#ds=ID&v=lon,lat,h,dist,az,el,fov&p=o`
  * plus one key per changed setting. The view is stored in a frame that does not depend on the zoom
  * a device loads (a GeoView: target lon/lat in degrees and height in metres, distance in metres,
- * angles in degrees; frames.ts converts to and from texels). Unknown keys and unreadable values
- * are ignored (the default stays), so an old or hand-edited link still opens.
+ * angles in degrees; frames.ts converts to and from texels). The `v=` azimuth keeps the convention
+ * links were first written in (counter-clockwise from east); `hashAzimuth` is the one place that
+ * converts it. Unknown keys and unreadable values are ignored (the default stays), so an old or
+ * hand-edited link still opens.
  */
 import type { GeoView } from "./frames";
 import {
@@ -21,6 +23,18 @@ export interface HashState {
   dataset: string | null;
   view: GeoView | null;
   settings: Settings;
+}
+
+/**
+ * The hash's azimuth ↔ the viewer's bearing, both ways. Links store the camera's azimuth as
+ * degrees counter-clockwise from east (−90 = eye to the south); the viewer uses bearings, degrees
+ * clockwise from north (180 = eye to the south), as the sun's azimuth does. a ↦ 90° − a is its own
+ * inverse; the result is kept within (−180°, 180°] both ways: the range the hash has always been
+ * written in, and the one camera.ts `orbit` keeps bearings in, so a view round-trips exactly.
+ */
+export function hashAzimuth(deg: number): number {
+  const a = (90 - deg) % 360;
+  return a > 180 ? a - 360 : a <= -180 ? a + 360 : a;
 }
 
 /** Numbers in the hash keep 10 significant digits (lon/lat to ~1 cm). */
@@ -45,7 +59,7 @@ export function formatHash(state: HashState): string {
   const v = state.view;
   if (v) {
     const t = v.target;
-    parts.push(`v=${[t.lon, t.lat, t.height, v.distance, v.azimuth, v.elevation, v.fovy].map(fmt).join(",")}`);
+    parts.push(`v=${[t.lon, t.lat, t.height, v.distance, hashAzimuth(v.azimuth), v.elevation, v.fovy].map(fmt).join(",")}`);
     parts.push(`p=${v.projection === "orthographic" ? "o" : "p"}`);
   }
   const d = defaultSettings();
@@ -92,7 +106,7 @@ export function parseHash(hash: string): HashState {
     view = {
       target: { lon: vv[0], lat: vv[1], height: vv[2] },
       distance: vv[3],
-      azimuth: vv[4],
+      azimuth: hashAzimuth(vv[4]),
       elevation: vv[5],
       fovy: vv[6],
       projection: params.get("p") === "o" ? "orthographic" : "perspective",

@@ -22,7 +22,10 @@ export class HashSync {
   private written = "";
   private timer = 0;
 
-  constructor(private readonly hooks: HashHooks) {
+  constructor(private readonly hooks: HashHooks) {}
+
+  /** Follow edits of the hash from now on. */
+  listen(): void {
     window.addEventListener("hashchange", () => this.onChange());
   }
 

@@ -22,8 +22,8 @@ export interface LoadHooks {
   textureLimit(): number;
   /** A level arrived: put it on screen and draw it (`first`: the open's first level). */
   show(level: Level, zoom: number, stage: Stage, first: boolean): Promise<void>;
-  /** The open ended (done or failed). */
-  ended(): void;
+  /** The open ended: `ok`, every level is on screen; else it failed (and says so). */
+  ended(ok: boolean): void;
   /** A read was refused (401): ask for the token; true when one was given. */
   askReadToken(): Promise<boolean>;
 }
@@ -93,7 +93,7 @@ export class DatasetLoader {
       }
       this.loading = false;
       loadBox.hidden = true;
-      this.hooks.ended();
+      this.hooks.ended(true);
     } catch (e) {
       if (signal.cancelled) return;
       const status = e instanceof ApiError || e instanceof TileError ? e.status : 0;
@@ -107,7 +107,7 @@ export class DatasetLoader {
       loadBox.hidden = true;
       this.error = `The dataset ${info?.name ?? id} could not be opened: ${(e as Error).message}`;
       showMessage(this.error, () => void this.open(id, geo));
-      this.hooks.ended();
+      this.hooks.ended(false);
     }
   }
 
