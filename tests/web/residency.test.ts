@@ -1,3 +1,4 @@
+import { mat4, vec4 } from "gl-matrix";
 import { describe, expect, it } from "vitest";
 import { eyeOf, rayAt, type SceneBox, type ViewState } from "../../web/src/camera";
 import { bytesPerPage, MIB, pagesInBudget } from "../../web/src/stream/budget";
@@ -13,7 +14,7 @@ import {
   type Pyramid,
 } from "../../web/src/stream/quadtree";
 import { requestOrder, Residency, type NodeInfo, type ResidencyUpdate } from "../../web/src/stream/residency";
-import { closestDistance, projectedTexelPx, streamCamera } from "../../web/src/stream/view";
+import { boxVisible, clipCorners, closestDistance, projectedTexelPx, streamCamera } from "../../web/src/stream/view";
 
 // A 0.35° × 0.3° set near 37° N (about 31 × 33 km), z8..z16: 16,311 × 17,399 max-zoom texels.
 const TJ = { bounds: [-122.3, 36.9, -121.95, 37.2], minzoom: 8, maxzoom: 16, tileSize: 256, color_tiles: ["color/{z}/{x}/{y}.png"] };
@@ -191,6 +192,28 @@ describe("screen-space error", () => {
 });
 
 describe("cameras", () => {
+  it("clip corners are the view-projection of the box's eight corners (the culling test's input)", () => {
+    const rnd = prng(3);
+    const c = cam(oblique);
+    for (let i = 0; i < 50; i++) {
+      const b = { x0: rnd() * W, x1: 0, y0: rnd() * H, y1: 0, z0: rnd() * 100, z1: 0 };
+      [b.x1, b.y1, b.z1] = [b.x0 + rnd() * 3000, b.y0 + rnd() * 3000, b.z0 + rnd() * 500];
+      const got = clipCorners(c.viewProj, b);
+      let k = 0;
+      for (const x of [b.x0, b.x1])
+        for (const y of [b.y0, b.y1])
+          for (const z of [b.z0, b.z1]) {
+            const q = vec4.transformMat4(vec4.create(), vec4.fromValues(x, y, z, 1), c.viewProj as mat4);
+            for (let r = 0; r < 4; r++) expect(got[k + r]).toBeCloseTo(q[r], 6);
+            k += 4;
+          }
+      // visible iff some corner is inside, or the box straddles the frustum: at least never
+      // culled when a corner is inside
+      const inside = [0, 4, 8, 12, 16, 20, 24, 28].some((o) => [0, 1, 2].every((a) => Math.abs(got[o + a]) <= got[o + 3]));
+      if (inside) expect(boxVisible(c.viewProj, b)).toBe(true);
+    }
+  });
+
   it("orthographic: a texel spans t·H/(2·halfHeight) pixels at any distance", () => {
     const v: ViewState = { ...oblique, projection: "orthographic" };
     const c = cam(v);

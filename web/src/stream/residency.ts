@@ -43,7 +43,9 @@ import {
   type Pyramid,
   type Rect,
 } from "./quadtree";
-import { boxVisible, closestDistance, projectedTexelPx, screenAreaPx, type Box3, type StreamCamera } from "./view";
+import { clipAreaPx, clipCorners, clipVisible, closestDistance, projectedTexelPx, type Box3, type StreamCamera } from "./view";
+
+const corners = new Float64Array(32); // scratch: one node's clip-space corners
 
 export const DEFAULT_SSE_PX = 1;
 
@@ -195,10 +197,11 @@ export class Residency {
       const key = nodeKey(z, x, y);
       const zRange = this.ranges.get(key) ?? inherited;
       const box: Box3 = { ...rect, z0: zRange[0], z1: zRange[1] };
-      if (!boxVisible(cam.viewProj, box)) return null;
+      const clip = clipCorners(cam.viewProj, box, corners);
+      if (!clipVisible(clip)) return null;
       const distance = closestDistance(cam.eye, box);
       const texelPx = projectedTexelPx(cam, texelSize(p, z), distance);
-      return { key, z, x, y, rect, zRange, distance, texelPx, areaPx: screenAreaPx(cam, box), leaf };
+      return { key, z, x, y, rect, zRange, distance, texelPx, areaPx: clipAreaPx(cam, clip), leaf };
     };
     const visit = (z: number, x: number, y: number, inherited: [number, number]): NodeInfo | null => {
       const n = info(z, x, y, true, inherited);

@@ -10,7 +10,6 @@
  * corner's sec²θ into f, a bound everywhere on the screen, at some 3× the pages for 45° fovy.)
  * Orthographic: every texel spans t · canvasHeight / (2 · halfHeight) pixels, at any distance.
  */
-import { vec4 } from "gl-matrix";
 import { eyeOf, orthoHalfHeight, viewProjection, type Projection, type SceneBox, type ScreenShift, type ViewState } from "../camera";
 import type { Rect } from "./quadtree";
 
@@ -80,24 +79,69 @@ export function closestDistance(p: readonly number[], b: Box3): number {
   return Math.hypot(dx, dy, dz);
 }
 
-function corners(vp: ArrayLike<number>, b: Box3): vec4[] {
-  const out: vec4[] = [];
-  const m = vp as unknown as Parameters<typeof vec4.transformMat4>[2];
-  for (const x of [b.x0, b.x1]) for (const y of [b.y0, b.y1]) for (const z of [b.z0, b.z1]) out.push(vec4.transformMat4(vec4.create(), vec4.fromValues(x, y, z, 1), m));
+/**
+ * The eight corners of the box in clip space, into `out` (32 numbers: x, y, z, w per corner).
+ * Clip coordinates are linear in each frame axis, so each corner is the sum of three column
+ * terms and the translation: no allocation (residency calls this for every node it visits).
+ */
+export function clipCorners(vp: ArrayLike<number>, b: Box3, out: Float64Array = new Float64Array(32)): Float64Array {
+  let k = 0;
+  for (let ix = 0; ix < 2; ix++) {
+    const x = ix ? b.x1 : b.x0;
+    for (let iy = 0; iy < 2; iy++) {
+      const y = iy ? b.y1 : b.y0;
+      for (let iz = 0; iz < 2; iz++) {
+        const z = iz ? b.z1 : b.z0;
+        for (let r = 0; r < 4; r++) out[k + r] = vp[r] * x + vp[4 + r] * y + vp[8 + r] * z + vp[12 + r];
+        k += 4;
+      }
+    }
+  }
   return out;
 }
+
+/** Conservative frustum test on clip corners (see boxVisible). */
+export function clipVisible(c: Float64Array): boolean {
+  for (let axis = 0; axis < 3; axis++) {
+    let below = true;
+    let above = true;
+    for (let k = 0; k < 32; k += 4) {
+      const v = c[k + axis];
+      const w = c[k + 3];
+      if (!(v < -w)) below = false;
+      if (!(v > w)) above = false;
+    }
+    if (below || above) return false;
+  }
+  return true;
+}
+
+/** Pixels of the clip corners' screen rectangle (see screenAreaPx). */
+export function clipAreaPx(cam: StreamCamera, c: Float64Array): number {
+  let x0 = Infinity, x1 = -Infinity, y0 = Infinity, y1 = -Infinity; // prettier-ignore
+  for (let k = 0; k < 32; k += 4) {
+    const w = c[k + 3];
+    if (w <= 0) return cam.width * cam.height;
+    const nx = c[k] / w;
+    const ny = c[k + 1] / w;
+    if (nx < x0) x0 = nx;
+    if (nx > x1) x1 = nx;
+    if (ny < y0) y0 = ny;
+    if (ny > y1) y1 = ny;
+  }
+  const w = Math.max(0, Math.min(1, x1) - Math.max(-1, x0));
+  const h = Math.max(0, Math.min(1, y1) - Math.max(-1, y0));
+  return (w / 2) * cam.width * (h / 2) * cam.height;
+}
+
+const scratch = new Float64Array(32);
 
 /**
  * Conservative frustum test: false only when all eight corners of the box lie outside one
  * clip plane (−w ≤ x, y, z ≤ w), so a box the view sees is never culled.
  */
 export function boxVisible(vp: ArrayLike<number>, b: Box3): boolean {
-  const c = corners(vp, b);
-  for (let axis = 0; axis < 3; axis++) {
-    if (c.every((q) => q[axis] < -q[3])) return false;
-    if (c.every((q) => q[axis] > q[3])) return false;
-  }
-  return true;
+  return clipVisible(clipCorners(vp, b, scratch));
 }
 
 /**
@@ -105,16 +149,5 @@ export function boxVisible(vp: ArrayLike<number>, b: Box3): boolean {
  * canvas); the whole canvas where a corner lies behind the eye.
  */
 export function screenAreaPx(cam: StreamCamera, b: Box3): number {
-  const c = corners(cam.viewProj, b);
-  if (c.some((q) => q[3] <= 0)) return cam.width * cam.height;
-  let x0 = Infinity, x1 = -Infinity, y0 = Infinity, y1 = -Infinity; // prettier-ignore
-  for (const q of c) {
-    x0 = Math.min(x0, q[0] / q[3]);
-    x1 = Math.max(x1, q[0] / q[3]);
-    y0 = Math.min(y0, q[1] / q[3]);
-    y1 = Math.max(y1, q[1] / q[3]);
-  }
-  const w = Math.max(0, Math.min(1, x1) - Math.max(-1, x0));
-  const h = Math.max(0, Math.min(1, y1) - Math.max(-1, y0));
-  return (w / 2) * cam.width * (h / 2) * cam.height;
+  return clipAreaPx(cam, clipCorners(cam.viewProj, b, scratch));
 }
