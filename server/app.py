@@ -102,7 +102,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                   description="Heightfield tile sets: upload elevation files, follow their ingest "
                               "jobs, read their tiles. Writes need `Authorization: Bearer <token>`. On a "
                               "`--private` server reads do too, or, for GET requests that cannot send a "
-                              "header (EventSource, <img>, web maps), `?ticket=` from `GET /api/read-ticket`.")
+                              "header (EventSource, <img>, web maps), `?ticket=` from `GET /api/read-ticket`. "
+                              "Making a dataset's USDZ export (its first request) needs the token too; "
+                              "a made one is read like a tile. HEAD is answered wherever GET is.")
     app.state.hc = state
 
     @app.exception_handler(StarletteHTTPException)

@@ -66,6 +66,7 @@ def require_token(request: Request) -> ServerState:
     """The bearer header itself, whatever the mode (a ticket never stands in for it)."""
     state = hc(request)
     if not bearer_ok(request.headers.get("authorization"), state.token):
+        limited(state.auth_failures, client_of(request), "requests without the token")
         raise HTTPException(401, "this request needs the token: Authorization: Bearer <token>",
                             headers=UNAUTHORIZED)
     return state

@@ -504,3 +504,19 @@ def test_forwarded_for_is_ignored_by_default(hard):
                  for i in range(80)]
         refused = [r for r in codes if r.status_code == 429]
         assert refused and all("from 127.0.0.1" in r.json()["detail"] for r in refused), [r.status_code for r in codes]
+
+
+def test_head_of_a_live_event_stream_answers_at_once(deleting):
+    """HEAD on /events of a running job returns the stream's head without waiting for the job to end."""
+    from server.catalogue import Catalogue
+
+    job_id = Catalogue(deleting.data_dir / "catalogue.sqlite").add_job("test")  # sleeps 1.5 s
+    with deleting.client() as c:
+        deleting.wait_job(c, job_id, states=("running",))
+        t0 = time.monotonic()
+        head = c.head(f"/api/jobs/{job_id}/events")
+        took = time.monotonic() - t0
+        assert head.status_code == 200 and head.content == b""
+        assert head.headers["content-type"].startswith("text/event-stream")
+        assert c.get(f"/api/jobs/{job_id}").json()["state"] == "running"
+    assert took < 1.0, took
