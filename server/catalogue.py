@@ -202,8 +202,9 @@ class Catalogue:
         before = self.dataset(dataset_id)
         if before is None or before.state == "deleted":
             return None
-        self._write("UPDATE datasets SET state='deleted', updated=? WHERE id=?", (time.time(), dataset_id))
-        return before
+        cur = self._write("UPDATE datasets SET state='deleted', updated=? WHERE id=? AND state != 'deleted'",
+                          (time.time(), dataset_id))
+        return before if cur.rowcount == 1 else None  # two deletes at once: one wins
 
     def dataset(self, dataset_id: str) -> Dataset | None:
         return _dataset(self._conn().execute("SELECT * FROM datasets WHERE id=?", (dataset_id,)).fetchone())

@@ -221,10 +221,12 @@ class ServerState:
         self.forget(dataset_id)  # a read that raced the delete may have cached the folder again
         if before.folder and not before.sample:
             folder = self.data_dir / before.folder
-            if folder.exists():
-                trash = self.data_dir / "trash" / f"{dataset_id}-{new_id()}"
+            trash = self.data_dir / "trash" / f"{dataset_id}-{new_id()}"
+            try:
                 os.replace(folder, trash)  # unpublished at once; then removed
-                shutil.rmtree(trash, ignore_errors=True)
+            except FileNotFoundError:
+                pass
+            shutil.rmtree(trash, ignore_errors=True)
         return True
 
     def on_terminal(self, job: Job) -> None:

@@ -520,3 +520,21 @@ def test_head_of_a_live_event_stream_answers_at_once(deleting):
         assert head.headers["content-type"].startswith("text/event-stream")
         assert c.get(f"/api/jobs/{job_id}").json()["state"] == "running"
     assert took < 1.0, took
+
+
+def test_concurrent_deletes_of_one_dataset_give_one_204_and_404s(deleting, usgsdem_dir):
+    from concurrent.futures import ThreadPoolExecutor
+
+    with deleting.client() as c:
+        r = deleting.upload(c, usgsdem_dir / "usgsdem_with_spaces_after_byte_864.dem").json()
+        assert deleting.wait_job(c, r["job_id"])["state"] == "done"
+
+    def delete(_):
+        with deleting.client() as dc:
+            return dc.delete(r["url"], headers=deleting.auth).status_code
+
+    with ThreadPoolExecutor(8) as pool:
+        codes = sorted(pool.map(delete, range(8)))
+    assert codes == [204] + [404] * 7, codes
+    assert not (deleting.data_dir / "datasets" / r["id"]).exists()
+    assert list((deleting.data_dir / "trash").iterdir()) == []
