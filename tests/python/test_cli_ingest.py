@@ -10,6 +10,7 @@ import sys
 
 import numpy as np
 import OpenImageIO as oiio
+import pytest
 
 from ingest.colour import RAMPS
 from ingest.tileset import TileSet, write_png
@@ -37,6 +38,7 @@ def test_ingest_two_files_logs_one_line_per_step(usgsdem_dir, tmp_path):
     assert 0 <= np.nanmin(h) and np.nanmax(h) <= 343.01
 
 
+@pytest.mark.slow
 def test_bad_input_exits_2_with_one_line(usgsdem_dir, tmp_path):
     for bad in [usgsdem_dir / "fema06-140cm_2995441b_truncated.dem", tmp_path / "missing.dem"]:
         r = heightcast("ingest", str(bad), "--out", str(tmp_path / "x"))
@@ -92,6 +94,7 @@ def test_info_prints_header_json(usgsdem_dir):
     assert r.returncode == 2 and "not found" in r.stderr
 
 
+@pytest.mark.slow
 def test_ingest_heightmap_image_with_extent(tmp_path):
     img = (np.linspace(0, 60000, 64 * 64).reshape(64, 64)).astype(np.uint16)
     spec = oiio.ImageSpec(64, 64, 1, "uint16")
@@ -111,6 +114,7 @@ def test_ingest_heightmap_image_with_extent(tmp_path):
     assert r.returncode == 2 and "extent" in r.stderr
 
 
+@pytest.mark.slow
 def test_info_on_damaged_profiles_prints_the_a_record_with_a_note(usgsdem_dir, tmp_path):
     """Profiles damaged, A record intact: ``info`` falls back to the header alone (exit 0, a note
     naming the data error); every A-record field equals the intact file's. A bad A record: exit 2

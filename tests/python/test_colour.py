@@ -54,6 +54,7 @@ def test_hillshade_flat_is_sin_altitude_and_faces_the_sun():
     assert facing[8, 8] > np.sin(np.radians(45)) > away[8, 8]
 
 
+@pytest.mark.gdal
 def test_hillshade_matches_gdaldem(tmp_path):
     require(shutil.which("gdaldem") is not None and shutil.which("gdal_translate") is not None,
             "gdaldem (Debian gdal-bin) not installed")

@@ -36,6 +36,7 @@ def _edge_counts(tris: np.ndarray) -> dict[tuple[int, int], int]:
     return uniq, counts
 
 
+@pytest.mark.slow
 def test_every_post_lies_within_the_bound_and_the_reported_error_is_exact(usgsdem_dir):
     h = _sf_heights(usgsdem_dir)
     for bound in (1.0, 5.0, 20.0):
@@ -51,6 +52,7 @@ def test_every_post_lies_within_the_bound_and_the_reported_error_is_exact(usgsde
         assert mesh.vertex_count < np.isfinite(h).sum()
 
 
+@pytest.mark.slow
 def test_vertex_budget_is_met_and_error_falls_as_the_budget_grows(usgsdem_dir):
     h = _sf_heights(usgsdem_dir)
     errors = []
@@ -155,6 +157,7 @@ def test_bad_requests_name_the_offending_value(usgsdem_dir):
         decimate.simplify(np.zeros(5))
 
 
+@pytest.mark.slow
 def test_splits_at_least_where_mapbox_martini_does(usgsdem_dir):
     """Our per-triangle error is exact, Martini's a lower estimate of it: at one threshold our
     mesh holds every vertex of pymartini's (an independent port of Mapbox's Martini), and
@@ -201,6 +204,7 @@ def test_any_budget_is_met_or_refused_in_one_line():
             assert np.isfinite(mesh.heights).all()
 
 
+@pytest.mark.slow
 def test_mesh_is_a_conforming_tiling_across_blocks_and_clipped_edges():
     """Grids of several (2^k + 1)² blocks with padding beyond the last row and column: the mesh
     still tiles the rectangle exactly, crack-free across block borders and along the clip."""

@@ -13,6 +13,8 @@ from ingest.pipeline import run_ingest
 from ingest.samples import jacksboro_grid
 from ingest.tileset import TileSet
 
+pytestmark = pytest.mark.slow  # a dask LocalCluster and process pools
+
 
 def _square(x):
     return x * x

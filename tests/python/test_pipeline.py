@@ -198,6 +198,7 @@ def test_tiles_with_voids_are_rgba_and_full_tiles_rgb(jacksboro_set):
     assert seen == {3, 4}
 
 
+@pytest.mark.gdal
 def test_colour_geotiff_uses_its_own_georeference(tmp_path):
     """An orthophoto GeoTIFF covering only the western half of the DEM colours that half; the
     rest of the colour tiles is transparent."""

@@ -199,6 +199,7 @@ def test_leaf_directories_on_the_real_set(sf_set, tmp_path):
     assert _folder_tiles(back, "color") == _folder_tiles(sf_set, "color")
 
 
+@pytest.mark.slow  # ~17 s: tens of thousands of tiles
 def test_leaf_directories_with_many_tiles(tmp_path):
     """40,000 distinct tiles at the default 16 KiB root: the writer must split into leaves; the
     peer reads every tile back, and both readers find random ones (and miss absent ones)."""

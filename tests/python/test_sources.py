@@ -67,6 +67,7 @@ def test_open_grid_dispatches_dem_by_content(usgsdem_dir, tmp_path):
     assert g.crs.epsg == 26710 and g.geotransform == ref.geotransform
 
 
+@pytest.mark.gdal
 def test_open_grid_geotiff_and_plain_tiff(usgsdem_dir, tmp_path):
     require(shutil.which("gdal_translate") is not None, "gdal-bin")
     tif = tmp_path / "sf.bin"

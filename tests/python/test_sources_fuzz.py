@@ -14,6 +14,8 @@ from tests.helpers import require
 from ingest import sources
 from ingest.errors import IngestError
 
+pytestmark = pytest.mark.gdal  # the seed files come from gdal_translate
+
 _files: dict[str, bytes] = {}
 
 

@@ -167,6 +167,7 @@ def test_the_command_line_writes_a_set(tmp_path):
     assert ts.mosaic(16)[0].shape == (TILE_SIZE, TILE_SIZE)
 
 
+@pytest.mark.slow  # the real server in a subprocess
 def test_heightcast_serve_serves_a_synthetic_set(tmp_path):
     """The set in a server's data folder is adopted like a sample and its tiles come back over HTTP."""
     from server_harness import ServerProcess, decode_png, terrarium_decode

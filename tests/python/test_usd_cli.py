@@ -14,6 +14,8 @@ from ingest.tileset import TileSet
 from tests.python._sfnorth import sf_grid_named
 from usdexport import terrain as usd
 
+pytestmark = pytest.mark.slow  # each test exports through a heightcast process (~1-3 s)
+
 
 def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "server.cli", "export-usd", *args],

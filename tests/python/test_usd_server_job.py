@@ -15,6 +15,8 @@ from ingest.pipeline import run_ingest
 from server.jobs import run_export_job
 from server.worker import _one_line
 
+pytestmark = pytest.mark.slow  # export jobs in worker processes (~2 s each)
+
 
 def _tileset(usgsdem_dir, data_dir, name):
     run_ingest([usgsdem_dir / name], data_dir / "ts")
