@@ -1,9 +1,13 @@
-# heightcast — `make demo` runs the viewer on http://127.0.0.1:8000, `make test` runs every test.
+# heightcast — `make demo` runs the viewer on http://127.0.0.1:8000, `make test` runs every test,
+# `make check` the pure unit tests (pytest without gl/gdal/slow, and vitest) in well under a minute.
 # Each step leaves a stamp, so a second run rebuilds nothing that is up to date.
 
 PYTHON    ?= python3
 VENV      := .venv
 PY        := $(VENV)/bin/python
+PYTEST    := $(VENV)/bin/pytest
+# The pure unit tests: no EGL context, no GDAL referee, nothing over a few seconds (see pyproject's markers).
+FAST_TESTS := not gl and not gdal and not slow
 DATA      ?= data
 HOST      ?= 127.0.0.1
 PORT      ?= 8000
@@ -19,7 +23,7 @@ WEB_DIST     := web/dist/index.html
 EXT_SOURCES  := CMakeLists.txt $(wildcard ingest/_geo/*.cpp ingest/_geo/*.hpp)
 WEB_SOURCES  := $(shell find web/src web/shaders web/public web/index.html -type f 2>/dev/null) vite.config.ts tsconfig.json
 
-.PHONY: demo test test-python test-web test-browser bench setup build samples serve goldens clean
+.PHONY: demo check test test-python test-web test-browser test-firefox bench setup build samples serve goldens clean
 
 demo: setup build samples
 	@echo "heightcast: serving on http://$(HOST):$(PORT)"
@@ -63,23 +67,38 @@ samples: $(PY_STAMP)
 serve: setup build
 	$(VENV)/bin/heightcast serve --data $(DATA) --host $(HOST) --port $(PORT)
 
-# Every test: pytest (unit, ingest, parity, server, headless render), vitest, browser.
-# Each runner runs even if an earlier one failed; the target fails if any did.
+# The fast loop: pure unit tests (pytest -m "$(FAST_TESTS)", then vitest); no Vite build, no
+# browser, no server processes. Both runners run; the target fails if either did.
+check: $(PY_STAMP) $(NPM_STAMP)
+	@rc=0; \
+	$(PYTEST) -q -p no:cacheprovider -m "$(FAST_TESTS)" --ignore=tests/browser_firefox || rc=1; \
+	npx vitest run || rc=1; \
+	exit $$rc
+
+# Every test: pytest (unit, ingest, parity, server, headless render), vitest, browser (Chromium
+# through node, then Firefox through pytest + selenium). Each runner runs even if an earlier one
+# failed; the target fails if any did.
 test: setup build
 	@rc=0; \
 	$(MAKE) --no-print-directory test-python || rc=1; \
 	$(MAKE) --no-print-directory test-web || rc=1; \
 	$(MAKE) --no-print-directory test-browser || rc=1; \
+	$(MAKE) --no-print-directory test-firefox || rc=1; \
 	exit $$rc
 
-test-python: setup build
-	$(VENV)/bin/pytest -q
+# Every pytest test but the Firefox one: none of them needs the Vite build (the server tests write
+# their own stand-in viewer).
+test-python: setup
+	$(PYTEST) -q --ignore=tests/browser_firefox
 
 test-web: $(NPM_STAMP)
 	npx vitest run
 
 test-browser: setup build
 	node --test --test-concurrency=1 tests/browser/
+
+test-firefox: setup build
+	$(PYTEST) -q tests/browser_firefox
 
 bench: setup build
 	@for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
