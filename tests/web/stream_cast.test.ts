@@ -27,17 +27,18 @@ function prng(seed: number): () => number {
 }
 
 /** A page: smooth terrain of the texel centre, a per-level offset (walls at level borders), noise, 1 % voids. */
-function makePage(key: string): Float32Array {
+function makePage(key: string, p: Pyramid = P, voids = 0.01, wave = 90): Float32Array {
   const [z, x, y] = parseKey(key);
-  const t = texelSize(P, z);
+  const t = texelSize(p, z);
+  const T = p.tileSize;
   const rnd = prng((z * 7919 + x * 104729 + y * 1299709) >>> 0);
   const h = new Float32Array(T * T);
   for (let r = 0; r < T; r++)
     for (let j = 0; j < T; j++) {
-      const X = x * T * t - P.win.px0 + (j + 0.5) * t;
-      const Y = P.win.height - (y * T * t - P.win.py0 + (r + 0.5) * t);
-      const v = 300 + 200 * Math.sin(X / 90) * Math.cos(Y / 70) + 40 * (z - P.minzoom) + 25 * rnd();
-      h[r * T + j] = rnd() < 0.01 ? NaN : v;
+      const X = x * T * t - p.win.px0 + (j + 0.5) * t;
+      const Y = p.win.height - (y * T * t - p.win.py0 + (r + 0.5) * t);
+      const v = 300 + 200 * Math.sin(X / wave) * Math.cos(Y / (0.8 * wave)) + 40 * (z - p.minzoom) + 25 * rnd();
+      h[r * T + j] = rnd() < voids ? NaN : v;
     }
   return h;
 }
@@ -67,14 +68,14 @@ function flatten(p: Pyramid, drawn: { z: number; x: number; y: number }[], page:
 }
 
 /** A random cut: refine each node with probability `p` down to maxzoom. */
-function randomCut(rnd: () => number, p: number): { z: number; x: number; y: number }[] {
+function randomCut(rnd: () => number, p: number, pyr: Pyramid = P): { z: number; x: number; y: number }[] {
   const out: { z: number; x: number; y: number }[] = [];
   const go = (z: number, x: number, y: number) => {
-    const kids = children(P, z, x, y);
+    const kids = children(pyr, z, x, y);
     if (kids.length && rnd() < p) for (const [cz, cx, cy] of kids) go(cz, cx, cy);
     else out.push({ z, x, y });
   };
-  for (const [z, x, y] of roots(P)) go(z, x, y);
+  for (const [z, x, y] of roots(pyr)) go(z, x, y);
   return out;
 }
 
@@ -171,5 +172,208 @@ describe("cast over a multi-level cut", () => {
     const [z, x, y] = roots(P)[0];
     const [c] = children(P, z, x, y);
     expect(() => new CutCaster(P, [{ z, x, y }, { z: c[0], x: c[1], y: c[2] }], makePage, SCALE, 0)).toThrow(/ancestor of another drawn node/);
+  });
+});
+
+// --- bilinear -----------------------------------------------------------------------------------
+
+/** The spec of the bilinear surface, written out again (independent of cast.ts). */
+class BilinearSpec {
+  readonly drawn: Map<string, { z: number; x: number; y: number; page: Float32Array }>;
+  constructor(
+    readonly p: Pyramid,
+    cut: { z: number; x: number; y: number }[],
+    page: (k: string) => Float32Array,
+  ) {
+    this.drawn = new Map(cut.map((d) => [nodeKey(d.z, d.x, d.y), { ...d, page: page(nodeKey(d.z, d.x, d.y)) }]));
+  }
+  /** Sample (j, q) of node n (q from the south): own, a drawn same-zoom neighbour's, or clamped. */
+  sample(n: { z: number; x: number; y: number; page: Float32Array }, j: number, q: number): number {
+    const T = this.p.tileSize;
+    const gx = n.x * T + j; // global sample column / row-from-north at zoom z
+    const gr = n.y * T + (T - 1 - q);
+    const owner = this.drawn.get(nodeKey(n.z, Math.floor(gx / T), Math.floor(gr / T)));
+    if (owner) return owner.page[(gr - owner.y * T) * T + (gx - owner.x * T)];
+    const cj = Math.min(T - 1, Math.max(0, j));
+    const cq = Math.min(T - 1, Math.max(0, q));
+    return n.page[(T - 1 - cq) * T + cj];
+  }
+  /** Every (node, cell) piece: the cell's rectangle clipped to the node, and its four corners. */
+  *pieces() {
+    const T = this.p.tileSize;
+    for (const n of this.drawn.values()) {
+      const t = texelSize(this.p, n.z);
+      const r = nodeRect(this.p, n.z, n.x, n.y);
+      const gx0 = n.x * T * t - this.p.win.px0 + t / 2; // first sample centre
+      const gy0 = this.p.win.height - ((n.y + 1) * T * t - this.p.win.py0) + t / 2;
+      for (let q = -1; q < T; q++)
+        for (let j = -1; j < T; j++) {
+          const cx0 = gx0 + j * t;
+          const cy0 = gy0 + q * t;
+          const x0 = Math.max(cx0, r.x0), x1 = Math.min(cx0 + t, r.x1); // prettier-ignore
+          const y0 = Math.max(cy0, r.y0), y1 = Math.min(cy0 + t, r.y1); // prettier-ignore
+          if (!(x1 > x0 && y1 > y0)) continue;
+          const h = [this.sample(n, j, q), this.sample(n, j + 1, q), this.sample(n, j, q + 1), this.sample(n, j + 1, q + 1)];
+          yield { x0, x1, y0, y1, cx0, cy0, t, h, z: n.z };
+        }
+    }
+  }
+}
+
+/** Brute force: the first t where the ray is at or below some piece's patch (every piece tried). */
+function bruteForce(pieces: ReturnType<BilinearSpec["pieces"]> extends Iterable<infer U> ? U[] : never, scale: number, o: number[], d: number[]): number | null {
+  let best: number | null = null;
+  for (const pc of pieces) {
+    if (pc.h.some((v) => Number.isNaN(v))) continue;
+    // the ray's t-interval over the piece's rectangle
+    let ta = 0;
+    let tb = Infinity;
+    for (const [k, lo, hi] of [[0, pc.x0, pc.x1], [1, pc.y0, pc.y1]] as const) {
+      if (d[k] === 0) {
+        if (o[k] < lo || o[k] >= hi) ta = Infinity;
+        continue;
+      }
+      const a = (lo - o[k]) / d[k];
+      const b = (hi - o[k]) / d[k];
+      ta = Math.max(ta, Math.min(a, b));
+      tb = Math.min(tb, Math.max(a, b));
+    }
+    if (!(ta <= tb) || (best !== null && ta > best)) continue;
+    const [h00, h10, h01, h11] = pc.h.map((v) => v * scale);
+    // g(t) = z(t) − h(u(t), v(t)), a quadratic in t
+    const u = (tt: number) => (o[0] + d[0] * tt - pc.cx0) / pc.t;
+    const v = (tt: number) => (o[1] + d[1] * tt - pc.cy0) / pc.t;
+    const g = (tt: number) => {
+      const uu = u(tt);
+      const vv = v(tt);
+      return o[2] + d[2] * tt - (h00 * (1 - uu) * (1 - vv) + h10 * uu * (1 - vv) + h01 * (1 - uu) * vv + h11 * uu * vv);
+    };
+    let hit: number | null = null;
+    if (g(ta) <= 0) hit = ta;
+    else {
+      // coefficients from three values (exact for a quadratic)
+      const m = (ta + tb) / 2;
+      const [g0, g1, g2] = [g(ta), g(m), g(tb)];
+      const hlen = (tb - ta) / 2;
+      const A = (g0 - 2 * g1 + g2) / (2 * hlen * hlen); // g(ta + s) = A s² + B s + C
+      const B = (4 * g1 - 3 * g0 - g2) / (2 * hlen);
+      const C = g0;
+      const cands: number[] = [];
+      const disc = B * B - 4 * A * C;
+      if (B !== 0) cands.push(-C / B); // the linear root: a flat patch, or a start for Newton
+      if (disc >= 0 && A !== 0) {
+        const qq = -0.5 * (B + (B >= 0 ? 1 : -1) * Math.sqrt(disc)); // the stable pair of roots
+        cands.push(qq / A);
+        if (qq !== 0) cands.push(C / qq);
+      }
+      // polish every candidate on g itself (two Newton steps) and keep the true roots
+      for (let c = 0; c < cands.length; c++) {
+        let sRoot = cands[c];
+        for (let it = 0; it < 2; it++) {
+          const slope = 2 * A * sRoot + B;
+          if (slope !== 0) sRoot -= (A * sRoot * sRoot + B * sRoot + C) / slope;
+        }
+        cands[c] = Math.abs(g(ta + sRoot)) < 1e-9 ? sRoot : NaN;
+      }
+      for (const sRoot of cands) if (sRoot >= 0 && sRoot <= tb - ta && (hit === null || ta + sRoot < hit)) hit = ta + sRoot;
+      if (hit === null && g2 <= 0) hit = tb;
+    }
+    if (hit !== null && (best === null || hit < best)) best = hit;
+  }
+  return best;
+}
+
+describe("bilinear cast over a multi-level cut", () => {
+  // 8-texel pages keep the brute force small: a 0.3° × 0.2° set, z11..z14, 109 × 91 max-zoom texels
+  const PS = pyramidFromTileJson({ bounds: [-122.3, 37.0, -122.0, 37.2], minzoom: 11, maxzoom: 14, tileSize: 8 });
+  const S8 = 0.05;
+
+  it("matches a brute force over every patch on random cuts: same-level seams join, level borders are walls", () => {
+    const rnd = prng(4242);
+    let hits = 0;
+    let walls = 0;
+    for (let k = 0; k < 3; k++) {
+      const cut = randomCut(rnd, 0.6, PS);
+      expect(new Set(cut.map((d) => d.z)).size).toBeGreaterThan(1);
+      const pages = new Map<string, Float32Array>();
+      const page = (key: string) => pages.get(key) ?? (pages.set(key, makePage(key, PS, 0.005, 12)), pages.get(key)!);
+      const spec = new BilinearSpec(PS, cut, page);
+      const pieces = [...spec.pieces()];
+      const cc = new CutCaster(PS, cut, page, S8, 0, "bilinear");
+      const W = PS.win.width;
+      const H = PS.win.height;
+      for (let i = 0; i < 250; i++) {
+        const grazing = i % 2 === 0;
+        const o = grazing ? [rnd() < 0.5 ? -5 : W + 5, rnd() * H, 22 + rnd() * 8] : [rnd() * W, rnd() * H, 40 + rnd() * 40];
+        const to = [rnd() * W, rnd() * H, grazing ? 12 + rnd() * 10 : 0];
+        const len = Math.hypot(to[0] - o[0], to[1] - o[1], to[2] - o[2]);
+        const d = [(to[0] - o[0]) / len, (to[1] - o[1]) / len, (to[2] - o[2]) / len];
+        const want = bruteForce(pieces, S8, o, d);
+        const got = cc.cast(o, d);
+        expect(got === null).toBe(want === null);
+        if (want !== null && got) {
+          expect(Math.abs(got.t - want)).toBeLessThanOrEqual(1e-6 * (1 + want));
+          hits++;
+          // a wall hit: the ray meets the surface exactly where it crosses a node border
+          const [x, y] = got.position;
+          const r = nodeRect(PS, ...(parseKey(got.node) as [number, number, number]));
+          if (Math.min(Math.abs(x - r.x0), Math.abs(x - r.x1), Math.abs(y - r.y0), Math.abs(y - r.y1)) < 1e-9) walls++;
+          expect(cc.heightAt(x + d[0] * 1e-9, y + d[1] * 1e-9)).toBeGreaterThanOrEqual(got.position[2] - 1e-6);
+        }
+      }
+    }
+    expect(hits).toBeGreaterThan(500);
+    expect(walls).toBeGreaterThan(0);
+  });
+
+  it("bounds a node by the neighbour samples its border cells rise to", () => {
+    // flat 100 m pages, but the first column of every page in one tile column is a 1,000 m
+    // ridge: the cells west of it rise towards the ridge inside the western node
+    const cut = randomCut(() => 0, 1, PS);
+    const r0 = PS.ranges[PS.maxzoom - PS.minzoom];
+    const ridgeX = r0.x0 + 1;
+    const T8 = PS.tileSize;
+    const page = (key: string) => {
+      const [, x] = parseKey(key);
+      const h = new Float32Array(T8 * T8).fill(100);
+      if (x === ridgeX) for (let r = 0; r < T8; r++) h[r * T8] = 1000;
+      return h;
+    };
+    const cc = new CutCaster(PS, cut, page, S8, 100 * S8, "bilinear");
+    const border = nodeRect(PS, PS.maxzoom, ridgeX, r0.y0).x0;
+    const o = [border - 0.25, -5, 250 * S8]; // a level ray northwards, 0.25 texel west of the border
+    const d = [0, 1, 0];
+    const spec = new BilinearSpec(PS, cut, page);
+    const want = bruteForce([...spec.pieces()], S8, o, d);
+    const got = cc.cast(o, d);
+    expect(want).not.toBeNull();
+    expect(got).not.toBeNull();
+    expect(Math.abs(got!.t - want!)).toBeLessThanOrEqual(1e-9 * (1 + want!));
+    expect(got!.position[0]).toBeLessThan(border); // inside the western node
+  });
+
+  it("on a one-level cut equals raycast_cpu's bilinear on the mosaic, half a texel shifted", () => {
+    // every node at maxzoom: the flattened samples, with sample k at x = k in raycast_cpu and at
+    // k + ½ here
+    const cut = randomCut(() => 0, 1, P); // refine always: all maxzoom
+    const pages = new Map<string, Float32Array>();
+    const page = (k: string) => pages.get(k) ?? (pages.set(k, makePage(k, P, 0.002)), pages.get(k)!);
+    const hf = flatten(P, cut, page);
+    const cc = new CutCaster(P, cut, page, SCALE, hf.min * SCALE, "bilinear");
+    const rnd = prng(77);
+    const W = P.win.width;
+    const H = P.win.height;
+    let compared = 0;
+    for (let i = 0; i < 1500; i++) {
+      const [o, d] = randomRays(i, rnd);
+      const got = cc.cast(o, d);
+      const want = castRay(hf, "bilinear", [o[0] - 0.5, o[1] - 0.5, o[2]], d);
+      const inRing = (x: number, y: number) => x < 0.5 || y < 0.5 || x > W - 0.5 || y > H - 0.5;
+      if (got && inRing(got.position[0], got.position[1])) continue; // the outer half texel: clamped here, outside there
+      compared++;
+      expect(got === null).toBe(want === null);
+      if (got && want) expect(Math.abs(got.t - want.t)).toBeLessThanOrEqual(1e-6 * (1 + want.t));
+    }
+    expect(compared).toBeGreaterThan(1200);
   });
 });

@@ -1,13 +1,18 @@
 /**
- * CPU ray cast over a drawn cut of several levels (voxel surface): the reference for the GPU
- * descent of issue 13 item 2, and the viewer's picks on a streamed set.
+ * CPU ray cast over a drawn cut of several levels: the reference for the GPU descent of issue 13
+ * item 2, and the viewer's picks on a streamed set.
  *
- * Surface: each drawn node's texel (column j, page row r from the north) is the column
- * [its footprint] × (−∞, H·scale], clipped to the node's rectangle; the cut covers every point of
- * the set once, so the surface is a function of (x, y) and where two nodes of different levels
- * meet it has a vertical **wall** (the taller side's column face). A ray crossing a node border
- * below the far side's height hits that wall, exactly as voxel walls inside one level: a ray
- * never passes between levels. NaN samples are holes.
+ * The cut covers every point of the set once, and each point's height comes from the drawn node
+ * over it, clipped to the node's rectangle; so the surface is a function of (x, y), and where
+ * two nodes meet it has a vertical **wall** (the taller side's face). A ray crossing a node
+ * border below the far side's height hits that wall, exactly as voxel walls inside one level: a
+ * ray never passes between levels. NaN samples are holes.
+ * - voxel: texel (column j, page row r from the north) is the column [its footprint] × (−∞, H].
+ * - bilinear: sample (j, q) (q: rows from the south) stands at its texel's centre
+ *   (ox + (j + ½)·t, oy + (q + ½)·t); a cell is the bilinear patch of four samples. A cell
+ *   corner beyond the page is the neighbour page's sample when that neighbour (same zoom, the
+ *   diagonal one for a corner) is drawn, else the page's nearest own sample (clamped): so
+ *   same-level neighbours join continuously and other borders are walls.
  *
  * Traversal: from the roots through the tree of the cut's ancestors; each node's box is its
  * rectangle × [zFloor, bound], bound = the largest height·scale of the drawn texels below it
@@ -16,6 +21,7 @@
  * visited front to back (by ray entry); inside a drawn node an Amanatides–Woo walk over its
  * texels (size 2^(maxzoom − z) frame units). Frame: `quadtree.ts` (max-zoom texels, y north).
  */
+import type { Surface } from "../settings";
 import { nodeKey, nodeRect, parentKey, texelSize, type Pyramid, type Rect } from "./quadtree";
 
 export interface CutHit {
@@ -25,7 +31,8 @@ export interface CutHit {
   /** The drawn node hit, and its zoom. */
   node: string;
   z: number;
-  /** The page texel hit: column from the west, row from the north (as the tile is stored). */
+  /** The page texel (voxel) or the cell's south-west sample (bilinear) hit: column from the
+   * west, row from the north (as the tile is stored; −1 or tileSize − 1 for a straddling cell). */
   texel: [number, number];
 }
 
@@ -59,8 +66,28 @@ function slab(o: ArrayLike<number>, d: ArrayLike<number>, lo: number[], hi: numb
   return [t0, t1];
 }
 
+/** Smallest s in [0, smax] where a·s² + b·s + c ≤ 0, given c > 0; null when none (raycast_cpu's rule). */
+function firstNonPositive(a: number, b: number, c: number, smax: number): number | null {
+  const roots: number[] = [];
+  if (Math.abs(a) < 1e-12 * (Math.abs(b) + Math.abs(c) + 1)) {
+    if (b !== 0) roots.push(-c / b);
+  } else {
+    const disc = b * b - 4 * a * c;
+    if (disc < 0) return null;
+    const q = -0.5 * (b + Math.sign(b || 1) * Math.sqrt(disc));
+    roots.push(q / a);
+    if (q !== 0) roots.push(c / q);
+  }
+  let best: number | null = null;
+  for (const r of roots) if (r >= 0 && r <= smax && (best === null || r < best)) best = r;
+  if (best !== null) return best;
+  const end = a * smax * smax + b * smax + c;
+  return end <= 0 ? smax : null;
+}
+
 export class CutCaster {
   private readonly roots: Node[] = [];
+  private readonly drawnAt = new Map<string, Node>();
   readonly zFloor: number;
 
   /**
@@ -74,6 +101,7 @@ export class CutCaster {
     page: (key: string) => Float32Array,
     readonly scale: number,
     zFloor: number,
+    readonly surface: Surface = "voxel",
   ) {
     this.zFloor = zFloor;
     const p = pyramid;
@@ -91,21 +119,27 @@ export class CutCaster {
     for (const d of drawn) {
       const n = make(d.z, d.x, d.y);
       if (n.page) throw new Error(`node ${n.key} drawn twice`);
-      if (n.kids.length) throw new Error(`drawn node ${n.key} is an ancestor of another drawn node`);
       const h = page(n.key);
       if (h.length !== T * T) throw new Error(`page ${n.key} has ${h.length} samples, not ${T * T}`);
       n.page = h;
+      this.drawnAt.set(n.key, n);
+    }
+    for (const n of this.drawnAt.values()) {
+      // the largest height the node's surface can take: the samples its cells use
       const [j0, j1, q0, q1] = this.cells(n);
+      const extra = this.surface === "bilinear" ? 1 : 0;
       let b = -Infinity;
-      for (let q = q0; q <= q1; q++)
-        for (let j = j0; j <= j1; j++) {
-          const v = h[(T - 1 - q) * T + j];
+      for (let q = q0; q <= q1 + extra; q++)
+        for (let j = j0; j <= j1 + extra; j++) {
+          const v = this.sample(n, j, q);
           if (v > b) b = v;
         }
       n.bound = b * scale;
+    }
+    for (const n of this.drawnAt.values()) {
       // link up to the roots, raising the ancestors' bounds
       let child = n;
-      for (let a = parentKey(p, d.z, d.x, d.y); a !== null; a = parentKey(p, child.z, child.x, child.y)) {
+      for (let a = parentKey(p, n.z, n.x, n.y); a !== null; a = parentKey(p, child.z, child.x, child.y)) {
         const par = make(child.z - 1, child.x >> 1, child.y >> 1);
         if (par.page) throw new Error(`drawn node ${par.key} is an ancestor of another drawn node`);
         if (!par.kids.includes(child)) par.kids.push(child);
@@ -116,12 +150,33 @@ export class CutCaster {
     }
   }
 
-  /** A drawn node's texel ranges inside its rectangle: [j0, j1, q0, q1] (q: rows from the south). */
+  /**
+   * Sample (j, q) of a drawn node's grid (q: rows from the south), metres: its own inside the
+   * page; beyond it, the neighbour's (same zoom, drawn) or the nearest own one (clamped).
+   */
+  private sample(n: Node, j: number, q: number): number {
+    const T = this.pyramid.tileSize;
+    if (j >= 0 && j < T && q >= 0 && q < T) return n.page![(T - 1 - q) * T + j];
+    const dx = j < 0 ? -1 : j >= T ? 1 : 0;
+    const dq = q < 0 ? -1 : q >= T ? 1 : 0;
+    const nb = this.drawnAt.get(nodeKey(n.z, n.x + dx, n.y - dq)); // north is y − 1
+    if (nb) return nb.page![(T - 1 - (q - dq * T)) * T + (j - dx * T)];
+    const cj = Math.min(T - 1, Math.max(0, j));
+    const cq = Math.min(T - 1, Math.max(0, q));
+    return n.page![(T - 1 - cq) * T + cj];
+  }
+
+  /**
+   * The cells of a drawn node that meet its rectangle: [j0, j1, q0, q1] (q: rows from the
+   * south). Voxel cells are texels (0..T−1); bilinear cells run between sample centres
+   * (−1..T−1: the first and last straddle the page's border).
+   */
   private cells(n: Node): [number, number, number, number] {
     const t = texelSize(this.pyramid, n.z);
     const [ox, oy] = this.origin(n);
     const T = this.pyramid.tileSize;
-    const clamp = (v: number) => Math.min(T - 1, Math.max(0, v));
+    const lo = this.surface === "bilinear" ? -1 : 0;
+    const clamp = (v: number) => Math.min(T - 1, Math.max(lo, v));
     return [
       clamp(Math.floor((n.rect.x0 - ox) / t)),
       clamp(Math.ceil((n.rect.x1 - ox) / t) - 1),
@@ -130,11 +185,41 @@ export class CutCaster {
     ];
   }
 
-  /** The unclipped south-west corner of a node's page in the frame. */
+  /** The frame origin of a node's cell grid: the page's unclipped south-west corner (voxel), or
+   * its first sample's centre (bilinear). */
   private origin(n: Node): [number, number] {
     const p = this.pyramid;
     const span = p.tileSize * texelSize(p, n.z);
-    return [n.x * span - p.win.px0, p.win.height - ((n.y + 1) * span - p.win.py0)];
+    const half = this.surface === "bilinear" ? texelSize(p, n.z) / 2 : 0;
+    return [n.x * span - p.win.px0 + half, p.win.height - ((n.y + 1) * span - p.win.py0) + half];
+  }
+
+  /** The surface height (frame units) at frame point (x, y); NaN over a hole or outside the cut. */
+  heightAt(x: number, y: number): number {
+    let nodes = this.roots;
+    for (;;) {
+      const n = nodes.find((c) => x >= c.rect.x0 && x < c.rect.x1 && y >= c.rect.y0 && y < c.rect.y1);
+      if (!n) return NaN;
+      if (!n.page) {
+        nodes = n.kids;
+        continue;
+      }
+      const t = texelSize(this.pyramid, n.z);
+      const [ox, oy] = this.origin(n);
+      const u = (x - ox) / t;
+      const v = (y - oy) / t;
+      const j = Math.floor(u);
+      const q = Math.floor(v);
+      if (this.surface === "voxel") return this.sample(n, j, q) * this.scale;
+      const fu = u - j;
+      const fv = v - q;
+      const h =
+        this.sample(n, j, q) * (1 - fu) * (1 - fv) +
+        this.sample(n, j + 1, q) * fu * (1 - fv) +
+        this.sample(n, j, q + 1) * (1 - fu) * fv +
+        this.sample(n, j + 1, q + 1) * fu * fv;
+      return h * this.scale;
+    }
   }
 
   /** The first hit of a ray (origin o, unit direction d, frame) with the cut's surface, or null. */
@@ -173,18 +258,42 @@ export class CutCaster {
     let tMaxX = d[0] !== 0 ? (ox + (j + (d[0] > 0 ? 1 : 0)) * t - o[0]) / d[0] : Infinity;
     let tMaxY = d[1] !== 0 ? (oy + (q + (d[1] > 0 ? 1 : 0)) * t - o[1]) / d[1] : Infinity;
     let t0 = tEnter;
+    const bilinear = this.surface === "bilinear";
     for (;;) {
       const t1 = Math.min(tMaxX, tMaxY, tExit);
       if (t1 >= t0) {
         const row = T - 1 - q;
-        const h = H[row * T + j] * s;
-        if (!Number.isNaN(h)) {
-          let th: number | null = null;
-          if (o[2] + d[2] * t0 <= h) th = t0; // the column's wall (or a wall between levels)
-          else if (o[2] + d[2] * t1 <= h) th = (h - o[2]) / d[2]; // its top
-          if (th !== null)
-            return { t: th, position: [o[0] + d[0] * th, o[1] + d[1] * th, o[2] + d[2] * th], node: n.key, z: n.z, texel: [j, row] };
+        let th: number | null = null;
+        const z0 = o[2] + d[2] * t0;
+        if (!bilinear) {
+          const h = H[row * T + j] * s;
+          if (!Number.isNaN(h)) {
+            if (z0 <= h) th = t0; // the column's wall (or a wall between levels)
+            else if (o[2] + d[2] * t1 <= h) th = (h - o[2]) / d[2]; // its top
+          }
+        } else {
+          const h00 = this.sample(n, j, q) * s;
+          const h10 = this.sample(n, j + 1, q) * s;
+          const h01 = this.sample(n, j, q + 1) * s;
+          const h11 = this.sample(n, j + 1, q + 1) * s;
+          if (!(Number.isNaN(h00) || Number.isNaN(h10) || Number.isNaN(h01) || Number.isNaN(h11))) {
+            // the patch in cell units: h(u, v) = h00 + A u + B v + K u v along u = u0 + s·dx/t ...
+            const u0 = (o[0] + d[0] * t0 - ox) / t - j;
+            const v0 = (o[1] + d[1] * t0 - oy) / t - q;
+            const du = d[0] / t;
+            const dv = d[1] / t;
+            const A = h10 - h00;
+            const B = h01 - h00;
+            const K = h00 - h10 - h01 + h11;
+            const a = -K * du * dv;
+            const b = d[2] - (A * du + B * dv + K * (u0 * dv + v0 * du));
+            const c = z0 - (h00 + A * u0 + B * v0 + K * u0 * v0);
+            const ds = c <= 0 ? 0 : firstNonPositive(a, b, c, t1 - t0);
+            if (ds !== null) th = t0 + ds;
+          }
         }
+        if (th !== null)
+          return { t: th, position: [o[0] + d[0] * th, o[1] + d[1] * th, o[2] + d[2] * th], node: n.key, z: n.z, texel: [j, row] };
       }
       if (t1 >= tExit) return null;
       if (tMaxX < tMaxY) {
