@@ -69,6 +69,32 @@ def test_finest_zoom_that_fits_a_texel_budget(tmp_path):
     assert P.finest_zoom_that_fits(ts, 1, max_texels=1) == ts.minzoom  # nothing fits: the coarsest
 
 
+def test_lower_zooms_average_the_four_children_and_void_where_none_is():
+    # A set of 2 x 2 tiles at z2 (x 1..2, y 1..2): z1 has the 2 x 2 tiles x 0..1, y 0..1, each with
+    # one child from z2; z0 the single tile of all four.
+    bounds = (tile_bounds_lonlat(2, 1, 2)[0], tile_bounds_lonlat(2, 1, 2)[1],
+              tile_bounds_lonlat(2, 2, 1)[2], tile_bounds_lonlat(2, 2, 1)[3])
+    rng = np.random.default_rng(3)
+    level = {(x, y): (rng.normal(100, 10, (TILE_SIZE, TILE_SIZE)).astype(np.float32),
+                      rng.integers(0, 256, (TILE_SIZE, TILE_SIZE, 4), dtype=np.uint8))
+             for x in (1, 2) for y in (1, 2)}
+    out = {(z, x, y): (h, c) for z, x, y, h, c in P.lower_zooms(level, bounds, 1, 0, colour=True)}
+    assert sorted(out) == [(0, 0, 0), (1, 0, 0), (1, 0, 1), (1, 1, 0), (1, 1, 1)]
+    # z1 tile (0, 0) has only child (1, 1), its south-east quarter.
+    h, c = out[(1, 0, 0)]
+    half = TILE_SIZE // 2
+    np.testing.assert_array_equal(h[half:, half:], P.downsample_heights(level[(1, 1)][0]))
+    assert np.isnan(h[:half]).all() and np.isnan(h[:, :half]).all()
+    np.testing.assert_array_equal(c[half:, half:], P.downsample_colour(level[(1, 1)][1]))
+    assert (c[:half, ..., 3] == 0).all()
+    # z0 from z1, built in the same pass.
+    z1 = {(x, y): out[(1, x, y)] for x in (0, 1) for y in (0, 1)}
+    full_h = P.assemble({(x, y): v[0] for (x, y), v in z1.items()}, TILE_SIZE, np.nan)
+    np.testing.assert_array_equal(out[(0, 0, 0)][0], P.downsample_heights(full_h))
+    no_colour = list(P.lower_zooms(level, bounds, 1, 1, colour=False))
+    assert len(no_colour) == 4 and all(c is None for *_, c in no_colour)
+
+
 def test_downsample_heights_is_nan_aware_mean():
     a = np.array([[1, 3, np.nan, np.nan], [5, 7, np.nan, 4]], np.float32)
     d = P.downsample_heights(a)
