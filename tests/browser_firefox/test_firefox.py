@@ -17,10 +17,11 @@ reason; locally it skips. Pixels are compared in the canvas's own RGBA, top-down
 from __future__ import annotations
 
 import base64
+import json
+import math
 import os
 import shutil
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -28,11 +29,11 @@ import httpx
 import numpy as np
 import pytest
 
-from conftest import require
+from tests.browser.headless_frame import frame
+from tests.helpers import TEST_DATA, require
+from tests.python.server_harness import ServerProcess
 
 REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO / "tests" / "python"))
-from server_harness import ServerProcess  # noqa: E402
 
 FIREFOX = os.environ.get("HEIGHTCAST_FIREFOX") or shutil.which("firefox-esr") or shutil.which("firefox") or ""
 GECKODRIVER = (os.environ.get("HEIGHTCAST_GECKODRIVER")
@@ -241,15 +242,7 @@ def test_firefox_renderer_draws_the_headless_pixels(firefox_session, tmp_path):
     off cell sides; fetch counts (decoded from the heat map) equal on most pixels and in the mean.
     (The hosts' camera matrices differ in their near and far planes, so rays differ in the last
     bits: Firefox on llvmpipe differs from the headless frames on the same pixels as Chromium.)"""
-    import json
-    import math
-
     driver, server, jacksboro, bidi_errors = firefox_session
-    sys.path.insert(0, str(REPO / "tests" / "browser"))
-    from headless_frame import frame  # noqa: E402
-
-    from conftest import TEST_DATA
-
     dem = TEST_DATA / "San_Fran_North.dem"
     require(dem.is_file(), f"{dem} (the USGS San Francisco North quad)")
     driver.get(f"{server.url}/?testhook=1")
