@@ -95,9 +95,10 @@ def make_terrain(side: int = 32768, *, seed: int = 1, maxzoom: int = 17, centre:
                  relief: float = 1500.0, base: float = 100.0, hurst: float = 0.8, per_octave: int = 12) -> Terrain:
     """The terrain of a ``side`` x ``side``-post set at ``maxzoom`` near ``centre`` (lon, lat degrees).
 
-    relief: about the max minus min height (six standard deviations of the wave sum), metres;
-    base: about the lowest height, metres; hurst: amplitude ~ wavelength^hurst; per_octave:
-    waves per octave. Raises ValueError naming a bad value.
+    relief: about the max minus min height (six standard deviations of the wave sum), metres,
+    whatever the side (so a small set is steep: its longest wave is the side); base: about the
+    lowest height, metres; hurst: amplitude ~ wavelength^hurst; per_octave: waves per octave.
+    Raises ValueError naming a bad value.
     """
     if not (isinstance(side, int) and side >= TILE_SIZE and side % TILE_SIZE == 0):
         raise ValueError(f"side must be a positive multiple of {TILE_SIZE} posts, got {side!r}")
