@@ -24,8 +24,8 @@ import httpx
 import numpy as np
 import pytest
 
-from server_harness import REPO, TOKEN, ServerProcess, write_png
-from test_server_http import make_tileset
+from tests.python.server_harness import REPO, TOKEN, ServerProcess, write_png
+from tests.python.test_server_http import make_tileset
 
 HEADER_TIMEOUT_S = 1.5
 BODY_TIMEOUT_S = 1.5

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import pytest
 
-from server_harness import ServerProcess, bomb_geotiff, bomb_png
-from test_server_http import make_tileset
+from tests.python.server_harness import ServerProcess, bomb_geotiff, bomb_png
+from tests.python.test_server_http import make_tileset
 
 CLIENT_4XX = range(400, 500)
 

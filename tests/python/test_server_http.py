@@ -13,7 +13,7 @@ import httpx
 import numpy as np
 import pytest
 
-from server_harness import ServerProcess, decode_png, terrarium_decode, write_png
+from tests.python.server_harness import ServerProcess, decode_png, terrarium_decode, write_png
 
 HEIGHTS = {(0, 0, 0): 100.0, (1, 0, 0): 1000.0, (1, 1, 0): -50.5, (1, 0, 1): 8848.0, (1, 1, 1): 0.25}
 

@@ -22,7 +22,7 @@ import pytest
 
 from tests.helpers import require
 from server.catalogue import Catalogue
-from server_harness import ServerProcess, bomb_geotiff, bomb_png, decode_png, terrarium_decode
+from tests.python.server_harness import ServerProcess, bomb_geotiff, bomb_png, decode_png, terrarium_decode
 
 NAD27 = "+ellps=clrk66 +towgs84=-8,160,176"
 DATUMS = {"North_American_Datum_1927": NAD27, "North_American_Datum_1983": "+ellps=GRS80 +towgs84=0,0,0",

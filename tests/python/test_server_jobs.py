@@ -17,8 +17,8 @@ import httpx
 import pytest
 
 from server.catalogue import Catalogue
-from server_harness import ServerProcess
-from test_server_http import make_tileset
+from tests.python.server_harness import ServerProcess
+from tests.python.test_server_http import make_tileset
 
 
 def queue_test_job(srv: ServerProcess) -> str:

@@ -193,7 +193,7 @@ def test_decompression_bound_refuses_high_ratios_only_above_the_floor(tmp_path):
     import tifffile
 
     from server.probe import check_decompression
-    from server_harness import bomb_geotiff
+    from tests.python.server_harness import bomb_geotiff
 
     bomb = bomb_geotiff(tmp_path / "bomb.tif", side=4096, tile=1024)  # 64 MiB declared, ~1000:1
     assert check_decompression(str(bomb)) is None  # at the floor: any ratio

@@ -170,7 +170,7 @@ def test_the_command_line_writes_a_set(tmp_path):
 @pytest.mark.slow  # the real server in a subprocess
 def test_heightcast_serve_serves_a_synthetic_set(tmp_path):
     """The set in a server's data folder is adopted like a sample and its tiles come back over HTTP."""
-    from server_harness import ServerProcess, decode_png, terrarium_decode
+    from tests.python.server_harness import ServerProcess, decode_png, terrarium_decode
 
     S.write_synthetic(tmp_path / "data" / "samples" / "syn", 512, seed=4)
     terrain = S.make_terrain(512, seed=4)
