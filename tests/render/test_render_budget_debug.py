@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import render_cases as rc
+from tests.render import render_cases as rc
 from server.headless import render as R
 from server.headless.camera import parse_camera, pixel_rays, view_projection
 from server.headless.scene import draw_box

@@ -7,10 +7,10 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-import render_cases as rc
+from tests.render import render_cases as rc
 from tests.helpers import require
 from server.cli import main
-import reference as ref
+from tests.render import reference as ref
 
 
 def _camera(tmp_path, **extra):

@@ -11,7 +11,7 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-import render_cases as rc
+from tests.render import render_cases as rc
 from server.headless import render as R
 from server.headless.frame import write_png
 

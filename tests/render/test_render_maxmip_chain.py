@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from render_cases import gl_context_or_skip, plateaus, smooth_with_holes, strip
+from tests.render.render_cases import gl_context_or_skip, plateaus, smooth_with_holes, strip
 from server.headless import egl
 from server.headless import maxmip as M
 from server.headless.gpu import renderer

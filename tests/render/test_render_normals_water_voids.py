@@ -17,8 +17,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-import render_cases as rc
-import reference as ref
+from tests.render import render_cases as rc
+from tests.render import reference as ref
 from server.headless import frame
 from server.headless import render as R
 

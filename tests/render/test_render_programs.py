@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from render_cases import gl_context_or_skip
+from tests.render.render_cases import gl_context_or_skip
 from server.headless import egl, programs
 
 

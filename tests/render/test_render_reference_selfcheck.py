@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-import reference as ref
+from tests.render import reference as ref
 
 
 def _bilinear(h, x, y):

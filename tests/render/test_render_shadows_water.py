@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import render_cases as rc
-import reference as ref
+from tests.render import render_cases as rc
+from tests.render import reference as ref
 from server.headless import render as R
 
 pytestmark = pytest.mark.gl   # every test here draws through EGL

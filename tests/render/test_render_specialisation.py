@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import render_cases as rc
+from tests.render import render_cases as rc
 from server.headless import egl
 from server.headless import render as R
 from server.headless.frame import RenderResult

@@ -6,7 +6,7 @@ import shutil
 import subprocess
 
 from tests.helpers import require
-from render_cases import REPO
+from tests.render.render_cases import REPO
 from server.headless import programs
 
 
