@@ -104,22 +104,21 @@ def _flat(a) -> np.ndarray:
     return np.ascontiguousarray(np.asarray(a, dtype=np.float64).ravel())
 
 
+def _pointwise(transform, a, b) -> tuple[np.ndarray, np.ndarray]:
+    """A C++ point transform of flat float64 arrays applied to any two broadcastable arrays."""
+    a, b = np.broadcast_arrays(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
+    u, v = transform(_flat(a), _flat(b))
+    return u.reshape(a.shape), v.reshape(a.shape)
+
+
 def source_to_lonlat(crs: SourceCRS, x, y) -> tuple[np.ndarray, np.ndarray]:
     """Source CRS ground units -> WGS84 (lon, lat) degrees, datum shift included. Any array shape."""
-    x = np.asarray(x, dtype=np.float64)
-    y = np.asarray(y, dtype=np.float64)
-    x, y = np.broadcast_arrays(x, y)
-    lon, lat = frame_of(crs).to_wgs84(_flat(x), _flat(y))
-    return lon.reshape(x.shape), lat.reshape(x.shape)
+    return _pointwise(frame_of(crs).to_wgs84, x, y)
 
 
 def lonlat_to_source(crs: SourceCRS, lon, lat) -> tuple[np.ndarray, np.ndarray]:
     """WGS84 (lon, lat) degrees -> source CRS ground units (x, y), datum shift included. Any array shape."""
-    lon = np.asarray(lon, dtype=np.float64)
-    lat = np.asarray(lat, dtype=np.float64)
-    lon, lat = np.broadcast_arrays(lon, lat)
-    x, y = frame_of(crs).from_wgs84(_flat(lon), _flat(lat))
-    return x.reshape(lon.shape), y.reshape(lon.shape)
+    return _pointwise(frame_of(crs).from_wgs84, lon, lat)
 
 
 def _north_up_geotransform(grid: Grid) -> tuple[float, ...]:

@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from ingest import _geo
 
@@ -37,21 +38,13 @@ def test_utm_known_point_matches_the_definition():
 
 
 def test_mismatched_lengths_raise_naming_both():
-    try:
+    with pytest.raises(ValueError, match="3 vs 4"):
         _geo.utm_forward(10, True, *WGS84, np.zeros(3), np.zeros(4))
-    except ValueError as e:
-        assert "3 vs 4" in str(e)
-    else:
-        raise AssertionError("no error for arrays of different length")
 
 
 def test_bad_utm_zone_is_refused_with_the_value():
-    try:
+    with pytest.raises(ValueError, match="61"):
         _geo.utm_forward(61, True, *WGS84, np.zeros(1), np.zeros(1))
-    except ValueError as e:
-        assert "61" in str(e)
-    else:
-        raise AssertionError("zone 61 accepted")
 
 
 def test_threaded_results_equal_single_threaded_and_env_caps_threads():
