@@ -30,10 +30,8 @@ import numpy as np
 import pytest
 
 from tests.browser.headless_frame import frame
-from tests.helpers import TEST_DATA, require
+from tests.helpers import REPO, TEST_DATA, require
 from tests.python.server_harness import ServerProcess
-
-REPO = Path(__file__).resolve().parents[2]
 
 FIREFOX = os.environ.get("HEIGHTCAST_FIREFOX") or shutil.which("firefox-esr") or shutil.which("firefox") or ""
 GECKODRIVER = (os.environ.get("HEIGHTCAST_GECKODRIVER")

@@ -24,8 +24,7 @@ from ingest.pmtiles_tileset import (ArchiveSetWriter, FolderTileSet, PMTilesTile
                                     archives_to_folder, colour_archive_path, folder_tiles, folder_to_archives,
                                     open_tileset)
 from ingest.tileset import TileSet, TileSetError
-
-REPO = Path(__file__).resolve().parents[2]
+from tests.helpers import REPO
 
 
 @pytest.fixture(scope="module")

@@ -16,8 +16,8 @@ from ingest.grid import Grid
 from ingest.pyramid import downsample_heights
 from ingest.tiles import TILE_SIZE, tile_bounds_lonlat
 from ingest.tileset import COLOR_DIR, HEIGHT_DIR, TileSet, make_metadata, make_tilejson, tile_path
+from tests.helpers import REPO as ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 SIDE = 1024  # 4 x 4 tiles at z17, z15..z17: 21 tiles
 TERRARIUM_STEP = 1.0 / 256.0  # metres
 F32 = 2e-4  # float32 rounding of heights near 2 km, metres
