@@ -71,7 +71,7 @@ export function leafCells(width: number, height: number, surface: Surface, wrap:
 /**
  * The #defines that fix raycast.fragment.glsl's mode, surface, wrap, shadows, water and debug
  * view at compile time (web/shaders/README.md, "Specialisation"; the same names and values as
- * server/headless/render.py's specialisation()). Software WebGL (SwiftShader) runs both sides of
+ * server/headless/scene.py's specialisation()). Software WebGL (SwiftShader) runs both sides of
  * every branch, so one program per combination in use draws much faster than one for all.
  */
 export function specialisation(s: Settings, wrap: boolean): Record<string, string> {
