@@ -86,10 +86,7 @@ def open_executor(spec: str | Executor | None = None, *, connect_timeout: float 
             ctx = multiprocessing.get_context("fork")  # no other Python thread to hold a lock
         else:
             ctx = multiprocessing.get_context("forkserver")
-            try:
-                ctx.set_forkserver_preload(["ingest.pipeline"])
-            except Exception:  # noqa: BLE001 - preload is an optimisation only
-                pass
+            ctx.set_forkserver_preload(["ingest.pipeline"])  # workers start with the pipeline imported
         ex: Executor = ProcessPoolExecutor(max_workers=_count(spec, default_workers()), mp_context=ctx)
         try:
             yield ex
@@ -129,10 +126,12 @@ def max_in_flight(executor: Executor) -> int:
     """How many tasks to keep submitted at once: enough to keep workers busy, few enough that
     pending task inputs (source windows) stay a fixed budget."""
     n = getattr(executor, "_max_workers", None)
-    if n is None:
-        client = getattr(executor, "_client", None)
+    client = getattr(executor, "_client", None)  # a dask executor: ask its scheduler
+    if n is None and client is not None:
         try:
             n = sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values())
-        except Exception:  # noqa: BLE001
-            n = default_workers()
+        except (OSError, KeyError):  # the scheduler cannot answer (comm errors are OSErrors)
+            n = None
+    if n is None:
+        n = default_workers()
     return max(2, 2 * int(n or 1))
