@@ -25,6 +25,7 @@ INCLUDE_RE = re.compile(r'^[ \t]*#include[ \t]+"([^"]+)"[ \t]*$')
 PROGRAMS: dict[str, tuple[str, str]] = {
     "raycast": ("box.vertex.glsl", "raycast.fragment.glsl"),
     "maxmip_reduce": ("fullscreen.vertex.glsl", "maxmip_reduce.fragment.glsl"),
+    "stream": ("box.vertex.glsl", "stream.fragment.glsl"),   # a drawn cut of the pyramid (stream_render.py)
 }
 
 

@@ -1,0 +1,601 @@
+"""Render a drawn cut of a tile pyramid (issue 13 step 3, headless): page arrays, the node table and
+the GPU descent of web/shaders/stream.fragment.glsl, through EGL.
+
+Frame (docs/streaming.md "Frame"): the set laid out at its **max zoom**: x columns east from the
+west edge of the max-zoom texel window, y rows north from its south edge, z up, all in max-zoom
+texels ("frame units"); heights are metres x exaggeration / ``metres_per_texel`` (the window's
+central-latitude ground scale). Node (z, x, y) is XYZ tile (z, x, y); its texel is
+2^(maxzoom - z) frame units; its rectangle is the tile clipped to the window. The geometry here is
+a port of ``web/src/tiles.ts windowForBounds`` and ``web/src/stream/quadtree.ts`` (same formulas).
+
+``build_cut(pyramid, drawn, pages, surface)`` -> ``Cut`` (the node table, pure numpy);
+``render_cut(cut, camera, size=...)`` -> ``StreamResult`` (GL); ``render_tileset(folder, drawn,
+camera, ...)`` reads the pages with ``ingest.tileset.TileSet`` and does both.
+
+The node table (an RGBA32F texture, NODE_ROW texels a row; node i's field k is texel
+i * NODE_FIELDS + k, row-major). Node 0 is the root, a node's children are contiguous:
+
+    field 0  rect x0, y0, x1, y1                       frame units (clipped to the window)
+    field 1  bound, layer, first child, child count    bound: max surface height below the node
+                                                       (frame units; -1e30: all void); layer:
+                                                       the page's array layer, -1 inner node
+    field 2  ox, oy, texel, z                          the page's unclipped south-west corner
+                                                       (frame units), texel size, zoom
+    field 3  j0, j1, q0, q1                            the cells that meet the rect (q: rows from
+                                                       the south; bilinear cells run -1..T-1)
+    field 4  layers of the W, E, S, N neighbours       same zoom, drawn; -1 none
+    field 5  layers of the SW, SE, NW, NE neighbours
+    fields 6, 7  unused (0)
+
+Above the drawn nodes the table holds their ancestors up to the one node that contains them all
+(below minzoom these are plain XYZ tiles too, clipped to the window), so there is one root and
+at most four children per node. ``bound`` of a drawn node is the largest of the samples its cells
+use (bilinear: with the neighbour or clamped samples of its border cells), of an inner node the
+largest of its children: the coarse bound covers its finer children (crack-free rule,
+docs/streaming.md).
+
+Pages: one R32F ``TEXTURE_2D_ARRAY`` of tile_size^2 samples per layer (row 0 = SOUTH, frame
+units, VOID_HEIGHT for holes) with levels 1..log2(tile_size) its max chain, built on the CPU here
+(level k = the max of 2^k x 2^k samples; the shader walks level 0 only in this step), and an RGBA8
+array of the colour tiles with the same layer. ``resident_bytes`` = pages x ``bytes_per_page``
+(web/src/stream/budget.ts's formula).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .camera import parse_camera, pixel_rays, view_projection
+from .errors import RenderError
+
+EARTH_RADIUS = 6378137.0
+ORIGIN_SHIFT = math.pi * EARTH_RADIUS
+NODE_FIELDS = 8
+NODE_ROW = 1024          # texels per row of the node table (128 nodes)
+VOID = -1.0e30           # the shaders' VOID_HEIGHT
+SURFACES = {"voxel": 0, "bilinear": 1}
+SHADOWS = {"none": 0, "hard": 1}
+NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1))
+"""(dx, dq) of the neighbours in fields 4 and 5 (dq: rows north, so tile y - dq)."""
+NOT_DRAWN_T = -2.0
+
+
+# ---- geometry (ports of tiles.ts / quadtree.ts / budget.ts) ---------------------------------
+
+def resolution(zoom: int, tile_size: int = 256) -> float:
+    """Web Mercator metres per global pixel at ``zoom`` (at the equator)."""
+    return 2 * ORIGIN_SHIFT / (tile_size * 2 ** zoom)
+
+
+def _merc(lon: float, lat: float) -> tuple[float, float]:
+    return lon * ORIGIN_SHIFT / 180, EARTH_RADIUS * math.log(math.tan(math.pi / 4 + lat * math.pi / 360))
+
+
+@dataclass(frozen=True)
+class Window:
+    """A texel window (tiles.ts TexelWindow): global pixel origin (px0, py0 from the north-west) and size."""
+
+    zoom: int
+    tile_size: int
+    px0: int
+    py0: int
+    width: int
+    height: int
+
+
+def window_for_bounds(bounds: Sequence[float], zoom: int, tile_size: int = 256) -> Window:
+    """tiles.ts ``windowForBounds``: the texel window covering [w, s, e, n] degrees at ``zoom``."""
+    w, s, e, n = bounds
+    res = resolution(zoom, tile_size)
+    xw, yn = _merc(w, n)
+    xe, ys = _merc(e, s)
+    eps = 1e-6 * tile_size
+    px0 = math.floor((xw + ORIGIN_SHIFT) / res + eps)
+    px1 = math.ceil((xe + ORIGIN_SHIFT) / res - eps)
+    py0 = math.floor((ORIGIN_SHIFT - yn) / res + eps)
+    py1 = math.ceil((ORIGIN_SHIFT - ys) / res - eps)
+    return Window(zoom, tile_size, px0, py0, max(1, px1 - px0), max(1, py1 - py0))
+
+
+@dataclass(frozen=True)
+class Pyramid:
+    """quadtree.ts ``Pyramid``: zooms, the max-zoom window (the frame), the height scale."""
+
+    minzoom: int
+    maxzoom: int
+    tile_size: int
+    win: Window
+    colour: bool
+    metres_per_texel: float     # ground metres per frame unit at the window's central latitude
+    ranges: tuple[tuple[int, int, int, int], ...]   # (x0, y0, x1, y1) per zoom from minzoom
+
+    def exists(self, z: int, x: int, y: int) -> bool:
+        if not self.minzoom <= z <= self.maxzoom:
+            return False
+        x0, y0, x1, y1 = self.ranges[z - self.minzoom]
+        return x0 <= x <= x1 and y0 <= y <= y1
+
+    def texel(self, z: int) -> float:
+        """Frame units per texel of zoom z."""
+        return float(2 ** (self.maxzoom - z))
+
+    def rect(self, z: int, x: int, y: int) -> tuple[float, float, float, float]:
+        """quadtree.ts ``nodeRect``: (x0, y0, x1, y1) frame units, clipped to the window."""
+        span = self.tile_size * self.texel(z)
+        w = self.win
+        cx = lambda v: min(w.width, max(0.0, v))  # noqa: E731
+        cy = lambda v: min(w.height, max(0.0, v))  # noqa: E731
+        gx0, gy0 = x * span, y * span
+        return (cx(gx0 - w.px0), cy(w.height - (gy0 + span - w.py0)), cx(gx0 + span - w.px0), cy(w.height - (gy0 - w.py0)))
+
+    def origin(self, z: int, x: int, y: int) -> tuple[float, float]:
+        """The tile's unclipped south-west corner in the frame (frame units)."""
+        span = self.tile_size * self.texel(z)
+        return x * span - self.win.px0, self.win.height - ((y + 1) * span - self.win.py0)
+
+
+def pyramid_from_tilejson(tj: dict) -> Pyramid:
+    """quadtree.ts ``pyramidFromTileJson`` (bounds, minzoom, maxzoom, tileSize, color_tiles)."""
+    b = tj.get("bounds")
+    if not (isinstance(b, (list, tuple)) and len(b) == 4 and all(isinstance(v, (int, float)) and math.isfinite(v) for v in b)
+            and b[0] < b[2] and b[1] < b[3]):
+        raise RenderError(f"TileJSON bounds must be [west, south, east, north] degrees, got {b!r}")
+    minzoom, maxzoom = tj.get("minzoom"), tj.get("maxzoom")
+    for name, z in (("minzoom", minzoom), ("maxzoom", maxzoom)):
+        if not isinstance(z, int) or not 0 <= z <= 30:
+            raise RenderError(f"TileJSON {name} must be an integer 0..30, got {z!r}")
+    if minzoom > maxzoom:
+        raise RenderError(f"TileJSON minzoom {minzoom} is above maxzoom {maxzoom}")
+    ts = int(tj.get("tileSize", 256))
+    ranges = []
+    for z in range(minzoom, maxzoom + 1):
+        w = window_for_bounds(b, z, ts)
+        ranges.append((w.px0 // ts, w.py0 // ts, (w.px0 + w.width - 1) // ts, (w.py0 + w.height - 1) // ts))
+    win = window_for_bounds(b, maxzoom, ts)
+    # groundMetresPerTexel: the latitude of the window's centre
+    res = resolution(maxzoom, ts)
+    gy = win.py0 + win.height / 2
+    lat = math.degrees(2 * math.atan(math.exp((ORIGIN_SHIFT - gy * res) / EARTH_RADIUS)) - math.pi / 2)
+    colour = bool(tj.get("color_tiles"))
+    return Pyramid(minzoom, maxzoom, ts, win, colour, res * math.cos(math.radians(lat)), tuple(ranges))
+
+
+def bytes_per_page(tile_size: int, *, border: int = 0, colour: bool = True) -> int:
+    """budget.ts ``bytesPerPage``: R32F samples and their full max chain, plus RGBA8 colour."""
+    s = tile_size + 2 * border
+    texels, k = 0, 0
+    while s >> k >= 1:
+        texels += max(1, s // 2 ** k) ** 2
+        k += 1
+    return 4 * texels + (4 * s * s if colour else 0)
+
+
+# ---- the cut and its node table ------------------------------------------------------------
+
+@dataclass
+class Cut:
+    """A drawn cut ready to render: the node table, the pages (frame units) and what they came from.
+
+    nodes: (z, x, y) per table index (0 = the root); drawn: the drawn nodes in layer order;
+    pages: float32 (layers, T, T), row 0 = SOUTH, frame units, NaN void; table: float32
+    (N, NODE_FIELDS, 4) the node table as described in the module docstring.
+    """
+
+    pyramid: Pyramid
+    surface: str
+    nodes: list[tuple[int, int, int]]
+    drawn: list[tuple[int, int, int]]
+    pages: np.ndarray
+    colour: np.ndarray | None
+    table: np.ndarray
+    z_floor: float
+    z_top: float
+    scale: float                 # frame units per metre (exaggeration / metres_per_texel)
+
+    @property
+    def resident_bytes(self) -> int:
+        return len(self.drawn) * bytes_per_page(self.pyramid.tile_size, colour=self.colour is not None)
+
+    def zoom_of(self, index: np.ndarray) -> np.ndarray:
+        """The zoom of each node index (-1 where the index is -1)."""
+        zs = np.array([n[0] for n in self.nodes] + [-1], np.int32)
+        idx = np.asarray(index, np.int64)
+        return zs[np.where(idx >= 0, idx, len(self.nodes))]
+
+
+def _cells(p: Pyramid, z: int, x: int, y: int, surface: str) -> tuple[int, int, int, int]:
+    """cast.ts ``cells``: [j0, j1, q0, q1] of the node's cells that meet its rectangle."""
+    t = p.texel(z)
+    ox, oy = p.origin(z, x, y)
+    if surface == "bilinear":
+        ox, oy = ox + t / 2, oy + t / 2
+    x0, y0, x1, y1 = p.rect(z, x, y)
+    T = p.tile_size
+    lo = -1 if surface == "bilinear" else 0
+    c = lambda v: min(T - 1, max(lo, v))  # noqa: E731
+    return (c(math.floor((x0 - ox) / t)), c(math.ceil((x1 - ox) / t) - 1),
+            c(math.floor((y0 - oy) / t)), c(math.ceil((y1 - oy) / t) - 1))
+
+
+def build_cut(pyramid: Pyramid, drawn: Sequence[tuple[int, int, int]], page: Callable[[int, int, int], np.ndarray],
+              surface: str = "voxel", *, scale: float | None = None,
+              colour: Callable[[int, int, int], np.ndarray] | None = None) -> Cut:
+    """The node table of a drawn cut.
+
+    drawn: (z, x, y) nodes, none an ancestor of another (a cut); page(z, x, y): the tile's
+    T x T heights in METRES, row 0 = north, NaN void; scale: frame units per metre (default
+    1 / metres_per_texel); colour(z, x, y): optional T x T x 4 uint8 (row 0 = north).
+    Raises RenderError naming the node for a node outside the pyramid, drawn twice, or an
+    ancestor of another drawn node.
+    """
+    if surface not in SURFACES:
+        raise RenderError(f"surface must be one of {sorted(SURFACES)}, got {surface!r}")
+    p = pyramid
+    T = p.tile_size
+    scale = 1.0 / p.metres_per_texel if scale is None else float(scale)
+    drawn = [tuple(int(v) for v in d) for d in drawn]
+    if not drawn:
+        raise RenderError("the drawn cut is empty")
+    layer_of: dict[tuple[int, int, int], int] = {}
+    for d in drawn:
+        if not p.exists(*d):
+            raise RenderError(f"drawn node {d[0]}/{d[1]}/{d[2]} is not a tile of the pyramid")
+        if d in layer_of:
+            raise RenderError(f"node {d[0]}/{d[1]}/{d[2]} drawn twice")
+        layer_of[d] = len(layer_of)
+    pages = np.empty((len(drawn), T, T), np.float32)
+    for i, d in enumerate(drawn):
+        h = np.asarray(page(*d), np.float64)
+        if h.shape != (T, T):
+            raise RenderError(f"page {d[0]}/{d[1]}/{d[2]} has shape {h.shape}, not {T} x {T}")
+        pages[i] = (h * scale).astype(np.float32)[::-1]
+    cols = None
+    if colour is not None:
+        cols = np.empty((len(drawn), T, T, 4), np.uint8)
+        for i, d in enumerate(drawn):
+            c = np.asarray(colour(*d), np.uint8)
+            if c.shape[2] == 3:
+                c = np.concatenate([c, np.full(c.shape[:2] + (1,), 255, np.uint8)], axis=2)
+            cols[i] = c[::-1]
+
+    def sample(i: int, d, j: int, q: int) -> float:
+        if 0 <= j < T and 0 <= q < T:
+            return float(pages[i, q, j])
+        dx = -1 if j < 0 else (1 if j >= T else 0)
+        dq = -1 if q < 0 else (1 if q >= T else 0)
+        nb = layer_of.get((d[0], d[1] + dx, d[2] - dq))
+        if nb is not None:
+            return float(pages[nb, q - dq * T, j - dx * T])
+        return float(pages[i, min(T - 1, max(0, q)), min(T - 1, max(0, j))])
+
+    bound: dict[tuple[int, int, int], float] = {}
+    cells: dict[tuple[int, int, int], tuple[int, int, int, int]] = {}
+    for i, d in enumerate(drawn):
+        j0, j1, q0, q1 = cells[d] = _cells(p, *d, surface)
+        if surface == "voxel":
+            block = pages[i, q0:q1 + 1, j0:j1 + 1]
+            b = float(np.nanmax(block)) if np.isfinite(block).any() else -math.inf
+        else:
+            jj0, qq0 = max(j0, 0), max(q0, 0)
+            block = pages[i, qq0:q1 + 2, jj0:j1 + 2]
+            b = float(np.nanmax(block)) if np.isfinite(block).any() else -math.inf
+            # the samples beyond the page that its border cells use
+            for q in range(q0, q1 + 2):
+                for j in (j0, j1 + 1):
+                    if not (0 <= j < T and 0 <= q < T):
+                        v = sample(i, d, j, q)
+                        if v > b:
+                            b = v
+            for j in range(j0, j1 + 2):
+                for q in (q0, q1 + 1):
+                    if not (0 <= j < T and 0 <= q < T):
+                        v = sample(i, d, j, q)
+                        if v > b:
+                            b = v
+        bound[d] = b
+
+    # ancestors up to one root (below minzoom too: plain XYZ tiles, clipped to the window)
+    kids: dict[tuple[int, int, int], list[tuple[int, int, int]]] = {}
+    level = set(drawn)
+    allnodes = set(drawn)
+    while True:
+        tops = {n for n in allnodes if all((n[0] - k, n[1] >> k, n[2] >> k) not in allnodes for k in range(1, n[0] + 1))}
+        if len(tops) <= 1:
+            break
+        zmax = max(n[0] for n in tops)
+        for n in [n for n in tops if n[0] == zmax]:
+            par = (n[0] - 1, n[1] >> 1, n[2] >> 1)
+            if par in layer_of:
+                raise RenderError(f"drawn node {par[0]}/{par[1]}/{par[2]} is an ancestor of another drawn node")
+            kids.setdefault(par, []).append(n)
+            allnodes.add(par)
+    del level
+    # an ancestor of a drawn node drawn too (the loop above links only the tops)
+    for d in drawn:
+        for k in range(1, d[0] + 1):
+            a = (d[0] - k, d[1] >> k, d[2] >> k)
+            if a in layer_of:
+                raise RenderError(f"drawn node {a[0]}/{a[1]}/{a[2]} is an ancestor of another drawn node")
+    (root,) = tops
+
+    def subtree_bound(n) -> float:
+        if n in bound:
+            return bound[n]
+        b = max(subtree_bound(c) for c in kids[n])
+        bound[n] = b
+        return b
+
+    subtree_bound(root)
+    order = [root]
+    first: dict[tuple[int, int, int], int] = {}
+    i = 0
+    while i < len(order):
+        n = order[i]
+        if n in kids:
+            first[n] = len(order)
+            order.extend(sorted(kids[n]))
+        i += 1
+    table = np.zeros((len(order), NODE_FIELDS, 4), np.float32)
+    for idx, n in enumerate(order):
+        z, x, y = n
+        table[idx, 0] = p.rect(z, x, y)
+        b = bound[n]
+        table[idx, 1] = (b if b > -math.inf else VOID, layer_of.get(n, -1), first.get(n, 0), len(kids.get(n, [])))
+        ox, oy = p.origin(z, x, y)
+        table[idx, 2] = (ox, oy, p.texel(z), z)
+        if n in layer_of:
+            table[idx, 3] = cells[n]
+            nb = [layer_of.get((z, x + dx, y - dq), -1) for dx, dq in NEIGHBOURS]
+            table[idx, 4] = nb[:4]
+            table[idx, 5] = nb[4:]
+    finite = pages[np.isfinite(pages)]
+    lo = float(finite.min()) if finite.size else 0.0
+    hi = float(finite.max()) if finite.size else 1.0
+    return Cut(p, surface, order, drawn, pages, cols, table, z_floor=lo - 1.0, z_top=hi, scale=scale)
+
+
+def cut_from_tileset(ts, drawn: Sequence[tuple[int, int, int]], surface: str = "voxel", *, exaggeration: float = 1.0,
+                     with_colour: bool = True) -> Cut:
+    """``build_cut`` over an ``ingest.tileset.TileSet`` (its height and colour tiles)."""
+    from ingest.tileset import TileSet
+
+    if not isinstance(ts, TileSet):
+        ts = TileSet(ts)
+    pyr = pyramid_from_tilejson(ts.tilejson)
+    if not exaggeration > 0:
+        raise RenderError(f"exaggeration must be > 0, got {exaggeration}")
+    return build_cut(pyr, drawn, ts.height_tile, surface, scale=exaggeration / pyr.metres_per_texel,
+                     colour=ts.colour_tile if (with_colour and pyr.colour) else None)
+
+
+def max_chain(page: np.ndarray) -> list[np.ndarray]:
+    """Levels 1..log2(T) of one page (T x T float32, VOID for holes): level k the max of 2^k x 2^k samples."""
+    out = []
+    a = page
+    while a.shape[0] > 1:
+        r = a.shape[0] // 2
+        a = a.reshape(r, 2, r, 2).max(axis=(1, 3))
+        out.append(np.ascontiguousarray(a))
+    return out
+
+
+# ---- rendering -----------------------------------------------------------------------------
+
+@dataclass
+class StreamResult:
+    """One frame of a cut (image row 0 = top; frame units).
+
+    node: table index of the drawn node hit (-1 miss); zoom: its z (-1 miss); light: visibility
+    of the sun at the hit (1 lit, 0 in a hard shadow; 1 on a miss or without shadows).
+    """
+
+    image: np.ndarray
+    origin: np.ndarray
+    direction: np.ndarray
+    hit: np.ndarray
+    t: np.ndarray
+    position: np.ndarray
+    node: np.ndarray
+    zoom: np.ndarray
+    exhausted: np.ndarray
+    light: np.ndarray
+    drawn: np.ndarray
+    cut: Cut
+    resident_bytes: int
+    gl_renderer: str
+    seconds: float
+
+    def summary(self) -> dict:
+        return {"resident_bytes": self.resident_bytes, "pages": len(self.cut.drawn), "nodes": len(self.cut.nodes),
+                "drawn": ["/".join(map(str, d)) for d in self.cut.drawn], "hits": int(self.hit.sum()),
+                "exhausted": int(self.exhausted.sum()), "gl_renderer": self.gl_renderer, "seconds": self.seconds}
+
+
+_PROGRAMS: dict = {}
+
+
+def _program(defines: dict[str, str]):
+    from .programs import link_program
+
+    key = tuple(sorted(defines.items()))
+    if key not in _PROGRAMS:
+        _PROGRAMS[key] = link_program("stream", dict(key))
+    return _PROGRAMS[key]
+
+
+def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), shadows: str = "none",
+               sun: Sequence[float] = (0.4, 0.3, 0.87), ambient: float = 0.25, max_steps: int = 1 << 16) -> StreamResult:
+    """Render ``cut`` seen by ``camera`` (a CAMERA.json dict in frame units) through EGL.
+
+    shadows: "none" or "hard" (a shadow ray towards ``sun``, a direction, through the same
+    descent); max_steps: the iteration budget of one descent (nodes and cells together).
+    """
+    from . import egl
+
+    if shadows not in SHADOWS:
+        raise RenderError(f"shadows must be one of {sorted(SHADOWS)}, got {shadows!r}")
+    width, height = int(size[0]), int(size[1])
+    if width < 1 or height < 1:
+        raise RenderError(f"size must be positive, got {size!r}")
+    cam = parse_camera(camera)
+    with egl.current() as ctx:
+        return _render(cut, cam, ctx, width, height, shadows, np.asarray(sun, np.float64), float(ambient), int(max_steps))
+
+
+def _render(cut: Cut, cam, ctx, width: int, height: int, shadows: str, sun: np.ndarray, ambient: float,
+            max_steps: int) -> StreamResult:
+    from OpenGL import GLES3 as gl
+
+    from .gpu import check_fbo, renderer
+
+    r = renderer()
+    t_start = time.perf_counter()
+    p = cut.pyramid
+    T = p.tile_size
+    L = len(cut.pages)
+    box_min = np.array([0.0, 0.0, cut.z_floor])
+    box_max = np.array([float(p.win.width), float(p.win.height), cut.z_top])
+    pad = 1e-3 * max(1.0, float(np.max(box_max - box_min)))
+    draw_min, draw_max = box_min - pad, box_max + pad
+    textures = list(gl.glGenTextures(3))
+    fbo = gl.glGenFramebuffers(1)
+    rbs = gl.glGenRenderbuffers(4)
+    try:
+        # pages: R32F array, level 0 the samples, levels 1.. the max chain (CPU-built)
+        levels = int(math.log2(T)) + 1
+        gl.glActiveTexture(gl.GL_TEXTURE0)
+        gl.glBindTexture(gl.GL_TEXTURE_2D_ARRAY, textures[0])
+        gl.glTexStorage3D(gl.GL_TEXTURE_2D_ARRAY, levels, gl.GL_R32F, T, T, L)
+        _nearest(gl, gl.GL_TEXTURE_2D_ARRAY, levels)
+        gl.glPixelStorei(gl.GL_UNPACK_ALIGNMENT, 4)
+        for i in range(L):
+            lv0 = np.ascontiguousarray(np.where(np.isfinite(cut.pages[i]), cut.pages[i], np.float32(VOID)), np.float32)
+            gl.glTexSubImage3D(gl.GL_TEXTURE_2D_ARRAY, 0, 0, 0, i, T, T, 1, gl.GL_RED, gl.GL_FLOAT, lv0)
+            for k, lv in enumerate(max_chain(lv0), start=1):
+                s = lv.shape[0]
+                gl.glTexSubImage3D(gl.GL_TEXTURE_2D_ARRAY, k, 0, 0, i, s, s, 1, gl.GL_RED, gl.GL_FLOAT, lv)
+        # colour: RGBA8 array, same layers (one white texel when the set has none)
+        gl.glActiveTexture(gl.GL_TEXTURE2)
+        gl.glBindTexture(gl.GL_TEXTURE_2D_ARRAY, textures[2])
+        gl.glPixelStorei(gl.GL_UNPACK_ALIGNMENT, 1)
+        if cut.colour is not None:
+            gl.glTexStorage3D(gl.GL_TEXTURE_2D_ARRAY, 1, gl.GL_RGBA8, T, T, L)
+            gl.glTexSubImage3D(gl.GL_TEXTURE_2D_ARRAY, 0, 0, 0, 0, T, T, L, gl.GL_RGBA, gl.GL_UNSIGNED_BYTE,
+                               np.ascontiguousarray(cut.colour))
+        else:
+            gl.glTexStorage3D(gl.GL_TEXTURE_2D_ARRAY, 1, gl.GL_RGBA8, 1, 1, 1)
+            gl.glTexSubImage3D(gl.GL_TEXTURE_2D_ARRAY, 0, 0, 0, 0, 1, 1, 1, gl.GL_RGBA, gl.GL_UNSIGNED_BYTE,
+                               np.full(4, 255, np.uint8))
+        _nearest(gl, gl.GL_TEXTURE_2D_ARRAY, 1)
+        # the node table
+        flat = cut.table.reshape(-1, 4)
+        rows = -(-flat.shape[0] // NODE_ROW)
+        data = np.zeros((rows * NODE_ROW, 4), np.float32)
+        data[:flat.shape[0]] = flat
+        gl.glActiveTexture(gl.GL_TEXTURE1)
+        gl.glBindTexture(gl.GL_TEXTURE_2D, textures[1])
+        gl.glTexStorage2D(gl.GL_TEXTURE_2D, 1, gl.GL_RGBA32F, NODE_ROW, rows)
+        _nearest(gl, gl.GL_TEXTURE_2D, 1)
+        gl.glPixelStorei(gl.GL_UNPACK_ALIGNMENT, 4)
+        gl.glTexSubImage2D(gl.GL_TEXTURE_2D, 0, 0, 0, NODE_ROW, rows, gl.GL_RGBA, gl.GL_FLOAT, data)
+
+        gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, fbo)
+        for i, fmt in enumerate([gl.GL_RGBA8, gl.GL_RGBA32F, gl.GL_RGBA32F, gl.GL_RGBA32F]):
+            gl.glBindRenderbuffer(gl.GL_RENDERBUFFER, rbs[i])
+            gl.glRenderbufferStorage(gl.GL_RENDERBUFFER, fmt, width, height)
+            gl.glFramebufferRenderbuffer(gl.GL_FRAMEBUFFER, gl.GL_COLOR_ATTACHMENT0 + i, gl.GL_RENDERBUFFER, rbs[i])
+        gl.glDrawBuffers(4, [gl.GL_COLOR_ATTACHMENT0 + i for i in range(4)])
+        check_fbo("stream target")
+        gl.glViewport(0, 0, width, height)
+        gl.glClearBufferfv(gl.GL_COLOR, 0, np.zeros(4, np.float32))
+        gl.glClearBufferfv(gl.GL_COLOR, 1, np.array([0, 0, 0, NOT_DRAWN_T], np.float32))
+        gl.glClearBufferfv(gl.GL_COLOR, 2, np.array([0, 0, 0, -1], np.float32))
+        gl.glClearBufferfv(gl.GL_COLOR, 3, np.zeros(4, np.float32))
+
+        vp = view_projection(cam, (width, height), draw_min, draw_max)
+        prog = _program({"SURFACE": str(SURFACES[cut.surface]), "SHADOWS": str(SHADOWS[shadows])})
+        gl.glUseProgram(prog.handle)
+        u = prog.loc
+        f32 = lambda m: np.ascontiguousarray(m.astype(np.float32))  # noqa: E731
+        gl.glUniform1i(u("uPages"), 0)
+        gl.glUniform1i(u("uNodes"), 1)
+        gl.glUniform1i(u("uPageColour"), 2)
+        gl.glUniform1i(u("uHasColour"), int(cut.colour is not None))
+        gl.glUniform1i(u("uTileSize"), T)
+        gl.glUniform1f(u("uZFloor"), cut.z_floor)
+        gl.glUniform1f(u("uZTop"), cut.z_top)
+        gl.glUniform1i(u("uMaxSteps"), max_steps)
+        gl.glUniform3f(u("uDrawMin"), *draw_min)
+        gl.glUniform3f(u("uDrawMax"), *draw_max)
+        gl.glUniformMatrix4fv(u("uViewProj"), 1, gl.GL_TRUE, f32(vp))
+        gl.glUniformMatrix4fv(u("uInvViewProj"), 1, gl.GL_TRUE, f32(np.linalg.inv(vp)))
+        gl.glUniform2f(u("uViewport"), float(width), float(height))
+        gl.glUniform3f(u("uCameraTexel"), *cam.eye)
+        gl.glUniform1i(u("uOrtho"), int(cam.projection == "orthographic"))
+        gl.glUniform3f(u("uViewDir"), *cam.forward)
+        sd = sun / np.linalg.norm(sun)
+        gl.glUniform3f(u("uSun"), *sd)
+        gl.glUniform1f(u("uAmbient"), ambient)
+        inside = bool(np.all(cam.eye > draw_min) and np.all(cam.eye < draw_max))
+        gl.glEnable(gl.GL_CULL_FACE)
+        gl.glCullFace(gl.GL_FRONT if inside else gl.GL_BACK)
+        gl.glDisable(gl.GL_DEPTH_TEST)
+        gl.glBindVertexArray(r.vao)
+        gl.glDrawArrays(gl.GL_TRIANGLES, 0, 36)
+        gl.glFinish()
+        gl.glPixelStorei(gl.GL_PACK_ALIGNMENT, 1)
+        image = _read(gl, 0, width, height, gl.GL_UNSIGNED_BYTE, np.uint8)
+        ot, dn, pf = (_read(gl, i, width, height, gl.GL_FLOAT, np.float32) for i in (1, 2, 3))
+        seconds = time.perf_counter() - t_start
+    finally:
+        gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, 0)
+        gl.glDeleteFramebuffers(1, [fbo])
+        gl.glDeleteRenderbuffers(4, rbs)
+        gl.glDeleteTextures(3, textures)
+        gl.glDisable(gl.GL_CULL_FACE)
+
+    rays = pixel_rays(cam, np.linalg.inv(vp), (width, height))
+    drawn = ot[..., 3] > -1.5
+    flags = np.rint(pf[..., 3]).astype(np.int64)
+    hit = drawn & (flags & 1).astype(bool)
+    node = np.where(hit, np.rint(dn[..., 3]).astype(np.int64), -1)
+    image[~drawn] = np.array([190, 209, 230, 255], np.uint8)
+    return StreamResult(
+        image=image, origin=np.where(drawn[..., None], ot[..., :3], rays[0]),
+        direction=np.where(drawn[..., None], dn[..., :3], rays[1]), hit=hit,
+        t=np.where(hit, ot[..., 3], np.nan).astype(np.float32),
+        position=np.where(hit[..., None], pf[..., :3], np.nan).astype(np.float32),
+        node=node, zoom=cut.zoom_of(node), exhausted=drawn & ((flags >> 1) & 1).astype(bool),
+        light=np.where(hit & ((flags >> 2) & 1).astype(bool), 0.0, 1.0).astype(np.float32),
+        drawn=drawn, cut=cut, resident_bytes=cut.resident_bytes, gl_renderer=ctx.renderer, seconds=seconds)
+
+
+def _nearest(gl, target: int, levels: int) -> None:
+    gl.glTexParameteri(target, gl.GL_TEXTURE_MIN_FILTER, gl.GL_NEAREST_MIPMAP_NEAREST if levels > 1 else gl.GL_NEAREST)
+    gl.glTexParameteri(target, gl.GL_TEXTURE_MAG_FILTER, gl.GL_NEAREST)
+    for prm in (gl.GL_TEXTURE_WRAP_S, gl.GL_TEXTURE_WRAP_T):
+        gl.glTexParameteri(target, prm, gl.GL_CLAMP_TO_EDGE)
+
+
+def _read(gl, i: int, width: int, height: int, typ: int, dtype) -> np.ndarray:
+    gl.glReadBuffer(gl.GL_COLOR_ATTACHMENT0 + i)
+    buf = np.empty((height, width, 4), dtype=dtype)
+    gl.glReadPixels(0, 0, width, height, gl.GL_RGBA, typ, buf)
+    return buf[::-1].copy()
+
+
+def render_tileset(folder: Path | str, drawn: Sequence[tuple[int, int, int]], camera: dict, *,
+                   surface: str = "voxel", exaggeration: float = 1.0, **kwargs) -> StreamResult:
+    """Read the drawn pages of the tile set at ``folder`` and render them (``render_cut`` kwargs)."""
+    return render_cut(cut_from_tileset(folder, drawn, surface, exaggeration=exaggeration), camera, **kwargs)
+
+
+def one_zoom(pyramid: Pyramid, z: int) -> list[tuple[int, int, int]]:
+    """Every tile of zoom z (a one-level cut)."""
+    x0, y0, x1, y1 = pyramid.ranges[z - pyramid.minzoom]
+    return [(z, x, y) for y in range(y0, y1 + 1) for x in range(x0, x1 + 1)]
