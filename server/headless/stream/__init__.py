@@ -1,50 +1,148 @@
 """Streaming the tile pyramid headless (issue 13): which quadtree pages a view needs, pure Python.
 
-A port of ``web/src/stream/`` (quadtree, budget, view, residency): the same refinement formula,
-the same request order and the same drawn cut, held to the TypeScript module by
-``tests/render/test_stream_residency.py``. Frames and units: see ``docs/streaming.md`` (the
-streaming frame is the set laid out at its max zoom, in max-zoom texels, x east, y north, z up).
+A port of ``web/src/stream/`` (quadtree, budget, view, residency) and of hash.ts's ``v=`` reader:
+the same refinement formula, the same request order and the same drawn cut, held to the
+TypeScript by ``tests/render/test_stream_residency.py`` (it runs both on shared cameras). Frames
+and units: ``docs/streaming.md`` (the streaming frame is the set laid out at its max zoom, in
+max-zoom texels, x east, y north, z up; heights in the same units times the exaggeration).
 
-Public API (consumed by the headless stream renderer):
-
-    parse_view(v, ortho=False) -> StreamView      the viewer's URL-hash ``v=`` value (ground frame)
+    parse_view(v, ortho=False) -> StreamView         the viewer's URL-hash v= value (ground frame)
     select(tileset, view, width, height, *, budget_mb=192, sse=1.0) -> Selection
+
+``select`` is what the headless host runs before it renders: update -> load every queued page ->
+``landed`` (with the page's subtree height range when the set has ``ranges.json``) -> update,
+until an update queues nothing. No timing enters, so a camera always gives the same Selection.
+Modules: quadtree (pyramid geometry, tile maths), budget (page bytes), view (camera, error
+metric), residency (the Residency class), hashview (v= parsing). No OpenGL anywhere here.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Any, Callable
 
+from .budget import DEFAULT_BUDGET_MB, MIB, bytes_per_page
+from .hashview import StreamView, hash_azimuth, parse_view
+from .quadtree import Pyramid, node_key, pyramid_from_tilejson
+from .residency import DEFAULT_SSE_PX, Residency, ResidencyUpdate
+from .view import SceneBox, StreamCamera, ViewState, stream_camera
 
-@dataclass(frozen=True)
-class StreamView:
-    """A view in the ground frame, as the URL hash stores it (stub: filled in below)."""
+__all__ = ["Selection", "StreamView", "ViewState", "Pyramid", "Residency", "parse_view", "select", "converge",
+           "frame_setup", "hash_azimuth", "bytes_per_page", "MIB", "DEFAULT_BUDGET_MB", "DEFAULT_SSE_PX"]
 
-    lon: float
-    lat: float
-    height: float
-    distance: float
-    azimuth: float
-    elevation: float
-    fovy: float
-    projection: str = "perspective"
+MAX_UPDATES = 10_000  # a safety stop; real views converge in tens of updates
 
 
 @dataclass(frozen=True)
 class Selection:
-    """What the converged residency draws (stub)."""
+    """The converged residency of one view.
+
+    drawn: the resident nodes to draw, (z, x, y), covering the visible set once (the renderer's
+        pages); wanted: the leaves the view wants at ``sse`` (equal to ``drawn`` as sets when
+        ``complete``); pages: resident pages (drawn ones and kept ancestors);
+    resident_bytes: pages x page_bytes, GPU bytes of heights + max chain + colour, never above
+        ``budget_bytes`` (budget_mb x 2^20); complete: the drawn cut is the wanted cut; holes:
+        some visible area has no resident node (never after convergence: roots are pinned);
+    fetched: pages loaded in all; updates: residency updates run; resident: the resident keys
+        "z/x/y"; pyramid, view (the frame ViewState), camera: what the cut was computed for.
+    """
 
     drawn: tuple[tuple[int, int, int], ...]
     wanted: tuple[tuple[int, int, int], ...]
     pages: int
     resident_bytes: int
-    budget_bytes: int
+    budget_bytes: float
+    page_bytes: int
     complete: bool
+    holes: bool
+    fetched: int
+    updates: int
+    resident: tuple[str, ...]
+    pyramid: Pyramid
+    view: ViewState
+    camera: StreamCamera
+
+    def summary(self) -> dict:
+        """JSON-ready numbers (what ``--json`` prints)."""
+        return {"resident_bytes": self.resident_bytes, "budget_bytes": self.budget_bytes, "pages": self.pages,
+                "page_bytes": self.page_bytes, "wanted": len(self.wanted), "drawn": len(self.drawn),
+                "complete": self.complete, "fetched": self.fetched, "updates": self.updates,
+                "zooms": sorted({z for z, _, _ in self.drawn})}
 
 
-def parse_view(v: str, ortho: bool = False) -> StreamView:
-    raise NotImplementedError
+def _tilejson_metadata(tileset) -> tuple[dict, dict]:
+    tj = getattr(tileset, "tilejson", None)
+    md = getattr(tileset, "metadata", None)
+    if not isinstance(tj, dict) or not isinstance(md, dict):
+        raise ValueError(f"select needs a tile set with tilejson and metadata dicts, got {type(tileset).__name__}")
+    return tj, md
 
 
-def select(tileset, view: StreamView, width: int, height: int, *, budget_mb: float = 192,
-           sse: float = 1.0) -> Selection:
-    raise NotImplementedError
+def frame_setup(tileset, exaggeration: float = 1.0) -> tuple[Pyramid, tuple[float, float], SceneBox]:
+    """The pyramid, the set's height range (frame units: metadata min/max x exaggeration / ground
+    metres per texel) and the scene box of a tile set (``ingest.tileset.TileSet`` or any object
+    with ``tilejson`` and ``metadata`` dicts)."""
+    tj, md = _tilejson_metadata(tileset)
+    p = pyramid_from_tilejson(tj)
+    lo, hi = md.get("min"), md.get("max")
+    if not (isinstance(lo, (int, float)) and isinstance(hi, (int, float)) and math.isfinite(lo) and math.isfinite(hi)):
+        raise ValueError(f"tile set metadata min/max must be finite metres, got {lo!r}, {hi!r}")
+    if not (math.isfinite(exaggeration) and exaggeration > 0):
+        raise ValueError(f"exaggeration must be a positive number, got {exaggeration!r}")
+    scale = exaggeration / p.metres_per_texel  # the order hashview.to_frame and select use
+    hr = (lo * scale, hi * scale)
+    return p, hr, SceneBox(p.win.width, p.win.height, hr[0], hr[1])
+
+
+def converge(r: Residency, cam: StreamCamera,
+             range_of: Callable[[str], tuple[float, float] | None] = lambda k: None,
+             max_updates: int = MAX_UPDATES) -> tuple[ResidencyUpdate, int, int]:
+    """Update -> land every queued page (with ``range_of(key)``, frame units) -> update, until an
+    update queues nothing. Returns (the last update, pages fetched, updates run)."""
+    u = r.update(cam)
+    fetched, updates = 0, 1
+    while u.queue:
+        if updates >= max_updates:
+            raise RuntimeError(f"residency did not converge in {max_updates} updates")
+        for n in u.queue:
+            r.landed(n.key, range_of(n.key))
+        fetched += len(u.queue)
+        u = r.update(cam)
+        updates += 1
+    return u, fetched, updates
+
+
+def select(tileset: Any, view: StreamView | ViewState, width: int, height: int, *,
+           budget_mb: float = DEFAULT_BUDGET_MB, sse: float = DEFAULT_SSE_PX, exaggeration: float = 1.0,
+           strict: bool = False) -> Selection:
+    """The drawn cut of ``view`` on a ``width`` x ``height`` pixel picture, inside ``budget_mb``
+    MiB at ``sse`` pixels per texel (the viewer's residency rule, converged).
+
+    tileset: an ``ingest.tileset.TileSet`` (or anything with ``tilejson``/``metadata`` dicts;
+    ``subtree_range(z, x, y)`` -> (lo, hi) metres or None, when present, bounds each landed
+    node's subtree); view: a ground view (``parse_view``) or a ViewState already in the frame;
+    exaggeration: a factor on heights; strict: view.ts's off-axis bound. Raises ValueError
+    naming a bad budget, sse, canvas or tile set.
+    """
+    if not (isinstance(width, int) and isinstance(height, int) and width > 0 and height > 0):
+        raise ValueError(f"picture must be positive integer pixels, got {width!r} x {height!r}")
+    p, hr, box = frame_setup(tileset, exaggeration)
+    v = view.to_frame(p, exaggeration) if isinstance(view, StreamView) else view
+    r = Residency(p, height_range=hr, budget_mb=budget_mb, sse=sse)
+    cam = stream_camera(v, width, height, box, strict=strict)
+    sub = getattr(tileset, "subtree_range", None)
+    scale = exaggeration / p.metres_per_texel
+
+    def range_of(key: str):
+        if sub is None:
+            return None
+        z, x, y = (int(t) for t in key.split("/"))
+        m = sub(z, x, y)
+        return None if m is None else (m[0] * scale, m[1] * scale)
+
+    u, fetched, updates = converge(r, cam, range_of)
+    return Selection(
+        drawn=tuple((n.z, n.x, n.y) for n in u.drawn), wanted=tuple((n.z, n.x, n.y) for n in u.wanted),
+        pages=len(r.resident_keys()), resident_bytes=r.resident_bytes, budget_bytes=r.budget_bytes,
+        page_bytes=r.page_bytes, complete=u.complete, holes=u.holes, fetched=fetched, updates=updates,
+        resident=tuple(r.resident_keys()), pyramid=p, view=v, camera=cam)
