@@ -329,3 +329,69 @@ def flatten_voxel(pyramid: Pyramid, drawn, pages: np.ndarray) -> np.ndarray:
         x0, y0, x1, y1 = (int(v) for v in pyramid.rect(*key))
         out[y0:y1, x0:x1] = big[y0 - oy:y1 - oy, x0 - ox:x1 - ox]
     return out
+
+
+# ---- test cases shared by tests/render/test_stream_*.py ------------------------------------
+
+def random_cut(pyramid: Pyramid, rng: np.random.Generator, p_split: float = 0.6) -> list[tuple[int, int, int]]:
+    """A random cut: from the minzoom tiles, split each node into its existing children with
+    probability p_split (always down to at least one level below minzoom where one exists)."""
+    out = []
+
+    def visit(z, x, y):
+        kids = [(z + 1, 2 * x + dx, 2 * y + dy) for dy in (0, 1) for dx in (0, 1) if pyramid.exists(z + 1, 2 * x + dx, 2 * y + dy)]
+        kids = [k for k in kids if _nonempty(pyramid, k)]
+        if kids and (z == pyramid.minzoom or rng.random() < p_split):
+            for k in kids:
+                visit(*k)
+        else:
+            out.append((z, x, y))
+
+    x0, y0, x1, y1 = pyramid.ranges[0]
+    for y in range(y0, y1 + 1):
+        for x in range(x0, x1 + 1):
+            if _nonempty(pyramid, (pyramid.minzoom, x, y)):
+                visit(pyramid.minzoom, x, y)
+    return out
+
+
+def _nonempty(p: Pyramid, key) -> bool:
+    x0, y0, x1, y1 = p.rect(*key)
+    return x1 > x0 and y1 > y0
+
+
+def level_offset_pages(pyramid: Pyramid, drawn, rng: np.random.Generator, *, relief: float = 12.0,
+                       step: float = 3.0, holes: bool = True):
+    """page(z, x, y) in METRES x metres_per_texel (so frame units = these values): smooth
+    random hills plus ``step`` per zoom level below maxzoom (every level border is a wall), with a
+    void rectangle in some pages."""
+    T = pyramid.tile_size
+    pages = {}
+    for key in drawn:
+        z = key[0]
+        yy, xx = np.mgrid[0:T, 0:T]
+        a, b, c = rng.uniform(0.02, 0.2, 3)
+        h = relief * (0.5 + 0.25 * np.sin(a * xx + c) * np.cos(b * yy) + 0.25 * rng.random((T, T)))
+        h += step * (pyramid.maxzoom - z)
+        if holes and rng.random() < 0.3:
+            r0, c0 = rng.integers(0, T - 20, 2)
+            h[r0:r0 + rng.integers(3, 20), c0:c0 + rng.integers(3, 20)] = np.nan
+        pages[key] = (h * pyramid.metres_per_texel).astype(np.float32)
+    return lambda z, x, y: pages[(z, x, y)]
+
+
+def cameras_for_frame(width: float, height: float, lo: float, top: float) -> dict[str, dict]:
+    """Views of a frame W x H with heights lo..top (frame units), as render_cases.cameras_for:
+    oblique perspective, orthographic, grazing (low, along the set) and one inside the box."""
+    span = float(max(width, height))
+    c = [width / 2, height / 2, (top + lo) / 2]
+    return {
+        "perspective": {"projection": "perspective", "eye": [width * 1.1, -0.6 * span, top + 0.7 * span],
+                        "target": c, "up": [0, 0, 1], "fovy_deg": 50},
+        "ortho": {"projection": "orthographic", "eye": [-0.3 * span, -0.4 * span, top + 0.8 * span],
+                  "target": c, "up": [0, 0, 1], "ortho_height": 1.1 * span},
+        "grazing": {"projection": "perspective", "eye": [-4.0, height * 0.3, top + 0.02 * (top - lo) + 0.35],
+                    "target": [width, height * 0.7, lo + 0.6 * (top - lo)], "up": [0, 0, 1], "fovy_deg": 40},
+        "inside": {"projection": "perspective", "eye": [width * 0.3, height * 0.25, top - 0.05 * (top - lo)],
+                   "target": [width * 0.8, height * 0.9, lo], "up": [0, 0, 1], "fovy_deg": 70},
+    }
