@@ -134,6 +134,43 @@ def test_stalled_headers_are_cut_off_within_the_timeout(hard):
     assert httpx.get(hard.url + "/api/datasets").status_code == 200
 
 
+def test_five_hundred_stalled_connections_are_all_released(hard):
+    """The attack that filed issue 11 held 500 half-open requests past 70 s. From 50 loopback addresses
+    (10 each, under the per-client cap), every one is answered 408 and closed within the header
+    timeout plus slack, and the server's open files come back to what they were."""
+    import psutil
+
+    server = psutil.Process(hard.proc.pid)
+    fds_before = server.num_fds()
+    socks = []
+    try:
+        for i in range(500):
+            s = socket.socket()
+            s.bind((f"127.0.0.{2 + i // 10}", 0))
+            s.connect(("127.0.0.1", hard.port))
+            s.sendall(b"POST /api/datasets HTTP/1.1\r\nHost: x\r\nContent-Le")
+            socks.append(s)
+        t0 = time.monotonic()
+        held = 0
+        while time.monotonic() - t0 < HEADER_TIMEOUT_S * 0.8:  # the server accepts and holds them
+            held = max(held, server.num_fds() - fds_before)
+            if held >= 450:
+                break
+            time.sleep(0.01)
+        assert held >= 450, held
+        statuses = [status_of(read_reply(s, timeout=HEADER_TIMEOUT_S + 8)) for s in socks]
+        waited = time.monotonic() - t0
+    finally:
+        for s in socks:
+            s.close()
+    assert statuses == [408] * 500
+    assert waited < HEADER_TIMEOUT_S + 4.0, waited
+    deadline = time.monotonic() + 5
+    while server.num_fds() > fds_before + 5 and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert server.num_fds() <= fds_before + 5, (fds_before, server.num_fds())
+
+
 def test_stalled_upload_body_is_cut_off_and_its_part_file_removed(hard, usgsdem_dir):
     dem = (usgsdem_dir / "San_Fran_North.dem").read_bytes()
     uploads = hard.data_dir / "uploads"
@@ -185,6 +222,12 @@ def test_connections_per_client_are_capped(hard):
             extra.sendall(b"GET /api/datasets HTTP/1.1\r\nHost: x\r\n\r\n")
             reply = read_reply(extra, timeout=3)
         assert status_of(reply) == 503 and b"too many open connections" in reply, reply
+        other = socket.socket()  # another client address is not affected
+        other.bind(("127.0.0.200", 0))
+        other.connect(("127.0.0.1", hard.port))
+        with other:
+            other.sendall(b"GET /api/datasets HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+            assert status_of(read_reply(other, timeout=5)) == 200
     finally:
         for s in held:
             s.close()
