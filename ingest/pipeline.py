@@ -16,8 +16,9 @@ Steps (each reported through ``progress(fraction, "step: detail")``):
    budget. The message during this step is ``"tiles: DONE/TOTAL"`` (counts of tiles written).
 4. ``pyramid``: zooms below the blocks' lowest level, from the level below, in the caller
    (``ingest.pyramid.lower_zooms``).
-5. ``write``: tilejson.json and metadata.json (``ingest.tileset``); the staging folder is renamed
-   into place.
+5. ``write``: tilejson.json, metadata.json and ranges.json (``ingest.tileset``; every tile's
+   subtree height range, from the decoded range of each tile written, ``ingest.pyramid
+   .terrarium_range``, folded up by ``subtree_ranges``); the staging folder is renamed into place.
 
 A ``--color`` image is read by ``ingest.colour_image``.
 """
@@ -43,7 +44,7 @@ from .sources import open_grid
 from .tiles import (TILE_SIZE, encode_terrarium, mercator_to_lonlat, tile_bounds,
                     tile_range, tile_resolution)
 from .tileset import (COLOR_DIR, HEIGHT_DIR, make_metadata, make_tilejson, source_name, staging,
-                      write_json, write_tile)
+                      write_json, write_ranges, write_tile)
 
 Progress = Callable[[float, str], None]
 BLOCK_LEVELS = 2  # a task covers up to 4 x 4 max-zoom tiles and writes 4 x 4 + 2 x 2 + 1 tiles
@@ -88,6 +89,7 @@ class BlockResult:
     heights: np.ndarray  # float32 (256, 256) metres, NaN void
     colour: np.ndarray | None  # uint8 (256, 256, 4) when the colour comes from an image
     tiles_written: int
+    ranges: dict = field(default_factory=dict)  # (z, x, y) -> decoded (min, max) metres of each tile with data
 
 
 def _warp(grids: list[Grid], z: int, x: int, y: int) -> np.ndarray:
@@ -150,6 +152,7 @@ def run_block(task: BlockTask) -> BlockResult:
                 chans = [_warp([g], task.z, tx, ty) for g in task.colour_grids]
                 ortho[sl] = _ortho_rgba(chans, heights[sl])
     written = 0
+    own: dict[tuple[int, int, int], tuple[float, float]] = {}
     level_h, level_c = heights, ortho
     for lvl in range(task.k + 1):
         z = task.z - lvl
@@ -165,11 +168,14 @@ def run_block(task: BlockTask) -> BlockResult:
                 sl = (slice(j * TILE_SIZE, (j + 1) * TILE_SIZE), slice(i * TILE_SIZE, (i + 1) * TILE_SIZE))
                 write_tiles(root, z, tx, ty, level_h[sl], colour[sl])
                 written += 1
+                r = _pyr.terrarium_range(level_h[sl])
+                if r is not None:
+                    own[(z, tx, ty)] = r
         if lvl < task.k:
             level_h = _pyr.downsample_heights(level_h)
             if level_c is not None:
                 level_c = _pyr.downsample_colour(level_c)
-    return BlockResult(task.bx, task.by, level_h, level_c, written)
+    return BlockResult(task.bx, task.by, level_h, level_c, written, own)
 
 
 def _ortho_rgba(chans: list[np.ndarray], heights: np.ndarray) -> np.ndarray:
@@ -306,6 +312,7 @@ def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: st
         blocks = [(bx, by) for by in range(rng[1] // n, rng[3] // n + 1)
                   for bx in range(rng[0] // n, rng[2] // n + 1)]
         lowest: dict[tuple[int, int], BlockResult] = {}
+        own: dict[tuple[int, int, int], tuple[float, float]] = {}  # each tile's decoded range
         with open_executor(executor, fork_ok=color is None) as ex:
             limit = max_in_flight(ex)
             pending = set()
@@ -334,6 +341,7 @@ def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: st
                         pending.discard(f)
                         res: BlockResult = f.result()
                         lowest[(res.bx, res.by)] = res
+                        own.update(res.ranges)
                         done += res.tiles_written
                         report(0.05 + 0.9 * done / total, f"tiles: {done}/{total}")
                     while len(pending) < limit and submit_next():
@@ -357,6 +365,9 @@ def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: st
             shown = c if c is not None else colourise(h, z, ty, ramp, lo, hi, hillshade, whole)
             write_tiles(stage, z, tx, ty, h, shown)
             done += 1
+            r = _pyr.terrarium_range(h)
+            if r is not None:
+                own[(z, tx, ty)] = r
         report(0.96, f"write: {out.name}")
 
         set_name = name or (Path(grids[0].source).stem if grids[0].source else out.name)
@@ -370,6 +381,7 @@ def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: st
         if extra_metadata:
             metadata.update(extra_metadata)
         write_json(stage / "metadata.json", metadata)
+        write_ranges(stage, _pyr.subtree_ranges(own, minzoom))
     report(1.0, f"done: {total} tiles, z{minzoom}-{maxzoom}, {time.perf_counter() - t_start:.1f} s")
     return out
 

@@ -8,6 +8,11 @@
 - Lower zooms average 2 x 2 blocks of the level below, NaN-aware: a parent pixel is the mean of
   its valid children and void only when all four are void (heights "averaged for display"; the
   renderer builds its own max levels).
+- Subtree height ranges: per tile, the min and max height over the tile **and every descendant**
+  (``terrarium_range`` of each tile as written, folded up by ``subtree_ranges``). A 2 x 2 mean
+  lowers maxima and raises minima, so a tile's own range does not bound its children; the
+  streaming viewer culls a node's subtree with this range (``ingest.tileset`` writes them to
+  ``ranges.json``).
 """
 from __future__ import annotations
 
@@ -16,7 +21,7 @@ from typing import Iterator
 
 import numpy as np
 
-from .tiles import TILE_SIZE, ground_resolution, tile_range
+from .tiles import TERRARIUM_OFFSET, TILE_SIZE, ground_resolution, tile_range
 from .units import LINEAR_UNIT_METRES, WGS84_A_M, WGS84_F
 
 MAX_ZOOM_LIMIT = 24
@@ -91,6 +96,37 @@ def finest_zoom_that_fits(tileset, max_side_texels: int | None, *, max_texels: i
             continue
         best = z
     return best
+
+
+def terrarium_range(h: np.ndarray) -> tuple[float, float] | None:
+    """(min, max) metres of the heights a tile's PNG decodes to (``ingest.tiles.encode_terrarium``
+    rounds to 1/256 m and clamps; rounding is monotone, so the decoded extremes are the rounded
+    float extremes, exactly); None for an all-void tile."""
+    a = np.asarray(h, dtype=np.float32)
+    if not np.isfinite(a).any():
+        return None
+    lo, hi = (float(v) for v in (np.nanmin(a), np.nanmax(a)))
+
+    def q(v: float) -> float:
+        n = min(max(float(np.rint((v + TERRARIUM_OFFSET) * 256.0)), 0.0), float((1 << 24) - 1))
+        return (n - TERRARIUM_OFFSET * 256.0) / 256.0  # exact: an integer over 256
+
+    return q(lo), q(hi)
+
+
+def subtree_ranges(own: dict[tuple[int, int, int], tuple[float, float]], minzoom: int
+                   ) -> dict[tuple[int, int, int], tuple[float, float]]:
+    """Fold per-tile ranges up the quadtree: {(z, x, y): (min, max)} of each tile's own heights
+    (tiles without data left out) -> the min/max over the tile and all its descendants, for
+    every tile with data in its subtree, down to ``minzoom`` (an ancestor whose own heights are
+    missing still gets its descendants' range)."""
+    out = dict(own)
+    for z in range(max((k[0] for k in own), default=minzoom), minzoom, -1):
+        for (kz, x, y), (lo, hi) in [(k, r) for k, r in out.items() if k[0] == z]:
+            pk = (z - 1, x >> 1, y >> 1)
+            p = out.get(pk)
+            out[pk] = (lo, hi) if p is None else (min(p[0], lo), max(p[1], hi))
+    return out
 
 
 def downsample_heights(a: np.ndarray) -> np.ndarray:

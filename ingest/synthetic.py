@@ -21,6 +21,8 @@ ramp with Horn hillshade (``ingest.colour.shaded_colour_tile``), computed with a
 from the same function, so colour has no seams at tile edges either. ``metadata.json`` has the
 keys ``ingest.tileset.make_metadata`` writes; ``min``/``max`` are *bounds* of every post at
 every zoom (sampled extremes widened by the most the function can move between samples).
+``ranges.json`` (``ingest.tileset``) holds every tile's subtree range: the decoded min/max of the
+tile and all its written descendants (in a ``--zooms``/``--bbox`` subset, of the tiles written).
 
 Usage: ``python -m ingest.synthetic --side 32768 --out DIR [--seed N] [--maxzoom Z]
 [--zooms 15,16] [--bbox W,S,E,N] [--executor processes]``.
@@ -40,10 +42,10 @@ import numpy as np
 
 from . import colour as _colour
 from .executor import open_executor
-from .pyramid import choose_min_zoom
+from .pyramid import choose_min_zoom, subtree_ranges, terrarium_range
 from .tiles import (TILE_SIZE, Tile, encode_terrarium, mercator_to_lonlat, tile_bounds,
                     tile_bounds_lonlat, tile_for_lonlat, tile_range, tile_resolution)
-from .tileset import COLOR_DIR, HEIGHT_DIR, make_tilejson, staging, write_json, write_tile
+from .tileset import COLOR_DIR, HEIGHT_DIR, make_tilejson, staging, write_json, write_ranges, write_tile
 
 HILLSHADE_STRENGTH = 0.6  # as ingest.pipeline shades real data
 RAMP = "terrain"
@@ -175,12 +177,16 @@ def render_tile(terrain: Terrain, z: int, x: int, y: int, lo: float, hi: float) 
     return h[1:-1, 1:-1], colour[1:-1, 1:-1]
 
 
-def _write(root: Path, terrain: Terrain, lo: float, hi: float, tiles: Sequence[Tile]) -> int:
+def _write(root: Path, terrain: Terrain, lo: float, hi: float, tiles: Sequence[Tile]
+           ) -> list[tuple[tuple[int, int, int], tuple[float, float]]]:
+    """Write the tiles; returns each one's decoded (min, max) metres (``terrarium_range``)."""
+    out = []
     for t in tiles:
         h, c = render_tile(terrain, t.z, t.x, t.y, lo, hi)
         write_tile(root, HEIGHT_DIR, t.z, t.x, t.y, encode_terrarium(h, alpha=False))  # no voids: RGB
         write_tile(root, COLOR_DIR, t.z, t.x, t.y, np.ascontiguousarray(c[..., :3]))
-    return len(tiles)
+        out.append(((t.z, t.x, t.y), terrarium_range(h)))
+    return out
 
 
 def plan(terrain: Terrain, zooms: Iterable[int] | None = None,
@@ -221,14 +227,17 @@ def write_synthetic(out: Path | str, side: int = 32768, *, seed: int = 1, maxzoo
     with staging(out) as stage:
         chunks = [todo[i:i + batch] for i in range(0, len(todo), batch)]
         done = 0
+        own: dict[tuple[int, int, int], tuple[float, float]] = {}
         if executor is None:
             for ch in chunks:
-                done += _write(stage, terrain, lo, hi, ch)
+                own.update(_write(stage, terrain, lo, hi, ch))
+                done += len(ch)
                 report(done, len(todo))
         else:
             with open_executor(executor) as ex:
-                for n in ex.map(_write, *zip(*[(stage, terrain, lo, hi, ch) for ch in chunks])):
-                    done += n
+                for res in ex.map(_write, *zip(*[(stage, terrain, lo, hi, ch) for ch in chunks])):
+                    own.update(res)
+                    done += len(res)
                     report(done, len(todo))
         name = out.name
         tj = make_tilejson(name, bounds, minzoom, maxzoom,
@@ -267,6 +276,7 @@ def write_synthetic(out: Path | str, side: int = 32768, *, seed: int = 1, maxzoo
             "time_s": round(time.perf_counter() - t0, 3),
         }
         write_json(stage / "metadata.json", metadata)
+        write_ranges(stage, subtree_ranges(own, minzoom))
     return metadata
 
 

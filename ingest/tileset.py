@@ -8,6 +8,15 @@ Layout::
       height/{z}/{x}/{y}.png     Terrarium, 256 x 256: RGB, or RGBA where the tile has voids
                                  (alpha 0 = void, see ingest.tiles)
       color/{z}/{x}/{y}.png      colour, 256 x 256: RGB, or RGBA where the tile has voids (alpha 0)
+      ranges.json                subtree height ranges (sets written before it have none)
+
+``ranges.json``: ``{"format": "heightcast-subtree-ranges", "version": 1, "units": "metre",
+"ranges": {"z/x/y": [min, max], ...}}``: for every tile with data in its subtree, the min and max
+of the heights that the tile **and all its descendants** decode to (metres, exact multiples of
+1/256 m; ``ingest.pyramid.subtree_ranges``). A 2 x 2-mean parent's own maximum is below its
+children's, so only these bound a subtree; the streaming viewer passes them to
+``Residency.landed``. A tile whose subtree is all void has no entry. ``TileSet.subtree_range``
+reads them (None for a set without the file).
 
 Every tile of the inclusive tile range of ``bounds`` exists at every zoom from ``minzoom`` to
 ``maxzoom`` (a tile with no data is written fully transparent), so a client never meets a 404
@@ -43,6 +52,8 @@ PNG_COMPRESSION = _png.LEVEL  # deflate level of tile PNGs (see ingest.png)
 PNG_FILTER = f"up-{_png.DEFLATE}"  # every row filtered "Up"; the deflate library (part of sample cache keys)
 HEIGHT_DIR = "height"
 COLOR_DIR = "color"
+RANGES_FILE = "ranges.json"
+RANGES_FORMAT = "heightcast-subtree-ranges"
 
 
 class TileSetError(IngestError):
@@ -203,6 +214,31 @@ def write_json(path: Path, obj: dict) -> None:
     Path(path).write_text(json.dumps(obj, indent=1, sort_keys=False) + "\n", encoding="utf-8")
 
 
+def ranges_document(ranges: dict[tuple[int, int, int], tuple[float, float]]) -> dict:
+    """The ranges.json document of {(z, x, y): (min, max) metres}, coarsest zoom first."""
+    keys = sorted(ranges, key=lambda k: (k[0], k[2], k[1]))
+    return {"format": RANGES_FORMAT, "version": 1, "units": "metre",
+            "ranges": {f"{z}/{x}/{y}": [float(ranges[(z, x, y)][0]), float(ranges[(z, x, y)][1])] for z, x, y in keys}}
+
+
+def write_ranges(root: Path, ranges: dict[tuple[int, int, int], tuple[float, float]]) -> None:
+    """Write ``root/ranges.json`` (compact JSON: one entry per tile)."""
+    Path(root, RANGES_FILE).write_text(json.dumps(ranges_document(ranges), separators=(",", ":")) + "\n",
+                                       encoding="utf-8")
+
+
+def parse_ranges(doc, where: str) -> dict[str, tuple[float, float]]:
+    """{"z/x/y": (min, max)} from a ranges.json document; TileSetError naming ``where`` if malformed."""
+    if not (isinstance(doc, dict) and doc.get("format") == RANGES_FORMAT and isinstance(doc.get("ranges"), dict)):
+        raise TileSetError(f"{where}: not a {RANGES_FORMAT} document")
+    out = {}
+    for k, r in doc["ranges"].items():
+        if not (isinstance(r, list) and len(r) == 2 and all(isinstance(v, (int, float)) for v in r) and r[0] <= r[1]):
+            raise TileSetError(f"{where}: range of {k} must be [min, max] metres, got {r!r}")
+        out[k] = (float(r[0]), float(r[1]))
+    return out
+
+
 # ---------------------------------------------------------------------------------------------
 # Reading a set
 
@@ -225,6 +261,30 @@ class TileSet:
             self.metadata = json.loads(md.read_text(encoding="utf-8"))
         except json.JSONDecodeError as exc:
             raise TileSetError(f"unreadable JSON in {self.folder}: {exc}") from None
+
+    def ranges(self) -> dict[str, tuple[float, float]] | None:
+        """The subtree height ranges {"z/x/y": (min, max) metres} of ranges.json, or None for a set
+        written without them (read once)."""
+        cached = self.__dict__.get("_ranges", False)  # False: not read yet (subclasses skip __init__)
+        if cached is False:
+            cached = self._ranges = self._read_ranges()
+        return cached
+
+    def _read_ranges(self) -> dict[str, tuple[float, float]] | None:
+        p = self.folder / RANGES_FILE
+        if not p.is_file():
+            return None
+        try:
+            doc = json.loads(p.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            raise TileSetError(f"unreadable JSON in {p}: {exc}") from None
+        return parse_ranges(doc, str(p))
+
+    def subtree_range(self, z: int, x: int, y: int) -> tuple[float, float] | None:
+        """(min, max) metres over tile (z, x, y) and all its descendants; None where the set has no
+        ranges file or the subtree no data."""
+        r = self.ranges()
+        return None if r is None else r.get(f"{z}/{x}/{y}")
 
     @property
     def minzoom(self) -> int:
