@@ -1,5 +1,6 @@
 """A published dataset's files: TileJSON (URLs rewritten to this server), height and colour tiles
-(Terrarium / RGBA PNG, XYZ Web Mercator tile z/x/y with y counted from the north), thumbnail, USDZ.
+(Terrarium / RGBA PNG, XYZ Web Mercator tile z/x/y with y counted from the north), subtree height
+ranges (ranges.json), thumbnail, USDZ.
 
 Published folders never change (a new upload is a new dataset id), so responses carry an ETag of
 their bytes and ``Cache-Control: immutable``; ``If-None-Match`` gets 304. Tile bytes are kept in an
@@ -155,6 +156,21 @@ async def tilejson(request: Request, dataset_id: str):
         cache = "private, no-store"
     body = json.dumps(rewrite_tilejson(tj, base, dataset_id, ticket)).encode()
     return _bytes_response(request, state, body, _etag(body), "application/json", cache_control=cache, vary=vary)
+
+
+@router.get("/{dataset_id}/ranges.json", summary="Subtree height ranges: {\"z/x/y\": [min, max] metres}",
+            responses={404: NOT_FOUND})
+async def subtree_ranges(request: Request, dataset_id: str):
+    """The set's ranges.json (``ingest.tileset``): per tile, the min/max height over the tile and
+    all its descendants, for the streaming viewer's ``Residency.landed``. 404 for a set ingested
+    before ranges were written (the viewer then culls with the set's metadata min/max)."""
+    state, folder = _folder(request, dataset_id)
+    try:
+        data = (folder / "ranges.json").read_bytes()
+    except (FileNotFoundError, NotADirectoryError):
+        raise HTTPException(404, f"dataset {dataset_id} has no ranges.json (ingested before subtree "
+                                 f"ranges were written)") from None
+    return _bytes_response(request, state, data, _etag(data), "application/json")
 
 
 def _file(request: Request, dataset_id: str, name: str, media_type: str, what: str) -> Response:
