@@ -33,6 +33,8 @@ def test_ranges_are_served_as_written_with_etag_and_cors(served):
     assert doc["format"] == "heightcast-subtree-ranges"
     assert len(doc["ranges"]) == 5 and all(lo <= hi for lo, hi in doc["ranges"].values())  # z16 + 4 z17 tiles
     assert r.headers["access-control-allow-origin"] == "*"
+    head = client.head(url)  # HEAD mirrors GET, as for every read route
+    assert head.status_code == 200 and head.content == b"" and head.headers["etag"] == r.headers["etag"]
     again = client.get(url, headers={"If-None-Match": r.headers["etag"]})
     assert again.status_code == 304 and again.headers["access-control-allow-origin"] == "*"
 
