@@ -450,13 +450,16 @@ def test_an_extent_within_its_frame_still_ingests(hard, ramp_png):
 def test_head_answers_wherever_get_does_with_gets_headers(hard, handmade):
     ds = handmade["id"]
     with hard.client() as c:
-        paths = ["/api/datasets", f"/api/datasets/{ds}", f"/api/datasets/{ds}/tilejson.json",
-                 f"/api/datasets/{ds}/height/0/0/0.png", f"/api/datasets/{ds}/color/1/1/0.png",
-                 f"/api/datasets/{ds}/thumbnail.png", f"/api/datasets/{ds}/export.usdz",
-                 "/api/jobs/0123456789abcdef", "/api/jobs/0123456789abcdef/events", "/api/read-ticket",
-                 "/", "/assets/app.js", "/openapi.json", "/docs", "/api/datasets/0123456789abcdef"]
-        openapi_gets = {p for p, ops in c.get("/openapi.json").json()["paths"].items() if "get" in ops}
-        assert len(openapi_gets) == 10  # every GET route of the API is among the paths above
+        fill = {"{dataset_id}": ds, "{job_id}": "0123456789abcdef", "{z}": "0", "{x}": "0", "{y}": "0"}
+        api = []
+        for template, ops in c.get("/openapi.json").json()["paths"].items():
+            if "get" in ops:  # every GET route of the API, its parameters filled
+                for name, value in fill.items():
+                    template = template.replace(name, value)
+                api.append(template)
+        assert len(api) >= 10 and "{" not in "".join(api), api
+        paths = [*api, f"/api/datasets/{ds}/color/1/1/0.png", "/api/datasets/0123456789abcdef",
+                 "/", "/assets/app.js", "/openapi.json", "/docs"]
         for path in paths:
             got = c.get(path)
             head = c.head(path)
