@@ -3,6 +3,13 @@ the v= reader against hash.ts: tests/render/stream_cases.mjs runs the TypeScript
 cases in a node subprocess (through Vite's module runner) and this compares, exactly, every
 update's queue and evictions, the wanted and drawn keys, the resident set and its bytes.
 
+Two levels: **rules** (``run_py(payload, ts)``: Python's Residency on the TypeScript's own camera
+and ground scale, so every float the rules use is the same bit for bit: everything must agree
+exactly), and **end to end** (``run_py(payload)``: Python parses v= and builds the camera itself;
+its sin/cos/tan/log come from the C library, V8's from fdlibm, which differ in the last bit for a
+few per cent of arguments, so the camera agrees to ~1e-15 and the cut exactly unless two nodes tie
+to the last bit: mirror images in a view straight along an axis).
+
 The set is the 32,768^2-post synthetic set's pyramid (ingest.synthetic's default geometry; only
 its TileJSON matters here) and a small real-shaped one; cameras are v= strings near and far,
 oblique, top-down, orthographic, from outside the set, small and large budgets, a sequence that
@@ -10,6 +17,7 @@ zooms in, out and pans on one Residency (eviction and LRU order), and updates ca
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import shutil
@@ -52,9 +60,15 @@ def _finite(x: float):
     return x if math.isfinite(x) else ("Infinity" if x > 0 else "-Infinity")
 
 
-def run_py(payload: dict) -> dict:
-    """What stream_cases.mjs does, with the Python modules."""
+def run_py(payload: dict, ts: dict | None = None) -> dict:
+    """What stream_cases.mjs does, with the Python modules; with ``ts`` (its output), on its
+    cameras and ground scale (the rules alone)."""
     P = pyramid_from_tilejson(payload["tilejson"])
+    if ts is not None:
+        assert dataclasses.asdict(P.win) == {"zoom": ts["pyramid"]["win"]["zoom"], "tile_size": ts["pyramid"]["win"]["tileSize"],
+                                             **{k: ts["pyramid"]["win"][k] for k in ("px0", "py0", "width", "height")}}
+        assert P.metres_per_texel == pytest.approx(ts["pyramid"]["metresPerTexel"], rel=1e-14)
+        P = dataclasses.replace(P, metres_per_texel=ts["pyramid"]["metresPerTexel"])
     ranges = payload.get("ranges") or {}
     out = {"cases": []}
     for c in payload["cases"]:
@@ -69,13 +83,16 @@ def run_py(payload: dict) -> dict:
             return (m[0] * scale, m[1] * scale) if m else None
 
         steps = []
-        for s in c["steps"]:
+        for j, s in enumerate(c["steps"]):
             if "frame" in s:
                 f = s["frame"]
                 vs = ViewState(tuple(f["target"]), f["distance"], f["azimuth"], f["elevation"], f["fovy"], f["projection"])
             else:
                 vs = parse_view(s["v"], s.get("ortho", False)).to_frame(P, c["exaggeration"])
             cam = stream_camera(vs, c["width"], c["height"], box, strict=c.get("strict", False))
+            if ts is not None:
+                t = ts["cases"][len(out["cases"])]["steps"][j]
+                cam = dataclasses.replace(cam, eye=tuple(t["eye"]), view_proj=tuple(t["viewProj"]), pixel_scale=t["pixelScale"])
             trace = []
             u = r.update(cam)
             peak = u.resident_bytes + u.pending_bytes
@@ -122,10 +139,11 @@ BIG_CASES = [
 @pytest.fixture(scope="module")
 def big():
     payload = {"tilejson": BIG_TJ, **BIG_MD, "cases": BIG_CASES, "hashes": HASHES}
-    return payload, run_ts(payload), run_py(payload)
+    ts = run_ts(payload)
+    return payload, ts, run_py(payload, ts)
 
 
-def _same_steps(ts: dict, py: dict) -> None:
+def _same_steps(ts: dict, py: dict, exact_camera: bool = True) -> None:
     for i, (a, b) in enumerate(zip(ts["cases"], py["cases"], strict=True)):
         for j, (x, y) in enumerate(zip(a["steps"], b["steps"], strict=True)):
             where = f"case {i} step {j}"
@@ -133,12 +151,16 @@ def _same_steps(ts: dict, py: dict) -> None:
             for k in ("wanted", "drawn", "needed", "resident", "pending", "residentBytes", "pendingBytes",
                       "peakBytes", "complete", "holes"):
                 assert y[k] == x[k], f"{where}: {k}"
-            assert y["eye"] == pytest.approx(x["eye"], rel=1e-12, abs=1e-9), where
-            assert y["viewProj"] == pytest.approx(x["viewProj"], rel=1e-10, abs=1e-12), where
-            assert [t for t in y["texelPx"] if isinstance(t, str)] == [t for t in x["texelPx"] if isinstance(t, str)]
-            assert [t for t in y["texelPx"] if not isinstance(t, str)] == pytest.approx(
-                [t for t in x["texelPx"] if not isinstance(t, str)], rel=1e-10), where
-            assert y["pixelScale"] == pytest.approx(x["pixelScale"], rel=1e-14), where
+            if exact_camera:  # the same inputs: the same floats
+                assert (y["eye"], y["viewProj"], y["pixelScale"], y["texelPx"]) == \
+                    (x["eye"], x["viewProj"], x["pixelScale"], x["texelPx"]), where
+            else:
+                assert y["eye"] == pytest.approx(x["eye"], rel=1e-12, abs=1e-9), where
+                assert y["viewProj"] == pytest.approx(x["viewProj"], rel=1e-10, abs=1e-12), where
+                assert [t for t in y["texelPx"] if isinstance(t, str)] == [t for t in x["texelPx"] if isinstance(t, str)]
+                assert [t for t in y["texelPx"] if not isinstance(t, str)] == pytest.approx(
+                    [t for t in x["texelPx"] if not isinstance(t, str)], rel=1e-10), where
+                assert y["pixelScale"] == pytest.approx(x["pixelScale"], rel=1e-14), where
 
 
 def test_residency_matches_typescript_on_the_32k_set(big):
@@ -154,6 +176,13 @@ def test_residency_matches_typescript_on_the_32k_set(big):
         for s in out["steps"]:
             assert s["peakBytes"] <= c["budgetMB"] * MIB  # resident + pending, at every update
             assert not s["holes"]
+
+
+def test_end_to_end_from_v_strings_matches_typescript_on_the_32k_set(big):
+    """Python builds the camera from the v= string itself (C-library sin/cos/tan/log): these
+    cameras have no last-bit ties, so the cut is the TypeScript's exactly."""
+    payload, ts, _ = big
+    _same_steps(ts, run_py(payload), exact_camera=False)
 
 
 HASHES = [{"v": v()}, {"v": v(az=45.0, el=-10.0), "ortho": True}, {"v": " 1 , 2 ,3,4,5,6,7"},
@@ -234,3 +263,41 @@ def test_select_rejects_bad_input_naming_the_value():
     with pytest.raises(ValueError, match="min/max"):
         select(_Set(BIG_TJ, {}), view, 100, 100)
     assert isinstance(view, StreamView)
+
+
+@pytest.fixture(scope="module")
+def synthetic_set(tmp_path_factory):
+    from ingest.synthetic import write_synthetic
+    from ingest.tileset import TileSet
+
+    out = tmp_path_factory.mktemp("stream") / "syn2k"
+    write_synthetic(out, 2048, seed=7)
+    return TileSet(out)
+
+
+def test_subtree_ranges_reach_landed_the_same_way_in_both(synthetic_set):
+    """A real tile set with ranges.json: the TypeScript gets the file's ranges on landed, Python's
+    select() reads them through TileSet.subtree_range; the cuts agree, and the ranges matter."""
+    ts = synthetic_set
+    t = ts.metadata
+    lon, lat = (ts.bounds[0] + ts.bounds[2]) / 2, (ts.bounds[1] + ts.bounds[3]) / 2
+    views = [v(lon, lat, h=t["max"] + 50, dist=600.0, el=3.0), v(lon, lat, h=t["min"], dist=900.0, el=12.0, az=30.0),
+             v(lon, lat, h=t["max"], dist=2500.0, el=35.0)]
+    cases = [case([{"v": s}], budget=32.0, width=1280, height=720) for s in views]
+    ranged = {"tilejson": ts.tilejson, "min": t["min"], "max": t["max"], "hashes": [], "cases": cases,
+              "ranges": {k: list(r) for k, r in ts.ranges().items()}}
+    plain = {**ranged, "ranges": {}}
+    ts_ranged, ts_plain = run_ts(ranged), run_ts(plain)
+    _same_steps(ts_ranged, run_py(ranged, ts_ranged))
+    _same_steps(ts_plain, run_py(plain, ts_plain))
+    differs = 0
+    for s, a, b in zip(views, ts_ranged["cases"], ts_plain["cases"]):
+        sel = select(ts, parse_view(s), 1280, 720, budget_mb=32.0)
+        x = a["steps"][0]
+        # end to end: the same pages (these views look straight north, so mirror-image nodes tie
+        # to the last bit and may swap places in the order; the sets agree)
+        assert sorted(f"{z}/{x_}/{y}" for z, x_, y in sel.drawn) == sorted(x["drawn"])
+        assert sorted(sel.resident) == x["resident"] and sel.resident_bytes == x["residentBytes"]
+        differs += x["needed"] != b["steps"][0]["needed"]
+        assert x["needed"] <= b["steps"][0]["needed"]  # tighter boxes: never more nodes
+    assert differs > 0

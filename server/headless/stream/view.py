@@ -63,6 +63,28 @@ class Box3:
     z1: float
 
 
+def js_hypot(*xs: float) -> float:
+    """JavaScript's ``Math.hypot`` as V8 computes it (normalised by the largest value, Kahan
+    summation), bit for bit: Python's ``math.hypot`` rounds differently in ~25 % of cases, and
+    a last-bit difference in a distance can swap two nodes that tie in request order."""
+    a = [abs(x) for x in xs]
+    if any(v == math.inf for v in a):
+        return math.inf
+    if any(math.isnan(v) for v in a):
+        return math.nan
+    m = max(a, default=0.0)
+    if m == 0:
+        return 0.0
+    s = c = 0.0
+    for v in a:
+        n = v / m
+        summand = n * n - c
+        p = s + summand
+        c = (p - s) - summand
+        s = p
+    return math.sqrt(s) * m
+
+
 def eye_of(v: ViewState) -> tuple[float, float, float]:
     el, az = v.elevation * DEG, v.azimuth * DEG
     t = v.target
@@ -155,7 +177,7 @@ def stream_camera(v: ViewState, width: int, height: int, box: SceneBox, shift=(0
     if not (width > 0 and height > 0):
         raise ValueError(f"canvas must be positive pixels, got {width} x {height}")
     aspect = width / height
-    size = math.hypot(box.width, box.height, box.zmax - box.zmin)
+    size = js_hypot(box.width, box.height, box.zmax - box.zmin)
     vp = view_projection(v, aspect, size, shift)
     if v.projection == "orthographic":
         pixel_scale = height / (2 * ortho_half_height(v))
@@ -179,7 +201,7 @@ def closest_distance(p, b: Box3) -> float:
     dx = max(b.x0 - p[0], 0, p[0] - b.x1)
     dy = max(b.y0 - p[1], 0, p[1] - b.y1)
     dz = max(b.z0 - p[2], 0, p[2] - b.z1)
-    return math.hypot(dx, dy, dz)
+    return js_hypot(dx, dy, dz)
 
 
 def clip_corners(vp, b: Box3) -> list[float]:
