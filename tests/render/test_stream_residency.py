@@ -301,3 +301,23 @@ def test_subtree_ranges_reach_landed_the_same_way_in_both(synthetic_set):
         differs += x["needed"] != b["steps"][0]["needed"]
         assert x["needed"] <= b["steps"][0]["needed"]  # tighter boxes: never more nodes
     assert differs > 0
+
+
+def test_camera_json_is_the_views_eye_and_target_for_the_headless_renderer():
+    from server.headless.camera import parse_camera
+
+    s = _Set(BIG_TJ, BIG_MD)
+    for ortho in (False, True):
+        sel = select(s, parse_view(v(h=1000.0, dist=5000.0, el=30.0, az=0.0), ortho), 320, 240, budget_mb=32.0)
+        cam = parse_camera(sel.camera_json())
+        fv = sel.view
+        assert cam.projection == fv.projection and list(cam.target) == list(fv.target)
+        # the eye is distance away at bearing 90 (hash az 0 = east) and 30 deg up
+        d = cam.eye - cam.target
+        assert math.hypot(*d) == pytest.approx(fv.distance, rel=1e-12)
+        assert d[0] > 0 and abs(d[1]) < 1e-6 * fv.distance and d[2] == pytest.approx(fv.distance * 0.5, rel=1e-12)
+        assert list(cam.eye) == list(sel.camera.eye)
+        if ortho:
+            assert cam.ortho_height * sel.camera.pixel_scale == pytest.approx(240, rel=1e-12)
+        else:
+            assert cam.fovy_deg == 45.0

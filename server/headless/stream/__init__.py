@@ -25,7 +25,7 @@ from .budget import DEFAULT_BUDGET_MB, MIB, bytes_per_page
 from .hashview import StreamView, hash_azimuth, parse_view
 from .quadtree import Pyramid, node_key, pyramid_from_tilejson
 from .residency import DEFAULT_SSE_PX, Residency, ResidencyUpdate
-from .view import SceneBox, StreamCamera, ViewState, stream_camera
+from .view import SceneBox, StreamCamera, ViewState, eye_of, ortho_half_height, stream_camera
 
 __all__ = ["Selection", "StreamView", "ViewState", "Pyramid", "Residency", "parse_view", "select", "converge",
            "frame_setup", "hash_azimuth", "bytes_per_page", "MIB", "DEFAULT_BUDGET_MB", "DEFAULT_SSE_PX"]
@@ -61,6 +61,18 @@ class Selection:
     pyramid: Pyramid
     view: ViewState
     camera: StreamCamera
+
+    def camera_json(self) -> dict:
+        """The view as a headless CAMERA.json dict (``server.headless.camera.parse_camera``) in the
+        streaming frame: eye and target in frame units, up +z; fovy_deg, or for orthographic
+        ortho_height = 2 x distance x tan(fovy / 2) (camera.ts ``orthoHalfHeight``)."""
+        v = self.view
+        spec = {"projection": v.projection, "eye": list(eye_of(v)), "target": list(v.target), "up": [0.0, 0.0, 1.0]}
+        if v.projection == "orthographic":
+            spec["ortho_height"] = 2 * ortho_half_height(v)
+        else:
+            spec["fovy_deg"] = v.fovy
+        return spec
 
     def summary(self) -> dict:
         """JSON-ready numbers (what ``--json`` prints)."""
