@@ -152,3 +152,14 @@ def test_subtree_ranges_fold_every_descendant(own_raw):
     for (z, x, y), (lo, hi) in out.items():  # and each is attained by a tile below it
         below = [r for (c, cx, cy), r in own.items() if c >= z and (cx >> (c - z), cy >> (c - z)) == (x, y)]
         assert lo == min(r[0] for r in below) and hi == max(r[1] for r in below)
+
+
+def test_a_pmtiles_set_reads_as_one_without_ranges(tmp_path):
+    """Archives do not carry ranges.json yet: their reader answers None (no error), so a consumer
+    falls back to the set's min/max."""
+    from ingest.pmtiles_tileset import folder_to_archives, open_tileset
+
+    S.write_synthetic(tmp_path / "s", 512, seed=1)
+    h, _ = folder_to_archives(tmp_path / "s", tmp_path / "s.pmtiles")
+    with open_tileset(h) as ts:
+        assert ts.ranges() is None and ts.subtree_range(16, *ts.tile_range(16)[:2]) is None
