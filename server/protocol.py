@@ -71,6 +71,7 @@ def hardened_protocol(settings, base=None):
     max_per_client = int(settings.max_connections_per_client)
     proxies = [ipaddress.ip_network(p, strict=False) for p in settings.trusted_proxies]
     open_per_client: dict[str, int] = {}  # peer address -> open connections (one event loop: no lock)
+    refused_logged: dict[str, float] = {}  # peer address -> when a refusal was last logged (loop time)
 
     class HardenedProtocol(base):
         def connection_made(self, transport):
@@ -82,7 +83,12 @@ def hardened_protocol(settings, base=None):
             if self._hc_peer is not None and not _trusted(self._hc_peer, proxies):
                 n = open_per_client.get(self._hc_peer, 0)
                 if n >= max_per_client:
-                    log.warning("refused a connection from %s: %d already open", self._hc_peer, n)
+                    now = self.loop.time()
+                    if now - refused_logged.get(self._hc_peer, -60.0) >= 60.0:  # once a minute per client
+                        if len(refused_logged) > 1000:
+                            refused_logged.clear()
+                        refused_logged[self._hc_peer] = now
+                        log.warning("refusing connections from %s: %d already open (the limit)", self._hc_peer, n)
                     transport.write(BUSY_503)
                     transport.close()
                     return

@@ -57,7 +57,7 @@ def check_public_url(url: str, setting: str = "--public-url") -> str:
     """``http(s)://host[:port][/path]`` without query or fragment; returned without a trailing slash."""
     try:
         parts = urlsplit(url)
-        port = parts.port
+        parts.port  # noqa: B018 - raises ValueError for a port that is not 0..65535
     except ValueError as exc:
         raise SettingsError(setting, f"{url!r} is not a URL: {exc}") from None
     if parts.scheme not in ("http", "https") or not parts.hostname:
@@ -66,7 +66,6 @@ def check_public_url(url: str, setting: str = "--public-url") -> str:
         raise SettingsError(setting, f"{url!r} must have no query, fragment or user name")
     if any(c.isspace() for c in url) or not url.isascii():
         raise SettingsError(setting, f"{url!r} must be ASCII without spaces")
-    del port
     return url.rstrip("/")
 
 
