@@ -129,6 +129,28 @@ def subtree_ranges(own: dict[tuple[int, int, int], tuple[float, float]], minzoom
     return out
 
 
+def tileset_ranges(tileset, progress=None) -> dict[tuple[int, int, int], tuple[float, float]]:
+    """Subtree ranges of a finished set from its tiles (for a set written before ranges.json):
+    every height tile of every zoom read and decoded (``tileset``: an ``ingest.tileset.TileSet``;
+    missing tiles count as void), each tile's (min, max) folded up by ``subtree_ranges``.
+    ``progress(done, total)`` is called per zoom."""
+    own: dict[tuple[int, int, int], tuple[float, float]] = {}
+    zooms = range(tileset.minzoom, tileset.maxzoom + 1)
+    total = sum((r[2] - r[0] + 1) * (r[3] - r[1] + 1) for r in (tileset.tile_range(z) for z in zooms))
+    done = 0
+    for z in zooms:
+        x0, y0, x1, y1 = tileset.tile_range(z)
+        for y in range(y0, y1 + 1):
+            for x in range(x0, x1 + 1):
+                h = tileset.height_tile(z, x, y)
+                if np.isfinite(h).any():
+                    own[(z, x, y)] = (float(np.nanmin(h)), float(np.nanmax(h)))
+        done += (x1 - x0 + 1) * (y1 - y0 + 1)
+        if progress:
+            progress(done, total)
+    return subtree_ranges(own, tileset.minzoom)
+
+
 def downsample_heights(a: np.ndarray) -> np.ndarray:
     """(2H, 2W) float32 metres -> (H, W): NaN-aware mean of each 2 x 2 block."""
     valid = np.isfinite(a)

@@ -163,3 +163,10 @@ def test_a_pmtiles_set_reads_as_one_without_ranges(tmp_path):
     h, _ = folder_to_archives(tmp_path / "s", tmp_path / "s.pmtiles")
     with open_tileset(h) as ts:
         assert ts.ranges() is None and ts.subtree_range(16, *ts.tile_range(16)[:2]) is None
+
+
+def test_ranges_of_an_old_set_from_its_tiles_are_the_ingested_ones(san_francisco):
+    from ingest.pyramid import tileset_ranges
+
+    got = {f"{z}/{x}/{y}": r for (z, x, y), r in tileset_ranges(san_francisco).items()}
+    assert got == san_francisco.ranges()
