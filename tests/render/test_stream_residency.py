@@ -275,6 +275,7 @@ def synthetic_set(tmp_path_factory):
     return TileSet(out)
 
 
+@pytest.mark.slow  # writes a 2,048^2 synthetic set (~5 s)
 def test_subtree_ranges_reach_landed_the_same_way_in_both(synthetic_set):
     """A real tile set with ranges.json: the TypeScript gets the file's ranges on landed, Python's
     select() reads them through TileSet.subtree_range; the cuts agree, and the ranges matter."""
