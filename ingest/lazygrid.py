@@ -141,8 +141,8 @@ class PositionalFile:
 
 
 class WholeFileGrid(LazyGrid):
-    """A ``LazyGrid`` over a reader that cannot read by window (heightmap images; USGS DEMs, whose
-    files are a few MB): the file is read whole once, on opening, through ``sources.open_grid``
+    """A ``LazyGrid`` over a reader that cannot read by window (heightmap images: OpenImageIO's PNG
+    reader decodes the whole image anyway): the file is read whole once, on opening, through ``sources.open_grid``
     (``open_grid_options`` as it takes them), and windows are slices of that grid. It pickles as
     its path and options, so a worker still reads its own copy rather than receiving an array."""
 
@@ -179,9 +179,9 @@ class WholeFileGrid(LazyGrid):
 
 def open_lazy(path: str | os.PathLike, **open_grid_options) -> LazyGrid:
     """A lazy grid of any elevation file ingest reads, chosen by content as ``sources.open_grid``
-    does: a GeoTIFF reads by window (``geotiff.GeoTiffLazyGrid``); USGS DEMs and heightmap images
-    are read whole once (``WholeFileGrid``; ``open_grid_options``: extent, height_scale, crs for
-    images)."""
+    does: a GeoTIFF reads by window (``geotiff.GeoTiffLazyGrid``), a USGS DEM parses the window's
+    profiles (``usgsdem.UsgsDemLazyGrid``); heightmap images are read whole once
+    (``WholeFileGrid``; ``open_grid_options``: extent, height_scale, crs)."""
     from .sources import HEAD_BYTES, sniff
 
     path = Path(path)
@@ -189,6 +189,10 @@ def open_lazy(path: str | os.PathLike, **open_grid_options) -> LazyGrid:
         raise IngestError(f"{path}: no such file")
     with open(path, "rb") as fh:
         kind = sniff(fh.read(HEAD_BYTES))
+    if kind == "usgsdem":
+        from .usgsdem import UsgsDemLazyGrid
+
+        return UsgsDemLazyGrid(path)
     if kind == "geotiff":
         from .geotiff import GeoTiffError, GeoTiffLazyGrid
 

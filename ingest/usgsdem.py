@@ -50,6 +50,7 @@ from . import _usgsdem_fields as F
 from .crs import SourceCRS, epsg_of
 from .errors import IngestError
 from .grid import Grid
+from .lazygrid import LazyGrid
 from .units import INTERNATIONAL_FOOT_M
 
 max_posts: int = 400_000_000
@@ -595,6 +596,25 @@ def _slot_offset(lay: _Layout, flat: int) -> int:
     return int(lay.offsets[k]) + 6 * s
 
 
+def _open_buffer(path: str) -> tuple[np.ndarray, int]:
+    """The file's bytes as uint8 (memory-mapped when large enough, else read and padded with
+    blanks to a whole block) and its size."""
+    try:
+        with open(path, "rb") as f:
+            size = os.fstat(f.fileno()).st_size
+            if size >= 2 * F.BLOCK and Path(path).is_file():
+                # map the file: blocked DEMs are parsed in place, no copy of the file's bytes
+                flags = mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE", 0)
+                mm = mmap.mmap(f.fileno(), size, flags=flags, prot=mmap.PROT_READ)
+                return np.frombuffer(mm, dtype=np.uint8), size
+            buf = np.empty(size + F.BLOCK, dtype=np.uint8)
+            got = f.readinto(memoryview(buf)[:size])
+            buf[got:] = 32
+            return buf, got
+    except (OSError, ValueError) as e:
+        raise IngestError(f"{path}: cannot read: {getattr(e, 'strerror', None) or e}") from None
+
+
 def read(path: str | os.PathLike, *, max_posts: int | None = None, native: bool | None = None) -> UsgsDem:
     """Read a USGS DEM file. See the module docstring.
 
@@ -603,21 +623,7 @@ def read(path: str | os.PathLike, *, max_posts: int | None = None, native: bool 
         when the extension provides it.
     """
     path = str(path)
-    try:
-        with open(path, "rb") as f:
-            size = os.fstat(f.fileno()).st_size
-            if size >= 2 * F.BLOCK and Path(path).is_file():
-                # map the file: blocked DEMs are parsed in place, no copy of the file's bytes
-                flags = mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE", 0)
-                mm = mmap.mmap(f.fileno(), size, flags=flags, prot=mmap.PROT_READ)
-                buf = np.frombuffer(mm, dtype=np.uint8)
-                got = size
-            else:
-                buf = np.empty(size + F.BLOCK, dtype=np.uint8)
-                got = f.readinto(memoryview(buf)[:size])
-                buf[got:] = 32
-    except (OSError, ValueError) as e:
-        raise IngestError(f"{path}: cannot read: {getattr(e, 'strerror', None) or e}") from None
+    buf, got = _open_buffer(path)
     return _parse_checked(buf, got, path, max_posts, native)
 
 
@@ -664,7 +670,36 @@ def _magic(data: np.ndarray, size: int) -> None:
             raise DemFormatError(150, "elevation pattern", head[150:156], "not a USGS DEM A record")
 
 
-def _parse(data: np.ndarray, size: int, path: str, limit: int, native: bool | None) -> UsgsDem:
+@dataclass
+class _Plan:
+    """Everything but the elevations: the A record, the georeference and where each profile's
+    posts lie (``starts``: first block, ``counts``: posts, ``tops``: the row of its first,
+    southern, post; ``zoff`` / ``zres``: metres = raw x zres + zoff)."""
+
+    lay: _Layout
+    header: DemHeader
+    crs: SourceCRS
+    epsg: int | None
+    rows: int
+    cols: int
+    gt: tuple[float, ...]
+    starts: np.ndarray
+    counts: np.ndarray
+    tops: np.ndarray
+    zoff: np.ndarray
+    zres: float
+    first_y: np.ndarray
+    datum_elevation: np.ndarray
+    blocks: np.ndarray
+    path: str
+
+    def accuracy(self) -> dict[str, int] | None:
+        """The type C record after the last profile, if any."""
+        end = int(self.starts[-1]) + (1 if self.counts[-1] <= 146 else 1 + (int(self.counts[-1]) - 146 + 169) // 170)
+        return _c_record(self.lay, end)
+
+
+def _plan(data: np.ndarray, size: int, path: str, limit: int) -> _Plan:
     _magic(data, size)
     lay = _layout(data, size)
     h = _header(lay.a, lay)
@@ -707,29 +742,91 @@ def _parse(data: np.ndarray, size: int, path: str, limit: int, native: bool | No
     if h.elevation_units == 1:  # feet -> metres, applied to raw x res + offset
         zres *= INTERNATIONAL_FOOT_M
         zoff *= INTERNATIONAL_FOOT_M
+    return _Plan(lay, h, crs, epsg, rows, cols, tuple(float(v) for v in gt), starts, counts, tops, zoff, zres,
+                 reals[:, 1], reals[:, 2], np.ascontiguousarray(lay.blocks), path)
+
+
+def _fill(plan: _Plan, r0: int, r1: int, c0: int, c1: int, native: bool | None) -> np.ndarray:
+    """float32 metres of rows r0:r1, profiles c0:c1 (NaN void): only those profiles' posts are
+    parsed. Raises DemFormatError at the first bad post among them."""
+    lay, sub = plan.lay, slice(c0, c1)
+    starts, counts, zoff = plan.starts[sub], plan.counts[sub], plan.zoff[sub]
+    tops = plan.tops[sub] - r0
     use_native = F.native_fill is not None if native is None else native
     # the C++ kernel writes every cell (NaN outside the profiles); numpy fills only the posts
-    out = np.empty((rows, cols), dtype=np.float32) if use_native else np.full((rows, cols), np.nan, np.float32)
+    shape = (r1 - r0, c1 - c0)
+    out = np.empty(shape, dtype=np.float32) if use_native else np.full(shape, np.nan, np.float32)
     if use_native and F.native_fill is None:
         raise IngestError("the C++ USGS DEM kernel is not built (ingest._geo.usgsdem_fill)")
-    blocks = np.ascontiguousarray(lay.blocks)
     if use_native:
-        bad = int(F.native_fill(blocks, starts, counts, tops, zoff, zres, out))
+        bad = int(F.native_fill(plan.blocks, np.ascontiguousarray(starts), np.ascontiguousarray(counts),
+                                np.ascontiguousarray(tops), np.ascontiguousarray(zoff), plan.zres, out))
     else:
-        bad = _fill_numpy(lay, starts, counts, tops, zoff, zres, out)
+        bad = _fill_numpy(lay, starts, counts, tops, zoff, plan.zres, out)
     if bad >= 0:
+        blocks = plan.blocks
         off = _slot_offset(lay, bad)
         k, s = divmod(bad, F.SLOTS_PER_BLOCK)
         value = bytes(blocks[k, 6 * s : 6 * s + 6])
         p = int(np.searchsorted(starts, k, side="right") - 1)
         e = (bad - (int(starts[p]) * F.SLOTS_PER_BLOCK + F.HEADER_SLOTS))
         if off >= lay.size:
-            reason = f"file ends at byte {lay.size}, inside profile {p + 1}"
+            reason = f"file ends at byte {lay.size}, inside profile {c0 + p + 1}"
         elif not value.strip():
             reason = "blank elevation"
         else:
             reason = "not an integer"
-        raise DemFormatError(off, f"profile {p + 1} elevation {e + 1}", value, reason, path)
-    end = int(starts[-1]) + (1 if counts[-1] <= 146 else 1 + (int(counts[-1]) - 146 + 169) // 170)
-    return UsgsDem(out, tuple(float(v) for v in gt), epsg, crs, h, _c_record(lay, end), path,  # type: ignore[arg-type]
-                   {"first_block": starts, "posts": counts, "first_y": reals[:, 1], "datum_elevation": reals[:, 2]})
+        raise DemFormatError(off, f"profile {c0 + p + 1} elevation {e + 1}", value, reason, plan.path)
+    return out
+
+
+def _parse(data: np.ndarray, size: int, path: str, limit: int, native: bool | None) -> UsgsDem:
+    plan = _plan(data, size, path, limit)
+    out = _fill(plan, 0, plan.rows, 0, plan.cols, native)
+    return UsgsDem(out, plan.gt, plan.epsg, plan.crs, plan.header, plan.accuracy(), path,  # type: ignore[arg-type]
+                   {"first_block": plan.starts, "posts": plan.counts, "first_y": plan.first_y,
+                    "datum_elevation": plan.datum_elevation})
+
+
+class UsgsDemLazyGrid(LazyGrid):
+    """A USGS DEM as a ``LazyGrid`` (``ingest.lazygrid``): opening maps the file, reads the A
+    record and indexes the profiles (where each one's posts lie: one pass over the block
+    headers); ``read_window`` parses the posts of the window's profiles only (a profile is a
+    column, so a window parses its columns from end to end and keeps its rows). Same values as
+    ``read``. Pickles as its path. No post limit: memory goes with the window."""
+
+    def __init__(self, path: str | os.PathLike, *, native: bool | None = None):
+        self.path = self.source = str(path)
+        self._native = native
+        if not Path(self.path).is_file():
+            raise IngestError(f"{self.path}: no such file")
+        buf, size = _open_buffer(self.path)
+        try:
+            plan = _plan(buf, size, self.path, 1 << 62)
+        except DemFormatError as e:
+            if e.path is None:
+                raise DemFormatError(e.offset, e.field, e.value, e.reason, self.path) from None
+            raise
+        self._plan = plan
+        self.shape = (plan.rows, plan.cols)
+        self.geotransform = plan.gt  # type: ignore[assignment]
+        self.crs = plan.crs
+        self.pixel_is_point = True
+        self.nodata = VOID
+        self.block_shape = (plan.rows, 1)  # a profile
+        # the eager reader's header fields, without an elevation array (a read-only broadcast)
+        shell = UsgsDem(np.broadcast_to(np.float32(np.nan), self.shape), plan.gt, plan.epsg, plan.crs,
+                        plan.header, plan.accuracy(), self.path)
+        self.header = header_dict(shell)
+
+    def __getstate__(self):
+        return {"path": self.path, "native": self._native}
+
+    def __setstate__(self, state):
+        self.__init__(state["path"], native=state["native"])
+
+    def _read_raw(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
+        return _fill(self._plan, r0, r1, c0, c1, self._native)
+
+    def _to_metres(self, raw: np.ndarray) -> np.ndarray:
+        return raw  # _fill gives metres

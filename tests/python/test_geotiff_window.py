@@ -132,7 +132,7 @@ def windows(rows: int, cols: int, block: tuple[int, int], n: int, seed: int) -> 
     br, bc = block
     w = [(0, rows, 0, cols), (0, 1, 0, 1), (rows - 1, rows, cols - 1, cols), (rows - 1, rows, 0, cols),
          (0, rows, cols - 1, cols), (0, min(br, rows), 0, min(bc, cols)),
-         (max(br - 3, 0), min(br + 3, rows), max(bc - 5, 0), min(bc + 5, cols)),
+         (min(max(br - 3, 0), rows - 1), min(br + 3, rows), min(max(bc - 5, 0), cols - 1), min(bc + 5, cols)),
          (rows - 300 if rows > 300 else 0, rows, cols - 256 if cols > 256 else 0, cols)]
     for _ in range(n):
         r0 = int(rng.integers(0, rows))
@@ -332,25 +332,21 @@ def test_one_window_of_a_10012_square_file_reads_a_few_tiles(tmp_path):
     assert rss < 16 * 2**20
 
 
-def test_whole_file_grids_for_usgs_dems_and_images(usgsdem_dir, tmp_path):
-    """USGS DEMs and heightmap images have the same interface (read whole once, windows sliced)
-    and pickle as their path, not their samples."""
+def test_whole_file_grids_for_images(tmp_path):
+    """Heightmap images have the same interface (read whole once, windows sliced) and pickle as
+    their path and placement, not their samples."""
     from ingest.lazygrid import WholeFileGrid
     from ingest.sources import open_grid
 
-    dem = usgsdem_dir / "San_Fran_North.dem"
-    ref = open_grid(dem)
-    g = open_lazy(dem)
-    assert isinstance(g, WholeFileGrid) and g.shape == ref.shape and g.geotransform == ref.geotransform
-    np.testing.assert_array_equal(g.read_window((10, 200), (300, 370)), ref.elevation[10:200, 300:370])
-    blob = pickle.dumps(g)
-    assert len(blob) < 2000
-    np.testing.assert_array_equal(pickle.loads(blob).read_window((0, 5), (0, 5)), ref.elevation[:5, :5])
     tifffile.imwrite(tmp_path / "h.tif", (terrain(64, 80, voids=False) - 500).astype(np.uint16))
-    img = open_lazy(tmp_path / "h.tif", extent=(7.0, 46.0, 7.1, 46.1), crs=4326, height_scale=0.5)
-    want = open_grid(tmp_path / "h.tif", extent=(7.0, 46.0, 7.1, 46.1), crs=4326, height_scale=0.5)
+    place = dict(extent=(7.0, 46.0, 7.1, 46.1), crs=4326, height_scale=0.5)
+    img = open_lazy(tmp_path / "h.tif", **place)
+    want = open_grid(tmp_path / "h.tif", **place)
+    assert isinstance(img, WholeFileGrid) and img.crs == want.crs and img.geotransform == want.geotransform
     np.testing.assert_array_equal(img.read_window((3, 40), (0, 80)), want.elevation[3:40])
-    assert img.crs == want.crs
+    blob = pickle.dumps(img)
+    assert len(blob) < 2000
+    np.testing.assert_array_equal(pickle.loads(blob).read_window((0, 5), (0, 5)), want.elevation[:5, :5])
 
 
 _SEEDS: dict[str, bytes] = {}
@@ -390,3 +386,56 @@ def test_mutated_geotiffs_give_ingest_errors_only(tmp_path_factory, kind, cut, f
                 assert a.dtype == np.float32 and a.shape == (win[0][1] - win[0][0], win[1][1] - win[1][0])
     except IngestError as exc:
         assert "\n" not in str(exc).strip()
+
+
+# ---------------------------------------------------------------------------------------------
+# USGS DEMs: profiles indexed once, parsed by window
+
+@pytest.mark.parametrize("name", ["San_Fran_North.dem", "San_Fran_North_unblocked.dem", "jacksboro_geo.dem",
+                                  "record_1025_crlf.dem"])
+@pytest.mark.parametrize("native", [None, False])
+def test_usgsdem_windows_equal_the_eager_read(usgsdem_dir, name, native):
+    from ingest import usgsdem
+    from ingest.usgsdem import UsgsDemLazyGrid
+
+    eager = usgsdem.read(usgsdem_dir / name, native=native)
+    with UsgsDemLazyGrid(usgsdem_dir / name, native=native) as g:
+        assert g.shape == eager.shape and g.geotransform == eager.geotransform
+        assert g.crs == eager.source_crs and g.pixel_is_point
+        assert g.header == usgsdem.header_dict(eager)
+        assert g.block_shape == (eager.shape[0], 1)  # a profile is a column
+        for r0, r1, c0, c1 in windows(*g.shape, (64, 64), 15, seed=len(name)):
+            np.testing.assert_array_equal(g.read_window((r0, r1), (c0, c1)), eager.elevation[r0:r1, c0:c1])
+        grid = g.read()
+        np.testing.assert_array_equal(grid.elevation, eager.elevation)
+        assert grid.header == eager.to_grid().header
+        clone = pickle.loads(pickle.dumps(g))
+        assert len(pickle.dumps(g)) < 1000
+        np.testing.assert_array_equal(clone.read_window((0, min(9, g.shape[0])), (0, 9)), eager.elevation[:9, :9])
+    assert isinstance(open_lazy(usgsdem_dir / name), UsgsDemLazyGrid)
+
+
+def test_usgsdem_window_parses_only_its_profiles(usgsdem_dir, tmp_path):
+    """A bad post in profile 300 fails the eager read; the lazy grid opens, reads windows of other
+    profiles, and a window over profile 300 raises the same one-line error."""
+    from ingest import usgsdem
+    from ingest.usgsdem import DemFormatError, UsgsDemLazyGrid
+
+    src = usgsdem_dir / "San_Fran_North.dem"
+    data = bytearray(src.read_bytes())
+    with UsgsDemLazyGrid(src) as g:
+        k = int(g._plan.starts[299])
+        off = int(g._plan.lay.offsets[k]) + 144 + 6 * 10  # profile 300, post 11
+    data[off:off + 6] = b"  12x4"
+    bad = tmp_path / "bad.dem"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(DemFormatError) as eager_err:
+        usgsdem.read(bad)
+    assert "profile 300 elevation 11" in str(eager_err.value)
+    good = usgsdem.read(src)
+    with UsgsDemLazyGrid(bad) as g:
+        np.testing.assert_array_equal(g.read_window((0, 466), (0, 299)), good.elevation[:, :299])
+        np.testing.assert_array_equal(g.read_window((0, 466), (300, 370)), good.elevation[:, 300:])
+        with pytest.raises(DemFormatError) as lazy_err:
+            g.read_window((100, 120), (290, 310))
+    assert str(lazy_err.value) == str(eager_err.value) and "\n" not in str(lazy_err.value)
