@@ -257,6 +257,8 @@ def test_boundless_window_grid_blocks_and_pickle(files):
         np.testing.assert_array_equal(sub.elevation, eager.elevation[100:200, 300:350])
         blocks = g.blocks()
         assert len(blocks) == 4 * 4 and blocks[-1] == ((768, 1000), (768, 777))
+        with GeoTiffLazyGrid(path, threads=3) as t:  # blocks decoded on threads: the same window
+            np.testing.assert_array_equal(t.read_window((1, 999), (2, 777)), eager.elevation[1:999, 2:])
         clone = pickle.loads(pickle.dumps(g))  # a worker re-opens by path
         assert len(pickle.dumps(g)) < 1000
         np.testing.assert_array_equal(clone.read_window((0, 300), (0, 300)), eager.elevation[:300, :300])
