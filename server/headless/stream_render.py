@@ -60,6 +60,9 @@ NODE_ROW = 1024          # texels per row of the node table (128 nodes)
 VOID = -1.0e30           # the shaders' VOID_HEIGHT
 SURFACES = {"voxel": 0, "bilinear": 1}
 SHADOWS = {"none": 0, "hard": 1}
+MODES = {"dda": 1, "maxmip": 2}
+"""Traversal inside a drawn page (numbers as modes.MODES): dda walks every cell of level 0; maxmip
+uses the page's max chain for voxel (bilinear walks level 0 in either mode, for now)."""
 NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1))
 """(dx, dq) of the neighbours in fields 4 and 5 (dq: rows north, so tile y - dq)."""
 NOT_DRAWN_T = -2.0
@@ -404,16 +407,19 @@ class StreamResult:
     zoom: np.ndarray
     exhausted: np.ndarray
     light: np.ndarray
+    fetches: np.ndarray     # node-table and page texel fetches per pixel (view and shadow rays)
     drawn: np.ndarray
     cut: Cut
     resident_bytes: int
     gl_renderer: str
-    seconds: float
+    seconds: float          # upload + draw + readback
+    draw_seconds: float     # the draw alone (glFinish before and after)
 
     def summary(self) -> dict:
         return {"resident_bytes": self.resident_bytes, "pages": len(self.cut.drawn), "nodes": len(self.cut.nodes),
                 "drawn": ["/".join(map(str, d)) for d in self.cut.drawn], "hits": int(self.hit.sum()),
-                "exhausted": int(self.exhausted.sum()), "gl_renderer": self.gl_renderer, "seconds": self.seconds}
+                "exhausted": int(self.exhausted.sum()), "mean_fetches": float(self.fetches.mean()),
+                "gl_renderer": self.gl_renderer, "seconds": self.seconds, "draw_seconds": self.draw_seconds}
 
 
 _PROGRAMS: dict = {}
@@ -428,15 +434,18 @@ def _program(defines: dict[str, str]):
     return _PROGRAMS[key]
 
 
-def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), shadows: str = "none",
+def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), mode: str = "maxmip", shadows: str = "none",
                sun: Sequence[float] = (0.4, 0.3, 0.87), ambient: float = 0.25, max_steps: int = 1 << 16) -> StreamResult:
     """Render ``cut`` seen by ``camera`` (a CAMERA.json dict in frame units) through EGL.
 
-    shadows: "none" or "hard" (a shadow ray towards ``sun``, a direction, through the same
-    descent); max_steps: the iteration budget of one descent (nodes and cells together).
+    mode: "maxmip" or "dda" (MODES); shadows: "none" or "hard" (a shadow ray towards ``sun``, a
+    direction, through the same descent); max_steps: the iteration budget of one descent (nodes
+    and cells together).
     """
     from . import egl
 
+    if mode not in MODES:
+        raise RenderError(f"mode must be one of {sorted(MODES)}, got {mode!r}")
     if shadows not in SHADOWS:
         raise RenderError(f"shadows must be one of {sorted(SHADOWS)}, got {shadows!r}")
     width, height = int(size[0]), int(size[1])
@@ -444,10 +453,10 @@ def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), sh
         raise RenderError(f"size must be positive, got {size!r}")
     cam = parse_camera(camera)
     with egl.current() as ctx:
-        return _render(cut, cam, ctx, width, height, shadows, np.asarray(sun, np.float64), float(ambient), int(max_steps))
+        return _render(cut, cam, ctx, width, height, mode, shadows, np.asarray(sun, np.float64), float(ambient), int(max_steps))
 
 
-def _render(cut: Cut, cam, ctx, width: int, height: int, shadows: str, sun: np.ndarray, ambient: float,
+def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, shadows: str, sun: np.ndarray, ambient: float,
             max_steps: int) -> StreamResult:
     from OpenGL import GLES3 as gl
 
@@ -518,7 +527,7 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, shadows: str, sun: np.n
         gl.glClearBufferfv(gl.GL_COLOR, 3, np.zeros(4, np.float32))
 
         vp = view_projection(cam, (width, height), draw_min, draw_max)
-        prog = _program({"SURFACE": str(SURFACES[cut.surface]), "SHADOWS": str(SHADOWS[shadows])})
+        prog = _program({"MODE": str(MODES[mode]), "SURFACE": str(SURFACES[cut.surface]), "SHADOWS": str(SHADOWS[shadows])})
         gl.glUseProgram(prog.handle)
         u = prog.loc
         f32 = lambda m: np.ascontiguousarray(m.astype(np.float32))  # noqa: E731
@@ -530,6 +539,7 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, shadows: str, sun: np.n
         gl.glUniform1f(u("uZFloor"), cut.z_floor)
         gl.glUniform1f(u("uZTop"), cut.z_top)
         gl.glUniform1i(u("uMaxSteps"), max_steps)
+        gl.glUniform1i(u("uLevels"), levels - 1)
         gl.glUniform3f(u("uDrawMin"), *draw_min)
         gl.glUniform3f(u("uDrawMax"), *draw_max)
         gl.glUniformMatrix4fv(u("uViewProj"), 1, gl.GL_TRUE, f32(vp))
@@ -546,8 +556,11 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, shadows: str, sun: np.n
         gl.glCullFace(gl.GL_FRONT if inside else gl.GL_BACK)
         gl.glDisable(gl.GL_DEPTH_TEST)
         gl.glBindVertexArray(r.vao)
+        gl.glFinish()
+        t_draw = time.perf_counter()
         gl.glDrawArrays(gl.GL_TRIANGLES, 0, 36)
         gl.glFinish()
+        draw_seconds = time.perf_counter() - t_draw
         gl.glPixelStorei(gl.GL_PACK_ALIGNMENT, 1)
         image = _read(gl, 0, width, height, gl.GL_UNSIGNED_BYTE, np.uint8)
         ot, dn, pf = (_read(gl, i, width, height, gl.GL_FLOAT, np.float32) for i in (1, 2, 3))
@@ -572,7 +585,8 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, shadows: str, sun: np.n
         position=np.where(hit[..., None], pf[..., :3], np.nan).astype(np.float32),
         node=node, zoom=cut.zoom_of(node), exhausted=drawn & ((flags >> 1) & 1).astype(bool),
         light=np.where(hit & ((flags >> 2) & 1).astype(bool), 0.0, 1.0).astype(np.float32),
-        drawn=drawn, cut=cut, resident_bytes=cut.resident_bytes, gl_renderer=ctx.renderer, seconds=seconds)
+        fetches=np.where(drawn, flags >> 3, 0).astype(np.int32), drawn=drawn, cut=cut,
+        resident_bytes=cut.resident_bytes, gl_renderer=ctx.renderer, seconds=seconds, draw_seconds=draw_seconds)
 
 
 def _nearest(gl, target: int, levels: int) -> None:

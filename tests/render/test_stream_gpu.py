@@ -84,22 +84,34 @@ def border_cameras(p: S.Pyramid, lo: float, top: float) -> dict[str, dict]:
     }
 
 
-def compare(cut: S.Cut, cam: dict, size=SIZE):
+def compare(cut: S.Cut, cam: dict, size=SIZE, mode: str = "maxmip"):
     """Render, cast the GPU's rays with CutCaster, return (result, reference, stats)."""
+    return compare_modes(cut, cam, size, (mode,))[0]
+
+
+def compare_modes(cut: S.Cut, cam: dict, size=SIZE, modes=("dda", "maxmip")):
+    """compare() for each mode (the reference cast once: every mode renders the same rays)."""
     rc.gl_context_or_skip()
-    r = S.render_cut(cut, cam, size=size)
-    caster = SR.CutCaster(cut.pyramid, cut.drawn, cut.pages, cut.z_floor, cut.surface)
-    v = SR.cut_reference(caster, r.origin.reshape(-1, 3), r.direction.reshape(-1, 3), delta=DELTA, pos_tol=AMBIGUOUS_POS)
-    gh = r.hit.ravel()
-    ok = ~v.ambiguous
-    both = gh & v.hit & ok
-    err = np.linalg.norm(r.position.reshape(-1, 3)[both].astype(np.float64) - v.position[both], axis=1)
-    st = {"pixels": gh.size, "ambiguous": int(v.ambiguous.sum()), "gpu_hits": int(gh.sum()), "ref_hits": int(v.hit.sum()),
-          "hit_mismatch": int(((gh != v.hit) & ok).sum()), "max_pos_err": float(err.max()) if err.size else 0.0,
-          "pos_err_over_tol": int((err > POS_TOL).sum()),
-          "zoom_mismatch": int((r.zoom.ravel()[both] != v.zoom[both]).sum()), "exhausted": int(r.exhausted.sum()),
-          "zooms": sorted(set(v.zoom[v.hit].tolist()))}
-    return r, v, st
+    out, v = [], None
+    for mode in modes:
+        r = S.render_cut(cut, cam, size=size, mode=mode)
+        if v is None:
+            caster = SR.CutCaster(cut.pyramid, cut.drawn, cut.pages, cut.z_floor, cut.surface)
+            v = SR.cut_reference(caster, r.origin.reshape(-1, 3), r.direction.reshape(-1, 3), delta=DELTA,
+                                 pos_tol=AMBIGUOUS_POS)
+            rays = (r.origin.copy(), r.direction.copy())
+        assert np.array_equal(r.origin, rays[0]) and np.array_equal(r.direction, rays[1])
+        gh = r.hit.ravel()
+        ok = ~v.ambiguous
+        both = gh & v.hit & ok
+        err = np.linalg.norm(r.position.reshape(-1, 3)[both].astype(np.float64) - v.position[both], axis=1)
+        st = {"mode": mode, "pixels": gh.size, "ambiguous": int(v.ambiguous.sum()), "gpu_hits": int(gh.sum()),
+              "ref_hits": int(v.hit.sum()), "hit_mismatch": int(((gh != v.hit) & ok).sum()),
+              "max_pos_err": float(err.max()) if err.size else 0.0, "pos_err_over_tol": int((err > POS_TOL).sum()),
+              "zoom_mismatch": int((r.zoom.ravel()[both] != v.zoom[both]).sum()), "exhausted": int(r.exhausted.sum()),
+              "zooms": sorted(set(v.zoom[v.hit].tolist())), "mean_fetches": float(r.fetches.mean())}
+        out.append((r, v, st))
+    return out
 
 
 def assert_agrees(st: dict, min_hits: float = 0.05):
@@ -141,19 +153,24 @@ def test_one_level_voxel_matches_single_texture_reference(which, dz, camera, req
     z = p.maxzoom - dz
     cut = S.cut_from_tileset(ts, S.one_zoom(p, z), "voxel", exaggeration=1.0 if which == "syn" else 4.0)
     cam = SR.cameras_for_frame(p.win.width, p.win.height, cut.z_floor, cut.z_top)[camera]
-    r = S.render_cut(cut, cam, size=SIZE)
-    v, pos = _one_level_reference(ts, cut, z, r)
-    gh = r.hit.ravel()
-    ok = ~v.ambiguous
-    both = gh & v.hit & ok
-    err = np.linalg.norm(r.position.reshape(-1, 3)[both] - pos[both], axis=1)
-    st = {"ambiguous": int(v.ambiguous.sum()), "hits": int(gh.sum()), "mismatch": int(((gh != v.hit) & ok).sum()),
-          "max_err": float(err.max()) if err.size else 0.0}
-    assert st["ambiguous"] <= 0.01 * gh.size, st
-    assert st["mismatch"] == 0, st
-    assert st["max_err"] <= POS_TOL, st
-    assert st["hits"] > 0.05 * gh.size, st
-    assert set(np.unique(r.zoom[r.hit])) == {z} and (r.zoom[~r.hit] == -1).all()
+    v = None
+    for mode in ("dda", "maxmip"):
+        r = S.render_cut(cut, cam, size=SIZE, mode=mode)
+        if v is None:
+            v, pos = _one_level_reference(ts, cut, z, r)
+        gh = r.hit.ravel()
+        ok = ~v.ambiguous
+        both = gh & v.hit & ok
+        err = np.linalg.norm(r.position.reshape(-1, 3)[both] - pos[both], axis=1)
+        st = {"mode": mode, "ambiguous": int(v.ambiguous.sum()), "hits": int(gh.sum()),
+              "mismatch": int(((gh != v.hit) & ok).sum()), "max_err": float(err.max()) if err.size else 0.0,
+              "exhausted": int(r.exhausted.sum())}
+        assert st["exhausted"] == 0, st
+        assert st["ambiguous"] <= 0.01 * gh.size, st
+        assert st["mismatch"] == 0, st
+        assert st["max_err"] <= POS_TOL, st
+        assert st["hits"] > 0.05 * gh.size, st
+        assert set(np.unique(r.zoom[r.hit])) == {z} and (r.zoom[~r.hit] == -1).all()
 
 
 # ---- every cut against the CutCaster port ------------------------------------------------
@@ -166,12 +183,15 @@ def test_mixed_cut_matches_cutcaster(syn, surface, camera):
     cut = S.cut_from_tileset(syn, drawn, surface)
     cams = dict(SR.cameras_for_frame(p.win.width, p.win.height, cut.z_floor, cut.z_top),
                 **border_cameras(p, cut.z_floor, cut.z_top))
-    r, v, st = compare(cut, cams[camera])
-    print(camera, surface, st)
-    assert_agrees(st)
-    if camera.startswith("across") or camera.startswith("ortho"):
-        assert len(st["zooms"]) >= 2, st          # the view really spans a level border
-    assert r.resident_bytes == len(drawn) * 611_668 == cut.resident_bytes     # heights + chain + colour
+    runs = compare_modes(cut, cams[camera])
+    for r, v, st in runs:
+        print(camera, surface, st)
+        assert_agrees(st)
+        if camera.startswith("across") or camera.startswith("ortho"):
+            assert len(st["zooms"]) >= 2, st          # the view really spans a level border
+        assert r.resident_bytes == len(drawn) * 611_668 == cut.resident_bytes     # heights + chain + colour
+    if surface == "voxel":      # the max chain skips cells: fewer fetches than every cell's
+        assert runs[1][2]["mean_fetches"] < runs[0][2]["mean_fetches"], [st for _, _, st in runs]
 
 
 @pytest.mark.parametrize("surface", ["voxel", "bilinear"])
@@ -187,9 +207,9 @@ def test_walls_at_every_level_border_match_cutcaster(syn, surface, seed):
     cams = dict(SR.cameras_for_frame(p.win.width, p.win.height, cut.z_floor, cut.z_top),
                 **border_cameras(p, cut.z_floor, cut.z_top))
     for name in ("grazing", "across_x", "across_y", "perspective"):
-        _, _, st = compare(cut, cams[name])
-        print(name, surface, st)
-        assert_agrees(st), name
+        for _, _, st in compare_modes(cut, cams[name]):
+            print(name, surface, st)
+            assert_agrees(st), name
 
 
 @pytest.mark.parametrize("surface", ["voxel", "bilinear"])
@@ -202,6 +222,6 @@ def test_real_dem_mixed_cut_matches_cutcaster(sf, surface):
     cams = dict(SR.cameras_for_frame(p.win.width, p.win.height, cut.z_floor, cut.z_top),
                 **border_cameras(p, cut.z_floor, cut.z_top))
     for name in ("perspective", "grazing", "across_x"):
-        _, _, st = compare(cut, cams[name])
-        print(name, surface, st)
-        assert_agrees(st, min_hits=0.02), name
+        for _, _, st in compare_modes(cut, cams[name]):
+            print(name, surface, st)
+            assert_agrees(st, min_hits=0.02), name

@@ -30,6 +30,7 @@ uniform int uTileSize;                      // samples a page side
 uniform float uZFloor;                      // frame height at or below every sample (box floor)
 uniform float uZTop;                        // the largest sample (for the elevation ramp)
 uniform int uMaxSteps;                      // iterations of one descent (nodes + cells)
+uniform int uLevels;                        // log2(uTileSize): the top level of a page's max chain
 
 uniform mat4 uInvViewProj;
 uniform mat4 uViewProj;
@@ -44,6 +45,10 @@ uniform float uAmbient;
 uniform int uSurface;                       // 0 voxel, 1 bilinear
 #define SURFACE uSurface
 #endif
+#ifndef MODE
+uniform int uMode;                          // 1 dda (every cell), 2 maxmip (voxel: the page's max chain)
+#define MODE uMode
+#endif
 #ifndef SHADOWS
 uniform int uShadowMode;                    // 0 none, 1 hard (a shadow ray through the same descent)
 #define SHADOWS uShadowMode
@@ -53,6 +58,7 @@ layout(location = 0) out vec4 oColour;      // RGBA8 image
 layout(location = 1) out vec4 oOriginT;     // origin xyz, t of the hit (-1: miss)
 layout(location = 2) out vec4 oDirNode;     // unit direction xyz, node table index of the hit (-1: miss)
 layout(location = 3) out vec4 oPosFlags;    // hit position xyz, flags = hit | exhausted << 1 | shadowed << 2
+                                            // | fetches << 3 (node-table and page texel fetches, all rays)
 
 const int NODE_FIELDS = 8;
 const int NODE_ROW = 1024;
@@ -64,13 +70,16 @@ struct Ray { vec3 o; vec3 d; };
 struct CutHit { bool hit; float t; int node; ivec2 cell; };
 
 bool gExhausted;
+int gFetches;
 
 vec4 field(int n, int k) {
+    gFetches += 1;
     int i = n * NODE_FIELDS + k;
     return texelFetch(uNodes, ivec2(i % NODE_ROW, i / NODE_ROW), 0);
 }
 
 float page(int layer, int j, int q) {
+    gFetches += 1;
     float h = texelFetch(uPages, ivec3(j, q, layer), 0).r;
     return isVoid(h) ? VOID_HEIGHT : h;
 }
@@ -186,6 +195,69 @@ CutHit walk(Ray r, int n, float tEnter, float tExit, inout int steps) {
     return none;
 }
 
+// findMSB(x ^ y) + 1 of the cells' coordinates: the lowest chain level where they share a node
+// (raycast.fragment.glsl's commonLevel; cells here are 0..T-1).
+int commonLevel(ivec2 a, ivec2 b) {
+    ivec2 d = a ^ b;
+    int x = d.x | d.y;
+    return x == 0 ? 0 : (floatBitsToInt(float(x)) >> 23) - 126;
+}
+
+// Voxel walk over a drawn node's cells with the page's max chain (Tevs et al. 2008 with ascend):
+// the same cells in the same order as walk() where the ray may meet the surface; a node whose
+// max lies below the ray over the node is stepped over whole. Level k of layer L is the max of
+// 2^k x 2^k samples (the chain may include samples outside the node's rectangle: a larger bound,
+// never a smaller one). c is always the level-0 cell holding the ray at t.
+CutHit walkMaxMip(Ray r, int n, float tEnter, float tExit, inout int steps) {
+    CutHit none = CutHit(false, -1.0, -1, ivec2(0));
+    int layer = int(field(n, 1).y);
+    vec4 g = field(n, 2);
+    ivec4 cr = ivec4(field(n, 3));
+    float ts = g.z;
+    vec2 org = g.xy;
+    ivec2 lo0 = cr.xz, hi0 = cr.yw;
+    ivec2 stp = ivec2(r.d.x > 0.0 ? 1 : -1, r.d.y > 0.0 ? 1 : -1);
+    ivec2 fwd = max(stp, ivec2(0));
+    vec3 pe = r.o + r.d * tEnter, px = r.o + r.d * tExit;
+    ivec2 c = clamp(ivec2(floor((pe.xy - org) / ts)), lo0, hi0);
+    ivec2 cEnd = clamp(ivec2(floor((px.xy - org) / ts)), lo0, hi0);
+    int k = min(uLevels, commonLevel(c, cEnd));
+    float t = tEnter;
+    while (steps > 0) {
+        steps -= 1;
+        ivec2 nd = c >> k;
+        float span = ts * float(1 << k);
+        float tmx = r.d.x != 0.0 ? (org.x + float(nd.x + fwd.x) * span - r.o.x) / r.d.x : BIG;
+        float tmy = r.d.y != 0.0 ? (org.y + float(nd.y + fwd.y) * span - r.o.y) / r.d.y : BIG;
+        float te = max(min(min(tmx, tmy), tExit), t);
+        float za = r.o.z + r.d.z * t, zb = r.o.z + r.d.z * te;
+        gFetches += 1;
+        float m = texelFetch(uPages, ivec3(nd, layer), k).r;
+        if (!isVoid(m) && min(za, zb) <= m) {
+            if (k > 0) { k -= 1; continue; }                       // descend (c stays)
+            // a leaf the ray meets at or below its top: the wall at t or the top face
+            return CutHit(true, za <= m ? t : (m - r.o.z) / r.d.z, n, c);
+        }
+        // step over the node, to the next cell, and ascend to the level below their shared node
+        if (te >= tExit) return none;
+        ivec2 lo = nd << k, hi = lo + ((1 << k) - 1);
+        ivec2 cOld = c;
+        vec2 pt = (r.o.xy + r.d.xy * te - org) / ts;
+        if (tmx < tmy) {
+            c.x = stp.x > 0 ? hi.x + 1 : lo.x - 1;
+            c.y = clamp(int(floor(pt.y)), lo.y, hi.y);
+        } else {
+            c.y = stp.y > 0 ? hi.y + 1 : lo.y - 1;
+            c.x = clamp(int(floor(pt.x)), lo.x, hi.x);
+        }
+        t = te;
+        if (any(lessThan(c, lo0)) || any(greaterThan(c, hi0))) return none;
+        k = min(uLevels, max(k, commonLevel(cOld, c) - 1));
+    }
+    gExhausted = true;
+    return none;
+}
+
 // The first hit of a ray with the cut (cast.ts cast / visit), front to back through the node tree.
 CutHit castCut(Ray r) {
     CutHit none = CutHit(false, -1.0, -1, ivec2(0));
@@ -203,7 +275,7 @@ CutHit castCut(Ray r) {
         vec2 tt = sT[sp];
         vec4 f1 = field(n, 1);
         if (f1.y >= 0.0) {
-            CutHit h = walk(r, n, tt.x, tt.y, steps);
+            CutHit h = (MODE == 2 && SURFACE == 0) ? walkMaxMip(r, n, tt.x, tt.y, steps) : walk(r, n, tt.x, tt.y, steps);
             if (h.hit) return h;
             continue;
         }
@@ -271,6 +343,7 @@ vec3 sky(vec3 d) { return mix(vec3(0.75, 0.82, 0.90), vec3(0.30, 0.48, 0.78), cl
 
 void main() {
     gExhausted = false;
+    gFetches = 0;
     Ray r = primaryRay();
     CutHit h = castCut(r);
     vec3 colour = sky(r.d);
@@ -293,7 +366,7 @@ void main() {
         }
         colour = albedo * (uAmbient + (1.0 - uAmbient) * (shadowed ? 0.0 : lambert));
     }
-    float flags = (h.hit ? 1.0 : 0.0) + (gExhausted ? 2.0 : 0.0) + (shadowed ? 4.0 : 0.0);
+    float flags = (h.hit ? 1.0 : 0.0) + (gExhausted ? 2.0 : 0.0) + (shadowed ? 4.0 : 0.0) + 8.0 * float(min(gFetches, 1 << 20));
     oColour = vec4(colour, 1.0);
     oOriginT = vec4(r.o, h.hit ? h.t : -1.0);
     oDirNode = vec4(r.d, h.hit ? float(h.node) : -1.0);
