@@ -10,7 +10,8 @@ window. ``window_grid`` wraps a window as a ``Grid`` with its own geotransform; 
 whole raster as a ``Grid``.
 
 A lazy grid pickles as its path (a dask worker re-opens the file and reads its own window) and is
-safe to share between threads (positional reads). ``open_lazy(path)`` picks the reader by content.
+safe to share between threads (positional reads). ``open_lazy(path)`` picks the reader by content:
+``geotiff.GeoTiffLazyGrid``, ``usgsdem.UsgsDemLazyGrid``, ``images.ImageLazyGrid``.
 """
 from __future__ import annotations
 
@@ -140,55 +141,22 @@ class PositionalFile:
                 self.fd = -1
 
 
-class WholeFileGrid(LazyGrid):
-    """A ``LazyGrid`` over a reader that cannot read by window (heightmap images: OpenImageIO's PNG
-    reader decodes the whole image anyway): the file is read whole once, on opening, through ``sources.open_grid``
-    (``open_grid_options`` as it takes them), and windows are slices of that grid. It pickles as
-    its path and options, so a worker still reads its own copy rather than receiving an array."""
-
-    def __init__(self, path: str | os.PathLike, **open_grid_options):
-        from .sources import open_grid
-
-        self.path = self.source = str(path)
-        self._options = open_grid_options
-        grid = open_grid(self.path, **open_grid_options)
-        self._grid = grid
-        self.shape = grid.shape
-        self.geotransform = tuple(grid.geotransform)  # type: ignore[assignment]
-        self.crs = grid.crs
-        self.pixel_is_point = grid.pixel_is_point
-        self.header = grid.header
-        self.nodata = None  # voids are NaN already
-        self.block_shape = grid.shape
-
-    def __getstate__(self):
-        return {"path": self.path, "options": self._options}
-
-    def __setstate__(self, state):
-        self.__init__(state["path"], **state["options"])
-
-    def _read_raw(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
-        return self._grid.elevation[r0:r1, c0:c1]
-
-    def _to_metres(self, raw: np.ndarray) -> np.ndarray:
-        return np.array(raw, dtype=np.float32)  # a copy: the caller may write into it
-
-    def read(self) -> Grid:
-        return self._grid
-
-
-def open_lazy(path: str | os.PathLike, **open_grid_options) -> LazyGrid:
+def open_lazy(path: str | os.PathLike, *, extent: tuple[float, float, float, float] | None = None,
+              height_scale: float | None = None, crs: SourceCRS | int | None = None) -> LazyGrid:
     """A lazy grid of any elevation file ingest reads, chosen by content as ``sources.open_grid``
-    does: a GeoTIFF reads by window (``geotiff.GeoTiffLazyGrid``), a USGS DEM parses the window's
-    profiles (``usgsdem.UsgsDemLazyGrid``); heightmap images are read whole once
-    (``WholeFileGrid``; ``open_grid_options``: extent, height_scale, crs)."""
+    does (same arguments): a GeoTIFF reads by block (``geotiff.GeoTiffLazyGrid``), a USGS DEM
+    parses the window's profiles (``usgsdem.UsgsDemLazyGrid``), a heightmap image reads the
+    window's scanlines or tiles (``images.ImageLazyGrid``; extent, height_scale and crs place it)."""
+    from .errors import UnsupportedInputError
     from .sources import HEAD_BYTES, sniff
 
     path = Path(path)
-    if not path.is_file():
-        raise IngestError(f"{path}: no such file")
-    with open(path, "rb") as fh:
-        kind = sniff(fh.read(HEAD_BYTES))
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(HEAD_BYTES)
+    except OSError as e:
+        raise IngestError(f"{path}: cannot read: {e.strerror}") from None
+    kind = sniff(head)
     if kind == "usgsdem":
         from .usgsdem import UsgsDemLazyGrid
 
@@ -201,5 +169,11 @@ def open_lazy(path: str | os.PathLike, **open_grid_options) -> LazyGrid:
         except GeoTiffError as exc:
             if "without GeoTIFF keys" not in str(exc):
                 raise
-            # a plain TIFF the sniffer could not tell from a GeoTIFF: a heightmap image
-    return WholeFileGrid(path, **open_grid_options)
+            kind = "image"  # a plain TIFF heightmap
+    if kind == "image":
+        from .images import ImageLazyGrid
+
+        return ImageLazyGrid(path, extent=extent, height_scale=1.0 if height_scale is None else height_scale,
+                             crs=crs)
+    raise UnsupportedInputError(f"{path}: not a USGS DEM, GeoTIFF or heightmap image (PNG, PPM/PGM, TIFF, EXR); "
+                                f"starts with {head[:16]!r}")

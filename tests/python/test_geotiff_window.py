@@ -10,6 +10,7 @@ import json
 import pickle
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -296,7 +297,6 @@ def test_one_window_of_a_10012_square_file_reads_a_few_tiles(tmp_path):
     tile. Opening it and reading one 256 x 256 window allocates (tracemalloc, and RSS) a few
     tiles' worth, not the image: bounds of 8 MiB traced and 16 MiB of peak-RSS growth in a fresh
     process, against 382 MiB of samples."""
-    import sys
     import tracemalloc
 
     n, t = 10012, 256
@@ -334,21 +334,74 @@ def test_one_window_of_a_10012_square_file_reads_a_few_tiles(tmp_path):
     assert rss < 16 * 2**20
 
 
-def test_whole_file_grids_for_images(tmp_path):
-    """Heightmap images have the same interface (read whole once, windows sliced) and pickle as
-    their path and placement, not their samples."""
-    from ingest.lazygrid import WholeFileGrid
+IMAGE_CASES = {
+    # name: (samples, writer): grey 16-bit PNG, RGBA 8-bit PNG (alpha voids), PGM, tiled TIFF, EXR
+    "png16": (lambda: (terrain(300, 260, voids=False) - 500).astype(np.uint16), "png"),
+    "png_rgba": (lambda: np.dstack([np.full((300, 260), v, np.uint8) for v in (10, 20, 30)]
+                                   + [np.where(terrain(300, 260, seed=2) < 0, 0, 255).astype(np.uint8)]), "png"),
+    "pgm16": (lambda: (terrain(300, 260, voids=False) - 400).astype(np.uint16), "pgm"),
+    "tiff_tiled": (lambda: (terrain(300, 260, voids=False) - 400).astype(np.uint16), "tif"),
+    "exr_float": (lambda: terrain(300, 260, voids=False), "exr"),
+}
+
+
+def _write_image(path: Path, a: np.ndarray, kind: str) -> Path:
+    import imagecodecs
+    import OpenImageIO as oiio
+
+    if kind == "png":
+        path.write_bytes(imagecodecs.png_encode(a))
+    elif kind == "pgm":
+        path.write_bytes(b"P5\n%d %d\n65535\n" % (a.shape[1], a.shape[0]) + a.astype(">u2").tobytes())
+    elif kind == "tif":
+        tifffile.imwrite(path, a, tile=(64, 64))
+    else:
+        out = oiio.ImageOutput.create(str(path))
+        spec = oiio.ImageSpec(a.shape[1], a.shape[0], 1, "float")
+        spec.tile_width = spec.tile_height = 32
+        assert out.open(str(path), spec) and out.write_image(a) and out.close()
+    return path
+
+
+@pytest.mark.parametrize("case", sorted(IMAGE_CASES))
+def test_image_windows_equal_the_eager_read(tmp_path, case):
+    """Heightmap images read by window (scanlines, or tiles for tiled TIFF / EXR) give the eager
+    read's values, and pickle as their path and placement, not their samples."""
+    from ingest.images import ImageLazyGrid
     from ingest.sources import open_grid
 
-    tifffile.imwrite(tmp_path / "h.tif", (terrain(64, 80, voids=False) - 500).astype(np.uint16))
+    make, kind = IMAGE_CASES[case]
+    p = _write_image(tmp_path / f"h.{kind}", make(), kind)
     place = dict(extent=(7.0, 46.0, 7.1, 46.1), crs=4326, height_scale=0.5)
-    img = open_lazy(tmp_path / "h.tif", **place)
-    want = open_grid(tmp_path / "h.tif", **place)
-    assert isinstance(img, WholeFileGrid) and img.crs == want.crs and img.geotransform == want.geotransform
-    np.testing.assert_array_equal(img.read_window((3, 40), (0, 80)), want.elevation[3:40])
-    blob = pickle.dumps(img)
-    assert len(blob) < 2000
-    np.testing.assert_array_equal(pickle.loads(blob).read_window((0, 5), (0, 5)), want.elevation[:5, :5])
+    want = open_grid(p, **place)
+    with open_lazy(p, **place) as img:
+        assert isinstance(img, ImageLazyGrid)
+        assert (img.crs, img.geotransform, img.header) == (want.crs, want.geotransform, want.header)
+        assert img.block_shape == ((64, 64) if kind == "tif" else (32, 32) if kind == "exr" else (1, 260))
+        for r0, r1, c0, c1 in windows(*img.shape, img.block_shape, 12, seed=len(case)):
+            np.testing.assert_array_equal(img.read_window((r0, r1), (c0, c1)), want.elevation[r0:r1, c0:c1])
+        blob = pickle.dumps(img)
+        assert len(blob) < 2000
+        np.testing.assert_array_equal(pickle.loads(blob).read_window((0, 5), (0, 5)), want.elevation[:5, :5])
+    if case == "png_rgba":
+        assert np.isnan(want.elevation).any()
+
+
+def test_image_window_memory_goes_with_the_rows(tmp_path):
+    """A 256-row window of a 6000^2 16-bit PGM (69 MiB of samples) grows the peak RSS of a fresh
+    process by the window's rows, not the image."""
+    a = (np.add.outer(np.arange(6000), np.arange(6000)) % 60000).astype(np.uint16)
+    p = _write_image(tmp_path / "big.pgm", a, "pgm")
+    del a
+    code = ("import resource, sys, numpy as np; from ingest.images import ImageLazyGrid\n"
+            "g = ImageLazyGrid(sys.argv[1], extent=(0, 0, 6000, 6000)); before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+            "w = g.read_window((3000, 3256), (1000, 1256)); assert w[0, 0] == 4000.0, w[0, 0]\n"
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before)")
+    r = subprocess.run([sys.executable, "-c", code, str(p)], capture_output=True, text=True, check=True,
+                       cwd=Path(__file__).resolve().parents[2])
+    rss = int(r.stdout.split()[-1]) * 1024
+    print(f"one 256-row window of a 6000^2 PGM: peak RSS growth {rss / 2**20:.1f} MiB")
+    assert rss < 40 * 2**20
 
 
 _SEEDS: dict[str, bytes] = {}
