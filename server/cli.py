@@ -19,6 +19,7 @@ SUBCOMMAND_MODULES = [
     "usdexport.cli",       # export-usd
     "server.serve_cli",    # serve
     "server.headless.cli", # render
+    "ingest.convert_cli",  # convert (tile set folder <-> PMTiles archives)
 ]
 
 
