@@ -398,16 +398,8 @@ def test_folder_with_a_stray_file_is_refused(sf_set, tmp_path):
 # heightcast convert, as a user runs it
 
 def _convert(*args: str) -> subprocess.CompletedProcess[str]:
-    code = ("import sys, argparse; from ingest import convert_cli; from ingest.errors import IngestError\n"
-            "p = argparse.ArgumentParser(prog='heightcast'); s = p.add_subparsers(dest='command')\n"
-            "convert_cli.add_parser(s); a = p.parse_args(sys.argv[1:])\n"
-            "try: sys.exit(a.func(a))\n"
-            "except IngestError as e: print(f'heightcast convert: {e}', file=sys.stderr); sys.exit(2)\n")
-    from server.cli import SUBCOMMAND_MODULES
-
-    cmd = [sys.executable, "-m", "server.cli"] if "ingest.convert_cli" in SUBCOMMAND_MODULES \
-        else [sys.executable, "-c", code]
-    return subprocess.run([*cmd, "convert", *args], capture_output=True, text=True, cwd=REPO, timeout=300)
+    return subprocess.run([sys.executable, "-m", "server.cli", "convert", *args], capture_output=True, text=True,
+                          cwd=REPO, timeout=300)
 
 
 def test_convert_cli_both_ways(sf_set, tmp_path):
