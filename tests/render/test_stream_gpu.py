@@ -225,3 +225,73 @@ def test_real_dem_mixed_cut_matches_cutcaster(sf, surface):
         for _, _, st in compare_modes(cut, cams[name]):
             print(name, surface, st)
             assert_agrees(st, min_hits=0.02), name
+
+
+# ---- hard shadows through the same descent ------------------------------------------------
+
+SUN = np.array([-0.6, 0.3, 0.6]) / np.linalg.norm([-0.6, 0.3, 0.6])   # behind the across_x camera, 42 deg up
+
+
+def _normal(caster: SR.CutCaster, surface: str, p: np.ndarray, key, texel) -> np.ndarray:
+    """normalAt() of stream.fragment.glsl at hit p in cell texel (column, row from the north)."""
+    n = caster.drawn_at[key]
+    T = caster.p.tile_size
+    j, q = texel[0], T - 1 - texel[1]
+    ts = n.texel
+    ox, oy = caster.p.origin(*key)
+    if surface == "voxel":
+        fx, fy = (p[0] - ox) / ts - j, (p[1] - oy) / ts - q
+        cands = [(abs(p[2] - caster._sample(n, j, q)) / ts, (0, 0, 1)), (fx, (-1, 0, 0)), (1 - fx, (1, 0, 0)),
+                 (fy, (0, -1, 0)), (1 - fy, (0, 1, 0))]
+        best = cands[0]
+        for c in cands[1:]:
+            if c[0] < best[0]:
+                best = c
+        # near a tie the float32 shader may pick the other face: report it as undecidable
+        ties = sorted(c[0] for c in cands)
+        return np.array(best[1], float), ties[1] - ties[0] < 1e-3
+    fx = min(1.0, max(0.0, (p[0] - ox - ts / 2) / ts - j))
+    fy = min(1.0, max(0.0, (p[1] - oy - ts / 2) / ts - q))
+    h00, h10 = caster._sample(n, j, q), caster._sample(n, j + 1, q)
+    h01, h11 = caster._sample(n, j, q + 1), caster._sample(n, j + 1, q + 1)
+    e = h00 - h10 - h01 + h11
+    dx, dy = ((h10 - h00) + e * fy) / ts, ((h01 - h00) + e * fx) / ts
+    v = np.array([-dx, -dy, 1.0])
+    return v / np.linalg.norm(v), False
+
+
+@pytest.mark.parametrize("surface", ["voxel", "bilinear"])
+def test_hard_shadows_match_cutcaster_across_borders(syn, surface):
+    """Shadow rays from the GPU's hit points towards a low sun, cast with CutCaster: the GPU's
+    lit/shadowed answer agrees on every decidable pixel, and some shadows fall across node borders
+    (occluder and receiver in different drawn nodes)."""
+    rc.gl_context_or_skip()
+    p = S.pyramid_from_tilejson(syn.tilejson)
+    cut = S.cut_from_tileset(syn, mixed_cut(p), surface)
+    cam = border_cameras(p, cut.z_floor, cut.z_top)["across_x"]
+    caster = SR.CutCaster(cut.pyramid, cut.drawn, cut.pages, cut.z_floor, surface)
+    for mode in ("dda", "maxmip"):
+        r = S.render_cut(cut, cam, size=SIZE, mode=mode, shadows="hard", sun=SUN)
+        v = SR.cut_reference(caster, r.origin.reshape(-1, 3), r.direction.reshape(-1, 3), delta=DELTA, pos_tol=AMBIGUOUS_POS)
+        idx = np.nonzero(r.hit.ravel() & v.hit & ~v.ambiguous)[0]
+        pos = r.position.reshape(-1, 3).astype(np.float64)
+        gpu_lit = r.light.ravel()
+        stats = {"mode": mode, "pixels": len(idx), "undecidable": 0, "mismatch": 0, "shadowed": 0, "across": 0}
+        for i in idx:
+            view = caster.cast(r.origin.reshape(-1, 3)[i], r.direction.reshape(-1, 3)[i])
+            nrm, tie = _normal(caster, surface, pos[i], view.node, view.texel)
+            o = pos[i] + nrm * 1e-3
+            e = SR.perpendicular(SUN[None])[0]
+            hits = [caster.cast(o + e * s, SUN) for s in (0.0, DELTA, -DELTA)]
+            if tie or len({h is None for h in hits}) > 1:
+                stats["undecidable"] += 1
+                continue
+            shadowed = hits[0] is not None
+            stats["mismatch"] += int(shadowed != (gpu_lit[i] == 0.0))
+            stats["shadowed"] += int(shadowed)
+            stats["across"] += int(shadowed and hits[0].node != view.node)
+        print(surface, stats)
+        assert stats["mismatch"] == 0, stats
+        assert stats["undecidable"] <= 0.01 * stats["pixels"] + 2, stats
+        assert 0.1 * stats["pixels"] < stats["shadowed"] < 0.9 * stats["pixels"], stats
+        assert stats["across"] > 0, stats
