@@ -4,7 +4,7 @@
 // viewer's build would run them; nothing here re-implements their rules.
 //
 // stdin: { tilejson, min, max, ranges?: {"z/x/y": [lo, hi] metres}, hashes: [string],
-//          cases: [{ budgetMB, sse, exaggeration, maxRequests?, strict?, width, height,
+//          cases: [{ budgetMB, sse, exaggeration, maxRequests?, strict?, rangesUpFront?, width, height,
 //                    steps: [{ v?: string, ortho?: bool, frame?: ViewState, updates?: number }] }] }
 // stdout: { hashes: [GeoView | null], frames: [ViewState | null], cases: [{ steps: [...] }] }
 import { readFileSync } from "node:fs";
@@ -45,6 +45,9 @@ for (const c of input.cases) {
     const m = input.ranges?.[key];
     return m ? [m[0] * scale, m[1] * scale] : undefined;
   };
+  // rangesUpFront: every range set before the first update (the headless select()); else each on landed
+  if (c.rangesUpFront) for (const key of Object.keys(input.ranges ?? {})) r.setSubtreeRange(key, rangeOf(key));
+  const landedRange = (key) => (c.rangesUpFront ? undefined : rangeOf(key));
   const steps = [];
   for (const s of c.steps) {
     const v = s.frame ?? frames.viewFromGeo(geoView(s.v, s.ortho), frameOf(c.exaggeration));
@@ -54,7 +57,7 @@ for (const c of input.cases) {
     let peak = u.residentBytes + u.pendingBytes;
     for (let i = 1; i < (s.updates ?? 10000) && u.queue.length > 0; i++) {
       trace.push({ queue: keys(u.queue), evict: u.evict });
-      for (const n of u.queue) r.landed(n.key, rangeOf(n.key));
+      for (const n of u.queue) r.landed(n.key, landedRange(n.key));
       u = r.update(cam);
       peak = Math.max(peak, u.residentBytes + u.pendingBytes);
     }

@@ -82,6 +82,11 @@ def run_py(payload: dict, ts: dict | None = None) -> dict:
             m = ranges.get(key)
             return (m[0] * scale, m[1] * scale) if m else None
 
+        up_front = c.get("rangesUpFront", False)
+        if up_front:
+            for key in ranges:
+                r.set_subtree_range(key, range_of(key))
+
         steps = []
         for j, s in enumerate(c["steps"]):
             if "frame" in s:
@@ -100,7 +105,7 @@ def run_py(payload: dict, ts: dict | None = None) -> dict:
             while i < s.get("updates", 10000) and u.queue:
                 trace.append({"queue": [n.key for n in u.queue], "evict": u.evict})
                 for n in u.queue:
-                    r.landed(n.key, range_of(n.key))
+                    r.landed(n.key, None if up_front else range_of(n.key))
                 u = r.update(cam)
                 peak = max(peak, u.resident_bytes + u.pending_bytes)
                 i += 1
@@ -276,31 +281,35 @@ def synthetic_set(tmp_path_factory):
 
 
 @pytest.mark.slow  # writes a 2,048^2 synthetic set (~5 s)
-def test_subtree_ranges_reach_landed_the_same_way_in_both(synthetic_set):
-    """A real tile set with ranges.json: the TypeScript gets the file's ranges on landed, Python's
-    select() reads them through TileSet.subtree_range; the cuts agree, and the ranges matter."""
+def test_subtree_ranges_reach_residency_the_same_way_in_both(synthetic_set):
+    """A real tile set with ranges.json, given to both sides on landed and all up front (what
+    select() does with TileSet.ranges()): the same cuts; the ranges matter, and knowing them up
+    front never fetches more than learning them page by page."""
     ts = synthetic_set
     t = ts.metadata
     lon, lat = (ts.bounds[0] + ts.bounds[2]) / 2, (ts.bounds[1] + ts.bounds[3]) / 2
     views = [v(lon, lat, h=t["max"] + 50, dist=600.0, el=3.0), v(lon, lat, h=t["min"], dist=900.0, el=12.0, az=30.0),
              v(lon, lat, h=t["max"], dist=2500.0, el=35.0)]
-    cases = [case([{"v": s}], budget=32.0, width=1280, height=720) for s in views]
-    ranged = {"tilejson": ts.tilejson, "min": t["min"], "max": t["max"], "hashes": [], "cases": cases,
-              "ranges": {k: list(r) for k, r in ts.ranges().items()}}
-    plain = {**ranged, "ranges": {}}
-    ts_ranged, ts_plain = run_ts(ranged), run_ts(plain)
-    _same_steps(ts_ranged, run_py(ranged, ts_ranged))
-    _same_steps(ts_plain, run_py(plain, ts_plain))
+    ranges = {k: list(r) for k, r in ts.ranges().items()}
+    base = {"tilejson": ts.tilejson, "min": t["min"], "max": t["max"], "hashes": []}
+    runs = {}
+    for name, rg, up in (("plain", {}, False), ("landed", ranges, False), ("upfront", ranges, True)):
+        payload = {**base, "ranges": rg,
+                   "cases": [case([{"v": s}], budget=32.0, width=1280, height=720, rangesUpFront=up) for s in views]}
+        runs[name] = run_ts(payload)
+        _same_steps(runs[name], run_py(payload, runs[name]))
     differs = 0
-    for s, a, b in zip(views, ts_ranged["cases"], ts_plain["cases"]):
+    for i, s in enumerate(views):
         sel = select(ts, parse_view(s), 1280, 720, budget_mb=32.0)
-        x = a["steps"][0]
+        plain, landed, up = (runs[k]["cases"][i]["steps"][0] for k in ("plain", "landed", "upfront"))
         # end to end: the same pages (these views look straight north, so mirror-image nodes tie
         # to the last bit and may swap places in the order; the sets agree)
-        assert sorted(f"{z}/{x_}/{y}" for z, x_, y in sel.drawn) == sorted(x["drawn"])
-        assert sorted(sel.resident) == x["resident"] and sel.resident_bytes == x["residentBytes"]
-        differs += x["needed"] != b["steps"][0]["needed"]
-        assert x["needed"] <= b["steps"][0]["needed"]  # tighter boxes: never more nodes
+        assert sorted(f"{z}/{x}/{y}" for z, x, y in sel.drawn) == sorted(up["drawn"])
+        assert sorted(sel.resident) == up["resident"] and sel.resident_bytes == up["residentBytes"]
+        assert sel.fetched == sum(len(q["queue"]) for q in up["trace"])
+        differs += up["needed"] != plain["needed"]
+        assert up["needed"] <= plain["needed"] and landed["needed"] <= plain["needed"]  # tighter boxes: never more nodes
+        assert sel.fetched <= sum(len(q["queue"]) for q in landed["trace"])
     assert differs > 0
 
 

@@ -130,9 +130,11 @@ def select(tileset: Any, view: StreamView | ViewState, width: int, height: int, 
     """The drawn cut of ``view`` on a ``width`` x ``height`` pixel picture, inside ``budget_mb``
     MiB at ``sse`` pixels per texel (the viewer's residency rule, converged).
 
-    tileset: an ``ingest.tileset.TileSet`` (or anything with ``tilejson``/``metadata`` dicts;
-    ``subtree_range(z, x, y)`` -> (lo, hi) metres or None, when present, bounds each landed
-    node's subtree); view: a ground view (``parse_view``) or a ViewState already in the frame;
+    tileset: an ``ingest.tileset.TileSet`` (or anything with ``tilejson``/``metadata`` dicts).
+    Subtree height ranges (metres), when the set has them: ``ranges()`` -> {"z/x/y": (lo, hi)}
+    is set on the Residency for every node before the first update (``set_subtree_range``: boxes
+    are tight from the start, so no page is fetched for a subtree the tight boxes cull), else
+    ``subtree_range(z, x, y)`` is passed to ``landed`` per page; view: a ground view (``parse_view``) or a ViewState already in the frame;
     exaggeration: a factor on heights; strict: view.ts's off-axis bound. Raises ValueError
     naming a bad budget, sse, canvas or tile set.
     """
@@ -142,11 +144,15 @@ def select(tileset: Any, view: StreamView | ViewState, width: int, height: int, 
     v = view.to_frame(p, exaggeration) if isinstance(view, StreamView) else view
     r = Residency(p, height_range=hr, budget_mb=budget_mb, sse=sse)
     cam = stream_camera(v, width, height, box, strict=strict)
-    sub = getattr(tileset, "subtree_range", None)
     scale = exaggeration / p.metres_per_texel
+    every = tileset.ranges() if callable(getattr(tileset, "ranges", None)) else None
+    sub = getattr(tileset, "subtree_range", None)
+    if every is not None:  # the whole ranges.json up front: the tight tree from the first update
+        for key, (lo, hi) in every.items():
+            r.set_subtree_range(key, (lo * scale, hi * scale))
 
     def range_of(key: str):
-        if sub is None:
+        if every is not None or sub is None:
             return None
         z, x, y = (int(t) for t in key.split("/"))
         m = sub(z, x, y)
