@@ -22,6 +22,8 @@ The layout, one job per module (-> the package modules it imports, errors left o
     thumbnail  the ingest jobs' thumbnail policy (zoom, exaggeration, light)      -> inputs, render
     cli        ``heightcast render`` (render imported when a frame is drawn)      -> frame, inputs, modes,
                                                                                      render
+    stream_render  a drawn cut of the tile pyramid: node table, pages, draw  -> camera, egl, frame, gpu,
+                                                                                     programs
 
 No circles (tests/render/test_headless_imports.py); errors, modes, camera, scene, programs, frame,
 inputs and cli load no OpenGL when imported. The CPU reference ray caster the tests compare

@@ -613,3 +613,96 @@ def one_zoom(pyramid: Pyramid, z: int) -> list[tuple[int, int, int]]:
     """Every tile of zoom z (a one-level cut)."""
     x0, y0, x1, y1 = pyramid.ranges[z - pyramid.minzoom]
     return [(z, x, y) for y in range(y0, y1 + 1) for x in range(x0, x1 + 1)]
+
+
+def default_camera(cut: Cut) -> dict:
+    """An oblique view of the whole window from the south-east (frame units)."""
+    W, H = cut.pyramid.win.width, cut.pyramid.win.height
+    lo, top = cut.z_floor, cut.z_top
+    span = float(max(W, H))
+    return {"projection": "perspective", "eye": [1.1 * W, -0.6 * span, top + 0.7 * span],
+            "target": [W / 2, H / 2, (lo + top) / 2], "up": [0, 0, 1], "fovy_deg": 50}
+
+
+def parse_drawn(text: str) -> list[tuple[int, int, int]]:
+    """"z/x/y,z/x/y,..." -> [(z, x, y), ...]; RenderError naming the bad entry."""
+    out = []
+    for part in text.split(","):
+        bits = part.strip().split("/")
+        try:
+            if len(bits) != 3:
+                raise ValueError
+            out.append(tuple(int(b) for b in bits))
+        except ValueError:
+            raise RenderError(f"--drawn entries must be z/x/y integers, got {part.strip()!r}") from None
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m server.headless.stream_render TILESET (--zoom Z | --drawn z/x/y,...) ...``:
+    render a drawn cut of a tile set; --json prints the summary (resident_bytes, pages, hits,
+    mean_fetches, ...), --dump writes per-pixel origin, direction, hit, t, position, zoom (-1 on a
+    miss), node, fetches, exhausted, light (.npz)."""
+    import argparse
+    import json
+    import sys
+
+    from ingest.cli_options import image_size
+    from ingest.tileset import TileSet, TileSetError
+
+    ap = argparse.ArgumentParser(prog="python -m server.headless.stream_render", description=main.__doc__.split("\n")[0])
+    ap.add_argument("tileset", type=Path)
+    cut_arg = ap.add_mutually_exclusive_group(required=True)
+    cut_arg.add_argument("--zoom", type=int, help="draw every tile of this zoom (a one-level cut)")
+    cut_arg.add_argument("--drawn", help="the drawn cut: z/x/y,z/x/y,... (no node an ancestor of another)")
+    ap.add_argument("--camera", type=Path, help="CAMERA.json in frame units (max-zoom texels; docs/streaming.md); "
+                                                "its exaggeration scales heights; default: oblique from the south-east")
+    ap.add_argument("--surface", choices=list(SURFACES), default="bilinear")
+    ap.add_argument("--mode", choices=list(MODES), default="maxmip")
+    ap.add_argument("--shadows", choices=list(SHADOWS), default="none")
+    ap.add_argument("--size", type=image_size, default=(1280, 720), help="WIDTHxHEIGHT pixels")
+    ap.add_argument("--out", type=Path, help="PNG to write")
+    ap.add_argument("--dump", type=Path, help="per-pixel dump (.npz)")
+    ap.add_argument("--json", action="store_true", help="print the summary as JSON")
+    args = ap.parse_args(argv)
+    try:
+        camera = json.loads(args.camera.read_text(encoding="utf-8")) if args.camera else None
+        if camera is not None and not isinstance(camera, dict):
+            raise RenderError(f"{args.camera}: a camera must be a JSON object, got {type(camera).__name__}")
+        ts = TileSet(args.tileset)
+        pyr = pyramid_from_tilejson(ts.tilejson)
+        if args.zoom is not None:
+            if not pyr.minzoom <= args.zoom <= pyr.maxzoom:
+                raise RenderError(f"--zoom {args.zoom} is outside the set's zooms {pyr.minzoom}..{pyr.maxzoom}")
+            drawn = one_zoom(pyr, args.zoom)
+        else:
+            drawn = parse_drawn(args.drawn)
+        exaggeration = float((camera or {}).get("exaggeration", 1.0))
+        cut = cut_from_tileset(ts, drawn, args.surface, exaggeration=exaggeration)
+        r = render_cut(cut, camera or default_camera(cut), size=args.size, mode=args.mode, shadows=args.shadows)
+        if args.out:
+            from .frame import write_png
+
+            write_png(r.image, args.out)
+        if args.dump:
+            np.savez_compressed(args.dump, origin=r.origin, direction=r.direction, hit=r.hit, t=r.t, position=r.position,
+                                zoom=r.zoom, node=r.node, fetches=r.fetches, exhausted=r.exhausted, light=r.light,
+                                resident_bytes=np.array(r.resident_bytes))
+    except (RenderError, TileSetError, json.JSONDecodeError) as exc:
+        print(f"stream_render: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"stream_render: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(r.summary()))
+    else:
+        s = r.summary()
+        print(f"{args.size[0]}x{args.size[1]} {args.mode}/{args.surface}, {s['pages']} pages "
+              f"({s['resident_bytes']} B resident) on {r.gl_renderer}: {r.hit.mean():.1%} hit, "
+              f"{s['mean_fetches']:.1f} mean fetches/pixel, {r.seconds:.2f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
