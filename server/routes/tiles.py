@@ -15,13 +15,14 @@ so a forged ``Host`` can poison no cache for longer than one request.
 """
 from __future__ import annotations
 
+import asyncio
 import hashlib
 import json
+import os
 import re
-from pathlib import Path
 
 from fastapi import APIRouter, HTTPException, Request, Response
-from fastapi.responses import FileResponse, JSONResponse
+from fastapi.responses import JSONResponse, StreamingResponse
 
 from ..auth import TICKET_PARAM, bearer_ok, ticket_in_query, ticket_ok
 from ..catalogue import is_id
@@ -173,18 +174,35 @@ async def subtree_ranges(request: Request, dataset_id: str):
     return _bytes_response(request, state, data, _etag(data), "application/json")
 
 
+FILE_CHUNK = 1 << 20
+
+
 def _file(request: Request, dataset_id: str, name: str, media_type: str, what: str) -> Response:
+    """A published file (thumbnail, USDZ) streamed from one open descriptor, so a DELETE that moves
+    the folder away mid-request cannot turn into a 500: it is either served whole or 404."""
     state, folder = _folder(request, dataset_id)
-    path: Path = folder / name
-    if not path.is_file():
-        raise HTTPException(404, f"dataset {dataset_id} has no {what} (yet)")
-    st = path.stat()
+    try:
+        f = open(folder / name, "rb")
+    except (FileNotFoundError, NotADirectoryError, IsADirectoryError):
+        raise HTTPException(404, f"dataset {dataset_id} has no {what} (yet)") from None
+    st = os.fstat(f.fileno())
     etag = f'"{st.st_size:x}-{st.st_mtime_ns:x}"'
     headers = {**CORS_HEADERS, "ETag": etag, "Cache-Control": _cache_control(state).replace(", immutable", "")}
     if _matches(request.headers.get("if-none-match"), etag):
+        f.close()
         return Response(status_code=304, headers=headers)
-    return FileResponse(path, media_type=media_type, headers=headers,
-                        filename=f"{dataset_id}.usdz" if name.endswith(".usdz") else None)
+    headers["Content-Length"] = str(st.st_size)
+    if name.endswith(".usdz"):
+        headers["Content-Disposition"] = f'attachment; filename="{dataset_id}.usdz"'
+
+    async def chunks():
+        try:
+            while chunk := await asyncio.to_thread(f.read, FILE_CHUNK):
+                yield chunk
+        finally:
+            f.close()
+
+    return StreamingResponse(chunks(), media_type=media_type, headers=headers)
 
 
 @router.get("/{dataset_id}/thumbnail.png", summary="A thumbnail rendered headlessly after ingest",

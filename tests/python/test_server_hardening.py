@@ -584,3 +584,37 @@ def test_concurrent_deletes_of_one_dataset_give_one_204_and_404s(deleting, usgsd
     assert codes == [204] + [404] * 7, codes
     assert not (deleting.data_dir / "datasets" / r["id"]).exists()
     assert list((deleting.data_dir / "trash").iterdir()) == []
+
+
+def test_reads_racing_a_delete_get_the_file_or_404_never_5xx(deleting, usgsdem_dir):
+    """Thumbnail, TileJSON, tiles and dataset reads hammered from four threads while the dataset is
+    deleted: every answer is a whole 200 or a 404 (the file is served from one open descriptor)."""
+    with deleting.client() as c:
+        r = deleting.upload(c, usgsdem_dir / "39079G6_truncated.dem").json()
+        assert deleting.wait_job(c, r["job_id"])["state"] == "done"
+        ds = c.get(r["url"]).json()
+        assert ds["thumbnail_url"], ds
+    urls = [ds["thumbnail_url"], ds["tilejson_url"], r["url"], f"{r['url']}/height/{ds['minzoom']}/0/0.png"]
+    codes, broken, stop = [], [], threading.Event()
+
+    def hammer(url):
+        with deleting.client() as hc:
+            while not stop.is_set():
+                resp = hc.get(url)
+                codes.append(resp.status_code)
+                if resp.status_code == 200 and url == ds["thumbnail_url"] and not (
+                        resp.content[:4] == b"\x89PNG" and len(resp.content) == int(resp.headers["content-length"])):
+                    broken.append(len(resp.content))
+
+    threads = [threading.Thread(target=hammer, args=(u,)) for u in urls]
+    for t in threads:
+        t.start()
+    time.sleep(0.5)
+    with deleting.client() as c:
+        assert c.delete(r["url"], headers=deleting.auth).status_code == 204
+    time.sleep(0.3)
+    stop.set()
+    for t in threads:
+        t.join()
+    assert codes and set(codes) <= {200, 404}, sorted(set(codes))
+    assert 200 in codes and 404 in codes and broken == []

@@ -514,17 +514,25 @@ def test_schemathesis_finds_no_server_errors_and_reaches_real_uploads(srv, uploa
     require(st.exists(), "schemathesis not installed in the venv")
     hooks = tmp_path / "fuzz_hooks.py"
     hooks.write_text(FUZZ_HOOKS)
-    report = tmp_path / "events.ndjson"
     started = time.time()
     env = {**__import__("os").environ, "SCHEMATHESIS_HOOKS": str(hooks),
            "HEIGHTCAST_FUZZ_DEMS": __import__("os").pathsep.join(str(usgsdem_dir / n) for n in FUZZ_DEMS)}
-    proc = subprocess.run([str(st), "run", f"{srv.url}/openapi.json", "--checks", "not_a_server_error",
-                           "--max-examples", "25", "--max-time", "40", "--generation-deterministic",
-                           "--request-timeout", "20", "-w", "2", "-H", f"Authorization: Bearer {srv.token}",
-                           "--report", "ndjson", "--report-ndjson-path", str(report), "--no-color"],
-                          capture_output=True, text=True, timeout=240, env=env, cwd=tmp_path)
-    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
-    statuses = _statuses(report)
+    common = ["--checks", "not_a_server_error", "--generation-deterministic", "--request-timeout", "20", "-w", "2",
+              "-H", f"Authorization: Bearer {srv.token}", "--report", "ndjson", "--no-color"]
+    # Everything but the event streams, every phase (the stateful one follows upload -> job -> dataset);
+    # then the event streams without the stateful phase: a stream linked from a fresh upload lasts as
+    # long as its job's wait in the queue, which under load can pass any request timeout.
+    runs = [("all", ["--exclude-path-regex", "/events$", "--max-examples", "25", "--max-time", "40"]),
+            ("events", ["--include-path-regex", "/events$", "--phases", "examples,coverage,fuzzing",
+                        "--max-examples", "25", "--max-time", "15"])]
+    statuses = []
+    for name, extra in runs:
+        report = tmp_path / f"{name}.ndjson"
+        proc = subprocess.run([str(st), "run", f"{srv.url}/openapi.json", *common, *extra,
+                               "--report-ndjson-path", str(report)],
+                              capture_output=True, text=True, timeout=240, env=env, cwd=tmp_path)
+        assert proc.returncode == 0, f"{name}: " + proc.stdout[-4000:] + proc.stderr[-2000:]
+        statuses += _statuses(report)
     fuzzed = Catalogue(srv.data_dir / "catalogue.sqlite").datasets(include_deleted=True)
     made = [d for d in fuzzed if d.created >= started and d.source_kind == "usgsdem"]
     print(f"\nschemathesis: {len(statuses)} responses, {sum(s >= 500 for s in statuses)} >= 500, "
