@@ -62,7 +62,8 @@ SURFACES = {"voxel": 0, "bilinear": 1}
 SHADOWS = {"none": 0, "hard": 1}
 MODES = {"dda": 1, "maxmip": 2}
 """Traversal inside a drawn page (numbers as modes.MODES): dda walks every cell of level 0; maxmip
-uses the page's max chain for voxel (bilinear walks level 0 in either mode, for now)."""
+descends the page's max chain (bilinear cells bounded by the chain's nodes of the samples they use,
+the neighbour's beyond the page)."""
 NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1))
 """(dx, dq) of the neighbours in fields 4 and 5 (dq: rows north, so tile y - dq)."""
 NOT_DRAWN_T = -2.0

@@ -46,7 +46,7 @@ uniform int uSurface;                       // 0 voxel, 1 bilinear
 #define SURFACE uSurface
 #endif
 #ifndef MODE
-uniform int uMode;                          // 1 dda (every cell), 2 maxmip (voxel: the page's max chain)
+uniform int uMode;                          // 1 dda (every cell), 2 maxmip (the page's max chain)
 #define MODE uMode
 #endif
 #ifndef SHADOWS
@@ -109,16 +109,20 @@ vec2 nodeSlab(Ray r, int n) {
 
 // Sample (j, q) of a drawn node's grid (q rows from the south): its own, the drawn neighbour's
 // beyond the page, or the nearest own one (cast.ts sample).
+// The layer of the drawn same-zoom neighbour (dx, dq) (dq: north), or -1.
+float neighbourLayer(vec4 nbA, vec4 nbB, int dx, int dq) {
+    if (dq == 0) return dx < 0 ? nbA.x : nbA.y;
+    if (dx == 0) return dq < 0 ? nbA.z : nbA.w;
+    if (dq < 0) return dx < 0 ? nbB.x : nbB.y;
+    return dx < 0 ? nbB.z : nbB.w;
+}
+
 float sampleAt(int layer, vec4 nbA, vec4 nbB, int j, int q) {
     int T = uTileSize;
     if (j >= 0 && j < T && q >= 0 && q < T) return page(layer, j, q);
     int dx = j < 0 ? -1 : (j >= T ? 1 : 0);
     int dq = q < 0 ? -1 : (q >= T ? 1 : 0);
-    float nb;
-    if (dq == 0) nb = dx < 0 ? nbA.x : nbA.y;
-    else if (dx == 0) nb = dq < 0 ? nbA.z : nbA.w;
-    else if (dq < 0) nb = dx < 0 ? nbB.x : nbB.y;
-    else nb = dx < 0 ? nbB.z : nbB.w;
+    float nb = neighbourLayer(nbA, nbB, dx, dq);
     if (nb >= 0.0) return page(int(nb), j - dx * T, q - dq * T);
     return page(layer, clamp(j, 0, T - 1), clamp(q, 0, T - 1));
 }
@@ -141,6 +145,23 @@ float firstNonPositive(float a, float b, float c, float smax) {
     }
     if (best >= 0.0) return best;
     return a * smax * smax + b * smax + c <= 0.0 ? smax : -1.0;
+}
+
+// The exact bilinear test of cell (j, q) over [t0, t1] (cast.ts walk): the hit's t, or -1.
+float patchHit(Ray r, int layer, vec4 nbA, vec4 nbB, vec2 org, float ts, int j, int q, float t0, float t1) {
+    float h00 = sampleAt(layer, nbA, nbB, j, q), h10 = sampleAt(layer, nbA, nbB, j + 1, q);
+    float h01 = sampleAt(layer, nbA, nbB, j, q + 1), h11 = sampleAt(layer, nbA, nbB, j + 1, q + 1);
+    if (isVoid(h00) || isVoid(h10) || isVoid(h01) || isVoid(h11)) return -1.0;
+    float z0 = r.o.z + r.d.z * t0;
+    float u0 = (r.o.x + r.d.x * t0 - org.x) / ts - float(j);
+    float v0 = (r.o.y + r.d.y * t0 - org.y) / ts - float(q);
+    float du = r.d.x / ts, dv = r.d.y / ts;
+    float A = h10 - h00, B = h01 - h00, K = h00 - h10 - h01 + h11;
+    float a = -K * du * dv;
+    float b = r.d.z - (A * du + B * dv + K * (u0 * dv + v0 * du));
+    float cc = z0 - (h00 + A * u0 + B * v0 + K * u0 * v0);
+    float ds = cc <= 0.0 ? 0.0 : firstNonPositive(a, b, cc, t1 - t0);
+    return ds >= 0.0 ? t0 + ds : -1.0;
 }
 
 // The walk over a drawn node's cells from tEnter to tExit (cast.ts walk). steps: the budget left.
@@ -172,19 +193,8 @@ CutHit walk(Ray r, int n, float tEnter, float tExit, inout int steps) {
                     if (r.o.z + r.d.z * t1 <= h) return CutHit(true, (h - r.o.z) / r.d.z, n, ivec2(j, q));  // the top
                 }
             } else {
-                float h00 = sampleAt(layer, nbA, nbB, j, q), h10 = sampleAt(layer, nbA, nbB, j + 1, q);
-                float h01 = sampleAt(layer, nbA, nbB, j, q + 1), h11 = sampleAt(layer, nbA, nbB, j + 1, q + 1);
-                if (!(isVoid(h00) || isVoid(h10) || isVoid(h01) || isVoid(h11))) {
-                    float u0 = (r.o.x + r.d.x * t0 - org.x) / ts - float(j);
-                    float v0 = (r.o.y + r.d.y * t0 - org.y) / ts - float(q);
-                    float du = r.d.x / ts, dv = r.d.y / ts;
-                    float A = h10 - h00, B = h01 - h00, K = h00 - h10 - h01 + h11;
-                    float a = -K * du * dv;
-                    float b = r.d.z - (A * du + B * dv + K * (u0 * dv + v0 * du));
-                    float cc = z0 - (h00 + A * u0 + B * v0 + K * u0 * v0);
-                    float ds = cc <= 0.0 ? 0.0 : firstNonPositive(a, b, cc, t1 - t0);
-                    if (ds >= 0.0) return CutHit(true, t0 + ds, n, ivec2(j, q));
-                }
+                float th = patchHit(r, layer, nbA, nbB, org, ts, j, q, t0, t1);
+                if (th >= 0.0) return CutHit(true, th, n, ivec2(j, q));
             }
         }
         if (t1 >= tExit) return none;
@@ -196,25 +206,50 @@ CutHit walk(Ray r, int n, float tEnter, float tExit, inout int steps) {
 }
 
 // findMSB(x ^ y) + 1 of the cells' coordinates: the lowest chain level where they share a node
-// (raycast.fragment.glsl's commonLevel; cells here are 0..T-1).
+// (raycast.fragment.glsl's commonLevel; cells of different sign, -1 and 0 for bilinear: 32,
+// which the callers clamp to the top level).
 int commonLevel(ivec2 a, ivec2 b) {
     ivec2 d = a ^ b;
     int x = d.x | d.y;
-    return x == 0 ? 0 : (floatBitsToInt(float(x)) >> 23) - 126;
+    return x < 0 ? 32 : (x == 0 ? 0 : (floatBitsToInt(float(x)) >> 23) - 126);
 }
 
-// Voxel walk over a drawn node's cells with the page's max chain (Tevs et al. 2008 with ascend):
+// Bilinear: the bound of the cells of level-k node nd (per axis cells [nd << k, ((nd + 1) << k) - 1],
+// -1 the half-texel band on the west / south side). Those cells use samples [nd << k, (nd + 1) << k]:
+// the sample nodes nd and nd + 1 of the (sample) max chain per axis; one beyond the page is the
+// drawn neighbour's node there (same zoom), or the clamped own node (cast.ts's clamp rule).
+float sampleNodeMax(int layer, vec4 nbA, vec4 nbB, int mx, int my, int k) {
+    int nk = uTileSize >> k;
+    int dx = mx < 0 ? -1 : (mx >= nk ? 1 : 0);
+    int dq = my < 0 ? -1 : (my >= nk ? 1 : 0);
+    int l = layer;
+    if (dx != 0 || dq != 0) {
+        float nb = neighbourLayer(nbA, nbB, dx, dq);
+        if (nb >= 0.0) { l = int(nb); mx -= dx * nk; my -= dq * nk; }
+        else { mx = clamp(mx, 0, nk - 1); my = clamp(my, 0, nk - 1); }
+    }
+    gFetches += 1;
+    return texelFetch(uPages, ivec3(mx, my, l), k).r;
+}
+float cellNodeMax(int layer, vec4 nbA, vec4 nbB, ivec2 nd, int k) {
+    return max(max(sampleNodeMax(layer, nbA, nbB, nd.x, nd.y, k), sampleNodeMax(layer, nbA, nbB, nd.x + 1, nd.y, k)),
+               max(sampleNodeMax(layer, nbA, nbB, nd.x, nd.y + 1, k), sampleNodeMax(layer, nbA, nbB, nd.x + 1, nd.y + 1, k)));
+}
+
+// The walk over a drawn node's cells with the page's max chain (Tevs et al. 2008 with ascend):
 // the same cells in the same order as walk() where the ray may meet the surface; a node whose
-// max lies below the ray over the node is stepped over whole. Level k of layer L is the max of
+// max lies below the ray over the node is stepped over whole. Level k of a layer is the max of
 // 2^k x 2^k samples (the chain may include samples outside the node's rectangle: a larger bound,
-// never a smaller one). c is always the level-0 cell holding the ray at t.
+// never a smaller one); voxel cells are samples, bilinear cells take cellNodeMax. c is always
+// the level-0 cell holding the ray at t.
 CutHit walkMaxMip(Ray r, int n, float tEnter, float tExit, inout int steps) {
     CutHit none = CutHit(false, -1.0, -1, ivec2(0));
     int layer = int(field(n, 1).y);
     vec4 g = field(n, 2);
     ivec4 cr = ivec4(field(n, 3));
+    vec4 nbA = field(n, 4), nbB = field(n, 5);
     float ts = g.z;
-    vec2 org = g.xy;
+    vec2 org = g.xy + (SURFACE == 1 ? vec2(0.5 * ts) : vec2(0.0));
     ivec2 lo0 = cr.xz, hi0 = cr.yw;
     ivec2 stp = ivec2(r.d.x > 0.0 ? 1 : -1, r.d.y > 0.0 ? 1 : -1);
     ivec2 fwd = max(stp, ivec2(0));
@@ -231,24 +266,28 @@ CutHit walkMaxMip(Ray r, int n, float tEnter, float tExit, inout int steps) {
         float tmy = r.d.y != 0.0 ? (org.y + float(nd.y + fwd.y) * span - r.o.y) / r.d.y : BIG;
         float te = max(min(min(tmx, tmy), tExit), t);
         float za = r.o.z + r.d.z * t, zb = r.o.z + r.d.z * te;
-        gFetches += 1;
-        float m = texelFetch(uPages, ivec3(nd, layer), k).r;
+        float m;
+        if (SURFACE == 0) { gFetches += 1; m = texelFetch(uPages, ivec3(nd, layer), k).r; }
+        else m = cellNodeMax(layer, nbA, nbB, nd, k);
         if (!isVoid(m) && min(za, zb) <= m) {
             if (k > 0) { k -= 1; continue; }                       // descend (c stays)
-            // a leaf the ray meets at or below its top: the wall at t or the top face
-            return CutHit(true, za <= m ? t : (m - r.o.z) / r.d.z, n, c);
+            // voxel: a leaf the ray meets at or below its top: the wall at t or the top face
+            if (SURFACE == 0) return CutHit(true, za <= m ? t : (m - r.o.z) / r.d.z, n, c);
+            float th = patchHit(r, layer, nbA, nbB, org, ts, c.x, c.y, t, te);
+            if (th >= 0.0) return CutHit(true, th, n, c);
         }
         // step over the node, to the next cell, and ascend to the level below their shared node
         if (te >= tExit) return none;
         ivec2 lo = nd << k, hi = lo + ((1 << k) - 1);
         ivec2 cOld = c;
         vec2 pt = (r.o.xy + r.d.xy * te - org) / ts;
+        // the other axis from the exit point, inside the node and the walk's cells
         if (tmx < tmy) {
             c.x = stp.x > 0 ? hi.x + 1 : lo.x - 1;
-            c.y = clamp(int(floor(pt.y)), lo.y, hi.y);
+            c.y = clamp(int(floor(pt.y)), max(lo.y, lo0.y), min(hi.y, hi0.y));
         } else {
             c.y = stp.y > 0 ? hi.y + 1 : lo.y - 1;
-            c.x = clamp(int(floor(pt.x)), lo.x, hi.x);
+            c.x = clamp(int(floor(pt.x)), max(lo.x, lo0.x), min(hi.x, hi0.x));
         }
         t = te;
         if (any(lessThan(c, lo0)) || any(greaterThan(c, hi0))) return none;
@@ -275,7 +314,7 @@ CutHit castCut(Ray r) {
         vec2 tt = sT[sp];
         vec4 f1 = field(n, 1);
         if (f1.y >= 0.0) {
-            CutHit h = (MODE == 2 && SURFACE == 0) ? walkMaxMip(r, n, tt.x, tt.y, steps) : walk(r, n, tt.x, tt.y, steps);
+            CutHit h = MODE == 2 ? walkMaxMip(r, n, tt.x, tt.y, steps) : walk(r, n, tt.x, tt.y, steps);
             if (h.hit) return h;
             continue;
         }
