@@ -25,11 +25,15 @@ i * NODE_FIELDS + k, row-major). Node 0 is the root, a node's children are conti
                                                        the south; bilinear cells run -1..T-1)
     field 4  layers of the W, E, S, N neighbours       same zoom, drawn; -1 none
     field 5  layers of the SW, SE, NW, NE neighbours
-    fields 6, 7  unused (0)
+    field 6  bounds of the four child slots            inner nodes (void: an absent child)
+    field 7  unused (0)
 
 Above the drawn nodes the table holds their ancestors up to the one node that contains them all
-(below minzoom these are plain XYZ tiles too, clipped to the window), so there is one root and
-at most four children per node. ``bound`` of a drawn node is the largest of the samples its cells
+(below minzoom these are plain XYZ tiles too, clipped to the window), so there is one root. An
+inner node has four child slots in QUADRANTS order (SW, SE, NW, NE; an absent child is a
+placeholder entry with a void bound) and keeps their bounds in field 6, so that the shader tests
+all four children's boxes from the parent's fields alone (a child's rectangle is its quadrant of
+the parent's tile clipped to the parent's rectangle). ``bound`` of a drawn node is the largest of the samples its cells
 use (bilinear: with the neighbour or clamped samples of its border cells), of an inner node the
 largest of its children: the coarse bound covers its finer children (crack-free rule,
 docs/streaming.md).
@@ -64,6 +68,9 @@ MODES = {"dda": 1, "maxmip": 2}
 """Traversal inside a drawn page (numbers as modes.MODES): dda walks every cell of level 0; maxmip
 descends the page's max chain (bilinear cells bounded by the chain's nodes of the samples they use,
 the neighbour's beyond the page)."""
+QUADRANTS = ((0, 1), (1, 1), (0, 0), (1, 0))
+"""(dx, dy) of an inner node's four child slots, XYZ child (2x + dx, 2y + dy): SW, SE, NW, NE
+(slot i: frame quadrant (i & 1, i >> 1) of the parent's tile, x east, y north)."""
 NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1))
 """(dx, dq) of the neighbours in fields 4 and 5 (dq: rows north, so tile y - dq)."""
 NOT_DRAWN_T = -2.0
@@ -335,6 +342,8 @@ def build_cut(pyramid: Pyramid, drawn: Sequence[tuple[int, int, int]], page: Cal
         return b
 
     subtree_bound(root)
+    # breadth first; an inner node's children fill four slots in QUADRANTS order (an absent one is
+    # a placeholder entry with a void bound), so the shader finds a child's rectangle from its slot
     order = [root]
     first: dict[tuple[int, int, int], int] = {}
     i = 0
@@ -342,14 +351,15 @@ def build_cut(pyramid: Pyramid, drawn: Sequence[tuple[int, int, int]], page: Cal
         n = order[i]
         if n in kids:
             first[n] = len(order)
-            order.extend(sorted(kids[n]))
+            order.extend((n[0] + 1, 2 * n[1] + dx, 2 * n[2] + dy) for dx, dy in QUADRANTS)
         i += 1
     table = np.zeros((len(order), NODE_FIELDS, 4), np.float32)
     for idx, n in enumerate(order):
         z, x, y = n
         table[idx, 0] = p.rect(z, x, y)
-        b = bound[n]
-        table[idx, 1] = (b if b > -math.inf else VOID, layer_of.get(n, -1), first.get(n, 0), len(kids.get(n, [])))
+        b = bound.get(n, -math.inf)
+        inner = n in kids
+        table[idx, 1] = (b if b > -math.inf else VOID, layer_of.get(n, -1), first.get(n, 0), 4 if inner else 0)
         ox, oy = p.origin(z, x, y)
         table[idx, 2] = (ox, oy, p.texel(z), z)
         if n in layer_of:
@@ -357,6 +367,9 @@ def build_cut(pyramid: Pyramid, drawn: Sequence[tuple[int, int, int]], page: Cal
             nb = [layer_of.get((z, x + dx, y - dq), -1) for dx, dq in NEIGHBOURS]
             table[idx, 4] = nb[:4]
             table[idx, 5] = nb[4:]
+        if inner:
+            kb = [bound.get((z + 1, 2 * x + dx, 2 * y + dy), -math.inf) for dx, dy in QUADRANTS]
+            table[idx, 6] = [v if v > -math.inf else VOID for v in kb]
     finite = pages[np.isfinite(pages)]
     lo = float(finite.min()) if finite.size else 0.0
     hi = float(finite.max()) if finite.size else 1.0

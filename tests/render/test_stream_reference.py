@@ -123,14 +123,23 @@ def test_node_table_invariants(tj, surface):
             own = pg[max(q0, 0):q1 + 1, max(j0, 0):j1 + 1]
             if np.isfinite(own).any():
                 assert bound >= np.nanmax(own)      # covers its own samples (bilinear: and the neighbours')
+        elif count == 0:                      # a placeholder slot: no child of the cut there
+            assert bound <= -1e29 and key not in drawn
         else:
-            assert 1 <= count <= 4
+            assert count == 4                 # four slots, SW, SE, NW, NE
             kids = range(int(first), int(first + count))
             seen_child[list(kids)] += 1
             assert bound == max(tab[k, 1, 0] for k in kids)        # covers the children, exactly
-            for k in kids:
-                kr = tab[k, 0]
-                assert rect[0] <= kr[0] and kr[2] <= rect[2] and rect[1] <= kr[1] and kr[3] <= rect[3]
+            assert list(tab[i, 6]) == [tab[k, 1, 0] for k in kids]   # and keeps their bounds
+            for slot, k in enumerate(kids):
+                dx, dy = S.QUADRANTS[slot]
+                assert cut.nodes[k] == (key[0] + 1, 2 * key[1] + dx, 2 * key[2] + dy)
+                # the shader's child rectangle: the slot's quadrant of the tile, clipped to the parent's
+                hs = 0.5 * texel * 256
+                lo = np.maximum([ox + (slot & 1) * hs, oy + (slot >> 1) * hs], rect[:2])
+                hi = np.minimum([ox + ((slot & 1) + 1) * hs, oy + ((slot >> 1) + 1) * hs], rect[2:])
+                if tab[k, 1, 0] > -1e29:
+                    assert tuple(np.concatenate([lo, hi])) == tuple(tab[k, 0])
     assert (seen_child[1:] == 1).all() and seen_child[0] == 0        # a tree: every node but the root once
     assert layers == {k: i for i, k in enumerate(cut.drawn)} and sorted(cut.drawn) == sorted(drawn)
     # neighbour layers: same zoom, drawn

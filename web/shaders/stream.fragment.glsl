@@ -13,9 +13,11 @@ precision highp sampler2DArray;
 // texel size, its cells and the layers of its 8 same-zoom drawn neighbours.
 //
 // The descent: from node 0 (the root) an explicit stack; each node's box is rect x [uZFloor,
-// bound] (slab test); an inner node pushes its children that the ray meets, the nearest on top
-// (front to back: children's rectangles are disjoint, so box entry order is column order); a
-// drawn node is walked cell by cell (Amanatides-Woo over its level 0 within the node's rectangle)
+// bound] (slab test); an inner node tests its four child slots from its own fields (quadrants of
+// its tile clipped to its rectangle, field 6 their bounds) and pushes the children the ray meets,
+// the nearest on top (front to back: children's rectangles are disjoint, so box entry order is
+// column order); a drawn node is walked cell by cell (Amanatides-Woo over its level 0 within the
+// node's rectangle; maxmip: down its page's max chain)
 // with the exact voxel or bilinear test. The first hit in that order is the first hit. Walls at
 // node borders come for free: a ray entering a node below its surface hits at the entry
 // (voxel: z <= h at the cell's entry; bilinear: f(0) <= 0), so no ray passes between levels.
@@ -318,14 +320,22 @@ CutHit castCut(Ray r) {
             if (h.hit) return h;
             continue;
         }
-        // children met by the ray, sorted by entry, pushed farthest first
-        int first = int(f1.z), count = int(f1.w);
+        // the four child slots (SW, SE, NW, NE): boxes from the parent's rectangle, tile origin and
+        // field 6's bounds; those the ray meets sorted by entry, pushed farthest first
+        int first = int(f1.z);
+        vec4 rect = field(n, 0);
+        vec4 g = field(n, 2);
+        vec4 kb = field(n, 6);
+        float hs = 0.5 * g.z * float(uTileSize);   // half the tile's side
         int kn[4];
         vec2 kt[4];
         int m = 0;
         for (int i = 0; i < 4; ++i) {
-            if (i >= count) break;
-            vec2 s = nodeSlab(r, first + i);
+            float bound = kb[i];
+            if (isVoid(bound)) continue;
+            vec2 lo = max(g.xy + vec2(float(i & 1), float(i >> 1)) * hs, rect.xy);
+            vec2 hi = min(g.xy + vec2(float((i & 1) + 1), float((i >> 1) + 1)) * hs, rect.zw);
+            vec2 s = slab(r, vec3(lo, uZFloor - SLAB_EPS), vec3(hi, bound + SLAB_EPS));
             if (s.x > s.y) continue;
             int k = m;
             while (k > 0 && kt[k - 1].x < s.x) { kn[k] = kn[k - 1]; kt[k] = kt[k - 1]; k -= 1; }   // descending entry
