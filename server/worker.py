@@ -241,15 +241,16 @@ class Supervisor:
             return
         if error is None and result is not None:
             error = self.finalize(job, result)
-        self.catalogue.finish_job(job.id, error=error)
-        if error is not None and job.dataset_id:
-            self.catalogue.fail_dataset(job.dataset_id, error)
+        # Clean up first, record after: whoever sees the job ended sees nothing of it left behind.
         if error is not None:
             shutil.rmtree(self.data_dir / "work" / job.id, ignore_errors=True)
         try:
-            self.on_terminal(self.catalogue.job(job.id) or job)
+            self.on_terminal(job)
         except Exception:
             log.exception("on_terminal for job %s", job.id)
+        self.catalogue.finish_job(job.id, error=error)
+        if error is not None and job.dataset_id:
+            self.catalogue.fail_dataset(job.dataset_id, error)
         log.info("job %s %s%s", job.id, "done" if error is None else "failed: ", error or "")
         self._changed()
 
