@@ -19,7 +19,7 @@ import tifffile
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import require
+from tests.helpers import REPO, require
 from ingest import geotiff
 from ingest.errors import IngestError
 from ingest.geotiff import GeoTiffError, GeoTiffLazyGrid
@@ -292,6 +292,7 @@ def test_bad_windows_and_files_one_line(files, tmp_path):
         assert "\n" not in str(ei.value) and str(cut) in str(ei.value)
 
 
+@pytest.mark.slow  # writes a 10,012^2 file (~5 s)
 def test_one_window_of_a_10012_square_file_reads_a_few_tiles(tmp_path):
     """10,012^2 float32 (400 MB of samples), tiled 256, Deflate + predictor 3, written tile by
     tile. Opening it and reading one 256 x 256 window allocates (tracemalloc, and RSS) a few
@@ -324,7 +325,7 @@ def test_one_window_of_a_10012_square_file_reads_a_few_tiles(tmp_path):
             "w = g.read_window((5000, 5256), (7000, 7256)); assert np.isfinite(w).all()\n"
             "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before)")
     r = subprocess.run([sys.executable, "-c", code, str(p)], capture_output=True, text=True, check=True,
-                       cwd=Path(__file__).resolve().parents[2])
+                       cwd=REPO)
     rss = int(r.stdout.split()[-1]) * 1024  # ru_maxrss is KiB on Linux
     yy, xx = np.mgrid[5000:5256, 7000:7256].astype(np.float64)
     want = 500 + 0.01 * xx + 0.02 * yy  # what the tiles hold, to float32 rounding
@@ -387,6 +388,7 @@ def test_image_windows_equal_the_eager_read(tmp_path, case):
         assert np.isnan(want.elevation).any()
 
 
+@pytest.mark.slow  # a 6000^2 image and a fresh process
 def test_image_window_memory_goes_with_the_rows(tmp_path):
     """A 256-row window of a 6000^2 16-bit PGM (69 MiB of samples) grows the peak RSS of a fresh
     process by the window's rows, not the image."""
@@ -398,7 +400,7 @@ def test_image_window_memory_goes_with_the_rows(tmp_path):
             "w = g.read_window((3000, 3256), (1000, 1256)); assert w[0, 0] == 4000.0, w[0, 0]\n"
             "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before)")
     r = subprocess.run([sys.executable, "-c", code, str(p)], capture_output=True, text=True, check=True,
-                       cwd=Path(__file__).resolve().parents[2])
+                       cwd=REPO)
     rss = int(r.stdout.split()[-1]) * 1024
     print(f"one 256-row window of a 6000^2 PGM: peak RSS growth {rss / 2**20:.1f} MiB")
     assert rss < 40 * 2**20

@@ -218,13 +218,18 @@ def test_leaf_directories_with_many_tiles(tmp_path):
     assert h.addressed_tiles == h.tile_entries == 40000
     assert _peer_tiles(path) == want
     absent = [(z, c % (1 << z), c // (1 << z)) for c in set(range(1 << (2 * z))).difference(cells.tolist())][:200]
+    keys = list(want)
     with open(path, "rb") as fh, P.Reader(path) as ours:
         peer = peer_reader.Reader(peer_reader.MmapSource(fh))
-        for key in rng.choice(len(want), 300).tolist():
-            zxy = list(want)[key]
-            assert ours.get(*zxy) == want[zxy] == peer.get(*zxy)
-        for zxy in absent:
-            assert ours.get(*zxy) is None and peer.get(*zxy) is None
+        for i, key in enumerate(rng.choice(len(want), 300).tolist()):
+            zxy = keys[key]
+            assert ours.get(*zxy) == want[zxy]
+            if i < 40:  # the peer parses a whole leaf per lookup (no cache): a few suffice
+                assert peer.get(*zxy) == want[zxy]
+        for i, zxy in enumerate(absent):
+            assert ours.get(*zxy) is None
+            if i < 40:
+                assert peer.get(*zxy) is None
 
 
 def test_dedup_and_run_lengths(tmp_path):
@@ -402,6 +407,7 @@ def _convert(*args: str) -> subprocess.CompletedProcess[str]:
                           cwd=REPO, timeout=300)
 
 
+@pytest.mark.slow  # heightcast processes
 def test_convert_cli_both_ways(sf_set, tmp_path):
     arch = tmp_path / "set.pmtiles"
     r = _convert(str(sf_set), str(arch))
@@ -415,6 +421,7 @@ def test_convert_cli_both_ways(sf_set, tmp_path):
         assert _folder_tiles(tmp_path / "back", layer) == _folder_tiles(sf_set, layer)
 
 
+@pytest.mark.slow  # heightcast processes
 def test_convert_cli_bad_input_exits_2_with_one_line(sf_set, tmp_path):
     bad = tmp_path / "bad.pmtiles"
     bad.write_bytes(b"PMTiles\x07" + bytes(200))
