@@ -40,8 +40,9 @@ docs/streaming.md).
 
 Pages: one R32F ``TEXTURE_2D_ARRAY`` of tile_size^2 samples per layer (row 0 = SOUTH, frame
 units, VOID_HEIGHT for holes) with levels 1..log2(tile_size) its max chain, built on the CPU here
-(level k = the max of 2^k x 2^k samples; the shader walks level 0 only in this step), and an RGBA8
-array of the colour tiles with the same layer. ``resident_bytes`` = pages x ``bytes_per_page``
+(``leaf_max``, ``max_chain``: level k the max over 2^k x 2^k leaf cells, voxel cells the samples,
+bilinear cells 0..T-1 with the neighbour's samples beyond the page), and an RGBA8 array of the
+colour tiles with the same layer. ``resident_bytes`` = pages x ``bytes_per_page``
 (web/src/stream/budget.ts's formula).
 """
 from __future__ import annotations
@@ -390,8 +391,31 @@ def cut_from_tileset(ts, drawn: Sequence[tuple[int, int, int]], surface: str = "
                      colour=ts.colour_tile if (with_colour and pyr.colour) else None)
 
 
+def leaf_max(cut: "Cut", i: int) -> np.ndarray:
+    """What level 1 of page i's max chain reduces (T x T float32, VOID for holes): voxel, the
+    samples; bilinear, the max of the four samples of each cell 0..T-1 (cell j joins samples j and
+    j + 1: beyond the page the drawn same-zoom neighbour's, else the page's own clamped ones, as
+    cast.ts samples them). So a bilinear chain depends on which neighbours are drawn."""
+    pg = np.where(np.isfinite(cut.pages[i]), cut.pages[i], np.float32(VOID)).astype(np.float32)
+    if cut.surface == "voxel":
+        return pg
+    T = pg.shape[0]
+    z, x, y = cut.drawn[i]
+    layer = {k: n for n, k in enumerate(cut.drawn)}
+    other = lambda dx, dq: layer.get((z, x + dx, y - dq))  # noqa: E731  (dq: north)
+    v = lambda n: np.where(np.isfinite(cut.pages[n]), cut.pages[n], np.float32(VOID))  # noqa: E731
+    e = np.empty((T + 1, T + 1), np.float32)     # samples 0..T a side, row 0 = south
+    e[:T, :T] = pg
+    east, north, ne = other(1, 0), other(0, 1), other(1, 1)
+    e[:T, T] = v(east)[:, 0] if east is not None else pg[:, T - 1]
+    e[T, :T] = v(north)[0, :] if north is not None else pg[T - 1, :]
+    e[T, T] = v(ne)[0, 0] if ne is not None else pg[T - 1, T - 1]
+    return np.maximum(np.maximum(e[:T, :T], e[1:, :T]), np.maximum(e[:T, 1:], e[1:, 1:]))
+
+
 def max_chain(page: np.ndarray) -> list[np.ndarray]:
-    """Levels 1..log2(T) of one page (T x T float32, VOID for holes): level k the max of 2^k x 2^k samples."""
+    """Levels 1..log2(T) of one page from its leaf_max (T x T float32, VOID for holes): level k the
+    max of 2^k x 2^k leaf values."""
     out = []
     a = page
     while a.shape[0] > 1:
@@ -499,7 +523,7 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, shadows: str
         for i in range(L):
             lv0 = np.ascontiguousarray(np.where(np.isfinite(cut.pages[i]), cut.pages[i], np.float32(VOID)), np.float32)
             gl.glTexSubImage3D(gl.GL_TEXTURE_2D_ARRAY, 0, 0, 0, i, T, T, 1, gl.GL_RED, gl.GL_FLOAT, lv0)
-            for k, lv in enumerate(max_chain(lv0), start=1):
+            for k, lv in enumerate(max_chain(leaf_max(cut, i)), start=1):
                 s = lv.shape[0]
                 gl.glTexSubImage3D(gl.GL_TEXTURE_2D_ARRAY, k, 0, 0, i, s, s, 1, gl.GL_RED, gl.GL_FLOAT, lv)
         # colour: RGBA8 array, same layers (one white texel when the set has none)

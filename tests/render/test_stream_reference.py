@@ -175,3 +175,31 @@ def test_build_cut_refuses_bad_cuts_naming_the_node():
         S.build_cut(p, z16, zero, "smooth")
     with pytest.raises(RenderError, match="bounds"):
         S.pyramid_from_tilejson({"bounds": [1, 2, 0, 3], "minzoom": 1, "maxzoom": 2})
+
+
+def test_bilinear_leaf_max_is_the_max_of_each_cells_samples_as_cutcaster_reads_them():
+    """The bilinear chain's leaves (stream_render.leaf_max): cell (j, q), 0 <= j, q < T, joins the
+    samples j..j+1 x q..q+1 with the neighbour / clamp rule; checked on every cell of the page's
+    north and east edges (where neighbours or clamping enter) and a random sample of the rest."""
+    p = S.pyramid_from_tilejson(ALIGNED)
+    rng = np.random.default_rng(8)
+    drawn = SR.random_cut(p, rng)
+    cut = S.build_cut(p, drawn, SR.level_offset_pages(p, drawn, rng), "bilinear")
+    caster = SR.CutCaster(p, cut.drawn, cut.pages, cut.z_floor, "bilinear")
+    T = p.tile_size
+    edge = [(j, T - 1) for j in range(T)] + [(T - 1, q) for q in range(T)]
+    checked = 0
+    for i, key in enumerate(cut.drawn):
+        lm = S.leaf_max(cut, i)
+        node = caster.drawn_at[key]
+        cells = edge + [tuple(c) for c in rng.integers(0, T, (50, 2))]
+        for j, q in cells:
+            vals = [caster._sample(node, j + a, q + b) for a in (0, 1) for b in (0, 1)]
+            finite = [v for v in vals if v == v]
+            want = max(finite) if finite else S.VOID
+            assert lm[q, j] == np.float32(want), (key, j, q, lm[q, j], vals)
+            checked += 1
+    assert checked > 1000
+    # and the chain above reduces it: level 1 is the 2 x 2 max of the leaves
+    lm = S.leaf_max(cut, 0)
+    np.testing.assert_array_equal(S.max_chain(lm)[0], lm.reshape(T // 2, 2, T // 2, 2).max(axis=(1, 3)))

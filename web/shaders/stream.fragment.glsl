@@ -216,32 +216,36 @@ int commonLevel(ivec2 a, ivec2 b) {
     return x < 0 ? 32 : (x == 0 ? 0 : (floatBitsToInt(float(x)) >> 23) - 126);
 }
 
-// Bilinear: the bound of the cells of level-k node nd (per axis cells [nd << k, ((nd + 1) << k) - 1],
-// -1 the half-texel band on the west / south side). Those cells use samples [nd << k, (nd + 1) << k]:
-// the sample nodes nd and nd + 1 of the (sample) max chain per axis; one beyond the page is the
-// drawn neighbour's node there (same zoom), or the clamped own node (cast.ts's clamp rule).
-float sampleNodeMax(int layer, vec4 nbA, vec4 nbB, int mx, int my, int k) {
+// Bilinear: the bound of the cells of level-k node nd, k >= 1. A bilinear page's chain reduces
+// the max of each cell 0..T-1's four samples (stream_render.leaf_max: the drawn east / north /
+// north-east neighbour's samples beyond the page, else clamped), so a node with nd >= 0 is one
+// fetch. Index -1 (per axis) is the half-texel band of cells -1 on the west / south side: those
+// cells join the page's first samples (the own node 0's cells use them) to the neighbour's last
+// ones (its last node's cells use them), or to the clamped own ones where no neighbour is drawn.
+float chainNode(int layer, vec4 nbA, vec4 nbB, int mx, int my, int k) {
     int nk = uTileSize >> k;
-    int dx = mx < 0 ? -1 : (mx >= nk ? 1 : 0);
-    int dq = my < 0 ? -1 : (my >= nk ? 1 : 0);
+    int dx = mx < 0 ? -1 : 0, dq = my < 0 ? -1 : 0;
     int l = layer;
     if (dx != 0 || dq != 0) {
         float nb = neighbourLayer(nbA, nbB, dx, dq);
         if (nb >= 0.0) { l = int(nb); mx -= dx * nk; my -= dq * nk; }
-        else { mx = clamp(mx, 0, nk - 1); my = clamp(my, 0, nk - 1); }
+        else { mx = max(mx, 0); my = max(my, 0); }
     }
     gFetches += 1;
     return texelFetch(uPages, ivec3(mx, my, l), k).r;
 }
 float cellNodeMax(int layer, vec4 nbA, vec4 nbB, ivec2 nd, int k) {
-    return max(max(sampleNodeMax(layer, nbA, nbB, nd.x, nd.y, k), sampleNodeMax(layer, nbA, nbB, nd.x + 1, nd.y, k)),
-               max(sampleNodeMax(layer, nbA, nbB, nd.x, nd.y + 1, k), sampleNodeMax(layer, nbA, nbB, nd.x + 1, nd.y + 1, k)));
+    float m = chainNode(layer, nbA, nbB, nd.x, nd.y, k);
+    if (nd.x < 0) m = max(m, chainNode(layer, nbA, nbB, 0, nd.y, k));
+    if (nd.y < 0) m = max(m, chainNode(layer, nbA, nbB, nd.x, 0, k));
+    if (nd.x < 0 && nd.y < 0) m = max(m, chainNode(layer, nbA, nbB, 0, 0, k));
+    return m;
 }
 
 // The walk over a drawn node's cells with the page's max chain (Tevs et al. 2008 with ascend):
 // the same cells in the same order as walk() where the ray may meet the surface; a node whose
 // max lies below the ray over the node is stepped over whole. Level k of a layer is the max of
-// 2^k x 2^k samples (the chain may include samples outside the node's rectangle: a larger bound,
+// 2^k x 2^k leaf cells (the chain may include cells outside the node's rectangle: a larger bound,
 // never a smaller one); voxel cells are samples, bilinear cells take cellNodeMax. c is always
 // the level-0 cell holding the ray at t.
 CutHit walkMaxMip(Ray r, int n, float tEnter, float tExit, inout int steps) {
@@ -268,15 +272,19 @@ CutHit walkMaxMip(Ray r, int n, float tEnter, float tExit, inout int steps) {
         float tmy = r.d.y != 0.0 ? (org.y + float(nd.y + fwd.y) * span - r.o.y) / r.d.y : BIG;
         float te = max(min(min(tmx, tmy), tExit), t);
         float za = r.o.z + r.d.z * t, zb = r.o.z + r.d.z * te;
-        float m;
-        if (SURFACE == 0) { gFetches += 1; m = texelFetch(uPages, ivec3(nd, layer), k).r; }
-        else m = cellNodeMax(layer, nbA, nbB, nd, k);
-        if (!isVoid(m) && min(za, zb) <= m) {
-            if (k > 0) { k -= 1; continue; }                       // descend (c stays)
-            // voxel: a leaf the ray meets at or below its top: the wall at t or the top face
-            if (SURFACE == 0) return CutHit(true, za <= m ? t : (m - r.o.z) / r.d.z, n, c);
+        if (SURFACE == 1 && k == 0) {
+            // a bilinear leaf: the exact patch test (its four samples are its bound)
             float th = patchHit(r, layer, nbA, nbB, org, ts, c.x, c.y, t, te);
             if (th >= 0.0) return CutHit(true, th, n, c);
+        } else {
+            float m;
+            if (SURFACE == 0) { gFetches += 1; m = texelFetch(uPages, ivec3(nd, layer), k).r; }
+            else m = cellNodeMax(layer, nbA, nbB, nd, k);
+            if (!isVoid(m) && min(za, zb) <= m) {
+                if (k > 0) { k -= 1; continue; }                       // descend (c stays)
+                // a voxel leaf the ray meets at or below its top: the wall at t or the top face
+                return CutHit(true, za <= m ? t : (m - r.o.z) / r.d.z, n, c);
+            }
         }
         // step over the node, to the next cell, and ascend to the level below their shared node
         if (te >= tExit) return none;
