@@ -12,7 +12,10 @@ bounds, center, minzoom, maxzoom, tileSize, wrap; ``encoding: "terrarium"`` on t
 relative ``tiles`` / ``color_tiles`` URL templates, which mean nothing inside an archive -- and
 under ``"heightcast"``: ``layer`` ("height" / "color"), ``tilejson`` (the folder's tilejson.json
 as written) and ``metadata`` (its metadata.json), so ``archives -> folder`` gives the folder back
-exactly, tiles byte for byte.
+exactly, tiles byte for byte. ``ranges.json`` (subtree height ranges, one entry per tile) is not
+carried -- it would make the metadata a MapLibre client fetches grow with the set -- and is
+rebuilt from the height tiles on the way back (``ingest.pyramid.tileset_ranges``), the same
+document an ingest writes; an archive set's ``ranges()`` is None for now.
 
 ``open_tileset(path)`` opens a folder or an archive; both give the same methods (``TileSet``'s,
 plus ``tile_bytes`` and ``tiles``). Writing a pair publishes the colour archive, then the height
@@ -29,7 +32,8 @@ import numpy as np
 
 from . import pmtiles as P
 from .tiles import TILE_SIZE, decode_terrarium
-from .tileset import (COLOR_DIR, HEIGHT_DIR, TileSet, TileSetError, staging, tile_path, write_json)
+from .pyramid import tileset_ranges
+from .tileset import (COLOR_DIR, HEIGHT_DIR, TileSet, TileSetError, staging, tile_path, write_json, write_ranges)
 
 LAYERS = (HEIGHT_DIR, COLOR_DIR)
 SUFFIX = ".pmtiles"
@@ -326,4 +330,6 @@ def archives_to_folder(archive: Path | str, out: Path | str) -> Path:
                 p.write_bytes(data)
         write_json(stage / "tilejson.json", ts.tilejson)
         write_json(stage / "metadata.json", ts.metadata)
+        # ranges.json is not in the archives: rebuilt from the height tiles, as an ingest writes it
+        write_ranges(stage, tileset_ranges(ts))
     return Path(out)

@@ -145,8 +145,9 @@ def test_round_trip_is_byte_identical(sf_set, sf_archive, tmp_path):
     for layer in ("height", "color"):
         a, b = _folder_tiles(sf_set, layer), _folder_tiles(back, layer)
         assert len(a) > 20 and a == b, layer
-    for doc in ("tilejson.json", "metadata.json"):
-        assert (back / doc).read_bytes() == (sf_set / doc).read_bytes()
+    for doc in ("tilejson.json", "metadata.json", "ranges.json"):  # ranges.json rebuilt from the tiles
+        assert (back / doc).read_bytes() == (sf_set / doc).read_bytes(), doc
+    assert sorted(p.name for p in back.iterdir()) == sorted(p.name for p in sf_set.iterdir())
     assert not list(tmp_path.glob(".*staging*"))
     assert not list(sf_archive.parent.glob(".*staging*"))
 
