@@ -120,8 +120,8 @@ class LazyGrid:
 
 
 class PositionalFile:
-    """A read-only file descriptor for ``os.pread`` (thread-safe, no shared seek position);
-    pickles as its path."""
+    """A read-only file descriptor for ``os.pread`` (thread-safe: no shared seek position);
+    closed by ``close()`` or when collected."""
 
     def __init__(self, path: str):
         self.path = path
@@ -139,6 +139,12 @@ class PositionalFile:
             if self.fd >= 0:
                 os.close(self.fd)
                 self.fd = -1
+
+    def __del__(self):  # a grid that was never closed does not keep its descriptor
+        try:
+            self.close()
+        except Exception:  # pragma: no cover - interpreter shutdown
+            pass
 
 
 def open_lazy(path: str | os.PathLike, *, extent: tuple[float, float, float, float] | None = None,
