@@ -505,6 +505,10 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, shadows: str
     p = cut.pyramid
     T = p.tile_size
     L = len(cut.pages)
+    max_layers = int(gl.glGetIntegerv(gl.GL_MAX_ARRAY_TEXTURE_LAYERS))
+    if L > max_layers:
+        raise RenderError(f"the cut draws {L} pages, more than this GL's {max_layers} array layers "
+                          f"(GL_MAX_ARRAY_TEXTURE_LAYERS; WebGL2 guarantees 256)")
     box_min = np.array([0.0, 0.0, cut.z_floor])
     box_max = np.array([float(p.win.width), float(p.win.height), cut.z_top])
     pad = 1e-3 * max(1.0, float(np.max(box_max - box_min)))
