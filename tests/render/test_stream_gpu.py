@@ -26,7 +26,7 @@ from tests.render import reference as ref
 from tests.render import render_cases as rc
 from tests.render import stream_reference as SR
 
-pytestmark = pytest.mark.gl
+pytestmark = [pytest.mark.gl, pytest.mark.slow]   # EGL; 3-10 s a test (the CPU reference is one Python ray at a time)
 
 SIZE = (64, 48)
 DELTA = 1e-3         # frame units: the nudge that marks a ray undecidable in float32 (frames of ~1000 units)
