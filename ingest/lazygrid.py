@@ -10,14 +10,14 @@ window. ``window_grid`` wraps a window as a ``Grid`` with its own geotransform; 
 whole raster as a ``Grid``.
 
 A lazy grid pickles as its path (a dask worker re-opens the file and reads its own window) and is
-safe to share between threads (positional reads). ``open_lazy(path)`` picks the reader by content:
-``geotiff.GeoTiffLazyGrid``, ``usgsdem.UsgsDemLazyGrid``, ``images.ImageLazyGrid``.
+safe to share between threads (positional reads). The readers: ``geotiff.GeoTiffLazyGrid``,
+``usgsdem.UsgsDemLazyGrid``, ``images.ImageLazyGrid``; ``ingest.lazysources.open_lazy(path)``
+picks one by content. This module imports none of them (they import it).
 """
 from __future__ import annotations
 
 import os
 import threading
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -145,41 +145,3 @@ class PositionalFile:
             self.close()
         except Exception:  # pragma: no cover - interpreter shutdown
             pass
-
-
-def open_lazy(path: str | os.PathLike, *, extent: tuple[float, float, float, float] | None = None,
-              height_scale: float | None = None, crs: SourceCRS | int | None = None) -> LazyGrid:
-    """A lazy grid of any elevation file ingest reads, chosen by content as ``sources.open_grid``
-    does (same arguments): a GeoTIFF reads by block (``geotiff.GeoTiffLazyGrid``), a USGS DEM
-    parses the window's profiles (``usgsdem.UsgsDemLazyGrid``), a heightmap image reads the
-    window's scanlines or tiles (``images.ImageLazyGrid``; extent, height_scale and crs place it)."""
-    from .errors import UnsupportedInputError
-    from .sources import HEAD_BYTES, sniff
-
-    path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(HEAD_BYTES)
-    except OSError as e:
-        raise IngestError(f"{path}: cannot read: {e.strerror}") from None
-    kind = sniff(head)
-    if kind == "usgsdem":
-        from .usgsdem import UsgsDemLazyGrid
-
-        return UsgsDemLazyGrid(path)
-    if kind == "geotiff":
-        from .geotiff import GeoTiffError, GeoTiffLazyGrid
-
-        try:
-            return GeoTiffLazyGrid(path)
-        except GeoTiffError as exc:
-            if "without GeoTIFF keys" not in str(exc):
-                raise
-            kind = "image"  # a plain TIFF heightmap
-    if kind == "image":
-        from .images import ImageLazyGrid
-
-        return ImageLazyGrid(path, extent=extent, height_scale=1.0 if height_scale is None else height_scale,
-                             crs=crs)
-    raise UnsupportedInputError(f"{path}: not a USGS DEM, GeoTIFF or heightmap image (PNG, PPM/PGM, TIFF, EXR); "
-                                f"starts with {head[:16]!r}")

@@ -23,7 +23,7 @@ from tests.helpers import REPO, require
 from ingest import geotiff
 from ingest.errors import IngestError
 from ingest.geotiff import GeoTiffError, GeoTiffLazyGrid
-from ingest.lazygrid import open_lazy
+from ingest.lazysources import open_lazy
 
 SYSTEM_PYTHON = "/usr/bin/python3"
 NODATA = -999999.0  # what 3DEP writes
