@@ -3,7 +3,7 @@
 The list is built below from a few families (traversal and odd paths, odd ids and tile numbers,
 injection in every query parameter, auth headers and tickets, multipart abuse, lying or broken
 Content-Length, protocol abuse, wrong methods, small upload bombs); ``len(HOSTILE)`` is the count the
-suite tries (``python -c "import test_server_hostile as t; print(len(t.HOSTILE))"`` in tests/python).
+suite tries (``.venv/bin/python -c "import tests.python.test_server_hostile as t; print(len(t.HOSTILE))"``).
 Each case names the statuses it accepts; every one is a 4xx (or the server closing a connection
 it cannot parse), so a regression to 500 — as ``GET /%00``, a 256-character path segment and a
 5,000-character multipart boundary were before issue 11 — fails here by name.
