@@ -44,13 +44,7 @@ OURS = r"""
 import sys
 from ingest.pipeline import run_ingest
 src, out = sys.argv[1], sys.argv[2]
-try:
-    import ingest.sources  # noqa: F401  (team reader's open_grid: the path goes straight in)
-    inputs = [src]
-except ImportError:
-    from ingest.usgsdem import read
-    inputs = [read(src).to_grid()]
-run_ingest(inputs, out)
+run_ingest([src], out)  # the path goes straight in: ingest.sources picks the reader
 """
 
 

@@ -8,8 +8,9 @@ import OpenImageIO as oiio
 import pytest
 
 from tests.render import render_cases as rc
-from tests.helpers import require
 from server.cli import main
+from server.headless.thumbnail import render_thumbnail
+from ingest.pipeline import run_ingest
 from tests.render import reference as ref
 
 
@@ -51,10 +52,6 @@ def test_render_cli_writes_png_and_a_self_consistent_dump(tmp_path, capsys):
 @pytest.mark.gl
 def test_render_cli_reads_a_usgs_dem_on_its_source_grid(tmp_path, usgsdem_dir):
     rc.gl_context_or_skip()
-    try:
-        import ingest.sources  # noqa: F401
-    except ImportError as exc:
-        require(False, f"ingest.sources (team reader): {exc}")
     dem = usgsdem_dir / "San_Fran_North.dem"
     out, dump = tmp_path / "sf.png", tmp_path / "sf.npz"
     assert main(["render", str(dem), "--size", "64x48", "--out", str(out), "--dump", str(dump)]) == 0
@@ -84,11 +81,6 @@ def test_render_cli_rejects_a_bad_size(tmp_path, capsys):
 @pytest.mark.slow
 def test_render_thumbnail_of_a_tile_set_is_a_png(tmp_path, usgsdem_dir):
     rc.gl_context_or_skip()
-    try:
-        from ingest.pipeline import run_ingest
-    except ImportError as exc:
-        require(False, f"ingest.pipeline (team tiles): {exc}")
-    from server.headless.thumbnail import render_thumbnail
 
     ts = run_ingest([usgsdem_dir / "San_Fran_North.dem"], tmp_path / "sf", name="sf")
     png = render_thumbnail(ts, size=(120, 80))

@@ -5,12 +5,16 @@ import math
 
 import numpy as np
 import pytest
+from pyproj import Geod, Transformer
 
-from tests.helpers import require
 from server.headless.camera import CameraError, parse_camera
 from server.headless.errors import RenderError
-from server.headless.inputs import load_input
+from server.headless.inputs import grid_spacing_metres, load_input
+from ingest.crs import SourceCRS
+from ingest.grid import Grid
+from ingest.sources import open_grid
 from server.headless.scene import make_scene
+from ingest.samples import write_samples
 
 
 @pytest.mark.parametrize("spec,field", [
@@ -47,10 +51,6 @@ def test_npy_input_is_scaled_by_exaggeration_over_spacing(tmp_path):
 
 
 def test_geographic_dem_posts_are_sized_in_metres(usgsdem_dir):
-    try:
-        import ingest.sources  # noqa: F401
-    except ImportError as exc:
-        require(False, f"ingest.sources (team reader): {exc}")
     h, _, info = load_input(usgsdem_dir / "jacksboro_geo.dem")
     # 3 arc-seconds at 36.6 N: 92.7 m north-south, 74.4 m east-west; the renderer uses the mean
     want = 0.5 * (3 / 3600 * math.pi / 180 * 6371008.8) * (1 + math.cos(math.radians(36.59)))
@@ -61,7 +61,6 @@ def test_geographic_dem_posts_are_sized_in_metres(usgsdem_dir):
 
 def _geodesic_post_metres(crs_epsg: int, x: float, y: float, sx: float, sy: float) -> tuple[float, float]:
     """(east-west, north-south) WGS84 geodesic metres of one post centred on (x, y) in EPSG:crs_epsg."""
-    from pyproj import Geod, Transformer
 
     to_ll = Transformer.from_crs(crs_epsg, 4326, always_xy=True)
     geod = Geod(ellps="WGS84")
@@ -74,13 +73,6 @@ def test_a_grids_post_size_is_the_mean_of_its_geodesic_sides(usgsdem_dir):
     """Ground metres per post (ingest.pyramid.spacing_metres per axis, then the mean) against
     pyproj's WGS84 geodesic lengths of one post: a geographic DEM and a Web Mercator grid at 60 N,
     whose 100 m posts are 50 m on the ground (the Mercator scale factor)."""
-    try:
-        from ingest.sources import open_grid
-    except ImportError as exc:
-        require(False, f"ingest.sources: {exc}")
-    from ingest.crs import SourceCRS
-    from ingest.grid import Grid
-    from server.headless.inputs import grid_spacing_metres
 
     geo = open_grid(usgsdem_dir / "jacksboro_geo.dem")
     gt, (rows, cols) = geo.geotransform, geo.shape
@@ -103,10 +95,6 @@ def test_missing_input_is_an_error(tmp_path):
 
 @pytest.mark.slow
 def test_tileable_sample_tile_set_is_rendered_wrapped(tmp_path):
-    try:
-        from ingest.samples import write_samples
-    except ImportError as exc:
-        require(False, f"ingest.samples (team tiles): {exc}")
     sets = write_samples(tmp_path)
     h, colour, info = load_input(sets["fractal"])
     assert info["kind"] == "tileset" and info["wrap"] is True
