@@ -67,7 +67,7 @@ export function rayBox(o: ArrayLike<number>, d: ArrayLike<number>, lo: number[],
 }
 
 /** Smallest s in [0, smax] where a·s² + b·s + c ≤ 0, given c > 0; null when none. */
-function firstNonPositive(a: number, b: number, c: number, smax: number): number | null {
+export function firstNonPositive(a: number, b: number, c: number, smax: number): number | null {
   const roots: number[] = [];
   if (Math.abs(a) < 1e-12 * (Math.abs(b) + Math.abs(c) + 1)) {
     if (b !== 0) roots.push(-c / b);

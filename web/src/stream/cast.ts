@@ -23,6 +23,7 @@
  */
 import type { Surface } from "../settings";
 import { nodeKey, nodeRect, parentKey, texelSize, type Pyramid, type Rect } from "./quadtree";
+import { firstNonPositive, rayBox } from "../raycast_cpu";
 
 export interface CutHit {
   /** Ray parameter (distance along the unit direction), frame units. */
@@ -45,44 +46,6 @@ interface Node {
   bound: number;
   kids: Node[];
   page: Float32Array | null;
-}
-
-/** Slab test of a ray against [lo, hi]: [tEnter, tExit] clipped to t ≥ 0, or null. */
-function slab(o: ArrayLike<number>, d: ArrayLike<number>, lo: number[], hi: number[]): [number, number] | null {
-  let t0 = 0;
-  let t1 = Infinity;
-  for (let k = 0; k < 3; k++) {
-    if (d[k] === 0) {
-      if (o[k] < lo[k] || o[k] > hi[k]) return null;
-      continue;
-    }
-    let a = (lo[k] - o[k]) / d[k];
-    let b = (hi[k] - o[k]) / d[k];
-    if (a > b) [a, b] = [b, a];
-    t0 = Math.max(t0, a);
-    t1 = Math.min(t1, b);
-    if (t0 > t1) return null;
-  }
-  return [t0, t1];
-}
-
-/** Smallest s in [0, smax] where a·s² + b·s + c ≤ 0, given c > 0; null when none (raycast_cpu's rule). */
-function firstNonPositive(a: number, b: number, c: number, smax: number): number | null {
-  const roots: number[] = [];
-  if (Math.abs(a) < 1e-12 * (Math.abs(b) + Math.abs(c) + 1)) {
-    if (b !== 0) roots.push(-c / b);
-  } else {
-    const disc = b * b - 4 * a * c;
-    if (disc < 0) return null;
-    const q = -0.5 * (b + Math.sign(b || 1) * Math.sqrt(disc));
-    roots.push(q / a);
-    if (q !== 0) roots.push(c / q);
-  }
-  let best: number | null = null;
-  for (const r of roots) if (r >= 0 && r <= smax && (best === null || r < best)) best = r;
-  if (best !== null) return best;
-  const end = a * smax * smax + b * smax + c;
-  return end <= 0 ? smax : null;
 }
 
 export class CutCaster {
@@ -231,7 +194,7 @@ export class CutCaster {
     const entered: [number, number, Node][] = [];
     for (const n of nodes) {
       if (!(n.bound > -Infinity)) continue; // all void
-      const s = slab(o, d, [n.rect.x0, n.rect.y0, this.zFloor - 1e-6], [n.rect.x1, n.rect.y1, n.bound + 1e-6]);
+      const s = rayBox(o, d, [n.rect.x0, n.rect.y0, this.zFloor - 1e-6], [n.rect.x1, n.rect.y1, n.bound + 1e-6]);
       if (s) entered.push([s[0], s[1], n]);
     }
     entered.sort((a, b) => a[0] - b[0]);
