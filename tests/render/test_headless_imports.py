@@ -9,6 +9,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+from tests.import_graph import strongly_connected
+
 HEADLESS = Path(__file__).resolve().parents[2] / "server" / "headless"
 PACKAGE = "server.headless"
 PURE = ["errors", "modes", "camera", "scene", "frame", "inputs", "programs", "cli"]
@@ -43,27 +45,6 @@ def import_graph(*, module_level_only: bool = False) -> dict[str, set[str]]:
             for p in sorted(HEADLESS.glob("*.py")) if p.stem != "__init__"}
 
 
-def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
-    """Circles found by depth-first search over the nodes of ``graph`` (each once)."""
-    found, state = [], {}
-
-    def visit(node, stack):
-        state[node] = "open"
-        stack.append(node)
-        for nxt in sorted(graph.get(node, ()) & graph.keys()):
-            if state.get(nxt) == "open":
-                found.append(stack[stack.index(nxt):] + [nxt])
-            elif nxt not in state:
-                visit(nxt, stack)
-        stack.pop()
-        state[node] = "done"
-
-    for node in sorted(graph):
-        if node not in state:
-            visit(node, [])
-    return found
-
-
 def reaches(graph: dict[str, set[str]], start: str, target: str) -> bool:
     seen, todo = set(), [start]
     while todo:
@@ -77,8 +58,8 @@ def reaches(graph: dict[str, set[str]], start: str, target: str) -> bool:
 
 
 def test_the_checker_sees_a_circle_and_a_path_when_there_is_one():
-    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == [["a", "b", "c", "a"]]
-    assert cycles({"a": {"b", "numpy"}, "b": set()}) == []
+    assert strongly_connected({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == [["a", "b", "c"]]
+    assert strongly_connected({"a": {"b", "numpy"}, "b": set()}) == []
     assert reaches({"a": {"b"}, "b": {"OpenGL"}}, "a", "OpenGL")
     assert not reaches({"a": {"b"}, "b": set()}, "a", "OpenGL")
 
@@ -88,7 +69,7 @@ def test_headless_modules_import_no_circle():
     assert {"render", "scene", "inputs", "errors", "gpu", "maxmip", "frame"} <= graph.keys()
     assert "render" not in graph["inputs"]   # the edge of the old render <-> scenes circle
     assert graph["render"] >= {"scene", "frame", "maxmip", "gpu"}
-    assert cycles(graph) == [], cycles(graph)
+    assert strongly_connected(graph) == [], strongly_connected(graph)
 
 
 def test_pure_headless_modules_do_not_load_opengl_on_import():
