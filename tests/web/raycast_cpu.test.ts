@@ -1,18 +1,8 @@
 import { describe, expect, it } from "vitest";
 import { castRay, finiteRange, surfaceHeight, type Heightfield } from "../../web/src/raycast_cpu";
 import type { Surface } from "../../web/src/settings";
+import { prng as rng } from "./prng";
 
-/** A small deterministic generator (mulberry32), so failures reproduce. */
-function rng(seed: number): () => number {
-  let a = seed >>> 0;
-  return () => {
-    a = (a + 0x6d2b79f5) >>> 0;
-    let t = a;
-    t = Math.imul(t ^ (t >>> 15), t | 1);
-    t ^= t + Math.imul(t ^ (t >>> 7), t | 61);
-    return ((t ^ (t >>> 14)) >>> 0) / 4294967296;
-  };
-}
 
 function field(w: number, h: number, rand: () => number, voids = 0.1): Heightfield {
   const heights = new Float32Array(w * h).map(() => (rand() < voids ? NaN : Math.round(rand() * 800) / 4));

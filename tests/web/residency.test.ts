@@ -15,6 +15,7 @@ import {
 } from "../../web/src/stream/quadtree";
 import { requestOrder, Residency, type NodeInfo, type ResidencyUpdate } from "../../web/src/stream/residency";
 import { boxVisible, clipCorners, closestDistance, projectedTexelPx, streamCamera } from "../../web/src/stream/view";
+import { prng } from "./prng";
 
 // A 0.35° × 0.3° set near 37° N (about 31 × 33 km), z8..z16: 16,311 × 17,399 max-zoom texels.
 const TJ = { bounds: [-122.3, 36.9, -121.95, 37.2], minzoom: 8, maxzoom: 16, tileSize: 256, color_tiles: ["color/{z}/{x}/{y}.png"] };
@@ -49,17 +50,6 @@ const fromSouth = (target: [number, number, number], distance: number, elevation
 };
 const cam = (v: ViewState) => streamCamera(v, CW, CH, BOX);
 
-/** mulberry32: a small seeded PRNG (uniform [0, 1)). */
-function prng(seed: number): () => number {
-  let a = seed >>> 0;
-  return () => {
-    a = (a + 0x6d2b79f5) >>> 0;
-    let t = a;
-    t = Math.imul(t ^ (t >>> 15), t | 1);
-    t ^= t + Math.imul(t ^ (t >>> 7), t | 61);
-    return ((t ^ (t >>> 14)) >>> 0) / 4294967296;
-  };
-}
 
 function isAncestor(a: NodeInfo, b: NodeInfo): boolean {
   return a.z < b.z && b.x >> (b.z - a.z) === a.x && b.y >> (b.z - a.z) === a.y;

@@ -10,21 +10,12 @@ import { CutCaster } from "../../web/src/stream/cast";
 import { children, nodeKey, nodeRect, parseKey, pyramidFromTileJson, roots, texelSize, type Pyramid } from "../../web/src/stream/quadtree";
 import { Residency } from "../../web/src/stream/residency";
 import { streamCamera } from "../../web/src/stream/view";
+import { prng } from "./prng";
 
 const P = pyramidFromTileJson({ bounds: [-122.3, 37.0, -122.265, 37.026], minzoom: 12, maxzoom: 15, tileSize: 256 });
 const T = P.tileSize;
 const SCALE = 1 / P.metresPerTexel;
 
-function prng(seed: number): () => number {
-  let a = seed >>> 0;
-  return () => {
-    a = (a + 0x6d2b79f5) >>> 0;
-    let t = a;
-    t = Math.imul(t ^ (t >>> 15), t | 1);
-    t ^= t + Math.imul(t ^ (t >>> 7), t | 61);
-    return ((t ^ (t >>> 14)) >>> 0) / 4294967296;
-  };
-}
 
 /** A page: smooth terrain of the texel centre, a per-level offset (walls at level borders), noise, 1 % voids. */
 function makePage(key: string, p: Pyramid = P, voids = 0.01, wave = 90): Float32Array {
