@@ -29,16 +29,19 @@ _TILES = re.compile(r"^tiles: (\d+)/(\d+)")
 
 def add_parser(subparsers) -> None:
     """Register ``ingest`` and ``info`` on the heightcast subcommand registry."""
-    p = subparsers.add_parser("ingest", help="elevation file(s) -> a tile set folder",
+    p = subparsers.add_parser("ingest", help="elevation file(s) -> a tile set folder or PMTiles archives",
                               description="Read elevation files (USGS DEM, GeoTIFF, heightmap images), "
                               "reproject them to Web Mercator and write Terrarium height tiles, colour "
                               "tiles, tilejson.json and metadata.json into DIR. Several files of one "
                               "area mosaic into one tile set. Datums: NAD27 and WGS72 go to WGS84 by a "
                               "3-parameter geocentric shift (NAD27: the CONUS mean -8, +160, +176 m, good "
                               "to about 5 m; no grid shifts); NAD83 is taken as WGS84 (1-2 m). "
-                              "metadata.json records the shift used.")
+                              "metadata.json records the shift used. With --out NAME.pmtiles the set is "
+                              "written as PMTiles v3 archives instead: height tiles in NAME.pmtiles, colour "
+                              "tiles in NAME.color.pmtiles (see heightcast convert).")
     p.add_argument("files", nargs="+", type=Path, metavar="FILE")
-    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="tile set folder to write")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR|NAME.pmtiles",
+                   help="tile set folder to write, or NAME.pmtiles for a pair of PMTiles archives")
     p.add_argument("--name", help="data set name (default: the first file's stem)")
     p.add_argument("--ramp", default="terrain",
                    help=f"colour ramp: {', '.join(RAMPS)} (default terrain; stops in ingest/colour.py)")
@@ -105,15 +108,47 @@ class _Reporter:
 
 def run_ingest_command(args) -> int:
     rep = _Reporter()
+    archive = args.out.name.endswith(".pmtiles")
     try:
-        out = run_ingest(args.files, args.out, name=args.name, ramp=args.ramp, color=args.color,
-                         executor=args.executor, progress=rep, extent=args.extent,
-                         height_scale=args.height_scale, hillshade=args.hillshade, wrap=args.wrap,
-                         crs=args.extent_crs)
+        kw = dict(name=args.name, ramp=args.ramp, color=args.color, executor=args.executor, progress=rep,
+                  extent=args.extent, height_scale=args.height_scale, hillshade=args.hillshade,
+                  wrap=args.wrap, crs=args.extent_crs)
+        out = ingest_to_archives(args.files, args.out, **kw) if archive else run_ingest(args.files, args.out, **kw)
     finally:
         rep.close()
     print(out)
     return 0
+
+
+def ingest_to_archives(files, out: Path, **ingest_options) -> Path:
+    """``run_ingest`` into ``NAME.pmtiles`` + ``NAME.color.pmtiles`` (``ingest.pmtiles_tileset``).
+
+    The set is ingested into a hidden folder beside ``out`` (same file system, so the archives'
+    own temporary files and renames stay there), converted, and the folder removed whatever
+    happens. Each archive is published by an atomic rename, colour first: on any failure no
+    half-written archive appears and existing archives of that name stay as they were.
+    Returns ``out``.
+    """
+    import tempfile
+
+    from .pmtiles_tileset import colour_archive_path, folder_to_archives
+
+    out = Path(out)
+    colour_archive_path(out)  # NAME.color.pmtiles is refused: it names the colour half
+    for p in (out, colour_archive_path(out)):
+        if p.is_dir():
+            raise IngestError(f"output {p} is a folder; a PMTiles archive is one file")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".ingest", dir=out.parent))
+    try:
+        folder = run_ingest(files, tmp / "set", **ingest_options)
+        progress = ingest_options.get("progress")
+        if progress is not None:
+            progress(1.0, f"archives: writing {out.name} and {colour_archive_path(out).name}")
+        folder_to_archives(folder, out)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return out
 
 
 def run_info_command(args) -> int:

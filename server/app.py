@@ -133,7 +133,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(NoSniffMiddleware)
     # Reads are open to pages elsewhere (web maps using the tiles); writes are not CORS-enabled.
     app.add_middleware(CORSMiddleware, allow_origins=["*"], allow_methods=["GET", "HEAD"],
-                       allow_headers=["Authorization", "If-None-Match"], expose_headers=["ETag"],
+                       allow_headers=["Authorization", "If-None-Match", "Range", "If-Range", "If-Match"],
+                       expose_headers=list(tiles.EXPOSED),
                        max_age=600)
     app.add_middleware(tiles.TileFastPath, state=state)  # cached tiles skip the rest
     app.add_middleware(HeadAsGet)  # outermost: every layer below sees HEAD as the GET it mirrors

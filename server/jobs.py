@@ -26,8 +26,15 @@ def _test_delay(seconds: float, progress: Progress) -> None:
         time.sleep(min(0.1, left))
 
 
+ARCHIVE = "tiles.pmtiles"  # server.state.ARCHIVE (not imported: workers stay off the server's modules)
+
+
 def run_ingest_job(data_dir: Path, job: dict, progress: Progress, *, test_delay_s: float = 0.0) -> dict:
     """Ingest ``job['input']`` into ``work/<job id>/tiles``, then its thumbnail (best effort).
+
+    With ``job['tile_format'] == "pmtiles"`` the height/ and color/ trees are then converted into
+    ``tiles.pmtiles`` + ``tiles.color.pmtiles`` in the same folder and removed (tilejson.json,
+    metadata.json, ranges.json and the thumbnail stay beside the archives).
 
     The USDZ export is not made here: it can take far longer than the ingest, so it is its own job
     (``export``), queued when a client first asks for it.
@@ -63,6 +70,13 @@ def run_ingest_job(data_dir: Path, job: dict, progress: Progress, *, test_delay_
         (out / "thumbnail.png").write_bytes(png)
     except Exception as exc:  # the dataset is still good without a thumbnail
         notes.append(f"thumbnail: {type(exc).__name__}: {exc}")
+    if job.get("tile_format") == "pmtiles":
+        from ingest.pmtiles_tileset import COLOR_DIR, HEIGHT_DIR, folder_to_archives
+
+        progress(INGEST_SHARE, "writing PMTiles archives")
+        folder_to_archives(out, out / ARCHIVE)
+        for layer in (HEIGHT_DIR, COLOR_DIR):
+            shutil.rmtree(out / layer)
     progress(1.0, "finished")
     return {"folder": str(out.relative_to(data_dir)), "notes": notes}
 
@@ -102,7 +116,12 @@ def run_export_job(data_dir: Path, job: dict, progress: Progress, *, test_delay_
     work = data_dir / "work" / job["id"]
     work.mkdir(parents=True, exist_ok=True)
     progress(0.0, "exporting USDZ")
-    export_usd(data_dir / job["folder"], work / "export.usdz", max_vertices=USD_MAX_VERTICES)
+    folder = data_dir / job["folder"]
+    if (folder / ARCHIVE).is_file():  # an archive set: the exporter reads folders
+        from ingest.pmtiles_tileset import archives_to_folder
+
+        folder = archives_to_folder(folder / ARCHIVE, work / "set")
+    export_usd(folder, work / "export.usdz", max_vertices=USD_MAX_VERTICES)
     progress(1.0, "finished")
     return {}
 

@@ -37,6 +37,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--header-timeout", default=None, help="seconds a client has to send a request's headers (default 10)")
     p.add_argument("--body-timeout", default=None, help="longest silence while a body is read, seconds (default 30)")
     p.add_argument("--max-connections-per-client", default=None, help="open connections per client (default 64)")
+    p.add_argument("--tile-format", default=None, choices=None, metavar="folder|pmtiles",
+                   help="how ingest jobs store tiles: folder (default) or pmtiles archives, served with "
+                        "HTTP Range too (or $HEIGHTCAST_TILE_FORMAT)")
     p.add_argument("--log-level", default="info", help="uvicorn log level (default info)")
     p.set_defaults(func=run)
 
@@ -75,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
             max_upload_bytes=args.max_upload_bytes, job_timeout_s=args.job_timeout, samples=args.samples,
             public_url=args.public_url, trusted_proxies=args.trusted_proxies,
             header_timeout_s=args.header_timeout, body_timeout_s=args.body_timeout,
-            max_connections_per_client=args.max_connections_per_client)
+            max_connections_per_client=args.max_connections_per_client, tile_format=args.tile_format)
     except SettingsError as exc:
         return _fail(str(exc))
     try:

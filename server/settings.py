@@ -132,6 +132,16 @@ def _data_dir(raw, setting: str) -> Path:
     return path
 
 
+TILE_FORMATS = ("folder", "pmtiles")
+
+
+def _tile_format(raw, setting: str) -> str:
+    text = str(raw).strip().lower()
+    if text not in TILE_FORMATS:
+        raise SettingsError(setting, f"{raw!r} must be one of {', '.join(TILE_FORMATS)}")
+    return text
+
+
 def _port(raw, setting: str) -> int:
     value = _number(raw, setting, integer=True, minimum=0)
     if value > 65535:
@@ -184,6 +194,7 @@ SPEC = {
                        lambda v, s: _number(v, s, integer=False, minimum=0, inclusive=False)),
     "max_connections_per_client": ("--max-connections-per-client", "HEIGHTCAST_MAX_CONNECTIONS_PER_CLIENT",
                                    lambda v, s: _number(v, s, integer=True, minimum=1)),
+    "tile_format": ("--tile-format", "HEIGHTCAST_TILE_FORMAT", _tile_format),
     "test_job_delay_s": (None, "HEIGHTCAST_TEST_JOB_DELAY_S", lambda v, s: _number(v, s, integer=False, minimum=0)),
 }
 
@@ -222,6 +233,10 @@ class Settings:
         closed and a partial upload removed).
     max_connections_per_client: open connections per client address (a trusted proxy is exempt);
         beyond it a new connection gets 503 and is closed.
+    tile_format: how the server's own ingest jobs store a dataset's tiles: ``folder`` (the default;
+        ``height/`` and ``color/`` PNG trees) or ``pmtiles`` (``tiles.pmtiles`` + ``tiles.color.pmtiles``
+        in the dataset's folder, beside tilejson.json, metadata.json and ranges.json). Both are served
+        through the same tile routes; archives are also served whole, with HTTP Range.
     test_job_delay_s: TEST HOOK ONLY — each job sleeps this long (reporting progress) before its
         real work, so tests can kill a worker or restart the server mid-job.
     """
@@ -250,6 +265,7 @@ class Settings:
     header_timeout_s: float = 10.0
     body_timeout_s: float = 30.0
     max_connections_per_client: int = 64
+    tile_format: str = "folder"
     test_job_delay_s: float = 0.0
 
     @classmethod

@@ -8,7 +8,9 @@ The data folder holds everything the server keeps::
     uploads/          uploaded files, named <dataset id>.<ext> by the server (.part while streaming)
     work/<job id>/    a job's output while it runs (never served)
     datasets/<id>/    published tile set folders (tilejson.json, height/, color/, metadata.json,
-                      thumbnail.png, export.usdz), moved here by one rename when complete
+                      ranges.json, thumbnail.png, export.usdz), moved here by one rename when
+                      complete; with ``--tile-format pmtiles`` height/ and color/ are instead the
+                      archives tiles.pmtiles and tiles.color.pmtiles (``ingest.pmtiles_tileset``)
     trash/            folders of deleted datasets on their way out
     anything else     tile set folders written by ``ingest.samples.write_samples`` (adopted at start)
 """
@@ -33,6 +35,8 @@ from .worker import Supervisor
 log = logging.getLogger("heightcast.server")
 MANAGED = {"uploads", "work", "datasets", "trash"}
 CANCELLED = "cancelled: the dataset was deleted"
+ARCHIVE = "tiles.pmtiles"  # in a dataset folder of an archive-format server; colours in tiles.color.pmtiles
+COLOUR_ARCHIVE = "tiles.color.pmtiles"
 ADOPT_DEPTH = 2  # sample tile sets may sit at data/NAME or data/GROUP/NAME
 
 
@@ -90,6 +94,7 @@ class ServerState:
         self.auth_failures = RateLimiter(settings.write_burst, settings.write_rate)  # apart from writes
         self.tiles = TileCache(settings.tile_cache_bytes)
         self.folders: dict[str, Path] = {}  # published dataset id -> folder (a cache of the catalogue)
+        self.archives: dict[str, object] = {}  # dataset id -> its open PMTilesTileSet, or None (a folder set)
         self.event_streams = 0
         self.prober = Prober(max_bytes=settings.worker_max_rss_bytes,
                              max_ratio=settings.max_decompression_ratio,
@@ -98,7 +103,7 @@ class ServerState:
             self.catalogue, self.data_dir, workers=settings.workers,
             job_timeout_s=settings.job_timeout_s, max_rss_bytes=settings.worker_max_rss_bytes,
             finalize=self.finalize, on_terminal=self.on_terminal,
-            test_delay_s=settings.test_job_delay_s)
+            test_delay_s=settings.test_job_delay_s, tile_format=settings.tile_format)
 
     # -- start-up --------------------------------------------------------------------------------
     def recover(self) -> None:
@@ -246,7 +251,29 @@ class ServerState:
         self.folders[dataset_id] = folder
         return folder
 
+    def archive_of(self, dataset_id: str, folder: Path):
+        """The open ``PMTilesTileSet`` of a dataset stored as archives (its directories cached for
+        as long as it stays open), or None for a tile set folder."""
+        try:
+            return self.archives[dataset_id]
+        except KeyError:
+            pass
+        from ingest.errors import IngestError
+        from ingest.pmtiles_tileset import PMTilesTileSet
+
+        ts = None
+        if (folder / ARCHIVE).is_file():
+            try:
+                ts = PMTilesTileSet(folder / ARCHIVE)
+            except (OSError, IngestError):  # deleted meanwhile, or damaged: nothing cached
+                return None
+        self.archives[dataset_id] = ts
+        return ts
+
     def forget(self, dataset_id: str) -> None:
+        # An archive is not closed here: a request may be reading it; its descriptors close when
+        # the last reference goes (closing now could let a reused descriptor number be read).
+        self.archives.pop(dataset_id, None)
         self.folders.pop(dataset_id, None)
         self.tiles.drop_dataset(dataset_id)
 

@@ -153,7 +153,8 @@ class Supervisor:
 
     def __init__(self, catalogue: Catalogue, data_dir: Path, *, workers: int, job_timeout_s: float,
                  max_rss_bytes: int, finalize: Callable[[Job, dict], str | None],
-                 on_terminal: Callable[[Job], None] = lambda job: None, test_delay_s: float = 0.0):
+                 on_terminal: Callable[[Job], None] = lambda job: None, test_delay_s: float = 0.0,
+                 tile_format: str = "folder"):
         self.catalogue = catalogue
         self.data_dir = Path(data_dir)
         self.job_timeout_s = job_timeout_s
@@ -161,6 +162,7 @@ class Supervisor:
         self.finalize = finalize
         self.on_terminal = on_terminal
         self.test_delay_s = test_delay_s
+        self.tile_format = tile_format
         self._ctx = multiprocessing.get_context("spawn")
         self._slots = [_Slot(i) for i in range(workers)]
         self._wake_r, self._wake_w = self._ctx.Pipe(duplex=False)
@@ -308,7 +310,8 @@ class Supervisor:
                     if job is None:
                         break
                     payload = {"id": job.id, "kind": job.kind, "input": job.input,
-                               "dataset_id": job.dataset_id, "options": job.options or {}}
+                               "dataset_id": job.dataset_id, "options": job.options or {},
+                               "tile_format": self.tile_format}
                     if job.dataset_id:
                         ds = self.catalogue.dataset(job.dataset_id)
                         payload["name"] = ds.name if ds else None

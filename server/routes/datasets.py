@@ -39,6 +39,10 @@ def dataset_json(state, ds: Dataset) -> dict:
         "thumbnail_url": f"{base}/thumbnail.png" if folder and (folder / "thumbnail.png").is_file() else None,
         "export_url": f"{base}/export.usdz" if folder else None,  # made on first request
     })
+    archives = folder is not None and (folder / "tiles.pmtiles").is_file()
+    out["tile_format"] = ("pmtiles" if archives else "folder") if folder else None
+    out["pmtiles_url"] = f"{base}/tiles.pmtiles" if archives else None  # HTTP Range; colours: tiles.color.pmtiles
+    out["color_pmtiles_url"] = f"{base}/tiles.color.pmtiles" if archives else None
     return out
 
 

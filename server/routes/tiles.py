@@ -24,6 +24,8 @@ import re
 from fastapi import APIRouter, HTTPException, Request, Response
 from fastapi.responses import JSONResponse, StreamingResponse
 
+from ingest.errors import IngestError
+
 from ..auth import TICKET_PARAM, bearer_ok, ticket_in_query, ticket_ok
 from ..catalogue import is_id
 from .deps import PRIVATE, UNAUTHORIZED, limited, client_of, read_allowed
@@ -33,6 +35,9 @@ MAX_ZOOM = 30
 PNG = {"content": {"image/png": {}}}
 NOT_FOUND = {"description": "no such dataset or tile (outside the pyramid)"}
 CORS_HEADERS = {"Access-Control-Allow-Origin": "*", "Access-Control-Expose-Headers": "ETag", "Vary": "Origin"}
+# what a page elsewhere (MapLibre with the pmtiles protocol) must read of a range response
+EXPOSED = ("ETag", "Content-Range", "Accept-Ranges", "Content-Length")
+ARCHIVE_CORS = {**CORS_HEADERS, "Access-Control-Expose-Headers": ", ".join(EXPOSED)}
 LABEL = r"[A-Za-z0-9](?:[A-Za-z0-9-]{0,61}[A-Za-z0-9])?"
 HOST = re.compile(rf"(?=.{{1,253}}(?::|$))(?:{LABEL})(?:\.{LABEL})*\.?(?::[0-9]{{1,5}})?"
                   r"|\[[0-9A-Fa-f:.]{2,45}\](?::[0-9]{1,5})?")
@@ -83,11 +88,19 @@ def _tile(request: Request, dataset_id: str, layer: str, z: int, x: int, y: int)
     key = (dataset_id, layer, z, x, y)
     hit = state.tiles.get(key)
     if hit is None:
-        path = folder / layer / str(z) / str(x) / f"{y}.png"
-        try:
-            data = path.read_bytes()
-        except (FileNotFoundError, NotADirectoryError):
-            raise HTTPException(404, f"no {layer} tile {z}/{x}/{y} in dataset {dataset_id}") from None
+        archive = state.archive_of(dataset_id, folder)
+        if archive is not None:
+            try:
+                data = archive.tile_bytes(layer, z, x, y)
+            except (OSError, IngestError):  # deleted under us, or a damaged archive: no such tile
+                data = None
+        else:
+            try:
+                data = (folder / layer / str(z) / str(x) / f"{y}.png").read_bytes()
+            except (FileNotFoundError, NotADirectoryError):
+                data = None
+        if data is None:
+            raise HTTPException(404, f"no {layer} tile {z}/{x}/{y} in dataset {dataset_id}")
         hit = (data, _etag(data))
         state.tiles.put(key, *hit)
     return _bytes_response(request, state, hit[0], hit[1], "image/png")
@@ -243,6 +256,124 @@ async def export_usdz(request: Request, dataset_id: str):
     return JSONResponse({"detail": "the USDZ export is being made", "job_id": job_id,
                          "job_url": f"/api/jobs/{job_id}"}, status_code=202,
                         headers={"Retry-After": "5", "Location": f"/api/jobs/{job_id}", "Cache-Control": "no-store"})
+
+
+# -- the archives themselves, with HTTP Range ------------------------------------------------------
+RANGE_NOTE = ("Single byte ranges (`bytes=a-b`, `bytes=a-`, `bytes=-n`) get 206 with Content-Range; an "
+              "unsatisfiable, malformed or multi-range request gets 416 with `Content-Range: bytes */SIZE` "
+              "(multipart responses are not made; PMTiles readers ask one range at a time). A range in "
+              "another unit is ignored (200, the whole file). If-Range with a different ETag (or a date) "
+              "gets the whole file; If-Match that matches nothing gets 412; If-None-Match 304.")
+ARCHIVE_RESPONSES = {200: {"content": {"application/vnd.pmtiles": {}}}, 206: {"description": "the range asked for"},
+                     304: {"description": "not modified"}, 404: NOT_FOUND, 412: {"description": "If-Match failed"},
+                     416: {"description": "range not satisfiable (also: malformed or several ranges)"}}
+
+
+def _byte_range(header: str, size: int) -> tuple[int, int] | None:
+    """(first, last) byte, inclusive, of a ``Range: bytes=...`` header over ``size`` bytes; None for
+    a unit other than bytes (the header is then ignored); ValueError (a one-line reason) for a
+    range that is malformed, multiple or unsatisfiable."""
+    unit, _, spec = header.strip().partition("=")
+    if unit.strip().lower() != "bytes":
+        return None
+    spec = spec.strip()
+    if "," in spec:
+        raise ValueError(f"range {spec[:60]!r} asks for several ranges; ask for one (bytes=first-last)")
+    first, dash, last = spec.partition("-")
+    first, last = first.strip(), last.strip()
+    if not dash or not (first or last) or not (first.isdigit() or not first) or not (last.isdigit() or not last) \
+            or not (first + last).isascii():
+        raise ValueError(f"range {spec[:60]!r} is not bytes=first-last, bytes=first- or bytes=-suffix")
+    if not first:  # a suffix: the last n bytes
+        n = int(last)
+        if n == 0:
+            raise ValueError("range bytes=-0 asks for no bytes")
+        return max(0, size - n), size - 1
+    a = int(first)
+    b = int(last) if last else size - 1
+    if b < a:
+        raise ValueError(f"range bytes={spec[:60]} ends before it starts")
+    if a >= size:
+        raise ValueError(f"range bytes={spec[:60]} starts at or past the end of the {size}-byte archive")
+    return a, min(b, size - 1)
+
+
+def _strong_match(header: str, etag: str) -> bool:
+    return any(t.strip() in ("*", etag) for t in header.split(","))
+
+
+def _archive_file(request: Request, dataset_id: str, name: str, what: str) -> Response:
+    """One of a dataset's PMTiles archives, whole or one byte range of it, from one open descriptor
+    (a DELETE racing the request cannot turn it into a 500)."""
+    state, folder = _folder(request, dataset_id)
+    try:
+        f = open(folder / name, "rb")
+    except (FileNotFoundError, NotADirectoryError, IsADirectoryError):
+        raise HTTPException(404, f"dataset {dataset_id} has no {what}: it is stored as a tile set folder "
+                                 f"(the server wrote archives only with --tile-format pmtiles)") from None
+    try:
+        st = os.fstat(f.fileno())
+        size = st.st_size
+        etag = f'"{size:x}-{st.st_mtime_ns:x}"'  # published archives never change: a strong ETag
+        headers = {**ARCHIVE_CORS, "ETag": etag, "Accept-Ranges": "bytes", "Cache-Control": _cache_control(state)}
+        if_match = request.headers.get("if-match")
+        if if_match is not None and not _strong_match(if_match, etag):
+            raise HTTPException(412, f"If-Match {if_match[:80]!r} does not match the {what}'s ETag {etag}",
+                                headers=headers)
+        if _matches(request.headers.get("if-none-match"), etag):
+            f.close()
+            return Response(status_code=304, headers=headers)
+        wanted = request.headers.get("range")
+        if_range = request.headers.get("if-range")
+        if wanted is not None and if_range is not None and if_range.strip() != etag:
+            wanted = None  # the client's copy is another version (or dated): the whole file
+        span = None
+        if wanted is not None:
+            try:
+                span = _byte_range(wanted, size)
+            except ValueError as exc:
+                raise HTTPException(416, f"{exc}", headers={**headers, "Content-Range": f"bytes */{size}"}) from None
+        first, last = span if span is not None else (0, size - 1)
+        length = last - first + 1
+        status = 206 if span is not None else 200
+        if span is not None:
+            headers["Content-Range"] = f"bytes {first}-{last}/{size}"
+        media = "application/vnd.pmtiles"
+        if length <= FILE_CHUNK:  # a header, a directory, a tile: one read
+            data = os.pread(f.fileno(), length, first)
+            f.close()
+            return Response(content=data, status_code=status, media_type=media, headers=headers)
+    except BaseException:
+        f.close()
+        raise
+    headers["Content-Length"] = str(length)
+
+    async def chunks():
+        try:
+            pos, end = first, last + 1
+            while pos < end:
+                chunk = await asyncio.to_thread(os.pread, f.fileno(), min(FILE_CHUNK, end - pos), pos)
+                if not chunk:
+                    break
+                pos += len(chunk)
+                yield chunk
+        finally:
+            f.close()
+
+    return StreamingResponse(chunks(), status_code=status, media_type=media, headers=headers)
+
+
+@router.get("/{dataset_id}/tiles.pmtiles", summary="The height tiles as a PMTiles v3 archive (HTTP Range)",
+            response_class=Response, responses=ARCHIVE_RESPONSES, description=RANGE_NOTE)
+async def height_archive(request: Request, dataset_id: str):
+    """``pmtiles://`` + this URL is a MapLibre raster-dem source (Terrarium encoding)."""
+    return _archive_file(request, dataset_id, "tiles.pmtiles", "PMTiles height archive")
+
+
+@router.get("/{dataset_id}/tiles.color.pmtiles", summary="The colour tiles as a PMTiles v3 archive (HTTP Range)",
+            response_class=Response, responses=ARCHIVE_RESPONSES, description=RANGE_NOTE)
+async def color_archive(request: Request, dataset_id: str):
+    return _archive_file(request, dataset_id, "tiles.color.pmtiles", "PMTiles colour archive")
 
 
 FAST_CORS = [(k.lower().encode(), v.encode()) for k, v in CORS_HEADERS.items()]
