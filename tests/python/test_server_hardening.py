@@ -24,6 +24,7 @@ import httpx
 import numpy as np
 import pytest
 
+from ingest import pmtiles as P
 from tests.python.server_harness import REPO, TOKEN, ServerProcess, write_png
 from tests.python.test_server_http import make_tileset
 
@@ -266,11 +267,30 @@ def _job(srv, c, job_id):
     return c.get(f"/api/jobs/{job_id}").json()
 
 
+@pytest.fixture(scope="module")
+def deleting_pmtiles(tmp_path_factory):
+    """As ``deleting``, on a server whose ingest jobs write PMTiles archives."""
+    root = tmp_path_factory.mktemp("srv_delete_pmtiles")
+    with ServerProcess(root / "data", workers=1, args=("--tile-format", "pmtiles"),
+                       env={"HEIGHTCAST_TEST_JOB_DELAY_S": "1.5"}) as srv:
+        yield srv
+
+
 @pytest.mark.slow
 def test_delete_at_every_state_leaves_the_data_folder_as_it_was(deleting, usgsdem_dir):
     """Queued, running (in the delay, and while cutting tiles), done, and during a USDZ export: after
     each DELETE (204) the data folder is byte for byte what it was before the upload."""
-    srv = deleting
+    delete_at_every_state(deleting, usgsdem_dir)
+
+
+@pytest.mark.slow
+def test_delete_at_every_state_of_an_archive_server_removes_its_archives(deleting_pmtiles, usgsdem_dir):
+    """The same on a ``--tile-format pmtiles`` server: the published archives (and the export made
+    from them) go with the dataset."""
+    delete_at_every_state(deleting_pmtiles, usgsdem_dir, archives=True)
+
+
+def delete_at_every_state(srv, usgsdem_dir, archives: bool = False):
     small = usgsdem_dir / "usgsdem_with_spaces_after_byte_864.dem"
     before = snapshot(srv.data_dir)
     assert set(before) == {"uploads", "work", "datasets", "trash"}, before
@@ -304,6 +324,15 @@ def test_delete_at_every_state_leaves_the_data_folder_as_it_was(deleting, usgsde
         d = srv.upload(c, small).json()
         assert srv.wait_job(c, d["job_id"])["state"] == "done"
         assert snapshot(srv.data_dir) != before  # datasets/<id>/ is there
+        published = srv.data_dir / "datasets" / d["id"]
+        assert (published / "tiles.pmtiles").is_file() == archives
+        assert (published / "height").is_dir() == (not archives)
+        if archives:  # open in the server (tiles read through it, the archive served) when deleted
+            assert c.get(f"{d['url']}/tiles.pmtiles", headers={"Range": "bytes=0-126"}).status_code == 206
+            with P.Reader(published / "tiles.pmtiles") as reader:
+                z, x, y = P.tileid_to_zxy(next(reader.entries())[0])
+            tile = c.get(f"{d['url']}/height/{z}/{x}/{y}.png")
+            assert tile.status_code == 200 and tile.content[:4] == b"\x89PNG"
         assert c.delete(d["url"], headers=srv.auth).status_code == 204
         assert snapshot(srv.data_dir) == before
 
@@ -373,6 +402,8 @@ BAD_SETTINGS = [  # (flags, environment, the setting the line must name, a word 
     ((), {"HEIGHTCAST_TEST_JOB_DELAY_S": "-1"}, "HEIGHTCAST_TEST_JOB_DELAY_S", "at least 0"),
     (("--host", "999.999.999.999"), {}, "--host/--port", "cannot listen"),
     (("--log-level", "loud"), {}, "--log-level", "one of"),
+    (("--tile-format", "mbtiles"), {}, "--tile-format", "one of folder, pmtiles"),
+    ((), {"HEIGHTCAST_TILE_FORMAT": "zip"}, "HEIGHTCAST_TILE_FORMAT", "one of folder, pmtiles"),
     (("--data", "{file}"), {}, "--data", "not a folder"),
     (("--data", "{file}/data"), {}, "--data", "cannot be created"),
 ]
@@ -618,3 +649,50 @@ def test_reads_racing_a_delete_get_the_file_or_404_never_5xx(deleting, usgsdem_d
         t.join()
     assert codes and set(codes) <= {200, 404}, sorted(set(codes))
     assert 200 in codes and 404 in codes and broken == []
+
+
+def test_archive_reads_racing_a_delete_get_whole_answers_or_404_never_5xx(deleting_pmtiles, usgsdem_dir):
+    """On an archive-format server: tiles read through the open archive (cold ones: each request a
+    different tile, so the tile cache does not answer) and ranges of the archive file, hammered while
+    the dataset is deleted: every answer is a whole 200 / 206 or a 404."""
+    srv = deleting_pmtiles
+    with srv.client() as c:
+        r = srv.upload(c, usgsdem_dir / "San_Fran_North.dem").json()
+        assert srv.wait_job(c, r["job_id"], timeout=120)["state"] == "done"
+    with P.Reader(srv.data_dir / "datasets" / r["id"] / "tiles.pmtiles") as reader:
+        tiles = [P.tileid_to_zxy(e[0]) for e in reader.entries()]
+    codes, broken, stop = [], [], threading.Event()
+
+    def tiles_forever():
+        with srv.client() as hc:
+            i = 0
+            while not stop.is_set():
+                z, x, y = tiles[i % len(tiles)]
+                layer = ("height", "color")[(i // len(tiles)) % 2]
+                resp = hc.get(f"{r['url']}/{layer}/{z}/{x}/{y}.png")
+                codes.append(resp.status_code)
+                if resp.status_code == 200 and resp.content[:4] != b"\x89PNG":
+                    broken.append((layer, z, x, y))
+                i += 1
+
+    def ranges_forever():
+        with srv.client() as hc:
+            while not stop.is_set():
+                resp = hc.get(f"{r['url']}/tiles.pmtiles", headers={"Range": "bytes=0-126"})
+                codes.append(resp.status_code)
+                if resp.status_code == 206 and resp.content[:7] != b"PMTiles":
+                    broken.append("header")
+
+    threads = [threading.Thread(target=f) for f in (tiles_forever, tiles_forever, ranges_forever)]
+    for t in threads:
+        t.start()
+    time.sleep(0.5)
+    with srv.client() as c:
+        assert c.delete(r["url"], headers=srv.auth).status_code == 204
+    time.sleep(0.3)
+    stop.set()
+    for t in threads:
+        t.join()
+    assert codes and set(codes) <= {200, 206, 404}, sorted(set(codes))
+    assert 200 in codes and 206 in codes and 404 in codes and broken == []
+    assert not (srv.data_dir / "datasets" / r["id"]).exists()
