@@ -49,7 +49,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -313,7 +313,6 @@ def build_cut(pyramid: Pyramid, drawn: Sequence[tuple[int, int, int]], page: Cal
 
     # ancestors up to one root (below minzoom too: plain XYZ tiles, clipped to the window)
     kids: dict[tuple[int, int, int], list[tuple[int, int, int]]] = {}
-    level = set(drawn)
     allnodes = set(drawn)
     while True:
         tops = {n for n in allnodes if all((n[0] - k, n[1] >> k, n[2] >> k) not in allnodes for k in range(1, n[0] + 1))}
@@ -326,7 +325,6 @@ def build_cut(pyramid: Pyramid, drawn: Sequence[tuple[int, int, int]], page: Cal
                 raise RenderError(f"drawn node {par[0]}/{par[1]}/{par[2]} is an ancestor of another drawn node")
             kids.setdefault(par, []).append(n)
             allnodes.add(par)
-    del level
     # an ancestor of a drawn node drawn too (the loop above links only the tops)
     for d in drawn:
         for k in range(1, d[0] + 1):

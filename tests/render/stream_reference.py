@@ -96,7 +96,6 @@ class CutCaster:
         self.p = pyramid
         self.surface = surface
         self.z_floor = float(z_floor)
-        T = pyramid.tile_size
         allnodes: dict[tuple, _Node] = {}
 
         def make(key):
@@ -142,7 +141,6 @@ class CutCaster:
                 child = par
             if child not in self.roots:
                 self.roots.append(child)
-        del T
 
     def _sample(self, n: _Node, j: int, q: int) -> float:
         T = self.p.tile_size
