@@ -65,6 +65,11 @@ class LazyGrid:
     header: dict
     block_shape: tuple[int, int]
 
+    @property
+    def spacing(self) -> tuple[float, float]:
+        """(x, y) ground units per pixel, both positive, for a north-up grid (as ``Grid.spacing``)."""
+        return abs(self.geotransform[1]), abs(self.geotransform[5])
+
     # -- windows
     def read_window(self, rows, cols, *, boundless: bool = False) -> np.ndarray:
         """float32 metres (r1 - r0, c1 - c0), NaN void, for rows r0:r1 and cols c0:c1 (slices or

@@ -25,6 +25,7 @@ A ``--color`` image is read by ``ingest.colour_image``.
 from __future__ import annotations
 
 import math
+import shutil
 import time
 from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass, field
@@ -39,8 +40,9 @@ from .colour_image import colour_grids
 from .errors import IngestError
 from .executor import max_in_flight, open_executor
 from .grid import Grid
+from .lazygrid import LazyGrid
+from .lazysources import open_lazy
 from .reproject import grid_bounds_lonlat, lonlat_to_source, warp_tile
-from .sources import open_grid
 from .tiles import (TILE_SIZE, encode_terrarium, mercator_to_lonlat, tile_bounds,
                     tile_range, tile_resolution)
 from .tileset import (COLOR_DIR, HEIGHT_DIR, make_metadata, make_tilejson, source_name, staging,
@@ -61,7 +63,9 @@ class BlockTask:
 
     z: the max zoom; k: levels built inside the block (the block is tile (z - k, bx, by));
     rng: the inclusive max-zoom tile range of the whole set (tiles outside it are not written);
-    grids: source windows (float32 metres); colour_grids: one grid per colour channel (0..255)
+    grids: source windows: a ``SourceWindow`` (a lazy source and the rows/cols to read: pickles as
+    the file's path and four integers, the task reads the samples itself) or, for a ``Grid`` given
+    in memory, the window's ``Grid``; colour_grids: one grid per colour channel (0..255)
     or empty for a ramp; lo/hi: the ramp's height scale (metres).
     """
 
@@ -71,13 +75,29 @@ class BlockTask:
     by: int
     rng: tuple[int, int, int, int]
     root: str
-    grids: list[Grid]
+    grids: list["SourceWindow | Grid"]
     colour_grids: list[Grid] = field(default_factory=list)
     ramp: str = "terrain"
     lo: float = 0.0
     hi: float = 1.0
     hillshade: bool = True
     wrap: bool = False  # the set is tileable and this block is all of it at max zoom
+    scratch: str = ""  # folder for the block's lowest-level tile (``_save_lowest``); "" returns it instead
+
+
+@dataclass
+class SourceWindow:
+    """Rows r0:r1 and columns c0:c1 of a lazy source (``ingest.lazygrid``): what a block task
+    reads. Pickled it is the source's path (and placement) and the four integers."""
+
+    src: LazyGrid
+    r0: int
+    r1: int
+    c0: int
+    c1: int
+
+    def grid(self) -> Grid:
+        return self.src.window_grid((self.r0, self.r1), (self.c0, self.c1))
 
 
 @dataclass
@@ -86,7 +106,7 @@ class BlockResult:
 
     bx: int
     by: int
-    heights: np.ndarray  # float32 (256, 256) metres, NaN void
+    heights: np.ndarray | None  # float32 (256, 256) metres, NaN void (None: saved to the task's scratch)
     colour: np.ndarray | None  # uint8 (256, 256, 4) when the colour comes from an image
     tiles_written: int
     ranges: dict = field(default_factory=dict)  # (z, x, y) -> decoded (min, max) metres of each tile with data
@@ -136,6 +156,7 @@ def _in_range(x: int, y: int, rng: tuple[int, int, int, int]) -> bool:
 def run_block(task: BlockTask) -> BlockResult:
     """Warp, colour and write every tile of one block, and the k zooms below it in the block."""
     root = Path(task.root)
+    grids = [w.grid() if isinstance(w, SourceWindow) else w for w in task.grids]
     n = 1 << task.k
     size = n * TILE_SIZE
     heights = np.full((size, size), np.nan, np.float32)
@@ -147,7 +168,7 @@ def run_block(task: BlockTask) -> BlockResult:
             if not _in_range(tx, ty, task.rng):
                 continue
             sl = (slice(j * TILE_SIZE, (j + 1) * TILE_SIZE), slice(i * TILE_SIZE, (i + 1) * TILE_SIZE))
-            heights[sl] = _warp(task.grids, task.z, tx, ty)
+            heights[sl] = _warp(grids, task.z, tx, ty)
             if ortho is not None:
                 chans = [_warp([g], task.z, tx, ty) for g in task.colour_grids]
                 ortho[sl] = _ortho_rgba(chans, heights[sl])
@@ -175,7 +196,60 @@ def run_block(task: BlockTask) -> BlockResult:
             level_h = _pyr.downsample_heights(level_h)
             if level_c is not None:
                 level_c = _pyr.downsample_colour(level_c)
+    del grids, heights, ortho
+    if task.scratch:
+        _save_lowest(Path(task.scratch), task.bx, task.by, level_h, level_c)
+        return BlockResult(task.bx, task.by, None, None, written, own)
     return BlockResult(task.bx, task.by, level_h, level_c, written, own)
+
+
+def _save_lowest(folder: Path, bx: int, by: int, h: np.ndarray, c: np.ndarray | None) -> None:
+    """A block's lowest-level tile as .npy files (exact float32 / uint8) for ``lower_zooms_from``."""
+    np.save(folder / f"{bx}_{by}.h.npy", h)
+    if c is not None:
+        np.save(folder / f"{bx}_{by}.c.npy", c)
+
+
+def _load_lowest(folder: Path, colour: bool):
+    """``load(x, y)`` for ``pyramid.lower_zooms_from``: a saved lowest-level tile (removed once
+    read: each is read once) or None."""
+    def load(x: int, y: int):
+        hp = folder / f"{x}_{y}.h.npy"
+        if not hp.exists():
+            return None
+        h = np.load(hp)
+        hp.unlink()
+        c = None
+        if colour:
+            cp = folder / f"{x}_{y}.c.npy"
+            c = np.load(cp)
+            cp.unlink()
+        return h, c
+    return load
+
+
+def _stats(src: LazyGrid, r0: int, r1: int, c0: int, c1: int) -> tuple[int, float, float]:
+    """(valid count, min, max) metres of one window of a lazy source (a statistics task)."""
+    a = src.read_window((r0, r1), (c0, c1))
+    n = int(np.isfinite(a).sum())
+    if not n:
+        return 0, math.inf, -math.inf
+    return n, float(np.nanmin(a)), float(np.nanmax(a))
+
+
+STATS_WINDOW_POSTS = 1 << 22
+"""Samples per statistics task (4 Mi posts = 16 MB of float32), rounded to whole native blocks."""
+
+
+def _stats_windows(src: LazyGrid) -> list[tuple[int, int, int, int]]:
+    """Windows (r0, r1, c0, c1) covering a source in bands of whole native blocks: bands of rows,
+    or of columns for a source whose blocks are whole columns (a USGS DEM's profiles)."""
+    (nr, nc), (br, bc) = src.shape, src.block_shape
+    if br >= nr and bc < nc:  # column blocks: bands of columns
+        step = max(bc, (STATS_WINDOW_POSTS // max(nr, 1)) // bc * bc)
+        return [(0, nr, c, min(c + step, nc)) for c in range(0, nc, step)]
+    step = max(br, (STATS_WINDOW_POSTS // max(nc, 1)) // br * br)
+    return [(r, min(r + step, nr), 0, nc) for r in range(0, nr, step)]
 
 
 def _ortho_rgba(chans: list[np.ndarray], heights: np.ndarray) -> np.ndarray:
@@ -195,32 +269,54 @@ def _ortho_rgba(chans: list[np.ndarray], heights: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 # Planning
 
-def _window(grid: Grid, merc: tuple[float, float, float, float]) -> Grid | None:
-    """The part of ``grid`` (plus a margin) whose posts a block with mercator bounds needs, or
-    None when the block misses the grid."""
+def _window_span(src: Grid | LazyGrid, merc: tuple[float, float, float, float]
+                 ) -> tuple[int, int, int, int] | None:
+    """(r0, r1, c0, c1): the rows and columns of a source (plus ``WINDOW_MARGIN`` posts) whose
+    posts a block with mercator bounds (xmin, ymin, xmax, ymax) metres needs, or None when the
+    block misses the source. From the header only: the block's outline (17 points an edge)
+    inverse-projected to source pixels; the margin covers the bilinear kernel (which reads the
+    post before and after the sample point) and the outline's curvature between its points."""
     xmin, ymin, xmax, ymax = merc
     t = np.linspace(0.0, 1.0, 17)
     ex = np.concatenate([xmin + t * (xmax - xmin), np.full(17, xmax), xmax - t * (xmax - xmin), np.full(17, xmin)])
     ey = np.concatenate([np.full(17, ymax), ymax - t * (ymax - ymin), np.full(17, ymin), ymin + t * (ymax - ymin)])
     lon, lat = mercator_to_lonlat(ex, ey)
     with np.errstate(all="ignore"):
-        sx, sy = lonlat_to_source(grid.crs, lon, lat)
+        sx, sy = lonlat_to_source(src.crs, lon, lat)
         sx, sy = np.asarray(sx, np.float64), np.asarray(sy, np.float64)
     ok = np.isfinite(sx) & np.isfinite(sy)
     if not ok.any():
         return None
-    gt = grid.geotransform
+    gt = src.geotransform
+    nrows, ncols = src.shape
     if gt[2] != 0 or gt[4] != 0:
-        return grid  # rotated grids: hand over the whole grid (rare; correctness first)
+        return 0, nrows, 0, ncols  # rotated grids: hand over the whole grid (rare; correctness first)
     cols = (sx[ok] - gt[0]) / gt[1]
     rows = (sy[ok] - gt[3]) / gt[5]
-    nrows, ncols = grid.shape
     c0 = max(int(math.floor(cols.min())) - WINDOW_MARGIN, 0)
     c1 = min(int(math.ceil(cols.max())) + WINDOW_MARGIN, ncols)
     r0 = max(int(math.floor(rows.min())) - WINDOW_MARGIN, 0)
     r1 = min(int(math.ceil(rows.max())) + WINDOW_MARGIN, nrows)
     if c0 >= c1 or r0 >= r1:
         return None
+    return r0, r1, c0, c1
+
+
+def _window(src: Grid | LazyGrid, merc: tuple[float, float, float, float]) -> "Grid | SourceWindow | None":
+    """What a block with mercator bounds needs of a source: for a lazy source a ``SourceWindow``
+    (nothing read here), for a ``Grid`` in memory the window's ``Grid``; None when the block
+    misses the source."""
+    span_ = _window_span(src, merc)
+    if span_ is None:
+        return None
+    r0, r1, c0, c1 = span_
+    if isinstance(src, LazyGrid):
+        return SourceWindow(src, r0, r1, c0, c1)
+    grid = src
+    gt = grid.geotransform
+    if gt[2] != 0 or gt[4] != 0:
+        return grid
+    nrows, ncols = grid.shape
     if (r0, c0, r1, c1) == (0, 0, nrows, ncols):
         sub = grid.elevation
     else:
@@ -234,12 +330,15 @@ def _union(bounds: list[tuple[float, float, float, float]]) -> tuple[float, floa
             max(b[2] for b in bounds), max(b[3] for b in bounds))
 
 
-def _open_inputs(inputs: Sequence[Path | str | Grid], extent, height_scale, crs=None) -> list[Grid]:
+def _open_inputs(inputs: Sequence[Path | str | Grid | LazyGrid], extent, height_scale, crs=None
+                 ) -> list[Grid | LazyGrid]:
+    """Files become lazy grids (``ingest.lazysources.open_lazy``: headers only, nothing read);
+    ``Grid`` and ``LazyGrid`` objects pass through."""
     if not inputs:
         raise IngestError("no input files given")
     grids = []
     for item in inputs:
-        if isinstance(item, Grid):
+        if isinstance(item, (Grid, LazyGrid)):
             grids.append(item)
             continue
         p = Path(item)
@@ -252,7 +351,7 @@ def _open_inputs(inputs: Sequence[Path | str | Grid], extent, height_scale, crs=
             kwargs["height_scale"] = height_scale
         if crs is not None:
             kwargs["crs"] = crs
-        grids.append(open_grid(p, **kwargs))
+        grids.append(open_lazy(p, **kwargs))
     return grids
 
 
@@ -290,12 +389,18 @@ def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: st
 
     report(0.02, "plan: bounds and zooms")
     bounds = _union([tuple(grid_bounds_lonlat(g)) for g in grids])
-    valid_counts = [int(np.isfinite(g.elevation).sum()) for g in grids]
-    if sum(valid_counts) == 0:
+    with open_executor(executor, fork_ok=color is None) as ex:
+        return _ingest(grids, colours, bounds, ex, out, name=name, ramp=ramp, color=color, report=report,
+                       hillshade=hillshade, wrap=wrap, extra_metadata=extra_metadata, t_start=t_start)
+
+
+def _ingest(grids, colours, bounds, ex, out: Path, *, name, ramp, color, report, hillshade, wrap,
+            extra_metadata, t_start) -> Path:
+    """run_ingest from the statistics on, on an open executor ``ex``."""
+    valid, lo, hi = _statistics(grids, ex)
+    if valid == 0:
         raise IngestError(f"no valid elevations in {', '.join(g.source or '<grid>' for g in grids)}")
-    lo = float(min(np.nanmin(g.elevation) for g, n in zip(grids, valid_counts) if n))
-    hi = float(max(np.nanmax(g.elevation) for g, n in zip(grids, valid_counts) if n))
-    voids = int(sum(g.elevation.size - n for g, n in zip(grids, valid_counts)))
+    voids = int(sum(g.shape[0] * g.shape[1] for g in grids) - valid)
     centre_lat = (bounds[1] + bounds[3]) / 2.0
     spacing_m = min(_pyr.spacing_metres(g.crs.units, g.crs.system, g.spacing, centre_lat) for g in grids)
     maxzoom = _pyr.choose_max_zoom(spacing_m, centre_lat)
@@ -306,61 +411,60 @@ def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: st
     total = sum(counts.values())
 
     with staging(out) as stage:
+        scratch = stage / ".lowest"  # each block's lowest-level tile until lower_zooms reads it
+        scratch.mkdir()
         done = 0
         report(0.05, f"tiles: 0/{total}")
         n = 1 << k
         blocks = [(bx, by) for by in range(rng[1] // n, rng[3] // n + 1)
                   for bx in range(rng[0] // n, rng[2] // n + 1)]
-        lowest: dict[tuple[int, int], BlockResult] = {}
         own: dict[tuple[int, int, int], tuple[float, float]] = {}  # each tile's decoded range
-        with open_executor(executor, fork_ok=color is None) as ex:
-            limit = max_in_flight(ex)
-            pending = set()
-            it = iter(blocks)
+        limit = max_in_flight(ex)
+        pending = set()
+        it = iter(blocks)
 
-            def submit_next() -> bool:
-                try:
-                    bx, by = next(it)
-                except StopIteration:
-                    return False
-                merc = _block_mercator(maxzoom, k, bx, by)
-                wins = [w for w in (_window(g, merc) for g in grids) if w is not None]
-                cwins = [_window(g, merc) or _empty_like(g) for g in colours]
-                # Wrap the hillshade only where the block is the whole tileable set.
-                whole = wrap and rng == (bx * n, by * n, bx * n + n - 1, by * n + n - 1)
-                task = BlockTask(maxzoom, k, bx, by, rng, str(stage), wins, cwins, ramp, lo, hi, hillshade, whole)
-                pending.add(ex.submit(run_block, task))
-                return True
-
+        def submit_next() -> bool:
             try:
+                bx, by = next(it)
+            except StopIteration:
+                return False
+            merc = _block_mercator(maxzoom, k, bx, by)
+            wins = [w for w in (_window(g, merc) for g in grids) if w is not None]
+            cwins = [_window(g, merc) or _empty_like(g) for g in colours]
+            # Wrap the hillshade only where the block is the whole tileable set.
+            whole = wrap and rng == (bx * n, by * n, bx * n + n - 1, by * n + n - 1)
+            task = BlockTask(maxzoom, k, bx, by, rng, str(stage), wins, cwins, ramp, lo, hi, hillshade, whole,
+                             str(scratch))
+            pending.add(ex.submit(run_block, task))
+            return True
+
+        try:
+            while len(pending) < limit and submit_next():
+                pass
+            while pending:
+                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    pending.discard(f)
+                    res: BlockResult = f.result()
+                    own.update(res.ranges)
+                    done += res.tiles_written
+                    report(0.05 + 0.9 * done / total, f"tiles: {done}/{total}")
                 while len(pending) < limit and submit_next():
                     pass
-                while pending:
-                    finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-                    for f in finished:
-                        pending.discard(f)
-                        res: BlockResult = f.result()
-                        lowest[(res.bx, res.by)] = res
-                        own.update(res.ranges)
-                        done += res.tiles_written
-                        report(0.05 + 0.9 * done / total, f"tiles: {done}/{total}")
-                    while len(pending) < limit and submit_next():
-                        pass
-            except BaseException:
-                # Let running tasks finish before the staging folder goes: a task still writing
-                # would otherwise re-create parts of it.
-                for f in pending:
-                    f.cancel()
-                wait(pending)
-                raise
+        except BaseException:
+            # Let running tasks finish before the staging folder goes: a task still writing
+            # would otherwise re-create parts of it.
+            for f in pending:
+                f.cancel()
+            wait(pending)
+            raise
 
         # Zooms below the blocks' lowest level (ingest.pyramid), coloured and written here.
-        level = {key: (r.heights, r.colour) for key, r in lowest.items()}
-        shown_zoom = None
-        for z, tx, ty, h, c in _pyr.lower_zooms(level, bounds, maxzoom - k - 1, minzoom, colour=bool(colours)):
-            if z != shown_zoom:
-                report(0.05 + 0.9 * done / total, f"pyramid: z{z}")
-                shown_zoom = z
+        # Depth first from the saved block tiles: a few tiles in memory, never a whole zoom.
+        if maxzoom - k - 1 >= minzoom:
+            report(0.05 + 0.9 * done / total, f"pyramid: z{maxzoom - k - 1}-z{minzoom}")
+        load = _load_lowest(scratch, bool(colours))
+        for z, tx, ty, h, c in _pyr.lower_zooms_from(load, bounds, maxzoom - k - 1, minzoom, colour=bool(colours)):
             whole = wrap and _count(tile_range(bounds, z)) == 1
             shown = c if c is not None else colourise(h, z, ty, ramp, lo, hi, hillshade, whole)
             write_tiles(stage, z, tx, ty, h, shown)
@@ -368,6 +472,7 @@ def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: st
             r = _pyr.terrarium_range(h)
             if r is not None:
                 own[(z, tx, ty)] = r
+        shutil.rmtree(scratch)
         report(0.96, f"write: {out.name}")
 
         set_name = name or (Path(grids[0].source).stem if grids[0].source else out.name)
@@ -384,6 +489,47 @@ def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: st
         write_ranges(stage, _pyr.subtree_ranges(own, minzoom))
     report(1.0, f"done: {total} tiles, z{minzoom}-{maxzoom}, {time.perf_counter() - t_start:.1f} s")
     return out
+
+
+def _statistics(grids: list[Grid | LazyGrid], ex) -> tuple[int, float, float]:
+    """(valid posts, min, max metres) over all sources. A ``Grid`` is counted in place; a lazy
+    source by statistics tasks (``_stats``) over bands of its native blocks, run on the executor
+    with at most ``max_in_flight`` pending, so neither the caller nor a worker holds more than a
+    band. min/max are +-inf when there is no valid post."""
+    valid, lo, hi = 0, math.inf, -math.inf
+    windows: list[tuple[LazyGrid, tuple[int, int, int, int]]] = []
+    for g in grids:
+        if isinstance(g, LazyGrid):
+            windows += [(g, w) for w in _stats_windows(g)]
+            continue
+        n = int(np.isfinite(g.elevation).sum())
+        if n:
+            valid += n
+            lo, hi = min(lo, float(np.nanmin(g.elevation))), max(hi, float(np.nanmax(g.elevation)))
+    if not windows:
+        return valid, lo, hi
+    if len(windows) == 1:  # one band: not worth starting workers
+        results = [_stats(windows[0][0], *windows[0][1])]
+    else:
+        results = []
+        limit = max_in_flight(ex)
+        pending: set = set()
+        try:
+            for src, w in windows:
+                pending.add(ex.submit(_stats, src, *w))
+                if len(pending) >= limit:
+                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    results += [f.result() for f in finished]
+            results += [f.result() for f in wait(pending)[0]]
+        except BaseException:
+            for f in pending:
+                f.cancel()
+            raise
+    for n, a, b in results:
+        if n:
+            valid += n
+            lo, hi = min(lo, a), max(hi, b)
+    return valid, lo, hi
 
 
 def _count(rng: tuple[int, int, int, int]) -> int:

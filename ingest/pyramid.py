@@ -188,28 +188,58 @@ def lower_zooms(level: dict[tuple[int, int], tuple[np.ndarray, np.ndarray | None
 
     level: {(x, y): (heights float32 (256, 256) metres NaN void, colour uint8 (256, 256, 4) or
     None)} for the tiles of zoom ``top + 1``; bounds_lonlat: (w, s, e, n) degrees of the set.
-    Yields (z, x, y, heights, colour) for every tile of the set's range at each zoom, finest zoom
-    first: heights the NaN-aware mean of its four children (all void where a child is missing),
-    colour their alpha-weighted mean when ``colour`` (the children carry colour), else None.
+    Yields (z, x, y, heights, colour) for every tile of the set's range at each zoom (in the order
+    of ``lower_zooms_from``): heights the NaN-aware mean of its four children (all void where a
+    child is missing), colour their alpha-weighted mean when ``colour`` (the children carry
+    colour), else None.
     """
-    for z in range(top, bottom - 1, -1):
-        zr = tile_range(bounds_lonlat, z)
-        nxt: dict[tuple[int, int], tuple[np.ndarray, np.ndarray | None]] = {}
-        for ty in range(zr[1], zr[3] + 1):
-            for tx in range(zr[0], zr[2] + 1):
-                kids = {(dx, dy): level[(2 * tx + dx, 2 * ty + dy)]
-                        for dy in (0, 1) for dx in (0, 1) if (2 * tx + dx, 2 * ty + dy) in level}
-                hh = assemble({q: v[0] for q, v in kids.items()}, TILE_SIZE, np.nan) if kids else \
-                    np.full((2 * TILE_SIZE,) * 2, np.nan, np.float32)
-                h = downsample_heights(hh)
-                c = None
-                if colour:
-                    cc = assemble({q: v[1] for q, v in kids.items()}, TILE_SIZE, 0) if kids else \
-                        np.zeros((2 * TILE_SIZE,) * 2 + (4,), np.uint8)
-                    c = downsample_colour(cc)
-                yield z, tx, ty, h, c
-                nxt[(tx, ty)] = (h, c)
-        level = nxt
+    return lower_zooms_from(lambda x, y: level.get((x, y)), bounds_lonlat, top, bottom, colour=colour)
+
+
+def lower_zooms_from(load, bounds_lonlat: tuple[float, float, float, float], top: int, bottom: int, *,
+                     colour: bool) -> Iterator[tuple[int, int, int, np.ndarray, np.ndarray | None]]:
+    """``lower_zooms`` with the tiles of zoom ``top + 1`` fetched on demand: ``load(x, y)`` gives
+    (heights, colour) of one of them or None where there is none.
+
+    Depth first: each tile is yielded right after its four children, and each zoom-``top + 1``
+    tile is loaded once, when its parent is built. Memory is at most four tiles per zoom level
+    between ``top + 1`` and ``bottom`` (a few MB), whatever the size of the set -- never a whole zoom.
+    """
+    ranges = {z: tile_range(bounds_lonlat, z) for z in range(bottom, top + 1)}
+
+    def build(z: int, tx: int, ty: int):
+        kids: dict[tuple[int, int], tuple[np.ndarray, np.ndarray | None]] = {}
+        for dy in (0, 1):
+            for dx in (0, 1):
+                cx, cy = 2 * tx + dx, 2 * ty + dy
+                if z + 1 > top:
+                    v = load(cx, cy)
+                else:
+                    r = ranges[z + 1]
+                    if not (r[0] <= cx <= r[2] and r[1] <= cy <= r[3]):
+                        continue
+                    v = yield from build(z + 1, cx, cy)
+                if v is not None:
+                    kids[(dx, dy)] = v
+        hh = assemble({q: v[0] for q, v in kids.items()}, TILE_SIZE, np.nan) if kids else \
+            np.full((2 * TILE_SIZE,) * 2, np.nan, np.float32)
+        h = downsample_heights(hh)
+        del hh
+        c = None
+        if colour:
+            cc = assemble({q: v[1] for q, v in kids.items()}, TILE_SIZE, 0) if kids else \
+                np.zeros((2 * TILE_SIZE,) * 2 + (4,), np.uint8)
+            c = downsample_colour(cc)
+        del kids
+        yield z, tx, ty, h, c
+        return h, c
+
+    if top < bottom:
+        return
+    zr = ranges[bottom]
+    for ty in range(zr[1], zr[3] + 1):
+        for tx in range(zr[0], zr[2] + 1):
+            yield from build(bottom, tx, ty)
 
 
 def assemble(children: dict[tuple[int, int], np.ndarray], size: int, fill) -> np.ndarray:
