@@ -264,6 +264,7 @@ RANGE_NOTE = ("Single byte ranges (`bytes=a-b`, `bytes=a-`, `bytes=-n`) get 206 
               "(multipart responses are not made; PMTiles readers ask one range at a time). A range in "
               "another unit is ignored (200, the whole file). If-Range with a different ETag (or a date) "
               "gets the whole file; If-Match that matches nothing gets 412; If-None-Match 304.")
+ONE_READ = 256 << 10  # ranges up to this are read at once; longer ones are streamed in FILE_CHUNKs
 ARCHIVE_RESPONSES = {200: {"content": {"application/vnd.pmtiles": {}}}, 206: {"description": "the range asked for"},
                      304: {"description": "not modified"}, 404: NOT_FOUND, 412: {"description": "If-Match failed"},
                      416: {"description": "range not satisfiable (also: malformed or several ranges)"}}
@@ -339,7 +340,7 @@ def _archive_file(request: Request, dataset_id: str, name: str, what: str) -> Re
         if span is not None:
             headers["Content-Range"] = f"bytes {first}-{last}/{size}"
         media = "application/vnd.pmtiles"
-        if length <= FILE_CHUNK:  # a header, a directory, a tile: one read
+        if length <= ONE_READ:  # a header, a directory, a tile: one read
             data = os.pread(f.fileno(), length, first)
             f.close()
             return Response(content=data, status_code=status, media_type=media, headers=headers)

@@ -19,6 +19,7 @@ from pmtiles.reader import Reader as ProtomapsReader
 
 from ingest import pmtiles as P
 from ingest.pmtiles_tileset import open_tileset
+from server.routes import tiles as tiles_routes
 from tests.python.server_harness import REPO, ServerProcess, decode_png
 
 DEM = "San_Fran_North.dem"
@@ -137,8 +138,9 @@ def test_range_requests_on_the_archive(pair):
     size = len(whole)
     url = f"{ar['url']}/tiles.pmtiles"
     with asrv.client() as c:
+        assert size > 2 * tiles_routes.ONE_READ  # so the whole file and long ranges are streamed
         full = c.get(url)
-        assert full.status_code == 200 and full.content == whole
+        assert full.status_code == 200 and full.content == whole and full.headers["content-length"] == str(size)
         assert full.headers["accept-ranges"] == "bytes" and full.headers["content-type"] == "application/vnd.pmtiles"
         etag = full.headers["etag"]
 
@@ -180,6 +182,8 @@ def test_range_requests_on_the_archive(pair):
         assert c.get(url, headers={"Range": "bytes=0-9", "If-Match": '"nope"'}).status_code == 412
         hd = c.head(url, headers={"Range": "bytes=0-126"})
         assert hd.status_code == 206 and hd.content == b"" and hd.headers["content-length"] == "127"
+        hd = c.head(url)  # streamed: the head only
+        assert hd.status_code == 200 and hd.content == b"" and hd.headers["content-length"] == str(size)
 
         colour = c.get(f"{ar['url']}/tiles.color.pmtiles", headers={"Range": "bytes=0-126"})
         assert colour.status_code == 206 and colour.content == _archive_bytes(asrv, ar, "tiles.color.pmtiles")[:127]
@@ -262,8 +266,8 @@ def test_cli_ingest_to_pmtiles_writes_the_pair_the_folder_ingest_holds(tmp_path,
         assert arch.kind == "pmtiles" and folder.kind == "folder"
         assert arch.tilejson == folder.tilejson
 
-        def untimed(md: dict) -> dict:  # two runs differ only in how long they took
-            return {k: v for k, v in md.items() if not k.startswith("time")}
+        def untimed(md: dict) -> dict:  # two runs differ only in when and how long they ran
+            return {k: v for k, v in md.items() if not k.startswith("time") and k != "created"}
 
         assert untimed(arch.metadata) == untimed(folder.metadata) and "bounds" in arch.metadata
         for layer in ("height", "color"):
