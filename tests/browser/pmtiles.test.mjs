@@ -1,0 +1,162 @@
+// Issue 14 item 5 in Chromium: a page on another origin reads a dataset's PMTiles archives straight
+// from a `heightcast serve --tile-format pmtiles` server with the real `pmtiles` npm package (its
+// FetchSource: HTTP Range requests, CORS), and gets, for every tile the set has, the bytes the
+// server's XYZ tile routes serve. (A MapLibre raster-dem source over pmtiles:// reads through this
+// same PMTiles class; MapLibre itself is not a dependency here.)
+import assert from "node:assert/strict";
+import { spawn } from "node:child_process";
+import { existsSync, mkdtempSync, readFileSync, rmSync } from "node:fs";
+import { createServer } from "node:http";
+import { tmpdir } from "node:os";
+import { join } from "node:path";
+import { after, before, test } from "node:test";
+import { HEIGHTCAST, launchBrowser, partsPresent, REPO, require, TEST_DATA, TOKEN, watchConsole } from "./harness.mjs";
+
+const PMTILES_JS = join(REPO, "node_modules", "pmtiles", "dist", "pmtiles.js");
+const DEM = join(TEST_DATA, "San_Fran_North.dem");
+
+let server = null; // { url, stop }
+let page = null; // { url, close }: the other origin
+let browser = null;
+let dataset = null;
+
+function listen(handler) {
+  return new Promise((ok) => {
+    const s = createServer(handler);
+    s.listen(0, "127.0.0.1", () => ok(s));
+  });
+}
+
+async function startArchiveServer() {
+  const port = await new Promise((ok) => {
+    const s = createServer();
+    s.listen(0, "127.0.0.1", () => {
+      const { port } = s.address();
+      s.close(() => ok(port));
+    });
+  });
+  const dir = mkdtempSync(join(tmpdir(), "heightcast-pmtiles-"));
+  const log = [];
+  const child = spawn(HEIGHTCAST, ["serve", "--data", join(dir, "data"), "--host", "127.0.0.1", "--port", String(port),
+    "--workers", "1", "--no-samples", "--tile-format", "pmtiles", "--log-level", "warning"], {
+    cwd: REPO, env: { ...process.env, HEIGHTCAST_TOKEN: TOKEN }, stdio: ["ignore", "pipe", "pipe"],
+  });
+  child.stdout.on("data", (b) => log.push(String(b)));
+  child.stderr.on("data", (b) => log.push(String(b)));
+  let exited = null;
+  child.on("exit", (code) => (exited = code));
+  const url = `http://127.0.0.1:${port}`;
+  const stop = async () => {
+    if (exited === null) {
+      child.kill("SIGTERM");
+      await new Promise((r) => child.once("exit", r));
+    }
+    rmSync(dir, { recursive: true, force: true });
+  };
+  const deadline = Date.now() + 60000;
+  for (;;) {
+    if (exited !== null) throw new Error(`heightcast serve exited with ${exited}:\n${log.join("")}`);
+    if (Date.now() > deadline) {
+      await stop();
+      throw new Error(`heightcast serve did not answer:\n${log.join("")}`);
+    }
+    try {
+      if ((await fetch(`${url}/api/datasets`)).ok) return { url, stop, log };
+    } catch {
+      /* not yet */
+    }
+    await new Promise((r) => setTimeout(r, 200));
+  }
+}
+
+const parts = partsPresent();
+const present = parts.chromium && parts.heightcast && existsSync(PMTILES_JS) && existsSync(DEM);
+
+before(async () => {
+  if (!present) return;
+  server = await startArchiveServer();
+  const up = await fetch(`${server.url}/api/datasets?filename=San_Fran_North.dem`, {
+    method: "POST", body: readFileSync(DEM), headers: { Authorization: `Bearer ${TOKEN}`, "Content-Type": "application/octet-stream" },
+  });
+  const body = await up.text();
+  assert.equal(up.status, 202, body);
+  const { job_id, url } = JSON.parse(body);
+  const deadline = Date.now() + 120000;
+  for (;;) {
+    const job = await (await fetch(`${server.url}/api/jobs/${job_id}`, { headers: { Authorization: `Bearer ${TOKEN}` } })).json();
+    if (job.state === "done") break;
+    assert.notEqual(job.state, "failed", JSON.stringify(job));
+    assert.ok(Date.now() < deadline, "the ingest did not finish");
+    await new Promise((r) => setTimeout(r, 200));
+  }
+  dataset = await (await fetch(`${server.url}${url}`)).json();
+  const js = readFileSync(PMTILES_JS);
+  const other = await listen((req, res) => {
+    if (req.url === "/pmtiles.js") {
+      res.writeHead(200, { "Content-Type": "text/javascript" });
+      res.end(js);
+    } else {
+      res.writeHead(200, { "Content-Type": "text/html" });
+      res.end("<!doctype html><title>another origin</title><script src=/pmtiles.js></script>");
+    }
+  });
+  page = { url: `http://localhost:${other.address().port}`, close: () => new Promise((r) => other.close(r)) };
+  browser = await launchBrowser();
+});
+
+after(async () => {
+  await browser?.close();
+  await page?.close();
+  await server?.stop();
+});
+
+test("the pmtiles npm package in Chromium reads the served archives from another origin", async (t) => {
+  if (!require(t, present, `needs chromium, the venv's heightcast, ${PMTILES_JS} and ${DEM}`)) return;
+  assert.equal(dataset.tile_format, "pmtiles");
+  const ranges = await (await fetch(`${server.url}${dataset.url}/ranges.json`)).json();
+  const tiles = Object.keys(ranges.ranges).map((k) => k.split("/").map(Number));
+  assert.ok(tiles.length > 10, `${tiles.length} tiles`);
+  const tj = await (await fetch(`${server.url}${dataset.url}/tilejson.json`)).json();
+
+  const p = await browser.context.newPage();
+  const watch = watchConsole(p);
+  const ranged = [];
+  p.on("request", (r) => {
+    if (r.url().endsWith(".pmtiles")) ranged.push(r.headers().range ?? "none");
+  });
+  await p.goto(page.url);
+  assert.notEqual(new URL(page.url).origin, new URL(server.url).origin);
+  const out = await p.evaluate(async ({ base, tiles }) => {
+    const result = { layers: {} };
+    for (const [layer, name] of [["height", "tiles.pmtiles"], ["color", "tiles.color.pmtiles"]]) {
+      const archive = new pmtiles.PMTiles(`${base}/${name}`);
+      const header = await archive.getHeader();
+      const metadata = await archive.getMetadata();
+      let same = 0;
+      const differ = [];
+      for (const [z, x, y] of tiles) {
+        const got = await archive.getZxy(z, x, y);
+        const want = new Uint8Array(await (await fetch(`${base}/${layer}/${z}/${x}/${y}.png`)).arrayBuffer());
+        const bytes = got ? new Uint8Array(got.data) : null;
+        if (bytes && bytes.length === want.length && bytes.every((v, i) => v === want[i])) same += 1;
+        else differ.push(`${z}/${x}/${y}`);
+      }
+      result.layers[layer] = { minZoom: header.minZoom, maxZoom: header.maxZoom, tileType: header.tileType,
+                               layer: metadata.heightcast?.layer, encoding: metadata.encoding ?? null, same, differ };
+    }
+    return result;
+  }, { base: `${server.url}${dataset.url}`, tiles });
+  for (const layer of ["height", "color"]) {
+    const l = out.layers[layer];
+    assert.deepEqual(l.differ, [], `${layer}: tiles that differ`);
+    assert.equal(l.same, tiles.length);
+    assert.equal(l.layer, layer);
+    assert.equal(l.minZoom, tj.minzoom);
+    assert.equal(l.maxZoom, tj.maxzoom);
+    assert.equal(l.tileType, 2, "png"); // TileType.Png
+  }
+  assert.equal(out.layers.height.encoding, "terrarium");
+  assert.ok(ranged.length > 2 && ranged.every((r) => /^bytes=\d+-\d+$/.test(r)), `every archive read is one range: ${ranged}`);
+  assert.deepEqual(watch.errors, [], "no console errors (a CORS refusal would be one)");
+  await p.close();
+});
