@@ -289,3 +289,22 @@ def test_cli_ingest_failure_publishes_nothing_and_keeps_existing_archives(tmp_pa
     assert r.returncode == 2 and "NAME.pmtiles" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert not (tmp_path / "x.color.pmtiles").exists()
     assert sorted(before) == sorted(p.name for p in tmp_path.iterdir() if p.name != "broken.dem")
+
+
+def test_archive_dataset_has_its_thumbnail_and_usdz_export(pair):
+    """The thumbnail is rendered before the tiles go into archives; the USDZ export job reads the
+    archives (converted back to a folder in its work folder) and publishes beside them."""
+    asrv, ar = pair["archive"]
+    ds = _ds(asrv, ar)
+    with asrv.client() as c:
+        thumb = c.get(ds["thumbnail_url"])
+        assert thumb.status_code == 200 and thumb.content[:4] == b"\x89PNG"
+        r = c.get(ds["export_url"], headers=asrv.auth)
+        assert r.status_code == 202, r.text
+        job = asrv.wait_job(c, r.json()["job_id"], timeout=240)
+        assert job["state"] == "done", job
+        usdz = c.get(ds["export_url"])
+        assert usdz.status_code == 200 and usdz.content[:2] == b"PK" and len(usdz.content) > 10000
+    folder = asrv.data_dir / "datasets" / ar["id"]
+    assert (folder / "export.usdz").is_file() and not (folder / "height").exists()
+    assert not list((asrv.data_dir / "work").iterdir())
