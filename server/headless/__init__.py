@@ -20,10 +20,15 @@ The layout, one job per module (-> the package modules it imports, errors left o
                                                                                      programs, scene
     inputs     INPUT (tile set, .npy, any file ingest reads) -> texel heights; the default camera
     thumbnail  the ingest jobs' thumbnail policy (zoom, exaggeration, light)      -> inputs, render
-    cli        ``heightcast render`` (render imported when a frame is drawn)      -> frame, inputs, modes,
-                                                                                     render
+    cli        ``heightcast render``: one texture, or streamed with --view        -> frame, inputs, modes,
+                                                                                     render, stream_render
     stream_render  a drawn cut of the tile pyramid: node table, pages, draw  -> camera, egl, frame, gpu,
                                                                                      programs
+    stream/    (a subpackage, pure Python, no OpenGL) the viewer's residency: which quadtree pages a
+               view needs inside a budget (quadtree, budget, view, residency, hashview; its own
+               docstring); cli and stream_render import it
+
+cli imports render and stream_render only when a frame is drawn.
 
 No circles (tests/render/test_headless_imports.py); errors, modes, camera, scene, programs, frame,
 inputs and cli load no OpenGL when imported. The CPU reference ray caster the tests compare

@@ -1,9 +1,20 @@
-"""``heightcast render``: one frame of a tile set or elevation file through the headless renderer."""
+"""``heightcast render``: one frame of a tile set or elevation file through the headless renderer.
+
+Two paths. The single-texture one (INPUT flattened at one zoom, ``--camera`` in its texel frame)
+is today's. A tile set given ``--view`` or ``--budget-mb`` takes the streaming path (issue 13,
+docs/streaming.md): ``stream.select`` names the drawn cut of the view inside the budget (the
+viewer's residency rule, converged, so a view always gives the same cut), then
+``stream_render`` draws that cut with the Selection's camera (the streaming frame: max-zoom
+texels). ``--json`` prints the summary (``resident_bytes``: GPU bytes of the resident pages,
+heights + max chain + colour, never above the budget); ``--dump`` adds the per-pixel ``zoom``
+(-1 on a miss).
+"""
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 from ingest.cli_options import image_size
@@ -32,10 +43,83 @@ def add_parser(subparsers) -> None:
     p.add_argument("--spacing", type=float, help="ground metres per post (default: from the file; 1 for .npy)")
     p.add_argument("--wrap", action="store_true", help="tileable map: wrap around (power-of-two sizes)")
     p.add_argument("--debug", choices=list(DEBUG), default="none")
+    s = p.add_argument_group("streaming (a tile set at native resolution; docs/streaming.md)")
+    s.add_argument("--view", help="the viewer's URL-hash v= value LON,LAT,H,DIST,AZ,EL,FOV (degrees, metres); "
+                                  "renders the tile set through the streamed quadtree")
+    s.add_argument("--ortho", action="store_true", help="orthographic, as the viewer's p=o (with --view)")
+    s.add_argument("--budget-mb", type=float, help="GPU budget in MiB for the resident pages (default 192)")
+    s.add_argument("--sse", type=float, help="screen-space error: pixels a texel may cover (default 1)")
+    s.add_argument("--json", action="store_true", help="print the streaming summary as JSON (resident_bytes, ...)")
     p.set_defaults(func=run)
 
 
+def _streaming(args: argparse.Namespace) -> bool:
+    return args.view is not None or args.budget_mb is not None or args.ortho or args.sse is not None or args.json
+
+
+def run_stream(args: argparse.Namespace) -> int:
+    """The streaming path: select the view's cut inside the budget, render it (stream_render)."""
+    from ingest.tileset import TileSet, TileSetError
+
+    from . import stream_render as SR   # numpy + camera at import; OpenGL only when render_cut draws
+    from .stream import DEFAULT_BUDGET_MB, DEFAULT_SSE_PX, parse_view, select
+
+    def fail(msg: str) -> int:
+        print(f"heightcast render: {msg}", file=sys.stderr)
+        return 2
+
+    if args.view is None:
+        return fail("the streaming options (--budget-mb, --sse, --ortho, --json) need --view LON,LAT,H,DIST,AZ,EL,FOV")
+    if not args.input.is_dir():
+        return fail(f"{args.input}: --view renders a tile set folder, not a file")
+    for flag, given in (("--camera", args.camera is not None), ("--zoom", args.zoom is not None),
+                        ("--spacing", args.spacing is not None), ("--wrap", args.wrap),
+                        ("--debug", args.debug != "none")):
+        if given:
+            return fail(f"{flag} is not for the streaming path (--view gives the camera; levels come from the budget)")
+    if args.mode not in SR.MODES:
+        return fail(f"--mode {args.mode} is not streamed yet (streaming runs {', '.join(SR.MODES)})")
+    budget = DEFAULT_BUDGET_MB if args.budget_mb is None else args.budget_mb
+    sse = DEFAULT_SSE_PX if args.sse is None else args.sse
+    w, h = args.size
+    try:
+        ts = TileSet(args.input)
+        try:
+            view = parse_view(args.view, ortho=args.ortho)
+        except ValueError as exc:
+            return fail(f"--view {args.view!r}: {exc}")
+        t0 = time.perf_counter()
+        try:
+            sel = select(ts, view, w, h, budget_mb=budget, sse=sse)
+        except ValueError as exc:
+            return fail(str(exc))
+        t_select = time.perf_counter() - t0
+        cut = SR.cut_from_tileset(ts, sel.drawn, args.surface)
+        r = SR.render_cut(cut, sel.camera_json(), size=args.size, mode=args.mode)
+        write_png(r.image, args.out)
+        if args.dump:
+            r.save_dump(args.dump)
+    except (RenderError, TileSetError) as exc:
+        return fail(str(exc))
+    except OSError as exc:
+        return fail(f"{exc.filename or ''}: {exc.strerror or exc}")
+    summary = dict(sel.summary(), drawn_bytes=cut.resident_bytes, sse=sse, budget_mb=budget,
+                   hits=int(r.hit.sum()), pixels=int(r.hit.size), exhausted=int(r.exhausted.sum()),
+                   mean_fetches=float(r.fetches.mean()), gl_renderer=r.gl_renderer,
+                   select_seconds=t_select, render_seconds=r.seconds)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"{args.out}: {w}x{h} {args.mode}/{args.surface} streamed on {r.gl_renderer}: {len(sel.drawn)} pages drawn "
+              f"(zooms {summary['zooms']}), {sel.resident_bytes} B resident of {int(sel.budget_bytes)} B, "
+              f"{r.hit.mean():.1%} hit, {r.fetches.mean():.1f} mean fetches/pixel, "
+              f"{t_select:.2f} s select + {r.seconds:.2f} s render")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
+    if _streaming(args):
+        return run_stream(args)
     from .render import render   # loads OpenGL: only when a frame is drawn, not for `heightcast --help`
 
     try:

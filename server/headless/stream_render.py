@@ -457,6 +457,13 @@ class StreamResult:
                 "exhausted": int(self.exhausted.sum()), "mean_fetches": float(self.fetches.mean()),
                 "gl_renderer": self.gl_renderer, "seconds": self.seconds, "draw_seconds": self.draw_seconds}
 
+    def save_dump(self, path: str | Path) -> None:
+        """The per-pixel dump (.npz): origin, direction, hit, t, position (frame units), zoom (-1 on
+        a miss), node, fetches, exhausted, light, resident_bytes (of the drawn pages)."""
+        np.savez_compressed(path, origin=self.origin, direction=self.direction, hit=self.hit, t=self.t,
+                            position=self.position, zoom=self.zoom, node=self.node, fetches=self.fetches,
+                            exhausted=self.exhausted, light=self.light, resident_bytes=np.array(self.resident_bytes))
+
 
 _PROGRAMS: dict = {}
 
@@ -725,9 +732,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             write_png(r.image, args.out)
         if args.dump:
-            np.savez_compressed(args.dump, origin=r.origin, direction=r.direction, hit=r.hit, t=r.t, position=r.position,
-                                zoom=r.zoom, node=r.node, fetches=r.fetches, exhausted=r.exhausted, light=r.light,
-                                resident_bytes=np.array(r.resident_bytes))
+            r.save_dump(args.dump)
     except (RenderError, TileSetError, json.JSONDecodeError) as exc:
         print(f"stream_render: {exc}", file=sys.stderr)
         return 2
