@@ -2,31 +2,55 @@
 
 Steps (each reported through ``progress(fraction, "step: detail")``):
 
-1. ``read``: every input through ``ingest.sources.open_grid`` (or a ready ``Grid``).
-2. ``plan``: WGS84 bounds (``ingest.reproject.grid_bounds_lonlat``, datum shift included), min/max
-   and void count of the sources, source spacing in ground metres, the zooms (``ingest.pyramid``).
+1. ``read``: every input file is opened lazily (``ingest.lazysources.open_lazy``: its header,
+   georeference and nodata; no samples), or a ready ``Grid`` / ``LazyGrid`` is taken as it is.
+2. ``plan``: WGS84 bounds (``ingest.reproject.grid_bounds_lonlat``, datum shift included, from the
+   header), source spacing in ground metres, the zooms (``ingest.pyramid``); min/max and void
+   count of the sources from statistics tasks (``_stats``) over bands of the files' native blocks
+   (16 MB each), run on the executor like the tiles.
 3. ``tiles``: the max-zoom tile range is cut into aligned blocks of 2^k x 2^k tiles (k <= 2). One
    task per block: warp each tile (``ingest.reproject.warp_tile(..., approx=True)``: the exact
    transform on a lattice, interpolated between, GDAL's bilinear kernel; exact per pixel where the
    lattice is not accurate enough), colour it, write its PNGs, and
-   build the k zooms below it inside the block (NaN-aware averages). A task gets only the window
-   of each source grid that its block needs, so tasks are small and independent and run on any
-   ``concurrent.futures`` executor (``ingest.executor``: local processes, threads, dask). At most
-   ``2 x workers`` tasks are in flight, which bounds memory to the source grids plus a fixed tile
-   budget. The message during this step is ``"tiles: DONE/TOTAL"`` (counts of tiles written).
-4. ``pyramid``: zooms below the blocks' lowest level, from the level below, in the caller
-   (``ingest.pyramid.lower_zooms``).
+   build the k zooms below it inside the block (NaN-aware averages). A task carries, for each
+   source its block meets, a ``SourceWindow``: the file (a lazy grid pickles as its path) and the
+   rows / columns of the block's footprint inverse-projected to source pixels plus a margin that
+   covers the bilinear kernel (``_window_span``); the task opens the file (once per worker
+   process) and reads only that window. Tasks are small (a few hundred bytes pickled) and
+   independent and run on any ``concurrent.futures`` executor (``ingest.executor``: local
+   processes, threads, dask). At most ``2 x workers`` tasks are in flight. The message during this
+   step is ``"tiles: DONE/TOTAL"`` (counts of tiles written). Each block saves its lowest-level
+   tile (zoom z - k, float32 heights and RGBA colour) to a scratch folder in the staging folder.
+4. ``pyramid``: zooms below the blocks' lowest level, from the saved block tiles, depth first
+   in the caller (``ingest.pyramid.lower_zooms_from``: at most four tiles per zoom in memory).
 5. ``write``: tilejson.json, metadata.json and ranges.json (``ingest.tileset``; every tile's
    subtree height range, from the decoded range of each tile written, ``ingest.pyramid
-   .terrarium_range``, folded up by ``subtree_ranges``); the staging folder is renamed into place.
+   .terrarium_range``, folded up by ``subtree_ranges``); the scratch folder is removed and the
+   staging folder renamed into place.
+
+Memory (file inputs): nothing holds a whole source or a whole zoom. The caller holds the headers,
+the pending tasks' descriptions, the pyramid's stack of at most 4 tiles per zoom and the ranges of
+the tiles written (about 150 bytes a tile: the one term that grows with the set, about 0.1 %
+of its samples). Each worker holds one task: a block's source windows (about the block's 1024^2
+pixels in source posts plus the margin, a few MB per source it meets), its 1024^2 heights and
+colours (8 MB) and temporaries, or one 16 MB statistics band; at most ``2 x workers`` task
+descriptions wait. So the peak is about ``driver + workers x (interpreter + one task)``: linear
+in the worker count, constant in the input size. Measured for ``heightcast ingest`` with the
+default 2 local workers (the process and its workers together, tests/python/test_ingest_memory.py):
+about 270 MB for a 4,000^2 float32 GeoTIFF and 280 MB for 8,000^2 (it was 480 MB and 1,080 MB
+when the sources were read whole); each further worker adds its interpreter and one task (about
+80-120 MB). ``Grid`` inputs are already in memory: their tasks get windows of the array, as before.
 
 A ``--color`` image is read by ``ingest.colour_image``.
 """
 from __future__ import annotations
 
 import math
+import os
 import shutil
+import threading
 import time
+from collections import OrderedDict
 from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -98,6 +122,40 @@ class SourceWindow:
 
     def grid(self) -> Grid:
         return self.src.window_grid((self.r0, self.r1), (self.c0, self.c1))
+
+    def __reduce__(self):
+        return _source_window, (type(self.src), self.src.__getstate__(), self.r0, self.r1, self.c0, self.c1)
+
+
+_OPENED: "OrderedDict[tuple, LazyGrid]" = OrderedDict()
+_OPENED_LOCK = threading.Lock()
+OPENED_MAX = 16
+"""Lazy sources a worker process keeps open between tasks (headers parsed once per file)."""
+
+
+def _source_window(cls, state: dict, r0: int, r1: int, c0: int, c1: int) -> SourceWindow:
+    """Unpickle a ``SourceWindow`` in a worker: the source is opened once per process and file
+    version (path, size, mtime) and reused by the next tasks, as a reader's own unpickling would
+    re-parse the header (and index a USGS DEM's profiles) for every task."""
+    path = state.get("path", "")
+    try:
+        st = os.stat(path)
+        version: tuple = (st.st_size, st.st_mtime_ns)
+    except OSError:
+        version = ()
+    key = (cls.__module__, cls.__qualname__, repr(sorted(state.items())), version)
+    with _OPENED_LOCK:
+        src = _OPENED.get(key)
+        if src is not None:
+            _OPENED.move_to_end(key)
+    if src is None:
+        src = cls.__new__(cls)
+        src.__setstate__(state)
+        with _OPENED_LOCK:
+            _OPENED[key] = src
+            while len(_OPENED) > OPENED_MAX:
+                _OPENED.popitem(last=False)  # closed when the last task using it lets go
+    return SourceWindow(src, r0, r1, c0, c1)
 
 
 @dataclass

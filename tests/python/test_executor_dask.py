@@ -1,15 +1,19 @@
 """The same ingest tasks on a real dask.distributed cluster (LocalCluster over TCP) give the same
-tile set as the local process pool; executor specs are parsed strictly."""
+tile set as the local process pool; on a cluster of worker processes the tasks carry paths and
+windows (a few hundred bytes), never arrays, and the driver's memory does not follow the input;
+executor specs are parsed strictly."""
 from __future__ import annotations
 
 import multiprocessing as mp
-from concurrent.futures import ProcessPoolExecutor
+import pickle
+import tracemalloc
+from concurrent.futures import Executor, ProcessPoolExecutor
 
 import numpy as np
 import pytest
 
 from ingest.executor import ExecutorError, open_executor
-from ingest.pipeline import run_ingest
+from ingest.pipeline import BlockTask, SourceWindow, run_ingest
 from ingest.samples import jacksboro_grid
 from ingest.tileset import TileSet
 
@@ -47,6 +51,69 @@ def test_ingest_on_dask_equals_local_processes(cluster, tmp_path):
         b, cb, _ = local.mosaic(z)
         np.testing.assert_array_equal(a, b)
         np.testing.assert_array_equal(ca, cb)
+
+
+@pytest.fixture(scope="module")
+def process_cluster():
+    """Two worker processes (one thread each): every task is pickled to another interpreter."""
+    from distributed import LocalCluster
+
+    c = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, protocol="tcp",
+                     host="127.0.0.1", dashboard_address=None)
+    yield c
+    c.close()
+
+
+class _Recording(Executor):
+    """A real executor in front of another that keeps what each submitted task pickles to."""
+
+    def __init__(self, inner: Executor):
+        self.inner, self.sizes, self.tasks = inner, [], []
+        self._client = getattr(inner, "_client", None)  # max_in_flight asks the scheduler
+
+    def submit(self, fn, /, *args, **kwargs):
+        self.sizes.append(len(pickle.dumps((fn, args, kwargs))))
+        self.tasks += [a for a in args if isinstance(a, BlockTask)]
+        return self.inner.submit(fn, *args, **kwargs)
+
+
+def _assert_same_sets(a: TileSet, b: TileSet) -> None:
+    assert a.tilejson == b.tilejson
+    for z in range(b.minzoom, b.maxzoom + 1):
+        ha, ca, _ = a.mosaic(z)
+        hb, cb, _ = b.mosaic(z)
+        np.testing.assert_array_equal(ha, hb, err_msg=f"z{z}")
+        np.testing.assert_array_equal(ca, cb, err_msg=f"z{z}")
+
+
+def test_workers_read_their_own_windows_and_tiles_equal_local(process_cluster, usgsdem_dir, tmp_path):
+    """A mosaic of a real USGS DEM and a generated 3DEP-like GeoTIFF (3,000^2 float32, 36 MB of
+    samples) on two dask worker processes: the same tiles as the local pool, every task under
+    2 KB pickled (block tasks name the files and windows), and the driver allocates far less than
+    the source grid."""
+    from tests.python.test_ingest_memory import write_large_3dep
+
+    tif = write_large_3dep(tmp_path / "big.tif", 3000)
+    inputs = [tif, usgsdem_dir / "San_Fran_North.dem"]
+    spec = "dask://" + process_cluster.scheduler_address.split("://", 1)[1]
+    with open_executor(spec) as ex:
+        rec = _Recording(ex)
+        tracemalloc.start()
+        try:
+            on_dask = TileSet(run_ingest(inputs, tmp_path / "dask", executor=rec))
+            _, driver_peak = tracemalloc.get_traced_memory()
+        finally:
+            tracemalloc.stop()
+    local = TileSet(run_ingest(inputs, tmp_path / "local", executor="processes:2"))
+    _assert_same_sets(on_dask, local)
+    print(f"dask: {len(rec.sizes)} tasks, largest {max(rec.sizes)} bytes pickled, driver peak {driver_peak / 1e6:.1f} MB")
+    assert len(rec.tasks) > 10 and len(rec.sizes) > len(rec.tasks)  # block tasks and statistics tasks
+    assert max(rec.sizes) < 2048, max(rec.sizes)
+    assert all(isinstance(w, SourceWindow) for t in rec.tasks for w in t.grids)
+    assert {w.src.source for t in rec.tasks for w in t.grids} == {str(p) for p in inputs}
+    # 36 MB of samples in the GeoTIFF alone; the driver's own numpy and Python allocations peak
+    # at a few tiles' worth (the lower zooms and the planning), whatever the input size.
+    assert driver_peak < 16e6, driver_peak
 
 
 @pytest.mark.parametrize("spec", ["gpu", "threads:0", "processes:x"])
