@@ -1,8 +1,9 @@
 // Issue 14 item 5 in Chromium: a page on another origin reads a dataset's PMTiles archives straight
 // from a `heightcast serve --tile-format pmtiles` server with the real `pmtiles` npm package (its
 // FetchSource: HTTP Range requests, CORS), and gets, for every tile the set has, the bytes the
-// server's XYZ tile routes serve. (A MapLibre raster-dem source over pmtiles:// reads through this
-// same PMTiles class; MapLibre itself is not a dependency here.)
+// server's XYZ tile routes serve; and a MapLibre GL map on that page, its raster-dem source a
+// `pmtiles://` URL of the server's archive (the pmtiles Protocol), shows terrain whose elevation at
+// the set's highest sample matches the height the server's own Terrarium tile gives there.
 import assert from "node:assert/strict";
 import { spawn } from "node:child_process";
 import { existsSync, mkdtempSync, readFileSync, rmSync } from "node:fs";
@@ -13,6 +14,7 @@ import { after, before, test } from "node:test";
 import { HEIGHTCAST, launchBrowser, partsPresent, REPO, require, TEST_DATA, TOKEN, watchConsole } from "./harness.mjs";
 
 const PMTILES_JS = join(REPO, "node_modules", "pmtiles", "dist", "pmtiles.js");
+const MAPLIBRE_DIST = join(REPO, "node_modules", "maplibre-gl", "dist");
 const DEM = join(TEST_DATA, "San_Fran_North.dem");
 
 let server = null; // { url, stop }
@@ -92,9 +94,13 @@ before(async () => {
   dataset = await (await fetch(`${server.url}${url}`)).json();
   const js = readFileSync(PMTILES_JS);
   const other = await listen((req, res) => {
+    const lib = /^\/maplibre\/(maplibre-gl[a-z-]*\.(mjs|css))$/.exec(req.url.split("?")[0]); // the worker is asked with ?v=
     if (req.url === "/pmtiles.js") {
       res.writeHead(200, { "Content-Type": "text/javascript" });
       res.end(js);
+    } else if (lib && existsSync(join(MAPLIBRE_DIST, lib[1]))) {
+      res.writeHead(200, { "Content-Type": lib[2] === "css" ? "text/css" : "text/javascript" });
+      res.end(readFileSync(join(MAPLIBRE_DIST, lib[1])));
     } else {
       res.writeHead(200, { "Content-Type": "text/html" });
       res.end("<!doctype html><title>another origin</title><script src=/pmtiles.js></script>");
@@ -158,5 +164,70 @@ test("the pmtiles npm package in Chromium reads the served archives from another
   assert.equal(out.layers.height.encoding, "terrarium");
   assert.ok(ranged.length > 2 && ranged.every((r) => /^bytes=\d+-\d+$/.test(r)), `every archive read is one range: ${ranged}`);
   assert.deepEqual(watch.errors, [], "no console errors (a CORS refusal would be one)");
+  await p.close();
+});
+
+test("a MapLibre raster-dem source over pmtiles:// shows the archive's terrain", async (t) => {
+  if (!require(t, present && existsSync(join(MAPLIBRE_DIST, "maplibre-gl.mjs")), "needs maplibre-gl in node_modules")) return;
+  const tj = await (await fetch(`${server.url}${dataset.url}/tilejson.json`)).json();
+  const p = await browser.context.newPage();
+  const watch = watchConsole(p);
+  const archiveReads = [];
+  p.on("request", (r) => {
+    if (r.url().endsWith("/tiles.pmtiles")) archiveReads.push(r.headers().range ?? "none");
+  });
+  await p.goto(page.url);
+  const out = await p.evaluate(async ({ base, tj }) => {
+    const { Map, addProtocol } = await import("/maplibre/maplibre-gl.mjs");
+    const z = tj.maxzoom;
+    // the reference: the server's own height tile at the set's centre, decoded here (Terrarium)
+    const n = 2 ** z;
+    const [lon0, lat0] = tj.center;
+    const tx = Math.floor(((lon0 + 180) / 360) * n);
+    const ty = Math.floor(((1 - Math.asinh(Math.tan((lat0 * Math.PI) / 180)) / Math.PI) / 2) * n);
+    const png = await (await fetch(`${base}/height/${z}/${tx}/${ty}.png`)).blob();
+    const bmp = await createImageBitmap(png, { colorSpaceConversion: "none", premultiplyAlpha: "none" });
+    const c = new OffscreenCanvas(256, 256).getContext("2d");
+    c.drawImage(bmp, 0, 0);
+    const px = c.getImageData(0, 0, 256, 256).data;
+    let best = -Infinity, bi = 0;
+    for (let i = 0; i < 256 * 256; i++) {
+      const h = px[4 * i] * 256 + px[4 * i + 1] + px[4 * i + 2] / 256 - 32768;
+      if (h > best) [best, bi] = [h, i];
+    }
+    const fx = (tx + ((bi % 256) + 0.5) / 256) / n;
+    const fy = (ty + (Math.floor(bi / 256) + 0.5) / 256) / n;
+    const at = [fx * 360 - 180, (Math.atan(Math.sinh(Math.PI * (1 - 2 * fy))) * 180) / Math.PI];
+
+    const protocol = new pmtiles.Protocol();
+    addProtocol("pmtiles", protocol.tile);
+    const div = document.createElement("div");
+    div.style.cssText = "width:400px;height:300px";
+    document.body.appendChild(div);
+    const errors = [];
+    const map = new Map({
+      container: div, center: at, zoom: z, attributionControl: false,
+      style: { version: 8, sources: { dem: { type: "raster-dem", url: `pmtiles://${base}/tiles.pmtiles`, encoding: "terrarium" } },
+               layers: [{ id: "shade", type: "hillshade", source: "dem" }], terrain: { source: "dem", exaggeration: 1 } },
+    });
+    map.on("error", (e) => errors.push(String(e.error?.message ?? e)));
+    await new Promise((ok, fail) => {
+      const timer = setTimeout(() => fail(new Error(`no idle map within 60 s: ${errors}`)), 60000);
+      map.once("idle", () => { clearTimeout(timer); ok(); });
+    });
+    const src = map.getSource("dem");
+    return { reference: best, elevation: map.queryTerrainElevation(at), loaded: map.isSourceLoaded("dem"),
+             srcMaxzoom: src.maxzoom, srcMinzoom: src.minzoom, errors };
+  }, { base: `${server.url}${dataset.url}`, tj });
+  t.diagnostic(`terrain ${out.elevation} m, tile ${out.reference} m, ${archiveReads.length} range reads`);
+  assert.deepEqual(out.errors, [], "map errors");
+  assert.ok(out.loaded, "the raster-dem source loaded");
+  assert.equal(out.srcMaxzoom, tj.maxzoom, "the source's zooms come from the archive's header");
+  assert.equal(out.srcMinzoom, tj.minzoom);
+  assert.ok(out.reference > 50, `the highest sample of the centre tile is a hill: ${out.reference} m`);
+  assert.ok(Math.abs(out.elevation - out.reference) < 0.1 * out.reference + 5,
+    `terrain elevation ${out.elevation} m vs the tile's ${out.reference} m`);
+  assert.ok(archiveReads.length > 2 && archiveReads.every((r) => /^bytes=\d+-\d+$/.test(r)), `${archiveReads}`);
+  assert.deepEqual(watch.errors, [], "no console errors");
   await p.close();
 });
