@@ -37,7 +37,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--header-timeout", default=None, help="seconds a client has to send a request's headers (default 10)")
     p.add_argument("--body-timeout", default=None, help="longest silence while a body is read, seconds (default 30)")
     p.add_argument("--max-connections-per-client", default=None, help="open connections per client (default 64)")
-    p.add_argument("--tile-format", default=None, choices=None, metavar="folder|pmtiles",
+    p.add_argument("--tile-format", default=None, metavar="folder|pmtiles",
                    help="how ingest jobs store tiles: folder (default) or pmtiles archives, served with "
                         "HTTP Range too (or $HEIGHTCAST_TILE_FORMAT)")
     p.add_argument("--log-level", default="info", help="uvicorn log level (default info)")

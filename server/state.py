@@ -268,6 +268,8 @@ class ServerState:
             except (OSError, IngestError):  # deleted meanwhile, or damaged: nothing cached
                 return None
         self.archives[dataset_id] = ts
+        if dataset_id not in self.folders:  # deleted while it was opened: serve this request only,
+            self.archives.pop(dataset_id, None)  # never keep a deleted archive's descriptors open
         return ts
 
     def forget(self, dataset_id: str) -> None:
