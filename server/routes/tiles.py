@@ -12,6 +12,11 @@ a copy without CORS for a web map to get. The TileJSON's tile URLs are absolute 
 for it; MapLibre needs it): made on ``--public-url`` when set (then immutable like the tiles), else on
 the request's ``Host`` — and then the body is sent ``no-cache`` with ``Vary: Host``, never immutable,
 so a forged ``Host`` can poison no cache for longer than one request.
+
+A dataset ingested by a ``--tile-format pmtiles`` server keeps its tiles in ``tiles.pmtiles`` +
+``tiles.color.pmtiles`` (``ingest.pmtiles_tileset``): the tile routes read them through a
+``PMTilesTileSet`` kept open per dataset (directories cached) with the same bytes, ETags and headers
+as a folder's, and the archives themselves are served with HTTP Range for ``pmtiles://`` clients.
 """
 from __future__ import annotations
 
