@@ -17,6 +17,11 @@ Input: San Francisco North (../shared/data/usgsdem) resampled by GDAL to a 4 m U
 Both run in the same invocation, alternating, best of ``--repeat``. Peak memory is the sum of PSS over the
 process tree (sampled every 50 ms); CPU time is user+sys of the tree. The machine is shared, so
 the CPU-time ratio is the steadier figure. Writes bench/results/ingest.json and ingest.png.
+
+``--scale SIDE`` instead: peak RSS (summed over the process tree, every 20 ms) and wall time of
+``heightcast ingest`` with its default workers on 1 and 3 adjacent generated 3DEP-like GeoTIFFs of
+SIDE^2 float32 each (1/3 arc-second NAD83, 256^2 tiles, Deflate + predictor 3; written tile by
+tile, ``tests/python/test_ingest_memory.py``). Writes bench/results/ingest_scale.json.
 """
 from __future__ import annotations
 
@@ -141,7 +146,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--spacing", type=float, default=4.0, help="metres per post of the test DEM")
     ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--scale", type=int, metavar="SIDE", help="peak RSS at 1 and 3 generated files of SIDE^2 instead")
     args = ap.parse_args()
+    if args.scale:
+        return scale(args.scale)
     for tool in ("gdalwarp", "gdal_translate"):
         if shutil.which(tool) is None:
             raise SystemExit(f"{tool} not found (apt-get install gdal-bin)")
@@ -211,6 +219,33 @@ def main() -> None:
                          indent=1))
         print(json.dumps(result["memory"], indent=1))
         print(json.dumps(agree))
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def scale(side: int, counts: tuple[int, ...] = (1, 3)) -> None:
+    """Peak RSS of ``heightcast ingest`` on 1 and 3 adjacent generated SIDE^2 GeoTIFFs."""
+    sys.path.insert(0, str(REPO))
+    from tests.python.test_ingest_memory import HEIGHTCAST, peak_rss, write_large_3dep
+
+    work = Path(tempfile.mkdtemp(prefix="bench-ingest-scale-"))
+    try:
+        files = [write_large_3dep(work / f"q{i}.tif", side, i) for i in range(max(counts))]
+        runs = []
+        for n in counts:
+            out = work / f"set{n}"
+            _, peak, secs = peak_rss([str(HEIGHTCAST), "ingest", *map(str, files[:n]), "--out", str(out)])
+            tiles = sum(1 for _ in (out / "height").rglob("*.png"))
+            runs.append({"files": n, "side": side, "samples_mb": n * side * side * 4 / 1e6,
+                         "peak_rss_mb": round(peak / 1e6, 1), "wall_s": round(secs, 2), "tiles": tiles,
+                         "tiles_per_s": round(tiles / secs, 1)})
+            print(json.dumps(runs[-1]), flush=True)
+            shutil.rmtree(out)
+        result = {"runs": runs, "workers": "default (one per CPU)",
+                  "machine": {"cpus": os.cpu_count(), "load_avg_at_end": os.getloadavg()},
+                  "command": f"python bench/bench_ingest.py --scale {side}"}
+        RESULTS.mkdir(parents=True, exist_ok=True)
+        (RESULTS / "ingest_scale.json").write_text(json.dumps(result, indent=1) + "\n")
     finally:
         shutil.rmtree(work, ignore_errors=True)
 

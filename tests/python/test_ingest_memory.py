@@ -24,16 +24,19 @@ if __name__ == "__main__":  # run as a script from the repository root
     sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from tests.helpers import REPO
-from tests.python.test_geotiff_window import NODATA, write_3dep
+import tifffile
+
+from tests.python.test_geotiff_window import NODATA, THIRD_ARC_SECOND, _geokeys
 
 HEIGHTCAST = Path(sys.executable).with_name("heightcast")
 TILE = 256
 BOUND_BYTES = 1.5 * 2**30  # issue 14: under 1.5 GB with the default workers on these 2-core machines
 
 
-def _tile(side: int, ty: int, tx: int) -> np.ndarray:
-    """One 256 x 256 tile of smooth hills + noise (metres), with a void block in some tiles."""
-    r0, c0 = ty * TILE, tx * TILE
+def _tile(side: int, ty: int, tx: int, col0: int = 0) -> np.ndarray:
+    """One 256 x 256 tile of smooth hills + noise (metres), with a void block in some tiles;
+    col0: the file's first column in a row of adjacent files (the hills continue across)."""
+    r0, c0 = ty * TILE, tx * TILE + col0
     y, x = np.mgrid[r0:r0 + TILE, c0:c0 + TILE].astype(np.float64)
     z = 900 + 300 * np.sin(x / 397.0) * np.cos(y / 531.0) + 40 * np.sin((x + 2 * y) / 67.0)
     z += np.random.default_rng(ty * 100_003 + tx).normal(0, 0.3, z.shape)
@@ -41,16 +44,25 @@ def _tile(side: int, ty: int, tx: int) -> np.ndarray:
     if (ty * 7 + tx) % 23 == 0:
         z[40:90, 100:160] = NODATA
     z[y >= side] = NODATA  # the partial edge tiles' padding (never read)
-    z[x >= side] = NODATA
+    z[x >= side + col0] = NODATA
     return z
 
 
-def write_large_3dep(path: Path, side: int) -> Path:
-    """A side x side float32 3DEP-like GeoTIFF written from a generator of tiles (memory: a tile)."""
+def write_large_3dep(path: Path, side: int, index: int = 0) -> Path:
+    """A side x side float32 3DEP-like GeoTIFF (1/3 arc-second NAD83, north-west corner at
+    -123 + index x side/10800 degrees, 38 N: file ``index`` of a west-to-east row of adjacent
+    quads), written from a generator of tiles (memory: a tile)."""
     n = -(-side // TILE)
-    tiles = (_tile(side, ty, tx) for ty in range(n) for tx in range(n))
-    return write_3dep(path, tiles, shape=(side, side), dtype=np.float32, tile=(TILE, TILE),
-                      compression="adobe_deflate", predictor=3)
+    col0 = index * side
+    tiles = (_tile(side, ty, tx, col0) for ty in range(n) for tx in range(n))
+    gk = _geokeys(4269)
+    tie = (0.0, 0.0, 0.0, -123.0 + col0 * THIRD_ARC_SECOND, 38.0, 0.0)
+    extratags = [(33550, "d", 3, (THIRD_ARC_SECOND, THIRD_ARC_SECOND, 0.0), True), (33922, "d", 6, tie, True),
+                 (34735, "H", len(gk), gk, True), (42113, "s", 0, str(int(NODATA)), True)]
+    tifffile.imwrite(path, tiles, shape=(side, side), dtype=np.float32, tile=(TILE, TILE), bigtiff=side > 16000,
+                     compression="adobe_deflate", predictor=3, extratags=extratags, photometric="minisblack",
+                     metadata=None)
+    return path
 
 
 def peak_rss(cmd: list[str], interval: float = 0.02) -> tuple[int, int, float]:
