@@ -415,20 +415,22 @@ def _open_inputs(inputs: Sequence[Path | str | Grid | LazyGrid], extent, height_
 
 # ---------------------------------------------------------------------------------------------
 
-def run_ingest(inputs: Sequence[Path | str | Grid], out: Path | str, *, name: str | None = None,
+def run_ingest(inputs: Sequence[Path | str | Grid | LazyGrid], out: Path | str, *, name: str | None = None,
                ramp: str = "terrain", color: Path | str | None = None, executor=None,
                progress: Progress | None = None, extent=None, height_scale: float | None = None,
                hillshade: bool = True, wrap: bool = False, crs=None,
                extra_metadata: dict | None = None) -> Path:
-    """Ingest elevation files (or ready ``Grid`` objects) into a tile set folder at ``out``.
+    """Ingest elevation files (or ready ``Grid`` / ``LazyGrid`` objects) into a tile set folder at ``out``.
 
     inputs: files of one area (adjacent quads mosaic into one set; where they overlap the first
-        valid value wins as ``warp_tile`` decides); extent / height_scale pass to
-        ``open_grid`` for plain images (crs: the frame of that extent, an EPSG code or a
+        valid value wins as ``warp_tile`` decides), opened lazily and read by window in the tasks
+        (see the module doc: memory does not follow the input size); extent / height_scale pass to
+        ``open_lazy`` for plain images (crs: the frame of that extent, an EPSG code or a
         SourceCRS; None is the image reader's local metric frame). ramp: a name in
         ``ingest.colour.RAMPS``; color: a colour image used instead of the ramp: a GeoTIFF with
         its own georeference, or any image with exactly the (first) input's extent. executor: see
-        ``ingest.executor.open_executor``. wrap: mark the set tileable (the fractal sample).
+        ``ingest.executor.open_executor``; with dask every worker must see the input paths and
+        ``out``'s folder (tiles and the scratch tiles are written beside ``out``). wrap: mark the set tileable (the fractal sample).
     Returns ``out``. Raises ``IngestError`` on bad input; on any failure ``out`` is untouched.
     """
     t_start = time.perf_counter()
