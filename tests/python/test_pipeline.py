@@ -221,3 +221,51 @@ def test_colour_geotiff_uses_its_own_georeference(tmp_path):
     east = c[:, cut + 8:]
     assert (west[west[..., 3] == 255][:, :3] == (20, 200, 40)).all() and (west[..., 3] == 255).sum() > 1000
     assert (east[..., 3] == 0).all()
+
+
+def test_file_inputs_equal_grid_inputs_and_tasks_read_their_windows(usgsdem_dir, tmp_path):
+    """A file path goes in lazily (each task reads its own window of the DEM) and gives the same
+    tiles, metadata and ranges as the DEM read whole first; no scratch is left in the set."""
+    src = usgsdem_dir / "San_Fran_North.dem"
+    lazy = TileSet(run_ingest([src], tmp_path / "lazy", executor="processes:2"))
+    eager = TileSet(run_ingest([read(src).to_grid()], tmp_path / "eager", executor="threads:2"))
+    assert lazy.tilejson == eager.tilejson
+    for key in ("min", "max", "void_count", "shape", "bounds", "tile_count", "spacing"):
+        assert lazy.metadata[key] == eager.metadata[key], key
+    for z in range(eager.minzoom, eager.maxzoom + 1):
+        a, ca, _ = lazy.mosaic(z)
+        b, cb, _ = eager.mosaic(z)
+        np.testing.assert_array_equal(a, b, err_msg=f"z{z}")
+        np.testing.assert_array_equal(ca, cb, err_msg=f"z{z}")
+    assert (tmp_path / "lazy" / "ranges.json").read_bytes() == (tmp_path / "eager" / "ranges.json").read_bytes()
+    assert not (tmp_path / "lazy" / ".lowest").exists()
+
+
+def test_lower_zooms_from_hold_a_few_tiles_not_a_zoom():
+    """32 x 32 tiles at z6 (256 MB of float32 if held at once) folded to z1: each loaded once, and
+    the traced peak stays at a few tiles per level (the old whole-zoom dict held 64 MB at z5)."""
+    import tracemalloc
+
+    from ingest.pyramid import lower_zooms_from
+    from ingest.tiles import tile_bounds_lonlat
+
+    w, _, _, n = tile_bounds_lonlat(6, 0, 0)
+    _, s, e, _ = tile_bounds_lonlat(6, 31, 31)
+    loads: list[tuple[int, int]] = []
+
+    def load(x, y):
+        loads.append((x, y))
+        return np.full((256, 256), float(x + 100 * y), np.float32), None
+
+    tracemalloc.start()
+    try:
+        seen = {}
+        for z, x, y, h, _ in lower_zooms_from(load, (w, s, e, n), 5, 1, colour=False):
+            if z == 5:
+                seen[(x, y)] = (float(h[0, 0]), float(h[-1, -1]))  # NW and SE quarters: two children
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert sorted(loads) == [(x, y) for x in range(32) for y in range(32)]
+    assert len(seen) == 256 and seen[(3, 5)] == (6 + 100 * 10, 7 + 100 * 11)
+    assert peak < 12e6, peak
