@@ -45,7 +45,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--debug", choices=list(DEBUG), default="none")
     s = p.add_argument_group("streaming (a tile set at native resolution; docs/streaming.md)")
     s.add_argument("--view", help="the viewer's URL-hash v= value LON,LAT,H,DIST,AZ,EL,FOV (degrees, metres); "
-                                  "renders the tile set through the streamed quadtree")
+                                  "renders the tile set through the streamed quadtree (write --view=... when LON is negative)")
     s.add_argument("--ortho", action="store_true", help="orthographic, as the viewer's p=o (with --view)")
     s.add_argument("--budget-mb", type=float, help="GPU budget in MiB for the resident pages (default 192)")
     s.add_argument("--sse", type=float, help="screen-space error: pixels a texel may cover (default 1)")

@@ -5,8 +5,10 @@ Frame (docs/streaming.md "Frame"): the set laid out at its **max zoom**: x colum
 west edge of the max-zoom texel window, y rows north from its south edge, z up, all in max-zoom
 texels ("frame units"); heights are metres x exaggeration / ``metres_per_texel`` (the window's
 central-latitude ground scale). Node (z, x, y) is XYZ tile (z, x, y); its texel is
-2^(maxzoom - z) frame units; its rectangle is the tile clipped to the window. The geometry here is
-a port of ``web/src/tiles.ts windowForBounds`` and ``web/src/stream/quadtree.ts`` (same formulas).
+2^(maxzoom - z) frame units; its rectangle is the tile clipped to the window. The geometry is
+``server/headless/stream/quadtree.py`` (the port of ``web/src/stream/quadtree.ts`` and tiles.ts's
+``windowForBounds`` the residency uses too, so the cut and its selection share one frame) and the
+page bytes ``stream/budget.py``.
 
 ``build_cut(pyramid, drawn, pages, surface)`` -> ``Cut`` (the node table, pure numpy);
 ``render_cut(cut, camera, size=...)`` -> ``StreamResult`` (GL); ``render_tileset(folder, drawn,
@@ -57,9 +59,13 @@ import numpy as np
 
 from .camera import parse_camera, pixel_rays, view_projection
 from .errors import RenderError
+from .stream.budget import bytes_per_page
+from .stream.quadtree import Pyramid, window_for_bounds
+from .stream.quadtree import pyramid_from_tilejson as _pyramid_from_tilejson
 
-EARTH_RADIUS = 6378137.0
-ORIGIN_SHIFT = math.pi * EARTH_RADIUS
+__all__ = ["Cut", "StreamResult", "Pyramid", "build_cut", "bytes_per_page", "cut_from_tileset", "default_camera",
+           "leaf_max", "max_chain", "one_zoom", "parse_drawn", "pyramid_from_tilejson", "render_cut", "render_tileset",
+           "window_for_bounds"]
 NODE_FIELDS = 8
 NODE_ROW = 1024          # texels per row of the node table (128 nodes)
 VOID = -1.0e30           # the shaders' VOID_HEIGHT
@@ -77,114 +83,14 @@ NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 
 NOT_DRAWN_T = -2.0
 
 
-# ---- geometry (ports of tiles.ts / quadtree.ts / budget.ts) ---------------------------------
-
-def resolution(zoom: int, tile_size: int = 256) -> float:
-    """Web Mercator metres per global pixel at ``zoom`` (at the equator)."""
-    return 2 * ORIGIN_SHIFT / (tile_size * 2 ** zoom)
-
-
-def _merc(lon: float, lat: float) -> tuple[float, float]:
-    return lon * ORIGIN_SHIFT / 180, EARTH_RADIUS * math.log(math.tan(math.pi / 4 + lat * math.pi / 360))
-
-
-@dataclass(frozen=True)
-class Window:
-    """A texel window (tiles.ts TexelWindow): global pixel origin (px0, py0 from the north-west) and size."""
-
-    zoom: int
-    tile_size: int
-    px0: int
-    py0: int
-    width: int
-    height: int
-
-
-def window_for_bounds(bounds: Sequence[float], zoom: int, tile_size: int = 256) -> Window:
-    """tiles.ts ``windowForBounds``: the texel window covering [w, s, e, n] degrees at ``zoom``."""
-    w, s, e, n = bounds
-    res = resolution(zoom, tile_size)
-    xw, yn = _merc(w, n)
-    xe, ys = _merc(e, s)
-    eps = 1e-6 * tile_size
-    px0 = math.floor((xw + ORIGIN_SHIFT) / res + eps)
-    px1 = math.ceil((xe + ORIGIN_SHIFT) / res - eps)
-    py0 = math.floor((ORIGIN_SHIFT - yn) / res + eps)
-    py1 = math.ceil((ORIGIN_SHIFT - ys) / res - eps)
-    return Window(zoom, tile_size, px0, py0, max(1, px1 - px0), max(1, py1 - py0))
-
-
-@dataclass(frozen=True)
-class Pyramid:
-    """quadtree.ts ``Pyramid``: zooms, the max-zoom window (the frame), the height scale."""
-
-    minzoom: int
-    maxzoom: int
-    tile_size: int
-    win: Window
-    colour: bool
-    metres_per_texel: float     # ground metres per frame unit at the window's central latitude
-    ranges: tuple[tuple[int, int, int, int], ...]   # (x0, y0, x1, y1) per zoom from minzoom
-
-    def exists(self, z: int, x: int, y: int) -> bool:
-        if not self.minzoom <= z <= self.maxzoom:
-            return False
-        x0, y0, x1, y1 = self.ranges[z - self.minzoom]
-        return x0 <= x <= x1 and y0 <= y <= y1
-
-    def texel(self, z: int) -> float:
-        """Frame units per texel of zoom z."""
-        return float(2 ** (self.maxzoom - z))
-
-    def rect(self, z: int, x: int, y: int) -> tuple[float, float, float, float]:
-        """quadtree.ts ``nodeRect``: (x0, y0, x1, y1) frame units, clipped to the window."""
-        span = self.tile_size * self.texel(z)
-        w = self.win
-        cx = lambda v: min(w.width, max(0.0, v))  # noqa: E731
-        cy = lambda v: min(w.height, max(0.0, v))  # noqa: E731
-        gx0, gy0 = x * span, y * span
-        return (cx(gx0 - w.px0), cy(w.height - (gy0 + span - w.py0)), cx(gx0 + span - w.px0), cy(w.height - (gy0 - w.py0)))
-
-    def origin(self, z: int, x: int, y: int) -> tuple[float, float]:
-        """The tile's unclipped south-west corner in the frame (frame units)."""
-        span = self.tile_size * self.texel(z)
-        return x * span - self.win.px0, self.win.height - ((y + 1) * span - self.win.py0)
-
+# ---- geometry: server/headless/stream/quadtree.py (Pyramid, window_for_bounds) and budget.py ----
 
 def pyramid_from_tilejson(tj: dict) -> Pyramid:
-    """quadtree.ts ``pyramidFromTileJson`` (bounds, minzoom, maxzoom, tileSize, color_tiles)."""
-    b = tj.get("bounds")
-    if not (isinstance(b, (list, tuple)) and len(b) == 4 and all(isinstance(v, (int, float)) and math.isfinite(v) for v in b)
-            and b[0] < b[2] and b[1] < b[3]):
-        raise RenderError(f"TileJSON bounds must be [west, south, east, north] degrees, got {b!r}")
-    minzoom, maxzoom = tj.get("minzoom"), tj.get("maxzoom")
-    for name, z in (("minzoom", minzoom), ("maxzoom", maxzoom)):
-        if not isinstance(z, int) or not 0 <= z <= 30:
-            raise RenderError(f"TileJSON {name} must be an integer 0..30, got {z!r}")
-    if minzoom > maxzoom:
-        raise RenderError(f"TileJSON minzoom {minzoom} is above maxzoom {maxzoom}")
-    ts = int(tj.get("tileSize", 256))
-    ranges = []
-    for z in range(minzoom, maxzoom + 1):
-        w = window_for_bounds(b, z, ts)
-        ranges.append((w.px0 // ts, w.py0 // ts, (w.px0 + w.width - 1) // ts, (w.py0 + w.height - 1) // ts))
-    win = window_for_bounds(b, maxzoom, ts)
-    # groundMetresPerTexel: the latitude of the window's centre
-    res = resolution(maxzoom, ts)
-    gy = win.py0 + win.height / 2
-    lat = math.degrees(2 * math.atan(math.exp((ORIGIN_SHIFT - gy * res) / EARTH_RADIUS)) - math.pi / 2)
-    colour = bool(tj.get("color_tiles"))
-    return Pyramid(minzoom, maxzoom, ts, win, colour, res * math.cos(math.radians(lat)), tuple(ranges))
-
-
-def bytes_per_page(tile_size: int, *, border: int = 0, colour: bool = True) -> int:
-    """budget.ts ``bytesPerPage``: R32F samples and their full max chain, plus RGBA8 colour."""
-    s = tile_size + 2 * border
-    texels, k = 0, 0
-    while s >> k >= 1:
-        texels += max(1, s // 2 ** k) ** 2
-        k += 1
-    return 4 * texels + (4 * s * s if colour else 0)
+    """``stream.quadtree.pyramid_from_tilejson`` with its ValueError as a RenderError (bad input)."""
+    try:
+        return _pyramid_from_tilejson(tj)
+    except ValueError as exc:
+        raise RenderError(str(exc)) from None
 
 
 # ---- the cut and its node table ------------------------------------------------------------

@@ -86,6 +86,7 @@ def _agrees_with_reference(folder, view: str, size, budget_mb: float, d: dict, s
     ts = TileSet(folder)
     sel = select(ts, parse_view(view), *size, budget_mb=budget_mb)
     cut = S.cut_from_tileset(ts, sel.drawn, surface)
+    assert cut.pyramid == sel.pyramid      # one frame (stream/quadtree.py) for the selection and the cut
     caster = SR.CutCaster(cut.pyramid, cut.drawn, cut.pages, cut.z_floor, cut.surface)
     v = SR.cut_reference(caster, d["origin"].reshape(-1, 3), d["direction"].reshape(-1, 3), delta=DELTA,
                          pos_tol=AMBIGUOUS_POS)

@@ -53,6 +53,23 @@ class Pyramid:
     metres_per_texel: float
     ranges: tuple[tuple[int, int, int, int], ...]
 
+    # the functions below as methods, for the headless renderer and its tests (stream_render)
+    def exists(self, z: int, x: int, y: int) -> bool:
+        return exists(self, z, x, y)
+
+    def texel(self, z: int) -> float:
+        """Frame units per texel of zoom z (``texel_size``)."""
+        return texel_size(self, z)
+
+    def rect(self, z: int, x: int, y: int) -> tuple[float, float, float, float]:
+        """``node_rect`` as (x0, y0, x1, y1) frame units (the node table's field 0 order)."""
+        r = node_rect(self, z, x, y)
+        return r.x0, r.y0, r.x1, r.y1
+
+    def origin(self, z: int, x: int, y: int) -> tuple[float, float]:
+        """``node_origin``: the tile's unclipped south-west corner, frame units."""
+        return node_origin(self, z, x, y)
+
 
 def resolution(zoom: int, tile_size: int = 256) -> float:
     """Web Mercator metres per global pixel at ``zoom`` (at the equator)."""
@@ -183,6 +200,13 @@ def node_rect(p: Pyramid, z: int, x: int, y: int) -> Rect:
 
     gx0, gy0 = x * span, y * span
     return Rect(cx(gx0 - w.px0), cx(gx0 + span - w.px0), cy(w.height - (gy0 + span - w.py0)), cy(w.height - (gy0 - w.py0)))
+
+
+def node_origin(p: Pyramid, z: int, x: int, y: int) -> tuple[float, float]:
+    """The tile's unclipped south-west corner in the frame (frame units): where its page's
+    sample (0, 0) cell starts (row 0 of a page is its south row)."""
+    span = p.tile_size * texel_size(p, z)
+    return x * span - p.win.px0, p.win.height - ((y + 1) * span - p.win.py0)
 
 
 def metres_to_frame(p: Pyramid, metres: float) -> float:
