@@ -35,13 +35,16 @@ of its samples). Each worker holds one task: a block's source windows (about the
 pixels in source posts plus the margin, a few MB per source it meets), its 1024^2 heights and
 colours (8 MB) and temporaries, or one 16 MB statistics band; at most ``2 x workers`` task
 descriptions wait. So the peak is about ``driver + workers x (interpreter + one task)``: linear
-in the worker count, constant in the input size. Measured for ``heightcast ingest`` with the
-default 2 local workers (the process and its workers together, tests/python/test_ingest_memory.py):
-about 270 MB for a 4,000^2 float32 GeoTIFF and 280 MB for 8,000^2 (it was 480 MB and 1,080 MB
-when the sources were read whole); each further worker adds its interpreter and one task (about
-80-120 MB). ``Grid`` inputs are already in memory: their tasks get windows of the array, as before.
+in the worker count, constant in the input size. Measured for ``heightcast ingest`` (the process
+and its workers together, RSS summed over the tree every 20 ms, so pages a forked worker shares
+are counted in each; tests/python/test_ingest_memory.py, bench/bench_ingest.py --scale): with the
+default 2 local workers about 270-290 MB for a 4,000^2 float32 GeoTIFF (64 MB of samples), 280-295
+MB for 8,000^2, 280 MB for 10,012^2 (400 MB), 303 MB for 16,000^2 (1 GB); it was 480 MB and 1,080
+MB at 4,000^2 and 8,000^2 when the sources were read whole. By worker count at 4,000^2: 1 worker
+192 MB, 2: 290 MB, 4: 475 MB, 8: 782 MB -- about 100 MB plus 85-95 MB a worker.
+``Grid`` inputs are already in memory: their tasks get windows of the array, as before.
 
-A ``--color`` image is read by ``ingest.colour_image``.
+A ``--color`` image is read whole by ``ingest.colour_image`` (its windows are shipped as arrays).
 """
 from __future__ import annotations
 
