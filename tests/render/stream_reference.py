@@ -22,7 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from server.headless.stream_render import Pyramid
+from server.headless.stream.quadtree import Pyramid
+from tests.render.reference import perpendicular
 
 
 @dataclass
@@ -278,15 +279,6 @@ def cast_rays(caster: CutCaster, o: np.ndarray, d: np.ndarray):
         if h is not None:
             hit[i], t[i], pos[i], zoom[i] = True, h.t, h.position, h.z
     return hit, t, pos, zoom
-
-
-def perpendicular(d: np.ndarray) -> np.ndarray:
-    """A unit vector perpendicular to each direction (as tests/render/reference.py's)."""
-    g = np.array([0.5773, -0.6214, 0.7801])
-    e = g - d * (d @ g)[:, None]
-    bad = np.linalg.norm(e, axis=1) < 1e-6
-    e[bad] = np.cross(d[bad], [1.0, 0.0, 0.0])
-    return e / np.linalg.norm(e, axis=1, keepdims=True)
 
 
 @dataclass
