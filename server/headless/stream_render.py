@@ -49,13 +49,19 @@ colour tiles with the same layer. ``resident_bytes`` = pages x ``bytes_per_page`
 """
 from __future__ import annotations
 
+import argparse
+import json
 import math
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
+
+from ingest.cli_options import image_size
+from ingest.tileset import TileSet, TileSetError
 
 from .camera import parse_camera, pixel_rays, view_projection
 from .errors import RenderError
@@ -284,7 +290,6 @@ def build_cut(pyramid: Pyramid, drawn: Sequence[tuple[int, int, int]], page: Cal
 def cut_from_tileset(ts, drawn: Sequence[tuple[int, int, int]], surface: str = "voxel", *, exaggeration: float = 1.0,
                      with_colour: bool = True) -> Cut:
     """``build_cut`` over an ``ingest.tileset.TileSet`` (its height and colour tiles)."""
-    from ingest.tileset import TileSet
 
     if not isinstance(ts, TileSet):
         ts = TileSet(ts)
@@ -375,6 +380,8 @@ _PROGRAMS: dict = {}
 
 
 def _program(defines: dict[str, str]):
+    # GL modules are imported where a frame is drawn: the CLI imports this module to parse its
+    # arguments and to select pages, which needs no GL library (tests/render/test_headless_imports.py).
     from .programs import link_program
 
     key = tuple(sorted(defines.items()))
@@ -596,12 +603,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     render a drawn cut of a tile set; --json prints the summary (resident_bytes, pages, hits,
     mean_fetches, ...), --dump writes per-pixel origin, direction, hit, t, position, zoom (-1 on a
     miss), node, fetches, exhausted, light (.npz)."""
-    import argparse
-    import json
-    import sys
-
-    from ingest.cli_options import image_size
-    from ingest.tileset import TileSet, TileSetError
 
     ap = argparse.ArgumentParser(prog="python -m server.headless.stream_render", description=main.__doc__.split("\n")[0])
     ap.add_argument("tileset", type=Path)

@@ -10,6 +10,9 @@ from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response
 from fastapi.responses import JSONResponse
 from starlette.requests import ClientDisconnect
 
+from ingest.crs import from_epsg
+from ingest.errors import IngestError
+
 from .. import uploads
 from ..catalogue import Dataset, new_id
 from .deps import check_id, require_read, require_write
@@ -67,9 +70,6 @@ def check_extent(extent: str, extent_crs: int | None) -> list[float]:
     1e8 units of the origin. Each side at least 1e-8 degree or 1e-6 unit: smaller extents are
     numerically empty, not terrain.
     """
-    from ingest.crs import from_epsg
-    from ingest.errors import IngestError
-
     shown = repr(extent[:80])
     try:
         values = [float(v) for v in extent.split(",")]
@@ -112,8 +112,6 @@ def _read_options(extent: str | None, extent_crs: int | None, height_scale: floa
         out["extent"] = check_extent(extent, extent_crs)
     if extent_crs is not None:
         if extent is None:
-            from ingest.crs import from_epsg
-            from ingest.errors import IngestError
             try:
                 from_epsg(extent_crs)
             except IngestError as exc:
