@@ -11,9 +11,9 @@ from pathlib import Path
 
 from . import geotiff, images, usgsdem
 from .crs import SourceCRS
-from .errors import IngestError, UnsupportedInputError
+from .errors import UnsupportedInputError
 from .lazygrid import LazyGrid
-from .sources import HEAD_BYTES, sniff
+from .sources import read_head, sniff
 
 
 def open_lazy(path: str | os.PathLike, *, extent: tuple[float, float, float, float] | None = None,
@@ -23,11 +23,7 @@ def open_lazy(path: str | os.PathLike, *, extent: tuple[float, float, float, flo
     parses the window's profiles (``usgsdem.UsgsDemLazyGrid``), a heightmap image reads the
     window's scanlines or tiles (``images.ImageLazyGrid``; extent, height_scale and crs place it)."""
     path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(HEAD_BYTES)
-    except OSError as e:
-        raise IngestError(f"{path}: cannot read: {e.strerror}") from None
+    head = read_head(path)
     kind = sniff(head)
     if kind == "usgsdem":
         return usgsdem.UsgsDemLazyGrid(path)

@@ -77,6 +77,16 @@ def _sniff_tiff(head: bytes) -> str:
     return "geotiff" if geo or dropped else "image"
 
 
+def read_head(path: str | os.PathLike) -> bytes:
+    """The file's first ``HEAD_BYTES`` (what ``sniff`` looks at); IngestError naming the path when
+    it cannot be read."""
+    try:
+        with open(path, "rb") as f:
+            return f.read(HEAD_BYTES)
+    except OSError as e:
+        raise IngestError(f"{path}: cannot read: {e.strerror}") from None
+
+
 def open_grid(path: str | os.PathLike, *, extent: tuple[float, float, float, float] | None = None,
               height_scale: float | None = None, crs: SourceCRS | int | None = None) -> Grid:
     """Open any supported elevation file as a Grid (float32 metres, north-up, NaN void).
@@ -86,11 +96,7 @@ def open_grid(path: str | os.PathLike, *, extent: tuple[float, float, float, flo
     Raises IngestError (UnsupportedInputError for an unknown format, DemFormatError, ...).
     """
     path = str(path)
-    try:
-        with open(path, "rb") as f:
-            head = f.read(HEAD_BYTES)
-    except OSError as e:
-        raise IngestError(f"{path}: cannot read: {e.strerror}") from None
+    head = read_head(path)
     kind = sniff(head)
     if kind == "usgsdem":
         return usgsdem.read(path, max_posts=max_posts).to_grid()

@@ -50,6 +50,7 @@ colour tiles with the same layer. ``resident_bytes`` = pages x ``bytes_per_page`
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import sys
@@ -208,19 +209,14 @@ def build_cut(pyramid: Pyramid, drawn: Sequence[tuple[int, int, int]], page: Cal
             jj0, qq0 = max(j0, 0), max(q0, 0)
             block = pages[i, qq0:q1 + 2, jj0:j1 + 2]
             b = float(np.nanmax(block)) if np.isfinite(block).any() else -math.inf
-            # the samples beyond the page that its border cells use
-            for q in range(q0, q1 + 2):
-                for j in (j0, j1 + 1):
-                    if not (0 <= j < T and 0 <= q < T):
-                        v = sample(i, d, j, q)
-                        if v > b:
-                            b = v
-            for j in range(j0, j1 + 2):
-                for q in (q0, q1 + 1):
-                    if not (0 <= j < T and 0 <= q < T):
-                        v = sample(i, d, j, q)
-                        if v > b:
-                            b = v
+            # the samples beyond the page that its border cells use: the block's outer ring
+            ring = itertools.chain(((j, q) for q in range(q0, q1 + 2) for j in (j0, j1 + 1)),
+                                   ((j, q) for j in range(j0, j1 + 2) for q in (q0, q1 + 1)))
+            for j, q in ring:
+                if not (0 <= j < T and 0 <= q < T):
+                    v = sample(i, d, j, q)
+                    if v > b:
+                        b = v
         bound[d] = b
 
     # ancestors up to one root (below minzoom too: plain XYZ tiles, clipped to the window)

@@ -62,14 +62,16 @@ export function buildViewer() {
 /**
  * Start `heightcast serve` with a temporary data folder; resolves when the samples are listed
  * and readable. `privateReads` starts it with `--private` (reads need the token too; the harness
- * itself reads with the bearer header). Returns { url, dataDir, stop() }.
+ * itself reads with the bearer header). `extraArgs` go to `heightcast serve` as they are (with
+ * `--no-samples`, pass `samples: []`: ready once the catalogue answers). Returns { url, dataDir, stop() }.
  */
-export async function startServer({ samples = ["jacksboro"], timeoutMs = 120000, privateReads = false } = {}) {
+export async function startServer({ samples = ["jacksboro"], timeoutMs = 120000, privateReads = false, extraArgs = [] } = {}) {
   const port = await freePort();
   const dataDir = mkdtempSync(join(tmpdir(), "heightcast-browser-"));
   const log = [];
   const args = ["serve", "--data", join(dataDir, "data"), "--port", String(port), "--host", "127.0.0.1", "--workers", "1"];
   if (privateReads) args.push("--private");
+  args.push(...extraArgs);
   const child = spawn(HEIGHTCAST, args, {
     cwd: REPO,
     env: { ...process.env, HEIGHTCAST_TOKEN: TOKEN },

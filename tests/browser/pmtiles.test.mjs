@@ -5,13 +5,11 @@
 // `pmtiles://` URL of the server's archive (the pmtiles Protocol), shows terrain whose elevation at
 // the set's highest sample matches the height the server's own Terrarium tile gives there.
 import assert from "node:assert/strict";
-import { spawn } from "node:child_process";
-import { existsSync, mkdtempSync, readFileSync, rmSync } from "node:fs";
+import { existsSync, readFileSync } from "node:fs";
 import { createServer } from "node:http";
-import { tmpdir } from "node:os";
 import { join } from "node:path";
 import { after, before, test } from "node:test";
-import { HEIGHTCAST, launchBrowser, partsPresent, REPO, require, TEST_DATA, TOKEN, watchConsole } from "./harness.mjs";
+import { launchBrowser, partsPresent, REPO, require, startServer, TEST_DATA, TOKEN, watchConsole } from "./harness.mjs";
 
 const PMTILES_JS = join(REPO, "node_modules", "pmtiles", "dist", "pmtiles.js");
 const MAPLIBRE_DIST = join(REPO, "node_modules", "maplibre-gl", "dist");
@@ -29,46 +27,13 @@ function listen(handler) {
   });
 }
 
-async function startArchiveServer() {
-  const port = await new Promise((ok) => {
-    const s = createServer();
-    s.listen(0, "127.0.0.1", () => {
-      const { port } = s.address();
-      s.close(() => ok(port));
-    });
+/** `heightcast serve --tile-format pmtiles` without samples, ready once its catalogue answers. */
+function startArchiveServer() {
+  return startServer({
+    samples: [],
+    timeoutMs: 60000,
+    extraArgs: ["--no-samples", "--tile-format", "pmtiles", "--log-level", "warning"],
   });
-  const dir = mkdtempSync(join(tmpdir(), "heightcast-pmtiles-"));
-  const log = [];
-  const child = spawn(HEIGHTCAST, ["serve", "--data", join(dir, "data"), "--host", "127.0.0.1", "--port", String(port),
-    "--workers", "1", "--no-samples", "--tile-format", "pmtiles", "--log-level", "warning"], {
-    cwd: REPO, env: { ...process.env, HEIGHTCAST_TOKEN: TOKEN }, stdio: ["ignore", "pipe", "pipe"],
-  });
-  child.stdout.on("data", (b) => log.push(String(b)));
-  child.stderr.on("data", (b) => log.push(String(b)));
-  let exited = null;
-  child.on("exit", (code) => (exited = code));
-  const url = `http://127.0.0.1:${port}`;
-  const stop = async () => {
-    if (exited === null) {
-      child.kill("SIGTERM");
-      await new Promise((r) => child.once("exit", r));
-    }
-    rmSync(dir, { recursive: true, force: true });
-  };
-  const deadline = Date.now() + 60000;
-  for (;;) {
-    if (exited !== null) throw new Error(`heightcast serve exited with ${exited}:\n${log.join("")}`);
-    if (Date.now() > deadline) {
-      await stop();
-      throw new Error(`heightcast serve did not answer:\n${log.join("")}`);
-    }
-    try {
-      if ((await fetch(`${url}/api/datasets`)).ok) return { url, stop, log };
-    } catch {
-      /* not yet */
-    }
-    await new Promise((r) => setTimeout(r, 200));
-  }
 }
 
 const parts = partsPresent();

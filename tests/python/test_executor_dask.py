@@ -24,24 +24,32 @@ def _square(x):
     return x * x
 
 
+def _local_cluster(**workers):
+    """A dask LocalCluster over TCP on loopback (``distributed`` is a runtime dependency: no skipping)."""
+    from distributed import LocalCluster
+
+    return LocalCluster(protocol="tcp", host="127.0.0.1", dashboard_address=None, **workers)
+
+
+def _spec(cluster) -> str:
+    """The ``--executor`` value that reaches ``cluster``'s scheduler."""
+    return "dask://" + cluster.scheduler_address.split("://", 1)[1]
+
+
 @pytest.fixture(scope="module")
 def cluster():
-    from distributed import LocalCluster  # a runtime dependency: no skipping
-
-    c = LocalCluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tcp",
-                                 host="127.0.0.1", dashboard_address=None)
-    yield c
-    c.close()
+    with _local_cluster(n_workers=1, threads_per_worker=2, processes=False) as c:
+        yield c
 
 
 def test_dask_executor_runs_tasks(cluster):
-    spec = "dask://" + cluster.scheduler_address.split("://", 1)[1]
+    spec = _spec(cluster)
     with open_executor(spec) as ex:
         assert [f.result() for f in [ex.submit(_square, i) for i in range(5)]] == [0, 1, 4, 9, 16]
 
 
 def test_ingest_on_dask_equals_local_processes(cluster, tmp_path):
-    spec = "dask://" + cluster.scheduler_address.split("://", 1)[1]
+    spec = _spec(cluster)
     g = jacksboro_grid()
     on_dask = TileSet(run_ingest([g], tmp_path / "dask", executor=spec))
     local = TileSet(run_ingest([g], tmp_path / "local", executor="processes:2"))
@@ -56,12 +64,8 @@ def test_ingest_on_dask_equals_local_processes(cluster, tmp_path):
 @pytest.fixture(scope="module")
 def process_cluster():
     """Two worker processes (one thread each): every task is pickled to another interpreter."""
-    from distributed import LocalCluster
-
-    c = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, protocol="tcp",
-                     host="127.0.0.1", dashboard_address=None)
-    yield c
-    c.close()
+    with _local_cluster(n_workers=2, threads_per_worker=1, processes=True) as c:
+        yield c
 
 
 class _Recording(Executor):
@@ -95,7 +99,7 @@ def test_workers_read_their_own_windows_and_tiles_equal_local(process_cluster, u
 
     tif = write_large_3dep(tmp_path / "big.tif", 3000)
     inputs = [tif, usgsdem_dir / "San_Fran_North.dem"]
-    spec = "dask://" + process_cluster.scheduler_address.split("://", 1)[1]
+    spec = _spec(process_cluster)
     with open_executor(spec) as ex:
         rec = _Recording(ex)
         tracemalloc.start()
