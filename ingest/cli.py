@@ -6,6 +6,7 @@ line and exits 2.
 """
 from __future__ import annotations
 
+import glob
 import json
 import re
 import shutil
@@ -22,7 +23,7 @@ from .cli_options import extent
 from .colour import RAMPS
 from .errors import IngestError
 from .pipeline import run_ingest
-from .sources import open_grid, sniff
+from .sources import open_grid, read_head, sniff
 
 _TILES = re.compile(r"^tiles: (\d+)/(\d+)")
 
@@ -38,8 +39,15 @@ def add_parser(subparsers) -> None:
                               "to about 5 m; no grid shifts); NAD83 is taken as WGS84 (1-2 m). "
                               "metadata.json records the shift used. With --out NAME.pmtiles the set is "
                               "written as PMTiles v3 archives instead: height tiles in NAME.pmtiles, colour "
-                              "tiles in NAME.color.pmtiles (see heightcast convert).")
-    p.add_argument("files", nargs="+", type=Path, metavar="FILE")
+                              "tiles in NAME.color.pmtiles (see heightcast convert). "
+                              "Mosaics: FILE may be a folder (its USGS DEMs and GeoTIFFs, by content, "
+                              "sorted by name) or a quoted glob pattern ('tiles/*.tif', '**' recurses; "
+                              "matches sorted); where sources overlap, each pixel takes the first "
+                              "source, in that order, with a valid (non-void) height there, so a "
+                              "void in one source is filled from the next that covers it. Sources "
+                              "may differ in projection and datum.")
+    p.add_argument("files", nargs="+", type=str, metavar="FILE|DIR|GLOB",
+                   help="elevation file, folder of them, or quoted glob pattern (first valid wins)")
     p.add_argument("--out", required=True, type=Path, metavar="DIR|NAME.pmtiles",
                    help="tile set folder to write, or NAME.pmtiles for a pair of PMTiles archives")
     p.add_argument("--name", help="data set name (default: the first file's stem)")
@@ -113,11 +121,53 @@ def run_ingest_command(args) -> int:
         kw = dict(name=args.name, ramp=args.ramp, color=args.color, executor=args.executor, progress=rep,
                   extent=args.extent, height_scale=args.height_scale, hillshade=args.hillshade,
                   wrap=args.wrap, crs=args.extent_crs)
-        out = ingest_to_archives(args.files, args.out, **kw) if archive else run_ingest(args.files, args.out, **kw)
+        files = expand_inputs(args.files)
+        out = ingest_to_archives(files, args.out, **kw) if archive else run_ingest(files, args.out, **kw)
     finally:
         rep.close()
     print(out)
     return 0
+
+
+MOSAIC_KINDS = ("usgsdem", "geotiff")
+"""What a folder input contributes, by content (``sources.sniff``): georeferenced elevation files.
+Plain images (PNG, a TIFF without GeoTIFF keys) are left out: they cannot be placed in a mosaic."""
+
+
+def expand_inputs(items: list[str]) -> list[Path]:
+    """The command line's inputs as files, in mosaic order (the first valid height wins).
+
+    A folder: its non-hidden regular files whose content is a USGS DEM or GeoTIFF
+    (``MOSAIC_KINDS``), sorted by name, not recursive. An argument that is not an existing path
+    and has glob characters (``*?[``): the pattern expanded here (``glob``, ``**`` recursive;
+    files only), sorted. Anything else stays as given (a missing file is ``run_ingest``'s error).
+    A file named twice is kept at its first place. IngestError (one line, exit 2) for a folder
+    with no elevation file or a pattern matching no file, naming it.
+    """
+    out: list[Path] = []
+    for item in items:
+        p = Path(item)
+        if p.is_dir():
+            found = [f for f in sorted(p.iterdir(), key=lambda f: f.name)
+                     if not f.name.startswith(".") and f.is_file() and sniff(read_head(f)) in MOSAIC_KINDS]
+            if not found:
+                raise IngestError(f"folder {item} holds no USGS DEM or GeoTIFF file")
+            out += found
+        elif not p.exists() and glob.has_magic(item):
+            found = [Path(f) for f in sorted(glob.glob(item, recursive=True)) if Path(f).is_file()]
+            if not found:
+                raise IngestError(f"no file matches {item!r}")
+            out += found
+        else:
+            out.append(p)
+    seen: set[Path] = set()
+    unique = []
+    for f in out:
+        key = f.resolve()
+        if key not in seen:
+            seen.add(key)
+            unique.append(f)
+    return unique
 
 
 def ingest_to_archives(files, out: Path, **ingest_options) -> Path:
