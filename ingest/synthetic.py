@@ -24,8 +24,15 @@ every zoom (sampled extremes widened by the most the function can move between s
 ``ranges.json`` (``ingest.tileset``) holds every tile's subtree range: the decoded min/max of the
 tile and all its written descendants (in a ``--zooms``/``--bbox`` subset, of the tiles written).
 
+A list of tiles (``tiles=``, ``--tiles``): exactly those tiles, e.g. the pages one view of the
+full set needs (``server.headless.stream.select`` on ``virtual_set``, which has the full set's
+TileJSON and metadata and no tiles) and their ancestors (``with_ancestors``), so a test can open
+a 32,768^2 set in seconds. Such a set has no ``ranges.json``: the subtree ranges of a few tiles
+would be tighter than the full set's and change which pages a view selects; without one, readers
+bound every subtree by the metadata's min/max, as they do for the virtual set.
+
 Usage: ``python -m ingest.synthetic --side 32768 --out DIR [--seed N] [--maxzoom Z]
-[--zooms 15,16] [--bbox W,S,E,N] [--executor processes]``.
+[--zooms 15,16] [--bbox W,S,E,N] [--tiles z/x/y,...|@FILE] [--executor processes]``.
 """
 from __future__ import annotations
 
@@ -207,21 +214,114 @@ def plan(terrain: Terrain, zooms: Iterable[int] | None = None,
     return out
 
 
+def check_tiles(terrain: Terrain, tiles: Iterable[Sequence[int]]) -> list[Tile]:
+    """``tiles`` ((z, x, y) triples) as Tiles, sorted by (z, y, x) without repeats; ValueError
+    naming the first one outside the set (a zoom outside minzoom..maxzoom or x, y outside the
+    set's tile range at that zoom)."""
+    out = set()
+    for t in tiles:
+        z, x, y = (int(v) for v in t)
+        if not terrain.minzoom <= z <= terrain.maxzoom:
+            raise ValueError(f"tile {z}/{x}/{y}: zoom outside the set's {terrain.minzoom}..{terrain.maxzoom}")
+        x0, y0, x1, y1 = terrain.tile_range(z)
+        if not (x0 <= x <= x1 and y0 <= y <= y1):
+            raise ValueError(f"tile {z}/{x}/{y} outside the set (zoom {z} has x {x0}..{x1}, y {y0}..{y1})")
+        out.add(Tile(z, x, y))
+    return sorted(out, key=lambda t: (t.z, t.y, t.x))
+
+
+def with_ancestors(tiles: Iterable[Sequence[int]], minzoom: int) -> list[tuple[int, int, int]]:
+    """``tiles`` ((z, x, y)) and every ancestor of each down to ``minzoom``, sorted by (z, y, x)."""
+    out = set()
+    for t in tiles:
+        z, x, y = (int(v) for v in t)
+        while z >= minzoom:
+            out.add((z, x, y))
+            z, x, y = z - 1, x >> 1, y >> 1
+    return sorted(out, key=lambda t: (t[0], t[2], t[1]))
+
+
+class VirtualSet:
+    """The TileJSON and metadata of a synthetic set without its tiles: what
+    ``server.headless.stream.select`` reads (no ``ranges()``: bounds from metadata min/max), to
+    know which tiles a view of the full set needs before writing any."""
+
+    def __init__(self, terrain: Terrain, name: str = "synthetic"):
+        self.terrain = terrain
+        lo, hi = height_bounds(terrain)
+        self.tilejson, self.metadata = _describe(terrain, name, lo, hi, tile_count=_tile_count(terrain), partial=False)
+
+
+def virtual_set(side: int = 32768, *, seed: int = 1, maxzoom: int = 17, centre: tuple[float, float] = (-122.0, 37.0),
+                name: str = "synthetic") -> VirtualSet:
+    """The full set ``write_synthetic(out, side, seed=..., ...)`` would write, described, not written."""
+    return VirtualSet(make_terrain(side, seed=seed, maxzoom=maxzoom, centre=centre), name)
+
+
+def _tile_count(terrain: Terrain) -> int:
+    return sum((r[2] - r[0] + 1) * (r[3] - r[1] + 1)
+               for r in (terrain.tile_range(z) for z in range(terrain.minzoom, terrain.maxzoom + 1)))
+
+
+def _describe(terrain: Terrain, name: str, lo: float, hi: float, *, tile_count: int, partial: bool,
+              time_s: float = 0.0) -> tuple[dict, dict]:
+    """(tilejson, metadata) of the set: ingest.tileset's keys; min/max the bounds ``lo``, ``hi`` metres."""
+    bounds, minzoom, maxzoom, seed = terrain.bounds, terrain.minzoom, terrain.maxzoom, terrain.seed
+    tj = make_tilejson(name, bounds, minzoom, maxzoom,
+                       description=f"heightcast synthetic terrain, seed {seed}, {terrain.side}^2 posts at z{maxzoom}")
+    centre_lat = (bounds[1] + bounds[3]) / 2
+    crs = {"system": "webmercator", "zone": None, "datum": "WGS84", "units": "metre", "epsg": 3857}
+    metadata = {
+        "name": name,
+        "source": [f"synthetic (ingest.synthetic, seed {seed})"],
+        "crs": crs,
+        "crs_all": [crs],
+        "datum": "WGS84",
+        "datum_shift": "none (synthetic)",
+        "vertical_units": "metre",
+        "spacing": [tile_resolution(maxzoom)] * 2,
+        "spacing_units": "metre",
+        "spacing_m": tile_resolution(maxzoom) * math.cos(math.radians(centre_lat)),
+        "shape": [[terrain.side, terrain.side]],
+        "pixel_is_point": False,
+        "min": lo,
+        "max": hi,
+        "void_count": 0,
+        "bounds": list(bounds),
+        "minzoom": minzoom,
+        "maxzoom": maxzoom,
+        "tile_count": tile_count,
+        "encoding": "terrarium",
+        "void_encoding": "RGBA alpha 0 with RGB (0,0,0) (-32768 m without alpha); unassociated alpha",
+        "colour": {"ramp": RAMP, "image": None, "hillshade": True},
+        "wrap": False,
+        "synthetic": {"seed": seed, "side": terrain.side, "waves": int(terrain.amp.size),
+                      "min_max": "bounds of every post at every zoom, not attained extremes"},
+        "partial": partial,
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "time_s": round(time_s, 3),
+    }
+    return tj, metadata
+
+
 def write_synthetic(out: Path | str, side: int = 32768, *, seed: int = 1, maxzoom: int = 17,
                     centre: tuple[float, float] = (-122.0, 37.0), zooms: Iterable[int] | None = None,
-                    bbox: tuple[float, float, float, float] | None = None, executor=None,
+                    bbox: tuple[float, float, float, float] | None = None,
+                    tiles: Iterable[Sequence[int]] | None = None, executor=None,
                     batch: int = 64, progress=None) -> dict:
     """Write a synthetic tile set folder at ``out`` (atomically, as ingest does) and return its
     metadata. zooms / bbox: write only those tiles (``plan``; the TileJSON still describes the
-    whole set and metadata ``partial`` says so). executor: an ``ingest.executor`` spec (None: the
-    calling process; "processes" uses every CPU)."""
+    whole set and metadata ``partial`` says so). tiles: write exactly these (z, x, y) tiles
+    (``check_tiles``; not with zooms / bbox) and no ``ranges.json`` (module docstring).
+    executor: an ``ingest.executor`` spec (None: the calling process; "processes" uses every CPU)."""
     t0 = time.perf_counter()
     terrain = make_terrain(side, seed=seed, maxzoom=maxzoom, centre=centre)
+    if tiles is not None and (zooms is not None or bbox is not None):
+        raise ValueError("tiles names the tiles to write: give it without zooms or bbox")
     lo, hi = height_bounds(terrain)
-    todo = plan(terrain, zooms, bbox)
-    bounds, minzoom = terrain.bounds, terrain.minzoom
-    whole = len(todo) == sum((r[2] - r[0] + 1) * (r[3] - r[1] + 1)
-                             for r in (terrain.tile_range(z) for z in range(minzoom, maxzoom + 1)))
+    todo = plan(terrain, zooms, bbox) if tiles is None else check_tiles(terrain, tiles)
+    minzoom = terrain.minzoom
+    whole = len(todo) == _tile_count(terrain)
     report = progress or (lambda done, total: None)
     out = Path(out)
     with staging(out) as stage:
@@ -239,44 +339,12 @@ def write_synthetic(out: Path | str, side: int = 32768, *, seed: int = 1, maxzoo
                     own.update(res)
                     done += len(res)
                     report(done, len(todo))
-        name = out.name
-        tj = make_tilejson(name, bounds, minzoom, maxzoom,
-                           description=f"heightcast synthetic terrain, seed {seed}, {terrain.side}^2 posts at z{maxzoom}")
+        tj, metadata = _describe(terrain, out.name, lo, hi, tile_count=len(todo), partial=not whole,
+                                 time_s=time.perf_counter() - t0)
         write_json(stage / "tilejson.json", tj)
-        centre_lat = (bounds[1] + bounds[3]) / 2
-        crs = {"system": "webmercator", "zone": None, "datum": "WGS84", "units": "metre", "epsg": 3857}
-        metadata = {
-            "name": name,
-            "source": [f"synthetic (ingest.synthetic, seed {seed})"],
-            "crs": crs,
-            "crs_all": [crs],
-            "datum": "WGS84",
-            "datum_shift": "none (synthetic)",
-            "vertical_units": "metre",
-            "spacing": [tile_resolution(maxzoom)] * 2,
-            "spacing_units": "metre",
-            "spacing_m": tile_resolution(maxzoom) * math.cos(math.radians(centre_lat)),
-            "shape": [[terrain.side, terrain.side]],
-            "pixel_is_point": False,
-            "min": lo,
-            "max": hi,
-            "void_count": 0,
-            "bounds": list(bounds),
-            "minzoom": minzoom,
-            "maxzoom": maxzoom,
-            "tile_count": len(todo),
-            "encoding": "terrarium",
-            "void_encoding": "RGBA alpha 0 with RGB (0,0,0) (-32768 m without alpha); unassociated alpha",
-            "colour": {"ramp": RAMP, "image": None, "hillshade": True},
-            "wrap": False,
-            "synthetic": {"seed": seed, "side": terrain.side, "waves": int(terrain.amp.size),
-                          "min_max": "bounds of every post at every zoom, not attained extremes"},
-            "partial": not whole,
-            "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-            "time_s": round(time.perf_counter() - t0, 3),
-        }
         write_json(stage / "metadata.json", metadata)
-        write_ranges(stage, subtree_ranges(own, minzoom))
+        if tiles is None or whole:
+            write_ranges(stage, subtree_ranges(own, minzoom))
     return metadata
 
 
@@ -290,6 +358,25 @@ def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
     return v
 
 
+def _tiles(text: str) -> list[tuple[int, int, int]]:
+    """``--tiles``: z/x/y,z/x/y,... or @FILE (one z/x/y a line, or comma-separated)."""
+    if text.startswith("@"):
+        try:
+            text = Path(text[1:]).read_text(encoding="utf-8")
+        except OSError as exc:
+            raise SystemExit(f"error: --tiles {text}: {exc.strerror or exc}") from None
+    out = []
+    for part in text.replace("\n", ",").split(","):
+        if not part.strip():
+            continue
+        try:
+            z, x, y = (int(v) for v in part.strip().split("/"))
+        except ValueError:
+            raise SystemExit(f"error: --tiles: each tile must be z/x/y integers, got {part.strip()!r}") from None
+        out.append((z, x, y))
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m ingest.synthetic", description=__doc__.split("\n")[0])
     ap.add_argument("--side", type=int, default=32768, help="max-zoom posts per side (multiple of 256)")
@@ -299,6 +386,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--centre", default="-122,37", help="LON,LAT degrees near the set's centre")
     ap.add_argument("--zooms", default=None, help="comma-separated zooms to write (default all)")
     ap.add_argument("--bbox", default=None, help="W,S,E,N degrees: write only tiles meeting it")
+    ap.add_argument("--tiles", default=None, help="z/x/y,... (or @FILE, one z/x/y a line): write exactly these tiles")
     ap.add_argument("--executor", default=None, help="ingest executor spec, e.g. processes or processes:4")
     a = ap.parse_args(argv)
     zooms = None
@@ -308,11 +396,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         except ValueError:
             raise SystemExit(f"error: --zooms must be comma-separated integers, got {a.zooms!r}") from None
     bbox = _floats(a.bbox, 4, "--bbox") if a.bbox else None
+    tiles = _tiles(a.tiles) if a.tiles else None
     centre = _floats(a.centre, 2, "--centre")
     t0 = time.perf_counter()
     try:
         md = write_synthetic(a.out, a.side, seed=a.seed, maxzoom=a.maxzoom, centre=centre, zooms=zooms,  # type: ignore[arg-type]
-                             bbox=bbox, executor=a.executor)  # type: ignore[arg-type]
+                             bbox=bbox, tiles=tiles, executor=a.executor)  # type: ignore[arg-type]
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
