@@ -1,0 +1,310 @@
+/**
+ * The node table and the page max chains that web/shaders/stream.fragment.glsl reads (pure; the
+ * TypeScript twin of server/headless/stream_render.py `build_cut`, `leaf_max`, `max_chain`; a
+ * vitest test holds both to the same numbers on a shared cut).
+ *
+ * Frame: the streaming frame of `quadtree.ts` (max-zoom texels, x east, y north, z up; heights in
+ * frame units = metres × scale). GPU pages are `T × T` float32, row 0 = SOUTH, VOID_HEIGHT holes.
+ *
+ * The table: NODE_FIELDS RGBA32F texels a node (node i's field k is texel i·NODE_FIELDS + k,
+ * NODE_ROW texels a row); node 0 is the root above the whole cut, an inner node has four child
+ * slots in QUADRANTS order (SW, SE, NW, NE; an absent child a placeholder with a void bound):
+ *
+ *     field 0  rect x0, y0, x1, y1                     frame units (clipped to the window)
+ *     field 1  bound, layer, first child, child count  bound: max surface height below the node
+ *                                                      (VOID_HEIGHT: all void); layer: the page's
+ *                                                      array layer, −1 for an inner node
+ *     field 2  ox, oy, texel, z                        the tile's unclipped south-west corner
+ *     field 3  j0, j1, q0, q1                          the cells that meet the rect (q from the south)
+ *     field 4  layers of the W, E, S, N neighbours     same zoom, drawn; −1 none
+ *     field 5  layers of the SW, SE, NW, NE neighbours
+ *     field 6  bounds of the four child slots          inner nodes
+ *     field 7  unused (0)
+ */
+import type { Surface } from "../settings";
+import { nodeKey, nodeRect, texelSize, type Pyramid } from "./quadtree";
+
+export const NODE_FIELDS = 8;
+/** Texels a row of the node table texture (128 nodes). */
+export const NODE_ROW = 1024;
+/** The shaders' VOID_HEIGHT (_prelude.glsl). */
+export const VOID = -1.0e30;
+/** (dx, dy) of the child slots, XYZ child (2x + dx, 2y + dy): SW, SE, NW, NE. */
+export const QUADRANTS: readonly [number, number][] = [
+  [0, 1],
+  [1, 1],
+  [0, 0],
+  [1, 0],
+];
+/** (dx, dq) of the neighbours in fields 4 and 5 (dq: rows north, tile y − dq). */
+export const NEIGHBOURS: readonly [number, number][] = [
+  [-1, 0],
+  [1, 0],
+  [0, -1],
+  [0, 1],
+  [-1, -1],
+  [1, -1],
+  [-1, 1],
+  [1, 1],
+];
+
+/** A drawn node and the array layer its page sits in. */
+export interface DrawnPage {
+  z: number;
+  x: number;
+  y: number;
+  layer: number;
+}
+
+export interface NodeTable {
+  /** NODE_FIELDS × 4 floats per node, in table order. */
+  data: Float32Array;
+  /** Node keys in table order (index 0 the root). */
+  nodes: string[];
+  /** The largest finite frame height of the drawn pages (−Infinity when all void). */
+  top: number;
+  /** The smallest finite frame height of the drawn pages (Infinity when all void). */
+  bottom: number;
+}
+
+/** [ox, oy] frame units: the tile's unclipped south-west corner. */
+export function nodeOrigin(p: Pyramid, z: number, x: number, y: number): [number, number] {
+  const span = p.tileSize * texelSize(p, z);
+  return [x * span - p.win.px0, p.win.height - ((y + 1) * span - p.win.py0)];
+}
+
+/** [j0, j1, q0, q1]: the cells of a drawn node that meet its rectangle (cast.ts `cells`). */
+export function nodeCells(p: Pyramid, z: number, x: number, y: number, surface: Surface): [number, number, number, number] {
+  const t = texelSize(p, z);
+  let [ox, oy] = nodeOrigin(p, z, x, y);
+  if (surface === "bilinear") {
+    ox += t / 2;
+    oy += t / 2;
+  }
+  const r = nodeRect(p, z, x, y);
+  const T = p.tileSize;
+  const lo = surface === "bilinear" ? -1 : 0;
+  const c = (v: number) => Math.min(T - 1, Math.max(lo, v));
+  return [c(Math.floor((r.x0 - ox) / t)), c(Math.ceil((r.x1 - ox) / t) - 1), c(Math.floor((r.y0 - oy) / t)), c(Math.ceil((r.y1 - oy) / t) - 1)];
+}
+
+/**
+ * A page as the GPU holds it: `metres` (T × T, row 0 = north, NaN void, as decoded) × `scale`,
+ * row 0 = south, VOID for holes (float32, as stream_render's `(h * scale).astype(float32)[::-1]`).
+ */
+export function gpuPage(metres: Float32Array, T: number, scale: number, out = new Float32Array(T * T)): Float32Array {
+  for (let q = 0; q < T; q++) {
+    const src = (T - 1 - q) * T;
+    const dst = q * T;
+    for (let j = 0; j < T; j++) {
+      const h = metres[src + j];
+      out[dst + j] = Number.isNaN(h) ? VOID : h * scale;
+    }
+  }
+  return out;
+}
+
+/**
+ * What level 1 of a page's max chain reduces (stream_render `leaf_max`): voxel, the samples
+ * themselves; bilinear, the max of the four samples of each cell 0..T−1 (beyond the page the drawn
+ * east / north / north-east neighbour's samples, else the page's own clamped ones). Arrays are GPU
+ * pages (row 0 south, VOID holes); a neighbour is null when not drawn.
+ */
+export function leafMax(
+  page: Float32Array,
+  T: number,
+  surface: Surface,
+  east: Float32Array | null,
+  north: Float32Array | null,
+  ne: Float32Array | null,
+): Float32Array {
+  if (surface === "voxel") return page;
+  const E = T + 1;
+  const e = new Float32Array(E * E);
+  for (let q = 0; q < T; q++) {
+    e.set(page.subarray(q * T, q * T + T), q * E);
+    e[q * E + T] = east ? east[q * T] : page[q * T + T - 1];
+  }
+  for (let j = 0; j < T; j++) e[T * E + j] = north ? north[j] : page[(T - 1) * T + j];
+  e[T * E + T] = ne ? ne[0] : page[(T - 1) * T + T - 1];
+  const out = new Float32Array(T * T);
+  for (let q = 0; q < T; q++)
+    for (let j = 0; j < T; j++) {
+      const a = q * E + j;
+      out[q * T + j] = Math.max(e[a], e[a + E], e[a + 1], e[a + E + 1]);
+    }
+  return out;
+}
+
+/** Levels 1..log2(T) of a page from its leafMax: level k the max over 2^k × 2^k leaf values. */
+export function maxChain(leaf: Float32Array, T: number): Float32Array[] {
+  const out: Float32Array[] = [];
+  let a = leaf;
+  let s = T;
+  while (s > 1) {
+    const r = s >> 1;
+    const b = new Float32Array(r * r);
+    for (let q = 0; q < r; q++)
+      for (let j = 0; j < r; j++) {
+        const i = 2 * q * s + 2 * j;
+        b[q * r + j] = Math.max(a[i], a[i + 1], a[i + s], a[i + s + 1]);
+      }
+    out.push(b);
+    a = b;
+    s = r;
+  }
+  return out;
+}
+
+/**
+ * The node table of a drawn cut (stream_render `build_cut`'s table). drawn: nodes with their
+ * layers, none an ancestor of another; page(key): the GPU page (row 0 south, frame units, VOID).
+ * `blockCache` (optional, kept by the caller across rebuilds of one surface and scale) memoises
+ * each page's in-page block maximum. Throws an Error naming the node for a node drawn twice or an
+ * ancestor of another drawn node.
+ */
+export function buildNodeTable(
+  p: Pyramid,
+  drawn: readonly DrawnPage[],
+  page: (key: string) => Float32Array,
+  surface: Surface,
+  blockCache?: Map<string, number>,
+): NodeTable {
+  const T = p.tileSize;
+  if (drawn.length === 0) throw new Error("the drawn cut is empty");
+  const layerOf = new Map<string, number>();
+  const pages = new Map<string, Float32Array>();
+  for (const d of drawn) {
+    const k = nodeKey(d.z, d.x, d.y);
+    if (layerOf.has(k)) throw new Error(`node ${k} drawn twice`);
+    layerOf.set(k, d.layer);
+    const pg = page(k);
+    if (pg.length !== T * T) throw new Error(`page ${k} has ${pg.length} samples, not ${T * T}`);
+    pages.set(k, pg);
+  }
+  const isVoid = (v: number) => v <= -1e29;
+  // sample (j, q) of a drawn node's grid: own, the drawn neighbour's beyond the page, else clamped
+  const sample = (d: DrawnPage, own: Float32Array, j: number, q: number): number => {
+    if (j >= 0 && j < T && q >= 0 && q < T) return own[q * T + j];
+    const dx = j < 0 ? -1 : j >= T ? 1 : 0;
+    const dq = q < 0 ? -1 : q >= T ? 1 : 0;
+    const nb = pages.get(nodeKey(d.z, d.x + dx, d.y - dq));
+    if (nb) return nb[(q - dq * T) * T + (j - dx * T)];
+    return own[Math.min(T - 1, Math.max(0, q)) * T + Math.min(T - 1, Math.max(0, j))];
+  };
+  const bound = new Map<string, number>();
+  const cells = new Map<string, [number, number, number, number]>();
+  let top = -Infinity;
+  let bottom = Infinity;
+  for (const d of drawn) {
+    const k = nodeKey(d.z, d.x, d.y);
+    const own = pages.get(k)!;
+    const c = nodeCells(p, d.z, d.x, d.y, surface);
+    cells.set(k, c);
+    const [j0, j1, q0, q1] = c;
+    const extra = surface === "bilinear" ? 1 : 0;
+    const ck = `${k}:${surface}`;
+    let b = blockCache?.get(ck);
+    if (b === undefined) {
+      b = -Infinity;
+      for (let q = Math.max(q0, 0); q <= Math.min(q1 + extra, T - 1); q++)
+        for (let j = Math.max(j0, 0); j <= Math.min(j1 + extra, T - 1); j++) {
+          const v = own[q * T + j];
+          if (!isVoid(v) && v > b) b = v;
+        }
+      blockCache?.set(ck, b);
+    }
+    if (surface === "bilinear") {
+      // the samples beyond the page its border cells use
+      const out = (j: number, q: number) => {
+        if (j >= 0 && j < T && q >= 0 && q < T) return;
+        const v = sample(d, own, j, q);
+        if (!isVoid(v) && v > b!) b = v;
+      };
+      for (let q = q0; q <= q1 + 1; q++) {
+        out(j0, q);
+        out(j1 + 1, q);
+      }
+      for (let j = j0; j <= j1 + 1; j++) {
+        out(j, q0);
+        out(j, q1 + 1);
+      }
+    }
+    bound.set(k, b);
+    for (let i = 0; i < own.length; i++) {
+      const v = own[i];
+      if (isVoid(v)) continue;
+      if (v > top) top = v;
+      if (v < bottom) bottom = v;
+    }
+  }
+
+  // ancestors up to one root (below minzoom too: plain XYZ tiles clipped to the window)
+  const kids = new Map<string, string[]>();
+  const all = new Map<string, [number, number, number]>(drawn.map((d) => [nodeKey(d.z, d.x, d.y), [d.z, d.x, d.y]]));
+  const hasAncestorIn = (z: number, x: number, y: number) => {
+    for (let k = 1; k <= z; k++) if (all.has(nodeKey(z - k, x >> k, y >> k))) return true;
+    return false;
+  };
+  let tops: [number, number, number][];
+  for (;;) {
+    tops = [...all.values()].filter(([z, x, y]) => !hasAncestorIn(z, x, y));
+    if (tops.length <= 1) break;
+    const zmax = Math.max(...tops.map((n) => n[0]));
+    for (const [z, x, y] of tops) {
+      if (z !== zmax) continue;
+      const par = nodeKey(z - 1, x >> 1, y >> 1);
+      if (layerOf.has(par)) throw new Error(`drawn node ${par} is an ancestor of another drawn node`);
+      if (!kids.has(par)) kids.set(par, []);
+      kids.get(par)!.push(nodeKey(z, x, y));
+      all.set(par, [z - 1, x >> 1, y >> 1]);
+    }
+  }
+  for (const d of drawn)
+    for (let k = 1; k <= d.z; k++) {
+      const a = nodeKey(d.z - k, d.x >> k, d.y >> k);
+      if (layerOf.has(a)) throw new Error(`drawn node ${a} is an ancestor of another drawn node`);
+    }
+  const root = tops[0];
+  const subtree = (k: string): number => {
+    const b = bound.get(k);
+    if (b !== undefined) return b;
+    const m = Math.max(...kids.get(k)!.map(subtree));
+    bound.set(k, m);
+    return m;
+  };
+  subtree(nodeKey(...root));
+
+  // breadth first; an inner node's children fill four slots in QUADRANTS order
+  const order: [number, number, number][] = [root];
+  const first = new Map<string, number>();
+  for (let i = 0; i < order.length; i++) {
+    const [z, x, y] = order[i];
+    const k = nodeKey(z, x, y);
+    if (kids.has(k)) {
+      first.set(k, order.length);
+      for (const [dx, dy] of QUADRANTS) order.push([z + 1, 2 * x + dx, 2 * y + dy]);
+    }
+  }
+  const data = new Float32Array(order.length * NODE_FIELDS * 4);
+  const nodes: string[] = [];
+  const voidOr = (v: number | undefined) => (v !== undefined && v > -Infinity ? v : VOID);
+  order.forEach(([z, x, y], idx) => {
+    const k = nodeKey(z, x, y);
+    nodes.push(k);
+    const o = idx * NODE_FIELDS * 4;
+    const r = nodeRect(p, z, x, y);
+    data.set([r.x0, r.y0, r.x1, r.y1], o);
+    const inner = kids.has(k);
+    data.set([voidOr(bound.get(k)), layerOf.get(k) ?? -1, first.get(k) ?? 0, inner ? 4 : 0], o + 4);
+    const [ox, oy] = nodeOrigin(p, z, x, y);
+    data.set([ox, oy, texelSize(p, z), z], o + 8);
+    if (layerOf.has(k)) {
+      data.set(cells.get(k)!, o + 12);
+      const nb = NEIGHBOURS.map(([dx, dq]) => layerOf.get(nodeKey(z, x + dx, y - dq)) ?? -1);
+      data.set(nb, o + 16);
+    }
+    if (inner) data.set(QUADRANTS.map(([dx, dy]) => voidOr(bound.get(nodeKey(z + 1, 2 * x + dx, 2 * y + dy)))), o + 24);
+  });
+  return { data, nodes, top, bottom };
+}
