@@ -88,7 +88,7 @@ describe("node table: the viewer packs a cut exactly as the headless host does",
       const f32 = Float32Array.from(py.table);
       const bad = [...ts.data.keys()].filter((i) => ts.data[i] !== f32[i]);
       expect(bad.slice(0, 5).map((i) => [i, ts.data[i], f32[i]])).toEqual([]);
-      expect(Math.fround(ts.top)).toBe(Math.fround(py.z_top));
+      expect(ts.top).toBe(f32[4]);
       // each drawn page's leaf values and chain, with the drawn neighbours as the table has them
       drawn.forEach((d, i) => {
         const at = (dx: number, dq: number) => gpu.get(nodeKey(d.z, d.x + dx, d.y - dq)) ?? null;
@@ -102,6 +102,17 @@ describe("node table: the viewer packs a cut exactly as the headless host does",
       });
     });
   }
+
+  it("pages kept in metres with the scale given give the same table as pages scaled first", () => {
+    const drawn = mixedCut();
+    const scaled = new Map(drawn.map((d) => [nodeKey(d.z, d.x, d.y), gpuPage(metres(nodeKey(d.z, d.x, d.y)), T, SCALE)]));
+    const raw = new Map(drawn.map((d) => [nodeKey(d.z, d.x, d.y), gpuPage(metres(nodeKey(d.z, d.x, d.y)), T, 1)]));
+    for (const surface of ["voxel", "bilinear"] as const) {
+      const a = buildNodeTable(P, drawn, (k) => scaled.get(k)!, surface);
+      const b = buildNodeTable(P, drawn, (k) => raw.get(k)!, surface, undefined, SCALE);
+      expect(b.data).toEqual(a.data);
+    }
+  });
 
   it("a cache of page block maxima gives the same table on a rebuild", () => {
     const drawn = mixedCut();

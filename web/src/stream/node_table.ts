@@ -61,10 +61,8 @@ export interface NodeTable {
   data: Float32Array;
   /** Node keys in table order (index 0 the root). */
   nodes: string[];
-  /** The largest finite frame height of the drawn pages (−Infinity when all void). */
+  /** The root's bound: the largest surface height of the cut (frame units; VOID when all void). */
   top: number;
-  /** The smallest finite frame height of the drawn pages (Infinity when all void). */
-  bottom: number;
 }
 
 /** [ox, oy] frame units: the tile's unclipped south-west corner. */
@@ -158,9 +156,11 @@ export function maxChain(leaf: Float32Array, T: number): Float32Array[] {
 
 /**
  * The node table of a drawn cut (stream_render `build_cut`'s table). drawn: nodes with their
- * layers, none an ancestor of another; page(key): the GPU page (row 0 south, frame units, VOID).
- * `blockCache` (optional, kept by the caller across rebuilds of one surface and scale) memoises
- * each page's in-page block maximum. Throws an Error naming the node for a node drawn twice or an
+ * layers, none an ancestor of another; page(key): the page in the GPU layout (row 0 south, VOID
+ * holes) in page units, called once per node and build; `scale` (default 1) turns page units into
+ * frame units for the bounds (so pages may be kept in metres: rounding is monotonic, so
+ * fround(max h · scale) is the max of the scaled float32 samples). `blockCache` (optional, kept by
+ * the caller across rebuilds of one surface) memoises each page's in-page block maximum. Throws an Error naming the node for a node drawn twice or an
  * ancestor of another drawn node.
  */
 export function buildNodeTable(
@@ -169,6 +169,7 @@ export function buildNodeTable(
   page: (key: string) => Float32Array,
   surface: Surface,
   blockCache?: Map<string, number>,
+  scale = 1,
 ): NodeTable {
   const T = p.tileSize;
   if (drawn.length === 0) throw new Error("the drawn cut is empty");
@@ -178,27 +179,31 @@ export function buildNodeTable(
     const k = nodeKey(d.z, d.x, d.y);
     if (layerOf.has(k)) throw new Error(`node ${k} drawn twice`);
     layerOf.set(k, d.layer);
-    const pg = page(k);
-    if (pg.length !== T * T) throw new Error(`page ${k} has ${pg.length} samples, not ${T * T}`);
-    pages.set(k, pg);
   }
+  const pageOf = (k: string): Float32Array | undefined => {
+    let pg = pages.get(k);
+    if (pg === undefined && layerOf.has(k)) {
+      pg = page(k);
+      if (pg.length !== T * T) throw new Error(`page ${k} has ${pg.length} samples, not ${T * T}`);
+      pages.set(k, pg);
+    }
+    return pg;
+  };
   const isVoid = (v: number) => v <= -1e29;
   // sample (j, q) of a drawn node's grid: own, the drawn neighbour's beyond the page, else clamped
   const sample = (d: DrawnPage, own: Float32Array, j: number, q: number): number => {
     if (j >= 0 && j < T && q >= 0 && q < T) return own[q * T + j];
     const dx = j < 0 ? -1 : j >= T ? 1 : 0;
     const dq = q < 0 ? -1 : q >= T ? 1 : 0;
-    const nb = pages.get(nodeKey(d.z, d.x + dx, d.y - dq));
+    const nb = pageOf(nodeKey(d.z, d.x + dx, d.y - dq));
     if (nb) return nb[(q - dq * T) * T + (j - dx * T)];
     return own[Math.min(T - 1, Math.max(0, q)) * T + Math.min(T - 1, Math.max(0, j))];
   };
   const bound = new Map<string, number>();
   const cells = new Map<string, [number, number, number, number]>();
-  let top = -Infinity;
-  let bottom = Infinity;
   for (const d of drawn) {
     const k = nodeKey(d.z, d.x, d.y);
-    const own = pages.get(k)!;
+    const own = pageOf(k)!;
     const c = nodeCells(p, d.z, d.x, d.y, surface);
     cells.set(k, c);
     const [j0, j1, q0, q1] = c;
@@ -230,13 +235,7 @@ export function buildNodeTable(
         out(j, q1 + 1);
       }
     }
-    bound.set(k, b);
-    for (let i = 0; i < own.length; i++) {
-      const v = own[i];
-      if (isVoid(v)) continue;
-      if (v > top) top = v;
-      if (v < bottom) bottom = v;
-    }
+    bound.set(k, b * scale);
   }
 
   // ancestors up to one root (below minzoom too: plain XYZ tiles clipped to the window)
@@ -306,5 +305,5 @@ export function buildNodeTable(
     }
     if (inner) data.set(QUADRANTS.map(([dx, dy]) => voidOr(bound.get(nodeKey(z + 1, 2 * x + dx, 2 * y + dy)))), o + 24);
   });
-  return { data, nodes, top, bottom };
+  return { data, nodes, top: data[4] };
 }
