@@ -23,7 +23,7 @@ WEB_DIST     := web/dist/index.html
 EXT_SOURCES  := CMakeLists.txt $(wildcard ingest/_geo/*.cpp ingest/_geo/*.hpp)
 WEB_SOURCES  := $(shell find web/src web/shaders web/public web/index.html -type f 2>/dev/null) vite.config.ts tsconfig.json
 
-.PHONY: demo check test test-python test-web test-browser test-firefox bench setup build samples serve goldens clean
+.PHONY: demo check test test-python test-web test-browser test-firefox bench bench-scale setup build samples serve goldens clean
 
 demo: setup build samples
 	@echo "heightcast: serving on http://$(HOST):$(PORT)"
@@ -102,6 +102,12 @@ test-firefox: setup build
 
 bench: setup build
 	@for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+
+# Issue 14's ingest at scale (about 15 min on 2 cores; generated 10,012^2 GeoTIFFs in /tmp, 2.6 GB of
+# disk): heightcast beside gdalwarp + rio rgbify on one file, peak RSS at 1/3/6 files and 1/2 workers,
+# folder vs PMTiles sizes -> bench/results/ingest_scale.json/.png. Not part of `make bench` (its length).
+bench-scale: setup
+	nice $(PY) bench/bench_ingest.py --scale 10012
 
 goldens: setup
 	$(PY) -m tests.render.regenerate_goldens
