@@ -23,6 +23,7 @@ from .errors import RenderError
 from .frame import write_png
 from .inputs import MAX_SIDE, default_camera, load_input
 from .modes import DEBUG, MODES, SURFACES
+from .sun import parse_instant, sun_direction, sun_position
 
 
 def add_parser(subparsers) -> None:
@@ -43,6 +44,12 @@ def add_parser(subparsers) -> None:
     p.add_argument("--spacing", type=float, help="ground metres per post (default: from the file; 1 for .npy)")
     p.add_argument("--wrap", action="store_true", help="tileable map: wrap around (power-of-two sizes)")
     p.add_argument("--debug", choices=list(DEBUG), default="none")
+    p.add_argument("--sun-time", type=_instant, metavar="ISO8601",
+                   help="light by the sun at this instant (e.g. 2026-06-21T17:30:00Z or ...-05:00; no offset = UTC), "
+                        "seen from the tile set's centre (NOAA's solar position; overrides the camera's sun direction)")
+    p.add_argument("--sun-at", type=_lonlat, metavar="LON,LAT",
+                   help="where --sun-time's sun is seen from, degrees (default: the tile set's centre; needed for files; "
+                        "write --sun-at=... when LON is negative)")
     s = p.add_argument_group("streaming (a tile set at native resolution; docs/streaming.md)")
     s.add_argument("--view", help="the viewer's URL-hash v= value LON,LAT,H,DIST,AZ,EL,FOV (degrees, metres); "
                                   "renders the tile set through the streamed quadtree (write --view=... when LON is negative)")
@@ -51,6 +58,46 @@ def add_parser(subparsers) -> None:
     s.add_argument("--sse", type=float, help="screen-space error: pixels a texel may cover (default 1)")
     s.add_argument("--json", action="store_true", help="print the streaming summary as JSON (resident_bytes, ...)")
     p.set_defaults(func=run)
+
+
+def _instant(text: str):
+    try:
+        return parse_instant(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _lonlat(text: str) -> tuple[float, float]:
+    try:
+        lon, lat = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not LON,LAT degrees: {text!r}") from None
+    if not (abs(lon) <= 180 and abs(lat) <= 90):
+        raise argparse.ArgumentTypeError(f"LON,LAT must be within +-180, +-90 degrees, got {text!r}")
+    return lon, lat
+
+
+def sun_for(args: argparse.Namespace):
+    """(direction towards the sun in heightfield space, azimuth deg, elevation deg) for
+    ``--sun-time`` seen from ``--sun-at`` or the tile set's bounds centre; None without
+    --sun-time. RenderError naming what is missing."""
+    if args.sun_time is None:
+        if args.sun_at is not None:
+            raise RenderError("--sun-at needs --sun-time ISO8601")
+        return None
+    where = args.sun_at
+    if where is None:
+        tj = args.input / "tilejson.json"
+        if not tj.is_file():
+            raise RenderError(f"{args.input}: --sun-time on a file (not a tile set) needs --sun-at LON,LAT")
+        w, s, e, n = json.loads(tj.read_text(encoding="utf-8"))["bounds"]
+        where = (0.5 * (w + e), 0.5 * (s + n))
+    pos = sun_position(where[0], where[1], args.sun_time)
+    return sun_direction(pos.azimuth, pos.elevation), pos.azimuth, pos.elevation
+
+
+def _sun_text(sun) -> str:
+    return "" if sun is None else f", sun az {sun[1]:.2f} el {sun[2]:.2f} deg"
 
 
 def _streaming(args: argparse.Namespace) -> bool:
@@ -79,6 +126,10 @@ def run_stream(args: argparse.Namespace) -> int:
             return fail(f"{flag} is not for the streaming path (--view gives the camera; levels come from the budget)")
     if args.mode not in SR.MODES:
         return fail(f"--mode {args.mode} is not streamed yet (streaming runs {', '.join(SR.MODES)})")
+    try:
+        sun = sun_for(args)
+    except RenderError as exc:
+        return fail(str(exc))
     budget = DEFAULT_BUDGET_MB if args.budget_mb is None else args.budget_mb
     sse = DEFAULT_SSE_PX if args.sse is None else args.sse
     w, h = args.size
@@ -95,7 +146,8 @@ def run_stream(args: argparse.Namespace) -> int:
             return fail(str(exc))
         t_select = time.perf_counter() - t0
         cut = SR.cut_from_tileset(ts, sel.drawn, args.surface)
-        r = SR.render_cut(cut, sel.camera_json(), size=args.size, mode=args.mode)
+        extra = {} if sun is None else {"sun": sun[0]}
+        r = SR.render_cut(cut, sel.camera_json(), size=args.size, mode=args.mode, **extra)
         write_png(r.image, args.out)
         if args.dump:
             r.save_dump(args.dump)
@@ -107,13 +159,15 @@ def run_stream(args: argparse.Namespace) -> int:
                    hits=int(r.hit.sum()), pixels=int(r.hit.size), exhausted=int(r.exhausted.sum()),
                    mean_fetches=float(r.fetches.mean()), gl_renderer=r.gl_renderer,
                    select_seconds=t_select, render_seconds=r.seconds)
+    if sun is not None:
+        summary.update(sun_azimuth=sun[1], sun_elevation=sun[2])
     if args.json:
         print(json.dumps(summary))
     else:
         print(f"{args.out}: {w}x{h} {args.mode}/{args.surface} streamed on {r.gl_renderer}: {len(sel.drawn)} pages drawn "
               f"(zooms {summary['zooms']}), {sel.resident_bytes} B resident of {int(sel.budget_bytes)} B, "
               f"{r.hit.mean():.1%} hit, {r.fetches.mean():.1f} mean fetches/pixel, "
-              f"{t_select:.2f} s select + {r.seconds:.2f} s render")
+              f"{t_select:.2f} s select + {r.seconds:.2f} s render{_sun_text(sun)}")
     return 0
 
 
@@ -131,6 +185,12 @@ def run(args: argparse.Namespace) -> int:
                                            spacing=args.spacing)
         if camera is None:
             camera = default_camera(heights, args.size)
+        sun = sun_for(args)
+        if sun is not None:
+            light = dict(camera.get("light") or {})
+            if light.get("kind", "sun") != "sun":
+                raise RenderError(f"--sun-time sets the sun, but the camera's light is {light.get('kind')!r}")
+            camera = dict(camera, light=dict(light, kind="sun", direction=sun[0]))
         result = render(heights, colour, camera, mode=args.mode, surface=args.surface, size=args.size,
                         wrap=args.wrap or info.get("wrap", False), debug=args.debug)
         write_png(result.image, args.out)
@@ -145,5 +205,5 @@ def run(args: argparse.Namespace) -> int:
     n = result.hit.size
     print(f"{args.out}: {args.size[0]}x{args.size[1]} {args.mode}/{args.surface} on {result.gl_renderer}: "
           f"{result.hit.sum() / n:.1%} hit, {result.fetches.mean():.1f} mean fetches/pixel, "
-          f"{int(result.exhausted.sum())} exhausted, {result.seconds:.2f} s ({info['kind']})")
+          f"{int(result.exhausted.sum())} exhausted, {result.seconds:.2f} s ({info['kind']}){_sun_text(sun)}")
     return 0
