@@ -8,36 +8,19 @@ Pass: over pixels valid in both, the 95th percentile of |ours - GDAL| is under 0
 from __future__ import annotations
 
 import shutil
-import subprocess
 
 import numpy as np
 import pytest
 
-from tests.helpers import require
+from tests.helpers import gdalwarp_tile_grid, pinned_srs, require
 from ingest.pipeline import run_ingest
-from ingest.tiles import tile_bounds
 from ingest.tileset import TileSet
 from ingest.usgsdem import read
 
-UTM10_NAD27 = "+proj=utm +zone=10 +ellps=clrk66 +towgs84=-8,160,176 +units=m +no_defs"
-GEO_NAD27 = "+proj=longlat +ellps=clrk66 +towgs84=-8,160,176 +no_defs"
+UTM10_NAD27 = pinned_srs(26710)  # the 3-parameter shift ingest uses
+GEO_NAD27 = pinned_srs(4267)
 CASES = [("San_Fran_North.dem", UTM10_NAD27), ("San_Fran_North_unblocked.dem", UTM10_NAD27),
          ("jacksboro_geo.dem", GEO_NAD27)]
-
-
-def gdalwarp_mosaic(src, s_srs, z, rng, tmp_path):
-    """GDAL's bilinear warp of ``src`` onto the pixel grid of tiles ``rng`` at zoom ``z``."""
-    x0, y0, x1, y1 = rng
-    nw, se = tile_bounds(z, x0, y0), tile_bounds(z, x1, y1)
-    cols, rows = (x1 - x0 + 1) * 256, (y1 - y0 + 1) * 256
-    out = tmp_path / "gdal.bin"
-    subprocess.run(["gdalwarp", "-q", "-overwrite", "-s_srs", s_srs, "-t_srs", "EPSG:3857", "-r", "bilinear",
-                    "-et", "0", "-te", repr(nw.xmin), repr(se.ymin), repr(se.xmax), repr(nw.ymax),
-                    "-ts", str(cols), str(rows), "-ot", "Float32", "-dstnodata", "-99999", "-of", "ENVI",
-                    str(src), str(out)], check=True)
-    a = np.fromfile(out, dtype=np.float32).reshape(rows, cols)
-    a[a == -99999] = np.nan
-    return a
 
 
 @pytest.mark.gdal
@@ -49,7 +32,7 @@ def test_max_zoom_tiles_match_gdalwarp(usgsdem_dir, tmp_path, name, s_srs):
     ts = TileSet(out)
     z = ts.maxzoom
     ours, _, _ = ts.mosaic(z)
-    ref = gdalwarp_mosaic(src, s_srs, z, ts.tile_range(z), tmp_path)
+    ref = gdalwarp_tile_grid([(src, s_srs)], z, ts.tile_range(z), tmp_path)
     both = np.isfinite(ours) & np.isfinite(ref)
     assert both.sum() > 0.5 * np.isfinite(ref).sum()  # we cover (nearly) what GDAL covers
     diff = np.abs(ours[both] - ref[both])
