@@ -10,6 +10,7 @@ with the float predictor, LZW strips, plain strips; nodata -999999; EPSG codes i
 - ``two_utm_zones``: the west piece in UTM 10, its neighbour reprojected to UTM zone 11;
 - ``nad27_nad83``: the west piece in NAD27 / UTM 10 (EPSG:26710), its neighbour in NAD83 / UTM 10
   (EPSG:26910); ``nad27_nad83_geographic``: the same in NAD27 and NAD83 degrees (4267, 4269, 1");
+  ``utm_beside_geographic``: NAD27 / UTM 10 metres beside NAD83 degrees;
 - ``voids``: a nodata hole punched in the first (winning) piece where the second (UTM 11, +100 m)
   covers it.
 
@@ -77,6 +78,7 @@ CASES = {
     "two_utm_zones": ["w10", "e11"],
     "nad27_nad83": ["w10", "e83"],
     "nad27_nad83_geographic": ["w27geo", "e83geo"],
+    "utm_beside_geographic": ["w10", "e83geo"],
     "voids": ["void_a", "void_b"],
 }
 
