@@ -12,6 +12,8 @@ import {
   wallTimeToUtc,
   zoneOffsetMinutes,
 } from "../../web/src/sun";
+import { formatHash, parseHash } from "../../web/src/hash";
+import { defaultSettings } from "../../web/src/settings";
 import { prng } from "./prng";
 
 /** The published table (sources in the file's header): NREL SPA azimuth and zenith. */
@@ -141,6 +143,30 @@ describe("zones and instants", () => {
     expect(parseInstant("2026-06-21T17:30")).toBe(Date.parse("2026-06-21T17:30:00Z"));
     expect(parseInstant("yesterday")).toBeNull();
     expect(parseInstant("2026-13-40T00:00Z")).toBeNull();
+  });
+});
+
+describe("the clock in the URL hash", () => {
+  it("round-trips the instant and the zone, and leaves them out by default", () => {
+    const settings = { ...defaultSettings(), sunTime: "2026-06-21T17:30:00Z", timeZone: "+05:30" };
+    const text = formatHash({ dataset: "x", view: null, settings });
+    expect(text).toContain("t=2026-06-21T17%3A30%3A00Z");
+    expect(text).toContain("tz=%2B05%3A30");
+    expect(parseHash(text).settings).toEqual(settings);
+    expect(formatHash({ dataset: "x", view: null, settings: defaultSettings() })).toBe("#ds=x");
+  });
+
+  it("keeps old links (no t=) on the sliders and ignores an unreadable time or zone", () => {
+    const old = parseHash("#ds=x&sunAzimuth=120&sunElevation=10");
+    expect(old.settings.sunTime).toBeNull();
+    expect(old.settings.sunAzimuth).toBe(120);
+    const bad = parseHash("#t=teatime&tz=Mars/Olympus");
+    expect(bad.settings.sunTime).toBeNull();
+    expect(bad.settings.timeZone).toBe("UTC");
+    // typed by hand: an offset instant with an unescaped '+' (a space once decoded), an IANA zone
+    const typed = parseHash("#t=2026-06-21T19:30+02:00&tz=Europe/Berlin");
+    expect(typed.settings.sunTime).toBe("2026-06-21T17:30:00Z");
+    expect(typed.settings.timeZone).toBe("Europe/Berlin");
   });
 });
 

@@ -24,6 +24,7 @@ import { defaultSettings, type Settings } from "./settings";
 import { TilePool } from "./tile_pool";
 import { attachControls } from "./ui/controls";
 import { createPanel, type Panel } from "./ui/panel";
+import { attachSunClock, type SunClock } from "./ui/sun_clock";
 import { attachUpload, type Uploader } from "./ui/upload";
 
 export class App {
@@ -33,6 +34,7 @@ export class App {
   glError: string | null = null;
   settings: Settings = defaultSettings();
   panel: Panel | null = null;
+  sunClock: SunClock | null = null;
   uploader: Uploader | null = null;
   /** The dataset open (or opening) and its level on screen, at `zoom`. */
   dataset: DatasetInfo | null = null;
@@ -89,6 +91,7 @@ export class App {
     this.renderer?.warmUp(this.settings);
     if (this.renderer) {
       this.panel = createPanel(el("stage"), this.settings, (key) => this.onSetting(key), (w, h) => void this.screenshot(w, h));
+      this.sunClock = attachSunClock(this.panel.gui, this.settings, () => this.datasetCentre(), (key) => this.onSetting(key));
       attachControls(this.canvas, {
         view: () => this.view,
         apply: (v) => this.setView(v),
@@ -144,6 +147,7 @@ export class App {
     this.view = null;
     this.level = null;
     this.pendingGeo = keep;
+    this.sunClock?.refresh(); // the clock's sun is seen from this dataset's centre
     this.hash.write(); // a reload while loading reopens this dataset
   }
 
@@ -188,6 +192,12 @@ export class App {
     const ramp = this.settings.ramp;
     if (ramp === "dataset") return level.colour;
     return colourByElevation(level.heights, level.min, level.max, ramp);
+  }
+
+  /** The open dataset's centre [lon°, lat°] (its bounds' middle); null without one. */
+  datasetCentre(): [number, number] | null {
+    const b = this.dataset?.bounds;
+    return b && b.length === 4 ? [(b[0] + b[2]) / 2, (b[1] + b[3]) / 2] : null;
   }
 
   // ---- frames (frames.ts has the maps) -------------------------------------------------------
@@ -287,6 +297,7 @@ export class App {
   applySettings(s: Partial<Settings>): void {
     const geo = this.geoView();
     Object.assign(this.settings, s);
+    this.sunClock?.refresh();
     this.panel?.refresh();
     if (this.level && this.renderer) {
       this.renderer.setColour(this.colourFor(this.level));

@@ -1,6 +1,6 @@
 /**
  * The view state in the URL hash, so a link reproduces the view: `#ds=ID&v=lon,lat,h,dist,az,el,fov&p=o`
- * plus one key per changed setting. The view is stored in a frame that does not depend on the zoom
+ * plus one key per changed setting (the sun's clock as `t=` an ISO 8601 UTC instant and `tz=` its zone). The view is stored in a frame that does not depend on the zoom
  * a device loads (a GeoView: target lon/lat in degrees and height in metres, distance in metres,
  * angles in degrees; frames.ts converts to and from texels). The `v=` azimuth keeps the convention
  * links were first written in (counter-clockwise from east); `hashAzimuth` is the one place that
@@ -18,6 +18,7 @@ import {
   defaultSettings,
   type Settings,
 } from "./settings";
+import { formatInstant, parseInstant, parseZone } from "./sun";
 
 export interface HashState {
   dataset: string | null;
@@ -72,6 +73,8 @@ export function formatHash(state: HashState): string {
   }
   if (s.water !== d.water) parts.push(`water=${s.water ? 1 : 0}`);
   if (s.pointLight) parts.push(`pl=${s.pointLight.map(fmt).join(",")}`);
+  if (s.sunTime) parts.push(`t=${encodeURIComponent(s.sunTime)}`);
+  if (s.timeZone !== d.timeZone) parts.push(`tz=${encodeURIComponent(s.timeZone)}`);
   return "#" + parts.join("&");
 }
 
@@ -98,6 +101,19 @@ export function parseHash(hash: string): HashState {
   const pl = params.get("pl");
   const plv = pl ? numbers(pl, 3) : null;
   if (plv) settings.pointLight = [plv[0], plv[1], plv[2]];
+  // the sun's clock: an ISO 8601 instant (a '+' offset typed unescaped reads as a space) and a zone
+  const t = params.get("t");
+  const ms = t ? parseInstant(t.replace(/ /g, "+")) : null;
+  if (ms !== null) settings.sunTime = formatInstant(ms);
+  const tz = params.get("tz");
+  if (tz) {
+    try {
+      parseZone(tz.replace(/^ /, "+"));
+      settings.timeZone = tz.replace(/^ /, "+");
+    } catch {
+      // an unknown zone keeps the default
+    }
+  }
 
   let view: GeoView | null = null;
   const vText = params.get("v");

@@ -26,6 +26,14 @@ export interface Settings {
   light: LightType;
   sunAzimuth: number;
   sunElevation: number;
+  /**
+   * The sun from the clock: a UTC instant, ISO 8601 to the second ("2026-06-21T17:30:00Z"); the
+   * azimuth and elevation above then follow it (sun.ts, seen from the dataset's centre). null: the
+   * two sliders rule, as before.
+   */
+  sunTime: string | null;
+  /** The zone the clock is shown in: an IANA name or a UTC offset (sun.ts parseZone). */
+  timeZone: string;
   /** Point light: [lon°, lat°, height m]; null = above the box centre. */
   pointLight: [number, number, number] | null;
   shadows: Shadows;
@@ -44,6 +52,8 @@ export function defaultSettings(): Settings {
     light: "sun",
     sunAzimuth: 315,
     sunElevation: 35,
+    sunTime: null,
+    timeZone: "UTC",
     pointLight: null,
     shadows: "hard",
     water: false,
