@@ -64,8 +64,10 @@ import numpy as np
 from ingest.cli_options import image_size
 from ingest.tileset import TileSet, TileSetError
 
+from . import modes as _modes
 from .camera import parse_camera, pixel_rays, view_projection
 from .errors import RenderError
+from .scene import Scene, make_scene
 from .stream.budget import bytes_per_page
 from .stream.quadtree import Pyramid, window_for_bounds
 from .stream.quadtree import pyramid_from_tilejson as _pyramid_from_tilejson
@@ -76,12 +78,16 @@ __all__ = ["Cut", "StreamResult", "Pyramid", "build_cut", "bytes_per_page", "cut
 NODE_FIELDS = 8
 NODE_ROW = 1024          # texels per row of the node table (128 nodes)
 VOID = -1.0e30           # the shaders' VOID_HEIGHT
-SURFACES = {"voxel": 0, "bilinear": 1}
-SHADOWS = {"none": 0, "hard": 1}
-MODES = {"dda": 1, "maxmip": 2}
-"""Traversal inside a drawn page (numbers as modes.MODES): dda walks every cell of level 0; maxmip
-descends the page's max chain (bilinear cells bounded by the chain's nodes of the samples they use,
-the neighbour's beyond the page)."""
+SURFACES = _modes.SURFACES
+SHADOWS = _modes.SHADOWS
+"""Shadow rays at the hit, through the same descent (raycast's codes): none, hard, translucent (by
+occluding cells met), penumbra (Quilez; classic has none: hard)."""
+MODES = _modes.MODES
+"""Traversal inside a drawn page (raycast's codes, modes.MODES): classic marches fixed steps of the
+drawn node's texel; dda walks every cell of level 0; maxmip descends the page's max chain (bilinear
+cells bounded by the chain's nodes of the samples they use, the neighbour's beyond the page)."""
+DEBUG = _modes.DEBUG
+LIGHT_KINDS = _modes.LIGHT_KINDS
 QUADRANTS = ((0, 1), (1, 1), (0, 0), (1, 0))
 """(dx, dy) of an inner node's four child slots, XYZ child (2x + dx, 2y + dy): SW, SE, NW, NE
 (slot i: frame quadrant (i & 1, i >> 1) of the parent's tile, x east, y north)."""
@@ -337,7 +343,10 @@ class StreamResult:
     """One frame of a cut (image row 0 = top; frame units).
 
     node: table index of the drawn node hit (-1 miss); zoom: its z (-1 miss); light: visibility
-    of the sun at the hit (1 lit, 0 in a hard shadow; 1 on a miss or without shadows).
+    of the light at the hit (1 lit .. 0 in shadow: hard 0 / 1, translucent and penumbra between;
+    1 on a miss or without shadows); water: the view ray met the water plane first; water_t: its
+    ray parameter there (NaN elsewhere); reflect_t: the reflected ray's hit parameter (NaN where
+    it met nothing or there is no water); position: origin + direction x t (float32, as the shader).
     """
 
     image: np.ndarray
@@ -350,9 +359,13 @@ class StreamResult:
     zoom: np.ndarray
     exhausted: np.ndarray
     light: np.ndarray
-    fetches: np.ndarray     # node-table and page texel fetches per pixel (view and shadow rays)
+    water: np.ndarray
+    water_t: np.ndarray
+    reflect_t: np.ndarray
+    fetches: np.ndarray     # node-table and page texel fetches per pixel (view, shadow and reflected rays)
     drawn: np.ndarray
     cut: Cut
+    scene: Scene            # the light and water settings drawn (make_scene's parse of the camera)
     resident_bytes: int
     gl_renderer: str
     seconds: float          # upload + draw + readback
@@ -362,14 +375,36 @@ class StreamResult:
         return {"resident_bytes": self.resident_bytes, "pages": len(self.cut.drawn), "nodes": len(self.cut.nodes),
                 "drawn": ["/".join(map(str, d)) for d in self.cut.drawn], "hits": int(self.hit.sum()),
                 "exhausted": int(self.exhausted.sum()), "mean_fetches": float(self.fetches.mean()),
-                "gl_renderer": self.gl_renderer, "seconds": self.seconds, "draw_seconds": self.draw_seconds}
+                "water": int(self.water.sum()), "gl_renderer": self.gl_renderer, "seconds": self.seconds,
+                "draw_seconds": self.draw_seconds}
 
     def save_dump(self, path: str | Path) -> None:
         """The per-pixel dump (.npz): origin, direction, hit, t, position (frame units), zoom (-1 on
-        a miss), node, fetches, exhausted, light, resident_bytes (of the drawn pages)."""
+        a miss), node, fetches, exhausted, light, water, water_t, reflect_t, resident_bytes (of the
+        drawn pages)."""
         np.savez_compressed(path, origin=self.origin, direction=self.direction, hit=self.hit, t=self.t,
                             position=self.position, zoom=self.zoom, node=self.node, fetches=self.fetches,
-                            exhausted=self.exhausted, light=self.light, resident_bytes=np.array(self.resident_bytes))
+                            exhausted=self.exhausted, light=self.light, water=self.water, water_t=self.water_t,
+                            reflect_t=self.reflect_t, resident_bytes=np.array(self.resident_bytes))
+
+
+def effects(camera: dict, *, shadows: str | None = None, sun: Sequence[float] | None = None,
+            ambient: float | None = None) -> Scene:
+    """The light and water of a CAMERA.json dict (its ``light`` and ``water`` objects, exactly as the
+    single-texture render reads them: scene.make_scene's validation and defaults, one source), with
+    shadows / sun (a direction) / ambient overriding the camera's. Lengths (a point light's position,
+    the water level, penumbra_min_t) are frame units here. Only the light and water fields of the
+    returned Scene are meaningful."""
+    cam = dict(camera)
+    light = dict(cam.get("light") or {})
+    if shadows is not None:
+        light["shadows"] = shadows
+    if sun is not None:
+        light["kind"], light["direction"] = "sun", list(map(float, sun))
+    if ambient is not None:
+        light["ambient"] = float(ambient)
+    cam["light"] = light
+    return make_scene(np.zeros((1, 1), np.float32), cam, mode="dda", surface="voxel")
 
 
 _PROGRAMS: dict = {}
@@ -386,30 +421,42 @@ def _program(defines: dict[str, str]):
     return _PROGRAMS[key]
 
 
-def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), mode: str = "maxmip", shadows: str = "none",
-               sun: Sequence[float] = (0.4, 0.3, 0.87), ambient: float = 0.25, max_steps: int = 1 << 16) -> StreamResult:
+def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), mode: str = "maxmip",
+               shadows: str | None = None, sun: Sequence[float] | None = None, ambient: float | None = None,
+               max_steps: int = 1 << 16, classic_steps: int = 1024, debug: str = "none",
+               heat_max: float | None = None) -> StreamResult:
     """Render ``cut`` seen by ``camera`` (a CAMERA.json dict in frame units) through EGL.
 
-    mode: "maxmip" or "dda" (MODES); shadows: "none" or "hard" (a shadow ray towards ``sun``, a
-    direction, through the same descent); max_steps: the iteration budget of one descent (nodes
-    and cells together).
+    mode: "classic", "dda" or "maxmip" (MODES); the camera's ``light`` ({kind: sun | point,
+    direction | position, shadows: none | hard | translucent | penumbra, ambient, translucency,
+    penumbra_k, penumbra_min_t}) and ``water`` ({level, colour, tint}) as the single-texture
+    render reads them (``effects``; frame units), shadows / sun / ambient overriding them;
+    max_steps: the iteration budget of one descent (nodes and cells together); classic_steps:
+    classic's samples per ray (uClassicSteps); debug: "none", "heat", "exhausted", "normals";
+    heat_max: the fetch count drawn as full heat.
     """
     from . import egl
 
     if mode not in MODES:
         raise RenderError(f"mode must be one of {sorted(MODES)}, got {mode!r}")
-    if shadows not in SHADOWS:
+    if shadows is not None and shadows not in SHADOWS:
         raise RenderError(f"shadows must be one of {sorted(SHADOWS)}, got {shadows!r}")
+    if debug not in DEBUG:
+        raise RenderError(f"debug must be one of {sorted(DEBUG)}, got {debug!r}")
     width, height = int(size[0]), int(size[1])
     if width < 1 or height < 1:
         raise RenderError(f"size must be positive, got {size!r}")
     cam = parse_camera(camera)
+    fx = effects(camera, shadows=shadows, sun=sun, ambient=ambient)
+    if heat_max is None:
+        heat_max = 8.0 * math.log2(cut.pyramid.tile_size) * (4 if cut.surface == "bilinear" else 1)
     with egl.current() as ctx:
-        return _render(cut, cam, ctx, width, height, mode, shadows, np.asarray(sun, np.float64), float(ambient), int(max_steps))
+        return _render(cut, cam, ctx, width, height, mode, fx, int(max_steps), int(classic_steps), debug,
+                       float(heat_max))
 
 
-def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, shadows: str, sun: np.ndarray, ambient: float,
-            max_steps: int) -> StreamResult:
+def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, max_steps: int, classic_steps: int,
+            debug: str, heat_max: float) -> StreamResult:
     from OpenGL import GLES3 as gl
 
     from .gpu import check_fbo, renderer
@@ -425,6 +472,8 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, shadows: str
                           f"(GL_MAX_ARRAY_TEXTURE_LAYERS; WebGL2 guarantees 256)")
     box_min = np.array([0.0, 0.0, cut.z_floor])
     box_max = np.array([float(p.win.width), float(p.win.height), cut.z_top])
+    if fx.water:
+        box_max[2] = max(box_max[2], fx.water_level)   # the plane is drawn where it lies above the terrain
     pad = 1e-3 * max(1.0, float(np.max(box_max - box_min)))
     draw_min, draw_max = box_min - pad, box_max + pad
     textures = list(gl.glGenTextures(3))
@@ -480,10 +529,12 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, shadows: str
         gl.glClearBufferfv(gl.GL_COLOR, 0, np.zeros(4, np.float32))
         gl.glClearBufferfv(gl.GL_COLOR, 1, np.array([0, 0, 0, NOT_DRAWN_T], np.float32))
         gl.glClearBufferfv(gl.GL_COLOR, 2, np.array([0, 0, 0, -1], np.float32))
-        gl.glClearBufferfv(gl.GL_COLOR, 3, np.zeros(4, np.float32))
+        gl.glClearBufferfv(gl.GL_COLOR, 3, np.array([1, -1, -1, 0], np.float32))
 
         vp = view_projection(cam, (width, height), draw_min, draw_max)
-        prog = _program({"MODE": str(MODES[mode]), "SURFACE": str(SURFACES[cut.surface]), "SHADOWS": str(SHADOWS[shadows])})
+        prog = _program({"MODE": str(MODES[mode]), "SURFACE": str(SURFACES[cut.surface]),
+                         "SHADOWS": str(SHADOWS[fx.shadows]), "WATER": "true" if fx.water else "false",
+                         "DEBUG_VIEW": str(DEBUG[debug])})
         gl.glUseProgram(prog.handle)
         u = prog.loc
         f32 = lambda m: np.ascontiguousarray(m.astype(np.float32))  # noqa: E731
@@ -495,6 +546,7 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, shadows: str
         gl.glUniform1f(u("uZFloor"), cut.z_floor)
         gl.glUniform1f(u("uZTop"), cut.z_top)
         gl.glUniform1i(u("uMaxSteps"), max_steps)
+        gl.glUniform1i(u("uClassicSteps"), classic_steps)
         gl.glUniform1i(u("uLevels"), levels - 1)
         gl.glUniform3f(u("uDrawMin"), *draw_min)
         gl.glUniform3f(u("uDrawMax"), *draw_max)
@@ -504,9 +556,18 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, shadows: str
         gl.glUniform3f(u("uCameraTexel"), *cam.eye)
         gl.glUniform1i(u("uOrtho"), int(cam.projection == "orthographic"))
         gl.glUniform3f(u("uViewDir"), *cam.forward)
-        sd = sun / np.linalg.norm(sun)
-        gl.glUniform3f(u("uSun"), *sd)
-        gl.glUniform1f(u("uAmbient"), ambient)
+        point = fx.light_kind == "point"
+        gl.glUniform3f(u("uSun"), *((0.0, 0.0, 1.0) if point else fx.light))
+        gl.glUniform1i(u("uLightKind"), LIGHT_KINDS[fx.light_kind])
+        gl.glUniform3f(u("uLightTexel"), *fx.light)
+        gl.glUniform1f(u("uAmbient"), fx.ambient)
+        gl.glUniform1f(u("uTranslucency"), fx.translucency)
+        gl.glUniform1f(u("uPenumbraK"), fx.penumbra_k)
+        gl.glUniform1f(u("uPenumbraMinT"), fx.penumbra_min_t)
+        gl.glUniform1f(u("uWaterLevel"), fx.water_level)
+        gl.glUniform3f(u("uWaterColour"), *fx.water_colour)
+        gl.glUniform1f(u("uWaterTint"), fx.water_tint)
+        gl.glUniform1f(u("uHeatMax"), heat_max)
         inside = bool(np.all(cam.eye > draw_min) and np.all(cam.eye < draw_max))
         gl.glEnable(gl.GL_CULL_FACE)
         gl.glCullFace(gl.GL_FRONT if inside else gl.GL_BACK)
@@ -519,7 +580,7 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, shadows: str
         draw_seconds = time.perf_counter() - t_draw
         gl.glPixelStorei(gl.GL_PACK_ALIGNMENT, 1)
         image = _read(gl, 0, width, height, gl.GL_UNSIGNED_BYTE, np.uint8)
-        ot, dn, pf = (_read(gl, i, width, height, gl.GL_FLOAT, np.float32) for i in (1, 2, 3))
+        ot, dn, lf = (_read(gl, i, width, height, gl.GL_FLOAT, np.float32) for i in (1, 2, 3))
         seconds = time.perf_counter() - t_start
     finally:
         gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, 0)
@@ -530,18 +591,22 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, shadows: str
 
     rays = pixel_rays(cam, np.linalg.inv(vp), (width, height))
     drawn = ot[..., 3] > -1.5
-    flags = np.rint(pf[..., 3]).astype(np.int64)
+    flags = np.rint(lf[..., 3]).astype(np.int64)
     hit = drawn & (flags & 1).astype(bool)
+    water = drawn & ((flags >> 2) & 1).astype(bool)
     node = np.where(hit, np.rint(dn[..., 3]).astype(np.int64), -1)
     image[~drawn] = np.array([190, 209, 230, 255], np.uint8)
+    origin = np.where(drawn[..., None], ot[..., :3], rays[0])
+    direction = np.where(drawn[..., None], dn[..., :3], rays[1])
+    t = np.where(hit, ot[..., 3], np.nan).astype(np.float32)
     return StreamResult(
-        image=image, origin=np.where(drawn[..., None], ot[..., :3], rays[0]),
-        direction=np.where(drawn[..., None], dn[..., :3], rays[1]), hit=hit,
-        t=np.where(hit, ot[..., 3], np.nan).astype(np.float32),
-        position=np.where(hit[..., None], pf[..., :3], np.nan).astype(np.float32),
+        image=image, origin=origin, direction=direction, hit=hit, t=t,
+        position=np.where(hit[..., None], origin + direction * t[..., None], np.nan).astype(np.float32),
         node=node, zoom=cut.zoom_of(node), exhausted=drawn & ((flags >> 1) & 1).astype(bool),
-        light=np.where(hit & ((flags >> 2) & 1).astype(bool), 0.0, 1.0).astype(np.float32),
-        fetches=np.where(drawn, flags >> 3, 0).astype(np.int32), drawn=drawn, cut=cut,
+        light=np.where(hit, lf[..., 0], 1.0).astype(np.float32), water=water,
+        water_t=np.where(water, lf[..., 1], np.nan).astype(np.float32),
+        reflect_t=np.where(water & (lf[..., 2] >= 0), lf[..., 2], np.nan).astype(np.float32),
+        fetches=np.where(drawn, flags >> 3, 0).astype(np.int32), drawn=drawn, cut=cut, scene=fx,
         resident_bytes=cut.resident_bytes, gl_renderer=ctx.renderer, seconds=seconds, draw_seconds=draw_seconds)
 
 
@@ -598,7 +663,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``python -m server.headless.stream_render TILESET (--zoom Z | --drawn z/x/y,...) ...``:
     render a drawn cut of a tile set; --json prints the summary (resident_bytes, pages, hits,
     mean_fetches, ...), --dump writes per-pixel origin, direction, hit, t, position, zoom (-1 on a
-    miss), node, fetches, exhausted, light (.npz)."""
+    miss), node, fetches, exhausted, light, water, water_t, reflect_t (.npz)."""
 
     ap = argparse.ArgumentParser(prog="python -m server.headless.stream_render", description=main.__doc__.split("\n")[0])
     ap.add_argument("tileset", type=Path)
@@ -606,10 +671,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     cut_arg.add_argument("--zoom", type=int, help="draw every tile of this zoom (a one-level cut)")
     cut_arg.add_argument("--drawn", help="the drawn cut: z/x/y,z/x/y,... (no node an ancestor of another)")
     ap.add_argument("--camera", type=Path, help="CAMERA.json in frame units (max-zoom texels; docs/streaming.md); "
-                                                "its exaggeration scales heights; default: oblique from the south-east")
+                                                "its exaggeration scales heights, its light and water as for "
+                                                "heightcast render; default: oblique from the south-east")
     ap.add_argument("--surface", choices=list(SURFACES), default="bilinear")
     ap.add_argument("--mode", choices=list(MODES), default="maxmip")
-    ap.add_argument("--shadows", choices=list(SHADOWS), default="none")
+    ap.add_argument("--shadows", choices=list(SHADOWS), help="shadow rays (default: the camera's light.shadows, else none)")
+    ap.add_argument("--debug", choices=list(DEBUG), default="none")
     ap.add_argument("--size", type=image_size, default=(1280, 720), help="WIDTHxHEIGHT pixels")
     ap.add_argument("--out", type=Path, help="PNG to write")
     ap.add_argument("--dump", type=Path, help="per-pixel dump (.npz)")
@@ -629,7 +696,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             drawn = parse_drawn(args.drawn)
         exaggeration = float((camera or {}).get("exaggeration", 1.0))
         cut = cut_from_tileset(ts, drawn, args.surface, exaggeration=exaggeration)
-        r = render_cut(cut, camera or default_camera(cut), size=args.size, mode=args.mode, shadows=args.shadows)
+        r = render_cut(cut, camera or default_camera(cut), size=args.size, mode=args.mode, shadows=args.shadows,
+                       debug=args.debug)
         if args.out:
             from .frame import write_png
 

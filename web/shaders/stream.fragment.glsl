@@ -32,6 +32,7 @@ uniform int uTileSize;                      // samples a page side
 uniform float uZFloor;                      // frame height at or below every sample (box floor)
 uniform float uZTop;                        // the largest sample (for the elevation ramp)
 uniform int uMaxSteps;                      // iterations of one descent (nodes + cells)
+uniform int uClassicSteps;                  // classic: samples of one march (raycast's fixed iteration count)
 uniform int uLevels;                        // log2(uTileSize): the top level of a page's max chain
 
 uniform mat4 uInvViewProj;
@@ -40,27 +41,51 @@ uniform vec2 uViewport;
 uniform vec3 uCameraTexel;                  // eye (frame units)
 uniform bool uOrtho;
 uniform vec3 uViewDir;
-uniform vec3 uSun;                          // unit direction towards the sun
-uniform float uAmbient;
 
+// ---- shading (raycast.fragment.glsl's names and meanings; lengths in frame units) -------------
+uniform vec3 uSun;                          // unit direction towards the sun (uLightKind 0)
+uniform int uLightKind;                     // 0 sun (the direction uSun), 1 point light at uLightTexel
+uniform vec3 uLightTexel;                   // the point light's position (frame units; read for uLightKind 1)
+uniform float uAmbient;                     // 0..1
+uniform float uTranslucency;                // light removed per occluding cell (translucent shadows)
+uniform float uPenumbraK;                   // Quilez's k (larger = harder)
+uniform float uPenumbraMinT;                // cells ending before this ray parameter do not soften
+uniform float uWaterLevel;                  // frame units
+uniform vec3 uWaterColour;                  // linear RGB of deep water
+uniform float uWaterTint;                   // extinction per frame unit of path below the surface
+uniform float uHeatMax;                     // fetch count shown as full heat
+
+// Specialisation as in raycast.fragment.glsl: a #define fixes each at compile time, else its uniform.
 #ifndef SURFACE
 uniform int uSurface;                       // 0 voxel, 1 bilinear
 #define SURFACE uSurface
 #endif
 #ifndef MODE
-uniform int uMode;                          // 1 dda (every cell), 2 maxmip (the page's max chain)
+uniform int uMode;                          // 0 classic (fixed steps of the drawn node's texel), 1 dda
+                                            // (every cell), 2 maxmip (the page's max chain)
 #define MODE uMode
 #endif
 #ifndef SHADOWS
-uniform int uShadowMode;                    // 0 none, 1 hard (a shadow ray through the same descent)
+uniform int uShadowMode;                    // 0 none, 1 hard, 2 translucent, 3 penumbra (shadow rays
+                                            // through the same descent)
 #define SHADOWS uShadowMode
+#endif
+#ifndef WATER
+uniform bool uWater;                        // the water plane at uWaterLevel (reflected ray through the descent)
+#define WATER uWater
+#endif
+#ifndef DEBUG_VIEW
+uniform int uDebug;                         // 0 shaded, 1 fetch heat map, 2 budget exhausted, 3 normals
+#define DEBUG_VIEW uDebug
 #endif
 
 layout(location = 0) out vec4 oColour;      // RGBA8 image
 layout(location = 1) out vec4 oOriginT;     // origin xyz, t of the hit (-1: miss)
 layout(location = 2) out vec4 oDirNode;     // unit direction xyz, node table index of the hit (-1: miss)
-layout(location = 3) out vec4 oPosFlags;    // hit position xyz, flags = hit | exhausted << 1 | shadowed << 2
-                                            // | fetches << 3 (node-table and page texel fetches, all rays)
+layout(location = 3) out vec4 oLightFlags;  // light visibility at the hit (1 lit .. 0), t of the water
+                                            // plane (-1: none), t of the reflected ray's hit (-1: none),
+                                            // flags = hit | exhausted << 1 | water << 2 | fetches << 3
+                                            // (node-table and page texel fetches, all rays)
 
 const int NODE_FIELDS = 8;
 const int NODE_ROW = 1024;
@@ -69,10 +94,14 @@ const float SLAB_EPS = 1.0e-6;
 const float SHADOW_OFFSET = 1.0e-3;
 
 struct Ray { vec3 o; vec3 d; };
-struct CutHit { bool hit; float t; int node; ivec2 cell; };
+// The answer of one cast (raycast.fragment.glsl's Hit): the first occluder in ray order, the
+// occluding cells met (up to the wanted count) and the penumbra (min of k * clearance / t).
+struct CutHit { bool hit; float t; int node; ivec2 cell; int occluders; float penumbra; };
 
 bool gExhausted;
 int gFetches;
+
+CutHit noHit() { return CutHit(false, -1.0, -1, ivec2(0), 0, 1.0); }
 
 vec4 field(int n, int k) {
     gFetches += 1;
@@ -84,6 +113,18 @@ float page(int layer, int j, int q) {
     gFetches += 1;
     float h = texelFetch(uPages, ivec3(j, q, layer), 0).r;
     return isVoid(h) ? VOID_HEIGHT : h;
+}
+
+// An occluding cell at ray parameter th: the first one is the hit. True when the cast may stop.
+bool occluder(inout CutHit h, float th, int n, ivec2 cell, int want) {
+    if (h.occluders == 0) { h.hit = true; h.t = th; h.node = n; h.cell = cell; }
+    h.occluders += 1;
+    return h.occluders >= want;
+}
+
+// A cell the ray crossed above the surface, ending at tb, with least clearance clr (penumbra).
+void soften(inout CutHit h, float clr, float tb) {
+    if (tb > uPenumbraMinT && clr < BIG) h.penumbra = min(h.penumbra, uPenumbraK * max(clr, 0.0) / tb);
 }
 
 // Slab test of the ray against [lo, hi] (cast.ts slab): (t0, t1) clipped to t >= 0; x > y: none.
@@ -149,8 +190,12 @@ float firstNonPositive(float a, float b, float c, float smax) {
     return a * smax * smax + b * smax + c <= 0.0 ? smax : -1.0;
 }
 
-// The exact bilinear test of cell (j, q) over [t0, t1] (cast.ts walk): the hit's t, or -1.
-float patchHit(Ray r, int layer, vec4 nbA, vec4 nbB, vec2 org, float ts, int j, int q, float t0, float t1) {
+// The exact bilinear test of cell (j, q) over [t0, t1] (cast.ts walk): the hit's t, or -1; clr
+// receives the least height of the ray above the patch over [t0, t1] where there is no hit (BIG
+// over a hole), for the penumbra (raycast.fragment.glsl's leafTest).
+float patchHit(Ray r, int layer, vec4 nbA, vec4 nbB, vec2 org, float ts, int j, int q, float t0, float t1,
+               out float clr) {
+    clr = BIG;
     float h00 = sampleAt(layer, nbA, nbB, j, q), h10 = sampleAt(layer, nbA, nbB, j + 1, q);
     float h01 = sampleAt(layer, nbA, nbB, j, q + 1), h11 = sampleAt(layer, nbA, nbB, j + 1, q + 1);
     if (isVoid(h00) || isVoid(h10) || isVoid(h01) || isVoid(h11)) return -1.0;
@@ -162,13 +207,20 @@ float patchHit(Ray r, int layer, vec4 nbA, vec4 nbB, vec2 org, float ts, int j, 
     float a = -K * du * dv;
     float b = r.d.z - (A * du + B * dv + K * (u0 * dv + v0 * du));
     float cc = z0 - (h00 + A * u0 + B * v0 + K * u0 * v0);
-    float ds = cc <= 0.0 ? 0.0 : firstNonPositive(a, b, cc, t1 - t0);
-    return ds >= 0.0 ? t0 + ds : -1.0;
+    float L = t1 - t0;
+    float ds = cc <= 0.0 ? 0.0 : firstNonPositive(a, b, cc, L);
+    if (ds >= 0.0) return t0 + ds;
+    // no crossing: the least of f over [0, L] (its ends, or the vertex of an upward parabola)
+    clr = min(cc, (a * L + b) * L + cc);
+    float sv = a > 0.0 ? -b / (2.0 * a) : -1.0;
+    if (sv > 0.0 && sv < L) clr = min(clr, (a * sv + b) * sv + cc);
+    return -1.0;
 }
 
 // The walk over a drawn node's cells from tEnter to tExit (cast.ts walk). steps: the budget left.
-CutHit walk(Ray r, int n, float tEnter, float tExit, inout int steps) {
-    CutHit none = CutHit(false, -1.0, -1, ivec2(0));
+// Every cell the ray crosses, in order: an occluding one counts (occluder), a clear one softens
+// the penumbra (pen). True when the cast may stop (enough occluders, a black penumbra, the budget).
+bool walk(Ray r, int n, float tEnter, float tExit, int want, bool pen, inout int steps, inout CutHit h) {
     int layer = int(field(n, 1).y);
     vec4 g = field(n, 2);
     ivec4 c = ivec4(field(n, 3));
@@ -189,22 +241,65 @@ CutHit walk(Ray r, int n, float tEnter, float tExit, inout int steps) {
         if (t1 >= t0) {
             float z0 = r.o.z + r.d.z * t0;
             if (SURFACE == 0) {
-                float h = page(layer, j, q);
-                if (!isVoid(h)) {
-                    if (z0 <= h) return CutHit(true, t0, n, ivec2(j, q));                 // a wall
-                    if (r.o.z + r.d.z * t1 <= h) return CutHit(true, (h - r.o.z) / r.d.z, n, ivec2(j, q));  // the top
+                float hv = page(layer, j, q);
+                if (!isVoid(hv)) {
+                    float z1 = r.o.z + r.d.z * t1;
+                    if (z0 <= hv) { if (occluder(h, t0, n, ivec2(j, q), want)) return true; }           // a wall
+                    else if (z1 <= hv) { if (occluder(h, (hv - r.o.z) / r.d.z, n, ivec2(j, q), want)) return true; }  // the top
+                    else if (pen) soften(h, min(z0, z1) - hv, t1);
                 }
             } else {
-                float th = patchHit(r, layer, nbA, nbB, org, ts, j, q, t0, t1);
-                if (th >= 0.0) return CutHit(true, th, n, ivec2(j, q));
+                float clr;
+                float th = patchHit(r, layer, nbA, nbB, org, ts, j, q, t0, t1, clr);
+                if (th >= 0.0) { if (occluder(h, th, n, ivec2(j, q), want)) return true; }
+                else if (pen) soften(h, clr, t1);
             }
+            if (pen && h.penumbra <= 0.0) return true;
         }
-        if (t1 >= tExit) return none;
+        if (t1 >= tExit) return false;
         if (tMaxX < tMaxY) { j += stepX; t0 = tMaxX; } else { q += stepY; t0 = tMaxY; }
-        if (j < c.x || j > c.y || q < c.z || q > c.w) return none;
+        if (j < c.x || j > c.y || q < c.z || q > c.w) return false;
     }
     gExhausted = true;
-    return none;
+    return true;
+}
+
+// classic (raycast.fragment.glsl's MODE 0) inside a drawn node: samples at the ray parameters
+// t0 + i dt with dt = the node's texel / the direction's largest component (one texel of this
+// level per step) and t0 the ray's entry into the root, so a one-level cut marches exactly as the
+// single texture does; each sample point below the node's surface (voxel: its cell; bilinear: the
+// interpolated four samples) occludes. samples: the budget of the march (uClassicSteps).
+bool walkClassic(Ray r, int n, float tEnter, float tExit, float tRoot, int want, inout int samples, inout CutHit h) {
+    int layer = int(field(n, 1).y);
+    vec4 g = field(n, 2);
+    ivec4 c = ivec4(field(n, 3));
+    vec4 nbA = field(n, 4), nbB = field(n, 5);
+    float ts = g.z;
+    vec2 org = g.xy + (SURFACE == 1 ? vec2(0.5 * ts) : vec2(0.0));
+    float dt = ts / max(max(abs(r.d.x), abs(r.d.y)), abs(r.d.z));
+    float i = max(ceil((tEnter - tRoot) / dt), 0.0);
+    while (true) {
+        float t = tRoot + i * dt;
+        i += 1.0;
+        if (t > tExit) return false;
+        if (samples <= 0) { gExhausted = true; return true; }
+        samples -= 1;
+        vec3 p = r.o + r.d * t;
+        vec2 u = (p.xy - org) / ts;
+        int j = clamp(int(floor(u.x)), c.x, c.y), q = clamp(int(floor(u.y)), c.z, c.w);
+        float s;
+        if (SURFACE == 0) {
+            s = page(layer, j, q);
+        } else {
+            vec2 f = u - vec2(float(j), float(q));
+            float a = sampleAt(layer, nbA, nbB, j, q), b = sampleAt(layer, nbA, nbB, j + 1, q);
+            float d = sampleAt(layer, nbA, nbB, j, q + 1), e = sampleAt(layer, nbA, nbB, j + 1, q + 1);
+            s = (isVoid(a) || isVoid(b) || isVoid(d) || isVoid(e)) ? VOID_HEIGHT
+                : mix(mix(a, b, f.x), mix(d, e, f.x), f.y);
+        }
+        if (!isVoid(s) && p.z < s && occluder(h, t, n, ivec2(j, q), want)) return true;
+    }
+    return false;
 }
 
 // findMSB(x ^ y) + 1 of the cells' coordinates: the lowest chain level where they share a node
@@ -247,9 +342,11 @@ float cellNodeMax(int layer, vec4 nbA, vec4 nbB, ivec2 nd, int k) {
 // max lies below the ray over the node is stepped over whole. Level k of a layer is the max of
 // 2^k x 2^k leaf cells (the chain may include cells outside the node's rectangle: a larger bound,
 // never a smaller one); voxel cells are samples, bilinear cells take cellNodeMax. c is always
-// the level-0 cell holding the ray at t.
-CutHit walkMaxMip(Ray r, int n, float tEnter, float tExit, inout int steps) {
-    CutHit none = CutHit(false, -1.0, -1, ivec2(0));
+// the level-0 cell holding the ray at t. Penumbra rays (pen) also descend into a node the ray
+// passes above where k * (its clearance over the node) / (the node's exit t) could lower the
+// penumbra (raycast.fragment.glsl's test, exact: every cell inside has at least that clearance
+// and ends by then), so the penumbra equals walk()'s.
+bool walkMaxMip(Ray r, int n, float tEnter, float tExit, int want, bool pen, inout int steps, inout CutHit h) {
     int layer = int(field(n, 1).y);
     vec4 g = field(n, 2);
     ivec4 cr = ivec4(field(n, 3));
@@ -274,20 +371,25 @@ CutHit walkMaxMip(Ray r, int n, float tEnter, float tExit, inout int steps) {
         float za = r.o.z + r.d.z * t, zb = r.o.z + r.d.z * te;
         if (SURFACE == 1 && k == 0) {
             // a bilinear leaf: the exact patch test (its four samples are its bound)
-            float th = patchHit(r, layer, nbA, nbB, org, ts, c.x, c.y, t, te);
-            if (th >= 0.0) return CutHit(true, th, n, c);
+            float clr;
+            float th = patchHit(r, layer, nbA, nbB, org, ts, c.x, c.y, t, te, clr);
+            if (th >= 0.0) { if (occluder(h, th, n, c, want)) return true; }
+            else if (pen) soften(h, clr, te);
         } else {
             float m;
             if (SURFACE == 0) { gFetches += 1; m = texelFetch(uPages, ivec3(nd, layer), k).r; }
             else m = cellNodeMax(layer, nbA, nbB, nd, k);
-            if (!isVoid(m) && min(za, zb) <= m) {
-                if (k > 0) { k -= 1; continue; }                       // descend (c stays)
-                // a voxel leaf the ray meets at or below its top: the wall at t or the top face
-                return CutHit(true, za <= m ? t : (m - r.o.z) / r.d.z, n, c);
-            }
+            float zmin = min(za, zb);
+            bool meet = !isVoid(m) && zmin <= m;
+            bool refine = meet || (pen && !isVoid(m) && te > uPenumbraMinT && uPenumbraK * (zmin - m) < h.penumbra * te);
+            if (refine && k > 0) { k -= 1; continue; }                 // descend (c stays)
+            // a voxel leaf the ray meets at or below its top: the wall at t or the top face
+            if (meet) { if (occluder(h, za <= m ? t : (m - r.o.z) / r.d.z, n, c, want)) return true; }
+            else if (refine) soften(h, zmin - m, te);
         }
+        if (pen && h.penumbra <= 0.0) return true;
         // step over the node, to the next cell, and ascend to the level below their shared node
-        if (te >= tExit) return none;
+        if (te >= tExit) return false;
         ivec2 lo = nd << k, hi = lo + ((1 << k) - 1);
         ivec2 cOld = c;
         vec2 pt = (r.o.xy + r.d.xy * te - org) / ts;
@@ -300,32 +402,44 @@ CutHit walkMaxMip(Ray r, int n, float tEnter, float tExit, inout int steps) {
             c.x = clamp(int(floor(pt.x)), max(lo.x, lo0.x), min(hi.x, hi0.x));
         }
         t = te;
-        if (any(lessThan(c, lo0)) || any(greaterThan(c, hi0))) return none;
+        if (any(lessThan(c, lo0)) || any(greaterThan(c, hi0))) return false;
         k = min(uLevels, max(k, commonLevel(cOld, c) - 1));
     }
     gExhausted = true;
-    return none;
+    return true;
 }
 
-// The first hit of a ray with the cut (cast.ts cast / visit), front to back through the node tree.
-CutHit castCut(Ray r) {
-    CutHit none = CutHit(false, -1.0, -1, ivec2(0));
+// The cast of a ray over (0, tMax] through the cut (cast.ts cast / visit), front to back through
+// the node tree: want occluding cells (1: the first hit; translucent shadows more), pen: a
+// penumbra ray. A node is skipped where the ray misses its box rect x [uZFloor, bound]; penumbra
+// rays test every box up to the root's bound instead (clearance above a node's surface still
+// softens) and skip a node the ray passes above only where k * clearance / exit t cannot lower
+// the penumbra. classic (MODE 0) marches inside each drawn node (walkClassic).
+CutHit castCut(Ray r, float tMax, int want, bool pen) {
+    CutHit h = noHit();
     int sNode[STACK];
     vec2 sT[STACK];
     int sp = 0;
+    float top = field(0, 1).x;            // the root's bound: above every drawn sample
+    if (isVoid(top)) return h;
     vec2 rs = nodeSlab(r, 0);
+    rs.y = min(rs.y, tMax);
     if (rs.x <= rs.y) { sNode[0] = 0; sT[0] = rs; sp = 1; }
     int steps = uMaxSteps;
+    int samples = uClassicSteps;
     while (sp > 0) {
-        if (steps <= 0) { gExhausted = true; return none; }
+        if (steps <= 0) { gExhausted = true; return h; }
         steps -= 1;
         sp -= 1;
         int n = sNode[sp];
         vec2 tt = sT[sp];
         vec4 f1 = field(n, 1);
         if (f1.y >= 0.0) {
-            CutHit h = MODE == 2 ? walkMaxMip(r, n, tt.x, tt.y, steps) : walk(r, n, tt.x, tt.y, steps);
-            if (h.hit) return h;
+            bool stop;
+            if (MODE == 0) stop = walkClassic(r, n, tt.x, tt.y, rs.x, want, samples, h);
+            else if (MODE == 2) stop = walkMaxMip(r, n, tt.x, tt.y, want, pen, steps, h);
+            else stop = walk(r, n, tt.x, tt.y, want, pen, steps, h);
+            if (stop) return h;
             continue;
         }
         // the four child slots (SW, SE, NW, NE): boxes from the parent's rectangle, tile origin and
@@ -343,8 +457,13 @@ CutHit castCut(Ray r) {
             if (isVoid(bound)) continue;
             vec2 lo = max(g.xy + vec2(float(i & 1), float(i >> 1)) * hs, rect.xy);
             vec2 hi = min(g.xy + vec2(float((i & 1) + 1), float((i >> 1) + 1)) * hs, rect.zw);
-            vec2 s = slab(r, vec3(lo, uZFloor - SLAB_EPS), vec3(hi, bound + SLAB_EPS));
+            vec2 s = slab(r, vec3(lo, uZFloor - SLAB_EPS), vec3(hi, (pen ? top : bound) + SLAB_EPS));
+            s.y = min(s.y, tMax);
             if (s.x > s.y) continue;
+            if (pen) {
+                float zmin = min(r.o.z + r.d.z * s.x, r.o.z + r.d.z * s.y);
+                if (zmin > bound && (s.y <= uPenumbraMinT || uPenumbraK * (zmin - bound) >= h.penumbra * s.y)) continue;
+            }
             int k = m;
             while (k > 0 && kt[k - 1].x < s.x) { kn[k] = kn[k - 1]; kt[k] = kt[k - 1]; k -= 1; }   // descending entry
             kn[k] = first + i;
@@ -353,13 +472,13 @@ CutHit castCut(Ray r) {
         }
         for (int i = 0; i < 4; ++i) {
             if (i >= m) break;
-            if (sp >= STACK) { gExhausted = true; return none; }
+            if (sp >= STACK) { gExhausted = true; return h; }
             sNode[sp] = kn[i];
             sT[sp] = kt[i];
             sp += 1;
         }
     }
-    return none;
+    return h;
 }
 
 Ray primaryRay() {
@@ -398,34 +517,130 @@ vec3 normalAt(vec3 p, CutHit h) {
 
 vec3 sky(vec3 d) { return mix(vec3(0.75, 0.82, 0.90), vec3(0.30, 0.48, 0.78), clamp(d.z, 0.0, 1.0)); }
 
+// The drawn node holding frame point xy (cast.ts heightAt's descent by the child slots), or -1
+// (outside the root, or under no drawn node).
+int drawnAt(vec2 xy) {
+    vec4 rect = field(0, 0);
+    if (any(lessThan(xy, rect.xy)) || any(greaterThanEqual(xy, rect.zw))) return -1;
+    int n = 0;
+    for (int depth = 0; depth < 64; ++depth) {
+        vec4 f1 = field(n, 1);
+        if (f1.y >= 0.0) return n;
+        if (f1.w <= 0.0) return -1;                     // an absent child's placeholder
+        vec4 g = field(n, 2);
+        float hs = 0.5 * g.z * float(uTileSize);
+        n = int(f1.z) + (xy.x >= g.x + hs ? 1 : 0) + (xy.y >= g.y + hs ? 2 : 0);
+    }
+    return -1;
+}
+
+// Water lies only over a bed (raycast.fragment.glsl's bedAt): a drawn cell under p whose surface
+// exists (voxel: its sample; bilinear: its four samples, the neighbour's beyond the page).
+bool bedAt(vec3 p) {
+    int n = drawnAt(p.xy);
+    if (n < 0) return false;
+    int layer = int(field(n, 1).y);
+    vec4 g = field(n, 2);
+    ivec4 c = ivec4(field(n, 3));
+    float ts = g.z;
+    vec2 org = g.xy + (SURFACE == 1 ? vec2(0.5 * ts) : vec2(0.0));
+    vec2 u = (p.xy - org) / ts;
+    int j = clamp(int(floor(u.x)), c.x, c.y), q = clamp(int(floor(u.y)), c.z, c.w);
+    if (SURFACE == 0) return !isVoid(page(layer, j, q));
+    vec4 nbA = field(n, 4), nbB = field(n, 5);
+    return !(isVoid(sampleAt(layer, nbA, nbB, j, q)) || isVoid(sampleAt(layer, nbA, nbB, j + 1, q))
+             || isVoid(sampleAt(layer, nbA, nbB, j, q + 1)) || isVoid(sampleAt(layer, nbA, nbB, j + 1, q + 1)));
+}
+
+// Fraction of the light reaching p (1 lit, 0 shadowed), by SHADOWS (raycast.fragment.glsl's
+// lightVisibility): the shadow ray leaves p + n SHADOW_OFFSET through the same descent, up to
+// the point light (uLightKind 1) or out of the root (the sun).
+float lightVisibility(vec3 p, vec3 n, out vec3 L) {
+    float tl = BIG;
+    if (uLightKind == 1) { vec3 dl = uLightTexel - p; tl = length(dl); L = dl / max(tl, 1.0e-20); }
+    else L = uSun;
+    if (SHADOWS == 0) return 1.0;
+    Ray s = Ray(p + n * SHADOW_OFFSET, L);
+    if (SHADOWS == 1) return castCut(s, tl, 1, false).hit ? 0.0 : 1.0;
+    if (SHADOWS == 2) {
+        int want = int(ceil(1.0 / max(uTranslucency, 1.0e-3)));
+        CutHit h = castCut(s, tl, want, false);
+        return max(0.0, 1.0 - float(h.occluders) * uTranslucency);
+    }
+    CutHit h = castCut(s, tl, 1, MODE != 0);
+    return h.hit ? 0.0 : clamp(h.penumbra, 0.0, 1.0);
+}
+
+vec3 albedoAt(vec3 p, CutHit h) {
+    if (uHasColour) {
+        int layer = int(field(h.node, 1).y);
+        vec4 g = field(h.node, 2);
+        ivec2 tx = clamp(ivec2(floor((p.xy - g.xy) / g.z)), ivec2(0), ivec2(uTileSize - 1));
+        return texelFetch(uPageColour, ivec3(tx, layer), 0).rgb;
+    }
+    return mix(vec3(0.30, 0.45, 0.25), vec3(0.92, 0.90, 0.86), clamp((p.z - uZFloor) / max(uZTop - uZFloor, 1e-6), 0.0, 1.0));
+}
+
+vec3 shade(Ray r, CutHit h, out float light, out vec3 n) {
+    vec3 p = r.o + r.d * h.t;
+    n = normalAt(p, h);
+    vec3 L;
+    light = lightVisibility(p, n, L);
+    float diffuse = max(dot(n, L), 0.0) * light;
+    return albedoAt(p, h) * (uAmbient + (1.0 - uAmbient) * diffuse);
+}
+
+vec3 heat(float x) {
+    x = clamp(x, 0.0, 1.0);
+    return clamp(vec3(1.5 * x, 1.5 * x - 0.5, 3.0 * x - 2.0) + vec3(0.0, 0.0, 0.25 * (1.0 - x)), 0.0, 1.0);
+}
+
 void main() {
     gExhausted = false;
     gFetches = 0;
     Ray r = primaryRay();
-    CutHit h = castCut(r);
-    vec3 colour = sky(r.d);
-    bool shadowed = false;
-    vec3 p = r.o + r.d * h.t;
-    if (h.hit) {
-        vec3 n = normalAt(p, h);
-        vec3 albedo;
-        if (uHasColour) {
-            int layer = int(field(h.node, 1).y);
-            ivec2 tx = clamp(ivec2(floor((p.xy - field(h.node, 2).xy) / field(h.node, 2).z)), ivec2(0), ivec2(uTileSize - 1));
-            albedo = texelFetch(uPageColour, ivec3(tx, layer), 0).rgb;
-        } else {
-            albedo = mix(vec3(0.30, 0.45, 0.25), vec3(0.92, 0.90, 0.86), clamp((p.z - uZFloor) / max(uZTop - uZFloor, 1e-6), 0.0, 1.0));
-        }
-        float lambert = max(dot(n, uSun), 0.0);
-        if (SHADOWS == 1) {
-            CutHit s = castCut(Ray(p + n * SHADOW_OFFSET, uSun));
-            shadowed = s.hit;
-        }
-        colour = albedo * (uAmbient + (1.0 - uAmbient) * (shadowed ? 0.0 : lambert));
+    CutHit h = castCut(r, BIG, 1, false);
+
+    // water: the plane z = uWaterLevel inside the box (the root's rectangle x [uZFloor, max(its
+    // bound, uWaterLevel)]), met before the terrain, over a bed
+    float tw = -1.0;
+    if (WATER && r.o.z > uWaterLevel && r.d.z < 0.0) {
+        vec4 rect = field(0, 0);
+        vec2 tb = slab(r, vec3(rect.xy, uZFloor - SLAB_EPS), vec3(rect.zw, max(field(0, 1).x, uWaterLevel) + SLAB_EPS));
+        float t = (uWaterLevel - r.o.z) / r.d.z;
+        if (tb.x <= tb.y && t >= tb.x && t <= tb.y && (!h.hit || t < h.t) && bedAt(r.o + r.d * t)) tw = t;
     }
-    float flags = (h.hit ? 1.0 : 0.0) + (gExhausted ? 2.0 : 0.0) + (shadowed ? 4.0 : 0.0) + 8.0 * float(min(gFetches, 1 << 20));
+
+    vec3 colour = sky(r.d);
+    float light = 1.0;
+    vec3 n = vec3(0.0, 0.0, 1.0);
+    if (h.hit) colour = shade(r, h, light, n);
+    float tr = -1.0;
+    if (tw >= 0.0) {
+        vec3 pw = r.o + r.d * tw;
+        Ray rr = Ray(pw + vec3(0.0, 0.0, SHADOW_OFFSET), reflect(r.d, vec3(0.0, 0.0, 1.0)));
+        vec3 refl = sky(rr.d);
+        CutHit hr = castCut(rr, BIG, 1, false);
+        if (hr.hit) {
+            float lr; vec3 nr;
+            refl = shade(rr, hr, lr, nr);
+            tr = hr.t;
+        }
+        float depth = h.hit ? h.t - tw : BIG;
+        vec3 bed = mix(colour, uWaterColour, 1.0 - exp(-uWaterTint * depth));
+        if (!h.hit) bed = uWaterColour;
+        float cosi = clamp(-r.d.z, 0.0, 1.0);
+        float fresnel = 0.02 + 0.98 * pow(1.0 - cosi, 5.0);   // Schlick, F0 = 0.02
+        colour = mix(bed, refl, fresnel);
+    }
+
+    if (DEBUG_VIEW == 1) colour = heat(float(gFetches) / max(uHeatMax, 1.0));
+    else if (DEBUG_VIEW == 2) colour = gExhausted ? vec3(1.0, 0.0, 0.0) : vec3(0.25) + 0.5 * colour;
+    else if (DEBUG_VIEW == 3) colour = h.hit ? n * 0.5 + 0.5 : vec3(0.0);
+
+    float flags = (h.hit ? 1.0 : 0.0) + (gExhausted ? 2.0 : 0.0) + (tw >= 0.0 ? 4.0 : 0.0) + 8.0 * float(min(gFetches, 1 << 20));
     oColour = vec4(colour, 1.0);
     oOriginT = vec4(r.o, h.hit ? h.t : -1.0);
     oDirNode = vec4(r.d, h.hit ? float(h.node) : -1.0);
-    oPosFlags = vec4(h.hit ? p : vec3(0.0), flags);
+    oLightFlags = vec4(h.hit ? light : 1.0, tw, tr, flags);
 }
