@@ -1,7 +1,9 @@
 """``heightcast ingest`` and ``heightcast info``: a thin front over ``ingest.pipeline`` and the readers.
 
 On a terminal ``ingest`` shows a tqdm bar (tiles done of total, rate, time left); otherwise it logs
-one line per step on stderr. Bad input is an ``IngestError``: ``server.cli.main`` prints it as one
+one line per step on stderr, and during the tiles step a line every ``_Reporter.every_s`` seconds
+with tiles done of total, the rate and the time left. ``--resume`` continues a killed run
+(``ingest.journal``). Bad input is an ``IngestError``: ``server.cli.main`` prints it as one
 line and exits 2.
 """
 from __future__ import annotations
@@ -22,6 +24,7 @@ from . import usgsdem as U
 from .cli_options import extent
 from .colour import RAMPS
 from .errors import IngestError
+from .geotiff import GeoTiffError, georeference
 from .pipeline import run_ingest
 from .sources import open_grid, read_head, sniff
 
@@ -67,6 +70,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--height-scale", type=float, metavar="F",
                    help="for plain heightmap images: metres per pixel value")
     p.add_argument("--wrap", action="store_true", help="mark the set tileable (the renderer may repeat it)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an ingest into --out that was killed or interrupted: blocks it finished "
+                   "are not redone; refused if the inputs or options changed (without --resume a "
+                   "leftover work folder is replaced)")
     p.set_defaults(func=run_ingest_command)
 
     q = subparsers.add_parser("info", help="print a file's header fields as JSON",
@@ -76,15 +83,29 @@ def add_parser(subparsers) -> None:
     q.set_defaults(func=run_info_command)
 
 
-class _Reporter:
-    """progress(fraction, message) -> a tqdm bar on a terminal, else one log line per step."""
+def _duration(seconds: float) -> str:
+    """``1h02m``, ``3m05s`` or ``42s``."""
+    s = int(round(seconds))
+    if s >= 3600:
+        return f"{s // 3600}h{s % 3600 // 60:02d}m"
+    return f"{s // 60}m{s % 60:02d}s" if s >= 60 else f"{s}s"
 
-    def __init__(self, stream=None):
+
+class _Reporter:
+    """progress(fraction, message) -> a tqdm bar on a terminal, else one log line per step.
+
+    Off a terminal the tiles step (``"tiles: DONE/TOTAL"``) logs its first line, then one every
+    ``every_s`` seconds and the last, each with the rate (tiles/s since the step began, tiles a
+    resumed run found done not counted) and the time left at that rate."""
+
+    def __init__(self, stream=None, every_s: float = 10.0):
         self.stream = stream or sys.stderr
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.every_s = every_s
         self.bar = None
         self.step = None
         self.t0 = time.perf_counter()
+        self.tiles_t0 = self.tiles_n0 = self.last = 0.0
 
     def __call__(self, fraction: float, message: str) -> None:
         m = _TILES.match(message)
@@ -93,19 +114,29 @@ class _Reporter:
             done, total = int(m.group(1)), int(m.group(2))
             if self.bar is None:
                 # A terminal that reports 0 x 0 (a fresh pty) makes tqdm hide the bar (no rows);
-                # get_terminal_size falls back to 100 x 20 there.
+                # get_terminal_size falls back to 100 x 20 there. initial: a resumed run's tiles
+                # (not counted in the rate).
                 size = shutil.get_terminal_size((100, 20))
-                self.bar = tqdm(total=total, unit="tile", file=self.stream, ncols=size.columns,
+                self.bar = tqdm(total=total, initial=done, unit="tile", file=self.stream, ncols=size.columns,
                                 nrows=max(size.lines, 2))
             self.bar.update(done - self.bar.n)
             return
         if self.bar is not None and step != "tiles":
             self.bar.close()
             self.bar = None
-        if m and step == self.step:
-            return  # not on a terminal: one line for the whole tiles step
+        now = time.perf_counter()
+        if m:
+            done, total = int(m.group(1)), int(m.group(2))
+            if step != self.step:
+                self.tiles_t0, self.tiles_n0 = now, done
+            elif now - self.last < self.every_s and done < total:
+                return  # not on a terminal: a line every every_s seconds
+            elif now > self.tiles_t0 and done > self.tiles_n0:
+                rate = (done - self.tiles_n0) / (now - self.tiles_t0)
+                message += f", {rate:.1f} tiles/s, {_duration((total - done) / rate)} left"
+            self.last = now
         self.step = step
-        self.stream.write(f"[{time.perf_counter() - self.t0:7.2f}s {fraction * 100:5.1f}%] {message}\n")
+        self.stream.write(f"[{now - self.t0:7.2f}s {fraction * 100:5.1f}%] {message}\n")
         self.stream.flush()
 
     def close(self) -> None:
@@ -120,7 +151,7 @@ def run_ingest_command(args) -> int:
     try:
         kw = dict(name=args.name, ramp=args.ramp, color=args.color, executor=args.executor, progress=rep,
                   extent=args.extent, height_scale=args.height_scale, hillshade=args.hillshade,
-                  wrap=args.wrap, crs=args.extent_crs)
+                  wrap=args.wrap, crs=args.extent_crs, resume=args.resume)
         files = expand_inputs(args.files)
         out = ingest_to_archives(files, args.out, **kw) if archive else run_ingest(files, args.out, **kw)
     finally:
@@ -170,17 +201,33 @@ def expand_inputs(items: list[str]) -> list[Path]:
     return unique
 
 
-def ingest_to_archives(files, out: Path, **ingest_options) -> Path:
+def _is_mosaic_input(path: Path) -> bool:
+    """Whether a folder's file is one of ``MOSAIC_KINDS``: a USGS DEM, or a TIFF with GeoTIFF keys
+    (a large TIFF's head cannot tell, so its keys are read: GDAL's ``.ovr`` overviews and ``.msk``
+    masks are TIFFs without them). A TIFF too damaged to tell is kept, for the reader to name."""
+    kind = sniff(read_head(path))
+    if kind != "geotiff":
+        return kind in MOSAIC_KINDS
+    try:
+        return bool(georeference(path)["keys"])
+    except GeoTiffError:
+        return True
+
+
+def ingest_to_archives(files, out: Path, *, resume: bool = False, **ingest_options) -> Path:
     """``run_ingest`` into ``NAME.pmtiles`` + ``NAME.color.pmtiles`` (``ingest.pmtiles_tileset``).
 
-    The set is ingested into a hidden folder beside ``out`` (same file system, so the archives'
-    own temporary files and renames stay there), converted, and the folder removed whatever
-    happens. Each archive is published by an atomic rename, colour first: on any failure no
+    The set is ingested into ``set/`` of the work folder ``.NAME.pmtiles.ingest`` beside ``out``
+    (same file system, so the archives' own temporary files and renames stay there), converted,
+    and the work folder removed (kept after a kill or Ctrl-C, for ``resume``; removed on any other
+    failure). Each archive is published by an atomic rename, colour first: on any failure no
     half-written archive appears and existing archives of that name stay as they were.
-    Returns ``out``.
+    resume: as ``run_ingest``'s (the ingest's own work folder is inside ours); a set that was
+    complete when the run was killed (while packing) is packed again, not ingested again; refused
+    (``ResumeError``) when the inputs or options changed. Returns ``out``.
     """
-    import tempfile
-
+    from .journal import (FINGERPRINT, ResumeError, WorkLock, differences, fingerprint, read_fingerprint,
+                          write_fingerprint)
     from .pmtiles_tileset import colour_archive_path, folder_to_archives
 
     out = Path(out)
@@ -189,15 +236,39 @@ def ingest_to_archives(files, out: Path, **ingest_options) -> Path:
         if p.is_dir():
             raise IngestError(f"output {p} is a folder; a PMTiles archive is one file")
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".ingest", dir=out.parent))
+    progress = ingest_options.get("progress") or (lambda f, m: None)
+    tmp = out.parent / f".{out.name}.ingest"
+    lock = WorkLock(out.parent / f"{tmp.name}.lock", str(out))
     try:
-        folder = run_ingest(files, tmp / "set", **ingest_options)
-        progress = ingest_options.get("progress")
-        if progress is not None:
-            progress(1.0, f"archives: writing {out.name} and {colour_archive_path(out).name}")
+        fp = fingerprint(files, **ingest_options)
+        folder = tmp / "set"
+        complete = read_fingerprint(tmp)  # written once set/ is a finished tile set
+        if resume and complete is not None and (folder / "metadata.json").is_file():
+            diffs = differences(complete, fp)
+            if diffs:
+                raise ResumeError(f"cannot resume into {out}: {'; '.join(diffs)} (run without --resume "
+                                  f"to start afresh)")
+            progress(0.05, f"resume: the tile set in {tmp.name} is complete; packing it")
+        else:
+            if tmp.exists() and not resume:
+                progress(0.02, f"work: replacing a stale work folder {tmp.name} (--resume would have "
+                               f"continued it)")
+                shutil.rmtree(tmp)
+            tmp.mkdir(exist_ok=True)
+            (tmp / FINGERPRINT).unlink(missing_ok=True)
+            run_ingest(files, folder, resume=resume, **ingest_options)
+            write_fingerprint(tmp, fp)
+        progress(1.0, f"archives: writing {out.name} and {colour_archive_path(out).name}")
         folder_to_archives(folder, out)
-    finally:
+    except (KeyboardInterrupt, ResumeError):
+        raise  # the work folder stays for --resume
+    except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    else:
+        shutil.rmtree(tmp, ignore_errors=True)
+    finally:
+        lock.release()
     return out
 
 

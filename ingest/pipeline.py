@@ -20,13 +20,15 @@ Steps (each reported through ``progress(fraction, "step: detail")``):
    independent and run on any ``concurrent.futures`` executor (``ingest.executor``: local
    processes, threads, dask). At most ``2 x workers`` tasks are in flight. The message during this
    step is ``"tiles: DONE/TOTAL"`` (counts of tiles written). Each block saves its lowest-level
-   tile (zoom z - k, float32 heights and RGBA colour) to a scratch folder in the staging folder.
+   tile (zoom z - k, float32 heights and RGBA colour) to a scratch folder in the work folder, and
+   the caller appends the finished block (its tile count and tile ranges) to the work folder's
+   journal (``ingest.journal``); a run with ``resume`` skips the blocks journaled by a killed one.
 4. ``pyramid``: zooms below the blocks' lowest level, from the saved block tiles, depth first
    in the caller (``ingest.pyramid.lower_zooms_from``: at most four tiles per zoom in memory).
 5. ``write``: tilejson.json, metadata.json and ranges.json (``ingest.tileset``; every tile's
    subtree height range, from the decoded range of each tile written, ``ingest.pyramid
-   .terrarium_range``, folded up by ``subtree_ranges``); the scratch folder is removed and the
-   staging folder renamed into place.
+   .terrarium_range``, folded up by ``subtree_ranges``); the scratch folder and the journal are
+   removed and the work folder ``.NAME.staging`` is renamed into place.
 
 Memory (file inputs): nothing holds a whole source or a whole zoom. The caller holds the headers,
 the pending tasks' descriptions, the pyramid's stack of at most 4 tiles per zoom and the ranges of
@@ -55,6 +57,7 @@ import threading
 import time
 from collections import OrderedDict
 from concurrent.futures import FIRST_COMPLETED, wait
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -67,12 +70,13 @@ from .colour_image import colour_grids
 from .errors import IngestError
 from .executor import max_in_flight, open_executor
 from .grid import Grid
+from .journal import Journal, WorkLock, fingerprint, prepare, remove_bookkeeping, work_folder
 from .lazygrid import LazyGrid
 from .lazysources import open_lazy
 from .reproject import grid_bounds_lonlat, lonlat_to_source, warp_tile
 from .tiles import (TILE_SIZE, encode_terrarium, mercator_to_lonlat, tile_bounds,
                     tile_range, tile_resolution)
-from .tileset import (COLOR_DIR, HEIGHT_DIR, make_metadata, make_tilejson, source_name, staging,
+from .tileset import (COLOR_DIR, HEIGHT_DIR, make_metadata, make_tilejson, publish, source_name, tile_path,
                       write_json, write_ranges, write_tile)
 
 Progress = Callable[[float, str], None]
@@ -272,21 +276,33 @@ def _save_lowest(folder: Path, bx: int, by: int, h: np.ndarray, c: np.ndarray | 
 
 
 def _load_lowest(folder: Path, colour: bool):
-    """``load(x, y)`` for ``pyramid.lower_zooms_from``: a saved lowest-level tile (removed once
-    read: each is read once) or None."""
+    """``load(x, y)`` for ``pyramid.lower_zooms_from``: a saved lowest-level tile or None. The
+    files stay until the scratch folder goes with the pyramid done (a run killed during the
+    pyramid resumes from them)."""
     def load(x: int, y: int):
         hp = folder / f"{x}_{y}.h.npy"
         if not hp.exists():
             return None
         h = np.load(hp)
-        hp.unlink()
-        c = None
-        if colour:
-            cp = folder / f"{x}_{y}.c.npy"
-            c = np.load(cp)
-            cp.unlink()
+        c = np.load(folder / f"{x}_{y}.c.npy") if colour else None
         return h, c
     return load
+
+
+def _block_files(root: Path, scratch: Path, z: int, k: int, bx: int, by: int,
+                 rng: tuple[int, int, int, int], colour: bool) -> list[Path]:
+    """Every file block task (bx, by) writes: its tiles' PNGs at zooms z..z-k (inside ``rng``)
+    and its saved lowest-level tile (what resume checks before trusting a journaled block)."""
+    n = 1 << k
+    files = [scratch / f"{bx}_{by}.h.npy"] + ([scratch / f"{bx}_{by}.c.npy"] if colour else [])
+    for lvl in range(k + 1):
+        m = n >> lvl
+        r = tuple(v >> lvl for v in rng)
+        for ty in range(by * m, by * m + m):
+            for tx in range(bx * m, bx * m + m):
+                if _in_range(tx, ty, r):  # type: ignore[arg-type]
+                    files += [tile_path(root, HEIGHT_DIR, z - lvl, tx, ty), tile_path(root, COLOR_DIR, z - lvl, tx, ty)]
+    return files
 
 
 def _stats(src: LazyGrid, r0: int, r1: int, c0: int, c1: int) -> tuple[int, float, float]:
@@ -422,7 +438,7 @@ def run_ingest(inputs: Sequence[Path | str | Grid | LazyGrid], out: Path | str, 
                ramp: str = "terrain", color: Path | str | None = None, executor=None,
                progress: Progress | None = None, extent=None, height_scale: float | None = None,
                hillshade: bool = True, wrap: bool = False, crs=None,
-               extra_metadata: dict | None = None) -> Path:
+               extra_metadata: dict | None = None, resume: bool = False) -> Path:
     """Ingest elevation files (or ready ``Grid`` / ``LazyGrid`` objects) into a tile set folder at ``out``.
 
     inputs: files of one area (adjacent quads mosaic into one set; where they overlap the first
@@ -434,7 +450,13 @@ def run_ingest(inputs: Sequence[Path | str | Grid | LazyGrid], out: Path | str, 
         its own georeference, or any image with exactly the (first) input's extent. executor: see
         ``ingest.executor.open_executor``; with dask every worker must see the input paths and
         ``out``'s folder (tiles and the scratch tiles are written beside ``out``). wrap: mark the set tileable (the fractal sample).
-    Returns ``out``. Raises ``IngestError`` on bad input; on any failure ``out`` is untouched.
+        resume: continue the work folder a killed run into ``out`` left (``ingest.journal``):
+        blocks it journaled are not redone; refused (IngestError naming the difference) when the
+        inputs or the options the tiles depend on changed; with nothing to resume, a fresh run.
+    Everything is written into the work folder ``.NAME.staging`` beside ``out`` and renamed to
+    ``out`` when complete. Returns ``out``. Raises ``IngestError`` on bad input; on any failure
+    ``out`` is untouched (the work folder is removed, except on KeyboardInterrupt or a kill, where
+    it stays for ``resume``).
     """
     t_start = time.perf_counter()
     out = Path(out)
@@ -452,17 +474,56 @@ def run_ingest(inputs: Sequence[Path | str | Grid | LazyGrid], out: Path | str, 
 
     report(0.02, "plan: bounds and zooms")
     bounds = _union([tuple(grid_bounds_lonlat(g)) for g in grids])
-    with open_executor(executor, fork_ok=color is None) as ex:
-        return _ingest(grids, colours, bounds, ex, out, name=name, ramp=ramp, color=color, report=report,
-                       hillshade=hillshade, wrap=wrap, extra_metadata=extra_metadata, t_start=t_start)
+    fp = fingerprint(inputs, ramp=ramp, color=color, hillshade=hillshade, wrap=wrap, extent=extent,
+                     height_scale=height_scale, crs=crs)
+    with _work(out, fp, resume, report) as (stage, journal):
+        with open_executor(executor, fork_ok=color is None) as ex:
+            summary = _ingest(grids, colours, bounds, ex, stage, journal, out, name=name, ramp=ramp, color=color,
+                              report=report, hillshade=hillshade, wrap=wrap, extra_metadata=extra_metadata,
+                              t_start=t_start)
+    report(1.0, f"done: {summary}, {time.perf_counter() - t_start:.1f} s")
+    return out
 
 
-def _ingest(grids, colours, bounds, ex, out: Path, *, name, ramp, color, report, hillshade, wrap,
-            extra_metadata, t_start) -> Path:
-    """run_ingest from the statistics on, on an open executor ``ex``."""
-    valid, lo, hi = _statistics(grids, ex)
-    if valid == 0:
-        raise IngestError(f"no valid elevations in {', '.join(g.source or '<grid>' for g in grids)}")
+@contextmanager
+def _work(out: Path, fp: dict, resume: bool, report: Progress):
+    """Yield (work folder, journal) for an ingest into ``out`` (``ingest.journal.prepare``,
+    under ``WorkLock``); publish the folder as ``out`` when the body returns. On an exception the
+    folder is removed, except on KeyboardInterrupt (kept for resume, as after a kill)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    work = work_folder(out)
+    lock = WorkLock(out.parent / f"{work.name}.lock", str(out))
+    try:
+        journal = prepare(work, fp, resume=resume, what=out, report=report)
+        try:
+            yield work, journal
+        except KeyboardInterrupt:
+            journal.close()
+            report(0.0, f"interrupted: the work folder {work.name} is kept; run the same command with "
+                        f"--resume to continue it")
+            raise
+        except BaseException:
+            journal.close()
+            shutil.rmtree(work, ignore_errors=True)
+            raise
+        journal.close()
+        remove_bookkeeping(work)
+        publish(work, out)
+    finally:
+        lock.release()
+
+
+def _ingest(grids, colours, bounds, ex, stage: Path, journal: Journal, out: Path, *, name, ramp, color, report,
+            hillshade, wrap, extra_metadata, t_start) -> str:
+    """run_ingest from the statistics on, on an open executor ``ex``, into the work folder
+    ``stage`` (its ``journal`` says what a previous run finished). Returns the summary line."""
+    if journal.stats is not None:  # a resumed run: the statistics pass is not redone
+        valid, lo, hi = journal.stats
+    else:
+        valid, lo, hi = _statistics(grids, ex)
+        if valid == 0:
+            raise IngestError(f"no valid elevations in {', '.join(g.source or '<grid>' for g in grids)}")
+        journal.record_stats(valid, lo, hi)
     voids = int(sum(g.shape[0] * g.shape[1] for g in grids) - valid)
     centre_lat = (bounds[1] + bounds[3]) / 2.0
     spacing_m = min(_pyr.spacing_metres(g.crs.units, g.crs.system, g.spacing, centre_lat) for g in grids)
@@ -473,85 +534,109 @@ def _ingest(grids, colours, bounds, ex, out: Path, *, name, ramp, color, report,
     counts = {z: _count(tile_range(bounds, z)) for z in range(minzoom, maxzoom + 1)}
     total = sum(counts.values())
 
-    with staging(out) as stage:
-        scratch = stage / ".lowest"  # each block's lowest-level tile until lower_zooms reads it
-        scratch.mkdir()
-        done = 0
-        report(0.05, f"tiles: 0/{total}")
-        n = 1 << k
-        blocks = [(bx, by) for by in range(rng[1] // n, rng[3] // n + 1)
-                  for bx in range(rng[0] // n, rng[2] // n + 1)]
-        own: dict[tuple[int, int, int], tuple[float, float]] = {}  # each tile's decoded range
-        limit = max_in_flight(ex)
-        pending = set()
-        it = iter(blocks)
+    scratch = stage / ".lowest"  # each block's lowest-level tile until the pyramid is built
+    scratch.mkdir(exist_ok=True)
+    done = 0
+    n = 1 << k
+    blocks = [(bx, by) for by in range(rng[1] // n, rng[3] // n + 1)
+              for bx in range(rng[0] // n, rng[2] // n + 1)]
+    own: dict[tuple[int, int, int], tuple[float, float]] = {}  # each tile's decoded range
+    resumed = _resumed_blocks(journal, blocks, stage, scratch, maxzoom, k, rng, bool(colours), report)
+    for b in resumed:
+        tiles, ranges = journal.blocks.pop(b)
+        done += tiles
+        own.update(ranges)
+    journal.blocks.clear()
+    report(0.05 + 0.9 * done / total, f"tiles: {done}/{total}")
+    limit = max_in_flight(ex)
+    pending = set()
+    it = iter([b for b in blocks if b not in resumed])
 
-        def submit_next() -> bool:
-            try:
-                bx, by = next(it)
-            except StopIteration:
-                return False
-            merc = _block_mercator(maxzoom, k, bx, by)
-            wins = [w for w in (_window(g, merc) for g in grids) if w is not None]
-            cwins = [_window(g, merc) or _empty_like(g) for g in colours]
-            # Wrap the hillshade only where the block is the whole tileable set.
-            whole = wrap and rng == (bx * n, by * n, bx * n + n - 1, by * n + n - 1)
-            task = BlockTask(maxzoom, k, bx, by, rng, str(stage), wins, cwins, ramp, lo, hi, hillshade, whole,
-                             str(scratch))
-            pending.add(ex.submit(run_block, task))
-            return True
-
+    def submit_next() -> bool:
         try:
+            bx, by = next(it)
+        except StopIteration:
+            return False
+        merc = _block_mercator(maxzoom, k, bx, by)
+        wins = [w for w in (_window(g, merc) for g in grids) if w is not None]
+        cwins = [_window(g, merc) or _empty_like(g) for g in colours]
+        # Wrap the hillshade only where the block is the whole tileable set.
+        whole = wrap and rng == (bx * n, by * n, bx * n + n - 1, by * n + n - 1)
+        task = BlockTask(maxzoom, k, bx, by, rng, str(stage), wins, cwins, ramp, lo, hi, hillshade, whole,
+                         str(scratch))
+        pending.add(ex.submit(run_block, task))
+        return True
+
+    try:
+        while len(pending) < limit and submit_next():
+            pass
+        while pending:
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for f in finished:
+                pending.discard(f)
+                res: BlockResult = f.result()
+                own.update(res.ranges)
+                done += res.tiles_written
+                journal.record_block(res.bx, res.by, res.tiles_written, res.ranges)
+                report(0.05 + 0.9 * done / total, f"tiles: {done}/{total}")
             while len(pending) < limit and submit_next():
                 pass
-            while pending:
-                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for f in finished:
-                    pending.discard(f)
-                    res: BlockResult = f.result()
-                    own.update(res.ranges)
-                    done += res.tiles_written
-                    report(0.05 + 0.9 * done / total, f"tiles: {done}/{total}")
-                while len(pending) < limit and submit_next():
-                    pass
-        except BaseException:
-            # Let running tasks finish before the staging folder goes: a task still writing
-            # would otherwise re-create parts of it.
-            for f in pending:
-                f.cancel()
-            wait(pending)
-            raise
+    except BaseException:
+        # Let running tasks finish before the work folder goes: a task still writing
+        # would otherwise re-create parts of it.
+        for f in pending:
+            f.cancel()
+        wait(pending)
+        raise
 
-        # Zooms below the blocks' lowest level (ingest.pyramid), coloured and written here.
-        # Depth first from the saved block tiles: a few tiles in memory, never a whole zoom.
-        if maxzoom - k - 1 >= minzoom:
-            report(0.05 + 0.9 * done / total, f"pyramid: z{maxzoom - k - 1}-z{minzoom}")
-        load = _load_lowest(scratch, bool(colours))
-        for z, tx, ty, h, c in _pyr.lower_zooms_from(load, bounds, maxzoom - k - 1, minzoom, colour=bool(colours)):
-            whole = wrap and _count(tile_range(bounds, z)) == 1
-            shown = c if c is not None else colourise(h, z, ty, ramp, lo, hi, hillshade, whole)
-            write_tiles(stage, z, tx, ty, h, shown)
-            done += 1
-            r = _pyr.terrarium_range(h)
-            if r is not None:
-                own[(z, tx, ty)] = r
-        shutil.rmtree(scratch)
-        report(0.96, f"write: {out.name}")
+    # Zooms below the blocks' lowest level (ingest.pyramid), coloured and written here.
+    # Depth first from the saved block tiles: a few tiles in memory, never a whole zoom.
+    if maxzoom - k - 1 >= minzoom:
+        report(0.05 + 0.9 * done / total, f"pyramid: z{maxzoom - k - 1}-z{minzoom}")
+    load = _load_lowest(scratch, bool(colours))
+    for z, tx, ty, h, c in _pyr.lower_zooms_from(load, bounds, maxzoom - k - 1, minzoom, colour=bool(colours)):
+        whole = wrap and _count(tile_range(bounds, z)) == 1
+        shown = c if c is not None else colourise(h, z, ty, ramp, lo, hi, hillshade, whole)
+        write_tiles(stage, z, tx, ty, h, shown)
+        done += 1
+        r = _pyr.terrarium_range(h)
+        if r is not None:
+            own[(z, tx, ty)] = r
+    shutil.rmtree(scratch)
+    report(0.96, f"write: {out.name}")
 
-        set_name = name or (Path(grids[0].source).stem if grids[0].source else out.name)
-        tj = make_tilejson(set_name, bounds, minzoom, maxzoom, wrap=wrap,
-                           description=f"heightcast tile set of {', '.join(source_name(g) for g in grids)}")
-        write_json(stage / "tilejson.json", tj)
-        metadata = make_metadata(set_name, grids, spacing_m=spacing_m, lo=lo, hi=hi, voids=voids,
-                                 bounds=bounds, minzoom=minzoom, maxzoom=maxzoom, tile_count=done,
-                                 ramp=ramp, color=color, hillshade=hillshade, wrap=wrap,
-                                 time_s=time.perf_counter() - t_start)
-        if extra_metadata:
-            metadata.update(extra_metadata)
-        write_json(stage / "metadata.json", metadata)
-        write_ranges(stage, _pyr.subtree_ranges(own, minzoom))
-    report(1.0, f"done: {total} tiles, z{minzoom}-{maxzoom}, {time.perf_counter() - t_start:.1f} s")
-    return out
+    set_name = name or (Path(grids[0].source).stem if grids[0].source else out.name)
+    tj = make_tilejson(set_name, bounds, minzoom, maxzoom, wrap=wrap,
+                       description=f"heightcast tile set of {', '.join(source_name(g) for g in grids)}")
+    write_json(stage / "tilejson.json", tj)
+    metadata = make_metadata(set_name, grids, spacing_m=spacing_m, lo=lo, hi=hi, voids=voids,
+                             bounds=bounds, minzoom=minzoom, maxzoom=maxzoom, tile_count=done,
+                             ramp=ramp, color=color, hillshade=hillshade, wrap=wrap,
+                             time_s=time.perf_counter() - t_start)
+    if extra_metadata:
+        metadata.update(extra_metadata)
+    write_json(stage / "metadata.json", metadata)
+    write_ranges(stage, _pyr.subtree_ranges(own, minzoom))
+    summary = f"{total} tiles, z{minzoom}-{maxzoom}"
+    if resumed:
+        summary += f", {len(resumed)} of {len(blocks)} blocks resumed, {len(blocks) - len(resumed)} run"
+    return summary
+
+
+def _resumed_blocks(journal: Journal, blocks: list[tuple[int, int]], stage: Path, scratch: Path, z: int, k: int,
+                    rng: tuple[int, int, int, int], colour: bool, report: Progress) -> set[tuple[int, int]]:
+    """The blocks a previous run journaled whose files are all still there (one ``stat`` each)."""
+    if not journal.blocks:
+        return set()
+    wanted = set(blocks)
+    missing = journal.forget(lambda bx, by: (bx, by) in wanted and all(
+        p.is_file() for p in _block_files(stage, scratch, z, k, bx, by, rng, colour)))
+    kept = set(journal.blocks)
+    tiles = sum(journal.blocks[b][0] for b in kept)
+    note = f"; {missing} journaled block(s) lost files and run again" if missing else ""
+    report(0.05, f"resume: {len(kept)}/{len(blocks)} blocks ({tiles} tiles) already written, "
+                 f"{len(blocks) - len(kept)} to run{note}")
+    return kept
 
 
 def _statistics(grids: list[Grid | LazyGrid], ex) -> tuple[int, float, float]:

@@ -27,7 +27,8 @@ source reads it), ``tileSize`` (256), ``color_tiles`` (the colour templates) and
 data set is tileable: the renderer may repeat it).
 
 Atomicity: a writer fills ``.NAME.staging-*`` beside the target and renames it into place when
-complete; a failed write removes its staging folder. Replacing an existing set renames the old
+complete; a failed write removes its staging folder. (``run_ingest`` uses the fixed work folder
+``.NAME.staging`` instead, so that a killed run can be resumed: ``ingest.journal``.) Replacing an existing set renames the old
 one aside first (two renames, no reader ever sees a half set).
 """
 from __future__ import annotations
@@ -200,9 +201,15 @@ def staging(out: Path):
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)
         raise
+    publish(stage, out)
+
+
+def publish(stage: Path, out: Path) -> None:
+    """Rename the complete folder ``stage`` to ``out`` (same file system). An existing ``out`` is
+    renamed aside first and removed after: two renames, no reader ever sees a half set."""
     old = None
     if out.exists():
-        old = out.parent / f".{out.name}.old-{tag}"
+        old = out.parent / f".{out.name}.old-{os.getpid()}-{uuid.uuid4().hex[:8]}"
         os.rename(out, old)
     os.rename(stage, out)
     if old is not None:
