@@ -180,7 +180,7 @@ def expand_inputs(items: list[str]) -> list[Path]:
         p = Path(item)
         if p.is_dir():
             found = [f for f in sorted(p.iterdir(), key=lambda f: f.name)
-                     if not f.name.startswith(".") and f.is_file() and sniff(read_head(f)) in MOSAIC_KINDS]
+                     if not f.name.startswith(".") and f.is_file() and _is_mosaic_input(f)]
             if not found:
                 raise IngestError(f"folder {item} holds no USGS DEM or GeoTIFF file")
             out += found

@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import tifffile
 
 from tests.helpers import DEBIAN_PYTHON, REPO, gdalwarp_tile_grid, pinned_srs, require
 from ingest.pipeline import run_ingest
@@ -231,19 +232,24 @@ def _heightcast(*args: str) -> subprocess.CompletedProcess[str]:
 
 
 def test_folder_and_glob_inputs_take_files_in_name_order(pieces, tmp_path):
-    """``heightcast ingest DIR`` and ``heightcast ingest 'DIR/*.tif'``: the folder's elevation
-    files by name (other files left out), the same tiles as the files given in that order."""
+    """``heightcast ingest DIR`` and ``heightcast ingest 'DIR/[ab]_*.tif'``: the folder's elevation
+    files by name (other files, TIFFs without GeoTIFF keys and hidden files left out), the same
+    tiles as the files given in that order."""
     folder = tmp_path / "quads"
     folder.mkdir()
     # names sort the second piece first: it must win the overlap
     shutil.copy(pieces["ovl_e"], folder / "a_east.tif")
     shutil.copy(pieces["ovl_w"], folder / "b_west.tif")
     (folder / "README.txt").write_text("not an elevation file\n")
+    # TIFFs without GeoTIFF keys (an overview, a mask): one the file's head shows, one whose tags
+    # lie past the head (one row a strip), so its keys must be read to leave it out
+    tifffile.imwrite(folder / "b_west.tif.msk", np.zeros((64, 64), np.uint8))
+    tifffile.imwrite(folder / "c_overview.tif", np.zeros((2000, 8), np.float32), rowsperstrip=1)
     (folder / ".hidden.tif").write_bytes(pieces["ovl_w"].read_bytes())
     _, expected = _ingest([folder / "a_east.tif", folder / "b_west.tif"], tmp_path / "expected")
     _, wrong_order = _ingest([folder / "b_west.tif", folder / "a_east.tif"], tmp_path / "wrong")
     assert not np.array_equal(expected, wrong_order, equal_nan=True)
-    for i, arg in enumerate([str(folder), str(folder / "*.tif")]):
+    for i, arg in enumerate([str(folder), str(folder / "[ab]_*.tif")]):
         out = tmp_path / f"cli{i}"
         r = _heightcast("ingest", arg, "--out", str(out), "--executor", "serial")
         assert r.returncode == 0, r.stderr
