@@ -59,7 +59,11 @@ def add_parser(subparsers) -> None:
     p.add_argument("--color", "--colour", dest="color", type=Path, metavar="IMAGE",
                    help="colour image (orthophoto) instead of a ramp: a GeoTIFF with its own georeference, "
                    "or any image covering exactly the (first) input's extent")
-    p.add_argument("--no-hillshade", dest="hillshade", action="store_false", help="ramp colours without hillshade")
+    p.add_argument("--hillshade", dest="hillshade", action="store_true", default=False,
+                   help="bake a Horn hillshade into the ramp colours (a 2D look; the 3D viewer then lights twice). "
+                        "Default: colour tiles hold albedo only, lit live by the viewer")
+    p.add_argument("--no-hillshade", dest="hillshade", action="store_false", default=False,
+                   help="albedo colour tiles (the default; kept for old scripts)")
     p.add_argument("--executor", default=None,
                    help="local (default: processes), processes:N, threads[:N], serial, or dask://HOST:PORT")
     p.add_argument("--extent", type=extent, metavar="W,S,E,N",

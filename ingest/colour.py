@@ -1,5 +1,13 @@
 """Colour tiles: hypsometric tints from a few named ramps, and hillshade.
 
+Colour tiles are **albedo** (issue 15, "live light only"): ``heightcast ingest`` writes the ramp of
+the heights (``colour_tile(h, ramp, lo, hi)``, no shading term) or the draped image, and the
+renderers light them from the panel's sun. A Horn hillshade is baked in only on request
+(``run_ingest(hillshade=True)`` / ``--hillshade``, a 2D look: the 3D picture is then lit twice);
+such sets, and the older sets made when it was the default, say ``colour.hillshade: true`` in their
+metadata.json and open as before. A 2D web map shades the Terrarium height tiles live instead
+(MapLibre's ``hillshade`` layer on the ``raster-dem`` source), so no separate shaded layer is written.
+
 A ramp is a list of stops ``(t, (r, g, b))`` over the **normalised** height
 ``t = (h - lo) / (hi - lo)`` in [0, 1], where ``lo, hi`` are the data set's min and max heights
 (metres, from the whole source, so every tile of a set uses one scale). The ``terrain`` ramp is

@@ -437,7 +437,7 @@ def _open_inputs(inputs: Sequence[Path | str | Grid | LazyGrid], extent, height_
 def run_ingest(inputs: Sequence[Path | str | Grid | LazyGrid], out: Path | str, *, name: str | None = None,
                ramp: str = "terrain", color: Path | str | None = None, executor=None,
                progress: Progress | None = None, extent=None, height_scale: float | None = None,
-               hillshade: bool = True, wrap: bool = False, crs=None,
+               hillshade: bool = False, wrap: bool = False, crs=None,
                extra_metadata: dict | None = None, resume: bool = False) -> Path:
     """Ingest elevation files (or ready ``Grid`` / ``LazyGrid`` objects) into a tile set folder at ``out``.
 
@@ -450,6 +450,8 @@ def run_ingest(inputs: Sequence[Path | str | Grid | LazyGrid], out: Path | str, 
         its own georeference, or any image with exactly the (first) input's extent. executor: see
         ``ingest.executor.open_executor``; with dask every worker must see the input paths and
         ``out``'s folder (tiles and the scratch tiles are written beside ``out``). wrap: mark the set tileable (the fractal sample).
+        hillshade: bake a Horn hillshade (sun 315 deg, 45 deg up) into ramp colour tiles; off by
+        default: colour tiles hold albedo only and the renderers light them live (issue 15).
         resume: continue the work folder a killed run into ``out`` left (``ingest.journal``):
         blocks it journaled are not redone; refused (IngestError naming the difference) when the
         inputs or the options the tiles depend on changed; with nothing to resume, a fresh run.

@@ -178,7 +178,10 @@ def make_metadata(name: str, grids: Sequence[Grid], *, spacing_m: float, lo: flo
         "encoding": "terrarium",
         "void_encoding": "RGBA alpha 0 with RGB (0,0,0) (-32768 m without alpha); unassociated alpha",
         "colour": {"ramp": None if color is not None else ramp, "image": str(color) if color else None,
-                   "hillshade": bool(hillshade and color is None)},
+                   "hillshade": bool(hillshade and color is None),
+                   "shading": ("baked: Horn hillshade, sun 315 deg at 45 deg" if hillshade and color is None else
+                               "none: the colour tiles are albedo, lit live by the renderer; a 2D map shades "
+                               "the Terrarium height tiles itself (MapLibre hillshade layer)")},
         "wrap": bool(wrap),
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "time_s": round(time_s, 3),
