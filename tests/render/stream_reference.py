@@ -186,54 +186,145 @@ class CutCaster:
 
     def cast(self, o, d) -> CutHit | None:
         """The first hit of a ray (origin o, direction d; frame units) with the cut, or None."""
+        return self.trace(o, d).first
+
+    # ---- the general cast (stream.fragment.glsl castCut): occluders, penumbra, classic ----------
+
+    @property
+    def root_rect(self):
+        """The rectangle of the node table's root (build_cut: the lowest common ancestor of the drawn
+        nodes, clipped to the window)."""
+        if not hasattr(self, "_root_rect"):
+            keys = list(self.drawn_at)
+            z = min(k[0] for k in keys)
+            while True:
+                anc = {(z, k[1] >> (k[0] - z), k[2] >> (k[0] - z)) for k in keys}
+                if len(anc) == 1:
+                    break
+                z -= 1
+            self._root_rect = self.p.rect(*anc.pop())
+        return self._root_rect
+
+    @property
+    def top(self) -> float:
+        """The root's bound: the largest bound of the drawn nodes."""
+        return max(n.bound for n in self.drawn_at.values())
+
+    def root_slab(self, o, d, z_top: float | None = None):
+        """(t0, t1) of the ray in the root's box rect x [z_floor, z_top (default: the root's bound)]."""
+        x0, y0, x1, y1 = self.root_rect
+        top = self.top if z_top is None else z_top
+        return _slab(o, d, (x0, y0, self.z_floor - 1e-6), (x1, y1, top + 1e-6))
+
+    def trace(self, o, d, *, t_max: float = math.inf, want: int = 1, penumbra: tuple[float, float] | None = None,
+              classic: bool = False, classic_steps: int | None = None) -> "Trace":
+        """castCut: the ray over (0, t_max]: the first occluder, the occluding cells met (up to
+        ``want``), and with ``penumbra`` = (k, min_t) the min over the cells crossed above the
+        surface of k * clearance / (the cell's exit t) for cells ending after min_t (node boxes up
+        to the root's bound for such rays, so every cell the ray crosses in the root's box counts).
+        classic: the fixed-step march (samples at t_root + i * texel / max|d| in each drawn node,
+        t_root the ray's entry into the root's box), ``classic_steps`` samples at most."""
         o = [float(v) for v in o]
         d = [float(v) for v in d]
-        return self._visit(self.roots, o, d)
+        st = Trace(want=want, pen=penumbra, samples=math.inf if classic_steps is None else classic_steps)
+        rs = self.root_slab(o, d)
+        if rs is None or rs[0] > min(rs[1], t_max):
+            return st
+        st.t_root = rs[0]
+        st.classic = classic
+        st.t_max = t_max
+        self._trace_visit(self.roots, o, d, st)
+        if st.first is not None:
+            th = st.first.t
+            st.first.position = (o[0] + d[0] * th, o[1] + d[1] * th, o[2] + d[2] * th)
+        return st
 
-    def _visit(self, nodes, o, d):
+    def _trace_visit(self, nodes, o, d, st) -> bool:
         entered = []
+        top = self.top
         for n in nodes:
             if not n.bound > -math.inf:
                 continue
             x0, y0, x1, y1 = n.rect
-            s = _slab(o, d, (x0, y0, self.z_floor - 1e-6), (x1, y1, n.bound + 1e-6))
-            if s is not None:
-                entered.append((s[0], s[1], n))
+            s = _slab(o, d, (x0, y0, self.z_floor - 1e-6), (x1, y1, (top if st.pen else n.bound) + 1e-6))
+            if s is None:
+                continue
+            s = (s[0], min(s[1], st.t_max))
+            if s[0] > s[1]:
+                continue
+            entered.append((s[0], s[1], n))
         entered.sort(key=lambda e: e[0])
         for t0, t1, n in entered:
-            hit = self._walk(n, o, d, t0, t1) if n.page is not None else self._visit(n.kids, o, d)
-            if hit is not None:
-                return hit
-        return None
+            if n.page is None:
+                stop = self._trace_visit(n.kids, o, d, st)
+            elif st.classic:
+                stop = self._march(n, o, d, t0, t1, st)
+            else:
+                stop = self._walk_all(n, o, d, t0, t1, st)
+            if stop:
+                return True
+        return False
 
-    def _walk(self, n: _Node, o, d, t_enter, t_exit):
+    def _march(self, n: _Node, o, d, t_enter, t_exit, st) -> bool:
+        T = self.p.tile_size
+        ts = n.texel
+        ox, oy = n.origin
+        j0, j1, q0, q1 = n.cells
+        dt = ts / max(abs(d[0]), abs(d[1]), abs(d[2]))
+        i = max(math.ceil((t_enter - st.t_root) / dt), 0)
+        while True:
+            t = st.t_root + i * dt
+            i += 1
+            if t > t_exit:
+                return False
+            if st.samples <= 0:
+                st.exhausted = True
+                return True
+            st.samples -= 1
+            p = (o[0] + d[0] * t, o[1] + d[1] * t, o[2] + d[2] * t)
+            u, v = (p[0] - ox) / ts, (p[1] - oy) / ts
+            j, q = min(j1, max(j0, math.floor(u))), min(q1, max(q0, math.floor(v)))
+            if self.surface == "voxel":
+                s = self._sample(n, j, q)
+            else:
+                fx, fy = u - j, v - q
+                a, b = self._sample(n, j, q), self._sample(n, j + 1, q)
+                c, e = self._sample(n, j, q + 1), self._sample(n, j + 1, q + 1)
+                s = (a * (1 - fx) + b * fx) * (1 - fy) + (c * (1 - fx) + e * fx) * fy   # NaN if any is
+            if s == s and p[2] < s and st.occluder(t, n, (j, T - 1 - q)):
+                return True
+
+    def _walk_all(self, n: _Node, o, d, t_enter, t_exit, st) -> bool:
+        """walk() of the shader: every cell from t_enter to t_exit; True when the cast may stop."""
         T = self.p.tile_size
         t = n.texel
         ox, oy = n.origin
         j0, j1, q0, q1 = n.cells
-        H = n.page
         j = min(j1, max(j0, math.floor((o[0] + d[0] * t_enter - ox) / t)))
         q = min(q1, max(q0, math.floor((o[1] + d[1] * t_enter - oy) / t)))
         sx = 1 if d[0] > 0 else -1
         sy = 1 if d[1] > 0 else -1
-        dtx = abs(t / d[0]) if d[0] != 0 else math.inf
-        dty = abs(t / d[1]) if d[1] != 0 else math.inf
-        tmx = (ox + (j + (1 if d[0] > 0 else 0)) * t - o[0]) / d[0] if d[0] != 0 else math.inf
-        tmy = (oy + (q + (1 if d[1] > 0 else 0)) * t - o[1]) / d[1] if d[1] != 0 else math.inf
         t0 = t_enter
         bil = self.surface == "bilinear"
         while True:
+            tmx = (ox + (j + (1 if d[0] > 0 else 0)) * t - o[0]) / d[0] if d[0] != 0 else math.inf
+            tmy = (oy + (q + (1 if d[1] > 0 else 0)) * t - o[1]) / d[1] if d[1] != 0 else math.inf
             t1 = min(tmx, tmy, t_exit)
             if t1 >= t0:
-                th = None
                 z0 = o[2] + d[2] * t0
+                texel = (j, T - 1 - q)
                 if not bil:
-                    h = H[q][j]
+                    h = n.page[q][j]
                     if h == h:
+                        z1 = o[2] + d[2] * t1
                         if z0 <= h:
-                            th = t0
-                        elif o[2] + d[2] * t1 <= h:
-                            th = (h - o[2]) / d[2]
+                            if st.occluder(t0, n, texel):
+                                return True
+                        elif z1 <= h:
+                            if st.occluder((h - o[2]) / d[2], n, texel):
+                                return True
+                        elif st.pen:
+                            st.soften(min(z0, z1) - h, t1)
                 else:
                     h00, h10 = self._sample(n, j, q), self._sample(n, j + 1, q)
                     h01, h11 = self._sample(n, j, q + 1), self._sample(n, j + 1, q + 1)
@@ -245,24 +336,86 @@ class CutCaster:
                         a = -K * du * dv
                         b = d[2] - (A * du + B * dv + K * (u0 * dv + v0 * du))
                         c = z0 - (h00 + A * u0 + B * v0 + K * u0 * v0)
-                        ds = 0.0 if c <= 0 else _first_non_positive(a, b, c, t1 - t0)
+                        L = t1 - t0
+                        ds = 0.0 if c <= 0 else _first_non_positive(a, b, c, L)
                         if ds is not None:
-                            th = t0 + ds
-                if th is not None:
-                    return CutHit(th, (o[0] + d[0] * th, o[1] + d[1] * th, o[2] + d[2] * th), n.key, n.key[0],
-                                  (j, T - 1 - q))
+                            if st.occluder(t0 + ds, n, texel):
+                                return True
+                        elif st.pen:
+                            clr = min(c, (a * L + b) * L + c)
+                            sv = -b / (2 * a) if a > 0 else -1.0
+                            if 0 < sv < L:
+                                clr = min(clr, (a * sv + b) * sv + c)
+                            st.soften(clr, t1)
+                if st.pen and st.penumbra <= 0:
+                    return True
             if t1 >= t_exit:
-                return None
+                return False
             if tmx < tmy:
                 j += sx
                 t0 = tmx
-                tmx += dtx
             else:
                 q += sy
                 t0 = tmy
-                tmy += dty
             if j < j0 or j > j1 or q < q0 or q > q1:
-                return None
+                return False
+
+    def normal_at(self, hit: CutHit) -> tuple[np.ndarray, bool]:
+        """normalAt() of stream.fragment.glsl at a hit, and whether a float32 shader may pick
+        another face (voxel: the two nearest faces within 1e-3 of a texel)."""
+        n = self.drawn_at[hit.node]
+        T = self.p.tile_size
+        j, q = hit.texel[0], T - 1 - hit.texel[1]
+        ts = n.texel
+        ox, oy = self.p.origin(*hit.node)
+        x, y, z = hit.position
+        if self.surface == "voxel":
+            fx, fy = (x - ox) / ts - j, (y - oy) / ts - q
+            cands = [(abs(z - self._sample(n, j, q)) / ts, (0, 0, 1)), (fx, (-1, 0, 0)), (1 - fx, (1, 0, 0)),
+                     (fy, (0, -1, 0)), (1 - fy, (0, 1, 0))]
+            best = min(cands, key=lambda c: c[0])          # the first of equals, as the shader's strict <
+            ties = sorted(c[0] for c in cands)
+            return np.array(best[1], float), ties[1] - ties[0] < 1e-3
+        fx = min(1.0, max(0.0, (x - ox - ts / 2) / ts - j))
+        fy = min(1.0, max(0.0, (y - oy - ts / 2) / ts - q))
+        h00, h10 = self._sample(n, j, q), self._sample(n, j + 1, q)
+        h01, h11 = self._sample(n, j, q + 1), self._sample(n, j + 1, q + 1)
+        e = h00 - h10 - h01 + h11
+        dx, dy = ((h10 - h00) + e * fy) / ts, ((h01 - h00) + e * fx) / ts
+        v = np.array([-dx, -dy, 1.0])
+        return v / np.linalg.norm(v), False
+
+    def bed_at(self, x: float, y: float) -> bool:
+        """bedAt(): a drawn cell with a surface under (x, y) (water lies only there)."""
+        return bool(self.height_at(x, y) == self.height_at(x, y))
+
+
+SHADOW_OFFSET = 1.0e-3     # frame units along the normal (the shader's SHADOW_OFFSET)
+
+
+class Trace:
+    """What one castCut found: first (CutHit or None), occluders, penumbra, exhausted."""
+
+    def __init__(self, want: int = 1, pen: tuple[float, float] | None = None, samples: float = math.inf):
+        self.want, self.pen, self.samples = want, pen, samples
+        self.first: CutHit | None = None
+        self.occluders = 0
+        self.penumbra = 1.0
+        self.exhausted = False
+        self.t_root = 0.0
+        self.t_max = math.inf
+        self.classic = False
+
+    def occluder(self, th: float, n: _Node, texel) -> bool:
+        if self.occluders == 0:
+            self.first = CutHit(th, None, n.key, n.key[0], texel)
+        self.occluders += 1
+        return self.occluders >= self.want
+
+    def soften(self, clr: float, tb: float) -> None:
+        k, min_t = self.pen
+        if tb > min_t:
+            self.penumbra = min(self.penumbra, k * max(clr, 0.0) / tb)
 
 
 def cast_rays(caster: CutCaster, o: np.ndarray, d: np.ndarray):
@@ -304,6 +457,65 @@ def cut_reference(caster: CutCaster, origin, direction, *, delta: float, pos_tol
         both = r[0] & base[0]
         amb[both] |= np.linalg.norm(r[2][both] - base[2][both], axis=1) > pos_tol
     return CutReference(base[0], base[1], base[2], base[3], amb)
+
+
+def light_at(caster: CutCaster, p, normal, *, kind: str, light, shadows: str, translucency: float = 0.2,
+             penumbra_k: float = 8.0, penumbra_min_t: float = 2.0, classic: bool = False,
+             delta: float = 1e-3) -> tuple[float, bool]:
+    """lightVisibility() of stream.fragment.glsl at hit point p with shading normal ``normal``: the
+    shadow ray from p + normal * SHADOW_OFFSET towards the sun (kind "sun", light a unit direction)
+    or up to the point light (kind "point", light its position), cast through the cut (hard: 0 / 1;
+    translucent: 1 - occluders x translucency; penumbra: 0 on a hit, else the penumbra; classic has
+    no penumbra: hard). Returns (visibility, ambiguous): ambiguous when a +-delta sideways nudge of
+    the shadow ray's origin changes the answer by more than 1e-9 (hard / translucent) or 0.02."""
+    p = np.asarray(p, np.float64)
+    if kind == "point":
+        dl = np.asarray(light, np.float64) - p
+        tl = float(np.linalg.norm(dl))
+        L = dl / max(tl, 1e-20)
+    else:
+        L = np.asarray(light, np.float64)
+        tl = math.inf
+    o = p + np.asarray(normal, np.float64) * SHADOW_OFFSET
+    e = perpendicular(L[None])[0]
+    out = []
+    for shift in (0.0, delta, -delta):
+        oo = o + e * shift
+        if shadows == "hard" or (shadows == "penumbra" and classic):
+            v = 0.0 if caster.trace(oo, L, t_max=tl, classic=classic).first is not None else 1.0
+        elif shadows == "translucent":
+            want = math.ceil(1.0 / max(translucency, 1e-3))
+            r = caster.trace(oo, L, t_max=tl, want=want, classic=classic)
+            v = max(0.0, 1.0 - r.occluders * translucency)
+        elif shadows == "penumbra":
+            r = caster.trace(oo, L, t_max=tl, penumbra=(penumbra_k, penumbra_min_t))
+            v = 0.0 if r.first is not None else min(1.0, max(0.0, r.penumbra))
+        else:
+            v = 1.0
+        out.append(v)
+    tol = 0.02 if shadows == "penumbra" and not classic else 1e-9
+    return out[0], abs(out[1] - out[0]) > tol or abs(out[2] - out[0]) > tol
+
+
+def water_at(caster: CutCaster, o, d, hit_t: float | None, level: float) -> float | None:
+    """main()'s water test: the ray parameter where the ray meets the plane z = level inside the
+    root's rectangle x [z_floor, max(its bound, level)], before the terrain (hit_t; None: a
+    miss) and over a bed; None where it does not."""
+    if not (o[2] > level and d[2] < 0):
+        return None
+    tb = caster.root_slab(o, d, max(caster.top, level))
+    if tb is None:
+        return None
+    t = (level - o[2]) / d[2]
+    if not (tb[0] <= t <= tb[1]) or (hit_t is not None and not t < hit_t):
+        return None
+    return t if caster.bed_at(o[0] + d[0] * t, o[1] + d[1] * t) else None
+
+
+def reflected_ray(o, d, tw: float) -> tuple[np.ndarray, np.ndarray]:
+    """The reflected ray at the water point o + d tw: origin SHADOW_OFFSET above it, d mirrored in z."""
+    o, d = np.asarray(o, np.float64), np.asarray(d, np.float64)
+    return o + d * tw + np.array([0.0, 0.0, SHADOW_OFFSET]), d * np.array([1.0, 1.0, -1.0])
 
 
 def flatten_voxel(pyramid: Pyramid, drawn, pages: np.ndarray) -> np.ndarray:

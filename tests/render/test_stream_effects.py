@@ -1,0 +1,216 @@
+"""classic, soft shadows, the point light, water reflections and the debug views of the GPU descent
+(web/shaders/stream.fragment.glsl via server/headless/stream_render.py) against the CPU reference
+(stream_reference.CutCaster.trace, light_at, water_at), pixel by pixel, on multi-level cuts whose
+levels meet in the middle of the view (test_stream_gpu.mixed_cut), and on a one-level cut against
+today's single-texture reference (tests/render/reference.py) and single-texture render.
+
+Decidable as in test_stream_gpu: a view pixel is left out when a +-DELTA sideways nudge of its ray
+changes the reference's answer; a shadow (reflected) ray likewise when a nudge of its origin does.
+Those must stay under 1 % (+2) of the pixels. The GPU's own rays and hit points are traced.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ingest.synthetic import write_synthetic
+from ingest.tileset import TileSet
+from server.headless import render as R
+from server.headless import stream_render as S
+from tests.render import reference as ref
+from tests.render import render_cases as rc
+from tests.render import stream_reference as SR
+from tests.render.test_stream_gpu import AMBIGUOUS_POS, DELTA, POS_TOL, border_cameras, mixed_cut
+
+pytestmark = [pytest.mark.gl, pytest.mark.slow]   # EGL; the CPU reference is one Python ray at a time
+
+SIZE = (48, 36)
+SUN = [-0.6, 0.3, 0.6]                            # behind the across_x camera, 42 degrees up
+
+
+@pytest.fixture(scope="module")
+def syn(tmp_path_factory):
+    """A synthetic set of 2,048^2 posts at z17 (z14..z17, colour)."""
+    out = tmp_path_factory.mktemp("effects") / "syn2048"
+    write_synthetic(out, side=2048, seed=3)
+    return TileSet(out)
+
+
+@pytest.fixture(scope="module")
+def cuts(syn):
+    """mixed_cut of the set (three levels meeting in the middle), per surface."""
+    p = S.pyramid_from_tilejson(syn.tilejson)
+    return {s: S.cut_from_tileset(syn, mixed_cut(p), s) for s in ("voxel", "bilinear")}
+
+
+def _caster(cut: S.Cut) -> SR.CutCaster:
+    return SR.CutCaster(cut.pyramid, cut.drawn, cut.pages, cut.z_floor, cut.surface)
+
+
+def _camera(cut: S.Cut, name: str = "across_x", **extra) -> dict:
+    return dict(border_cameras(cut.pyramid, cut.z_floor, cut.z_top)[name], **extra)
+
+
+def _view(caster: SR.CutCaster, r: S.StreamResult, *, classic: bool = False):
+    """Per pixel: the reference's trace of the GPU ray and whether a nudge changes it."""
+    o, d = r.origin.reshape(-1, 3).astype(np.float64), r.direction.reshape(-1, 3).astype(np.float64)
+    e = ref.perpendicular(d)
+    out, amb = [], np.zeros(len(o), bool)
+    for i in range(len(o)):
+        hs = [caster.trace(o[i] + e[i] * s, d[i], classic=classic).first for s in (0.0, DELTA, -DELTA)]
+        out.append(hs[0])
+        if len({h is None for h in hs}) > 1:
+            amb[i] = True
+        elif hs[0] is not None:
+            p0 = np.array(hs[0].position)
+            amb[i] = max(np.linalg.norm(np.array(h.position) - p0) for h in hs[1:]) > AMBIGUOUS_POS
+    return out, amb
+
+
+# ---- classic ---------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("surface", ["voxel", "bilinear"])
+def test_classic_matches_reference_across_level_borders(cuts, surface):
+    """classic marches fixed steps of the drawn node's texel through the descent: the GPU's hits
+    are the reference march's on every decidable pixel, at two or more zooms; its budget binds."""
+    rc.gl_context_or_skip()
+    cut = cuts[surface]
+    caster = _caster(cut)
+    r = S.render_cut(cut, _camera(cut), size=SIZE, mode="classic", classic_steps=1 << 14)
+    view, amb = _view(caster, r, classic=True)
+    gh = r.hit.ravel()
+    rh = np.array([h is not None for h in view])
+    ok = ~amb
+    pos = r.position.reshape(-1, 3)
+    both = np.nonzero(gh & rh & ok)[0]
+    err = np.array([np.linalg.norm(pos[i] - np.array(view[i].position)) for i in both])
+    zooms = {view[i].z for i in both}
+    st = {"pixels": gh.size, "ambiguous": int(amb.sum()), "hits": int(gh.sum()),
+          "mismatch": int(((gh != rh) & ok).sum()), "max_err": float(err.max()), "zooms": sorted(zooms),
+          "exhausted": int(r.exhausted.sum())}
+    print(surface, st)
+    assert st["exhausted"] == 0, st
+    assert st["ambiguous"] <= 0.01 * gh.size + 2, st
+    assert st["mismatch"] == 0, st
+    assert st["max_err"] <= POS_TOL, st
+    assert len(zooms) >= 2 and st["hits"] > 0.3 * gh.size, st
+    assert (r.zoom.ravel()[both] == np.array([view[i].z for i in both])).all()
+    # the fixed iteration count: a short budget runs out on the long rays
+    short = S.render_cut(cut, _camera(cut), size=SIZE, mode="classic", classic_steps=16)
+    assert 0 < short.exhausted.sum() and short.hit.sum() < r.hit.sum()
+
+
+def test_classic_on_one_level_is_the_single_texture_march(syn):
+    """A one-level voxel cut at max zoom is today's single texture in the same frame: classic
+    through the descent and raycast.fragment.glsl's classic on the mosaic march the same step
+    (one texel over the largest direction component) from box entries that differ by the boxes'
+    padding, so they agree but for a small share of pixels (reported)."""
+    rc.gl_context_or_skip()
+    p = S.pyramid_from_tilejson(syn.tilejson)
+    cut = S.cut_from_tileset(syn, S.one_zoom(p, p.maxzoom), "voxel")
+    cam = SR.cameras_for_frame(p.win.width, p.win.height, cut.z_floor, cut.z_top)["perspective"]
+    r = S.render_cut(cut, cam, size=SIZE, mode="classic", classic_steps=1 << 14)
+    heights = SR.flatten_voxel(p, cut.drawn, cut.pages)          # row 0 = south, frame units = texels
+    single = R.render(heights[::-1].astype(np.float32), None, cam, mode="classic", surface="voxel", size=SIZE,
+                      classic_steps=1 << 14)
+    assert single.exhausted.sum() == 0 and r.exhausted.sum() == 0
+    share = float((single.hit != r.hit).mean())
+    both = single.hit & r.hit
+    gap = np.linalg.norm(single.position[both].astype(np.float64) - r.position[both], axis=1)
+    step = float(np.median(gap)) if gap.size else 0.0
+    print(f"classic one level: {100 * share:.2f}% hit/miss differ, median gap {step:.4f}, "
+          f"{100 * (gap > 1.5).mean():.2f}% of common hits more than 1.5 texels apart")
+    assert share <= 0.02, share
+    assert (gap <= 1.5).mean() >= 0.97, gap.max()
+
+
+# ---- shadows ---------------------------------------------------------------------------------
+
+def _light_compare(cut: S.Cut, mode: str, light: dict, *, size=SIZE):
+    """GPU light visibility against light_at at the reference's own hit of each decidable pixel."""
+    rc.gl_context_or_skip()
+    caster = _caster(cut)
+    cam = _camera(cut, light=light)
+    r = S.render_cut(cut, cam, size=size, mode=mode, classic_steps=1 << 14)
+    fx = r.scene
+    view, amb = _view(caster, r, classic=mode == "classic")
+    gl = r.light.ravel()
+    pos = r.position.reshape(-1, 3).astype(np.float64)
+    st = {"mode": mode, "shadows": fx.shadows, "kind": fx.light_kind, "pixels": 0, "undecidable": 0,
+          "mismatch": 0, "max_diff": 0.0, "dark": 0, "partial": 0, "across": 0}
+    diffs = []
+    for i in np.nonzero(r.hit.ravel() & ~amb)[0]:
+        h = view[i]
+        if h is None:
+            continue
+        st["pixels"] += 1
+        nrm, tie = caster.normal_at(h)
+        v, a = SR.light_at(caster, pos[i], nrm, kind=fx.light_kind, light=fx.light, shadows=fx.shadows,
+                           translucency=fx.translucency, penumbra_k=fx.penumbra_k,
+                           penumbra_min_t=fx.penumbra_min_t, classic=mode == "classic")
+        if tie or a:
+            st["undecidable"] += 1
+            continue
+        diffs.append(abs(v - gl[i]))
+        st["dark"] += int(v == 0.0)
+        st["partial"] += int(0.0 < v < 1.0)
+        if v < 1.0:
+            # the shadow ray's first occluder (or, for a penumbra, the view hit) in another node
+            L = (np.asarray(fx.light) - pos[i]) if fx.light_kind == "point" else np.asarray(fx.light)
+            tl = float(np.linalg.norm(L)) if fx.light_kind == "point" else math.inf
+            L = L / np.linalg.norm(L)
+            occ = caster.trace(pos[i] + nrm * SR.SHADOW_OFFSET, L, t_max=tl).first
+            st["across"] += int(occ is not None and occ.node != h.node)
+    d = np.array(diffs)
+    st["max_diff"] = float(d.max()) if d.size else 0.0
+    st["exhausted"] = int(r.exhausted.sum())
+    return r, st, d
+
+
+def _assert_light(st, d, tol):
+    print(st)
+    assert st["exhausted"] == 0, st
+    assert st["undecidable"] <= 0.01 * st["pixels"] + 2, st
+    assert (d > tol).sum() == 0, st
+    assert 0.1 * st["pixels"] < st["dark"] + st["partial"] < 0.9 * st["pixels"], st
+    assert st["across"] > 0, st
+
+
+@pytest.mark.parametrize("mode", ["dda", "maxmip"])
+def test_translucent_shadows_match_reference(cuts, mode):
+    _, st, d = _light_compare(cuts["voxel"], mode, {"kind": "sun", "direction": SUN, "shadows": "translucent",
+                                                    "translucency": 0.25})
+    _assert_light(st, d, 1e-3)
+    assert st["partial"] > 5, st
+
+
+@pytest.mark.parametrize("surface,mode", [("voxel", "dda"), ("voxel", "maxmip"), ("bilinear", "maxmip")])
+def test_penumbra_matches_reference(cuts, surface, mode):
+    r, st, d = _light_compare(cuts[surface], mode, {"kind": "sun", "direction": SUN, "shadows": "penumbra"})
+    _assert_light(st, d, 0.02)
+    assert st["partial"] > 20, st
+
+
+def test_penumbra_maxmip_equals_dda(cuts):
+    """maxmip's penumbra node skips (in the descent and in the page chain) are exact."""
+    rc.gl_context_or_skip()
+    cut = cuts["bilinear"]
+    cam = _camera(cut, light={"kind": "sun", "direction": SUN, "shadows": "penumbra"})
+    a = S.render_cut(cut, cam, size=SIZE, mode="dda")
+    b = S.render_cut(cut, cam, size=SIZE, mode="maxmip")
+    assert np.array_equal(a.hit, b.hit)
+    soft = (a.light > 0) & (a.light < 1)
+    assert soft.sum() > 20
+    np.testing.assert_allclose(a.light[a.hit], b.light[b.hit], atol=2e-3)
+    assert b.fetches.mean() < a.fetches.mean()
+
+
+@pytest.mark.parametrize("surface,mode", [("voxel", "maxmip"), ("bilinear", "dda"), ("voxel", "classic")])
+def test_point_light_hard_shadows_match_reference(cuts, surface, mode):
+    cut = cuts[surface]
+    W, H = cut.pyramid.win.width, cut.pyramid.win.height
+    pos = [0.1 * W, 0.85 * H, cut.z_top + 0.05 * (cut.z_top - cut.z_floor)]
+    _, st, d = _light_compare(cut, mode, {"kind": "point", "position": pos, "shadows": "hard"})
+    _assert_light(st, d, 1e-9)
