@@ -232,8 +232,12 @@ def warp_tile(grids: Sequence[Grid], z: int, x: int, y: int, size: int = 256, *,
               tolerance: float = APPROX_TOLERANCE, step: int = APPROX_STEP) -> np.ndarray:
     """Tile (z, x, y) in Web Mercator: float32 (size, size) metres, NaN void, row 0 north.
 
-    Several grids (adjacent quads) mosaic: each pixel takes the first grid, in list order, that
-    gives it a valid height. Grids whose extent misses the tile are not sampled.
+    Several grids (adjacent or overlapping quads, in any projections and datums) mosaic: each
+    pixel takes the first grid, in list order, that gives it a valid height (its containing
+    source pixel valid, GDAL's kernel rules above), so a void of one grid is filled from the next
+    grid that covers it; there is no blending across grids. gdalwarp's rule is the reverse (the
+    later file wins): gdalwarp of the files in reverse order gives the same mosaic
+    (tests/python/test_mosaic_gdalwarp.py). Grids whose extent misses the tile are not sampled.
 
     approx: GDAL's approximate-transformer strategy, in the same C++ pass: the exact WGS84 ->
     source transform (datum shift included) on a lattice of nodes every ``step`` pixels, source
