@@ -180,7 +180,7 @@ def test_a_killed_pmtiles_ingest_resumes(dem, clean, tmp_path):
     _kill_after_blocks(_cmd(dem, out), work_folder(tmp / "set") / JOURNAL, KILL_AFTER_BLOCKS)
     assert not out.exists() and not colour_archive_path(out).exists()
     journaled = len(read_journal(work_folder(tmp / "set")).blocks)
-    assert "--hillshade was True, now False" in _error(_run(_cmd(dem, out, "--resume", "--no-hillshade")))
+    assert "--hillshade was False, now True" in _error(_run(_cmd(dem, out, "--resume", "--hillshade")))
     r = _run(_cmd(dem, out, "--resume"))
     assert r.returncode == 0, r.stderr
     assert re.search(rf"resume: {journaled}/\d+ blocks", r.stderr), r.stderr
