@@ -103,6 +103,12 @@ test-firefox: setup build
 bench: setup build
 	@for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
 
+# Streaming alone (issue 13): on the 32,768^2 synthetic set at $(SYN32K) (written there first if missing, ~400 s)
+# and San Francisco North; bench/results/stream.json + stream.png.
+SYN32K ?= /tmp/syn32k
+bench-stream: setup build
+	$(PY) bench/bench_stream.py --syn32k $(SYN32K)
+
 # Issue 14's ingest at scale (about 15 min on 2 cores; generated 10,012^2 GeoTIFFs in /tmp, 2.6 GB of
 # disk): heightcast beside gdalwarp + rio rgbify on one file, peak RSS at 1/3/6 files and 1/2 workers,
 # folder vs PMTiles sizes -> bench/results/ingest_scale.json/.png. Not part of `make bench` (its length).
