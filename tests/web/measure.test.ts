@@ -2,7 +2,7 @@ import { mkdtempSync, readFileSync, writeFileSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { join } from "node:path";
 import { describe, expect, it } from "vitest";
-import { elevationProfile, formatDistance, geodesicInverse, polylineLength, sampleAlong } from "../../web/src/measure";
+import { elevationProfile, formatDistance, geodesicInverse, plotLines, polylineLength, sampleAlong } from "../../web/src/measure";
 import { prng } from "./prng";
 
 /** WGS84's equatorial radius (metres): a degree of the equator, a geodesic, is a·π/180. */
@@ -116,5 +116,24 @@ describe("cases for the Python parity test", () => {
     const out = process.env.HEIGHTCAST_GEODESIC_DUMP ?? join(mkdtempSync(join(tmpdir(), "heightcast-geod-")), "geodesic.json");
     writeFileSync(out, JSON.stringify(cases));
     expect(JSON.parse(readFileSync(out, "utf-8"))).toHaveLength(1000);
+  });
+});
+
+describe("the profile plot", () => {
+  it("maps distance to x and elevation to y (up), breaking lines at voids", () => {
+    const line = [
+      { lon: 0, lat: 0 },
+      { lon: 1, lat: 0 },
+    ];
+    const p = elevationProfile(line, 11, (lon) => (lon > 0.45 && lon < 0.55 ? null : 100 + 50 * lon));
+    const plot = plotLines(p, 200, 100, 10)!;
+    expect(plot.lines).toHaveLength(2);
+    const first = plot.lines[0][0];
+    const last = plot.lines[1][plot.lines[1].length - 1];
+    expect(first[0]).toBeCloseTo(10, 9); // the start at the left margin, lowest: the bottom margin
+    expect(first[1]).toBeCloseTo(90, 9);
+    expect(last[0]).toBeCloseTo(190, 6); // the end at the right margin, highest: the top margin
+    expect(last[1]).toBeCloseTo(10, 9);
+    expect(plotLines(elevationProfile(line, 3, () => null), 200, 100)).toBeNull();
   });
 });

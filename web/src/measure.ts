@@ -124,3 +124,26 @@ function finiteOrNull(x: number | null): number | null {
 export function formatDistance(metres: number): string {
   return metres < 1000 ? `${metres.toFixed(metres < 10 ? 2 : 0)} m` : `${(metres / 1000).toFixed(metres < 1e5 ? 2 : 1)} km`;
 }
+
+/**
+ * Where a profile's samples go on a plot of `width` × `height` pixels with `pad` pixels of margin:
+ * distance to the right, elevation up (y grows downwards, as on a canvas). Runs of samples with
+ * terrain become separate polylines (a void breaks the line). Null when nothing has terrain.
+ */
+export function plotLines(p: Profile, width: number, height: number, pad = 4): { lines: [number, number][][]; yOf: (elevation: number) => number } | null {
+  if (p.min === null || p.max === null) return null;
+  const span = p.max - p.min || 1;
+  const length = p.length || 1;
+  const xOf = (d: number) => pad + ((width - 2 * pad) * d) / length;
+  const yOf = (e: number) => height - pad - ((height - 2 * pad) * (e - p.min!)) / span;
+  const lines: [number, number][][] = [];
+  let run: [number, number][] = [];
+  for (const s of p.samples) {
+    if (s.elevation === null) {
+      if (run.length) lines.push(run);
+      run = [];
+    } else run.push([xOf(s.distance), yOf(s.elevation)]);
+  }
+  if (run.length) lines.push(run);
+  return { lines, yOf };
+}
