@@ -4,7 +4,8 @@
     heightcast convert NAME.pmtiles DIR     both archives -> a tile set folder
 
 Tiles are copied byte for byte both ways; the folder's tilejson.json and metadata.json travel in
-the archives' metadata (``ingest.pmtiles_tileset``). Outputs are written beside their final name
+the archives' metadata, and ranges.json in the height archive's (``heightcast_ranges``;
+``ingest.pmtiles_tileset``). Outputs are written beside their final name
 and renamed into place (an existing output is replaced). Bad input is an ``IngestError``: one
 line, exit 2.
 """

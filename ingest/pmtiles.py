@@ -596,6 +596,7 @@ class Reader:
             self._metadata = None
         except BaseException:
             os.close(self._fd)
+            self._fd = -1  # else __del__ would close the number again, by then maybe another file's
             raise
 
     # -- plumbing

@@ -12,10 +12,14 @@ bounds, center, minzoom, maxzoom, tileSize, wrap; ``encoding: "terrarium"`` on t
 relative ``tiles`` / ``color_tiles`` URL templates, which mean nothing inside an archive -- and
 under ``"heightcast"``: ``layer`` ("height" / "color"), ``tilejson`` (the folder's tilejson.json
 as written) and ``metadata`` (its metadata.json), so ``archives -> folder`` gives the folder back
-exactly, tiles byte for byte. ``ranges.json`` (subtree height ranges, one entry per tile) is not
-carried -- it would make the metadata a MapLibre client fetches grow with the set -- and is
-rebuilt from the height tiles on the way back (``ingest.pyramid.tileset_ranges``), the same
-document an ingest writes; an archive set's ``ranges()`` is None for now.
+exactly, tiles byte for byte. The height archive's metadata also holds the folder's
+``ranges.json`` document (subtree height ranges, one entry per tile) under ``"heightcast_ranges"``
+(``RANGES_KEY``): ``PMTilesTileSet.ranges()`` reads it, the server's ranges.json route serves it,
+and ``archives -> folder`` writes it back as ranges.json. Its cost: about 40 bytes a tile before
+gzip (the metadata is gzip-compressed, roughly 4x), fetched by a client that asks for the
+archive's metadata (MapLibre's ``pmtiles`` protocol does, once). An archive written without it
+(before it existed) has ``ranges()`` None, and its ranges.json is rebuilt from the height tiles
+on the way back (``ingest.pyramid.tileset_ranges``), the same document an ingest writes.
 
 ``open_tileset(path)`` opens a folder or an archive; both give the same methods (``TileSet``'s,
 plus ``tile_bytes`` and ``tiles``). Writing a pair publishes the colour archive, then the height
@@ -23,6 +27,7 @@ archive (each by an atomic rename): a reader that finds ``NAME.pmtiles`` finds i
 """
 from __future__ import annotations
 
+import json
 import os
 import re
 from pathlib import Path
@@ -33,12 +38,14 @@ import numpy as np
 from . import pmtiles as P
 from .tiles import TILE_SIZE, decode_terrarium
 from .pyramid import tileset_ranges
-from .tileset import (COLOR_DIR, HEIGHT_DIR, TileSet, TileSetError, staging, tile_path, write_json, write_ranges)
+from .tileset import (COLOR_DIR, HEIGHT_DIR, RANGES_FILE, TileSet, TileSetError, parse_ranges, staging, tile_path,
+                      write_json, write_ranges)
 
 LAYERS = (HEIGHT_DIR, COLOR_DIR)
 SUFFIX = ".pmtiles"
 COLOR_SUFFIX = ".color.pmtiles"
 _URL_KEYS = ("tiles", "color_tiles")  # folder-relative URL templates: not carried into archives
+RANGES_KEY = "heightcast_ranges"  # the height archive's metadata key holding the ranges.json document
 
 
 def colour_archive_path(path: Path | str) -> Path:
@@ -49,15 +56,31 @@ def colour_archive_path(path: Path | str) -> Path:
     return path.with_name(path.name[: -len(SUFFIX)] + COLOR_SUFFIX)
 
 
-def archive_metadata(tilejson: dict, metadata: dict, layer: str) -> dict:
-    """The JSON metadata of one archive of a set (see the module doc)."""
+def archive_metadata(tilejson: dict, metadata: dict, layer: str, ranges: dict | None = None) -> dict:
+    """The JSON metadata of one archive of a set (see the module doc); ``ranges``: the set's
+    ranges.json document, kept in the height archive's (under ``RANGES_KEY``)."""
     md = {k: v for k, v in tilejson.items() if k not in _URL_KEYS}
     if layer != HEIGHT_DIR:
         md.pop("encoding", None)
     md.setdefault("type", "baselayer")
     md["format"] = "png"
     md["heightcast"] = {"layer": layer, "tilejson": tilejson, "metadata": metadata}
+    if ranges is not None and layer == HEIGHT_DIR:
+        md[RANGES_KEY] = ranges
     return md
+
+
+def read_ranges_document(folder: Path) -> dict | None:
+    """A folder's ranges.json document as stored (checked with ``parse_ranges``), or None."""
+    p = Path(folder) / RANGES_FILE
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return None
+    except ValueError as exc:
+        raise TileSetError(f"unreadable JSON in {p}: {exc}") from None
+    parse_ranges(doc, str(p))
+    return doc
 
 
 def _decode_png(data: bytes, where: str) -> np.ndarray:
@@ -153,6 +176,15 @@ class PMTilesTileSet(TileSet):
         if hc.get("layer") != layer:
             raise TileSetError(f"{r.path}: holds the {hc.get('layer')!r} layer, expected {layer!r}")
         return hc
+
+    def ranges_document(self) -> dict | None:
+        """The ranges.json document kept in the height archive's metadata, or None (an archive
+        written before it was kept)."""
+        return self.height.metadata.get(RANGES_KEY)
+
+    def _read_ranges(self) -> dict[str, tuple[float, float]] | None:
+        doc = self.ranges_document()
+        return None if doc is None else parse_ranges(doc, f"{self.path} metadata {RANGES_KEY}")
 
     def _reader(self, layer: str) -> P.Reader:
         _check_layer(layer)
@@ -272,14 +304,15 @@ class ArchiveSetWriter:
         _check_layer(layer)
         self.writers[layer].add(z, x, y, data)
 
-    def finish(self, tilejson: dict, metadata: dict) -> dict[str, P.Header]:
-        """Write and publish both archives; returns each layer's header."""
+    def finish(self, tilejson: dict, metadata: dict, ranges: dict | None = None) -> dict[str, P.Header]:
+        """Write and publish both archives (``ranges``: the ranges.json document, or None);
+        returns each layer's header."""
         w, s, e, n = (float(v) for v in tilejson["bounds"])
         c = tilejson.get("center") or [(w + e) / 2, (s + n) / 2, tilejson["minzoom"]]
         headers = {}
         for layer in (COLOR_DIR, HEIGHT_DIR):
             headers[layer] = self.writers[layer].finish(
-                archive_metadata(tilejson, metadata, layer), bounds=(w, s, e, n),
+                archive_metadata(tilejson, metadata, layer, ranges), bounds=(w, s, e, n),
                 center=(float(c[0]), float(c[1]), int(c[2])), min_zoom=int(tilejson["minzoom"]),
                 max_zoom=int(tilejson["maxzoom"]), publish=False)
         for layer in (COLOR_DIR, HEIGHT_DIR):
@@ -301,13 +334,15 @@ class ArchiveSetWriter:
 
 def folder_to_archives(folder: Path | str, out: Path | str, **writer_options) -> tuple[Path, Path]:
     """Convert a tile set folder into ``out`` (``NAME.pmtiles``) and ``NAME.color.pmtiles``;
-    tiles are copied byte for byte. Returns the two archive paths."""
+    tiles are copied byte for byte, ranges.json (if the folder has it) goes into the height
+    archive's metadata. Returns the two archive paths."""
     ts = TileSet(folder)  # checks tilejson.json / metadata.json
+    ranges = read_ranges_document(ts.folder)
     with ArchiveSetWriter(out, **writer_options) as wr:
         for layer in LAYERS:
             for z, x, y in folder_tiles(ts.folder, layer):
                 wr.add(layer, z, x, y, tile_path(ts.folder, layer, z, x, y).read_bytes())
-        wr.finish(ts.tilejson, ts.metadata)
+        wr.finish(ts.tilejson, ts.metadata, ranges)
     return wr.path, wr.colour_path
 
 
@@ -330,6 +365,10 @@ def archives_to_folder(archive: Path | str, out: Path | str) -> Path:
                 p.write_bytes(data)
         write_json(stage / "tilejson.json", ts.tilejson)
         write_json(stage / "metadata.json", ts.metadata)
-        # ranges.json is not in the archives: rebuilt from the height tiles, as an ingest writes it
-        write_ranges(stage, tileset_ranges(ts))
+        doc = ts.ranges_document()
+        if doc is not None:  # the document as the folder had it
+            ts.ranges()  # checked before it is written
+            (stage / RANGES_FILE).write_text(json.dumps(doc, separators=(",", ":")) + "\n", encoding="utf-8")
+        else:  # an archive written before the ranges were kept: rebuilt from the height tiles
+            write_ranges(stage, tileset_ranges(ts))
     return Path(out)

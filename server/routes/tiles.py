@@ -181,14 +181,26 @@ async def tilejson(request: Request, dataset_id: str):
             responses={404: NOT_FOUND})
 async def subtree_ranges(request: Request, dataset_id: str):
     """The set's ranges.json (``ingest.tileset``): per tile, the min/max height over the tile and
-    all its descendants, for the streaming viewer's ``Residency.landed``. 404 for a set ingested
-    before ranges were written (the viewer then culls with the set's metadata min/max)."""
+    all its descendants, for the streaming viewer's ``Residency.landed``. An archive-backed set's
+    come from its height archive's metadata (``ingest.pmtiles_tileset.RANGES_KEY``), else from a
+    ranges.json beside it. 404 for a set ingested before ranges were written (the viewer then
+    culls with the set's metadata min/max)."""
     state, folder = _folder(request, dataset_id)
-    try:
-        data = (folder / "ranges.json").read_bytes()
-    except (FileNotFoundError, NotADirectoryError):
-        raise HTTPException(404, f"dataset {dataset_id} has no ranges.json (ingested before subtree "
-                                 f"ranges were written)") from None
+    archive = state.archive_of(dataset_id, folder)
+    doc = None
+    if archive is not None:
+        try:
+            doc = archive.ranges_document()
+        except (OSError, IngestError):  # deleted under us, or damaged metadata: try the file
+            doc = None
+    if doc is not None:
+        data = (json.dumps(doc, separators=(",", ":")) + "\n").encode()
+    else:
+        try:
+            data = (folder / "ranges.json").read_bytes()
+        except (FileNotFoundError, NotADirectoryError):
+            raise HTTPException(404, f"dataset {dataset_id} has no ranges.json (ingested before subtree "
+                                     f"ranges were written)") from None
     return _bytes_response(request, state, data, _etag(data), "application/json")
 
 

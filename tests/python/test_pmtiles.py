@@ -20,9 +20,9 @@ from hypothesis import strategies as st
 
 from ingest import pmtiles as P
 from ingest.pipeline import run_ingest
-from ingest.pmtiles_tileset import (ArchiveSetWriter, FolderTileSet, PMTilesTileSet, archive_metadata,
+from ingest.pmtiles_tileset import (RANGES_KEY, ArchiveSetWriter, FolderTileSet, PMTilesTileSet, archive_metadata,
                                     archives_to_folder, colour_archive_path, folder_tiles, folder_to_archives,
-                                    open_tileset)
+                                    open_tileset, read_ranges_document)
 from ingest.tileset import TileSet, TileSetError
 from tests.helpers import REPO
 
@@ -145,11 +145,38 @@ def test_round_trip_is_byte_identical(sf_set, sf_archive, tmp_path):
     for layer in ("height", "color"):
         a, b = _folder_tiles(sf_set, layer), _folder_tiles(back, layer)
         assert len(a) > 20 and a == b, layer
-    for doc in ("tilejson.json", "metadata.json", "ranges.json"):  # ranges.json rebuilt from the tiles
+    for doc in ("tilejson.json", "metadata.json", "ranges.json"):  # ranges.json from the archive's metadata
         assert (back / doc).read_bytes() == (sf_set / doc).read_bytes(), doc
     assert sorted(p.name for p in back.iterdir()) == sorted(p.name for p in sf_set.iterdir())
     assert not list(tmp_path.glob(".*staging*"))
     assert not list(sf_archive.parent.glob(".*staging*"))
+
+
+def test_the_subtree_ranges_travel_in_the_height_archive(sf_set, sf_archive, tmp_path):
+    """ranges.json is kept in the height archive's metadata (as the peer reads it), read back by
+    PMTilesTileSet.ranges(), written back by archives -> folder; the colour archive has none."""
+    doc = json.loads((sf_set / "ranges.json").read_text())
+    assert _peer_metadata(sf_archive)[RANGES_KEY] == doc and len(doc["ranges"]) > 20
+    assert RANGES_KEY not in _peer_metadata(colour_archive_path(sf_archive))
+    with open_tileset(sf_archive) as a:
+        assert a.ranges() == TileSet(sf_set).ranges()
+        z = a.minzoom
+        x, y = a.tile_range(z)[:2]
+        assert a.subtree_range(z, x, y) == TileSet(sf_set).subtree_range(z, x, y) is not None
+    # folder -> archive -> folder -> archive: the same document all the way
+    back = archives_to_folder(sf_archive, tmp_path / "back")
+    again, _ = folder_to_archives(back, tmp_path / "again.pmtiles")
+    assert _peer_metadata(again)[RANGES_KEY] == doc
+    # an archive whose ranges are damaged: one clear error naming the archive and key
+    bad = tmp_path / "bad.pmtiles"
+    ts = TileSet(sf_set)
+    with ArchiveSetWriter(bad) as w:
+        for layer in ("height", "color"):
+            for (z, x, y), data in _folder_tiles(sf_set, layer).items():
+                w.add(layer, z, x, y, data)
+        w.finish(ts.tilejson, ts.metadata, {"format": "heightcast-subtree-ranges", "ranges": {"1/0/0": [3, 1]}})
+    with open_tileset(bad) as b, pytest.raises(TileSetError, match=f"bad.pmtiles metadata {RANGES_KEY}: range of 1/0/0"):
+        b.ranges()
 
 
 def test_the_peer_reads_our_archives(sf_set, sf_archive):
@@ -266,6 +293,7 @@ def test_we_read_the_peers_archives(sf_set, tmp_path):
                        archive_metadata(ts.tilejson, ts.metadata, layer))
     with open_tileset(out) as pts:
         assert isinstance(pts, PMTilesTileSet) and isinstance(pts, TileSet)
+        assert pts.ranges() is None  # written without the ranges (as archives before they were kept)
         assert (pts.minzoom, pts.maxzoom, pts.bounds) == (ts.minzoom, ts.maxzoom, ts.bounds)
         assert np.allclose(pts.height.header.bounds, ts.bounds, atol=1e-7)
         for layer in ("height", "color"):
@@ -276,6 +304,8 @@ def test_we_read_the_peers_archives(sf_set, tmp_path):
             np.testing.assert_array_equal(h1, h2)
             np.testing.assert_array_equal(c1, c2)
             assert b1 == b2
+    back = archives_to_folder(out, tmp_path / "back")  # ranges.json rebuilt from the height tiles
+    assert (back / "ranges.json").read_bytes() == (sf_set / "ranges.json").read_bytes()
 
 
 def test_open_tileset_one_interface(sf_set, sf_archive):
@@ -502,7 +532,7 @@ def test_tile_order_does_not_change_the_archive(sf_set, sf_archive, tmp_path):
     with ArchiveSetWriter(out) as w:
         for layer, (z, x, y), data in items:
             w.add(layer, z, x, y, data)
-        headers = w.finish(ts.tilejson, ts.metadata)
+        headers = w.finish(ts.tilejson, ts.metadata, read_ranges_document(sf_set))
     assert out.read_bytes() == sf_archive.read_bytes()
     assert colour_archive_path(out).read_bytes() == colour_archive_path(sf_archive).read_bytes()
     assert headers["height"].addressed_tiles == len(_folder_tiles(sf_set, "height"))

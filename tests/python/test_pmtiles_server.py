@@ -9,6 +9,7 @@ the protomaps ``pmtiles`` Python reader, given only an httpx range fetch, reads 
 """
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -18,7 +19,7 @@ import pytest
 from pmtiles.reader import Reader as ProtomapsReader
 
 from ingest import pmtiles as P
-from ingest.pmtiles_tileset import open_tileset
+from ingest.pmtiles_tileset import RANGES_KEY, open_tileset
 from server.routes import tiles as tiles_routes
 from tests.python.server_harness import REPO, ServerProcess, decode_png
 
@@ -102,6 +103,29 @@ def test_archive_server_serves_the_same_tiles_tilejson_and_ranges_as_the_folder_
         ra, rf = ac.get(f"{ar['url']}/ranges.json"), fc.get(f"{fr['url']}/ranges.json")
         assert ra.status_code == rf.status_code == 200
         assert ra.json() == rf.json() and len(ra.json()["ranges"]) > 10
+
+
+def test_archive_ranges_are_served_from_the_archive_metadata(pair):
+    """The ranges.json route of an archive-backed set serves the height archive's
+    heightcast_ranges (the file beside the archives is not needed: moved away here), with ETag,
+    304 and CORS as the folder's."""
+    asrv, ar = pair["archive"]
+    afolder = asrv.data_dir / "datasets" / ar["id"]
+    with P.Reader(afolder / "tiles.pmtiles") as rd:
+        want = rd.metadata[RANGES_KEY]
+    beside = afolder / "ranges.json"
+    aside = afolder.parent / f".{ar['id']}-ranges.json"
+    beside.rename(aside)
+    try:
+        with asrv.client() as ac:
+            r = ac.get(f"{ar['url']}/ranges.json", headers={"Origin": ORIGIN})
+            assert r.status_code == 200, r.text
+            assert r.json() == want and r.json() == json.loads(aside.read_text())
+            assert r.headers["access-control-allow-origin"] == "*" and r.headers["content-type"] == "application/json"
+            again = ac.get(f"{ar['url']}/ranges.json", headers={"If-None-Match": r.headers["etag"]})
+            assert again.status_code == 304
+    finally:
+        aside.rename(beside)
 
 
 @pytest.mark.parametrize("origin", [None, ORIGIN])

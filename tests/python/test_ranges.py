@@ -154,14 +154,30 @@ def test_subtree_ranges_fold_every_descendant(own_raw):
         assert lo == min(r[0] for r in below) and hi == max(r[1] for r in below)
 
 
-def test_a_pmtiles_set_reads_as_one_without_ranges(tmp_path):
-    """Archives do not carry ranges.json yet: their reader answers None (no error), so a consumer
-    falls back to the set's min/max."""
-    from ingest.pmtiles_tileset import folder_to_archives, open_tileset
+def test_a_pmtiles_set_has_the_folders_ranges_and_an_old_one_none(tmp_path):
+    """Archives carry ranges.json in the height archive's metadata: folder -> archives -> folder
+    keeps them. An archive written without them (before they were kept) answers None (no
+    error), so a consumer falls back to the set's min/max."""
+    from ingest.pmtiles_tileset import (ArchiveSetWriter, archives_to_folder, folder_tiles, folder_to_archives,
+                                        open_tileset)
+    from ingest.tileset import tile_path
 
     S.write_synthetic(tmp_path / "s", 512, seed=1)
+    folder = TileSet(tmp_path / "s")
     h, _ = folder_to_archives(tmp_path / "s", tmp_path / "s.pmtiles")
     with open_tileset(h) as ts:
+        assert ts.ranges() == folder.ranges() and len(folder.ranges()) == 5  # 4 at z17, 1 at z16
+        z, (x, y) = ts.maxzoom, ts.tile_range(ts.maxzoom)[:2]
+        assert ts.subtree_range(z, x, y) == folder.subtree_range(z, x, y) is not None
+    back = archives_to_folder(h, tmp_path / "back")
+    assert (back / RANGES_FILE).read_bytes() == (tmp_path / "s" / RANGES_FILE).read_bytes()
+    old = tmp_path / "old.pmtiles"
+    with ArchiveSetWriter(old) as w:
+        for layer in ("height", "color"):
+            for zxy in folder_tiles(folder.folder, layer):
+                w.add(layer, *zxy, tile_path(folder.folder, layer, *zxy).read_bytes())
+        w.finish(folder.tilejson, folder.metadata)  # no ranges
+    with open_tileset(old) as ts:
         assert ts.ranges() is None and ts.subtree_range(16, *ts.tile_range(16)[:2]) is None
 
 
