@@ -221,3 +221,70 @@ def test_point_light_hard_shadows_match_reference(cuts, surface, mode):
     # (98 % on its smooth_with_holes view); the descent agrees with the reference on every pixel
     print(st)
     assert st["exhausted"] == 0 and (d > 1e-9).sum() == 0 and st["dark"] > 0.9 * st["pixels"], st
+
+
+# ---- water and its reflection ------------------------------------------------------------------
+
+def _key_at(caster: SR.CutCaster, x: float, y: float):
+    return next((k for k, n in caster.drawn_at.items()
+                 if n.rect[0] <= x < n.rect[2] and n.rect[1] <= y < n.rect[3]), None)
+
+
+@pytest.mark.parametrize("surface,mode", [("voxel", "maxmip"), ("bilinear", "dda"), ("bilinear", "maxmip")])
+def test_water_and_reflections_match_reference(cuts, surface, mode):
+    """The water flag (the view ray meets the plane first, over a bed) equals water_at on every
+    decidable pixel; the reflected ray, cast through the descent, hits what the reference's
+    reflected ray hits (hit or miss, and where), some of them in a node of another zoom than the
+    water point's (the reflection crosses level borders)."""
+    rc.gl_context_or_skip()
+    cut = cuts[surface]
+    caster = _caster(cut)
+    level = float(np.nanpercentile(cut.pages, 50))
+    cam = _camera(cut, "across_y", water={"level": level, "tint": 0.05})   # south to north across z17|z16|z15
+    r = S.render_cut(cut, cam, size=SIZE, mode=mode)
+    view, amb = _view(caster, r)
+    o, d = r.origin.reshape(-1, 3).astype(np.float64), r.direction.reshape(-1, 3).astype(np.float64)
+    e = ref.perpendicular(d)
+    gw, gtr = r.water.ravel(), r.reflect_t.ravel()
+    st = {"surface": surface, "mode": mode, "pixels": 0, "water": 0, "undecidable": 0, "water_mismatch": 0,
+          "reflect_mismatch": 0, "reflect_hits": 0, "reflect_err": 0.0, "across_zoom": 0}
+    for i in np.nonzero(~amb)[0]:
+        st["pixels"] += 1
+        tws = []
+        for s in (0.0, DELTA, -DELTA):
+            oo = o[i] + e[i] * s
+            h = caster.trace(oo, d[i]).first
+            tws.append(SR.water_at(caster, oo, d[i], None if h is None else h.t, level))
+        if len({tw is None for tw in tws}) > 1:
+            st["undecidable"] += 1
+            continue
+        tw = tws[0]
+        st["water_mismatch"] += int((tw is not None) != gw[i])
+        if tw is None or not gw[i]:
+            continue
+        st["water"] += 1
+        ro, rd = SR.reflected_ray(o[i], d[i], tw)
+        er = ref.perpendicular(rd[None])[0]
+        hs = [caster.trace(ro + er * s, rd).first for s in (0.0, DELTA, -DELTA)]
+        if len({h is None for h in hs}) > 1 or (hs[0] is not None and max(
+                np.linalg.norm(np.array(h.position) - np.array(hs[0].position)) for h in hs[1:]) > AMBIGUOUS_POS):
+            st["undecidable"] += 1
+            continue
+        hr = hs[0]
+        st["reflect_mismatch"] += int((hr is not None) != np.isfinite(gtr[i]))
+        if hr is not None and np.isfinite(gtr[i]):
+            st["reflect_hits"] += 1
+            st["reflect_err"] = max(st["reflect_err"], abs(float(gtr[i]) - hr.t) * float(np.linalg.norm(rd)))
+            wk = _key_at(caster, *(o[i] + d[i] * tw)[:2])
+            st["across_zoom"] += int(wk is not None and wk[0] != hr.z)
+    print(st)
+    assert r.exhausted.sum() == 0
+    assert st["undecidable"] <= 0.01 * st["pixels"] + 2, st
+    assert st["water_mismatch"] == 0 and st["reflect_mismatch"] == 0, st
+    assert st["reflect_err"] <= POS_TOL * 10, st          # t of a ray from a float32 water point
+    assert 0.05 * st["pixels"] < st["water"] < 0.9 * st["pixels"], st
+    assert st["reflect_hits"] > 10 and st["across_zoom"] > 0, st
+    # water pixels are bluer than the dry terrain (the reflection and the tint, not the terrain)
+    img = r.image[..., :3].astype(float)
+    wet, dry = r.water, r.hit & ~r.water
+    assert img[wet][:, 2].mean() - img[wet][:, 0].mean() > img[dry][:, 2].mean() - img[dry][:, 0].mean()
