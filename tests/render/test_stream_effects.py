@@ -288,3 +288,58 @@ def test_water_and_reflections_match_reference(cuts, surface, mode):
     img = r.image[..., :3].astype(float)
     wet, dry = r.water, r.hit & ~r.water
     assert img[wet][:, 2].mean() - img[wet][:, 0].mean() > img[dry][:, 2].mean() - img[dry][:, 0].mean()
+
+
+# ---- one level against today's single-texture reference ----------------------------------------
+
+@pytest.mark.parametrize("mode", ["dda", "maxmip"])
+def test_one_level_shadows_and_water_match_single_texture_reference(syn, mode):
+    """A one-level voxel cut at max zoom is one texture in the same frame: the descent's hard,
+    translucent and penumbra light and its water flag equal reference.py's (light_reference,
+    view_reference's water) over that texture with the root's box, on every decidable pixel."""
+    rc.gl_context_or_skip()
+    p = S.pyramid_from_tilejson(syn.tilejson)
+    cut = S.cut_from_tileset(syn, S.one_zoom(p, p.maxzoom), "voxel")
+    heights = SR.flatten_voxel(p, cut.drawn, cut.pages)            # texture order, frame units = texels
+    top = float(np.nanmax(heights))
+    level = float(np.nanpercentile(heights, 30))
+    bmin = np.array([0.0, 0.0, cut.z_floor - 1e-6])
+    bmax = np.array([p.win.width, p.win.height, top + 1e-6])
+    cam = SR.cameras_for_frame(p.win.width, p.win.height, cut.z_floor, cut.z_top)["perspective"]
+    for shadows, tol in (("hard", 0.0), ("translucent", 1e-3), ("penumbra", 0.02)):
+        light = {"kind": "sun", "direction": [0.3, 0.15, 0.94], "shadows": shadows, "translucency": 0.25}
+        r = S.render_cut(cut, dict(cam, light=light, water={"level": level}), size=SIZE, mode=mode)
+        v = ref.view_reference(heights, "voxel", r.origin, r.direction, bmin, np.r_[bmax[:2], max(top, level) + 1e-6],
+                               delta=DELTA, water_level=level)
+        ok = ~v.ambiguous
+        assert np.array_equal(r.water.ravel()[ok], v.water[ok]), shadows
+        assert 0.05 < v.water.mean() < 0.9
+        both = r.hit.ravel() & v.hit & ok
+        pos = v.position[both]
+        cell = v.cell[both]
+        nrm = ref.normals(heights, "voxel", False, pos, cell)
+        # a voxel normal is the nearest face: near a tie the float32 shader may take the other
+        f = pos[:, :2] - cell
+        hv = heights[cell[:, 1], cell[:, 0]]
+        dist = np.sort(np.stack([np.abs(pos[:, 2] - hv), f[:, 0], 1 - f[:, 0], f[:, 1], 1 - f[:, 1]], axis=1), axis=1)
+        tie = dist[:, 1] - dist[:, 0] < 1e-3
+        fx = r.scene
+        lv, amb = ref.light_reference(heights, "voxel", pos, cell, bmin, bmax, kind="sun", light=fx.light,
+                                      shadows=shadows, translucency=fx.translucency, penumbra_k=fx.penumbra_k,
+                                      penumbra_min_t=fx.penumbra_min_t, delta=DELTA, normal=nrm)
+        if shadows == "penumbra":
+            # reference.py flags any change of the (continuous) penumbra as ambiguous: decide by the
+            # hard shadow's ambiguity instead and compare within tol
+            _, amb = ref.light_reference(heights, "voxel", pos, cell, bmin, bmax, kind="sun", light=fx.light,
+                                         shadows="hard", delta=DELTA, normal=nrm)
+        gl = r.light.ravel()[both]
+        good = ~amb & ~tie
+        bad = np.abs(gl - lv) > tol + 1e-6
+        print(mode, shadows, {"pixels": int(both.sum()), "undecidable": int((~good).sum()),
+                              "mismatch": int((bad & good).sum()), "max_diff": float(np.abs(gl - lv)[good].max()),
+                              "shadowed": int((lv < 1).sum()), "water": int(r.water.sum())})
+        assert (~good).sum() <= 0.01 * good.size + 2, shadows
+        assert (bad & good).sum() == 0, shadows
+        assert 0.05 * good.size < (lv < 1).sum() < 0.95 * good.size, shadows
+        if shadows != "hard":
+            assert ((lv > 0) & (lv < 1)).sum() > 10, shadows          # partial light exists
