@@ -343,3 +343,37 @@ def test_one_level_shadows_and_water_match_single_texture_reference(syn, mode):
         assert 0.05 * good.size < (lv < 1).sum() < 0.95 * good.size, shadows
         if shadows != "hard":
             assert ((lv > 0) & (lv < 1)).sum() > 10, shadows          # partial light exists
+
+
+# ---- debug views -----------------------------------------------------------------------------
+
+def test_debug_views_heat_exhausted_normals(cuts):
+    """uDebug as raycast's: 1 the fetch heat map (brighter where the dump counts more fetches), 2
+    the budget-exhausted pixels in red, 3 the hit's shading normal as n / 2 + 1/2 (black on a miss),
+    equal to normal_at at the reference's hits."""
+    rc.gl_context_or_skip()
+    cut = cuts["bilinear"]
+    cam = _camera(cut)
+    heat = S.render_cut(cut, cam, size=SIZE, mode="dda", debug="heat", heat_max=400.0)
+    lum = heat.image[..., :3].astype(float).sum(axis=2)[heat.drawn]
+    f = heat.fetches[heat.drawn]
+    lo, hi = f < np.percentile(f, 25), f > np.percentile(f, 75)
+    assert lum[hi].mean() > lum[lo].mean() + 30, (lum[hi].mean(), lum[lo].mean())
+    short = S.render_cut(cut, cam, size=SIZE, mode="maxmip", debug="exhausted", max_steps=40)
+    red = (short.image[..., 0] == 255) & (short.image[..., 1] == 0) & (short.image[..., 2] == 0)
+    assert short.exhausted.any() and np.array_equal(red[short.drawn], short.exhausted[short.drawn])
+    nv = S.render_cut(cut, cam, size=SIZE, mode="maxmip", debug="normals")
+    assert (nv.image[~nv.hit & nv.drawn][:, :3] == 0).all()
+    caster = _caster(cut)
+    o, d = nv.origin.reshape(-1, 3), nv.direction.reshape(-1, 3)
+    got = nv.image.reshape(-1, 4)[:, :3].astype(float) / 255.0 * 2.0 - 1.0
+    idx = np.nonzero(nv.hit.ravel())[0][::7]
+    errs = []
+    for i in idx:
+        h = caster.cast(o[i], d[i])
+        if h is None:
+            continue
+        n, _ = caster.normal_at(h)
+        errs.append(np.abs(got[i] - n).max())
+    errs = np.array(errs)
+    assert len(errs) > 50 and (errs <= 2.5 / 255 * 2).mean() >= 0.97, np.sort(errs)[-10:]
