@@ -2,7 +2,8 @@
 
 ``measure(cmd)`` gives wall seconds, CPU seconds (user + system of the process and every descendant)
 and the peak of the summed resident set size (RSS) of the tree, sampled every ``interval`` seconds
-with psutil; descendants are found afresh at each sample (pool workers come and go). Summed RSS
+with psutil; descendants are found afresh at each sample (pool workers come and go) from
+/proc/PID/task/TID/children. Summed RSS
 counts pages shared between processes (libraries, a forkserver's preloaded modules) once per
 process, so it overstates the true footprint a little: the conservative reading of a memory bound.
 
@@ -22,6 +23,23 @@ from pathlib import Path
 import psutil
 
 
+def _tree(pid: int) -> list[int]:
+    """``pid`` and its descendants, from /proc/PID/task/TID/children (Linux): a walk of the tree
+    only, where psutil's ``children(recursive=True)`` reads every process of the machine at each
+    sample (a busy shared machine: a quarter of a core at 50 samples a second)."""
+    out, todo = [], [pid]
+    while todo:
+        q = todo.pop()
+        out.append(q)
+        try:
+            for task in os.listdir(f"/proc/{q}/task"):
+                with open(f"/proc/{q}/task/{task}/children") as f:
+                    todo.extend(int(c) for c in f.read().split())
+        except OSError:  # gone meanwhile
+            pass
+    return out
+
+
 def measure(cmd: list[str], *, interval: float = 0.02, cwd: Path | str | None = None,
             env: dict | None = None) -> dict:
     """Run ``cmd`` to completion; ``{"wall_s", "cpu_s", "peak_rss_bytes", "load_avg_1m"}``
@@ -30,26 +48,23 @@ def measure(cmd: list[str], *, interval: float = 0.02, cwd: Path | str | None = 
     err = tempfile.TemporaryFile()
     t0 = time.perf_counter()
     p = subprocess.Popen(cmd, cwd=cwd, env=env, stdout=subprocess.DEVNULL, stderr=err)
-    top = psutil.Process(p.pid)
+    procs: dict[int, psutil.Process] = {}
     peak = 0
     cpu_seen: dict[int, float] = {}
     while True:
         pid, status, ru = os.wait4(p.pid, os.WNOHANG)
         if pid == p.pid:
             break
-        try:
-            procs = [top] + top.children(recursive=True)
-        except psutil.Error:
-            procs = [top]
         total = 0
-        for q in procs:
+        for pid in _tree(p.pid):
             try:
+                q = procs.get(pid) or procs.setdefault(pid, psutil.Process(pid))
                 with q.oneshot():
                     total += q.memory_info().rss
                     t = q.cpu_times()
-                cpu_seen[q.pid] = t.user + t.system
+                cpu_seen[pid] = t.user + t.system
             except psutil.Error:
-                pass
+                procs.pop(pid, None)
         peak = max(peak, total)
         time.sleep(interval)
     wall = time.perf_counter() - t0

@@ -37,6 +37,7 @@ peer's archive is its MBTiles file (also one file). Writes bench/results/ingest_
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import shutil
@@ -274,7 +275,7 @@ def _ours(files: list[Path], out: Path, executor: str | None = None) -> dict:
     if meta is not None:
         height = sum(1 for _ in (out / "height").rglob("*.png"))
         colour = sum(1 for _ in (out / "color").rglob("*.png"))
-        r |= {"zooms": [meta["minzoom"], meta["maxzoom"]], "height_tiles": height, "colour_tiles": colour,
+        r |= {"zooms": [meta["minzoom"], meta["maxzoom"]], "colour": meta.get("colour"), "height_tiles": height, "colour_tiles": colour,
               "height_tiles_per_s": round(height / m["wall_s"], 1),
               "tiles_per_s_height_and_colour": round((height + colour) / m["wall_s"], 1)}
     return r
@@ -304,6 +305,18 @@ def _peer(src: Path, work: Path, zooms: list[int], rio: Path) -> dict:
             "mbtiles": du(mbt), "load_avg_1m_at_end": g["load_avg_1m"]}
 
 
+def _code_state() -> dict:
+    """The commit and uncommitted changes under ingest/ and server/ (other sessions edit them while
+    a long run goes on: the JSON says whether the code changed during the run)."""
+    def git(*a: str) -> str:
+        return subprocess.run(["git", *a], cwd=REPO, capture_output=True, text=True).stdout.strip()
+
+    return {"commit": git("rev-parse", "HEAD"),
+            "ingest_server_tree": git("rev-parse", "HEAD:ingest") + " " + git("rev-parse", "HEAD:server"),
+            "uncommitted_ingest_server": git("status", "--porcelain", "--", "ingest", "server").splitlines(),
+            "uncommitted_diff_sha1": hashlib.sha1(git("diff", "HEAD", "--", "ingest", "server").encode()).hexdigest()}
+
+
 def scale(side: int, counts: tuple[int, ...] = (1, 3, 6), workers: tuple[int, ...] = (1, 2), peer: bool = True,
           results: Path = RESULTS, agree_tiles: int = 150) -> dict:
     """Ingest at scale on generated 3DEP-like SIDE^2 float32 GeoTIFFs (adjacent, west to east).
@@ -319,6 +332,7 @@ def scale(side: int, counts: tuple[int, ...] = (1, 3, 6), workers: tuple[int, ..
     from tests.python.test_ingest_memory import write_large_3dep
 
     load_start = os.getloadavg()
+    code_start = _code_state()
     rio = ensure_rio() if peer else None
     work = Path(tempfile.mkdtemp(prefix="bench-ingest-scale-"))  # /tmp: never the repository
     try:
@@ -377,7 +391,11 @@ def scale(side: int, counts: tuple[int, ...] = (1, 3, 6), workers: tuple[int, ..
         per_worker = None
         if len(wk) >= 2:
             per_worker = round((wk[-1]["peak_rss_mb"] - wk[0]["peak_rss_mb"]) / (wk[-1]["workers"] - wk[0]["workers"]), 1)
+        code_end = _code_state()
         result = {
+            "code": {"at_start": code_start, "at_end": code_end,
+                     "ingest_server_changed_during_run": any(code_start[k] != code_end[k] for k in
+                                                             ("ingest_server_tree", "uncommitted_diff_sha1"))},
             "benchmark": "ingest at scale: generated 3DEP-like GeoTIFFs (1/3 arc-second NAD83 float32, 256^2 tiles, "
                          "Deflate + predictor 3, GDAL_NODATA), adjacent west to east",
             "command": "nice python bench/bench_ingest.py " + " ".join(sys.argv[1:]),
@@ -389,8 +407,8 @@ def scale(side: int, counts: tuple[int, ...] = (1, 3, 6), workers: tuple[int, ..
                          "ratio_peak_rss_peer_over_ours": round(peer_r["peak_rss_mb"] / one["peak_rss_mb"], 2)
                          if peer else None,
                          "agreement_max_zoom": agree,
-                         "note": "ours writes height AND hillshaded colour tiles (256 px); the peer height tiles only "
-                                 "(512 px, one zoom lower: the same ground pixels)"},
+                         "note": "ours writes height AND colour tiles (256 px; colour as one_file.ours.colour says), "
+                                 "the peer height tiles only (512 px, one zoom lower: the same ground pixels)"},
             "by_files": by_files,
             "by_workers_one_file": by_workers,
             "memory": {"bound_mb": BOUND_MB,
