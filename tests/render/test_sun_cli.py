@@ -77,3 +77,26 @@ def test_render_cli_sun_time_lights_as_the_camera_sun_of_that_direction(tmp_path
                      "--sun-at=-98.2,33.2")
     changed = np.abs(evening[..., :3].astype(int) - by_clock[..., :3].astype(int)).max(axis=-1) > 8
     assert changed.mean() > 0.1, "the evening sun (from the west) should light the terrain differently"
+
+
+@pytest.mark.gl
+def test_streamed_render_takes_the_clock_sun_from_the_tile_sets_centre(tmp_path, capsys):
+    rc.gl_context_or_skip()
+    from ingest.synthetic import write_synthetic
+
+    write_synthetic(tmp_path / "syn", side=512, seed=5)
+    w, s, e, n = json.loads((tmp_path / "syn" / "tilejson.json").read_text())["bounds"]
+    view = f"--view={(w + e) / 2},{(s + n) / 2},100,3000,-90,35,45"
+
+    def run(when: str) -> tuple[dict, np.ndarray]:
+        out = tmp_path / f"{when[11:13]}.png"
+        assert main(["render", str(tmp_path / "syn"), view, "--size", "96x64", "--json", "--sun-time", when, "--out", str(out)]) == 0
+        return json.loads(capsys.readouterr().out), oiio.ImageBuf(str(out)).get_pixels(oiio.UINT8)
+
+    morning, img_m = run("2026-06-21T14:00:00Z")
+    want = S.sun_position((w + e) / 2, (s + n) / 2, S.parse_instant("2026-06-21T14:00:00Z"))
+    assert (morning["sun_azimuth"], morning["sun_elevation"]) == (want.azimuth, want.elevation)
+    evening, img_e = run("2026-06-22T01:00:00Z")
+    assert evening["sun_azimuth"] > 270 > 90 > morning["sun_azimuth"]   # west in the evening, east in the morning
+    changed = np.abs(img_e[..., :3].astype(int) - img_m[..., :3].astype(int)).max(axis=-1) > 8
+    assert changed.mean() > 0.05
