@@ -23,7 +23,7 @@ The layout, one job per module (-> the package modules it imports, errors left o
     cli        ``heightcast render``: one texture, or streamed with --view        -> frame, inputs, modes,
                                                                                      render, stream_render
     stream_render  a drawn cut of the tile pyramid: node table, pages, draw  -> camera, egl, frame, gpu,
-                                                                                     programs
+                                                                                     modes, programs, scene
     stream/    (a subpackage, pure Python, no OpenGL) the viewer's residency: which quadtree pages a
                view needs inside a budget (quadtree, budget, view, residency, hashview; its own
                docstring); cli and stream_render import it

@@ -33,7 +33,8 @@ def add_parser(subparsers) -> None:
                     "with the web/shaders ray caster through a headless EGL context.")
     p.add_argument("input", type=Path, help="tile set folder, .npy (metres) or DEM / GeoTIFF / heightmap image")
     p.add_argument("--camera", type=Path, help="CAMERA.json (projection, eye, target, up, fovy_deg | ortho_height, "
-                                               "light, water, exaggeration); default: oblique view from the south")
+                                               "light, water, exaggeration); default: oblique view from the south; "
+                                               "with --view only its light and water (frame units: max-zoom texels)")
     p.add_argument("--mode", choices=list(MODES), default="maxmip")
     p.add_argument("--surface", choices=list(SURFACES), default="bilinear")
     p.add_argument("--size", type=image_size, default=(1280, 720), help="WIDTHxHEIGHT pixels (default 1280x720)")
@@ -100,6 +101,10 @@ def _sun_text(sun) -> str:
     return "" if sun is None else f", sun az {sun[1]:.2f} el {sun[2]:.2f} deg"
 
 
+STREAM_CAMERA_KEYS = {"light", "water"}
+"""What a --camera file may hold on the streaming path (the view comes from --view)."""
+
+
 def _streaming(args: argparse.Namespace) -> bool:
     return args.view is not None or args.budget_mb is not None or args.ortho or args.sse is not None or args.json
 
@@ -119,13 +124,31 @@ def run_stream(args: argparse.Namespace) -> int:
         return fail("the streaming options (--budget-mb, --sse, --ortho, --json) need --view LON,LAT,H,DIST,AZ,EL,FOV")
     if not args.input.is_dir():
         return fail(f"{args.input}: --view renders a tile set folder, not a file")
-    for flag, given in (("--camera", args.camera is not None), ("--zoom", args.zoom is not None),
-                        ("--spacing", args.spacing is not None), ("--wrap", args.wrap),
-                        ("--debug", args.debug != "none")):
+    for flag, given in (("--zoom", args.zoom is not None), ("--spacing", args.spacing is not None),
+                        ("--wrap", args.wrap)):
         if given:
             return fail(f"{flag} is not for the streaming path (--view gives the camera; levels come from the budget)")
     if args.mode not in SR.MODES:
         return fail(f"--mode {args.mode} is not streamed yet (streaming runs {', '.join(SR.MODES)})")
+    effects = {}
+    if args.camera is not None:
+        # the light and water of a CAMERA.json, read as the single-texture path reads them (frame units)
+        try:
+            effects = json.loads(args.camera.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            return fail(f"{args.camera}: {exc}")
+        except OSError as exc:
+            return fail(f"{exc.filename or ''}: {exc.strerror or exc}")
+        if not isinstance(effects, dict):
+            return fail(f"{args.camera}: a camera must be a JSON object, got {type(effects).__name__}")
+        other = sorted(set(effects) - STREAM_CAMERA_KEYS)
+        if other:
+            return fail(f"{args.camera}: {other[0]!r} is not for the streaming path (--view gives the camera; "
+                        f"--camera may carry only {', '.join(sorted(STREAM_CAMERA_KEYS))})")
+        try:
+            SR.effects(effects)          # checked before any page is read
+        except RenderError as exc:
+            return fail(f"{args.camera}: {exc}")
     try:
         sun = sun_for(args)
     except RenderError as exc:
@@ -147,7 +170,8 @@ def run_stream(args: argparse.Namespace) -> int:
         t_select = time.perf_counter() - t0
         cut = SR.cut_from_tileset(ts, sel.drawn, args.surface)
         extra = {} if sun is None else {"sun": sun[0]}
-        r = SR.render_cut(cut, sel.camera_json(), size=args.size, mode=args.mode, **extra)
+        r = SR.render_cut(cut, dict(sel.camera_json(), **effects), size=args.size, mode=args.mode, debug=args.debug,
+                          **extra)
         write_png(r.image, args.out)
         if args.dump:
             r.save_dump(args.dump)

@@ -161,10 +161,14 @@ def test_real_dem_view_budget_and_reference(sf, tmp_path):
     (["--view", SYN_VIEW.replace("-", "+", 1), "--budget-mb", "0"], "budget"),
     (["--view", SYN_VIEW.replace("-", "+", 1), "--sse", "-1"], "sse"),
     (["--budget-mb", "8"], "--view"),
-    (["--view", SYN_VIEW.replace("-", "+", 1), "--mode", "classic"], "classic"),
+    (["--view", SYN_VIEW.replace("-", "+", 1), "--camera", "EYE_CAMERA"], "'eye' is not for the streaming path"),
+    (["--view", SYN_VIEW.replace("-", "+", 1), "--camera", "BAD_LIGHT"], "light.shadows"),
     (["--view", SYN_VIEW.replace("-", "+", 1), "--zoom", "15"], "--zoom"),
 ])
 def test_bad_streaming_input_is_one_line_exit_2(syn, tmp_path, args, message):
+    (tmp_path / "eye.json").write_text(json.dumps({"eye": [0, 0, 1], "target": [1, 1, 0]}))
+    (tmp_path / "bad.json").write_text(json.dumps({"light": {"shadows": "soft"}}))
+    args = [{"EYE_CAMERA": str(tmp_path / "eye.json"), "BAD_LIGHT": str(tmp_path / "bad.json")}.get(a, a) for a in args]
     proc = subprocess.run([sys.executable, "-m", "server.cli", "render", str(syn), *args, "--out", str(tmp_path / "x.png")],
                           cwd=REPO, env=ENV, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2, (proc.stdout, proc.stderr)
@@ -179,3 +183,24 @@ def test_view_of_a_file_is_refused(tmp_path):
                            "--out", str(tmp_path / "x.png")], cwd=REPO, env=ENV, capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 2 and "h.npy" in proc.stderr and "tile set" in proc.stderr, proc.stderr
+
+
+def test_classic_soft_shadows_water_and_debug_stream(syn, tmp_path):
+    """The streaming path takes the single-texture command's --mode classic, --debug and the light
+    and water of a --camera file (frame units): penumbra light between 0 and 1, water pixels with
+    reflections, the same cut as without them; the heat view differs from the shaded one."""
+    level = 1000.0      # frame units: between the 20th and 35th percentile of this view's hits
+    (tmp_path / "fx.json").write_text(json.dumps({"light": {"kind": "sun", "direction": [-0.5, 0.3, 0.6],
+                                                            "shadows": "penumbra"},
+                                                  "water": {"level": level}}))
+    base, d0, _ = _render(syn, SYN_VIEW, tmp_path, "plain", "--size", "64x48", "--surface", "voxel")
+    fx, d1, png = _render(syn, SYN_VIEW, tmp_path, "fx", "--size", "64x48", "--surface", "voxel",
+                          "--camera", tmp_path / "fx.json")
+    assert fx["drawn"] == base["drawn"] and fx["exhausted"] == 0, fx
+    lit = d1["light"][d1["hit"] & ~d1["water"]]
+    assert ((lit > 0) & (lit < 1)).sum() > 0 and (lit == 0).sum() > 10, np.unique(np.round(lit, 2))
+    assert 10 < d1["water"].sum() < d1["water"].size and np.isfinite(d1["reflect_t"][d1["water"]]).any()
+    cl, d2, _ = _render(syn, SYN_VIEW, tmp_path, "classic", "--size", "64x48", "--surface", "voxel", "--mode", "classic")
+    assert cl["drawn"] == base["drawn"] and abs(int(d2["hit"].sum()) - int(d0["hit"].sum())) <= 0.05 * d0["hit"].size
+    _, _, heat = _render(syn, SYN_VIEW, tmp_path, "heat", "--size", "64x48", "--surface", "voxel", "--debug", "heat")
+    assert heat != (tmp_path / "plain.png").read_bytes()
