@@ -6,7 +6,8 @@ renderers light them from the panel's sun. A Horn hillshade is baked in only on 
 (``run_ingest(hillshade=True)`` / ``--hillshade``, a 2D look: the 3D picture is then lit twice);
 such sets, and the older sets made when it was the default, say ``colour.hillshade: true`` in their
 metadata.json and open as before. A 2D web map shades the Terrarium height tiles live instead
-(MapLibre's ``hillshade`` layer on the ``raster-dem`` source), so no separate shaded layer is written.
+(MapLibre's ``hillshade`` layer on the ``raster-dem`` source; tests/browser/pmtiles.test.mjs draws
+one), so no separate shaded layer is written.
 
 A ramp is a list of stops ``(t, (r, g, b))`` over the **normalised** height
 ``t = (h - lo) / (hi - lo)`` in [0, 1], where ``lo, hi`` are the data set's min and max heights
