@@ -48,6 +48,13 @@ def test_render_cli_names_a_bad_sun_time_or_place(tmp_path, capsys):
     assert main(["render", str(tmp_path / "m.npy"), "--sun-time", "2026-01-01T12:00Z", "--out", str(tmp_path / "x.png")]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "--sun-at" in err
+    cam = tmp_path / "point.json"
+    cam.write_text(json.dumps({"projection": "perspective", "eye": [2, -4, 6], "target": [2, 2, 0], "up": [0, 0, 1],
+                               "fovy_deg": 45, "light": {"kind": "point", "position": [2, 2, 9]}}))
+    assert main(["render", str(tmp_path / "m.npy"), "--camera", str(cam), "--sun-time", "2026-01-01T12:00Z",
+                 "--sun-at", "10,50", "--out", str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "'point'" in err
 
 
 @pytest.mark.gl
