@@ -117,6 +117,8 @@ describe("zones and instants", () => {
     expect(formatInstant(wallTimeToUtc({ date: "2026-03-08", time: "02:30" }, chicago))).toBe("2026-03-08T08:30:00Z");
     expect(formatInstant(wallTimeToUtc({ date: "2026-06-21", time: "09:15:30" }, parseZone("+05:30")))).toBe("2026-06-21T03:45:30Z");
     expect(zoneOffsetMinutes(parseZone("Asia/Kathmandu"), Date.parse("2026-01-01T00:00:00Z"))).toBe(345);
+    // years below 100 are years, not 1900 + y (Date.UTC's mapping)
+    expect(new Date(wallTimeToUtc({ date: "0050-03-01", time: "00:00" }, parseZone("UTC"))).getUTCFullYear()).toBe(50);
     expect(() => wallTimeToUtc({ date: "2026-02-30", time: "12:00" }, chicago)).toThrow(/2026-02-30/);
     expect(() => wallTimeToUtc({ date: "2026-02-03", time: "25:00" }, chicago)).toThrow(/25:00/);
   });

@@ -103,6 +103,14 @@ export function sunPosition(lon: number, lat: number, ms: number): SunPosition {
 
 // ---- dates, times and zones ------------------------------------------------------------------
 
+/** Date.UTC without its 0..99 → 1900..1999 year mapping (ms since the epoch). */
+function utcMs(y: number, mo: number, d: number, h = 0, mi = 0, sec = 0): number {
+  const t = new Date(0);
+  t.setUTCFullYear(y, mo - 1, d);
+  t.setUTCHours(h, mi, 0, 0);
+  return t.getTime() + sec * 1000;
+}
+
 /** A time zone the panel understands: "UTC", a UTC offset ("+05:30", "UTC-7", "-0800") or an IANA name. */
 export type Zone = { kind: "offset"; minutes: number; label: string } | { kind: "iana"; name: string };
 
@@ -147,7 +155,7 @@ export function zoneOffsetMinutes(zone: Zone, ms: number): number {
     second: "2-digit",
   }).formatToParts(new Date(ms));
   const get = (t: string) => Number(parts.find((p) => p.type === t)!.value);
-  const wall = Date.UTC(get("year"), get("month") - 1, get("day"), get("hour"), get("minute"), get("second"));
+  const wall = utcMs(get("year"), get("month"), get("day"), get("hour"), get("minute"), get("second"));
   return Math.round((wall - Math.floor(ms / 1000) * 1000) / 60000);
 }
 
@@ -172,8 +180,8 @@ export function wallTimeToUtc(w: WallTime, zone: Zone): number {
   const [hh, mi, ss] = [Number(t[1]), Number(t[2]), Number(t[3] ?? 0)];
   if (mo < 1 || mo > 12 || da < 1 || da > 31) throw new RangeError(`date ${JSON.stringify(w.date)} has no such month or day`);
   if (hh > 23 || mi > 59 || ss >= 60) throw new RangeError(`time ${JSON.stringify(w.time)} is out of range`);
-  const wall = Date.UTC(y, mo - 1, da, hh, mi, 0) + ss * 1000;
-  if (new Date(Date.UTC(y, mo - 1, da)).getUTCDate() !== da) throw new RangeError(`date ${JSON.stringify(w.date)} does not exist`);
+  const wall = utcMs(y, mo, da, hh, mi, ss);
+  if (new Date(utcMs(y, mo, da)).getUTCDate() !== da) throw new RangeError(`date ${JSON.stringify(w.date)} does not exist`);
   if (zone.kind === "offset") return wall - zone.minutes * 60000;
   // the offsets a day either side of the wall time bracket any change; try the earlier first
   const before = zoneOffsetMinutes(zone, wall - 86400000);
