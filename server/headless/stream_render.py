@@ -41,10 +41,11 @@ largest of its children: the coarse bound covers its finer children (crack-free 
 docs/streaming.md).
 
 Pages: one R32F ``TEXTURE_2D_ARRAY`` of tile_size^2 samples per layer (row 0 = SOUTH, frame
-units, VOID_HEIGHT for holes) with levels 1..log2(tile_size) its max chain, built on the CPU here
-(``leaf_max``, ``max_chain``: level k the max over 2^k x 2^k leaf cells, voxel cells the samples,
-bilinear cells 0..T-1 with the neighbour's samples beyond the page), and an RGBA8 array of the
-colour tiles with the same layer. ``resident_bytes`` = pages x ``bytes_per_page``
+units, VOID_HEIGHT for holes) with levels 1..log2(tile_size) its max chain (the rule: ``leaf_max``,
+``max_chain``: level k the max over 2^k x 2^k leaf cells, voxel cells the samples, bilinear cells
+0..T-1 with the neighbour's samples beyond the page; built by the maxmip_reduce pass over the
+host's leaf_max, ``build_chains_gpu``, or uploaded from max_chain with ``chains="cpu"``), and an
+RGBA8 array of the colour tiles with the same layer. ``resident_bytes`` = pages x ``bytes_per_page``
 (web/src/stream/budget.ts's formula).
 """
 from __future__ import annotations
@@ -424,7 +425,7 @@ def _program(defines: dict[str, str]):
 def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), mode: str = "maxmip",
                shadows: str | None = None, sun: Sequence[float] | None = None, ambient: float | None = None,
                max_steps: int = 1 << 16, classic_steps: int = 1024, debug: str = "none",
-               heat_max: float | None = None) -> StreamResult:
+               heat_max: float | None = None, chains: str = "gpu", chain_probe: list | None = None) -> StreamResult:
     """Render ``cut`` seen by ``camera`` (a CAMERA.json dict in frame units) through EGL.
 
     mode: "classic", "dda" or "maxmip" (MODES); the camera's ``light`` ({kind: sun | point,
@@ -433,7 +434,9 @@ def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), mo
     render reads them (``effects``; frame units), shadows / sun / ambient overriding them;
     max_steps: the iteration budget of one descent (nodes and cells together); classic_steps:
     classic's samples per ray (uClassicSteps); debug: "none", "heat", "exhausted", "normals";
-    heat_max: the fetch count drawn as full heat.
+    heat_max: the fetch count drawn as full heat. chains: "gpu" (the pages' max chains by the
+    maxmip_reduce pass, ``build_chains_gpu``) or "cpu" (``max_chain`` uploaded); chain_probe: a
+    list that receives every layer's chain levels as read back from the array (tests).
     """
     from . import egl
 
@@ -443,6 +446,8 @@ def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), mo
         raise RenderError(f"shadows must be one of {sorted(SHADOWS)}, got {shadows!r}")
     if debug not in DEBUG:
         raise RenderError(f"debug must be one of {sorted(DEBUG)}, got {debug!r}")
+    if chains not in ("gpu", "cpu"):
+        raise RenderError(f"chains must be 'gpu' or 'cpu', got {chains!r}")
     width, height = int(size[0]), int(size[1])
     if width < 1 or height < 1:
         raise RenderError(f"size must be positive, got {size!r}")
@@ -452,11 +457,11 @@ def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), mo
         heat_max = 8.0 * math.log2(cut.pyramid.tile_size) * (4 if cut.surface == "bilinear" else 1)
     with egl.current() as ctx:
         return _render(cut, cam, ctx, width, height, mode, fx, int(max_steps), int(classic_steps), debug,
-                       float(heat_max))
+                       float(heat_max), chains, chain_probe)
 
 
 def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, max_steps: int, classic_steps: int,
-            debug: str, heat_max: float) -> StreamResult:
+            debug: str, heat_max: float, chains: str, chain_probe: list | None) -> StreamResult:
     from OpenGL import GLES3 as gl
 
     from .gpu import check_fbo, renderer
@@ -480,7 +485,7 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
     fbo = gl.glGenFramebuffers(1)
     rbs = gl.glGenRenderbuffers(4)
     try:
-        # pages: R32F array, level 0 the samples, levels 1.. the max chain (CPU-built)
+        # pages: R32F array, level 0 the samples, levels 1.. the max chain (maxmip_reduce, or uploaded)
         levels = int(math.log2(T)) + 1
         gl.glActiveTexture(gl.GL_TEXTURE0)
         gl.glBindTexture(gl.GL_TEXTURE_2D_ARRAY, textures[0])
@@ -490,9 +495,14 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
         for i in range(L):
             lv0 = np.ascontiguousarray(np.where(np.isfinite(cut.pages[i]), cut.pages[i], np.float32(VOID)), np.float32)
             gl.glTexSubImage3D(gl.GL_TEXTURE_2D_ARRAY, 0, 0, 0, i, T, T, 1, gl.GL_RED, gl.GL_FLOAT, lv0)
-            for k, lv in enumerate(max_chain(leaf_max(cut, i)), start=1):
-                s = lv.shape[0]
-                gl.glTexSubImage3D(gl.GL_TEXTURE_2D_ARRAY, k, 0, 0, i, s, s, 1, gl.GL_RED, gl.GL_FLOAT, lv)
+            if chains == "cpu":
+                for k, lv in enumerate(max_chain(leaf_max(cut, i)), start=1):
+                    s = lv.shape[0]
+                    gl.glTexSubImage3D(gl.GL_TEXTURE_2D_ARRAY, k, 0, 0, i, s, s, 1, gl.GL_RED, gl.GL_FLOAT, lv)
+        if chains == "gpu":
+            build_chains_gpu(cut, textures[0])
+        if chain_probe is not None:
+            chain_probe.extend(read_chains(cut, textures[0]))
         # colour: RGBA8 array, same layers (one white texel when the set has none)
         gl.glActiveTexture(gl.GL_TEXTURE2)
         gl.glBindTexture(gl.GL_TEXTURE_2D_ARRAY, textures[2])
@@ -608,6 +618,95 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
         reflect_t=np.where(water & (lf[..., 2] >= 0), lf[..., 2], np.nan).astype(np.float32),
         fetches=np.where(drawn, flags >> 3, 0).astype(np.int32), drawn=drawn, cut=cut, scene=fx,
         resident_bytes=cut.resident_bytes, gl_renderer=ctx.renderer, seconds=seconds, draw_seconds=draw_seconds)
+
+
+def build_chains_gpu(cut: Cut, array_tex: int) -> None:
+    """Levels 1..log2(T) of every layer of the page array by the maxmip_reduce program (the
+    single-texture chain's pass): the layer's ``leaf_max`` (voxel: the samples themselves;
+    bilinear: each cell's four samples' max, which needs the drawn neighbours, so the host makes
+    it) goes to level 0 of a scratch T x T texture, the pass builds its levels in place (level 1
+    uReduceMode 0, the leaves' 2 x 2 max; above it 2), and each level is blitted into the layer.
+    The same numbers as ``max_chain(leaf_max(cut, i))`` (a max is exact). Context current, the
+    array bound or not."""
+    from OpenGL import GLES3 as gl
+
+    from .gpu import check_fbo, renderer, texture
+    from .maxmip import REDUCE_MAX_OF_CHILDREN
+
+    r = renderer()
+    T = cut.pyramid.tile_size
+    top = int(math.log2(T))
+    gl.glActiveTexture(gl.GL_TEXTURE3)
+    scratch = texture(T, T, gl.GL_R32F, top + 1)
+    fbos = list(gl.glGenFramebuffers(2))
+    try:
+        gl.glUseProgram(r.reduce.handle)
+        gl.glBindVertexArray(r.vao)
+        gl.glDisable(gl.GL_CULL_FACE)
+        gl.glDisable(gl.GL_DEPTH_TEST)
+        gl.glUniform1i(r.reduce.loc("uSource"), 3)
+        gl.glUniform1i(r.reduce.loc("uWrap"), 0)
+        gl.glUniform2i(r.reduce.loc("uCells"), T, T)
+        gl.glPixelStorei(gl.GL_UNPACK_ALIGNMENT, 4)
+        for i in range(len(cut.drawn)):
+            gl.glBindTexture(gl.GL_TEXTURE_2D, scratch)
+            gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_BASE_LEVEL, 0)
+            gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MAX_LEVEL, top)
+            leaf = np.ascontiguousarray(leaf_max(cut, i), np.float32)
+            gl.glTexSubImage2D(gl.GL_TEXTURE_2D, 0, 0, 0, T, T, gl.GL_RED, gl.GL_FLOAT, leaf)
+            gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, fbos[0])
+            gl.glDrawBuffers(1, [gl.GL_COLOR_ATTACHMENT0])
+            for k in range(1, top + 1):
+                gl.glFramebufferTexture2D(gl.GL_FRAMEBUFFER, gl.GL_COLOR_ATTACHMENT0, gl.GL_TEXTURE_2D, scratch, k)
+                check_fbo(f"stream chain layer {i} level {k}")
+                gl.glViewport(0, 0, T >> k, T >> k)
+                gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_BASE_LEVEL, k - 1)
+                gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MAX_LEVEL, k - 1)
+                # level 1: the leaves are cells already (their max): mode 0 takes them as they are
+                gl.glUniform1i(r.reduce.loc("uReduceMode"), 0 if k == 1 else REDUCE_MAX_OF_CHILDREN)
+                gl.glUniform2i(r.reduce.loc("uSourceSize"), T >> (k - 1), T >> (k - 1))
+                gl.glDrawArrays(gl.GL_TRIANGLES, 0, 3)
+            gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_BASE_LEVEL, 0)
+            gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MAX_LEVEL, top)
+            for k in range(1, top + 1):
+                sk = T >> k
+                gl.glBindFramebuffer(gl.GL_READ_FRAMEBUFFER, fbos[0])
+                gl.glFramebufferTexture2D(gl.GL_READ_FRAMEBUFFER, gl.GL_COLOR_ATTACHMENT0, gl.GL_TEXTURE_2D, scratch, k)
+                gl.glReadBuffer(gl.GL_COLOR_ATTACHMENT0)
+                gl.glBindFramebuffer(gl.GL_DRAW_FRAMEBUFFER, fbos[1])
+                gl.glFramebufferTextureLayer(gl.GL_DRAW_FRAMEBUFFER, gl.GL_COLOR_ATTACHMENT0, array_tex, k, i)
+                gl.glDrawBuffers(1, [gl.GL_COLOR_ATTACHMENT0])
+                gl.glBlitFramebuffer(0, 0, sk, sk, 0, 0, sk, sk, gl.GL_COLOR_BUFFER_BIT, gl.GL_NEAREST)
+    finally:
+        gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, 0)
+        gl.glDeleteFramebuffers(2, fbos)
+        gl.glDeleteTextures(1, [scratch])
+        gl.glActiveTexture(gl.GL_TEXTURE0)
+
+
+def read_chains(cut: Cut, array_tex: int) -> list[list[np.ndarray]]:
+    """Levels 1.. of every layer of the page array read back (per layer, float32, row 0 = south)."""
+    from OpenGL import GLES3 as gl
+
+    T = cut.pyramid.tile_size
+    out = []
+    fbo = gl.glGenFramebuffers(1)
+    try:
+        gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, fbo)
+        for i in range(len(cut.drawn)):
+            lv = []
+            for k in range(1, int(math.log2(T)) + 1):
+                sk = T >> k
+                gl.glFramebufferTextureLayer(gl.GL_FRAMEBUFFER, gl.GL_COLOR_ATTACHMENT0, array_tex, k, i)
+                gl.glReadBuffer(gl.GL_COLOR_ATTACHMENT0)
+                buf = np.empty((sk, sk, 4), np.float32)
+                gl.glReadPixels(0, 0, sk, sk, gl.GL_RGBA, gl.GL_FLOAT, buf)
+                lv.append(buf[..., 0].copy())
+            out.append(lv)
+    finally:
+        gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, 0)
+        gl.glDeleteFramebuffers(1, [fbo])
+    return out
 
 
 def _nearest(gl, target: int, levels: int) -> None:

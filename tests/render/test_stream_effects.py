@@ -377,3 +377,25 @@ def test_debug_views_heat_exhausted_normals(cuts):
         errs.append(np.abs(got[i] - n).max())
     errs = np.array(errs)
     assert len(errs) > 50 and (errs <= 2.5 / 255 * 2).mean() >= 0.97, np.sort(errs)[-10:]
+
+
+# ---- max chains by the maxmip_reduce pass --------------------------------------------------------
+
+@pytest.mark.parametrize("surface", ["voxel", "bilinear"])
+def test_gpu_built_chains_equal_the_cpu_rule(cuts, surface):
+    """build_chains_gpu (maxmip_reduce per layer over the host's leaf_max) gives every layer's
+    levels exactly max_chain(leaf_max) (the rule node_table.test.ts holds the TypeScript packing
+    to), and the frame drawn over them equals the one over the uploaded CPU chains."""
+    rc.gl_context_or_skip()
+    cut = cuts[surface]
+    probe: list = []
+    cam = _camera(cut)
+    g = S.render_cut(cut, cam, size=SIZE, mode="maxmip", chains="gpu", chain_probe=probe)
+    assert len(probe) == len(cut.drawn)
+    for i, levels in enumerate(probe):
+        want = S.max_chain(S.leaf_max(cut, i))
+        assert len(levels) == len(want)
+        for k, (a, b) in enumerate(zip(levels, want), start=1):
+            np.testing.assert_array_equal(a, b, err_msg=f"layer {i} level {k}")
+    c = S.render_cut(cut, cam, size=SIZE, mode="maxmip", chains="cpu")
+    assert np.array_equal(g.image, c.image) and np.array_equal(g.fetches, c.fetches)
