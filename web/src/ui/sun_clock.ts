@@ -35,7 +35,7 @@ export function attachSunClock(
   let playing = 0;
   let last = 0;
 
-  const on = clock.add(state, "on").name("on").onChange((v: boolean) => {
+  clock.add(state, "on").name("on").onChange((v: boolean) => {
     if (v && !settings.sunTime) settings.sunTime = formatInstant(Date.now());
     if (!v) {
       stop();
@@ -52,7 +52,7 @@ export function attachSunClock(
     state.time = `${String(hh).padStart(2, "0")}:${String(mm).padStart(2, "0")}`;
     fromWall();
   });
-  const zoneCtl = clock.add(state, "zone").name("time zone").onFinishChange((text: string) => {
+  clock.add(state, "zone").name("time zone").onFinishChange((text: string) => {
     try {
       zone = parseZone(text);
       settings.timeZone = text.trim();
@@ -142,8 +142,6 @@ export function attachSunClock(
     play.name("▶ play the day");
   }
 
-  void on;
-  void zoneCtl;
   refresh();
   return { refresh, stop };
 }
