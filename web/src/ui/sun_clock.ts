@@ -35,7 +35,7 @@ export function attachSunClock(
   let playing = 0;
   let last = 0;
 
-  clock.add(state, "on").name("on").onChange((v: boolean) => {
+  clock.add(state, "on").name("follow the clock").onChange((v: boolean) => {
     if (v && !settings.sunTime) settings.sunTime = formatInstant(Date.now());
     if (!v) {
       stop();
