@@ -48,7 +48,7 @@ JOURNAL = ".journal.jsonl"
 FINGERPRINT = ".fingerprint.json"
 FINGERPRINT_OPTIONS = ("ramp", "color", "hillshade", "wrap", "extent", "height_scale", "crs")
 """The ``run_ingest`` options the tiles depend on (name, executor and extra metadata do not)."""
-OPTION_DEFAULTS = {"ramp": "terrain", "color": None, "hillshade": True, "wrap": False, "extent": None,
+OPTION_DEFAULTS = {"ramp": "terrain", "color": None, "hillshade": False, "wrap": False, "extent": None,
                    "height_scale": None, "crs": None}
 
 

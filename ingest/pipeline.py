@@ -46,7 +46,10 @@ MB at 4,000^2 and 8,000^2 when the sources were read whole. By worker count at 4
 192 MB, 2: 290 MB, 4: 475 MB, 8: 782 MB -- about 100 MB plus 85-95 MB a worker.
 ``Grid`` inputs are already in memory: their tasks get windows of the array, as before.
 
-A ``--color`` image is read whole by ``ingest.colour_image`` (its windows are shipped as arrays).
+A ``--color`` image is read by window too: ``ingest.colour_image`` gives one lazy grid per channel
+(headers only), and each block task reads, for each of its tiles, the colour window that tile
+needs (one read for all channels): memory goes with a tile's footprint in image pixels, whatever
+the image's size or its resolution against the tiles'.
 """
 from __future__ import annotations
 
@@ -96,8 +99,9 @@ class BlockTask:
     rng: the inclusive max-zoom tile range of the whole set (tiles outside it are not written);
     grids: source windows: a ``SourceWindow`` (a lazy source and the rows/cols to read: pickles as
     the file's path and four integers, the task reads the samples itself) or, for a ``Grid`` given
-    in memory, the window's ``Grid``; colour_grids: one grid per colour channel (0..255)
-    or empty for a ramp; lo/hi: the ramp's height scale (metres).
+    in memory, the window's ``Grid``; colour_grids: one per colour channel (0..255; a
+    ``SourceWindow`` of an ``ingest.colour_image.ColourChannelGrid``, read tile by tile by
+    ``_warp_colour``, or a ``Grid``) or empty for a ramp; lo/hi: the ramp's height scale (metres).
     """
 
     z: int
@@ -107,7 +111,7 @@ class BlockTask:
     rng: tuple[int, int, int, int]
     root: str
     grids: list["SourceWindow | Grid"]
-    colour_grids: list[Grid] = field(default_factory=list)
+    colour_grids: list["SourceWindow | Grid"] = field(default_factory=list)
     ramp: str = "terrain"
     lo: float = 0.0
     hi: float = 1.0
@@ -183,6 +187,20 @@ def _warp(grids: list[Grid], z: int, x: int, y: int) -> np.ndarray:
     return warp_tile(grids, z, x, y, approx=True)
 
 
+def _warp_colour(src: "SourceWindow | Grid", z: int, x: int, y: int) -> np.ndarray:
+    """One colour channel warped to tile (z, x, y): a lazy channel (``SourceWindow``) is read by
+    the window of this tile alone -- a colour image finer than the tiles (an orthophoto) would
+    make a block's window many times the block's pixels -- a ``Grid`` is warped as it is."""
+    if not isinstance(src, SourceWindow):
+        return _warp([src], z, x, y)
+    b = tile_bounds(z, x, y)
+    span_ = _window_span(src.src, (b.xmin, b.ymin, b.xmax, b.ymax))
+    if span_ is None:
+        return np.full((TILE_SIZE, TILE_SIZE), np.nan, np.float32)
+    r0, r1, c0, c1 = span_
+    return _warp([src.src.window_grid((r0, r1), (c0, c1))], z, x, y)
+
+
 def _ground_dx(z: int, ty0: int, rows: int) -> np.ndarray:
     """Ground metres per pixel for each row of a block whose top tile row is ``ty0`` at ``z``."""
     res = tile_resolution(z)
@@ -235,7 +253,7 @@ def run_block(task: BlockTask) -> BlockResult:
             sl = (slice(j * TILE_SIZE, (j + 1) * TILE_SIZE), slice(i * TILE_SIZE, (i + 1) * TILE_SIZE))
             heights[sl] = _warp(grids, task.z, tx, ty)
             if ortho is not None:
-                chans = [_warp([g], task.z, tx, ty) for g in task.colour_grids]
+                chans = [_warp_colour(c, task.z, tx, ty) for c in task.colour_grids]
                 ortho[sl] = _ortho_rgba(chans, heights[sl])
     written = 0
     own: dict[tuple[int, int, int], tuple[float, float]] = {}
