@@ -23,6 +23,12 @@ precision highp sampler2DArray;
 // (voxel: z <= h at the cell's entry; bilinear: f(0) <= 0), so no ray passes between levels.
 // Bilinear samples stand at texel centres; a border cell's corner beyond the page is the drawn
 // same-zoom neighbour's sample, else the page's nearest own sample (clamped): cast.ts's rule.
+//
+// One castCut() serves the view ray, every shadow ray (hard, translucent, penumbra; sun or point
+// light) and the reflected ray at the water plane, as traverse() does in raycast.fragment.glsl, so
+// each of them crosses page and level borders the same way; classic marches fixed steps of each
+// drawn node's texel inside the same descent. Uniform names, codes and defaults are raycast's
+// (web/shaders/README.md, the stream section).
 
 uniform highp sampler2DArray uPages;        // unit 0
 uniform highp sampler2D uNodes;             // unit 1
