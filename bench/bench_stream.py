@@ -16,7 +16,7 @@ oblique one. Every number comes from ``heightcast render TILESET --view=... --bu
     against loading the whole max zoom, and against today's viewer (every tile of the finest zoom
     whose mosaic fits 8192^2 texels, ``dataset.ts zoomPlan``); the ratio must be >= 10 on the 32k set.
 (c) Mean texel + node-table fetches per pixel (the dump's ``fetches``; view rays, maxmip, bilinear)
-    of the default view against log2 of the side, synthetic sets 1,024^2..32,768^2 (seed 1): for
+    of the default view and of a low view (z17 nearest) against log2 of the side, synthetic sets 1,024^2..32,768^2 (seed 1): for
     each, exactly the pages the view selects are written (ingest.synthetic tiles mode, from the
     virtual set's selection; same bytes as the whole set's tiles) and rendered; a least-squares
     line a + b log2 N with its residuals; beside it today's single texture where the headless one
@@ -286,44 +286,71 @@ def residency(name: str, folder: Path, size: tuple[int, int], low: tuple[float, 
 # ---- (c) fetches per pixel against log2 N ---------------------------------------------------------
 
 def fetches_vs_side(size: tuple[int, int]) -> dict:
-    rows = []
+    """(c): sets of side 1,024..32,768 over one terrain (the 32,768^2 set's function, seed 1:
+    ``ingest.synthetic.window`` squares whose north-west tile is the big set's centre tile, and the
+    big set itself), two views each: the set's default fitted view, and one low view fixed on the
+    ground (800 m from a point at the big set's height bound over the smallest set's centre, 15
+    degrees down, the eye to the north-west: z17 nearest, the same terrain in every set)."""
+    big = SYN.make_terrain(SIDES[-1], seed=1)
+    cx, cy = big.x0 + big.tiles // 2, big.y0 + big.tiles // 2
+    small = SYN.window(big, cx, cy, SIDES[0] // 256)
+    w, so, e, n = small.bounds
+    lo, hi = SYN.height_bounds(big)
+    low = f"{(w + e) / 2:.7f},{(so + n) / 2:.7f},{hi:.0f},800,135,15,50"
+    rows = {"default": [], "low": []}
     for side in SIDES:
-        v_set = SYN.virtual_set(side, seed=1, name=f"syn{side}")
+        terrain = big if side == big.side else SYN.window(big, cx, cy, side // 256)
+        v_set = SYN.VirtualSet(terrain, f"syn{side}")
         md = v_set.metadata
-        v = default_views(v_set.tilejson, md["min"], md["max"], [size])[0]
-        sel = select(v_set, parse_view(v), *size, budget_mb=192)
+        views = {"default": default_views(v_set.tilejson, md["min"], md["max"], [size])[0], "low": low}
+        sels = {k: select(v_set, parse_view(v), *size, budget_mb=192) for k, v in views.items()}
         sub = WORK / f"syn{side}_view"
         if sub.exists():
             shutil.rmtree(sub)
-        SYN.write_synthetic(sub, side, seed=1, tiles=SYN.with_ancestors(keys_of(sel.resident), v_set.terrain.minzoom))
-        s, d = stream_render(sub, v, f"fetch_{side}", size, 192, dump=True)
-        assert s["drawn"] == len(sel.drawn), (s, sel.summary())   # the subset selects what the whole set would
-        f, hit = d["fetches"].astype(np.float64), d["hit"]
-        row = {"side": side, "log2_side": math.log2(side), "view": v, "pages": s["pages"], "zooms": s["zooms"],
-               "mean_fetches": float(f.mean()), "mean_fetches_hits": float(f[hit].mean()), "hit_share": float(hit.mean()),
-               "render_seconds": s["render_seconds"]}
-        if side <= MAX_SIDE:     # today's headless single texture (up to 4,096^2): the whole max zoom, same camera
-            whole = WORK / f"syn{side}_z17"
-            if not (whole / "tilejson.json").is_file():
-                SYN.write_synthetic(whole, side, seed=1, zooms=[17])
-            ts = TileSet(whole)
-            r, e = single_render(whole, single_texture_camera(ts, 17, sel.camera_json()), f"fetch_{side}_single", size, 17)
-            row["single_mean_fetches"] = float(e["fetches"].astype(np.float64).mean())
-            row["single_mean_fetches_hits"] = float(e["fetches"].astype(np.float64)[e["hit"].astype(bool)].mean())
-            row["single_hit_share"] = float(e["hit"].mean())
-        rows.append(row)
-        print(f"  side {side:5d}: {row['mean_fetches']:6.1f} fetches/pixel ({row['mean_fetches_hits']:.1f} on hits), "
-              f"{s['pages']} pages, zooms {s['zooms']}" +
-              (f"; single texture {row['single_mean_fetches']:.1f} ({row['single_mean_fetches_hits']:.1f} on hits)"
-               if "single_mean_fetches" in row else ""))
-    x = np.array([r["log2_side"] for r in rows])
-    return {"size": list(size), "rows": rows,
-            "fit_hits": line_fit(x, np.array([r["mean_fetches_hits"] for r in rows])),
-            "fit_all_pixels": line_fit(x, np.array([r["mean_fetches"] for r in rows])),
-            "note": "default fitted view of each set at sse 1 px, 192 MiB, maxmip, bilinear, view rays only; fetches: "
-                    "page texels and node-table texels per pixel (stream_render's count); mean_fetches over every "
-                    "pixel (sky included: the share of terrain changes with the set's relief), mean_fetches_hits over "
-                    "terrain pixels; single_*: today's single texture (headless, up to 4,096^2) with the same camera"}
+        need = set().union(*(keys_of(sel.resident) for sel in sels.values()))
+        SYN.write_synthetic(sub, terrain=terrain, tiles=SYN.with_ancestors(need, terrain.minzoom))
+        whole = WORK / f"syn{side}_window_z17"
+        if side <= MAX_SIDE and not (whole / "tilejson.json").is_file():
+            SYN.write_synthetic(whole, terrain=terrain, zooms=[17])
+        for k, v in views.items():
+            sel = sels[k]
+            s, d = stream_render(sub, v, f"fetch_{k}_{side}", size, 192, dump=True)
+            assert s["drawn"] == len(sel.drawn), (s, sel.summary())   # the subset selects what the whole set would
+            f, hit = d["fetches"].astype(np.float64), d["hit"].astype(bool)
+            row = {"side": side, "log2_side": math.log2(side), "view": v, "pages": s["pages"], "zooms": s["zooms"],
+                   "minzoom": terrain.minzoom, "mean_fetches": float(f.mean()),
+                   "mean_fetches_hits": float(f[hit].mean()), "hit_share": float(hit.mean()),
+                   "render_seconds": s["render_seconds"]}
+            if side <= MAX_SIDE:     # today's headless single texture (up to 4,096^2): the whole max zoom, same camera
+                ts = TileSet(whole)
+                _, e2 = single_render(whole, single_texture_camera(ts, 17, sel.camera_json()), f"fetch_{k}_{side}_single",
+                                      size, 17)
+                fe, he = e2["fetches"].astype(np.float64), e2["hit"].astype(bool)
+                row.update(single_mean_fetches=float(fe.mean()), single_mean_fetches_hits=float(fe[he].mean()),
+                           single_hit_share=float(he.mean()))
+            rows[k].append(row)
+            print(f"  {k:7s} side {side:5d}: {row['mean_fetches']:6.1f} fetches/pixel ({row['mean_fetches_hits']:.1f} on "
+                  f"hits), {s['pages']} pages, zooms {s['zooms']}" +
+                  (f"; single texture {row['single_mean_fetches']:.1f} ({row['single_mean_fetches_hits']:.1f} on hits)"
+                   if "single_mean_fetches" in row else ""))
+    out = {"size": list(size), "views": {}}
+    for k, rs in rows.items():
+        x = np.array([r["log2_side"] for r in rs])
+        fit = {"fit_hits": line_fit(x, np.array([r["mean_fetches_hits"] for r in rs])),
+               "fit_all_pixels": line_fit(x, np.array([r["mean_fetches"] for r in rs]))}
+        single = [r for r in rs if "single_mean_fetches_hits" in r]
+        if len(single) >= 2:
+            fit["single_fit_hits"] = line_fit(np.array([r["log2_side"] for r in single]),
+                                              np.array([r["single_mean_fetches_hits"] for r in single]))
+        out["views"][k] = {"rows": rs, **fit}
+    out["note"] = ("sse 1 px, 192 MiB, maxmip, bilinear, view rays only; fetches: page texels and node-table texels per "
+                   "pixel (stream_render's count); mean_fetches over every pixel (sky included), mean_fetches_hits over "
+                   "terrain pixels; single_*: today's single texture (headless, up to 4,096^2, the whole z17) with the "
+                   "same camera. One terrain (the 32,768^2 set's function): squares of it from its centre tile south-east, "
+                   "and the whole. default: each set's fitted view (the cut ~1 texel a pixel, coarser as the set grows); "
+                   "low: one view on the ground, native z17 nearest, so rays descend the quadtree from minzoom = 17 - "
+                   "log2(side / 256) to z17 over the same terrain")
+    return out
 
 
 def line_fit(x: np.ndarray, y: np.ndarray) -> dict:
@@ -426,20 +453,20 @@ def plot(r: dict, path: Path) -> None:
     ax.set_title("(b) bytes downloaded", fontsize=9)
     ax.legend(fontsize=7)
     ax = axes[2]
-    c = r["fetches_vs_side"]
-    x = [row["log2_side"] for row in c["rows"]]
-    ax.plot(x, [row["mean_fetches_hits"] for row in c["rows"]], "-o", color="#2a7", label="streamed, terrain pixels")
-    ax.plot(x, [row["mean_fetches"] for row in c["rows"]], "-o", color="#9d9", label="streamed, every pixel")
-    single = [(row["log2_side"], row["single_mean_fetches_hits"]) for row in c["rows"] if "single_mean_fetches" in row]
-    if single:
-        ax.plot(*zip(*single), "-s", color="#777", label="single texture today, terrain pixels")
-    f = c["fit_hits"]
-    ax.plot(x, [f["a"] + f["b_per_doubling"] * v for v in x], ":", color="#2a7",
-            label=f"{f['a']:.1f} + {f['b_per_doubling']:.2f} log2 N (r2 {f['r2']:.2f})")
+    for k, colour in (("low", "#2a7"), ("default", "#36c")):
+        c = r["fetches_vs_side"]["views"][k]
+        x = [row["log2_side"] for row in c["rows"]]
+        ax.plot(x, [row["mean_fetches_hits"] for row in c["rows"]], "-o", color=colour, label=f"streamed, {k} view")
+        single = [(row["log2_side"], row["single_mean_fetches_hits"]) for row in c["rows"] if "single_mean_fetches" in row]
+        if single:
+            ax.plot(*zip(*single), "--s", color=colour, alpha=0.6, label=f"single texture today, {k} view")
+        f = c["fit_hits"]
+        ax.plot(x, [f["a"] + f["b_per_doubling"] * v for v in x], ":", color=colour,
+                label=f"{f['a']:.1f} + {f['b_per_doubling']:.2f} log2 N (r2 {f['r2']:.2f})")
     ax.set_xlabel("log2 side N (posts)")
-    ax.set_ylabel("mean fetches per pixel")
-    ax.set_title("(c) fetches per pixel vs log2 N, default view, sse 1", fontsize=9)
-    ax.legend(fontsize=7)
+    ax.set_ylabel("mean fetches per terrain pixel")
+    ax.set_title("(c) fetches per pixel vs log2 N, sse 1", fontsize=9)
+    ax.legend(fontsize=6)
     d = r["one_texture"]["cases"]
     fig.suptitle(f"streaming on {r['gl_renderer']} (timings indicative only). (d) SF North sse 1 vs single texture: "
                  f"{d['camera_moved_half_texel']['hit_mismatch_share'] * 100:.2f} % hit mismatch with the camera moved "

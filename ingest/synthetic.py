@@ -41,7 +41,7 @@ import datetime as _dt
 import math
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Iterable, Sequence
 
@@ -139,6 +139,22 @@ def make_terrain(side: int = 32768, *, seed: int = 1, maxzoom: int = 17, centre:
     amp = amp * (relief / (6.0 * sigma))
     return Terrain(kx=k * np.cos(theta), ky=k * np.sin(theta), amp=amp, phase=phase,
                    base=base + relief / 2.0, maxzoom=maxzoom, x0=x0, y0=y0, tiles=tiles, seed=seed)
+
+
+def window(terrain: Terrain, x0: int, y0: int, tiles: int) -> Terrain:
+    """The same function over another square of ``tiles`` max-zoom tiles whose north-west tile is
+    (x0, y0) (``maxzoom`` tiles; aligned to the next power of two of ``tiles``, as ``make_terrain``
+    aligns a set): the phases absorb the moved origin, so a tile of the window equals that tile of
+    ``terrain`` (float64 rounding). For sets of several sizes over one terrain. ValueError when
+    the window is not aligned or leaves the zoom's grid."""
+    align = 1 << max(0, (tiles - 1).bit_length())
+    n = 1 << terrain.maxzoom
+    if not (isinstance(tiles, int) and tiles >= 1 and x0 % align == 0 and y0 % align == 0 and 0 <= x0 and 0 <= y0
+            and x0 + tiles <= n and y0 + tiles <= n):
+        raise ValueError(f"window of {tiles} tiles at ({x0}, {y0}) must lie on the zoom-{terrain.maxzoom} grid "
+                         f"at a multiple of {align}")
+    du, dv = (x0 - terrain.x0) * TILE_SIZE, (y0 - terrain.y0) * TILE_SIZE
+    return replace(terrain, x0=x0, y0=y0, tiles=tiles, phase=terrain.phase + terrain.kx * du + terrain.ky * dv)
 
 
 def evaluate(terrain: Terrain, z: int, x: int, y: int, apron: int = 0) -> np.ndarray:
@@ -308,14 +324,16 @@ def write_synthetic(out: Path | str, side: int = 32768, *, seed: int = 1, maxzoo
                     centre: tuple[float, float] = (-122.0, 37.0), zooms: Iterable[int] | None = None,
                     bbox: tuple[float, float, float, float] | None = None,
                     tiles: Iterable[Sequence[int]] | None = None, executor=None,
-                    batch: int = 64, progress=None) -> dict:
+                    batch: int = 64, progress=None, terrain: Terrain | None = None) -> dict:
     """Write a synthetic tile set folder at ``out`` (atomically, as ingest does) and return its
     metadata. zooms / bbox: write only those tiles (``plan``; the TileJSON still describes the
     whole set and metadata ``partial`` says so). tiles: write exactly these (z, x, y) tiles
     (``check_tiles``; not with zooms / bbox) and no ``ranges.json`` (module docstring).
-    executor: an ``ingest.executor`` spec (None: the calling process; "processes" uses every CPU)."""
+    executor: an ``ingest.executor`` spec (None: the calling process; "processes" uses every CPU).
+    terrain: write this one (e.g. a ``window``) instead of ``make_terrain(side, seed, maxzoom, centre)``."""
     t0 = time.perf_counter()
-    terrain = make_terrain(side, seed=seed, maxzoom=maxzoom, centre=centre)
+    if terrain is None:
+        terrain = make_terrain(side, seed=seed, maxzoom=maxzoom, centre=centre)
     if tiles is not None and (zooms is not None or bbox is not None):
         raise ValueError("tiles names the tiles to write: give it without zooms or bbox")
     lo, hi = height_bounds(terrain)

@@ -94,3 +94,17 @@ def test_the_command_line_takes_a_tile_list_file(tmp_path):
     assert "wrote 2 tiles" in r.stdout
     assert _pngs(tmp_path / "s" / HEIGHT_DIR) == sorted(f"{z}/{x}/{y}.png" for z, x, y in tiles)
     assert json.loads((tmp_path / "s" / "metadata.json").read_text())["partial"] is True
+
+
+def test_a_window_is_the_same_function_over_a_smaller_square():
+    """window(): sets of several sides over one terrain (bench_stream's fetches against log2 N)."""
+    big = S.make_terrain(32768)
+    x0, y0 = big.x0 + 64, big.y0 + 64                          # the big set's centre tile
+    small = S.window(big, x0, y0, 8)
+    assert (small.side, small.minzoom, small.tile_range(17)) == (2048, 14, (x0, y0, x0 + 7, y0 + 7))
+    for z, x, y in ((17, x0 + 3, y0 + 5), (15, (x0 >> 2) + 1, y0 >> 2), (14, x0 >> 3, y0 >> 3)):
+        assert abs(S.evaluate(small, z, x, y) - S.evaluate(big, z, x, y)).max() < 1e-6   # metres
+    v = S.VirtualSet(small, "w")
+    assert v.tilejson["bounds"] == list(small.bounds) and v.metadata["shape"] == [[2048, 2048]]
+    with pytest.raises(ValueError, match="multiple of 8"):
+        S.window(big, x0 + 4, y0, 8)
