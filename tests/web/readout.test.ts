@@ -2,7 +2,7 @@ import { vec3 } from "gl-matrix";
 import { describe, expect, it } from "vitest";
 import { eyeOf, rayAt, type ViewState } from "../../web/src/camera";
 import type { TexelFrame } from "../../web/src/frames";
-import { pick, readoutDistance, readoutText, scaleBar, type PickScene } from "../../web/src/readout";
+import { heightfieldCaster, pick, readoutDistance, readoutText, scaleBar, type PickScene } from "../../web/src/readout";
 import { windowForBounds } from "../../web/src/tiles";
 
 const win = windowForBounds([-98.25, 33.15, -98.1, 33.3], 11, 256);
@@ -60,7 +60,7 @@ describe("pick", () => {
     view: v,
     shift: [-0.2, 0],
     frame,
-    level,
+    cast: heightfieldCaster(level, frame, 9),
     box: { min: [0, 0, 100 * s - 1], max: [W - 1, H - 1, 100 * s + 1] },
     css: [600, 400],
     device: [1200, 800],
@@ -72,6 +72,7 @@ describe("pick", () => {
     expect(rd).not.toBeNull();
     expect(rd.elevation).toBeCloseTo(100, 4);
     expect(rd.position[2]).toBeCloseTo(100 * s, 6);
+    expect(rd.zoom).toBe(9);
     expect(rd.lon).toBeGreaterThan(-98.25);
     expect(rd.lon).toBeLessThan(-98.1);
     expect(rd.lat).toBeGreaterThan(33.15);

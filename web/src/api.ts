@@ -68,7 +68,8 @@ export function serverMessage(status: number, body: string): string {
   return text.length > 0 ? text.slice(0, 500) : `HTTP ${status}`;
 }
 
-async function getJson<T>(url: string, signal?: AbortSignal): Promise<T> {
+/** GET a JSON document (with the read credentials); ApiError with the server's message on failure. */
+export async function getJson<T>(url: string, signal?: AbortSignal): Promise<T> {
   let res: Response;
   try {
     res = await fetch(url, { signal, headers: authHeaders() });

@@ -1,26 +1,30 @@
 /**
- * The viewer's state and its wiring: the renderer, the settings, the dataset and level on screen
+ * The viewer's state and its wiring: the renderer, the settings, the dataset on screen (streamed:
+ * streaming.ts; or, for the settings the stream program lacks, the single-texture fallback level)
  * and the view of it, joined to the parts that do one job each — the catalogue (catalogue.ts),
  * opening a dataset (loader.ts), the frame loop (frame_loop.ts), the URL hash (hash_sync.ts),
  * the frames (frames.ts), the readouts (readout.ts), screenshots (screenshot.ts), the camera
  * controls and the panel (ui/).
  */
-import type { DatasetInfo } from "./api";
+import type { DatasetInfo, TileJson } from "./api";
 import { defaultView, framingShift, type Framing, type SceneBox, type ViewState } from "./camera";
 import { Catalogue } from "./catalogue";
 import type { Level } from "./dataset";
 import { el } from "./dom";
 import { FrameLoop } from "./frame_loop";
 import { geoToTexel, heightScale, sceneBox, viewFromGeo, viewToGeo, type GeoView, type TexelFrame } from "./frames";
-import { GLUnavailableError, Renderer, type DrawParams, type FrameInfo } from "./gl/renderer";
+import { GLUnavailableError, Renderer, type DrawParams, type FrameInfo, type StreamFrame } from "./gl/renderer";
 import { parseHash, type HashState } from "./hash";
 import { HashSync } from "./hash_sync";
 import { DatasetLoader, type Stage } from "./loader";
 import { showFatal } from "./messages";
 import { colourByElevation } from "./ramps";
-import { pick, readoutText, scaleBar, type Readout } from "./readout";
+import { heightfieldCaster, pick, readoutText, scaleBar, type PickCaster, type Readout } from "./readout";
 import { downloadPng, screenshotBlob } from "./screenshot";
 import { defaultSettings, type Settings } from "./settings";
+import { budgetFromQuery, type BudgetChoice } from "./stream/pacing";
+import { streamLacks } from "./stream/features";
+import { TerrainStream, type SubtreeRanges } from "./streaming";
 import { TilePool } from "./tile_pool";
 import { attachControls } from "./ui/controls";
 import { createPanel, type Panel } from "./ui/panel";
@@ -36,10 +40,19 @@ export class App {
   panel: Panel | null = null;
   sunClock: SunClock | null = null;
   uploader: Uploader | null = null;
-  /** The dataset open (or opening) and its level on screen, at `zoom`. */
+  /** The dataset open (or opening), streamed; `level`: its single-texture fallback (at `levelZoom`), when loaded. */
   dataset: DatasetInfo | null = null;
+  stream: TerrainStream | null = null;
   level: Level | null = null;
-  zoom: number | null = null;
+  levelZoom: number | null = null;
+  /** What is on screen: the stream, or the fallback level for settings the stream program lacks. */
+  path: "stream" | "texture" = "stream";
+  /** The GPU budget (`?budget=`, the panel), MiB, and why the query's value was refused. */
+  budget: BudgetChoice = budgetFromQuery(location.search);
+  /** The stream's draw of the last frame (null before its first pages landed). */
+  private streamFrame: StreamFrame | null = null;
+  /** When the view last changed (performance.now() ms): the camera moves. */
+  private viewChangedAt = -Infinity;
   /** The view on screen (texels); null until a level is. */
   view: ViewState | null = null;
   /** The view on screen is the fitted default one (no input moved it since). */
@@ -57,6 +70,7 @@ export class App {
   readonly loader = new DatasetLoader({
     find: (id) => this.catalogue.find(id),
     begin: (info, geo) => this.begin(info, geo),
+    stream: (info, tj, url, ranges) => this.startStream(info, tj, url, ranges),
     textureLimit: () => this.textureLimit(),
     show: (level, zoom, stage, first) => this.show(level, zoom, stage, first),
     ended: (ok) => {
@@ -68,7 +82,7 @@ export class App {
   readonly loop = new FrameLoop({
     draw: (scale) => this.draw(scale),
     drawn: (info) => this.drawn(info),
-    busy: () => this.loader.loading,
+    busy: () => this.loader.loading || this.loader.fallbackLoading || (this.path === "stream" && (this.stream?.busy() ?? false)),
   });
   readonly hash = new HashSync({
     current: () => this.hashState(),
@@ -90,7 +104,10 @@ export class App {
     this.pendingGeo = fromHash.view;
     this.renderer?.warmUp(this.settings);
     if (this.renderer) {
-      this.panel = createPanel(el("stage"), this.settings, (key) => this.onSetting(key), (w, h) => void this.screenshot(w, h));
+      this.panel = createPanel(el("stage"), this.settings, (key) => this.onSetting(key), (w, h) => void this.screenshot(w, h), {
+        budget: this.budget.mb,
+        setBudget: (mb) => this.setBudget(mb),
+      });
       this.sunClock = attachSunClock(this.panel.gui, this.settings, () => this.datasetCentre(), (key) => this.onSetting(key));
       attachControls(this.canvas, {
         view: () => this.view,
@@ -146,21 +163,70 @@ export class App {
     const keep = geo ?? (same ? this.geoView() : null);
     this.view = null;
     this.level = null;
+    this.levelZoom = null;
+    this.stream?.dispose();
+    this.stream = null;
+    this.streamFrame = null;
+    this.path = "stream";
     this.pendingGeo = keep;
     this.sunClock?.refresh(); // the clock's sun is seen from this dataset's centre
     this.hash.write(); // a reload while loading reopens this dataset
   }
 
+  /** The TileJSON arrived: stream the set (every dataset is drawn through the stream path). */
+  private startStream(info: DatasetInfo, tj: TileJson, url: string, ranges: SubtreeRanges | null): void {
+    const r = this.renderer!;
+    const meta = (info.raw.metadata && typeof info.raw.metadata === "object" ? info.raw.metadata : {}) as Record<string, unknown>;
+    const range: [number, number] | null = typeof meta.min === "number" && typeof meta.max === "number" ? [meta.min, meta.max] : null;
+    this.stream = new TerrainStream(r, this.loader.pool!, tj, url, ranges, range, this.budget.mb, { request: () => this.loop.request(false) });
+    this.panel?.setHeightRange(this.stream.min, this.stream.max);
+    this.path = "stream";
+    this.view = this.pendingGeo ? viewFromGeo(this.pendingGeo, this.frame()!) : defaultView(this.box(), this.framing());
+    this.viewIsDefault = !this.pendingGeo;
+    this.syncPath();
+    this.loop.request(false);
+  }
+
+  /** The settings the stream program lacks (stream/features.ts) on this set, or null. */
+  fallbackReason(): string | null {
+    return this.stream ? streamLacks(this.settings, this.stream.wrap) : null;
+  }
+
+  /**
+   * Put the right path on screen for the settings: the stream, or the fallback level (loaded on
+   * first need); the camera keeps its place on the ground when the frame changes.
+   */
+  private syncPath(): void {
+    if (!this.stream) return;
+    const want = this.fallbackReason() ? "texture" : "stream";
+    if (want === "texture" && !this.level) {
+      if (!this.loader.fallbackLoading) void this.loader.loadFallback();
+      return; // the stream is drawn until the level arrives
+    }
+    if (want === this.path) return;
+    const geo = this.geoView();
+    this.path = want;
+    if (geo) this.view = viewFromGeo(geo, this.frame()!);
+    this.loop.request(false);
+  }
+
+  /** A new GPU budget (MiB) from the panel: the stream starts again inside it. */
+  setBudget(mb: number): void {
+    this.budget = { mb, error: null };
+    const info = this.dataset;
+    if (info && this.stream) {
+      const geo = this.geoView();
+      void this.open(info.id, geo);
+    }
+  }
+
   private async show(level: Level, zoom: number, stage: Stage, first: boolean): Promise<void> {
     const t = this.loader.timings;
     const t1 = performance.now();
-    // an untouched default view is fitted again to the finer level's box (its heights differ)
-    const geo = this.view && this.level && !this.viewIsDefault ? this.geoView() : this.pendingGeo;
-    this.install(level, zoom, geo);
+    this.install(level, zoom);
     t[`${stage}Install`] = performance.now() - t1;
     const t2 = performance.now();
-    // the first frame of a dataset: coarse when the GPU is slow or not yet measured, refined right after
-    await this.loop.now(first ? this.loop.firstFrameScale() : 1);
+    if (this.path === "texture") await this.loop.now(first ? this.loop.firstFrameScale() : 1);
     t[`${stage}Draw`] = performance.now() - t2;
   }
 
@@ -174,18 +240,32 @@ export class App {
     return Number.isFinite(asked) && asked >= 1 ? Math.min(max, Math.floor(asked)) : max;
   }
 
-  /** Make `level` the one on screen, keeping the camera at the same place on the ground. */
-  private install(level: Level, zoom: number, geo: GeoView | null): void {
+  /** Make `level` the fallback's texture, keeping the camera at the same place on the ground. */
+  private install(level: Level, zoom: number): void {
     const r = this.renderer!;
-    this.level = level;
-    this.zoom = zoom;
+    const geo = this.geoView();
     r.setTerrain(
       { width: level.win.width, height: level.win.height, heights: level.heights, colour: this.colourFor(level), wrap: level.wrap, min: level.min, max: level.max },
       this.settings.surface,
     );
-    this.panel?.setHeightRange(level.min, level.max);
-    this.view = geo ? viewFromGeo(geo, this.frame()!) : defaultView(this.box(), this.framing());
-    this.viewIsDefault = !geo;
+    this.level = level;
+    this.levelZoom = zoom;
+    if (this.path === "texture" && geo) this.view = viewFromGeo(geo, this.frame()!);
+    this.syncPath();
+  }
+
+  /** The zoom on screen: the stream's finest drawn zoom, or the fallback level's. */
+  get zoom(): number | null {
+    if (this.path === "texture") return this.levelZoom;
+    const z = this.stream?.stats().zooms;
+    return z && z.length > 0 ? z[z.length - 1] : null;
+  }
+
+  /** The view on screen is at full detail: the stream converged (and the fallback's fine level is up where it is used). */
+  converged(): boolean {
+    if (!this.stream) return false;
+    if (this.path === "texture") return this.loader.finalLevel && !this.loader.fallbackLoading;
+    return !this.stream.busy() && !this.fallbackReason() && this.streamFrame !== null;
   }
 
   private colourFor(level: Level): Uint8Array | null {
@@ -201,10 +281,25 @@ export class App {
   }
 
   // ---- frames (frames.ts has the maps) -------------------------------------------------------
-  /** The frame of the level on screen under the current settings; null without a level. */
-  frame(level = this.level): TexelFrame | null {
+  /**
+   * The frame on screen under the current settings: the streaming frame (max-zoom texels,
+   * samples at texel centres) or the fallback level's; null without either.
+   */
+  frame(): TexelFrame | null {
+    const { exaggeration, surface } = this.settings;
+    if (this.path === "stream" && this.stream) {
+      const p = this.stream.pyramid;
+      return { win: p.win, metresPerTexel: p.metresPerTexel, exaggeration, surface, centred: true };
+    }
+    const level = this.level;
     if (!level) return null;
-    return { win: level.win, metresPerTexel: level.metresPerTexel, exaggeration: this.settings.exaggeration, surface: this.settings.surface };
+    return { win: level.win, metresPerTexel: level.metresPerTexel, exaggeration, surface };
+  }
+
+  /** The frame's extent [width, height] in its texels. */
+  extent(): [number, number] | null {
+    const f = this.frame();
+    return f ? [f.win.width, f.win.height] : null;
   }
 
   /** Texels of z per metre of height (1 without a level). */
@@ -220,8 +315,15 @@ export class App {
   }
 
   box(): SceneBox {
+    if (this.path === "stream" && this.stream) return sceneBox(this.frame()!, this.stream.min, this.stream.max);
     const l = this.level!;
     return sceneBox(this.frame()!, l.min, l.max);
+  }
+
+  /** The set's height range on screen, metres. */
+  heightRange(): [number, number] | null {
+    if (this.path === "stream" && this.stream) return [this.stream.min, this.stream.max];
+    return this.level ? [this.level.min, this.level.max] : null;
   }
 
   /**
@@ -242,7 +344,7 @@ export class App {
   }
 
   sceneSize(): number {
-    if (!this.level || !this.renderer) return 1000;
+    if (!this.frame() || !this.renderer || !this.view) return 1000;
     const b = this.renderer.rayBox(this.drawParams()!);
     return Math.hypot(b.max[0], b.max[1], b.max[2] - b.min[2]);
   }
@@ -252,7 +354,8 @@ export class App {
     if (!this.view || !f) return null;
     const pl = this.settings.pointLight;
     const pointLight = pl ? geoToTexel({ lon: pl[0], lat: pl[1], height: pl[2] }, f) : null;
-    return { view: this.view, settings: { ...this.settings, pointLight }, heightScale: heightScale(f), shift: framingShift(this.framing()) };
+    const stream = this.path === "stream" ? this.streamFrame : null;
+    return { view: this.view, settings: { ...this.settings, pointLight }, heightScale: heightScale(f), shift: framingShift(this.framing()), stream };
   }
 
   /** Where the target (the orbit centre) is drawn: CSS pixels from the canvas's top left. */
@@ -264,6 +367,7 @@ export class App {
   // ---- view and settings ---------------------------------------------------------------------
   setView(v: ViewState, isDefault = false): void {
     this.view = v;
+    this.viewChangedAt = performance.now();
     this.viewIsDefault = isDefault;
     el("toggle-projection").textContent = v.projection === "perspective" ? "Orthographic" : "Perspective";
     this.loop.request();
@@ -271,7 +375,7 @@ export class App {
   }
 
   resetView(): void {
-    if (!this.level) return;
+    if (!this.frame()) return;
     const projection = this.view?.projection ?? "perspective";
     this.setView({ ...defaultView(this.box(), this.framing()), projection }, true);
   }
@@ -284,8 +388,9 @@ export class App {
   /** Put the point light above the terrain under CSS pixel (x, y) and switch to it. */
   placeLight(x: number, y: number): void {
     const hit = this.pick(x, y);
-    if (!hit || !this.level) return;
-    const lift = (0.15 * Math.max(this.level.win.width, this.level.win.height)) / this.heightScale(); // metres
+    const f = this.frame();
+    if (!hit || !f) return;
+    const lift = (0.15 * Math.max(f.win.width, f.win.height)) / this.heightScale(); // metres
     this.settings.pointLight = [hit.lon, hit.lat, hit.elevation + lift];
     this.settings.light = "point";
     this.panel?.refresh();
@@ -299,10 +404,9 @@ export class App {
     Object.assign(this.settings, s);
     this.sunClock?.refresh();
     this.panel?.refresh();
-    if (this.level && this.renderer) {
-      this.renderer.setColour(this.colourFor(this.level));
-      if (geo) this.view = viewFromGeo(geo, this.frame()!);
-    }
+    if (this.level && this.renderer) this.renderer.setColour(this.colourFor(this.level));
+    this.syncPath();
+    if (geo && this.frame()) this.view = viewFromGeo(geo, this.frame()!);
     this.loop.request();
   }
 
@@ -313,6 +417,7 @@ export class App {
    */
   private onSetting(key: keyof Settings): void {
     if (key === "ramp" && this.level && this.renderer) this.renderer.setColour(this.colourFor(this.level));
+    this.syncPath();
     this.loop.request();
     this.hash.schedule();
   }
@@ -330,7 +435,7 @@ export class App {
       return false;
     }
     this.applySettings(s.settings);
-    if (this.level) {
+    if (this.frame()) {
       this.view = s.view ? viewFromGeo(s.view, this.frame()!) : defaultView(this.box(), this.framing());
       this.viewIsDefault = !s.view;
     }
@@ -353,16 +458,54 @@ export class App {
 
   private draw(scale: number): FrameInfo | null {
     const r = this.renderer;
+    if (!r || !this.view) return null;
+    if (this.path === "stream") {
+      const st = this.stream;
+      if (!st) return null;
+      const f = this.frame()!;
+      this.streamFrame = st.frame({
+        view: this.view,
+        width: this.canvas.width,
+        height: this.canvas.height,
+        shift: framingShift(this.framing()),
+        heightScale: heightScale(f),
+        surface: this.settings.surface,
+        ramp: this.settings.ramp,
+        moving: performance.now() - this.viewChangedAt < 150,
+        lastFrameMs: this.loop.lastFrameMs,
+      });
+      this.showStreamReadout();
+      if (!this.streamFrame) return null; // nothing has landed yet: no empty frame
+    }
     const p = this.drawParams();
-    if (!r || !p) return null;
+    if (!p) return null;
     return scale < 1 ? r.drawScaled(p, scale) : r.draw(p);
   }
 
+  /** The streaming readout: pages resident / needed, MB used of the budget (and a refused ?budget=). */
+  private showStreamReadout(): void {
+    const st = this.stream;
+    const box = el<HTMLElement>("stream-readout");
+    if (!st) return void (box.textContent = "");
+    const s = st.stats();
+    const mb = (b: number) => (b / (1 << 20)).toFixed(1);
+    let text = `pages ${s.pagesResident} resident / ${s.pagesWanted} needed · ${mb(s.residentBytes)} of ${mb(s.budgetBytes)} MB`;
+    if (s.layersCappedBy) text += ` (${s.layers} pages: ${s.layersCappedBy})`;
+    if (this.path === "texture") text += ` · one texture for ${this.fallbackReason()}`;
+    if (this.budget.error) text += `\n${this.budget.error}`;
+    box.textContent = text;
+  }
+
+  /** Called after every frame drawn (the test hook watches frames through it). */
+  afterFrame: (() => void) | null = null;
+
   private drawn(info: FrameInfo): void {
-    this.loader.frameDrawn(this.dataset?.name);
+    this.afterFrame?.();
+    this.loader.frameDrawn(this.dataset?.name, this.converged());
     el("frame-time").textContent = `${info.ms.toFixed(1)} ms · ${info.width}×${info.height} · zoom ${this.zoom}`;
-    if (this.view && this.level) {
-      const bar = scaleBar(this.view, this.level.metresPerTexel, this.canvas.clientHeight);
+    const f = this.frame();
+    if (this.view && f) {
+      const bar = scaleBar(this.view, f.metresPerTexel, this.canvas.clientHeight);
       el("scalebar-bar").style.width = `${bar.px}px`;
       el("scalebar-label").textContent = bar.label;
     }
@@ -375,13 +518,20 @@ export class App {
     const r = this.renderer;
     const p = this.drawParams();
     const f = this.frame();
-    if (!r || !p || !f || !this.level) return null;
+    if (!r || !p || !f) return null;
+    const box = r.rayBox(p);
+    let cast: PickCaster;
+    if (this.path === "stream") {
+      const caster = this.stream?.cutCaster(f.surface, heightScale(f), box.min[2] - 1);
+      if (!caster) return null;
+      cast = (o, d) => {
+        const h = caster.cast(o, d);
+        return h ? { position: h.position, cell: h.texel, zoom: h.z } : null;
+      };
+    } else if (this.level) cast = heightfieldCaster(this.level, f, this.levelZoom ?? 0);
+    else return null;
     const c = this.canvas;
-    return pick(
-      { view: p.view, shift: p.shift ?? [0, 0], frame: f, level: this.level, box: r.rayBox(p), css: [c.clientWidth, c.clientHeight], device: [c.width, c.height] },
-      x,
-      y,
-    );
+    return pick({ view: p.view, shift: p.shift ?? [0, 0], frame: f, cast, box, css: [c.clientWidth, c.clientHeight], device: [c.width, c.height] }, x, y);
   }
 
   private updateReadout(): void {
@@ -389,7 +539,7 @@ export class App {
     const c = this.cursor;
     const rd = c ? this.pick(c.x, c.y) : null;
     this.lastReadout = rd;
-    box.textContent = rd ? readoutText(rd) : c && this.level ? "no terrain under the cursor" : "";
+    box.textContent = rd ? readoutText(rd) : c && this.frame() ? "no terrain under the cursor" : "";
   }
 
   // ---- screenshot ----------------------------------------------------------------------------

@@ -37,6 +37,12 @@ export interface TexelFrame {
   /** Vertical exaggeration, a factor on heights. */
   exaggeration: number;
   surface: Surface;
+  /**
+   * Samples stand at their texel's centre for every surface (the streaming frame: x, y are pixel
+   * edges of the max-zoom window), so no sample offset; else a bilinear sample sits on its grid
+   * point (the single texture).
+   */
+  centred?: boolean;
 }
 
 /** Texels of z per metre of height: the exaggeration over the ground metres per texel. */
@@ -51,14 +57,14 @@ export function sampleOffset(surface: Surface): number {
 
 /** A heightfield-space point (texels) on the ground. */
 export function texelToGeo(p: ArrayLike<number>, f: TexelFrame): GeoPoint {
-  const o = sampleOffset(f.surface);
+  const o = f.centred ? 0 : sampleOffset(f.surface);
   const [lon, lat] = texelToLonLat(f.win, p[0] + o, p[1] + o);
   return { lon, lat, height: p[2] / heightScale(f) };
 }
 
 /** A ground point in heightfield space (texels). */
 export function geoToTexel(g: GeoPoint, f: TexelFrame): [number, number, number] {
-  const o = sampleOffset(f.surface);
+  const o = f.centred ? 0 : sampleOffset(f.surface);
   const [x, y] = lonLatToTexel(f.win, g.lon, g.lat);
   return [x - o, y - o, g.height * heightScale(f)];
 }

@@ -1,15 +1,34 @@
 /**
- * Opening a dataset, as the page shows it: its TileJSON, the zooms to load (an overview first
- * when the fine zoom is big), each level's tiles with the progress bar, each level handed on to be
- * shown as it arrives; a newer open cancels an older one; a refused read (401) asks for the token
- * once and opens again; any other failure is one message with a Retry. Also the open's timings.
+ * Opening a dataset, as the page shows it: its TileJSON and subtree ranges (ranges.json), handed
+ * on to be streamed (streaming.ts); a newer open cancels an older one; a refused read (401) asks
+ * for the token once and opens again; any other failure is one message with a Retry. Also the
+ * open's timings.
+ *
+ * The single-texture fallback (`loadFallback`): for the settings the stream program lacks
+ * (stream/features.ts), one zoom flattened into one texture as before — an overview first when
+ * the fine zoom is big, each level's tiles with the progress bar, each level handed on as it arrives.
  */
-import { ApiError, getTileJson, OPEN_STATES, readAccess, type DatasetInfo } from "./api";
+import { ApiError, getJson, getTileJson, OPEN_STATES, readAccess, type DatasetInfo, type TileJson } from "./api";
 import { loadLevel, zoomPlan, type Level } from "./dataset";
 import { el } from "./dom";
 import type { GeoView } from "./frames";
 import { clearMessage, showMessage } from "./messages";
+import type { SubtreeRanges } from "./streaming";
 import { TileError, type TilePool } from "./tile_pool";
+
+/** ranges.json's subtree ranges (metres), or null when the set has none (404). */
+export async function getRanges(tilejsonUrl: string): Promise<SubtreeRanges | null> {
+  const tjUrl = new URL(tilejsonUrl, location.href);
+  const url = new URL("ranges.json", tjUrl);
+  url.search = tjUrl.search; // a --private server's read ticket travels along
+  try {
+    const body = await getJson<{ format?: string; ranges?: SubtreeRanges }>(url.href);
+    return body && typeof body.ranges === "object" ? body.ranges : null;
+  } catch (e) {
+    if (e instanceof ApiError && e.status === 404) return null;
+    throw e;
+  }
+}
 
 export type Stage = "overview" | "final";
 
@@ -18,9 +37,11 @@ export interface LoadHooks {
   find(id: string): DatasetInfo | undefined;
   /** `info` is the dataset now being opened (the one on screen, if any, goes), at `geo` if given. */
   begin(info: DatasetInfo, geo: GeoView | null): void;
-  /** The texture side to plan the zooms for. */
+  /** The TileJSON (at absolute `url`) and the subtree ranges (null: none) arrived: stream the set. */
+  stream(info: DatasetInfo, tj: TileJson, url: string, ranges: SubtreeRanges | null): void;
+  /** The texture side to plan the fallback's zooms for. */
   textureLimit(): number;
-  /** A level arrived: put it on screen and draw it (`first`: the open's first level). */
+  /** A fallback level arrived: put it on screen and draw it (`first`: the fallback's first level). */
   show(level: Level, zoom: number, stage: Stage, first: boolean): Promise<void>;
   /** The open ended: `ok`, every level is on screen; else it failed (and says so). */
   ended(ok: boolean): void;
@@ -32,10 +53,14 @@ export class DatasetLoader {
   loading = false;
   /** Why the last open failed, for the page and the tests; null when it did not. */
   error: string | null = null;
-  /** The level on screen is the fine one (the overview, if any, came before it). */
+  /** The fallback's level on screen is the fine one (the overview, if any, came before it). */
   finalLevel = false;
-  /** When the last open started (performance.now() ms) and its first and full-detail frames (ms after). */
+  /** The fallback's levels are loading. */
+  fallbackLoading = false;
+  /** When the last open started and its TileJSON arrived (performance.now() ms), and its first
+   * and full-detail (converged) frames (ms after the start). */
   startedAt = 0;
+  tilejsonAt = 0;
   firstFrameMs: number | null = null;
   finalFrameMs: number | null = null;
   /** Milliseconds spent in each step of start-up and the last open (for the test log). */
@@ -75,22 +100,14 @@ export class DatasetLoader {
       if (signal.cancelled) return;
       this.hooks.begin(info, geo);
       label.textContent = `Opening ${info.name}…`;
-      const tj = await getTileJson(info.tilejsonUrl);
-      this.timings.tilejson = performance.now() - this.startedAt;
+      const url = new URL(info.tilejsonUrl, location.href).href;
+      const [tj, ranges] = await Promise.all([getTileJson(info.tilejsonUrl), getRanges(url)]);
+      this.tilejsonAt = performance.now();
+      this.timings.tilejson = this.tilejsonAt - this.startedAt;
       if (signal.cancelled) return;
-      const plan = zoomPlan(tj, this.hooks.textureLimit());
-      const zooms = plan.overview === null ? [plan.fine] : [plan.overview, plan.fine];
-      for (const [k, z] of zooms.entries()) {
-        const stage: Stage = k === zooms.length - 1 ? "final" : "overview";
-        label.textContent = `${info.name}: loading ${stage === "overview" ? "an overview" : "the detail"} (zoom ${z})`;
-        const level = await loadLevel(pool, tj, new URL(info.tilejsonUrl, location.href).href, z, (done, total) => {
-          bar.value = (k + done / total) / zooms.length;
-        }, signal);
-        if (signal.cancelled) return;
-        this.timings[`${stage}Tiles`] = performance.now() - this.startedAt;
-        this.finalLevel = stage === "final";
-        await this.hooks.show(level, z, stage, k === 0);
-      }
+      this.tj = tj;
+      this.tjUrl = url;
+      this.hooks.stream(info, tj, url, ranges);
       this.loading = false;
       loadBox.hidden = true;
       this.hooks.ended(true);
@@ -111,12 +128,62 @@ export class DatasetLoader {
     }
   }
 
-  /** A frame was drawn: record the open's first frame and its first full-detail frame. */
-  frameDrawn(datasetName: string | undefined): void {
+  /** The open dataset's TileJSON and its absolute URL (null before one arrived). */
+  tj: TileJson | null = null;
+  tjUrl = "";
+  private fallbackSignal = { cancelled: true };
+
+  /**
+   * Load the single-texture fallback of the open dataset (the zooms that fit the texture limit,
+   * an overview first when the fine zoom is big), handing each level to `show`. Resolves when the
+   * fine level is on screen, or quietly when a newer open or fallback cancelled it.
+   */
+  async loadFallback(): Promise<void> {
+    const pool = this.pool;
+    const tj = this.tj;
+    if (!pool || !tj) return;
+    this.fallbackSignal.cancelled = true;
+    const signal = (this.fallbackSignal = this.signal);
+    const loadBox = el<HTMLElement>("load");
+    const label = el<HTMLElement>("load-label");
+    const bar = el<HTMLProgressElement>("load-progress");
+    this.fallbackLoading = true;
+    this.finalLevel = false;
+    loadBox.hidden = false;
+    bar.value = 0;
+    try {
+      const plan = zoomPlan(tj, this.hooks.textureLimit());
+      const zooms = plan.overview === null ? [plan.fine] : [plan.overview, plan.fine];
+      for (const [k, z] of zooms.entries()) {
+        const stage: Stage = k === zooms.length - 1 ? "final" : "overview";
+        label.textContent = `${tj.name ?? "dataset"}: loading one texture for these settings (zoom ${z})`;
+        const level = await loadLevel(pool, tj, this.tjUrl, z, (done, total) => {
+          bar.value = (k + done / total) / zooms.length;
+        }, signal);
+        if (signal.cancelled) return;
+        this.timings[`${stage}Tiles`] = performance.now() - this.startedAt;
+        this.finalLevel = stage === "final";
+        await this.hooks.show(level, z, stage, k === 0);
+      }
+    } catch (e) {
+      if (signal.cancelled) return;
+      this.error = `The single-texture view of ${tj.name ?? "the dataset"} could not be loaded: ${(e as Error).message}`;
+      showMessage(this.error);
+    } finally {
+      if (this.fallbackSignal === signal) {
+        this.fallbackLoading = false;
+        loadBox.hidden = true;
+        this.hooks.ended(true);
+      }
+    }
+  }
+
+  /** A frame was drawn (`converged`: the view is at full detail): record the open's first and full-detail frames. */
+  frameDrawn(datasetName: string | undefined, converged: boolean): void {
     if (this.firstFrameMs === null) {
       this.firstFrameMs = performance.now() - this.startedAt;
       console.info(`heightcast: first frame of ${datasetName} after ${this.firstFrameMs.toFixed(0)} ms`);
     }
-    if (this.finalLevel && this.finalFrameMs === null) this.finalFrameMs = performance.now() - this.startedAt;
+    if (converged && this.finalFrameMs === null) this.finalFrameMs = performance.now() - this.startedAt;
   }
 }

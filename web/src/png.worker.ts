@@ -1,6 +1,7 @@
 /**
  * Tile worker: fetch a PNG and decode it exactly (png.ts), off the main thread. Messages:
- * in `{ id, url }`, out `{ id, width, height, rgba }` (rgba transferred) or `{ id, error, status }`.
+ * in `{ id, url }`, out `{ id, width, height, rgba, bytes }` (rgba transferred; bytes: the PNG's size
+ * as downloaded) or `{ id, error, status }`.
  */
 import { decodePng } from "./png";
 
@@ -19,8 +20,9 @@ self.onmessage = async (ev: MessageEvent<Request>) => {
       postMessage({ id, error: `${url}: HTTP ${res.status} ${text.slice(0, 300)}`, status: res.status });
       return;
     }
-    const img = await decodePng(new Uint8Array(await res.arrayBuffer()));
-    (self as unknown as Worker).postMessage({ id, width: img.width, height: img.height, rgba: img.rgba }, [img.rgba.buffer]);
+    const png = new Uint8Array(await res.arrayBuffer());
+    const img = await decodePng(png);
+    (self as unknown as Worker).postMessage({ id, width: img.width, height: img.height, rgba: img.rgba, bytes: png.byteLength }, [img.rgba.buffer]);
   } catch (e) {
     postMessage({ id, error: `${url}: ${(e as Error).message}`, status: 0 });
   }

@@ -1,7 +1,8 @@
 /**
  * What the ground under the cursor and across the screen measures: the CPU pick (a ray through a
- * canvas pixel against the heights on screen), its readout text, and the scale bar. Pure: the
- * caller passes the view, the level and the canvas's size, and writes the results to the page.
+ * canvas pixel against the heights on screen: the streamed cut's finest resident level through
+ * stream/cast.ts CutCaster, or the fallback's one texture), its readout text, and the scale bar.
+ * Pure: the caller passes the view, a caster and the canvas's size, and writes the results to the page.
  */
 import { vec3 } from "gl-matrix";
 import { eyeOf, orthoHalfHeight, pixelToNdc, rayAt, type Ray, type ScreenShift, type ViewState } from "./camera";
@@ -17,6 +18,20 @@ export interface Readout {
   /** Hit point, heightfield space (texels). */
   position: [number, number, number];
   cell: [number, number];
+  /** The zoom of the data hit (the drawn page's; the one texture's). */
+  zoom: number;
+}
+
+/** A CPU ray cast in heightfield space: the first hit of (origin, unit direction), or null. */
+export type PickCaster = (o: ArrayLike<number>, d: ArrayLike<number>) => { position: [number, number, number]; cell: [number, number]; zoom: number } | null;
+
+/** The caster over one level's heights (metres) in frame `f` (the single-texture fallback). */
+export function heightfieldCaster(level: { heights: Float32Array; min: number; max: number }, f: TexelFrame, zoom: number): PickCaster {
+  const hf: Heightfield = { heights: level.heights, width: f.win.width, height: f.win.height, scale: heightScale(f), min: level.min, max: level.max };
+  return (o, d) => {
+    const hit = castRay(hf, f.surface, o, d);
+    return hit ? { position: hit.position, cell: hit.cell, zoom } : null;
+  };
 }
 
 /**
@@ -37,12 +52,12 @@ export function readoutDistance(view: ViewState, ray: Ray, hit: ArrayLike<number
   return Math.hypot(d[0], d[1], d[2]);
 }
 
-/** What a pick needs: the view drawn, the level on screen (metres) in its frame, the canvas. */
+/** What a pick needs: the view drawn, its frame, a caster over what is on screen, the canvas. */
 export interface PickScene {
   view: ViewState;
   shift: ScreenShift;
   frame: TexelFrame;
-  level: { heights: Float32Array; min: number; max: number };
+  cast: PickCaster;
   /** The renderer's ray box (heightfield space) for these settings. */
   box: { min: [number, number, number]; max: [number, number, number] };
   /** Canvas size: CSS pixels (what x, y count) and device pixels (its aspect). */
@@ -55,16 +70,7 @@ export function pick(s: PickScene, x: number, y: number): Readout | null {
   const diag = Math.hypot(s.box.max[0], s.box.max[1], s.box.max[2] - s.box.min[2]);
   const [nx, ny] = pixelToNdc(x, y, s.css[0], s.css[1]);
   const ray = rayAt(s.view, s.device[0] / s.device[1], diag, nx, ny, s.shift);
-  const scale = heightScale(s.frame);
-  const hf: Heightfield = {
-    heights: s.level.heights,
-    width: s.frame.win.width,
-    height: s.frame.win.height,
-    scale,
-    min: s.level.min,
-    max: s.level.max,
-  };
-  const hit = castRay(hf, s.frame.surface, ray.origin, ray.direction);
+  const hit = s.cast(ray.origin, ray.direction);
   if (!hit) return null;
   const g = texelToGeo(hit.position, s.frame);
   return {
@@ -74,6 +80,7 @@ export function pick(s: PickScene, x: number, y: number): Readout | null {
     distance: readoutDistance(s.view, ray, hit.position, s.frame),
     position: hit.position,
     cell: hit.cell,
+    zoom: hit.zoom,
   };
 }
 

@@ -2,12 +2,33 @@
  * `window.__heightcast`: the viewer's state and read-backs, so browser tests wait on facts, not
  * sleeps, and draw arrays with the viewer's renderer. Loaded only when the page's query says
  * `?testhook=1` (main.ts): a chunk of its own, not part of the page's main bundle.
+ *
+ * Streaming (what tests and bench/ can read; `state().stream`, null before a dataset streams):
+ * - pagesResident, pagesWanted, pagesDrawn: pages uploaded, the wanted cut's leaves, the drawn cut
+ * - residentBytes: GPU bytes of the resident pages (budget.ts bytesPerPage × pages);
+ *   maxResidentBytes: the largest it has been since the open (checked after every upload and
+ *   every residency update, the only places it changes); budgetBytes: the budget asked for
+ *   (`?budget=` or the panel, MiB × 2^20); allocatedBytes: the page arrays as allocated
+ *   (layers × bytesPerPage ≤ budgetBytes); layers, layersCappedBy (e.g. MAX_ARRAY_TEXTURE_LAYERS)
+ * - complete: the drawn cut is the wanted cut; holes: some visible area has no resident page
+ * - bytesDownloaded, tilesFetched, tileErrors: PNG bytes and tiles (height and colour) fetched
+ * - zooms: zooms of the drawn pages; updates: residency updates run
+ * - converged (`state().converged`): complete and nothing fetching, uploading or pending
+ * - firstFrameMs / convergedMs (`state().stream`): ms from the TileJSON's arrival to the first
+ *   frame drawn and to the first converged frame (null until then)
+ * - budgetError: the one line a refused `?budget=` gave (null when none)
+ * `setViewHash("LON,LAT,H,DIST,AZ,EL,FOV", ortho?)` sets the view from a URL-hash `v=` value
+ * (and `p=o`), as a shared link does, and resolves once the view has converged.
+ * `watchHoles(rect)` / `holes()`: after every frame, count sky-coloured pixels inside a canvas
+ * rectangle (device pixels, top-down) — a hole in the terrain during refinement.
  */
 import { jobTransport, readAccess } from "./api";
 import type { App } from "./app";
 import type { ViewState } from "./camera";
+import { viewFromGeo } from "./frames";
 import { el } from "./dom";
 import { Renderer } from "./gl/renderer";
+import { parseHash } from "./hash";
 import { defaultSettings, type Settings } from "./settings";
 
 /** RGBA bytes as base64 (for page.evaluate results). */
@@ -55,8 +76,34 @@ function renderArray(f: ArrayFrame): { width: number; height: number; base64: st
   return { width: f.size[0], height: f.size[1], base64: toBase64(px) };
 }
 
+let holeWatch: {
+  rect: { x0: number; y0: number; x1: number; y1: number };
+  frames: number;
+  worst: number;
+  worstFrame: number;
+  resident: number[];
+} | null = null;
+
+/** Sky-coloured pixels (the clear colour or the shader's sky below the horizon) in the watched rectangle. */
+function countHoles(a: App): void {
+  const w = holeWatch;
+  if (!w || !a.renderer) return;
+  const gl = a.renderer.gl;
+  const { x0, y0, x1, y1 } = w.rect;
+  const W = x1 - x0;
+  const H = y1 - y0;
+  const px = new Uint8Array(W * H * 4);
+  gl.readPixels(x0, gl.drawingBufferHeight - y1, W, H, gl.RGBA, gl.UNSIGNED_BYTE, px);
+  let n = 0;
+  for (let i = 0; i < W * H; i++) if (Math.abs(px[i * 4] - 191) <= 2 && Math.abs(px[i * 4 + 1] - 209) <= 2 && Math.abs(px[i * 4 + 2] - 230) <= 2) n++;
+  if (n > w.worst) [w.worst, w.worstFrame] = [n, w.frames];
+  w.frames++;
+  w.resident.push(a.stream?.stats().residentBytes ?? 0);
+}
+
 /** Install `window.__heightcast` for app `a`. */
 export function installTestHook(a: App): void {
+  a.afterFrame = () => countHoles(a);
   const hook = {
     app: a,
     state: () => ({
@@ -69,8 +116,25 @@ export function installTestHook(a: App): void {
       datasetName: a.dataset?.name ?? null,
       datasets: a.catalogue.datasets.map((d) => ({ id: d.id, name: d.name, state: d.state })),
       zoom: a.zoom,
-      finalLevel: a.loader.finalLevel,
-      texture: a.level ? [a.level.win.width, a.level.win.height] : null,
+      /** At full detail: the stream converged (or the fallback's fine level is on screen). */
+      finalLevel: a.converged(),
+      converged: a.converged(),
+      path: a.path,
+      fallback: a.fallbackReason(),
+      /** The frame's extent in its texels (the streaming frame: the max-zoom window). */
+      texture: a.extent(),
+      stream: a.stream
+        ? {
+            ...a.stream.stats(),
+            firstFrameMs: a.loader.firstFrameMs === null ? null : a.loader.firstFrameMs - a.loader.timings.tilejson,
+            convergedMs: a.loader.finalFrameMs === null ? null : a.loader.finalFrameMs - a.loader.timings.tilejson,
+            maxzoom: a.stream.pyramid.maxzoom,
+            minzoom: a.stream.pyramid.minzoom,
+            tileSize: a.stream.pyramid.tileSize,
+          }
+        : null,
+      budgetError: a.budget.error,
+      streamReadout: el("stream-readout").textContent,
       maxTextureSize: a.renderer?.maxTextureSize ?? null,
       frames: a.loop.frames,
       lastFrameMs: a.loop.lastFrameMs,
@@ -105,8 +169,22 @@ export function installTestHook(a: App): void {
       a.hash.write();
       await a.loop.now();
     },
-    /** The canvas pixels (RGBA, top-down) as base64, after a fresh frame. */
+    /** Set the view from a URL-hash `v=` value (and `p=o` when ortho), then wait for convergence. */
+    setViewHash: async (v: string, ortho = false) => {
+      const g = parseHash(`#v=${v}${ortho ? "&p=o" : ""}`).view;
+      if (!g) throw new Error(`not a v= view: ${v}`);
+      a.setView(viewFromGeo(g, a.frame()!));
+      a.hash.write();
+      await a.loop.whenIdle();
+    },
+    /** Count sky pixels inside `rect` (device pixels, top-down) after every frame from now on. */
+    watchHoles: (rect: { x0: number; y0: number; x1: number; y1: number }) => {
+      holeWatch = { rect, frames: 0, worst: 0, worstFrame: -1, resident: [] };
+    },
+    holes: () => holeWatch,
+    /** The canvas pixels (RGBA, top-down) as base64, after the view's pages (a fresh frame). */
     capture: async () => {
+      await a.loop.whenIdle();
       if (a.loop.dirty || a.loop.coarse || !a.loop.idle()) await a.loop.now();
       const px = a.renderer!.readPixels();
       return { width: px.width, height: px.height, base64: toBase64(px.data) };
@@ -114,8 +192,16 @@ export function installTestHook(a: App): void {
     renderArray,
     pick: (x: number, y: number) => a.pick(x, y),
     readout: () => ({ text: el("readout").textContent, value: a.lastReadout }),
-    /** Max of the chain's top level vs the CPU's max of the heights (metres). */
+    /**
+     * The GPU chains' top levels vs the CPU: streamed, the largest top of the drawn pages' chains
+     * read back vs the CPU's largest leaf value of those pages (frame units); the fallback, the
+     * texture chain's top vs the heights' max (metres).
+     */
     chainTop: () => {
+      if (a.path === "stream" && a.stream) {
+        const c = a.stream.chainTops();
+        return { top: c.gpu, cpuMax: c.cpu, levels: c.layers };
+      }
       const r = a.renderer!;
       const top = r.readChainLevel(r.levels).data[0];
       return { top, cpuMax: a.level?.max ?? null, levels: r.levels };

@@ -14,8 +14,11 @@ export class TileError extends Error {
   }
 }
 
+/** A decoded tile and the bytes its PNG took on the wire. */
+export type FetchedImage = DecodedImage & { bytes: number };
+
 interface Pending {
-  resolve: (img: DecodedImage) => void;
+  resolve: (img: FetchedImage) => void;
   reject: (e: Error) => void;
 }
 
@@ -37,16 +40,16 @@ export class TilePool {
     }
   }
 
-  private onMessage(m: { id: number; width?: number; height?: number; rgba?: Uint8Array; error?: string; status?: number }): void {
+  private onMessage(m: { id: number; width?: number; height?: number; rgba?: Uint8Array; bytes?: number; error?: string; status?: number }): void {
     const p = this.pending.get(m.id);
     if (!p) return;
     this.pending.delete(m.id);
     if (m.error !== undefined) p.reject(new TileError(m.error, m.status ?? 0));
-    else p.resolve({ width: m.width!, height: m.height!, rgba: m.rgba! });
+    else p.resolve({ width: m.width!, height: m.height!, rgba: m.rgba!, bytes: m.bytes ?? 0 });
   }
 
   /** Fetch and decode one PNG (absolute URL). */
-  decode(url: string, headers: Record<string, string> = {}): Promise<DecodedImage> {
+  decode(url: string, headers: Record<string, string> = {}): Promise<FetchedImage> {
     const id = this.next++;
     const worker = this.workers[this.turn++ % this.workers.length];
     return new Promise((resolve, reject) => {

@@ -12,6 +12,7 @@ import { mat4, vec3 } from "gl-matrix";
 import { eyeOf, type ScreenShift, viewProjection, type ViewState } from "../camera";
 import { code, DEBUG_VIEWS, MODES, SHADOWS, SURFACES, type Settings, type Surface } from "../settings";
 import { linkProgram, type Program } from "./programs";
+import type { StreamPages } from "./stream_pages";
 
 /** The sentinel the shaders take for a void sample (see _prelude.glsl). */
 export const VOID_HEIGHT = -1.0e30;
@@ -39,8 +40,28 @@ export interface TerrainData {
   max: number;
 }
 
+/**
+ * A streamed tile set to draw (web/shaders/stream.fragment.glsl over the drawn cut of the page
+ * arrays; the streaming frame of web/src/stream/quadtree.ts: max-zoom texels).
+ */
+export interface StreamFrame {
+  pages: StreamPages;
+  /** The frame's extent (the max-zoom window), frame units. */
+  width: number;
+  height: number;
+  /** The set's height range, metres (bounds every page of every zoom). */
+  min: number;
+  max: number;
+  /** Nodes in the table (the descent's step budget grows with it). */
+  nodes: number;
+  /** The colour array holds the pages' colours (tiles or a ramp); false: the shader's own ramp. */
+  colour: boolean;
+}
+
 export interface DrawParams {
   view: ViewState;
+  /** Draw this streamed set (else the single terrain texture of setTerrain). */
+  stream?: StreamFrame | null;
   /** The settings, except that `pointLight` is in heightfield space (texels) here. */
   settings: Settings;
   /** Texels of height per metre (exaggeration / ground metres per texel). */
@@ -90,6 +111,10 @@ export class Renderer {
   readonly maxTextureSize: number;
   /** Raycast programs by their specialisation (linked on first use, kept). */
   private raycastPrograms = new Map<string, Program>();
+  /** Stream programs by their specialisation. */
+  private streamPrograms = new Map<string, Program>();
+  /** MAX_ARRAY_TEXTURE_LAYERS: the page arrays' most layers (WebGL2 guarantees 256). */
+  readonly maxLayers: number;
   private reduce: Program;
   private vao: WebGLVertexArrayObject;
   private heightsTex: WebGLTexture | null = null;
@@ -119,6 +144,7 @@ export class Renderer {
     }
     this.gl = gl;
     this.maxTextureSize = gl.getParameter(gl.MAX_TEXTURE_SIZE) as number;
+    this.maxLayers = gl.getParameter(gl.MAX_ARRAY_TEXTURE_LAYERS) as number;
     this.reduce = linkProgram(gl, "fullscreen.vertex.glsl", "maxmip_reduce.fragment.glsl");
     this.vao = gl.createVertexArray()!;
     this.fbo = gl.createFramebuffer()!;
@@ -132,6 +158,18 @@ export class Renderer {
     if (!prog) {
       prog = linkProgram(this.gl, "box.vertex.glsl", "raycast.fragment.glsl", defines);
       this.raycastPrograms.set(key, prog);
+    }
+    return prog;
+  }
+
+  /** The stream program specialised for these settings (linked on first use, kept). */
+  streamProgram(s: Settings): Program {
+    const defines = specialisation(s, false);
+    const key = JSON.stringify(defines);
+    let prog = this.streamPrograms.get(key);
+    if (!prog) {
+      prog = linkProgram(this.gl, "box.vertex.glsl", "stream.fragment.glsl", defines);
+      this.streamPrograms.set(key, prog);
     }
     return prog;
   }
@@ -294,6 +332,12 @@ export class Renderer {
 
   /** The box the rays are clipped to, texels: [0, cells] in x/y, heights (and water) in z. */
   rayBox(p: DrawParams): { min: [number, number, number]; max: [number, number, number] } {
+    if (p.stream) {
+      const st = p.stream;
+      const s = p.heightScale;
+      const pad = 1e-3 * Math.max(1, (st.max - st.min) * s);
+      return { min: [0, 0, st.min * s - pad], max: [st.width, st.height, st.max * s + pad] };
+    }
     const t = this.terrain!;
     const [cx, cy] = leafCells(t.width, t.height, p.settings.surface, t.wrap);
     const s = p.heightScale;
@@ -337,7 +381,8 @@ export class Renderer {
     gl.clearColor(0.75, 0.82, 0.9, 1);
     gl.clearDepth(1);
     gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
-    if (t && this.heightsTex) {
+    if (p.stream) this.drawStream(p, p.stream, width, height);
+    else if (t && this.heightsTex) {
       const s = p.settings;
       const box = this.rayBox(p);
       const diag = Math.hypot(box.max[0], box.max[1], box.max[2] - box.min[2]);
@@ -407,6 +452,69 @@ export class Renderer {
     }
     gl.bindFramebuffer(gl.FRAMEBUFFER, null);
     return { ms: performance.now() - start, width, height };
+  }
+
+  /** The stream program over `st`'s drawn cut (the caller has cleared and set the viewport). */
+  private drawStream(p: DrawParams, st: StreamFrame, width: number, height: number): void {
+    const gl = this.gl;
+    const s = p.settings;
+    const box = this.rayBox(p);
+    const diag = Math.hypot(box.max[0], box.max[1], box.max[2] - box.min[2]);
+    const vp = viewProjection(p.view, width / height, diag, p.shift);
+    const inv = mat4.invert(mat4.create(), vp)!;
+    const eye = eyeOf(p.view);
+    const dir = vec3.normalize(vec3.create(), vec3.subtract(vec3.create(), vec3.fromValues(...p.view.target), eye));
+    const prog = this.streamProgram(s);
+    const u = prog.loc;
+    gl.useProgram(prog.program);
+    gl.bindVertexArray(this.vao);
+    st.pages.bind();
+    gl.uniform1i(u("uPages"), 0);
+    gl.uniform1i(u("uNodes"), 1);
+    gl.uniform1i(u("uPageColour"), 2);
+    gl.uniform1i(u("uHasColour"), st.colour ? 1 : 0);
+    gl.uniform1i(u("uTileSize"), st.pages.tileSize);
+    gl.uniform1f(u("uZFloor"), box.min[2] - 1);
+    gl.uniform1f(u("uZTop"), box.max[2]);
+    gl.uniform1i(u("uLevels"), st.pages.levels - 1);
+    // nodes and cells of one descent: the worst case of a walk across the frame at the finest level
+    gl.uniform1i(u("uMaxSteps"), 4 * st.nodes + 3 * (st.width + st.height) + 64);
+    gl.uniform1i(u("uClassicSteps"), 1024);
+    gl.uniform1f(u("uHeightScale"), p.heightScale);
+    gl.uniform1i(u("uSurface"), code(SURFACES, s.surface));
+    gl.uniform1i(u("uMode"), code(MODES, s.mode));
+    const pad = 1e-3 * Math.max(1, box.max[2] - box.min[2]);
+    gl.uniform3f(u("uDrawMin"), box.min[0] - pad, box.min[1] - pad, box.min[2] - 1 - pad);
+    gl.uniform3f(u("uDrawMax"), box.max[0] + pad, box.max[1] + pad, box.max[2] + pad);
+    gl.uniform3fv(u("uBoxMin"), [box.min[0], box.min[1], box.min[2] - 1]);
+    gl.uniform3fv(u("uBoxMax"), box.max);
+    gl.uniformMatrix4fv(u("uViewProj"), false, vp as Float32List);
+    gl.uniformMatrix4fv(u("uInvViewProj"), false, inv as Float32List);
+    gl.uniform2f(u("uViewport"), width, height);
+    gl.uniform3f(u("uCameraTexel"), eye[0], eye[1], eye[2]);
+    gl.uniform1i(u("uOrtho"), p.view.projection === "orthographic" ? 1 : 0);
+    gl.uniform3f(u("uViewDir"), dir[0], dir[1], dir[2]);
+    // the raycast program's light, shadow, water and debug uniforms under the same names
+    const sun = Renderer.sunDirection(s.sunAzimuth, s.sunElevation);
+    gl.uniform3fv(u("uSun"), sun);
+    gl.uniform1i(u("uShadowMode"), code(SHADOWS, s.shadows));
+    gl.uniform1i(u("uLightKind"), s.light === "point" ? 1 : 0);
+    gl.uniform3fv(u("uLightTexel"), s.light === "point" ? (s.pointLight ?? this.defaultPointLight(p)) : sun);
+    gl.uniform1f(u("uAmbient"), 0.25);
+    gl.uniform1f(u("uTranslucency"), 0.2);
+    gl.uniform1f(u("uPenumbraK"), 8);
+    gl.uniform1f(u("uPenumbraMinT"), 2);
+    gl.uniform1i(u("uWater"), s.water ? 1 : 0);
+    gl.uniform1f(u("uWaterLevel"), s.waterLevel * p.heightScale);
+    gl.uniform3f(u("uWaterColour"), 0.05, 0.18, 0.28);
+    gl.uniform1f(u("uWaterTint"), 0.15);
+    gl.uniform1i(u("uDebug"), code(DEBUG_VIEWS, s.debug));
+    gl.uniform1f(u("uHeatMax"), 8 * st.pages.levels * (s.surface === "bilinear" ? 4 : 1));
+    gl.disable(gl.DEPTH_TEST);
+    // back faces only: they cover the box's silhouette from outside and surround the eye inside
+    gl.enable(gl.CULL_FACE);
+    gl.cullFace(gl.FRONT);
+    gl.drawArrays(gl.TRIANGLES, 0, 36);
   }
 
   private low: (Target & { w: number; h: number }) | null = null;

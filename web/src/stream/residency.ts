@@ -179,7 +179,21 @@ export class Residency {
   setSubtreeRange(key: string, range: [number, number]): void {
     const [lo, hi] = range;
     if (!(lo <= hi)) throw new Error(`subtree range of ${key} must be [lo, hi], got [${lo}, ${hi}]`);
-    this.ranges.set(key, [lo, hi]);
+    this.ranges.set(key, [lo, hi]); // a copy: scaleHeights changes it in place
+  }
+
+  /**
+   * Multiply every height bound (the set's range and the subtree ranges) by `factor` > 0: the
+   * frame's height scale changed (a new vertical exaggeration); the resident set is kept.
+   */
+  scaleHeights(factor: number): void {
+    if (!(Number.isFinite(factor) && factor > 0)) throw new Error(`height factor must be a positive number, got ${factor}`);
+    this.heightRange[0] *= factor;
+    this.heightRange[1] *= factor;
+    for (const r of this.ranges.values()) {
+      r[0] *= factor;
+      r[1] *= factor;
+    }
   }
 
   update(cam: StreamCamera, opts: { sse?: number; maxRequests?: number } = {}): ResidencyUpdate {

@@ -1,6 +1,7 @@
 /**
  * The settings panel (lil-gui): traversal mode, surface model, exaggeration, light, shadows,
- * water, colour ramp, debug views. It edits a Settings object and calls `onChange`.
+ * water, colour ramp, debug views, the streaming GPU budget. It edits a Settings object and calls
+ * `onChange` (the budget: `setBudget`).
  */
 import GUI from "lil-gui";
 import { DEBUG_VIEWS, LIGHTS, MODES, RAMPS, SHADOWS, SURFACES, type Settings } from "../settings";
@@ -13,11 +14,18 @@ export interface Panel {
   setHeightRange(min: number, max: number): void;
 }
 
+/** The streaming controls: the GPU budget (MiB) and what applies a new one. */
+export interface StreamControls {
+  budget: number;
+  setBudget(mb: number): void;
+}
+
 export function createPanel(
   container: HTMLElement,
   settings: Settings,
   onChange: (key: keyof Settings) => void,
   onScreenshot: (width: number, height: number) => void,
+  stream?: StreamControls,
 ): Panel {
   // styles come from lil-gui's CSS file (imported in main.ts): injecting a <style> would break the CSP
   const gui = new GUI({ container, title: "Render", injectStyles: false, width: 260 });
@@ -35,6 +43,14 @@ export function createPanel(
   const level = water.add(settings, "waterLevel", 0, 1000, 0.5).name("level (m)").onChange(changed("waterLevel"));
   gui.add(settings, "ramp", [...RAMPS]).name("colour ramp").onChange(changed("ramp"));
   gui.add(settings, "debug", [...DEBUG_VIEWS]).name("debug view").onChange(changed("debug"));
+  if (stream) {
+    // the budget applies when the edit ends (a new budget streams the set again)
+    const st = { budget: stream.budget };
+    gui
+      .add(st, "budget", 16, 4096, 1)
+      .name("GPU budget MB")
+      .onFinishChange((mb: number) => stream.setBudget(mb));
+  }
   const shot = { width: 0, height: 0, save: () => onScreenshot(shot.width, shot.height) };
   const shots = gui.addFolder("Screenshot (0 = canvas size)");
   shots.add(shot, "width", 0, 8192, 1).name("width px");

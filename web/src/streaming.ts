@@ -1,0 +1,507 @@
+/**
+ * The streaming host (issue 13 items 1, 2, 6): a tile set's pyramid streamed into fixed page
+ * arrays for web/shaders/stream.fragment.glsl. Per frame (`frame`): a few ms of page uploads,
+ * a residency update when the view or the resident set changed (throttled while the camera
+ * moves, a coarser sse meanwhile), evicted layers freed, queued tiles fetched and decoded in the
+ * tile workers, and the node table rebuilt when the drawn cut changed. A parent stays drawn until
+ * its children have landed (Residency), so no frame shows a hole.
+ *
+ * Frames: the streaming frame of stream/quadtree.ts (max-zoom texels, x east, y north, z up;
+ * heights in frame units = metres × heightScale). Pages are kept on the CPU in metres in the GPU
+ * layout (row 0 south, VOID holes) for the node table, the bilinear chains and the picks; on the
+ * GPU in frame units. Budgets in MiB; bytes are GPU bytes (budget.ts bytesPerPage).
+ */
+import type { TileJson } from "./api";
+import { getToken } from "./api";
+import type { SceneBox, ScreenShift, ViewState } from "./camera";
+import type { Renderer, StreamFrame } from "./gl/renderer";
+import { StreamPages } from "./gl/stream_pages";
+import { colourByElevation } from "./ramps";
+import type { Ramp, Surface } from "./settings";
+import { bytesPerPage, MIB } from "./stream/budget";
+import { CutCaster } from "./stream/cast";
+import { buildNodeTable, gpuPage, leafMax, maxChain, VOID, type DrawnPage } from "./stream/node_table";
+import { runPaced, UpdateThrottle } from "./stream/pacing";
+import { nodeKey, pyramidFromTileJson, type Pyramid } from "./stream/quadtree";
+import { Residency, type NodeInfo, type ResidencyUpdate } from "./stream/residency";
+import { streamCamera } from "./stream/view";
+import { decodeTerrarium } from "./terrarium";
+import { TileError, type TilePool } from "./tile_pool";
+import { tileUrl } from "./tiles";
+
+/**
+ * Milliseconds of page uploads a frame may spend (at least one page is uploaded): UPLOAD_MS, or a
+ * quarter of the last frame's own time where frames are slow (software GL: a frame of seconds
+ * would otherwise take one page each).
+ */
+export const UPLOAD_MS = 4;
+export const UPLOAD_FRAME_SHARE = 0.25;
+/** Tiles fetched at once (height and colour of a page count as one). */
+export const MAX_IN_FLIGHT = 12;
+/** Screen-space error, pixels, while the camera moves (1 px once it stops). */
+export const MOVING_SSE = 2;
+
+/** subtree ranges (ranges.json's `ranges`): "z/x/y" → [min, max] metres. */
+export type SubtreeRanges = Record<string, [number, number]>;
+
+interface Page {
+  layer: number;
+  /** Heights, metres, row 0 south, VOID holes. */
+  metres: Float32Array;
+  /** The colour tile, RGBA row 0 south; null: the set has none (or it was missing). */
+  tile: Uint8Array | null;
+  /** What the GPU layer holds: level 0's scale, the chain's (surface, scale, neighbours), the colour's ramp. */
+  level0Scale: number;
+  chainSig: string;
+  colourSig: string;
+}
+
+interface Arrived {
+  key: string;
+  heights: Float32Array | null;
+  colour: Uint8Array | null;
+}
+
+/** What the frame asks of the stream. */
+export interface StreamView {
+  view: ViewState;
+  /** Drawing buffer, pixels. */
+  width: number;
+  height: number;
+  shift: ScreenShift;
+  /** Frame units per metre. */
+  heightScale: number;
+  surface: Surface;
+  ramp: Ramp;
+  /** The camera moved within the last frames. */
+  moving: boolean;
+  /** The last frame's draw time, ms (paces the uploads). */
+  lastFrameMs: number;
+}
+
+/** The readout's and the test hook's numbers. */
+export interface StreamStats {
+  pagesResident: number;
+  pagesWanted: number;
+  pagesDrawn: number;
+  residentBytes: number;
+  /** The largest residentBytes ever reached (checked after every upload and update). */
+  maxResidentBytes: number;
+  /** The budget asked for, bytes. */
+  budgetBytes: number;
+  /** Page layers allocated, and what capped them below the budget's pages (null: the budget). */
+  layers: number;
+  layersCappedBy: string | null;
+  /** GPU bytes of the page arrays as allocated (layers × bytes per page). */
+  allocatedBytes: number;
+  complete: boolean;
+  holes: boolean;
+  bytesDownloaded: number;
+  tilesFetched: number;
+  tileErrors: number;
+  /** Zooms of the drawn pages, finest last. */
+  zooms: number[];
+  updates: number;
+}
+
+export interface StreamHooks {
+  /** Ask for a frame (a page arrived, an update is due). */
+  request(): void;
+}
+
+export class TerrainStream {
+  readonly pyramid: Pyramid;
+  readonly residency: Residency;
+  readonly pageBytes: number;
+  readonly budgetMB: number;
+  /** The set's height range, metres. */
+  readonly min: number;
+  readonly max: number;
+  readonly wrap: boolean;
+  readonly hasColourTiles: boolean;
+  readonly gpu: StreamPages;
+  readonly layersCappedBy: string | null;
+  private readonly pages = new Map<string, Page>();
+  private readonly free: number[] = [];
+  private readonly arrived: Arrived[] = [];
+  private fetchQueue: NodeInfo[] = [];
+  private inFlight = 0;
+  private readonly blockCache = new Map<string, number>();
+  private readonly northCache = new Map<string, Float32Array>();
+  private last: ResidencyUpdate | null = null;
+  private drawn: NodeInfo[] = [];
+  private drawnSig = "";
+  private table: { data: Float32Array; nodes: number } | null = null;
+  private tableDirty = true;
+  private caster: CutCaster | null = null;
+  private scale = 1;
+  private surface: Surface | null = null;
+  private ramp: Ramp | null = null;
+  private viewSig = "";
+  private sse = 1;
+  private dirty = true;
+  private readonly throttle = new UpdateThrottle();
+  private timer = 0;
+  private disposed = false;
+  private readonly stats0 = { bytesDownloaded: 0, tilesFetched: 0, tileErrors: 0, maxResidentBytes: 0, updates: 0 };
+
+  constructor(
+    private readonly renderer: Renderer,
+    private readonly pool: TilePool,
+    readonly tj: TileJson,
+    private readonly tilejsonUrl: string,
+    ranges: SubtreeRanges | null,
+    metaRange: [number, number] | null,
+    budgetMB: number,
+    private readonly hooks: StreamHooks,
+  ) {
+    const p = (this.pyramid = pyramidFromTileJson(tj));
+    this.wrap = Boolean(tj.wrap);
+    this.hasColourTiles = p.colour;
+    this.budgetMB = budgetMB;
+    this.pageBytes = bytesPerPage(p.tileSize, { colour: true }); // every page has a colour layer (tiles or a ramp)
+    const budgetPages = Math.floor((budgetMB * MIB) / this.pageBytes);
+    let total = 0;
+    for (const r of p.ranges) total += (r.x1 - r.x0 + 1) * (r.y1 - r.y0 + 1);
+    let layers = budgetPages;
+    let capped: string | null = null;
+    if (renderer.maxLayers < layers) [layers, capped] = [renderer.maxLayers, `MAX_ARRAY_TEXTURE_LAYERS ${renderer.maxLayers}`];
+    if (total < layers) [layers, capped] = [total, null]; // the whole pyramid fits: allocate no more
+    this.layersCappedBy = capped;
+    // the set's heights: ranges.json's roots, else the metadata's, else the Earth's
+    let lo = Infinity;
+    let hi = -Infinity;
+    const r0 = p.ranges[0];
+    for (let y = r0.y0; y <= r0.y1; y++)
+      for (let x = r0.x0; x <= r0.x1; x++) {
+        const r = ranges?.[nodeKey(p.minzoom, x, y)];
+        if (r) [lo, hi] = [Math.min(lo, r[0]), Math.max(hi, r[1])];
+      }
+    if (!(lo <= hi)) [lo, hi] = metaRange ?? [-11000, 9000];
+    this.min = lo;
+    this.max = hi;
+    // capacity = layers exactly (+ half a byte against rounding)
+    this.residency = new Residency(p, { heightRange: [lo, hi], budgetMB: (layers * this.pageBytes + 0.5) / MIB, pageBytes: this.pageBytes });
+    if (ranges) for (const [k, r] of Object.entries(ranges)) if (Array.isArray(r) && r[0] <= r[1]) this.residency.setSubtreeRange(k, [r[0], r[1]]);
+    this.gpu = new StreamPages(renderer.gl, p.tileSize, layers);
+    for (let i = layers - 1; i >= 0; i--) this.free.push(i);
+  }
+
+  dispose(): void {
+    this.disposed = true;
+    window.clearTimeout(this.timer);
+    this.gpu.dispose();
+  }
+
+  /**
+   * Fetches, uploads or an update still to come: the view is not yet settled. (Settled is not
+   * always complete: a budget smaller than the wanted tree settles on the finest cut that fits.)
+   */
+  busy(): boolean {
+    return this.fetchQueue.length > 0 || this.inFlight > 0 || this.arrived.length > 0 || this.dirty || this.tableDirty || this.last === null;
+  }
+
+  /** The residency's view of things, for the readout and the test hook. */
+  stats(): StreamStats {
+    const u = this.last;
+    const zooms = [...new Set(this.drawn.map((d) => d.z))].sort((a, b) => a - b);
+    return {
+      pagesResident: this.residency.residentKeys().length,
+      pagesWanted: u?.wanted.length ?? 0,
+      pagesDrawn: this.drawn.length,
+      residentBytes: this.residency.residentBytes,
+      maxResidentBytes: this.stats0.maxResidentBytes,
+      budgetBytes: this.budgetMB * MIB,
+      layers: this.gpu.layers,
+      layersCappedBy: this.layersCappedBy,
+      allocatedBytes: this.gpu.layers * this.pageBytes,
+      complete: u?.complete ?? false,
+      holes: u?.holes ?? true,
+      bytesDownloaded: this.stats0.bytesDownloaded,
+      tilesFetched: this.stats0.tilesFetched,
+      tileErrors: this.stats0.tileErrors,
+      zooms,
+      updates: this.stats0.updates,
+    };
+  }
+
+  /** The scene box in the frame (frame units) at `heightScale`. */
+  box(heightScale: number): SceneBox {
+    const w = this.pyramid.win;
+    return { width: w.width, height: w.height, zmin: this.min * heightScale, zmax: this.max * heightScale };
+  }
+
+  /**
+   * One frame's work; returns what to draw, or null before the first pages have landed (nothing
+   * is drawn rather than an empty box).
+   */
+  frame(v: StreamView): StreamFrame | null {
+    if (this.disposed) return null;
+    const now = () => performance.now();
+    if (v.heightScale !== this.scale) {
+      if (this.scale > 0) this.residency.scaleHeights(v.heightScale / this.scale);
+      this.scale = v.heightScale;
+      this.dirty = this.tableDirty = true;
+    }
+    if (v.surface !== this.surface || v.ramp !== this.ramp) {
+      this.surface = v.surface;
+      this.ramp = v.ramp;
+      this.tableDirty = true;
+    }
+    const sig = JSON.stringify([v.view, v.width, v.height, v.shift]);
+    if (sig !== this.viewSig) {
+      this.viewSig = sig;
+      this.dirty = true;
+    }
+    const sse = v.moving ? MOVING_SSE : 1;
+    if (sse !== this.sse) this.dirty = true;
+    // uploads: a few ms of them, oldest first
+    const tasks = this.arrived.map((a) => () => this.upload(a));
+    const uploaded = runPaced(tasks, Math.max(UPLOAD_MS, UPLOAD_FRAME_SHARE * v.lastFrameMs), now);
+    this.arrived.splice(0, uploaded);
+    if (uploaded > 0) this.dirty = true;
+    if (this.dirty) {
+      const t = now();
+      if (this.throttle.due(t, v.moving)) {
+        this.throttle.ran(t);
+        this.sse = sse;
+        this.dirty = false;
+        this.update(v, sse);
+      } else {
+        this.later(this.throttle.movingMs);
+      }
+    }
+    if (v.moving || this.sse !== 1) this.later(this.throttle.movingMs + 30); // the still view's update follows
+    this.pump();
+    if (this.tableDirty && this.drawn.length > 0) this.rebuildTable();
+    // more pages to upload: the next frame (after this one: the frame loop clears its request flag when it returns)
+    if (this.arrived.length > 0) queueMicrotask(() => this.disposed || this.hooks.request());
+    if (!this.table) return null;
+    return {
+      pages: this.gpu,
+      width: this.pyramid.win.width,
+      height: this.pyramid.win.height,
+      min: this.min,
+      max: this.max,
+      nodes: this.table.nodes,
+      colour: this.hasColourTiles || v.ramp !== "dataset",
+    };
+  }
+
+  private later(ms: number): void {
+    window.clearTimeout(this.timer);
+    this.timer = window.setTimeout(() => this.hooks.request(), ms);
+  }
+
+  private update(v: StreamView, sse: number): void {
+    // requests not yet sent are forgotten: the new view orders its own
+    for (const n of this.fetchQueue) this.residency.failed(n.key);
+    this.fetchQueue = [];
+    const cam = streamCamera(v.view, v.width, v.height, this.box(v.heightScale), v.shift);
+    const u = this.residency.update(cam, { sse });
+    this.stats0.updates++;
+    for (const k of u.evict) this.release(k);
+    this.fetchQueue.push(...u.queue);
+    this.last = u;
+    this.note();
+    const sig = u.drawn.map((d) => d.key).join(",");
+    if (sig !== this.drawnSig) {
+      this.drawnSig = sig;
+      this.drawn = u.drawn;
+      this.tableDirty = true;
+      this.caster = null;
+    }
+  }
+
+  private note(): void {
+    this.stats0.maxResidentBytes = Math.max(this.stats0.maxResidentBytes, this.residency.residentBytes);
+  }
+
+  private release(key: string): void {
+    const pg = this.pages.get(key);
+    if (!pg) return;
+    this.pages.delete(key);
+    this.free.push(pg.layer);
+    this.blockCache.delete(`${key}:voxel`);
+    this.blockCache.delete(`${key}:bilinear`);
+    this.northCache.delete(key);
+  }
+
+  private url(template: string, z: number, x: number, y: number): string {
+    return new URL(tileUrl(template, z, x, y), new URL(this.tilejsonUrl, location.href)).href;
+  }
+
+  /** Start fetches up to MAX_IN_FLIGHT, in the residency's order. */
+  private pump(): void {
+    const token = getToken();
+    const headers: Record<string, string> = token ? { Authorization: `Bearer ${token}` } : {};
+    while (this.inFlight < MAX_IN_FLIGHT && this.fetchQueue.length > 0) {
+      const n = this.fetchQueue.shift()!;
+      this.inFlight++;
+      const one = async (template: string, decode: boolean) => {
+        try {
+          const img = await this.pool.decode(this.url(template, n.z, n.x, n.y), headers);
+          this.stats0.bytesDownloaded += img.bytes;
+          this.stats0.tilesFetched++;
+          const T = this.pyramid.tileSize;
+          if (img.width !== T || img.height !== T) throw new TileError(`tile ${n.key} is ${img.width}×${img.height}, not ${T}×${T}`, 0);
+          return decode ? decodeTerrarium(img.rgba) : img.rgba;
+        } catch (e) {
+          if (e instanceof TileError && e.status === 404) return null; // a tile the set lacks: void
+          throw e;
+        }
+      };
+      const colourT = this.tj.color_tiles?.[0];
+      Promise.all([one(this.tj.tiles[0], true), colourT ? one(colourT, false) : Promise.resolve(null)])
+        .then(([h, c]) => {
+          if (this.disposed) return;
+          this.arrived.push({ key: n.key, heights: h as Float32Array | null, colour: c as Uint8Array | null });
+        })
+        .catch((e) => {
+          if (this.disposed) return;
+          this.stats0.tileErrors++;
+          console.warn(`heightcast: page ${n.key} failed: ${(e as Error).message}`);
+          this.residency.failed(n.key);
+          this.dirty = true;
+          this.later(1000); // asked again by a later update
+        })
+        .finally(() => {
+          this.inFlight--;
+          if (!this.disposed) this.hooks.request();
+        });
+    }
+  }
+
+  /** Upload an arrived page into a free layer; it is resident from now on. */
+  private upload(a: Arrived): void {
+    const T = this.pyramid.tileSize;
+    if (this.pages.has(a.key)) throw new Error(`page ${a.key} arrived twice`);
+    const layer = this.free.pop();
+    if (layer === undefined) throw new Error(`no free page layer for ${a.key} (resident + pending exceed the arrays)`);
+    const metres = a.heights ? gpuPage(a.heights, T, 1) : new Float32Array(T * T).fill(VOID);
+    let tile: Uint8Array | null = null;
+    if (a.colour) {
+      tile = new Uint8Array(T * T * 4);
+      for (let q = 0; q < T; q++) tile.set(a.colour.subarray((T - 1 - q) * T * 4, (T - q) * T * 4), q * T * 4);
+    }
+    const pg: Page = { layer, metres, tile, level0Scale: NaN, chainSig: "", colourSig: "" };
+    this.pages.set(a.key, pg);
+    this.writeHeights(a.key, pg, null);
+    this.writeColour(pg);
+    const r = this.residency;
+    r.landed(a.key);
+    this.note();
+  }
+
+  /** Frame-unit copy of a page (VOID stays VOID). */
+  private scaled(m: Float32Array): Float32Array {
+    const s = this.scale;
+    const out = new Float32Array(m.length);
+    for (let i = 0; i < m.length; i++) out[i] = m[i] <= -1e29 ? VOID : m[i] * s;
+    return out;
+  }
+
+  /**
+   * Make the layer's level 0 and chain those of the current scale and surface; `drawn` (the keys
+   * drawn) gives a bilinear chain its east / north / north-east neighbours (none: clamped).
+   */
+  private writeHeights(key: string, pg: Page, drawn: Set<string> | null): void {
+    const T = this.pyramid.tileSize;
+    const surface = this.surface ?? "bilinear";
+    const [z, x, y] = key.split("/").map(Number);
+    const nb = (dx: number, dq: number) => {
+      const k = nodeKey(z, x + dx, y - dq);
+      return surface === "bilinear" && drawn?.has(k) && this.pages.has(k) ? k : null;
+    };
+    const ks = [nb(1, 0), nb(0, 1), nb(1, 1)];
+    const sig = `${surface}:${this.scale}:${ks.join(",")}`;
+    const level0 = pg.level0Scale !== this.scale;
+    if (!level0 && sig === pg.chainSig) return;
+    const own = this.scaled(pg.metres);
+    const other = ks.map((k) => (k ? this.scaled(this.pages.get(k)!.metres) : null));
+    const chain = maxChain(leafMax(own, T, surface, other[0], other[1], other[2]), T);
+    this.gpu.uploadHeights(pg.layer, level0 ? own : null, chain);
+    pg.level0Scale = this.scale;
+    pg.chainSig = sig;
+  }
+
+  private writeColour(pg: Page): void {
+    const ramp = this.ramp ?? "dataset";
+    if (pg.colourSig === ramp) return;
+    pg.colourSig = ramp;
+    if (ramp === "dataset") {
+      if (pg.tile) this.gpu.uploadColour(pg.layer, pg.tile);
+      return;
+    }
+    const nan = Float32Array.from(pg.metres, (v) => (v <= -1e29 ? NaN : v));
+    this.gpu.uploadColour(pg.layer, colourByElevation(nan, this.min, this.max, ramp));
+  }
+
+  private rebuildTable(): void {
+    const surface = this.surface ?? "bilinear";
+    const keys = new Set(this.drawn.map((d) => d.key));
+    for (const d of this.drawn) {
+      const pg = this.pages.get(d.key)!;
+      this.writeHeights(d.key, pg, keys);
+      this.writeColour(pg);
+    }
+    const drawn: DrawnPage[] = this.drawn.map((d) => ({ z: d.z, x: d.x, y: d.y, layer: this.pages.get(d.key)!.layer }));
+    const t = buildNodeTable(this.pyramid, drawn, (k) => this.pages.get(k)!.metres, surface, this.blockCache, this.scale);
+    this.gpu.setTable(t.data);
+    this.table = { data: t.data, nodes: t.nodes.length };
+    this.tableDirty = false;
+  }
+
+  /** The CPU caster over the drawn cut (picks and readouts from the finest resident level). */
+  cutCaster(surface: Surface, heightScale: number, zFloor: number): CutCaster | null {
+    if (this.drawn.length === 0) return null;
+    const c = this.caster;
+    if (c && c.surface === surface && c.scale === heightScale && c.zFloor === zFloor) return c;
+    const T = this.pyramid.tileSize;
+    const north = (k: string): Float32Array => {
+      let a = this.northCache.get(k);
+      if (!a) {
+        const m = this.pages.get(k)!.metres;
+        a = new Float32Array(T * T);
+        for (let q = 0; q < T; q++)
+          for (let j = 0; j < T; j++) {
+            const v = m[q * T + j];
+            a[(T - 1 - q) * T + j] = v <= -1e29 ? NaN : v;
+          }
+        this.northCache.set(k, a);
+      }
+      return a;
+    };
+    this.caster = new CutCaster(this.pyramid, this.drawn, north, heightScale, zFloor, surface);
+    return this.caster;
+  }
+
+  /** GPU read-back of each drawn layer's chain top against the CPU's max of its leaf values (frame units). */
+  chainTops(): { gpu: number; cpu: number; layers: number } {
+    const gl = this.renderer.gl;
+    const T = this.pyramid.tileSize;
+    const top = this.gpu.levels - 1;
+    const fb = gl.createFramebuffer()!;
+    gl.bindFramebuffer(gl.FRAMEBUFFER, fb);
+    let g = -Infinity;
+    let c = -Infinity;
+    const keys = new Set(this.drawn.map((d) => d.key));
+    const surface = this.surface ?? "bilinear";
+    const px = new Float32Array(4);
+    for (const d of this.drawn) {
+      const pg = this.pages.get(d.key)!;
+      gl.framebufferTextureLayer(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, this.gpu.pages, top, pg.layer);
+      gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.FLOAT, px);
+      g = Math.max(g, px[0]);
+      const nb = (dx: number, dq: number) => {
+        const k = nodeKey(d.z, d.x + dx, d.y - dq);
+        return surface === "bilinear" && keys.has(k) ? this.scaled(this.pages.get(k)!.metres) : null;
+      };
+      const leaf = leafMax(this.scaled(pg.metres), T, surface, nb(1, 0), nb(0, 1), nb(1, 1));
+      for (const v of leaf) c = Math.max(c, v);
+    }
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    gl.deleteFramebuffer(fb);
+    return { gpu: g, cpu: c, layers: this.drawn.length };
+  }
+}
