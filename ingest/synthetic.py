@@ -27,9 +27,10 @@ tile and all its written descendants (in a ``--zooms``/``--bbox`` subset, of the
 A list of tiles (``tiles=``, ``--tiles``): exactly those tiles, e.g. the pages one view of the
 full set needs (``server.headless.stream.select`` on ``virtual_set``, which has the full set's
 TileJSON and metadata and no tiles) and their ancestors (``with_ancestors``), so a test can open
-a 32,768^2 set in seconds. Such a set has no ``ranges.json``: the subtree ranges of a few tiles
-would be tighter than the full set's and change which pages a view selects; without one, readers
-bound every subtree by the metadata's min/max, as they do for the virtual set.
+a 32,768^2 set in seconds. Its ``ranges.json`` gives every written tile the set's ``min``/``max``
+bounds: conservative, not the exact extremes (those need every descendant, and the ranges of the
+few tiles written would be tighter than the whole set's and change which pages a view selects),
+so readers bound every subtree by the metadata's range, as they do for the virtual set.
 
 Usage: ``python -m ingest.synthetic --side 32768 --out DIR [--seed N] [--maxzoom Z]
 [--zooms 15,16] [--bbox W,S,E,N] [--tiles z/x/y,...|@FILE] [--executor processes]``.
@@ -328,7 +329,8 @@ def write_synthetic(out: Path | str, side: int = 32768, *, seed: int = 1, maxzoo
     """Write a synthetic tile set folder at ``out`` (atomically, as ingest does) and return its
     metadata. zooms / bbox: write only those tiles (``plan``; the TileJSON still describes the
     whole set and metadata ``partial`` says so). tiles: write exactly these (z, x, y) tiles
-    (``check_tiles``; not with zooms / bbox) and no ``ranges.json`` (module docstring).
+    (``check_tiles``; not with zooms / bbox), each with the set's bounds in ``ranges.json``
+    (module docstring).
     executor: an ``ingest.executor`` spec (None: the calling process; "processes" uses every CPU).
     terrain: write this one (e.g. a ``window``) instead of ``make_terrain(side, seed, maxzoom, centre)``."""
     t0 = time.perf_counter()
@@ -363,6 +365,8 @@ def write_synthetic(out: Path | str, side: int = 32768, *, seed: int = 1, maxzoo
         write_json(stage / "metadata.json", metadata)
         if tiles is None or whole:
             write_ranges(stage, subtree_ranges(own, minzoom))
+        else:
+            write_ranges(stage, {(t.z, t.x, t.y): (lo, hi) for t in todo})
     return metadata
 
 

@@ -7,9 +7,10 @@ set (``ingest.synthetic.virtual_set``: the whole set's TileJSON and metadata, no
 view, canvas, budget and sse of the test, and ``ingest.synthetic`` (tiles mode) writes exactly the
 tiles that view can ask for: every page of its wanted tree (the wanted leaves, what the view
 fetches with no budget at all, and their ancestors up to minzoom). They are the whole set's tiles
-byte for byte, and the set carries the whole set's TileJSON and metadata and no ranges.json (so
-a reader bounds subtrees by the metadata's min/max exactly as on the virtual set). A host that
-asks for any other tile gets a 404: it disagrees with the selection.
+byte for byte, and the set carries the whole set's TileJSON and metadata and a ranges.json that
+bounds every written tile by the metadata's min/max (ingest.synthetic tiles mode), so both hosts
+bound every subtree as on the virtual set. A host that asks for any other tile gets a 404: it
+disagrees with the selection.
 
     python -m tests.stream_big --out DIR [--view V] [--size WxH] [--budget-mb 64] [--sse 1]
 

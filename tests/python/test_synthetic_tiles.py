@@ -50,8 +50,8 @@ def test_tiles_mode_writes_exactly_those_tiles_as_the_whole_set_has_them(tmp_pat
     assert got == sorted(f"{d}/{z}/{x}/{y}.png" for d in ("color", "height") for z, x, y in tiles)
     for f in got:
         assert (part / f).read_bytes() == (whole / f).read_bytes(), f
-    assert not (part / "ranges.json").exists()
-    assert TileSet(part).ranges() is None
+    lo, hi = TileSet(whole).metadata["min"], TileSet(whole).metadata["max"]
+    assert TileSet(part).ranges() == {"/".join(map(str, t)): (lo, hi) for t in tiles}
     assert (part / "tilejson.json").read_bytes() == (whole / "tilejson.json").read_bytes()
 
 

@@ -6,7 +6,7 @@ on the virtual 32,768^2 set names them; ingest.synthetic writes exactly those, b
 whole set's tiles) in a few seconds instead of ~400 s for the whole set:
 
 - the written set is a small part of the pyramid and selects, for the view, what the whole set
-  would (same TileJSON, same metadata, no ranges.json);
+  would (same TileJSON, same metadata, ranges.json bounding every tile by the metadata's min/max);
 - at 64 MiB the budget binds (the view's pages and their ancestors would be 128 pages, 78 MiB), yet
   the converged cut is complete: every wanted page drawn, native z17 nearest, z12 farthest;
 - ``heightcast render SET --view=... --budget-mb 64 --json --dump``: resident_bytes <= 64 MiB (the
@@ -49,7 +49,8 @@ def test_the_view_set_is_a_small_part_of_the_pyramid_and_selects_as_the_whole(vi
     out, info = view_set
     ts = TileSet(out)
     whole = SYN.virtual_set(B.SIDE, seed=B.SEED, name=B.NAME)
-    assert ts.tilejson == whole.tilejson and ts.ranges() is None
+    assert ts.tilejson == whole.tilejson
+    assert set(ts.ranges().values()) == {(whole.metadata["min"], whole.metadata["max"])}
     assert (ts.minzoom, ts.maxzoom) == (10, 17) and ts.metadata["shape"] == [[32768, 32768]]
     n = len(info["tiles"])
     assert 100 < n < 300, n                                     # of the pyramid's 21,845 tiles
