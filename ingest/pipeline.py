@@ -497,7 +497,9 @@ def run_ingest(inputs: Sequence[Path | str | Grid | LazyGrid], out: Path | str, 
     fp = fingerprint(inputs, ramp=ramp, color=color, hillshade=hillshade, wrap=wrap, extent=extent,
                      height_scale=height_scale, crs=crs)
     with _work(out, fp, resume, report) as (stage, journal):
-        with open_executor(executor, fork_ok=color is None) as ex:
+        # fork_ok: the colour image's header was read here, never its pixels, so OpenImageIO has
+        # started no thread pool a forked worker would inherit broken.
+        with open_executor(executor, fork_ok=True) as ex:
             summary = _ingest(grids, colours, bounds, ex, stage, journal, out, name=name, ramp=ramp, color=color,
                               report=report, hillshade=hillshade, wrap=wrap, extra_metadata=extra_metadata,
                               t_start=t_start)

@@ -185,7 +185,8 @@ def test_a_big_colour_geotiff_is_read_by_window(tmp_path):
     print(json.dumps(r))
     # The image as float channels is 768 MB (the whole-image read held that and more); read by
     # window, 64x the pixels of the small image add well under the image's own 192 MB of pixels
-    # to the peak (measured: about 30 MB), and the run stays within the bound.
+    # to the peak (measured, 2 workers, load ~14: 385 MB with the 8,000^2 image, 396 MB with the
+    # 1,000^2 one; 2,379 MB with the old whole-image reader), and the run stays within the bound.
     assert r["colour_peak_rss_mb"] < r["small_colour_peak_rss_mb"] + 100, r
     assert r["colour_peak_rss_mb"] * 1e6 < BOUND_BYTES, r
     # and the colours are the image's: at max zoom, red rises west to east and green north to south
