@@ -19,6 +19,7 @@ from ingest.synthetic import write_synthetic
 from ingest.tileset import TileSet
 from server.headless import render as R
 from server.headless import stream_render as S
+from tests.helpers import TEST_DATA, require
 from tests.render import reference as ref
 from tests.render import render_cases as rc
 from tests.render import stream_reference as SR
@@ -230,17 +231,12 @@ def _key_at(caster: SR.CutCaster, x: float, y: float):
                  if n.rect[0] <= x < n.rect[2] and n.rect[1] <= y < n.rect[3]), None)
 
 
-@pytest.mark.parametrize("surface,mode", [("voxel", "maxmip"), ("bilinear", "dda"), ("bilinear", "maxmip")])
-def test_water_and_reflections_match_reference(cuts, surface, mode):
-    """The water flag (the view ray meets the plane first, over a bed) equals water_at on every
-    decidable pixel; the reflected ray, cast through the descent, hits what the reference's
-    reflected ray hits (hit or miss, and where), some of them in a node of another zoom than the
-    water point's (the reflection crosses level borders)."""
+def _water_compare(cut: S.Cut, cam: dict, level: float, mode: str):
+    """GPU water flags and reflected hits against water_at / the reference's reflected rays."""
     rc.gl_context_or_skip()
-    cut = cuts[surface]
     caster = _caster(cut)
-    level = float(np.nanpercentile(cut.pages, 50))
-    cam = _camera(cut, "across_y", water={"level": level, "tint": 0.05})   # south to north across z17|z16|z15
+    surface = cut.surface
+    cam = dict(cam, water={"level": level, "tint": 0.05})
     r = S.render_cut(cut, cam, size=SIZE, mode=mode)
     view, amb = _view(caster, r)
     o, d = r.origin.reshape(-1, 3).astype(np.float64), r.direction.reshape(-1, 3).astype(np.float64)
@@ -277,6 +273,19 @@ def test_water_and_reflections_match_reference(cuts, surface, mode):
             st["reflect_err"] = max(st["reflect_err"], abs(float(gtr[i]) - hr.t) * float(np.linalg.norm(rd)))
             wk = _key_at(caster, *(o[i] + d[i] * tw)[:2])
             st["across_zoom"] += int(wk is not None and wk[0] != hr.z)
+    return r, st
+
+
+@pytest.mark.parametrize("surface,mode", [("voxel", "maxmip"), ("bilinear", "dda"), ("bilinear", "maxmip")])
+def test_water_and_reflections_match_reference(cuts, surface, mode):
+    """The water flag (the view ray meets the plane first, over a bed) equals water_at on every
+    decidable pixel; the reflected ray, cast through the descent, hits what the reference's
+    reflected ray hits (hit or miss, and where), some of them in a node of another zoom than the
+    water point's (the reflection crosses level borders)."""
+    cut = cuts[surface]
+    level = float(np.nanpercentile(cut.pages, 50))
+    # across_y: south to north across z17 | z16 | z15
+    r, st = _water_compare(cut, _camera(cut, "across_y"), level, mode)
     print(st)
     assert r.exhausted.sum() == 0
     assert st["undecidable"] <= 0.01 * st["pixels"] + 2, st
@@ -399,3 +408,36 @@ def test_gpu_built_chains_equal_the_cpu_rule(cuts, surface):
             np.testing.assert_array_equal(a, b, err_msg=f"layer {i} level {k}")
     c = S.render_cut(cut, cam, size=SIZE, mode="maxmip", chains="cpu")
     assert np.array_equal(g.image, c.image) and np.array_equal(g.fetches, c.fetches)
+
+
+# ---- a real DEM: voids (the San Francisco North collar), a window that clips its tiles -----------
+
+@pytest.fixture(scope="module")
+def sf_cut(tmp_path_factory):
+    """San Francisco North ingested (z10..z13, 30 m posts, a void collar), a random bilinear cut."""
+    src = TEST_DATA / "San_Fran_North.dem"
+    require(src.is_file(), f"{src} (the shared USGS DEM test data)")
+    from ingest.pipeline import run_ingest
+
+    ts = TileSet(run_ingest([src], tmp_path_factory.mktemp("effects") / "sf", executor="threads:2"))
+    p = S.pyramid_from_tilejson(ts.tilejson)
+    drawn = SR.random_cut(p, np.random.default_rng(4), p_split=0.6)
+    cut = S.cut_from_tileset(ts, drawn, "bilinear", exaggeration=4.0)
+    assert len({d[0] for d in drawn}) >= 2 and np.isnan(cut.pages).any()
+    return cut
+
+
+def test_real_dem_penumbra_and_water_match_reference(sf_cut):
+    """Penumbra light and water over a real DEM with voids (no water over a hole) through a
+    multi-level cut: 0 mismatches on decidable pixels."""
+    _, st, d = _light_compare(sf_cut, "maxmip", {"kind": "sun", "direction": SUN, "shadows": "penumbra"})
+    print(st)
+    assert st["exhausted"] == 0 and st["undecidable"] <= 0.01 * st["pixels"] + 2, st
+    assert (d > 0.02).sum() == 0 and st["dark"] + st["partial"] > 20, st
+    # off the bay's flat 0 m samples (a plane on them ties with the terrain everywhere)
+    level = float(np.nanpercentile(sf_cut.pages, 50)) + 0.37
+    r, st = _water_compare(sf_cut, _camera(sf_cut, "across_x"), level, "maxmip")
+    print(st)
+    assert st["undecidable"] <= 0.01 * st["pixels"] + 2, st
+    assert st["water_mismatch"] == 0 and st["reflect_mismatch"] == 0, st
+    assert 0.02 * st["pixels"] < st["water"], st
