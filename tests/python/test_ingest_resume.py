@@ -190,3 +190,56 @@ def test_a_killed_pmtiles_ingest_resumes(dem, clean, tmp_path):
             got = dict(rd.tiles())
         want = {(z, x, y): tile_path(clean, layer, z, x, y).read_bytes() for z, x, y in folder_tiles(clean, layer)}
         assert got == want, layer
+
+
+def test_ctrl_c_keeps_the_work_folder_for_resume(dem, tmp_path):
+    """SIGINT to the process group (a terminal's Ctrl-C): the run stops, nothing is published,
+    the work folder and its journal stay, the lock goes, and the log says how to continue."""
+    out = tmp_path / "set"
+    work = work_folder(out)
+    proc = subprocess.Popen(_cmd(dem, out), cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while _blocks_in(work / JOURNAL) < 2:
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.01)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode != 0
+    assert "interrupted: the work folder .set.staging is kept; run the same command with --resume" in err.decode()
+    assert not out.exists() and len(read_journal(work).blocks) >= 2
+    assert not (tmp_path / ".set.staging.lock").exists()
+
+
+def test_progress_off_a_terminal_shows_done_total_rate_and_time_left():
+    """The log reporter (stderr not a terminal): the tiles step's first line, then a line every
+    every_s seconds with the rate and the time left, and the last; a resumed run's tiles are
+    not counted in the rate."""
+    import io
+
+    from ingest.cli import _Reporter
+
+    buf = io.StringIO()
+    rep = _Reporter(buf, every_s=0.05)
+    rep(0.05, "resume: 2/10 blocks (200 tiles) already written, 8 to run")
+    rep(0.1, "tiles: 200/1000")
+    time.sleep(0.06)
+    rep(0.2, "tiles: 300/1000")
+    rep(0.21, "tiles: 310/1000")  # within every_s of the last line: not logged
+    time.sleep(0.06)
+    rep(0.95, "tiles: 1000/1000")
+    rep(0.96, "write: set")
+    lines = buf.getvalue().splitlines()
+    tiles = [ln for ln in lines if "tiles: " in ln and "resume" not in ln]
+    assert [ln.split("] ")[1].split(",")[0] for ln in tiles] == ["tiles: 200/1000", "tiles: 300/1000",
+                                                                 "tiles: 1000/1000"], lines
+    m = re.search(r"tiles: 300/1000, ([\d.]+) tiles/s, (\d+)s left", tiles[1])
+    assert m, tiles[1]
+    rate, left = float(m.group(1)), int(m.group(2))
+    assert 100 / 5 < rate < 100 / 0.06 and abs(left - 700 / rate) <= 1  # 100 tiles in >= 60 ms
+    assert tiles[2].endswith("0s left") and lines[-1].endswith("write: set")
