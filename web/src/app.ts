@@ -7,7 +7,7 @@
  * controls and the panel (ui/).
  */
 import type { DatasetInfo, TileJson } from "./api";
-import { defaultView, framingShift, type Framing, type SceneBox, type ViewState } from "./camera";
+import { defaultView, framingShift, viewProjection, type Framing, type SceneBox, type ViewState } from "./camera";
 import { Catalogue } from "./catalogue";
 import type { Level } from "./dataset";
 import { el } from "./dom";
@@ -29,6 +29,7 @@ import { TilePool } from "./tile_pool";
 import { attachControls } from "./ui/controls";
 import { createPanel, type Panel } from "./ui/panel";
 import { attachSunClock, type SunClock } from "./ui/sun_clock";
+import { attachMeasure, levelHeightAt, projectToCss, type MeasureTool } from "./ui/measure";
 import { attachUpload, type Uploader } from "./ui/upload";
 
 export class App {
@@ -39,6 +40,7 @@ export class App {
   settings: Settings = defaultSettings();
   panel: Panel | null = null;
   sunClock: SunClock | null = null;
+  measure: MeasureTool | null = null;
   uploader: Uploader | null = null;
   /** The dataset open (or opening), streamed; `level`: its single-texture fallback (at `levelZoom`), when loaded. */
   dataset: DatasetInfo | null = null;
@@ -109,6 +111,11 @@ export class App {
         setBudget: (mb) => this.setBudget(mb),
       });
       this.sunClock = attachSunClock(this.panel.gui, this.settings, () => this.datasetCentre(), (key) => this.onSetting(key));
+      this.measure = attachMeasure(this.canvas, el("stage"), {
+        pick: (x, y) => this.pick(x, y),
+        heightAt: (lon, lat) => this.groundHeight(lon, lat),
+        toScreen: (lon, lat, h) => this.groundPixel(lon, lat, h),
+      });
       attachControls(this.canvas, {
         view: () => this.view,
         apply: (v) => this.setView(v),
@@ -510,9 +517,32 @@ export class App {
       el("scalebar-label").textContent = bar.label;
     }
     this.updateReadout();
+    this.measure?.redraw();
   }
 
   // ---- readouts ------------------------------------------------------------------------------
+  /** The ground's height (metres) at (lon°, lat°) in the heights on screen (the measure tool's profile); null off them. */
+  groundHeight(lon: number, lat: number): number | null {
+    const f = this.frame();
+    const r = this.renderer;
+    const p = this.drawParams();
+    if (!f || !r || !p) return null;
+    const [x, y] = geoToTexel({ lon, lat, height: 0 }, f);
+    if (this.path !== "stream") return this.level ? levelHeightAt(this.level, f, x, y) : null;
+    const h = this.stream?.cutCaster(f.surface, heightScale(f), r.rayBox(p).min[2] - 1)?.heightAt(x, y) ?? NaN;
+    return Number.isFinite(h) ? h / heightScale(f) : null;
+  }
+
+  /** The CSS pixel where a ground point is drawn, or null (off the canvas, behind the eye). */
+  groundPixel(lon: number, lat: number, height: number): [number, number] | null {
+    const f = this.frame();
+    const p = this.drawParams();
+    if (!f || !p) return null;
+    const c = this.canvas;
+    const vp = viewProjection(p.view, c.width / Math.max(1, c.height), this.sceneSize(), p.shift ?? [0, 0]);
+    return projectToCss(vp, [c.clientWidth, c.clientHeight], geoToTexel({ lon, lat, height }, f));
+  }
+
   /** CPU ray cast through CSS pixel (x, y) of the canvas against the heights on screen. */
   pick(x: number, y: number): Readout | null {
     const r = this.renderer;

@@ -9,7 +9,10 @@
  * ground's height at a point (metres; the streamed cut's or the texture's heights), and, to mark
  * the line's points on the canvas, the CSS pixel of a ground point.
  */
+import { vec4, type mat4 } from "gl-matrix";
+import { heightScale, type TexelFrame } from "../frames";
 import { elevationProfile, formatDistance, plotLines, polylineLength, type LonLat, type Profile } from "../measure";
+import { surfaceHeight } from "../raycast_cpu";
 
 /** Samples along the line in the profile. */
 export const PROFILE_SAMPLES = 256;
@@ -165,4 +168,27 @@ function drawPlot(c: HTMLCanvasElement, p: Profile): void {
   ctx.fillText(`${p.min!.toFixed(0)} m`, 8, h - 10);
   const label = formatDistance(p.length);
   ctx.fillText(label, w - 8 - ctx.measureText(label).width, h - 10);
+}
+
+/**
+ * The height (metres) at heightfield point (x, y) texels of a level of heights (metres, row 0 =
+ * south) in frame `f`, by its surface model; null outside the level or over a void.
+ */
+export function levelHeightAt(level: { heights: Float32Array; min: number; max: number }, f: TexelFrame, x: number, y: number): number | null {
+  const w = f.win.width;
+  const h = f.win.height;
+  const edge = f.surface === "bilinear" ? 1 : 0; // bilinear samples stand at grid points 0..w-1
+  if (!(x >= 0 && y >= 0 && x <= w - edge && y <= h - edge)) return null;
+  const hf = { heights: level.heights, width: w, height: h, scale: heightScale(f), min: level.min, max: level.max };
+  const v = surfaceHeight(hf, f.surface, x, y);
+  return Number.isFinite(v) ? v : null;
+}
+
+/** CSS pixel of heightfield point `p` (texels) under view-projection `vp`; null behind the eye or off the canvas. */
+export function projectToCss(vp: mat4, css: [number, number], p: ArrayLike<number>): [number, number] | null {
+  const q = vec4.transformMat4(vec4.create(), [p[0], p[1], p[2], 1], vp);
+  if (!(q[3] > 0)) return null;
+  const x = ((q[0] / q[3] + 1) / 2) * css[0];
+  const y = ((1 - q[1] / q[3]) / 2) * css[1];
+  return x >= 0 && y >= 0 && x <= css[0] && y <= css[1] ? [x, y] : null;
 }
