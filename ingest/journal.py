@@ -136,7 +136,8 @@ def differences(old: dict, new: dict) -> list[str]:
             diffs.append(f"colour image {a['path']} changed")
         else:
             show = lambda v: _describe_file(v) if k == "color" and v else v  # noqa: E731
-            diffs.append(f"--{k.replace('_', '-')} was {show(a)!r}, now {show(b)!r}")
+            flag = "--extent-crs" if k == "crs" else f"--{k.replace('_', '-')}"
+            diffs.append(f"{flag} was {show(a)!r}, now {show(b)!r}")
     return diffs
 
 
