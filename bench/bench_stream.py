@@ -27,8 +27,9 @@ oblique one. Every number comes from ``heightcast render TILESET --view=... --bu
     heights by the same scale through the camera's exaggeration), and once more with the camera
     NOT moved, which shows the half-texel shift docs/streaming.md predicts; per pixel: hits,
     hit-position error (frame units: max-zoom texels), RGB difference, zoom of the streamed hit.
-(e) Browser time from TileJSON to the first and converged frame: not measured here (the viewer does
-    not stream yet when this was written; see the JSON's "browser" note).
+(e) Browser time from the TileJSON to the first and the converged frame, loopback, Chromium with
+    SwiftShader (tests/browser/stream_timing.mjs; the default budget, each set's default view at the
+    browser tests' 610 x 420 canvas); --no-browser leaves it out.
 
 Timings on this machine's GL are llvmpipe's (GL_RENDERER recorded): indicative only; the fetch
 counts, bytes and pixel differences do not depend on the GL. Writes bench/results/stream.json and
@@ -414,6 +415,43 @@ def pixel_difference(folder: Path, size: tuple[int, int]) -> dict:
     return out
 
 
+# ---- (e) the browser ------------------------------------------------------------------------------
+
+BROWSER_CANVAS = (610, 420)   # tests/browser/harness.mjs's viewport less the 290 px catalogue column
+
+
+def browser_timings(big: Path, sf: Path, runs: int = 2) -> dict:
+    """(e): TileJSON -> first frame and -> converged frame in Chromium (tests/browser/stream_timing.mjs)
+    at the viewer's default budget, each set's default fitted view at the harness's canvas. The 32k
+    set is served as the tiles that view can fetch (tests/stream_big.py; /tmp/syn32k predates
+    ranges.json), San Francisco North as ingested."""
+    sys.path.insert(0, str(REPO))
+    from tests import stream_big
+
+    out = {}
+    ts = TileSet(big)
+    v32 = default_views(ts.tilejson, ts.metadata["min"], ts.metadata["max"], [BROWSER_CANVAS])[0]
+    sub = WORK / "syn32k_default_view"
+    if sub.exists():
+        shutil.rmtree(sub)
+    stream_big.write_view_set(sub, v32, *BROWSER_CANVAS, budget_mb=192)
+    tsf = TileSet(sf)
+    vsf = default_views(tsf.tilejson, tsf.metadata["min"], tsf.metadata["max"], [BROWSER_CANVAS])[0]
+    for name, folder, v in (("synthetic_32768", sub, v32), ("san_francisco_north", sf, vsf)):
+        p = subprocess.run(["node", str(REPO / "tests" / "browser" / "stream_timing.mjs"), str(folder), "--view", v,
+                            "--budget", "192", "--runs", str(runs)], cwd=REPO, capture_output=True, text=True, timeout=900)
+        if p.returncode != 0:
+            out[name] = {"error": p.stderr.strip()[-1500:]}
+            print(f"  {name}: browser run failed: {p.stderr.strip()[-300:]}")
+            continue
+        r = json.loads(p.stdout)
+        out[name] = r
+        for run in r["runs"]:
+            print(f"  {name}: first frame {run['firstFrameMs']:.0f} ms, converged {run['convergedMs']:.0f} ms after the "
+                  f"TileJSON; {run['tilesFetched']} tiles, {run['bytesDownloaded'] / 1e6:.2f} MB ({r['renderer']})")
+    return out
+
+
 # ---- the plot and the run --------------------------------------------------------------------------
 
 def plot(r: dict, path: Path) -> None:
@@ -481,6 +519,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="the 32,768^2 synthetic set (generated there when missing, ~400 s)")
     ap.add_argument("--size", type=image_size, default=(1280, 720), help="canvas for (a), (b), (d)")
     ap.add_argument("--fetch-size", type=image_size, default=(640, 360), help="canvas for (c)")
+    ap.add_argument("--no-browser", action="store_true", help="leave out (e), the Chromium timings")
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
     load0 = os.getloadavg()[0]
@@ -492,6 +531,8 @@ def main(argv: list[str] | None = None) -> int:
     fetch = fetches_vs_side(a.fetch_size)
     print("(d) one texture")
     one = pixel_difference(sf, a.size)
+    print("(e) browser")
+    browser = browser_timings(big, sf) if not a.no_browser else {"measured": False, "why": "--no-browser"}
     gl = json.loads(sh([*HEIGHTCAST, "render", str(sf), f"--view={sets['san_francisco_north']['views']['default']}",
                         "--json", "--size", "8x8", "--out", str(WORK / "gl.png")]).stdout)["gl_renderer"]
     result = {
@@ -504,9 +545,10 @@ def main(argv: list[str] | None = None) -> int:
                            "met": sets["synthetic_32768"]["download"]["ratio_bytes_fine"] >= 10},
         "fetches_vs_side": fetch,
         "one_texture": one,
-        "browser": {"measured": False,
-                    "why": "time from TileJSON to first and converged frame in Chromium needs the streaming viewer "
-                           "(web/src): not measured by this run"},
+        "browser": {"sets": browser, "canvas": list(BROWSER_CANVAS),
+                    "note": "Debian's Chromium, WebGL2 on SwiftShader (a CPU rasteriser) on the shared 2-core box: "
+                            "milliseconds from the TileJSON's arrival to the first frame drawn and to the first "
+                            "converged frame (state().stream firstFrameMs / convergedMs); indicative only"},
         "machine": f"{platform.machine()} {os.cpu_count()} cores, {platform.python_version()}",
         "load_average_1min_before_after": [load0, os.getloadavg()[0]],
         "seconds": time.perf_counter() - t0,

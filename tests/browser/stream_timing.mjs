@@ -35,6 +35,15 @@ try {
   const ds = server.datasets.find((d) => d.name === metaName);
   for (let i = 0; i < runs; i++) {
     const page = await browser.context.newPage();
+    // the settings panel floats over the canvas and shifts the projection (app.ts framing): hidden,
+    // so a v= view is the one the headless selection computed the set's tiles for
+    await page.addInitScript(() => {
+      document.addEventListener("DOMContentLoaded", () => {
+        const st = document.createElement("style");
+        st.textContent = ".lil-gui.lil-root, .lil-gui.root { display: none !important; }";
+        document.head.appendChild(st);
+      });
+    });
     const cdp = await browser.context.newCDPSession(page);
     await cdp.send("Network.setCacheDisabled", { cacheDisabled: true });
     const t0 = Date.now();
@@ -57,7 +66,7 @@ try {
     });
     out.runs.push({ firstFrameMs: r.firstFrameMs, convergedMs: r.convergedMs, wallMs: Date.now() - t0, tilesFetched: r.tilesFetched,
       bytesDownloaded: r.bytesDownloaded, pagesDrawn: r.pagesDrawn, zooms: r.zooms, maxResidentBytes: r.maxResidentBytes,
-      budgetBytes: r.budgetBytes, path: s.path });
+      budgetBytes: r.budgetBytes, tileErrors: r.tileErrors, complete: r.complete, path: s.path });
     await page.close();
   }
 } finally {
