@@ -120,7 +120,7 @@ describe("viewer in Chromium against the real server", () => {
     await page.close();
   });
 
-  test("opens the Jacksboro sample: terrain on the canvas, max mips right, first frame time logged", async (t) => {
+  test("opens the Jacksboro sample: streamed coarse to fine, terrain on the canvas, max chains right, first frame time logged", async (t) => {
     if (!ready(t)) return;
     const { page, watch } = await openPage(`#ds=${jacksboro.id}`);
     const s = await waitReady(page, jacksboro.id);
@@ -130,9 +130,15 @@ describe("viewer in Chromium against the real server", () => {
     );
     console.log(`# heightcast time to first frame, Jacksboro: ${s.firstFrameMs.toFixed(0)} ms (goal < 2000 ms)`);
     assert.ok(s.firstFrameMs < 30000, `first frame after ${s.firstFrameMs} ms`);
-    // the finest zoom that fits the texture size was loaded, after an overview
-    assert.equal(s.zoom, 11, "Jacksboro's finest zoom fits the texture");
-    assert.ok(s.timings.overviewTiles < s.timings.finalTiles, `an overview came first: ${JSON.stringify(s.timings)}`);
+    // streamed: the first frame drew coarse pages, the converged view draws the set's finest zoom
+    t.diagnostic(`stream ${JSON.stringify(s.stream)}`);
+    assert.equal(s.path, "stream");
+    assert.equal(s.zoom, 11, "Jacksboro's finest zoom is drawn once converged");
+    assert.equal(s.stream.maxzoom, 11);
+    assert.ok(Math.max(...s.stream.firstFrameZooms) < 11, `the first frame drew coarser pages: zooms ${s.stream.firstFrameZooms}`);
+    assert.ok(s.stream.firstFrameMs < s.stream.convergedMs, `first frame ${s.stream.firstFrameMs} ms before the converged one ${s.stream.convergedMs} ms`);
+    assert.equal(s.stream.complete, true);
+    assert.ok(s.stream.residentBytes <= s.stream.budgetBytes && s.stream.allocatedBytes <= s.stream.budgetBytes);
     const img = await capture(page);
     const st = pixelStats(img);
     t.diagnostic(`pixel stats ${JSON.stringify(st)}`);
@@ -146,21 +152,25 @@ describe("viewer in Chromium against the real server", () => {
       if (Math.abs(px[i * 4] - corner[0]) + Math.abs(px[i * 4 + 1] - corner[1]) + Math.abs(px[i * 4 + 2] - corner[2]) > 30) terrain++;
     }
     assert.ok(terrain / (img.width * img.height) > 0.15, `terrain covers ${((100 * terrain) / (img.width * img.height)).toFixed(1)} % of the canvas`);
-    // the GPU-built max chain's top is the max of the heights
+    // the uploaded pages' max chains: each drawn page's top level read back from the GPU, against the CPU's max
     const chain = await page.evaluate(() => window.__heightcast.chainTop());
+    assert.ok(chain.levels >= 4, `${chain.levels} pages drawn`);
     assert.equal(chain.top, chain.cpuMax);
     assert.deepEqual(watch.errors, []);
     await page.close();
 
-    // a device with small textures gets a coarser zoom that fits them
+    // a device with few array layers (?maxlayers=12 stands in for MAX_ARRAY_TEXTURE_LAYERS): the
+    // page arrays take that many layers, the readout says so, and the view settles inside them
     const small = await browser.context.newPage();
     const w2 = watchConsole(small);
-    await small.goto(`${server.url}/?testhook=1&maxtexture=200#ds=${jacksboro.id}`);
+    await small.goto(`${server.url}/?testhook=1&maxlayers=12#ds=${jacksboro.id}`);
     const s2 = await waitReady(small, jacksboro.id);
-    t.diagnostic(`texture limit 200: zoom ${s2.zoom}, texture ${s2.texture.join("x")}`);
-    assert.ok(s2.zoom < s.zoom, `zoom ${s2.zoom} is coarser than ${s.zoom}`);
-    assert.ok(Math.max(...s2.texture) <= 200, `texture ${s2.texture} fits 200`);
-    assert.ok(Math.max(...s2.texture) > 100, `and it is the finest that fits (${s2.texture} at zoom ${s2.zoom}; one finer would double it)`);
+    t.diagnostic(`layer limit 12: ${JSON.stringify(s2.stream)}; readout ${s2.streamReadout}`);
+    assert.equal(s2.stream.layers, 12);
+    assert.match(s2.stream.layersCappedBy, /MAX_ARRAY_TEXTURE_LAYERS 12/);
+    assert.match(s2.streamReadout, /12 pages: MAX_ARRAY_TEXTURE_LAYERS 12/);
+    assert.ok(s2.stream.maxResidentBytes <= 12 * 611668, `at most 12 pages resident (${s2.stream.maxResidentBytes} B)`);
+    assert.ok(s2.stream.pagesDrawn > 0 && !s2.stream.holes, "a cut drawn without holes");
     assert.deepEqual(w2.errors, []);
     await small.close();
   });
@@ -188,10 +198,9 @@ describe("viewer in Chromium against the real server", () => {
     await page.evaluate(() => window.__heightcast.set({ mode: "maxmip" }));
     const inside = await page.evaluate(async () => {
       const a = window.__heightcast.app;
-      const l = a.level;
-      const [w, h] = [l.win.width, l.win.height];
-      const i = Math.floor(h / 2) * w + Math.floor(w / 2);
-      const z = l.heights[i] * a.heightScale() + 3;
+      const [w, h] = a.extent();
+      // the ground under the box's centre, from the finest level on screen
+      const z = a.heightUnder(Math.floor(w / 2) + 0.5, Math.floor(h / 2) + 0.5) + 3;
       await window.__heightcast.setView({ target: [w / 2, h / 2, z], distance: 2, elevation: 5, azimuth: 60 });
       const p = a.drawParams();
       const box = a.renderer.rayBox(p);
@@ -525,11 +534,15 @@ describe("viewer in Chromium against the real server", () => {
     assert.ok(terrain > 0.3 * (grey.length / 4) && greyish > 0.97 * terrain, `grey ramp: ${greyish} of ${terrain} terrain pixels grey`);
     await select("colour ramp", "dataset");
     // water: on at mid height changes the pixels whose ground is below the level, not those above
-    const level = (await page.evaluate(() => [window.__heightcast.app.level.min, window.__heightcast.app.level.max])).reduce((a, b) => a + b) / 2;
+    const [lo, hi] = await page.evaluate(() => window.__heightcast.app.heightRange());
+    const level = (lo + hi) / 2;
     await setCtl("level (m)", level);
+    assert.deepEqual(diffImages(base, await capture(page)), { any: 0, beyond: 0 }, "the level alone (water off) changes nothing");
+    // like with like: water on below every height (drawn by whatever draws water: the stream, or
+    // the single-texture fallback while stream/features.ts says the stream shader lacks it) is the dry picture
+    await page.evaluate((l) => window.__heightcast.set({ waterLevel: l, water: true }), lo - 50);
     const dry = await capture(page);
-    assert.deepEqual(diffImages(base, dry), { any: 0, beyond: 0 }, "the level alone (water off) changes nothing");
-    await setCtl("on", true);
+    await setCtl("level (m)", level);
     const wet = await capture(page);
     const grid = await page.evaluate(() => {
       const a = window.__heightcast.app;
@@ -634,14 +647,16 @@ col, row = int(math.floor((float(mx) - b.xmin) / res)), int(math.floor((b.ymax -
 r, g, bl, a = (int(v) for v in px[row, col])
 print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, "col": col, "row": row}))
 `;
-    const out = spawnSync(PYTHON, ["-c", py, String(r.lon), String(r.lat), String(s.zoom), server.url, jacksboro.id], { encoding: "utf8" });
+    // the readout comes from the finest resident level: the zoom of the page the ray hit
+    assert.equal(r.zoom, 11, `the readout's hit is on the finest zoom (${r.zoom})`);
+    const out = spawnSync(PYTHON, ["-c", py, String(r.lon), String(r.lat), String(r.zoom), server.url, jacksboro.id], { encoding: "utf8" });
     assert.equal(out.status, 0, out.stderr);
     const ref = JSON.parse(out.stdout);
     t.diagnostic(`readout ${r.elevation} m at ${r.lat}, ${r.lon}; tile pixel (${ref.col}, ${ref.row}) = ${ref.height} m`);
     assert.notEqual(ref.height, null);
     assert.ok(Math.abs(r.elevation - ref.height) < 1e-3, `readout ${r.elevation} m vs the tile's ${ref.height} m`);
     // the distance readout: eye plane to the hit, metres (the eye is 60 texels from a target at z = 0)
-    const sc = await page.evaluate(() => ({ hs: window.__heightcast.app.heightScale(), mpt: window.__heightcast.app.level.metresPerTexel }));
+    const sc = await page.evaluate(() => ({ hs: window.__heightcast.app.heightScale(), mpt: window.__heightcast.app.frame().metresPerTexel }));
     const el = (89.5 * Math.PI) / 180;
     const expected = Math.hypot(60 * Math.cos(el) * sc.mpt, (60 * Math.sin(el)) / sc.hs - r.elevation);
     assert.ok(Math.abs(r.distance - expected) < 0.01 * expected, `distance readout ${r.distance} m vs ${expected} m`);
@@ -649,7 +664,7 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     const bar = await page.evaluate(() => ({
       px: document.getElementById("scalebar-bar").getBoundingClientRect().width,
       label: document.getElementById("scalebar-label").textContent,
-      metresPerTexel: window.__heightcast.app.level.metresPerTexel,
+      metresPerTexel: window.__heightcast.app.frame().metresPerTexel,
     }));
     const m = bar.label.match(/^([\d.]+) (m|km)$/);
     assert.ok(m, `scale bar label ${bar.label}`);
@@ -838,6 +853,82 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     rmSync(dir, { recursive: true, force: true });
     assert.deepEqual(watch.errors, []);
     await page.close();
+  });
+
+  test("streaming: inside a 16 MB budget the view refines without a hole in any frame and converges; the readout shows pages and MB", async (t) => {
+    if (!ready(t)) return;
+    // a top-down orthographic view of the quad's interior: every canvas pixel is terrain at every
+    // level, so a sky pixel in any frame (sampled after every frame by the hook) is a hole
+    const tj = await (await fetch(`${server.url}/api/datasets/${jacksboro.id}/tilejson.json`)).json();
+    const [w, s_, e, n] = tj.bounds;
+    const v = [(w + e) / 2, (s_ + n) / 2, 300, 3500, -90, 89, 45].join(",");
+    const page = await browser.context.newPage();
+    const watch = watchConsole(page);
+    await page.goto(`${server.url}/?testhook=1&budget=16&watchholes=1#ds=${jacksboro.id}&v=${v}&p=o`);
+    const st = await waitReady(page, jacksboro.id, 120000);
+    const holes = await page.evaluate(() => window.__heightcast.holes());
+    t.diagnostic(`16 MB: ${JSON.stringify(st.stream)}; ${holes.frames} frames watched, worst ${holes.worst} sky pixels; readout "${st.streamReadout}"`);
+    assert.equal(st.path, "stream");
+    assert.ok(holes.frames >= 2, `frames were watched during refinement (${holes.frames})`);
+    assert.equal(holes.worst, 0, `frame ${holes.worstFrame} showed ${holes.worst} sky pixels inside the terrain`);
+    const MiB = 1 << 20;
+    assert.equal(st.stream.budgetBytes, 16 * MiB);
+    assert.ok(st.stream.allocatedBytes <= 16 * MiB, `page arrays ${st.stream.allocatedBytes} B within 16 MiB`);
+    assert.ok(st.stream.maxResidentBytes <= 16 * MiB, `resident bytes peaked at ${st.stream.maxResidentBytes} B`);
+    assert.ok(Math.max(...holes.resident) <= 16 * MiB, "and within the budget at every frame");
+    assert.equal(st.stream.complete, true, "the view converged: the drawn cut is the wanted cut");
+    assert.equal(st.zoom, 11, "to the finest zoom");
+    assert.ok(st.stream.tileErrors === 0 && st.stream.tilesFetched > 0 && st.stream.bytesDownloaded > 0);
+    assert.ok(st.stream.convergedMs !== null && st.stream.firstFrameMs <= st.stream.convergedMs);
+    const m = st.streamReadout.match(/^pages (\d+) resident \/ (\d+) needed · ([\d.]+) of ([\d.]+) MB/);
+    assert.ok(m, `readout: ${st.streamReadout}`);
+    assert.equal(Number(m[1]), st.stream.pagesResident);
+    assert.equal(Number(m[2]), st.stream.pagesWanted);
+    assert.equal(Number(m[4]), 16);
+    assert.ok(Math.abs(Number(m[3]) - st.stream.residentBytes / MiB) < 0.06);
+    assert.ok(await page.locator("#stream-readout").isVisible());
+    // a v= value set through the hook (as bench/ does) converges too, to the same view
+    const again = await page.evaluate(async (v) => {
+      await window.__heightcast.setViewHash(v, true);
+      return window.__heightcast.state();
+    }, v.replace(",3500,", ",7000,"));
+    assert.ok(Math.abs(again.geoView.distance - 7000) < 1e-6 * 7000 && again.converged, `setViewHash: ${JSON.stringify(again.geoView)}`);
+    assert.deepEqual(watch.errors, []);
+    await page.close();
+  });
+
+  test("streaming: ?budget= sets the budget, a bad one says so in one line and uses 192 MB; a screenshot waits for the view's pages", async (t) => {
+    if (!ready(t)) return;
+    const bad = await browser.context.newPage();
+    const w1 = watchConsole(bad);
+    await bad.goto(`${server.url}/?testhook=1&budget=lots#ds=${jacksboro.id}`);
+    // a screenshot asked before the view has its pages resolves only once it has them
+    const shot = await bad.evaluate(async () => {
+      const h = window.__heightcast;
+      while (!h.app.stream) await new Promise((r) => setTimeout(r, 20));
+      const before = h.state().converged;
+      const b = await h.screenshotSize(200, 120);
+      return { before, after: h.state().converged, bytes: b?.bytes ?? 0, stream: h.state().stream };
+    });
+    t.diagnostic(`screenshot asked when converged=${shot.before}, made when converged=${shot.after} (${shot.bytes} B)`);
+    assert.equal(shot.before, false, "asked while pages were still streaming");
+    assert.equal(shot.after, true, "made once the view converged");
+    assert.ok(shot.bytes > 1000);
+    const s1 = await state(bad);
+    assert.equal(s1.stream.budgetBytes, 192 * (1 << 20), "the default budget is used");
+    assert.match(s1.budgetError, /^\?budget=lots is not a GPU budget in MB .*; using the default 192 MB$/);
+    assert.ok(s1.streamReadout.includes(s1.budgetError), `the readout shows it: ${s1.streamReadout}`);
+    assert.deepEqual(w1.errors, []);
+    await bad.close();
+    const good = await browser.context.newPage();
+    const w2 = watchConsole(good);
+    await good.goto(`${server.url}/?testhook=1&budget=24#ds=${jacksboro.id}`);
+    const s2 = await waitReady(good, jacksboro.id);
+    assert.equal(s2.stream.budgetBytes, 24 * (1 << 20));
+    assert.equal(s2.budgetError, null);
+    assert.match(s2.streamReadout, / of 24\.0 MB/);
+    assert.deepEqual(w2.errors, []);
+    await good.close();
   });
 
   test("clear messages, not a blank page: no WebGL2, a dataset that fails to load, the server down", async (t) => {

@@ -185,7 +185,7 @@ export class App {
     const r = this.renderer!;
     const meta = (info.raw.metadata && typeof info.raw.metadata === "object" ? info.raw.metadata : {}) as Record<string, unknown>;
     const range: [number, number] | null = typeof meta.min === "number" && typeof meta.max === "number" ? [meta.min, meta.max] : null;
-    this.stream = new TerrainStream(r, this.loader.pool!, tj, url, ranges, range, this.budget.mb, { request: () => this.loop.request(false) });
+    this.stream = new TerrainStream(r, this.loader.pool!, tj, url, ranges, range, this.budget.mb, { request: () => this.loop.request() }, this.layerLimit());
     this.panel?.setHeightRange(this.stream.min, this.stream.max);
     this.path = "stream";
     this.view = this.pendingGeo ? viewFromGeo(this.pendingGeo, this.frame()!) : defaultView(this.box(), this.framing());
@@ -245,6 +245,30 @@ export class App {
     const max = this.renderer?.maxTextureSize ?? 4096;
     const asked = Number(new URLSearchParams(location.search).get("maxtexture"));
     return Number.isFinite(asked) && asked >= 1 ? Math.min(max, Math.floor(asked)) : max;
+  }
+
+  /**
+   * The page arrays' most layers: the device's MAX_ARRAY_TEXTURE_LAYERS, or less when the page's
+   * query says `?maxlayers=N` (a small device's limit on a big one).
+   */
+  layerLimit(): number {
+    const max = this.renderer?.maxLayers ?? 256;
+    const asked = Number(new URLSearchParams(location.search).get("maxlayers"));
+    return Number.isFinite(asked) && asked >= 1 ? Math.min(max, Math.floor(asked)) : max;
+  }
+
+  /** The ground's height (texels of z) under heightfield point (x, y) on screen (texels); NaN off the terrain. */
+  heightUnder(x: number, y: number): number {
+    const f = this.frame();
+    if (!f) return NaN;
+    if (this.path === "stream") {
+      const p = this.drawParams();
+      const c = p && this.renderer ? this.stream?.cutCaster(f.surface, heightScale(f), this.renderer.rayBox(p).min[2] - 1) : null;
+      return c ? c.heightAt(x, y) : NaN;
+    }
+    const l = this.level!;
+    const i = Math.floor(y) * l.win.width + Math.floor(x);
+    return l.heights[i] * heightScale(f);
   }
 
   /** Make `level` the fallback's texture, keeping the camera at the same place on the ground. */
@@ -574,10 +598,11 @@ export class App {
 
   // ---- screenshot ----------------------------------------------------------------------------
   /** A PNG of the view: the canvas as it is, or rendered at `width`×`height`. */
-  screenshotBlob(width?: number, height?: number): Promise<Blob | null> {
+  async screenshotBlob(width?: number, height?: number): Promise<Blob | null> {
+    await this.loop.whenIdle(); // the view's pages first
     const r = this.renderer;
     const p = this.drawParams();
-    if (!r || !p) return Promise.resolve(null);
+    if (!r || !p) return null;
     return screenshotBlob(r, p, this.canvas, () => {
       if (this.loop.dirty || this.loop.coarse) this.loop.draw();
     }, width, height);

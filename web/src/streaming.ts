@@ -99,8 +99,9 @@ export interface StreamStats {
   bytesDownloaded: number;
   tilesFetched: number;
   tileErrors: number;
-  /** Zooms of the drawn pages, finest last. */
+  /** Zooms of the drawn pages, finest last; and of the first frame drawn. */
   zooms: number[];
+  firstFrameZooms: number[] | null;
   updates: number;
 }
 
@@ -143,6 +144,7 @@ export class TerrainStream {
   private readonly throttle = new UpdateThrottle();
   private timer = 0;
   private disposed = false;
+  private firstZooms: number[] | null = null;
   private readonly stats0 = { bytesDownloaded: 0, tilesFetched: 0, tileErrors: 0, maxResidentBytes: 0, updates: 0 };
 
   constructor(
@@ -154,6 +156,7 @@ export class TerrainStream {
     metaRange: [number, number] | null,
     budgetMB: number,
     private readonly hooks: StreamHooks,
+    maxLayers = renderer.maxLayers,
   ) {
     const p = (this.pyramid = pyramidFromTileJson(tj));
     this.wrap = Boolean(tj.wrap);
@@ -165,7 +168,7 @@ export class TerrainStream {
     for (const r of p.ranges) total += (r.x1 - r.x0 + 1) * (r.y1 - r.y0 + 1);
     let layers = budgetPages;
     let capped: string | null = null;
-    if (renderer.maxLayers < layers) [layers, capped] = [renderer.maxLayers, `MAX_ARRAY_TEXTURE_LAYERS ${renderer.maxLayers}`];
+    if (maxLayers < layers) [layers, capped] = [maxLayers, `MAX_ARRAY_TEXTURE_LAYERS ${maxLayers}`];
     if (total < layers) [layers, capped] = [total, null]; // the whole pyramid fits: allocate no more
     this.layersCappedBy = capped;
     // the set's heights: ranges.json's roots, else the metadata's, else the Earth's
@@ -221,6 +224,7 @@ export class TerrainStream {
       tilesFetched: this.stats0.tilesFetched,
       tileErrors: this.stats0.tileErrors,
       zooms,
+      firstFrameZooms: this.firstZooms,
       updates: this.stats0.updates,
     };
   }
@@ -277,6 +281,7 @@ export class TerrainStream {
     // more pages to upload: the next frame (after this one: the frame loop clears its request flag when it returns)
     if (this.arrived.length > 0) queueMicrotask(() => this.disposed || this.hooks.request());
     if (!this.table) return null;
+    this.firstZooms ??= [...new Set(this.drawn.map((d) => d.z))].sort((a, b) => a - b);
     return {
       pages: this.gpu,
       width: this.pyramid.win.width,

@@ -20,7 +20,8 @@
  * `setViewHash("LON,LAT,H,DIST,AZ,EL,FOV", ortho?)` sets the view from a URL-hash `v=` value
  * (and `p=o`), as a shared link does, and resolves once the view has converged.
  * `watchHoles(rect)` / `holes()`: after every frame, count sky-coloured pixels inside a canvas
- * rectangle (device pixels, top-down) — a hole in the terrain during refinement.
+ * rectangle (device pixels, top-down) — a hole in the terrain during refinement — and record the
+ * resident bytes; `?watchholes=1` watches the whole canvas from the first frame.
  */
 import { jobTransport, readAccess } from "./api";
 import type { App } from "./app";
@@ -104,6 +105,9 @@ function countHoles(a: App): void {
 /** Install `window.__heightcast` for app `a`. */
 export function installTestHook(a: App): void {
   a.afterFrame = () => countHoles(a);
+  // ?watchholes=1: watch the whole canvas from the first frame on
+  if (new URLSearchParams(location.search).get("watchholes") === "1")
+    holeWatch = { rect: { x0: 0, y0: 0, x1: a.canvas.width, y1: a.canvas.height }, frames: 0, worst: 0, worstFrame: -1, resident: [] };
   const hook = {
     app: a,
     state: () => ({

@@ -12,7 +12,9 @@ import { mat4, vec3 } from "gl-matrix";
 import { eyeOf, type ScreenShift, viewProjection, type ViewState } from "../camera";
 import { code, DEBUG_VIEWS, MODES, SHADOWS, SURFACES, type Settings, type Surface } from "../settings";
 import { linkProgram, type Program } from "./programs";
-import type { StreamPages } from "./stream_pages";
+import { buildNodeTable, maxChain } from "../stream/node_table";
+import { pyramidFromTileJson } from "../stream/quadtree";
+import { StreamPages } from "./stream_pages";
 
 /** The sentinel the shaders take for a void sample (see _prelude.glsl). */
 export const VOID_HEIGHT = -1.0e30;
@@ -175,8 +177,8 @@ export class Renderer {
   }
 
   /**
-   * Draw the reduction and the raycast program for `settings` once on a 2×2 terrain into a 1×1
-   * viewport, without waiting: drivers such as SwiftShader compile a pipeline at its first draw,
+   * Draw the reduction, the raycast program and the stream program for `settings` once on a 2×2
+   * terrain into a 1×1 viewport, without waiting: drivers such as SwiftShader compile a pipeline at its first draw,
    * which then overlaps the tile downloads instead of delaying the first real frame. (Another
    * combination of settings links its own program at its first draw: 0.1–0.3 s on SwiftShader.)
    */
@@ -189,6 +191,18 @@ export class Renderer {
     // the reduced-resolution path renders into an RGBA8 renderbuffer: compile for it too
     this.drawScaled(p, 1 / Math.max(this.gl.drawingBufferWidth, this.gl.drawingBufferHeight), false);
     this.terrain = null;
+    // the stream program too: one 2×2 page under a one-node table
+    const pages = new StreamPages(this.gl, 2, 1);
+    try {
+      pages.uploadHeights(0, heights, maxChain(heights, 2));
+      const pyr = pyramidFromTileJson({ bounds: [-179, -80, 179, 80], minzoom: 0, maxzoom: 0, tileSize: 2 });
+      pages.setTable(buildNodeTable(pyr, [{ z: 0, x: 0, y: 0, layer: 0 }], () => heights, settings.surface).data);
+      const stream: StreamFrame = { pages, width: 2, height: 2, min: 0, max: 3, nodes: 1, colour: false };
+      this.draw({ ...p, stream }, { width: 1, height: 1, framebuffer: null }, false);
+      this.drawScaled({ ...p, stream }, 1 / Math.max(this.gl.drawingBufferWidth, this.gl.drawingBufferHeight), false);
+    } finally {
+      pages.dispose();
+    }
   }
 
   /** Upload a terrain (replacing the last) and build its max mips for `surface`. */
@@ -335,8 +349,14 @@ export class Renderer {
     if (p.stream) {
       const st = p.stream;
       const s = p.heightScale;
-      const pad = 1e-3 * Math.max(1, (st.max - st.min) * s);
-      return { min: [0, 0, st.min * s - pad], max: [st.width, st.height, st.max * s + pad] };
+      let zmin = st.min * s;
+      let zmax = st.max * s;
+      if (p.settings.water) {
+        zmin = Math.min(zmin, p.settings.waterLevel * s);
+        zmax = Math.max(zmax, p.settings.waterLevel * s);
+      }
+      const pad = 1e-3 * Math.max(1, zmax - zmin);
+      return { min: [0, 0, zmin - pad], max: [st.width, st.height, zmax + pad] };
     }
     const t = this.terrain!;
     const [cx, cy] = leafCells(t.width, t.height, p.settings.surface, t.wrap);
@@ -475,10 +495,10 @@ export class Renderer {
     gl.uniform1i(u("uHasColour"), st.colour ? 1 : 0);
     gl.uniform1i(u("uTileSize"), st.pages.tileSize);
     gl.uniform1f(u("uZFloor"), box.min[2] - 1);
-    gl.uniform1f(u("uZTop"), box.max[2]);
+    gl.uniform1f(u("uZTop"), st.max * p.heightScale);
     gl.uniform1i(u("uLevels"), st.pages.levels - 1);
-    // nodes and cells of one descent: the worst case of a walk across the frame at the finest level
-    gl.uniform1i(u("uMaxSteps"), 4 * st.nodes + 3 * (st.width + st.height) + 64);
+    // iterations of one descent (nodes and cells together), as the headless host
+    gl.uniform1i(u("uMaxSteps"), 1 << 16);
     gl.uniform1i(u("uClassicSteps"), 1024);
     gl.uniform1f(u("uHeightScale"), p.heightScale);
     gl.uniform1i(u("uSurface"), code(SURFACES, s.surface));
@@ -496,7 +516,7 @@ export class Renderer {
     gl.uniform3f(u("uViewDir"), dir[0], dir[1], dir[2]);
     // the raycast program's light, shadow, water and debug uniforms under the same names
     const sun = Renderer.sunDirection(s.sunAzimuth, s.sunElevation);
-    gl.uniform3fv(u("uSun"), sun);
+    gl.uniform3fv(u("uSun"), s.light === "point" ? [0, 0, 1] : sun);
     gl.uniform1i(u("uShadowMode"), code(SHADOWS, s.shadows));
     gl.uniform1i(u("uLightKind"), s.light === "point" ? 1 : 0);
     gl.uniform3fv(u("uLightTexel"), s.light === "point" ? (s.pointLight ?? this.defaultPointLight(p)) : sun);
@@ -509,7 +529,7 @@ export class Renderer {
     gl.uniform3f(u("uWaterColour"), 0.05, 0.18, 0.28);
     gl.uniform1f(u("uWaterTint"), 0.15);
     gl.uniform1i(u("uDebug"), code(DEBUG_VIEWS, s.debug));
-    gl.uniform1f(u("uHeatMax"), 8 * st.pages.levels * (s.surface === "bilinear" ? 4 : 1));
+    gl.uniform1f(u("uHeatMax"), 8 * (st.pages.levels - 1) * (s.surface === "bilinear" ? 4 : 1)); // stream_render's heat_max
     gl.disable(gl.DEPTH_TEST);
     // back faces only: they cover the box's silhouette from outside and surround the eye inside
     gl.enable(gl.CULL_FACE);
