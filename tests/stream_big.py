@@ -12,10 +12,11 @@ bounds every written tile by the metadata's min/max (ingest.synthetic tiles mode
 bound every subtree as on the virtual set. A host that asks for any other tile gets a 404: it
 disagrees with the selection.
 
-    python -m tests.stream_big --out DIR [--view V] [--size WxH] [--budget-mb 64] [--sse 1]
+    python -m tests.stream_big --out DIR [--view V ...] [--size WxH] [--budget-mb 64] [--sse 1]
 
-writes the set at DIR and prints JSON: view, size, budget_mb, sse, tiles (z/x/y written),
-selection (the 64 MiB Selection's summary, drawn and resident keys), seconds.
+writes the set at DIR (the union of the views' tiles) and prints JSON: views, size, budget_mb, sse,
+tiles (z/x/y written), selections (per view: the Selection's summary at the budget, drawn and
+resident keys; selection: the first view's), seconds.
 """
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import Sequence
 
 from ingest import synthetic as SYN
 from ingest.cli_options import image_size
@@ -54,30 +56,37 @@ def view_tiles(view: str, width: int, height: int, sse: float = 1.0) -> tuple[SY
     return v, SYN.with_ancestors(wanted, v.terrain.minzoom)
 
 
-def write_view_set(out: Path, view: str = VIEW, width: int = 610, height: int = 420, budget_mb: float = 64.0,
-                   sse: float = 1.0) -> dict:
-    """Write the view's tiles of the 32,768^2 set at ``out``; what it wrote and the selection at
-    ``budget_mb`` (see the module docstring)."""
+def write_view_set(out: Path, view: str | Sequence[str] = VIEW, width: int = 610, height: int = 420,
+                   budget_mb: float = 64.0, sse: float = 1.0) -> dict:
+    """Write the tiles of the 32,768^2 set that ``view`` (a v= value, or several: the union of their
+    tiles) can fetch at ``out``; what it wrote and each view's selection at ``budget_mb`` (the
+    first view's as ``selection``; see the module docstring)."""
     t0 = time.perf_counter()
-    v, tiles = view_tiles(view, width, height, sse)
-    sel = select(v, parse_view(view), width, height, budget_mb=budget_mb, sse=sse)
-    SYN.write_synthetic(out, SIDE, seed=SEED, tiles=tiles)
-    return {"view": view, "size": [width, height], "budget_mb": budget_mb, "sse": sse,
-            "tiles": ["/".join(map(str, t)) for t in tiles],
-            "selection": dict(sel.summary(), drawn_keys=["/".join(map(str, d)) for d in sel.drawn],
-                              resident_keys=list(sel.resident)),
+    views = [view] if isinstance(view, str) else list(view)
+    tiles: set[tuple[int, int, int]] = set()
+    sels = {}
+    for v in views:
+        vset, ts = view_tiles(v, width, height, sse)
+        tiles.update(ts)
+        sel = select(vset, parse_view(v), width, height, budget_mb=budget_mb, sse=sse)
+        sels[v] = dict(sel.summary(), drawn_keys=["/".join(map(str, d)) for d in sel.drawn],
+                       resident_keys=list(sel.resident))
+    todo = sorted(tiles, key=lambda t: (t[0], t[2], t[1]))
+    SYN.write_synthetic(out, SIDE, seed=SEED, tiles=todo)
+    return {"view": views[0], "views": views, "size": [width, height], "budget_mb": budget_mb, "sse": sse,
+            "tiles": ["/".join(map(str, t)) for t in todo], "selection": sels[views[0]], "selections": sels,
             "seconds": time.perf_counter() - t0}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tests.stream_big", description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--view", default=VIEW)
+    ap.add_argument("--view", action="append", help="a v= value (repeat for several; default VIEW)")
     ap.add_argument("--size", type=image_size, default=(610, 420))
     ap.add_argument("--budget-mb", type=float, default=64.0)
     ap.add_argument("--sse", type=float, default=1.0)
     a = ap.parse_args(argv)
-    r = write_view_set(a.out, a.view, a.size[0], a.size[1], a.budget_mb, a.sse)
+    r = write_view_set(a.out, a.view or VIEW, a.size[0], a.size[1], a.budget_mb, a.sse)
     print(json.dumps(r))
     return 0
 

@@ -34,6 +34,9 @@ const BUDGET_MB = 64;
 const NAME = "syn32k-view";
 // over the middle of the set, 1.2 km from a point 1 km up, 12° down, looking north-east: z12..z17
 const VIEW = "-122.167969,37.019969,1000,1200,-135,12,50";
+// then 8 km north-east, looking south-west: its pages and the first view's together are 129 > the
+// budget's 109, so the viewer must evict the first view's pages to converge on the second
+const VIEW2 = "-122.10,37.06,1000,1000,45,10,50";
 // SwiftShader draws a streamed frame in seconds at this size (its cost is per pixel); the viewport
 // is the canvas plus the 290 px catalogue column
 const CANVAS = [320, 240];
@@ -54,7 +57,7 @@ before(async () => {
   if (!parts.chromium || !parts.heightcast) return;
   try {
     work = mkdtempSync(join(tmpdir(), "heightcast-big-"));
-    const gen = spawnSync(PYTHON, ["-m", "tests.stream_big", "--out", join(work, "data", NAME), `--view=${VIEW}`,
+    const gen = spawnSync(PYTHON, ["-m", "tests.stream_big", "--out", join(work, "data", NAME), `--view=${VIEW}`, `--view=${VIEW2}`,
       "--size", `${CANVAS[0]}x${CANVAS[1]}`, "--budget-mb", String(BUDGET_MB)], { cwd: REPO, encoding: "utf8" });
     if (gen.status !== 0) throw new Error(`tests.stream_big failed: ${gen.stderr}`);
     written = JSON.parse(gen.stdout);
@@ -258,6 +261,34 @@ describe("a 32,768²-post tile set streamed in Chromium at 64 MiB", () => {
     assert.ok(quantile(terrain, 0.5) <= 2, "most pixels the same colour");
     assert.ok(mean(terrainBox) <= 2.5, `3×3 filtered mean difference ${mean(terrainBox)}/255`);
     assert.ok(over(terrainBox, 8) <= 0.01, `${(100 * over(terrainBox, 8)).toFixed(2)} % of filtered pixels differ by > 8/255`);
+
+    // the second view: the budget binds on the way (its pages and the first's exceed it)
+    const t1 = Date.now();
+    await page.evaluate((v) => window.__heightcast.setViewHash(v), VIEW2);
+    const st2 = await page
+      .waitForFunction(() => {
+        const s = window.__heightcast.state();
+        return s.converged && s.stream.complete ? s : null;
+      }, null, { timeout: 90000, polling: 250 })
+      .then((x) => x.jsonValue());
+    const s2 = st2.stream;
+    const sel2 = written.selections[VIEW2];
+    const pagesLoaded = new Set(tiles.filter((x) => x.kind === "height").map((x) => x.key)).size;
+    const watched2 = await page.evaluate(() => window.__heightcast.holes());
+    const peak2 = Math.max(...watched2.resident);
+    t.diagnostic(`second view converged in ${Date.now() - t1} ms: ${s2.pagesDrawn} pages drawn of ${s2.pagesWanted} wanted, ` +
+      `zooms ${s2.zooms}; ${s2.pagesResident} resident (${(s2.residentBytes / MIB).toFixed(1)} MiB), peak ` +
+      `${(s2.maxResidentBytes / MIB).toFixed(1)} MiB; ${pagesLoaded} distinct pages loaded in all`);
+    assert.equal(s2.complete, true);
+    assert.equal(s2.pagesDrawn, sel2.drawn);
+    assert.equal(s2.pagesWanted, sel2.wanted);
+    assert.deepEqual(s2.zooms, sel2.zooms);
+    assert.ok(pagesLoaded > Math.floor((BUDGET_MB * MIB) / 611668), `${pagesLoaded} pages loaded: more than the budget holds`);
+    assert.ok(s2.pagesResident * 611668 <= BUDGET_MB * MIB && s2.residentBytes <= BUDGET_MB * MIB);
+    assert.ok(s2.maxResidentBytes <= BUDGET_MB * MIB, `peak ${s2.maxResidentBytes} B > ${BUDGET_MB} MiB`);
+    assert.ok(peak2 <= BUDGET_MB * MIB, `resident ${peak2} B in some frame > ${BUDGET_MB} MiB`);
+    const outside2 = tiles.filter((x) => !allowed.has(x.key) || x.status !== 200);
+    assert.deepEqual(outside2, [], "tiles outside the headless selections' set, or failed");
     assert.deepEqual(watch.errors, []);
     await page.close();
   });
