@@ -483,7 +483,7 @@ def plot(r: dict, path: Path) -> None:
     ax.bar(xs - 0.2, fetched, 0.4, label="default view, streamed", color="#2a7")
     ax.bar(xs + 0.2, fine, 0.4, label="whole max zoom", color="#777")
     for i, name in enumerate(names):
-        ax.text(xs[i], max(fetched[i], fine[i]), f"{r['sets'][name]['download']['ratio_bytes_fine']:.0f}x", ha="center",
+        ax.text(xs[i], max(fetched[i], fine[i]), f"{r['sets'][name]['download']['ratio_bytes_fine']:.3g}x", ha="center",
                 va="bottom", fontsize=8)
     ax.set_yscale("log")
     ax.set_xticks(xs, names)
@@ -506,9 +506,18 @@ def plot(r: dict, path: Path) -> None:
     ax.set_title("(c) fetches per pixel vs log2 N, sse 1", fontsize=9)
     ax.legend(fontsize=6)
     d = r["one_texture"]["cases"]
-    fig.suptitle(f"streaming on {r['gl_renderer']} (timings indicative only). (d) SF North sse 1 vs single texture: "
-                 f"{d['camera_moved_half_texel']['hit_mismatch_share'] * 100:.2f} % hit mismatch with the camera moved "
-                 f"half a texel, {d['camera_numbers_unchanged']['hit_mismatch_share'] * 100:.2f} % without", fontsize=9)
+    moved, same = d["camera_moved_half_texel"], d["camera_numbers_unchanged"]
+    e = []
+    for name, res in r["browser"].get("sets", {}).items():
+        if "runs" in res:
+            first = np.median([x["firstFrameMs"] for x in res["runs"]]) / 1000
+            conv = np.median([x["convergedMs"] for x in res["runs"]]) / 1000
+            e.append(f"{name} {first:.1f} s / {conv:.1f} s")
+    fig.suptitle(f"streaming headless on {r['gl_renderer']} (timings indicative only). (d) SF North, sse 1 vs the single "
+                 f"texture: hit position {moved['position_error_frame_units']['median']:.3f} texel median with the camera "
+                 f"moved half a texel, {same['position_error_frame_units']['median']:.3f} without"
+                 + (f"\n(e) Chromium/SwiftShader, TileJSON to first / converged frame: {'; '.join(e)}" if e else ""),
+                 fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
@@ -520,7 +529,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--size", type=image_size, default=(1280, 720), help="canvas for (a), (b), (d)")
     ap.add_argument("--fetch-size", type=image_size, default=(640, 360), help="canvas for (c)")
     ap.add_argument("--no-browser", action="store_true", help="leave out (e), the Chromium timings")
+    ap.add_argument("--replot", action="store_true", help="only redraw stream.png from stream.json")
     a = ap.parse_args(argv)
+    if a.replot:
+        plot(json.loads((RESULTS / "stream.json").read_text()), RESULTS / "stream.png")
+        return 0
     t0 = time.perf_counter()
     load0 = os.getloadavg()[0]
     big, sf = syn32k(a.syn32k), sf_north()
