@@ -57,18 +57,18 @@ sys.path.insert(0, str(REPO))
 
 from ingest import synthetic as SYN  # noqa: E402
 from ingest.cli_options import image_size  # noqa: E402
+from ingest.tiles import ground_resolution, mercator_to_lonlat, tile_bounds  # noqa: E402
 from ingest.tileset import TileSet  # noqa: E402
 from server.headless.inputs import MAX_SIDE  # noqa: E402
 from server.headless.stream import MIB, bytes_per_page, parse_view, select  # noqa: E402
 from server.headless.stream.quadtree import pyramid_from_tilejson  # noqa: E402
-from ingest.tiles import ground_resolution, mercator_to_lonlat, tile_bounds  # noqa: E402
 
 RESULTS = REPO / "bench" / "results"
 WORK = RESULTS / "tmp" / "stream"
 SF_DEM = REPO.parent / "shared" / "data" / "usgsdem" / "San_Fran_North.dem"
 BUDGETS = (16, 32, 64, 128, 192)
 SIDES = (1024, 2048, 4096, 8192, 16384, 32768)
-MAX_TEXELS = 8192           # today's viewer: the finest zoom whose mosaic fits 8192^2 (dataset.ts)
+MAX_TEXELS = 8192           # the single-texture viewer: the finest zoom whose mosaic fits 8192^2 (dataset.ts zoomPlan)
 ENV = dict(os.environ, EGL_PLATFORM="surfaceless", PYOPENGL_PLATFORM="egl")
 HEIGHTCAST = [sys.executable, "-m", "server.cli"]
 
@@ -425,8 +425,7 @@ def browser_timings(big: Path, sf: Path, runs: int = 2) -> dict:
     at the viewer's default budget, each set's default fitted view at the harness's canvas. The 32k
     set is served as the tiles that view can fetch (tests/stream_big.py; /tmp/syn32k predates
     ranges.json), San Francisco North as ingested."""
-    sys.path.insert(0, str(REPO))
-    from tests import stream_big
+    from tests import stream_big   # the repository root is on sys.path (above)
 
     out = {}
     ts = TileSet(big)
