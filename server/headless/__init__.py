@@ -20,8 +20,9 @@ The layout, one job per module (-> the package modules it imports, errors left o
                                                                                      programs, scene
     inputs     INPUT (tile set, .npy, any file ingest reads) -> texel heights; the default camera
     thumbnail  the ingest jobs' thumbnail policy (zoom, exaggeration, light)      -> inputs, render
+    sun        the sun from the clock (NOAA / Meeus solar position; web/src/sun.ts's twin), --sun-time
     cli        ``heightcast render``: one texture, or streamed with --view        -> frame, inputs, modes,
-                                                                                     render, stream_render
+                                                                                     render, stream_render, sun
     stream_render  a drawn cut of the tile pyramid: node table, pages, draw  -> camera, egl, frame, gpu,
                                                                                      modes, programs, scene
     stream/    (a subpackage, pure Python, no OpenGL) the viewer's residency: which quadtree pages a
@@ -31,7 +32,7 @@ The layout, one job per module (-> the package modules it imports, errors left o
 cli imports render and stream_render only when a frame is drawn.
 
 No circles (tests/render/test_headless_imports.py); errors, modes, camera, scene, programs, frame,
-inputs and cli load no OpenGL when imported. The CPU reference ray caster the tests compare
+inputs, sun and cli load no OpenGL when imported. The CPU reference ray caster the tests compare
 against lives in tests/render/reference.py.
 """
 import os
