@@ -23,7 +23,8 @@ The layout, one job per module (-> the package modules it imports, errors left o
     sun        the sun from the clock (NOAA / Meeus solar position; web/src/sun.ts's twin), --sun-time
     cli        ``heightcast render``: one texture, or streamed with --view        -> frame, inputs, modes,
                                                                                      render, stream_render, sun
-    stream_render  a drawn cut of the tile pyramid: node table, pages, draw  -> camera, egl, frame, gpu,
+    stream_render  a drawn cut of the tile pyramid: node table, pages, chains, draw -> camera, egl,
+                                                                                     frame, gpu, maxmip,
                                                                                      modes, programs, scene
     stream/    (a subpackage, pure Python, no OpenGL) the viewer's residency: which quadtree pages a
                view needs inside a budget (quadtree, budget, view, residency, hashview; its own
