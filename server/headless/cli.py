@@ -97,6 +97,15 @@ def sun_for(args: argparse.Namespace):
     return sun_direction(pos.azimuth, pos.elevation), pos.azimuth, pos.elevation
 
 
+def with_clock_sun(camera: dict, direction) -> dict:
+    """``camera`` (a CAMERA.json dict) lit by the sun in ``direction`` (heightfield space), its other
+    light settings kept; RenderError when the camera's light is a point light."""
+    light = dict(camera.get("light") or {})
+    if light.get("kind", "sun") != "sun":
+        raise RenderError(f"--sun-time sets the sun, but the camera's light is {light.get('kind')!r}")
+    return dict(camera, light=dict(light, kind="sun", direction=list(direction)))
+
+
 def _sun_text(sun) -> str:
     return "" if sun is None else f", sun az {sun[1]:.2f} el {sun[2]:.2f} deg"
 
@@ -151,6 +160,8 @@ def run_stream(args: argparse.Namespace) -> int:
             return fail(f"{args.camera}: {exc}")
     try:
         sun = sun_for(args)
+        if sun is not None:
+            effects = with_clock_sun(effects, sun[0])
     except RenderError as exc:
         return fail(str(exc))
     budget = DEFAULT_BUDGET_MB if args.budget_mb is None else args.budget_mb
@@ -169,9 +180,7 @@ def run_stream(args: argparse.Namespace) -> int:
             return fail(str(exc))
         t_select = time.perf_counter() - t0
         cut = SR.cut_from_tileset(ts, sel.drawn, args.surface)
-        extra = {} if sun is None else {"sun": sun[0]}
-        r = SR.render_cut(cut, dict(sel.camera_json(), **effects), size=args.size, mode=args.mode, debug=args.debug,
-                          **extra)
+        r = SR.render_cut(cut, dict(sel.camera_json(), **effects), size=args.size, mode=args.mode, debug=args.debug)
         write_png(r.image, args.out)
         if args.dump:
             r.save_dump(args.dump)
@@ -211,10 +220,7 @@ def run(args: argparse.Namespace) -> int:
             camera = default_camera(heights, args.size)
         sun = sun_for(args)
         if sun is not None:
-            light = dict(camera.get("light") or {})
-            if light.get("kind", "sun") != "sun":
-                raise RenderError(f"--sun-time sets the sun, but the camera's light is {light.get('kind')!r}")
-            camera = dict(camera, light=dict(light, kind="sun", direction=sun[0]))
+            camera = with_clock_sun(camera, sun[0])
         result = render(heights, colour, camera, mode=args.mode, surface=args.surface, size=args.size,
                         wrap=args.wrap or info.get("wrap", False), debug=args.debug)
         write_png(result.image, args.out)

@@ -55,6 +55,14 @@ def test_render_cli_names_a_bad_sun_time_or_place(tmp_path, capsys):
                  "--sun-at", "10,50", "--out", str(tmp_path / "x.png")]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "'point'" in err
+    # the streamed path refuses it the same way, before any page is read
+    (tmp_path / "set").mkdir()
+    (tmp_path / "set" / "tilejson.json").write_text(json.dumps({"bounds": [10, 50, 10.1, 50.1]}))
+    (tmp_path / "light.json").write_text(json.dumps({"light": {"kind": "point", "position": [2, 2, 9]}}))
+    assert main(["render", str(tmp_path / "set"), "--view=10.05,50.05,100,3000,-90,35,45", "--camera", str(tmp_path / "light.json"),
+                 "--sun-time", "2026-01-01T12:00Z", "--out", str(tmp_path / "y.png")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "'point'" in err
 
 
 @pytest.mark.gl
