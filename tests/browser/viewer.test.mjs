@@ -3,7 +3,7 @@
 // SwiftShader. One server and one browser for the whole file; tests run in order.
 import assert from "node:assert/strict";
 import { spawnSync } from "node:child_process";
-import { existsSync, mkdtempSync, readFileSync, rmSync, writeFileSync } from "node:fs";
+import { existsSync, mkdtempSync, readdirSync, readFileSync, rmSync, writeFileSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { join } from "node:path";
 import { before, describe, test } from "node:test";
@@ -420,10 +420,14 @@ describe("viewer in Chromium against the real server", () => {
         ctx.drawImage(bmp, 0, 0);
         const page = ctx.getImageData(0, 0, bmp.width, bmp.height).data;
         const canvas = Uint8Array.from(atob(cap.base64), (ch) => ch.charCodeAt(0));
+        // the HUD boxes drawn over the canvas (readouts, the measure tool) are not the canvas: left out
+        const huds = [...document.querySelectorAll("#stage .hud")].map((e) => e.getBoundingClientRect()).filter((r) => r.width > 0 && r.height > 0);
+        const overHud = (x, y) => huds.some((r) => x >= r.left - 1 && x <= r.right + 1 && y >= r.top - 1 && y <= r.bottom + 1);
         let n = 0;
         let bad = 0;
         for (let y = Math.ceil(g.pb) + 2; y < g.cy + cap.height - 2; y += 2) {
           for (let x = Math.ceil(g.px) + 2; x < g.px + g.pw - 2; x += 2) {
+            if (overHud(x, y)) continue;
             const i = (y * bmp.width + x) * 4;
             const j = ((y - g.cy) * cap.width + (x - g.cx)) * 4;
             n++;
@@ -855,27 +859,30 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     await page.close();
   });
 
-  test("streaming: inside a 16 MB budget the view refines without a hole in any frame and converges; the readout shows pages and MB", async (t) => {
+  test("streaming: inside a 6 MB budget the view refines without a hole in any frame and converges, and a second view evicts pages to stay inside it; the readout shows pages and MB", async (t) => {
     if (!ready(t)) return;
     // a top-down orthographic view of the quad's interior: every canvas pixel is terrain at every
     // level, so a sky pixel in any frame (sampled after every frame by the hook) is a hole
     const tj = await (await fetch(`${server.url}/api/datasets/${jacksboro.id}/tilejson.json`)).json();
     const [w, s_, e, n] = tj.bounds;
-    const v = [(w + e) / 2, (s_ + n) / 2, 300, 3500, -90, 89, 45].join(",");
+    const view = (dx, dy, dist) => [(w + e) / 2 + dx, (s_ + n) / 2 + dy, 300, dist, -90, 89, 45].join(",");
+    const v = view(0, 0, 3500);
+    const BUDGET = 6; // MiB: 10 pages, fewer than the two views need together
     const page = await browser.context.newPage();
     const watch = watchConsole(page);
-    await page.goto(`${server.url}/?testhook=1&budget=16&watchholes=1#ds=${jacksboro.id}&v=${v}&p=o`);
+    await page.goto(`${server.url}/?testhook=1&budget=${BUDGET}&watchholes=1#ds=${jacksboro.id}&v=${v}&p=o`);
     const st = await waitReady(page, jacksboro.id, 120000);
     const holes = await page.evaluate(() => window.__heightcast.holes());
-    t.diagnostic(`16 MB: ${JSON.stringify(st.stream)}; ${holes.frames} frames watched, worst ${holes.worst} sky pixels; readout "${st.streamReadout}"`);
+    t.diagnostic(`${BUDGET} MB: ${JSON.stringify(st.stream)}; ${holes.frames} frames watched, worst ${holes.worst} sky pixels; readout "${st.streamReadout}"`);
     assert.equal(st.path, "stream");
     assert.ok(holes.frames >= 2, `frames were watched during refinement (${holes.frames})`);
     assert.equal(holes.worst, 0, `frame ${holes.worstFrame} showed ${holes.worst} sky pixels inside the terrain`);
     const MiB = 1 << 20;
-    assert.equal(st.stream.budgetBytes, 16 * MiB);
-    assert.ok(st.stream.allocatedBytes <= 16 * MiB, `page arrays ${st.stream.allocatedBytes} B within 16 MiB`);
-    assert.ok(st.stream.maxResidentBytes <= 16 * MiB, `resident bytes peaked at ${st.stream.maxResidentBytes} B`);
-    assert.ok(Math.max(...holes.resident) <= 16 * MiB, "and within the budget at every frame");
+    assert.equal(st.stream.budgetBytes, BUDGET * MiB);
+    assert.equal(st.stream.layers, Math.floor((BUDGET * MiB) / 611668), "the arrays hold what the budget pays for");
+    assert.ok(st.stream.allocatedBytes <= BUDGET * MiB, `page arrays ${st.stream.allocatedBytes} B within ${BUDGET} MiB`);
+    assert.ok(st.stream.maxResidentBytes <= BUDGET * MiB, `resident bytes peaked at ${st.stream.maxResidentBytes} B`);
+    assert.ok(Math.max(...holes.resident) <= BUDGET * MiB, "and within the budget at every frame");
     assert.equal(st.stream.complete, true, "the view converged: the drawn cut is the wanted cut");
     assert.equal(st.zoom, 11, "to the finest zoom");
     assert.ok(st.stream.tileErrors === 0 && st.stream.tilesFetched > 0 && st.stream.bytesDownloaded > 0);
@@ -884,15 +891,25 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     assert.ok(m, `readout: ${st.streamReadout}`);
     assert.equal(Number(m[1]), st.stream.pagesResident);
     assert.equal(Number(m[2]), st.stream.pagesWanted);
-    assert.equal(Number(m[4]), 16);
+    assert.equal(Number(m[4]), BUDGET);
     assert.ok(Math.abs(Number(m[3]) - st.stream.residentBytes / MiB) < 0.06);
     assert.ok(await page.locator("#stream-readout").isVisible());
-    // a v= value set through the hook (as bench/ does) converges too, to the same view
+    // a second view of the interior (set through the hook as a v= value, as bench/ does): other
+    // pages, so some of the first view's are evicted; still no hole, still inside the budget
+    const first = await page.evaluate(() => window.__heightcast.app.stream.drawnKeys());
+    const v2 = view(0.02, -0.025, 3500);
     const again = await page.evaluate(async (v) => {
       await window.__heightcast.setViewHash(v, true);
-      return window.__heightcast.state();
-    }, v.replace(",3500,", ",7000,"));
-    assert.ok(Math.abs(again.geoView.distance - 7000) < 1e-6 * 7000 && again.converged, `setViewHash: ${JSON.stringify(again.geoView)}`);
+      return { s: window.__heightcast.state(), holes: window.__heightcast.holes(), drawn: window.__heightcast.app.stream.drawnKeys() };
+    }, v2);
+    t.diagnostic(`second view: ${JSON.stringify(again.s.stream)}; ${again.holes.frames} frames watched in all, worst ${again.holes.worst}`);
+    assert.ok(Math.abs(again.s.geoView.target.lon - ((w + e) / 2 + 0.02)) < 1e-9 && again.s.converged, `setViewHash: ${JSON.stringify(again.s.geoView)}`);
+    assert.equal(again.s.stream.complete, true);
+    assert.ok(again.drawn.some((k) => !first.includes(k)), "the second view draws other pages");
+    assert.ok(again.s.stream.tilesFetched > st.stream.tilesFetched, "fetched for the second view");
+    assert.ok(st.stream.pagesResident + (again.s.stream.tilesFetched - st.stream.tilesFetched) / 2 > st.stream.layers, "more pages than the arrays hold were needed in all");
+    assert.ok(again.s.stream.maxResidentBytes <= BUDGET * MiB, `resident bytes peaked at ${again.s.stream.maxResidentBytes} B`);
+    assert.equal(again.holes.worst, 0, `frame ${again.holes.worstFrame} showed ${again.holes.worst} sky pixels`);
     assert.deepEqual(watch.errors, []);
     await page.close();
   });
@@ -929,6 +946,60 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     assert.match(s2.streamReadout, / of 24\.0 MB/);
     assert.deepEqual(w2.errors, []);
     await good.close();
+  });
+
+  test("the streamed view: the viewer draws the headless stream renderer's pixels for the same drawn cut and camera", async (t) => {
+    if (!ready(t)) return;
+    // the browser's converged cut and camera (frame units, no lens shift) go to
+    // server/headless/stream_render (the same stream.fragment.glsl under EGL, its own node table
+    // packing in Python); the colours must agree wherever both hosts' rays meet the terrain
+    const root = join(server.dataDir, "data", "datasets");
+    const folder = join(root, jacksboro.id); // the server publishes a dataset at datasets/ID
+    assert.ok(existsSync(join(folder, "tilejson.json")), `jacksboro's tile folder ${folder} (${readdirSync(root)})`);
+    const page = await browser.context.newPage();
+    const watch = watchConsole(page);
+    await page.goto(`${server.url}/?testhook=1#ds=${jacksboro.id}&shadows=off`);
+    await waitReady(page, jacksboro.id);
+    const size = [240, 150];
+    const dir = mkdtempSync(join(tmpdir(), "heightcast-stream-parity-"));
+    for (const surface of ["bilinear", "voxel"]) {
+      await page.evaluate((surface) => window.__heightcast.set({ surface, mode: "maxmip" }), surface);
+      const b = await page.evaluate((size) => window.__heightcast.renderStream(size), size);
+      const st = await state(page);
+      const rad = Math.PI / 180;
+      const sun = [Math.sin(st.settings.sunAzimuth * rad) * Math.cos(st.settings.sunElevation * rad),
+        Math.cos(st.settings.sunAzimuth * rad) * Math.cos(st.settings.sunElevation * rad), Math.sin(st.settings.sunElevation * rad)];
+      const camera = { ...b.camera, exaggeration: st.settings.exaggeration, light: { kind: "sun", direction: sun, shadows: "none" } };
+      writeFileSync(join(dir, "camera.json"), JSON.stringify(camera));
+      const out = join(dir, `${surface}.png`);
+      const run = spawnSync(PYTHON, ["-m", "server.headless.stream_render", folder, "--drawn", b.drawn.join(","), "--camera", join(dir, "camera.json"),
+        "--surface", surface, "--mode", "maxmip", "--shadows", "none", "--size", `${size[0]}x${size[1]}`, "--out", out, "--json"],
+      { cwd: REPO, encoding: "utf-8", env: { ...process.env, EGL_PLATFORM: "surfaceless", PYOPENGL_PLATFORM: "egl" } });
+      assert.equal(run.status, 0, `stream_render: ${run.stderr}`);
+      const summary = JSON.parse(run.stdout);
+      assert.equal(summary.pages, b.drawn.length);
+      const conv = spawnSync(PYTHON, ["-c", "import sys,numpy as np;from PIL import Image;sys.stdout.buffer.write(np.asarray(Image.open(sys.argv[1]).convert('RGBA')).tobytes())", out], { maxBuffer: 1 << 26 });
+      assert.equal(conv.status, 0, String(conv.stderr));
+      const hp = conv.stdout;
+      const bp = Buffer.from(b.base64, "base64");
+      assert.equal(hp.length, bp.length);
+      const skyish = (px, i) => Math.abs(px[i] - 191) <= 2 && Math.abs(px[i + 1] - 209) <= 2 && Math.abs(px[i + 2] - 230) <= 2;
+      let both = 0;
+      let beyond = 0;
+      for (let i = 0; i < hp.length; i += 4) {
+        if (skyish(hp, i) || skyish(bp, i)) continue;
+        both++;
+        let d = 0;
+        for (let k = 0; k < 3; k++) d = Math.max(d, Math.abs(hp[i + k] - bp[i + k]));
+        if (d > 3) beyond++;
+      }
+      t.diagnostic(`${surface}: ${b.drawn.length} pages (${summary.nodes} nodes), ${both} terrain pixels in both, ${beyond} differ by more than 3/255; headless on ${summary.gl_renderer}`);
+      assert.ok(both > 0.2 * size[0] * size[1], `${surface}: terrain in both frames (${both} pixels)`);
+      assert.ok(beyond <= 0.01 * both, `${surface}: ${beyond} of ${both} terrain pixels differ by more than 3/255`);
+    }
+    rmSync(dir, { recursive: true, force: true });
+    assert.deepEqual(watch.errors, []);
+    await page.close();
   });
 
   test("clear messages, not a blank page: no WebGL2, a dataset that fails to load, the server down", async (t) => {

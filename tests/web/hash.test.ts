@@ -47,9 +47,9 @@ describe("hash state", () => {
     expect(parseHash("#v=1,2,3,-5,0,0,45").view).toBeNull(); // negative distance
   });
 
-  it("keeps 10 significant digits (lon/lat to about a centimetre)", () => {
-    expect(fmt(-84.123456789123)).toBe("-84.12345679");
-    expect(fmt(-0.000123456789123)).toBe("-0.0001234567891");
+  it("keeps 12 significant digits (lon/lat to about 0.1 mm)", () => {
+    expect(fmt(-84.12345678912345)).toBe("-84.1234567891");
+    expect(fmt(-0.000123456789123456)).toBe("-0.000123456789123");
     expect(fmt(100)).toBe("100");
   });
 

@@ -38,9 +38,12 @@ export function hashAzimuth(deg: number): number {
   return a > 180 ? a - 360 : a <= -180 ? a + 360 : a;
 }
 
-/** Numbers in the hash keep 10 significant digits (lon/lat to ~1 cm). */
+/**
+ * Numbers in the hash keep 12 significant digits (lon/lat to ~0.1 mm): the streamed frame is the
+ * set's max zoom, whose texels can be under a metre, and a link must give the same picture.
+ */
 export function fmt(x: number): string {
-  return String(Number(x.toPrecision(10)));
+  return String(Number(x.toPrecision(12)));
 }
 
 const ENUMS: Partial<Record<keyof Settings, readonly string[]>> = {

@@ -201,7 +201,8 @@ export class TerrainStream {
    * always complete: a budget smaller than the wanted tree settles on the finest cut that fits.)
    */
   busy(): boolean {
-    return this.fetchQueue.length > 0 || this.inFlight > 0 || this.arrived.length > 0 || this.dirty || this.tableDirty || this.last === null;
+    // (a cut chosen at the moving camera's coarser sse is not settled: the still view's update follows)
+    return this.fetchQueue.length > 0 || this.inFlight > 0 || this.arrived.length > 0 || this.dirty || this.tableDirty || this.last === null || this.sse !== 1;
   }
 
   /** The residency's view of things, for the readout and the test hook. */
@@ -227,6 +228,11 @@ export class TerrainStream {
       firstFrameZooms: this.firstZooms,
       updates: this.stats0.updates,
     };
+  }
+
+  /** The drawn cut's keys ("z/x/y"), in the residency's order. */
+  drawnKeys(): string[] {
+    return this.drawn.map((d) => d.key);
   }
 
   /** The scene box in the frame (frame units) at `heightScale`. */

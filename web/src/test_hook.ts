@@ -25,7 +25,7 @@
  */
 import { jobTransport, readAccess } from "./api";
 import type { App } from "./app";
-import type { ViewState } from "./camera";
+import { cameraJson, type ViewState } from "./camera";
 import { viewFromGeo } from "./frames";
 import { el } from "./dom";
 import { Renderer } from "./gl/renderer";
@@ -194,6 +194,18 @@ export function installTestHook(a: App): void {
       return { width: px.width, height: px.height, base64: toBase64(px.data) };
     },
     renderArray,
+    /**
+     * The streamed view as the headless host would draw it: the drawn cut's keys, the camera as
+     * CAMERA.json (frame units, no lens shift) and this host's pixels of it at `size` (RGBA rows
+     * top-down, base64), after the view converged.
+     */
+    renderStream: async (size: [number, number]) => {
+      await a.loop.whenIdle();
+      const p = a.drawParams()!;
+      const stream = a.stream!;
+      const px = a.renderer!.renderOffscreen({ ...p, shift: [0, 0] }, size[0], size[1]);
+      return { width: size[0], height: size[1], base64: toBase64(px), drawn: stream.drawnKeys(), camera: cameraJson(p.view), heightScale: p.heightScale };
+    },
     pick: (x: number, y: number) => a.pick(x, y),
     readout: () => ({ text: el("readout").textContent, value: a.lastReadout }),
     /**
