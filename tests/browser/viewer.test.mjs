@@ -953,13 +953,15 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     // the browser's converged cut and camera (frame units, no lens shift) go to
     // server/headless/stream_render (the same stream.fragment.glsl under EGL, its own node table
     // packing in Python); the colours must agree wherever both hosts' rays meet the terrain
-    const root = join(server.dataDir, "data", "datasets");
-    const folder = join(root, jacksboro.id); // the server publishes a dataset at datasets/ID
-    assert.ok(existsSync(join(folder, "tilejson.json")), `jacksboro's tile folder ${folder} (${readdirSync(root)})`);
+    // the server's own tile folder of the sample (samples live at data/samples/NAME)
+    const folder = join(server.dataDir, "data", "samples", "jacksboro");
+    assert.ok(existsSync(join(folder, "tilejson.json")), `jacksboro's tile folder ${folder} (${readdirSync(join(server.dataDir, "data"))})`);
     const page = await browser.context.newPage();
     const watch = watchConsole(page);
     await page.goto(`${server.url}/?testhook=1#ds=${jacksboro.id}&shadows=off`);
-    await waitReady(page, jacksboro.id);
+    const s0 = await waitReady(page, jacksboro.id);
+    // closer than the default (which leaves room for the panel): terrain over most of the frame
+    await page.evaluate((d) => window.__heightcast.setView({ distance: d }), 0.55 * s0.view.distance);
     const size = [240, 150];
     const dir = mkdtempSync(join(tmpdir(), "heightcast-stream-parity-"));
     for (const surface of ["bilinear", "voxel"]) {
@@ -972,30 +974,60 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
       const camera = { ...b.camera, exaggeration: st.settings.exaggeration, light: { kind: "sun", direction: sun, shadows: "none" } };
       writeFileSync(join(dir, "camera.json"), JSON.stringify(camera));
       const out = join(dir, `${surface}.png`);
+      const dump = join(dir, `${surface}.npz`);
       const run = spawnSync(PYTHON, ["-m", "server.headless.stream_render", folder, "--drawn", b.drawn.join(","), "--camera", join(dir, "camera.json"),
-        "--surface", surface, "--mode", "maxmip", "--shadows", "none", "--size", `${size[0]}x${size[1]}`, "--out", out, "--json"],
+        "--surface", surface, "--mode", "maxmip", "--shadows", "none", "--size", `${size[0]}x${size[1]}`, "--out", out, "--dump", dump, "--json"],
       { cwd: REPO, encoding: "utf-8", env: { ...process.env, EGL_PLATFORM: "surfaceless", PYOPENGL_PLATFORM: "egl" } });
       assert.equal(run.status, 0, `stream_render: ${run.stderr}`);
       const summary = JSON.parse(run.stdout);
       assert.equal(summary.pages, b.drawn.length);
-      const conv = spawnSync(PYTHON, ["-c", "import sys,numpy as np;from PIL import Image;sys.stdout.buffer.write(np.asarray(Image.open(sys.argv[1]).convert('RGBA')).tobytes())", out], { maxBuffer: 1 << 26 });
+      // the headless frame's RGBA, its hits, and the hits within 0.02 texel (of the hit page's
+      // zoom) of a texel side or a bilinear cell side: there float rounding decides between two
+      // colour texels or two patches' normals, and each host builds its own matrices
+      const py = [
+        "import sys, numpy as np",
+        "from PIL import Image",
+        "img = np.asarray(Image.open(sys.argv[1]).convert('RGBA'))",
+        "d = np.load(sys.argv[2]); hit = d['hit']; pos = d['position']; z = np.where(d['zoom'] >= 0, d['zoom'], int(sys.argv[3]))",
+        "t = 2.0 ** (int(sys.argv[3]) - z)",
+        "near = lambda f: (np.minimum(f, 1 - f) < 0.02) | (np.abs(f - 0.5) < 0.02)",
+        "edge = hit & (near(np.mod(pos[..., 0] / t, 1)) | near(np.mod(pos[..., 1] / t, 1)))",
+        "sys.stdout.buffer.write(img.tobytes() + hit.astype(np.uint8).tobytes() + edge.astype(np.uint8).tobytes())",
+      ].join("\n");
+      const conv = spawnSync(PYTHON, ["-c", py, out, dump, String(st.stream.maxzoom)], { cwd: REPO, maxBuffer: 1 << 26 });
       assert.equal(conv.status, 0, String(conv.stderr));
-      const hp = conv.stdout;
+      const n = size[0] * size[1];
+      const hp = conv.stdout.subarray(0, 4 * n);
+      const hit = conv.stdout.subarray(4 * n, 5 * n);
+      const edge = conv.stdout.subarray(5 * n, 6 * n);
       const bp = Buffer.from(b.base64, "base64");
-      assert.equal(hp.length, bp.length);
-      const skyish = (px, i) => Math.abs(px[i] - 191) <= 2 && Math.abs(px[i + 1] - 209) <= 2 && Math.abs(px[i + 2] - 230) <= 2;
-      let both = 0;
+      assert.equal(bp.length, 4 * n);
+      const sky = (px, i) => Math.abs(px[i] - 191) <= 2 && Math.abs(px[i + 1] - 209) <= 2 && Math.abs(px[i + 2] - 230) <= 2;
+      let hits = 0;
+      let edges = 0;
       let beyond = 0;
-      for (let i = 0; i < hp.length; i += 4) {
-        if (skyish(hp, i) || skyish(bp, i)) continue;
-        both++;
+      let disagree = 0;
+      for (let i = 0; i < n; i++) {
+        if (!hit[i]) {
+          if (!sky(bp, 4 * i)) disagree++;
+          continue;
+        }
+        hits++;
+        if (sky(bp, 4 * i)) disagree++;
+        if (edge[i]) {
+          edges++;
+          continue;
+        }
         let d = 0;
-        for (let k = 0; k < 3; k++) d = Math.max(d, Math.abs(hp[i + k] - bp[i + k]));
+        for (let k = 0; k < 3; k++) d = Math.max(d, Math.abs(hp[4 * i + k] - bp[4 * i + k]));
         if (d > 3) beyond++;
       }
-      t.diagnostic(`${surface}: ${b.drawn.length} pages (${summary.nodes} nodes), ${both} terrain pixels in both, ${beyond} differ by more than 3/255; headless on ${summary.gl_renderer}`);
-      assert.ok(both > 0.2 * size[0] * size[1], `${surface}: terrain in both frames (${both} pixels)`);
-      assert.ok(beyond <= 0.01 * both, `${surface}: ${beyond} of ${both} terrain pixels differ by more than 3/255`);
+      t.diagnostic(`${surface}: ${b.drawn.length} pages (${summary.nodes} nodes, zooms ${st.stream.zooms}), ${hits} headless hits, ${edges} on a texel or cell side, ` +
+        `${beyond} of the others differ by more than 3/255, ${disagree} pixels hit in one host only; headless on ${summary.gl_renderer}`);
+      assert.ok(hits > 0.3 * n, `${surface}: mostly terrain (${hits} hits)`);
+      assert.ok(edges < 0.3 * hits, `${surface}: ${edges} of ${hits} hits on a side`);
+      assert.ok(beyond <= 0.002 * (hits - edges), `${surface}: ${beyond} of ${hits - edges} terrain pixels off a side differ by more than 3/255`);
+      assert.ok(disagree <= 0.005 * hits, `${surface}: ${disagree} pixels are terrain in one host only`);
     }
     rmSync(dir, { recursive: true, force: true });
     assert.deepEqual(watch.errors, []);
