@@ -420,7 +420,7 @@ def scale(side: int, counts: tuple[int, ...] = (1, 3, 6), workers: tuple[int, ..
                        "within_bound": max(peaks) < BOUND_MB,
                        "peak_rss_mb_per_extra_worker": per_worker,
                        "default_workers": os.cpu_count() or 1},
-            "sizes": sizes, "convert_folder_to_archives": convert,
+            "sizes": sizes, "convert_folder_to_archives": convert, "ingest_one_file_to_archives": direct,
             "machine": {"cpus": os.cpu_count(), "load_avg_at_start": load_start, "load_avg_at_end": os.getloadavg(),
                         "note": "2 cores shared with other sessions' tests; run under nice"},
         }
