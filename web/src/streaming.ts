@@ -488,7 +488,7 @@ export class TerrainStream {
   }
 
   /** GPU read-back of each drawn layer's chain top against the CPU's max of its leaf values (frame units). */
-  chainTops(): { gpu: number; cpu: number; layers: number } {
+  topsOfChains(): { gpu: number; cpu: number; layers: number } {
     const gl = this.renderer.gl;
     const T = this.pyramid.tileSize;
     const top = this.gpu.levels - 1;

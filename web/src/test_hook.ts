@@ -215,7 +215,7 @@ export function installTestHook(a: App): void {
      */
     chainTop: () => {
       if (a.path === "stream" && a.stream) {
-        const c = a.stream.chainTops();
+        const c = a.stream.topsOfChains();
         return { top: c.gpu, cpuMax: c.cpu, levels: c.layers };
       }
       const r = a.renderer!;
