@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import CameraError
+from .scene_params import near_far
 
 
 @dataclass(frozen=True)
@@ -107,24 +108,16 @@ def view_projection(cam: Camera, size: tuple[int, int], box_min: np.ndarray, box
     """The view-projection matrix with near/far planes enclosing the (drawn) box (float64 4x4).
 
     far is twice the farthest corner's depth, near half the eye's distance to the box surface
-    (clamped to [1e-5, 1e-2] x far): both planes stay well clear of the box in float32 clip
-    space, so the rasteriser never drops a pixel along the box silhouette.
+    (clamped to [1e-5, 1e-2] x far; orthographic: 0): both planes stay well clear of the box in
+    float32 clip space, so the rasteriser never drops a pixel along the box silhouette. The rule
+    and its coefficients: ``scene_params.near_far`` (web/shaders/scene.json ``nearFar``).
     """
     width, height = size
     view = look_at(cam.eye, cam.target, cam.up)
-    corners = np.array([[x, y, z] for x in (box_min[0], box_max[0]) for y in (box_min[1], box_max[1])
-                        for z in (box_min[2], box_max[2])])
-    depth = -(view[:3, :3] @ corners.T + view[:3, 3:4])[2]   # distance along the view direction
-    far = 2.0 * max(float(depth.max()), 0.0) + 1.0
-    if cam.projection == "orthographic":
-        return orthographic(cam.ortho_height, width / height, 0.0, far) @ view
-    lo, hi = np.asarray(box_min, float), np.asarray(box_max, float)
-    inside = bool(np.all(cam.eye > lo) and np.all(cam.eye < hi))
-    if inside:
-        dist = float(min((cam.eye - lo).min(), (hi - cam.eye).min()))
-    else:
-        dist = float(np.linalg.norm(cam.eye - np.clip(cam.eye, lo, hi)))
-    near = float(np.clip(0.5 * dist, 1e-5 * far, 1e-2 * far))
+    ortho = cam.projection == "orthographic"
+    near, far = near_far(cam.eye, cam.forward, box_min, box_max, ortho)
+    if ortho:
+        return orthographic(cam.ortho_height, width / height, near, far) @ view
     return perspective(cam.fovy_deg, width / height, near, far) @ view
 
 

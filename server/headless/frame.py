@@ -17,6 +17,7 @@ import numpy as np
 from ingest.png import encode_png
 
 from .scene import Scene
+from .scene_params import SKY_HORIZON, SKY_ZENITH
 
 NOT_DRAWN_T = -2.0
 """Target 1's clear value of t: a pixel the box did not cover (the shader writes t >= -1)."""
@@ -73,9 +74,10 @@ def write_png(image: np.ndarray, path: str | Path) -> None:
 
 
 def sky(d: np.ndarray) -> np.ndarray:
-    """sky() of raycast.fragment.glsl for unit directions ``d`` (... x 3): uint8 RGBA."""
+    """sky() of raycast.fragment.glsl for unit directions ``d`` (... x 3): uint8 RGBA (its two
+    colours are scene.json's ``sky``, the browser's clear colour the horizon's)."""
     s = np.clip(d[..., 2:3], 0.0, 1.0)
-    rgb = (1 - s) * np.array([0.75, 0.82, 0.90]) + s * np.array([0.30, 0.48, 0.78])
+    rgb = (1 - s) * np.array(SKY_HORIZON) + s * np.array(SKY_ZENITH)
     out = np.empty(d.shape[:2] + (4,), np.uint8)
     out[..., :3] = np.clip(np.rint(rgb * 255), 0, 255).astype(np.uint8)
     out[..., 3] = 255

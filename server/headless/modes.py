@@ -2,21 +2,29 @@
 
 Each dict maps the name used by render(), CAMERA.json and the CLI to the value of the uniform
 (``uMode``, ``uSurface``, ``uShadowMode``, ``uDebug``) and of the specialisation #define (``MODE``,
-``SURFACE``, ``SHADOWS``, ``DEBUG_VIEW``); web/shaders/README.md lists the same codes.
+``SURFACE``, ``SHADOWS``, ``DEBUG_VIEW``). The names and codes come from the one source both hosts
+read, ``web/shaders/scene.json`` (``scene_params``): the canonical names first, then the old
+spellings it keeps as aliases (shadows ``off`` = ``none``, debug ``fetches`` = ``heat``), which
+give the same code.
 """
 from __future__ import annotations
 
-MODES = {"classic": 0, "dda": 1, "maxmip": 2}
+from .scene_params import canonical, enum_codes
+
+MODES = enum_codes("mode")
 """Traversal: fixed-step march, exact cell-by-cell DDA, DDA over the max-mip chain."""
 
-SURFACES = {"voxel": 0, "bilinear": 1}
+SURFACES = enum_codes("surface")
 """Surface model: a column per sample, or a bilinear patch per cell of four samples."""
 
-SHADOWS = {"none": 0, "hard": 1, "translucent": 2, "penumbra": 3}
-"""Shadow ray at the hit: none, binary, by occluders met, Quílez's soft penumbra."""
+SHADOWS = enum_codes("shadows")
+"""Shadow ray at the hit: none, binary, by occluders met, Quílez's soft penumbra (alias: off)."""
 
-DEBUG = {"none": 0, "heat": 1, "exhausted": 2, "normals": 3}
-"""Debug view instead of the shaded colour: fetch heat map, budget-exhausted pixels, normals."""
+DEBUG = enum_codes("debug")
+"""Debug view instead of the shaded colour: fetch heat map, budget-exhausted pixels, normals
+(alias: fetches = heat)."""
 
-LIGHT_KINDS = {"sun": 0, "point": 1}
+LIGHT_KINDS = enum_codes("light")
 """``uLightKind``: a direction (sun) or a position (point), both in texels."""
+
+__all__ = ["DEBUG", "LIGHT_KINDS", "MODES", "SHADOWS", "SURFACES", "canonical"]

@@ -2,7 +2,9 @@
 max-mip geometry and the iteration budgets (heightfield space: texels, x = column, y = row from
 the south, z up).
 
-``make_scene(heights_texels, camera, mode=..., surface=...) -> Scene``; pure numpy, no GL.
+``make_scene(heights_texels, camera, mode=..., surface=...) -> Scene``; pure numpy, no GL. The
+defaults, the box rule and the budgets come from ``web/shaders/scene.json`` (``scene_params``), the
+source the browser host reads too.
 """
 from __future__ import annotations
 
@@ -12,7 +14,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import RenderError
-from .modes import DEBUG, LIGHT_KINDS, MODES, SHADOWS, SURFACES
+from . import scene_params as P
+from .modes import DEBUG, LIGHT_KINDS, MODES, SHADOWS, SURFACES, canonical
+
+_D = P.DEFAULTS
 
 
 @dataclass(frozen=True)
@@ -32,15 +37,15 @@ class Scene:
     classic_steps: int
     shadows: str = "none"
     light_kind: str = "sun"
-    light: np.ndarray = field(default_factory=lambda: np.array([0.4, 0.3, 0.87]))
-    ambient: float = 0.25
-    translucency: float = 0.2
-    penumbra_k: float = 8.0
-    penumbra_min_t: float = 2.0
+    light: np.ndarray = field(default_factory=lambda: np.array(_D["sunDirection"]))
+    ambient: float = _D["ambient"]
+    translucency: float = _D["translucency"]
+    penumbra_k: float = _D["penumbraK"]
+    penumbra_min_t: float = _D["penumbraMinT"]
     water: bool = False
-    water_level: float = 0.0
-    water_colour: tuple[float, float, float] = (0.05, 0.18, 0.28)
-    water_tint: float = 0.15
+    water_level: float = _D["waterLevel"]
+    water_colour: tuple[float, float, float] = tuple(_D["waterColour"])
+    water_tint: float = _D["waterTint"]
 
 
 def leaf_cells(shape: tuple[int, int], surface: str, wrap: bool) -> tuple[int, int]:
@@ -61,7 +66,7 @@ def _pow2(n: int) -> int:
 
 
 def make_scene(heights_texels: np.ndarray, camera: dict, *, mode: str, surface: str,
-               wrap: bool = False, wrap_periods: float = 2.0, classic_steps: int | None = None,
+               wrap: bool = False, wrap_periods: float | None = None, classic_steps: int | None = None,
                max_steps: int | None = None) -> Scene:
     """Validate arguments and compute the box, mip geometry and budgets (heights north-up)."""
     if mode not in MODES:
@@ -81,14 +86,14 @@ def make_scene(heights_texels: np.ndarray, camera: dict, *, mode: str, surface: 
 
     light = camera.get("light") or {}
     water = camera.get("water") or None
-    shadows = light.get("shadows", "none")
+    shadows = canonical("shadows", light.get("shadows", "none"))
     if shadows not in SHADOWS:
         raise RenderError(f"light.shadows must be one of {sorted(SHADOWS)}, got {shadows!r}")
     kind = light.get("kind", "sun")
     if kind not in LIGHT_KINDS:
         raise RenderError(f"light.kind must be 'sun' or 'point', got {kind!r}")
     if kind == "sun":
-        lv = np.asarray(light.get("direction", [0.4, 0.3, 0.87]), dtype=np.float64)
+        lv = np.asarray(light.get("direction", _D["sunDirection"]), dtype=np.float64)
         if lv.shape != (3,) or not np.linalg.norm(lv) > 0:
             raise RenderError(f"light.direction must be 3 numbers, not all zero, got {light.get('direction')!r}")
         lv = lv / np.linalg.norm(lv)
@@ -96,40 +101,36 @@ def make_scene(heights_texels: np.ndarray, camera: dict, *, mode: str, surface: 
         lv = np.asarray(light.get("position"), dtype=np.float64)
         if lv.shape != (3,):
             raise RenderError(f"light.position must be 3 numbers (texels), got {light.get('position')!r}")
-    zlo, zhi = hmin, hmax
-    wl = 0.0
+    wl = float(_D["waterLevel"])
     if water is not None:
-        wl = float(water.get("level", 0.0))
-        zlo, zhi = min(zlo, wl), max(zhi, wl)
-    box_min = np.array([0.0, 0.0, zlo - 1.0])
-    box_max = np.array([float(cells[0]), float(cells[1]), zhi + 0.01])
-    if wrap:
-        ext = wrap_periods * max(cols, rows)
-        box_min[:2] = -ext
-        box_max[:2] = np.array([cols, rows]) + ext
+        wl = float(water.get("level", wl))
+    box_min, box_max = P.ray_box(hmin, hmax, cells, water_level=wl if water is not None else None,
+                                 wrap_size=(cols, rows) if wrap else None, wrap_periods=wrap_periods)
     chain = (_pow2(max(cols, cells[0], 1)), _pow2(max(rows, cells[1], 1)))   # level 0 holds the samples
     levels = int(math.log2(max(chain)))
-    span = (box_max[:2] - box_min[:2])
     # Worst case of one traverse() over a span of sx x sy cells: every iteration advances past a
     # grid line (at most sx + sy + 2 of them), ascends at most once per level-(j+1) line crossed
     # (<= sx + sy + 2L in all) and descends at most L more times than it ascends:
-    # <= 3 (sx + sy) + 5 L + 2. dda needs sx + sy + 2.
-    max_steps = int(max_steps or 3 * (span[0] + span[1]) + 5 * levels + 8)
+    # <= 3 (sx + sy) + 5 L + 2. dda needs sx + sy + 2. (scene.json's maxSteps coefficients.)
+    max_steps = int(max_steps or P.max_steps(box_min, box_max, levels))
     return Scene(
         heights=tex, surface=surface, mode=mode, wrap=wrap, cells=cells, box_min=box_min,
         box_max=box_max, levels=levels, chain_size=chain, max_steps=max_steps,
-        classic_steps=int(classic_steps or 1024), shadows=shadows, light_kind=kind, light=lv,
-        ambient=float(light.get("ambient", 0.25)), translucency=float(light.get("translucency", 0.2)),
-        penumbra_k=float(light.get("penumbra_k", 8.0)), penumbra_min_t=float(light.get("penumbra_min_t", 2.0)),
+        classic_steps=int(classic_steps or _D["classicSteps"]), shadows=shadows, light_kind=kind, light=lv,
+        ambient=float(light.get("ambient", _D["ambient"])),
+        translucency=float(light.get("translucency", _D["translucency"])),
+        penumbra_k=float(light.get("penumbra_k", _D["penumbraK"])),
+        penumbra_min_t=float(light.get("penumbra_min_t", _D["penumbraMinT"])),
         water=water is not None, water_level=wl,
-        water_colour=tuple(water.get("colour", (0.05, 0.18, 0.28))) if water else (0.05, 0.18, 0.28),
-        water_tint=float(water.get("tint", 0.15)) if water else 0.15,
+        water_colour=tuple(water.get("colour", _D["waterColour"])) if water else tuple(_D["waterColour"]),
+        water_tint=float(water.get("tint", _D["waterTint"])) if water else float(_D["waterTint"]),
     )
 
 
 def specialisation(scene: Scene, debug: str) -> dict[str, str]:
     """The #defines that fix raycast.fragment.glsl's mode, surface, wrap, shadows, water and debug
-    view for ``scene`` at compile time (web/shaders/README.md, "Specialisation")."""
+    view for ``scene`` at compile time (web/shaders/README.md, "Specialisation"); ``debug`` may be
+an alias (``fetches``)."""
     return {"MODE": str(MODES[scene.mode]), "SURFACE": str(SURFACES[scene.surface]),
             "WRAP": "true" if scene.wrap else "false", "SHADOWS": str(SHADOWS[scene.shadows]),
             "WATER": "true" if scene.water else "false", "DEBUG_VIEW": str(DEBUG[debug])}
@@ -137,5 +138,4 @@ def specialisation(scene: Scene, debug: str) -> dict[str, str]:
 
 def draw_box(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     """The box drawn: the ray box padded so that no pixel along its silhouette is lost (texels)."""
-    margin = 0.01 * float(np.max(scene.box_max - scene.box_min)) + 0.5
-    return scene.box_min - margin, scene.box_max + margin
+    return P.draw_box(scene.box_min, scene.box_max)
