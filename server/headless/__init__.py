@@ -7,14 +7,15 @@ surfaceless for Mesa) unless the environment already chose, so that every module
 The layout, one job per module (-> the package modules it imports, errors left out):
 
     errors     the error hierarchy: HeadlessError; RenderError for bad input
-    modes      the shader's settings by name and their integer codes
-    camera     CAMERA.json -> Camera, view/projection matrices, pixel rays (numpy)
-    scene      Scene: validation, leaf cells, box, max-mip geometry, budgets       -> modes
+    scene_params  web/shaders/scene.json (the scene parameters both hosts send): rules, uniforms
+    modes      the shader's settings by name and their integer codes              -> scene_params
+    camera     CAMERA.json -> Camera, view/projection matrices, pixel rays (numpy) -> scene_params
+    scene      Scene: validation, leaf cells, box, max-mip geometry, budgets       -> modes, scene_params
     egl        the process's shared EGL context
     programs   web/shaders sources (the include convention), compile and link
     gpu        GL objects made once per process (programs, vertex array), helpers -> egl, programs
     maxmip     the height texture and its max mips: upload, reduction, read-back  -> gpu, modes, scene
-    frame      RenderResult: the read-back targets decoded, sky, PNG (ingest.png) -> scene
+    frame      RenderResult: the read-back targets decoded, sky, PNG (ingest.png) -> scene, scene_params
     render     render(): colour upload, uniforms, targets, draw, read-back        -> camera, egl, frame,
                                                                                      gpu, maxmip, modes,
                                                                                      programs, scene
@@ -32,7 +33,7 @@ The layout, one job per module (-> the package modules it imports, errors left o
 
 cli imports render and stream_render only when a frame is drawn.
 
-No circles (tests/render/test_headless_imports.py); errors, modes, camera, scene, programs, frame,
+No circles (tests/render/test_headless_imports.py); errors, scene_params, modes, camera, scene, programs, frame,
 inputs, sun and cli load no OpenGL when imported. The CPU reference ray caster the tests compare
 against lives in tests/render/reference.py.
 """
