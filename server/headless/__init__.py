@@ -18,7 +18,8 @@ The layout, one job per module (-> the package modules it imports, errors left o
     frame      RenderResult: the read-back targets decoded, sky, PNG (ingest.png) -> scene, scene_params
     render     render(): colour upload, uniforms, targets, draw, read-back        -> camera, egl, frame,
                                                                                      gpu, maxmip, modes,
-                                                                                     programs, scene
+                                                                                     programs, scene,
+                                                                                     scene_params
     inputs     INPUT (tile set, .npy, any file ingest reads) -> texel heights; the default camera
     thumbnail  the ingest jobs' thumbnail policy (zoom, exaggeration, light)      -> inputs, render
     sun        the sun from the clock (NOAA / Meeus solar position; web/src/sun.ts's twin), --sun-time

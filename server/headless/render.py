@@ -19,8 +19,9 @@ from .errors import RenderError
 from .frame import NOT_DRAWN_T, RenderResult, decode
 from .gpu import check_fbo, renderer, texture
 from .maxmip import build_maxmip, upload_heights
-from .modes import DEBUG, LIGHT_KINDS, MODES, SHADOWS, SURFACES
+from .modes import DEBUG
 from .programs import Program
+from . import scene_params as P
 from .scene import Scene, draw_box, make_scene, specialisation
 
 
@@ -43,49 +44,12 @@ def upload_colour(colour: np.ndarray | None, shape: tuple[int, int]) -> int:
 
 
 def set_raycast_uniforms(prog, scene: Scene, cam: Camera, size: tuple[int, int], vp: np.ndarray,
-                         has_colour: bool, debug: str, heat_max: float) -> bool:
-    """Every uniform of raycast.fragment.glsl / box.vertex.glsl; returns whether the eye is inside."""
-    f32 = lambda m: np.ascontiguousarray(m.astype(np.float32))  # noqa: E731
-    rows, cols = scene.heights.shape
-    draw_min, draw_max = draw_box(scene)
-    u = prog.loc
-    gl.glUniform1i(u("uHeights"), 0)
-    gl.glUniform1i(u("uColour"), 2)
-    gl.glUniform1i(u("uHasColour"), int(has_colour))
-    gl.glUniform2i(u("uSize"), cols, rows)
-    gl.glUniform2i(u("uCells"), *scene.cells)
-    gl.glUniform2i(u("uChainSize"), *scene.chain_size)
-    gl.glUniform1i(u("uLevels"), scene.levels)
-    gl.glUniform1f(u("uHeightScale"), 1.0)
-    gl.glUniform1i(u("uSurface"), SURFACES[scene.surface])
-    gl.glUniform1i(u("uMode"), MODES[scene.mode])
-    gl.glUniform1i(u("uWrap"), int(scene.wrap))
-    gl.glUniform3f(u("uBoxMin"), *scene.box_min)
-    gl.glUniform3f(u("uBoxMax"), *scene.box_max)
-    gl.glUniform3f(u("uDrawMin"), *draw_min)
-    gl.glUniform3f(u("uDrawMax"), *draw_max)
-    gl.glUniform1i(u("uMaxSteps"), scene.max_steps)
-    gl.glUniform1i(u("uClassicSteps"), scene.classic_steps)
-    gl.glUniformMatrix4fv(u("uViewProj"), 1, gl.GL_TRUE, f32(vp))
-    gl.glUniformMatrix4fv(u("uInvViewProj"), 1, gl.GL_TRUE, f32(np.linalg.inv(vp)))
-    gl.glUniform2f(u("uViewport"), float(size[0]), float(size[1]))
-    gl.glUniform3f(u("uCameraTexel"), *cam.eye)
-    gl.glUniform1i(u("uOrtho"), int(cam.projection == "orthographic"))
-    gl.glUniform3f(u("uViewDir"), *cam.forward)
-    gl.glUniform1i(u("uShadowMode"), SHADOWS[scene.shadows])
-    gl.glUniform1i(u("uLightKind"), LIGHT_KINDS[scene.light_kind])
-    gl.glUniform3f(u("uLightTexel"), *scene.light)
-    gl.glUniform1f(u("uAmbient"), scene.ambient)
-    gl.glUniform1f(u("uTranslucency"), scene.translucency)
-    gl.glUniform1f(u("uPenumbraK"), scene.penumbra_k)
-    gl.glUniform1f(u("uPenumbraMinT"), scene.penumbra_min_t)
-    gl.glUniform1i(u("uWater"), int(scene.water))
-    gl.glUniform1f(u("uWaterLevel"), scene.water_level)
-    gl.glUniform3f(u("uWaterColour"), *scene.water_colour)
-    gl.glUniform1f(u("uWaterTint"), scene.water_tint)
-    gl.glUniform1i(u("uDebug"), DEBUG[debug])
-    gl.glUniform1f(u("uHeatMax"), heat_max)
-    return bool(np.all(cam.eye > draw_min) and np.all(cam.eye < draw_max))
+                         has_colour: bool, debug: str, heat_max: float) -> None:
+    """Every uniform of raycast.fragment.glsl / box.vertex.glsl: the samplers here, the values from
+    ``scene_params.raycast_uniforms`` (the rules of web/shaders/scene.json, the browser's too)."""
+    gl.glUniform1i(prog.loc("uHeights"), 0)
+    gl.glUniform1i(prog.loc("uColour"), 2)
+    P.set_uniforms(prog, P.raycast_uniforms(scene, cam, size, vp, has_colour, debug, heat_max))
 
 
 def render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict, **kwargs) -> RenderResult:
@@ -157,15 +121,15 @@ def _render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict,
         vp = view_projection(cam, (width, height), *draw_box(scene))
         prog = program or r.raycast(specialisation(scene, debug))
         gl.glUseProgram(prog.handle)
-        heat_max = float(heat_max or 8.0 * max(scene.levels, 1) * (4 if surface == "bilinear" else 1))
-        inside = set_raycast_uniforms(prog, scene, cam, (width, height), vp, colour is not None, debug, heat_max)
+        heat_max = float(heat_max or P.heat_max(scene.levels, surface))
+        set_raycast_uniforms(prog, scene, cam, (width, height), vp, colour is not None, debug, heat_max)
         for unit, tex in ((0, htex), (2, ctex)):
             gl.glActiveTexture(gl.GL_TEXTURE0 + unit)
             gl.glBindTexture(gl.GL_TEXTURE_2D, tex)
         gl.glEnable(gl.GL_CULL_FACE)
-        gl.glCullFace(gl.GL_FRONT if inside else gl.GL_BACK)
+        gl.glCullFace(getattr(gl, "GL_" + P.cull_face()))   # the box's back faces, eye inside or out
         gl.glEnable(gl.GL_DEPTH_TEST)
-        gl.glDepthFunc(gl.GL_LEQUAL if depth_probe is None else gl.GL_LESS)
+        gl.glDepthFunc(getattr(gl, "GL_" + P.RASTER["raycastDepthFunc"]) if depth_probe is None else gl.GL_LESS)
         gl.glBindVertexArray(r.vao)
         draw_seconds = float("inf")
         for _ in range(max(1, int(repeats))):
