@@ -4,7 +4,8 @@ Input: San Francisco North (../shared/data/usgsdem) resampled by GDAL to a 4 m U
 2775 x 3496 posts, 9.7 M) and written back as a USGS DEM with ``gdal_translate -of USGSDEM``.
 
 - ours: ``heightcast``'s ``run_ingest`` (USGS DEM reader, GeographicLib warp, Terrarium height tiles
-  AND hillshaded colour tiles, every zoom, tilejson/metadata), local process pool.
+  AND colour tiles (albedo by default since issue 15; ingest.json was measured with hillshaded
+  ones), every zoom, tilejson/metadata), local process pool.
 - peer: ``gdalwarp -t_srs EPSG:3857 -r bilinear`` (the same pinned NAD27 shift) then
   ``rio rgbify -b -32768 -i 1/256`` — the linear base/interval encoding with those two numbers *is*
   Terrarium (h = (R*65536 + G*256 + B)/256 - 32768) — for the same zooms, PNG tiles into an
