@@ -10,11 +10,12 @@
  */
 import { mat4, vec3 } from "gl-matrix";
 import { eyeOf, type ScreenShift, viewProjection, type ViewState } from "../camera";
-import { code, DEBUG_VIEWS, MODES, SHADOWS, SURFACES, type Settings, type Surface } from "../settings";
+import type { Settings, Surface } from "../settings";
 import { linkProgram, type Program } from "./programs";
 import { buildNodeTable, maxChain } from "../stream/node_table";
 import { pyramidFromTileJson } from "../stream/quadtree";
 import { StreamPages } from "./stream_pages";
+import { type Box, clearColour, enumCode, raycastBox, raycastUniforms, SCENE, setUniforms, streamBox, streamUniforms, type EffectInput, type ViewInput } from "./scene_params";
 
 /** The sentinel the shaders take for a void sample (see _prelude.glsl). */
 export const VOID_HEIGHT = -1.0e30;
@@ -99,12 +100,12 @@ export function leafCells(width: number, height: number, surface: Surface, wrap:
  */
 export function specialisation(s: Settings, wrap: boolean): Record<string, string> {
   return {
-    MODE: String(code(MODES, s.mode)),
-    SURFACE: String(code(SURFACES, s.surface)),
+    MODE: String(enumCode("mode", s.mode)),
+    SURFACE: String(enumCode("surface", s.surface)),
     WRAP: wrap ? "true" : "false",
-    SHADOWS: String(code(SHADOWS, s.shadows)),
+    SHADOWS: String(enumCode("shadows", s.shadows)),
     WATER: s.water ? "true" : "false",
-    DEBUG_VIEW: String(code(DEBUG_VIEWS, s.debug)),
+    DEBUG_VIEW: String(enumCode("debug", s.debug)),
   };
 }
 
@@ -304,7 +305,7 @@ export class Renderer {
         gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_BASE_LEVEL, k - 1);
         gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAX_LEVEL, k - 1);
         if (k === 1) {
-          gl.uniform1i(p.loc("uReduceMode"), code(SURFACES, surface));
+          gl.uniform1i(p.loc("uReduceMode"), enumCode("surface", surface));
           gl.uniform2i(p.loc("uSourceSize"), t.width, t.height);
         } else {
           gl.uniform1i(p.loc("uReduceMode"), 2);
@@ -344,31 +345,49 @@ export class Renderer {
     return this.chainLevels;
   }
 
-  /** The box the rays are clipped to, texels: [0, cells] in x/y, heights (and water) in z. */
-  rayBox(p: DrawParams): { min: [number, number, number]; max: [number, number, number] } {
+  /**
+   * The box the rays are clipped to, texels: [0, cells] in x/y, heights (and water) in z, by
+   * web/shaders/scene.json's rule (gl/scene_params.ts, the headless host's too).
+   */
+  rayBox(p: DrawParams): Box {
+    const s = p.heightScale;
+    const water = { water: p.settings.water, waterLevel: p.settings.waterLevel * s };
     if (p.stream) {
       const st = p.stream;
-      const s = p.heightScale;
-      let zmin = st.min * s;
-      let zmax = st.max * s;
-      if (p.settings.water) {
-        zmin = Math.min(zmin, p.settings.waterLevel * s);
-        zmax = Math.max(zmax, p.settings.waterLevel * s);
-      }
-      const pad = 1e-3 * Math.max(1, zmax - zmin);
-      return { min: [0, 0, zmin - pad], max: [st.width, st.height, zmax + pad] };
+      return streamBox({ width: st.width, height: st.height, zmin: st.min * s, zmax: st.max * s, tileSize: st.pages.tileSize, hasColour: st.colour }, water);
     }
     const t = this.terrain!;
-    const [cx, cy] = leafCells(t.width, t.height, p.settings.surface, t.wrap);
-    const s = p.heightScale;
-    let zmin = t.min * s;
-    let zmax = t.max * s;
-    if (p.settings.water) {
-      zmin = Math.min(zmin, p.settings.waterLevel * s);
-      zmax = Math.max(zmax, p.settings.waterLevel * s);
-    }
-    const pad = 1e-3 * Math.max(1, zmax - zmin);
-    return { min: [0, 0, zmin - pad], max: [cx, cy, zmax + pad] };
+    return raycastBox(this.raycastTerrain(t, p), water);
+  }
+
+  private raycastTerrain(t: TerrainData, p: DrawParams) {
+    return {
+      size: [t.width, t.height] as [number, number],
+      cells: leafCells(t.width, t.height, p.settings.surface, t.wrap),
+      chainSize: this.chainSize,
+      levels: this.chainLevels,
+      wrap: t.wrap,
+      hasColour: t.colour !== null,
+      zmin: t.min * p.heightScale,
+      zmax: t.max * p.heightScale,
+      heightScale: p.heightScale,
+    };
+  }
+
+  /** The effect settings the programs take (lengths in texels). */
+  private effectInput(p: DrawParams): EffectInput {
+    const s = p.settings;
+    const point = s.light === "point";
+    return {
+      mode: s.mode,
+      surface: s.surface,
+      shadows: s.shadows,
+      debug: s.debug,
+      light: s.light,
+      lightVector: point ? (s.pointLight ?? this.defaultPointLight(p)) : Renderer.sunDirection(s.sunAzimuth, s.sunElevation),
+      water: s.water,
+      waterLevel: s.waterLevel * p.heightScale,
+    };
   }
 
   /** Direction towards the sun, heightfield space: azimuth clockwise from north, elevation up. */
@@ -381,7 +400,7 @@ export class Renderer {
   /** The point light's default place: above the box centre, half a map side over the top. */
   defaultPointLight(p: DrawParams): [number, number, number] {
     const b = this.rayBox(p);
-    return [b.max[0] / 2, b.max[1] / 2, b.max[2] + 0.5 * Math.max(b.max[0], b.max[1])];
+    return [b.max[0] / 2, b.max[1] / 2, b.max[2] + SCENE.defaults.pointLightLift * Math.max(b.max[0], b.max[1])];
   }
 
   /**
@@ -398,7 +417,7 @@ export class Renderer {
     if (t) this.buildMaxMips(p.settings.surface);
     gl.bindFramebuffer(gl.FRAMEBUFFER, size?.framebuffer ?? null);
     gl.viewport(0, 0, width, height);
-    gl.clearColor(0.75, 0.82, 0.9, 1);
+    gl.clearColor(...clearColour());
     gl.clearDepth(1);
     gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
     if (p.stream) this.drawStream(p, p.stream, width, height);
@@ -410,7 +429,6 @@ export class Renderer {
       const inv = mat4.invert(mat4.create(), vp)!;
       const eye = eyeOf(p.view);
       const dir = vec3.normalize(vec3.create(), vec3.subtract(vec3.create(), vec3.fromValues(...p.view.target), eye));
-      const [cx, cy] = leafCells(t.width, t.height, s.surface, t.wrap);
       const prog = this.raycastProgram(s, t.wrap);
       const u = prog.loc;
       gl.useProgram(prog.program);
@@ -421,49 +439,15 @@ export class Renderer {
       gl.bindTexture(gl.TEXTURE_2D, this.colourTex);
       gl.uniform1i(u("uHeights"), 0);
       gl.uniform1i(u("uColour"), 2);
-      gl.uniform1i(u("uHasColour"), t.colour ? 1 : 0);
-      gl.uniform2i(u("uSize"), t.width, t.height);
-      gl.uniform2i(u("uCells"), cx, cy);
-      gl.uniform2i(u("uChainSize"), this.chainSize[0], this.chainSize[1]);
-      gl.uniform1i(u("uLevels"), this.chainLevels);
-      gl.uniform1f(u("uHeightScale"), p.heightScale);
-      gl.uniform1i(u("uSurface"), code(SURFACES, s.surface));
-      gl.uniform1i(u("uMode"), code(MODES, s.mode));
-      gl.uniform1i(u("uWrap"), t.wrap ? 1 : 0);
-      gl.uniform3fv(u("uBoxMin"), box.min);
-      gl.uniform3fv(u("uBoxMax"), box.max);
-      const pad = 0.01 * diag + 1;
-      gl.uniform3f(u("uDrawMin"), box.min[0] - pad, box.min[1] - pad, box.min[2] - pad);
-      gl.uniform3f(u("uDrawMax"), box.max[0] + pad, box.max[1] + pad, box.max[2] + pad);
-      // the worst-case bound of web/shaders/README.md (maxmip ≥ dda's cx + cy + 2)
-      gl.uniform1i(u("uMaxSteps"), 3 * (cx + cy) + 5 * this.chainLevels + 8);
-      gl.uniform1i(u("uClassicSteps"), 1024); // as the headless renderer: a fixed count, faithful to the original
-      gl.uniformMatrix4fv(u("uViewProj"), false, vp as Float32List);
-      gl.uniformMatrix4fv(u("uInvViewProj"), false, inv as Float32List);
-      gl.uniform2f(u("uViewport"), width, height);
-      gl.uniform3f(u("uCameraTexel"), eye[0], eye[1], eye[2]);
-      gl.uniform1i(u("uOrtho"), p.view.projection === "orthographic" ? 1 : 0);
-      gl.uniform3f(u("uViewDir"), dir[0], dir[1], dir[2]);
-      gl.uniform1i(u("uShadowMode"), code(SHADOWS, s.shadows));
-      gl.uniform1i(u("uLightKind"), s.light === "point" ? 1 : 0);
-      const light = s.light === "point" ? (s.pointLight ?? this.defaultPointLight(p)) : Renderer.sunDirection(s.sunAzimuth, s.sunElevation);
-      gl.uniform3fv(u("uLightTexel"), light);
-      gl.uniform1f(u("uAmbient"), 0.25); // the headless renderer's defaults, so both draw alike
-      gl.uniform1f(u("uTranslucency"), 0.2);
-      gl.uniform1f(u("uPenumbraK"), 8);
-      gl.uniform1f(u("uPenumbraMinT"), 2);
-      gl.uniform1i(u("uWater"), s.water ? 1 : 0);
-      gl.uniform1f(u("uWaterLevel"), s.waterLevel * p.heightScale);
-      gl.uniform3f(u("uWaterColour"), 0.05, 0.18, 0.28);
-      gl.uniform1f(u("uWaterTint"), 0.15);
-      gl.uniform1i(u("uDebug"), code(DEBUG_VIEWS, s.debug));
-      gl.uniform1f(u("uHeatMax"), 8 * Math.max(this.chainLevels, 1) * (s.surface === "bilinear" ? 4 : 1));
+      const v: ViewInput = { eye, viewDir: dir, ortho: p.view.projection === "orthographic", viewProj: vp, invViewProj: inv, viewport: [width, height] };
+      // every value from web/shaders/scene.json's rules, as the headless host sets them
+      setUniforms(gl, u, raycastUniforms(this.raycastTerrain(t, p), this.effectInput(p), v));
       gl.enable(gl.DEPTH_TEST);
-      gl.depthFunc(gl.LESS);
+      gl.depthFunc(gl[SCENE.raster.raycastDepthFunc as "LEQUAL"]);
       // back faces only: they cover the box's silhouette from outside and surround the eye
       // inside; the shader recomputes every ray analytically either way
       gl.enable(gl.CULL_FACE);
-      gl.cullFace(gl.FRONT);
+      gl.cullFace(gl[SCENE.raster.cullFace as "FRONT"]);
       gl.drawArrays(gl.TRIANGLES, 0, 36);
     }
     if (sync) {
@@ -492,48 +476,15 @@ export class Renderer {
     gl.uniform1i(u("uPages"), 0);
     gl.uniform1i(u("uNodes"), 1);
     gl.uniform1i(u("uPageColour"), 2);
-    gl.uniform1i(u("uHasColour"), st.colour ? 1 : 0);
-    gl.uniform1i(u("uTileSize"), st.pages.tileSize);
-    gl.uniform1f(u("uZFloor"), box.min[2] - 1);
-    gl.uniform1f(u("uZTop"), st.max * p.heightScale);
-    gl.uniform1i(u("uLevels"), st.pages.levels - 1);
-    // iterations of one descent (nodes and cells together), as the headless host
-    gl.uniform1i(u("uMaxSteps"), 1 << 16);
-    gl.uniform1i(u("uClassicSteps"), 1024);
-    gl.uniform1f(u("uHeightScale"), p.heightScale);
-    gl.uniform1i(u("uSurface"), code(SURFACES, s.surface));
-    gl.uniform1i(u("uMode"), code(MODES, s.mode));
-    const pad = 1e-3 * Math.max(1, box.max[2] - box.min[2]);
-    gl.uniform3f(u("uDrawMin"), box.min[0] - pad, box.min[1] - pad, box.min[2] - 1 - pad);
-    gl.uniform3f(u("uDrawMax"), box.max[0] + pad, box.max[1] + pad, box.max[2] + pad);
-    gl.uniform3fv(u("uBoxMin"), [box.min[0], box.min[1], box.min[2] - 1]);
-    gl.uniform3fv(u("uBoxMax"), box.max);
-    gl.uniformMatrix4fv(u("uViewProj"), false, vp as Float32List);
-    gl.uniformMatrix4fv(u("uInvViewProj"), false, inv as Float32List);
-    gl.uniform2f(u("uViewport"), width, height);
-    gl.uniform3f(u("uCameraTexel"), eye[0], eye[1], eye[2]);
-    gl.uniform1i(u("uOrtho"), p.view.projection === "orthographic" ? 1 : 0);
-    gl.uniform3f(u("uViewDir"), dir[0], dir[1], dir[2]);
-    // the raycast program's light, shadow, water and debug uniforms under the same names
-    const sun = Renderer.sunDirection(s.sunAzimuth, s.sunElevation);
-    gl.uniform3fv(u("uSun"), s.light === "point" ? [0, 0, 1] : sun);
-    gl.uniform1i(u("uShadowMode"), code(SHADOWS, s.shadows));
-    gl.uniform1i(u("uLightKind"), s.light === "point" ? 1 : 0);
-    gl.uniform3fv(u("uLightTexel"), s.light === "point" ? (s.pointLight ?? this.defaultPointLight(p)) : sun);
-    gl.uniform1f(u("uAmbient"), 0.25);
-    gl.uniform1f(u("uTranslucency"), 0.2);
-    gl.uniform1f(u("uPenumbraK"), 8);
-    gl.uniform1f(u("uPenumbraMinT"), 2);
-    gl.uniform1i(u("uWater"), s.water ? 1 : 0);
-    gl.uniform1f(u("uWaterLevel"), s.waterLevel * p.heightScale);
-    gl.uniform3f(u("uWaterColour"), 0.05, 0.18, 0.28);
-    gl.uniform1f(u("uWaterTint"), 0.15);
-    gl.uniform1i(u("uDebug"), code(DEBUG_VIEWS, s.debug));
-    gl.uniform1f(u("uHeatMax"), 8 * (st.pages.levels - 1) * (s.surface === "bilinear" ? 4 : 1)); // stream_render's heat_max
-    gl.disable(gl.DEPTH_TEST);
+    const v: ViewInput = { eye, viewDir: dir, ortho: p.view.projection === "orthographic", viewProj: vp, invViewProj: inv, viewport: [width, height] };
+    const terrain = { width: st.width, height: st.height, zmin: st.min * p.heightScale, zmax: st.max * p.heightScale, tileSize: st.pages.tileSize, hasColour: st.colour };
+    // every value from web/shaders/scene.json's rules, as the headless host (stream_render) sets them
+    setUniforms(gl, u, streamUniforms(terrain, this.effectInput(p), v));
+    if (SCENE.raster.streamDepthTest) gl.enable(gl.DEPTH_TEST);
+    else gl.disable(gl.DEPTH_TEST);
     // back faces only: they cover the box's silhouette from outside and surround the eye inside
     gl.enable(gl.CULL_FACE);
-    gl.cullFace(gl.FRONT);
+    gl.cullFace(gl[SCENE.raster.cullFace as "FRONT"]);
     gl.drawArrays(gl.TRIANGLES, 0, 36);
   }
 

@@ -1,0 +1,228 @@
+/**
+ * The scene parameters the browser sends to raycast.fragment.glsl and stream.fragment.glsl, from
+ * the one source both hosts read: web/shaders/scene.json (the headless twin is
+ * server/headless/scene_params.py; tests/render/test_scene_params_parity.py holds the two to the
+ * same uniform values). Pure: no GL here; renderer.ts uploads what these functions return.
+ *
+ * Lengths in texels, heightfield space (x = column, y = row from the south, z up; the stream
+ * program's frame units); heights here are already multiplied by the height scale.
+ */
+import scene from "../../shaders/scene.json";
+
+export const SCENE = scene;
+
+export type EnumKind = keyof typeof scene.enums;
+
+/** The shader code of `name` (a canonical name or one of its aliases, e.g. shadows "off"); throws on an unknown name. */
+export function enumCode(kind: EnumKind, name: string): number {
+  const aliases = (scene.aliases as Record<string, Record<string, string>>)[kind] ?? {};
+  const i = (scene.enums[kind] as readonly string[]).indexOf(aliases[name] ?? name);
+  if (i < 0) throw new Error(`${kind} must be one of ${scene.enums[kind].join(", ")}, got ${JSON.stringify(name)}`);
+  return i;
+}
+
+/** The canonical spelling of `name` (an alias resolved). */
+export function canonicalName(kind: EnumKind, name: string): string {
+  return ((scene.aliases as Record<string, Record<string, string>>)[kind] ?? {})[name] ?? name;
+}
+
+export type Vec3 = [number, number, number];
+export interface Box {
+  min: Vec3;
+  max: Vec3;
+}
+
+/**
+ * The box the rays are clipped to: x, y over `cells` (wrap: scene.json's wrapPeriods map sides
+ * around, `wrapSize` the samples), z from floorPad below the lowest of terrain and water (null: no
+ * water) to topPad above the highest.
+ */
+export function rayBox(zmin: number, zmax: number, cells: [number, number], water: number | null, wrapSize: [number, number] | null = null): Box {
+  const lo = water === null ? zmin : Math.min(zmin, water);
+  const hi = water === null ? zmax : Math.max(zmax, water);
+  const b: Box = { min: [0, 0, lo - scene.box.floorPad], max: [cells[0], cells[1], hi + scene.box.topPad] };
+  if (wrapSize) {
+    const ext = scene.box.wrapPeriods * Math.max(wrapSize[0], wrapSize[1]);
+    b.min[0] = -ext;
+    b.min[1] = -ext;
+    b.max[0] = wrapSize[0] + ext;
+    b.max[1] = wrapSize[1] + ext;
+  }
+  return b;
+}
+
+/** The box drawn: the ray box grown by drawMarginFraction × its largest side + drawMargin. */
+export function drawBox(b: Box): Box {
+  const side = Math.max(b.max[0] - b.min[0], b.max[1] - b.min[1], b.max[2] - b.min[2]);
+  const m = scene.box.drawMarginFraction * side + scene.box.drawMargin;
+  return { min: b.min.map((v) => v - m) as Vec3, max: b.max.map((v) => v + m) as Vec3 };
+}
+
+/** The budget of one exact traverse() over the box's x, y span (web/shaders/README.md). */
+export function maxSteps(b: Box, levels: number): number {
+  const c = scene.maxSteps;
+  return Math.trunc(c.perCell * (b.max[0] - b.min[0] + (b.max[1] - b.min[1])) + c.perLevel * levels + c.constant);
+}
+
+/** The fetch count the heat map draws as full heat. */
+export function heatMax(levels: number, surface: string): number {
+  const h = scene.heatMax;
+  return h.perLevel * Math.max(levels, h.minLevels) * (surface === "bilinear" ? h.bilinearFactor : 1);
+}
+
+/** One uniform: the gl.uniform* suffix and its values (matrices column-major, as gl-matrix keeps them). */
+export type Uniform = ["1i" | "2i" | "1f" | "2f" | "3f" | "m4", number[]];
+export type Uniforms = Record<string, Uniform>;
+
+/** What both programs take besides their data: the camera, the viewport and the effect settings. */
+export interface ViewInput {
+  eye: ArrayLike<number>;
+  viewDir: ArrayLike<number>;
+  ortho: boolean;
+  viewProj: ArrayLike<number>;
+  invViewProj: ArrayLike<number>;
+  viewport: [number, number];
+}
+
+export interface EffectInput {
+  mode: string;
+  surface: string;
+  shadows: string;
+  debug: string;
+  /** "sun" or "point". */
+  light: string;
+  /** sun: the unit direction towards it; point: its position (texels). */
+  lightVector: Vec3;
+  water: boolean;
+  /** Texels (already × the height scale). */
+  waterLevel: number;
+}
+
+function effects(e: EffectInput): Uniforms {
+  const d = scene.defaults;
+  return {
+    uShadowMode: ["1i", [enumCode("shadows", e.shadows)]],
+    uLightKind: ["1i", [enumCode("light", e.light)]],
+    uLightTexel: ["3f", [...e.lightVector]],
+    uAmbient: ["1f", [d.ambient]],
+    uTranslucency: ["1f", [d.translucency]],
+    uPenumbraK: ["1f", [d.penumbraK]],
+    uPenumbraMinT: ["1f", [d.penumbraMinT]],
+    uWater: ["1i", [e.water ? 1 : 0]],
+    uWaterLevel: ["1f", [e.water ? e.waterLevel : d.waterLevel]],
+    uWaterColour: ["3f", [...d.waterColour]],
+    uWaterTint: ["1f", [d.waterTint]],
+    uDebug: ["1i", [enumCode("debug", e.debug)]],
+  };
+}
+
+function view(v: ViewInput, draw: Box): Uniforms {
+  return {
+    uDrawMin: ["3f", [...draw.min]],
+    uDrawMax: ["3f", [...draw.max]],
+    uViewProj: ["m4", Array.from(v.viewProj)],
+    uInvViewProj: ["m4", Array.from(v.invViewProj)],
+    uViewport: ["2f", [...v.viewport]],
+    uCameraTexel: ["3f", Array.from(v.eye)],
+    uOrtho: ["1i", [v.ortho ? 1 : 0]],
+    uViewDir: ["3f", Array.from(v.viewDir)],
+  };
+}
+
+/** The single-texture program's terrain: samples, leaf cells, the height chain, heights (texels). */
+export interface RaycastTerrain {
+  size: [number, number];
+  cells: [number, number];
+  chainSize: [number, number];
+  levels: number;
+  wrap: boolean;
+  hasColour: boolean;
+  /** Height range, texels (× the height scale). */
+  zmin: number;
+  zmax: number;
+  /** Texels of height per texture unit (the browser uploads metres). */
+  heightScale: number;
+}
+
+/** The box raycast.fragment.glsl clips its rays to. */
+export function raycastBox(t: RaycastTerrain, e: Pick<EffectInput, "water" | "waterLevel">): Box {
+  return rayBox(t.zmin, t.zmax, t.cells, e.water ? e.waterLevel : null, t.wrap ? t.size : null);
+}
+
+/** Every value uniform of raycast.fragment.glsl / box.vertex.glsl (samplers aside). */
+export function raycastUniforms(t: RaycastTerrain, e: EffectInput, v: ViewInput): Uniforms {
+  const box = raycastBox(t, e);
+  return {
+    uHasColour: ["1i", [t.hasColour ? 1 : 0]],
+    uSize: ["2i", [...t.size]],
+    uCells: ["2i", [...t.cells]],
+    uChainSize: ["2i", [...t.chainSize]],
+    uLevels: ["1i", [t.levels]],
+    uHeightScale: ["1f", [t.heightScale]],
+    uSurface: ["1i", [enumCode("surface", e.surface)]],
+    uMode: ["1i", [enumCode("mode", e.mode)]],
+    uWrap: ["1i", [t.wrap ? 1 : 0]],
+    uBoxMin: ["3f", [...box.min]],
+    uBoxMax: ["3f", [...box.max]],
+    uMaxSteps: ["1i", [maxSteps(box, t.levels)]],
+    uClassicSteps: ["1i", [scene.defaults.classicSteps]],
+    ...view(v, drawBox(box)),
+    ...effects(e),
+    uHeatMax: ["1f", [heatMax(t.levels, e.surface)]],
+  };
+}
+
+/** The stream program's frame: the window (frame units), the set's heights (frame units), its pages. */
+export interface StreamTerrain {
+  width: number;
+  height: number;
+  zmin: number;
+  zmax: number;
+  tileSize: number;
+  hasColour: boolean;
+}
+
+/** The stream program's box: the window × [its floor (uZFloor), its top]. */
+export function streamBox(t: StreamTerrain, e: Pick<EffectInput, "water" | "waterLevel">): Box {
+  return rayBox(t.zmin, t.zmax, [t.width, t.height], e.water ? e.waterLevel : null);
+}
+
+/** Every value uniform of stream.fragment.glsl / box.vertex.glsl (samplers aside). */
+export function streamUniforms(t: StreamTerrain, e: EffectInput, v: ViewInput): Uniforms {
+  const box = streamBox(t, e);
+  const levels = Math.round(Math.log2(t.tileSize));
+  return {
+    uHasColour: ["1i", [t.hasColour ? 1 : 0]],
+    uTileSize: ["1i", [t.tileSize]],
+    uZFloor: ["1f", [box.min[2]]],
+    uZTop: ["1f", [t.zmax]],
+    uMaxSteps: ["1i", [scene.defaults.streamMaxSteps]],
+    uClassicSteps: ["1i", [scene.defaults.classicSteps]],
+    uLevels: ["1i", [levels]],
+    uSurface: ["1i", [enumCode("surface", e.surface)]],
+    uMode: ["1i", [enumCode("mode", e.mode)]],
+    ...view(v, drawBox(box)),
+    uSun: ["3f", e.light === "point" ? [0, 0, 1] : [...e.lightVector]],
+    ...effects(e),
+    uHeatMax: ["1f", [heatMax(levels, e.surface)]],
+  };
+}
+
+/** Upload `values` to the program in use (`loc`: its uniform locations). */
+export function setUniforms(gl: WebGL2RenderingContext, loc: (name: string) => WebGLUniformLocation | null, values: Uniforms): void {
+  for (const [name, [kind, v]] of Object.entries(values)) {
+    const u = loc(name);
+    if (kind === "1i") gl.uniform1i(u, v[0]);
+    else if (kind === "2i") gl.uniform2i(u, v[0], v[1]);
+    else if (kind === "1f") gl.uniform1f(u, v[0]);
+    else if (kind === "2f") gl.uniform2f(u, v[0], v[1]);
+    else if (kind === "3f") gl.uniform3f(u, v[0], v[1], v[2]);
+    else gl.uniformMatrix4fv(u, false, v);
+  }
+}
+
+/** The clear colour under the box: the sky's horizon colour (raycast's sky() for d.z ≤ 0), opaque. */
+export function clearColour(): [number, number, number, number] {
+  const [r, g, b] = scene.sky.horizon;
+  return [r, g, b, 1];
+}
