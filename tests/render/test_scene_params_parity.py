@@ -1,0 +1,132 @@
+"""The two hosts send the shaders the same scene parameters (web/shaders/scene.json, the one source).
+
+The vitest tests/web/scene_params.test.ts, run with HEIGHTCAST_SCENE_CASES / HEIGHTCAST_SCENE_DUMP,
+writes the uniform values the browser host (web/src/gl/scene_params.ts, as renderer.ts calls it)
+sets for shared maps and settings, with the CAMERA.json its view and light amount to; the headless
+host's values for the same (server/headless/scene_params.py, as render.py and stream_render.py call
+it) must equal them uniform by uniform. The view-projection matrices are left out: the near/far
+rule is not shared yet (the browser's camera.ts projectionMatrix vs scene_params.near_far).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from server.headless import scene_params as P
+from server.headless.camera import parse_camera, view_projection
+from server.headless.scene import draw_box, make_scene
+from server.headless.stream_render import effects
+from tests.helpers import require
+from tests.render.render_cases import REPO, fractal, smooth_with_holes, spikes, walls
+
+VIEW = {"target": [30, 24, 6], "distance": 140, "azimuth": 200, "elevation": 32, "fovy": 45, "projection": "perspective"}
+MAPS = {"smooth": smooth_with_holes, "spikes": spikes, "fractal": fractal, "walls": walls}
+RAYCAST = [
+    ("smooth_maxmip_bilinear_hard", "smooth", False, {"mode": "maxmip", "surface": "bilinear", "shadows": "hard"}, VIEW),
+    ("spikes_dda_voxel_off_fetches", "spikes", False,
+     {"mode": "dda", "surface": "voxel", "shadows": "off", "debug": "fetches", "sunAzimuth": 120, "sunElevation": 20}, VIEW),
+    ("fractal_wrap_penumbra_water", "fractal", True,
+     {"mode": "maxmip", "surface": "bilinear", "shadows": "penumbra", "water": True, "waterLevel": 5.0}, VIEW),
+    ("walls_classic_ortho_point_low_water", "walls", False,
+     {"mode": "classic", "surface": "voxel", "shadows": "translucent", "light": "point", "pointLightTexel": [20, 40, 30],
+      "water": True, "waterLevel": 0.2, "debug": "exhausted"}, {**VIEW, "projection": "orthographic"}),
+    ("smooth_voxel_normals_sun_low", "smooth", False,
+     {"mode": "maxmip", "surface": "voxel", "debug": "normals", "sunAzimuth": 10, "sunElevation": 5},
+     {**VIEW, "target": [36, 28, 4], "elevation": 60}),
+]
+STREAM = [
+    ("window_sun_hard", {"width": 1000, "height": 600, "min": 2.0, "max": 40.0, "tileSize": 256, "colour": True},
+     {"mode": "maxmip", "surface": "bilinear", "shadows": "hard"}, {**VIEW, "target": [500, 300, 20], "distance": 1500}),
+    ("window_point_dda_water_below", {"width": 700, "height": 900, "min": 12.0, "max": 90.0, "tileSize": 256, "colour": False},
+     {"mode": "dda", "surface": "voxel", "light": "point", "water": True, "waterLevel": -5.0, "debug": "fetches",
+      "shadows": "off"}, {**VIEW, "target": [350, 450, 50], "distance": 1200}),
+]
+SIZE = (320, 200)
+SKIP = {"uViewProj", "uInvViewProj"}
+
+
+@pytest.fixture(scope="module")
+def browser(tmp_path_factory):
+    vitest = REPO / "node_modules" / ".bin" / "vitest"
+    require(shutil.which("node") is not None and vitest.exists(), "node and node_modules/.bin/vitest (npm ci)")
+    tmp = tmp_path_factory.mktemp("scene_params")
+    cases = {"raycast": [], "stream": []}
+    for name, m, wrap, settings, view in RAYCAST:
+        h = MAPS[m]()
+        finite = h[np.isfinite(h)]
+        cases["raycast"].append({"name": name, "width": h.shape[1], "height": h.shape[0], "min": float(finite.min()),
+                                 "max": float(finite.max()), "wrap": wrap, "colour": False, "heightScale": 1.0,
+                                 "settings": settings, "view": view, "viewport": list(SIZE)})
+    for name, frame, settings, view in STREAM:
+        cases["stream"].append({"name": name, **frame, "heightScale": 1.0, "settings": settings, "view": view,
+                                "viewport": list(SIZE)})
+    (tmp / "cases.json").write_text(json.dumps(cases))
+    env = dict(os.environ, HEIGHTCAST_SCENE_CASES=str(tmp / "cases.json"), HEIGHTCAST_SCENE_DUMP=str(tmp / "out.json"))
+    proc = subprocess.run([str(vitest), "run", "tests/web/scene_params.test.ts"], cwd=REPO, env=env,
+                          capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return json.loads((tmp / "out.json").read_text())
+
+
+def _compare(name: str, ts: dict, py: dict) -> None:
+    assert set(ts) == set(py), f"{name}: uniforms only one host sets: {sorted(set(ts) ^ set(py))}"
+    for u in sorted(set(ts) - SKIP):
+        kind_t, vt = ts[u]
+        kind_p, vp = py[u]
+        assert kind_t == kind_p, f"{name} {u}: {kind_t} vs {kind_p}"
+        a, b = np.asarray(vt, np.float64), np.asarray(vp, np.float64)
+        assert a.shape == b.shape, f"{name} {u}: {vt} vs {vp}"
+        if kind_t.endswith("i"):
+            assert a.tolist() == b.tolist(), f"{name} {u}: browser {vt}, headless {vp}"
+        else:
+            # the browser's vectors go through gl-matrix's float32 (eye, view direction)
+            assert np.allclose(a, b, rtol=2e-6, atol=2e-6 * max(1.0, float(np.abs(b).max()))), \
+                f"{name} {u}: browser {vt}, headless {vp}"
+
+
+@pytest.mark.parametrize("case", RAYCAST, ids=[c[0] for c in RAYCAST])
+def test_single_texture_hosts_send_the_same_uniforms(browser, case):
+    name, m, wrap, settings, _ = case
+    got = browser["raycast"][name]
+    camera = got["camera"]
+    cam = parse_camera(camera)
+    scene = make_scene(MAPS[m](), camera, mode=settings["mode"], surface=settings["surface"], wrap=wrap)
+    vp = view_projection(cam, SIZE, *draw_box(scene))
+    debug = got["debug"]
+    py = P.raycast_uniforms(scene, cam, SIZE, vp, False, debug, P.heat_max(scene.levels, scene.surface))
+    _compare(name, got["uniforms"], py)
+
+
+@pytest.mark.parametrize("case", STREAM, ids=[c[0] for c in STREAM])
+def test_stream_hosts_send_the_same_uniforms(browser, case):
+    name, frame, settings, _ = case
+    got = browser["stream"][name]
+    camera = got["camera"]
+    cam = parse_camera(camera)
+    fx = effects(camera)
+    water = fx.water_level if fx.water else None
+    box = P.stream_box(frame["width"], frame["height"], frame["min"], frame["max"], water)
+    vp = view_projection(cam, SIZE, *P.draw_box(*box))
+    T = frame["tileSize"]
+    py = P.stream_uniforms(width=frame["width"], height=frame["height"], zmin=frame["min"], zmax=frame["max"],
+                           tile_size=T, has_colour=frame["colour"], fx=fx, cam=cam, size=SIZE, vp=vp,
+                           mode=settings["mode"], surface=settings["surface"], debug=got["debug"],
+                           heat=P.heat_max(int(math.log2(T)), settings["surface"]),
+                           steps=P.DEFAULTS["streamMaxSteps"], classic_steps=P.DEFAULTS["classicSteps"])
+    _compare(name, got["uniforms"], py)
+
+
+def test_the_aliases_give_the_canonical_codes_in_both_spellings():
+    """The viewer's old spellings (shadows off, debug fetches) and the headless names reach the
+    shader as one code, and the CAMERA.json parse keeps the canonical name."""
+    from server.headless.modes import DEBUG, SHADOWS
+
+    assert SHADOWS["off"] == SHADOWS["none"] == 0 and DEBUG["fetches"] == DEBUG["heat"] == 1
+    scene = make_scene(np.ones((4, 4), np.float32), {"light": {"shadows": "off"}}, mode="dda", surface="voxel")
+    assert scene.shadows == "none"
