@@ -4,8 +4,7 @@ The vitest tests/web/scene_params.test.ts, run with HEIGHTCAST_SCENE_CASES / HEI
 writes the uniform values the browser host (web/src/gl/scene_params.ts, as renderer.ts calls it)
 sets for shared maps and settings, with the CAMERA.json its view and light amount to; the headless
 host's values for the same (server/headless/scene_params.py, as render.py and stream_render.py call
-it) must equal them uniform by uniform. The view-projection matrices are left out: the near/far
-rule is not shared yet (the browser's camera.ts projectionMatrix vs scene_params.near_far).
+it) must equal them uniform by uniform, the view-projection matrices (the near/far rule) included.
 """
 from __future__ import annotations
 
@@ -48,7 +47,6 @@ STREAM = [
       "shadows": "off"}, {**VIEW, "target": [350, 450, 50], "distance": 1200}),
 ]
 SIZE = (320, 200)
-SKIP = {"uViewProj", "uInvViewProj"}
 
 
 @pytest.fixture(scope="module")
@@ -76,17 +74,18 @@ def browser(tmp_path_factory):
 
 def _compare(name: str, ts: dict, py: dict) -> None:
     assert set(ts) == set(py), f"{name}: uniforms only one host sets: {sorted(set(ts) ^ set(py))}"
-    for u in sorted(set(ts) - SKIP):
+    for u in sorted(ts):
         kind_t, vt = ts[u]
         kind_p, vp = py[u]
         assert kind_t == kind_p, f"{name} {u}: {kind_t} vs {kind_p}"
         a, b = np.asarray(vt, np.float64), np.asarray(vp, np.float64)
+        if kind_t == "m4":   # gl-matrix keeps columns, numpy rows
+            a = a.reshape(4, 4).T.ravel()
         assert a.shape == b.shape, f"{name} {u}: {vt} vs {vp}"
         if kind_t.endswith("i"):
             assert a.tolist() == b.tolist(), f"{name} {u}: browser {vt}, headless {vp}"
         else:
-            # the browser's vectors go through gl-matrix's float32 (eye, view direction)
-            assert np.allclose(a, b, rtol=2e-6, atol=2e-6 * max(1.0, float(np.abs(b).max()))), \
+            assert np.allclose(a, b, rtol=1e-9, atol=1e-9 * max(1.0, float(np.abs(b).max()))), \
                 f"{name} {u}: browser {vt}, headless {vp}"
 
 

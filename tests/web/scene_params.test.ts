@@ -8,9 +8,11 @@ import { readFileSync, writeFileSync } from "node:fs";
 import { resolve } from "node:path";
 import { mat4, vec3 } from "gl-matrix";
 import { describe, expect, it } from "vitest";
-import { eyeOf, orthoHalfHeight, viewProjection, type ViewState } from "../../web/src/camera";
+import { eyeOf, orthoHalfHeight, type ViewState } from "../../web/src/camera";
 import { leafCells, Renderer } from "../../web/src/gl/renderer";
 import {
+  type Box,
+  boxViewProjection,
   drawBox,
   enumCode,
   heatMax,
@@ -99,10 +101,9 @@ function effectInput(s: RaycastCase["settings"], heightScale: number, box: () =>
   };
 }
 
-/** What renderer.ts draw() computes for the view (its diag, viewProjection, eye and direction). */
+/** What renderer.ts draw() computes for the view (boxViewProjection over the draw box, eye and direction). */
 function viewInput(v: ViewState, viewport: [number, number], box: { min: number[]; max: number[] }): ViewInput {
-  const diag = Math.hypot(box.max[0], box.max[1], box.max[2] - box.min[2]);
-  const vp = viewProjection(v, viewport[0] / viewport[1], diag);
+  const vp = boxViewProjection(v, viewport[0] / viewport[1], drawBox(box as Box));
   const eye = eyeOf(v);
   const dir = vec3.normalize(vec3.create(), vec3.subtract(vec3.create(), vec3.fromValues(...v.target), eye));
   return { eye, viewDir: dir, ortho: v.projection === "orthographic", viewProj: vp, invViewProj: mat4.invert(mat4.create(), vp)!, viewport };

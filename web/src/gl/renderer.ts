@@ -9,13 +9,13 @@
  * through uHeightScale = exaggeration / ground metres per texel.
  */
 import { mat4, vec3 } from "gl-matrix";
-import { eyeOf, type ScreenShift, viewProjection, type ViewState } from "../camera";
+import { eyeOf, type ScreenShift, type ViewState } from "../camera";
 import type { Settings, Surface } from "../settings";
 import { linkProgram, type Program } from "./programs";
 import { buildNodeTable, maxChain } from "../stream/node_table";
 import { pyramidFromTileJson } from "../stream/quadtree";
 import { StreamPages } from "./stream_pages";
-import { type Box, clearColour, enumCode, raycastBox, raycastUniforms, SCENE, setUniforms, streamBox, streamUniforms, type EffectInput, type ViewInput } from "./scene_params";
+import { type Box, boxViewProjection, clearColour, drawBox, enumCode, raycastBox, raycastUniforms, SCENE, setUniforms, streamBox, streamUniforms, type EffectInput, type ViewInput } from "./scene_params";
 
 /** The sentinel the shaders take for a void sample (see _prelude.glsl). */
 export const VOID_HEIGHT = -1.0e30;
@@ -424,8 +424,7 @@ export class Renderer {
     else if (t && this.heightsTex) {
       const s = p.settings;
       const box = this.rayBox(p);
-      const diag = Math.hypot(box.max[0], box.max[1], box.max[2] - box.min[2]);
-      const vp = viewProjection(p.view, width / height, diag, p.shift);
+      const vp = boxViewProjection(p.view, width / height, drawBox(box), p.shift);
       const inv = mat4.invert(mat4.create(), vp)!;
       const eye = eyeOf(p.view);
       const dir = vec3.normalize(vec3.create(), vec3.subtract(vec3.create(), vec3.fromValues(...p.view.target), eye));
@@ -463,8 +462,7 @@ export class Renderer {
     const gl = this.gl;
     const s = p.settings;
     const box = this.rayBox(p);
-    const diag = Math.hypot(box.max[0], box.max[1], box.max[2] - box.min[2]);
-    const vp = viewProjection(p.view, width / height, diag, p.shift);
+    const vp = boxViewProjection(p.view, width / height, drawBox(box), p.shift);
     const inv = mat4.invert(mat4.create(), vp)!;
     const eye = eyeOf(p.view);
     const dir = vec3.normalize(vec3.create(), vec3.subtract(vec3.create(), vec3.fromValues(...p.view.target), eye));

@@ -7,6 +7,8 @@
  * Lengths in texels, heightfield space (x = column, y = row from the south, z up; the stream
  * program's frame units); heights here are already multiplied by the height scale.
  */
+import { mat4 } from "gl-matrix";
+import { eyeOf, orthoHalfHeight, type ScreenShift, viewMatrix, type ViewState } from "../camera";
 import scene from "../../shaders/scene.json";
 
 export const SCENE = scene;
@@ -56,6 +58,50 @@ export function drawBox(b: Box): Box {
   const side = Math.max(b.max[0] - b.min[0], b.max[1] - b.min[1], b.max[2] - b.min[2]);
   const m = scene.box.drawMarginFraction * side + scene.box.drawMargin;
   return { min: b.min.map((v) => v - m) as Vec3, max: b.max.map((v) => v + m) as Vec3 };
+}
+
+/**
+ * Near and far plane distances (texels along `forward`, a unit vector) enclosing the drawn box:
+ * far = farScale × the farthest corner's depth (at least 0) + farPad; perspective near =
+ * nearFraction × the eye's distance to the box (inside: to its nearest face), clamped to
+ * [nearMinOfFar, nearMaxOfFar] × far; orthographic near = orthoNear (scene.json nearFar).
+ */
+export function nearFar(eye: ArrayLike<number>, forward: ArrayLike<number>, draw: Box, ortho: boolean): [number, number] {
+  const nf = scene.nearFar;
+  let deepest = -Infinity;
+  for (const x of [draw.min[0], draw.max[0]])
+    for (const y of [draw.min[1], draw.max[1]])
+      for (const z of [draw.min[2], draw.max[2]]) {
+        const d = (x - eye[0]) * forward[0] + (y - eye[1]) * forward[1] + (z - eye[2]) * forward[2];
+        deepest = Math.max(deepest, d);
+      }
+  const far = nf.farScale * Math.max(deepest, 0) + nf.farPad;
+  if (ortho) return [nf.orthoNear, far];
+  const inside = [0, 1, 2].every((k) => eye[k] > draw.min[k] && eye[k] < draw.max[k]);
+  let dist: number;
+  if (inside) dist = Math.min(...[0, 1, 2].map((k) => Math.min(eye[k] - draw.min[k], draw.max[k] - eye[k])));
+  else dist = Math.hypot(...[0, 1, 2].map((k) => eye[k] - Math.min(Math.max(eye[k], draw.min[k]), draw.max[k])));
+  const near = Math.min(Math.max(nf.nearFraction * dist, nf.nearMinOfFar * far), nf.nearMaxOfFar * far);
+  return [near, far];
+}
+
+/**
+ * The view-projection of `v` with the near/far rule over the drawn box (as the headless
+ * camera.view_projection); `shift` moves the picture by that NDC offset (camera.ts ScreenShift).
+ */
+export function boxViewProjection(v: ViewState, aspect: number, draw: Box, shift: ScreenShift = [0, 0]): mat4 {
+  const eye = eyeOf(v);
+  const f = [0, 1, 2].map((k) => v.target[k] - eye[k]);
+  const n = Math.hypot(f[0], f[1], f[2]);
+  const ortho = v.projection === "orthographic";
+  const [near, far] = nearFar(eye, f.map((c) => c / n), draw, ortho);
+  const p = mat4.create();
+  if (ortho) {
+    const hh = orthoHalfHeight(v);
+    mat4.ortho(p, -hh * aspect, hh * aspect, -hh, hh, near, far);
+  } else mat4.perspective(p, (v.fovy * Math.PI) / 180, aspect, near, far);
+  if (shift[0] !== 0 || shift[1] !== 0) mat4.multiply(p, mat4.fromTranslation(mat4.create(), [shift[0], shift[1], 0]), p);
+  return mat4.multiply(mat4.create(), p, viewMatrix(v));
 }
 
 /** The budget of one exact traverse() over the box's x, y span (web/shaders/README.md). */
