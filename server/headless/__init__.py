@@ -27,7 +27,8 @@ The layout, one job per module (-> the package modules it imports, errors left o
                                                                                      render, stream_render, sun
     stream_render  a drawn cut of the tile pyramid: node table, pages, chains, draw -> camera, egl,
                                                                                      frame, gpu, maxmip,
-                                                                                     modes, programs, scene
+                                                                                     modes, programs, scene,
+                                                                                     scene_params
     stream/    (a subpackage, pure Python, no OpenGL) the viewer's residency: which quadtree pages a
                view needs inside a budget (quadtree, budget, view, residency, hashview; its own
                docstring); cli and stream_render import it

@@ -66,6 +66,7 @@ from ingest.cli_options import image_size
 from ingest.tileset import TileSet, TileSetError
 
 from . import modes as _modes
+from . import scene_params as P
 from .camera import parse_camera, pixel_rays, view_projection
 from .errors import RenderError
 from .scene import Scene, make_scene
@@ -287,7 +288,7 @@ def build_cut(pyramid: Pyramid, drawn: Sequence[tuple[int, int, int]], page: Cal
     finite = pages[np.isfinite(pages)]
     lo = float(finite.min()) if finite.size else 0.0
     hi = float(finite.max()) if finite.size else 1.0
-    return Cut(p, surface, order, drawn, pages, cols, table, z_floor=lo - 1.0, z_top=hi, scale=scale)
+    return Cut(p, surface, order, drawn, pages, cols, table, z_floor=lo - P.FLOOR_PAD, z_top=hi, scale=scale)
 
 
 def cut_from_tileset(ts, drawn: Sequence[tuple[int, int, int]], surface: str = "voxel", *, exaggeration: float = 1.0,
@@ -424,7 +425,8 @@ def _program(defines: dict[str, str]):
 
 def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), mode: str = "maxmip",
                shadows: str | None = None, sun: Sequence[float] | None = None, ambient: float | None = None,
-               max_steps: int = 1 << 16, classic_steps: int = 1024, debug: str = "none",
+               max_steps: int = P.DEFAULTS["streamMaxSteps"], classic_steps: int = P.DEFAULTS["classicSteps"],
+               debug: str = "none",
                heat_max: float | None = None, chains: str = "gpu", chain_probe: list | None = None) -> StreamResult:
     """Render ``cut`` seen by ``camera`` (a CAMERA.json dict in frame units) through EGL.
 
@@ -454,7 +456,7 @@ def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), mo
     cam = parse_camera(camera)
     fx = effects(camera, shadows=shadows, sun=sun, ambient=ambient)
     if heat_max is None:
-        heat_max = 8.0 * math.log2(cut.pyramid.tile_size) * (4 if cut.surface == "bilinear" else 1)
+        heat_max = P.heat_max(int(math.log2(cut.pyramid.tile_size)), cut.surface)
     with egl.current() as ctx:
         return _render(cut, cam, ctx, width, height, mode, fx, int(max_steps), int(classic_steps), debug,
                        float(heat_max), chains, chain_probe)
@@ -475,12 +477,11 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
     if L > max_layers:
         raise RenderError(f"the cut draws {L} pages, more than this GL's {max_layers} array layers "
                           f"(GL_MAX_ARRAY_TEXTURE_LAYERS; WebGL2 guarantees 256)")
-    box_min = np.array([0.0, 0.0, cut.z_floor])
-    box_max = np.array([float(p.win.width), float(p.win.height), cut.z_top])
-    if fx.water:
-        box_max[2] = max(box_max[2], fx.water_level)   # the plane is drawn where it lies above the terrain
-    pad = 1e-3 * max(1.0, float(np.max(box_max - box_min)))
-    draw_min, draw_max = box_min - pad, box_max + pad
+    # the box and its draw margin by scene.json's rule (scene_params; the browser's drawStream too):
+    # the window x [floorPad below the terrain and water, topPad above]; its floor is uZFloor
+    zmin = cut.z_floor + P.FLOOR_PAD                  # the cut's lowest sample
+    draw_min, draw_max = P.draw_box(*P.stream_box(p.win.width, p.win.height, zmin, cut.z_top,
+                                                  fx.water_level if fx.water else None))
     textures = list(gl.glGenTextures(3))
     fbo = gl.glGenFramebuffers(1)
     rbs = gl.glGenRenderbuffers(4)
@@ -547,41 +548,16 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
                          "DEBUG_VIEW": str(DEBUG[debug])})
         gl.glUseProgram(prog.handle)
         u = prog.loc
-        f32 = lambda m: np.ascontiguousarray(m.astype(np.float32))  # noqa: E731
         gl.glUniform1i(u("uPages"), 0)
         gl.glUniform1i(u("uNodes"), 1)
         gl.glUniform1i(u("uPageColour"), 2)
-        gl.glUniform1i(u("uHasColour"), int(cut.colour is not None))
-        gl.glUniform1i(u("uTileSize"), T)
-        gl.glUniform1f(u("uZFloor"), cut.z_floor)
-        gl.glUniform1f(u("uZTop"), cut.z_top)
-        gl.glUniform1i(u("uMaxSteps"), max_steps)
-        gl.glUniform1i(u("uClassicSteps"), classic_steps)
-        gl.glUniform1i(u("uLevels"), levels - 1)
-        gl.glUniform3f(u("uDrawMin"), *draw_min)
-        gl.glUniform3f(u("uDrawMax"), *draw_max)
-        gl.glUniformMatrix4fv(u("uViewProj"), 1, gl.GL_TRUE, f32(vp))
-        gl.glUniformMatrix4fv(u("uInvViewProj"), 1, gl.GL_TRUE, f32(np.linalg.inv(vp)))
-        gl.glUniform2f(u("uViewport"), float(width), float(height))
-        gl.glUniform3f(u("uCameraTexel"), *cam.eye)
-        gl.glUniform1i(u("uOrtho"), int(cam.projection == "orthographic"))
-        gl.glUniform3f(u("uViewDir"), *cam.forward)
-        point = fx.light_kind == "point"
-        gl.glUniform3f(u("uSun"), *((0.0, 0.0, 1.0) if point else fx.light))
-        gl.glUniform1i(u("uLightKind"), LIGHT_KINDS[fx.light_kind])
-        gl.glUniform3f(u("uLightTexel"), *fx.light)
-        gl.glUniform1f(u("uAmbient"), fx.ambient)
-        gl.glUniform1f(u("uTranslucency"), fx.translucency)
-        gl.glUniform1f(u("uPenumbraK"), fx.penumbra_k)
-        gl.glUniform1f(u("uPenumbraMinT"), fx.penumbra_min_t)
-        gl.glUniform1f(u("uWaterLevel"), fx.water_level)
-        gl.glUniform3f(u("uWaterColour"), *fx.water_colour)
-        gl.glUniform1f(u("uWaterTint"), fx.water_tint)
-        gl.glUniform1f(u("uHeatMax"), heat_max)
-        inside = bool(np.all(cam.eye > draw_min) and np.all(cam.eye < draw_max))
+        P.set_uniforms(prog, P.stream_uniforms(
+            width=p.win.width, height=p.win.height, zmin=zmin, zmax=cut.z_top, tile_size=T,
+            has_colour=cut.colour is not None, fx=fx, cam=cam, size=(width, height), vp=vp, mode=mode,
+            surface=cut.surface, debug=debug, heat=heat_max, steps=max_steps, classic_steps=classic_steps))
         gl.glEnable(gl.GL_CULL_FACE)
-        gl.glCullFace(gl.GL_FRONT if inside else gl.GL_BACK)
-        gl.glDisable(gl.GL_DEPTH_TEST)
+        gl.glCullFace(getattr(gl, "GL_" + P.cull_face()))   # the box's back faces, eye inside or out
+        (gl.glEnable if P.RASTER["streamDepthTest"] else gl.glDisable)(gl.GL_DEPTH_TEST)
         gl.glBindVertexArray(r.vao)
         gl.glFinish()
         t_draw = time.perf_counter()
@@ -605,7 +581,7 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
     hit = drawn & (flags & 1).astype(bool)
     water = drawn & ((flags >> 2) & 1).astype(bool)
     node = np.where(hit, np.rint(dn[..., 3]).astype(np.int64), -1)
-    image[~drawn] = np.array([190, 209, 230, 255], np.uint8)
+    image[~drawn] = np.append(np.rint(np.array(P.SKY_HORIZON) * 255), 255).astype(np.uint8)   # the clear colour
     origin = np.where(drawn[..., None], ot[..., :3], rays[0])
     direction = np.where(drawn[..., None], dn[..., :3], rays[1])
     t = np.where(hit, ot[..., 3], np.nan).astype(np.float32)
