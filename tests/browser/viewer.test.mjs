@@ -920,9 +920,9 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     const w1 = watchConsole(bad);
     await bad.goto(`${server.url}/?testhook=1&budget=lots#ds=${jacksboro.id}`);
     // a screenshot asked before the view has its pages resolves only once it has them
+    await bad.waitForFunction(() => window.__heightcast?.app.stream, null, { polling: 10 });
     const shot = await bad.evaluate(async () => {
       const h = window.__heightcast;
-      while (!h.app.stream) await new Promise((r) => setTimeout(r, 20));
       const before = h.state().converged;
       const b = await h.screenshotSize(200, 120);
       return { before, after: h.state().converged, bytes: b?.bytes ?? 0, stream: h.state().stream };
