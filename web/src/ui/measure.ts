@@ -1,7 +1,8 @@
 /**
- * Click-to-measure on the canvas and the elevation profile of the line: a small box over the
- * stage with a "measure" toggle. While it is on, a click (a press and release without a drag)
- * adds the ground point under the cursor to the line; the box shows the line's geodesic length
+ * Click-to-measure on the canvas and the elevation profile of the line: a small box at the stage's
+ * lower left (clear of the settings panel's column) with a "measure" toggle. While it is on, a
+ * click (a press and release without a drag) adds the ground point under the cursor to the line;
+ * the box shows the line's geodesic length
  * (measure.ts, GeographicLib) and a canvas plot of the terrain along it, with min, max, ascent and
  * descent. Drags still orbit and pan (ui/controls.ts); Escape or "clear" empties the line.
  *
@@ -46,7 +47,7 @@ export function attachMeasure(canvas: HTMLCanvasElement, stage: HTMLElement, hoo
 
   const box = document.createElement("div");
   box.className = "hud measure";
-  Object.assign(box.style, { right: "10px", bottom: "10px", pointerEvents: "auto", whiteSpace: "normal", width: "320px" });
+  Object.assign(box.style, { left: "10px", bottom: "80px", whiteSpace: "normal", maxWidth: "320px", pointerEvents: "auto" });
   const head = document.createElement("div");
   const toggle = document.createElement("button");
   toggle.type = "button";
@@ -57,8 +58,7 @@ export function attachMeasure(canvas: HTMLCanvasElement, stage: HTMLElement, hoo
   clearBtn.textContent = "clear";
   const text = document.createElement("span");
   text.className = "measure-text";
-  text.style.marginLeft = "8px";
-  head.append(toggle, " ", clearBtn, text);
+  head.append(toggle, " ", clearBtn, " ", text);
   const plot = document.createElement("canvas");
   plot.className = "measure-plot";
   plot.width = 300;
@@ -93,7 +93,7 @@ export function attachMeasure(canvas: HTMLCanvasElement, stage: HTMLElement, hoo
     const r = canvas.getBoundingClientRect();
     const g = hooks.pick(e.clientX - r.left, e.clientY - r.top);
     if (g) add({ lon: g.lon, lat: g.lat });
-    else text.textContent = " no terrain there";
+    else text.textContent = "no terrain there";
   });
 
   function add(p: LonLat): void {
@@ -109,7 +109,7 @@ export function attachMeasure(canvas: HTMLCanvasElement, stage: HTMLElement, hoo
   function update(): void {
     profile = pts.length >= 2 ? elevationProfile(pts, PROFILE_SAMPLES, hooks.heightAt) : null;
     const len = polylineLength(pts).total;
-    text.textContent = pts.length === 0 ? "" : ` ${pts.length} point${pts.length > 1 ? "s" : ""} · ${formatDistance(len)}`;
+    text.textContent = pts.length === 0 ? "" : `${pts.length} point${pts.length > 1 ? "s" : ""} · ${formatDistance(len)}`;
     plot.style.display = profile ? "block" : "none";
     stats.textContent = profile ? profileText(profile) : "";
     if (profile) drawPlot(plot, profile);
