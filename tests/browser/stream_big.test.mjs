@@ -13,7 +13,7 @@
 // The view (VIEW below) at 320 × 240 px, sse 1: z12..z17 drawn in 41 pages (70 resident with their
 // ancestors, 40.8 MiB); tests/render/test_stream_big.py renders a view where 64 MiB binds headless.
 import assert from "node:assert/strict";
-import { spawnSync } from "node:child_process";
+import { spawn, spawnSync } from "node:child_process";
 import { mkdtempSync, readFileSync, rmSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { join } from "node:path";
@@ -57,14 +57,24 @@ before(async () => {
   if (!parts.chromium || !parts.heightcast) return;
   try {
     work = mkdtempSync(join(tmpdir(), "heightcast-big-"));
-    const gen = spawnSync(PYTHON, ["-m", "tests.stream_big", "--out", join(work, "data", NAME), `--view=${VIEW}`, `--view=${VIEW2}`,
-      "--size", `${CANVAS[0]}x${CANVAS[1]}`, "--budget-mb", String(BUDGET_MB)], { cwd: REPO, encoding: "utf8" });
-    if (gen.status !== 0) throw new Error(`tests.stream_big failed: ${gen.stderr}`);
-    written = JSON.parse(gen.stdout);
+    // the set is written while the viewer builds and the browser starts
+    const gen = new Promise((ok, fail) => {
+      const out = [];
+      const err = [];
+      const child = spawn(PYTHON, ["-m", "tests.stream_big", "--out", join(work, "data", NAME), `--view=${VIEW}`, `--view=${VIEW2}`,
+        "--size", `${CANVAS[0]}x${CANVAS[1]}`, "--budget-mb", String(BUDGET_MB)], { cwd: REPO });
+      child.stdout.on("data", (b) => out.push(b));
+      child.stderr.on("data", (b) => err.push(b));
+      child.on("error", fail);
+      child.on("exit", (code) => (code === 0 ? ok(JSON.parse(Buffer.concat(out).toString())) :
+        fail(new Error(`tests.stream_big failed (${code}): ${Buffer.concat(err).toString()}`))));
+    });
+    gen.catch(() => {}); // awaited below; no unhandled rejection meanwhile
     buildViewer();
+    browser = await launchBrowser();
+    written = await gen;
     // the server adopts the set from its data folder (the later --data wins over the harness's own)
     server = await startServer({ samples: [NAME], extraArgs: ["--data", join(work, "data"), "--no-samples", "--log-level", "warning"] });
-    browser = await launchBrowser();
   } catch (e) {
     setupError = e;
   }
