@@ -65,3 +65,17 @@ describe("read tickets in URLs (a --private server)", () => {
     }
   });
 });
+
+describe("a catalogue entry's height range", () => {
+  // The server puts metadata.json's fields at the entry's top level (server/routes/datasets.py
+  // dataset_json); the stream's box heights come from them where ranges.json is missing.
+  it("reads min/max from the top level, or from a nested metadata object", () => {
+    expect(toDatasetInfo({ id: "a", min: -3.5, max: 812 }).heightRange).toEqual([-3.5, 812]);
+    expect(toDatasetInfo({ id: "b", metadata: { min: 10, max: 20 } }).heightRange).toEqual([10, 20]);
+  });
+  it("is null when either is missing, not a finite number, or they are reversed", () => {
+    expect(toDatasetInfo({ id: "c" }).heightRange).toBeNull();
+    expect(toDatasetInfo({ id: "d", min: 1, max: "9" }).heightRange).toBeNull();
+    expect(toDatasetInfo({ id: "e", min: 5, max: 4 }).heightRange).toBeNull();
+  });
+});

@@ -17,6 +17,8 @@ export interface DatasetInfo {
   bytes: number | null;
   /** The raster size in posts (cols × rows), when the metadata gives it. */
   posts: [number, number] | null;
+  /** The set's lowest and highest height (metres, metadata's min/max), when the metadata gives them. */
+  heightRange: [number, number] | null;
   error: string | null;
   raw: Record<string, unknown>;
 }
@@ -211,6 +213,12 @@ function num(x: unknown): number | null {
   return typeof x === "number" && Number.isFinite(x) ? x : null;
 }
 
+/** [min, max] when both are finite numbers with min <= max, else null. */
+function heightRangeOf(min: unknown, max: unknown): [number, number] | null {
+  const lo = num(min), hi = num(max);
+  return lo !== null && hi !== null && lo <= hi ? [lo, hi] : null;
+}
+
 /** States in which a dataset's tiles can be read. */
 export const OPEN_STATES = ["ready", "published"];
 
@@ -235,6 +243,7 @@ export function toDatasetInfo(raw: Record<string, unknown>): DatasetInfo {
     bounds: bounds && bounds.length === 4 ? bounds.map(Number) : null,
     bytes: num(source.bytes) ?? num(raw.source_bytes) ?? num(raw.bytes),
     posts,
+    heightRange: heightRangeOf(raw.min ?? meta.min, raw.max ?? meta.max),
     error: str(raw.error),
     raw,
   };

@@ -183,8 +183,7 @@ export class App {
   /** The TileJSON arrived: stream the set (every dataset is drawn through the stream path). */
   private startStream(info: DatasetInfo, tj: TileJson, url: string, ranges: SubtreeRanges | null): void {
     const r = this.renderer!;
-    const meta = (info.raw.metadata && typeof info.raw.metadata === "object" ? info.raw.metadata : {}) as Record<string, unknown>;
-    const range: [number, number] | null = typeof meta.min === "number" && typeof meta.max === "number" ? [meta.min, meta.max] : null;
+    const range = info.heightRange; // the residency's box heights where ranges.json is missing
     this.stream = new TerrainStream(r, this.loader.pool!, tj, url, ranges, range, this.budget.mb, { request: () => this.loop.request() }, this.layerLimit());
     this.panel?.setHeightRange(this.stream.min, this.stream.max);
     this.path = "stream";
