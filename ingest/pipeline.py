@@ -56,6 +56,7 @@ from __future__ import annotations
 import math
 import os
 import shutil
+import signal
 import threading
 import time
 from collections import OrderedDict
@@ -508,6 +509,30 @@ def run_ingest(inputs: Sequence[Path | str | Grid | LazyGrid], out: Path | str, 
 
 
 @contextmanager
+def _interrupt_latch():
+    """Yield an Event set by SIGINT while the block loop runs (main thread only; elsewhere never
+    set). The handler still raises KeyboardInterrupt as Python's does, but CPython runs it between
+    bytecodes of whatever the main thread executes, and a raise inside a finaliser (``__del__``,
+    a weakref callback) is printed and dropped: a Ctrl-C could then be lost and the ingest run to
+    the end and publish. The loop checks the Event after every wait, so the interrupt always stops it."""
+    event = threading.Event()
+    if threading.current_thread() is not threading.main_thread() or \
+            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        yield event  # not ours to handle (a server worker, a caller's own handler)
+        return
+
+    def on_sigint(signum, frame):
+        event.set()
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, on_sigint)
+    try:
+        yield event
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+@contextmanager
 def _work(out: Path, fp: dict, resume: bool, report: Progress):
     """Yield (work folder, journal) for an ingest into ``out`` (``ingest.journal.prepare``,
     under ``WorkLock``); publish the folder as ``out`` when the body returns. On an exception the
@@ -589,27 +614,30 @@ def _ingest(grids, colours, bounds, ex, stage: Path, journal: Journal, out: Path
         pending.add(ex.submit(run_block, task))
         return True
 
-    try:
-        while len(pending) < limit and submit_next():
-            pass
-        while pending:
-            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for f in finished:
-                pending.discard(f)
-                res: BlockResult = f.result()
-                own.update(res.ranges)
-                done += res.tiles_written
-                journal.record_block(res.bx, res.by, res.tiles_written, res.ranges)
-                report(0.05 + 0.9 * done / total, f"tiles: {done}/{total}")
+    with _interrupt_latch() as interrupted:
+        try:
             while len(pending) < limit and submit_next():
                 pass
-    except BaseException:
-        # Let running tasks finish before the work folder goes: a task still writing
-        # would otherwise re-create parts of it.
-        for f in pending:
-            f.cancel()
-        wait(pending)
-        raise
+            while pending:
+                finished, _ = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+                if interrupted.is_set():
+                    raise KeyboardInterrupt  # a Ctrl-C whose first raise was swallowed (see _interrupt_latch)
+                for f in finished:
+                    pending.discard(f)
+                    res: BlockResult = f.result()
+                    own.update(res.ranges)
+                    done += res.tiles_written
+                    journal.record_block(res.bx, res.by, res.tiles_written, res.ranges)
+                    report(0.05 + 0.9 * done / total, f"tiles: {done}/{total}")
+                while len(pending) < limit and submit_next():
+                    pass
+        except BaseException:
+            # Let running tasks finish before the work folder goes: a task still writing
+            # would otherwise re-create parts of it.
+            for f in pending:
+                f.cancel()
+            wait(pending)
+            raise
 
     # Zooms below the blocks' lowest level (ingest.pyramid), coloured and written here.
     # Depth first from the saved block tiles: a few tiles in memory, never a whole zoom.
