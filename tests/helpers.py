@@ -10,6 +10,8 @@ default in ``tests/browser/harness.mjs`` (one definition per language).
 from __future__ import annotations
 
 import os
+import shutil
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -26,6 +28,17 @@ def require(condition: bool, reason: str) -> None:
     if ON_CI:
         pytest.fail(f"missing system part (CI=true forbids skipping): {reason}")
     pytest.skip(reason)
+
+
+def run_vitest(test_file: str, env: dict[str, str], timeout: float = 180) -> None:
+    """Run one vitest file (a path from the repository root) with ``env`` added to the environment
+    (the parity tests pass a dump path there: the TypeScript side writes its results for Python to
+    compare); fail with the end of its output when it fails. Needs node and ``npm ci``."""
+    vitest = REPO / "node_modules" / ".bin" / "vitest"
+    require(shutil.which("node") is not None and vitest.exists(), "node and node_modules/.bin/vitest (npm ci)")
+    proc = subprocess.run([str(vitest), "run", test_file], cwd=REPO, env=dict(os.environ, **env),
+                          capture_output=True, text=True, timeout=timeout)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
 
 
 # ---------------------------------------------------------------------------------------------

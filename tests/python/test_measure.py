@@ -3,23 +3,15 @@ geographiclib on the same random pairs of points: within 1 mm (both are Karney's
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import subprocess
 
 from geographiclib.geodesic import Geodesic
 
-from tests.helpers import REPO, require
+from tests.helpers import run_vitest
 
 
 def test_typescript_geodesic_distances_match_python_geographiclib(tmp_path):
-    vitest = REPO / "node_modules" / ".bin" / "vitest"
-    require(shutil.which("node") is not None and vitest.exists(), "node and node_modules/.bin/vitest (npm ci)")
     out = tmp_path / "geodesic.json"
-    env = dict(os.environ, HEIGHTCAST_GEODESIC_DUMP=str(out))
-    proc = subprocess.run([str(vitest), "run", "tests/web/measure.test.ts"], cwd=REPO, env=env,
-                          capture_output=True, text=True, timeout=180)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    run_vitest("tests/web/measure.test.ts", {"HEIGHTCAST_GEODESIC_DUMP": str(out)})
     cases = json.loads(out.read_text(encoding="utf-8"))
     assert len(cases) == 1000
     worst = 0.0

@@ -4,15 +4,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import shutil
-import subprocess
 from datetime import datetime, timedelta, timezone
 
 import pytest
 
 from server.headless import sun as S
-from tests.helpers import REPO, require
+from tests.helpers import REPO, run_vitest
 
 TABLE = REPO / "tests" / "web" / "fixtures" / "sun_spa_reference.csv"
 
@@ -64,13 +61,8 @@ def test_parse_instant_reads_offsets_and_names_bad_text():
 
 
 def test_python_and_typescript_give_the_same_sun(tmp_path):
-    vitest = REPO / "node_modules" / ".bin" / "vitest"
-    require(shutil.which("node") is not None and vitest.exists(), "node and node_modules/.bin/vitest (npm ci)")
     out = tmp_path / "sun.json"
-    env = dict(os.environ, HEIGHTCAST_SUN_DUMP=str(out))
-    proc = subprocess.run([str(vitest), "run", "tests/web/sun.test.ts"], cwd=REPO, env=env,
-                          capture_output=True, text=True, timeout=180)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    run_vitest("tests/web/sun.test.ts", {"HEIGHTCAST_SUN_DUMP": str(out)})
     cases = json.loads(out.read_text(encoding="utf-8"))
     assert len(cases) == 500
     for c in cases:

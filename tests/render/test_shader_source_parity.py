@@ -1,23 +1,14 @@
 """The include convention, implemented in Python and in TypeScript, gives identical source."""
 from __future__ import annotations
 
-import os
-import shutil
-import subprocess
 
-from tests.helpers import require
-from tests.render.render_cases import REPO
+from tests.helpers import run_vitest
 from server.headless import programs
 
 
 def test_python_and_typescript_expand_every_shader_identically(tmp_path):
-    vitest = REPO / "node_modules" / ".bin" / "vitest"
-    require(shutil.which("node") is not None and vitest.exists(), "node and node_modules/.bin/vitest (npm ci)")
     out = tmp_path / "ts"
-    env = dict(os.environ, HEIGHTCAST_SHADER_DUMP=str(out))
-    proc = subprocess.run([str(vitest), "run", "tests/web/shader_source.test.ts"], cwd=REPO, env=env,
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    run_vitest("tests/web/shader_source.test.ts", {"HEIGHTCAST_SHADER_DUMP": str(out)}, timeout=120)
     names = sorted(p.name for p in programs.SHADER_DIR.glob("*.glsl"))
     assert len(names) >= 5
     for name in names:
