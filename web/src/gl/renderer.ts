@@ -155,24 +155,21 @@ export class Renderer {
 
   /** The raycast program specialised for these settings and terrain (linked on first use). */
   raycastProgram(s: Settings, wrap: boolean): Program {
-    const defines = specialisation(s, wrap);
-    const key = JSON.stringify(defines);
-    let prog = this.raycastPrograms.get(key);
-    if (!prog) {
-      prog = linkProgram(this.gl, "box.vertex.glsl", "raycast.fragment.glsl", defines);
-      this.raycastPrograms.set(key, prog);
-    }
-    return prog;
+    return this.specialised(this.raycastPrograms, "raycast.fragment.glsl", specialisation(s, wrap));
   }
 
   /** The stream program specialised for these settings (linked on first use, kept). */
   streamProgram(s: Settings): Program {
-    const defines = specialisation(s, false);
+    return this.specialised(this.streamPrograms, "stream.fragment.glsl", specialisation(s, false));
+  }
+
+  /** `fragment` over the box linked with `defines`, kept in `cache` by its defines. */
+  private specialised(cache: Map<string, Program>, fragment: string, defines: Record<string, string>): Program {
     const key = JSON.stringify(defines);
-    let prog = this.streamPrograms.get(key);
+    let prog = cache.get(key);
     if (!prog) {
-      prog = linkProgram(this.gl, "box.vertex.glsl", "stream.fragment.glsl", defines);
-      this.streamPrograms.set(key, prog);
+      prog = linkProgram(this.gl, "box.vertex.glsl", fragment, defines);
+      cache.set(key, prog);
     }
     return prog;
   }
