@@ -125,13 +125,44 @@ def cull_face() -> str:
 
 # ---- the uniform values, as a dict: name -> (GL setter suffix, values) ----------------------------
 
+def _view_uniforms(cam, size: tuple[int, int], vp: np.ndarray) -> dict[str, tuple[str, tuple]]:
+    """The camera's uniforms, the same in both programs (``cam`` a camera.Camera; vp row-major)."""
+    return {
+        "uViewProj": ("m4", tuple(np.asarray(vp, float).ravel())),
+        "uInvViewProj": ("m4", tuple(np.linalg.inv(vp).ravel())),
+        "uViewport": ("2f", (float(size[0]), float(size[1]))),
+        "uCameraTexel": ("3f", tuple(map(float, cam.eye))),
+        "uOrtho": ("1i", (int(cam.projection == "orthographic"),)),
+        "uViewDir": ("3f", tuple(map(float, cam.forward))),
+    }
+
+
+def _light_uniforms(fx, debug: str, heat: float) -> dict[str, tuple[str, tuple]]:
+    """The light, water and debug uniforms, the same in both programs (``fx`` a scene.Scene)."""
+    return {
+        "uShadowMode": ("1i", (enum_codes("shadows")[fx.shadows],)),
+        "uLightKind": ("1i", (enum_codes("light")[fx.light_kind],)),
+        "uLightTexel": ("3f", tuple(map(float, fx.light))),
+        "uAmbient": ("1f", (float(fx.ambient),)),
+        "uTranslucency": ("1f", (float(fx.translucency),)),
+        "uPenumbraK": ("1f", (float(fx.penumbra_k),)),
+        "uPenumbraMinT": ("1f", (float(fx.penumbra_min_t),)),
+        "uWater": ("1i", (int(fx.water),)),
+        "uWaterLevel": ("1f", (float(fx.water_level),)),
+        "uWaterColour": ("3f", tuple(map(float, fx.water_colour))),
+        "uWaterTint": ("1f", (float(fx.water_tint),)),
+        "uDebug": ("1i", (enum_codes("debug")[debug],)),
+        "uHeatMax": ("1f", (float(heat),)),
+    }
+
+
 def raycast_uniforms(scene, cam, size: tuple[int, int], vp: np.ndarray, has_colour: bool, debug: str,
                      heat: float) -> dict[str, tuple[str, tuple]]:
     """Every value uniform of raycast.fragment.glsl / box.vertex.glsl for ``scene`` (scene.Scene)
     and ``cam`` (camera.Camera), texels; matrices row-major float64 (transpose on upload)."""
     rows, cols = scene.heights.shape
     dmin, dmax = draw_box(scene.box_min, scene.box_max)
-    mode, surface, shadows = enum_codes("mode"), enum_codes("surface"), enum_codes("shadows")
+    mode, surface = enum_codes("mode"), enum_codes("surface")
     return {
         "uHasColour": ("1i", (int(has_colour),)),
         "uSize": ("2i", (cols, rows)),
@@ -148,25 +179,8 @@ def raycast_uniforms(scene, cam, size: tuple[int, int], vp: np.ndarray, has_colo
         "uDrawMax": ("3f", tuple(map(float, dmax))),
         "uMaxSteps": ("1i", (int(scene.max_steps),)),
         "uClassicSteps": ("1i", (int(scene.classic_steps),)),
-        "uViewProj": ("m4", tuple(np.asarray(vp, float).ravel())),
-        "uInvViewProj": ("m4", tuple(np.linalg.inv(vp).ravel())),
-        "uViewport": ("2f", (float(size[0]), float(size[1]))),
-        "uCameraTexel": ("3f", tuple(map(float, cam.eye))),
-        "uOrtho": ("1i", (int(cam.projection == "orthographic"),)),
-        "uViewDir": ("3f", tuple(map(float, cam.forward))),
-        "uShadowMode": ("1i", (shadows[scene.shadows],)),
-        "uLightKind": ("1i", (enum_codes("light")[scene.light_kind],)),
-        "uLightTexel": ("3f", tuple(map(float, scene.light))),
-        "uAmbient": ("1f", (float(scene.ambient),)),
-        "uTranslucency": ("1f", (float(scene.translucency),)),
-        "uPenumbraK": ("1f", (float(scene.penumbra_k),)),
-        "uPenumbraMinT": ("1f", (float(scene.penumbra_min_t),)),
-        "uWater": ("1i", (int(scene.water),)),
-        "uWaterLevel": ("1f", (float(scene.water_level),)),
-        "uWaterColour": ("3f", tuple(map(float, scene.water_colour))),
-        "uWaterTint": ("1f", (float(scene.water_tint),)),
-        "uDebug": ("1i", (enum_codes("debug")[debug],)),
-        "uHeatMax": ("1f", (float(heat),)),
+        **_view_uniforms(cam, size, vp),
+        **_light_uniforms(scene, debug, heat),
     }
 
 
@@ -197,26 +211,9 @@ def stream_uniforms(*, width: float, height: float, zmin: float, zmax: float, ti
         "uMode": ("1i", (enum_codes("mode")[mode],)),
         "uDrawMin": ("3f", tuple(map(float, dmin))),
         "uDrawMax": ("3f", tuple(map(float, dmax))),
-        "uViewProj": ("m4", tuple(np.asarray(vp, float).ravel())),
-        "uInvViewProj": ("m4", tuple(np.linalg.inv(vp).ravel())),
-        "uViewport": ("2f", (float(size[0]), float(size[1]))),
-        "uCameraTexel": ("3f", tuple(map(float, cam.eye))),
-        "uOrtho": ("1i", (int(cam.projection == "orthographic"),)),
-        "uViewDir": ("3f", tuple(map(float, cam.forward))),
+        **_view_uniforms(cam, size, vp),
         "uSun": ("3f", (0.0, 0.0, 1.0) if point else tuple(map(float, fx.light))),
-        "uShadowMode": ("1i", (enum_codes("shadows")[fx.shadows],)),
-        "uLightKind": ("1i", (enum_codes("light")[fx.light_kind],)),
-        "uLightTexel": ("3f", tuple(map(float, fx.light))),
-        "uAmbient": ("1f", (float(fx.ambient),)),
-        "uTranslucency": ("1f", (float(fx.translucency),)),
-        "uPenumbraK": ("1f", (float(fx.penumbra_k),)),
-        "uPenumbraMinT": ("1f", (float(fx.penumbra_min_t),)),
-        "uWater": ("1i", (int(fx.water),)),
-        "uWaterLevel": ("1f", (float(fx.water_level),)),
-        "uWaterColour": ("3f", tuple(map(float, fx.water_colour))),
-        "uWaterTint": ("1f", (float(fx.water_tint),)),
-        "uDebug": ("1i", (enum_codes("debug")[debug],)),
-        "uHeatMax": ("1f", (float(heat),)),
+        **_light_uniforms(fx, debug, heat),
     }
 
 
