@@ -419,13 +419,7 @@ export class Renderer {
     gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
     if (p.stream) this.drawStream(p, p.stream, width, height);
     else if (t && this.heightsTex) {
-      const s = p.settings;
-      const box = this.rayBox(p);
-      const vp = boxViewProjection(p.view, width / height, drawBox(box), p.shift);
-      const inv = mat4.invert(mat4.create(), vp)!;
-      const eye = eyeOf(p.view);
-      const dir = vec3.normalize(vec3.create(), vec3.subtract(vec3.create(), vec3.fromValues(...p.view.target), eye));
-      const prog = this.raycastProgram(s, t.wrap);
+      const prog = this.raycastProgram(p.settings, t.wrap);
       const u = prog.loc;
       gl.useProgram(prog.program);
       gl.bindVertexArray(this.vao);
@@ -435,9 +429,8 @@ export class Renderer {
       gl.bindTexture(gl.TEXTURE_2D, this.colourTex);
       gl.uniform1i(u("uHeights"), 0);
       gl.uniform1i(u("uColour"), 2);
-      const v: ViewInput = { eye, viewDir: dir, ortho: p.view.projection === "orthographic", viewProj: vp, invViewProj: inv, viewport: [width, height] };
       // every value from web/shaders/scene.json's rules, as the headless host sets them
-      setUniforms(gl, u, raycastUniforms(this.raycastTerrain(t, p), this.effectInput(p), v));
+      setUniforms(gl, u, raycastUniforms(this.raycastTerrain(t, p), this.effectInput(p), this.viewInput(p, width, height)));
       gl.enable(gl.DEPTH_TEST);
       gl.depthFunc(gl[SCENE.raster.raycastDepthFunc as "LEQUAL"]);
       // back faces only: they cover the box's silhouette from outside and surround the eye
@@ -454,16 +447,19 @@ export class Renderer {
     return { ms: performance.now() - start, width, height };
   }
 
+  /** The camera as both programs take it: the view-projection over the draw box of `p`'s ray box. */
+  private viewInput(p: DrawParams, width: number, height: number): ViewInput {
+    const vp = boxViewProjection(p.view, width / height, drawBox(this.rayBox(p)), p.shift);
+    const eye = eyeOf(p.view);
+    const dir = vec3.normalize(vec3.create(), vec3.subtract(vec3.create(), vec3.fromValues(...p.view.target), eye));
+    return { eye, viewDir: dir, ortho: p.view.projection === "orthographic", viewProj: vp,
+             invViewProj: mat4.invert(mat4.create(), vp)!, viewport: [width, height] };
+  }
+
   /** The stream program over `st`'s drawn cut (the caller has cleared and set the viewport). */
   private drawStream(p: DrawParams, st: StreamFrame, width: number, height: number): void {
     const gl = this.gl;
-    const s = p.settings;
-    const box = this.rayBox(p);
-    const vp = boxViewProjection(p.view, width / height, drawBox(box), p.shift);
-    const inv = mat4.invert(mat4.create(), vp)!;
-    const eye = eyeOf(p.view);
-    const dir = vec3.normalize(vec3.create(), vec3.subtract(vec3.create(), vec3.fromValues(...p.view.target), eye));
-    const prog = this.streamProgram(s);
+    const prog = this.streamProgram(p.settings);
     const u = prog.loc;
     gl.useProgram(prog.program);
     gl.bindVertexArray(this.vao);
@@ -471,10 +467,9 @@ export class Renderer {
     gl.uniform1i(u("uPages"), 0);
     gl.uniform1i(u("uNodes"), 1);
     gl.uniform1i(u("uPageColour"), 2);
-    const v: ViewInput = { eye, viewDir: dir, ortho: p.view.projection === "orthographic", viewProj: vp, invViewProj: inv, viewport: [width, height] };
     const terrain = { width: st.width, height: st.height, zmin: st.min * p.heightScale, zmax: st.max * p.heightScale, tileSize: st.pages.tileSize, hasColour: st.colour };
     // every value from web/shaders/scene.json's rules, as the headless host (stream_render) sets them
-    setUniforms(gl, u, streamUniforms(terrain, this.effectInput(p), v));
+    setUniforms(gl, u, streamUniforms(terrain, this.effectInput(p), this.viewInput(p, width, height)));
     if (SCENE.raster.streamDepthTest) gl.enable(gl.DEPTH_TEST);
     else gl.disable(gl.DEPTH_TEST);
     // back faces only: they cover the box's silhouette from outside and surround the eye inside
