@@ -1,0 +1,382 @@
+// _stream_cast.glsl: included by stream.fragment.glsl (after its uniforms, constants and structs);
+// the descent over the drawn cut: node fields, page samples, the walks (classic, dda, maxmip) and castCut().
+
+CutHit noHit() { return CutHit(false, -1.0, -1, ivec2(0), 0, 1.0); }
+
+vec4 field(int n, int k) {
+    gFetches += 1;
+    int i = n * NODE_FIELDS + k;
+    return texelFetch(uNodes, ivec2(i % NODE_ROW, i / NODE_ROW), 0);
+}
+
+float page(int layer, int j, int q) {
+    gFetches += 1;
+    float h = texelFetch(uPages, ivec3(j, q, layer), 0).r;
+    return isVoid(h) ? VOID_HEIGHT : h;
+}
+
+// An occluding cell at ray parameter th: the first one is the hit. True when the cast may stop.
+bool occluder(inout CutHit h, float th, int n, ivec2 cell, int want) {
+    if (h.occluders == 0) { h.hit = true; h.t = th; h.node = n; h.cell = cell; }
+    h.occluders += 1;
+    return h.occluders >= want;
+}
+
+// A cell the ray crossed above the surface, ending at tb, with least clearance clr (penumbra).
+void soften(inout CutHit h, float clr, float tb) {
+    if (tb > uPenumbraMinT && clr < BIG) h.penumbra = min(h.penumbra, uPenumbraK * max(clr, 0.0) / tb);
+}
+
+// Slab test of the ray against [lo, hi] (cast.ts slab): (t0, t1) clipped to t >= 0; x > y: none.
+vec2 slab(Ray r, vec3 lo, vec3 hi) {
+    float t0 = 0.0, t1 = BIG;
+    for (int k = 0; k < 3; ++k) {
+        if (r.d[k] == 0.0) {
+            if (r.o[k] < lo[k] || r.o[k] > hi[k]) return vec2(1.0, 0.0);
+            continue;
+        }
+        float a = (lo[k] - r.o[k]) / r.d[k], b = (hi[k] - r.o[k]) / r.d[k];
+        t0 = max(t0, min(a, b));
+        t1 = min(t1, max(a, b));
+        if (t0 > t1) return vec2(1.0, 0.0);
+    }
+    return vec2(t0, t1);
+}
+
+vec2 nodeSlab(Ray r, int n) {
+    vec4 rect = field(n, 0);
+    float bound = field(n, 1).x;
+    if (isVoid(bound)) return vec2(1.0, 0.0);
+    return slab(r, vec3(rect.xy, uZFloor - SLAB_EPS), vec3(rect.zw, bound + SLAB_EPS));
+}
+
+// Sample (j, q) of a drawn node's grid (q rows from the south): its own, the drawn neighbour's
+// beyond the page, or the nearest own one (cast.ts sample).
+// The layer of the drawn same-zoom neighbour (dx, dq) (dq: north), or -1.
+float neighbourLayer(vec4 nbA, vec4 nbB, int dx, int dq) {
+    if (dq == 0) return dx < 0 ? nbA.x : nbA.y;
+    if (dx == 0) return dq < 0 ? nbA.z : nbA.w;
+    if (dq < 0) return dx < 0 ? nbB.x : nbB.y;
+    return dx < 0 ? nbB.z : nbB.w;
+}
+
+float sampleAt(int layer, vec4 nbA, vec4 nbB, int j, int q) {
+    int T = uTileSize;
+    if (j >= 0 && j < T && q >= 0 && q < T) return page(layer, j, q);
+    int dx = j < 0 ? -1 : (j >= T ? 1 : 0);
+    int dq = q < 0 ? -1 : (q >= T ? 1 : 0);
+    float nb = neighbourLayer(nbA, nbB, dx, dq);
+    if (nb >= 0.0) return page(int(nb), j - dx * T, q - dq * T);
+    return page(layer, clamp(j, 0, T - 1), clamp(q, 0, T - 1));
+}
+
+// Smallest s in [0, smax] with a s^2 + b s + c <= 0, given c > 0; -1 when none (cast.ts firstNonPositive).
+float firstNonPositive(float a, float b, float c, float smax) {
+    float best = -1.0;
+    if (abs(a) < 1.0e-12 * (abs(b) + abs(c) + 1.0)) {
+        if (b != 0.0) { float r0 = -c / b; if (r0 >= 0.0 && r0 <= smax) best = r0; }
+    } else {
+        float disc = b * b - 4.0 * a * c;
+        if (disc < 0.0) return -1.0;
+        float q = -0.5 * (b + (b >= 0.0 ? 1.0 : -1.0) * sqrt(disc));
+        float r1 = q / a;
+        if (r1 >= 0.0 && r1 <= smax) best = r1;
+        if (q != 0.0) {
+            float r2 = c / q;
+            if (r2 >= 0.0 && r2 <= smax && (best < 0.0 || r2 < best)) best = r2;
+        }
+    }
+    if (best >= 0.0) return best;
+    return a * smax * smax + b * smax + c <= 0.0 ? smax : -1.0;
+}
+
+// The exact bilinear test of cell (j, q) over [t0, t1] (cast.ts walk): the hit's t, or -1; clr
+// receives the least height of the ray above the patch over [t0, t1] where there is no hit (BIG
+// over a hole), for the penumbra (raycast.fragment.glsl's leafTest).
+float patchHit(Ray r, int layer, vec4 nbA, vec4 nbB, vec2 org, float ts, int j, int q, float t0, float t1,
+               out float clr) {
+    clr = BIG;
+    float h00 = sampleAt(layer, nbA, nbB, j, q), h10 = sampleAt(layer, nbA, nbB, j + 1, q);
+    float h01 = sampleAt(layer, nbA, nbB, j, q + 1), h11 = sampleAt(layer, nbA, nbB, j + 1, q + 1);
+    if (isVoid(h00) || isVoid(h10) || isVoid(h01) || isVoid(h11)) return -1.0;
+    float z0 = r.o.z + r.d.z * t0;
+    float u0 = (r.o.x + r.d.x * t0 - org.x) / ts - float(j);
+    float v0 = (r.o.y + r.d.y * t0 - org.y) / ts - float(q);
+    float du = r.d.x / ts, dv = r.d.y / ts;
+    float A = h10 - h00, B = h01 - h00, K = h00 - h10 - h01 + h11;
+    float a = -K * du * dv;
+    float b = r.d.z - (A * du + B * dv + K * (u0 * dv + v0 * du));
+    float cc = z0 - (h00 + A * u0 + B * v0 + K * u0 * v0);
+    float L = t1 - t0;
+    float ds = cc <= 0.0 ? 0.0 : firstNonPositive(a, b, cc, L);
+    if (ds >= 0.0) return t0 + ds;
+    // no crossing: the least of f over [0, L] (its ends, or the vertex of an upward parabola)
+    clr = min(cc, (a * L + b) * L + cc);
+    float sv = a > 0.0 ? -b / (2.0 * a) : -1.0;
+    if (sv > 0.0 && sv < L) clr = min(clr, (a * sv + b) * sv + cc);
+    return -1.0;
+}
+
+// The walk over a drawn node's cells from tEnter to tExit (cast.ts walk). steps: the budget left.
+// Every cell the ray crosses, in order: an occluding one counts (occluder), a clear one softens
+// the penumbra (pen). True when the cast may stop (enough occluders, a black penumbra, the budget).
+bool walk(Ray r, int n, float tEnter, float tExit, int want, bool pen, inout int steps, inout CutHit h) {
+    int layer = int(field(n, 1).y);
+    vec4 g = field(n, 2);
+    ivec4 c = ivec4(field(n, 3));
+    vec4 nbA = field(n, 4), nbB = field(n, 5);
+    float ts = g.z;
+    vec2 org = g.xy + (SURFACE == 1 ? vec2(0.5 * ts) : vec2(0.0));
+    vec3 pe = r.o + r.d * tEnter;
+    int j = clamp(int(floor((pe.x - org.x) / ts)), c.x, c.y);
+    int q = clamp(int(floor((pe.y - org.y) / ts)), c.z, c.w);
+    int stepX = r.d.x > 0.0 ? 1 : -1, stepY = r.d.y > 0.0 ? 1 : -1;
+    float t0 = tEnter;
+    while (steps > 0) {
+        steps -= 1;
+        // cell exits from the integer cell (no accumulated error)
+        float tMaxX = r.d.x != 0.0 ? (org.x + float(j + (r.d.x > 0.0 ? 1 : 0)) * ts - r.o.x) / r.d.x : BIG;
+        float tMaxY = r.d.y != 0.0 ? (org.y + float(q + (r.d.y > 0.0 ? 1 : 0)) * ts - r.o.y) / r.d.y : BIG;
+        float t1 = min(min(tMaxX, tMaxY), tExit);
+        if (t1 >= t0) {
+            float z0 = r.o.z + r.d.z * t0;
+            if (SURFACE == 0) {
+                float hv = page(layer, j, q);
+                if (!isVoid(hv)) {
+                    float z1 = r.o.z + r.d.z * t1;
+                    if (z0 <= hv) { if (occluder(h, t0, n, ivec2(j, q), want)) return true; }           // a wall
+                    else if (z1 <= hv) { if (occluder(h, (hv - r.o.z) / r.d.z, n, ivec2(j, q), want)) return true; }  // the top
+                    else if (pen) soften(h, min(z0, z1) - hv, t1);
+                }
+            } else {
+                float clr;
+                float th = patchHit(r, layer, nbA, nbB, org, ts, j, q, t0, t1, clr);
+                if (th >= 0.0) { if (occluder(h, th, n, ivec2(j, q), want)) return true; }
+                else if (pen) soften(h, clr, t1);
+            }
+            if (pen && h.penumbra <= 0.0) return true;
+        }
+        if (t1 >= tExit) return false;
+        if (tMaxX < tMaxY) { j += stepX; t0 = tMaxX; } else { q += stepY; t0 = tMaxY; }
+        if (j < c.x || j > c.y || q < c.z || q > c.w) return false;
+    }
+    gExhausted = true;
+    return true;
+}
+
+// classic (raycast.fragment.glsl's MODE 0) inside a drawn node: samples at the ray parameters
+// t0 + i dt with dt = the node's texel / the direction's largest component (one texel of this
+// level per step) and t0 the ray's entry into the root, so a one-level cut marches exactly as the
+// single texture does; each sample point below the node's surface (voxel: its cell; bilinear: the
+// interpolated four samples) occludes. samples: the budget of the march (uClassicSteps).
+bool walkClassic(Ray r, int n, float tEnter, float tExit, float tRoot, int want, inout int samples, inout CutHit h) {
+    int layer = int(field(n, 1).y);
+    vec4 g = field(n, 2);
+    ivec4 c = ivec4(field(n, 3));
+    vec4 nbA = field(n, 4), nbB = field(n, 5);
+    float ts = g.z;
+    vec2 org = g.xy + (SURFACE == 1 ? vec2(0.5 * ts) : vec2(0.0));
+    float dt = ts / max(max(abs(r.d.x), abs(r.d.y)), abs(r.d.z));
+    float i = max(ceil((tEnter - tRoot) / dt), 0.0);
+    while (true) {
+        float t = tRoot + i * dt;
+        i += 1.0;
+        if (t > tExit) return false;
+        if (samples <= 0) { gExhausted = true; return true; }
+        samples -= 1;
+        vec3 p = r.o + r.d * t;
+        vec2 u = (p.xy - org) / ts;
+        int j = clamp(int(floor(u.x)), c.x, c.y), q = clamp(int(floor(u.y)), c.z, c.w);
+        float s;
+        if (SURFACE == 0) {
+            s = page(layer, j, q);
+        } else {
+            vec2 f = u - vec2(float(j), float(q));
+            float a = sampleAt(layer, nbA, nbB, j, q), b = sampleAt(layer, nbA, nbB, j + 1, q);
+            float d = sampleAt(layer, nbA, nbB, j, q + 1), e = sampleAt(layer, nbA, nbB, j + 1, q + 1);
+            s = (isVoid(a) || isVoid(b) || isVoid(d) || isVoid(e)) ? VOID_HEIGHT
+                : mix(mix(a, b, f.x), mix(d, e, f.x), f.y);
+        }
+        if (!isVoid(s) && p.z < s && occluder(h, t, n, ivec2(j, q), want)) return true;
+    }
+    return false;
+}
+
+// findMSB(x ^ y) + 1 of the cells' coordinates: the lowest chain level where they share a node
+// (raycast.fragment.glsl's commonLevel; cells of different sign, -1 and 0 for bilinear: 32,
+// which the callers clamp to the top level).
+int commonLevel(ivec2 a, ivec2 b) {
+    ivec2 d = a ^ b;
+    int x = d.x | d.y;
+    return x < 0 ? 32 : (x == 0 ? 0 : (floatBitsToInt(float(x)) >> 23) - 126);
+}
+
+// Bilinear: the bound of the cells of level-k node nd, k >= 1. A bilinear page's chain reduces
+// the max of each cell 0..T-1's four samples (stream_render.leaf_max: the drawn east / north /
+// north-east neighbour's samples beyond the page, else clamped), so a node with nd >= 0 is one
+// fetch. Index -1 (per axis) is the half-texel band of cells -1 on the west / south side: those
+// cells join the page's first samples (the own node 0's cells use them) to the neighbour's last
+// ones (its last node's cells use them), or to the clamped own ones where no neighbour is drawn.
+float chainNode(int layer, vec4 nbA, vec4 nbB, int mx, int my, int k) {
+    int nk = uTileSize >> k;
+    int dx = mx < 0 ? -1 : 0, dq = my < 0 ? -1 : 0;
+    int l = layer;
+    if (dx != 0 || dq != 0) {
+        float nb = neighbourLayer(nbA, nbB, dx, dq);
+        if (nb >= 0.0) { l = int(nb); mx -= dx * nk; my -= dq * nk; }
+        else { mx = max(mx, 0); my = max(my, 0); }
+    }
+    gFetches += 1;
+    return texelFetch(uPages, ivec3(mx, my, l), k).r;
+}
+float cellNodeMax(int layer, vec4 nbA, vec4 nbB, ivec2 nd, int k) {
+    float m = chainNode(layer, nbA, nbB, nd.x, nd.y, k);
+    if (nd.x < 0) m = max(m, chainNode(layer, nbA, nbB, 0, nd.y, k));
+    if (nd.y < 0) m = max(m, chainNode(layer, nbA, nbB, nd.x, 0, k));
+    if (nd.x < 0 && nd.y < 0) m = max(m, chainNode(layer, nbA, nbB, 0, 0, k));
+    return m;
+}
+
+// The walk over a drawn node's cells with the page's max chain (Tevs et al. 2008 with ascend):
+// the same cells in the same order as walk() where the ray may meet the surface; a node whose
+// max lies below the ray over the node is stepped over whole. Level k of a layer is the max of
+// 2^k x 2^k leaf cells (the chain may include cells outside the node's rectangle: a larger bound,
+// never a smaller one); voxel cells are samples, bilinear cells take cellNodeMax. c is always
+// the level-0 cell holding the ray at t. Penumbra rays (pen) also descend into a node the ray
+// passes above where k * (its clearance over the node) / (the node's exit t) could lower the
+// penumbra (raycast.fragment.glsl's test, exact: every cell inside has at least that clearance
+// and ends by then), so the penumbra equals walk()'s.
+bool walkMaxMip(Ray r, int n, float tEnter, float tExit, int want, bool pen, inout int steps, inout CutHit h) {
+    int layer = int(field(n, 1).y);
+    vec4 g = field(n, 2);
+    ivec4 cr = ivec4(field(n, 3));
+    vec4 nbA = field(n, 4), nbB = field(n, 5);
+    float ts = g.z;
+    vec2 org = g.xy + (SURFACE == 1 ? vec2(0.5 * ts) : vec2(0.0));
+    ivec2 lo0 = cr.xz, hi0 = cr.yw;
+    ivec2 stp = ivec2(r.d.x > 0.0 ? 1 : -1, r.d.y > 0.0 ? 1 : -1);
+    ivec2 fwd = max(stp, ivec2(0));
+    vec3 pe = r.o + r.d * tEnter, px = r.o + r.d * tExit;
+    ivec2 c = clamp(ivec2(floor((pe.xy - org) / ts)), lo0, hi0);
+    ivec2 cEnd = clamp(ivec2(floor((px.xy - org) / ts)), lo0, hi0);
+    int k = min(uLevels, commonLevel(c, cEnd));
+    float t = tEnter;
+    while (steps > 0) {
+        steps -= 1;
+        ivec2 nd = c >> k;
+        float span = ts * float(1 << k);
+        float tmx = r.d.x != 0.0 ? (org.x + float(nd.x + fwd.x) * span - r.o.x) / r.d.x : BIG;
+        float tmy = r.d.y != 0.0 ? (org.y + float(nd.y + fwd.y) * span - r.o.y) / r.d.y : BIG;
+        float te = max(min(min(tmx, tmy), tExit), t);
+        float za = r.o.z + r.d.z * t, zb = r.o.z + r.d.z * te;
+        if (SURFACE == 1 && k == 0) {
+            // a bilinear leaf: the exact patch test (its four samples are its bound)
+            float clr;
+            float th = patchHit(r, layer, nbA, nbB, org, ts, c.x, c.y, t, te, clr);
+            if (th >= 0.0) { if (occluder(h, th, n, c, want)) return true; }
+            else if (pen) soften(h, clr, te);
+        } else {
+            float m;
+            if (SURFACE == 0) { gFetches += 1; m = texelFetch(uPages, ivec3(nd, layer), k).r; }
+            else m = cellNodeMax(layer, nbA, nbB, nd, k);
+            float zmin = min(za, zb);
+            bool meet = !isVoid(m) && zmin <= m;
+            bool refine = meet || (pen && !isVoid(m) && te > uPenumbraMinT && uPenumbraK * (zmin - m) < h.penumbra * te);
+            if (refine && k > 0) { k -= 1; continue; }                 // descend (c stays)
+            // a voxel leaf the ray meets at or below its top: the wall at t or the top face
+            if (meet) { if (occluder(h, za <= m ? t : (m - r.o.z) / r.d.z, n, c, want)) return true; }
+            else if (refine) soften(h, zmin - m, te);
+        }
+        if (pen && h.penumbra <= 0.0) return true;
+        // step over the node, to the next cell, and ascend to the level below their shared node
+        if (te >= tExit) return false;
+        ivec2 lo = nd << k, hi = lo + ((1 << k) - 1);
+        ivec2 cOld = c;
+        vec2 pt = (r.o.xy + r.d.xy * te - org) / ts;
+        // the other axis from the exit point, inside the node and the walk's cells
+        if (tmx < tmy) {
+            c.x = stp.x > 0 ? hi.x + 1 : lo.x - 1;
+            c.y = clamp(int(floor(pt.y)), max(lo.y, lo0.y), min(hi.y, hi0.y));
+        } else {
+            c.y = stp.y > 0 ? hi.y + 1 : lo.y - 1;
+            c.x = clamp(int(floor(pt.x)), max(lo.x, lo0.x), min(hi.x, hi0.x));
+        }
+        t = te;
+        if (any(lessThan(c, lo0)) || any(greaterThan(c, hi0))) return false;
+        k = min(uLevels, max(k, commonLevel(cOld, c) - 1));
+    }
+    gExhausted = true;
+    return true;
+}
+
+// The cast of a ray over (0, tMax] through the cut (cast.ts cast / visit), front to back through
+// the node tree: want occluding cells (1: the first hit; translucent shadows more), pen: a
+// penumbra ray. A node is skipped where the ray misses its box rect x [uZFloor, bound]; penumbra
+// rays test every box up to the root's bound instead (clearance above a node's surface still
+// softens) and skip a node the ray passes above only where k * clearance / exit t cannot lower
+// the penumbra. classic (MODE 0) marches inside each drawn node (walkClassic).
+CutHit castCut(Ray r, float tMax, int want, bool pen) {
+    CutHit h = noHit();
+    int sNode[STACK];
+    vec2 sT[STACK];
+    int sp = 0;
+    float top = field(0, 1).x;            // the root's bound: above every drawn sample
+    if (isVoid(top)) return h;
+    vec2 rs = nodeSlab(r, 0);
+    rs.y = min(rs.y, tMax);
+    if (rs.x <= rs.y) { sNode[0] = 0; sT[0] = rs; sp = 1; }
+    int steps = uMaxSteps;
+    int samples = uClassicSteps;
+    while (sp > 0) {
+        if (steps <= 0) { gExhausted = true; return h; }
+        steps -= 1;
+        sp -= 1;
+        int n = sNode[sp];
+        vec2 tt = sT[sp];
+        vec4 f1 = field(n, 1);
+        if (f1.y >= 0.0) {
+            bool stop;
+            if (MODE == 0) stop = walkClassic(r, n, tt.x, tt.y, rs.x, want, samples, h);
+            else if (MODE == 2) stop = walkMaxMip(r, n, tt.x, tt.y, want, pen, steps, h);
+            else stop = walk(r, n, tt.x, tt.y, want, pen, steps, h);
+            if (stop) return h;
+            continue;
+        }
+        // the four child slots (SW, SE, NW, NE): boxes from the parent's rectangle, tile origin and
+        // field 6's bounds; those the ray meets sorted by entry, pushed farthest first
+        int first = int(f1.z);
+        vec4 rect = field(n, 0);
+        vec4 g = field(n, 2);
+        vec4 kb = field(n, 6);
+        float hs = 0.5 * g.z * float(uTileSize);   // half the tile's side
+        int kn[4];
+        vec2 kt[4];
+        int m = 0;
+        for (int i = 0; i < 4; ++i) {
+            float bound = kb[i];
+            if (isVoid(bound)) continue;
+            vec2 lo = max(g.xy + vec2(float(i & 1), float(i >> 1)) * hs, rect.xy);
+            vec2 hi = min(g.xy + vec2(float((i & 1) + 1), float((i >> 1) + 1)) * hs, rect.zw);
+            vec2 s = slab(r, vec3(lo, uZFloor - SLAB_EPS), vec3(hi, (pen ? top : bound) + SLAB_EPS));
+            s.y = min(s.y, tMax);
+            if (s.x > s.y) continue;
+            if (pen) {
+                float zmin = min(r.o.z + r.d.z * s.x, r.o.z + r.d.z * s.y);
+                if (zmin > bound && (s.y <= uPenumbraMinT || uPenumbraK * (zmin - bound) >= h.penumbra * s.y)) continue;
+            }
+            int k = m;
+            while (k > 0 && kt[k - 1].x < s.x) { kn[k] = kn[k - 1]; kt[k] = kt[k - 1]; k -= 1; }   // descending entry
+            kn[k] = first + i;
+            kt[k] = s;
+            m += 1;
+        }
+        for (int i = 0; i < 4; ++i) {
+            if (i >= m) break;
+            if (sp >= STACK) { gExhausted = true; return h; }
+            sNode[sp] = kn[i];
+            sT[sp] = kt[i];
+            sp += 1;
+        }
+    }
+    return h;
+}
