@@ -42,6 +42,11 @@ export interface Settings {
   waterLevel: number;
   ramp: Ramp;
   debug: DebugView;
+  /**
+   * Split view (split.ts): the divider's place as a fraction of the canvas width (0 left edge,
+   * 1 right edge), classic drawn left of it and the exact mode right; null: no split.
+   */
+  split: number | null;
 }
 
 export function defaultSettings(): Settings {
@@ -60,6 +65,7 @@ export function defaultSettings(): Settings {
     waterLevel: 0,
     ramp: "dataset",
     debug: "none",
+    split: null,
   };
 }
 

@@ -15,6 +15,7 @@ import { linkProgram, type Program } from "./programs";
 import { buildNodeTable, maxChain } from "../stream/node_table";
 import { pyramidFromTileJson } from "../stream/quadtree";
 import { StreamPages } from "./stream_pages";
+import { splitParts } from "../split";
 import { type Box, boxViewProjection, clearColour, drawBox, enumCode, raycastBox, raycastUniforms, SCENE, setUniforms, streamBox, streamUniforms, type EffectInput, type ViewInput } from "./scene_params";
 
 /** The sentinel the shaders take for a void sample (see _prelude.glsl). */
@@ -417,7 +418,17 @@ export class Renderer {
     gl.clearColor(...clearColour());
     gl.clearDepth(1);
     gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
-    if (p.stream) this.drawStream(p, p.stream, width, height);
+    if (p.stream) {
+      // split view (split.ts): classic and the exact mode side by side, one scissored draw each
+      for (const part of splitParts(p.settings, width, height)) {
+        if (part.rect) {
+          gl.enable(gl.SCISSOR_TEST);
+          gl.scissor(...part.rect);
+        }
+        this.drawStream({ ...p, settings: part.settings }, p.stream, width, height);
+      }
+      gl.disable(gl.SCISSOR_TEST);
+    }
     else if (t && this.heightsTex) {
       const prog = this.raycastProgram(p.settings, t.wrap);
       const u = prog.loc;
