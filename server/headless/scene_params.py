@@ -193,9 +193,11 @@ def stream_box(width: float, height: float, zmin: float, zmax: float,
 
 def stream_uniforms(*, width: float, height: float, zmin: float, zmax: float, tile_size: int, has_colour: bool,
                     fx, cam, size: tuple[int, int], vp: np.ndarray, mode: str, surface: str, debug: str,
-                    heat: float, steps: int, classic_steps: int) -> dict[str, tuple[str, tuple]]:
+                    heat: float, steps: int, classic_steps: int,
+                    jitter: tuple[float, float] = (0.0, 0.0)) -> dict[str, tuple[str, tuple]]:
     """Every value uniform of stream.fragment.glsl / box.vertex.glsl (frame units): the window
-    width x height, the terrain's heights zmin..zmax, ``fx`` the light and water (a scene.Scene)."""
+    width x height, the terrain's heights zmin..zmax, ``fx`` the light and water (a scene.Scene),
+    ``jitter`` the primary ray's sub-pixel offset (pixels; aa_jitter(k))."""
     box_min, box_max = stream_box(width, height, zmin, zmax, fx.water_level if fx.water else None)
     dmin, dmax = draw_box(box_min, box_max)
     point = fx.light_kind == "point"
@@ -212,9 +214,21 @@ def stream_uniforms(*, width: float, height: float, zmin: float, zmax: float, ti
         "uDrawMin": ("3f", tuple(map(float, dmin))),
         "uDrawMax": ("3f", tuple(map(float, dmax))),
         **_view_uniforms(cam, size, vp),
+        "uJitter": ("2f", tuple(map(float, jitter))),
         "uSun": ("3f", (0.0, 0.0, 1.0) if point else tuple(map(float, fx.light))),
         **_light_uniforms(fx, debug, heat),
     }
+
+
+PLASTIC = 1.324717957244746
+"""The plastic number g (g^3 = g + 1): the R2 sequence's generator."""
+
+
+def aa_jitter(k: int) -> tuple[float, float]:
+    """Anti-aliasing sample k's offset from the pixel centre (pixels, in [-0.5, 0.5)^2): the R2
+    low-discrepancy sequence (Roberts 2018), frac(0.5 + k (1/g, 1/g^2)) - 0.5, so sample 0 is the
+    centre; the browser's aaJitter (web/src/gl/scene_params.ts) is the same formula in doubles."""
+    return (0.5 + k / PLASTIC) % 1.0 - 0.5, (0.5 + k / (PLASTIC * PLASTIC)) % 1.0 - 0.5
 
 
 def set_uniforms(prog, values: dict[str, tuple[str, tuple]]) -> None:

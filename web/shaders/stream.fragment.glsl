@@ -44,6 +44,8 @@ uniform int uLevels;                        // log2(uTileSize): the top level of
 uniform mat4 uInvViewProj;
 uniform mat4 uViewProj;
 uniform vec2 uViewport;
+uniform vec2 uJitter;                       // sub-pixel offset of the primary ray (pixels, [-0.5, 0.5)^2;
+                                            // anti-aliasing sample k of scene_params' aaJitter / aa_jitter)
 uniform vec3 uCameraTexel;                  // eye (frame units)
 uniform bool uOrtho;
 uniform vec3 uViewDir;
@@ -110,7 +112,7 @@ int gFetches;
 #include "_stream_cast.glsl"
 
 Ray primaryRay() {
-    vec2 ndc = gl_FragCoord.xy / uViewport * 2.0 - 1.0;
+    vec2 ndc = (gl_FragCoord.xy + uJitter) / uViewport * 2.0 - 1.0;
     vec4 a = uInvViewProj * vec4(ndc, -1.0, 1.0);
     vec4 b = uInvViewProj * vec4(ndc, 1.0, 1.0);
     vec3 pn = a.xyz / a.w, pf = b.xyz / b.w;

@@ -128,6 +128,21 @@ export interface ViewInput {
   viewProj: ArrayLike<number>;
   invViewProj: ArrayLike<number>;
   viewport: [number, number];
+  /** The stream program's sub-pixel ray offset (pixels, aaJitter(k)); default the pixel centre [0, 0]. */
+  jitter?: [number, number];
+}
+
+/** The plastic number g (g^3 = g + 1): the R2 sequence's generator. */
+const PLASTIC = 1.324717957244746;
+
+/**
+ * Anti-aliasing sample k's offset from the pixel centre (pixels, in [-0.5, 0.5)^2): the R2
+ * low-discrepancy sequence (Roberts 2018), frac(0.5 + k (1/g, 1/g^2)) - 0.5, so sample 0 is the
+ * centre; the headless host's aa_jitter is the same formula in doubles.
+ */
+export function aaJitter(k: number): [number, number] {
+  const frac = (x: number) => x - Math.floor(x);
+  return [frac(0.5 + k / PLASTIC) - 0.5, frac(0.5 + k / (PLASTIC * PLASTIC)) - 0.5];
 }
 
 export interface EffectInput {
@@ -248,6 +263,7 @@ export function streamUniforms(t: StreamTerrain, e: EffectInput, v: ViewInput): 
     uSurface: ["1i", [enumCode("surface", e.surface)]],
     uMode: ["1i", [enumCode("mode", e.mode)]],
     ...view(v, drawBox(box)),
+    uJitter: ["2f", [...(v.jitter ?? [0, 0])]],
     uSun: ["3f", e.light === "point" ? [0, 0, 1] : [...e.lightVector]],
     ...effects(e),
     uHeatMax: ["1f", [heatMax(levels, e.surface)]],
