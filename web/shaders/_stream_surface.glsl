@@ -1,7 +1,43 @@
 // _stream_surface.glsl: included by stream.fragment.glsl (after its uniforms, constants and structs);
 // what a hit looks like: the shading normal, the albedo, and the drawn node / water bed under a frame point.
 
-// Shading normal at a hit: voxel, the face nearest the point; bilinear, the patch's gradient.
+// Sample (j, q) of a drawn node's grid for the smooth normal's differences: its own, or the drawn
+// same-zoom neighbour's beyond the page. state: 0 a height, 1 a hole, 2 missing (beyond the page
+// with no drawn same-zoom neighbour: sampleAt would clamp it to the border sample, a copy that
+// would halve a central difference, so the normal treats it as absent).
+float gridSample(int layer, vec4 nbA, vec4 nbB, int j, int q, out int state) {
+    int T = uTileSize;
+    float v;
+    if (j >= 0 && j < T && q >= 0 && q < T) v = page(layer, j, q);
+    else {
+        int dx = j < 0 ? -1 : (j >= T ? 1 : 0);
+        int dq = q < 0 ? -1 : (q >= T ? 1 : 0);
+        float nb = neighbourLayer(nbA, nbB, dx, dq);
+        if (nb < 0.0) { state = 2; return 0.0; }
+        v = page(int(nb), j - dx * T, q - dq * T);
+    }
+    state = isVoid(v) ? 1 : 0;
+    return v;
+}
+
+// One axis of a sample's height gradient (per frame unit) from its neighbours lo and hi (okLo,
+// okHi: they exist): central where both do, one-sided where one does, 0 where neither.
+float gradAxis(float lo, bool okLo, float c, float hi, bool okHi, float ts) {
+    if (okLo && okHi) return (hi - lo) / (2.0 * ts);
+    if (okHi) return (hi - c) / ts;
+    if (okLo) return (c - lo) / ts;
+    return 0.0;
+}
+
+// Shading normal at a hit: voxel, the face nearest the point. Bilinear (smooth shading, issue 15):
+// the bilinear interpolation, at the hit, of the height gradients at the cell's four samples, each
+// the central difference of its axis neighbours (gradAxis: one-sided beside a hole or a missing
+// neighbour). A sample's gradient depends on the sample alone, so the normal is continuous across
+// cell edges and across page borders at one zoom (neighbours through the node table, as sampleAt);
+// a corner sampleAt clamps (beyond the page, no drawn neighbour) takes the gradient of the sample
+// it is clamped to. At a level border each node keeps its own samples: the normal jumps there as
+// the surface does. The hit itself stays the exact bilinear one (patchHit). The 4 x 4 stencil
+// s[a + 4 b] holds samples (j - 1 + a, q - 1 + b) but its four corners (12 fetches).
 vec3 normalAt(vec3 p, CutHit h) {
     int layer = int(field(h.node, 1).y);
     vec4 g = field(h.node, 2);
@@ -19,11 +55,33 @@ vec3 normalAt(vec3 p, CutHit h) {
     }
     vec4 nbA = field(h.node, 4), nbB = field(h.node, 5);
     vec2 f = clamp((p.xy - g.xy - vec2(0.5 * ts)) / ts - vec2(h.cell), 0.0, 1.0);
-    float h00 = sampleAt(layer, nbA, nbB, h.cell.x, h.cell.y), h10 = sampleAt(layer, nbA, nbB, h.cell.x + 1, h.cell.y);
-    float h01 = sampleAt(layer, nbA, nbB, h.cell.x, h.cell.y + 1), h11 = sampleAt(layer, nbA, nbB, h.cell.x + 1, h.cell.y + 1);
-    float e = h00 - h10 - h01 + h11;
-    float dx = ((h10 - h00) + e * f.y) / ts, dy = ((h01 - h00) + e * f.x) / ts;
-    return normalize(vec3(-dx, -dy, 1.0));
+    int T = uTileSize;
+    float s[16];
+    int st[16];
+    for (int b = 0; b < 4; ++b) {
+        for (int a = 0; a < 4; ++a) {
+            int k = a + 4 * b;
+            s[k] = 0.0;
+            st[k] = 1;
+            if ((a == 0 || a == 3) && (b == 0 || b == 3)) continue;
+            s[k] = gridSample(layer, nbA, nbB, h.cell.x - 1 + a, h.cell.y - 1 + b, st[k]);
+        }
+    }
+    vec2 grad[4];
+    for (int c = 0; c < 4; ++c) {
+        int a = 1 + (c & 1), b = 1 + (c >> 1);
+        if (st[a + 4 * b] == 2) {
+            // sampleAt's clamp: the nearest own sample (both axes)
+            a = clamp(h.cell.x - 1 + a, 0, T - 1) - (h.cell.x - 1);
+            b = clamp(h.cell.y - 1 + b, 0, T - 1) - (h.cell.y - 1);
+        }
+        int k = a + 4 * b;
+        grad[c] = st[k] != 0 ? vec2(0.0)
+                : vec2(gradAxis(s[k - 1], st[k - 1] == 0, s[k], s[k + 1], st[k + 1] == 0, ts),
+                       gradAxis(s[k - 4], st[k - 4] == 0, s[k], s[k + 4], st[k + 4] == 0, ts));
+    }
+    vec2 d = mix(mix(grad[0], grad[1], f.x), mix(grad[2], grad[3], f.x), f.y);
+    return normalize(vec3(-d, 1.0));
 }
 
 // The drawn node holding frame point xy (cast.ts heightAt's descent by the child slots), or -1
