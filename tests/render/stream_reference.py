@@ -33,6 +33,7 @@ class CutHit:
     node: tuple[int, int, int]
     z: int
     texel: tuple[int, int]      # (column from the west, row from the NORTH) as cast.ts reports it
+    wall: bool = False          # bilinear: entered its cell more than WALL_EPS under the patch
 
 
 class _Node:
@@ -339,7 +340,7 @@ class CutCaster:
                         L = t1 - t0
                         ds = 0.0 if c <= 0 else _first_non_positive(a, b, c, L)
                         if ds is not None:
-                            if st.occluder(t0 + ds, n, texel):
+                            if st.occluder(t0 + ds, n, texel, c < -WALL_EPS):
                                 return True
                         elif st.pen:
                             clr = min(c, (a * L + b) * L + c)
@@ -376,14 +377,55 @@ class CutCaster:
             best = min(cands, key=lambda c: c[0])          # the first of equals, as the shader's strict <
             ties = sorted(c[0] for c in cands)
             return np.array(best[1], float), ties[1] - ties[0] < 1e-3
-        fx = min(1.0, max(0.0, (x - ox - ts / 2) / ts - j))
-        fy = min(1.0, max(0.0, (y - oy - ts / 2) / ts - q))
-        h00, h10 = self._sample(n, j, q), self._sample(n, j + 1, q)
-        h01, h11 = self._sample(n, j, q + 1), self._sample(n, j + 1, q + 1)
-        e = h00 - h10 - h01 + h11
-        dx, dy = ((h10 - h00) + e * fy) / ts, ((h01 - h00) + e * fx) / ts
-        v = np.array([-dx, -dy, 1.0])
-        return v / np.linalg.norm(v), False
+        from tests.render.normal_reference import smooth_normal   # the smooth bilinear normal (issue 15)
+
+        return smooth_normal(self, hit), False
+
+    def entry_face_normal(self, o, d) -> np.ndarray:
+        """entryFaceNormal(): the outward normal of the ray box's face (the root's box) the ray enters
+        through (the axis of the latest entry), and whether another face's entry is within 1e-5."""
+        x0, y0, x1, y1 = self.root_rect
+        lo, hi = (x0, y0, self.z_floor - 1e-6), (x1, y1, self.top + 1e-6)
+        e = [min((lo[k] - o[k]) / d[k], (hi[k] - o[k]) / d[k]) if d[k] != 0 else -math.inf for k in range(3)]
+        n = np.zeros(3)
+        k = 2 if (e[2] >= e[0] and e[2] >= e[1]) else (0 if e[0] >= e[1] else 1)
+        n[k] = -1.0 if d[k] > 0 else 1.0
+        a, b = sorted(e)[1:]
+        return n, b - a <= 1e-5 * max(1.0, abs(b))
+
+    def wall_normal(self, o, d, hit: CutHit) -> np.ndarray:
+        """wallNormal(): the outward normal of the side of the hit's cell (clipped to its node's
+        rectangle) that the ray entered through (the axis crossed last), and whether the other axis
+        is crossed within 1e-5 of it."""
+        n = self.drawn_at[hit.node]
+        T = self.p.tile_size
+        j, q = hit.texel[0], T - 1 - hit.texel[1]
+        ts = n.texel
+        ox, oy = n.origin
+        x0, y0, x1, y1 = n.rect
+        lo = (max(ox + j * ts, x0), max(oy + q * ts, y0))
+        hi = (min(ox + (j + 1) * ts, x1), min(oy + (q + 1) * ts, y1))
+        side = [lo[k] if d[k] > 0 else hi[k] for k in range(2)]
+        t = [(side[k] - o[k]) / d[k] if d[k] != 0 else -math.inf for k in range(2)]
+        v = np.zeros(3)
+        k = 0 if t[0] >= t[1] else 1
+        v[k] = -1.0 if d[k] > 0 else 1.0
+        return v, abs(t[0] - t[1]) <= 1e-5 * max(1.0, abs(hit.t))
+
+    def hit_normal(self, o, d, hit: CutHit) -> tuple[np.ndarray, bool, str]:
+        """hitNormal() of stream.fragment.glsl: (normal, tie, kind). kind "entry": a hit at the ray
+        box's entry (t0 > 0; the box's face normal); "wall": a bilinear hit that came in under the
+        patch (the side's normal); "surface": normal_at (tie as normal_at's). An entry or wall hit is
+        a tie where the ray's entry t lies within 1e-5 (relative) of another face's."""
+        o = [float(v) for v in o]
+        d = [float(v) for v in d]
+        rs = self.root_slab(o, d)
+        if rs is not None and rs[0] > 0 and hit.t <= rs[0]:
+            return (*self.entry_face_normal(o, d), "entry")
+        if self.surface == "bilinear" and hit.wall and (rs is None or hit.t > rs[0]):
+            return (*self.wall_normal(o, d, hit), "wall")
+        n, tie = self.normal_at(hit)
+        return n, tie, "surface"
 
     def bed_at(self, x: float, y: float) -> bool:
         """bedAt(): a drawn cell with a surface under (x, y) (water lies only there)."""
@@ -391,6 +433,7 @@ class CutCaster:
 
 
 SHADOW_OFFSET = 1.0e-3     # frame units along the normal (the shader's SHADOW_OFFSET)
+WALL_EPS = 1.0e-3          # frame units under its patch at its cell's entry that make a bilinear hit a wall hit
 
 
 class Trace:
@@ -406,9 +449,9 @@ class Trace:
         self.t_max = math.inf
         self.classic = False
 
-    def occluder(self, th: float, n: _Node, texel) -> bool:
+    def occluder(self, th: float, n: _Node, texel, wall: bool = False) -> bool:
         if self.occluders == 0:
-            self.first = CutHit(th, None, n.key, n.key[0], texel)
+            self.first = CutHit(th, None, n.key, n.key[0], texel, wall)
         self.occluders += 1
         return self.occluders >= self.want
 
