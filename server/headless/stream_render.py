@@ -67,6 +67,7 @@ from ingest.tileset import TileSet, TileSetError
 
 from . import modes as _modes
 from . import scene_params as P
+from .accumulate import accumulate, check_samples
 from .camera import parse_camera, pixel_rays, view_projection
 from .errors import RenderError
 from .scene import Scene, make_scene
@@ -426,10 +427,13 @@ def _program(defines: dict[str, str]):
 def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), mode: str = "maxmip",
                shadows: str | None = None, sun: Sequence[float] | None = None, ambient: float | None = None,
                max_steps: int = P.DEFAULTS["streamMaxSteps"], classic_steps: int = P.DEFAULTS["classicSteps"],
-               debug: str = "none",
+               debug: str = "none", samples: int = 1, jitter: Sequence[float] | None = None,
                heat_max: float | None = None, chains: str = "gpu", chain_probe: list | None = None) -> StreamResult:
     """Render ``cut`` seen by ``camera`` (a CAMERA.json dict in frame units) through EGL.
 
+    samples: anti-aliasing, the rounded mean of that many draws whose primary rays leave the pixel at
+    scene_params.aa_jitter(k) (accumulate.py; the dump is sample 0's, the centre ray); jitter: one
+    draw's primary-ray offset instead (pixels, [-0.5, 0.5)^2; with samples 1).
     mode: "classic", "dda" or "maxmip" (MODES); the camera's ``light`` ({kind: sun | point,
     direction | position, shadows: none | hard | translucent | penumbra, ambient, translucency,
     penumbra_k, penumbra_min_t}) and ``water`` ({level, colour, tint}) as the single-texture
@@ -457,13 +461,17 @@ def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), mo
     fx = effects(camera, shadows=shadows, sun=sun, ambient=ambient)
     if heat_max is None:
         heat_max = P.heat_max(int(math.log2(cut.pyramid.tile_size)), cut.surface)
+    samples = check_samples(samples)
+    if jitter is not None and samples != 1:
+        raise RenderError(f"jitter offsets one draw: give it with samples 1, got samples {samples}")
     with egl.current() as ctx:
-        return _render(cut, cam, ctx, width, height, mode, fx, int(max_steps), int(classic_steps), debug,
-                       float(heat_max), chains, chain_probe)
+        return accumulate(lambda j: _render(cut, cam, ctx, width, height, mode, fx, int(max_steps), int(classic_steps), debug,
+                       float(heat_max), chains, chain_probe, jitter=j if jitter is None else (float(jitter[0]), float(jitter[1]))), samples)
 
 
 def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, max_steps: int, classic_steps: int,
-            debug: str, heat_max: float, chains: str, chain_probe: list | None) -> StreamResult:
+            debug: str, heat_max: float, chains: str, chain_probe: list | None,
+            jitter: tuple[float, float] = (0.0, 0.0)) -> StreamResult:
     from OpenGL import GLES3 as gl
 
     from .gpu import check_fbo, renderer
@@ -554,7 +562,8 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
         P.set_uniforms(prog, P.stream_uniforms(
             width=p.win.width, height=p.win.height, zmin=zmin, zmax=cut.z_top, tile_size=T,
             has_colour=cut.colour is not None, fx=fx, cam=cam, size=(width, height), vp=vp, mode=mode,
-            surface=cut.surface, debug=debug, heat=heat_max, steps=max_steps, classic_steps=classic_steps))
+            surface=cut.surface, debug=debug, heat=heat_max, steps=max_steps, classic_steps=classic_steps,
+            jitter=jitter))
         gl.glEnable(gl.GL_CULL_FACE)
         gl.glCullFace(getattr(gl, "GL_" + P.cull_face()))   # the box's back faces, eye inside or out
         (gl.glEnable if P.RASTER["streamDepthTest"] else gl.glDisable)(gl.GL_DEPTH_TEST)
