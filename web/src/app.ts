@@ -29,6 +29,7 @@ import { TilePool } from "./tile_pool";
 import { attachControls } from "./ui/controls";
 import { createPanel, type Panel } from "./ui/panel";
 import { attachSunClock, type SunClock } from "./ui/sun_clock";
+import { attachSplitView, type SplitView } from "./ui/split_view";
 import { attachMeasure, levelHeightAt, projectToCss, type MeasureTool } from "./ui/measure";
 import { attachUpload, type Uploader } from "./ui/upload";
 
@@ -40,6 +41,7 @@ export class App {
   settings: Settings = defaultSettings();
   panel: Panel | null = null;
   sunClock: SunClock | null = null;
+  splitView: SplitView | null = null;
   measure: MeasureTool | null = null;
   uploader: Uploader | null = null;
   /** The dataset open (or opening), streamed; `level`: its single-texture fallback (at `levelZoom`), when loaded. */
@@ -111,6 +113,7 @@ export class App {
         setBudget: (mb) => this.setBudget(mb),
       });
       this.sunClock = attachSunClock(this.panel.gui, this.settings, () => this.datasetCentre(), (key) => this.onSetting(key));
+      this.splitView = attachSplitView(this.panel.gui, el("stage"), this.canvas, this.settings, (key) => this.onSetting(key));
       this.measure = attachMeasure(this.canvas, el("stage"), {
         pick: (x, y) => this.pick(x, y),
         heightAt: (lon, lat) => this.groundHeight(lon, lat),
@@ -541,6 +544,7 @@ export class App {
     }
     this.updateReadout();
     this.measure?.redraw();
+    this.splitView?.redraw();
   }
 
   // ---- readouts ------------------------------------------------------------------------------
