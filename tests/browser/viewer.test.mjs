@@ -742,112 +742,120 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     await page.close();
   });
 
-  test("the viewer's renderer draws the headless CLI's pixels for the same heights and view", async (t) => {
+  test("the viewer streams what `heightcast render --view` renders: the same v= view, budget and sse give the same cut and pixels", async (t) => {
     if (!ready(t)) return;
-    const dem = join(TEST_DATA, "San_Fran_North.dem");
-    if (!require(t, existsSync(dem), `${dem} (the USGS San Francisco North quad)`)) return;
+    // One real tile set (the server's own Jacksboro folder) in two hosts: the viewer streams the
+    // URL-hash view v= inside its budget (residency, node table and stream.fragment.glsl in the
+    // browser, SwiftShader), and the real CLI renders the same v= value with the same budget and
+    // sse on a picture of the canvas's size (server/headless/stream + stream_render, Mesa's
+    // llvmpipe). The two residencies must pick the same cut (a mixed z10/z11 one here), and the
+    // frames must agree: the hit masks, normals and shaded colours off texel and cell sides (there
+    // float rounding decides between two texels, patches or a voxel's top and wall, and each host
+    // builds its own matrices), and the fetch counts on most pixels and in the mean.
+    const folder = join(server.dataDir, "data", "samples", "jacksboro");
+    assert.ok(existsSync(join(folder, "tilejson.json")), `jacksboro's tile folder ${folder}`);
+    const tj = JSON.parse(readFileSync(join(folder, "tilejson.json"), "utf-8"));
+    const [west, south, east, north] = tj.bounds;
+    // LON,LAT,H,DIST,AZ,EL,FOV: an oblique view over the whole quad, 30 km away
+    const v = [((west + east) / 2).toFixed(6), ((south + north) / 2).toFixed(6), 400, 30000, 60, 35, 45].join(",");
+    const BUDGET = 192;
+    const SSE = 1;
     const page = await browser.context.newPage();
     const watch = watchConsole(page);
-    await page.goto(`${server.url}/?testhook=1`);
-    await page.waitForFunction(() => window.__heightcast !== undefined);
-    // The same shader files in two GL implementations (Chromium's SwiftShader, Mesa's llvmpipe) and
-    // two hosts (renderer.ts, server/headless): one real DEM through the real CLI, its dump's heights
-    // drawn again by the viewer's Renderer. Each host builds its own camera matrices (its own near
-    // and far planes), so the rays differ in their last bits (Firefox on llvmpipe differs from the
-    // headless frame on the very same pixels as Chromium does), and the test leaves out what that
-    // decides: normals at hits on a cell side (where two cells' normals meet), and for the fetch
-    // counts it asks for the same count on most pixels and the same mean.
-    // One view (texels), given to the browser as a ViewState and to the CLI as CAMERA.json (the eye
-    // and the sun direction as camera.ts eyeOf and Renderer.sunDirection compute them; both
-    // azimuths are bearings, degrees clockwise from north).
-    const view = { target: [240, 170, 3], distance: 330, azimuth: 155, elevation: 32, fovy: 45, projection: "perspective" };
+    await page.setViewportSize({ width: 640, height: 220 }); // the canvas: the viewport less the sidebar
+    await page.goto(`${server.url}/?testhook=1&budget=${BUDGET}#ds=${jacksboro.id}&v=${v}&exaggeration=1`);
+    await waitReady(page, jacksboro.id, 120000);
+    // the panel floats over the canvas and shifts the target off centre; hidden, the lens is centred as the CLI's
+    await page.evaluate(async (v) => {
+      window.__heightcast.app.panel.gui.domElement.style.display = "none";
+      await window.__heightcast.setViewHash(v);
+    }, v);
+    const s0 = await state(page);
+    const [W, H] = s0.canvas;
+    assert.deepEqual(s0.targetPixel, [W / 2, H / 2], "no lens shift");
     const rad = Math.PI / 180;
-    const eye = [
-      view.target[0] + view.distance * Math.cos(view.elevation * rad) * Math.sin(view.azimuth * rad),
-      view.target[1] + view.distance * Math.cos(view.elevation * rad) * Math.cos(view.azimuth * rad),
-      view.target[2] + view.distance * Math.sin(view.elevation * rad),
-    ];
-    const sun = { azimuth: 135, elevation: 25 };
-    const sunDir = [
-      Math.sin(sun.azimuth * rad) * Math.cos(sun.elevation * rad),
-      Math.cos(sun.azimuth * rad) * Math.cos(sun.elevation * rad),
-      Math.sin(sun.elevation * rad),
-    ];
-    const size = [240, 150];
-    const dir = mkdtempSync(join(tmpdir(), "heightcast-parity-"));
-    // normals: geometry and shading normals; heat: the fetch count per pixel, view and shadow rays
+    const sun = [Math.sin(s0.settings.sunAzimuth * rad) * Math.cos(s0.settings.sunElevation * rad),
+      Math.cos(s0.settings.sunAzimuth * rad) * Math.cos(s0.settings.sunElevation * rad), Math.sin(s0.settings.sunElevation * rad)];
+    const dir = mkdtempSync(join(tmpdir(), "heightcast-view-parity-"));
     const cases = [
-      { mode: "maxmip", surface: "bilinear", debug: "normals", shadows: "off" },
       { mode: "dda", surface: "voxel", debug: "normals", shadows: "off" },
-      { mode: "dda", surface: "bilinear", debug: "heat", shadows: "off" },
-      { mode: "maxmip", surface: "bilinear", debug: "heat", shadows: "hard" },
+      { mode: "maxmip", surface: "bilinear", debug: "none", shadows: "hard" },
+      { mode: "maxmip", surface: "bilinear", debug: "fetches", shadows: "hard" },
     ];
-    const viewsDebug = { normals: "normals", heat: "fetches" };
+    const n = W * H;
     for (const c of cases) {
       const label = `${c.mode}/${c.surface}/${c.debug}/shadows ${c.shadows}`;
+      const t0 = Date.now();
+      await page.evaluate((c) => window.__heightcast.set(c), c);
+      const img = await capture(page);
+      const st = await state(page);
+      const tb = Date.now() - t0;
+      assert.equal(st.converged, true, `${label}: converged`);
+      assert.equal(st.settings.exaggeration, 1);
       const out = join(dir, label.replace(/[^\w]+/g, "_"));
-      const camera = { projection: "perspective", eye, target: view.target, up: [0, 0, 1], fovy_deg: view.fovy };
-      if (c.shadows === "hard") camera.light = { kind: "sun", direction: sunDir, shadows: "hard" };
-      writeFileSync(join(dir, "camera.json"), JSON.stringify(camera));
-      const run = spawnSync(PYTHON, [join("tests", "browser", "headless_frame.py"), dem, join(dir, "camera.json"), out,
-        "--mode", c.mode, "--surface", c.surface, "--debug", c.debug, "--size", `${size[0]}x${size[1]}`], { cwd: REPO, encoding: "utf-8" });
-      assert.equal(run.status, 0, `headless render ${label}: ${run.stderr}`);
+      const light = { light: { kind: "sun", direction: sun, shadows: c.shadows === "off" ? "none" : c.shadows } };
+      writeFileSync(join(dir, "light.json"), JSON.stringify(light));
+      const t1 = Date.now();
+      const run = spawnSync(PYTHON, [join("tests", "browser", "headless_frame.py"), folder, out, `--view=${v}`, "--mode", c.mode,
+        "--surface", c.surface, "--debug", c.debug, "--size", `${W}x${H}`, "--budget-mb", String(BUDGET), "--sse", String(SSE),
+        "--camera", join(dir, "light.json")],
+      { cwd: REPO, encoding: "utf-8", env: { ...process.env, EGL_PLATFORM: "surfaceless", PYOPENGL_PLATFORM: "egl" } });
+      assert.equal(run.status, 0, `heightcast render --view ${label}: ${run.stderr}`);
       const meta = JSON.parse(readFileSync(join(out, "frame.json"), "utf-8"));
-      const heights = readFileSync(join(out, "heights.f32")).toString("base64");
-      const headless = readFileSync(join(out, "frame.rgba"));
+      const hp = readFileSync(join(out, "frame.rgba"));
       const hit = readFileSync(join(out, "hit.u8"));
-      const settings = { mode: c.mode, surface: c.surface, debug: viewsDebug[c.debug], shadows: c.shadows, light: "sun",
-        sunAzimuth: sun.azimuth, sunElevation: sun.elevation, water: false };
-      const frame = { width: meta.cols, height: meta.rows, heights, view, settings, size };
-      const timed = (f) => page.evaluate((g) => {
-        const t0 = performance.now();
-        const out = window.__heightcast.renderArray(g);
-        return { ...out, ms: performance.now() - t0 };
-      }, f);
-      const img = await timed(frame);            // links this combination's program, then draws
-      const again = await timed(frame);          // the same program again
-      t.diagnostic(`${label}: browser frame ${img.ms.toFixed(0)} ms with the program's link, ${again.ms.toFixed(0)} ms after`);
-      const px = Buffer.from(img.base64, "base64");
       const edge = readFileSync(join(out, "edge.u8"));
-      assert.equal(px.length, headless.length, `${label}: frame sizes`);
-      const n = size[0] * size[1];
-      const hits = hit.reduce((k, v) => k + v, 0);
-      assert.ok(hits > 0.3 * n, `${label}: the view should be mostly terrain (${hits} pixels)`);
-      const where = `headless on ${meta.gl_renderer}, ${meta.mean_fetches.toFixed(1)} fetches/px`;
+      const bp = Buffer.from(img.base64, "base64");
+      assert.equal(bp.length, hp.length, `${label}: frame sizes`);
+      // the same cut: pages drawn, their zooms, the wanted leaves, inside the same budget
+      const where = `headless ${meta.drawn} pages (zooms ${meta.zooms}) on ${meta.gl_renderer}, browser ${st.stream.pagesDrawn} (zooms ${st.stream.zooms}); ` +
+        `browser ${tb} ms, CLI ${Date.now() - t1} ms`;
+      assert.equal(st.stream.pagesDrawn, meta.drawn, `${label}: pages drawn; ${where}`);
+      assert.deepEqual(st.stream.zooms, meta.zooms, `${label}: zooms; ${where}`);
+      assert.equal(st.stream.pagesWanted, meta.wanted, `${label}: pages wanted; ${where}`);
+      assert.ok(meta.resident_bytes <= BUDGET * (1 << 20) && st.stream.residentBytes <= BUDGET * (1 << 20));
+      const hits = hit.reduce((k, x) => k + x, 0);
+      let edges = 0;
+      for (let i = 0; i < n; i++) edges += edge[i];
+      assert.ok(hits > 0.3 * n, `${label}: mostly terrain (${hits} of ${n} pixels)`);
+      assert.ok(edges < 0.3 * hits, `${label}: ${edges} of ${hits} hits on a side`);
+      const maxDiff = (i) => Math.max(Math.abs(hp[4 * i] - bp[4 * i]), Math.abs(hp[4 * i + 1] - bp[4 * i + 1]), Math.abs(hp[4 * i + 2] - bp[4 * i + 2]));
       if (c.debug === "normals") {
-        // the same normals wherever the hit is not on a cell side (a normal's knife edge)
-        let edges = 0;
+        // a miss is black inside the box and the clear colour outside it (neither is a unit normal's colour)
+        const miss = (i) => (bp[4 * i] === 0 && bp[4 * i + 1] === 0 && bp[4 * i + 2] === 0) ||
+          (Math.abs(bp[4 * i] - 191) <= 2 && Math.abs(bp[4 * i + 1] - 209) <= 2 && Math.abs(bp[4 * i + 2] - 230) <= 2);
+        let disagree = 0;
         let beyond = 0;
         for (let i = 0; i < n; i++) {
-          if (!hit[i]) continue;
-          if (edge[i]) {
-            edges++;
-            continue;
-          }
-          let d = 0;
-          for (let k = 0; k < 3; k++) d = Math.max(d, Math.abs(px[i * 4 + k] - headless[i * 4 + k]));
-          if (d > 2) beyond++;
+          if (Boolean(hit[i]) === miss(i)) disagree++;
+          else if (hit[i] && !edge[i] && maxDiff(i) > 2) beyond++;
         }
-        t.diagnostic(`${label}: ${hits} terrain pixels, ${edges} on a cell side; of the others ${beyond} differ by more than 2/255; ${where}`);
-        assert.ok(edges < 0.1 * hits, `${label}: ${edges} of ${hits} hits on a cell side`);
-        assert.ok(beyond <= 0.005 * (hits - edges), `${label}: ${beyond} of ${hits - edges} terrain pixels off a cell side differ by more than 2/255`);
+        t.diagnostic(`${label}: ${hits} headless hits, ${edges} on a side; ${disagree} pixels hit in one host only, ` +
+          `${beyond} of the others differ by more than 2/255; ${where}`);
+        assert.ok(disagree <= 0.002 * hits, `${label}: ${disagree} pixels are terrain in one host only`);
+        assert.ok(beyond <= 0.005 * (hits - edges), `${label}: ${beyond} of ${hits - edges} normals off a side differ by more than 2/255`);
+      } else if (c.debug === "none") {
+        let beyond = 0;
+        for (let i = 0; i < n; i++) if (hit[i] && !edge[i] && maxDiff(i) > 3) beyond++;
+        t.diagnostic(`${label}: ${hits} headless hits, ${edges} on a side; ${beyond} of the others differ by more than 3/255; ${where}`);
+        assert.ok(beyond <= 0.01 * (hits - edges), `${label}: ${beyond} of ${hits - edges} shaded pixels off a side differ by more than 3/255`);
       } else {
         // heat: red = 1.5 * fetches / heat_max up to 2/3 of full scale, so fetches = R / 255 / 1.5 * heat_max
-        const fetches = (v) => (v / 255 / 1.5) * meta.heat_max;
+        const fetches = (x) => (x / 255 / 1.5) * meta.heat_max;
         let counted = 0;
         let same = 0;
         let sumB = 0;
         let sumH = 0;
         for (let i = 0; i < n; i++) {
-          if (!hit[i] || px[i * 4] >= 250 || headless[i * 4] >= 250) continue;
+          if (!hit[i] || bp[4 * i] >= 250 || hp[4 * i] >= 250) continue;
           counted++;
-          const fb = fetches(px[i * 4]);
-          const fh = fetches(headless[i * 4]);
+          const fb = fetches(bp[4 * i]);
+          const fh = fetches(hp[4 * i]);
           sumB += fb;
           sumH += fh;
           if (Math.abs(fb - fh) < 0.5) same++;
         }
-        t.diagnostic(`${label}: ${counted} terrain pixels below the heat map's saturation, ${same} with the same fetch count; ` +
+        t.diagnostic(`${label}: ${counted} hits below the heat map's saturation, ${same} with the same fetch count; ` +
           `mean fetches browser ${(sumB / counted).toFixed(2)}, headless ${(sumH / counted).toFixed(2)}; ${where}`);
         assert.ok(counted > 0.9 * hits, `${label}: ${counted} of ${hits} hits decodable`);
         assert.ok(same >= 0.85 * counted, `${label}: only ${same} of ${counted} pixels made the same number of fetches`);

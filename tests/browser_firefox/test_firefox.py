@@ -30,7 +30,7 @@ import numpy as np
 import pytest
 
 from tests.browser.headless_frame import frame
-from tests.helpers import REPO, TEST_DATA, require
+from tests.helpers import REPO, require
 from tests.python.server_harness import ServerProcess
 
 FIREFOX = os.environ.get("HEIGHTCAST_FIREFOX") or shutil.which("firefox-esr") or shutil.which("firefox") or ""
@@ -228,73 +228,80 @@ def test_firefox_webgl2_draws_jacksboro_and_dda_equals_maxmip(firefox_session):
     assert settings["mode"] == "maxmip"
 
     # no JavaScript errors, from before the first script: the preload listener and BiDi's events
+    driver.set_window_size(290 + WINDOW[0], WINDOW[1])
     errors = driver.execute_script("return window.__ffErrors")
     assert errors == [], f"JavaScript errors in Firefox (page listener): {errors}"
     assert bidi_errors == [], f"JavaScript errors in Firefox (WebDriver BiDi): {bidi_errors}"
 
 
-def test_firefox_renderer_draws_the_headless_pixels(firefox_session, tmp_path):
-    """The viewer's Renderer in Firefox draws what the headless CLI draws for the same heights and
-    view (as tests/browser/viewer.test.mjs checks in Chromium): San Francisco North through
-    ``heightcast render --dump``, its heights drawn by ``__heightcast.renderArray``. Normals equal
-    off cell sides; fetch counts (decoded from the heat map) equal on most pixels and in the mean.
-    (The hosts' camera matrices differ in their near and far planes, so rays differ in the last
-    bits: Firefox on llvmpipe differs from the headless frames on the same pixels as Chromium.)"""
+def test_firefox_streams_what_the_cli_renders_for_the_same_view(firefox_session, tmp_path):
+    """The viewer in Firefox streams what ``heightcast render TILESET --view V --budget-mb N --sse
+    PX`` renders (as tests/browser/viewer.test.mjs checks in Chromium): the server's Jacksboro tile
+    folder opened at a URL-hash ``v=`` view, the CLI given the same ``v=`` value, budget and sse on a
+    picture of the canvas's size. The two residencies pick the same cut; normals and the hit mask
+    agree off texel sides, and fetch counts (decoded from the heat map) on most pixels and in the
+    mean. (Each host builds its own camera matrices, so rays differ in their last bits.)"""
     driver, server, jacksboro, bidi_errors = firefox_session
-    dem = TEST_DATA / "San_Fran_North.dem"
-    require(dem.is_file(), f"{dem} (the USGS San Francisco North quad)")
-    driver.get(f"{server.url}/?testhook=1")
+    folder = server.data_dir / "samples" / "jacksboro"
+    assert (folder / "tilejson.json").is_file(), f"jacksboro's tile folder {folder}"
+    west, south, east, north = json.loads((folder / "tilejson.json").read_text())["bounds"]
+    view = f"{(west + east) / 2:.6f},{(south + north) / 2:.6f},400,30000,60,35,45"
+    budget, sse = 192, 1
+    driver.set_window_size(290 + 400, 260)  # a smaller canvas: both hosts' cost is per pixel
+    driver.get(f"{server.url}/?testhook=1&budget={budget}#ds={jacksboro}&v={view}&exaggeration=1")
+    s = driver.execute_async_script(WAIT_READY, jacksboro, 60000)
+    assert not s.get("timeout") and "exception" not in s, f"viewer not ready in Firefox: {s}"
+    # the panel floats over the canvas and shifts the target off centre; hidden, the lens is centred as the CLI's
     driver.execute_async_script(
-        "const done = arguments[0]; (function wait() { window.__heightcast ? done(true) : setTimeout(wait, 50); })();")
-    # one view (texels): a ViewState for the browser, CAMERA.json for the CLI (eye as camera.ts eyeOf)
-    view = {"target": [240, 170, 3], "distance": 330, "azimuth": 155, "elevation": 32, "fovy": 45,
-            "projection": "perspective"}
-    az, el = math.radians(view["azimuth"]), math.radians(view["elevation"])
-    eye = [view["target"][0] + view["distance"] * math.cos(el) * math.sin(az),
-           view["target"][1] + view["distance"] * math.cos(el) * math.cos(az),
-           view["target"][2] + view["distance"] * math.sin(el)]
-    sun_az, sun_el = math.radians(135), math.radians(25)
-    sun = [math.sin(sun_az) * math.cos(sun_el), math.cos(sun_az) * math.cos(sun_el), math.sin(sun_el)]
-    size = (240, 150)
-    for mode, surface, debug, shadows in (("maxmip", "bilinear", "normals", "off"), ("dda", "voxel", "normals", "off"),
-                                          ("maxmip", "bilinear", "heat", "hard")):
+        "const [v, done] = arguments; window.__heightcast.app.panel.gui.domElement.style.display = 'none';"
+        " window.__heightcast.setViewHash(v).then(() => done(true));", view)
+    s = driver.execute_script("return window.__heightcast.state()")
+    w, h = s["canvas"]
+    assert s["targetPixel"] == [w / 2, h / 2], f"no lens shift: {s['targetPixel']} on {w}x{h}"
+    az, el = math.radians(s["settings"]["sunAzimuth"]), math.radians(s["settings"]["sunElevation"])
+    sun = [math.sin(az) * math.cos(el), math.cos(az) * math.cos(el), math.sin(el)]
+    for mode, surface, debug, shadows in (("dda", "voxel", "normals", "off"), ("maxmip", "bilinear", "fetches", "hard")):
         label = f"{mode}/{surface}/{debug}/shadows {shadows}"
-        camera = {"projection": "perspective", "eye": eye, "target": view["target"], "up": [0, 0, 1],
-                  "fovy_deg": view["fovy"]}
-        if shadows == "hard":
-            camera["light"] = {"kind": "sun", "direction": sun, "shadows": "hard"}
-        cam_path = tmp_path / "camera.json"
-        cam_path.write_text(json.dumps(camera))
-        f = frame(str(dem), str(cam_path), tmp_path / label.replace("/", "_").replace(" ", "_"), mode=mode,
-                  surface=surface, debug=debug, size=f"{size[0]}x{size[1]}")
-        settings = {"mode": mode, "surface": surface, "debug": {"normals": "normals", "heat": "fetches"}[debug],
-                    "shadows": shadows, "light": "sun", "sunAzimuth": 135, "sunElevation": 25, "water": False}
-        spec = {"width": f["meta"]["cols"], "height": f["meta"]["rows"],
-                "heights": base64.b64encode(f["heights"].tobytes()).decode(), "view": view, "settings": settings,
-                "size": list(size)}
-        got = _rgba(driver.execute_script("return window.__heightcast.renderArray(arguments[0])", spec))
-        want, hit, edge = f["image"], f["hit"], f["edge"]
+        driver.execute_async_script(
+            "const [c, done] = arguments; window.__heightcast.set(c).then(() => done(true));",
+            {"mode": mode, "surface": surface, "debug": debug, "shadows": shadows})
+        got = _rgba(driver.execute_async_script(CAPTURE))
+        st = driver.execute_script("return window.__heightcast.state()")
+        assert st["converged"] and st["settings"]["exaggeration"] == 1, label
+        f = frame(folder, tmp_path / label.replace("/", "_").replace(" ", "_"), view=view, mode=mode, surface=surface,
+                  debug=debug, size=f"{w}x{h}", budget_mb=budget, sse=sse,
+                  camera={"light": {"kind": "sun", "direction": sun, "shadows": "none" if shadows == "off" else shadows}})
+        want, hit, edge, meta = f["image"], f["hit"], f["edge"], f["meta"]
         assert got.shape == want.shape, label
+        assert (st["stream"]["pagesDrawn"], st["stream"]["zooms"], st["stream"]["pagesWanted"]) == \
+            (meta["drawn"], meta["zooms"], meta["wanted"]), f"{label}: the same cut: browser {st['stream']}, CLI {meta}"
         assert hit.mean() > 0.3, f"{label}: the view should be mostly terrain"
         if debug == "normals":
-            d = np.abs(got[..., :3].astype(int) - want[..., :3].astype(int)).max(axis=-1)
+            # a miss is black inside the box and the clear colour outside it (neither a unit normal's colour)
+            rgb = got[..., :3].astype(int)
+            miss = (rgb == 0).all(axis=-1) | (np.abs(rgb - [191, 209, 230]) <= 2).all(axis=-1)
+            disagree = int((hit == miss).sum())
+            d = np.abs(rgb - want[..., :3].astype(int)).max(axis=-1)
             off = hit & ~edge
             beyond = int((d[off] > 2).sum())
-            print(f"# firefox parity {label}: {int(hit.sum())} terrain pixels, {int(edge.sum())} on a cell side; "
-                  f"of the others {beyond} differ by more than 2/255")
-            assert edge.sum() < 0.1 * hit.sum()
+            print(f"# firefox parity {label}: {int(hit.sum())} terrain pixels, {int(edge.sum())} on a side, "
+                  f"{disagree} hit in one host only; of the others {beyond} differ by more than 2/255; "
+                  f"{meta['drawn']} pages, zooms {meta['zooms']}")
+            assert edge.sum() < 0.3 * hit.sum()
+            assert disagree <= 0.002 * hit.sum(), f"{label}: {disagree} pixels are terrain in one host only"
             assert beyond <= 0.005 * off.sum(), f"{label}: {beyond} of {int(off.sum())} pixels differ"
         else:
             # heat: red = 1.5 * fetches / heat_max up to 2/3 of full scale
             ok = hit & (got[..., 0] < 250) & (want[..., 0] < 250)
-            fb = got[..., 0][ok] / 255 / 1.5 * f["meta"]["heat_max"]
-            fh = want[..., 0][ok] / 255 / 1.5 * f["meta"]["heat_max"]
+            fb = got[..., 0][ok] / 255 / 1.5 * meta["heat_max"]
+            fh = want[..., 0][ok] / 255 / 1.5 * meta["heat_max"]
             same = float((np.abs(fb - fh) < 0.5).mean())
             print(f"# firefox parity {label}: {int(ok.sum())} pixels, {100 * same:.1f} % with the same fetch count, "
                   f"mean fetches {fb.mean():.2f} vs {fh.mean():.2f}")
             assert ok.sum() > 0.9 * hit.sum()
             assert same >= 0.85, f"{label}: only {100 * same:.1f} % of pixels made the same number of fetches"
             assert abs(fb.sum() - fh.sum()) <= 0.01 * fh.sum()
+    driver.set_window_size(290 + WINDOW[0], WINDOW[1])
     errors = driver.execute_script("return window.__ffErrors")
     assert errors == [], f"JavaScript errors in Firefox (page listener): {errors}"
     assert bidi_errors == [], f"JavaScript errors in Firefox (WebDriver BiDi): {bidi_errors}"
