@@ -10,7 +10,7 @@ import { test } from "node:test";
 import { REPO } from "./harness.mjs";
 
 /** Strings only the hook's code holds (its global, its read-backs). */
-const HOOK_MARKERS = ["__heightcast", "renderArray", "chainTop", "screenshotSize"];
+const HOOK_MARKERS = ["__heightcast", "renderStream", "chainTop", "screenshotSize"];
 
 test("the production main chunk holds none of the test hook's code; the hook is a chunk loaded on ?testhook=1", () => {
   const out = mkdtempSync(join(tmpdir(), "heightcast-bundle-"));

@@ -1,7 +1,7 @@
 /**
  * `window.__heightcast`: the viewer's state and read-backs, so browser tests wait on facts, not
- * sleeps, and draw arrays with the viewer's renderer. Loaded only when the page's query says
- * `?testhook=1` (main.ts): a chunk of its own, not part of the page's main bundle.
+ * sleeps. Loaded only when the page's query says `?testhook=1` (main.ts): a chunk of its own, not
+ * part of the page's main bundle.
  *
  * Streaming (what tests and bench/ can read; `state().stream`, null before a dataset streams):
  * - pagesResident, pagesWanted, pagesDrawn: pages uploaded, the wanted cut's leaves, the drawn cut
@@ -28,53 +28,14 @@ import type { App } from "./app";
 import { cameraJson, type ViewState } from "./camera";
 import { viewFromGeo } from "./frames";
 import { el } from "./dom";
-import { Renderer } from "./gl/renderer";
 import { parseHash } from "./hash";
-import { defaultSettings, type Settings } from "./settings";
+import type { Settings } from "./settings";
 
 /** RGBA bytes as base64 (for page.evaluate results). */
 function toBase64(px: Uint8Array): string {
   let s = "";
   for (let i = 0; i < px.length; i += 0x8000) s += String.fromCharCode(...px.subarray(i, i + 0x8000));
   return btoa(s);
-}
-
-/** A heightfield and a view to draw as the headless renderer would (tests/browser, parity test). */
-interface ArrayFrame {
-  /** Samples per row, rows. */
-  width: number;
-  height: number;
-  /** Float32 little-endian, base64: texels, row 0 = south, NaN = void (the dump's `heights`). */
-  heights: string;
-  view: ViewState;
-  settings: Partial<Settings>;
-  /** Pixels [width, height]. */
-  size: [number, number];
-}
-
-let arrayRenderer: Renderer | null = null;
-
-/**
- * Draw `f` with the viewer's Renderer (a second one, on a canvas of its own, so the app's state is
- * untouched) off screen, heights already in texels (height scale 1); RGBA rows top-down, base64.
- */
-function renderArray(f: ArrayFrame): { width: number; height: number; base64: string } {
-  const bytes = Uint8Array.from(atob(f.heights), (c) => c.charCodeAt(0));
-  const heights = new Float32Array(bytes.buffer);
-  if (heights.length !== f.width * f.height) throw new Error(`heights: ${heights.length} values for ${f.width}×${f.height}`);
-  let min = Infinity;
-  let max = -Infinity;
-  for (const v of heights) {
-    if (Number.isFinite(v)) {
-      min = Math.min(min, v);
-      max = Math.max(max, v);
-    }
-  }
-  arrayRenderer ??= new Renderer(document.createElement("canvas"));
-  const settings = { ...defaultSettings(), ...f.settings };
-  arrayRenderer.setTerrain({ width: f.width, height: f.height, heights, colour: null, wrap: false, min, max }, settings.surface);
-  const px = arrayRenderer.renderOffscreen({ view: f.view, settings, heightScale: 1 }, f.size[0], f.size[1]);
-  return { width: f.size[0], height: f.size[1], base64: toBase64(px) };
 }
 
 let holeWatch: {
@@ -193,7 +154,6 @@ export function installTestHook(a: App): void {
       const px = a.renderer!.readPixels();
       return { width: px.width, height: px.height, base64: toBase64(px.data) };
     },
-    renderArray,
     /**
      * The streamed view as the headless host would draw it: the drawn cut's keys, the camera as
      * CAMERA.json (frame units, no lens shift) and this host's pixels of it at `size` (RGBA rows
