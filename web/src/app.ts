@@ -14,6 +14,7 @@ import { el } from "./dom";
 import { FrameLoop } from "./frame_loop";
 import { geoToTexel, heightScale, sceneBox, viewFromGeo, viewToGeo, type GeoView, type TexelFrame } from "./frames";
 import { GLUnavailableError, Renderer, type DrawParams, type FrameInfo, type StreamFrame } from "./gl/renderer";
+import { Accumulator, MAX_SAMPLES, samplesFromQuery } from "./gl/accumulate";
 import { parseHash, type HashState } from "./hash";
 import { HashSync } from "./hash_sync";
 import { DatasetLoader, type Stage } from "./loader";
@@ -43,6 +44,9 @@ export class App {
   sunClock: SunClock | null = null;
   splitView: SplitView | null = null;
   measure: MeasureTool | null = null;
+  /** Progressive anti-aliasing of the still view (gl/accumulate.ts); aaSamples.samples: the most a pixel (the panel, `?samples=`; 1 = off). */
+  aa: Accumulator | null = null;
+  readonly aaSamples = samplesFromQuery(location.search);
   uploader: Uploader | null = null;
   /** The dataset open (or opening), streamed; `level`: its single-texture fallback (at `levelZoom`), when loaded. */
   dataset: DatasetInfo | null = null;
@@ -87,6 +91,7 @@ export class App {
     draw: (scale) => this.draw(scale),
     drawn: (info) => this.drawn(info),
     busy: () => this.loader.loading || this.loader.fallbackLoading || (this.path === "stream" && (this.stream?.busy() ?? false)),
+    refine: () => this.refine(),
   });
   readonly hash = new HashSync({
     current: () => this.hashState(),
@@ -140,6 +145,9 @@ export class App {
         this.glError = "The WebGL context was lost (the GPU was reset or ran out of memory). Reload the page to continue.";
         showFatal(this.glError, () => location.reload());
       });
+      this.aa = new Accumulator(this.renderer);
+      if (this.aaSamples.error) console.warn(`heightcast: ${this.aaSamples.error}`);
+      this.panel.gui.add(this.aaSamples, "samples", 1, MAX_SAMPLES, 1).name("anti-aliasing samples").onFinishChange(() => this.loop.request(false));
       this.resize();
     }
     el("reset-view").addEventListener("click", () => this.resetView());
@@ -512,7 +520,15 @@ export class App {
     }
     const p = this.drawParams();
     if (!p) return null;
-    return scale < 1 ? r.drawScaled(p, scale) : r.draw(p);
+    const info = scale < 1 ? r.drawScaled(p, scale) : r.draw(p);
+    this.aa?.restart(info.width === this.canvas.width && info.height === this.canvas.height); // sample 0 of a new picture
+    return info;
+  }
+
+  /** One anti-aliasing step of the still view (the frame loop's refine hook); true while more samples are wanted. */
+  private refine(): boolean {
+    const p = this.drawParams();
+    return this.aa !== null && p !== null && this.aa.refine(p, this.aaSamples.samples);
   }
 
   /** The streaming readout: pages resident / needed, MB used of the budget (and a refused ?budget=). */
@@ -602,13 +618,13 @@ export class App {
   // ---- screenshot ----------------------------------------------------------------------------
   /** A PNG of the view: the canvas as it is, or rendered at `width`×`height`. */
   async screenshotBlob(width?: number, height?: number): Promise<Blob | null> {
-    await this.loop.whenIdle(); // the view's pages first
+    await this.loop.whenRefined(); // the view's pages and its anti-aliasing samples first
     const r = this.renderer;
     const p = this.drawParams();
     if (!r || !p) return null;
     return screenshotBlob(r, p, this.canvas, () => {
       if (this.loop.dirty || this.loop.coarse) this.loop.draw();
-    }, width, height);
+    }, width, height, (w, h) => (p.stream ? this.aa?.renderOffscreen(p, w, h, this.aaSamples.samples) : null) ?? r.renderOffscreen(p, w, h));
   }
 
   async screenshot(width?: number, height?: number): Promise<void> {

@@ -2,7 +2,10 @@
  * The frame loop: frames are drawn on request at the next animation frame, not continuously.
  * Interactive frames on a slow GPU are drawn at a lower resolution (sized from the last
  * full-resolution frame's time to about 40 ms) and a full-resolution frame follows once input
- * pauses. Also what tests wait on: `whenIdle` resolves once nothing is pending.
+ * pauses. A still full-resolution frame is then refined at the following animation frames
+ * (hooks.refine: the anti-aliasing samples of gl/accumulate.ts) until the hook says it is done or
+ * a change is drawn. Also what tests wait on: `whenIdle` resolves once nothing is pending,
+ * `whenRefined` once the refinement is done too.
  */
 import type { FrameInfo } from "./gl/renderer";
 
@@ -20,6 +23,11 @@ export interface FrameHooks {
   drawn(info: FrameInfo): void;
   /** Something outside the loop is still under way (a dataset loading): not idle. */
   busy(): boolean;
+  /**
+   * Progressive refinement of a still view (anti-aliasing samples, gl/accumulate.ts), asked at an
+   * animation frame after a full-resolution frame while no other frame is due; true: ask again.
+   */
+  refine?(): boolean;
 }
 
 export class FrameLoop {
@@ -36,6 +44,9 @@ export class FrameLoop {
   private refineTimer = 0;
   private queued = false;
   private idleWaiters: (() => void)[] = [];
+  /** A refinement step is queued for the next animation frame; waiters for the refinement's end. */
+  private refineQueued = false;
+  private refinedWaiters: (() => void)[] = [];
 
   constructor(private readonly hooks: FrameHooks) {}
 
@@ -88,6 +99,35 @@ export class FrameLoop {
     this.lastFrameMs = info.ms;
     this.hooks.drawn(info);
     this.settle();
+    if (!this.coarse) this.refineSoon();
+  }
+
+  /** Queue a refinement step (hooks.refine) for the next animation frame; a frame due first restarts it. */
+  private refineSoon(): void {
+    if (!this.hooks.refine || this.refineQueued) return;
+    this.refineQueued = true;
+    requestAnimationFrame(() => {
+      this.refineQueued = false;
+      // a change (or a coarse frame's successor) is drawn first: its frame queues the next step
+      if (!(this.queued || this.dirty || this.coarse) && this.hooks.refine!()) this.refineSoon();
+      this.wakeRefined();
+    });
+  }
+
+  /** Let the refinement's waiters look again (whenRefined loops until nothing is queued). */
+  private wakeRefined(): void {
+    const w = this.refinedWaiters;
+    this.refinedWaiters = [];
+    for (const f of w) f();
+  }
+
+  /** Resolves once idle and the still view's refinement (its anti-aliasing samples) is done. */
+  async whenRefined(): Promise<void> {
+    for (;;) {
+      await this.whenIdle();
+      if (!this.refineQueued) return;
+      await new Promise<void>((r) => this.refinedWaiters.push(r));
+    }
   }
 
   idle(): boolean {

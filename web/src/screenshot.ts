@@ -15,12 +15,14 @@ export function screenshotBlob(
   refresh: () => void,
   width?: number,
   height?: number,
+  /** Draws `p` off screen at w×h, RGBA rows top-down (the app's: its anti-aliasing samples); default one sample. */
+  offscreen: (w: number, h: number) => Uint8Array = (w, h) => renderer.renderOffscreen(p, w, h),
 ): Promise<Blob | null> {
   let source: HTMLCanvasElement = canvas;
   if (width && !height) height = Math.max(1, Math.round((width * canvas.height) / canvas.width));
   if (height && !width) width = Math.max(1, Math.round((height * canvas.width) / canvas.height));
   if (width && height && (width !== canvas.width || height !== canvas.height)) {
-    const px = renderer.renderOffscreen(p, width, height);
+    const px = offscreen(width, height);
     source = document.createElement("canvas");
     source.width = width;
     source.height = height;

@@ -22,6 +22,9 @@
  * `watchHoles(rect)` / `holes()`: after every frame, count sky-coloured pixels inside a canvas
  * rectangle (device pixels, top-down) — a hole in the terrain during refinement — and record the
  * resident bytes; `?watchholes=1` watches the whole canvas from the first frame.
+ * Anti-aliasing (gl/accumulate.ts): `state().aa` = { samples: in the picture on the canvas, max:
+ * the most a pixel (1 on a test-hook page unless `?samples=N`), format, unavailable };
+ * `setSamples(n)` sets the most (and redraws), `whenRefined()` resolves once the samples are in.
  */
 import { jobTransport, readAccess } from "./api";
 import type { App } from "./app";
@@ -116,8 +119,14 @@ export function installTestHook(a: App): void {
       canvas: [a.canvas.width, a.canvas.height],
       targetPixel: a.targetPixel(),
       timings: { ...a.loader.timings },
+      aa: { samples: a.aa?.count ?? 0, max: a.aaSamples.samples, format: a.aa?.format ?? null, unavailable: a.aa?.unavailable ?? null },
     }),
     whenIdle: () => a.loop.whenIdle(),
+    whenRefined: () => a.loop.whenRefined(),
+    setSamples: async (n: number) => {
+      a.aaSamples.samples = n;
+      await a.loop.now();
+    },
     /** The read tickets of a --private server (api.ts). */
     readAccess,
     /** Change settings (and render); resolves after the frame. */

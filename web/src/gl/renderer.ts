@@ -72,6 +72,8 @@ export interface DrawParams {
   heightScale: number;
   /** Where the target is drawn (camera.ts ScreenShift; default the canvas centre). */
   shift?: ScreenShift;
+  /** The stream program's sub-pixel ray offset (pixels, scene_params aaJitter; accumulate.ts); default the pixel centre. */
+  jitter?: [number, number];
 }
 
 export interface FrameInfo {
@@ -464,7 +466,7 @@ export class Renderer {
     const eye = eyeOf(p.view);
     const dir = vec3.normalize(vec3.create(), vec3.subtract(vec3.create(), vec3.fromValues(...p.view.target), eye));
     return { eye, viewDir: dir, ortho: p.view.projection === "orthographic", viewProj: vp,
-             invViewProj: mat4.invert(mat4.create(), vp)!, viewport: [width, height] };
+             invViewProj: mat4.invert(mat4.create(), vp)!, viewport: [width, height], jitter: p.jitter };
   }
 
   /** The stream program over `st`'s drawn cut (the caller has cleared and set the viewport). */
