@@ -45,6 +45,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--spacing", type=float, help="ground metres per post (default: from the file; 1 for .npy)")
     p.add_argument("--wrap", action="store_true", help="tileable map: wrap around (power-of-two sizes)")
     p.add_argument("--debug", choices=list(DEBUG), default="none")
+    p.add_argument("--samples", type=int, default=1, metavar="N",
+                   help="anti-aliasing: the mean of N draws at sub-pixel offsets (R2; the dump is the centre sample's; default 1)")
     p.add_argument("--sun-time", type=_instant, metavar="ISO8601",
                    help="light by the sun at this instant (e.g. 2026-06-21T17:30:00Z or ...-05:00; no offset = UTC), "
                         "seen from the tile set's centre (NOAA's solar position; overrides the camera's sun direction)")
@@ -180,7 +182,8 @@ def run_stream(args: argparse.Namespace) -> int:
             return fail(str(exc))
         t_select = time.perf_counter() - t0
         cut = SR.cut_from_tileset(ts, sel.drawn, args.surface)
-        r = SR.render_cut(cut, dict(sel.camera_json(), **effects), size=args.size, mode=args.mode, debug=args.debug)
+        r = SR.render_cut(cut, dict(sel.camera_json(), **effects), size=args.size, mode=args.mode, debug=args.debug,
+                          samples=args.samples)
         write_png(r.image, args.out)
         if args.dump:
             r.save_dump(args.dump)
@@ -205,8 +208,16 @@ def run_stream(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    from .accumulate import MAX_SAMPLES
+
+    if not 1 <= args.samples <= MAX_SAMPLES:
+        print(f"heightcast render: --samples must be from 1 to {MAX_SAMPLES}, got {args.samples}", file=sys.stderr)
+        return 2
     if _streaming(args):
         return run_stream(args)
+    if args.samples != 1:
+        print(f"heightcast render: --samples {args.samples} is drawn on the streaming path (--view) only", file=sys.stderr)
+        return 2
     from .render import render   # loads OpenGL: only when a frame is drawn, not for `heightcast --help`
 
     try:
