@@ -10,24 +10,23 @@ The layout, one job per module (-> the package modules it imports, errors left o
     scene_params  web/shaders/scene.json (the scene parameters both hosts send): rules, uniforms
     modes      the shader's settings by name and their integer codes              -> scene_params
     camera     CAMERA.json -> Camera, view/projection matrices, pixel rays (numpy) -> scene_params
-    scene      Scene: validation, leaf cells, box, max-mip geometry, budgets       -> modes, scene_params
+    scene      Scene: validation, the box, budgets, the camera's light and water   -> modes, scene_params
     egl        the process's shared EGL context
     programs   web/shaders sources (the include convention), compile and link
-    gpu        GL objects made once per process (programs, vertex array), helpers -> egl, programs
-    maxmip     the height texture and its max mips: upload, reduction, read-back  -> gpu, modes, scene
-    frame      RenderResult: the read-back targets decoded, sky, PNG (ingest.png) -> scene, scene_params
-    render     render(): colour upload, uniforms, targets, draw, read-back        -> camera, egl, frame,
-                                                                                     gpu, maxmip, modes,
-                                                                                     programs, scene,
-                                                                                     scene_params
+    gpu        GL objects made once per process (reduction, vertex array), helpers -> egl, programs
+    frame      RenderResult (an array's frame), the sky, PNG (ingest.png)         -> scene, scene_params
+    array_cut  a heights array as a one-level cut of 256^2 pages (pure numpy)     -> stream_render
+    render     render(): an array through the stream program (array_cut)          -> array_cut, frame, modes,
+                                                                                     scene, scene_params,
+                                                                                     stream_render
     inputs     INPUT (tile set, .npy, any file ingest reads) -> texel heights; the default camera
     thumbnail  the ingest jobs' thumbnail policy (zoom, exaggeration, light)      -> inputs, render
     sun        the sun from the clock (NOAA / Meeus solar position; web/src/sun.ts's twin), --sun-time
-    cli        ``heightcast render``: one texture, or streamed with --view        -> frame, inputs, modes,
+    cli        ``heightcast render``: an array's cut, or streamed with --view     -> frame, inputs, modes,
                                                                                      render, stream_render, sun
     stream_render  a drawn cut of the tile pyramid: node table, pages, chains, draw -> camera, egl,
-                                                                                     frame, gpu, maxmip,
-                                                                                     modes, programs, scene,
+                                                                                     frame, gpu, modes,
+                                                                                     programs, scene,
                                                                                      scene_params
     stream/    (a subpackage, pure Python, no OpenGL) the viewer's residency: which quadtree pages a
                view needs inside a budget (quadtree, budget, view, residency, hashview; its own
@@ -36,7 +35,8 @@ The layout, one job per module (-> the package modules it imports, errors left o
 cli imports render and stream_render only when a frame is drawn.
 
 No circles (tests/render/test_headless_imports.py); errors, scene_params, modes, camera, scene, programs, frame,
-inputs, sun and cli load no OpenGL when imported. The CPU reference ray caster the tests compare
+inputs, sun, cli, array_cut and render load no OpenGL when imported (render's GL is stream_render's, loaded
+when a frame is drawn). The CPU reference ray caster the tests compare
 against lives in tests/render/reference.py.
 """
 import os

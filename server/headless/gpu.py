@@ -1,9 +1,9 @@
 """The GL objects the renderer makes once per process, in the shared EGL context, and the two
 small helpers every GL step uses (a texture with fixed sampling, a framebuffer check).
 
-``renderer()`` returns the process's ``Renderer``: the max-mip reduction program, the raycast
-programs by specialisation (linked on first use and kept) and the empty vertex array both draw
-with (their vertex shaders make the vertices from gl_VertexID). Call it with the context current
+``renderer()`` returns the process's ``Renderer``: the max-mip reduction program (the stream pages'
+chains) and the empty vertex array the draws use (their vertex shaders make the vertices from
+gl_VertexID; the stream programs are stream_render's, by specialisation). Call it with the context current
 (``egl.current()``).
 """
 from __future__ import annotations
@@ -12,7 +12,7 @@ from OpenGL import GLES3 as gl
 
 from . import egl
 from .errors import FramebufferError
-from .programs import Program, link_program
+from .programs import link_program
 
 
 class Renderer:
@@ -22,15 +22,6 @@ class Renderer:
         self.ctx = egl.context()
         self.reduce = link_program("maxmip_reduce")
         self.vao = gl.glGenVertexArrays(1)
-        self._raycast: dict[tuple[tuple[str, str], ...], Program] = {}
-
-    def raycast(self, defines: dict[str, str] | None = None) -> Program:
-        """The raycast program specialised by ``defines`` (none: the one program for everything,
-        every setting a uniform), linked on first use and kept."""
-        key = tuple(sorted((defines or {}).items()))
-        if key not in self._raycast:
-            self._raycast[key] = link_program("raycast", dict(key))
-        return self._raycast[key]
 
 
 _RENDERER: Renderer | None = None

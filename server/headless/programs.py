@@ -23,7 +23,6 @@ INCLUDE_RE = re.compile(r'^[ \t]*#include[ \t]+"([^"]+)"[ \t]*$')
 
 # program name -> (vertex file, fragment file)
 PROGRAMS: dict[str, tuple[str, str]] = {
-    "raycast": ("box.vertex.glsl", "raycast.fragment.glsl"),
     "maxmip_reduce": ("fullscreen.vertex.glsl", "maxmip_reduce.fragment.glsl"),
     "stream": ("box.vertex.glsl", "stream.fragment.glsl"),   # a drawn cut of the pyramid (stream_render.py)
     "accumulate": ("fullscreen.vertex.glsl", "accumulate.fragment.glsl"),   # the viewer's anti-aliasing mean

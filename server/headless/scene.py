@@ -1,21 +1,20 @@
-"""What the shader is told besides the camera: validated settings, leaf cells, the box, the
-max-mip geometry and the iteration budgets (heightfield space: texels, x = column, y = row from
-the south, z up).
+"""What the shader is told besides the camera and the pages: validated settings, the box and the
+iteration budgets (texels, the stream frame of an array: x east from its west edge, y north from
+its south edge, z up; render.py).
 
 ``make_scene(heights_texels, camera, mode=..., surface=...) -> Scene``; pure numpy, no GL. The
-defaults, the box rule and the budgets come from ``web/shaders/scene.json`` (``scene_params``), the
-source the browser host reads too.
+defaults and the box rule come from ``web/shaders/scene.json`` (``scene_params``), the source the
+browser host reads too. ``stream_render.effects`` reads a camera's light and water through it.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .errors import RenderError
 from . import scene_params as P
-from .modes import DEBUG, LIGHT_KINDS, MODES, SHADOWS, SURFACES, canonical
+from .modes import LIGHT_KINDS, MODES, SHADOWS, SURFACES, canonical
 
 _D = P.DEFAULTS
 
@@ -28,12 +27,9 @@ class Scene:
     surface: str
     mode: str
     wrap: bool
-    cells: tuple[int, int]       # leaf cells (x, y)
-    box_min: np.ndarray          # float64 (3,)
+    box_min: np.ndarray          # float64 (3,): the ray box, the array's window x the heights (stream_box)
     box_max: np.ndarray
-    levels: int                  # top mip level index of the height texture
-    chain_size: tuple[int, int]  # its level-0 size (x, y), powers of two >= the samples
-    max_steps: int
+    max_steps: int               # one descent's iteration budget (nodes and cells together)
     classic_steps: int
     shadows: str = "none"
     light_kind: str = "sun"
@@ -48,27 +44,10 @@ class Scene:
     water_tint: float = _D["waterTint"]
 
 
-def leaf_cells(shape: tuple[int, int], surface: str, wrap: bool) -> tuple[int, int]:
-    """Leaf cells (x, y) of a rows x cols map per surface model (the shader's ``uCells``).
-
-    voxel: one cell per sample (cols, rows); bilinear: one patch between four samples
-    (cols - 1, rows - 1, at least 0); wrap (tileable): the last patch joins the last column to
-    the first, so (cols, rows) for either surface.
-    """
-    rows, cols = shape
-    if wrap or surface == "voxel":
-        return cols, rows
-    return max(cols - 1, 0), max(rows - 1, 0)
-
-
-def _pow2(n: int) -> int:
-    return 1 << max(0, math.ceil(math.log2(max(n, 1))))
-
-
 def make_scene(heights_texels: np.ndarray, camera: dict, *, mode: str, surface: str,
                wrap: bool = False, wrap_periods: float | None = None, classic_steps: int | None = None,
                max_steps: int | None = None) -> Scene:
-    """Validate arguments and compute the box, mip geometry and budgets (heights north-up)."""
+    """Validate arguments and compute the box and budgets (heights north-up, texels)."""
     if mode not in MODES:
         raise RenderError(f"mode must be one of {sorted(MODES)}, got {mode!r}")
     if surface not in SURFACES:
@@ -80,7 +59,6 @@ def make_scene(heights_texels: np.ndarray, camera: dict, *, mode: str, surface: 
     rows, cols = tex.shape
     if wrap and (cols & (cols - 1) or rows & (rows - 1)):
         raise RenderError(f"wrap needs power-of-two map sizes, got {cols} x {rows}")
-    cells = leaf_cells(tex.shape, surface, wrap)
     valid = tex[np.isfinite(tex)]
     hmin, hmax = (float(valid.min()), float(valid.max())) if valid.size else (0.0, 1.0)
 
@@ -104,18 +82,12 @@ def make_scene(heights_texels: np.ndarray, camera: dict, *, mode: str, surface: 
     wl = float(_D["waterLevel"])
     if water is not None:
         wl = float(water.get("level", wl))
-    box_min, box_max = P.ray_box(hmin, hmax, cells, water_level=wl if water is not None else None,
+    box_min, box_max = P.ray_box(hmin, hmax, (cols, rows), water_level=wl if water is not None else None,
                                  wrap_size=(cols, rows) if wrap else None, wrap_periods=wrap_periods)
-    chain = (_pow2(max(cols, cells[0], 1)), _pow2(max(rows, cells[1], 1)))   # level 0 holds the samples
-    levels = int(math.log2(max(chain)))
-    # Worst case of one traverse() over a span of sx x sy cells: every iteration advances past a
-    # grid line (at most sx + sy + 2 of them), ascends at most once per level-(j+1) line crossed
-    # (<= sx + sy + 2L in all) and descends at most L more times than it ascends:
-    # <= 3 (sx + sy) + 5 L + 2. dda needs sx + sy + 2. (scene.json's maxSteps coefficients.)
-    max_steps = int(max_steps or P.max_steps(box_min, box_max, levels))
+    max_steps = int(max_steps or _D["streamMaxSteps"])
     return Scene(
-        heights=tex, surface=surface, mode=mode, wrap=wrap, cells=cells, box_min=box_min,
-        box_max=box_max, levels=levels, chain_size=chain, max_steps=max_steps,
+        heights=tex, surface=surface, mode=mode, wrap=wrap, box_min=box_min, box_max=box_max,
+        max_steps=max_steps,
         classic_steps=int(classic_steps or _D["classicSteps"]), shadows=shadows, light_kind=kind, light=lv,
         ambient=float(light.get("ambient", _D["ambient"])),
         translucency=float(light.get("translucency", _D["translucency"])),
@@ -125,17 +97,3 @@ def make_scene(heights_texels: np.ndarray, camera: dict, *, mode: str, surface: 
         water_colour=tuple(water.get("colour", _D["waterColour"])) if water else tuple(_D["waterColour"]),
         water_tint=float(water.get("tint", _D["waterTint"])) if water else float(_D["waterTint"]),
     )
-
-
-def specialisation(scene: Scene, debug: str) -> dict[str, str]:
-    """The #defines that fix raycast.fragment.glsl's mode, surface, wrap, shadows, water and debug
-    view for ``scene`` at compile time (web/shaders/README.md, "Specialisation"); ``debug`` may be
-an alias (``fetches``)."""
-    return {"MODE": str(MODES[scene.mode]), "SURFACE": str(SURFACES[scene.surface]),
-            "WRAP": "true" if scene.wrap else "false", "SHADOWS": str(SHADOWS[scene.shadows]),
-            "WATER": "true" if scene.water else "false", "DEBUG_VIEW": str(DEBUG[debug])}
-
-
-def draw_box(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
-    """The box drawn: the ray box padded so that no pixel along its silhouette is lost (texels)."""
-    return P.draw_box(scene.box_min, scene.box_max)

@@ -7,10 +7,14 @@ for void. Surface models as in raycast.fragment.glsl:
 - bilinear: samples at grid points (x = j, y = i), the cell [j, j+1] x [i, i+1] is the bilinear
   patch of its four corners; a ray hits where z_ray <= h(x, y) first holds (solid below).
 The traversal is a plain 2-D DDA (every cell the ray crosses, in order); nothing here looks at
-the max-mip chain, so a wrong chain or a skipped cell in the shader shows as a mismatch. The one
-thing it shares with the renderer is the count of leaf cells per surface model
-(``server.headless.scene.leaf_cells``), a definition rather than an algorithm.
-Used only by the tests (tests/render).
+the max-mip chain, so a wrong chain or a skipped cell in the shader shows as a mismatch.
+
+The renderer draws an array in the stream frame (server/headless/array_cut.py: bilinear samples at
+texel centres x = j + 0.5, the window [0, cols] x [0, rows] with its outer half-texel ring the
+clamped edge samples). ``stream_frame`` maps these functions onto it: voxel is the same frame;
+bilinear traces the edge-padded array (one clamped sample more on every side) with every point
+shifted by +1/2 texel in x and y (wrap: the array itself, shifted by -1/2). Used only by the tests
+(tests/render).
 """
 from __future__ import annotations
 
@@ -18,9 +22,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from server.headless.scene import leaf_cells
-
 SHADOW_OFFSET = 1.0e-3
+
+
+def leaf_cells(shape: tuple[int, int], surface: str, wrap: bool) -> tuple[int, int]:
+    """Leaf cells (x, y) of a rows x cols map per surface model: voxel one per sample (cols, rows);
+    bilinear one patch between four samples (cols - 1, rows - 1, at least 0); wrap (tileable): the
+    last patch joins the last column to the first, so (cols, rows) for either surface."""
+    rows, cols = shape
+    if wrap or surface == "voxel":
+        return cols, rows
+    return max(cols - 1, 0), max(rows - 1, 0)
 
 
 @dataclass
@@ -229,7 +241,7 @@ def hit_normals(heights: np.ndarray, surface: str, wrap: bool, o: np.ndarray, d:
         wall, wn = wall_normals(heights, wrap, o, d, t, cell)
         n[wall] = wn[wall]
     t0, _ = box_interval(box_min, box_max, o, d)
-    entry = (t0 > 0) & (t <= t0)
+    entry = (t0 > 0) & (t <= t0 + 1e-6 * np.maximum(1.0, t0))   # at the entry up to float64 rounding
     n[entry] = entry_face_normals(box_min, box_max, o[entry], d[entry])
     return n
 
@@ -345,3 +357,89 @@ def light_reference(heights, surface: str, p: np.ndarray, cell: np.ndarray, box_
         out.append(v)
     amb = (np.abs(out[1] - out[0]) > 1e-9) | (np.abs(out[2] - out[0]) > 1e-9)
     return out[0], amb
+
+
+@dataclass
+class StreamFrame:
+    """This module's functions in the stream frame of an array as render.render draws it
+    (points, origins, boxes and a point light's position in that frame; t and directions are the
+    same in both). ``heights`` is what the DDA traces (bilinear: the edge-padded array) and
+    ``shift`` what is added to a stream-frame point to get its place there; the ``cell`` of a
+    ViewReference is a cell of ``heights`` (pass it back to these methods)."""
+
+    heights: np.ndarray
+    surface: str
+    wrap: bool
+    shift: np.ndarray
+    box_min: np.ndarray     # the box, reference frame
+    box_max: np.ndarray
+
+    def _p(self, p) -> np.ndarray:
+        return np.asarray(p, np.float64).reshape(-1, 3) + self.shift
+
+    def box_interval(self, o, d):
+        return box_interval(self.box_min, self.box_max, self._p(o), np.asarray(d, np.float64).reshape(-1, 3))
+
+    def view(self, origin, direction, *, delta: float = 2e-4, water_level: float | None = None) -> ViewReference:
+        v = view_reference(self.heights, self.surface, self._p(origin), direction, self.box_min, self.box_max,
+                           wrap=self.wrap, delta=delta, water_level=water_level)
+        v.position = v.position - self.shift
+        return v
+
+    def hit_normals(self, o, d, t, cell) -> np.ndarray:
+        """hit_normals, the bilinear surface's normal the smooth one the stream program shades with
+        (normal_reference.grid_normals over ``heights``; box-entry and wall hits as hit_normals)."""
+        o, d = self._p(o), np.asarray(d, np.float64).reshape(-1, 3)
+        t = np.asarray(t, np.float64)
+        n = hit_normals(self.heights, self.surface, self.wrap, o, d, t, cell, self.box_min, self.box_max)
+        if self.surface == "bilinear" and len(t):
+            from tests.render.normal_reference import grid_normals
+
+            wall, _ = wall_normals(self.heights, self.wrap, o, d, t, cell)
+            t0, _ = box_interval(self.box_min, self.box_max, o, d)
+            surf = ~wall & ~((t0 > 0) & (t <= t0 + 1e-6 * np.maximum(1.0, t0)))
+            n[surf] = grid_normals(self.heights, self.wrap, o[surf] + d[surf] * t[surf, None], cell[surf])
+        return n
+
+    def edge_distance(self, p) -> np.ndarray:
+        """Texels from each stream-frame point (N, 3) to the nearest side of the array's window
+        (negative outside). Within 1.5 texels of a side the bilinear shading normal's edge samples
+        differ by host detail (a page border has no sample beyond it, a page's padding repeats the
+        edge sample), so normal comparisons leave that band out."""
+        p = np.asarray(p, np.float64).reshape(-1, 3)
+        lo, hi = self.box_min[:2] - self.shift[:2], self.box_max[:2] - self.shift[:2]
+        return np.minimum(p[:, :2] - lo, hi - p[:, :2]).min(axis=1)
+
+    def wall_normals(self, o, d, t, cell):
+        return wall_normals(self.heights, self.wrap, self._p(o), d, t, cell)
+
+    def bed_exists(self, p) -> np.ndarray:
+        return bed_exists(self.heights, self.surface, self.wrap, self._p(p))
+
+    def light(self, p, cell, *, kind: str, light, **kw):
+        light = np.asarray(light, np.float64)
+        if kind == "point":
+            light = light + self.shift
+        return light_reference(self.heights, self.surface, self._p(p), cell, self.box_min, self.box_max,
+                               kind=kind, light=light, wrap=self.wrap, **kw)
+
+
+def stream_frame(heights, surface: str, box_min, box_max, *, wrap: bool = False) -> StreamFrame:
+    """The reference for an array drawn by render.render: ``heights`` texture order (row 0 south,
+    RenderResult.heights), the stream box (RenderResult.scene.box_min / box_max)."""
+    h = np.asarray(heights, np.float64)
+    if surface != "bilinear":
+        shift = np.zeros(3)
+    elif wrap:
+        shift = np.array([-0.5, -0.5, 0.0])
+    else:
+        h = np.pad(h, 1, mode="edge")
+        shift = np.array([0.5, 0.5, 0.0])
+    return StreamFrame(h, surface, wrap, shift, np.asarray(box_min, np.float64) + shift,
+                       np.asarray(box_max, np.float64) + shift)
+
+
+def frame_of(result) -> StreamFrame:
+    """``stream_frame`` of a RenderResult."""
+    s = result.scene
+    return stream_frame(result.heights, s.surface, s.box_min, s.box_max, wrap=s.wrap)

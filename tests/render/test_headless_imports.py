@@ -13,7 +13,7 @@ from tests.import_graph import strongly_connected
 
 HEADLESS = Path(__file__).resolve().parents[2] / "server" / "headless"
 PACKAGE = "server.headless"
-PURE = ["errors", "modes", "camera", "scene", "frame", "inputs", "programs", "cli"]
+PURE = ["errors", "modes", "camera", "scene", "frame", "inputs", "programs", "cli", "array_cut", "render"]
 """Modules importable without a GL library (the CLI's parser, input loading, scene maths, shader text)."""
 
 
@@ -66,15 +66,15 @@ def test_the_checker_sees_a_circle_and_a_path_when_there_is_one():
 
 def test_headless_modules_import_no_circle():
     graph = import_graph()
-    assert {"render", "scene", "inputs", "errors", "gpu", "maxmip", "frame"} <= graph.keys()
+    assert {"render", "scene", "inputs", "errors", "gpu", "array_cut", "frame"} <= graph.keys()
     assert "render" not in graph["inputs"]   # the edge of the old render <-> scenes circle
-    assert graph["render"] >= {"scene", "frame", "maxmip", "gpu"}
+    assert graph["render"] >= {"scene", "frame", "array_cut", "stream_render"}
     assert strongly_connected(graph) == [], strongly_connected(graph)
 
 
 def test_pure_headless_modules_do_not_load_opengl_on_import():
     graph = import_graph(module_level_only=True)
-    assert reaches(graph, "render", "OpenGL")   # the check can fail: render does load it
+    assert reaches(graph, "gpu", "OpenGL")   # the check can fail: gpu does load it
     loaders = [m for m in PURE if reaches(graph, m, "OpenGL")]
     assert loaders == [], f"{loaders} import OpenGL at import time (keep GL out of the pure modules)"
 

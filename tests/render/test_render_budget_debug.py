@@ -7,7 +7,7 @@ import pytest
 from tests.render import render_cases as rc
 from server.headless import render as R
 from server.headless.camera import parse_camera, pixel_rays, view_projection
-from server.headless.scene import draw_box
+from server.headless.scene_params import draw_box
 
 pytestmark = pytest.mark.gl   # every test here draws through EGL
 
@@ -26,8 +26,13 @@ def test_a_tiny_budget_is_counted_and_shown_red(mode):
     assert 0 < ex.sum() < ex.size
     red = (short.image[..., 0] == 255) & (short.image[..., 1] == 0) & (short.image[..., 2] == 0)
     assert np.array_equal(red, ex)
-    # a ray that ran out never claims a hit beyond what it visited, and never more fetches than allowed
-    assert short.fetches.max() <= 6 * 4 + 4
+    # a ray that ran out did a prefix of the full descent: never more fetches, and fewer where it stopped
+    assert np.all(short.fetches <= full.fetches)
+    assert np.all(short.fetches[ex] < full.fetches[ex])
+    # and it never claims a hit the full descent does not make at the same place
+    both = short.hit & full.hit
+    assert not (short.hit & ~full.hit).any()
+    np.testing.assert_array_equal(short.t[both], full.t[both])
 
 
 def test_classic_fixed_iteration_count_runs_out_on_long_rays():
@@ -35,8 +40,11 @@ def test_classic_fixed_iteration_count_runs_out_on_long_rays():
     h = rc.smooth_with_holes()
     cam = rc.cameras_for(h)["grazing"]
     r = R.render(h, None, cam, mode="classic", surface="voxel", size=SIZE, classic_steps=8)
-    assert r.exhausted.any()
-    assert r.fetches.max() <= 8
+    full = R.render(h, None, cam, mode="classic", surface="voxel", size=SIZE)
+    assert r.exhausted.any() and not full.exhausted.any()
+    # 8 samples are a prefix of the full march: fewer fetches where it ran out, never more elsewhere
+    assert np.all(r.fetches <= full.fetches)
+    assert np.all(r.fetches[r.exhausted] < full.fetches[r.exhausted])
 
 
 def test_heat_map_grows_with_fetches_and_normals_view_shows_normals():
@@ -62,7 +70,7 @@ def test_numpy_rays_for_uncovered_pixels_equal_the_shader_rays():
     for name, cam in rc.cameras_for(h).items():
         r = R.render(h, None, cam, mode="maxmip", surface="voxel", size=SIZE)
         c = parse_camera(cam)
-        vp = view_projection(c, SIZE, *draw_box(r.scene))
+        vp = view_projection(c, SIZE, *draw_box(r.scene.box_min, r.scene.box_max))
         o, d = pixel_rays(c, np.linalg.inv(vp), SIZE)
         assert r.drawn.any()
         np.testing.assert_allclose(d[r.drawn], r.direction[r.drawn], atol=1e-5, err_msg=name)
@@ -115,7 +123,7 @@ def test_frag_depth_is_the_depth_of_the_hit():
     cam = dict(rc.cameras_for(h)["perspective"], water={"level": level})
     full = R.render(h, None, cam, mode="maxmip", surface="bilinear", size=SIZE)
     c = parse_camera(cam)
-    vp = view_projection(c, SIZE, *draw_box(full.scene))
+    vp = view_projection(c, SIZE, *draw_box(full.scene.box_min, full.scene.box_max))
     t_w = (level - full.origin[..., 2]) / full.direction[..., 2]
     p = np.where(full.water[..., None], full.origin + full.direction * t_w[..., None], full.position)
     clip = np.concatenate([p, np.ones(p.shape[:2] + (1,))], axis=-1) @ vp.T

@@ -1,86 +1,63 @@
-"""The GPU reduction pass builds the height texture's max mips: level 0 the samples, each texel
-above the max of its 2x2 children (at level 1 leaf cells, whose max the surface model gives)."""
+"""The GPU reduction pass builds every page's max chain of an array's one-level cut (render.render's
+pages, array_cut): level k of a page the max of its 2^k x 2^k leaf cells (voxel: the samples;
+bilinear: each cell's four samples, the east / north ones from the neighbouring page, or the
+page's own clamped edge), computed here from the array alone in numpy."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
 from tests.render.render_cases import gl_context_or_skip, plateaus, smooth_with_holes, strip
-from server.headless import egl
-from server.headless import maxmip as M
-from server.headless.gpu import renderer
-from server.headless.scene import make_scene
+from server.headless import stream_render as S
+from server.headless.array_cut import array_cut
 
 pytestmark = pytest.mark.gl   # every test here draws through EGL
 
-VOID = float(M.VOID_HEIGHT)
+VOID = np.float32(S.VOID)
 
 
-def cpu_chain(tex: np.ndarray, surface: str, cells, chain_size, levels, wrap=False) -> list[np.ndarray]:
-    """The height texture's levels in numpy (texture order, VOID for holes and padding)."""
-    h = np.where(np.isfinite(tex), tex, np.nan).astype(np.float64)
+def numpy_chains(h: np.ndarray, surface: str, T: int = 256) -> dict[tuple[int, int], list[np.ndarray]]:
+    """(tile x, tile y) -> levels 1..log2 T of its page, from the north-up array ``h`` alone: the
+    pages' mosaic is the array edge-padded to whole pages (row 0 = south here), one clamped
+    sample more east and north for the bilinear cells of the last page column / row."""
     rows, cols = h.shape
-    cx, cy = cells
-    if surface == "voxel":
-        leaf = h[:cy, :cx]
+    nx, ny = -(-cols // T), -(-rows // T)
+    m = np.pad(h, ((0, ny * T - rows), (0, nx * T - cols)), mode="edge")[::-1]   # row 0 = south
+    m = np.where(np.isfinite(m), m, VOID).astype(np.float32)
+    if surface == "bilinear":
+        e = np.pad(m, ((0, 1), (0, 1)), mode="edge")
+        leaf = np.maximum(np.maximum(e[:-1, :-1], e[1:, :-1]), np.maximum(e[:-1, 1:], e[1:, 1:]))
     else:
-        yy, xx = np.mgrid[0:cy, 0:cx]
-        def at(dx, dy):
-            x, y = xx + dx, yy + dy
-            if wrap:
-                x, y = x % cols, y % rows
-            return h[y, x]
-        c = np.stack([at(0, 0), at(1, 0), at(0, 1), at(1, 1)])
-        leaf = np.where(np.isnan(c).any(axis=0), np.nan, np.nanmax(np.where(np.isnan(c), -np.inf, c), axis=0))
-    px, py = chain_size
-    samples = np.full((py, px), -np.inf)
-    samples[:rows, :cols] = np.where(np.isnan(h), -np.inf, h)
-    level = np.full((py, px), -np.inf)             # one max per leaf cell: what level 1 reduces
-    level[:cy, :cx] = np.where(np.isnan(leaf), -np.inf, leaf)
-    out = [level]
-    for _ in range(levels):
-        a = out[-1]
-        if a.shape[0] > 1:
-            a = np.maximum(a[0::2], a[1::2])
-        if a.shape[1] > 1:
-            a = np.maximum(a[:, 0::2], a[:, 1::2])
-        out.append(a)
-    out[0] = samples
-    return [np.where(np.isinf(a), VOID, a).astype(np.float32) for a in out]
+        leaf = m
+    out = {}
+    for ty in range(ny):
+        for tx in range(nx):
+            # tile y counts from the north; the mosaic's rows from the south
+            r0 = (ny - 1 - ty) * T
+            a = leaf[r0:r0 + T, tx * T:(tx + 1) * T]
+            lv = []
+            while a.shape[0] > 1:
+                a = a.reshape(a.shape[0] // 2, 2, a.shape[1] // 2, 2).max(axis=(1, 3))
+                lv.append(a)
+            out[(tx, ty)] = lv
+    return out
 
 
 @pytest.mark.parametrize("surface", ["voxel", "bilinear"])
 @pytest.mark.parametrize("name,h", [("holes", smooth_with_holes(37, 23)), ("plateaus", plateaus(64)), ("strip", strip(97)),
-                                    ("pow2_plus_1", smooth_with_holes(65, 33))])   # 64 + 1 samples: a 128 x 64 texture
-def test_gpu_max_chain_matches_numpy(surface, name, h):
+                                    ("two_pages", smooth_with_holes(300, 40)),       # a page border inside the array
+                                    ("four_pages", smooth_with_holes(257, 260))])    # one sample past a page, both axes
+def test_gpu_page_chains_match_numpy(surface, name, h):
     gl_context_or_skip()
-    cam = {"eye": [0, 0, 50], "target": [1, 1, 0]}
-    scene = make_scene(h, cam, mode="maxmip", surface=surface)
-    with egl.current():
-        renderer()
-        htex = M.upload_heights(scene)
-        chain = M.build_maxmip(scene, htex)
-        got = M.read_chain(scene, chain)
-    want = cpu_chain(scene.heights, surface, scene.cells, scene.chain_size, scene.levels)
-    assert len(got) == len(want) == scene.levels + 1
-    for k, (g, w) in enumerate(zip(got, want)):
-        assert g.shape == w.shape, (name, k)
-        np.testing.assert_array_equal(g, w, err_msg=f"{name} {surface} level {k}")
-    top = np.float32(np.nanmax(h)) if min(scene.cells) > 0 else np.float32(VOID)  # 1 x N bilinear: no cells
-    assert got[-1].shape == (1, 1) and got[-1][0, 0] == top
-
-
-def test_wrapped_bilinear_chain_uses_the_opposite_edge():
-    gl_context_or_skip()
-    h = np.zeros((8, 8), np.float32)
-    h[0, 0] = 5.0          # north-west corner sample: texture row 7, column 0
-    scene = make_scene(h, {"eye": [0, 0, 50], "target": [1, 1, 0]}, mode="maxmip", surface="bilinear", wrap=True)
-    with egl.current():
-        renderer()
-        htex = M.upload_heights(scene)
-        got = M.read_chain(scene, M.build_maxmip(scene, htex))
-    want = cpu_chain(scene.heights, "bilinear", scene.cells, scene.chain_size, scene.levels, wrap=True)
-    np.testing.assert_array_equal(got[1], want[1])
-    # the cells touching sample (x, y) = (0, 7) are (0, 7), (7, 7), (0, 6) and (7, 6) (x wraps to 7):
-    # level 1 nodes (x, y) = (0, 3) and (3, 3), i.e. [row 3, col 0] and [row 3, col 3]
-    assert got[1][3, 0] == 5.0 and got[1][3, 3] == 5.0 and got[1][0, 0] == 0.0
+    cut = array_cut(h, None, surface)
+    probe: list = []
+    S.render_cut(cut, {"eye": [0, 0, 50], "target": [1, 1, 0]}, size=(8, 8), chain_probe=probe)
+    want = numpy_chains(h, surface)
+    assert len(probe) == len(cut.drawn) == len(want)
+    for (z, x, y), got in zip(cut.drawn, probe):
+        w = want[(x, y)]
+        assert len(got) == len(w) == 8
+        for k, (g, e) in enumerate(zip(got, w), start=1):
+            np.testing.assert_array_equal(g, e, err_msg=f"{name} {surface} page {x},{y} level {k}")
+    tops = max(float(g[-1][0, 0]) for g in probe)
+    assert tops == np.float32(np.nanmax(h))

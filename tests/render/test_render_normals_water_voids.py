@@ -32,16 +32,20 @@ def normals_compare(h, cam, mode, surface):
     reference is decidable): got and expected normals, the box-entry mask, and the rays and
     reference hits of those pixels (o, d, t, cell) for further checks."""
     r = R.render(h, None, cam, mode=mode, surface=surface, size=SIZE, debug="normals")
-    s = r.scene
-    v = ref.view_reference(r.heights, surface, r.origin, r.direction, s.box_min, s.box_max)
+    f = ref.frame_of(r)
+    v = f.view(r.origin, r.direction)
     both = r.hit.ravel() & v.hit & ~v.ambiguous
+    if surface == "bilinear":       # the smooth normal's edge samples are host detail (StreamFrame.edge_distance)
+        t0, _ = f.box_interval(r.origin, r.direction)
+        entry = (t0 > 0) & (v.t <= t0)
+        both &= entry | ~(v.hit & (f.edge_distance(v.position) < 1.5))
     o = r.origin.reshape(-1, 3).astype(np.float64)[both]
     d = r.direction.reshape(-1, 3).astype(np.float64)[both]
-    n = ref.hit_normals(r.heights, surface, False, o, d, v.t[both], v.cell[both], s.box_min, s.box_max)
-    t0, _ = ref.box_interval(s.box_min, s.box_max, o, d)
+    n = f.hit_normals(o, d, v.t[both], v.cell[both])
+    t0, _ = f.box_interval(o, d)
     entry = (t0 > 0) & (v.t[both] <= t0)
     got = r.image[..., :3].reshape(-1, 3)[both].astype(float) / 255.0 * 2.0 - 1.0
-    return SimpleNamespace(got=got, n=n, entry=entry, o=o, d=d, t=v.t[both], cell=v.cell[both], heights=r.heights)
+    return SimpleNamespace(got=got, n=n, entry=entry, o=o, d=d, t=v.t[both], cell=v.cell[both], frame=f)
 
 
 @pytest.mark.parametrize("surface", ["voxel", "bilinear"])
@@ -87,7 +91,7 @@ def test_bilinear_walls_seen_through_a_hole(mode):
     cam = {"projection": "perspective", "eye": [cols * 0.5, rows * 0.5 + 8.0, top + 12.0],
            "target": [cols * 0.5, rows * 0.5 - 14.0, 0.0], "up": [0, 0, 1], "fovy_deg": 70}
     c = normals_compare(h, cam, mode, "bilinear")
-    wall, _ = ref.wall_normals(c.heights, False, c.o, c.d, c.t, c.cell)
+    wall, _ = c.frame.wall_normals(c.o, c.d, c.t, c.cell)
     wall &= ~c.entry
     assert wall.sum() > 50, f"the view should see the hole's far walls ({wall.sum()} pixels)"
     assert (~wall & ~c.entry).sum() > 50, "and the surface around the hole"
@@ -122,19 +126,19 @@ def test_no_water_over_voids(mode, surface):
     level = float(np.nanpercentile(h, 60))
     cam = dict(rc.cameras_for(h)["perspective"], water={"level": level, "tint": 0.1})
     r = R.render(h, None, cam, mode=mode, surface=surface, size=SIZE)
-    s = r.scene
-    v = ref.view_reference(r.heights, surface, r.origin, r.direction, s.box_min, s.box_max, water_level=level)
+    f = ref.frame_of(r)
+    v = f.view(r.origin, r.direction, water_level=level)
     ok = ~v.ambiguous
     assert np.array_equal(r.water.ravel()[ok], v.water[ok])
     # the view rays that meet the plane inside the box before the terrain, over the hole
     o = r.origin.reshape(-1, 3).astype(np.float64)
     d = r.direction.reshape(-1, 3).astype(np.float64)
-    t0, t1 = ref.box_interval(s.box_min, s.box_max, o, d)
+    t0, t1 = f.box_interval(o, d)
     with np.errstate(divide="ignore", invalid="ignore"):
         tw = (level - o[:, 2]) / d[:, 2]
     plane = (o[:, 2] > level) & (d[:, 2] < 0) & (tw >= t0) & (tw <= t1) & (~v.hit | (tw < v.t))
     pw = o + d * np.where(plane, tw, 0.0)[:, None]
-    over_void = plane & ~ref.bed_exists(r.heights, surface, False, pw)
+    over_void = plane & ~f.bed_exists(pw)
     assert over_void.sum() > 50, "the view should see the plane over the hole"
     assert not r.water.ravel()[over_void & ok].any()
     assert r.water.mean() > 0.05

@@ -23,17 +23,14 @@ SIZE = (96, 72)
 def light_compare(h, cam, mode, surface, shadows, light):
     cam = dict(cam, light=dict(light, shadows=shadows))
     r = R.render(h, None, cam, mode=mode, surface=surface, size=SIZE)
-    s = r.scene
-    v = ref.view_reference(r.heights, surface, r.origin, r.direction, s.box_min, s.box_max)
+    s, f = r.scene, ref.frame_of(r)
+    v = f.view(r.origin, r.direction)
     both = r.hit.ravel() & v.hit & ~v.ambiguous
-    nrm = ref.hit_normals(r.heights, surface, False, r.origin.reshape(-1, 3)[both].astype(np.float64),
-                          r.direction.reshape(-1, 3)[both].astype(np.float64), v.t[both], v.cell[both],
-                          s.box_min, s.box_max)
-    lv, amb = ref.light_reference(r.heights, surface, v.position[both], v.cell[both], s.box_min, s.box_max,
-                                  normal=nrm,
-                                  kind=s.light_kind, light=s.light, shadows=shadows,
-                                  translucency=s.translucency, penumbra_k=s.penumbra_k,
-                                  penumbra_min_t=s.penumbra_min_t)
+    nrm = f.hit_normals(r.origin.reshape(-1, 3)[both].astype(np.float64),
+                        r.direction.reshape(-1, 3)[both].astype(np.float64), v.t[both], v.cell[both])
+    lv, amb = f.light(v.position[both], v.cell[both], normal=nrm, kind=s.light_kind, light=s.light,
+                      shadows=shadows, translucency=s.translucency, penumbra_k=s.penumbra_k,
+                      penumbra_min_t=s.penumbra_min_t)
     gl = r.light.ravel()[both].astype(np.float64)
     return r, gl, lv, amb
 
@@ -94,8 +91,7 @@ def test_water_flag_matches_reference(mode):
     level = float(np.nanpercentile(h, 40))
     cam = dict(rc.cameras_for(h)["perspective"], water={"level": level, "tint": 0.1})
     r = R.render(h, None, cam, mode=mode, surface="bilinear", size=SIZE)
-    s = r.scene
-    v = ref.view_reference(r.heights, "bilinear", r.origin, r.direction, s.box_min, s.box_max, water_level=level)
+    v = ref.frame_of(r).view(r.origin, r.direction, water_level=level)
     ok = ~v.ambiguous
     assert 0.05 < v.water.mean() < 0.9
     assert np.array_equal(r.water.ravel()[ok], v.water[ok])

@@ -1,4 +1,5 @@
-"""GPU hits against the CPU reference ray caster, pixel by pixel.
+"""GPU hits against the CPU reference ray caster, pixel by pixel (render.render: the stream program
+over a one-level cut of the array; the reference in that frame, reference.stream_frame).
 
 For dda and maxmip, both surface models, orthographic and perspective cameras, grazing views and a
 camera inside the box, on synthetic, adversarial and real maps: hit or miss agrees on every pixel and
@@ -51,8 +52,7 @@ CAMERAS = ["perspective", "ortho", "grazing", "inside"]
 def compare(h, cam, mode, surface, wrap=False):
     """Render, trace the same rays on the CPU, return (result, reference, stats dict)."""
     r = R.render(h, None, cam, mode=mode, surface=surface, size=SIZE, wrap=wrap)
-    s = r.scene
-    v = ref.view_reference(r.heights, surface, r.origin, r.direction, s.box_min, s.box_max, wrap=wrap)
+    v = ref.frame_of(r).view(r.origin, r.direction)
     gh = r.hit.ravel()
     ok = ~v.ambiguous
     both = gh & v.hit & ok
@@ -79,10 +79,9 @@ def test_exact_modes_match_reference(name, h, wrap, camera, mode, surface):
     assert st["ambiguous"] <= 0.01 * st["pixels"], st
     assert st["hit_mismatch"] == 0, st
     assert st["pos_err_over_tol"] == 0, st
-    if not (name in ("strip", "column") and surface == "bilinear"):    # 1 x N, N x 1: no bilinear cells
-        assert st["ref_hits"] > min(0.02 * st["pixels"], 50), f"view sees almost no terrain: {st}"
-    else:
-        assert st["ref_hits"] == 0 and st["gpu_hits"] == 0
+    # 1 x N and N x 1 maps too: bilinear patches run between texel centres and the clamped edge
+    # samples, so one row of samples is a surface one texel wide
+    assert st["ref_hits"] > min(0.02 * st["pixels"], 50), f"view sees almost no terrain: {st}"
 
 
 def test_maxmip_matches_reference_on_san_francisco(usgsdem_dir):
