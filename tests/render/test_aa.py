@@ -19,7 +19,7 @@ import pytest
 
 from server.headless import scene_params as P
 from server.headless import stream_render as S
-from server.headless.accumulate import MAX_SAMPLES, check_samples
+from server.headless.accumulate import MAX_SAMPLES, check_samples, edge_error, edge_pixels
 from server.headless.array_cut import array_cut
 from server.headless.errors import RenderError
 from tests.helpers import REPO, run_vitest
@@ -30,36 +30,8 @@ VIEW = "hills_sun_water_maxmip_bilinear"
 ENV = dict(os.environ, EGL_PLATFORM="surfaceless", PYOPENGL_PLATFORM="egl")
 EDGE_FACTOR = 3.0
 """The 16-sample picture's edge error against the 64-sample reference is at most 1 / EDGE_FACTOR of
-the 1-sample picture's (1/sqrt(N) would give 4; measured 6-9 on this view, bench/results/aa.json)."""
-
-
-def edge_pixels(hit: np.ndarray, t: np.ndarray, jump: float = 0.05) -> np.ndarray:
-    """Silhouettes and ridges of a centre-sample dump, grown by one pixel: pixels whose hit differs
-    from a 4-neighbour's, or whose t differs from a hit neighbour's by more than ``jump`` of the
-    larger (a depth discontinuity: terrain in front of farther terrain)."""
-    e = np.zeros(hit.shape, bool)
-    tt = np.where(hit, t, np.inf)
-    for axis in (0, 1):
-        a = [slice(None)] * 2
-        b = [slice(None)] * 2
-        a[axis], b[axis] = slice(1, None), slice(None, -1)
-        a, b = tuple(a), tuple(b)
-        with np.errstate(invalid="ignore"):
-            d = (hit[a] != hit[b]) | (hit[a] & hit[b] & (np.abs(tt[a] - tt[b]) > jump * np.maximum(tt[a], tt[b])))
-        e[a] |= d
-        e[b] |= d
-    grown = e.copy()
-    grown[1:] |= e[:-1]
-    grown[:-1] |= e[1:]
-    grown[:, 1:] |= e[:, :-1]
-    grown[:, :-1] |= e[:, 1:]
-    return grown
-
-
-def edge_error(image: np.ndarray, reference: np.ndarray, edges: np.ndarray) -> float:
-    """Mean absolute difference (RGB, 0..255) over the edge pixels."""
-    d = np.abs(image[..., :3].astype(np.float64) - reference[..., :3].astype(np.float64))
-    return float(d[edges].mean())
+the 1-sample picture's (1/sqrt(N) would give 4; measured 4.8 on this view at 96 x 72, 4.3-5.0 on
+bench/bench_aa.py's three views at 160 x 120, bench/results/aa.json)."""
 
 
 @pytest.fixture(scope="module")
