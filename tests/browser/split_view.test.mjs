@@ -4,10 +4,16 @@
 // those right of it an exact-only (maxmip) frame, pixel for pixel; classic's fixed steps alias
 // (its pixels differ from the exact ones mostly along the picture's edges); picks, the readout and
 // the screenshot keep working. A 200×150 canvas, shadows off (classic's shadow march would differ
-// everywhere and hide the edges).
+// everywhere and hide the edges). The headless twin: each half equals the headless host's render
+// of the same cut and camera in that mode (server/headless/stream_render --mode classic / maxmip)
+// within the browser-vs-headless parity test's tolerance (viewer.test.mjs).
 import assert from "node:assert/strict";
+import { spawnSync } from "node:child_process";
+import { existsSync, mkdtempSync, rmSync, writeFileSync } from "node:fs";
+import { tmpdir } from "node:os";
+import { join } from "node:path";
 import { before, describe, test } from "node:test";
-import { serverAndBrowser, watchConsole } from "./harness.mjs";
+import { PYTHON, REPO, serverAndBrowser, watchConsole } from "./harness.mjs";
 
 const suite = serverAndBrowser({ samples: ["jacksboro"] });
 let server = null;
@@ -181,6 +187,90 @@ describe("the split view", () => {
     assert.equal((await splitState(page)).labels[1], "exact · maxmip");
     assert.deepEqual(watch.errors, []);
     t.diagnostic(`split view test ${((Date.now() - started) / 1000).toFixed(1)} s`);
+    await page.close();
+  });
+
+  test("each half equals the headless host's frame in its mode (stream_render --mode classic / maxmip)", async (t) => {
+    if (!suite.ready(t)) return;
+    const folder = join(server.dataDir, "data", "samples", "jacksboro");
+    assert.ok(existsSync(join(folder, "tilejson.json")), `jacksboro's tile folder ${folder}`);
+    const page = await browser.context.newPage();
+    await page.setViewportSize({ width: SIDEBAR + CANVAS[0], height: CANVAS[1] });
+    const watch = watchConsole(page);
+    await page.goto(`${server.url}/?testhook=1#ds=${jacksboro.id}&shadows=off&sv=0.5`);
+    await page.waitForFunction((id) => {
+      const s = window.__heightcast?.state();
+      return s && (s.glError || s.loadError || (s.dataset === id && s.converged && s.frames > 0 && !s.loading));
+    }, jacksboro.id, { timeout: 90000 });
+    await page.evaluate(() => window.__heightcast.set({ atmosphere: false }));
+    const size = [160, 120];
+    // the split frame of the converged cut, lens centred (as the headless host draws it)
+    const b = await page.evaluate((size) => window.__heightcast.renderStream(size), size);
+    const st = await page.evaluate(() => window.__heightcast.state());
+    assert.equal(st.settings.split, 0.5);
+    const rad = Math.PI / 180;
+    const { sunAzimuth: az, sunElevation: el } = st.settings;
+    const sun = [Math.sin(az * rad) * Math.cos(el * rad), Math.cos(az * rad) * Math.cos(el * rad), Math.sin(el * rad)];
+    const camera = { ...b.camera, exaggeration: st.settings.exaggeration, atmosphere: false, light: { kind: "sun", direction: sun, shadows: "none" } };
+    const dir = mkdtempSync(join(tmpdir(), "heightcast-split-"));
+    writeFileSync(join(dir, "camera.json"), JSON.stringify(camera));
+    const d = Math.round(0.5 * size[0]);
+    const bp = Buffer.from(b.base64, "base64");
+    for (const [mode, x0, x1] of [["classic", 0, d], ["maxmip", d, size[0]]]) {
+      const out = join(dir, `${mode}.png`);
+      const dump = join(dir, `${mode}.npz`);
+      const run = spawnSync(PYTHON, ["-m", "server.headless.stream_render", folder, "--drawn", b.drawn.join(","), "--camera", join(dir, "camera.json"),
+        "--surface", st.settings.surface, "--mode", mode, "--shadows", "none", "--size", `${size[0]}x${size[1]}`, "--out", out, "--dump", dump, "--json"],
+      { cwd: REPO, encoding: "utf-8", env: { ...process.env, EGL_PLATFORM: "surfaceless", PYOPENGL_PLATFORM: "egl" } });
+      assert.equal(run.status, 0, `stream_render --mode ${mode}: ${run.stderr}`);
+      // the headless RGBA and the hits within 0.02 texel (of the hit page's zoom) of a texel or cell
+      // side, where float rounding decides between two texels (viewer.test.mjs's parity rule)
+      const py = [
+        "import sys, numpy as np",
+        "from PIL import Image",
+        "img = np.asarray(Image.open(sys.argv[1]).convert('RGBA'))",
+        "d = np.load(sys.argv[2]); hit = d['hit']; pos = d['position']; z = np.where(d['zoom'] >= 0, d['zoom'], int(sys.argv[3]))",
+        "t = 2.0 ** (int(sys.argv[3]) - z)",
+        "near = lambda f: (np.minimum(f, 1 - f) < 0.02) | (np.abs(f - 0.5) < 0.02)",
+        "edge = hit & (near(np.mod(pos[..., 0] / t, 1)) | near(np.mod(pos[..., 1] / t, 1)))",
+        "sys.stdout.buffer.write(img.tobytes() + hit.astype(np.uint8).tobytes() + edge.astype(np.uint8).tobytes())",
+      ].join("\n");
+      const conv = spawnSync(PYTHON, ["-c", py, out, dump, String(st.stream.maxzoom)], { cwd: REPO, maxBuffer: 1 << 26 });
+      assert.equal(conv.status, 0, String(conv.stderr));
+      const n = size[0] * size[1];
+      const hp = conv.stdout.subarray(0, 4 * n);
+      const hit = conv.stdout.subarray(4 * n, 5 * n);
+      const edge = conv.stdout.subarray(5 * n, 6 * n);
+      const sky = (px, i) => Math.abs(px[i] - 191) <= 2 && Math.abs(px[i + 1] - 209) <= 2 && Math.abs(px[i + 2] - 230) <= 2;
+      let hits = 0;
+      let edges = 0;
+      let beyond = 0;
+      let disagree = 0;
+      for (let y = 0; y < size[1]; y++) {
+        for (let x = x0; x < x1; x++) {
+          const i = y * size[0] + x;
+          if (!hit[i]) {
+            if (!sky(bp, 4 * i)) disagree++;
+            continue;
+          }
+          hits++;
+          if (sky(bp, 4 * i)) disagree++;
+          if (edge[i]) {
+            edges++;
+            continue;
+          }
+          let m = 0;
+          for (let k = 0; k < 3; k++) m = Math.max(m, Math.abs(hp[4 * i + k] - bp[4 * i + k]));
+          if (m > 3) beyond++;
+        }
+      }
+      t.diagnostic(`${mode} half (columns ${x0}..${x1 - 1}): ${hits} headless hits, ${edges} on a side, ${beyond} of the others differ by more than 3/255, ${disagree} terrain in one host only`);
+      assert.ok(hits > 0.3 * (x1 - x0) * size[1], `${mode}: mostly terrain (${hits} hits)`);
+      assert.ok(beyond <= 0.002 * (hits - edges), `${mode}: ${beyond} of ${hits - edges} terrain pixels off a side differ by more than 3/255`);
+      assert.ok(disagree <= 0.005 * hits, `${mode}: ${disagree} pixels are terrain in one host only`);
+    }
+    rmSync(dir, { recursive: true, force: true });
+    assert.deepEqual(watch.errors, []);
     await page.close();
   });
 });
