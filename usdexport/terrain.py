@@ -56,7 +56,11 @@ from . import decimate
 DEFAULT_MAX_VERTICES = 100_000
 """Vertex budget when neither ``max_vertices`` nor ``max_error`` is given."""
 AUTO_ZOOM_MAX_POSTS = 1 << 22
-"""A tile set without ``zoom`` exports its deepest zoom whose mosaic has at most this many posts."""
+"""A tile set without ``zoom`` exports its deepest zoom whose mosaic has at most this many posts
+(and at most ``POSTS_PER_VERTEX`` x the vertex budget: ``auto_zoom_posts``)."""
+POSTS_PER_VERTEX = 16
+"""Posts of the source mosaic per mesh vertex the decimation may choose from (a tile set of any size
+is read at the zoom that fits its vertex budget, so memory follows the budget, not the set)."""
 MAX_PADDED_POSTS = 4097 * 4097
 """Largest padded decimation grid (posts, ``decimate.padded_shape``): 3073² took 1.4 GB peak and
 6 s CPU here (a 3000² DEM), so this is ~2.5 GB."""
@@ -181,11 +185,21 @@ def terrain_from_grid(grid: Grid, exaggeration: float = 1.0) -> Terrain:
                    source=grid.source or "grid")
 
 
-def terrain_from_tileset(tileset, zoom: int | None = None, exaggeration: float = 1.0) -> Terrain:
+def auto_zoom_posts(max_vertices: int | None) -> int:
+    """The most posts a tile set's automatic zoom may have for a vertex budget: min(AUTO_ZOOM_MAX_POSTS,
+    POSTS_PER_VERTEX x max_vertices) (no budget: AUTO_ZOOM_MAX_POSTS)."""
+    if max_vertices is None:
+        return AUTO_ZOOM_MAX_POSTS
+    return int(min(AUTO_ZOOM_MAX_POSTS, POSTS_PER_VERTEX * max(int(max_vertices), 1)))
+
+
+def terrain_from_tileset(tileset, zoom: int | None = None, exaggeration: float = 1.0,
+                         max_posts: int | None = None) -> Terrain:
     """A Terrain from a tile set's mosaic at ``zoom`` (default: the finest zoom whose mosaic has at
-    most ``AUTO_ZOOM_MAX_POSTS`` posts): Web Mercator posts."""
+    most ``max_posts`` posts, default AUTO_ZOOM_MAX_POSTS; only that zoom's tiles are read): Web
+    Mercator posts."""
     if zoom is None:
-        z = finest_zoom_that_fits(tileset, None, max_texels=AUTO_ZOOM_MAX_POSTS)
+        z = finest_zoom_that_fits(tileset, None, max_texels=AUTO_ZOOM_MAX_POSTS if max_posts is None else max_posts)
     else:
         z = int(zoom)
     heights, colour, (xmin, ymin, xmax, ymax) = tileset.mosaic(z)
@@ -219,15 +233,17 @@ def terrain_from_tileset(tileset, zoom: int | None = None, exaggeration: float =
                    origin=(lat0, lon0, 0.0), source=f"{tileset.folder} z{z}")
 
 
-def load_terrain(source, *, zoom: int | None = None, exaggeration: float = 1.0) -> Terrain:
-    """A Terrain from a Grid, a TileSet, a tile set folder or any file ``ingest.sources`` reads."""
+def load_terrain(source, *, zoom: int | None = None, exaggeration: float = 1.0,
+                 max_posts: int | None = None) -> Terrain:
+    """A Terrain from a Grid, a TileSet, a tile set folder or any file ``ingest.sources`` reads
+    (a tile set at ``zoom``, else its finest zoom of at most ``max_posts`` posts)."""
     if isinstance(source, Grid):
         return terrain_from_grid(source, exaggeration)
     if hasattr(source, "mosaic") and hasattr(source, "maxzoom"):
-        return terrain_from_tileset(source, zoom, exaggeration)
+        return terrain_from_tileset(source, zoom, exaggeration, max_posts)
     path = Path(source)
     if path.is_dir():
-        return terrain_from_tileset(TileSet(path), zoom, exaggeration)
+        return terrain_from_tileset(TileSet(path), zoom, exaggeration, max_posts)
     if not path.is_file():
         raise UnsupportedInputError(f"no such file or tile set folder: {path}")
     return terrain_from_grid(open_grid(path), exaggeration)
@@ -356,7 +372,7 @@ def export_usd(input_path_or_tileset, out_path, *, max_vertices: int | None = No
     """Export a terrain to ``out_path`` (.usdz packaged with UsdUtils; .usda / .usdc / .usd layers).
 
     input_path_or_tileset: a tile set folder or ``TileSet`` (its mosaic at ``zoom``; by default
-        the deepest zoom with at most ``AUTO_ZOOM_MAX_POSTS`` posts), a file
+        the deepest zoom that fits the vertex budget, ``auto_zoom_posts(max_vertices)`` posts), a file
         ``ingest.sources.open_grid`` reads, or a ``Grid``.
     max_vertices / max_error (metres): the decimation budget and/or bound (see
         ``usdexport.decimate.simplify``); with neither, a budget of ``DEFAULT_MAX_VERTICES``.
@@ -381,7 +397,8 @@ def export_usd(input_path_or_tileset, out_path, *, max_vertices: int | None = No
         timings[name] = now - mark[0]
         mark[0] = now
 
-    terrain = load_terrain(input_path_or_tileset, zoom=zoom, exaggeration=exaggeration)
+    terrain = load_terrain(input_path_or_tileset, zoom=zoom, exaggeration=exaggeration,
+                           max_posts=auto_zoom_posts(max_vertices))
     lap("load")
     rs, cs = _crop(terrain.heights)
     heights = terrain.heights[rs, cs]

@@ -1,29 +1,66 @@
-"""The thumbnail of a finished tile set, as the server's ingest jobs make it: the policy only
-(which zoom, exaggeration, view and light); inputs.load_input and render.render do the work."""
+"""The thumbnail of a finished tile set, as the server's ingest jobs make it: the policy only (the
+view, exaggeration, light and GPU budget); ``stream.select`` and ``stream_render`` do the work.
+
+A tile set of any size: the thumbnail is the streamed view (issue 13: the viewer's residency rule,
+converged, inside ``THUMBNAIL_BUDGET_MB``), so it reads only the pages that view needs at
+``THUMBNAIL_SSE`` pixels per texel, never a whole zoom (a 32,768^2 set's thumbnail reads a few
+dozen tiles; memory is bounded by the budget, not by the set).
+"""
 from __future__ import annotations
 
 from pathlib import Path
 
-from .inputs import default_camera, load_input
-from .render import render
-
-THUMBNAIL_MAX_SIDE = 1024
-"""The thumbnail renders the finest zoom whose mosaic fits this many texels a side."""
-
 THUMBNAIL_EXAGGERATION = 2.0
 THUMBNAIL_SUN = [-0.5, -0.4, 0.75]
-"""Direction towards the sun (heightfield space: from the south-west, fairly high)."""
+"""Direction towards the sun (frame axes: from the south-west, fairly high)."""
+THUMBNAIL_BUDGET_MB = 32.0
+"""GPU budget of the thumbnail's pages (MiB; 54 pages of 256^2: a 320 x 200 view wants far fewer)."""
+THUMBNAIL_SSE = 1.0
+"""Screen-space error of the thumbnail's pages (pixels per texel), the viewer's default."""
+THUMBNAIL_ELEVATION = 45.0
+THUMBNAIL_FOVY = 45.0
 
 
-def render_thumbnail(tileset_dir: str | Path, size: tuple[int, int] = (320, 200)) -> bytes:
-    """PNG bytes of a tile set seen obliquely from the south, sunlit with hard shadows.
+def thumbnail_view(pyramid, height_range: tuple[float, float]):
+    """The thumbnail's orbit view in the streaming frame (stream.ViewState): from the south,
+    THUMBNAIL_ELEVATION down, at the window's centre (a little north) and the middle of
+    ``height_range`` (frame units), 0.75 of the window's longer side away plus half the relief
+    (the single-texture thumbnail's framing)."""
+    from .stream import ViewState
 
-    size: (width, height) pixels. Uses the finest zoom whose mosaic fits THUMBNAIL_MAX_SIDE^2
-    texels and a vertical exaggeration of THUMBNAIL_EXAGGERATION.
-    """
-    heights, colour, info = load_input(Path(tileset_dir), max_side=THUMBNAIL_MAX_SIDE,
-                                       exaggeration=THUMBNAIL_EXAGGERATION)
-    cam = default_camera(heights, size)
-    cam["light"] = {"kind": "sun", "direction": list(THUMBNAIL_SUN), "shadows": "hard"}
-    result = render(heights, colour, cam, mode="maxmip", surface="bilinear", size=size, wrap=info.get("wrap", False))
-    return result.png_bytes()
+    W, H = pyramid.win.width, pyramid.win.height
+    lo, hi = height_range
+    span = float(max(W, H))
+    distance = 0.75 * span + 0.5 * (hi - lo)
+    return ViewState(target=(W / 2, H / 2 + 0.05 * span, (lo + hi) / 2), distance=distance, azimuth=180.0,
+                     elevation=THUMBNAIL_ELEVATION, fovy=THUMBNAIL_FOVY)
+
+
+def render_thumbnail(tileset_dir, size: tuple[int, int] = (320, 200), *, budget_mb: float = THUMBNAIL_BUDGET_MB,
+                     summary: dict | None = None) -> bytes:
+    """PNG bytes of a tile set (a folder or an ``ingest.tileset.TileSet``) seen obliquely from the
+    south, sunlit with hard shadows, heights x THUMBNAIL_EXAGGERATION, drawn from the pages the
+    view selects inside ``budget_mb`` MiB. size: (width, height) pixels. summary: a dict that
+    receives the selection's summary (resident_bytes, pages, zooms, ...)."""
+    from ingest.tileset import TileSet
+
+    from . import stream_render as SR
+    from .stream import frame_setup, select
+
+    ts = tileset_dir if isinstance(tileset_dir, TileSet) else TileSet(Path(tileset_dir))
+    w, h = int(size[0]), int(size[1])
+    pyr, hr, _ = frame_setup(ts, THUMBNAIL_EXAGGERATION)
+    sel = select(ts, thumbnail_view(pyr, hr), w, h, budget_mb=budget_mb, sse=THUMBNAIL_SSE,
+                 exaggeration=THUMBNAIL_EXAGGERATION)
+    cut = SR.cut_from_tileset(ts, sel.drawn, "bilinear", exaggeration=THUMBNAIL_EXAGGERATION)
+    cam = dict(sel.camera_json(), light={"kind": "sun", "direction": list(THUMBNAIL_SUN), "shadows": "hard"})
+    r = SR.render_cut(cut, cam, size=(w, h), mode="maxmip")
+    if summary is not None:
+        summary.update(sel.summary(), drawn_bytes=cut.resident_bytes, hits=int(r.hit.sum()))
+    return _png(r.image)
+
+
+def _png(image) -> bytes:
+    from ingest.png import encode_png
+
+    return encode_png(image)
