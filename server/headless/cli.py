@@ -215,9 +215,6 @@ def run(args: argparse.Namespace) -> int:
         return 2
     if _streaming(args):
         return run_stream(args)
-    if args.samples != 1:
-        print(f"heightcast render: --samples {args.samples} is drawn on the streaming path (--view) only", file=sys.stderr)
-        return 2
     from .render import render   # loads OpenGL: only when a frame is drawn, not for `heightcast --help`
 
     try:
@@ -233,7 +230,7 @@ def run(args: argparse.Namespace) -> int:
         if sun is not None:
             camera = with_clock_sun(camera, sun[0])
         result = render(heights, colour, camera, mode=args.mode, surface=args.surface, size=args.size,
-                        wrap=args.wrap or info.get("wrap", False), debug=args.debug)
+                        wrap=args.wrap or info.get("wrap", False), debug=args.debug, samples=args.samples)
         write_png(result.image, args.out)
         if args.dump:
             result.save_dump(args.dump)

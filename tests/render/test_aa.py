@@ -130,9 +130,23 @@ def test_cli_samples_on_a_streamed_view(syn, tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     ([f"--view={SYN_VIEW}", "--samples", "0"], "--samples must be from 1 to 256, got 0"),
-    (["--samples", "2"], "--samples 2 is drawn on the streaming path (--view) only"),
+    ([f"--view={SYN_VIEW}", "--samples", "257"], "--samples must be from 1 to 256, got 257"),
 ])
 def test_cli_bad_samples_is_one_line_exit_2(syn, tmp_path, args, message):
     proc = _cli(syn, *args, "--out", tmp_path / "x.png")
     assert proc.returncode == 2
     assert proc.stderr.strip() == f"heightcast render: {message}"
+
+
+@pytest.mark.gl
+def test_cli_samples_on_a_heights_file(tmp_path):
+    """The file path (render(): a one-level cut of the array) takes --samples too."""
+    from ingest.tileset import read_png
+
+    np.save(tmp_path / "h.npy", rc.fractal(64))
+    imgs = {}
+    for n in (1, 4):
+        proc = _cli(tmp_path / "h.npy", "--size", "48x36", "--samples", n, "--out", tmp_path / f"{n}.png")
+        assert proc.returncode == 0, proc.stderr
+        imgs[n] = read_png(tmp_path / f"{n}.png")
+    assert (np.abs(imgs[1][..., :3].astype(int) - imgs[4][..., :3]) > 2).any()
