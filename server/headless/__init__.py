@@ -20,7 +20,7 @@ The layout, one job per module (-> the package modules it imports, errors left o
                                                                                      scene, scene_params,
                                                                                      stream_render
     inputs     INPUT (tile set, .npy, any file ingest reads) -> texel heights; the default camera
-    thumbnail  the ingest jobs' thumbnail policy (zoom, exaggeration, light)      -> inputs, render
+    thumbnail  the ingest jobs' thumbnail policy (view, budget, light): streamed   -> stream_render
     sun        the sun from the clock (NOAA / Meeus solar position; web/src/sun.ts's twin), --sun-time
     accumulate  anti-aliasing: the mean of N jittered draws, edge measures   -> scene_params
     cli        ``heightcast render``: an array's cut, or streamed with --view     -> accumulate, frame, inputs, modes,
