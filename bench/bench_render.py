@@ -8,19 +8,20 @@ EGL on a GPU machine), the share of pixels where classic differs from the exact 
 goals: maxmip >= 5x fewer mean fetches than dda on the 1201^2 map, >= 20x on 4096^2, and under
 4 log2(N) per pixel, and whether the draw-time ratio dda / maxmip meets the same 5x / 20x (frame
 time falling in proportion; on llvmpipe it follows loop steps rather than fetches, see
-web/shaders/README.md "Specialisation"). Programs are specialised per mode as the renderer draws
-them. Writes bench/results/render.json and bench/results/render.png (the frames go to
+web/shaders/README.md "Specialisation"). The frames are render.render's: the stream program over the
+map's one-level cut of 256^2 pages (server/headless/array_cut.py; fetches count page texels and
+node-table texels), programs specialised per mode as the renderer draws them. Writes bench/results/render.json and bench/results/render.png (the frames go to
 bench/results/tmp/).
 
     .venv/bin/python bench/bench_render.py [--size 1280x720] [--fetch-size WxH]
 
 --fetch-size renders the fetch counts at a smaller size too (the mean per pixel barely depends on
 it) for quick runs; by default every figure comes from the 1280 x 720 frame. --maps NAME,... keeps
-a subset of the maps. --baseline REV also draws dda and maxmip with the raycast shader of git
-revision REV in the same run (interleaved with the current shader, same GL), for before/after
-figures: records under "baseline". REV's shader must expect the textures this host binds (one
-R32F height texture with its max mips on unit 0: revisions since the height and max chain became
-one texture); an older shader reads an unbound unit and its figures mean nothing.
+a subset of the maps. --baseline REV also draws dda and maxmip with the stream shader of git
+revision REV (its web/shaders files) in the same run (interleaved with the current shader, same
+GL), for before/after figures: records under "baseline". REV's stream shader must expect the
+textures and node table this host binds (stream_render's layout); the single-texture program
+(raycast.fragment.glsl) has no host any more.
 """
 from __future__ import annotations
 
@@ -37,8 +38,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from server.headless import render as R  # noqa: E402
+from server.headless import stream_render as S  # noqa: E402
 from server.headless.frame import RenderResult, write_png  # noqa: E402
-from server.headless.scene import make_scene, specialisation  # noqa: E402
 
 DATA = REPO.parent / "shared" / "data" / "usgsdem" / "reference"
 RESULTS = REPO / "bench" / "results"
@@ -89,9 +90,22 @@ def differs(classic: RenderResult, exact: RenderResult) -> dict:
 _BASELINES: dict = {}
 
 
+def host_defines(h: np.ndarray, cam: dict, mode: str) -> dict[str, str]:
+    """The #defines render() specialises the stream program by for ``mode`` (bilinear, no shadows,
+    no water, no debug view): a tiny frame drawn, its program's key."""
+    R.render(h, None, cam, mode=mode, surface="bilinear", size=(2, 2))
+    code = str(S.MODES[mode])
+    for key in S._PROGRAMS:
+        d = dict(key)
+        if d.get("MODE") == code and d.get("SURFACE") == "1" and d.get("DEBUG_VIEW") == "0" \
+                and d.get("SHADOWS") == "0" and d.get("WATER") == "false":
+            return d
+    raise SystemExit(f"no stream program was linked for {mode}")
+
+
 def baseline_program(rev: str, defines: dict[str, str]):
-    """The raycast program linked from web/shaders at git revision ``rev`` (a temporary copy), with
-    the current renderer's specialisation ``defines`` (a revision before specialisation ignores them)."""
+    """The stream program linked from web/shaders at git revision ``rev`` (a temporary copy of
+    every file there), with the current renderer's specialisation ``defines``."""
     import subprocess
     import tempfile
 
@@ -101,18 +115,19 @@ def baseline_program(rev: str, defines: dict[str, str]):
     if key in _BASELINES:
         return _BASELINES[key]
     tmp = Path(tempfile.mkdtemp(prefix="heightcast-shaders-"))
-    for name in [*programs.shader_files(), "_prelude.glsl"]:
+    names = subprocess.run(["git", "-C", str(REPO), "ls-tree", "--name-only", f"{rev}:web/shaders/"], check=True,
+                           capture_output=True, text=True).stdout.split()
+    if "stream.fragment.glsl" not in names:
+        raise SystemExit(f"--baseline {rev}: no web/shaders/stream.fragment.glsl at that revision")
+    for name in names:
         text = subprocess.run(["git", "-C", str(REPO), "show", f"{rev}:web/shaders/{name}"], check=True,
                               capture_output=True, text=True).stdout
-        if name == "raycast.fragment.glsl" and "uMaxMip" in text:
-            raise SystemExit(f"--baseline {rev}: its shader reads the max chain from a second texture (uMaxMip), "
-                             "which this host no longer binds; pick a revision since they became one texture")
         (tmp / name).write_text(text)
     old = programs.SHADER_DIR
     programs.SHADER_DIR = tmp
     try:
         with egl.current():
-            _BASELINES[key] = programs.link_program("raycast", defines)
+            _BASELINES[key] = programs.link_program("stream", defines)
             return _BASELINES[key]
     finally:
         programs.SHADER_DIR = old
@@ -133,7 +148,7 @@ def run(size: tuple[int, int], fetch_size: tuple[int, int] | None, repeats: int 
         results = {}
         for mode in MODES:
             if baseline and mode != "classic":
-                spec = specialisation(make_scene(h, cam, mode=mode, surface="bilinear"), "none")
+                spec = host_defines(h, cam, mode)
                 b = R.render(h, None, cam, mode=mode, surface="bilinear", size=size, repeats=repeats,
                              program=baseline_program(baseline, spec))
                 base_records.append({"map": name, "mode": mode, "rev": baseline, "mean_fetches": float(b.fetches.mean()),
@@ -219,7 +234,7 @@ def main() -> int:
     ap.add_argument("--fetch-size", type=parse, default=None)
     ap.add_argument("--repeats", type=int, default=3, help="draws per frame; the fastest is reported")
     ap.add_argument("--maps", default=None, help="comma-separated subset of the map names")
-    ap.add_argument("--baseline", default=None, help="git revision whose raycast shader is drawn alongside")
+    ap.add_argument("--baseline", default=None, help="git revision whose stream shader is drawn alongside")
     args = ap.parse_args()
     FRAMES.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
