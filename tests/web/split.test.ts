@@ -2,7 +2,7 @@ import { describe, expect, it } from "vitest";
 import { formatHash, parseHash } from "../../web/src/hash";
 import { defaultSettings, MODES } from "../../web/src/settings";
 import { prng } from "./prng";
-import { clampSplit, dividerColumn, exactMode, formatSplit, parseSplit, splitFromPointer, splitLabels, splitParts, splitRects } from "../../web/src/split";
+import { clampSplit, dividerColumn, exactMode, formatSplit, parseSplit, splitFromPointer, splitLabels, splitParts, splitRects, splitSettings } from "../../web/src/split";
 
 describe("split view geometry", () => {
   it("partitions the drawing at the divider: classic columns [0, d), exact [d, width)", () => {
@@ -47,7 +47,9 @@ describe("split view geometry", () => {
       expect(r.rect).toEqual([40, 0, 60, 50]);
       expect(splitLabels(mode).right).toBe(`exact · ${exactMode(mode)}`);
     }
+    expect(splitSettings({ ...defaultSettings(), mode: "dda", split: 0.5 }).map((s) => s.mode)).toEqual(["classic", "dda"]);
     const off = { ...defaultSettings(), mode: "dda" as const };
+    expect(splitSettings(off)).toEqual([off]);
     expect(splitParts(off, 100, 50)).toEqual([{ settings: off, rect: null }]);
   });
 

@@ -31,6 +31,7 @@ import { attachControls } from "./ui/controls";
 import { createPanel, type Panel } from "./ui/panel";
 import { attachSunClock, type SunClock } from "./ui/sun_clock";
 import { attachSplitView, type SplitView } from "./ui/split_view";
+import { splitSettings } from "./split";
 import { attachMeasure, levelHeightAt, projectToCss, type MeasureTool } from "./ui/measure";
 import { attachUpload, type Uploader } from "./ui/upload";
 
@@ -111,7 +112,7 @@ export class App {
     const fromHash = parseHash(location.hash);
     this.settings = fromHash.settings;
     this.pendingGeo = fromHash.view;
-    this.renderer?.warmUp(this.settings);
+    for (const s of splitSettings(this.settings)) this.renderer?.warmUp(s); // split view: classic's program too
     if (this.renderer) {
       this.panel = createPanel(el("stage"), this.settings, (key) => this.onSetting(key), (w, h) => void this.screenshot(w, h), {
         budget: this.budget.mb,
@@ -527,6 +528,8 @@ export class App {
 
   /** One anti-aliasing step of the still view (the frame loop's refine hook); true while more samples are wanted. */
   private refine(): boolean {
+    // not between the frames of a moving camera (the same 150 ms as the stream's `moving`): ask again
+    if (performance.now() - this.viewChangedAt < 150) return true;
     const p = this.drawParams();
     return this.aa !== null && p !== null && this.aa.refine(p, this.aaSamples.samples);
   }

@@ -55,6 +55,11 @@ export function splitParts(s: Settings, width: number, height: number): SplitPar
   ];
 }
 
+/** The settings each part of a frame draws with (one entry without a split): what the renderer's warm-up should compile. */
+export function splitSettings(s: Settings): Settings[] {
+  return splitParts(s, 1, 1).map((p) => p.settings);
+}
+
 /** The divider's fraction for a pointer at CSS x `clientX` over a canvas whose box starts at `left` and is `width` wide. */
 export function splitFromPointer(clientX: number, left: number, width: number): number {
   return width > 0 ? clampSplit((clientX - left) / width) : SPLIT_DEFAULT;
