@@ -50,6 +50,7 @@ RASTER: dict = PARAMS["raster"]
 NEAR_FAR: dict = PARAMS["nearFar"]
 SKY_HORIZON = tuple(PARAMS["sky"]["horizon"])
 SKY_ZENITH = tuple(PARAMS["sky"]["zenith"])
+ATMOSPHERE: dict = PARAMS["atmosphere"]
 FLOOR_PAD = float(BOX["floorPad"])
 TOP_PAD = float(BOX["topPad"])
 
@@ -194,10 +195,12 @@ def stream_box(width: float, height: float, zmin: float, zmax: float,
 def stream_uniforms(*, width: float, height: float, zmin: float, zmax: float, tile_size: int, has_colour: bool,
                     fx, cam, size: tuple[int, int], vp: np.ndarray, mode: str, surface: str, debug: str,
                     heat: float, steps: int, classic_steps: int,
-                    jitter: tuple[float, float] = (0.0, 0.0)) -> dict[str, tuple[str, tuple]]:
+                    jitter: tuple[float, float] = (0.0, 0.0), atmosphere: bool | None = None,
+                    metres_per_unit: float = 1.0, height_scale: float = 1.0) -> dict[str, tuple[str, tuple]]:
     """Every value uniform of stream.fragment.glsl / box.vertex.glsl (frame units): the window
     width x height, the terrain's heights zmin..zmax, ``fx`` the light and water (a scene.Scene),
-    ``jitter`` the primary ray's sub-pixel offset (pixels; aa_jitter(k))."""
+    ``jitter`` the primary ray's sub-pixel offset (pixels; aa_jitter(k)), ``atmosphere`` on / off
+    (None: scene.json's default) with the frame's scales (``atmosphere_uniforms``)."""
     box_min, box_max = stream_box(width, height, zmin, zmax, fx.water_level if fx.water else None)
     dmin, dmax = draw_box(box_min, box_max)
     point = fx.light_kind == "point"
@@ -217,6 +220,7 @@ def stream_uniforms(*, width: float, height: float, zmin: float, zmax: float, ti
         "uJitter": ("2f", tuple(map(float, jitter))),
         "uSun": ("3f", (0.0, 0.0, 1.0) if point else tuple(map(float, fx.light))),
         **_light_uniforms(fx, debug, heat),
+        **atmosphere_uniforms(atmosphere_on(atmosphere), metres_per_unit, height_scale),
     }
 
 
@@ -229,6 +233,36 @@ def aa_jitter(k: int) -> tuple[float, float]:
     low-discrepancy sequence (Roberts 2018), frac(0.5 + k (1/g, 1/g^2)) - 0.5, so sample 0 is the
     centre; the browser's aaJitter (web/src/gl/scene_params.ts) is the same formula in doubles."""
     return (0.5 + k / PLASTIC) % 1.0 - 0.5, (0.5 + k / (PLASTIC * PLASTIC)) % 1.0 - 0.5
+
+
+def atmosphere_on(value=None) -> bool:
+    """The atmosphere setting of a CAMERA.json (its ``atmosphere``: true / false or "on" / "off";
+    absent or None: scene.json's default). ValueError naming any other value."""
+    if value is None:
+        return bool(ATMOSPHERE["default"])
+    if isinstance(value, bool):
+        return value
+    if value in ("on", "off"):
+        return value == "on"
+    raise ValueError(f"atmosphere must be true, false, 'on' or 'off', got {value!r}")
+
+
+def atmosphere_uniforms(on: bool, metres_per_unit: float, height_scale: float) -> dict[str, tuple[str, tuple]]:
+    """The stream program's atmosphere uniforms (scene.json ``atmosphere``): ``metres_per_unit`` the
+    ground metres of one frame unit along x, y (path lengths), ``height_scale`` the frame units of z
+    per metre of height (exaggeration / metres per texel): uHaze = (extinction per frame unit at
+    z = 0, the scale height in frame units); the disc's radii as cosines."""
+    a = ATMOSPHERE
+    r = math.radians(float(a["sunDiscRadiusDeg"]))
+    return {
+        "uAtmosphere": ("1i", (int(bool(on)),)),
+        "uHaze": ("2f", (float(a["extinctionPerMetre"]) * float(metres_per_unit),
+                         float(a["scaleHeightMetres"]) * float(height_scale))),
+        "uSunDisc": ("2f", (math.cos(r), math.cos(r * (1.0 - float(a["sunDiscEdge"]))))),
+        "uSunColour": ("3f", tuple(map(float, a["sunColour"]))),
+        "uGlowColour": ("3f", tuple(map(float, a["glowColour"]))),
+        "uGlowExponent": ("1f", (float(a["glowExponent"]),)),
+    }
 
 
 def set_uniforms(prog, values: dict[str, tuple[str, tuple]]) -> None:

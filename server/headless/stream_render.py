@@ -428,7 +428,8 @@ def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), mo
                shadows: str | None = None, sun: Sequence[float] | None = None, ambient: float | None = None,
                max_steps: int = P.DEFAULTS["streamMaxSteps"], classic_steps: int = P.DEFAULTS["classicSteps"],
                debug: str = "none", samples: int = 1, jitter: Sequence[float] | None = None,
-               heat_max: float | None = None, chains: str = "gpu", chain_probe: list | None = None) -> StreamResult:
+               heat_max: float | None = None, chains: str = "gpu", chain_probe: list | None = None,
+               atmosphere: bool | str | None = None) -> StreamResult:
     """Render ``cut`` seen by ``camera`` (a CAMERA.json dict in frame units) through EGL.
 
     samples: anti-aliasing, the rounded mean of that many draws whose primary rays leave the pixel at
@@ -442,7 +443,10 @@ def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), mo
     classic's samples per ray (uClassicSteps); debug: "none", "heat", "exhausted", "normals";
     heat_max: the fetch count drawn as full heat. chains: "gpu" (the pages' max chains by the
     maxmip_reduce pass, ``build_chains_gpu``) or "cpu" (``max_chain`` uploaded); chain_probe: a
-    list that receives every layer's chain levels as read back from the array (tests).
+    list that receives every layer's chain levels as read back from the array (tests);
+    atmosphere: haze and the sun in the sky (True / False / "on" / "off"; None: the camera's
+    ``atmosphere``, else scene.json's default), scaled by the pyramid's metres per texel and the
+    cut's height scale.
     """
     from . import egl
 
@@ -459,6 +463,10 @@ def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), mo
         raise RenderError(f"size must be positive, got {size!r}")
     cam = parse_camera(camera)
     fx = effects(camera, shadows=shadows, sun=sun, ambient=ambient)
+    try:
+        atmo = P.atmosphere_on(camera.get("atmosphere") if atmosphere is None else atmosphere)
+    except ValueError as exc:
+        raise RenderError(str(exc)) from None
     if heat_max is None:
         heat_max = P.heat_max(int(math.log2(cut.pyramid.tile_size)), cut.surface)
     samples = check_samples(samples)
@@ -466,11 +474,11 @@ def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), mo
         raise RenderError(f"jitter offsets one draw: give it with samples 1, got samples {samples}")
     with egl.current() as ctx:
         return accumulate(lambda j: _render(cut, cam, ctx, width, height, mode, fx, int(max_steps), int(classic_steps), debug,
-                       float(heat_max), chains, chain_probe, jitter=j if jitter is None else (float(jitter[0]), float(jitter[1]))), samples)
+                       float(heat_max), chains, chain_probe, atmosphere=atmo, jitter=j if jitter is None else (float(jitter[0]), float(jitter[1]))), samples)
 
 
 def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, max_steps: int, classic_steps: int,
-            debug: str, heat_max: float, chains: str, chain_probe: list | None,
+            debug: str, heat_max: float, chains: str, chain_probe: list | None, atmosphere: bool = True,
             jitter: tuple[float, float] = (0.0, 0.0)) -> StreamResult:
     from OpenGL import GLES3 as gl
 
@@ -563,7 +571,7 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
             width=p.win.width, height=p.win.height, zmin=zmin, zmax=cut.z_top, tile_size=T,
             has_colour=cut.colour is not None, fx=fx, cam=cam, size=(width, height), vp=vp, mode=mode,
             surface=cut.surface, debug=debug, heat=heat_max, steps=max_steps, classic_steps=classic_steps,
-            jitter=jitter))
+            jitter=jitter, atmosphere=atmosphere, metres_per_unit=p.metres_per_texel, height_scale=cut.scale))
         gl.glEnable(gl.GL_CULL_FACE)
         gl.glCullFace(getattr(gl, "GL_" + P.cull_face()))   # the box's back faces, eye inside or out
         (gl.glEnable if P.RASTER["streamDepthTest"] else gl.glDisable)(gl.GL_DEPTH_TEST)

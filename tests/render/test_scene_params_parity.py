@@ -40,11 +40,13 @@ RAYCAST = [
      {**VIEW, "target": [36, 28, 4], "elevation": 60}),
 ]
 STREAM = [
-    ("window_sun_hard", {"width": 1000, "height": 600, "min": 2.0, "max": 40.0, "tileSize": 256, "colour": True},
+    ("window_sun_hard", {"width": 1000, "height": 600, "min": 2.0, "max": 40.0, "tileSize": 256, "colour": True,
+      "metresPerUnit": 30.0},
      {"mode": "maxmip", "surface": "bilinear", "shadows": "hard"}, {**VIEW, "target": [500, 300, 20], "distance": 1500}),
-    ("window_point_dda_water_below", {"width": 700, "height": 900, "min": 12.0, "max": 90.0, "tileSize": 256, "colour": False},
+    ("window_point_dda_water_below", {"width": 700, "height": 900, "min": 12.0, "max": 90.0, "tileSize": 256, "colour": False,
+      "metresPerUnit": 12.5},
      {"mode": "dda", "surface": "voxel", "light": "point", "water": True, "waterLevel": -5.0, "debug": "fetches",
-      "shadows": "off"}, {**VIEW, "target": [350, 450, 50], "distance": 1200}),
+      "shadows": "off", "atmosphere": False}, {**VIEW, "target": [350, 450, 50], "distance": 1200}),
 ]
 SIZE = (320, 200)
 
@@ -117,7 +119,9 @@ def test_stream_hosts_send_the_same_uniforms(browser, case):
                            tile_size=T, has_colour=frame["colour"], fx=fx, cam=cam, size=SIZE, vp=vp,
                            mode=settings["mode"], surface=settings["surface"], debug=got["debug"],
                            heat=P.heat_max(int(math.log2(T)), settings["surface"]),
-                           steps=P.DEFAULTS["streamMaxSteps"], classic_steps=P.DEFAULTS["classicSteps"])
+                           steps=P.DEFAULTS["streamMaxSteps"], classic_steps=P.DEFAULTS["classicSteps"],
+                           atmosphere=P.atmosphere_on(camera.get("atmosphere")), metres_per_unit=frame["metresPerUnit"],
+                           height_scale=1.0)
     _compare(name, got["uniforms"], py)
 
 

@@ -74,6 +74,8 @@ interface RaycastCase {
 }
 interface StreamCase extends Omit<RaycastCase, "wrap"> {
   tileSize: number;
+  /** Ground metres per frame unit (the atmosphere's scale). */
+  metresPerUnit?: number;
 }
 
 function nextPow2(n: number): number {
@@ -98,6 +100,7 @@ function effectInput(s: RaycastCase["settings"], heightScale: number, box: () =>
     lightVector: point ? (s.pointLightTexel ?? lift()) : Renderer.sunDirection(s.sunAzimuth ?? 315, s.sunElevation ?? 35),
     water: s.water ?? false,
     waterLevel: (s.waterLevel ?? 0) * heightScale,
+    atmosphere: s.atmosphere ?? true,
   };
 }
 
@@ -123,6 +126,7 @@ function camera(c: Omit<RaycastCase, "wrap">, e: EffectInput): Record<string, un
       : { kind: "sun", direction: e.lightVector, shadows: e.shadows },
   };
   if (e.water) cam.water = { level: e.waterLevel };
+  cam.atmosphere = e.atmosphere;
   return cam;
 }
 
@@ -170,7 +174,8 @@ describe("scene parameter uniforms", () => {
       (out.raycast as Record<string, unknown>)[c.name] = { uniforms: u, camera: camera(c, e0), debug: e0.debug };
     }
     for (const c of cases.stream) {
-      const t = { width: c.width, height: c.height, zmin: c.min * c.heightScale, zmax: c.max * c.heightScale, tileSize: c.tileSize, hasColour: c.colour };
+      const t = { width: c.width, height: c.height, zmin: c.min * c.heightScale, zmax: c.max * c.heightScale, tileSize: c.tileSize, hasColour: c.colour,
+        metresPerUnit: c.metresPerUnit ?? 1, heightScale: c.heightScale };
       const e0 = effectInput(c.settings, c.heightScale, () => streamBox(t, { water: c.settings.water ?? false, waterLevel: (c.settings.waterLevel ?? 0) * c.heightScale }));
       const u = streamUniforms(t, e0, viewInput(c.view, c.viewport, streamBox(t, e0)));
       (out.stream as Record<string, unknown>)[c.name] = { uniforms: u, camera: camera(c, e0), debug: e0.debug };

@@ -62,6 +62,13 @@ uniform float uWaterLevel;                  // frame units
 uniform vec3 uWaterColour;                  // linear RGB of deep water
 uniform float uWaterTint;                   // extinction per frame unit of path below the surface
 uniform float uHeatMax;                     // fetch count shown as full heat
+// ---- atmosphere (_stream_sky.glsl; scene.json "atmosphere"; off: the raw picture) ----------------
+uniform bool uAtmosphere;                   // haze and the sun in the sky (never in a debug view)
+uniform vec2 uHaze;                         // extinction per frame unit at z = 0, scale height (frame units)
+uniform vec2 uSunDisc;                      // cosines of the sun disc's outer and inner angular radius
+uniform vec3 uSunColour;                    // the disc's linear RGB
+uniform vec3 uGlowColour;                   // the sun's glow towards it (linear RGB added)
+uniform float uGlowExponent;                // the glow's falloff: max(cos, 0)^uGlowExponent
 
 // Specialisation as in raycast.fragment.glsl: a #define fixes each at compile time, else its uniform.
 #ifndef SURFACE
@@ -159,6 +166,7 @@ vec3 heat(float x) {
 void main() {
     gExhausted = false;
     gFetches = 0;
+    gAtmosphere = uAtmosphere && DEBUG_VIEW == 0;
     Ray r = primaryRay();
     CutHit h = castCut(r, BIG, 1, false);
 
@@ -184,7 +192,7 @@ void main() {
         CutHit hr = castCut(rr, BIG, 1, false);
         if (hr.hit) {
             float lr; vec3 nr;
-            refl = shade(rr, hr, lr, nr);
+            refl = haze(shade(rr, hr, lr, nr), rr.o, rr.d, hr.t);   // the air from the water up to it
             tr = hr.t;
         }
         float depth = h.hit ? h.t - tw : BIG;
@@ -192,7 +200,9 @@ void main() {
         if (!h.hit) bed = uWaterColour;
         float cosi = clamp(-r.d.z, 0.0, 1.0);
         float fresnel = 0.02 + 0.98 * pow(1.0 - cosi, 5.0);   // Schlick, F0 = 0.02
-        colour = mix(bed, refl, fresnel);
+        colour = haze(mix(bed, refl, fresnel), r.o, r.d, tw);     // the air down to the water
+    } else if (h.hit) {
+        colour = haze(colour, r.o, r.d, h.t);
     }
 
     if (DEBUG_VIEW == 1) colour = heat(float(gFetches) / max(uHeatMax, 1.0));

@@ -1,6 +1,6 @@
 /**
  * The view state in the URL hash, so a link reproduces the view: `#ds=ID&v=lon,lat,h,dist,az,el,fov&p=o`
- * plus one key per changed setting (the sun's clock as `t=` an ISO 8601 UTC instant and `tz=` its zone; split view as `sv=` the divider's place, 0..1). The view is stored in a frame that does not depend on the zoom
+ * plus one key per changed setting (the sun's clock as `t=` an ISO 8601 UTC instant and `tz=` its zone; split view as `sv=` the divider's place, 0..1; the atmosphere off as `at=0`, absent: on). The view is stored in a frame that does not depend on the zoom
  * a device loads (a GeoView: target lon/lat in degrees and height in metres, distance in metres,
  * angles in degrees; frames.ts converts to and from texels). The `v=` azimuth keeps the convention
  * links were first written in (counter-clockwise from east); `hashAzimuth` is the one place that
@@ -80,6 +80,7 @@ export function formatHash(state: HashState): string {
   if (s.sunTime) parts.push(`t=${encodeURIComponent(s.sunTime)}`);
   if (s.timeZone !== d.timeZone) parts.push(`tz=${encodeURIComponent(s.timeZone)}`);
   if (s.split !== null) parts.push(`sv=${formatSplit(s.split)}`); // split view: the divider's place
+  if (s.atmosphere !== d.atmosphere) parts.push(`at=${s.atmosphere ? 1 : 0}`); // haze and sun (absent: on)
   return "#" + parts.join("&");
 }
 
@@ -120,6 +121,8 @@ export function parseHash(hash: string): HashState {
     }
   }
   settings.split = parseSplit(params.get("sv"));
+  const at = params.get("at");
+  if (at === "1" || at === "0") settings.atmosphere = at === "1";
 
   let view: GeoView | null = null;
   const vText = params.get("v");

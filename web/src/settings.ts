@@ -47,6 +47,8 @@ export interface Settings {
    * 1 right edge), classic drawn left of it and the exact mode right; null: no split.
    */
   split: number | null;
+  /** Aerial perspective (distance haze) and the sun's disc and glow in the sky (the streamed view; web/shaders/README.md "Atmosphere"). */
+  atmosphere: boolean;
 }
 
 export function defaultSettings(): Settings {
@@ -66,6 +68,7 @@ export function defaultSettings(): Settings {
     ramp: "dataset",
     debug: "none",
     split: null,
+    atmosphere: true,
   };
 }
 

@@ -387,6 +387,7 @@ export class Renderer {
       lightVector: point ? (s.pointLight ?? this.defaultPointLight(p)) : Renderer.sunDirection(s.sunAzimuth, s.sunElevation),
       water: s.water,
       waterLevel: s.waterLevel * p.heightScale,
+      atmosphere: s.atmosphere,
     };
   }
 
@@ -480,7 +481,8 @@ export class Renderer {
     gl.uniform1i(u("uPages"), 0);
     gl.uniform1i(u("uNodes"), 1);
     gl.uniform1i(u("uPageColour"), 2);
-    const terrain = { width: st.width, height: st.height, zmin: st.min * p.heightScale, zmax: st.max * p.heightScale, tileSize: st.pages.tileSize, hasColour: st.colour };
+    const terrain = { width: st.width, height: st.height, zmin: st.min * p.heightScale, zmax: st.max * p.heightScale, tileSize: st.pages.tileSize, hasColour: st.colour,
+      metresPerUnit: p.settings.exaggeration / p.heightScale, heightScale: p.heightScale }; // heightScale = exaggeration / metres per texel
     // every value from web/shaders/scene.json's rules, as the headless host (stream_render) sets them
     setUniforms(gl, u, streamUniforms(terrain, this.effectInput(p), this.viewInput(p, width, height)));
     if (SCENE.raster.streamDepthTest) gl.enable(gl.DEPTH_TEST);

@@ -157,6 +157,8 @@ export interface EffectInput {
   water: boolean;
   /** Texels (already × the height scale). */
   waterLevel: number;
+  /** Haze and the sun in the sky (the stream program; absent: scene.json's atmosphere default). */
+  atmosphere?: boolean;
 }
 
 function effects(e: EffectInput): Uniforms {
@@ -241,6 +243,10 @@ export interface StreamTerrain {
   zmax: number;
   tileSize: number;
   hasColour: boolean;
+  /** Ground metres of one frame unit along x, y (the haze's path lengths; default 1). */
+  metresPerUnit?: number;
+  /** Frame units of z per metre of height: exaggeration / metres per texel (the haze's scale height; default 1). */
+  heightScale?: number;
 }
 
 /** The stream program's box: the window × [its floor (uZFloor), its top]. */
@@ -267,6 +273,26 @@ export function streamUniforms(t: StreamTerrain, e: EffectInput, v: ViewInput): 
     uSun: ["3f", e.light === "point" ? [0, 0, 1] : [...e.lightVector]],
     ...effects(e),
     uHeatMax: ["1f", [heatMax(levels, e.surface)]],
+    ...atmosphereUniforms(e.atmosphere ?? scene.atmosphere.default, t.metresPerUnit ?? 1, t.heightScale ?? 1),
+  };
+}
+
+/**
+ * The stream program's atmosphere uniforms (scene.json "atmosphere"; server/headless/scene_params.py
+ * atmosphere_uniforms): uHaze = (extinction per frame unit at z = 0: extinctionPerMetre ×
+ * `metresPerUnit`, the scale height in frame units: scaleHeightMetres × `heightScale`), the sun
+ * disc's outer and inner radius as cosines, its colour and the glow's.
+ */
+export function atmosphereUniforms(on: boolean, metresPerUnit: number, heightScale: number): Uniforms {
+  const a = scene.atmosphere;
+  const r = (a.sunDiscRadiusDeg * Math.PI) / 180;
+  return {
+    uAtmosphere: ["1i", [on ? 1 : 0]],
+    uHaze: ["2f", [a.extinctionPerMetre * metresPerUnit, a.scaleHeightMetres * heightScale]],
+    uSunDisc: ["2f", [Math.cos(r), Math.cos(r * (1 - a.sunDiscEdge))]],
+    uSunColour: ["3f", [...a.sunColour]],
+    uGlowColour: ["3f", [...a.glowColour]],
+    uGlowExponent: ["1f", [a.glowExponent]],
   };
 }
 

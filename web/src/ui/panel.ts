@@ -42,6 +42,7 @@ export function createPanel(
   water.add(settings, "water").name("on").onChange(changed("water"));
   const level = water.add(settings, "waterLevel", 0, 1000, 0.5).name("level (m)").onChange(changed("waterLevel"));
   gui.add(settings, "ramp", [...RAMPS]).name("colour ramp").onChange(changed("ramp"));
+  gui.add(settings, "atmosphere").name("atmosphere (haze, sun)").onChange(changed("atmosphere"));
   gui.add(settings, "debug", [...DEBUG_VIEWS]).name("debug view").onChange(changed("debug"));
   if (stream) {
     // the budget applies when the edit ends (a new budget streams the set again)
