@@ -123,6 +123,19 @@ describe("progressive anti-aliasing", () => {
     assert.ok(d.differ > 0.001, `anti-aliasing changed some pixels: ${JSON.stringify(d)}`);
     assert.ok(d.differ < 0.25, `but not most: ${JSON.stringify(d)}`);
     assert.ok(d.nearEdge >= 0.9, `the changed pixels lie near edges: ${JSON.stringify(d)}`);
+
+    // off screen (a screenshot at a chosen size): 1 sample through the float mean is the plain picture
+    // byte for byte (RGBA8 -> float -> RGBA8), 4 samples change some pixels near edges
+    const off = await page.evaluate(() => {
+      const a = window.__heightcast.app;
+      const p = a.drawParams();
+      const b64 = (px) => { let s = ""; for (let i = 0; i < px.length; i += 0x8000) s += String.fromCharCode(...px.subarray(i, i + 0x8000)); return btoa(s); };
+      const img = (px) => ({ width: 120, height: 90, base64: b64(px) });
+      return { plain: img(a.renderer.renderOffscreen(p, 120, 90)), one: img(a.aa.renderOffscreen(p, 120, 90, 1)), four: img(a.aa.renderOffscreen(p, 120, 90, 4)) };
+    });
+    assert.deepEqual(diffImages(off.plain, off.one), { any: 0, beyond: 0 }, "one sample off screen is the plain picture");
+    const d4 = edgeDiff(off.plain, off.four);
+    assert.ok(d4.differ > 0.001 && d4.nearEdge >= 0.9, `four samples off screen: ${JSON.stringify(d4)}`);
     assert.deepEqual(watch.errors, []);
     await page.close();
   });
