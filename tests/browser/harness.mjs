@@ -216,7 +216,7 @@ export async function waitForDatasetNamed(page, name, timeout = 60000) {
     .waitForFunction(
       (n) => {
         const s = window.__heightcast.state();
-        return s.datasetName && s.datasetName.includes(n) && s.finalLevel && !s.loading ? s : null;
+        return s.datasetName && s.datasetName.includes(n) && s.converged && !s.loading ? s : null;
       },
       name,
       { timeout },
@@ -232,7 +232,7 @@ export async function waitReady(page, datasetId = null, timeout = 60000) {
       if (!h) return false;
       const s = h.state();
       if (s.glError || s.serverError || s.loadError) return true; // fail fast with the reason
-      return !s.loading && s.finalLevel && s.frames > 0 && (id === null || s.dataset === id);
+      return !s.loading && s.converged && s.frames > 0 && (id === null || s.dataset === id);
     },
     datasetId,
     { timeout },

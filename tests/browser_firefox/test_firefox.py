@@ -66,7 +66,7 @@ const t0 = performance.now();
     if (h) {
       const s = h.state();
       if (s.glError || s.serverError || s.loadError) return s;
-      if (!s.loading && s.finalLevel && s.frames > 0 && s.dataset === id) { await h.whenIdle(); return h.state(); }
+      if (!s.loading && s.converged && s.frames > 0 && s.dataset === id) { await h.whenIdle(); return h.state(); }
     }
     if (performance.now() - t0 > timeoutMs) return { timeout: true, state: h ? h.state() : null };
     await new Promise((r) => setTimeout(r, 100));
