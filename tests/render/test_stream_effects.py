@@ -173,7 +173,10 @@ def _light_compare(cut: S.Cut, mode: str, light: dict, *, size=SIZE):
 def _assert_light(st, d, tol):
     print(st)
     assert st["exhausted"] == 0, st
-    assert st["undecidable"] <= 0.01 * st["pixels"] + 2, st
+    # 1.5 %: the smooth bilinear normal (issue 15) offsets a shadow ray less far from the exact
+    # surface where it departs from the patch's (cos >= 0.24 on this rough set), so the +-DELTA
+    # nudge (= SHADOW_OFFSET) leaves more of them undecided (bilinear point light: 13 of 948, 4 before)
+    assert st["undecidable"] <= 0.015 * st["pixels"] + 2, st
     assert (d > tol).sum() == 0, st
     assert 0.1 * st["pixels"] < st["dark"] + st["partial"] < 0.9 * st["pixels"], st
     assert st["across"] > 0, st
