@@ -51,8 +51,9 @@ def height(x, y):
             + 4.0 * np.sin(2 * np.pi * (x - 0.6 * y) / 23))
 
 
-@pytest.fixture(scope="module")
-def cut():
+def smooth_cut(surface: str = "bilinear") -> S.Cut:
+    """The test set: ``height`` sampled at texel centres, the NW z16 quarter and twelve z17 pages,
+    one grey albedo."""
     p = S.pyramid_from_tilejson(TJ)
     z = p.maxzoom - 1
     x0, y0, _, _ = p.ranges[z - p.minzoom]
@@ -69,7 +70,12 @@ def cut():
         return (height(c[None, :], r[:, None]) * p.metres_per_texel)[::-1]
 
     grey = np.full((T, T, 4), GREY, np.uint8)
-    return S.build_cut(p, drawn, page, "bilinear", colour=lambda z, x, y: grey)
+    return S.build_cut(p, drawn, page, surface, colour=lambda z, x, y: grey)
+
+
+@pytest.fixture(scope="module")
+def cut():
+    return smooth_cut()
 
 
 @pytest.fixture(scope="module")
