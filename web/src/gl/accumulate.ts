@@ -95,6 +95,7 @@ export class Accumulator {
     if (!t) return false;
     if (!this.seeded) {
       // sample 0 is the canvas: copy it into the sample texture and make it the mean
+      gl.disable(gl.SCISSOR_TEST); // (the blit obeys it)
       gl.bindFramebuffer(gl.READ_FRAMEBUFFER, null);
       gl.bindFramebuffer(gl.DRAW_FRAMEBUFFER, t.sampleFb);
       gl.blitFramebuffer(0, 0, W, H, 0, 0, W, H, gl.COLOR_BUFFER_BIT, gl.NEAREST);
@@ -177,6 +178,7 @@ export class Accumulator {
     gl.disable(gl.DEPTH_TEST);
     gl.disable(gl.CULL_FACE);
     gl.disable(gl.BLEND);
+    gl.disable(gl.SCISSOR_TEST);
     gl.useProgram(this.prog.program);
     gl.bindVertexArray(this.vao);
     gl.activeTexture(gl.TEXTURE1);
