@@ -11,8 +11,8 @@ pictures are its prefixes, as the viewer's progressive mean is). Two error measu
 
 and the fitted slope of log(edge error) against log(N) for N <= 32 (-0.5 would be 1/sqrt(N)).
 Also the draw time per sample (glFinish around each draw; on llvmpipe here, so not a GPU figure).
-Writes bench/results/aa.json and bench/results/aa.png (the error curves and the 1-, 4- and 64-
-sample crops of the first view). ``python bench/bench_aa.py [--size 160x120]``.
+Writes bench/results/aa.json and bench/results/aa.png (the error curves, and the middle of each view
+at 1, 16 and 64 samples: before and after). ``python bench/bench_aa.py [--size 160x120]``.
 """
 from __future__ import annotations
 
@@ -57,7 +57,7 @@ def views() -> dict[str, tuple]:
 
 def run(size: tuple[int, int]) -> dict:
     records = []
-    crops = {}
+    crops = {}   # view -> {samples: image}
     renderer = None
     for name, (cut, camera, mode) in views().items():
         t0 = time.perf_counter()
@@ -80,8 +80,7 @@ def run(size: tuple[int, int]) -> dict:
             "draw_seconds_per_sample": ref.draw_seconds / REFERENCE,
             "wall_s": time.perf_counter() - t0,
         })
-        if not crops:
-            crops = {"view": name, "1": pics[1].image, "4": pics[4].image, "64": ref.image}
+        crops[name] = {"1": pics[1].image, "16": pics[16].image, "64": ref.image}
         print(json.dumps({k: records[-1][k] for k in ("view", "edge_error", "loglog_slope", "edge_error_ratio_1_over_16")}))
     return {"gl_renderer": renderer, "counts": list(COUNTS), "command": " ".join(sys.argv), "records": records}, crops
 
@@ -92,8 +91,10 @@ def plot(report: dict, crops: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig = plt.figure(figsize=(13, 4.6))
-    ax = fig.add_subplot(1, 2, 1)
+    names = list(crops)
+    fig = plt.figure(figsize=(13, 1.6 + 2.2 * len(names)))
+    grid = fig.add_gridspec(len(names), 5, width_ratios=[2.2, 0.15, 1, 1, 1])
+    ax = fig.add_subplot(grid[:, 0])
     n = np.array(report["counts"], float)
     for r in report["records"]:
         e = [r["edge_error"][str(int(c))] for c in n]
@@ -106,15 +107,16 @@ def plot(report: dict, crops: dict, path: Path) -> None:
     ax.set_ylabel(f"edge error vs {REFERENCE} samples (mean |RGB|, 0..255)")
     ax.legend(fontsize=7)
     ax.set_title(f"{report['records'][0]['size'][0]}x{report['records'][0]['size'][1]}, {report['gl_renderer']}", fontsize=8)
-    img = crops["1"]
-    h, w = img.shape[:2]
-    ys, xs = slice(h // 4, h // 4 + h // 2), slice(w // 4, w // 4 + w // 2)
-    for i, k in enumerate(("1", "4", "64")):
-        a = fig.add_subplot(1, 6, 4 + i)
-        a.imshow(crops[k][ys, xs], interpolation="nearest")
-        a.set_title(f"{k} sample{'s' if k != '1' else ''}", fontsize=8)
-        a.axis("off")
-    fig.suptitle(f"progressive anti-aliasing: edge error per sample count; crops of {crops['view']}", fontsize=9)
+    for row, name in enumerate(names):
+        h, w = crops[name]["1"].shape[:2]
+        ys, xs = slice(h // 4, h // 4 + h // 2), slice(w // 4, w // 4 + w // 2)   # the middle, enlarged
+        for i, k in enumerate(("1", "16", "64")):
+            a = fig.add_subplot(grid[row, 2 + i])
+            a.imshow(crops[name][k][ys, xs], interpolation="nearest")
+            a.set_title(f"{name[:28]}: {k} sample{'s' if k != '1' else ''}", fontsize=7)
+            a.axis("off")
+    fig.suptitle("progressive anti-aliasing: edge error per sample count; before (1 sample) and after (16; 64 the reference)",
+                 fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
