@@ -62,16 +62,22 @@ def _rgba(colour: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return c
 
 
-def array_cut(heights_texels: np.ndarray, colour: np.ndarray | None = None, surface: str = "bilinear") -> Cut:
+def array_cut(heights_texels: np.ndarray, colour: np.ndarray | None = None, surface: str = "bilinear", *,
+              wrap: bool = False) -> Cut:
     """The one-level cut of ``heights_texels`` (rows x cols, north-up, texels, NaN void) and its
     optional colour (rows x cols x 3|4 uint8, north-up), every page drawn (see the module
-    docstring for the frame). RenderError naming a bad shape."""
+    docstring for the frame). wrap: a tileable map (power-of-two sides), repeated around by the
+    stream program's WRAP; its pages are min(256, rows, cols) samples a side, so that they fill
+    the window exactly and the neighbour beyond an edge is the page at the opposite edge
+    (stream_render.wrap_axes). RenderError naming a bad shape."""
     h = np.asarray(heights_texels, dtype=np.float32)
     if h.ndim != 2 or h.shape[0] < 1 or h.shape[1] < 1:
         raise RenderError(f"heights must be a 2-D array, got shape {h.shape}")
     rows, cols = h.shape
+    if wrap and (cols & (cols - 1) or rows & (rows - 1)):
+        raise RenderError(f"wrap needs power-of-two map sizes, got {cols} x {rows}")
     rgba = None if colour is None else _rgba(colour, (rows, cols))
-    pyr = array_pyramid(rows, cols, colour=rgba is not None)
+    pyr = array_pyramid(rows, cols, colour=rgba is not None, tile_size=min(PAGE, rows, cols) if wrap else PAGE)
     T = pyr.tile_size
     x0, y0, x1, y1 = pyr.ranges[0]
     pad = ((0, (y1 + 1) * T - rows), (0, (x1 + 1) * T - cols))
@@ -84,5 +90,6 @@ def array_cut(heights_texels: np.ndarray, colour: np.ndarray | None = None, surf
     def page_colour(z: int, x: int, y: int) -> np.ndarray:
         return cp[y * T:(y + 1) * T, x * T:(x + 1) * T]
 
+    extra = {"wrap": True} if wrap else {}
     return build_cut(pyr, one_zoom(pyr, pyr.maxzoom), page, surface, scale=1.0,
-                     colour=None if cp is None else page_colour)
+                     colour=None if cp is None else page_colour, **extra)

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from .array_cut import PAGE, array_cut
+from .array_cut import array_cut
 from .errors import RenderError
 from .frame import RenderResult
 from .modes import DEBUG
@@ -54,10 +54,8 @@ def render(heights_texels: np.ndarray, colour: np.ndarray | None, camera: dict, 
         raise RenderError(f"size must be positive, got {size!r}")
     scene = make_scene(heights_texels, camera, mode=mode, surface=surface, wrap=wrap, classic_steps=classic_steps,
                        max_steps=max_steps)
-    if wrap:
-        raise RenderError("wrap is not drawn by the stream program yet")
-    cut = array_cut(heights_texels, colour, surface)
-    heat = float(heat_max or P.heat_max(int(math.log2(PAGE)), surface))
+    cut = array_cut(heights_texels, colour, surface, wrap=wrap)
+    heat = float(heat_max or P.heat_max(int(math.log2(cut.pyramid.tile_size)), surface))
     r = render_cut(cut, camera, size=(width, height), mode=mode, max_steps=scene.max_steps,
                    classic_steps=scene.classic_steps, debug=debug, heat_max=heat, program=program, repeats=repeats,
                    depth_probe=depth_probe, samples=samples)

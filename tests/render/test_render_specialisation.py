@@ -47,7 +47,7 @@ CASES = [
     ("maxmip-voxel-translucent-point", "smooth", "maxmip", "voxel",
      {"light": {"kind": "point", "position": [10.0, 50.0, 18.0], "shadows": "translucent"}}, "none"),
     ("dda-bilinear-water", "smooth", "dda", "bilinear", {"water": {"level": 4.0}}, "none"),
-    ("maxmip-bilinear-hard-fractal", "fractal", "maxmip", "bilinear", {"light": {"shadows": "hard"}}, "none"),
+    ("maxmip-bilinear-wrap", "fractal", "maxmip", "bilinear", {"light": {"shadows": "hard"}, "wrap": True}, "none"),
     ("maxmip-bilinear-heat", "smooth", "maxmip", "bilinear", {}, "heat"),
     ("dda-voxel-normals", "smooth", "dda", "voxel", {}, "normals"),
     ("maxmip-voxel-exhausted", "smooth", "maxmip", "voxel", {"max_steps": 6}, "exhausted"),
@@ -62,8 +62,9 @@ def test_specialised_program_draws_what_the_unspecialised_one_draws(case):
     h = rc.smooth_with_holes() if which == "smooth" else rc.fractal()
     extra = dict(extra)
     max_steps = extra.pop("max_steps", None)
+    wrap = extra.pop("wrap", False)
     cam = dict(rc.cameras_for(h)["perspective"], **extra)
-    kw = dict(mode=mode, surface=surface, size=SIZE, debug=debug, max_steps=max_steps)
+    kw = dict(mode=mode, surface=surface, size=SIZE, debug=debug, max_steps=max_steps, wrap=wrap)
     special = R.render(h, None, cam, **kw)
     general = R.render(h, None, cam, program=_unspecialised(), **kw)
     assert special.hit.any() and (~special.hit).any(), f"{label}: the view should show terrain and sky"
