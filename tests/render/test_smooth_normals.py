@@ -103,8 +103,9 @@ def _hit_at(caster, x: float, y: float):
 
 def test_gpu_normals_equal_the_cpu_twin(cut, caster):
     """An oblique view over both zooms and their borders: the normals view equals smooth_normal at
-    the reference's hits within GPU_TOL on every decidable pixel, and differs from the old patch
-    normal (so this test can tell them apart)."""
+    the reference's hits within GPU_TOL on every decidable pixel that hit the surface (not a wall
+    or the box's face: hitNormal's), and differs from the old patch normal (so this test can tell
+    them apart)."""
     rc.gl_context_or_skip()
     W, H = cut.pyramid.win.width, cut.pyramid.win.height
     cam = {"projection": "perspective", "eye": [0.15 * W, -0.1 * H, cut.z_top + 0.25 * W],
@@ -114,19 +115,22 @@ def test_gpu_normals_equal_the_cpu_twin(cut, caster):
     got = _normals(r).reshape(-1, 3)
     o, d = r.origin.reshape(-1, 3).astype(np.float64), r.direction.reshape(-1, 3).astype(np.float64)
     idx = np.nonzero(r.hit.ravel() & v.hit & ~v.ambiguous)[0]
-    err, old, zooms = [], [], set()
+    err, old, zooms, other = [], [], set(), 0
     for i in idx:
         h = caster.cast(o[i], d[i])
+        if caster.hit_normal(o[i], d[i], h)[2] != "surface":
+            other += 1                        # a wall or box-entry hit (hitNormal's, not normalAt's)
+            continue
         n = NR.smooth_normal(caster, h)
         err.append(np.abs(got[i] - n).max())
         old.append(np.abs(got[i] - NR.patch_normal(caster, h)).max())
         zooms.add(h.z)
     err, old = np.array(err), np.array(old)
-    print({"pixels": len(idx), "max_err": float(err.max()), "old_max": float(old.max()),
+    print({"pixels": len(idx), "walls_and_entries": other, "max_err": float(err.max()), "old_max": float(old.max()),
            "old_over_tol": int((old > GPU_TOL).sum()), "zooms": sorted(zooms)})
-    assert len(idx) > 0.5 * r.hit.size and zooms == {16, 17}
+    assert len(err) > 0.5 * r.hit.size and other <= 0.01 * len(idx) and zooms == {16, 17}
     assert err.max() <= GPU_TOL, np.sort(err)[-5:]
-    assert (old > GPU_TOL).sum() > 0.2 * len(idx)
+    assert (old > GPU_TOL).sum() > 0.2 * len(err)
 
 
 def _pairs(cut, caster, axis: int, at: float):
