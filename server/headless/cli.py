@@ -45,6 +45,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--spacing", type=float, help="ground metres per post (default: from the file; 1 for .npy)")
     p.add_argument("--wrap", action="store_true", help="tileable map: wrap around (power-of-two sizes)")
     p.add_argument("--debug", choices=list(DEBUG), default="none")
+    p.add_argument("--atmosphere", choices=["on", "off"],
+                   help="aerial perspective and the sun in the sky (default: the camera's \"atmosphere\", else on; never in a debug view)")
     p.add_argument("--samples", type=int, default=1, metavar="N",
                    help="anti-aliasing: the mean of N draws at sub-pixel offsets (R2; the dump is the centre sample's; default 1)")
     p.add_argument("--sun-time", type=_instant, metavar="ISO8601",
@@ -112,7 +114,7 @@ def _sun_text(sun) -> str:
     return "" if sun is None else f", sun az {sun[1]:.2f} el {sun[2]:.2f} deg"
 
 
-STREAM_CAMERA_KEYS = {"light", "water"}
+STREAM_CAMERA_KEYS = {"light", "water", "atmosphere"}
 """What a --camera file may hold on the streaming path (the view comes from --view)."""
 
 
@@ -183,7 +185,7 @@ def run_stream(args: argparse.Namespace) -> int:
         t_select = time.perf_counter() - t0
         cut = SR.cut_from_tileset(ts, sel.drawn, args.surface)
         r = SR.render_cut(cut, dict(sel.camera_json(), **effects), size=args.size, mode=args.mode, debug=args.debug,
-                          samples=args.samples)
+                          samples=args.samples, atmosphere=args.atmosphere)
         write_png(r.image, args.out)
         if args.dump:
             r.save_dump(args.dump)
@@ -229,6 +231,8 @@ def run(args: argparse.Namespace) -> int:
         sun = sun_for(args)
         if sun is not None:
             camera = with_clock_sun(camera, sun[0])
+        if args.atmosphere is not None:
+            camera = dict(camera, atmosphere=args.atmosphere)
         result = render(heights, colour, camera, mode=args.mode, surface=args.surface, size=args.size,
                         wrap=args.wrap or info.get("wrap", False), debug=args.debug, samples=args.samples)
         write_png(result.image, args.out)

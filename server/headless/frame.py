@@ -70,11 +70,17 @@ def write_png(image: np.ndarray, path: str | Path) -> None:
     Path(path).write_bytes(encode_png(image))
 
 
-def sky(d: np.ndarray) -> np.ndarray:
-    """The shaders' plain sky for unit directions ``d`` (... x 3): uint8 RGBA, a blend of
-    scene.json's ``sky`` horizon and zenith colours by the direction's z (clamped to 0..1)."""
-    s = np.clip(d[..., 2:3], 0.0, 1.0)
-    rgb = (1 - s) * np.array(SKY_HORIZON) + s * np.array(SKY_ZENITH)
+def sky(d: np.ndarray, atmosphere: bool = False, sun=None) -> np.ndarray:
+    """The shaders' sky for unit directions ``d`` (... x 3): uint8 RGBA. Plain (atmosphere off, and
+    the debug views): a blend of scene.json's ``sky`` horizon and zenith colours by the direction's
+    z (clamped to 0..1); atmosphere on: with the glow and disc of the sun in direction ``sun``
+    (None: a point light, none), _stream_sky.glsl's sky() by its twin atmosphere.sky."""
+    if atmosphere:
+        from .atmosphere import sky as sky_with_sun
+        rgb = sky_with_sun(d, sun)
+    else:
+        s = np.clip(d[..., 2:3], 0.0, 1.0)
+        rgb = (1 - s) * np.array(SKY_HORIZON) + s * np.array(SKY_ZENITH)
     out = np.empty(d.shape[:-1] + (4,), np.uint8)
     out[..., :3] = np.clip(np.rint(rgb * 255), 0, 255).astype(np.uint8)
     out[..., 3] = 255
