@@ -3,7 +3,7 @@
 // stepped with the keys; the frame's columns left of the divider equal a classic-only frame and
 // those right of it an exact-only (maxmip) frame, pixel for pixel; classic's fixed steps alias
 // (its pixels differ from the exact ones mostly along the picture's edges); picks, the readout and
-// the screenshot keep working. A 200×150 canvas, shadows off (classic's shadow march would differ
+// the screenshot keep working; anti-aliasing accumulates both halves. A 200×150 canvas, shadows off (classic's shadow march would differ
 // everywhere and hide the edges). The headless twin: each half equals the headless host's render
 // of the same cut and camera in that mode (server/headless/stream_render --mode classic / maxmip)
 // within the browser-vs-headless parity test's tolerance (viewer.test.mjs).
@@ -185,6 +185,27 @@ describe("the split view", () => {
     assert.equal((await splitState(page)).labels[1], "exact · dda");
     await page.evaluate(() => window.__heightcast.set({ mode: "classic" }));
     assert.equal((await splitState(page)).labels[1], "exact · maxmip");
+    // anti-aliasing accumulates both halves: the 4-sample split frame's halves are the 4-sample frames'
+    const refined = () => page.evaluate(async () => {
+      const h = window.__heightcast;
+      await h.whenRefined();
+      const px = h.app.renderer.readPixels();
+      let s = "";
+      for (let i = 0; i < px.data.length; i += 0x8000) s += String.fromCharCode(...px.data.subarray(i, i + 0x8000));
+      return { width: px.width, height: px.height, base64: btoa(s), samples: h.state().aa.samples };
+    });
+    await page.evaluate(() => window.__heightcast.setSamples(4));
+    await page.evaluate(() => window.__heightcast.set({ split: 0.5, mode: "maxmip" }));
+    const aaSplit = await refined();
+    await page.evaluate(() => window.__heightcast.set({ split: null, mode: "classic" }));
+    const aaClassic = await refined();
+    await page.evaluate(() => window.__heightcast.set({ mode: "maxmip" }));
+    const aaExact = await refined();
+    assert.deepEqual([aaSplit.samples, aaClassic.samples, aaExact.samples], [4, 4, 4]);
+    const half = Math.round(0.5 * CANVAS[0]);
+    assert.equal(maxDiff(aaSplit, aaClassic, 0, half), 0, "4 samples: left of the divider the classic frame");
+    assert.equal(maxDiff(aaSplit, aaExact, half, CANVAS[0]), 0, "4 samples: right of the divider the exact frame");
+    assert.ok(maxDiff(aaSplit, split, 0, CANVAS[0]) > 0, "the samples changed the picture");
     assert.deepEqual(watch.errors, []);
     t.diagnostic(`split view test ${((Date.now() - started) / 1000).toFixed(1)} s`);
     await page.close();

@@ -66,7 +66,11 @@ export class FrameLoop {
       // a frame drawn since the request (now) already shows it: drawing again here at a
       // reduced scale would replace a full-resolution frame with a coarse one
       if (this.dirty) this.draw(this.nextScale);
-      else this.settle();
+      else {
+        this.settle();
+        // a refinement step skipped for this request (it saw it queued) starts again here
+        if (!this.coarse) this.refineSoon();
+      }
     });
   }
 
