@@ -114,4 +114,5 @@ def test_streamed_render_takes_the_clock_sun_from_the_tile_sets_centre(tmp_path,
     evening, img_e = run("2026-06-22T01:00:00Z")
     assert evening["sun_azimuth"] > 270 > 90 > morning["sun_azimuth"]   # west in the evening, east in the morning
     changed = np.abs(img_e[..., :3].astype(int) - img_m[..., :3].astype(int)).max(axis=-1) > 8
-    assert changed.mean() > 0.05
+    assert morning["hits"] == evening["hits"] > 0
+    assert changed.sum() > 0.1 * morning["hits"], "the evening sun should light the terrain differently"
