@@ -1,7 +1,10 @@
 """``heightcast render``: one frame of a tile set or elevation file through the headless renderer.
 
-Two paths. The single-texture one (INPUT flattened at one zoom, ``--camera`` in its texel frame)
-is today's. A tile set given ``--view`` or ``--budget-mb`` takes the streaming path (issue 13,
+One program, two ways to choose the pages (issue 13 item 5, "one path"). INPUT flattened at one
+zoom (a file, or a tile set without ``--view``; ``--camera`` in its texel frame) is drawn as a
+one-level cut of 256^2 pages (``render.render``, ``array_cut``: bilinear samples at texel centres,
+half a texel east and north of the retired single texture's). A tile set given ``--view`` or
+``--budget-mb`` takes the streaming path (issue 13,
 docs/streaming.md): ``stream.select`` names the drawn cut of the view inside the budget (the
 viewer's residency rule, converged, so a view always gives the same cut), then
 ``stream_render`` draws that cut with the Selection's camera (the streaming frame: max-zoom

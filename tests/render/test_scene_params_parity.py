@@ -19,7 +19,7 @@ import pytest
 
 from server.headless import scene_params as P
 from server.headless.camera import parse_camera, view_projection
-from server.headless.scene import draw_box, make_scene
+from server.headless.scene import make_scene
 from server.headless.stream_render import effects
 from tests.helpers import require
 from tests.render.render_cases import REPO, fractal, smooth_with_holes, spikes, walls
@@ -89,19 +89,6 @@ def _compare(name: str, ts: dict, py: dict) -> None:
         else:
             assert np.allclose(a, b, rtol=1e-9, atol=1e-9 * max(1.0, float(np.abs(b).max()))), \
                 f"{name} {u}: browser {vt}, headless {vp}"
-
-
-@pytest.mark.parametrize("case", RAYCAST, ids=[c[0] for c in RAYCAST])
-def test_single_texture_hosts_send_the_same_uniforms(browser, case):
-    name, m, wrap, settings, _ = case
-    got = browser["raycast"][name]
-    camera = got["camera"]
-    cam = parse_camera(camera)
-    scene = make_scene(MAPS[m](), camera, mode=settings["mode"], surface=settings["surface"], wrap=wrap)
-    vp = view_projection(cam, SIZE, *draw_box(scene))
-    debug = got["debug"]
-    py = P.raycast_uniforms(scene, cam, SIZE, vp, False, debug, P.heat_max(scene.levels, scene.surface))
-    _compare(name, got["uniforms"], py)
 
 
 @pytest.mark.parametrize("case", STREAM, ids=[c[0] for c in STREAM])
