@@ -22,7 +22,9 @@ from ingest.tileset import TileSet
 from .errors import RenderError
 
 MAX_SIDE = 4096
-"""Texels a side the renderer takes (a tile set's default zoom is the finest whose mosaic fits)."""
+"""Texels a side the renderer takes (a tile set's default zoom is the finest whose mosaic fits): a
+4096^2 array is 256 pages of 256^2 (array_cut), the array layers every GL ES 3 / WebGL2 device
+has, 150 MiB of pages; bigger sets stream (``--view``)."""
 
 
 def grid_spacing_metres(grid) -> float:
