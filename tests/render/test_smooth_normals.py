@@ -8,7 +8,8 @@ and twelve z17 pages, so same-zoom page borders and z16|z17 level borders both c
 
 Tolerances (stated):
 - GPU normal against the twin: max |component| difference <= 2.5 / 255 x 2 (the debug view's
-  8-bit quantisation, as test_stream_effects) on every decidable pixel;
+  8-bit quantisation, as test_stream_effects) on every decidable surface hit, over both zooms and
+  beside holes (one-sided differences; a hole across a page border too);
 - continuity: rays straight down at x = edge -+ EPS (y = edge -+ EPS) on either side of the cell
   edges (the sample columns / rows) of z17 pages, 96 edges across a same-zoom page border: the jump
   |n(+) - n(-)| (max component) of the GPU's normals <= JUMP (two quantised normals and the change
@@ -51,9 +52,12 @@ def height(x, y):
             + 4.0 * np.sin(2 * np.pi * (x - 0.6 * y) / 23))
 
 
-def smooth_cut(surface: str = "bilinear") -> S.Cut:
+HOLES = [(700.0, 230.0, 740.0, 250.0), (760.0, 100.0, 775.0, 110.0)]   # frame x0, y0, x1, y1 (the 2nd across x = 768)
+
+
+def smooth_cut(surface: str = "bilinear", holes: bool = False) -> S.Cut:
     """The test set: ``height`` sampled at texel centres, the NW z16 quarter and twelve z17 pages,
-    one grey albedo."""
+    one grey albedo; ``holes``: void samples in the HOLES rectangles."""
     p = S.pyramid_from_tilejson(TJ)
     z = p.maxzoom - 1
     x0, y0, _, _ = p.ranges[z - p.minzoom]
@@ -67,7 +71,10 @@ def smooth_cut(surface: str = "bilinear") -> S.Cut:
         ts = p.texel(z)
         c = ox + (np.arange(T) + 0.5) * ts
         r = oy + (np.arange(T) + 0.5) * ts
-        return (height(c[None, :], r[:, None]) * p.metres_per_texel)[::-1]
+        h = height(c[None, :], r[:, None])
+        for x0, y0, x1, y1 in HOLES if holes else ():
+            h[np.ix_((r >= y0) & (r < y1), (c >= x0) & (c < x1))] = np.nan
+        return (h * p.metres_per_texel)[::-1]
 
     grey = np.full((T, T, 4), GREY, np.uint8)
     return S.build_cut(p, drawn, page, surface, colour=lambda z, x, y: grey)
@@ -131,6 +138,34 @@ def test_gpu_normals_equal_the_cpu_twin(cut, caster):
     assert len(err) > 0.5 * r.hit.size and other <= 0.01 * len(idx) and zooms == {16, 17}
     assert err.max() <= GPU_TOL, np.sort(err)[-5:]
     assert (old > GPU_TOL).sum() > 0.2 * len(err)
+
+
+def test_gpu_normals_beside_holes_equal_the_cpu_twin():
+    """Straight down over two holes (one inside a page, one across the z17 page border x = 768):
+    beside a hole a sample's gradient is one-sided; the normals view equals smooth_normal within
+    GPU_TOL on every decidable surface hit, and the one-sided samples are among them."""
+    rc.gl_context_or_skip()
+    cut = smooth_cut(holes=True)
+    caster = SR.CutCaster(cut.pyramid, cut.drawn, cut.pages, cut.z_floor, cut.surface)
+    size = (60, 90)
+    r = S.render_cut(cut, _down(745.3, 175.3, (size[0] * 2, size[1] * 2), cut.z_top, cut.z_floor), size=size,
+                     mode="maxmip", debug="normals")
+    v = SR.cut_reference(caster, r.origin.reshape(-1, 3), r.direction.reshape(-1, 3), delta=1e-3, pos_tol=0.05)
+    got = _normals(r).reshape(-1, 3)
+    o, d = r.origin.reshape(-1, 3).astype(np.float64), r.direction.reshape(-1, 3).astype(np.float64)
+    err, beside = [], 0
+    for i in np.nonzero(r.hit.ravel() & v.hit & ~v.ambiguous)[0]:
+        h = caster.cast(o[i], d[i])
+        if caster.hit_normal(o[i], d[i], h)[2] != "surface":
+            continue
+        err.append(np.abs(got[i] - NR.smooth_normal(caster, h)).max())
+        x, y = h.position[:2]
+        beside += int(any(x0 - 2 <= x < x1 + 2 and y0 - 2 <= y < y1 + 2 for x0, y0, x1, y1 in HOLES))
+    err = np.array(err)
+    print({"surface_hits": len(err), "beside_holes": beside, "max_err": float(err.max()),
+           "missed": int((~r.hit).sum())})
+    assert (~r.hit).sum() > 50 and beside > 30 and len(err) > 0.8 * r.hit.sum()
+    assert err.max() <= GPU_TOL, np.sort(err)[-5:]
 
 
 def _pairs(cut, caster, axis: int, at: float):
