@@ -528,10 +528,11 @@ export class App {
 
   /** One anti-aliasing step of the still view (the frame loop's refine hook); true while more samples are wanted. */
   private refine(): boolean {
+    const p = this.drawParams();
+    if (!this.aa || !p || !this.aa.wants(p, this.aaSamples.samples)) return false;
     // not between the frames of a moving camera (the same 150 ms as the stream's `moving`): ask again
     if (performance.now() - this.viewChangedAt < 150) return true;
-    const p = this.drawParams();
-    return this.aa !== null && p !== null && this.aa.refine(p, this.aaSamples.samples);
+    return this.aa.refine(p, this.aaSamples.samples);
   }
 
   /** The streaming readout: pages resident / needed, MB used of the budget (and a refused ?budget=). */
