@@ -25,6 +25,8 @@ INCLUDE_RE = re.compile(r'^[ \t]*#include[ \t]+"([^"]+)"[ \t]*$')
 PROGRAMS: dict[str, tuple[str, str]] = {
     "maxmip_reduce": ("fullscreen.vertex.glsl", "maxmip_reduce.fragment.glsl"),
     "stream": ("box.vertex.glsl", "stream.fragment.glsl"),   # a drawn cut of the pyramid (stream_render.py)
+    "sky": ("fullscreen.vertex.glsl", "sky.fragment.glsl"),  # the viewer's sky behind the box (atmosphere on;
+                                                             # headless: atmosphere.sky; compiled here as a check)
     "accumulate": ("fullscreen.vertex.glsl", "accumulate.fragment.glsl"),   # the viewer's anti-aliasing mean
                                                                           # (web/src/gl/accumulate.ts; compiled here as a check)
 }

@@ -599,6 +599,12 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
     water = drawn & ((flags >> 2) & 1).astype(bool)
     node = np.where(hit, np.rint(dn[..., 3]).astype(np.int64), -1)
     image[~drawn] = np.append(np.rint(np.array(P.SKY_HORIZON) * 255), 255).astype(np.uint8)   # the clear colour
+    if atmosphere and debug == "none":
+        # the atmosphere's sky where the box was not drawn (the viewer's sky.fragment.glsl pass), by its CPU twin
+        from .atmosphere import sky as atmosphere_sky
+
+        rgb = atmosphere_sky(rays[1][~drawn].astype(np.float64), None if fx.light_kind == "point" else fx.light)
+        image[~drawn, :3] = np.clip(np.rint(rgb * 255), 0, 255).astype(np.uint8)
     origin = np.where(drawn[..., None], ot[..., :3], rays[0])
     direction = np.where(drawn[..., None], dn[..., :3], rays[1])
     t = np.where(hit, ot[..., 3], np.nan).astype(np.float32)

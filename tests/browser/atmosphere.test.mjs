@@ -3,7 +3,8 @@
 // on), the panel's checkbox turns it off and writes at=0 to the hash; the haze changes the far
 // terrain's pixels much more than the near terrain's (distances from the viewer's own pick, the
 // CPU twin of the cast, on a grid of pixels); a link with at=0 opens with it off and draws the
-// same picture as the toggled one. A 200×150 canvas, shadows off. ~20 s after the server starts.
+// same picture as the toggled one; the sky above the terrain is the atmosphere's (sky.fragment.glsl)
+// with it on and the clear colour with it off. A 200×150 canvas, shadows off. ~20 s after the server starts.
 import assert from "node:assert/strict";
 import { before, describe, test } from "node:test";
 import { serverAndBrowser, watchConsole } from "./harness.mjs";
@@ -115,9 +116,19 @@ describe("the atmosphere", () => {
     let worst = 0;
     for (let i = 0; i < c.length; i += 4) for (let k = 0; k < 3; k++) worst = Math.max(worst, Math.abs(c[i + k] - b[i + k]));
     assert.ok(worst <= 2, `the at=0 link draws the toggled frame (max difference ${worst})`);
-    // and back on through the hash: the same picture as at the start
+    // the sky above the terrain, seen from above the box (sky.fragment.glsl's pass, not the box's):
+    // without the atmosphere the clear colour (the horizon's), with it the gradient and the glow
+    await other.evaluate((d) => window.__heightcast.setView({ distance: d, elevation: 3 }), 1.2 * side);
+    const skyOff = bytes(await other.evaluate(() => window.__heightcast.capture()));
     await other.evaluate(() => window.__heightcast.set({ atmosphere: true }));
-    assert.ok(!(await other.evaluate(() => location.hash)).includes("at="));
+    assert.ok(!(await other.evaluate(() => location.hash)).includes("at="), "back on: no at= in the link");
+    const skyOn = bytes(await other.evaluate(() => window.__heightcast.capture()));
+    const clear = [191, 209, 230];
+    const topRow = (px) => [...Array(CANVAS[0]).keys()].map((x) => [0, 1, 2].map((k) => px[x * 4 + k]));
+    const isClear = (rgb) => rgb.every((v, k) => Math.abs(v - clear[k]) <= 1);
+    t.diagnostic(`top row: off ${JSON.stringify(topRow(skyOff)[0])}, on ${JSON.stringify(topRow(skyOn)[0])}`);
+    assert.ok(topRow(skyOff).every(isClear), "off: the top row is the clear colour");
+    assert.ok(topRow(skyOn).every((rgb) => !isClear(rgb)), "on: the top row is the sky's gradient, not the clear colour");
     assert.deepEqual(watch.errors, []);
     assert.deepEqual(watchOther.errors, []);
     await other.close();

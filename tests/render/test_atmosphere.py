@@ -61,11 +61,12 @@ def _sun(azimuth_rad: float, elevation_deg: float) -> list[float]:
 
 
 def _camera(cut, *, sun_offset_deg: float = 4.0, sun_elevation: float = 8.0, point: bool = False,
-            water: float | None = None) -> dict:
-    """From the south-west corner just above the highest sample (inside the box), looking north-east
-    8 degrees down across the set; the sun sun_offset_deg to the left of the view, sun_elevation up."""
+            water: float | None = None, lift: float = -0.5) -> dict:
+    """From the south-west corner ``lift`` above the highest sample (-0.5: inside the box; > 0.01:
+    above it, where the sky is not drawn by the box), looking north-east 8 degrees down across the
+    set; the sun sun_offset_deg to the left of the view, sun_elevation up."""
     W, H = cut.pyramid.win.width, cut.pyramid.win.height
-    eye = np.array([0.06 * W, 0.06 * H, cut.z_top - 0.5])
+    eye = np.array([0.06 * W, 0.06 * H, cut.z_top + lift])
     az = math.atan2(H, W)                                       # towards the north-east corner
     fwd = np.array([math.cos(az), math.sin(az), -math.tan(math.radians(8.0))])
     cam = {"projection": "perspective", "eye": eye.tolist(), "target": (eye + 100 * fwd).tolist(),
@@ -157,6 +158,11 @@ def test_off_is_the_raw_picture(cut):
     assert sky.sum() > 0.2 * sky.size
     plain = frame.sky(off.direction[sky].astype(np.float64))[:, :3].astype(int)
     assert np.abs(off.image[sky][:, :3].astype(int) - plain).max() <= 1
+    # where the box is not drawn (the eye above it): the clear colour, the sky's horizon, as before
+    high = S.render_cut(cut, dict(_camera(cut, lift=40.0), atmosphere=False), size=SIZE, mode="maxmip")
+    assert (~high.drawn).sum() > 0.1 * high.drawn.size
+    clear = np.rint(np.array(A.SKY_HORIZON) * 255).astype(np.uint8)
+    assert (high.image[~high.drawn][:, :3] == clear).all()
     # the colours the exhausted view composes (raw in any case): 0.25 + 0.5 x the colour
     ex = S.render_cut(cut, dict(cam, atmosphere="on"), size=SIZE, mode="maxmip", debug="exhausted")
     assert not ex.exhausted.any()
@@ -174,11 +180,15 @@ def _sun_pixel(cut, cam, sun) -> np.ndarray:
 
 
 def test_the_sun_disc_is_centred_where_the_sun_projects(cut):
-    for offset, elevation in ((4.0, 8.0), (-9.0, 12.5)):
-        cam = _camera(cut, sun_offset_deg=offset, sun_elevation=elevation)
+    # inside the box (the stream program's sky()), and above it (the sky behind the box: the
+    # headless host's twin, the viewer's sky.fragment.glsl pass)
+    for offset, elevation, lift in ((4.0, 8.0, -0.5), (-9.0, 12.5, -0.5), (6.0, 14.0, 40.0)):
+        cam = _camera(cut, sun_offset_deg=offset, sun_elevation=elevation, lift=lift)
         sun = _sun_of(cam)
         r = S.render_cut(cut, dict(cam, atmosphere=True), size=SIZE, mode="maxmip")
-        sky = r.drawn & ~r.hit & ~r.water
+        sky = ~r.hit & ~r.water
+        if lift > 0:
+            assert (~r.drawn).sum() > 0.1 * r.drawn.size
         d = r.direction.astype(np.float64)
         # the twin: every sky pixel within one level of atmosphere.sky
         twin = frame.sky(d[sky], True, sun)[:, :3].astype(int)
@@ -191,7 +201,7 @@ def test_the_sun_disc_is_centred_where_the_sun_projects(cut):
         assert len(rows) >= 4, f"no disc: {len(rows)} pixels"
         centre = np.array([(w[rows, cols] * cols).sum(), (w[rows, cols] * rows).sum()]) / w[rows, cols].sum()
         want = _sun_pixel(cut, cam, sun)
-        print(f"sun offset {offset} el {elevation}: disc {len(rows)} px centred at {centre.round(2)}, "
+        print(f"sun offset {offset} el {elevation} lift {lift}: disc {len(rows)} px centred at {centre.round(2)}, "
               f"uSun projects to {want.round(2)}")
         assert np.hypot(*(centre - want)) <= 1.0
         # its size: the disc's angular radius over the pixel's angle (fovy / rows)

@@ -122,6 +122,8 @@ export class Renderer {
   /** MAX_ARRAY_TEXTURE_LAYERS: the page arrays' most layers (WebGL2 guarantees 256). */
   readonly maxLayers: number;
   private reduce: Program;
+  /** sky.fragment.glsl over the viewport (the atmosphere's sky behind the stream's box), linked on first use. */
+  private sky: Program | null = null;
   private vao: WebGLVertexArrayObject;
   private heightsTex: WebGLTexture | null = null;
   private colourTex: WebGLTexture | null = null;
@@ -422,6 +424,7 @@ export class Renderer {
     gl.clearDepth(1);
     gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
     if (p.stream) {
+      this.drawSky(p, p.stream, width, height);
       // split view (split.ts): classic and the exact mode side by side, one scissored draw each
       for (const part of splitParts(p.settings, width, height)) {
         if (part.rect) {
@@ -468,6 +471,25 @@ export class Renderer {
     const dir = vec3.normalize(vec3.create(), vec3.subtract(vec3.create(), vec3.fromValues(...p.view.target), eye));
     return { eye, viewDir: dir, ortho: p.view.projection === "orthographic", viewProj: vp,
              invViewProj: mat4.invert(mat4.create(), vp)!, viewport: [width, height], jitter: p.jitter };
+  }
+
+  /**
+   * The atmosphere's sky (sky.fragment.glsl: sky() of _stream_sky.glsl, the glow and the sun's disc)
+   * over the whole viewport before the stream's box, so that the pixels the box does not cover show
+   * it too; nothing with the atmosphere off or in a debug view (the clear colour stays, as before).
+   */
+  private drawSky(p: DrawParams, st: StreamFrame, width: number, height: number): void {
+    if (!p.settings.atmosphere || p.settings.debug !== "none") return;
+    const gl = this.gl;
+    this.sky ??= linkProgram(gl, "fullscreen.vertex.glsl", "sky.fragment.glsl");
+    gl.useProgram(this.sky.program);
+    gl.bindVertexArray(this.vao);
+    gl.disable(gl.DEPTH_TEST);
+    gl.disable(gl.CULL_FACE);
+    const terrain = { width: st.width, height: st.height, zmin: st.min * p.heightScale, zmax: st.max * p.heightScale, tileSize: st.pages.tileSize, hasColour: st.colour,
+      metresPerUnit: p.settings.exaggeration / p.heightScale, heightScale: p.heightScale };
+    setUniforms(gl, this.sky.loc, streamUniforms(terrain, this.effectInput(p), this.viewInput(p, width, height)));
+    gl.drawArrays(gl.TRIANGLES, 0, 3);
   }
 
   /** The stream program over `st`'s drawn cut (the caller has cleared and set the viewport). */
