@@ -14,7 +14,8 @@ The layout, one job per module (-> the package modules it imports, errors left o
     egl        the process's shared EGL context
     programs   web/shaders sources (the include convention), compile and link
     gpu        GL objects made once per process (reduction, vertex array), helpers -> egl, programs
-    frame      RenderResult (an array's frame), the sky, PNG (ingest.png)         -> scene, scene_params
+    atmosphere  the sky with the sun and the haze (_stream_sky.glsl's CPU twin)   -> scene_params
+    frame      RenderResult (an array's frame), the sky, PNG (ingest.png)         -> atmosphere, scene, scene_params
     array_cut  a heights array as a one-level cut of 256^2 pages (pure numpy)     -> stream_render
     render     render(): an array through the stream program (array_cut)          -> array_cut, frame, modes,
                                                                                      scene, scene_params,
@@ -25,7 +26,8 @@ The layout, one job per module (-> the package modules it imports, errors left o
     accumulate  anti-aliasing: the mean of N jittered draws, edge measures   -> scene_params
     cli        ``heightcast render``: an array's cut, or streamed with --view     -> accumulate, frame, inputs, modes,
                                                                                      render, stream_render, sun
-    stream_render  a drawn cut of the tile pyramid: node table, pages, chains, draw -> accumulate, camera, egl,
+    stream_render  a drawn cut of the tile pyramid: node table, pages, chains, draw -> accumulate, atmosphere,
+                                                                                     camera, egl,
                                                                                      frame, gpu, modes,
                                                                                      programs, scene,
                                                                                      scene_params
@@ -35,8 +37,8 @@ The layout, one job per module (-> the package modules it imports, errors left o
 
 cli imports render and stream_render only when a frame is drawn.
 
-No circles (tests/render/test_headless_imports.py); errors, scene_params, modes, camera, scene, programs, frame,
-inputs, sun, cli, array_cut and render load no OpenGL when imported (render's GL is stream_render's, loaded
+No circles (tests/render/test_headless_imports.py); errors, scene_params, atmosphere, modes, camera, scene,
+programs, frame, inputs, sun, cli, array_cut and render load no OpenGL when imported (render's GL is stream_render's, loaded
 when a frame is drawn). The CPU reference ray caster the tests compare
 against lives in tests/render/reference.py.
 """
