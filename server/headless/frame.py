@@ -3,7 +3,8 @@
 The arrays come from the stream program's four render targets as ``stream_render.render_cut``
 decodes them (image row 0 = top; frame: texels, x east, y north from the array's south edge, z up;
 render.py). Pixels the box does not cover get their rays from numpy (camera.pixel_rays) and the
-clear colour (the sky's horizon colour, the browser's clear colour). PNG output goes through
+clear colour (the sky's horizon colour, the browser's clear colour), or with the atmosphere on (no
+debug view) the sky with the sun (atmosphere.sky, the viewer's sky.fragment.glsl). PNG output goes through
 ``ingest.png``, the project's one PNG encoder.
 """
 from __future__ import annotations
