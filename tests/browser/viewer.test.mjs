@@ -922,6 +922,40 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     await page.close();
   });
 
+  test("streaming: a view that sees none of the set settles on an empty cut (the sky alone, no stale picture) and comes back", async (t) => {
+    if (!ready(t)) return;
+    const { page, watch } = await openPage(`#ds=${jacksboro.id}`);
+    const s0 = await waitReady(page, jacksboro.id);
+    const [w, h] = s0.texture;
+    const onSet = await capture(page);
+    // top-down, orthographic, five set widths west of it: the residency wants nothing
+    const away = await page.evaluate(async (v) => {
+      const hk = window.__heightcast;
+      const frames = hk.state().frames;
+      await hk.setView(v);
+      await hk.whenIdle();
+      return { s: hk.state(), frames, img: await hk.capture() };
+    }, { target: [-5 * w, h / 2, 0], distance: h / 4, azimuth: 0, elevation: 89, fovy: 45, projection: "orthographic" });
+    const gone = diffImages(onSet, away.img).beyond;
+    t.diagnostic(`away: ${JSON.stringify(away.s.stream)}; ${(100 * gone).toFixed(1)} % of pixels changed, ${JSON.stringify(pixelStats(away.img))}`);
+    assert.equal(away.s.converged, true, "the empty view converges (the frame loop goes idle)");
+    assert.equal(away.s.stream.pagesDrawn, 0);
+    assert.equal(away.s.stream.pagesWanted, 0);
+    assert.ok(away.s.frames > away.frames, "a frame was drawn for it");
+    assert.ok(gone > 0.1, "the old picture (its terrain) is gone");
+    assert.ok(pixelStats(away.img).distinct < 50, `no terrain: ${JSON.stringify(pixelStats(away.img))}`);
+    // and back to the set: its pages again, converged
+    const back = await page.evaluate(async (v) => {
+      await window.__heightcast.setView(v);
+      await window.__heightcast.whenIdle();
+      return window.__heightcast.state();
+    }, s0.view);
+    assert.equal(back.converged, true);
+    assert.ok(back.stream.pagesDrawn > 0 && back.stream.complete);
+    assert.deepEqual(watch.errors, []);
+    await page.close();
+  });
+
   test("streaming: ?budget= sets the budget, a bad one says so in one line and uses 192 MB; a screenshot waits for the view's pages", async (t) => {
     if (!ready(t)) return;
     const bad = await browser.context.newPage();

@@ -243,7 +243,8 @@ export class TerrainStream {
 
   /**
    * One frame's work; returns what to draw, or null before the first pages have landed (nothing
-   * is drawn rather than an empty box).
+   * is drawn rather than an empty box). A view that sees none of the set (the wanted cut is empty
+   * and nothing visible lacks a page) draws an empty table (`nodes` 0: the sky alone).
    */
   frame(v: StreamView): StreamFrame | null {
     if (this.disposed) return null;
@@ -284,6 +285,10 @@ export class TerrainStream {
     if (v.moving || this.sse !== 1) this.later(this.throttle.movingMs + 30); // the still view's update follows
     this.pump();
     if (this.tableDirty && this.drawn.length > 0) this.rebuildTable();
+    else if (this.tableDirty && this.last && this.last.wanted.length === 0 && !this.last.holes) {
+      this.table = { data: new Float32Array(0), nodes: 0 };
+      this.tableDirty = false;
+    }
     // more pages to upload: the next frame (after this one: the frame loop clears its request flag when it returns)
     if (this.arrived.length > 0) queueMicrotask(() => this.disposed || this.hooks.request());
     if (!this.table) return null;

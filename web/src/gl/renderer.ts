@@ -494,6 +494,7 @@ export class Renderer {
 
   /** The stream program over `st`'s drawn cut (the caller has cleared and set the viewport). */
   private drawStream(p: DrawParams, st: StreamFrame, width: number, height: number): void {
+    if (st.nodes === 0) return; // the view sees none of the set: the sky alone
     const gl = this.gl;
     const prog = this.streamProgram(p.settings);
     const u = prog.loc;
