@@ -22,23 +22,9 @@ from server.headless.camera import parse_camera, view_projection
 from server.headless.scene import make_scene
 from server.headless.stream_render import effects
 from tests.helpers import require
-from tests.render.render_cases import REPO, fractal, smooth_with_holes, spikes, walls
+from tests.render.render_cases import REPO
 
 VIEW = {"target": [30, 24, 6], "distance": 140, "azimuth": 200, "elevation": 32, "fovy": 45, "projection": "perspective"}
-MAPS = {"smooth": smooth_with_holes, "spikes": spikes, "fractal": fractal, "walls": walls}
-RAYCAST = [
-    ("smooth_maxmip_bilinear_hard", "smooth", False, {"mode": "maxmip", "surface": "bilinear", "shadows": "hard"}, VIEW),
-    ("spikes_dda_voxel_off_fetches", "spikes", False,
-     {"mode": "dda", "surface": "voxel", "shadows": "off", "debug": "fetches", "sunAzimuth": 120, "sunElevation": 20}, VIEW),
-    ("fractal_wrap_penumbra_water", "fractal", True,
-     {"mode": "maxmip", "surface": "bilinear", "shadows": "penumbra", "water": True, "waterLevel": 5.0}, VIEW),
-    ("walls_classic_ortho_point_low_water", "walls", False,
-     {"mode": "classic", "surface": "voxel", "shadows": "translucent", "light": "point", "pointLightTexel": [20, 40, 30],
-      "water": True, "waterLevel": 0.2, "debug": "exhausted"}, {**VIEW, "projection": "orthographic"}),
-    ("smooth_voxel_normals_sun_low", "smooth", False,
-     {"mode": "maxmip", "surface": "voxel", "debug": "normals", "sunAzimuth": 10, "sunElevation": 5},
-     {**VIEW, "target": [36, 28, 4], "elevation": 60}),
-]
 STREAM = [
     ("window_sun_hard", {"width": 1000, "height": 600, "min": 2.0, "max": 40.0, "tileSize": 256, "colour": True,
       "metresPerUnit": 30.0},
@@ -47,6 +33,18 @@ STREAM = [
       "metresPerUnit": 12.5},
      {"mode": "dda", "surface": "voxel", "light": "point", "water": True, "waterLevel": -5.0, "debug": "fetches",
       "shadows": "off", "atmosphere": False}, {**VIEW, "target": [350, 450, 50], "distance": 1200}),
+    # the settings the single-texture half covered, on the stream program (one path)
+    ("array_wrap_penumbra_water", {"width": 64, "height": 64, "min": 0.0, "max": 16.0, "tileSize": 64, "colour": False,
+      "metresPerUnit": 1.0, "wrap": True},
+     {"mode": "maxmip", "surface": "bilinear", "shadows": "penumbra", "water": True, "waterLevel": 5.0}, VIEW),
+    ("array_classic_ortho_point_low_water", {"width": 64, "height": 64, "min": 0.5, "max": 12.0, "tileSize": 256,
+      "colour": False, "metresPerUnit": 1.0},
+     {"mode": "classic", "surface": "voxel", "shadows": "translucent", "light": "point", "pointLightTexel": [20, 40, 30],
+      "water": True, "waterLevel": 0.2, "debug": "exhausted"}, {**VIEW, "projection": "orthographic"}),
+    ("array_voxel_normals_sun_low", {"width": 72, "height": 56, "min": 0.0, "max": 14.0, "tileSize": 256, "colour": True,
+      "metresPerUnit": 1.0},
+     {"mode": "maxmip", "surface": "voxel", "debug": "normals", "sunAzimuth": 10, "sunElevation": 5},
+     {**VIEW, "target": [36, 28, 4], "elevation": 60}),
 ]
 SIZE = (320, 200)
 
@@ -56,13 +54,7 @@ def browser(tmp_path_factory):
     vitest = REPO / "node_modules" / ".bin" / "vitest"
     require(shutil.which("node") is not None and vitest.exists(), "node and node_modules/.bin/vitest (npm ci)")
     tmp = tmp_path_factory.mktemp("scene_params")
-    cases = {"raycast": [], "stream": []}
-    for name, m, wrap, settings, view in RAYCAST:
-        h = MAPS[m]()
-        finite = h[np.isfinite(h)]
-        cases["raycast"].append({"name": name, "width": h.shape[1], "height": h.shape[0], "min": float(finite.min()),
-                                 "max": float(finite.max()), "wrap": wrap, "colour": False, "heightScale": 1.0,
-                                 "settings": settings, "view": view, "viewport": list(SIZE)})
+    cases = {"stream": []}
     for name, frame, settings, view in STREAM:
         cases["stream"].append({"name": name, **frame, "heightScale": 1.0, "settings": settings, "view": view,
                                 "viewport": list(SIZE)})
@@ -99,7 +91,8 @@ def test_stream_hosts_send_the_same_uniforms(browser, case):
     cam = parse_camera(camera)
     fx = effects(camera)
     water = fx.water_level if fx.water else None
-    box = P.stream_box(frame["width"], frame["height"], frame["min"], frame["max"], water)
+    wrap = frame.get("wrap", False)
+    box = P.stream_box(frame["width"], frame["height"], frame["min"], frame["max"], water, wrap)
     vp = view_projection(cam, SIZE, *P.draw_box(*box))
     T = frame["tileSize"]
     py = P.stream_uniforms(width=frame["width"], height=frame["height"], zmin=frame["min"], zmax=frame["max"],
@@ -108,7 +101,7 @@ def test_stream_hosts_send_the_same_uniforms(browser, case):
                            heat=P.heat_max(int(math.log2(T)), settings["surface"]),
                            steps=P.DEFAULTS["streamMaxSteps"], classic_steps=P.DEFAULTS["classicSteps"],
                            atmosphere=P.atmosphere_on(camera.get("atmosphere")), metres_per_unit=frame["metresPerUnit"],
-                           height_scale=1.0)
+                           height_scale=1.0, wrap=wrap)
     _compare(name, got["uniforms"], py)
 
 

@@ -9,24 +9,21 @@ import { resolve } from "node:path";
 import { mat4, vec3 } from "gl-matrix";
 import { describe, expect, it } from "vitest";
 import { eyeOf, orthoHalfHeight, type ViewState } from "../../web/src/camera";
-import { leafCells, Renderer } from "../../web/src/gl/renderer";
+import { Renderer } from "../../web/src/gl/renderer";
 import {
   type Box,
   boxViewProjection,
   drawBox,
   enumCode,
   heatMax,
-  maxSteps,
   rayBox,
-  raycastBox,
-  raycastUniforms,
   SCENE,
   streamBox,
   streamUniforms,
   type EffectInput,
   type ViewInput,
 } from "../../web/src/gl/scene_params";
-import { DEBUG_VIEWS, LIGHTS, MODES, SHADOWS, SURFACES, type Settings, type Surface } from "../../web/src/settings";
+import { DEBUG_VIEWS, LIGHTS, MODES, SHADOWS, SURFACES, type Settings } from "../../web/src/settings";
 
 describe("scene parameters", () => {
   it("gives every name the viewer's settings offer the code of its place in scene.json (aliases off, fetches)", () => {
@@ -51,7 +48,6 @@ describe("scene parameters", () => {
     const wrap = rayBox(0, 1, [64, 32], null, [64, 32]);
     expect(wrap.min[0]).toBe(-128);
     expect(wrap.max[1]).toBe(32 + 128);
-    expect(maxSteps(b, 7)).toBe(3 * (71 + 55) + 5 * 7 + 8);
     expect(heatMax(7, "bilinear")).toBe(8 * 7 * 4);
     expect(heatMax(0, "voxel")).toBe(8);
   });
@@ -59,32 +55,25 @@ describe("scene parameters", () => {
 
 // ---- the dump for the parity test ------------------------------------------------------------
 
-interface RaycastCase {
+interface StreamCase {
   name: string;
   width: number;
   height: number;
   min: number;
   max: number;
-  wrap: boolean;
   colour: boolean;
   heightScale: number;
   settings: Partial<Settings> & { pointLightTexel?: [number, number, number] };
   view: ViewState;
   viewport: [number, number];
-}
-interface StreamCase extends Omit<RaycastCase, "wrap"> {
   tileSize: number;
   /** Ground metres per frame unit (the atmosphere's scale). */
   metresPerUnit?: number;
+  /** A tileable set (default false). */
+  wrap?: boolean;
 }
 
-function nextPow2(n: number): number {
-  let p = 1;
-  while (p < n) p *= 2;
-  return p;
-}
-
-function effectInput(s: RaycastCase["settings"], heightScale: number, box: () => { max: number[] }): EffectInput {
+function effectInput(s: StreamCase["settings"], heightScale: number, box: () => { max: number[] }): EffectInput {
   const point = s.light === "point";
   // renderer.ts defaultPointLight: above the box centre, lifted by half the longer side
   const lift = () => {
@@ -112,7 +101,7 @@ function viewInput(v: ViewState, viewport: [number, number], box: { min: number[
   return { eye, viewDir: dir, ortho: v.projection === "orthographic", viewProj: vp, invViewProj: mat4.invert(mat4.create(), vp)!, viewport };
 }
 
-function camera(c: Omit<RaycastCase, "wrap">, e: EffectInput): Record<string, unknown> {
+function camera(c: StreamCase, e: EffectInput): Record<string, unknown> {
   const eye = Array.from(eyeOf(c.view));
   const cam: Record<string, unknown> = {
     projection: c.view.projection,
@@ -135,9 +124,8 @@ const dumpPath = process.env.HEIGHTCAST_SCENE_DUMP;
 
 const VIEW: ViewState = { target: [30, 20, 5], distance: 120, azimuth: 200, elevation: 35, fovy: 45, projection: "perspective" };
 const BUILT_IN = {
-  raycast: [{ name: "built_in", width: 72, height: 56, min: 0, max: 14, wrap: false, colour: false, heightScale: 1, settings: { water: true, waterLevel: 3 }, view: VIEW, viewport: [320, 200] }],
   stream: [{ name: "built_in", width: 1000, height: 600, min: 0, max: 40, tileSize: 256, colour: true, heightScale: 1, settings: { light: "point" }, view: VIEW, viewport: [320, 200] }],
-} as { raycast: RaycastCase[]; stream: StreamCase[] };
+} as { stream: StreamCase[] };
 
 /** The non-sampler uniforms a program's two stages declare. */
 function declared(...files: string[]): string[] {
@@ -151,40 +139,18 @@ function declared(...files: string[]): string[] {
 
 describe("scene parameter uniforms", () => {
   it("set exactly the value uniforms each program declares; with HEIGHTCAST_SCENE_CASES/_DUMP, dump the shared cases", () => {
-    const cases = casesPath ? (JSON.parse(readFileSync(casesPath, "utf-8")) as { raycast: RaycastCase[]; stream: StreamCase[] }) : BUILT_IN;
-    const out: Record<string, unknown> = { raycast: {}, stream: {} };
-    for (const c of cases.raycast) {
-      const surface = (c.settings.surface ?? "bilinear") as Surface;
-      const w = nextPow2(c.width);
-      const h = nextPow2(c.height);
-      const terrain = {
-        size: [c.width, c.height] as [number, number],
-        cells: leafCells(c.width, c.height, surface, c.wrap),
-        chainSize: [w, h] as [number, number],
-        levels: Math.log2(Math.max(w, h)),
-        wrap: c.wrap,
-        hasColour: c.colour,
-        zmin: c.min * c.heightScale,
-        zmax: c.max * c.heightScale,
-        heightScale: c.heightScale,
-      };
-      const e0 = effectInput(c.settings, c.heightScale, () => raycastBox(terrain, { water: c.settings.water ?? false, waterLevel: (c.settings.waterLevel ?? 0) * c.heightScale }));
-      const box = raycastBox(terrain, e0);
-      const u = raycastUniforms(terrain, e0, viewInput(c.view, c.viewport, box));
-      (out.raycast as Record<string, unknown>)[c.name] = { uniforms: u, camera: camera(c, e0), debug: e0.debug };
-    }
+    const cases = casesPath ? (JSON.parse(readFileSync(casesPath, "utf-8")) as { stream: StreamCase[] }) : BUILT_IN;
+    const out: Record<string, unknown> = { stream: {} };
     for (const c of cases.stream) {
       const t = { width: c.width, height: c.height, zmin: c.min * c.heightScale, zmax: c.max * c.heightScale, tileSize: c.tileSize, hasColour: c.colour,
-        metresPerUnit: c.metresPerUnit ?? 1, heightScale: c.heightScale };
+        metresPerUnit: c.metresPerUnit ?? 1, heightScale: c.heightScale, wrap: c.wrap ?? false };
       const e0 = effectInput(c.settings, c.heightScale, () => streamBox(t, { water: c.settings.water ?? false, waterLevel: (c.settings.waterLevel ?? 0) * c.heightScale }));
       const u = streamUniforms(t, e0, viewInput(c.view, c.viewport, streamBox(t, e0)));
       (out.stream as Record<string, unknown>)[c.name] = { uniforms: u, camera: camera(c, e0), debug: e0.debug };
     }
     if (dumpPath) writeFileSync(dumpPath, JSON.stringify(out));
-    expect(Object.keys(out.raycast as object).length).toBe(cases.raycast.length);
-    const names = (kind: "raycast" | "stream") =>
-      Object.keys(((out[kind] as Record<string, { uniforms: object }>)[cases[kind][0].name]).uniforms).sort();
-    expect(names("raycast")).toEqual(declared("box.vertex.glsl", "raycast.fragment.glsl"));
-    expect(names("stream")).toEqual(declared("box.vertex.glsl", "stream.fragment.glsl"));
+    expect(Object.keys(out.stream as object).length).toBe(cases.stream.length);
+    const names = Object.keys(((out.stream as Record<string, { uniforms: object }>)[cases.stream[0].name]).uniforms).sort();
+    expect(names).toEqual(declared("box.vertex.glsl", "stream.fragment.glsl"));
   });
 });
