@@ -186,25 +186,30 @@ def raycast_uniforms(scene, cam, size: tuple[int, int], vp: np.ndarray, has_colo
 
 
 def stream_box(width: float, height: float, zmin: float, zmax: float,
-               water_level: float | None) -> tuple[np.ndarray, np.ndarray]:
-    """The stream program's box (frame units): the window x [the ray box's floor, its top]; its
-    floor is uZFloor."""
-    return ray_box(zmin, zmax, (width, height), water_level=water_level)
+               water_level: float | None, wrap: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The stream program's box (frame units): the window (wrap: and wrapPeriods periods beyond
+    every side) x [the ray box's floor, its top]; its floor is uZFloor."""
+    return ray_box(zmin, zmax, (width, height), water_level=water_level,
+                   wrap_size=(width, height) if wrap else None)
 
 
 def stream_uniforms(*, width: float, height: float, zmin: float, zmax: float, tile_size: int, has_colour: bool,
                     fx, cam, size: tuple[int, int], vp: np.ndarray, mode: str, surface: str, debug: str,
-                    heat: float, steps: int, classic_steps: int,
+                    heat: float, steps: int, classic_steps: int, wrap: bool = False,
                     jitter: tuple[float, float] = (0.0, 0.0), atmosphere: bool | None = None,
                     metres_per_unit: float = 1.0, height_scale: float = 1.0) -> dict[str, tuple[str, tuple]]:
     """Every value uniform of stream.fragment.glsl / box.vertex.glsl (frame units): the window
     width x height, the terrain's heights zmin..zmax, ``fx`` the light and water (a scene.Scene),
     ``jitter`` the primary ray's sub-pixel offset (pixels; aa_jitter(k)), ``atmosphere`` on / off
     (None: scene.json's default) with the frame's scales (``atmosphere_uniforms``)."""
-    box_min, box_max = stream_box(width, height, zmin, zmax, fx.water_level if fx.water else None)
+    box_min, box_max = stream_box(width, height, zmin, zmax, fx.water_level if fx.water else None, wrap)
     dmin, dmax = draw_box(box_min, box_max)
     point = fx.light_kind == "point"
     return {
+        "uWrap": ("1i", (int(wrap),)),                 # tileable: period copies (docs/streaming.md "Wrap")
+        "uPeriod": ("2f", (float(width), float(height))),
+        "uWrapMin": ("2f", (float(box_min[0]), float(box_min[1]))),
+        "uWrapMax": ("2f", (float(box_max[0]), float(box_max[1]))),
         "uHasColour": ("1i", (int(has_colour),)),
         "uTileSize": ("1i", (int(tile_size),)),
         "uZFloor": ("1f", (float(box_min[2]),)),

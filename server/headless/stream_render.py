@@ -77,7 +77,7 @@ from .stream.quadtree import pyramid_from_tilejson as _pyramid_from_tilejson
 
 __all__ = ["Cut", "StreamResult", "Pyramid", "build_cut", "bytes_per_page", "cut_from_tileset", "default_camera",
            "leaf_max", "max_chain", "one_zoom", "parse_drawn", "pyramid_from_tilejson", "render_cut", "render_tileset",
-           "window_for_bounds"]
+           "window_for_bounds", "wrap_axes", "neighbour_key", "seam_source", "cut_sample"]
 NODE_FIELDS = 8
 NODE_ROW = 1024          # texels per row of the node table (128 nodes)
 VOID = -1.0e30           # the shaders' VOID_HEIGHT
@@ -97,6 +97,8 @@ QUADRANTS = ((0, 1), (1, 1), (0, 0), (1, 0))
 NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1))
 """(dx, dq) of the neighbours in fields 4 and 5 (dq: rows north, so tile y - dq)."""
 NOT_DRAWN_T = -2.0
+REDUCE_MAX_OF_CHILDREN = 2
+"""maxmip_reduce's ``uReduceMode`` above level 1 (0 at level 1: the leaves' max as given)."""
 
 
 # ---- geometry: server/headless/stream/quadtree.py (Pyramid, window_for_bounds) and budget.py ----
@@ -130,6 +132,7 @@ class Cut:
     z_floor: float
     z_top: float
     scale: float                 # frame units per metre (exaggeration / metres_per_texel)
+    wrap: bool = False           # tileable: the window repeats with period (width, height) (WRAP)
 
     @property
     def resident_bytes(self) -> int:
@@ -156,14 +159,88 @@ def _cells(p: Pyramid, z: int, x: int, y: int, surface: str) -> tuple[int, int, 
             c(math.floor((y0 - oy) / t)), c(math.ceil((y1 - oy) / t) - 1))
 
 
+def wrap_axes(p: Pyramid, z: int) -> tuple[bool, bool]:
+    """Whether zoom z's tiles fill the window exactly along x and along y (its west / south edge a
+    tile edge and its width / height whole tiles): there a tileable set's tile beyond the window
+    edge is the one at the opposite edge, exactly one tile on (docs/streaming.md "Wrap")."""
+    span = p.tile_size * p.texel(z)
+    x0, y0, x1, y1 = p.ranges[z - p.minzoom]
+    ox, oy = p.origin(z, x0, y1)          # the south-west tile's corner
+    return (ox == 0 and (x1 - x0 + 1) * span == p.win.width, oy == 0 and (y1 - y0 + 1) * span == p.win.height)
+
+
+def neighbour_key(p: Pyramid, z: int, x: int, y: int, dx: int, dq: int, wrap: bool) -> tuple[int, int, int]:
+    """The same-zoom neighbour (dx east, dq north) of tile (z, x, y); wrap: across the window's edge
+    the tile at the opposite edge, along an axis where zoom z's tiles fill the window (wrap_axes;
+    elsewhere the plain neighbour, which is outside the set, so the border is clamped)."""
+    nx, ny = x + dx, y - dq
+    if wrap:
+        ax, ay = wrap_axes(p, z)
+        x0, y0, x1, y1 = p.ranges[z - p.minzoom]
+        if ax:
+            nx = x0 + (nx - x0) % (x1 - x0 + 1)
+        if ay:
+            ny = y0 + (ny - y0) % (y1 - y0 + 1)
+    return z, nx, ny
+
+
+def seam_source(p: Pyramid, key: tuple[int, int, int], j: int, q: int) -> tuple[int, int, int, int, int] | None:
+    """WRAP, bilinear: where sample (j, q) (q rows from the south) of node ``key``'s grid comes from
+    when its point (the texel's centre) lies outside the window: (z, x, y, j', q'), the same-zoom tile
+    holding the point's period copy in the window and the sample's index there. None where the point
+    is inside the window, or where the window's side is not a multiple of the texel along an axis the
+    point is outside on (there the grid does not continue across the seam: the sample is clamped,
+    docs/streaming.md "Wrap")."""
+    z, x, y = key
+    t = p.texel(z)
+    ox, oy = p.origin(z, x, y)
+    sx, sy = ox + (j + 0.5) * t, oy + (q + 0.5) * t
+    W, H = float(p.win.width), float(p.win.height)
+    outx, outy = not 0 <= sx < W, not 0 <= sy < H
+    if not (outx or outy) or (outx and W % t) or (outy and H % t):
+        return None
+    wx, wy = sx - math.floor(sx / W) * W, sy - math.floor(sy / H) * H
+    span = p.tile_size * t
+    tx = math.floor((wx + p.win.px0) / span)
+    ty = math.floor((H - wy + p.win.py0) / span)
+    mx, my = p.origin(z, tx, ty)
+    return z, tx, ty, math.floor((wx - mx) / t), math.floor((wy - my) / t)
+
+
+def cut_sample(p: Pyramid, key: tuple[int, int, int], j: int, q: int, page_of: Callable, *, surface: str = "voxel",
+               wrap: bool = False) -> float:
+    """Sample (j, q) of drawn node ``key``'s grid (q rows from the south; stream.fragment.glsl
+    sampleAt, cast.ts sample): WRAP (bilinear), a point outside the window the drawn same-zoom
+    sample at its period copy (``seam_source``) where there is one; else its own inside the page,
+    beyond the page the drawn same-zoom neighbour's (``neighbour_key``), else the nearest own one
+    (clamped). page_of(key): the drawn node's T x T page (row 0 south, frame units) or None."""
+    T = p.tile_size
+    if wrap and surface == "bilinear":
+        src = seam_source(p, key, j, q)
+        if src is not None:
+            pg = page_of(src[:3])
+            if pg is not None:
+                return float(pg[src[4], src[3]])
+    own = page_of(key)
+    if 0 <= j < T and 0 <= q < T:
+        return float(own[q, j])
+    dx = -1 if j < 0 else (1 if j >= T else 0)
+    dq = -1 if q < 0 else (1 if q >= T else 0)
+    nb = page_of(neighbour_key(p, key[0], key[1], key[2], dx, dq, wrap))
+    if nb is not None:
+        return float(nb[q - dq * T, j - dx * T])
+    return float(own[min(T - 1, max(0, q)), min(T - 1, max(0, j))])
+
+
 def build_cut(pyramid: Pyramid, drawn: Sequence[tuple[int, int, int]], page: Callable[[int, int, int], np.ndarray],
               surface: str = "voxel", *, scale: float | None = None,
-              colour: Callable[[int, int, int], np.ndarray] | None = None) -> Cut:
+              colour: Callable[[int, int, int], np.ndarray] | None = None, wrap: bool = False) -> Cut:
     """The node table of a drawn cut.
 
     drawn: (z, x, y) nodes, none an ancestor of another (a cut); page(z, x, y): the tile's
     T x T heights in METRES, row 0 = north, NaN void; scale: frame units per metre (default
-    1 / metres_per_texel); colour(z, x, y): optional T x T x 4 uint8 (row 0 = north).
+    1 / metres_per_texel); colour(z, x, y): optional T x T x 4 uint8 (row 0 = north); wrap: the set
+    is tileable (neighbour fields across the window's edge: ``neighbour_key``).
     Raises RenderError naming the node for a node outside the pyramid, drawn twice, or an
     ancestor of another drawn node.
     """
@@ -197,15 +274,14 @@ def build_cut(pyramid: Pyramid, drawn: Sequence[tuple[int, int, int]], page: Cal
                 c = np.concatenate([c, np.full(c.shape[:2] + (1,), 255, np.uint8)], axis=2)
             cols[i] = c[::-1]
 
+    def page_of(k):
+        n = layer_of.get(k)
+        return None if n is None else pages[n]
+
     def sample(i: int, d, j: int, q: int) -> float:
-        if 0 <= j < T and 0 <= q < T:
-            return float(pages[i, q, j])
-        dx = -1 if j < 0 else (1 if j >= T else 0)
-        dq = -1 if q < 0 else (1 if q >= T else 0)
-        nb = layer_of.get((d[0], d[1] + dx, d[2] - dq))
-        if nb is not None:
-            return float(pages[nb, q - dq * T, j - dx * T])
-        return float(pages[i, min(T - 1, max(0, q)), min(T - 1, max(0, j))])
+        return cut_sample(p, d, j, q, page_of, surface=surface, wrap=wrap)
+
+    W, H = p.win.width, p.win.height
 
     bound: dict[tuple[int, int, int], float] = {}
     cells: dict[tuple[int, int, int], tuple[int, int, int, int]] = {}
@@ -218,11 +294,15 @@ def build_cut(pyramid: Pyramid, drawn: Sequence[tuple[int, int, int]], page: Cal
             jj0, qq0 = max(j0, 0), max(q0, 0)
             block = pages[i, qq0:q1 + 2, jj0:j1 + 2]
             b = float(np.nanmax(block)) if np.isfinite(block).any() else -math.inf
-            # the samples beyond the page that its border cells use: the block's outer ring
+            # the samples beyond the page that its border cells use: the block's outer ring (wrap:
+            # also those outside the window, which come from across the seam)
+            ox, oy = p.origin(*d)
+            t = p.texel(d[0])
             ring = itertools.chain(((j, q) for q in range(q0, q1 + 2) for j in (j0, j1 + 1)),
                                    ((j, q) for j in range(j0, j1 + 2) for q in (q0, q1 + 1)))
             for j, q in ring:
-                if not (0 <= j < T and 0 <= q < T):
+                outside = not (0 <= ox + (j + 0.5) * t < W and 0 <= oy + (q + 0.5) * t < H)
+                if not (0 <= j < T and 0 <= q < T) or (wrap and outside):
                     v = sample(i, d, j, q)
                     if v > b:
                         b = v
@@ -280,7 +360,7 @@ def build_cut(pyramid: Pyramid, drawn: Sequence[tuple[int, int, int]], page: Cal
         table[idx, 2] = (ox, oy, p.texel(z), z)
         if n in layer_of:
             table[idx, 3] = cells[n]
-            nb = [layer_of.get((z, x + dx, y - dq), -1) for dx, dq in NEIGHBOURS]
+            nb = [layer_of.get(neighbour_key(p, z, x, y, dx, dq, wrap), -1) for dx, dq in NEIGHBOURS]
             table[idx, 4] = nb[:4]
             table[idx, 5] = nb[4:]
         if inner:
@@ -289,34 +369,39 @@ def build_cut(pyramid: Pyramid, drawn: Sequence[tuple[int, int, int]], page: Cal
     finite = pages[np.isfinite(pages)]
     lo = float(finite.min()) if finite.size else 0.0
     hi = float(finite.max()) if finite.size else 1.0
-    return Cut(p, surface, order, drawn, pages, cols, table, z_floor=lo - P.FLOOR_PAD, z_top=hi, scale=scale)
+    return Cut(p, surface, order, drawn, pages, cols, table, z_floor=lo - P.FLOOR_PAD, z_top=hi, scale=scale,
+               wrap=bool(wrap))
 
 
 def cut_from_tileset(ts, drawn: Sequence[tuple[int, int, int]], surface: str = "voxel", *, exaggeration: float = 1.0,
-                     with_colour: bool = True) -> Cut:
-    """``build_cut`` over an ``ingest.tileset.TileSet`` (its height and colour tiles)."""
+                     with_colour: bool = True, wrap: bool | None = None) -> Cut:
+    """``build_cut`` over an ``ingest.tileset.TileSet`` (its height and colour tiles); wrap: default
+    the TileJSON's ``wrap`` (a tileable set)."""
 
     if not isinstance(ts, TileSet):
         ts = TileSet(ts)
     pyr = pyramid_from_tilejson(ts.tilejson)
     if not exaggeration > 0:
         raise RenderError(f"exaggeration must be > 0, got {exaggeration}")
+    if wrap is None:
+        wrap = bool(ts.tilejson.get("wrap", False))
     return build_cut(pyr, drawn, ts.height_tile, surface, scale=exaggeration / pyr.metres_per_texel,
-                     colour=ts.colour_tile if (with_colour and pyr.colour) else None)
+                     colour=ts.colour_tile if (with_colour and pyr.colour) else None, wrap=wrap)
 
 
 def leaf_max(cut: "Cut", i: int) -> np.ndarray:
     """What level 1 of page i's max chain reduces (T x T float32, VOID for holes): voxel, the
     samples; bilinear, the max of the four samples of each cell 0..T-1 (cell j joins samples j and
     j + 1: beyond the page the drawn same-zoom neighbour's, else the page's own clamped ones, as
-    cast.ts samples them). So a bilinear chain depends on which neighbours are drawn."""
+    cast.ts samples them; wrap: the samples of its cells' outer ring outside the window from across
+    the seam, ``cut_sample``). So a bilinear chain depends on which neighbours are drawn."""
     pg = np.where(np.isfinite(cut.pages[i]), cut.pages[i], np.float32(VOID)).astype(np.float32)
     if cut.surface == "voxel":
         return pg
     T = pg.shape[0]
     z, x, y = cut.drawn[i]
     layer = {k: n for n, k in enumerate(cut.drawn)}
-    other = lambda dx, dq: layer.get((z, x + dx, y - dq))  # noqa: E731  (dq: north)
+    other = lambda dx, dq: layer.get(neighbour_key(cut.pyramid, z, x, y, dx, dq, cut.wrap))  # noqa: E731  (dq: north)
     v = lambda n: np.where(np.isfinite(cut.pages[n]), cut.pages[n], np.float32(VOID))  # noqa: E731
     e = np.empty((T + 1, T + 1), np.float32)     # samples 0..T a side, row 0 = south
     e[:T, :T] = pg
@@ -324,6 +409,16 @@ def leaf_max(cut: "Cut", i: int) -> np.ndarray:
     e[:T, T] = v(east)[:, 0] if east is not None else pg[:, T - 1]
     e[T, :T] = v(north)[0, :] if north is not None else pg[T - 1, :]
     e[T, T] = v(ne)[0, 0] if ne is not None else pg[T - 1, T - 1]
+    if cut.wrap:
+        p = cut.pyramid
+        j0, j1, q0, q1 = _cells(p, z, x, y, "bilinear")
+        ring = itertools.chain(((j, q) for q in range(q0, q1 + 2) for j in (j0, j1 + 1)),
+                               ((j, q) for j in range(j0, j1 + 2) for q in (q0, q1 + 1)))
+        page_of = lambda k: None if layer.get(k) is None else cut.pages[layer[k]]  # noqa: E731
+        for j, q in ring:
+            if 0 <= j <= T and 0 <= q <= T and seam_source(p, (z, x, y), j, q) is not None:
+                h = cut_sample(p, (z, x, y), j, q, page_of, surface="bilinear", wrap=True)
+                e[q, j] = h if h == h else VOID
     return np.maximum(np.maximum(e[:T, :T], e[1:, :T]), np.maximum(e[:T, 1:], e[1:, 1:]))
 
 
@@ -373,6 +468,7 @@ class StreamResult:
     gl_renderer: str
     seconds: float          # upload + draw + readback
     draw_seconds: float     # the draw alone (glFinish before and after)
+    view_proj: np.ndarray | None = None   # frame units -> clip space (row-major; gl_FragDepth's matrix)
 
     def summary(self) -> dict:
         return {"resident_bytes": self.resident_bytes, "pages": len(self.cut.drawn), "nodes": len(self.cut.nodes),
@@ -429,6 +525,7 @@ def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), mo
                max_steps: int = P.DEFAULTS["streamMaxSteps"], classic_steps: int = P.DEFAULTS["classicSteps"],
                debug: str = "none", samples: int = 1, jitter: Sequence[float] | None = None,
                heat_max: float | None = None, chains: str = "gpu", chain_probe: list | None = None,
+               program=None, repeats: int = 1, depth_probe: float | None = None,
                atmosphere: bool | str | None = None) -> StreamResult:
     """Render ``cut`` seen by ``camera`` (a CAMERA.json dict in frame units) through EGL.
 
@@ -443,7 +540,12 @@ def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), mo
     classic's samples per ray (uClassicSteps); debug: "none", "heat", "exhausted", "normals";
     heat_max: the fetch count drawn as full heat. chains: "gpu" (the pages' max chains by the
     maxmip_reduce pass, ``build_chains_gpu``) or "cpu" (``max_chain`` uploaded); chain_probe: a
-    list that receives every layer's chain levels as read back from the array (tests);
+    list that receives every layer's chain levels as read back from the array (tests); program: draw
+    with this linked stream program (programs.Program: the unspecialised one in tests, another
+    revision's in benchmarks) instead of the one specialised for the settings; repeats: draw that many
+    times, draw_seconds the fastest (benchmarks); depth_probe: clear a depth buffer to this value and
+    draw with GL_LESS, so that only fragments whose gl_FragDepth is nearer are ``drawn`` (the test of
+    gl_FragDepth: the hit's depth, or the water plane's where it is in front, 1.0 on a miss);
     atmosphere: haze and the sun in the sky (True / False / "on" / "off"; None: the camera's
     ``atmosphere``, else scene.json's default), scaled by the pyramid's metres per texel and the
     cut's height scale.
@@ -474,11 +576,13 @@ def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), mo
         raise RenderError(f"jitter offsets one draw: give it with samples 1, got samples {samples}")
     with egl.current() as ctx:
         return accumulate(lambda j: _render(cut, cam, ctx, width, height, mode, fx, int(max_steps), int(classic_steps), debug,
-                       float(heat_max), chains, chain_probe, atmosphere=atmo, jitter=j if jitter is None else (float(jitter[0]), float(jitter[1]))), samples)
+                       float(heat_max), chains, chain_probe, program=program, repeats=repeats,
+                       depth_probe=depth_probe, atmosphere=atmo, jitter=j if jitter is None else (float(jitter[0]), float(jitter[1]))), samples)
 
 
 def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, max_steps: int, classic_steps: int,
-            debug: str, heat_max: float, chains: str, chain_probe: list | None, atmosphere: bool = True,
+            debug: str, heat_max: float, chains: str, chain_probe: list | None, *, program=None,
+            repeats: int = 1, depth_probe: float | None = None, atmosphere: bool = True,
             jitter: tuple[float, float] = (0.0, 0.0)) -> StreamResult:
     from OpenGL import GLES3 as gl
 
@@ -497,10 +601,10 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
     # the window x [floorPad below the terrain and water, topPad above]; its floor is uZFloor
     zmin = cut.z_floor + P.FLOOR_PAD                  # the cut's lowest sample
     draw_min, draw_max = P.draw_box(*P.stream_box(p.win.width, p.win.height, zmin, cut.z_top,
-                                                  fx.water_level if fx.water else None))
+                                                  fx.water_level if fx.water else None, cut.wrap))
     textures = list(gl.glGenTextures(3))
     fbo = gl.glGenFramebuffers(1)
-    rbs = gl.glGenRenderbuffers(4)
+    rbs = gl.glGenRenderbuffers(5)
     try:
         # pages: R32F array, level 0 the samples, levels 1.. the max chain (maxmip_reduce, or uploaded)
         levels = int(math.log2(T)) + 1
@@ -550,6 +654,10 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
             gl.glBindRenderbuffer(gl.GL_RENDERBUFFER, rbs[i])
             gl.glRenderbufferStorage(gl.GL_RENDERBUFFER, fmt, width, height)
             gl.glFramebufferRenderbuffer(gl.GL_FRAMEBUFFER, gl.GL_COLOR_ATTACHMENT0 + i, gl.GL_RENDERBUFFER, rbs[i])
+        if depth_probe is not None:
+            gl.glBindRenderbuffer(gl.GL_RENDERBUFFER, rbs[4])
+            gl.glRenderbufferStorage(gl.GL_RENDERBUFFER, gl.GL_DEPTH_COMPONENT24, width, height)
+            gl.glFramebufferRenderbuffer(gl.GL_FRAMEBUFFER, gl.GL_DEPTH_ATTACHMENT, gl.GL_RENDERBUFFER, rbs[4])
         gl.glDrawBuffers(4, [gl.GL_COLOR_ATTACHMENT0 + i for i in range(4)])
         check_fbo("stream target")
         gl.glViewport(0, 0, width, height)
@@ -557,10 +665,12 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
         gl.glClearBufferfv(gl.GL_COLOR, 1, np.array([0, 0, 0, NOT_DRAWN_T], np.float32))
         gl.glClearBufferfv(gl.GL_COLOR, 2, np.array([0, 0, 0, -1], np.float32))
         gl.glClearBufferfv(gl.GL_COLOR, 3, np.array([1, -1, -1, 0], np.float32))
+        if depth_probe is not None:
+            gl.glClearBufferfv(gl.GL_DEPTH, 0, np.array([depth_probe], np.float32))
 
         vp = view_projection(cam, (width, height), draw_min, draw_max)
-        prog = _program({"MODE": str(MODES[mode]), "SURFACE": str(SURFACES[cut.surface]),
-                         "SHADOWS": str(SHADOWS[fx.shadows]), "WATER": "true" if fx.water else "false",
+        prog = program or _program({"MODE": str(MODES[mode]), "SURFACE": str(SURFACES[cut.surface]),
+                         "WRAP": "true" if cut.wrap else "false", "SHADOWS": str(SHADOWS[fx.shadows]), "WATER": "true" if fx.water else "false",
                          "DEBUG_VIEW": str(DEBUG[debug])})
         gl.glUseProgram(prog.handle)
         u = prog.loc
@@ -571,16 +681,20 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
             width=p.win.width, height=p.win.height, zmin=zmin, zmax=cut.z_top, tile_size=T,
             has_colour=cut.colour is not None, fx=fx, cam=cam, size=(width, height), vp=vp, mode=mode,
             surface=cut.surface, debug=debug, heat=heat_max, steps=max_steps, classic_steps=classic_steps,
-            jitter=jitter, atmosphere=atmosphere, metres_per_unit=p.metres_per_texel, height_scale=cut.scale))
+            wrap=cut.wrap, jitter=jitter, atmosphere=atmosphere, metres_per_unit=p.metres_per_texel, height_scale=cut.scale))
         gl.glEnable(gl.GL_CULL_FACE)
         gl.glCullFace(getattr(gl, "GL_" + P.cull_face()))   # the box's back faces, eye inside or out
-        (gl.glEnable if P.RASTER["streamDepthTest"] else gl.glDisable)(gl.GL_DEPTH_TEST)
+        (gl.glEnable if P.RASTER["streamDepthTest"] or depth_probe is not None else gl.glDisable)(gl.GL_DEPTH_TEST)
+        if depth_probe is not None:
+            gl.glDepthFunc(gl.GL_LESS)
         gl.glBindVertexArray(r.vao)
-        gl.glFinish()
-        t_draw = time.perf_counter()
-        gl.glDrawArrays(gl.GL_TRIANGLES, 0, 36)
-        gl.glFinish()
-        draw_seconds = time.perf_counter() - t_draw
+        draw_seconds = math.inf
+        for _ in range(max(1, int(repeats))):
+            gl.glFinish()
+            t_draw = time.perf_counter()
+            gl.glDrawArrays(gl.GL_TRIANGLES, 0, 36)
+            gl.glFinish()
+            draw_seconds = min(draw_seconds, time.perf_counter() - t_draw)
         gl.glPixelStorei(gl.GL_PACK_ALIGNMENT, 1)
         image = _read(gl, 0, width, height, gl.GL_UNSIGNED_BYTE, np.uint8)
         ot, dn, lf = (_read(gl, i, width, height, gl.GL_FLOAT, np.float32) for i in (1, 2, 3))
@@ -588,7 +702,8 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
     finally:
         gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, 0)
         gl.glDeleteFramebuffers(1, [fbo])
-        gl.glDeleteRenderbuffers(4, rbs)
+        gl.glDeleteRenderbuffers(5, rbs)
+        gl.glDisable(gl.GL_DEPTH_TEST)
         gl.glDeleteTextures(3, textures)
         gl.glDisable(gl.GL_CULL_FACE)
 
@@ -616,7 +731,8 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
         water_t=np.where(water, lf[..., 1], np.nan).astype(np.float32),
         reflect_t=np.where(water & (lf[..., 2] >= 0), lf[..., 2], np.nan).astype(np.float32),
         fetches=np.where(drawn, flags >> 3, 0).astype(np.int32), drawn=drawn, cut=cut, scene=fx,
-        resident_bytes=cut.resident_bytes, gl_renderer=ctx.renderer, seconds=seconds, draw_seconds=draw_seconds)
+        resident_bytes=cut.resident_bytes, gl_renderer=ctx.renderer, seconds=seconds, draw_seconds=draw_seconds,
+        view_proj=vp)
 
 
 def build_chains_gpu(cut: Cut, array_tex: int) -> None:
@@ -630,7 +746,6 @@ def build_chains_gpu(cut: Cut, array_tex: int) -> None:
     from OpenGL import GLES3 as gl
 
     from .gpu import check_fbo, renderer, texture
-    from .maxmip import REDUCE_MAX_OF_CHILDREN
 
     r = renderer()
     T = cut.pyramid.tile_size

@@ -22,7 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from server.headless import scene_params as SP
 from server.headless.stream.quadtree import Pyramid
+from server.headless.stream_render import neighbour_key, seam_source
 from tests.render.reference import perpendicular
 
 
@@ -34,6 +36,7 @@ class CutHit:
     z: int
     texel: tuple[int, int]      # (column from the west, row from the NORTH) as cast.ts reports it
     wall: bool = False          # bilinear: entered its cell more than WALL_EPS under the patch
+    shift: tuple[float, float] = (0.0, 0.0)   # wrap: the offset of the period copy hit (frame units)
 
 
 class _Node:
@@ -92,11 +95,17 @@ def _first_non_positive(a, b, c, smax):
 
 class CutCaster:
     """cast.ts ``CutCaster``. pages[i]: the drawn[i] page, T x T, row 0 = SOUTH, frame units
-    (heights x scale), NaN void; z_floor: at or below every finite sample."""
+    (heights x scale), NaN void; z_floor: at or below every finite sample. wrap: a tileable set
+    (docs/streaming.md "Wrap"): neighbours across the window's edge (stream_render.neighbour_key),
+    the ray box the window and scene.json's wrapPeriods periods beyond every side, the ray cast in
+    each period copy it crosses, nearest first, shifted by the copy's offset."""
 
-    def __init__(self, pyramid: Pyramid, drawn, pages: np.ndarray, z_floor: float, surface: str = "voxel"):
+    def __init__(self, pyramid: Pyramid, drawn, pages: np.ndarray, z_floor: float, surface: str = "voxel",
+                 wrap: bool = False):
         self.p = pyramid
         self.surface = surface
+        self.wrap = bool(wrap)
+        self.period = (float(pyramid.win.width), float(pyramid.win.height))
         self.z_floor = float(z_floor)
         allnodes: dict[tuple, _Node] = {}
 
@@ -146,12 +155,18 @@ class CutCaster:
 
     def _sample(self, n: _Node, j: int, q: int) -> float:
         T = self.p.tile_size
+        if self.wrap and self.surface == "bilinear" and not (
+                0 <= n.origin[0] + j * n.texel < self.period[0] and 0 <= n.origin[1] + q * n.texel < self.period[1]):
+            src = seam_source(self.p, n.key, j, q)          # a point outside the window: across the seam
+            m = None if src is None else self.drawn_at.get(src[:3])
+            if m is not None:
+                return m.page[src[4]][src[3]]
         if 0 <= j < T and 0 <= q < T:
             return n.page[q][j]
         dx = -1 if j < 0 else (1 if j >= T else 0)
         dq = -1 if q < 0 else (1 if q >= T else 0)
         z, x, y = n.key
-        nb = self.drawn_at.get((z, x + dx, y - dq))      # north is y - 1
+        nb = self.drawn_at.get(neighbour_key(self.p, z, x, y, dx, dq, self.wrap))      # north is y - 1
         if nb is not None:
             return nb.page[q - dq * T][j - dx * T]
         return n.page[min(T - 1, max(0, q))][min(T - 1, max(0, j))]
@@ -167,7 +182,9 @@ class CutCaster:
                 c(math.floor((y0 - oy) / t)), c(math.ceil((y1 - oy) / t) - 1))
 
     def height_at(self, x: float, y: float) -> float:
-        """cast.ts ``heightAt``: the surface height at frame point (x, y); NaN outside the cut."""
+        """cast.ts ``heightAt``: the surface height at frame point (x, y); NaN outside the cut (wrap:
+        at the point's period copy in the window)."""
+        x, y = self.wrap_point(x, y)
         nodes = self.roots
         while True:
             n = next((c for c in nodes if c.rect[0] <= x < c.rect[2] and c.rect[1] <= y < c.rect[3]), None)
@@ -211,9 +228,26 @@ class CutCaster:
         """The root's bound: the largest bound of the drawn nodes."""
         return max(n.bound for n in self.drawn_at.values())
 
+    @property
+    def box_rect(self):
+        """The ray box's x, y extent: the root's rectangle; wrap: the window and wrapPeriods periods
+        beyond every side (scene_params.ray_box)."""
+        if not self.wrap:
+            return self.root_rect
+        lo, hi = SP.ray_box(0.0, 1.0, self.period, wrap_size=self.period)
+        return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+    def wrap_point(self, x: float, y: float) -> tuple[float, float]:
+        """wrapPoint(): wrap, the point's period copy in the window; else (x, y)."""
+        if not self.wrap:
+            return x, y
+        W, H = self.period
+        x, y = x - math.floor(x / W) * W, y - math.floor(y / H) * H
+        return (0.0 if x >= W else x), (0.0 if y >= H else y)
+
     def root_slab(self, o, d, z_top: float | None = None):
-        """(t0, t1) of the ray in the root's box rect x [z_floor, z_top (default: the root's bound)]."""
-        x0, y0, x1, y1 = self.root_rect
+        """(t0, t1) of the ray in the ray box (box_rect) x [z_floor, z_top (default: the root's bound)]."""
+        x0, y0, x1, y1 = self.box_rect
         top = self.top if z_top is None else z_top
         return _slab(o, d, (x0, y0, self.z_floor - 1e-6), (x1, y1, top + 1e-6))
 
@@ -224,7 +258,10 @@ class CutCaster:
         surface of k * clearance / (the cell's exit t) for cells ending after min_t (node boxes up
         to the root's bound for such rays, so every cell the ray crosses in the root's box counts).
         classic: the fixed-step march (samples at t_root + i * texel / max|d| in each drawn node,
-        t_root the ray's entry into the root's box), ``classic_steps`` samples at most."""
+        t_root the ray's entry into the root's box), ``classic_steps`` samples at most. wrap: over
+        the period copies the ray crosses in the ray box, nearest first (a 2-D DDA over copies),
+        each copy's stretch [t, te] cast with the origin shifted by the copy's offset; classic's
+        t_root is the ray box's entry."""
         o = [float(v) for v in o]
         d = [float(v) for v in d]
         st = Trace(want=want, pen=penumbra, samples=math.inf if classic_steps is None else classic_steps)
@@ -234,11 +271,38 @@ class CutCaster:
         st.t_root = rs[0]
         st.classic = classic
         st.t_max = t_max
-        self._trace_visit(self.roots, o, d, st)
+        if not self.wrap:
+            self._trace_visit(self.roots, o, d, st)
+        else:
+            self._trace_copies(o, d, rs[0], min(rs[1], t_max), st)
         if st.first is not None:
             th = st.first.t
             st.first.position = (o[0] + d[0] * th, o[1] + d[1] * th, o[2] + d[2] * th)
         return st
+
+    def _trace_copies(self, o, d, t_in: float, t_out: float, st) -> None:
+        W, H = self.period
+        bx0, by0, bx1, by1 = self.box_rect
+        cmin = (math.floor(bx0 / W), math.floor(by0 / H))
+        cmax = (math.ceil(bx1 / W) - 1, math.ceil(by1 / H) - 1)
+        c = [min(cmax[k], max(cmin[k], math.floor((o[k] + d[k] * t_in) / (W, H)[k]))) for k in range(2)]
+        stp = [1 if d[k] > 0 else -1 for k in range(2)]
+        t = t_in
+        while True:
+            te = [((c[k] + max(stp[k], 0)) * (W, H)[k] - o[k]) / d[k] if d[k] != 0 else math.inf for k in range(2)]
+            t_end = min(te[0], te[1], t_out)
+            shift = (c[0] * W, c[1] * H)
+            if t_end >= t:
+                st.t_min, st.t_max, st.shift = t, t_end, shift
+                if self._trace_visit(self.roots, [o[0] - shift[0], o[1] - shift[1], o[2]], d, st):
+                    return
+            if t_end >= t_out:
+                return
+            k = 0 if te[0] < te[1] else 1
+            c[k] += stp[k]
+            t = max(t, t_end)
+            if not (cmin[k] <= c[k] <= cmax[k]):
+                return
 
     def _trace_visit(self, nodes, o, d, st) -> bool:
         entered = []
@@ -250,7 +314,7 @@ class CutCaster:
             s = _slab(o, d, (x0, y0, self.z_floor - 1e-6), (x1, y1, (top if st.pen else n.bound) + 1e-6))
             if s is None:
                 continue
-            s = (s[0], min(s[1], st.t_max))
+            s = (max(s[0], st.t_min), min(s[1], st.t_max))
             if s[0] > s[1]:
                 continue
             entered.append((s[0], s[1], n))
@@ -370,6 +434,7 @@ class CutCaster:
         ts = n.texel
         ox, oy = self.p.origin(*hit.node)
         x, y, z = hit.position
+        x, y = x - hit.shift[0], y - hit.shift[1]       # in the hit's period copy (wrap)
         if self.surface == "voxel":
             fx, fy = (x - ox) / ts - j, (y - oy) / ts - q
             cands = [(abs(z - self._sample(n, j, q)) / ts, (0, 0, 1)), (fx, (-1, 0, 0)), (1 - fx, (1, 0, 0)),
@@ -405,7 +470,7 @@ class CutCaster:
         x0, y0, x1, y1 = n.rect
         lo = (max(ox + j * ts, x0), max(oy + q * ts, y0))
         hi = (min(ox + (j + 1) * ts, x1), min(oy + (q + 1) * ts, y1))
-        side = [lo[k] if d[k] > 0 else hi[k] for k in range(2)]
+        side = [(lo[k] if d[k] > 0 else hi[k]) + hit.shift[k] for k in range(2)]
         t = [(side[k] - o[k]) / d[k] if d[k] != 0 else -math.inf for k in range(2)]
         v = np.zeros(3)
         k = 0 if t[0] >= t[1] else 1
@@ -446,12 +511,14 @@ class Trace:
         self.penumbra = 1.0
         self.exhausted = False
         self.t_root = 0.0
+        self.t_min = 0.0
         self.t_max = math.inf
+        self.shift = (0.0, 0.0)     # the period copy being cast (wrap)
         self.classic = False
 
     def occluder(self, th: float, n: _Node, texel, wall: bool = False) -> bool:
         if self.occluders == 0:
-            self.first = CutHit(th, None, n.key, n.key[0], texel, wall)
+            self.first = CutHit(th, None, n.key, n.key[0], texel, wall, self.shift)
         self.occluders += 1
         return self.occluders >= self.want
 

@@ -147,7 +147,7 @@ def _light_compare(cut: S.Cut, mode: str, light: dict, *, size=SIZE):
         if h is None:
             continue
         st["pixels"] += 1
-        nrm, tie = caster.normal_at(h)
+        nrm, tie, _ = caster.hit_normal(r.origin.reshape(-1, 3)[i], r.direction.reshape(-1, 3)[i], h)
         v, a = SR.light_at(caster, pos[i], nrm, kind=fx.light_kind, light=fx.light, shadows=fx.shadows,
                            translucency=fx.translucency, penumbra_k=fx.penumbra_k,
                            penumbra_min_t=fx.penumbra_min_t, classic=mode == "classic")
@@ -444,3 +444,92 @@ def test_real_dem_penumbra_and_water_match_reference(sf_cut):
     assert st["undecidable"] <= 0.01 * st["pixels"] + 2, st
     assert st["water_mismatch"] == 0 and st["reflect_mismatch"] == 0, st
     assert 0.02 * st["pixels"] < st["water"], st
+
+
+# ---- wall and box-entry normals, gl_FragDepth --------------------------------------------------
+
+@pytest.fixture(scope="module")
+def wall_cuts(syn):
+    """A random cut of the set whose pages step up 8 frame units a level (every level border is a
+    wall) with holes, per surface."""
+    p = S.pyramid_from_tilejson(syn.tilejson)
+    rng = np.random.default_rng(1)
+    drawn = SR.random_cut(p, rng, p_split=0.5)
+    pages = SR.level_offset_pages(p, drawn, rng, step=8.0)
+    return {s: S.build_cut(p, drawn, pages, s) for s in ("voxel", "bilinear")}
+
+
+def _side_camera(cut: S.Cut) -> dict:
+    """From outside the west face at mid height: many rays enter the box under the terrain."""
+    W, H = cut.pyramid.win.width, cut.pyramid.win.height
+    lo, top = cut.z_floor, cut.z_top
+    return {"projection": "perspective", "eye": [-0.01 * W, 0.45 * H, lo + 0.5 * (top - lo)],
+            "target": [0.5 * W, 0.55 * H, lo + 0.45 * (top - lo)], "fovy_deg": 50}
+
+
+def _low_camera(cut: S.Cut) -> dict:
+    """Low over the south-west, along the set: rays cross level borders just above the lower side."""
+    W, H = cut.pyramid.win.width, cut.pyramid.win.height
+    lo, top = cut.z_floor, cut.z_top
+    return {"projection": "perspective", "eye": [0.05 * W, 0.2 * H, top + 0.5],
+            "target": [0.9 * W, 0.8 * H, lo + 0.3 * (top - lo)], "fovy_deg": 40}
+
+
+@pytest.mark.parametrize("surface", ["voxel", "bilinear"])
+def test_wall_and_entry_normals_match_reference(wall_cuts, surface):
+    """hitNormal(): a hit at the ray box's entry takes the entered face's normal, a bilinear hit
+    that came in under its patch (at a node border beside a lower node, or out of a hole) the
+    entered side's; the normals view equals CutCaster.hit_normal on every decidable such pixel
+    (surface normals: test_debug_views_heat_exhausted_normals)."""
+    rc.gl_context_or_skip()
+    cut = wall_cuts[surface]
+    caster = _caster(cut)
+    cams = {"side": _side_camera(cut), "low": _low_camera(cut)}
+    st = {"entry": 0, "wall": 0, "surface": 0, "undecidable": 0, "mismatch": 0}
+    for mode in ("dda", "maxmip"):
+        for name, cam in cams.items():
+            nv = S.render_cut(cut, cam, size=SIZE, mode=mode, debug="normals")
+            assert nv.exhausted.sum() == 0
+            o, d = nv.origin.reshape(-1, 3).astype(np.float64), nv.direction.reshape(-1, 3).astype(np.float64)
+            e = ref.perpendicular(d)
+            got = nv.image.reshape(-1, 4)[:, :3].astype(float) / 255.0 * 2.0 - 1.0
+            for i in np.nonzero(nv.hit.ravel())[0]:
+                answers = []
+                for s in (0.0, DELTA, -DELTA):
+                    h = caster.cast(o[i] + e[i] * s, d[i])
+                    answers.append(None if h is None else caster.hit_normal(o[i] + e[i] * s, d[i], h))
+                if any(a is None or a[1] for a in answers) or len({a[2] for a in answers}) > 1:
+                    st["undecidable"] += 1
+                    continue
+                n, _, kind = answers[0]
+                st[kind] += 1
+                if kind != "surface":
+                    st["mismatch"] += int(np.abs(got[i] - n).max() > 2.5 / 255 * 2)
+    print(surface, st)
+    assert st["mismatch"] == 0, st
+    assert st["undecidable"] <= 0.02 * (st["entry"] + st["wall"] + st["surface"]) + 4, st
+    assert st["entry"] > 20, st
+    if surface == "bilinear":
+        assert st["wall"] > 20, st
+
+
+def test_frag_depth_is_the_hit_or_the_water_in_front(cuts):
+    """gl_FragDepth: drawn over a depth buffer cleared to D with GL_LESS, exactly the pixels whose
+    hit (or water point, where the water is in front) projects nearer than D survive, as computed
+    in numpy from the dumped positions and the view-projection; a miss writes 1.0 (never drawn)."""
+    rc.gl_context_or_skip()
+    cut = cuts["bilinear"]
+    cam = _camera(cut, "across_y", water={"level": float(np.nanpercentile(cut.pages, 40))})
+    full = S.render_cut(cut, cam, size=SIZE, mode="maxmip")
+    wt = np.where(full.water, full.water_t, 0.0)
+    p = np.where(full.water[..., None], full.origin + full.direction * wt[..., None], full.position)
+    clip = np.concatenate([p, np.ones(p.shape[:2] + (1,))], axis=-1) @ full.view_proj.T
+    depth = np.where(full.hit | full.water, clip[..., 2] / clip[..., 3] * 0.5 + 0.5, 1.0)
+    d = float(np.median(depth[full.hit | full.water]))
+    probe = S.render_cut(cut, cam, size=SIZE, mode="maxmip", depth_probe=d)
+    expect = full.drawn & (depth < d)
+    margin = np.abs(depth - d) > 1e-6          # 24-bit depth: skip pixels within its resolution
+    assert full.water.sum() > 20 and (~full.hit & full.drawn).sum() > 20
+    assert 0.2 < expect.sum() / (full.hit | full.water).sum() < 0.8
+    assert np.array_equal(probe.drawn[margin], expect[margin])
+    assert not (probe.drawn & ~full.hit & ~full.water).any()     # misses: depth 1.0

@@ -232,34 +232,6 @@ def test_real_dem_mixed_cut_matches_cutcaster(sf, surface):
 SUN = np.array([-0.6, 0.3, 0.6]) / np.linalg.norm([-0.6, 0.3, 0.6])   # behind the across_x camera, 42 deg up
 
 
-def _normal(caster: SR.CutCaster, surface: str, p: np.ndarray, key, texel) -> np.ndarray:
-    """normalAt() of stream.fragment.glsl at hit p in cell texel (column, row from the north)."""
-    n = caster.drawn_at[key]
-    T = caster.p.tile_size
-    j, q = texel[0], T - 1 - texel[1]
-    ts = n.texel
-    ox, oy = caster.p.origin(*key)
-    if surface == "voxel":
-        fx, fy = (p[0] - ox) / ts - j, (p[1] - oy) / ts - q
-        cands = [(abs(p[2] - caster._sample(n, j, q)) / ts, (0, 0, 1)), (fx, (-1, 0, 0)), (1 - fx, (1, 0, 0)),
-                 (fy, (0, -1, 0)), (1 - fy, (0, 1, 0))]
-        best = cands[0]
-        for c in cands[1:]:
-            if c[0] < best[0]:
-                best = c
-        # near a tie the float32 shader may pick the other face: report it as undecidable
-        ties = sorted(c[0] for c in cands)
-        return np.array(best[1], float), ties[1] - ties[0] < 1e-3
-    fx = min(1.0, max(0.0, (p[0] - ox - ts / 2) / ts - j))
-    fy = min(1.0, max(0.0, (p[1] - oy - ts / 2) / ts - q))
-    h00, h10 = caster._sample(n, j, q), caster._sample(n, j + 1, q)
-    h01, h11 = caster._sample(n, j, q + 1), caster._sample(n, j + 1, q + 1)
-    e = h00 - h10 - h01 + h11
-    dx, dy = ((h10 - h00) + e * fy) / ts, ((h01 - h00) + e * fx) / ts
-    v = np.array([-dx, -dy, 1.0])
-    return v / np.linalg.norm(v), False
-
-
 @pytest.mark.parametrize("surface", ["voxel", "bilinear"])
 def test_hard_shadows_match_cutcaster_across_borders(syn, surface):
     """Shadow rays from the GPU's hit points towards a low sun, cast with CutCaster: the GPU's
@@ -279,7 +251,7 @@ def test_hard_shadows_match_cutcaster_across_borders(syn, surface):
         stats = {"mode": mode, "pixels": len(idx), "undecidable": 0, "mismatch": 0, "shadowed": 0, "across": 0}
         for i in idx:
             view = caster.cast(r.origin.reshape(-1, 3)[i], r.direction.reshape(-1, 3)[i])
-            nrm, tie = _normal(caster, surface, pos[i], view.node, view.texel)
+            nrm, tie, _ = caster.hit_normal(r.origin.reshape(-1, 3)[i], r.direction.reshape(-1, 3)[i], view)
             o = pos[i] + nrm * 1e-3
             e = SR.perpendicular(SUN[None])[0]
             hits = [caster.cast(o + e * s, SUN) for s in (0.0, DELTA, -DELTA)]

@@ -1,7 +1,16 @@
 // _stream_cast.glsl: included by stream.fragment.glsl (after its uniforms, constants and structs);
 // the descent over the drawn cut: node fields, page samples, the walks (classic, dda, maxmip) and castCut().
 
-CutHit noHit() { return CutHit(false, -1.0, -1, ivec2(0), 0, 1.0); }
+CutHit noHit() { return CutHit(false, -1.0, -1, ivec2(0), 0, 1.0, false, vec2(0.0)); }
+
+// The period copy being cast (WRAP: the copy's offset from the window, frame units; 0 otherwise):
+// castCut sets it, occluder() records it with the first hit.
+vec2 gShift = vec2(0.0);
+
+// A bilinear hit at the entry of its cell with the ray more than this below the patch there (frame
+// units; raycast.fragment.glsl's WALL_EPS): the ray came in under the surface, through a node's
+// border (a coarser or finer neighbour lower than this node) or up out of a hole: a wall hit.
+const float WALL_EPS = 1.0e-3;
 
 vec4 field(int n, int k) {
     gFetches += 1;
@@ -16,8 +25,9 @@ float page(int layer, int j, int q) {
 }
 
 // An occluding cell at ray parameter th: the first one is the hit. True when the cast may stop.
-bool occluder(inout CutHit h, float th, int n, ivec2 cell, int want) {
-    if (h.occluders == 0) { h.hit = true; h.t = th; h.node = n; h.cell = cell; }
+// wall: a bilinear hit on the side of its cell (see WALL_EPS).
+bool occluder(inout CutHit h, float th, int n, ivec2 cell, int want, bool wall) {
+    if (h.occluders == 0) { h.hit = true; h.t = th; h.node = n; h.cell = cell; h.wall = wall; h.shift = gShift; }
     h.occluders += 1;
     return h.occluders >= want;
 }
@@ -50,6 +60,71 @@ vec2 nodeSlab(Ray r, int n) {
     return slab(r, vec3(rect.xy, uZFloor - SLAB_EPS), vec3(rect.zw, bound + SLAB_EPS));
 }
 
+// ---- the box the rays are clipped to, and the normals of hits on its faces and on walls ---------
+
+// The ray box: the root's rectangle (WRAP: uWrapMin..uWrapMax, the window and wrapPeriods
+// periods beyond every side) x [uZFloor, the root's bound] (each side SLAB_EPS out).
+void rayBox(out vec3 lo, out vec3 hi) {
+    vec4 rect = WRAP ? vec4(uWrapMin, uWrapMax) : field(0, 0);
+    lo = vec3(rect.xy, uZFloor - SLAB_EPS);
+    hi = vec3(rect.zw, field(0, 1).x + SLAB_EPS);
+}
+
+// (t0, t1) of the ray in the ray box raised to the water plane (main's water test).
+vec2 waterSlab(Ray r) {
+    vec3 lo, hi;
+    rayBox(lo, hi);
+    hi.z = max(hi.z, uWaterLevel + SLAB_EPS);
+    return slab(r, lo, hi);
+}
+
+
+// (t0, t1) of the ray in the ray box, clipped to t >= 0 (x > y: none).
+vec2 rayBoxSlab(Ray r) {
+    vec3 lo, hi;
+    rayBox(lo, hi);
+    return slab(r, lo, hi);
+}
+
+// Outward normal of the ray box's face the ray enters through (the axis of the latest entry;
+// raycast.fragment.glsl's entryFaceNormal).
+vec3 entryFaceNormal(Ray r) {
+    vec3 lo, hi;
+    rayBox(lo, hi);
+    vec3 e = vec3(-BIG);
+    for (int k = 0; k < 3; ++k)
+        if (r.d[k] != 0.0) e[k] = min((lo[k] - r.o[k]) / r.d[k], (hi[k] - r.o[k]) / r.d[k]);
+    if (e.z >= e.x && e.z >= e.y) return vec3(0.0, 0.0, r.d.z > 0.0 ? -1.0 : 1.0);
+    if (e.x >= e.y) return vec3(r.d.x > 0.0 ? -1.0 : 1.0, 0.0, 0.0);
+    return vec3(0.0, r.d.y > 0.0 ? -1.0 : 1.0, 0.0);
+}
+
+// Outward normal of the side of a bilinear hit's cell, clipped to its node's rectangle, that the
+// ray entered through (the axis it crossed last; raycast.fragment.glsl's cellSideNormal): at a
+// node border that is the border, after a hole the cell's side.
+vec3 wallNormal(Ray r, CutHit h) {
+    vec4 rect = field(h.node, 0);
+    vec4 g = field(h.node, 2);
+    float ts = g.z;
+    vec2 org = g.xy + vec2(0.5 * ts);
+    vec2 lo = max(org + vec2(h.cell) * ts, rect.xy), hi = min(org + vec2(h.cell + 1) * ts, rect.zw);
+    vec2 side = vec2(r.d.x > 0.0 ? lo.x : hi.x, r.d.y > 0.0 ? lo.y : hi.y);
+    vec2 o = r.o.xy - h.shift;
+    float tx = r.d.x != 0.0 ? (side.x - o.x) / r.d.x : -BIG;
+    float ty = r.d.y != 0.0 ? (side.y - o.y) / r.d.y : -BIG;
+    return tx >= ty ? vec3(r.d.x > 0.0 ? -1.0 : 1.0, 0.0, 0.0) : vec3(0.0, r.d.y > 0.0 ? -1.0 : 1.0, 0.0);
+}
+
+// WRAP: frame point xy in the window (its period copy's point); else xy.
+vec2 wrapPoint(vec2 xy) {
+    if (!WRAP) return xy;
+    xy -= floor(xy / uPeriod) * uPeriod;
+    return mix(xy, vec2(0.0), greaterThanEqual(xy, uPeriod));   // xy just below a period's multiple
+}
+
+// The drawn node holding frame point xy (_stream_surface.glsl).
+int drawnAt(vec2 xy);
+
 // Sample (j, q) of a drawn node's grid (q rows from the south): its own, the drawn neighbour's
 // beyond the page, or the nearest own one (cast.ts sample).
 // The layer of the drawn same-zoom neighbour (dx, dq) (dq: north), or -1.
@@ -60,8 +135,29 @@ float neighbourLayer(vec4 nbA, vec4 nbB, int dx, int dq) {
     return dx < 0 ? nbB.z : nbB.w;
 }
 
-float sampleAt(int layer, vec4 nbA, vec4 nbB, int j, int q) {
+// WRAP (docs/streaming.md "Wrap"): a sample whose point (org + (j, q) ts, the texel's centre) lies
+// outside the window is the drawn same-zoom node's sample at its period copy in the window (drawnAt
+// there), where the window's side is a multiple of the texel along each axis it is outside on (so
+// the grid continues across the seam; always at max zoom); else the rule below (the neighbour or
+// clamped: the half-texel band at the seam then ends in a wall). stream_render.cut_sample's rule.
+float sampleAt(int layer, vec4 nbA, vec4 nbB, vec2 org, float ts, int j, int q) {
     int T = uTileSize;
+    if (WRAP) {
+        vec2 sp = org + vec2(float(j), float(q)) * ts;
+        bvec2 outside = bvec2(sp.x < 0.0 || sp.x >= uPeriod.x, sp.y < 0.0 || sp.y >= uPeriod.y);
+        bvec2 grid = equal(mod(uPeriod, ts), vec2(0.0));
+        if (any(outside) && (!outside.x || grid.x) && (!outside.y || grid.y)) {
+            vec2 w = wrapPoint(sp);
+            int m = drawnAt(w);
+            if (m >= 0) {
+                vec4 gm = field(m, 2);
+                if (gm.z == ts) {
+                    ivec2 c = ivec2(floor((w - gm.xy) / ts));
+                    return page(int(field(m, 1).y), c.x, c.y);
+                }
+            }
+        }
+    }
     if (j >= 0 && j < T && q >= 0 && q < T) return page(layer, j, q);
     int dx = j < 0 ? -1 : (j >= T ? 1 : 0);
     int dq = q < 0 ? -1 : (q >= T ? 1 : 0);
@@ -92,12 +188,14 @@ float firstNonPositive(float a, float b, float c, float smax) {
 
 // The exact bilinear test of cell (j, q) over [t0, t1] (cast.ts walk): the hit's t, or -1; clr
 // receives the least height of the ray above the patch over [t0, t1] where there is no hit (BIG
-// over a hole), for the penumbra (raycast.fragment.glsl's leafTest).
+// over a hole), for the penumbra (raycast.fragment.glsl's leafTest); wall: a hit at t0 more than
+// WALL_EPS below the patch (the ray entered the cell under its surface).
 float patchHit(Ray r, int layer, vec4 nbA, vec4 nbB, vec2 org, float ts, int j, int q, float t0, float t1,
-               out float clr) {
+               out float clr, out bool wall) {
     clr = BIG;
-    float h00 = sampleAt(layer, nbA, nbB, j, q), h10 = sampleAt(layer, nbA, nbB, j + 1, q);
-    float h01 = sampleAt(layer, nbA, nbB, j, q + 1), h11 = sampleAt(layer, nbA, nbB, j + 1, q + 1);
+    wall = false;
+    float h00 = sampleAt(layer, nbA, nbB, org, ts, j, q), h10 = sampleAt(layer, nbA, nbB, org, ts, j + 1, q);
+    float h01 = sampleAt(layer, nbA, nbB, org, ts, j, q + 1), h11 = sampleAt(layer, nbA, nbB, org, ts, j + 1, q + 1);
     if (isVoid(h00) || isVoid(h10) || isVoid(h01) || isVoid(h11)) return -1.0;
     float z0 = r.o.z + r.d.z * t0;
     float u0 = (r.o.x + r.d.x * t0 - org.x) / ts - float(j);
@@ -108,6 +206,7 @@ float patchHit(Ray r, int layer, vec4 nbA, vec4 nbB, vec2 org, float ts, int j, 
     float b = r.d.z - (A * du + B * dv + K * (u0 * dv + v0 * du));
     float cc = z0 - (h00 + A * u0 + B * v0 + K * u0 * v0);
     float L = t1 - t0;
+    wall = cc < -WALL_EPS;
     float ds = cc <= 0.0 ? 0.0 : firstNonPositive(a, b, cc, L);
     if (ds >= 0.0) return t0 + ds;
     // no crossing: the least of f over [0, L] (its ends, or the vertex of an upward parabola)
@@ -144,14 +243,15 @@ bool walk(Ray r, int n, float tEnter, float tExit, int want, bool pen, inout int
                 float hv = page(layer, j, q);
                 if (!isVoid(hv)) {
                     float z1 = r.o.z + r.d.z * t1;
-                    if (z0 <= hv) { if (occluder(h, t0, n, ivec2(j, q), want)) return true; }           // a wall
-                    else if (z1 <= hv) { if (occluder(h, (hv - r.o.z) / r.d.z, n, ivec2(j, q), want)) return true; }  // the top
+                    if (z0 <= hv) { if (occluder(h, t0, n, ivec2(j, q), want, false)) return true; }    // a wall
+                    else if (z1 <= hv) { if (occluder(h, (hv - r.o.z) / r.d.z, n, ivec2(j, q), want, false)) return true; }  // the top
                     else if (pen) soften(h, min(z0, z1) - hv, t1);
                 }
             } else {
                 float clr;
-                float th = patchHit(r, layer, nbA, nbB, org, ts, j, q, t0, t1, clr);
-                if (th >= 0.0) { if (occluder(h, th, n, ivec2(j, q), want)) return true; }
+                bool wall;
+                float th = patchHit(r, layer, nbA, nbB, org, ts, j, q, t0, t1, clr, wall);
+                if (th >= 0.0) { if (occluder(h, th, n, ivec2(j, q), want, wall)) return true; }
                 else if (pen) soften(h, clr, t1);
             }
             if (pen && h.penumbra <= 0.0) return true;
@@ -192,12 +292,12 @@ bool walkClassic(Ray r, int n, float tEnter, float tExit, float tRoot, int want,
             s = page(layer, j, q);
         } else {
             vec2 f = u - vec2(float(j), float(q));
-            float a = sampleAt(layer, nbA, nbB, j, q), b = sampleAt(layer, nbA, nbB, j + 1, q);
-            float d = sampleAt(layer, nbA, nbB, j, q + 1), e = sampleAt(layer, nbA, nbB, j + 1, q + 1);
+            float a = sampleAt(layer, nbA, nbB, org, ts, j, q), b = sampleAt(layer, nbA, nbB, org, ts, j + 1, q);
+            float d = sampleAt(layer, nbA, nbB, org, ts, j, q + 1), e = sampleAt(layer, nbA, nbB, org, ts, j + 1, q + 1);
             s = (isVoid(a) || isVoid(b) || isVoid(d) || isVoid(e)) ? VOID_HEIGHT
                 : mix(mix(a, b, f.x), mix(d, e, f.x), f.y);
         }
-        if (!isVoid(s) && p.z < s && occluder(h, t, n, ivec2(j, q), want)) return true;
+        if (!isVoid(s) && p.z < s && occluder(h, t, n, ivec2(j, q), want, false)) return true;
     }
     return false;
 }
@@ -224,6 +324,7 @@ float chainNode(int layer, vec4 nbA, vec4 nbB, int mx, int my, int k) {
     if (dx != 0 || dq != 0) {
         float nb = neighbourLayer(nbA, nbB, dx, dq);
         if (nb >= 0.0) { l = int(nb); mx -= dx * nk; my -= dq * nk; }
+        else if (WRAP) return BIG;         // its samples may come from across the seam: test it exactly
         else { mx = max(mx, 0); my = max(my, 0); }
     }
     gFetches += 1;
@@ -272,8 +373,9 @@ bool walkMaxMip(Ray r, int n, float tEnter, float tExit, int want, bool pen, ino
         if (SURFACE == 1 && k == 0) {
             // a bilinear leaf: the exact patch test (its four samples are its bound)
             float clr;
-            float th = patchHit(r, layer, nbA, nbB, org, ts, c.x, c.y, t, te, clr);
-            if (th >= 0.0) { if (occluder(h, th, n, c, want)) return true; }
+            bool wall;
+            float th = patchHit(r, layer, nbA, nbB, org, ts, c.x, c.y, t, te, clr, wall);
+            if (th >= 0.0) { if (occluder(h, th, n, c, want, wall)) return true; }
             else if (pen) soften(h, clr, te);
         } else {
             float m;
@@ -284,7 +386,7 @@ bool walkMaxMip(Ray r, int n, float tEnter, float tExit, int want, bool pen, ino
             bool refine = meet || (pen && !isVoid(m) && te > uPenumbraMinT && uPenumbraK * (zmin - m) < h.penumbra * te);
             if (refine && k > 0) { k -= 1; continue; }                 // descend (c stays)
             // a voxel leaf the ray meets at or below its top: the wall at t or the top face
-            if (meet) { if (occluder(h, za <= m ? t : (m - r.o.z) / r.d.z, n, c, want)) return true; }
+            if (meet) { if (occluder(h, za <= m ? t : (m - r.o.z) / r.d.z, n, c, want, false)) return true; }
             else if (refine) soften(h, zmin - m, te);
         }
         if (pen && h.penumbra <= 0.0) return true;
@@ -309,26 +411,27 @@ bool walkMaxMip(Ray r, int n, float tEnter, float tExit, int want, bool pen, ino
     return true;
 }
 
-// The cast of a ray over (0, tMax] through the cut (cast.ts cast / visit), front to back through
+// The cast of a ray over [tLo, tHi] through the cut (cast.ts cast / visit), front to back through
 // the node tree: want occluding cells (1: the first hit; translucent shadows more), pen: a
 // penumbra ray. A node is skipped where the ray misses its box rect x [uZFloor, bound]; penumbra
 // rays test every box up to the root's bound instead (clearance above a node's surface still
 // softens) and skip a node the ray passes above only where k * clearance / exit t cannot lower
-// the penumbra. classic (MODE 0) marches inside each drawn node (walkClassic).
-CutHit castCut(Ray r, float tMax, int want, bool pen) {
-    CutHit h = noHit();
+// the penumbra. classic (MODE 0) marches inside each drawn node (walkClassic) from tRoot (< 0:
+// the ray's entry into the root's box). steps, samples: the budgets left. True when the cast may
+// stop (enough occluders, a black penumbra, a budget spent).
+bool castSpan(Ray r, float tLo, float tHi, float tRoot, int want, bool pen, inout int steps, inout int samples,
+              inout CutHit h) {
     int sNode[STACK];
     vec2 sT[STACK];
     int sp = 0;
     float top = field(0, 1).x;            // the root's bound: above every drawn sample
-    if (isVoid(top)) return h;
     vec2 rs = nodeSlab(r, 0);
-    rs.y = min(rs.y, tMax);
+    rs.x = max(rs.x, tLo);
+    rs.y = min(rs.y, tHi);
+    if (tRoot < 0.0) tRoot = rs.x;
     if (rs.x <= rs.y) { sNode[0] = 0; sT[0] = rs; sp = 1; }
-    int steps = uMaxSteps;
-    int samples = uClassicSteps;
     while (sp > 0) {
-        if (steps <= 0) { gExhausted = true; return h; }
+        if (steps <= 0) { gExhausted = true; return true; }
         steps -= 1;
         sp -= 1;
         int n = sNode[sp];
@@ -336,10 +439,10 @@ CutHit castCut(Ray r, float tMax, int want, bool pen) {
         vec4 f1 = field(n, 1);
         if (f1.y >= 0.0) {
             bool stop;
-            if (MODE == 0) stop = walkClassic(r, n, tt.x, tt.y, rs.x, want, samples, h);
+            if (MODE == 0) stop = walkClassic(r, n, tt.x, tt.y, tRoot, want, samples, h);
             else if (MODE == 2) stop = walkMaxMip(r, n, tt.x, tt.y, want, pen, steps, h);
             else stop = walk(r, n, tt.x, tt.y, want, pen, steps, h);
-            if (stop) return h;
+            if (stop) return true;
             continue;
         }
         // the four child slots (SW, SE, NW, NE): boxes from the parent's rectangle, tile origin and
@@ -358,7 +461,8 @@ CutHit castCut(Ray r, float tMax, int want, bool pen) {
             vec2 lo = max(g.xy + vec2(float(i & 1), float(i >> 1)) * hs, rect.xy);
             vec2 hi = min(g.xy + vec2(float((i & 1) + 1), float((i >> 1) + 1)) * hs, rect.zw);
             vec2 s = slab(r, vec3(lo, uZFloor - SLAB_EPS), vec3(hi, (pen ? top : bound) + SLAB_EPS));
-            s.y = min(s.y, tMax);
+            s.x = max(s.x, tLo);
+            s.y = min(s.y, tHi);
             if (s.x > s.y) continue;
             if (pen) {
                 float zmin = min(r.o.z + r.d.z * s.x, r.o.z + r.d.z * s.y);
@@ -372,11 +476,50 @@ CutHit castCut(Ray r, float tMax, int want, bool pen) {
         }
         for (int i = 0; i < 4; ++i) {
             if (i >= m) break;
-            if (sp >= STACK) { gExhausted = true; return h; }
+            if (sp >= STACK) { gExhausted = true; return true; }
             sNode[sp] = kn[i];
             sT[sp] = kt[i];
             sp += 1;
         }
     }
+    return false;
+}
+
+// The cast of a ray over (0, tMax] through the cut (castSpan). WRAP (docs/streaming.md "Wrap"):
+// the window repeats with period uPeriod over the ray box (wrapPeriods periods beyond every side);
+// an outer 2-D DDA walks the period copies the ray crosses in the box, nearest first, and casts
+// each copy's stretch [t, te] with the ray shifted by the copy's offset (gShift, recorded with the
+// hit), so walls at copy borders come as at node borders and the budgets run across the copies;
+// classic marches from the box's entry in every copy (the single texture's march).
+CutHit castCut(Ray r, float tMax, int want, bool pen) {
+    CutHit h = noHit();
+    int steps = uMaxSteps;
+    int samples = uClassicSteps;
+    gShift = vec2(0.0);
+    if (isVoid(field(0, 1).x)) return h;
+    if (!WRAP) {
+        castSpan(r, 0.0, tMax, -1.0, want, pen, steps, samples, h);
+        return h;
+    }
+    vec2 tb = rayBoxSlab(r);
+    tb.y = min(tb.y, tMax);
+    if (tb.x > tb.y) return h;
+    ivec2 cmin = ivec2(floor(uWrapMin / uPeriod)), cmax = ivec2(ceil(uWrapMax / uPeriod)) - 1;
+    ivec2 c = clamp(ivec2(floor((r.o.xy + r.d.xy * tb.x) / uPeriod)), cmin, cmax);
+    ivec2 stp = ivec2(r.d.x > 0.0 ? 1 : -1, r.d.y > 0.0 ? 1 : -1);
+    float t = tb.x;
+    for (int i = 0; i < 4096; ++i) {
+        float tx = r.d.x != 0.0 ? (float(c.x + max(stp.x, 0)) * uPeriod.x - r.o.x) / r.d.x : BIG;
+        float ty = r.d.y != 0.0 ? (float(c.y + max(stp.y, 0)) * uPeriod.y - r.o.y) / r.d.y : BIG;
+        float te = min(min(tx, ty), tb.y);
+        gShift = vec2(c) * uPeriod;
+        if (te >= t && castSpan(Ray(r.o - vec3(gShift, 0.0), r.d), t, te, tb.x, want, pen, steps, samples, h)) return h;
+        if (te >= tb.y) return h;
+        if (tx < ty) c.x += stp.x; else c.y += stp.y;
+        t = max(t, te);
+        if (any(lessThan(c, cmin)) || any(greaterThan(c, cmax))) return h;
+    }
+    gExhausted = true;
     return h;
 }
+

@@ -85,8 +85,9 @@ vec3 normalAt(vec3 p, CutHit h) {
 }
 
 // The drawn node holding frame point xy (cast.ts heightAt's descent by the child slots), or -1
-// (outside the root, or under no drawn node).
+// (outside the root, or under no drawn node). WRAP: the point's period copy in the window.
 int drawnAt(vec2 xy) {
+    xy = wrapPoint(xy);
     vec4 rect = field(0, 0);
     if (any(lessThan(xy, rect.xy)) || any(greaterThanEqual(xy, rect.zw))) return -1;
     int n = 0;
@@ -104,6 +105,7 @@ int drawnAt(vec2 xy) {
 // Water lies only over a bed (raycast.fragment.glsl's bedAt): a drawn cell under p whose surface
 // exists (voxel: its sample; bilinear: its four samples, the neighbour's beyond the page).
 bool bedAt(vec3 p) {
+    p.xy = wrapPoint(p.xy);
     int n = drawnAt(p.xy);
     if (n < 0) return false;
     int layer = int(field(n, 1).y);
@@ -115,8 +117,9 @@ bool bedAt(vec3 p) {
     int j = clamp(int(floor(u.x)), c.x, c.y), q = clamp(int(floor(u.y)), c.z, c.w);
     if (SURFACE == 0) return !isVoid(page(layer, j, q));
     vec4 nbA = field(n, 4), nbB = field(n, 5);
-    return !(isVoid(sampleAt(layer, nbA, nbB, j, q)) || isVoid(sampleAt(layer, nbA, nbB, j + 1, q))
-             || isVoid(sampleAt(layer, nbA, nbB, j, q + 1)) || isVoid(sampleAt(layer, nbA, nbB, j + 1, q + 1)));
+    return !(isVoid(sampleAt(layer, nbA, nbB, org, ts, j, q)) || isVoid(sampleAt(layer, nbA, nbB, org, ts, j + 1, q))
+             || isVoid(sampleAt(layer, nbA, nbB, org, ts, j, q + 1))
+             || isVoid(sampleAt(layer, nbA, nbB, org, ts, j + 1, q + 1)));
 }
 
 vec3 albedoAt(vec3 p, CutHit h) {

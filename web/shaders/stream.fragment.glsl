@@ -89,6 +89,13 @@ uniform int uShadowMode;                    // 0 none, 1 hard, 2 translucent, 3 
 uniform bool uWater;                        // the water plane at uWaterLevel (reflected ray through the descent)
 #define WATER uWater
 #endif
+#ifndef WRAP
+uniform bool uWrap;                         // a tileable set: the window repeats (period copies, castCut)
+#define WRAP uWrap
+#endif
+uniform vec2 uPeriod;                       // WRAP: the period, the window's width x height (frame units)
+uniform vec2 uWrapMin;                      // WRAP: the ray box's x, y extent (frame units: the window
+uniform vec2 uWrapMax;                      // and scene.json's box.wrapPeriods periods beyond every side)
 #ifndef DEBUG_VIEW
 uniform int uDebug;                         // 0 shaded, 1 fetch heat map, 2 budget exhausted, 3 normals
 #define DEBUG_VIEW uDebug
@@ -111,7 +118,9 @@ const float SHADOW_OFFSET = 1.0e-3;
 struct Ray { vec3 o; vec3 d; };
 // The answer of one cast (raycast.fragment.glsl's Hit): the first occluder in ray order, the
 // occluding cells met (up to the wanted count) and the penumbra (min of k * clearance / t).
-struct CutHit { bool hit; float t; int node; ivec2 cell; int occluders; float penumbra; };
+// wall: a bilinear hit on the side of its cell (the ray came in under the patch: at a node
+// border or out of a hole; see hitNormal); shift: the period copy of the hit (WRAP; 0 otherwise).
+struct CutHit { bool hit; float t; int node; ivec2 cell; int occluders; float penumbra; bool wall; vec2 shift; };
 
 bool gExhausted;
 int gFetches;
@@ -149,13 +158,27 @@ float lightVisibility(vec3 p, vec3 n, out vec3 L) {
     return h.hit ? 0.0 : clamp(h.penumbra, 0.0, 1.0);
 }
 
+// The shading normal of a hit (raycast.fragment.glsl's hitNormal): a hit exactly at the ray box's
+// entry (t0 > 0) lies where the ray was already inside the terrain when it entered: on the box's
+// cut face, whose normal is the face's. Bilinear: a ray that came in under the patch (h.wall: through
+// a node border beside a higher neighbour, or up out of a hole) hit a wall of the solid terrain and
+// takes the side's normal; one that meets the surface just at a cell side is below the patch only by
+// float error (WALL_EPS) and keeps the patch normal, as does an eye inside the terrain (a hit at the
+// ray's start). Else normalAt.
+vec3 hitNormal(Ray r, CutHit h, vec3 p) {
+    vec2 tb = rayBoxSlab(r);
+    if (tb.x > 0.0 && h.t <= tb.x) return entryFaceNormal(r);
+    if (SURFACE == 1 && h.wall && h.t > tb.x) return wallNormal(r, h);
+    return normalAt(p - vec3(h.shift, 0.0), h);   // in the hit's period copy (WRAP)
+}
+
 vec3 shade(Ray r, CutHit h, out float light, out vec3 n) {
     vec3 p = r.o + r.d * h.t;
-    n = normalAt(p, h);
+    n = hitNormal(r, h, p);
     vec3 L;
     light = lightVisibility(p, n, L);
     float diffuse = max(dot(n, L), 0.0) * light;
-    return albedoAt(p, h) * (uAmbient + (1.0 - uAmbient) * diffuse);
+    return albedoAt(p - vec3(h.shift, 0.0), h) * (uAmbient + (1.0 - uAmbient) * diffuse);
 }
 
 vec3 heat(float x) {
@@ -174,8 +197,7 @@ void main() {
     // bound, uWaterLevel)]), met before the terrain, over a bed
     float tw = -1.0;
     if (WATER && r.o.z > uWaterLevel && r.d.z < 0.0) {
-        vec4 rect = field(0, 0);
-        vec2 tb = slab(r, vec3(rect.xy, uZFloor - SLAB_EPS), vec3(rect.zw, max(field(0, 1).x, uWaterLevel) + SLAB_EPS));
+        vec2 tb = waterSlab(r);
         float t = (uWaterLevel - r.o.z) / r.d.z;
         if (tb.x <= tb.y && t >= tb.x && t <= tb.y && (!h.hit || t < h.t) && bedAt(r.o + r.d * t)) tw = t;
     }
@@ -210,6 +232,14 @@ void main() {
     else if (DEBUG_VIEW == 3) colour = h.hit ? n * 0.5 + 0.5 : vec3(0.0);
 
     float flags = (h.hit ? 1.0 : 0.0) + (gExhausted ? 2.0 : 0.0) + (tw >= 0.0 ? 4.0 : 0.0) + 8.0 * float(min(gFetches, 1 << 20));
+    // depth: of the hit, or of the water plane where the water is in front; 1.0 on a miss
+    float depthT = tw >= 0.0 ? tw : (h.hit ? h.t : -1.0);
+    if (depthT >= 0.0) {
+        vec4 clip = uViewProj * vec4(r.o + r.d * depthT, 1.0);
+        gl_FragDepth = clamp(clip.z / clip.w * 0.5 + 0.5, 0.0, 1.0);
+    } else {
+        gl_FragDepth = 1.0;
+    }
     oColour = vec4(colour, 1.0);
     oOriginT = vec4(r.o, h.hit ? h.t : -1.0);
     oDirNode = vec4(r.d, h.hit ? float(h.node) : -1.0);

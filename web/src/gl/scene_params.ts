@@ -243,15 +243,17 @@ export interface StreamTerrain {
   zmax: number;
   tileSize: number;
   hasColour: boolean;
+  /** A tileable set: the window repeats (uWrap, period copies; docs/streaming.md "Wrap"; default false). */
+  wrap?: boolean;
   /** Ground metres of one frame unit along x, y (the haze's path lengths; default 1). */
   metresPerUnit?: number;
   /** Frame units of z per metre of height: exaggeration / metres per texel (the haze's scale height; default 1). */
   heightScale?: number;
 }
 
-/** The stream program's box: the window × [its floor (uZFloor), its top]. */
+/** The stream program's box: the window (wrap: and wrapPeriods periods beyond every side) × [its floor (uZFloor), its top]. */
 export function streamBox(t: StreamTerrain, e: Pick<EffectInput, "water" | "waterLevel">): Box {
-  return rayBox(t.zmin, t.zmax, [t.width, t.height], e.water ? e.waterLevel : null);
+  return rayBox(t.zmin, t.zmax, [t.width, t.height], e.water ? e.waterLevel : null, t.wrap ? [t.width, t.height] : null);
 }
 
 /** Every value uniform of stream.fragment.glsl / box.vertex.glsl (samplers aside). */
@@ -259,6 +261,10 @@ export function streamUniforms(t: StreamTerrain, e: EffectInput, v: ViewInput): 
   const box = streamBox(t, e);
   const levels = Math.round(Math.log2(t.tileSize));
   return {
+    uWrap: ["1i", [t.wrap ? 1 : 0]],
+    uPeriod: ["2f", [t.width, t.height]],
+    uWrapMin: ["2f", [box.min[0], box.min[1]]],
+    uWrapMax: ["2f", [box.max[0], box.max[1]]],
     uHasColour: ["1i", [t.hasColour ? 1 : 0]],
     uTileSize: ["1i", [t.tileSize]],
     uZFloor: ["1f", [box.min[2]]],
