@@ -472,7 +472,9 @@ describe("viewer in Chromium against the real server", () => {
     const page = await browser.context.newPage();
     const watch = watchConsole(page);
     await page.setViewportSize({ width: 590, height: 300 });
-    await page.goto(`${server.url}/?testhook=1#ds=${jacksboro.id}`);
+    // at=0: the atmosphere off, so the grey ramp's terrain stays grey and the sky one colour (the
+    // atmosphere's own checks: tests/browser/atmosphere.test.mjs)
+    await page.goto(`${server.url}/?testhook=1#ds=${jacksboro.id}&at=0`);
     const s = await waitReady(page, jacksboro.id);
     // the panel's controllers by label: setValue fires the same onChange a user's edit does
     const setCtl = (name, value) =>
