@@ -8,7 +8,17 @@ import { spawnSync } from "node:child_process";
 import { existsSync } from "node:fs";
 import { join, resolve } from "node:path";
 import { describe, expect, it } from "vitest";
-import { buildNodeTable, gpuPage, leafMax, maxChain, NODE_FIELDS, VOID, type DrawnPage } from "../../web/src/stream/node_table";
+import {
+  buildNodeTable,
+  gpuPage,
+  leafMax,
+  maxChain,
+  neighbourKey,
+  NODE_FIELDS,
+  seamSamples,
+  VOID,
+  type DrawnPage,
+} from "../../web/src/stream/node_table";
 import { children, nodeKey, parseKey, pyramidFromTileJson, roots } from "../../web/src/stream/quadtree";
 import type { Surface } from "../../web/src/settings";
 
@@ -45,14 +55,14 @@ def page(z, x, y):
     v[(j * r + x + y) % 41 == 3] = np.nan
     return v.astype(np.float32)
 drawn = [tuple(d) for d in a["drawn"]]
-cut = build_cut(p, drawn, page, a["surface"], scale=a["scale"])
+cut = build_cut(p, drawn, page, a["surface"], scale=a["scale"], wrap=a["wrap"])
 chains = [[lv.ravel().tolist() for lv in [leaf_max(cut, i)] + max_chain(leaf_max(cut, i))] for i in range(len(drawn))]
 print(json.dumps({"nodes": ["/".join(map(str, n)) for n in cut.nodes], "table": cut.table.ravel().tolist(),
                   "chains": chains, "z_top": cut.z_top}))
 `;
 
-function python(drawn: DrawnPage[], surface: Surface) {
-  const input = JSON.stringify({ tilejson: TJ, drawn: drawn.map((d) => [d.z, d.x, d.y]), surface, scale: SCALE });
+function python(drawn: DrawnPage[], surface: Surface, wrap = false) {
+  const input = JSON.stringify({ tilejson: TJ, drawn: drawn.map((d) => [d.z, d.x, d.y]), surface, scale: SCALE, wrap });
   const r = spawnSync(PYTHON, ["-c", PY], { cwd: REPO, input, encoding: "utf8", maxBuffer: 1 << 28 });
   if (r.status !== 0) throw new Error(`python: ${r.stderr}`);
   return JSON.parse(r.stdout) as { nodes: string[]; table: number[]; chains: number[][][]; z_top: number };
@@ -72,16 +82,37 @@ function mixedCut(): DrawnPage[] {
   return out.map(([z, x, y], layer) => ({ z, x, y, layer }));
 }
 
+/** Every tile of the max zoom (a one-level cut: same-zoom pages meet across the window's seams). */
+function oneLevel(): DrawnPage[] {
+  const r = P.ranges[P.maxzoom - P.minzoom];
+  const out: DrawnPage[] = [];
+  for (let y = r.y0; y <= r.y1; y++) for (let x = r.x0; x <= r.x1; x++) out.push({ z: P.maxzoom, x, y, layer: out.length });
+  return out;
+}
+
 describe("node table: the viewer packs a cut exactly as the headless host does", () => {
   it("needs the venv's Python", () => expect(existsSync(PYTHON), `${PYTHON} (make setup)`).toBe(true));
 
-  for (const surface of ["voxel", "bilinear"] as const) {
-    it(`packs the same table and max chains on a three-level cut (${surface})`, () => {
-      const drawn = mixedCut();
-      expect(new Set(drawn.map((d) => d.z)).size).toBeGreaterThanOrEqual(2);
+  const cases = [
+    ["voxel", false, "a three-level cut"],
+    ["bilinear", false, "a three-level cut"],
+    ["voxel", true, "a three-level cut"],
+    ["bilinear", true, "a three-level cut"],
+    ["bilinear", true, "one level (the seams' samples from the opposite edges)"],
+  ] as const;
+  for (const [surface, wrap, what] of cases) {
+    it(`packs the same table and max chains on ${what} (${surface}${wrap ? ", wrap" : ""})`, () => {
+      const one = what.startsWith("one");
+      const drawn = one ? oneLevel() : mixedCut();
+      if (!one) expect(new Set(drawn.map((d) => d.z)).size).toBeGreaterThanOrEqual(2);
       const gpu = new Map(drawn.map((d) => [nodeKey(d.z, d.x, d.y), gpuPage(metres(nodeKey(d.z, d.x, d.y)), T, SCALE)]));
-      const ts = buildNodeTable(P, drawn, (k) => gpu.get(k)!, surface, new Map());
-      const py = python(drawn, surface);
+      const ts = buildNodeTable(P, drawn, (k) => gpu.get(k)!, surface, new Map(), 1, wrap);
+      const py = python(drawn, surface, wrap);
+      if (one) {
+        // the seam's samples come from the opposite edge: some bounds differ from the plain table's
+        const plain = buildNodeTable(P, drawn, (k) => gpu.get(k)!, surface);
+        expect(plain.data).not.toEqual(ts.data);
+      }
       expect(ts.nodes).toEqual(py.nodes);
       expect(ts.data.length).toBe(py.table.length);
       expect(ts.nodes.length * NODE_FIELDS * 4).toBe(ts.data.length);
@@ -91,8 +122,9 @@ describe("node table: the viewer packs a cut exactly as the headless host does",
       expect(ts.top).toBe(f32[4]);
       // each drawn page's leaf values and chain, with the drawn neighbours as the table has them
       drawn.forEach((d, i) => {
-        const at = (dx: number, dq: number) => gpu.get(nodeKey(d.z, d.x + dx, d.y - dq)) ?? null;
-        const leaf = leafMax(gpu.get(nodeKey(d.z, d.x, d.y))!, T, surface, at(1, 0), at(0, 1), at(1, 1));
+        const at = (dx: number, dq: number) => gpu.get(neighbourKey(P, d.z, d.x, d.y, dx, dq, wrap)) ?? null;
+        const seam = seamSamples(P, d.z, d.x, d.y, (k) => gpu.get(k), surface, wrap);
+        const leaf = leafMax(gpu.get(nodeKey(d.z, d.x, d.y))!, T, surface, at(1, 0), at(0, 1), at(1, 1), seam);
         const levels = [leaf, ...maxChain(leaf, T)];
         expect(levels.length).toBe(py.chains[i].length);
         levels.forEach((lv, k) => {
@@ -100,7 +132,7 @@ describe("node table: the viewer packs a cut exactly as the headless host does",
           expect(lv, `page ${i} level ${k}`).toEqual(want);
         });
       });
-    });
+    }, 60_000); // a Python process and a one-level table: seconds on the shared box
   }
 
   it("pages kept in metres with the scale given give the same table as pages scaled first", () => {

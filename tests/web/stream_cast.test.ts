@@ -368,3 +368,109 @@ describe("bilinear cast over a multi-level cut", () => {
     expect(compared).toBeGreaterThan(1200);
   });
 });
+
+// ---- wrap (a tileable set): the cast over the period copies against the headless CPU reference ----
+
+const WRAP_TJ = { bounds: [-122.3, 37.0, -122.1, 37.15], minzoom: 12, maxzoom: 14, tileSize: 16 };
+
+/** Frame-unit heights (row 0 north, NaN void) of node key: an exact pattern (the same floats in Python). */
+function wrapPage(key: string, T: number): Float32Array {
+  const [z, x, y] = parseKey(key);
+  const h = new Float32Array(T * T);
+  for (let r = 0; r < T; r++)
+    for (let j = 0; j < T; j++) {
+      const v = (j * 7 + r * 13 + z * 31 + x * 3 + y * 5) % 97;
+      h[r * T + j] = (j * r + x + y) % 41 === 3 ? NaN : v * 0.25 + ((x * 17 + y * 29 + z * 11) % 23);
+    }
+  return h;
+}
+
+const WRAP_PY = `
+import json, sys
+import numpy as np
+from server.headless.stream_render import pyramid_from_tilejson
+from tests.render import stream_reference as SR
+a = json.load(sys.stdin)
+p = pyramid_from_tilejson(a["tilejson"])
+T = p.tile_size
+def page(z, x, y):
+    r, j = np.mgrid[0:T, 0:T]
+    v = ((j * 7 + r * 13 + z * 31 + x * 3 + y * 5) % 97).astype(np.float64) * 0.25 + ((x * 17 + y * 29 + z * 11) % 23)
+    v[(j * r + x + y) % 41 == 3] = np.nan
+    return v.astype(np.float32)[::-1]
+drawn = [tuple(d) for d in a["drawn"]]
+c = SR.CutCaster(p, drawn, [page(*d) for d in drawn], a["z_floor"], a["surface"], wrap=True)
+o, d = np.array(a["o"], float), np.array(a["d"], float)
+v = SR.cut_reference(c, o, d, delta=1e-6, pos_tol=1e-3)
+print(json.dumps({"hit": v.hit.tolist(), "t": [x if x == x else None for x in v.t.tolist()],
+                  "ambiguous": v.ambiguous.tolist()}))
+`;
+
+describe("cast over a wrapping (tileable) cut", () => {
+  it("equals the headless reference (stream_reference.CutCaster, wrap) on rays across the seams and many copies", async () => {
+    const { spawnSync } = await import("node:child_process");
+    const { join, resolve } = await import("node:path");
+    const repo = resolve(__dirname, "../..");
+    const p = pyramidFromTileJson(WRAP_TJ);
+    const T = p.tileSize;
+    const r = p.ranges[p.maxzoom - p.minzoom];
+    // one level at max zoom (same-zoom pages across the seams) beside a coarser corner: refine all
+    // of zoom 13 but its first tile
+    const z13 = p.ranges[1];
+    const drawn: { z: number; x: number; y: number }[] = [];
+    for (let y = z13.y0; y <= z13.y1; y++)
+      for (let x = z13.x0; x <= z13.x1; x++) {
+        if (x === z13.x0 && y === z13.y0) drawn.push({ z: 13, x, y });
+        else for (const [z, cx, cy] of children(p, 13, x, y)) drawn.push({ z, x: cx, y: cy });
+      }
+    expect(drawn.some((d) => d.z === 14 && d.x === r.x1)).toBe(true);
+    const W = p.win.width;
+    const H = p.win.height;
+    const rnd = prng(77);
+    const o: number[][] = [];
+    const d: number[][] = [];
+    for (let i = 0; i < 600; i++) {
+      // from above the window's east / north part, down and outwards across the seams (a third
+      // towards far copies, low)
+      const far = i % 3 === 0;
+      const a = [W * (0.5 + 0.6 * rnd()), H * (0.5 + 0.6 * rnd()), 40 + 30 * rnd()];
+      const b = [a[0] + (far ? 4 : 0.6) * W * (rnd() - 0.3), a[1] + (far ? 4 : 0.6) * H * (rnd() - 0.3), far ? 10 : 5 * rnd()];
+      const v = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+      const n = Math.hypot(...v);
+      o.push(a);
+      d.push(v.map((c) => c / n));
+    }
+    for (const surface of ["voxel", "bilinear"] as const) {
+      const zFloor = -1;
+      const input = JSON.stringify({ tilejson: WRAP_TJ, drawn: drawn.map((k) => [k.z, k.x, k.y]), surface, z_floor: zFloor, o, d });
+      const py = spawnSync(join(repo, ".venv", "bin", "python"), ["-c", WRAP_PY], { cwd: repo, input, encoding: "utf8", maxBuffer: 1 << 26 });
+      if (py.status !== 0) throw new Error(`python: ${py.stderr}`);
+      const want = JSON.parse(py.stdout) as { hit: boolean[]; t: (number | null)[]; ambiguous: boolean[] };
+      const c = new CutCaster(p, drawn, (k) => wrapPage(k, T), 1, zFloor, surface, true);
+      let hits = 0;
+      let decided = 0;
+      const bad: unknown[] = [];
+      const copies = new Set<string>();
+      o.forEach((oi, i) => {
+        if (want.ambiguous[i]) return;
+        decided += 1;
+        const h = c.cast(oi, d[i]);
+        if ((h !== null) !== want.hit[i] || (h && Math.abs(h.t - want.t[i]!) > 1e-6 * Math.max(1, h.t))) bad.push([i, h?.t, want.t[i]]);
+        if (h) {
+          hits += 1;
+          copies.add(`${Math.floor(h.position[0] / W)},${Math.floor(h.position[1] / H)}`);
+        }
+      });
+      expect(bad.slice(0, 5)).toEqual([]);
+      expect(decided).toBeGreaterThan(570);
+      expect(hits).toBeGreaterThan(300);
+      expect(copies.size).toBeGreaterThanOrEqual(4);
+      // heights repeat with the period
+      for (let i = 0; i < 50; i++) {
+        const [x, y] = [W * rnd(), H * rnd()];
+        const h0 = c.heightAt(x, y);
+        if (h0 === h0) expect(c.heightAt(x - 2 * W, y + 3 * H)).toBeCloseTo(h0, 9);
+      }
+    }
+  }, 120_000);
+});

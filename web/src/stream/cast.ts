@@ -20,10 +20,17 @@
  * the coarse bound covers its finer children, never a parent page's 2×2 means). Children are
  * visited front to back (by ray entry); inside a drawn node an Amanatides–Woo walk over its
  * texels (size 2^(maxzoom − z) frame units). Frame: `quadtree.ts` (max-zoom texels, y north).
+ *
+ * Wrap (a tileable set, docs/streaming.md "Wrap"): the window repeats with period (width, height)
+ * over the ray box (scene.json's box.wrapPeriods periods beyond every side); the ray is cast in each
+ * period copy it crosses, nearest first (a 2-D DDA over copies), shifted by the copy's offset; a
+ * bilinear sample outside the window comes from across the seam (node_table.ts `cutSample`).
  */
 import type { Surface } from "../settings";
 import { nodeKey, nodeRect, parentKey, texelSize, type Pyramid, type Rect } from "./quadtree";
 import { firstNonPositive, rayBox } from "../raycast_cpu";
+import scene from "../../shaders/scene.json";
+import { neighbourKey, seamSource } from "./node_table";
 
 export interface CutHit {
   /** Ray parameter (distance along the unit direction), frame units. */
@@ -65,6 +72,7 @@ export class CutCaster {
     readonly scale: number,
     zFloor: number,
     readonly surface: Surface = "voxel",
+    readonly wrap = false,
   ) {
     this.zFloor = zFloor;
     const p = pyramid;
@@ -119,10 +127,15 @@ export class CutCaster {
    */
   private sample(n: Node, j: number, q: number): number {
     const T = this.pyramid.tileSize;
+    if (this.wrap && this.surface === "bilinear") {
+      const src = seamSource(this.pyramid, n.z, n.x, n.y, j, q); // a point outside the window: across the seam
+      const m = src ? this.drawnAt.get(src[0]) : undefined;
+      if (src && m) return m.page![(T - 1 - src[2]) * T + src[1]];
+    }
     if (j >= 0 && j < T && q >= 0 && q < T) return n.page![(T - 1 - q) * T + j];
     const dx = j < 0 ? -1 : j >= T ? 1 : 0;
     const dq = q < 0 ? -1 : q >= T ? 1 : 0;
-    const nb = this.drawnAt.get(nodeKey(n.z, n.x + dx, n.y - dq)); // north is y − 1
+    const nb = this.drawnAt.get(neighbourKey(this.pyramid, n.z, n.x, n.y, dx, dq, this.wrap)); // north is y − 1
     if (nb) return nb.page![(T - 1 - (q - dq * T)) * T + (j - dx * T)];
     const cj = Math.min(T - 1, Math.max(0, j));
     const cq = Math.min(T - 1, Math.max(0, q));
@@ -159,6 +172,7 @@ export class CutCaster {
 
   /** The surface height (frame units) at frame point (x, y); NaN over a hole or outside the cut. */
   heightAt(x: number, y: number): number {
+    [x, y] = this.wrapPoint(x, y);
     let nodes = this.roots;
     for (;;) {
       const n = nodes.find((c) => x >= c.rect.x0 && x < c.rect.x1 && y >= c.rect.y0 && y < c.rect.y1);
@@ -185,21 +199,63 @@ export class CutCaster {
     }
   }
 
-  /** The first hit of a ray (origin o, unit direction d, frame) with the cut's surface, or null. */
-  cast(o: ArrayLike<number>, d: ArrayLike<number>): CutHit | null {
-    return this.visit(this.roots, o, d);
+  /** Wrap: frame point (x, y)'s period copy in the window; else (x, y). */
+  private wrapPoint(x: number, y: number): [number, number] {
+    if (!this.wrap) return [x, y];
+    const W = this.pyramid.win.width;
+    const H = this.pyramid.win.height;
+    x -= Math.floor(x / W) * W;
+    y -= Math.floor(y / H) * H;
+    return [x >= W ? 0 : x, y >= H ? 0 : y];
   }
 
-  private visit(nodes: Node[], o: ArrayLike<number>, d: ArrayLike<number>): CutHit | null {
+  /** The first hit of a ray (origin o, unit direction d, frame) with the cut's surface, or null. */
+  cast(o: ArrayLike<number>, d: ArrayLike<number>): CutHit | null {
+    if (!this.wrap) return this.visit(this.roots, o, d, 0, Infinity);
+    // the period copies the ray crosses in the ray box, nearest first, the ray shifted by each's offset
+    const W = this.pyramid.win.width;
+    const H = this.pyramid.win.height;
+    const P = [W, H];
+    const ext = scene.box.wrapPeriods * Math.max(W, H);
+    const top = Math.max(...this.roots.map((r) => r.bound));
+    if (!(top > -Infinity)) return null;
+    const box = rayBox(o, d, [-ext, -ext, this.zFloor - 1e-6], [W + ext, H + ext, top + 1e-6]);
+    if (!box) return null;
+    const cmin = [Math.floor(-ext / W), Math.floor(-ext / H)];
+    const cmax = [Math.ceil((W + ext) / W) - 1, Math.ceil((H + ext) / H) - 1];
+    const c = [0, 1].map((k) => Math.min(cmax[k], Math.max(cmin[k], Math.floor((o[k] + d[k] * box[0]) / P[k]))));
+    const stp = [d[0] > 0 ? 1 : -1, d[1] > 0 ? 1 : -1];
+    let t = box[0];
+    for (;;) {
+      const te = [0, 1].map((k) => (d[k] !== 0 ? ((c[k] + Math.max(stp[k], 0)) * P[k] - o[k]) / d[k] : Infinity));
+      const tEnd = Math.min(te[0], te[1], box[1]);
+      if (tEnd >= t) {
+        const sx = c[0] * W;
+        const sy = c[1] * H;
+        const hit = this.visit(this.roots, [o[0] - sx, o[1] - sy, o[2]], d, t, tEnd);
+        if (hit) {
+          hit.position = [o[0] + d[0] * hit.t, o[1] + d[1] * hit.t, o[2] + d[2] * hit.t];
+          return hit;
+        }
+      }
+      if (tEnd >= box[1]) return null;
+      const k = te[0] < te[1] ? 0 : 1;
+      c[k] += stp[k];
+      t = Math.max(t, tEnd);
+      if (c[k] < cmin[k] || c[k] > cmax[k]) return null;
+    }
+  }
+
+  private visit(nodes: Node[], o: ArrayLike<number>, d: ArrayLike<number>, tLo: number, tHi: number): CutHit | null {
     const entered: [number, number, Node][] = [];
     for (const n of nodes) {
       if (!(n.bound > -Infinity)) continue; // all void
       const s = rayBox(o, d, [n.rect.x0, n.rect.y0, this.zFloor - 1e-6], [n.rect.x1, n.rect.y1, n.bound + 1e-6]);
-      if (s) entered.push([s[0], s[1], n]);
+      if (s && Math.max(s[0], tLo) <= Math.min(s[1], tHi)) entered.push([Math.max(s[0], tLo), Math.min(s[1], tHi), n]);
     }
     entered.sort((a, b) => a[0] - b[0]);
     for (const [t0, t1, n] of entered) {
-      const hit = n.page ? this.walk(n, o, d, t0, t1) : this.visit(n.kids, o, d);
+      const hit = n.page ? this.walk(n, o, d, t0, t1) : this.visit(n.kids, o, d, tLo, tHi);
       if (hit) return hit;
     }
     return null;

@@ -20,6 +20,10 @@
  *     field 5  layers of the SW, SE, NW, NE neighbours
  *     field 6  bounds of the four child slots          inner nodes
  *     field 7  unused (0)
+ *
+ * Wrap (a tileable set; docs/streaming.md "Wrap"): neighbours across the window's edge where a
+ * zoom's tiles fill the window (`neighbourKey`), and a bilinear sample whose point lies outside the
+ * window comes from the same-zoom drawn node at its period copy (`seamSource`).
  */
 import type { Surface } from "../settings";
 import { nodeKey, nodeRect, texelSize, type Pyramid } from "./quadtree";
@@ -71,6 +75,125 @@ export function nodeOrigin(p: Pyramid, z: number, x: number, y: number): [number
   return [x * span - p.win.px0, p.win.height - ((y + 1) * span - p.win.py0)];
 }
 
+/** Whether zoom z's tiles fill the window exactly along x and along y (stream_render `wrap_axes`). */
+export function wrapAxes(p: Pyramid, z: number): [boolean, boolean] {
+  const span = p.tileSize * texelSize(p, z);
+  const r = p.ranges[z - p.minzoom];
+  const [ox, oy] = nodeOrigin(p, z, r.x0, r.y1);
+  return [ox === 0 && (r.x1 - r.x0 + 1) * span === p.win.width, oy === 0 && (r.y1 - r.y0 + 1) * span === p.win.height];
+}
+
+/**
+ * The same-zoom neighbour (dx east, dq north) of tile (z, x, y) as [z, x, y]; wrap: across the
+ * window's edge the tile at the opposite edge, along an axis where zoom z's tiles fill the window
+ * (stream_render `neighbour_key`).
+ */
+export function neighbourKey(p: Pyramid, z: number, x: number, y: number, dx: number, dq: number, wrap: boolean): string {
+  let nx = x + dx;
+  let ny = y - dq;
+  if (wrap) {
+    const [ax, ay] = wrapAxes(p, z);
+    const r = p.ranges[z - p.minzoom];
+    const mod = (a: number, n: number) => ((a % n) + n) % n;
+    if (ax) nx = r.x0 + mod(nx - r.x0, r.x1 - r.x0 + 1);
+    if (ay) ny = r.y0 + mod(ny - r.y0, r.y1 - r.y0 + 1);
+  }
+  return nodeKey(z, nx, ny);
+}
+
+/**
+ * Wrap, bilinear: where sample (j, q) (q rows from the south) of node (z, x, y) comes from when its
+ * point (the texel's centre) lies outside the window: [key, j', q'] of the same-zoom tile holding the
+ * point's period copy; null inside the window, or where the window's side is not a multiple of the
+ * texel along an axis the point is outside on (stream_render `seam_source`).
+ */
+export function seamSource(p: Pyramid, z: number, x: number, y: number, j: number, q: number): [string, number, number] | null {
+  const t = texelSize(p, z);
+  const [ox, oy] = nodeOrigin(p, z, x, y);
+  const sx = ox + (j + 0.5) * t;
+  const sy = oy + (q + 0.5) * t;
+  const W = p.win.width;
+  const H = p.win.height;
+  const outx = !(sx >= 0 && sx < W);
+  const outy = !(sy >= 0 && sy < H);
+  if (!(outx || outy) || (outx && W % t !== 0) || (outy && H % t !== 0)) return null;
+  const wx = sx - Math.floor(sx / W) * W;
+  const wy = sy - Math.floor(sy / H) * H;
+  const span = p.tileSize * t;
+  const tx = Math.floor((wx + p.win.px0) / span);
+  const ty = Math.floor((H - wy + p.win.py0) / span);
+  const [mx, my] = nodeOrigin(p, z, tx, ty);
+  return [nodeKey(z, tx, ty), Math.floor((wx - mx) / t), Math.floor((wy - my) / t)];
+}
+
+/**
+ * Sample (j, q) of drawn node (z, x, y)'s grid (q rows from the south; stream_render `cut_sample`,
+ * the shader's sampleAt): wrap (bilinear), a point outside the window the drawn same-zoom sample at
+ * its period copy where there is one; else its own inside the page, beyond it the drawn same-zoom
+ * neighbour's, else the nearest own one (clamped). pageOf(key): the drawn node's GPU page or undefined.
+ */
+export function cutSample(
+  p: Pyramid,
+  z: number,
+  x: number,
+  y: number,
+  j: number,
+  q: number,
+  pageOf: (key: string) => Float32Array | undefined,
+  surface: Surface,
+  wrap: boolean,
+): number {
+  const T = p.tileSize;
+  if (wrap && surface === "bilinear") {
+    const src = seamSource(p, z, x, y, j, q);
+    const pg = src ? pageOf(src[0]) : undefined;
+    if (src && pg) return pg[src[2] * T + src[1]];
+  }
+  const own = pageOf(nodeKey(z, x, y))!;
+  if (j >= 0 && j < T && q >= 0 && q < T) return own[q * T + j];
+  const dx = j < 0 ? -1 : j >= T ? 1 : 0;
+  const dq = q < 0 ? -1 : q >= T ? 1 : 0;
+  const nb = pageOf(neighbourKey(p, z, x, y, dx, dq, wrap));
+  if (nb) return nb[(q - dq * T) * T + (j - dx * T)];
+  return own[Math.min(T - 1, Math.max(0, q)) * T + Math.min(T - 1, Math.max(0, j))];
+}
+
+/** The outer ring of a drawn node's cells (j0..j1 + 1 by q0..q1 + 1): the samples its border cells use. */
+function ring(c: readonly [number, number, number, number], visit: (j: number, q: number) => void): void {
+  const [j0, j1, q0, q1] = c;
+  for (let q = q0; q <= q1 + 1; q++) {
+    visit(j0, q);
+    visit(j1 + 1, q);
+  }
+  for (let j = j0; j <= j1 + 1; j++) {
+    visit(j, q0);
+    visit(j, q1 + 1);
+  }
+}
+
+/**
+ * Wrap, bilinear: the samples of a drawn node's cell ring (0..T a side) that come from across the
+ * seam, as [j, q, value] for `leafMax` (stream_render `leaf_max`'s wrap step); [] otherwise.
+ */
+export function seamSamples(
+  p: Pyramid,
+  z: number,
+  x: number,
+  y: number,
+  pageOf: (key: string) => Float32Array | undefined,
+  surface: Surface,
+  wrap: boolean,
+): [number, number, number][] {
+  if (!wrap || surface !== "bilinear") return [];
+  const T = p.tileSize;
+  const out: [number, number, number][] = [];
+  ring(nodeCells(p, z, x, y, "bilinear"), (j, q) => {
+    if (j >= 0 && j <= T && q >= 0 && q <= T && seamSource(p, z, x, y, j, q))
+      out.push([j, q, cutSample(p, z, x, y, j, q, pageOf, surface, true)]);
+  });
+  return out;
+}
+
 /** [j0, j1, q0, q1]: the cells of a drawn node that meet its rectangle (cast.ts `cells`). */
 export function nodeCells(p: Pyramid, z: number, x: number, y: number, surface: Surface): [number, number, number, number] {
   const t = texelSize(p, z);
@@ -106,7 +229,8 @@ export function gpuPage(metres: Float32Array, T: number, scale: number, out = ne
  * What level 1 of a page's max chain reduces (stream_render `leaf_max`): voxel, the samples
  * themselves; bilinear, the max of the four samples of each cell 0..T−1 (beyond the page the drawn
  * east / north / north-east neighbour's samples, else the page's own clamped ones). Arrays are GPU
- * pages (row 0 south, VOID holes); a neighbour is null when not drawn.
+ * pages (row 0 south, VOID holes); a neighbour is null when not drawn. seam (wrap): the samples
+ * (j, q), 0..T a side, that come from across the seam (`seamSamples`), which replace the rule's.
  */
 export function leafMax(
   page: Float32Array,
@@ -115,6 +239,7 @@ export function leafMax(
   east: Float32Array | null,
   north: Float32Array | null,
   ne: Float32Array | null,
+  seam: readonly [number, number, number][] = [],
 ): Float32Array {
   if (surface === "voxel") return page;
   const E = T + 1;
@@ -125,6 +250,7 @@ export function leafMax(
   }
   for (let j = 0; j < T; j++) e[T * E + j] = north ? north[j] : page[(T - 1) * T + j];
   e[T * E + T] = ne ? ne[0] : page[(T - 1) * T + T - 1];
+  for (const [j, q, v] of seam) e[q * E + j] = v;
   const out = new Float32Array(T * T);
   for (let q = 0; q < T; q++)
     for (let j = 0; j < T; j++) {
@@ -170,6 +296,7 @@ export function buildNodeTable(
   surface: Surface,
   blockCache?: Map<string, number>,
   scale = 1,
+  wrap = false,
 ): NodeTable {
   const T = p.tileSize;
   if (drawn.length === 0) throw new Error("the drawn cut is empty");
@@ -190,15 +317,8 @@ export function buildNodeTable(
     return pg;
   };
   const isVoid = (v: number) => v <= -1e29;
-  // sample (j, q) of a drawn node's grid: own, the drawn neighbour's beyond the page, else clamped
-  const sample = (d: DrawnPage, own: Float32Array, j: number, q: number): number => {
-    if (j >= 0 && j < T && q >= 0 && q < T) return own[q * T + j];
-    const dx = j < 0 ? -1 : j >= T ? 1 : 0;
-    const dq = q < 0 ? -1 : q >= T ? 1 : 0;
-    const nb = pageOf(nodeKey(d.z, d.x + dx, d.y - dq));
-    if (nb) return nb[(q - dq * T) * T + (j - dx * T)];
-    return own[Math.min(T - 1, Math.max(0, q)) * T + Math.min(T - 1, Math.max(0, j))];
-  };
+  const W = p.win.width;
+  const H = p.win.height;
   const bound = new Map<string, number>();
   const cells = new Map<string, [number, number, number, number]>();
   for (const d of drawn) {
@@ -220,20 +340,18 @@ export function buildNodeTable(
       blockCache?.set(ck, b);
     }
     if (surface === "bilinear") {
-      // the samples beyond the page its border cells use
-      const out = (j: number, q: number) => {
-        if (j >= 0 && j < T && q >= 0 && q < T) return;
-        const v = sample(d, own, j, q);
+      // the samples beyond the page its border cells use (wrap: also those outside the window,
+      // which come from across the seam)
+      const t = texelSize(p, d.z);
+      const [ox, oy] = nodeOrigin(p, d.z, d.x, d.y);
+      ring(c, (j, q) => {
+        const sx = ox + (j + 0.5) * t;
+        const sy = oy + (q + 0.5) * t;
+        const outside = !(sx >= 0 && sx < W && sy >= 0 && sy < H);
+        if (j >= 0 && j < T && q >= 0 && q < T && !(wrap && outside)) return;
+        const v = cutSample(p, d.z, d.x, d.y, j, q, pageOf, surface, wrap);
         if (!isVoid(v) && v > b!) b = v;
-      };
-      for (let q = q0; q <= q1 + 1; q++) {
-        out(j0, q);
-        out(j1 + 1, q);
-      }
-      for (let j = j0; j <= j1 + 1; j++) {
-        out(j, q0);
-        out(j, q1 + 1);
-      }
+      });
     }
     bound.set(k, b * scale);
   }
@@ -300,7 +418,7 @@ export function buildNodeTable(
     data.set([ox, oy, texelSize(p, z), z], o + 8);
     if (layerOf.has(k)) {
       data.set(cells.get(k)!, o + 12);
-      const nb = NEIGHBOURS.map(([dx, dq]) => layerOf.get(nodeKey(z, x + dx, y - dq)) ?? -1);
+      const nb = NEIGHBOURS.map(([dx, dq]) => layerOf.get(neighbourKey(p, z, x, y, dx, dq, wrap)) ?? -1);
       data.set(nb, o + 16);
     }
     if (inner) data.set(QUADRANTS.map(([dx, dy]) => voidOr(bound.get(nodeKey(z + 1, 2 * x + dx, 2 * y + dy)))), o + 24);
