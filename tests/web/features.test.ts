@@ -14,7 +14,11 @@ describe("streamLacks", () => {
             for (const debug of DEBUG_VIEWS)
               for (const water of [false, true]) expect(streamLacks({ ...d, mode, surface, shadows, light, debug, water }, false)).toBeNull();
   });
-  it("a tileable (wrapping) set keeps the single texture, and says why", () => {
-    expect(streamLacks(defaultSettings(), true)).toBe("a tileable (wrapping) set");
+  it("a tileable (wrapping) set streams too, in every setting", () => {
+    const d = defaultSettings();
+    for (const mode of MODES)
+      for (const surface of SURFACES)
+        for (const shadows of SHADOWS)
+          for (const water of [false, true]) expect(streamLacks({ ...d, mode, surface, shadows, water }, true)).toBeNull();
   });
 });
