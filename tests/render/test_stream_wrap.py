@@ -8,6 +8,7 @@ period (stream_render.seam_source / cut_sample; the shader's sampleAt).
 - GPU (web/shaders/stream.fragment.glsl, WRAP) against stream_reference.CutCaster(wrap=True) on a
   three-level cut (walls at level and copy borders), voxel and bilinear, dda and maxmip, a view across
   the seam and one that sees many copies: 0 mismatching rays on decidable pixels;
+- classic over the copies against CutCaster.trace(classic=True) with wrap;
 - one level at max zoom against the single-texture reference (tests/render/reference.py, wrap=True):
   the stream frame puts bilinear samples at texel centres, half a texel east and north of the single
   texture's, so the reference gets the rays shifted by (-1/2, -1/2, 0); a close view of the seam (most
@@ -209,3 +210,28 @@ def test_wrap_array_window_not_whole_pages(surface):
         print(surface, st)
         _assert(st)
         assert st["copies"] >= 2, st
+
+
+@pytest.mark.parametrize("surface", ["voxel", "bilinear"])
+def test_wrap_classic_matches_reference(syn, surface):
+    """classic over the copies: every copy marches from the ray box's entry (the single texture's
+    march), as CutCaster.trace(classic=True) with wrap."""
+    rc.gl_context_or_skip()
+    p = S.pyramid_from_tilejson(syn.tilejson)
+    cut = S.cut_from_tileset(syn, mixed_cut(p), surface, wrap=True)
+    caster = SR.CutCaster(p, cut.drawn, cut.pages, cut.z_floor, surface, wrap=True)
+    r = S.render_cut(cut, cameras(cut)["copies"], size=(24, 18), mode="classic", classic_steps=1 << 14)
+    o, d = r.origin.reshape(-1, 3).astype(np.float64), r.direction.reshape(-1, 3).astype(np.float64)
+    e = ref.perpendicular(d)
+    hit = np.zeros(len(o), bool)
+    pos = np.full((len(o), 3), np.nan)
+    amb = np.zeros(len(o), bool)
+    for i in range(len(o)):
+        hs = [caster.trace(o[i] + e[i] * s, d[i], classic=True, classic_steps=1 << 14).first for s in (0.0, DELTA, -DELTA)]
+        amb[i] = len({h is None for h in hs}) > 1
+        if hs[0] is not None:
+            hit[i], pos[i] = True, hs[0].position
+    st = dict(_stats(r, hit, pos, amb), copies=_copies(pos, hit, cut))
+    print(surface, st)
+    _assert(st)
+    assert st["copies"] >= 10, st
