@@ -47,7 +47,7 @@ def cuts(syn):
 
 
 def _caster(cut: S.Cut) -> SR.CutCaster:
-    return SR.CutCaster(cut.pyramid, cut.drawn, cut.pages, cut.z_floor, cut.surface)
+    return SR.CutCaster(cut.pyramid, cut.drawn, cut.pages, cut.z_floor, cut.surface, wrap=cut.wrap)
 
 
 def _camera(cut: S.Cut, name: str = "across_x", **extra) -> dict:

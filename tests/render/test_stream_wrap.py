@@ -8,7 +8,8 @@ period (stream_render.seam_source / cut_sample; the shader's sampleAt).
 - GPU (web/shaders/stream.fragment.glsl, WRAP) against stream_reference.CutCaster(wrap=True) on a
   three-level cut (walls at level and copy borders), voxel and bilinear, dda and maxmip, a view across
   the seam and one that sees many copies: 0 mismatching rays on decidable pixels;
-- classic over the copies against CutCaster.trace(classic=True) with wrap;
+- classic over the copies against CutCaster.trace(classic=True) with wrap; hard shadows and water
+  with reflections through the copies against test_stream_effects' light_at / water_at checks;
 - one level at max zoom against the single-texture reference (tests/render/reference.py, wrap=True):
   the stream frame puts bilinear samples at texel centres, half a texel east and north of the single
   texture's, so the reference gets the rays shifted by (-1/2, -1/2, 0); a close view of the seam (most
@@ -16,7 +17,8 @@ period (stream_render.seam_source / cut_sample; the shader's sampleAt).
   whole pages (the seam inside a page: the lookup through the wrapped frame point).
 
 Decidable as in test_stream_gpu (a +-DELTA sideways nudge of the ray origin leaves the reference's
-answer unchanged). The reference casts dominate: 32 x 24 pixels, a few views; ~1 min in all.
+answer unchanged). The reference casts dominate (one Python ray at a time): 32 x 24 pixels, a few
+views; about 1.5 min in all on an idle 2-core box.
 """
 from __future__ import annotations
 
@@ -235,3 +237,23 @@ def test_wrap_classic_matches_reference(syn, surface):
     print(surface, st)
     _assert(st)
     assert st["copies"] >= 10, st
+
+
+def test_wrap_shadows_and_water_match_reference(syn):
+    """Shadow and reflected rays wrap too: hard shadows towards a low western sun (rays from the
+    west part leave through x = 0 into the copy beyond, whose east edge shades them) and water with
+    reflections, against light_at / water_at with the wrapping caster (test_stream_effects' checks)."""
+    from tests.render import test_stream_effects as FX
+
+    p = S.pyramid_from_tilejson(syn.tilejson)
+    cut = S.cut_from_tileset(syn, mixed_cut(p), "bilinear", wrap=True)
+    _, st, d = FX._light_compare(cut, "maxmip", {"kind": "sun", "direction": [-0.8, 0.1, 0.25], "shadows": "hard"},
+                                 size=SIZE)
+    FX._assert_light(st, d, 1e-9)
+    level = float(np.nanpercentile(cut.pages, 50))
+    r, ws = FX._water_compare(cut, cameras(cut)["seam"], level, "maxmip")
+    print(ws)
+    assert r.exhausted.sum() == 0
+    assert ws["undecidable"] <= 0.02 * ws["pixels"] + 2, ws
+    assert ws["water_mismatch"] == 0 and ws["reflect_mismatch"] == 0, ws
+    assert ws["water"] > 0.05 * ws["pixels"] and ws["reflect_hits"] > 5, ws
