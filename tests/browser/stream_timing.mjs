@@ -66,7 +66,7 @@ try {
     });
     out.runs.push({ firstFrameMs: r.firstFrameMs, convergedMs: r.convergedMs, wallMs: Date.now() - t0, tilesFetched: r.tilesFetched,
       bytesDownloaded: r.bytesDownloaded, pagesDrawn: r.pagesDrawn, zooms: r.zooms, maxResidentBytes: r.maxResidentBytes,
-      budgetBytes: r.budgetBytes, tileErrors: r.tileErrors, complete: r.complete, path: s.path });
+      budgetBytes: r.budgetBytes, tileErrors: r.tileErrors, complete: r.complete });
     await page.close();
   }
 } finally {

@@ -132,7 +132,6 @@ describe("viewer in Chromium against the real server", () => {
     assert.ok(s.firstFrameMs < 30000, `first frame after ${s.firstFrameMs} ms`);
     // streamed: the first frame drew coarse pages, the converged view draws the set's finest zoom
     t.diagnostic(`stream ${JSON.stringify(s.stream)}`);
-    assert.equal(s.path, "stream");
     assert.equal(s.zoom, 11, "Jacksboro's finest zoom is drawn once converged");
     assert.equal(s.stream.maxzoom, 11);
     assert.ok(Math.max(...s.stream.firstFrameZooms) < 11, `the first frame drew coarser pages: zooms ${s.stream.firstFrameZooms}`);
@@ -544,8 +543,7 @@ describe("viewer in Chromium against the real server", () => {
     const level = (lo + hi) / 2;
     await setCtl("level (m)", level);
     assert.deepEqual(diffImages(base, await capture(page)), { any: 0, beyond: 0 }, "the level alone (water off) changes nothing");
-    // like with like: water on below every height (drawn by whatever draws water: the stream, or
-    // the single-texture fallback while stream/features.ts says the stream shader lacks it) is the dry picture
+    // like with like: water on below every height is the dry picture
     await page.evaluate((l) => window.__heightcast.set({ waterLevel: l, water: true }), lo - 50);
     const dry = await capture(page);
     await setCtl("level (m)", level);
@@ -869,6 +867,72 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     await page.close();
   });
 
+  test("a tileable (wrapping) set streams: the fractal sample converges, repeats beyond its edges, and no single-texture program is compiled", async (t) => {
+    if (!ready(t)) return;
+    const fractal = server.datasets.find((d) => d.name === "fractal");
+    assert.ok(fractal, "the fractal sample is listed");
+    const page = await browser.context.newPage();
+    const watch = watchConsole(page);
+    // every shader source the page compiles, from before its first script
+    await page.addInitScript(() => {
+      window.__shaderSources = [];
+      const orig = WebGL2RenderingContext.prototype.shaderSource;
+      WebGL2RenderingContext.prototype.shaderSource = function (shader, source) {
+        window.__shaderSources.push(source);
+        return orig.call(this, shader, source);
+      };
+    });
+    await page.goto(`${server.url}/?testhook=1#ds=${fractal.id}&shadows=off`);
+    const s = await waitReady(page, fractal.id, 120000);
+    const tj = await (await fetch(`${server.url}/api/datasets/${fractal.id}/tilejson.json`)).json();
+    assert.equal(tj.wrap, true, "the sample is tileable");
+    t.diagnostic(`fractal: ${JSON.stringify(s.stream)}`);
+    assert.equal(s.converged, true);
+    assert.equal(s.stream.complete, true);
+    assert.ok(s.zoom >= tj.minzoom && s.zoom <= tj.maxzoom, `zoom ${s.zoom}`);
+    assert.ok(s.stream.tileErrors === 0 && s.stream.pagesDrawn > 0);
+    // across the seam: a top-down orthographic view (from the south: east to the right) half a
+    // period wide centred on the window's west edge (its left half the copy west of the window)
+    // against one centred three quarters across (its right half the window's east quarter, which
+    // that copy repeats); normals, so that neither light nor haze enters, and a miss is black
+    const [w, h] = s.texture;
+    const [W, H] = s.canvas;
+    const shots = [];
+    for (const cx of [0, 0.75]) {
+      await page.evaluate(async (v) => {
+        await window.__heightcast.set({ debug: "normals" });
+        await window.__heightcast.setView(v);
+        await window.__heightcast.whenIdle();
+      }, { target: [cx * w, h / 2, 0], distance: (0.25 * w) / ((W / H) * Math.tan((22.5 * Math.PI) / 180)), azimuth: 180, elevation: 89, fovy: 45, projection: "orthographic" });
+      shots.push({ img: await capture(page), st: await state(page) });
+    }
+    const [seam, east] = shots.map((x) => Buffer.from(x.img.base64, "base64"));
+    let misses = 0;
+    let beyond = 0;
+    const half = W / 2;
+    for (let row = 0; row < H; row++)
+      for (let k = 0; k < W; k++) {
+        const i = 4 * (row * W + k);
+        if (seam[i] === 0 && seam[i + 1] === 0 && seam[i + 2] === 0) misses++;
+        if (k >= half) continue;
+        const j = 4 * (row * W + k + half);
+        if (Math.max(Math.abs(seam[i] - east[j]), Math.abs(seam[i + 1] - east[j + 1]), Math.abs(seam[i + 2] - east[j + 2])) > 2) beyond++;
+      }
+    t.diagnostic(`seam view: ${JSON.stringify(shots[0].st.stream)}; ${misses} sky pixels; its west half against the east quarter: ${beyond} of ${half * H} pixels differ by more than 2/255`);
+    assert.equal(shots[0].st.view.target[0], 0, "the orbit target stays in the window");
+    assert.ok(shots.every((x) => x.st.converged), "both views converge");
+    assert.equal(misses, 0, "no hole in the copy west of the window");
+    assert.ok(beyond <= 0.002 * half * H, `the copy repeats the window: ${beyond} of ${half * H} pixels differ`);
+    assert.ok(pixelStats(shots[1].img).distinct > 500, "terrain (normals) in view");
+    // one program draws: the stream program, never the single texture's (its sampler uHeights)
+    const sources = await page.evaluate(() => window.__shaderSources);
+    assert.ok(sources.some((x) => /\buPages\b/.test(x)), "the stream program was compiled");
+    const single = sources.filter((x) => /\buHeights\b/.test(x));
+    assert.equal(single.length, 0, `no single-texture program compiled (${single.length} sources declare uHeights)`);
+    assert.deepEqual(watch.errors, []);
+    await page.close();
+  });
+
   test("streaming: inside a 6 MB budget the view refines without a hole in any frame and converges, and a second view evicts pages to stay inside it; the readout shows pages and MB", async (t) => {
     if (!ready(t)) return;
     // a top-down orthographic view of the quad's interior: every canvas pixel is terrain at every
@@ -884,7 +948,6 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     const st = await waitReady(page, jacksboro.id, 120000);
     const holes = await page.evaluate(() => window.__heightcast.holes());
     t.diagnostic(`${BUDGET} MB: ${JSON.stringify(st.stream)}; ${holes.frames} frames watched, worst ${holes.worst} sky pixels; readout "${st.streamReadout}"`);
-    assert.equal(st.path, "stream");
     assert.ok(holes.frames >= 2, `frames were watched during refinement (${holes.frames})`);
     assert.equal(holes.worst, 0, `frame ${holes.worstFrame} showed ${holes.worst} sky pixels inside the terrain`);
     const MiB = 1 << 20;

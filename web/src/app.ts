@@ -1,7 +1,6 @@
 /**
- * The viewer's state and its wiring: the renderer, the settings, the dataset on screen (streamed:
- * streaming.ts; or, for the settings the stream program lacks, the single-texture fallback level)
- * and the view of it, joined to the parts that do one job each — the catalogue (catalogue.ts),
+ * The viewer's state and its wiring: the renderer, the settings, the dataset on screen (streamed
+ * within the GPU budget: streaming.ts) and the view of it, joined to the parts that do one job each — the catalogue (catalogue.ts),
  * opening a dataset (loader.ts), the frame loop (frame_loop.ts), the URL hash (hash_sync.ts),
  * the frames (frames.ts), the readouts (readout.ts), screenshots (screenshot.ts), the camera
  * controls and the panel (ui/).
@@ -9,7 +8,6 @@
 import type { DatasetInfo, TileJson } from "./api";
 import { defaultView, framingShift, viewProjection, type Framing, type SceneBox, type ViewState } from "./camera";
 import { Catalogue } from "./catalogue";
-import type { Level } from "./dataset";
 import { el } from "./dom";
 import { FrameLoop } from "./frame_loop";
 import { geoToTexel, heightScale, sceneBox, viewFromGeo, viewToGeo, type GeoView, type TexelFrame } from "./frames";
@@ -17,14 +15,12 @@ import { GLUnavailableError, Renderer, type DrawParams, type FrameInfo, type Str
 import { Accumulator, MAX_SAMPLES, samplesFromQuery } from "./gl/accumulate";
 import { parseHash, type HashState } from "./hash";
 import { HashSync } from "./hash_sync";
-import { DatasetLoader, type Stage } from "./loader";
+import { DatasetLoader } from "./loader";
 import { showFatal } from "./messages";
-import { colourByElevation } from "./ramps";
-import { heightfieldCaster, pick, readoutText, scaleBar, type PickCaster, type Readout } from "./readout";
+import { pick, readoutText, scaleBar, type PickCaster, type Readout } from "./readout";
 import { downloadPng, screenshotBlob } from "./screenshot";
 import { defaultSettings, type Settings } from "./settings";
 import { budgetFromQuery, type BudgetChoice } from "./stream/pacing";
-import { streamLacks } from "./stream/features";
 import { TerrainStream, type SubtreeRanges } from "./streaming";
 import { TilePool } from "./tile_pool";
 import { attachControls } from "./ui/controls";
@@ -32,8 +28,16 @@ import { createPanel, type Panel } from "./ui/panel";
 import { attachSunClock, type SunClock } from "./ui/sun_clock";
 import { attachSplitView, type SplitView } from "./ui/split_view";
 import { splitSettings } from "./split";
-import { attachMeasure, levelHeightAt, projectToCss, type MeasureTool } from "./ui/measure";
+import { attachMeasure, projectToCss, type MeasureTool } from "./ui/measure";
 import { attachUpload, type Uploader } from "./ui/upload";
+
+/** `v` with its target's x, y taken into the window [0, W) × [0, H) by whole periods. */
+export function wrapTarget(v: ViewState, W: number, H: number): ViewState {
+  const [x, y, z] = v.target;
+  const wx = x - Math.floor(x / W) * W;
+  const wy = y - Math.floor(y / H) * H;
+  return wx === x && wy === y ? v : { ...v, target: [wx, wy, z] };
+}
 
 export class App {
   readonly canvas = el<HTMLCanvasElement>("view");
@@ -49,24 +53,20 @@ export class App {
   aa: Accumulator | null = null;
   readonly aaSamples = samplesFromQuery(location.search);
   uploader: Uploader | null = null;
-  /** The dataset open (or opening), streamed; `level`: its single-texture fallback (at `levelZoom`), when loaded. */
+  /** The dataset open (or opening), and its stream once the TileJSON arrived. */
   dataset: DatasetInfo | null = null;
   stream: TerrainStream | null = null;
-  level: Level | null = null;
-  levelZoom: number | null = null;
-  /** What is on screen: the stream, or the fallback level for settings the stream program lacks. */
-  path: "stream" | "texture" = "stream";
   /** The GPU budget (`?budget=`, the panel), MiB, and why the query's value was refused. */
   budget: BudgetChoice = budgetFromQuery(location.search);
   /** The stream's draw of the last frame (null before its first pages landed). */
   private streamFrame: StreamFrame | null = null;
   /** When the view last changed (performance.now() ms): the camera moves. */
   private viewChangedAt = -Infinity;
-  /** The view on screen (texels); null until a level is. */
+  /** The view on screen (frame units); null until the stream is open. */
   view: ViewState | null = null;
   /** The view on screen is the fitted default one (no input moved it since). */
   viewIsDefault = false;
-  /** The view to take when the level being loaded arrives (from the link, or kept on a reopen). */
+  /** The view to take when the stream opens (from the link, or kept on a reopen). */
   private pendingGeo: GeoView | null = null;
   private cursor: { x: number; y: number } | null = null;
   lastReadout: Readout | null = null;
@@ -80,8 +80,6 @@ export class App {
     find: (id) => this.catalogue.find(id),
     begin: (info, geo) => this.begin(info, geo),
     stream: (info, tj, url, ranges) => this.startStream(info, tj, url, ranges),
-    textureLimit: () => this.textureLimit(),
-    show: (level, zoom, stage, first) => this.show(level, zoom, stage, first),
     ended: (ok) => {
       if (ok) this.hash.write();
       this.loop.settle();
@@ -91,7 +89,7 @@ export class App {
   readonly loop = new FrameLoop({
     draw: (scale) => this.draw(scale),
     drawn: (info) => this.drawn(info),
-    busy: () => this.loader.loading || this.loader.fallbackLoading || (this.path === "stream" && (this.stream?.busy() ?? false)),
+    busy: () => this.loader.loading || (this.stream?.busy() ?? false),
     refine: () => this.refine(),
   });
   readonly hash = new HashSync({
@@ -181,50 +179,22 @@ export class App {
     // keep the camera when re-opening the same dataset; else the link's or a fresh one
     const keep = geo ?? (same ? this.geoView() : null);
     this.view = null;
-    this.level = null;
-    this.levelZoom = null;
     this.stream?.dispose();
     this.stream = null;
     this.streamFrame = null;
-    this.path = "stream";
     this.pendingGeo = keep;
     this.sunClock?.refresh(); // the clock's sun is seen from this dataset's centre
     this.hash.write(); // a reload while loading reopens this dataset
   }
 
-  /** The TileJSON arrived: stream the set (every dataset is drawn through the stream path). */
+  /** The TileJSON arrived: stream the set (a small set is the case of a few pages). */
   private startStream(info: DatasetInfo, tj: TileJson, url: string, ranges: SubtreeRanges | null): void {
     const r = this.renderer!;
     const range = info.heightRange; // the residency's box heights where ranges.json is missing
     this.stream = new TerrainStream(r, this.loader.pool!, tj, url, ranges, range, this.budget.mb, { request: () => this.loop.request() }, this.layerLimit());
     this.panel?.setHeightRange(this.stream.min, this.stream.max);
-    this.path = "stream";
-    this.view = this.pendingGeo ? viewFromGeo(this.pendingGeo, this.frame()!) : defaultView(this.box(), this.framing());
+    this.view = this.pendingGeo ? viewFromGeo(this.pendingGeo, this.frame()!) : defaultView(this.box()!, this.framing());
     this.viewIsDefault = !this.pendingGeo;
-    this.syncPath();
-    this.loop.request(false);
-  }
-
-  /** The settings the stream program lacks (stream/features.ts) on this set, or null. */
-  fallbackReason(): string | null {
-    return this.stream ? streamLacks(this.settings, this.stream.wrap) : null;
-  }
-
-  /**
-   * Put the right path on screen for the settings: the stream, or the fallback level (loaded on
-   * first need); the camera keeps its place on the ground when the frame changes.
-   */
-  private syncPath(): void {
-    if (!this.stream) return;
-    const want = this.fallbackReason() ? "texture" : "stream";
-    if (want === "texture" && !this.level) {
-      if (!this.loader.fallbackLoading) void this.loader.loadFallback();
-      return; // the stream is drawn until the level arrives
-    }
-    if (want === this.path) return;
-    const geo = this.geoView();
-    this.path = want;
-    if (geo) this.view = viewFromGeo(geo, this.frame()!);
     this.loop.request(false);
   }
 
@@ -238,26 +208,6 @@ export class App {
     }
   }
 
-  private async show(level: Level, zoom: number, stage: Stage, first: boolean): Promise<void> {
-    const t = this.loader.timings;
-    const t1 = performance.now();
-    this.install(level, zoom);
-    t[`${stage}Install`] = performance.now() - t1;
-    const t2 = performance.now();
-    if (this.path === "texture") await this.loop.now(first ? this.loop.firstFrameScale() : 1);
-    t[`${stage}Draw`] = performance.now() - t2;
-  }
-
-  /**
-   * The texture side to plan for: the device's MAX_TEXTURE_SIZE, or less when the page's query
-   * says `?maxtexture=N` (to try a small device's behaviour on a big one).
-   */
-  textureLimit(): number {
-    const max = this.renderer?.maxTextureSize ?? 4096;
-    const asked = Number(new URLSearchParams(location.search).get("maxtexture"));
-    return Number.isFinite(asked) && asked >= 1 ? Math.min(max, Math.floor(asked)) : max;
-  }
-
   /**
    * The page arrays' most layers: the device's MAX_ARRAY_TEXTURE_LAYERS, or less when the page's
    * query says `?maxlayers=N` (a small device's limit on a big one).
@@ -268,52 +218,23 @@ export class App {
     return Number.isFinite(asked) && asked >= 1 ? Math.min(max, Math.floor(asked)) : max;
   }
 
-  /** The ground's height (texels of z) under heightfield point (x, y) on screen (texels); NaN off the terrain. */
+  /** The ground's height (frame units of z) under frame point (x, y) in the finest resident level; NaN off the terrain. */
   heightUnder(x: number, y: number): number {
     const f = this.frame();
-    if (!f) return NaN;
-    if (this.path === "stream") {
-      const p = this.drawParams();
-      const c = p && this.renderer ? this.stream?.cutCaster(f.surface, heightScale(f), this.renderer.rayBox(p).min[2] - 1) : null;
-      return c ? c.heightAt(x, y) : NaN;
-    }
-    const l = this.level!;
-    const i = Math.floor(y) * l.win.width + Math.floor(x);
-    return l.heights[i] * heightScale(f);
+    const p = this.drawParams();
+    const c = f && p && this.renderer ? this.stream?.cutCaster(f.surface, heightScale(f), this.renderer.rayBox(p).min[2] - 1) : null;
+    return c ? c.heightAt(x, y) : NaN;
   }
 
-  /** Make `level` the fallback's texture, keeping the camera at the same place on the ground. */
-  private install(level: Level, zoom: number): void {
-    const r = this.renderer!;
-    const geo = this.geoView();
-    r.setTerrain(
-      { width: level.win.width, height: level.win.height, heights: level.heights, colour: this.colourFor(level), wrap: level.wrap, min: level.min, max: level.max },
-      this.settings.surface,
-    );
-    this.level = level;
-    this.levelZoom = zoom;
-    if (this.path === "texture" && geo) this.view = viewFromGeo(geo, this.frame()!);
-    this.syncPath();
-  }
-
-  /** The zoom on screen: the stream's finest drawn zoom, or the fallback level's. */
+  /** The zoom on screen: the stream's finest drawn zoom. */
   get zoom(): number | null {
-    if (this.path === "texture") return this.levelZoom;
     const z = this.stream?.stats().zooms;
     return z && z.length > 0 ? z[z.length - 1] : null;
   }
 
-  /** The view on screen is at full detail: the stream converged (and the fallback's fine level is up where it is used). */
+  /** The view on screen is at full detail: the stream converged (its drawn cut is the wanted one, nothing pending). */
   converged(): boolean {
-    if (!this.stream) return false;
-    if (this.path === "texture") return this.loader.finalLevel && !this.loader.fallbackLoading;
-    return !this.stream.busy() && !this.fallbackReason() && this.streamFrame !== null;
-  }
-
-  private colourFor(level: Level): Uint8Array | null {
-    const ramp = this.settings.ramp;
-    if (ramp === "dataset") return level.colour;
-    return colourByElevation(level.heights, level.min, level.max, ramp);
+    return this.stream !== null && !this.stream.busy() && this.streamFrame !== null;
   }
 
   /** The open dataset's centre [lon°, lat°] (its bounds' middle); null without one. */
@@ -325,17 +246,13 @@ export class App {
   // ---- frames (frames.ts has the maps) -------------------------------------------------------
   /**
    * The frame on screen under the current settings: the streaming frame (max-zoom texels,
-   * samples at texel centres) or the fallback level's; null without either.
+   * samples at texel centres); null before a stream is open.
    */
   frame(): TexelFrame | null {
     const { exaggeration, surface } = this.settings;
-    if (this.path === "stream" && this.stream) {
-      const p = this.stream.pyramid;
-      return { win: p.win, metresPerTexel: p.metresPerTexel, exaggeration, surface, centred: true };
-    }
-    const level = this.level;
-    if (!level) return null;
-    return { win: level.win, metresPerTexel: level.metresPerTexel, exaggeration, surface };
+    if (!this.stream) return null;
+    const p = this.stream.pyramid;
+    return { win: p.win, metresPerTexel: p.metresPerTexel, exaggeration, surface, centred: true };
   }
 
   /** The frame's extent [width, height] in its texels. */
@@ -344,7 +261,7 @@ export class App {
     return f ? [f.win.width, f.win.height] : null;
   }
 
-  /** Texels of z per metre of height (1 without a level). */
+  /** Frame units of z per metre of height (1 without a stream). */
   heightScale(): number {
     const f = this.frame();
     return f ? heightScale(f) : 1;
@@ -356,16 +273,14 @@ export class App {
     return this.view && f ? viewToGeo(this.view, f) : null;
   }
 
-  box(): SceneBox {
-    if (this.path === "stream" && this.stream) return sceneBox(this.frame()!, this.stream.min, this.stream.max);
-    const l = this.level!;
-    return sceneBox(this.frame()!, l.min, l.max);
+  /** The scene box of the set (frame units; the default view fits it); null before a stream is open. */
+  box(): SceneBox | null {
+    return this.stream ? sceneBox(this.frame()!, this.stream.min, this.stream.max) : null;
   }
 
   /** The set's height range on screen, metres. */
   heightRange(): [number, number] | null {
-    if (this.path === "stream" && this.stream) return [this.stream.min, this.stream.max];
-    return this.level ? [this.level.min, this.level.max] : null;
+    return this.stream ? [this.stream.min, this.stream.max] : null;
   }
 
   /**
@@ -386,17 +301,19 @@ export class App {
   }
 
   sceneSize(): number {
-    if (!this.frame() || !this.renderer || !this.view) return 1000;
-    const b = this.renderer.rayBox(this.drawParams()!);
+    const p = this.drawParams();
+    if (!p || !this.renderer) return 1000;
+    const b = this.renderer.rayBox(p);
     return Math.hypot(b.max[0], b.max[1], b.max[2] - b.min[2]);
   }
 
+  /** What the renderer draws now; null until the stream's first pages landed. */
   drawParams(): DrawParams | null {
     const f = this.frame();
-    if (!this.view || !f) return null;
+    const stream = this.streamFrame;
+    if (!this.view || !f || !stream) return null;
     const pl = this.settings.pointLight;
     const pointLight = pl ? geoToTexel({ lon: pl[0], lat: pl[1], height: pl[2] }, f) : null;
-    const stream = this.path === "stream" ? this.streamFrame : null;
     return { view: this.view, settings: { ...this.settings, pointLight }, heightScale: heightScale(f), shift: framingShift(this.framing()), stream };
   }
 
@@ -417,9 +334,10 @@ export class App {
   }
 
   resetView(): void {
-    if (!this.frame()) return;
+    const box = this.box();
+    if (!box) return;
     const projection = this.view?.projection ?? "perspective";
-    this.setView({ ...defaultView(this.box(), this.framing()), projection }, true);
+    this.setView({ ...defaultView(box, this.framing()), projection }, true);
   }
 
   toggleProjection(): void {
@@ -446,8 +364,6 @@ export class App {
     Object.assign(this.settings, s);
     this.sunClock?.refresh();
     this.panel?.refresh();
-    if (this.level && this.renderer) this.renderer.setColour(this.colourFor(this.level));
-    this.syncPath();
     if (geo && this.frame()) this.view = viewFromGeo(geo, this.frame()!);
     this.loop.request();
   }
@@ -457,9 +373,7 @@ export class App {
    * put in texels here (an exaggeration or surface change moves its ground point a little);
    * applySettings, which sees the settings before, keeps the ground point instead.
    */
-  private onSetting(key: keyof Settings): void {
-    if (key === "ramp" && this.level && this.renderer) this.renderer.setColour(this.colourFor(this.level));
-    this.syncPath();
+  private onSetting(_key: keyof Settings): void {
     this.loop.request();
     this.hash.schedule();
   }
@@ -477,8 +391,9 @@ export class App {
       return false;
     }
     this.applySettings(s.settings);
-    if (this.frame()) {
-      this.view = s.view ? viewFromGeo(s.view, this.frame()!) : defaultView(this.box(), this.framing());
+    const box = this.box();
+    if (box) {
+      this.view = s.view ? viewFromGeo(s.view, this.frame()!) : defaultView(box, this.framing());
       this.viewIsDefault = !s.view;
     }
     this.loop.request();
@@ -500,25 +415,25 @@ export class App {
 
   private draw(scale: number): FrameInfo | null {
     const r = this.renderer;
-    if (!r || !this.view) return null;
-    if (this.path === "stream") {
-      const st = this.stream;
-      if (!st) return null;
-      const f = this.frame()!;
-      this.streamFrame = st.frame({
-        view: this.view,
-        width: this.canvas.width,
-        height: this.canvas.height,
-        shift: framingShift(this.framing()),
-        heightScale: heightScale(f),
-        surface: this.settings.surface,
-        ramp: this.settings.ramp,
-        moving: performance.now() - this.viewChangedAt < 150,
-        lastFrameMs: this.loop.lastFrameMs,
-      });
-      this.showStreamReadout();
-      if (!this.streamFrame) return null; // nothing has landed yet: no empty frame
-    }
+    const st = this.stream;
+    if (!r || !this.view || !st) return null;
+    const f = this.frame()!;
+    // a tileable set repeats: the orbit target stays over the window (the same picture), so the
+    // eye the residency refines by is near the window's own pages
+    if (st.wrap) this.view = wrapTarget(this.view, f.win.width, f.win.height);
+    this.streamFrame = st.frame({
+      view: this.view,
+      width: this.canvas.width,
+      height: this.canvas.height,
+      shift: framingShift(this.framing()),
+      heightScale: heightScale(f),
+      surface: this.settings.surface,
+      ramp: this.settings.ramp,
+      moving: performance.now() - this.viewChangedAt < 150,
+      lastFrameMs: this.loop.lastFrameMs,
+    });
+    this.showStreamReadout();
+    if (!this.streamFrame) return null; // nothing has landed yet: no empty frame
     const p = this.drawParams();
     if (!p) return null;
     const info = scale < 1 ? r.drawScaled(p, scale) : r.draw(p);
@@ -544,7 +459,6 @@ export class App {
     const mb = (b: number) => (b / (1 << 20)).toFixed(1);
     let text = `pages ${s.pagesResident} resident / ${s.pagesWanted} needed · ${mb(s.residentBytes)} of ${mb(s.budgetBytes)} MB`;
     if (s.layersCappedBy) text += ` (${s.layers} pages: ${s.layersCappedBy})`;
-    if (this.path === "texture") text += ` · one texture for ${this.fallbackReason()}`;
     if (this.budget.error) text += `\n${this.budget.error}`;
     box.textContent = text;
   }
@@ -575,7 +489,6 @@ export class App {
     const p = this.drawParams();
     if (!f || !r || !p) return null;
     const [x, y] = geoToTexel({ lon, lat, height: 0 }, f);
-    if (this.path !== "stream") return this.level ? levelHeightAt(this.level, f, x, y) : null;
     const h = this.stream?.cutCaster(f.surface, heightScale(f), r.rayBox(p).min[2] - 1)?.heightAt(x, y) ?? NaN;
     return Number.isFinite(h) ? h / heightScale(f) : null;
   }
@@ -597,16 +510,12 @@ export class App {
     const f = this.frame();
     if (!r || !p || !f) return null;
     const box = r.rayBox(p);
-    let cast: PickCaster;
-    if (this.path === "stream") {
-      const caster = this.stream?.cutCaster(f.surface, heightScale(f), box.min[2] - 1);
-      if (!caster) return null;
-      cast = (o, d) => {
-        const h = caster.cast(o, d);
-        return h ? { position: h.position, cell: h.texel, zoom: h.z } : null;
-      };
-    } else if (this.level) cast = heightfieldCaster(this.level, f, this.levelZoom ?? 0);
-    else return null;
+    const caster = this.stream?.cutCaster(f.surface, heightScale(f), box.min[2] - 1);
+    if (!caster) return null;
+    const cast: PickCaster = (o, d) => {
+      const h = caster.cast(o, d);
+      return h ? { position: h.position, cell: h.texel, zoom: h.z } : null;
+    };
     const c = this.canvas;
     return pick({ view: p.view, shift: p.shift ?? [0, 0], frame: f, cast, box, css: [c.clientWidth, c.clientHeight], device: [c.width, c.height] }, x, y);
   }

@@ -2,14 +2,9 @@
  * Opening a dataset, as the page shows it: its TileJSON and subtree ranges (ranges.json), handed
  * on to be streamed (streaming.ts); a newer open cancels an older one; a refused read (401) asks
  * for the token once and opens again; any other failure is one message with a Retry. Also the
- * open's timings.
- *
- * The single-texture fallback (`loadFallback`): for the settings the stream program lacks
- * (stream/features.ts), one zoom flattened into one texture as before — an overview first when
- * the fine zoom is big, each level's tiles with the progress bar, each level handed on as it arrives.
+ * open's timings. The tiles themselves are the stream's (streaming.ts: the pages the view needs).
  */
 import { ApiError, getJson, getTileJson, OPEN_STATES, readAccess, type DatasetInfo, type TileJson } from "./api";
-import { loadLevel, zoomPlan, type Level } from "./dataset";
 import { el } from "./dom";
 import type { GeoView } from "./frames";
 import { clearMessage, showMessage } from "./messages";
@@ -30,8 +25,6 @@ export async function getRanges(tilejsonUrl: string): Promise<SubtreeRanges | nu
   }
 }
 
-export type Stage = "overview" | "final";
-
 export interface LoadHooks {
   /** The catalogue's entry for `id`. */
   find(id: string): DatasetInfo | undefined;
@@ -39,11 +32,7 @@ export interface LoadHooks {
   begin(info: DatasetInfo, geo: GeoView | null): void;
   /** The TileJSON (at absolute `url`) and the subtree ranges (null: none) arrived: stream the set. */
   stream(info: DatasetInfo, tj: TileJson, url: string, ranges: SubtreeRanges | null): void;
-  /** The texture side to plan the fallback's zooms for. */
-  textureLimit(): number;
-  /** A fallback level arrived: put it on screen and draw it (`first`: the fallback's first level). */
-  show(level: Level, zoom: number, stage: Stage, first: boolean): Promise<void>;
-  /** The open ended: `ok`, every level is on screen; else it failed (and says so). */
+  /** The open ended: `ok`, the set is streaming; else it failed (and says so). */
   ended(ok: boolean): void;
   /** A read was refused (401): ask for the token; true when one was given. */
   askReadToken(): Promise<boolean>;
@@ -53,10 +42,6 @@ export class DatasetLoader {
   loading = false;
   /** Why the last open failed, for the page and the tests; null when it did not. */
   error: string | null = null;
-  /** The fallback's level on screen is the fine one (the overview, if any, came before it). */
-  finalLevel = false;
-  /** The fallback's levels are loading. */
-  fallbackLoading = false;
   /** When the last open started and its TileJSON arrived (performance.now() ms), and its first
    * and full-detail (converged) frames (ms after the start). */
   startedAt = 0;
@@ -80,7 +65,6 @@ export class DatasetLoader {
     this.signal = signal;
     this.loading = true;
     this.error = null;
-    this.finalLevel = false;
     this.firstFrameMs = null;
     this.finalFrameMs = null;
     this.startedAt = performance.now();
@@ -105,8 +89,6 @@ export class DatasetLoader {
       this.tilejsonAt = performance.now();
       this.timings.tilejson = this.tilejsonAt - this.startedAt;
       if (signal.cancelled) return;
-      this.tj = tj;
-      this.tjUrl = url;
       this.hooks.stream(info, tj, url, ranges);
       this.loading = false;
       loadBox.hidden = true;
@@ -125,56 +107,6 @@ export class DatasetLoader {
       this.error = `The dataset ${info?.name ?? id} could not be opened: ${(e as Error).message}`;
       showMessage(this.error, () => void this.open(id, geo));
       this.hooks.ended(false);
-    }
-  }
-
-  /** The open dataset's TileJSON and its absolute URL (null before one arrived). */
-  tj: TileJson | null = null;
-  tjUrl = "";
-  private fallbackSignal = { cancelled: true };
-
-  /**
-   * Load the single-texture fallback of the open dataset (the zooms that fit the texture limit,
-   * an overview first when the fine zoom is big), handing each level to `show`. Resolves when the
-   * fine level is on screen, or quietly when a newer open or fallback cancelled it.
-   */
-  async loadFallback(): Promise<void> {
-    const pool = this.pool;
-    const tj = this.tj;
-    if (!pool || !tj) return;
-    this.fallbackSignal.cancelled = true;
-    const signal = (this.fallbackSignal = this.signal);
-    const loadBox = el<HTMLElement>("load");
-    const label = el<HTMLElement>("load-label");
-    const bar = el<HTMLProgressElement>("load-progress");
-    this.fallbackLoading = true;
-    this.finalLevel = false;
-    loadBox.hidden = false;
-    bar.value = 0;
-    try {
-      const plan = zoomPlan(tj, this.hooks.textureLimit());
-      const zooms = plan.overview === null ? [plan.fine] : [plan.overview, plan.fine];
-      for (const [k, z] of zooms.entries()) {
-        const stage: Stage = k === zooms.length - 1 ? "final" : "overview";
-        label.textContent = `${tj.name ?? "dataset"}: loading one texture for these settings (zoom ${z})`;
-        const level = await loadLevel(pool, tj, this.tjUrl, z, (done, total) => {
-          bar.value = (k + done / total) / zooms.length;
-        }, signal);
-        if (signal.cancelled) return;
-        this.timings[`${stage}Tiles`] = performance.now() - this.startedAt;
-        this.finalLevel = stage === "final";
-        await this.hooks.show(level, z, stage, k === 0);
-      }
-    } catch (e) {
-      if (signal.cancelled) return;
-      this.error = `The single-texture view of ${tj.name ?? "the dataset"} could not be loaded: ${(e as Error).message}`;
-      showMessage(this.error);
-    } finally {
-      if (this.fallbackSignal === signal) {
-        this.fallbackLoading = false;
-        loadBox.hidden = true;
-        this.hooks.ended(true);
-      }
     }
   }
 

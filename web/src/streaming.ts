@@ -20,7 +20,7 @@ import { colourByElevation } from "./ramps";
 import type { Ramp, Surface } from "./settings";
 import { bytesPerPage, MIB } from "./stream/budget";
 import { CutCaster } from "./stream/cast";
-import { buildNodeTable, gpuPage, leafMax, maxChain, VOID, type DrawnPage } from "./stream/node_table";
+import { buildNodeTable, gpuPage, leafMax, maxChain, neighbourKey, seamSamples, VOID, type DrawnPage } from "./stream/node_table";
 import { runPaced, UpdateThrottle } from "./stream/pacing";
 import { nodeKey, pyramidFromTileJson, type Pyramid } from "./stream/quadtree";
 import { Residency, type NodeInfo, type ResidencyUpdate } from "./stream/residency";
@@ -103,6 +103,14 @@ export interface StreamStats {
   zooms: number[];
   firstFrameZooms: number[] | null;
   updates: number;
+}
+
+/**
+ * Column-major 4×4 taking the window [0, W] × [0, H] (any z) to clip x, y in [−½, ½], z 0, w 1:
+ * every node of the window passes the residency's frustum test (a tileable set's camera).
+ */
+export function windowClip(W: number, H: number): number[] {
+  return [1 / W, 0, 0, 0, 0, 1 / H, 0, 0, 0, 0, 0, 0, -0.5, -0.5, 0, 1];
 }
 
 export interface StreamHooks {
@@ -301,6 +309,7 @@ export class TerrainStream {
       max: this.max,
       nodes: this.table.nodes,
       colour: this.hasColourTiles || v.ramp !== "dataset",
+      wrap: this.wrap,
     };
   }
 
@@ -313,7 +322,12 @@ export class TerrainStream {
     // requests not yet sent are forgotten: the new view orders its own
     for (const n of this.fetchQueue) this.residency.failed(n.key);
     this.fetchQueue = [];
-    const cam = streamCamera(v.view, v.width, v.height, this.box(v.heightScale), v.shift);
+    let cam = streamCamera(v.view, v.width, v.height, this.box(v.heightScale), v.shift);
+    // a tileable set: the view sees the window's period copies all around, and a copy's pages are
+    // the window's own, so every node of the window counts as visible (the frustum test stands
+    // aside: the window's rectangle mapped inside clip space); each still refines by its distance
+    // from the eye, which the app keeps over the window (App.draw wraps the orbit target)
+    if (this.wrap) cam = { ...cam, viewProj: windowClip(this.pyramid.win.width, this.pyramid.win.height) };
     const u = this.residency.update(cam, { sse });
     this.stats0.updates++;
     for (const k of u.evict) this.release(k);
@@ -418,24 +432,47 @@ export class TerrainStream {
   }
 
   /**
+   * The leaf maxima of drawn page (z, x, y) (node_table.ts `leafMax`, frame units) and what they
+   * depend on: its bilinear cells' drawn east / north / north-east neighbours (none: clamped;
+   * wrap: across the window's edge, `neighbourKey`) and, wrap, the samples from across the seam
+   * (`seamSamples`). `sig` changes when the leaves may.
+   */
+  private leaves(z: number, x: number, y: number, own: Float32Array, surface: Surface, drawn: Set<string> | null): { sig: string; leaf: () => Float32Array } {
+    const p = this.pyramid;
+    const nb = (dx: number, dq: number) => {
+      const k = neighbourKey(p, z, x, y, dx, dq, this.wrap);
+      return surface === "bilinear" && drawn?.has(k) && this.pages.has(k) ? k : null;
+    };
+    const ks = [nb(1, 0), nb(0, 1), nb(1, 1)];
+    // the page itself, and the drawn ones (frame units, each scaled once)
+    const ownKey = nodeKey(z, x, y);
+    const memo = new Map<string, Float32Array | undefined>([[ownKey, own]]);
+    const pageOf = (k: string) => {
+      if (!memo.has(k)) memo.set(k, drawn?.has(k) && this.pages.has(k) ? this.scaled(this.pages.get(k)!.metres) : undefined);
+      return memo.get(k);
+    };
+    const seam = seamSamples(p, z, x, y, pageOf, surface, this.wrap);
+    const sig = `${surface}:${this.scale}:${ks.join(",")}:${seam.map((v) => v[2]).join(",")}`;
+    const leaf = () => {
+      const other = ks.map((k) => (k ? pageOf(k)! : null));
+      return leafMax(own, p.tileSize, surface, other[0], other[1], other[2], seam);
+    };
+    return { sig, leaf };
+  }
+
+  /**
    * Make the layer's level 0 and chain those of the current scale and surface; `drawn` (the keys
-   * drawn) gives a bilinear chain its east / north / north-east neighbours (none: clamped).
+   * drawn) gives a bilinear chain its neighbours and seam samples (`leaves`).
    */
   private writeHeights(key: string, pg: Page, drawn: Set<string> | null): void {
     const T = this.pyramid.tileSize;
     const surface = this.surface ?? "bilinear";
     const [z, x, y] = key.split("/").map(Number);
-    const nb = (dx: number, dq: number) => {
-      const k = nodeKey(z, x + dx, y - dq);
-      return surface === "bilinear" && drawn?.has(k) && this.pages.has(k) ? k : null;
-    };
-    const ks = [nb(1, 0), nb(0, 1), nb(1, 1)];
-    const sig = `${surface}:${this.scale}:${ks.join(",")}`;
+    const own = this.scaled(pg.metres);
+    const { sig, leaf } = this.leaves(z, x, y, own, surface, drawn);
     const level0 = pg.level0Scale !== this.scale;
     if (!level0 && sig === pg.chainSig) return;
-    const own = this.scaled(pg.metres);
-    const other = ks.map((k) => (k ? this.scaled(this.pages.get(k)!.metres) : null));
-    const chain = maxChain(leafMax(own, T, surface, other[0], other[1], other[2]), T);
+    const chain = maxChain(leaf(), T);
     this.gpu.uploadHeights(pg.layer, level0 ? own : null, chain);
     pg.level0Scale = this.scale;
     pg.chainSig = sig;
@@ -462,7 +499,7 @@ export class TerrainStream {
       this.writeColour(pg);
     }
     const drawn: DrawnPage[] = this.drawn.map((d) => ({ z: d.z, x: d.x, y: d.y, layer: this.pages.get(d.key)!.layer }));
-    const t = buildNodeTable(this.pyramid, drawn, (k) => this.pages.get(k)!.metres, surface, this.blockCache, this.scale);
+    const t = buildNodeTable(this.pyramid, drawn, (k) => this.pages.get(k)!.metres, surface, this.blockCache, this.scale, this.wrap);
     this.gpu.setTable(t.data);
     this.table = { data: t.data, nodes: t.nodes.length };
     this.tableDirty = false;
@@ -488,7 +525,7 @@ export class TerrainStream {
       }
       return a;
     };
-    this.caster = new CutCaster(this.pyramid, this.drawn, north, heightScale, zFloor, surface);
+    this.caster = new CutCaster(this.pyramid, this.drawn, north, heightScale, zFloor, surface, this.wrap);
     return this.caster;
   }
 
@@ -509,12 +546,7 @@ export class TerrainStream {
       gl.framebufferTextureLayer(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, this.gpu.pages, top, pg.layer);
       gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.FLOAT, px);
       g = Math.max(g, px[0]);
-      const nb = (dx: number, dq: number) => {
-        const k = nodeKey(d.z, d.x + dx, d.y - dq);
-        return surface === "bilinear" && keys.has(k) ? this.scaled(this.pages.get(k)!.metres) : null;
-      };
-      const leaf = leafMax(this.scaled(pg.metres), T, surface, nb(1, 0), nb(0, 1), nb(1, 1));
-      for (const v of leaf) c = Math.max(c, v);
+      for (const v of this.leaves(d.z, d.x, d.y, this.scaled(pg.metres), surface, keys).leaf()) c = Math.max(c, v);
     }
     gl.bindFramebuffer(gl.FRAMEBUFFER, null);
     gl.deleteFramebuffer(fb);

@@ -84,11 +84,8 @@ export function installTestHook(a: App): void {
       datasetName: a.dataset?.name ?? null,
       datasets: a.catalogue.datasets.map((d) => ({ id: d.id, name: d.name, state: d.state })),
       zoom: a.zoom,
-      /** At full detail: the stream converged (or the fallback's fine level is on screen). */
-      finalLevel: a.converged(),
+      /** At full detail: the stream converged (its drawn cut is the wanted one, nothing pending). */
       converged: a.converged(),
-      path: a.path,
-      fallback: a.fallbackReason(),
       /** The frame's extent in its texels (the streaming frame: the max-zoom window). */
       texture: a.extent(),
       stream: a.stream
@@ -178,18 +175,12 @@ export function installTestHook(a: App): void {
     pick: (x: number, y: number) => a.pick(x, y),
     readout: () => ({ text: el("readout").textContent, value: a.lastReadout }),
     /**
-     * The GPU chains' top levels vs the CPU: streamed, the largest top of the drawn pages' chains
-     * read back vs the CPU's largest leaf value of those pages (frame units); the fallback, the
-     * texture chain's top vs the heights' max (metres).
+     * The GPU chains' top levels vs the CPU: the largest top of the drawn pages' chains read back
+     * vs the CPU's largest leaf value of those pages (frame units); levels: the pages read.
      */
     chainTop: () => {
-      if (a.path === "stream" && a.stream) {
-        const c = a.stream.topsOfChains();
-        return { top: c.gpu, cpuMax: c.cpu, levels: c.layers };
-      }
-      const r = a.renderer!;
-      const top = r.readChainLevel(r.levels).data[0];
-      return { top, cpuMax: a.level?.max ?? null, levels: r.levels };
+      const c = a.stream!.topsOfChains();
+      return { top: c.gpu, cpuMax: c.cpu, levels: c.layers };
     },
     screenshotSize: async (w: number, h: number) => {
       const b = await a.screenshotBlob(w, h);

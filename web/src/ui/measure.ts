@@ -13,7 +13,6 @@
 import { vec4, type mat4 } from "gl-matrix";
 import { heightScale, type TexelFrame } from "../frames";
 import { elevationProfile, formatDistance, plotLines, polylineLength, type LonLat, type Profile } from "../measure";
-import { surfaceHeight } from "../raycast_cpu";
 
 /** Samples along the line in the profile. */
 export const PROFILE_SAMPLES = 256;
@@ -168,20 +167,6 @@ function drawPlot(c: HTMLCanvasElement, p: Profile): void {
   ctx.fillText(`${p.min!.toFixed(0)} m`, 8, h - 10);
   const label = formatDistance(p.length);
   ctx.fillText(label, w - 8 - ctx.measureText(label).width, h - 10);
-}
-
-/**
- * The height (metres) at heightfield point (x, y) texels of a level of heights (metres, row 0 =
- * south) in frame `f`, by its surface model; null outside the level or over a void.
- */
-export function levelHeightAt(level: { heights: Float32Array; min: number; max: number }, f: TexelFrame, x: number, y: number): number | null {
-  const w = f.win.width;
-  const h = f.win.height;
-  const edge = f.surface === "bilinear" ? 1 : 0; // bilinear samples stand at grid points 0..w-1
-  if (!(x >= 0 && y >= 0 && x <= w - edge && y <= h - edge)) return null;
-  const hf = { heights: level.heights, width: w, height: h, scale: heightScale(f), min: level.min, max: level.max };
-  const v = surfaceHeight(hf, f.surface, x, y);
-  return Number.isFinite(v) ? v : null;
 }
 
 /** CSS pixel of heightfield point `p` (texels) under view-projection `vp`; null behind the eye or off the canvas. */
