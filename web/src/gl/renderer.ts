@@ -10,7 +10,7 @@
  */
 import { mat4, vec3 } from "gl-matrix";
 import { eyeOf, type ScreenShift, type ViewState } from "../camera";
-import type { Settings, Surface } from "../settings";
+import type { Settings } from "../settings";
 import { linkProgram, type Program } from "./programs";
 import { buildNodeTable, maxChain } from "../stream/node_table";
 import { pyramidFromTileJson } from "../stream/quadtree";
@@ -68,12 +68,6 @@ export interface FrameInfo {
   ms: number;
   width: number;
   height: number;
-}
-
-/** Leaf cells of a map per surface model (the single-texture program's uCells; scene_params' raycast rules). */
-export function leafCells(width: number, height: number, surface: Surface, wrap: boolean): [number, number] {
-  if (surface === "voxel" || wrap) return [width, height];
-  return [Math.max(1, width - 1), Math.max(1, height - 1)];
 }
 
 /**
