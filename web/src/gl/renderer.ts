@@ -73,7 +73,7 @@ export interface FrameInfo {
 /**
  * The #defines that fix stream.fragment.glsl's mode, surface, wrap, shadows, water and debug
  * view at compile time (web/shaders/README.md, "Specialisation"; the same names and values as
- * server/headless/scene.py's specialisation()). Software WebGL (SwiftShader) runs both sides of
+ * server/headless/stream_render.py's render_cut sends). Software WebGL (SwiftShader) runs both sides of
  * every branch, so one program per combination in use draws much faster than one for all.
  */
 export function specialisation(s: Settings, wrap: boolean): Record<string, string> {
