@@ -1,9 +1,19 @@
 import { vec3 } from "gl-matrix";
 import { describe, expect, it } from "vitest";
 import { eyeOf, rayAt, type ViewState } from "../../web/src/camera";
-import type { TexelFrame } from "../../web/src/frames";
-import { heightfieldCaster, pick, readoutDistance, readoutText, scaleBar, type PickScene } from "../../web/src/readout";
+import { heightScale, type TexelFrame } from "../../web/src/frames";
+import { castRay } from "../../web/src/raycast_cpu";
+import { pick, readoutDistance, readoutText, scaleBar, type PickCaster, type PickScene } from "../../web/src/readout";
 import { windowForBounds } from "../../web/src/tiles";
+
+/** A caster over one array of heights (metres) in frame `f` (raycast_cpu's cast), reporting `zoom`. */
+function heightfieldCaster(level: { heights: Float32Array; min: number; max: number }, f: TexelFrame, zoom: number): PickCaster {
+  const hf = { heights: level.heights, width: f.win.width, height: f.win.height, scale: heightScale(f), min: level.min, max: level.max };
+  return (o, d) => {
+    const hit = castRay(hf, f.surface, o, d);
+    return hit ? { position: hit.position, cell: hit.cell, zoom } : null;
+  };
+}
 
 const win = windowForBounds([-98.25, 33.15, -98.1, 33.3], 11, 256);
 const W = win.width;

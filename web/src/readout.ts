@@ -1,13 +1,12 @@
 /**
  * What the ground under the cursor and across the screen measures: the CPU pick (a ray through a
  * canvas pixel against the heights on screen: the streamed cut's finest resident level through
- * stream/cast.ts CutCaster, or the fallback's one texture), its readout text, and the scale bar.
+ * stream/cast.ts CutCaster), its readout text, and the scale bar.
  * Pure: the caller passes the view, a caster and the canvas's size, and writes the results to the page.
  */
 import { vec3 } from "gl-matrix";
 import { eyeOf, orthoHalfHeight, pixelToNdc, rayAt, type Ray, type ScreenShift, type ViewState } from "./camera";
-import { heightScale, texelToGeo, texelVectorMetres, type TexelFrame } from "./frames";
-import { castRay, type Heightfield } from "./raycast_cpu";
+import { texelToGeo, texelVectorMetres, type TexelFrame } from "./frames";
 
 export interface Readout {
   elevation: number;
@@ -18,21 +17,12 @@ export interface Readout {
   /** Hit point, heightfield space (texels). */
   position: [number, number, number];
   cell: [number, number];
-  /** The zoom of the data hit (the drawn page's; the one texture's). */
+  /** The zoom of the data hit (the drawn page's). */
   zoom: number;
 }
 
 /** A CPU ray cast in heightfield space: the first hit of (origin, unit direction), or null. */
 export type PickCaster = (o: ArrayLike<number>, d: ArrayLike<number>) => { position: [number, number, number]; cell: [number, number]; zoom: number } | null;
-
-/** The caster over one level's heights (metres) in frame `f` (the single-texture fallback). */
-export function heightfieldCaster(level: { heights: Float32Array; min: number; max: number }, f: TexelFrame, zoom: number): PickCaster {
-  const hf: Heightfield = { heights: level.heights, width: f.win.width, height: f.win.height, scale: heightScale(f), min: level.min, max: level.max };
-  return (o, d) => {
-    const hit = castRay(hf, f.surface, o, d);
-    return hit ? { position: hit.position, cell: hit.cell, zoom } : null;
-  };
-}
 
 /**
  * Metres from where `ray` starts to look to `hit` (heightfield space): from the eye for a
