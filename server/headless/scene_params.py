@@ -10,7 +10,6 @@ south, z up; the stream program's frame units). The rules:
 - ``ray_box``: x, y from 0 to the leaf cells (wrap: ``wrapPeriods`` map sides around), z from
   ``floorPad`` below the lowest of terrain and water to ``topPad`` above the highest.
 - ``draw_box``: the ray box grown by ``drawMarginFraction`` x its largest side + ``drawMargin``.
-- ``max_steps``: perCell x (span_x + span_y) + perLevel x levels + constant (web/shaders/README.md).
 - ``heat_max``: perLevel x max(levels, minLevels) x (bilinearFactor for bilinear).
 - ``near_far``: see the function.
 """
@@ -79,13 +78,6 @@ def draw_box(box_min: np.ndarray, box_max: np.ndarray) -> tuple[np.ndarray, np.n
     return lo - margin, hi + margin
 
 
-def max_steps(box_min: np.ndarray, box_max: np.ndarray, levels: int) -> int:
-    """The iteration budget of one exact traverse() over the box's x, y span (web/shaders/README.md)."""
-    c = PARAMS["maxSteps"]
-    span = np.asarray(box_max, np.float64)[:2] - np.asarray(box_min, np.float64)[:2]
-    return int(c["perCell"] * (span[0] + span[1]) + c["perLevel"] * levels + c["constant"])
-
-
 def heat_max(levels: int, surface: str) -> float:
     """The fetch count the heat map draws as full heat."""
     h = PARAMS["heatMax"]
@@ -127,7 +119,7 @@ def cull_face() -> str:
 # ---- the uniform values, as a dict: name -> (GL setter suffix, values) ----------------------------
 
 def _view_uniforms(cam, size: tuple[int, int], vp: np.ndarray) -> dict[str, tuple[str, tuple]]:
-    """The camera's uniforms, the same in both programs (``cam`` a camera.Camera; vp row-major)."""
+    """The camera's uniforms (``cam`` a camera.Camera; vp row-major)."""
     return {
         "uViewProj": ("m4", tuple(np.asarray(vp, float).ravel())),
         "uInvViewProj": ("m4", tuple(np.linalg.inv(vp).ravel())),
@@ -139,7 +131,7 @@ def _view_uniforms(cam, size: tuple[int, int], vp: np.ndarray) -> dict[str, tupl
 
 
 def _light_uniforms(fx, debug: str, heat: float) -> dict[str, tuple[str, tuple]]:
-    """The light, water and debug uniforms, the same in both programs (``fx`` a scene.Scene)."""
+    """The light, water and debug uniforms (``fx`` a scene.Scene)."""
     return {
         "uShadowMode": ("1i", (enum_codes("shadows")[fx.shadows],)),
         "uLightKind": ("1i", (enum_codes("light")[fx.light_kind],)),
@@ -154,34 +146,6 @@ def _light_uniforms(fx, debug: str, heat: float) -> dict[str, tuple[str, tuple]]
         "uWaterTint": ("1f", (float(fx.water_tint),)),
         "uDebug": ("1i", (enum_codes("debug")[debug],)),
         "uHeatMax": ("1f", (float(heat),)),
-    }
-
-
-def raycast_uniforms(scene, cam, size: tuple[int, int], vp: np.ndarray, has_colour: bool, debug: str,
-                     heat: float) -> dict[str, tuple[str, tuple]]:
-    """Every value uniform of raycast.fragment.glsl / box.vertex.glsl for ``scene`` (scene.Scene)
-    and ``cam`` (camera.Camera), texels; matrices row-major float64 (transpose on upload)."""
-    rows, cols = scene.heights.shape
-    dmin, dmax = draw_box(scene.box_min, scene.box_max)
-    mode, surface = enum_codes("mode"), enum_codes("surface")
-    return {
-        "uHasColour": ("1i", (int(has_colour),)),
-        "uSize": ("2i", (cols, rows)),
-        "uCells": ("2i", tuple(int(c) for c in scene.cells)),
-        "uChainSize": ("2i", tuple(int(c) for c in scene.chain_size)),
-        "uLevels": ("1i", (int(scene.levels),)),
-        "uHeightScale": ("1f", (1.0,)),
-        "uSurface": ("1i", (surface[scene.surface],)),
-        "uMode": ("1i", (mode[scene.mode],)),
-        "uWrap": ("1i", (int(scene.wrap),)),
-        "uBoxMin": ("3f", tuple(map(float, scene.box_min))),
-        "uBoxMax": ("3f", tuple(map(float, scene.box_max))),
-        "uDrawMin": ("3f", tuple(map(float, dmin))),
-        "uDrawMax": ("3f", tuple(map(float, dmax))),
-        "uMaxSteps": ("1i", (int(scene.max_steps),)),
-        "uClassicSteps": ("1i", (int(scene.classic_steps),)),
-        **_view_uniforms(cam, size, vp),
-        **_light_uniforms(scene, debug, heat),
     }
 
 
@@ -271,7 +235,7 @@ def atmosphere_uniforms(on: bool, metres_per_unit: float, height_scale: float) -
 
 
 def set_uniforms(prog, values: dict[str, tuple[str, tuple]]) -> None:
-    """Upload ``values`` (raycast_uniforms / stream_uniforms) to the current program ``prog``
+    """Upload ``values`` (stream_uniforms) to the current program ``prog``
     (programs.Program); matrices transposed (row-major numpy). GL current."""
     from OpenGL import GLES3 as gl
 

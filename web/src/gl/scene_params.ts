@@ -1,6 +1,7 @@
 /**
- * The scene parameters the browser sends to raycast.fragment.glsl and stream.fragment.glsl, from
- * the one source both hosts read: web/shaders/scene.json (the headless twin is
+ * The scene parameters the browser sends to stream.fragment.glsl (the one program both hosts
+ * draw terrain with: issue 13 item 5, "one path"), from the one source both hosts read:
+ * web/shaders/scene.json (the headless twin is
  * server/headless/scene_params.py; tests/render/test_scene_params_parity.py holds the two to the
  * same uniform values). Pure: no GL here; renderer.ts uploads what these functions return.
  *
@@ -104,12 +105,6 @@ export function boxViewProjection(v: ViewState, aspect: number, draw: Box, shift
   return mat4.multiply(mat4.create(), p, viewMatrix(v));
 }
 
-/** The budget of one exact traverse() over the box's x, y span (web/shaders/README.md). */
-export function maxSteps(b: Box, levels: number): number {
-  const c = scene.maxSteps;
-  return Math.trunc(c.perCell * (b.max[0] - b.min[0] + (b.max[1] - b.min[1])) + c.perLevel * levels + c.constant);
-}
-
 /** The fetch count the heat map draws as full heat. */
 export function heatMax(levels: number, surface: string): number {
   const h = scene.heatMax;
@@ -189,49 +184,6 @@ function view(v: ViewInput, draw: Box): Uniforms {
     uCameraTexel: ["3f", Array.from(v.eye)],
     uOrtho: ["1i", [v.ortho ? 1 : 0]],
     uViewDir: ["3f", Array.from(v.viewDir)],
-  };
-}
-
-/** The single-texture program's terrain: samples, leaf cells, the height chain, heights (texels). */
-export interface RaycastTerrain {
-  size: [number, number];
-  cells: [number, number];
-  chainSize: [number, number];
-  levels: number;
-  wrap: boolean;
-  hasColour: boolean;
-  /** Height range, texels (× the height scale). */
-  zmin: number;
-  zmax: number;
-  /** Texels of height per texture unit (the browser uploads metres). */
-  heightScale: number;
-}
-
-/** The box raycast.fragment.glsl clips its rays to. */
-export function raycastBox(t: RaycastTerrain, e: Pick<EffectInput, "water" | "waterLevel">): Box {
-  return rayBox(t.zmin, t.zmax, t.cells, e.water ? e.waterLevel : null, t.wrap ? t.size : null);
-}
-
-/** Every value uniform of raycast.fragment.glsl / box.vertex.glsl (samplers aside). */
-export function raycastUniforms(t: RaycastTerrain, e: EffectInput, v: ViewInput): Uniforms {
-  const box = raycastBox(t, e);
-  return {
-    uHasColour: ["1i", [t.hasColour ? 1 : 0]],
-    uSize: ["2i", [...t.size]],
-    uCells: ["2i", [...t.cells]],
-    uChainSize: ["2i", [...t.chainSize]],
-    uLevels: ["1i", [t.levels]],
-    uHeightScale: ["1f", [t.heightScale]],
-    uSurface: ["1i", [enumCode("surface", e.surface)]],
-    uMode: ["1i", [enumCode("mode", e.mode)]],
-    uWrap: ["1i", [t.wrap ? 1 : 0]],
-    uBoxMin: ["3f", [...box.min]],
-    uBoxMax: ["3f", [...box.max]],
-    uMaxSteps: ["1i", [maxSteps(box, t.levels)]],
-    uClassicSteps: ["1i", [scene.defaults.classicSteps]],
-    ...view(v, drawBox(box)),
-    ...effects(e),
-    uHeatMax: ["1f", [heatMax(t.levels, e.surface)]],
   };
 }
 
