@@ -41,18 +41,24 @@ def render_thumbnail(tileset_dir, size: tuple[int, int] = (320, 200), *, budget_
     """PNG bytes of a tile set (a folder or an ``ingest.tileset.TileSet``) seen obliquely from the
     south, sunlit with hard shadows, heights x THUMBNAIL_EXAGGERATION, drawn from the pages the
     view selects inside ``budget_mb`` MiB. size: (width, height) pixels. summary: a dict that
-    receives the selection's summary (resident_bytes, pages, zooms, ...)."""
-    from ingest.tileset import TileSet
+    receives the selection's summary (resident_bytes, pages, zooms, ...). TileSetError (an
+    IngestError: the job fails in one line) for a set the selection cannot frame (no finite
+    metadata min/max, bad bounds or zooms)."""
+    from ingest.tileset import TileSet, TileSetError
 
     from . import stream_render as SR
+    from .errors import RenderError
     from .stream import frame_setup, select
 
     ts = tileset_dir if isinstance(tileset_dir, TileSet) else TileSet(Path(tileset_dir))
     w, h = int(size[0]), int(size[1])
-    pyr, hr, _ = frame_setup(ts, THUMBNAIL_EXAGGERATION)
-    sel = select(ts, thumbnail_view(pyr, hr), w, h, budget_mb=budget_mb, sse=THUMBNAIL_SSE,
-                 exaggeration=THUMBNAIL_EXAGGERATION)
-    cut = SR.cut_from_tileset(ts, sel.drawn, "bilinear", exaggeration=THUMBNAIL_EXAGGERATION)
+    try:   # a bad TileJSON, metadata (no finite min/max) or page: one line, no traceback
+        pyr, hr, _ = frame_setup(ts, THUMBNAIL_EXAGGERATION)
+        sel = select(ts, thumbnail_view(pyr, hr), w, h, budget_mb=budget_mb, sse=THUMBNAIL_SSE,
+                     exaggeration=THUMBNAIL_EXAGGERATION)
+        cut = SR.cut_from_tileset(ts, sel.drawn, "bilinear", exaggeration=THUMBNAIL_EXAGGERATION)
+    except (ValueError, RenderError) as exc:
+        raise TileSetError(f"{ts.folder}: no thumbnail: {exc}") from None
     cam = dict(sel.camera_json(), light={"kind": "sun", "direction": list(THUMBNAIL_SUN), "shadows": "hard"})
     r = SR.render_cut(cut, cam, size=(w, h), mode="maxmip")
     if summary is not None:
