@@ -2,7 +2,7 @@
 (web/shaders/stream.fragment.glsl via server/headless/stream_render.py) against the CPU reference
 (stream_reference.CutCaster.trace, light_at, water_at), pixel by pixel, on multi-level cuts whose
 levels meet in the middle of the view (test_stream_gpu.mixed_cut), and on a one-level cut against
-today's single-texture reference (tests/render/reference.py) and single-texture render.
+the single-texture CPU reference (tests/render/reference.py) and render()'s array cut.
 
 Decidable as in test_stream_gpu: a view pixel is left out when a +-DELTA sideways nudge of its ray
 changes the reference's answer; a shadow (reflected) ray likewise when a nudge of its origin does.
@@ -103,28 +103,26 @@ def test_classic_matches_reference_across_level_borders(cuts, surface):
     assert 0 < short.exhausted.sum() and short.hit.sum() < r.hit.sum()
 
 
-def test_classic_on_one_level_is_the_single_texture_march(syn):
-    """A one-level voxel cut at max zoom is today's single texture in the same frame: classic
-    through the descent and raycast.fragment.glsl's classic on the mosaic march the same step
-    (one texel over the largest direction component) from box entries that differ by the boxes'
-    padding, so they agree but for a small share of pixels (reported)."""
+def test_classic_on_one_level_tile_cut_equals_the_array_cut(syn):
+    """The two ways a one-level voxel picture reaches the stream program march alike: the tile
+    set's own pages at max zoom (cut_from_tileset) and the same heights flattened to one array and
+    re-paged by render()'s array_cut (pages from the array's corner, not the tiles'). Classic's
+    fixed steps start at the root box's entry, so a box or page offset between the two would move
+    its samples: the pictures must agree ray for ray (was: the retired single-texture march)."""
     rc.gl_context_or_skip()
     p = S.pyramid_from_tilejson(syn.tilejson)
     cut = S.cut_from_tileset(syn, S.one_zoom(p, p.maxzoom), "voxel")
     cam = SR.cameras_for_frame(p.win.width, p.win.height, cut.z_floor, cut.z_top)["perspective"]
     r = S.render_cut(cut, cam, size=SIZE, mode="classic", classic_steps=1 << 14)
     heights = SR.flatten_voxel(p, cut.drawn, cut.pages)          # row 0 = south, frame units = texels
-    single = R.render(heights[::-1].astype(np.float32), None, cam, mode="classic", surface="voxel", size=SIZE,
-                      classic_steps=1 << 14)
-    assert single.exhausted.sum() == 0 and r.exhausted.sum() == 0
-    share = float((single.hit != r.hit).mean())
-    both = single.hit & r.hit
-    gap = np.linalg.norm(single.position[both].astype(np.float64) - r.position[both], axis=1)
-    step = float(np.median(gap)) if gap.size else 0.0
-    print(f"classic one level: {100 * share:.2f}% hit/miss differ, median gap {step:.4f}, "
-          f"{100 * (gap > 1.5).mean():.2f}% of common hits more than 1.5 texels apart")
-    assert share <= 0.02, share
-    assert (gap <= 1.5).mean() >= 0.97, gap.max()
+    arr = R.render(heights[::-1].astype(np.float32), None, cam, mode="classic", surface="voxel", size=SIZE,
+                   classic_steps=1 << 14)
+    assert arr.exhausted.sum() == 0 and r.exhausted.sum() == 0
+    assert 0.1 < r.hit.mean() < 0.99
+    assert np.array_equal(arr.hit, r.hit)
+    both = arr.hit & r.hit
+    gap = np.linalg.norm(arr.position[both].astype(np.float64) - r.position[both], axis=1)
+    assert gap.max() < 1e-3, gap.max()
 
 
 # ---- shadows ---------------------------------------------------------------------------------
