@@ -124,7 +124,7 @@ def view_projection(cam: Camera, size: tuple[int, int], box_min: np.ndarray, box
 def pixel_rays(cam: Camera, inv_view_proj: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     """Per-pixel (origin, unit direction), H x W x 3 float32, row 0 = TOP of the image.
 
-    The same arithmetic as primaryRay() in raycast.fragment.glsl, in float32; used for the pixels
+    The same arithmetic as primaryRay() in stream.fragment.glsl, in float32; used for the pixels
     the box does not cover (the shader writes the others).
     """
     width, height = size

@@ -1,4 +1,4 @@
-"""The shader's settings by name and the integer codes raycast.fragment.glsl gives them.
+"""The shader's settings by name and the integer codes stream.fragment.glsl gives them.
 
 Each dict maps the name used by render(), CAMERA.json and the CLI to the value of the uniform
 (``uMode``, ``uSurface``, ``uShadowMode``, ``uDebug``) and of the specialisation #define (``MODE``,

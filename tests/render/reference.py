@@ -2,7 +2,7 @@
 
 Frames: heightfield space, texels (x = column, y = row with row 0 = south, z up). ``heights`` is
 the texture-order array the shader saw (``RenderResult.heights`` / the dump's ``heights``), NaN
-for void. Surface models as in raycast.fragment.glsl:
+for void. Surface models as in the retired single-texture program (stream.fragment.glsl draws them per page):
 - voxel: cell (i, j) is the column [j, j+1] x [i, i+1] x (-inf, H(i, j)];
 - bilinear: samples at grid points (x = j, y = i), the cell [j, j+1] x [i, i+1] is the bilinear
   patch of its four corners; a ray hits where z_ray <= h(x, y) first holds (solid below).
@@ -203,7 +203,7 @@ def entry_face_normals(box_min, box_max, o: np.ndarray, d: np.ndarray) -> np.nda
     return n
 
 
-WALL_EPS = 1e-3   # as in raycast.fragment.glsl: texels below its patch that make a bilinear hit a wall hit
+WALL_EPS = 1e-3   # as in _stream_cast.glsl: texels below its patch that make a bilinear hit a wall hit
 
 
 def wall_normals(heights: np.ndarray, wrap: bool, o: np.ndarray, d: np.ndarray, t: np.ndarray,

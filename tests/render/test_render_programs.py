@@ -12,15 +12,9 @@ def ctx():
     return gl_context_or_skip()
 
 
-RETIRED = {"raycast.fragment.glsl"}
-"""The single-texture program, no host's any more (issue 13 item 5); the file goes at the end of the
-session that retired it."""
-
-
 def test_every_stage_file_belongs_to_a_program():
     used = {f for pair in programs.PROGRAMS.values() for f in pair}
-    assert set(programs.shader_files()) - RETIRED == used
-    assert not used & RETIRED
+    assert set(programs.shader_files()) == used
 
 
 @pytest.mark.gl

@@ -219,7 +219,7 @@ def test_point_light_hard_shadows_match_reference(cuts, surface, mode):
         _assert_light(st, d, 1e-9)
         return
     # classic's hit is a sample already below the surface, so its shadow ray's first sample (at
-    # t = 0) is too: nearly everything is in shadow, as raycast.fragment.glsl's classic does
+    # t = 0) is too: nearly everything is in shadow, as the retired single-texture classic did
     # (98 % on its smooth_with_holes view); the descent agrees with the reference on every pixel
     print(st)
     assert st["exhausted"] == 0 and (d > 1e-9).sum() == 0 and st["dark"] > 0.9 * st["pixels"], st

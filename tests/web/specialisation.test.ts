@@ -4,7 +4,7 @@ import { describe, expect, it } from "vitest";
 import { specialisation } from "../../web/src/gl/renderer";
 import { defaultSettings } from "../../web/src/settings";
 
-const SOURCE = readFileSync(resolve(__dirname, "../../web/shaders/raycast.fragment.glsl"), "utf-8");
+const SOURCE = readFileSync(resolve(__dirname, "../../web/shaders/stream.fragment.glsl"), "utf-8");
 
 /** NAME -> uniform for every `#ifndef NAME` / `#define NAME uUniform` pair in the shader. */
 function specialisable(): Map<string, string> {
@@ -14,7 +14,7 @@ function specialisable(): Map<string, string> {
 }
 
 describe("specialisation", () => {
-  it("defines exactly the names the raycast shader lets the host fix", () => {
+  it("defines exactly the names the stream shader lets the host fix", () => {
     const names = specialisable();
     expect([...names.keys()].sort()).toEqual(["DEBUG_VIEW", "MODE", "SHADOWS", "SURFACE", "WATER", "WRAP"]);
     expect(Object.keys(specialisation(defaultSettings(), false)).sort()).toEqual([...names.keys()].sort());

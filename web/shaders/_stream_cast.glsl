@@ -8,8 +8,7 @@ CutHit noHit() { return CutHit(false, -1.0, -1, ivec2(0), 0, 1.0, false, vec2(0.
 vec2 gShift = vec2(0.0);
 
 // A bilinear hit at the entry of its cell with the ray more than this below the patch there (frame
-// units; raycast.fragment.glsl's WALL_EPS): the ray came in under the surface, through a node's
-// border (a coarser or finer neighbour lower than this node) or up out of a hole: a wall hit.
+// units): the ray came in under the surface, through a node's border (a coarser or finer neighbour lower than this node) or up out of a hole: a wall hit.
 const float WALL_EPS = 1.0e-3;
 
 vec4 field(int n, int k) {
@@ -86,8 +85,7 @@ vec2 rayBoxSlab(Ray r) {
     return slab(r, lo, hi);
 }
 
-// Outward normal of the ray box's face the ray enters through (the axis of the latest entry;
-// raycast.fragment.glsl's entryFaceNormal).
+// Outward normal of the ray box's face the ray enters through (the axis of the latest entry).
 vec3 entryFaceNormal(Ray r) {
     vec3 lo, hi;
     rayBox(lo, hi);
@@ -100,7 +98,7 @@ vec3 entryFaceNormal(Ray r) {
 }
 
 // Outward normal of the side of a bilinear hit's cell, clipped to its node's rectangle, that the
-// ray entered through (the axis it crossed last; raycast.fragment.glsl's cellSideNormal): at a
+// ray entered through (the axis it crossed last): at a
 // node border that is the border, after a hole the cell's side.
 vec3 wallNormal(Ray r, CutHit h) {
     vec4 rect = field(h.node, 0);
@@ -188,7 +186,7 @@ float firstNonPositive(float a, float b, float c, float smax) {
 
 // The exact bilinear test of cell (j, q) over [t0, t1] (cast.ts walk): the hit's t, or -1; clr
 // receives the least height of the ray above the patch over [t0, t1] where there is no hit (BIG
-// over a hole), for the penumbra (raycast.fragment.glsl's leafTest); wall: a hit at t0 more than
+// over a hole), for the penumbra; wall: a hit at t0 more than
 // WALL_EPS below the patch (the ray entered the cell under its surface).
 float patchHit(Ray r, int layer, vec4 nbA, vec4 nbB, vec2 org, float ts, int j, int q, float t0, float t1,
                out float clr, out bool wall) {
@@ -264,7 +262,7 @@ bool walk(Ray r, int n, float tEnter, float tExit, int want, bool pen, inout int
     return true;
 }
 
-// classic (raycast.fragment.glsl's MODE 0) inside a drawn node: samples at the ray parameters
+// classic (MODE 0) inside a drawn node: samples at the ray parameters
 // t0 + i dt with dt = the node's texel / the direction's largest component (one texel of this
 // level per step) and t0 the ray's entry into the root, so a one-level cut marches exactly as the
 // single texture does; each sample point below the node's surface (voxel: its cell; bilinear: the
@@ -303,7 +301,7 @@ bool walkClassic(Ray r, int n, float tEnter, float tExit, float tRoot, int want,
 }
 
 // findMSB(x ^ y) + 1 of the cells' coordinates: the lowest chain level where they share a node
-// (raycast.fragment.glsl's commonLevel; cells of different sign, -1 and 0 for bilinear: 32,
+// (cells of different sign, -1 and 0 for bilinear: 32,
 // which the callers clamp to the top level).
 int commonLevel(ivec2 a, ivec2 b) {
     ivec2 d = a ^ b;
@@ -345,7 +343,7 @@ float cellNodeMax(int layer, vec4 nbA, vec4 nbB, ivec2 nd, int k) {
 // never a smaller one); voxel cells are samples, bilinear cells take cellNodeMax. c is always
 // the level-0 cell holding the ray at t. Penumbra rays (pen) also descend into a node the ray
 // passes above where k * (its clearance over the node) / (the node's exit t) could lower the
-// penumbra (raycast.fragment.glsl's test, exact: every cell inside has at least that clearance
+// penumbra (exact: every cell inside has at least that clearance
 // and ends by then), so the penumbra equals walk()'s.
 bool walkMaxMip(Ray r, int n, float tEnter, float tExit, int want, bool pen, inout int steps, inout CutHit h) {
     int layer = int(field(n, 1).y);

@@ -102,7 +102,7 @@ int drawnAt(vec2 xy) {
     return -1;
 }
 
-// Water lies only over a bed (raycast.fragment.glsl's bedAt): a drawn cell under p whose surface
+// Water lies only over a bed : a drawn cell under p whose surface
 // exists (voxel: its sample; bilinear: its four samples, the neighbour's beyond the page).
 bool bedAt(vec3 p) {
     p.xy = wrapPoint(p.xy);

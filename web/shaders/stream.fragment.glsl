@@ -25,10 +25,10 @@ precision highp sampler2DArray;
 // same-zoom neighbour's sample, else the page's nearest own sample (clamped): cast.ts's rule.
 //
 // One castCut() serves the view ray, every shadow ray (hard, translucent, penumbra; sun or point
-// light) and the reflected ray at the water plane, as traverse() does in raycast.fragment.glsl, so
+// light) and the reflected ray at the water plane, so
 // each of them crosses page and level borders the same way; classic marches fixed steps of each
-// drawn node's texel inside the same descent. Uniform names, codes and defaults are raycast's
-// (web/shaders/README.md, the stream section).
+// drawn node's texel inside the same descent. Uniform names, codes and defaults:
+// web/shaders/README.md, the stream section.
 
 uniform highp sampler2DArray uPages;        // unit 0
 uniform highp sampler2D uNodes;             // unit 1
@@ -38,7 +38,7 @@ uniform int uTileSize;                      // samples a page side
 uniform float uZFloor;                      // frame height at or below every sample (box floor)
 uniform float uZTop;                        // the largest sample (for the elevation ramp)
 uniform int uMaxSteps;                      // iterations of one descent (nodes + cells)
-uniform int uClassicSteps;                  // classic: samples of one march (raycast's fixed iteration count)
+uniform int uClassicSteps;                  // classic: samples of one march (a fixed iteration count)
 uniform int uLevels;                        // log2(uTileSize): the top level of a page's max chain
 
 uniform mat4 uInvViewProj;
@@ -50,7 +50,7 @@ uniform vec3 uCameraTexel;                  // eye (frame units)
 uniform bool uOrtho;
 uniform vec3 uViewDir;
 
-// ---- shading (raycast.fragment.glsl's names and meanings; lengths in frame units) -------------
+// ---- shading (lengths in frame units) ---------------------------------------------------------
 uniform vec3 uSun;                          // unit direction towards the sun (uLightKind 0)
 uniform int uLightKind;                     // 0 sun (the direction uSun), 1 point light at uLightTexel
 uniform vec3 uLightTexel;                   // the point light's position (frame units; read for uLightKind 1)
@@ -70,7 +70,7 @@ uniform vec3 uSunColour;                    // the disc's linear RGB
 uniform vec3 uGlowColour;                   // the sun's glow towards it (linear RGB added)
 uniform float uGlowExponent;                // the glow's falloff: max(cos, 0)^uGlowExponent
 
-// Specialisation as in raycast.fragment.glsl: a #define fixes each at compile time, else its uniform.
+// Specialisation: a #define fixes each at compile time, else its uniform.
 #ifndef SURFACE
 uniform int uSurface;                       // 0 voxel, 1 bilinear
 #define SURFACE uSurface
@@ -116,7 +116,7 @@ const float SLAB_EPS = 1.0e-6;
 const float SHADOW_OFFSET = 1.0e-3;
 
 struct Ray { vec3 o; vec3 d; };
-// The answer of one cast (raycast.fragment.glsl's Hit): the first occluder in ray order, the
+// The answer of one cast : the first occluder in ray order, the
 // occluding cells met (up to the wanted count) and the penumbra (min of k * clearance / t).
 // wall: a bilinear hit on the side of its cell (the ray came in under the patch: at a node
 // border or out of a hole; see hitNormal); shift: the period copy of the hit (WRAP; 0 otherwise).
@@ -139,8 +139,7 @@ Ray primaryRay() {
 #include "_stream_surface.glsl"
 #include "_stream_sky.glsl"
 
-// Fraction of the light reaching p (1 lit, 0 shadowed), by SHADOWS (raycast.fragment.glsl's
-// lightVisibility): the shadow ray leaves p + n SHADOW_OFFSET through the same descent, up to
+// Fraction of the light reaching p (1 lit, 0 shadowed), by SHADOWS: the shadow ray leaves p + n SHADOW_OFFSET through the same descent, up to
 // the point light (uLightKind 1) or out of the root (the sun).
 float lightVisibility(vec3 p, vec3 n, out vec3 L) {
     float tl = BIG;
@@ -158,7 +157,7 @@ float lightVisibility(vec3 p, vec3 n, out vec3 L) {
     return h.hit ? 0.0 : clamp(h.penumbra, 0.0, 1.0);
 }
 
-// The shading normal of a hit (raycast.fragment.glsl's hitNormal): a hit exactly at the ray box's
+// The shading normal of a hit : a hit exactly at the ray box's
 // entry (t0 > 0) lies where the ray was already inside the terrain when it entered: on the box's
 // cut face, whose normal is the face's. Bilinear: a ray that came in under the patch (h.wall: through
 // a node border beside a higher neighbour, or up out of a hole) hit a wall of the solid terrain and
