@@ -87,9 +87,11 @@ test: setup build
 	exit $$rc
 
 # Every pytest test but the Firefox one: none of them needs the Vite build (the server tests write
-# their own stand-in viewer).
+# their own stand-in viewer). Two worker processes (pytest-xdist), each test file whole on one of
+# them (--dist loadfile: a module's fixtures are built once); PYTEST_WORKERS=0 runs in-process.
+PYTEST_WORKERS ?= 2
 test-python: setup
-	$(PYTEST) -q --ignore=tests/browser_firefox
+	$(PYTEST) -q -n $(PYTEST_WORKERS) --dist loadfile --durations=15 --ignore=tests/browser_firefox
 
 test-web: $(NPM_STAMP)
 	npx vitest run
