@@ -8,24 +8,27 @@ viewer's default fitted view (camera.ts defaultView + fitView, computed by the v
 TypeScript in tests/render/stream_views.mjs and carried as the URL hash's v= value) and a low
 oblique one. Every number comes from ``heightcast render TILESET --view=... --budget-mb N --sse PX
 --json --dump`` (the headless host: server/headless/stream select + stream_render) or from
-``heightcast render`` without --view (today's single texture), in subprocesses, as a user runs them.
+``heightcast render`` without --view (one zoom as an array: render()'s one-level cut through the same
+stream program; the single-texture program until this session), in subprocesses, as a user runs them.
 
 (a) GPU bytes resident (--json resident_bytes: pages x 611,668 B of heights + max chain + colour)
     against the budget, 16..192 MiB, both views, both sets.
 (b) Tiles and bytes (height + colour PNG files as served) fetched for the default view at 192 MiB
-    against loading the whole max zoom, and against today's viewer (every tile of the finest zoom
-    whose mosaic fits 8192^2 texels, ``dataset.ts zoomPlan``); the ratio must be >= 10 on the 32k set.
+    against loading the whole max zoom, and against the retired single-texture viewer's rule (every
+    tile of the finest zoom whose mosaic fits 8192^2 texels: dataset.ts zoomPlan, deleted in this
+    session; MAX_TEXELS below keeps it for the comparison); the ratio must be >= 10 on the 32k set.
 (c) Mean texel + node-table fetches per pixel (the dump's ``fetches``; view rays, maxmip, bilinear)
     of the default view and of a low view (z17 nearest) against log2 of the side, synthetic sets 1,024^2..32,768^2 (seed 1): for
     each, exactly the pages the view selects are written (ingest.synthetic tiles mode, from the
     virtual set's selection; same bytes as the whole set's tiles) and rendered; a least-squares
-    line a + b log2 N with its residuals; beside it today's single texture where the headless one
-    takes the set (side <= 4,096: server/headless/inputs MAX_SIDE), same camera.
-(d) San Francisco North, one texture today (z13, 768^2): the stream path at sse 1 px and today's
-    single-texture render of the same camera (the streaming frame's camera moved into the single
-    texture's frame: texel j's sample stands at x = j + 1/2 in the former, x = j in the latter;
-    heights by the same scale through the camera's exaggeration), and once more with the camera
-    NOT moved, which shows the half-texel shift docs/streaming.md predicts; per pixel: hits,
+    line a + b log2 N with its residuals; beside it the one-zoom array path (``single_*``: the whole
+    max zoom as render()'s one-level cut) where the headless host takes the set (side <= 4,096:
+    server/headless/inputs MAX_SIDE), same camera.
+(d) San Francisco North at one zoom (z13, 768^2): the stream path at sse 1 px and the one-zoom
+    array render of the same camera (``single_*``; the streaming frame's camera moved into the array
+    frame, heights by the same scale through the camera's exaggeration), once with the half-texel
+    move written for the retired single texture (its sample j stood at x = j; render()'s array cut
+    now puts it at x = j + 1/2 as the stream does) and once with the camera NOT moved; per pixel: hits,
     hit-position error (frame units: max-zoom texels), RGB difference, zoom of the streamed hit.
 (e) Browser time from the TileJSON to the first and the converged frame, loopback, Chromium with
     SwiftShader (tests/browser/stream_timing.mjs; the default budget, each set's default view at the
@@ -68,7 +71,7 @@ WORK = RESULTS / "tmp" / "stream"
 SF_DEM = REPO.parent / "shared" / "data" / "usgsdem" / "San_Fran_North.dem"
 BUDGETS = (16, 32, 64, 128, 192)
 SIDES = (1024, 2048, 4096, 8192, 16384, 32768)
-MAX_TEXELS = 8192           # the single-texture viewer: the finest zoom whose mosaic fits 8192^2 (dataset.ts zoomPlan)
+MAX_TEXELS = 8192           # the retired single-texture viewer's rule (dataset.ts zoomPlan, deleted in this session): the finest zoom whose mosaic fits 8192^2
 ENV = dict(os.environ, EGL_PLATFORM="surfaceless", PYOPENGL_PLATFORM="egl")
 HEIGHTCAST = [sys.executable, "-m", "server.cli"]
 
@@ -114,13 +117,13 @@ def stream_render(folder: Path, view: str, name: str, size: tuple[int, int], bud
     return s, (dict(np.load(npz)) if dump else None)
 
 
-# ---- single texture: the same camera --------------------------------------------------------
+# ---- one zoom as an array (once the single texture): the same camera -------------------------
 
 def single_texture_camera(ts: TileSet, zoom: int, cam: dict, shift: bool = True) -> dict:
     """A streaming-frame camera (``Selection.camera_json``: max-zoom texels, samples at texel
-    centres, y north from the window's south edge) in the frame of today's single texture of
-    ``zoom`` (``server.headless.inputs.load_input``: the zoom's whole tiles, sample j at x = j, row 0
-    south), with the exaggeration that gives heights the same scale: a similarity (scale 1/s, s =
+    centres, y north from the window's south edge) in the frame of the one-zoom array of
+    ``zoom`` (``server.headless.inputs.load_input``: the zoom's whole tiles, row 0 south; the shift
+    assumes the retired single texture's sample j at x = j, render() now draws it at j + 1/2), with the exaggeration that gives heights the same scale: a similarity (scale 1/s, s =
     2^(maxzoom - zoom), then a translation), so eye, target and fovy carry over. ``shift=False``
     keeps the streaming frame's numbers as they are but for the scale (the half-texel shift)."""
     p = pyramid_from_tilejson(ts.tilejson)
@@ -363,7 +366,7 @@ def line_fit(x: np.ndarray, y: np.ndarray) -> dict:
             "max_abs_residual": float(np.abs(resid).max())}
 
 
-# ---- (d) one texture today vs the stream path ------------------------------------------------------
+# ---- (d) one zoom as an array vs the stream path ---------------------------------------------------
 
 def pixel_difference(folder: Path, size: tuple[int, int]) -> dict:
     ts = TileSet(folder)

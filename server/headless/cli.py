@@ -148,7 +148,7 @@ def run_stream(args: argparse.Namespace) -> int:
         return fail(f"--mode {args.mode} is not streamed yet (streaming runs {', '.join(SR.MODES)})")
     effects = {}
     if args.camera is not None:
-        # the light and water of a CAMERA.json, read as the single-texture path reads them (frame units)
+        # the light and water of a CAMERA.json, read as the array path reads them (scene.make_scene; frame units)
         try:
             effects = json.loads(args.camera.read_text(encoding="utf-8"))
         except json.JSONDecodeError as exc:

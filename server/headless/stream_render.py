@@ -83,10 +83,10 @@ NODE_ROW = 1024          # texels per row of the node table (128 nodes)
 VOID = -1.0e30           # the shaders' VOID_HEIGHT
 SURFACES = _modes.SURFACES
 SHADOWS = _modes.SHADOWS
-"""Shadow rays at the hit, through the same descent (raycast's codes): none, hard, translucent (by
+"""Shadow rays at the hit, through the same descent (modes.SHADOWS, scene.json's codes): none, hard, translucent (by
 occluding cells met), penumbra (Quilez; classic has none: hard)."""
 MODES = _modes.MODES
-"""Traversal inside a drawn page (raycast's codes, modes.MODES): classic marches fixed steps of the
+"""Traversal inside a drawn page (modes.MODES, scene.json's codes): classic marches fixed steps of the
 drawn node's texel; dda walks every cell of level 0; maxmip descends the page's max chain (bilinear
 cells bounded by the chain's nodes of the samples they use, the neighbour's beyond the page)."""
 DEBUG = _modes.DEBUG
@@ -489,8 +489,8 @@ class StreamResult:
 
 def effects(camera: dict, *, shadows: str | None = None, sun: Sequence[float] | None = None,
             ambient: float | None = None) -> Scene:
-    """The light and water of a CAMERA.json dict (its ``light`` and ``water`` objects, exactly as the
-    single-texture render reads them: scene.make_scene's validation and defaults, one source), with
+    """The light and water of a CAMERA.json dict (its ``light`` and ``water`` objects, exactly as
+    render()'s array path reads them: scene.make_scene's validation and defaults, one source), with
     shadows / sun (a direction) / ambient overriding the camera's. Lengths (a point light's position,
     the water level, penumbra_min_t) are frame units here. Only the light and water fields of the
     returned Scene are meaningful."""
@@ -534,8 +534,8 @@ def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), mo
     draw's primary-ray offset instead (pixels, [-0.5, 0.5)^2; with samples 1).
     mode: "classic", "dda" or "maxmip" (MODES); the camera's ``light`` ({kind: sun | point,
     direction | position, shadows: none | hard | translucent | penumbra, ambient, translucency,
-    penumbra_k, penumbra_min_t}) and ``water`` ({level, colour, tint}) as the single-texture
-    render reads them (``effects``; frame units), shadows / sun / ambient overriding them;
+    penumbra_k, penumbra_min_t}) and ``water`` ({level, colour, tint}) as render()'s array
+    path reads them (``effects``; frame units), shadows / sun / ambient overriding them;
     max_steps: the iteration budget of one descent (nodes and cells together); classic_steps:
     classic's samples per ray (uClassicSteps); debug: "none", "heat", "exhausted", "normals";
     heat_max: the fetch count drawn as full heat. chains: "gpu" (the pages' max chains by the
@@ -737,7 +737,7 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
 
 def build_chains_gpu(cut: Cut, array_tex: int) -> None:
     """Levels 1..log2(T) of every layer of the page array by the maxmip_reduce program (the
-    single-texture chain's pass): the layer's ``leaf_max`` (voxel: the samples themselves;
+    pass that built the retired single texture's chain): the layer's ``leaf_max`` (voxel: the samples themselves;
     bilinear: each cell's four samples' max, which needs the drawn neighbours, so the host makes
     it) goes to level 0 of a scratch T x T texture, the pass builds its levels in place (level 1
     uReduceMode 0, the leaves' 2 x 2 max; above it 2), and each level is blitted into the layer.

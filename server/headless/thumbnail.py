@@ -25,7 +25,7 @@ def thumbnail_view(pyramid, height_range: tuple[float, float]):
     """The thumbnail's orbit view in the streaming frame (stream.ViewState): from the south,
     THUMBNAIL_ELEVATION down, at the window's centre (a little north) and the middle of
     ``height_range`` (frame units), 0.75 of the window's longer side away plus half the relief
-    (the single-texture thumbnail's framing)."""
+    (the framing the single-texture thumbnail had)."""
     from .stream import ViewState
 
     W, H = pyramid.win.width, pyramid.win.height

@@ -300,7 +300,7 @@ def test_water_and_reflections_match_reference(cuts, surface, mode):
     assert img[wet][:, 2].mean() - img[wet][:, 0].mean() > img[dry][:, 2].mean() - img[dry][:, 0].mean()
 
 
-# ---- one level against today's single-texture reference ----------------------------------------
+# ---- one level against reference.py's one-array CPU reference -----------------------------------
 
 @pytest.mark.parametrize("mode", ["dda", "maxmip"])
 def test_one_level_shadows_and_water_match_single_texture_reference(syn, mode):
@@ -358,7 +358,7 @@ def test_one_level_shadows_and_water_match_single_texture_reference(syn, mode):
 # ---- debug views -----------------------------------------------------------------------------
 
 def test_debug_views_heat_exhausted_normals(cuts):
-    """uDebug as raycast's: 1 the fetch heat map (brighter where the dump counts more fetches), 2
+    """uDebug (scene.json enums.debug): 1 the fetch heat map (brighter where the dump counts more fetches), 2
     the budget-exhausted pixels in red, 3 the hit's shading normal as n / 2 + 1/2 (black on a miss),
     equal to normal_at at the reference's hits."""
     rc.gl_context_or_skip()

@@ -40,7 +40,7 @@ export interface TexelFrame {
   /**
    * Samples stand at their texel's centre for every surface (the streaming frame: x, y are pixel
    * edges of the max-zoom window), so no sample offset; else a bilinear sample sits on its grid
-   * point (the single texture).
+   * point (the retired single texture's frame).
    */
   centred?: boolean;
 }

@@ -267,7 +267,7 @@ export function setUniforms(gl: WebGL2RenderingContext, loc: (name: string) => W
   }
 }
 
-/** The clear colour under the box: the sky's horizon colour (raycast's sky() for d.z ≤ 0), opaque. */
+/** The clear colour under the box: the sky's horizon colour (_stream_sky.glsl's skyGradient for d.z ≤ 0), opaque. */
 export function clearColour(): [number, number, number, number] {
   const [r, g, b] = scene.sky.horizon;
   return [r, g, b, 1];

@@ -49,7 +49,7 @@ export type PyramidSource = Pick<TileJson, "bounds" | "minzoom" | "maxzoom"> & {
 
 /**
  * The pyramid of a TileJSON. Tile ranges come from `windowForBounds` at every zoom (the tiler's
- * own 1e-6-tile edge tolerance), so they are exactly the tiles `placements` would load.
+ * own 1e-6-tile edge tolerance), so they are exactly the tiles the tiler writes for those bounds.
  * Throws an Error naming the offending value for bounds that are not [w, s, e, n] with w < e and
  * s < n, zooms that are not integers 0..30 with minzoom ≤ maxzoom, or a tileSize that is not a
  * power of two.
