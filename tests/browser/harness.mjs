@@ -280,3 +280,27 @@ export function serverAndBrowser(serverOptions, { beforeClose = async () => {} }
   };
   return suite;
 }
+
+/**
+ * A headless frame as the browser parity tests read it: `heightcast render`'s PNG (`pngPath`) and
+ * --dump (`dumpPath`, .npz) as { rgba, hit, edge } byte arrays of `size` = [w, h] pixels, row 0 = top.
+ * edge: hits within 0.02 texel (of the hit page's zoom; `maxzoom` the set's) of a texel side or a
+ * bilinear cell side, where float rounding decides between two colour texels or two patches, and
+ * each host builds its own matrices.
+ */
+export function headlessFrameArrays(pngPath, dumpPath, maxzoom, size) {
+  const py = [
+    "import sys, numpy as np",
+    "from PIL import Image",
+    "img = np.asarray(Image.open(sys.argv[1]).convert('RGBA'))",
+    "d = np.load(sys.argv[2]); hit = d['hit']; pos = d['position']; z = np.where(d['zoom'] >= 0, d['zoom'], int(sys.argv[3]))",
+    "t = 2.0 ** (int(sys.argv[3]) - z)",
+    "near = lambda f: (np.minimum(f, 1 - f) < 0.02) | (np.abs(f - 0.5) < 0.02)",
+    "edge = hit & (near(np.mod(pos[..., 0] / t, 1)) | near(np.mod(pos[..., 1] / t, 1)))",
+    "sys.stdout.buffer.write(img.tobytes() + hit.astype(np.uint8).tobytes() + edge.astype(np.uint8).tobytes())",
+  ].join("\n");
+  const conv = spawnSync(PYTHON, ["-c", py, pngPath, dumpPath, String(maxzoom)], { cwd: REPO, maxBuffer: 1 << 26 });
+  if (conv.status !== 0) throw new Error(`reading the headless frame ${pngPath}: ${String(conv.stderr)}`);
+  const n = size[0] * size[1];
+  return { rgba: conv.stdout.subarray(0, 4 * n), hit: conv.stdout.subarray(4 * n, 5 * n), edge: conv.stdout.subarray(5 * n, 6 * n) };
+}

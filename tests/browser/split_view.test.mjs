@@ -13,7 +13,7 @@ import { existsSync, mkdtempSync, rmSync, writeFileSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { join } from "node:path";
 import { before, describe, test } from "node:test";
-import { PYTHON, REPO, serverAndBrowser, watchConsole } from "./harness.mjs";
+import { headlessFrameArrays, PYTHON, REPO, serverAndBrowser, watchConsole } from "./harness.mjs";
 
 const suite = serverAndBrowser({ samples: ["jacksboro"] });
 let server = null;
@@ -246,22 +246,8 @@ describe("the split view", () => {
       assert.equal(run.status, 0, `stream_render --mode ${mode}: ${run.stderr}`);
       // the headless RGBA and the hits within 0.02 texel (of the hit page's zoom) of a texel or cell
       // side, where float rounding decides between two texels (viewer.test.mjs's parity rule)
-      const py = [
-        "import sys, numpy as np",
-        "from PIL import Image",
-        "img = np.asarray(Image.open(sys.argv[1]).convert('RGBA'))",
-        "d = np.load(sys.argv[2]); hit = d['hit']; pos = d['position']; z = np.where(d['zoom'] >= 0, d['zoom'], int(sys.argv[3]))",
-        "t = 2.0 ** (int(sys.argv[3]) - z)",
-        "near = lambda f: (np.minimum(f, 1 - f) < 0.02) | (np.abs(f - 0.5) < 0.02)",
-        "edge = hit & (near(np.mod(pos[..., 0] / t, 1)) | near(np.mod(pos[..., 1] / t, 1)))",
-        "sys.stdout.buffer.write(img.tobytes() + hit.astype(np.uint8).tobytes() + edge.astype(np.uint8).tobytes())",
-      ].join("\n");
-      const conv = spawnSync(PYTHON, ["-c", py, out, dump, String(st.stream.maxzoom)], { cwd: REPO, maxBuffer: 1 << 26 });
-      assert.equal(conv.status, 0, String(conv.stderr));
+      const { rgba: hp, hit, edge } = headlessFrameArrays(out, dump, st.stream.maxzoom, size);
       const n = size[0] * size[1];
-      const hp = conv.stdout.subarray(0, 4 * n);
-      const hit = conv.stdout.subarray(4 * n, 5 * n);
-      const edge = conv.stdout.subarray(5 * n, 6 * n);
       const sky = (px, i) => Math.abs(px[i] - 191) <= 2 && Math.abs(px[i + 1] - 209) <= 2 && Math.abs(px[i + 2] - 230) <= 2;
       let hits = 0;
       let edges = 0;

@@ -9,6 +9,7 @@ import { join } from "node:path";
 import { before, describe, test } from "node:test";
 import {
   diffImages,
+  headlessFrameArrays,
   pixelStats,
   PYTHON,
   REPO,
@@ -1091,22 +1092,8 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
       // the headless frame's RGBA, its hits, and the hits within 0.02 texel (of the hit page's
       // zoom) of a texel side or a bilinear cell side: there float rounding decides between two
       // colour texels or two patches' normals, and each host builds its own matrices
-      const py = [
-        "import sys, numpy as np",
-        "from PIL import Image",
-        "img = np.asarray(Image.open(sys.argv[1]).convert('RGBA'))",
-        "d = np.load(sys.argv[2]); hit = d['hit']; pos = d['position']; z = np.where(d['zoom'] >= 0, d['zoom'], int(sys.argv[3]))",
-        "t = 2.0 ** (int(sys.argv[3]) - z)",
-        "near = lambda f: (np.minimum(f, 1 - f) < 0.02) | (np.abs(f - 0.5) < 0.02)",
-        "edge = hit & (near(np.mod(pos[..., 0] / t, 1)) | near(np.mod(pos[..., 1] / t, 1)))",
-        "sys.stdout.buffer.write(img.tobytes() + hit.astype(np.uint8).tobytes() + edge.astype(np.uint8).tobytes())",
-      ].join("\n");
-      const conv = spawnSync(PYTHON, ["-c", py, out, dump, String(st.stream.maxzoom)], { cwd: REPO, maxBuffer: 1 << 26 });
-      assert.equal(conv.status, 0, String(conv.stderr));
+      const { rgba: hp, hit, edge } = headlessFrameArrays(out, dump, st.stream.maxzoom, size);
       const n = size[0] * size[1];
-      const hp = conv.stdout.subarray(0, 4 * n);
-      const hit = conv.stdout.subarray(4 * n, 5 * n);
-      const edge = conv.stdout.subarray(5 * n, 6 * n);
       const bp = Buffer.from(b.base64, "base64");
       assert.equal(bp.length, 4 * n);
       const sky = (px, i) => Math.abs(px[i] - 191) <= 2 && Math.abs(px[i + 1] - 209) <= 2 && Math.abs(px[i + 2] - 230) <= 2;
