@@ -2,11 +2,11 @@
 #include "_prelude.glsl"
 // box.vertex.glsl: the only geometry — the 12 triangles of an axis-aligned box in heightfield
 // space (texels: x = column, y = row, z up), generated from gl_VertexID (draw 36 vertices, no
-// attributes; bind an empty vertex array). The CPU culls front faces when the camera is inside
-// the box and back faces otherwise; the fragment shader recomputes the ray analytically, so
-// which faces are rasterised does not change the image.
+// attributes; bind an empty vertex array). Both hosts cull front faces (scene.json raster.cullFace),
+// so the far faces are drawn and an eye inside the box still covers every pixel; the fragment shader
+// recomputes the ray analytically, so which faces are rasterised does not change the image.
 
-uniform vec3 uDrawMin;   // box corner drawn (texels), slightly larger than uBoxMin
+uniform vec3 uDrawMin;   // box corner drawn (frame units), slightly larger than the ray box
 uniform vec3 uDrawMax;
 uniform mat4 uViewProj;  // heightfield space -> clip space
 
