@@ -107,3 +107,33 @@ def test_usd_export_of_a_big_set_reads_the_zoom_that_fits_its_vertex_budget(big,
     assert (tmp_path / "big.usdz").stat().st_size > 10_000
     print(f"\n# big USD: z{big['usd_zoom']}, {report.vertices} vertices, max error {report.max_error_m:.2f} m, "
           f"numpy peak {peak / MIB:.1f} MiB")
+
+
+def test_thumbnail_of_a_set_without_metadata_min_max_is_framed_by_its_heights(tmp_path):
+    """A hand-made set whose metadata.json has no min/max (test_server_http's two-zoom set, 1,000-1,628 m)
+    still gets a thumbnail: the range comes from its minzoom tile, so the terrain is in the picture; a set
+    with no height tiles at all gives the sky (range 0..0), not a failure."""
+    rc.gl_context_or_skip()
+    from ingest.tileset import TileSet, read_png
+    from tests.python.test_server_http import make_tileset
+
+    make_tileset(tmp_path / "handmade")
+    ts = TileSet(tmp_path / "handmade")
+    assert "min" not in ts.metadata
+    framed = TH._with_height_range(ts)
+    h = ts.height_tile(0, 0, 0)
+    assert framed.metadata["min"] == float(np.nanmin(h)) and framed.metadata["max"] == float(np.nanmax(h))
+    assert "min" not in ts.metadata                       # the set's own metadata is left alone
+    summary: dict = {}
+    png = TH.render_thumbnail(ts, (96, 64), summary=summary)
+    (tmp_path / "t.png").write_bytes(png)
+    assert read_png(tmp_path / "t.png").shape[:2] == (64, 96)
+    assert summary["hits"] > 0.2 * 96 * 64, summary
+
+    import shutil
+    shutil.rmtree(tmp_path / "handmade" / "height")
+    empty = TileSet(tmp_path / "handmade")
+    assert TH._with_height_range(empty).metadata["min"] == 0.0
+    summary = {}
+    TH.render_thumbnail(empty, (96, 64), summary=summary)
+    assert summary["hits"] == 0
