@@ -83,12 +83,7 @@ def cut_sample(caster, n, j: int, q: int) -> tuple[float, int]:
 
 
 def _cell_and_fraction(caster, hit):
-    n = caster.drawn_at[hit.node]
-    T = caster.p.tile_size
-    j, q = hit.texel[0], T - 1 - hit.texel[1]
-    ts = n.texel
-    ox, oy = caster.p.origin(*hit.node)
-    x, y, _ = hit.position
+    n, j, q, ts, (ox, oy), (x, y, _) = caster.hit_cell(hit)   # in the hit's period copy, as normalAt
     fx = min(1.0, max(0.0, (x - ox - ts / 2) / ts - j))
     fy = min(1.0, max(0.0, (y - oy - ts / 2) / ts - q))
     return n, j, q, fx, fy, ts

@@ -425,16 +425,20 @@ class CutCaster:
             if j < j0 or j > j1 or q < q0 or q > q1:
                 return False
 
+    def hit_cell(self, hit: CutHit):
+        """Where a hit lies in its drawn node: (node, j, q, texel, (ox, oy) the page corner, (x, y, z)
+        the hit in its period copy (wrap: minus hit.shift, as shade() does)); j, q its cell, q from
+        the page's south row."""
+        n = self.drawn_at[hit.node]
+        T = self.p.tile_size
+        x, y, z = hit.position
+        return (n, hit.texel[0], T - 1 - hit.texel[1], n.texel, self.p.origin(*hit.node),
+                (x - hit.shift[0], y - hit.shift[1], z))
+
     def normal_at(self, hit: CutHit) -> tuple[np.ndarray, bool]:
         """normalAt() of stream.fragment.glsl at a hit, and whether a float32 shader may pick
         another face (voxel: the two nearest faces within 1e-3 of a texel)."""
-        n = self.drawn_at[hit.node]
-        T = self.p.tile_size
-        j, q = hit.texel[0], T - 1 - hit.texel[1]
-        ts = n.texel
-        ox, oy = self.p.origin(*hit.node)
-        x, y, z = hit.position
-        x, y = x - hit.shift[0], y - hit.shift[1]       # in the hit's period copy (wrap)
+        n, j, q, ts, (ox, oy), (x, y, z) = self.hit_cell(hit)
         if self.surface == "voxel":
             fx, fy = (x - ox) / ts - j, (y - oy) / ts - q
             cands = [(abs(z - self._sample(n, j, q)) / ts, (0, 0, 1)), (fx, (-1, 0, 0)), (1 - fx, (1, 0, 0)),
