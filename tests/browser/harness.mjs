@@ -304,3 +304,34 @@ export function headlessFrameArrays(pngPath, dumpPath, maxzoom, size) {
   const n = size[0] * size[1];
   return { rgba: conv.stdout.subarray(0, 4 * n), hit: conv.stdout.subarray(4 * n, 5 * n), edge: conv.stdout.subarray(5 * n, 6 * n) };
 }
+
+/**
+ * The browser-vs-headless count over the columns [x0, x1) of a `size` = [w, h] frame: `frame` is
+ * headlessFrameArrays' { rgba, hit, edge }, `browser` the browser's RGBA bytes. hits: headless hits;
+ * edges: those on a texel or cell side (left out of the colour test); beyond: the other hits whose
+ * RGB differs by more than `tol`/255; disagree: pixels terrain in one host and the plain sky
+ * (191, 209, 230 within 2) in the other.
+ */
+export function compareToHeadless(frame, browser, size, [x0, x1] = [0, size[0]], tol = 3) {
+  const { rgba, hit, edge } = frame;
+  const sky = (i) => Math.abs(browser[i] - 191) <= 2 && Math.abs(browser[i + 1] - 209) <= 2 && Math.abs(browser[i + 2] - 230) <= 2;
+  const c = { hits: 0, edges: 0, beyond: 0, disagree: 0 };
+  for (let y = 0; y < size[1]; y++)
+    for (let x = x0; x < x1; x++) {
+      const i = y * size[0] + x;
+      if (!hit[i]) {
+        if (!sky(4 * i)) c.disagree++;
+        continue;
+      }
+      c.hits++;
+      if (sky(4 * i)) c.disagree++;
+      if (edge[i]) {
+        c.edges++;
+        continue;
+      }
+      let m = 0;
+      for (let k = 0; k < 3; k++) m = Math.max(m, Math.abs(rgba[4 * i + k] - browser[4 * i + k]));
+      if (m > tol) c.beyond++;
+    }
+  return c;
+}

@@ -13,7 +13,7 @@ import { existsSync, mkdtempSync, rmSync, writeFileSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { join } from "node:path";
 import { before, describe, test } from "node:test";
-import { headlessFrameArrays, PYTHON, REPO, serverAndBrowser, watchConsole } from "./harness.mjs";
+import { compareToHeadless, headlessFrameArrays, PYTHON, REPO, serverAndBrowser, watchConsole } from "./harness.mjs";
 
 const suite = serverAndBrowser({ samples: ["jacksboro"] });
 let server = null;
@@ -246,31 +246,8 @@ describe("the split view", () => {
       assert.equal(run.status, 0, `stream_render --mode ${mode}: ${run.stderr}`);
       // the headless RGBA and the hits within 0.02 texel (of the hit page's zoom) of a texel or cell
       // side, where float rounding decides between two texels (viewer.test.mjs's parity rule)
-      const { rgba: hp, hit, edge } = headlessFrameArrays(out, dump, st.stream.maxzoom, size);
-      const n = size[0] * size[1];
-      const sky = (px, i) => Math.abs(px[i] - 191) <= 2 && Math.abs(px[i + 1] - 209) <= 2 && Math.abs(px[i + 2] - 230) <= 2;
-      let hits = 0;
-      let edges = 0;
-      let beyond = 0;
-      let disagree = 0;
-      for (let y = 0; y < size[1]; y++) {
-        for (let x = x0; x < x1; x++) {
-          const i = y * size[0] + x;
-          if (!hit[i]) {
-            if (!sky(bp, 4 * i)) disagree++;
-            continue;
-          }
-          hits++;
-          if (sky(bp, 4 * i)) disagree++;
-          if (edge[i]) {
-            edges++;
-            continue;
-          }
-          let m = 0;
-          for (let k = 0; k < 3; k++) m = Math.max(m, Math.abs(hp[4 * i + k] - bp[4 * i + k]));
-          if (m > 3) beyond++;
-        }
-      }
+      const frame = headlessFrameArrays(out, dump, st.stream.maxzoom, size);
+      const { hits, edges, beyond, disagree } = compareToHeadless(frame, bp, size, [x0, x1]);
       t.diagnostic(`${mode} half (columns ${x0}..${x1 - 1}): ${hits} headless hits, ${edges} on a side, ${beyond} of the others differ by more than 3/255, ${disagree} terrain in one host only`);
       assert.ok(hits > 0.3 * (x1 - x0) * size[1], `${mode}: mostly terrain (${hits} hits)`);
       assert.ok(beyond <= 0.002 * (hits - edges), `${mode}: ${beyond} of ${hits - edges} terrain pixels off a side differ by more than 3/255`);

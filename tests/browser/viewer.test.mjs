@@ -9,6 +9,7 @@ import { join } from "node:path";
 import { before, describe, test } from "node:test";
 import {
   diffImages,
+  compareToHeadless,
   headlessFrameArrays,
   pixelStats,
   PYTHON,
@@ -1092,33 +1093,13 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
       // the headless frame's RGBA, its hits, and the hits within 0.02 texel (of the hit page's
       // zoom) of a texel side or a bilinear cell side: there float rounding decides between two
       // colour texels or two patches' normals, and each host builds its own matrices
-      const { rgba: hp, hit, edge } = headlessFrameArrays(out, dump, st.stream.maxzoom, size);
-      const n = size[0] * size[1];
+      const frame = headlessFrameArrays(out, dump, st.stream.maxzoom, size);
       const bp = Buffer.from(b.base64, "base64");
-      assert.equal(bp.length, 4 * n);
-      const sky = (px, i) => Math.abs(px[i] - 191) <= 2 && Math.abs(px[i + 1] - 209) <= 2 && Math.abs(px[i + 2] - 230) <= 2;
-      let hits = 0;
-      let edges = 0;
-      let beyond = 0;
-      let disagree = 0;
-      for (let i = 0; i < n; i++) {
-        if (!hit[i]) {
-          if (!sky(bp, 4 * i)) disagree++;
-          continue;
-        }
-        hits++;
-        if (sky(bp, 4 * i)) disagree++;
-        if (edge[i]) {
-          edges++;
-          continue;
-        }
-        let d = 0;
-        for (let k = 0; k < 3; k++) d = Math.max(d, Math.abs(hp[4 * i + k] - bp[4 * i + k]));
-        if (d > 3) beyond++;
-      }
+      assert.equal(bp.length, 4 * size[0] * size[1]);
+      const { hits, edges, beyond, disagree } = compareToHeadless(frame, bp, size);
       t.diagnostic(`${surface}: ${b.drawn.length} pages (${summary.nodes} nodes, zooms ${st.stream.zooms}), ${hits} headless hits, ${edges} on a texel or cell side, ` +
         `${beyond} of the others differ by more than 3/255, ${disagree} pixels hit in one host only; headless on ${summary.gl_renderer}`);
-      assert.ok(hits > 0.3 * n, `${surface}: mostly terrain (${hits} hits)`);
+      assert.ok(hits > 0.3 * size[0] * size[1], `${surface}: mostly terrain (${hits} hits)`);
       assert.ok(edges < 0.3 * hits, `${surface}: ${edges} of ${hits} hits on a side`);
       assert.ok(beyond <= 0.002 * (hits - edges), `${surface}: ${beyond} of ${hits - edges} terrain pixels off a side differ by more than 3/255`);
       assert.ok(disagree <= 0.005 * hits, `${surface}: ${disagree} pixels are terrain in one host only`);
