@@ -23,7 +23,7 @@ The layout, one job per module (-> the package modules it imports, errors left o
     inputs     INPUT (tile set, .npy, any file ingest reads) -> texel heights; the default camera
     thumbnail  the ingest jobs' thumbnail policy (view, budget, light): streamed   -> stream_render
     sun        the sun from the clock (NOAA / Meeus solar position; web/src/sun.ts's twin), --sun-time
-    accumulate  anti-aliasing: the mean of N jittered draws, edge measures   -> scene_params
+    accumulate  anti-aliasing: the sample count, edge measures (the draws: stream_render)
     cli        ``heightcast render``: an array's cut, or streamed with --view     -> accumulate, frame, inputs, modes,
                                                                                      render, stream_render, sun
     stream_render  a drawn cut of the tile pyramid: node table, pages, chains, draw -> accumulate, atmosphere,

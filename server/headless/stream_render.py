@@ -67,7 +67,8 @@ from ingest.tileset import TileSet, TileSetError
 
 from . import modes as _modes
 from . import scene_params as P
-from .accumulate import accumulate, check_samples
+from .accumulate import check_samples
+from .scene_params import aa_jitter
 from .camera import parse_camera, pixel_rays, view_projection
 from .errors import RenderError
 from .scene import Scene, make_scene
@@ -574,16 +575,20 @@ def render_cut(cut: Cut, camera: dict, *, size: tuple[int, int] = (320, 200), mo
     samples = check_samples(samples)
     if jitter is not None and samples != 1:
         raise RenderError(f"jitter offsets one draw: give it with samples 1, got samples {samples}")
+    jitters = [aa_jitter(k) for k in range(samples)] if jitter is None else [(float(jitter[0]), float(jitter[1]))]
     with egl.current() as ctx:
-        return accumulate(lambda j: _render(cut, cam, ctx, width, height, mode, fx, int(max_steps), int(classic_steps), debug,
+        return _render(cut, cam, ctx, width, height, mode, fx, int(max_steps), int(classic_steps), debug,
                        float(heat_max), chains, chain_probe, program=program, repeats=repeats,
-                       depth_probe=depth_probe, atmosphere=atmo, jitter=j if jitter is None else (float(jitter[0]), float(jitter[1]))), samples)
+                       depth_probe=depth_probe, atmosphere=atmo, jitters=jitters)
 
 
 def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, max_steps: int, classic_steps: int,
             debug: str, heat_max: float, chains: str, chain_probe: list | None, *, program=None,
             repeats: int = 1, depth_probe: float | None = None, atmosphere: bool = True,
-            jitter: tuple[float, float] = (0.0, 0.0)) -> StreamResult:
+            jitters: Sequence[tuple[float, float]] = ((0.0, 0.0),)) -> StreamResult:
+    """One render of ``cut``: the pages, chains, colour and node table uploaded once, then one draw
+    per primary-ray offset in ``jitters`` (pixels); the image is the rounded mean of the draws' RGBA8
+    images (accumulate.py's rule), everything else the first draw's (the centre ray)."""
     from OpenGL import GLES3 as gl
 
     from .gpu import check_fbo, renderer
@@ -681,23 +686,36 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
             width=p.win.width, height=p.win.height, zmin=zmin, zmax=cut.z_top, tile_size=T,
             has_colour=cut.colour is not None, fx=fx, cam=cam, size=(width, height), vp=vp, mode=mode,
             surface=cut.surface, debug=debug, heat=heat_max, steps=max_steps, classic_steps=classic_steps,
-            wrap=cut.wrap, jitter=jitter, atmosphere=atmosphere, metres_per_unit=p.metres_per_texel, height_scale=cut.scale))
+            wrap=cut.wrap, jitter=jitters[0], atmosphere=atmosphere, metres_per_unit=p.metres_per_texel, height_scale=cut.scale))
         gl.glEnable(gl.GL_CULL_FACE)
         gl.glCullFace(getattr(gl, "GL_" + P.cull_face()))   # the box's back faces, eye inside or out
         (gl.glEnable if P.RASTER["streamDepthTest"] or depth_probe is not None else gl.glDisable)(gl.GL_DEPTH_TEST)
         if depth_probe is not None:
             gl.glDepthFunc(gl.GL_LESS)
         gl.glBindVertexArray(r.vao)
-        draw_seconds = math.inf
-        for _ in range(max(1, int(repeats))):
-            gl.glFinish()
-            t_draw = time.perf_counter()
-            gl.glDrawArrays(gl.GL_TRIANGLES, 0, 36)
-            gl.glFinish()
-            draw_seconds = min(draw_seconds, time.perf_counter() - t_draw)
         gl.glPixelStorei(gl.GL_PACK_ALIGNMENT, 1)
-        image = _read(gl, 0, width, height, gl.GL_UNSIGNED_BYTE, np.uint8)
-        ot, dn, lf = (_read(gl, i, width, height, gl.GL_FLOAT, np.float32) for i in (1, 2, 3))
+        draw_seconds = 0.0
+        total = None
+        for k, j in enumerate(jitters):
+            if k:   # the next sample: only the offset changes (the box covers the same pixels)
+                gl.glUniform2f(u("uJitter"), float(j[0]), float(j[1]))
+                if depth_probe is not None:
+                    gl.glClearBufferfv(gl.GL_DEPTH, 0, np.array([depth_probe], np.float32))
+            fastest = math.inf
+            for _ in range(max(1, int(repeats))):
+                gl.glFinish()
+                t_draw = time.perf_counter()
+                gl.glDrawArrays(gl.GL_TRIANGLES, 0, 36)
+                gl.glFinish()
+                fastest = min(fastest, time.perf_counter() - t_draw)
+            draw_seconds += fastest
+            image = _read(gl, 0, width, height, gl.GL_UNSIGNED_BYTE, np.uint8)
+            if k == 0:
+                ot, dn, lf = (_read(gl, i, width, height, gl.GL_FLOAT, np.float32) for i in (1, 2, 3))
+            if len(jitters) > 1:
+                total = image.astype(np.float64) if total is None else total + image
+        if total is not None:
+            image = np.rint(total / len(jitters)).astype(np.uint8)
         seconds = time.perf_counter() - t_start
     finally:
         gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, 0)
