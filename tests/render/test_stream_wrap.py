@@ -141,7 +141,7 @@ def test_wrap_mixed_cut_matches_cutcaster(syn, surface, camera):
             v = SR.cut_reference(caster, r.origin.reshape(-1, 3), r.direction.reshape(-1, 3), delta=DELTA,
                                  pos_tol=AMBIGUOUS_POS)
         st = dict(_stats(r, v.hit, v.position, v.ambiguous), mode=mode, copies=_copies(v.position, v.hit, cut),
-                  zooms=sorted(set(v.zoom[v.hit].tolist())))
+                  zooms=sorted(set(v.zoom[v.hit].tolist())), mean_fetches=round(float(r.fetches.mean()), 1))
         print(camera, surface, st)
         _assert(st)
         assert st["copies"] >= (10 if camera == "copies" else 2), st
