@@ -67,6 +67,7 @@ def test_edge_error_at_16_samples_is_a_fraction_of_one_samples(view):
     edges = edge_pixels(one.hit, one.t)
     assert 0.02 < edges.mean() < 0.5, edges.mean()
     e1, e16 = edge_error(one.image, ref.image, edges), edge_error(sixteen.image, ref.image, edges)
+    print(f"edge error at {SIZE[0]}x{SIZE[1]}: 1 sample {e1:.2f}, 16 samples {e16:.2f} ({e1 / e16:.1f}x less)")
     assert e1 > 2.0, f"the 1-sample picture aliases at its edges: {e1:.2f}"
     assert e16 * EDGE_FACTOR <= e1, f"edge error 1 sample {e1:.2f}, 16 samples {e16:.2f}"
     # away from the edges the samples agree more closely (smooth shading)
