@@ -28,7 +28,9 @@ i * NODE_FIELDS + k, row-major). Node 0 is the root, a node's children are conti
     field 4  layers of the W, E, S, N neighbours       same zoom, drawn; -1 none
     field 5  layers of the SW, SE, NW, NE neighbours
     field 6  bounds of the four child slots            inner nodes (void: an absent child)
-    field 7  unused (0)
+    field 7  colour node index, 0, 0, 0                drawn nodes: the index of its own tile's
+                                                       node in the colour node table (= its layer);
+                                                       -1 on inner nodes and where the set has no colour
 
 Above the drawn nodes the table holds their ancestors up to the one node that contains them all
 (below minzoom these are plain XYZ tiles too, clipped to the window), so there is one root. An
@@ -47,6 +49,14 @@ units, VOID_HEIGHT for holes) with levels 1..log2(tile_size) its max chain (the 
 host's leaf_max, ``build_chains_gpu``, or uploaded from max_chain with ``chains="cpu"``), and an
 RGBA8 array of the colour tiles with the same layer. ``resident_bytes`` = pages x ``bytes_per_page``
 (web/src/stream/budget.ts's formula).
+
+Colour (docs/imagery.md "GPU data"): the colour array (``uPageColour``, unit 2) is RGBA8, T x T,
+row 0 = SOUTH, with all mip levels 0..log2 T (``colour_mips``: level k+1 texel = (a + b + c + d + 2)
+>> 2 of its 2 x 2 level-k texels, alpha too); layers 0..L-1 the drawn pages' own colour tiles
+(layer i = height layer i), layers L..L+E-1 the refinement colour tiles (zooms above the drawn
+node's, up to the set's colour max zoom Zc). The colour node table (``uColourNodes``, unit 3,
+RGBA32F, COLOUR_NODE_FIELDS texels a node, COLOUR_NODE_ROW texels a row, row-major as the node
+table) is built by ``build_colour_table``; its docstring gives the layout and the order.
 """
 from __future__ import annotations
 
@@ -78,7 +88,8 @@ from .stream.quadtree import pyramid_from_tilejson as _pyramid_from_tilejson
 
 __all__ = ["Cut", "StreamResult", "Pyramid", "build_cut", "bytes_per_page", "cut_from_tileset", "default_camera",
            "leaf_max", "max_chain", "one_zoom", "parse_drawn", "pyramid_from_tilejson", "render_cut", "render_tileset",
-           "window_for_bounds", "wrap_axes", "neighbour_key", "seam_source", "cut_sample"]
+           "window_for_bounds", "wrap_axes", "neighbour_key", "seam_source", "cut_sample", "ColourTable",
+           "build_colour_table", "colour_mips", "COLOUR_NODE_FIELDS", "COLOUR_NODE_ROW"]
 NODE_FIELDS = 8
 NODE_ROW = 1024          # texels per row of the node table (128 nodes)
 VOID = -1.0e30           # the shaders' VOID_HEIGHT
@@ -97,6 +108,8 @@ QUADRANTS = ((0, 1), (1, 1), (0, 0), (1, 0))
 (slot i: frame quadrant (i & 1, i >> 1) of the parent's tile, x east, y north)."""
 NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1))
 """(dx, dq) of the neighbours in fields 4 and 5 (dq: rows north, so tile y - dq)."""
+COLOUR_NODE_FIELDS = 4
+COLOUR_NODE_ROW = 1024   # texels per row of the colour node table (256 nodes)
 NOT_DRAWN_T = -2.0
 REDUCE_MAX_OF_CHILDREN = 2
 """maxmip_reduce's ``uReduceMode`` above level 1 (0 at level 1: the leaves' max as given)."""
@@ -120,7 +133,10 @@ class Cut:
 
     nodes: (z, x, y) per table index (0 = the root); drawn: the drawn nodes in layer order;
     pages: float32 (layers, T, T), row 0 = SOUTH, frame units, NaN void; table: float32
-    (N, NODE_FIELDS, 4) the node table as described in the module docstring.
+    (N, NODE_FIELDS, 4) the node table as described in the module docstring; colour: None or
+    uint8 (L + E, T, T, 4), row 0 = SOUTH: layers 0..L-1 the drawn pages' colour, L.. the
+    refinement tiles (colour_table.refinement); colour_levels: its mip levels 0..log2 T
+    (``colour_mips``, what render_cut uploads); colour_table: the colour node table.
     """
 
     pyramid: Pyramid
@@ -134,6 +150,8 @@ class Cut:
     z_top: float
     scale: float                 # frame units per metre (exaggeration / metres_per_texel)
     wrap: bool = False           # tileable: the window repeats with period (width, height) (WRAP)
+    colour_table: ColourTable | None = None
+    colour_levels: list[np.ndarray] | None = None
 
     @property
     def resident_bytes(self) -> int:
@@ -233,17 +251,154 @@ def cut_sample(p: Pyramid, key: tuple[int, int, int], j: int, q: int, page_of: C
     return float(own[min(T - 1, max(0, q)), min(T - 1, max(0, j))])
 
 
+# ---- colour: the mip levels and the colour node table (docs/imagery.md) ------------------------
+
+def colour_mips(rgba: np.ndarray) -> list[np.ndarray]:
+    """Levels 0..log2 S of colour pages: ``rgba`` (..., S, S, 4) uint8 (S a power of two; row order
+    as given, e.g. row 0 = south) -> [level 0 (the input), level 1 (S/2 x S/2), ..., 1 x 1], each
+    uint8 with the page axes leading as given. Level k+1 texel = (a + b + c + d + 2) >> 2 per channel
+    (alpha too) of its 2 x 2 level-k texels (docs/imagery.md "GPU data"; the CPU twin and both hosts
+    use this rule, so the shader's mips are exact integers, not the driver's glGenerateMipmap)."""
+    a = np.asarray(rgba)
+    if a.dtype != np.uint8 or a.ndim < 3 or a.shape[-1] != 4 or a.shape[-2] != a.shape[-3]:
+        raise RenderError(f"colour pages must be uint8 (..., S, S, 4), got {a.dtype} {a.shape}")
+    s = a.shape[-2]
+    if s < 1 or s & (s - 1):
+        raise RenderError(f"colour page side must be a power of two, got {s}")
+    out = [np.ascontiguousarray(a)]
+    while s > 1:
+        h = s // 2
+        v = out[-1].astype(np.uint16).reshape(a.shape[:-3] + (h, 2, h, 2, 4))
+        m = (v[..., :, 0, :, 0, :] + v[..., :, 0, :, 1, :] + v[..., :, 1, :, 0, :] + v[..., :, 1, :, 1, :] + 2) >> 2
+        out.append(np.ascontiguousarray(m.astype(np.uint8)))
+        s = h
+    return out
+
+
+@dataclass
+class ColourTable:
+    """The colour node table of a cut (``build_colour_table``).
+
+    table: float32 (N, COLOUR_NODE_FIELDS, 4); nodes: the tile (z, x, y) of each entry (absent child
+    slots too); layer_of: resident colour tile -> its colour layer; refinement: the refinement tiles
+    in layer order (refinement[i] has layer L + i unless ``layers`` gave others)."""
+
+    table: np.ndarray
+    nodes: list[tuple[int, int, int]]
+    layer_of: dict[tuple[int, int, int], int]
+    refinement: list[tuple[int, int, int]]
+
+
+def build_colour_table(pyramid: Pyramid, drawn: Sequence[tuple[int, int, int]],
+                       refinement: Sequence[tuple[int, int, int]] = (), *,
+                       layers: dict | None = None) -> ColourTable:
+    """The colour node table (docs/imagery.md "GPU data") of a drawn cut and its refinement colour tiles.
+
+    drawn: the drawn height nodes in height-layer order (drawn[i] has page layer i, L of them);
+    refinement: colour tiles (z, x, y) finer than the drawn node they lie in (any order; each one's
+    parent must be a drawn node or another refinement tile; each must meet the window and have
+    z <= the pyramid's colour max zoom Zc); layers: optional {refinement tile: colour layer} (a host
+    whose residency puts them in its own layers; default: L + the tile's rank in table order below).
+
+    Layout (RGBA32F, COLOUR_NODE_FIELDS = 4 texels a node, COLOUR_NODE_ROW = 1024 texels a row;
+    node i's field k is texel i * 4 + k, row-major):
+
+        field 0  ox, oy, texel, layer     the tile's unclipped south-west corner (frame units:
+                                          Pyramid.origin), its texel 2^(Zh - z) frame units (< 1 above
+                                          Zh), its colour layer (-1: an absent child slot)
+        field 1  first child, child count (0 or 4), z, 0
+        field 2  colour layers of the W, E, S, N same-zoom neighbours (-1: none)
+        field 3  colour layers of the SW, SE, NW, NE neighbours
+
+    Order (deterministic, for the hosts' dump test): entries 0..L-1 are the drawn nodes' own tiles
+    in drawn (layer) order, entry i with layer i, so a drawn height node's field 7 is its layer.
+    Then breadth first: the entries are visited in index order (0, 1, 2, ...); a resident entry
+    (layer >= 0) any of whose four children is a refinement tile gets four contiguous child slots
+    appended at the end of the table, in QUADRANTS order (SW, SE, NW, NE: slot i = frame quadrant
+    (i & 1, i >> 1), XYZ child (2x + dx, 2y + dy)); a slot whose tile is not a refinement tile has
+    layer -1 and no children (it is never descended into). Default refinement layers: L, L + 1, ...
+    in the order their slots appear in the table (not the order given).
+
+    Neighbours (fields 2, 3; resident entries only, absent slots -1): the layer of the same-zoom
+    tile (z, x + dx, y - dq) (NEIGHBOURS' order, dq rows north) where that tile is a resident colour
+    tile of this table, drawn (its height page's own colour, at the drawn node's zoom) or
+    refinement; else -1 (the sampler clamps to the page's own border texel). Across a tileable
+    set's period seam there is no look-up (the plain neighbour is outside the set: -1).
+
+    RenderError naming the tile for a refinement tile that is drawn, outside the window, above Zc,
+    given twice, or whose parent is neither drawn nor a refinement tile.
+    """
+    p = pyramid
+    drawn = [tuple(int(v) for v in d) for d in drawn]
+    L = len(drawn)
+    refine = [tuple(int(v) for v in k) for k in refinement]
+    want = set(refine)
+    name = lambda k: f"{k[0]}/{k[1]}/{k[2]}"  # noqa: E731
+    if len(want) != len(refine):
+        dup = next(k for k in refine if refine.count(k) > 1)
+        raise RenderError(f"refinement colour tile {name(dup)} given twice")
+    drawn_set = set(drawn)
+    for k in refine:
+        if k in drawn_set:
+            raise RenderError(f"refinement colour tile {name(k)} is a drawn node")
+        if k[0] > p.colour_maxzoom:
+            raise RenderError(f"refinement colour tile {name(k)} is above the colour max zoom {p.colour_maxzoom}")
+        x0, y0, x1, y1 = p.rect(*k)
+        if not (x0 < x1 and y0 < y1):
+            raise RenderError(f"refinement colour tile {name(k)} is outside the window")
+    nodes: list[tuple[int, int, int]] = list(drawn)
+    layer: list[int] = list(range(L))
+    first: dict[int, int] = {}
+    placed: list[tuple[int, int, int]] = []
+    i = 0
+    while i < len(nodes):
+        if layer[i] >= 0:
+            z, x, y = nodes[i]
+            kids = [(z + 1, 2 * x + dx, 2 * y + dy) for dx, dy in QUADRANTS]
+            if any(c in want for c in kids):
+                first[i] = len(nodes)
+                for c in kids:
+                    nodes.append(c)
+                    if c in want:
+                        layer.append(L + len(placed) if layers is None else int(layers[c]))
+                        placed.append(c)
+                    else:
+                        layer.append(-1)
+        i += 1
+    if len(placed) != len(want):
+        lost = next(k for k in refine if k not in set(placed))
+        raise RenderError(f"refinement colour tile {name(lost)} has no drawn or refinement parent in the cut")
+    layer_of = {k: l for k, l in zip(nodes, layer) if l >= 0}
+    table = np.zeros((len(nodes), COLOUR_NODE_FIELDS, 4), np.float32)
+    for idx, (k, l) in enumerate(zip(nodes, layer)):
+        z, x, y = k
+        ox, oy = p.origin(z, x, y)
+        table[idx, 0] = (ox, oy, p.texel(z), l)
+        table[idx, 1] = (first.get(idx, 0), 4 if idx in first else 0, z, 0)
+        if l >= 0:
+            nb = [layer_of.get((z, x + dx, y - dq), -1) for dx, dq in NEIGHBOURS]
+            table[idx, 2] = nb[:4]
+            table[idx, 3] = nb[4:]
+        else:
+            table[idx, 2:] = -1
+    return ColourTable(table, nodes, layer_of, placed)
+
+
 def build_cut(pyramid: Pyramid, drawn: Sequence[tuple[int, int, int]], page: Callable[[int, int, int], np.ndarray],
               surface: str = "voxel", *, scale: float | None = None,
-              colour: Callable[[int, int, int], np.ndarray] | None = None, wrap: bool = False) -> Cut:
+              colour: Callable[[int, int, int], np.ndarray] | None = None, wrap: bool = False,
+              refine: dict | None = None) -> Cut:
     """The node table of a drawn cut.
 
     drawn: (z, x, y) nodes, none an ancestor of another (a cut); page(z, x, y): the tile's
     T x T heights in METRES, row 0 = north, NaN void; scale: frame units per metre (default
-    1 / metres_per_texel); colour(z, x, y): optional T x T x 4 uint8 (row 0 = north); wrap: the set
-    is tileable (neighbour fields across the window's edge: ``neighbour_key``).
+    1 / metres_per_texel); colour(z, x, y): optional T x T x 3|4 uint8 (row 0 = north); wrap: the set
+    is tileable (neighbour fields across the window's edge: ``neighbour_key``); refine: optional
+    {(z, x, y): T x T x 3|4 uint8 colour page, row 0 = north} refinement colour tiles finer than the
+    drawn nodes (docs/imagery.md; needs colour): they get colour layers L.. in the order of
+    ``build_colour_table`` (cut.colour_table.refinement).
     Raises RenderError naming the node for a node outside the pyramid, drawn twice, or an
-    ancestor of another drawn node.
+    ancestor of another drawn node (and build_colour_table's for a bad refinement tile).
     """
     if surface not in SURFACES:
         raise RenderError(f"surface must be one of {sorted(SURFACES)}, got {surface!r}")
@@ -266,11 +421,17 @@ def build_cut(pyramid: Pyramid, drawn: Sequence[tuple[int, int, int]], page: Cal
         if h.shape != (T, T):
             raise RenderError(f"page {d[0]}/{d[1]}/{d[2]} has shape {h.shape}, not {T} x {T}")
         pages[i] = (h * scale).astype(np.float32)[::-1]
-    cols = None
+    cols = ctab = None
+    if refine and colour is None:
+        raise RenderError("refinement colour tiles need the drawn pages' colour (colour=None)")
     if colour is not None:
-        cols = np.empty((len(drawn), T, T, 4), np.uint8)
-        for i, d in enumerate(drawn):
-            c = np.asarray(colour(*d), np.uint8)
+        ctab = build_colour_table(p, drawn, list(refine or ()))
+        keys = drawn + ctab.refinement
+        cols = np.empty((len(keys), T, T, 4), np.uint8)
+        for i, d in enumerate(keys):
+            c = np.asarray(colour(*d) if i < len(drawn) else refine[d])
+            if c.dtype != np.uint8 or c.ndim != 3 or c.shape[:2] != (T, T) or c.shape[2] not in (3, 4):
+                raise RenderError(f"colour page {d[0]}/{d[1]}/{d[2]} must be uint8 {T} x {T} x 3|4, got {c.dtype} {c.shape}")
             if c.shape[2] == 3:
                 c = np.concatenate([c, np.full(c.shape[:2] + (1,), 255, np.uint8)], axis=2)
             cols[i] = c[::-1]
@@ -367,11 +528,13 @@ def build_cut(pyramid: Pyramid, drawn: Sequence[tuple[int, int, int]], page: Cal
         if inner:
             kb = [bound.get((z + 1, 2 * x + dx, 2 * y + dy), -math.inf) for dx, dy in QUADRANTS]
             table[idx, 6] = [v if v > -math.inf else VOID for v in kb]
+        # field 7: the drawn node's colour node (entry i of the colour table is drawn node i)
+        table[idx, 7, 0] = layer_of[n] if (n in layer_of and ctab is not None) else -1
     finite = pages[np.isfinite(pages)]
     lo = float(finite.min()) if finite.size else 0.0
     hi = float(finite.max()) if finite.size else 1.0
     return Cut(p, surface, order, drawn, pages, cols, table, z_floor=lo - P.FLOOR_PAD, z_top=hi, scale=scale,
-               wrap=bool(wrap))
+               wrap=bool(wrap), colour_table=ctab, colour_levels=None if cols is None else colour_mips(cols))
 
 
 def cut_from_tileset(ts, drawn: Sequence[tuple[int, int, int]], surface: str = "voxel", *, exaggeration: float = 1.0,
