@@ -7,10 +7,10 @@ whole set's tiles) in a few seconds instead of ~400 s for the whole set:
 
 - the written set is a small part of the pyramid and selects, for the view, what the whole set
   would (same TileJSON, same metadata, ranges.json bounding every tile by the metadata's min/max);
-- at 64 MiB the budget binds (the view's pages and their ancestors would be 128 pages, 78 MiB), yet
+- at 64 MiB the budget binds (the view's pages and their ancestors would be 128 pages, 85 MiB), yet
   the converged cut is complete: every wanted page drawn, native z17 nearest, z12 farthest;
 - ``heightcast render SET --view=... --budget-mb 64 --json --dump``: resident_bytes <= 64 MiB (the
-  109 pages it holds, pages x 611,668 B), the drawn cut of the selection, no ray out of steps, and
+  96 pages it holds, pages x 699,048 B), the drawn cut of the selection, no ray out of steps, and
   sharp: at every hit below z17 one texel of the level drawn there covers at most sse = 1 pixel at
   the hit's distance (the residency's rule, measured from the picture's own rays), z17 hits many.
   It reads only the written tiles (a missing one would fail the command).
@@ -68,7 +68,7 @@ def test_at_64_mib_the_budget_binds_and_the_cut_is_still_complete(view_set):
     free = select(SYN.virtual_set(B.SIDE, seed=B.SEED), parse_view(B.VIEW), W, H, budget_mb=B.UNBOUNDED_MB)
     assert free.resident_bytes > BUDGET * MIB                   # what the view would keep with no budget
     assert s["resident_bytes"] <= BUDGET * MIB and s["resident_bytes"] == s["pages"] * PAGE
-    assert s["pages"] == int(BUDGET * MIB // PAGE) == 109       # the budget is used, not exceeded
+    assert s["pages"] == int(BUDGET * MIB // PAGE) == 96        # the budget is used, not exceeded
     assert s["complete"] and s["drawn"] == s["wanted"] == len(free.wanted)
     assert s["zooms"][0] <= 12 and s["zooms"][-1] == 17 and len(s["zooms"]) >= 5
 

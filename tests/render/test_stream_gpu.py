@@ -189,7 +189,7 @@ def test_mixed_cut_matches_cutcaster(syn, surface, camera):
         assert_agrees(st)
         if camera.startswith("across") or camera.startswith("ortho"):
             assert len(st["zooms"]) >= 2, st          # the view really spans a level border
-        assert r.resident_bytes == len(drawn) * 611_668 == cut.resident_bytes     # heights + chain + colour
+        assert r.resident_bytes == len(drawn) * 699_048 == cut.resident_bytes     # heights + chain + colour with mips
     # the max chain skips cells: fewer fetches than every cell's
     assert runs[1][2]["mean_fetches"] < runs[0][2]["mean_fetches"], [st for _, _, st in runs]
 

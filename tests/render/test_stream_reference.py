@@ -153,7 +153,7 @@ def test_node_table_invariants(tj, surface):
 
 
 def test_bytes_per_page_is_budget_ts():
-    assert S.bytes_per_page(256) == 611_668              # docs/streaming.md, budget.ts
+    assert S.bytes_per_page(256) == 699_048              # docs/imagery.md "Budget", budget.ts
     assert S.bytes_per_page(256, colour=False) == 4 * 87_381
     assert S.bytes_per_page(1) == 8
 

@@ -45,7 +45,7 @@ def test_mixed_cut_json_and_dump(syn, tmp_path):
                 "--size", "96x72", "--surface", "voxel", "--json", "--dump", tmp_path / "d.npz", "--out", tmp_path / "i.png")
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
-    assert summary["pages"] == 7 and summary["resident_bytes"] == 7 * 611_668      # docs/streaming.md
+    assert summary["pages"] == 7 and summary["resident_bytes"] == 7 * 699_048      # docs/imagery.md "Budget"
     assert sorted(summary["drawn"]) == sorted("/".join(map(str, d)) for d in drawn)
     d = np.load(tmp_path / "d.npz")
     assert (d["zoom"][~d["hit"]] == -1).all()

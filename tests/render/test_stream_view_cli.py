@@ -3,7 +3,7 @@
 stream_render draws it with the Selection's camera. Real processes over real tile sets (a small
 synthetic set and San Francisco North ingested from the shared USGS DEM):
 
-- ``--json``'s resident_bytes never exceeds the budget (pages x 611,668 B, heights + chain + colour),
+- ``--json``'s resident_bytes never exceeds the budget (pages x 699,048 B, heights + chain + colour with mips),
   and a budget that binds gives fewer bytes than the default one while the view stays multi-level;
 - ``--dump``'s per-pixel zoom: -1 on a miss, two or more zooms among the hits;
 - two runs of one view give identical PNG bytes and dumps (no timing enters the selection);
@@ -34,7 +34,7 @@ from tests.render import stream_reference as SR
 from tests.render.test_stream_gpu import AMBIGUOUS_POS, DELTA, POS_TOL, assert_agrees
 
 ENV = dict(os.environ, EGL_PLATFORM="surfaceless", PYOPENGL_PLATFORM="egl")
-PAGE = 611_668                                     # bytes_per_page(256) with colour (docs/streaming.md)
+PAGE = 699_048                                     # bytes_per_page(256) with colour and its mips (docs/imagery.md)
 SYN_VIEW = "-122.0032,37.0113,800,1200,-60,20,50"  # low over the middle of the 2,048^2 set, looking north-east
 SF_VIEW = "-122.44,37.80,100,6000,-90,25,45"       # San Francisco North from the south, 6 km out
 

@@ -12,8 +12,13 @@ max-zoom texels, x east, y north, z up; heights in the same units times the exag
 ``select`` is what the headless host runs before it renders: update -> load every queued page ->
 ``landed`` (with the page's subtree height range when the set has ``ranges.json``) -> update,
 until an update queues nothing. No timing enters, so a camera always gives the same Selection.
+After the height cut converges, a set whose colour is finer than its heights (TileJSON
+``color_maxzoom`` Zc > maxzoom Zh) picks its refinement colour tiles (zooms Zh + 1..Zc) inside the
+E refinement layers of the budget (``imagery.refine_colour``, docs/imagery.md); the budget's
+split into L height pages and E refinement layers is ``budget.layers_for``.
 Modules: quadtree (pyramid geometry, tile maths), budget (page bytes), view (camera, error
-metric), residency (the Residency class), hashview (v= parsing). No OpenGL anywhere here.
+metric), residency (the Residency class), imagery (refinement colour selection), hashview (v=
+parsing). No OpenGL anywhere here.
 """
 from __future__ import annotations
 
@@ -21,14 +26,16 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from .budget import DEFAULT_BUDGET_MB, MIB, bytes_per_page
+from .budget import DEFAULT_BUDGET_MB, MIB, bytes_per_page, colour_layer_bytes, layers_for
 from .hashview import StreamView, hash_azimuth, parse_view
+from .imagery import refine_colour
 from .quadtree import Pyramid, node_key, pyramid_from_tilejson
 from .residency import DEFAULT_SSE_PX, Residency, ResidencyUpdate
 from .view import SceneBox, StreamCamera, ViewState, eye_of, ortho_half_height, stream_camera
 
 __all__ = ["Selection", "StreamView", "ViewState", "Pyramid", "Residency", "parse_view", "select", "converge",
-           "frame_setup", "hash_azimuth", "bytes_per_page", "MIB", "DEFAULT_BUDGET_MB", "DEFAULT_SSE_PX"]
+           "frame_setup", "hash_azimuth", "bytes_per_page", "colour_layer_bytes", "layers_for", "refine_colour",
+           "MIB", "DEFAULT_BUDGET_MB", "DEFAULT_SSE_PX"]
 
 MAX_UPDATES = 10_000  # a safety stop; real views converge in tens of updates
 
@@ -40,11 +47,17 @@ class Selection:
     drawn: the resident nodes to draw, (z, x, y), covering the visible set once (the renderer's
         pages); wanted: the leaves the view wants at ``sse`` (equal to ``drawn`` as sets when
         ``complete``); pages: resident pages (drawn ones and kept ancestors);
-    resident_bytes: pages x page_bytes, GPU bytes of heights + max chain + colour, never above
-        ``budget_bytes`` (budget_mb x 2^20); complete: the drawn cut is the wanted cut; holes:
+    resident_bytes: pages x page_bytes (GPU bytes of heights + max chain + colour with mips) +
+        refinement_bytes, never above ``budget_bytes`` (budget_mb x 2^20); complete: the drawn cut
+        is the wanted cut; holes:
         some visible area has no resident node (never after convergence: roots are pinned);
     fetched: pages loaded in all; updates: residency updates run; resident: the resident keys
-        "z/x/y"; pyramid, view (the frame ViewState), camera: what the cut was computed for.
+        "z/x/y"; pyramid, view (the frame ViewState), camera: what the cut was computed for;
+    colour_maxzoom: Zc; refinement: the refinement colour tiles (z, x, y), zooms above maxzoom,
+        in layer order (``imagery.refine_colour``); refinement_capacity: E, the refinement layers
+        the budget holds (0 unless Zc > maxzoom); refinement_bytes: len(refinement) x
+        colour_layer_bytes (RGBA8 with mips); drawn_ranges: the z-range (lo, hi) of each drawn
+        node as the residency culled it (frame units; the refinement boxes' z-ranges).
     """
 
     drawn: tuple[tuple[int, int, int], ...]
@@ -61,6 +74,11 @@ class Selection:
     pyramid: Pyramid
     view: ViewState
     camera: StreamCamera
+    colour_maxzoom: int = 0
+    refinement: tuple[tuple[int, int, int], ...] = ()
+    refinement_capacity: int = 0
+    refinement_bytes: int = 0
+    drawn_ranges: tuple[tuple[float, float], ...] = ()
 
     def camera_json(self) -> dict:
         """The view as a headless CAMERA.json dict (``server.headless.camera.parse_camera``) in the
@@ -79,7 +97,9 @@ class Selection:
         return {"resident_bytes": self.resident_bytes, "budget_bytes": self.budget_bytes, "pages": self.pages,
                 "page_bytes": self.page_bytes, "wanted": len(self.wanted), "drawn": len(self.drawn),
                 "complete": self.complete, "fetched": self.fetched, "updates": self.updates,
-                "zooms": sorted({z for z, _, _ in self.drawn})}
+                "zooms": sorted({z for z, _, _ in self.drawn}), "colour_maxzoom": self.colour_maxzoom,
+                "refinement": len(self.refinement), "refinement_zooms": sorted({z for z, _, _ in self.refinement}),
+                "refinement_bytes": self.refinement_bytes, "refinement_capacity": self.refinement_capacity}
 
 
 def _tilejson_metadata(tileset) -> tuple[dict, dict]:
@@ -126,7 +146,7 @@ def converge(r: Residency, cam: StreamCamera,
 
 def select(tileset: Any, view: StreamView | ViewState, width: int, height: int, *,
            budget_mb: float = DEFAULT_BUDGET_MB, sse: float = DEFAULT_SSE_PX, exaggeration: float = 1.0,
-           strict: bool = False) -> Selection:
+           strict: bool = False, refinement_capacity: int | None = None) -> Selection:
     """The drawn cut of ``view`` on a ``width`` x ``height`` pixel picture, inside ``budget_mb``
     MiB at ``sse`` pixels per texel (the viewer's residency rule, converged).
 
@@ -135,14 +155,24 @@ def select(tileset: Any, view: StreamView | ViewState, width: int, height: int, 
     is set on the Residency for every node before the first update (``set_subtree_range``: boxes
     are tight from the start, so no page is fetched for a subtree the tight boxes cull), else
     ``subtree_range(z, x, y)`` is passed to ``landed`` per page; view: a ground view (``parse_view``) or a ViewState already in the frame;
-    exaggeration: a factor on heights; strict: view.ts's off-axis bound. Raises ValueError
-    naming a bad budget, sse, canvas or tile set.
+    exaggeration: a factor on heights; strict: view.ts's off-axis bound; refinement_capacity:
+    E, refinement colour layers (default: ``layers_for``'s E of the budget; 0: no refinement, the
+    height cut unchanged). Raises ValueError naming a bad budget, sse, canvas or tile set.
     """
     if not (isinstance(width, int) and isinstance(height, int) and width > 0 and height > 0):
         raise ValueError(f"picture must be positive integer pixels, got {width!r} x {height!r}")
     p, hr, box = frame_setup(tileset, exaggeration)
     v = view.to_frame(p, exaggeration) if isinstance(view, StreamView) else view
-    r = Residency(p, height_range=hr, budget_mb=budget_mb, sse=sse)
+    fine = p.colour and p.colour_maxzoom > p.maxzoom
+    _, e_layers = layers_for(budget_mb, p.tile_size, p.colour, fine)
+    if refinement_capacity is not None:
+        if not (isinstance(refinement_capacity, int) and 0 <= refinement_capacity):
+            raise ValueError(f"refinement capacity must be an integer >= 0, got {refinement_capacity!r}")
+        e_layers = refinement_capacity
+    page = bytes_per_page(p.tile_size, colour=p.colour)
+    clb = colour_layer_bytes(p.tile_size)
+    # a fine set's height page pays for one refinement layer too: capacity L (layers_for)
+    r = Residency(p, height_range=hr, budget_mb=budget_mb, sse=sse, page_bytes=page + clb if fine else page)
     cam = stream_camera(v, width, height, box, strict=strict)
     scale = exaggeration / p.metres_per_texel
     every = tileset.ranges() if callable(getattr(tileset, "ranges", None)) else None
@@ -159,8 +189,14 @@ def select(tileset: Any, view: StreamView | ViewState, width: int, height: int, 
         return None if m is None else (m[0] * scale, m[1] * scale)
 
     u, fetched, updates = converge(r, cam, range_of)
+    drawn = tuple((n.z, n.x, n.y) for n in u.drawn)
+    refinement = tuple(refine_colour(p, p.colour_maxzoom, drawn, cam, sse, e_layers, {n.key: n.z_range for n in u.drawn})
+                       if fine else ())
+    pages = len(r.resident_keys())
     return Selection(
-        drawn=tuple((n.z, n.x, n.y) for n in u.drawn), wanted=tuple((n.z, n.x, n.y) for n in u.wanted),
-        pages=len(r.resident_keys()), resident_bytes=r.resident_bytes, budget_bytes=r.budget_bytes,
-        page_bytes=r.page_bytes, complete=u.complete, holes=u.holes, fetched=fetched, updates=updates,
-        resident=tuple(r.resident_keys()), pyramid=p, view=v, camera=cam)
+        drawn=drawn, wanted=tuple((n.z, n.x, n.y) for n in u.wanted),
+        pages=pages, resident_bytes=pages * page + len(refinement) * clb, budget_bytes=r.budget_bytes,
+        page_bytes=page, complete=u.complete, holes=u.holes, fetched=fetched, updates=updates,
+        resident=tuple(r.resident_keys()), pyramid=p, view=v, camera=cam, colour_maxzoom=p.colour_maxzoom,
+        refinement=refinement, refinement_capacity=e_layers if fine else 0, refinement_bytes=len(refinement) * clb,
+        drawn_ranges=tuple(n.z_range for n in u.drawn))

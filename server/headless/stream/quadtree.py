@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 EARTH_RADIUS = 6378137.0
 ORIGIN_SHIFT = math.pi * EARTH_RADIUS
+MAX_COLOUR_ZOOMS = 6  # colour tiles reach at most maxzoom + 6 (docs/imagery.md "Tile set")
 
 
 @dataclass(frozen=True)
@@ -43,7 +44,9 @@ class Rect:
 class Pyramid:
     """minzoom..maxzoom; ``win`` the max-zoom texel window (the frame); ``colour``: pages carry a
     colour layer; ``metres_per_texel``: ground metres per frame unit at the window's central
-    latitude; ``ranges[z - minzoom]``: inclusive (x0, y0, x1, y1) tiles of zoom z."""
+    latitude; ``ranges[z - minzoom]``: inclusive (x0, y0, x1, y1) tiles of zoom z (heights);
+    ``color_maxzoom``: the colour tiles' max zoom Zc >= maxzoom (TileJSON ``color_maxzoom``,
+    docs/imagery.md; None: = maxzoom, every older set)."""
 
     minzoom: int
     maxzoom: int
@@ -52,6 +55,12 @@ class Pyramid:
     colour: bool
     metres_per_texel: float
     ranges: tuple[tuple[int, int, int, int], ...]
+    color_maxzoom: int | None = None
+
+    @property
+    def colour_maxzoom(self) -> int:
+        """Zc: the colour's max zoom (maxzoom where the set has no finer colour)."""
+        return self.maxzoom if self.color_maxzoom is None else self.color_maxzoom
 
     # the functions below as methods, for the headless renderer and its tests (stream_render)
     def exists(self, z: int, x: int, y: int) -> bool:
@@ -120,8 +129,8 @@ def ground_metres_per_texel(win: TexelWindow) -> float:
 
 
 def pyramid_from_tilejson(tj: dict) -> Pyramid:
-    """The pyramid of a TileJSON (``bounds``, ``minzoom``, ``maxzoom``, optional ``tileSize`` and
-    ``color_tiles``). Raises ValueError naming the offending value, as the TypeScript does."""
+    """The pyramid of a TileJSON (``bounds``, ``minzoom``, ``maxzoom``, optional ``tileSize``,
+    ``color_tiles`` and ``color_maxzoom``). Raises ValueError naming the offending value, as the TypeScript does."""
     b = tj.get("bounds")
     if not (isinstance(b, (list, tuple)) and len(b) == 4 and all(isinstance(v, (int, float)) and math.isfinite(v) for v in b)
             and b[0] < b[2] and b[1] < b[3]):
@@ -142,7 +151,12 @@ def pyramid_from_tilejson(tj: dict) -> Pyramid:
     win = window_for_bounds(b, maxzoom, ts)
     ct = tj.get("color_tiles")
     colour = isinstance(ct, list) and len(ct) > 0
-    return Pyramid(minzoom, maxzoom, ts, win, colour, ground_metres_per_texel(win), tuple(ranges))
+    zc = tj.get("color_maxzoom", maxzoom)
+    if not (isinstance(zc, int) and not isinstance(zc, bool) and maxzoom <= zc <= maxzoom + MAX_COLOUR_ZOOMS):
+        raise ValueError(f"TileJSON color_maxzoom must be an integer {maxzoom}..{maxzoom + MAX_COLOUR_ZOOMS} "
+                         f"(maxzoom..maxzoom + {MAX_COLOUR_ZOOMS}), got {zc!r}")
+    return Pyramid(minzoom, maxzoom, ts, win, colour, ground_metres_per_texel(win), tuple(ranges),
+                   zc if colour else maxzoom)
 
 
 def node_key(z: int, x: int, y: int) -> str:
