@@ -292,8 +292,8 @@ describe("a 32,768²-post tile set streamed in Chromium at 64 MiB", () => {
     assert.equal(s2.pagesDrawn, sel2.drawn);
     assert.equal(s2.pagesWanted, sel2.wanted);
     assert.deepEqual(s2.zooms, sel2.zooms);
-    assert.ok(pagesLoaded > Math.floor((BUDGET_MB * MIB) / 611668), `${pagesLoaded} pages loaded: more than the budget holds`);
-    assert.ok(s2.pagesResident * 611668 <= BUDGET_MB * MIB && s2.residentBytes <= BUDGET_MB * MIB);
+    assert.ok(pagesLoaded > Math.floor((BUDGET_MB * MIB) / 699048), `${pagesLoaded} pages loaded: more than the budget holds`);
+    assert.ok(s2.pagesResident * 699048 <= BUDGET_MB * MIB && s2.residentBytes <= BUDGET_MB * MIB);
     assert.ok(s2.maxResidentBytes <= BUDGET_MB * MIB, `peak ${s2.maxResidentBytes} B > ${BUDGET_MB} MiB`);
     assert.ok(peak2 <= BUDGET_MB * MIB, `resident ${peak2} B in some frame > ${BUDGET_MB} MiB`);
     const outside2 = tiles.filter((x) => !allowed.has(x.key) || x.status !== 200);

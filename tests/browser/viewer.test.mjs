@@ -170,7 +170,7 @@ describe("viewer in Chromium against the real server", () => {
     assert.equal(s2.stream.layers, 12);
     assert.match(s2.stream.layersCappedBy, /MAX_ARRAY_TEXTURE_LAYERS 12/);
     assert.match(s2.streamReadout, /12 pages: MAX_ARRAY_TEXTURE_LAYERS 12/);
-    assert.ok(s2.stream.maxResidentBytes <= 12 * 611668, `at most 12 pages resident (${s2.stream.maxResidentBytes} B)`);
+    assert.ok(s2.stream.maxResidentBytes <= 12 * 699048, `at most 12 pages resident (${s2.stream.maxResidentBytes} B)`);
     assert.ok(s2.stream.pagesDrawn > 0 && !s2.stream.holes, "a cut drawn without holes");
     assert.deepEqual(w2.errors, []);
     await small.close();
@@ -954,7 +954,7 @@ print(json.dumps({"height": None if a == 0 else r * 256 + g + bl / 256 - 32768, 
     assert.equal(holes.worst, 0, `frame ${holes.worstFrame} showed ${holes.worst} sky pixels inside the terrain`);
     const MiB = 1 << 20;
     assert.equal(st.stream.budgetBytes, BUDGET * MiB);
-    assert.equal(st.stream.layers, Math.floor((BUDGET * MiB) / 611668), "the arrays hold what the budget pays for");
+    assert.equal(st.stream.layers, Math.floor((BUDGET * MiB) / 699048), "the arrays hold what the budget pays for");
     assert.ok(st.stream.allocatedBytes <= BUDGET * MiB, `page arrays ${st.stream.allocatedBytes} B within ${BUDGET} MiB`);
     assert.ok(st.stream.maxResidentBytes <= BUDGET * MiB, `resident bytes peaked at ${st.stream.maxResidentBytes} B`);
     assert.ok(Math.max(...holes.resident) <= BUDGET * MiB, "and within the budget at every frame");

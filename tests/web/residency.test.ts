@@ -92,16 +92,16 @@ const oblique = look([W * 0.4 - 1900, H * 0.3 - 5300, 2250], [W * 0.4, H * 0.3, 
 const overhead = fromSouth([W / 2, H / 2, 0], 3 * Math.max(W, H), 89);
 
 describe("page bytes", () => {
-  it("is R32F heights + their full max chain + RGBA8 colour", () => {
+  it("is R32F heights + their full max chain + RGBA8 colour with its mips (docs/imagery.md)", () => {
     for (const [t, border] of [[256, 0], [256, 1], [512, 2], [64, 0]]) {
       const s = t + 2 * border;
       let chain = 0;
       for (let w = s; w >= 1; w = Math.floor(w / 2)) chain += w * w; // GL's floor halving
-      expect(bytesPerPage(t, { border })).toBe(4 * chain + 4 * s * s);
+      expect(bytesPerPage(t, { border })).toBe(4 * chain + 4 * chain);
       expect(bytesPerPage(t, { border, colour: false })).toBe(4 * chain);
     }
-    expect(bytesPerPage(256)).toBe(611668);
-    expect(pagesInBudget(192, bytesPerPage(256))).toBe(Math.floor((192 * MIB) / 611668));
+    expect(bytesPerPage(256)).toBe(699048);
+    expect(pagesInBudget(192, bytesPerPage(256))).toBe(288);
     expect(() => bytesPerPage(0)).toThrow(/tile size .* got 0/);
     expect(() => pagesInBudget(-1, 100)).toThrow(/got -1/);
     // a set without colour tiles: pages without the colour layer, more of them in the budget

@@ -5,7 +5,8 @@
  *
  * Texture units (web/shaders/README.md): 0 the page heights (R32F array, level 0 the samples in
  * frame units, levels 1.. each page's max chain), 1 the node table, 2 the page colours (RGBA8
- * array). Heightfield space: the streaming frame (max-zoom texels, x east, y north, z up);
+ * array with mips: the pages' and the refinement tiles'), 3 the colour node table
+ * (docs/imagery.md). Heightfield space: the streaming frame (max-zoom texels, x east, y north, z up);
  * heights become frame units through the height scale = exaggeration / ground metres per texel.
  */
 import { mat4, vec3 } from "gl-matrix";
@@ -277,6 +278,7 @@ export class Renderer {
     gl.uniform1i(u("uPages"), 0);
     gl.uniform1i(u("uNodes"), 1);
     gl.uniform1i(u("uPageColour"), 2);
+    gl.uniform1i(u("uColourNodes"), 3);
     const terrain = { width: st.width, height: st.height, zmin: st.min * p.heightScale, zmax: st.max * p.heightScale, tileSize: st.pages.tileSize, hasColour: st.colour, wrap: st.wrap,
       metresPerUnit: p.settings.exaggeration / p.heightScale, heightScale: p.heightScale }; // heightScale = exaggeration / metres per texel
     // every value from web/shaders/scene.json's rules, as the headless host (stream_render) sets them

@@ -19,7 +19,9 @@
  *     field 4  layers of the W, E, S, N neighbours     same zoom, drawn; −1 none
  *     field 5  layers of the SW, SE, NW, NE neighbours
  *     field 6  bounds of the four child slots          inner nodes
- *     field 7  unused (0)
+ *     field 7  colour node, 0, 0, 0                    a drawn node's index in the colour node
+ *                                                      table (`buildColourTable`); −1 for other
+ *                                                      nodes and where the set has no colour
  *
  * Wrap (a tileable set; docs/streaming.md "Wrap"): neighbours across the window's edge where a
  * zoom's tiles fill the window (`neighbourKey`), and a bilinear sample whose point lies outside the
@@ -286,8 +288,10 @@ export function maxChain(leaf: Float32Array, T: number): Float32Array[] {
  * holes) in page units, called once per node and build; `scale` (default 1) turns page units into
  * frame units for the bounds (so pages may be kept in metres: rounding is monotonic, so
  * fround(max h · scale) is the max of the scaled float32 samples). `blockCache` (optional, kept by
- * the caller across rebuilds of one surface) memoises each page's in-page block maximum. Throws an Error naming the node for a node drawn twice or an
- * ancestor of another drawn node.
+ * the caller across rebuilds of one surface) memoises each page's in-page block maximum.
+ * colourNode(key): a drawn node's index in the colour node table (field 7; null: the set has no
+ * colour, −1 throughout). Throws an Error naming the node for a node drawn twice or an ancestor of
+ * another drawn node.
  */
 export function buildNodeTable(
   p: Pyramid,
@@ -297,6 +301,7 @@ export function buildNodeTable(
   blockCache?: Map<string, number>,
   scale = 1,
   wrap = false,
+  colourNode: ((key: string) => number | undefined) | null = null,
 ): NodeTable {
   const T = p.tileSize;
   if (drawn.length === 0) throw new Error("the drawn cut is empty");
@@ -422,6 +427,71 @@ export function buildNodeTable(
       data.set(nb, o + 16);
     }
     if (inner) data.set(QUADRANTS.map(([dx, dy]) => voidOr(bound.get(nodeKey(z + 1, 2 * x + dx, 2 * y + dy)))), o + 24);
+    data[o + 28] = (layerOf.has(k) && colourNode ? colourNode(k) : undefined) ?? -1;
   });
   return { data, nodes, top: data[4] };
+}
+
+// ---- the colour node table (docs/imagery.md "GPU data") ----------------------------------------
+
+/** RGBA32F texels a colour node (uColourNodes, unit 3). */
+export const COLOUR_NODE_FIELDS = 4;
+/** Texels a row of the colour node table texture. */
+export const COLOUR_NODE_ROW = 1024;
+
+export interface ColourTable {
+  /** COLOUR_NODE_FIELDS × 4 floats per node, in table order. */
+  data: Float32Array;
+  /** Node keys in table order ("z/x/y"). */
+  nodes: string[];
+  /** Colour layer of each node (−1: none), in table order. */
+  layers: number[];
+}
+
+/**
+ * The colour node table of a drawn cut and its resident refinement tiles (the twin of
+ * stream_render.py's colour node table):
+ *
+ *     field 0  ox, oy, texel, layer        the tile's unclipped south-west corner (frame units), its
+ *                                          texel (2^(Zh − z) frame units), its colour layer (−1: none)
+ *     field 1  first child, child count (0 or 4), z, 0
+ *     field 2  colour layers of the W, E, S, N same-zoom neighbours (−1: none)
+ *     field 3  colour layers of the SW, SE, NW, NE neighbours
+ *
+ * Nodes 0..D−1 are the drawn height nodes in `drawn`'s order, each with its page layer (node i is
+ * drawn node i: the height table's field 7). Then, breadth first, the refinement slots: a node
+ * with a colour layer and a resident child in `refined` ("z/x/y" → colour layer, zooms Zh + 1..Zc)
+ * gets four contiguous child slots in QUADRANTS order; a slot whose tile is not resident or lies
+ * outside the window has layer −1 and no children. Neighbours are the same-zoom nodes of the table
+ * with a layer (never across a wrap set's seam: clamped there).
+ */
+export function buildColourTable(p: Pyramid, drawn: readonly DrawnPage[], refined: ReadonlyMap<string, number>): ColourTable {
+  const order: { z: number; x: number; y: number; key: string; layer: number }[] = drawn.map((d) => ({ z: d.z, x: d.x, y: d.y, key: nodeKey(d.z, d.x, d.y), layer: d.layer }));
+  const first: number[] = [];
+  for (let i = 0; i < order.length; i++) {
+    const n = order[i];
+    first.push(0);
+    if (n.layer < 0) continue;
+    const kids = QUADRANTS.map(([dx, dy]) => {
+      const [z, x, y] = [n.z + 1, 2 * n.x + dx, 2 * n.y + dy];
+      const r = nodeRect(p, z, x, y);
+      const key = nodeKey(z, x, y);
+      const layer = r.x1 > r.x0 && r.y1 > r.y0 ? (refined.get(key) ?? -1) : -1;
+      return { z, x, y, key, layer };
+    });
+    if (kids.every((c) => c.layer < 0)) continue;
+    first[i] = order.length;
+    order.push(...kids);
+  }
+  const layerOf = new Map<string, number>();
+  for (const n of order) if (n.layer >= 0) layerOf.set(n.key, n.layer);
+  const data = new Float32Array(order.length * COLOUR_NODE_FIELDS * 4);
+  order.forEach((n, i) => {
+    const o = i * COLOUR_NODE_FIELDS * 4;
+    const [ox, oy] = nodeOrigin(p, n.z, n.x, n.y);
+    data.set([ox, oy, texelSize(p, n.z), n.layer], o);
+    data.set([first[i], first[i] ? 4 : 0, n.z, 0], o + 4);
+    data.set(NEIGHBOURS.map(([dx, dq]) => (n.layer >= 0 ? layerOf.get(nodeKey(n.z, n.x + dx, n.y - dq)) : undefined) ?? -1), o + 8);
+  });
+  return { data, nodes: order.map((n) => n.key), layers: order.map((n) => n.layer) };
 }

@@ -42,17 +42,26 @@ export interface Pyramid {
   metresPerTexel: number;
   /** ranges[z − minzoom]: the tiles of zoom z that overlap the window. */
   ranges: TileRange[];
+  /**
+   * Zc: the colour tiles' max zoom, maxzoom..maxzoom + MAX_COLOUR_ZOOMS (TileJSON `color_maxzoom`,
+   * docs/imagery.md; maxzoom where absent or where the set has no colour tiles). Colour tiles of
+   * zooms maxzoom + 1..Zc refine the pages' colour (stream/imagery.ts).
+   */
+  colourMaxzoom: number;
 }
 
+/** Colour tiles reach at most maxzoom + 6 (docs/imagery.md "Tile set"). */
+export const MAX_COLOUR_ZOOMS = 6;
+
 /** What the pyramid needs of a TileJSON. */
-export type PyramidSource = Pick<TileJson, "bounds" | "minzoom" | "maxzoom"> & { tileSize?: number; color_tiles?: string[] };
+export type PyramidSource = Pick<TileJson, "bounds" | "minzoom" | "maxzoom"> & { tileSize?: number; color_tiles?: string[]; color_maxzoom?: unknown };
 
 /**
  * The pyramid of a TileJSON. Tile ranges come from `windowForBounds` at every zoom (the tiler's
  * own 1e-6-tile edge tolerance), so they are exactly the tiles the tiler writes for those bounds.
  * Throws an Error naming the offending value for bounds that are not [w, s, e, n] with w < e and
- * s < n, zooms that are not integers 0..30 with minzoom ≤ maxzoom, or a tileSize that is not a
- * power of two.
+ * s < n, zooms that are not integers 0..30 with minzoom ≤ maxzoom, a tileSize that is not a
+ * power of two, or a color_maxzoom that is not an integer maxzoom..maxzoom + MAX_COLOUR_ZOOMS.
  */
 export function pyramidFromTileJson(tj: PyramidSource): Pyramid {
   const b = tj.bounds;
@@ -77,7 +86,10 @@ export function pyramidFromTileJson(tj: PyramidSource): Pyramid {
   }
   const win = windowForBounds(b, maxzoom, tileSize);
   const colour = Array.isArray(tj.color_tiles) && tj.color_tiles.length > 0;
-  return { minzoom, maxzoom, tileSize, win, colour, metresPerTexel: groundMetresPerTexel(win), ranges };
+  const zc = tj.color_maxzoom ?? maxzoom;
+  if (!(Number.isInteger(zc) && (zc as number) >= maxzoom && (zc as number) <= maxzoom + MAX_COLOUR_ZOOMS))
+    throw new Error(`TileJSON color_maxzoom must be an integer ${maxzoom}..${maxzoom + MAX_COLOUR_ZOOMS} (maxzoom..maxzoom + ${MAX_COLOUR_ZOOMS}), got ${JSON.stringify(zc)}`);
+  return { minzoom, maxzoom, tileSize, win, colour, metresPerTexel: groundMetresPerTexel(win), ranges, colourMaxzoom: colour ? (zc as number) : maxzoom };
 }
 
 /** "z/x/y": the key of a node (and of its page). */
