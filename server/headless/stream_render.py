@@ -538,9 +538,11 @@ def build_cut(pyramid: Pyramid, drawn: Sequence[tuple[int, int, int]], page: Cal
 
 
 def cut_from_tileset(ts, drawn: Sequence[tuple[int, int, int]], surface: str = "voxel", *, exaggeration: float = 1.0,
-                     with_colour: bool = True, wrap: bool | None = None) -> Cut:
+                     with_colour: bool = True, wrap: bool | None = None,
+                     refinement: Sequence[tuple[int, int, int]] = ()) -> Cut:
     """``build_cut`` over an ``ingest.tileset.TileSet`` (its height and colour tiles); wrap: default
-    the TileJSON's ``wrap`` (a tileable set)."""
+    the TileJSON's ``wrap`` (a tileable set); refinement: colour tiles (z, x, y) above the height
+    max zoom to load too (``stream.select``'s ``Selection.refinement``; ignored without colour)."""
 
     if not isinstance(ts, TileSet):
         ts = TileSet(ts)
@@ -549,8 +551,10 @@ def cut_from_tileset(ts, drawn: Sequence[tuple[int, int, int]], surface: str = "
         raise RenderError(f"exaggeration must be > 0, got {exaggeration}")
     if wrap is None:
         wrap = bool(ts.tilejson.get("wrap", False))
+    colour = with_colour and pyr.colour
+    refine = {tuple(k): ts.colour_tile(*k) for k in refinement} if colour and refinement else None
     return build_cut(pyr, drawn, ts.height_tile, surface, scale=exaggeration / pyr.metres_per_texel,
-                     colour=ts.colour_tile if (with_colour and pyr.colour) else None, wrap=wrap)
+                     colour=ts.colour_tile if colour else None, wrap=wrap, refine=refine)
 
 
 def leaf_max(cut: "Cut", i: int) -> np.ndarray:
@@ -1019,9 +1023,12 @@ def _read(gl, i: int, width: int, height: int, typ: int, dtype) -> np.ndarray:
 
 
 def render_tileset(folder: Path | str, drawn: Sequence[tuple[int, int, int]], camera: dict, *,
-                   surface: str = "voxel", exaggeration: float = 1.0, **kwargs) -> StreamResult:
-    """Read the drawn pages of the tile set at ``folder`` and render them (``render_cut`` kwargs)."""
-    return render_cut(cut_from_tileset(folder, drawn, surface, exaggeration=exaggeration), camera, **kwargs)
+                   surface: str = "voxel", exaggeration: float = 1.0,
+                   refinement: Sequence[tuple[int, int, int]] = (), **kwargs) -> StreamResult:
+    """Read the drawn pages (and the ``refinement`` colour tiles, ``Selection.refinement``) of the
+    tile set at ``folder`` and render them (``render_cut`` kwargs)."""
+    return render_cut(cut_from_tileset(folder, drawn, surface, exaggeration=exaggeration, refinement=refinement),
+                      camera, **kwargs)
 
 
 def one_zoom(pyramid: Pyramid, z: int) -> list[tuple[int, int, int]]:
