@@ -125,6 +125,15 @@ def _streaming(args: argparse.Namespace) -> bool:
     return args.view is not None or args.budget_mb is not None or args.ortho or args.sse is not None or args.json
 
 
+def _refinement_text(sel) -> str:
+    """", N refinement colour pages (zooms [..], B B)" where the set's colour is finer than its heights."""
+    if sel.colour_maxzoom <= sel.pyramid.maxzoom:
+        return ""
+    zooms = sorted({z for z, _, _ in sel.refinement})
+    return (f", {len(sel.refinement)} refinement colour pages of {sel.refinement_capacity} (zooms {zooms}, "
+            f"{sel.refinement_bytes} B)")
+
+
 def run_stream(args: argparse.Namespace) -> int:
     """The streaming path: select the view's cut inside the budget, render it (stream_render)."""
     from ingest.tileset import TileSet, TileSetError
@@ -186,7 +195,7 @@ def run_stream(args: argparse.Namespace) -> int:
         except ValueError as exc:
             return fail(str(exc))
         t_select = time.perf_counter() - t0
-        cut = SR.cut_from_tileset(ts, sel.drawn, args.surface)
+        cut = SR.cut_from_tileset(ts, sel.drawn, args.surface, refinement=sel.refinement)
         r = SR.render_cut(cut, dict(sel.camera_json(), **effects), size=args.size, mode=args.mode, debug=args.debug,
                           samples=args.samples, atmosphere=args.atmosphere)
         write_png(r.image, args.out)
@@ -206,7 +215,8 @@ def run_stream(args: argparse.Namespace) -> int:
         print(json.dumps(summary))
     else:
         print(f"{args.out}: {w}x{h} {args.mode}/{args.surface} streamed on {r.gl_renderer}: {len(sel.drawn)} pages drawn "
-              f"(zooms {summary['zooms']}), {sel.resident_bytes} B resident of {int(sel.budget_bytes)} B, "
+              f"(zooms {summary['zooms']}){_refinement_text(sel)}, {sel.resident_bytes} B resident of "
+              f"{int(sel.budget_bytes)} B, "
               f"{r.hit.mean():.1%} hit, {r.fetches.mean():.1f} mean fetches/pixel, "
               f"{t_select:.2f} s select + {r.seconds:.2f} s render{_sun_text(sun)}")
     return 0

@@ -107,14 +107,14 @@ def test_synthetic_view_multi_level_inside_budget_and_matches_reference(syn, tmp
     rc.gl_context_or_skip()
     size = (64, 48)
     full, _, _ = _render(syn, SYN_VIEW, tmp_path, "full", "--size", "64x48")           # the default 192 MB
-    s, d, png = _render(syn, SYN_VIEW, tmp_path, "six", "--size", "64x48", "--budget-mb", 6)
+    s, d, png = _render(syn, SYN_VIEW, tmp_path, "seven", "--size", "64x48", "--budget-mb", 7)   # 10 pages of 699,048 B
     _check_summary(full, 192.0)
-    _check_summary(s, 6.0)
+    _check_summary(s, 7.0)
     assert s["resident_bytes"] < full["resident_bytes"], (s, full)     # the budget binds ...
     assert s["complete"] and len(s["zooms"]) >= 2, s                  # ... and the view is still multi-level
     _check_zoom(d, s)
     assert len(set(np.unique(d["zoom"][d["hit"]]).tolist())) >= 2
-    st = _agrees_with_reference(syn, SYN_VIEW, size, 6.0, d)
+    st = _agrees_with_reference(syn, SYN_VIEW, size, 7.0, d)
     print(st)
     assert_agrees(st)
     assert len(st["zooms"]) >= 2, st
