@@ -146,3 +146,46 @@ print(json.dumps({"nodes": ["/".join(map(str, n)) for n in t.nodes], "table": t.
     plain.nodes.forEach((_, i) => expect(f7(plain.data, i)).toBe(-1));
   });
 });
+
+interface SelectionCase {
+  name: string;
+  tilejson: Record<string, unknown> & { bounds: number[]; minzoom: number; maxzoom: number };
+  color_maxzoom: number;
+  sse: number;
+  capacity: number;
+  camera: { eye: [number, number, number]; view_proj: number[]; projection: "perspective" | "orthographic"; pixel_scale: number; width: number; height: number };
+  drawn: { key: string; z_range: [number, number] }[];
+  expected: string[];
+}
+
+describe("refinement selection: refineColour as imagery.py refine_colour (tests/web/fixtures/imagery_selection.json)", () => {
+  const fixture = JSON.parse(readFileSync(join(__dirname, "fixtures", "imagery_selection.json"), "utf-8")) as { cases: SelectionCase[] };
+  it("has cases that refine to several zooms, stop at the capacity, and refine nothing", () => {
+    const sizes = fixture.cases.map((c) => c.expected.length);
+    expect(Math.max(...sizes)).toBeGreaterThan(40);
+    expect(sizes).toContain(0);
+    expect(fixture.cases.some((c) => new Set(c.expected.map((k) => k.split("/")[0])).size >= 2)).toBe(true);
+  });
+  for (const c of fixture.cases) {
+    it(`chooses the same tiles in the same order: ${c.name} (${c.expected.length} tiles)`, () => {
+      const p = pyramidFromTileJson(c.tilejson as never);
+      expect(p.colourMaxzoom).toBe(c.color_maxzoom);
+      const cam = { eye: c.camera.eye, viewProj: c.camera.view_proj, projection: c.camera.projection, pixelScale: c.camera.pixel_scale, width: c.camera.width, height: c.camera.height };
+      const drawn = c.drawn.map((d) => {
+        const [z, x, y] = parseKey(d.key);
+        return { z, x, y, zRange: d.z_range };
+      });
+      const got = refineColour(p, drawn, cam, c.sse, c.capacity).map((k) => nodeKey(...k));
+      expect(got).toEqual(c.expected);
+      expect(got.length).toBeLessThanOrEqual(c.capacity);
+    });
+  }
+  it("refuses a bad sse or capacity in one line naming it", () => {
+    const c = fixture.cases[0];
+    const p = pyramidFromTileJson(c.tilejson as never);
+    const cam = streamCamera({ target: [0, 0, 0], distance: 10, azimuth: 0, elevation: 30, fovy: 45, projection: "perspective" }, 64, 48, { width: p.win.width, height: p.win.height, zmin: 0, zmax: 1 });
+    expect(() => refineColour(p, [], cam, 0, 4)).toThrow(/sse must be a positive number of pixels, got 0/);
+    expect(() => refineColour(p, [], cam, 1, 2.5)).toThrow(/capacity must be an integer >= 0, got 2.5/);
+    expect(() => pyramidFromTileJson({ ...c.tilejson, color_maxzoom: c.tilejson.maxzoom + 7 } as never)).toThrow(/color_maxzoom must be an integer 14..20 .*got 21/);
+  });
+});

@@ -16,6 +16,7 @@ import {
   drawBox,
   enumCode,
   heatMax,
+  pixelSpread,
   rayBox,
   SCENE,
   streamBox,
@@ -98,7 +99,7 @@ function viewInput(v: ViewState, viewport: [number, number], box: { min: number[
   const vp = boxViewProjection(v, viewport[0] / viewport[1], drawBox(box as Box));
   const eye = eyeOf(v);
   const dir = vec3.normalize(vec3.create(), vec3.subtract(vec3.create(), vec3.fromValues(...v.target), eye));
-  return { eye, viewDir: dir, ortho: v.projection === "orthographic", viewProj: vp, invViewProj: mat4.invert(mat4.create(), vp)!, viewport };
+  return { eye, viewDir: dir, ortho: v.projection === "orthographic", viewProj: vp, invViewProj: mat4.invert(mat4.create(), vp)!, viewport, pixelSpread: pixelSpread(v, viewport[1]) };
 }
 
 function camera(c: StreamCase, e: EffectInput): Record<string, unknown> {

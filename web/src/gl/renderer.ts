@@ -17,7 +17,7 @@ import { buildNodeTable, maxChain } from "../stream/node_table";
 import { pyramidFromTileJson } from "../stream/quadtree";
 import { StreamPages } from "./stream_pages";
 import { splitParts } from "../split";
-import { type Box, boxViewProjection, clearColour, drawBox, enumCode, SCENE, setUniforms, streamBox, streamUniforms, type EffectInput, type ViewInput } from "./scene_params";
+import { type Box, boxViewProjection, clearColour, drawBox, enumCode, SCENE, setUniforms, pixelSpread, streamBox, streamUniforms, type EffectInput, type ViewInput } from "./scene_params";
 
 /** The sentinel the shaders take for a void sample (see _prelude.glsl). */
 export const VOID_HEIGHT = -1.0e30;
@@ -244,7 +244,7 @@ export class Renderer {
     const eye = eyeOf(p.view);
     const dir = vec3.normalize(vec3.create(), vec3.subtract(vec3.create(), vec3.fromValues(...p.view.target), eye));
     return { eye, viewDir: dir, ortho: p.view.projection === "orthographic", viewProj: vp,
-             invViewProj: mat4.invert(mat4.create(), vp)!, viewport: [width, height], jitter: p.jitter };
+             invViewProj: mat4.invert(mat4.create(), vp)!, viewport: [width, height], jitter: p.jitter, pixelSpread: pixelSpread(p.view, height) };
   }
 
   /**

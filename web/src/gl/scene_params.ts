@@ -125,6 +125,18 @@ export interface ViewInput {
   viewport: [number, number];
   /** The stream program's sub-pixel ray offset (pixels, aaJitter(k)); default the pixel centre [0, 0]. */
   jitter?: [number, number];
+  /** uPixelSpread (`pixelSpread`): radians a pixel (perspective) or frame units a pixel (orthographic). */
+  pixelSpread: number;
+}
+
+/**
+ * uPixelSpread (docs/imagery.md "Sampling"; scene_params.py pixel_spread): perspective,
+ * 2 tan(fovy / 2) / viewport height (radians a pixel: the colour footprint at distance d is d ×
+ * this); orthographic, the view's height (2 · orthoHalfHeight, frame units) / viewport height.
+ */
+export function pixelSpread(v: ViewState, viewportHeight: number): number {
+  if (v.projection === "orthographic") return (2 * orthoHalfHeight(v)) / viewportHeight;
+  return (2 * Math.tan((v.fovy * (Math.PI / 180)) / 2)) / viewportHeight;
 }
 
 /** The plastic number g (g^3 = g + 1): the R2 sequence's generator. */
@@ -176,6 +188,7 @@ function effects(e: EffectInput): Uniforms {
 
 function view(v: ViewInput, draw: Box): Uniforms {
   return {
+    uPixelSpread: ["1f", [v.pixelSpread]],
     uDrawMin: ["3f", [...draw.min]],
     uDrawMax: ["3f", [...draw.max]],
     uViewProj: ["m4", Array.from(v.viewProj)],
