@@ -7,11 +7,21 @@ tests/render/gen_imagery_fixture.py's set): a close view refines to Zc near the 
 from it; every refined tile's texel projected to more than sse pixels; E is respected and the rule
 stops at the first refinement that does not fit; the order is deterministic and that of decreasing
 projected size; Zc = Zh or E = 0 refines nothing; the bytes stay in the budget.
+
+End to end (GL, 160 x 120, seconds): a one-tile set at Zh = 12 with colour to Zc = 14 (a
+checkerboard whose squares are half a height texel, written here with ingest.tileset's
+write_tile and a TileJSON color_maxzoom) rendered headless from 30 frame units: with the
+refinement pages (zooms 13, 14) the picture's high-frequency energy (mean |RGB difference| of
+adjacent pixels) is > 20x that of the same render with E = 0 (the Zh tile is the squares' uniform
+mean; measured ~700x on llvmpipe, printed with -s), at the same mean colour; from 400 frame units
+no refinement is selected and the picture is that of E = 0, bit for bit; ``heightcast render
+--view`` reports the pages, their zooms and bytes (text and --json).
 """
 from __future__ import annotations
 
 import json
 import math
+import os
 from types import SimpleNamespace
 
 import pytest
@@ -20,8 +30,10 @@ from server.headless.stream import MIB, select
 from server.headless.stream.budget import bytes_per_page, colour_layer_bytes, layers_for
 from server.headless.stream.imagery import refine_colour, refinement_children, refinement_texel_px
 from server.headless.stream.quadtree import node_key, node_rect, pyramid_from_tilejson
-from server.headless.stream.view import closest_distance
+from server.headless.stream.view import ViewState, closest_distance
+from tests.helpers import REPO
 from tests.render import gen_imagery_fixture as G
+from tests.render import render_cases as rc
 
 CLOSE = G.view(700, 600, 40, 120, 30, 20)
 SIZE = (640, 480)
@@ -161,3 +173,140 @@ def test_fixture_is_current():
     counts = {c["name"]: len(c["expected"]) for c in committed["cases"]}
     assert counts["far"] == 0 and counts["Zc = Zh"] == 0 and counts["close oblique"] > 0, counts
     assert len(names) == len(set(names))
+
+
+# ---- end to end: a tile set whose colour is finer than its heights, rendered headless --------------
+
+ZH, ZC = 12, 14
+TILE = (ZH, 940, 1630)           # one height tile near Jacksboro, TX
+
+
+def _write_fine_set(root):
+    """One height tile at Zh = 12 (gentle hills, 300..340 m) and colour to Zc = 14: a checkerboard of
+    squares 2 Zc texels (half a height texel) wide, box-filtered down (so the Zh+1 tiles still
+    show it, 1 texel a square, and the Zh tile is its uniform mean). Written with ingest.tileset's
+    write_tile and a TileJSON with color_maxzoom, as ingest --image writes one."""
+    import numpy as np
+
+    from ingest.tiles import encode_terrarium, tile_bounds_lonlat
+    from ingest.tileset import make_tilejson, write_json, write_tile
+
+    z, x, y = TILE
+    b = tile_bounds_lonlat(z, x, y)
+    tj = make_tilejson("fine-imagery", (b.xmin, b.ymin, b.xmax, b.ymax), ZH, ZH)
+    tj["color_maxzoom"] = ZC
+    T = 256
+    jj, ii = np.meshgrid(np.arange(T), np.arange(T))
+    hills = 320 + 20 * np.sin(jj / 40.0) * np.cos(ii / 33.0)
+    write_tile(root, "height", z, x, y, encode_terrarium(hills.astype(np.float32), alpha=False))
+    n = 1 << (ZC - ZH)                                        # Zc tiles a side
+    big = np.zeros((n * T, n * T, 4), np.uint8)
+    r, c = np.meshgrid(np.arange(n * T), np.arange(n * T), indexing="ij")
+    q = ((r // 2) + (c // 2)) % 2
+    big[..., 0] = np.where(q, 230, 30)
+    big[..., 1] = np.where(q, 200, 60)
+    big[..., 2] = np.where(q, 40, 160)
+    big[..., 3] = 255
+    level = big
+    for zz in range(ZC, ZH - 1, -1):
+        k = 1 << (zz - ZH)
+        for ty in range(k):
+            for tx in range(k):
+                write_tile(root, "color", zz, x * k + tx, y * k + ty, level[ty * T:(ty + 1) * T, tx * T:(tx + 1) * T])
+        if zz > ZH:
+            v = level.astype(np.uint16)
+            level = ((v[0::2, 0::2] + v[0::2, 1::2] + v[1::2, 0::2] + v[1::2, 1::2] + 2) >> 2).astype(np.uint8)
+    write_json(root / "tilejson.json", tj)
+    write_json(root / "metadata.json", {"name": "fine-imagery", "min": 300.0, "max": 340.0,
+                                        "bounds": tj["bounds"], "minzoom": ZH, "maxzoom": ZH,
+                                        "colour": {"source": "checkerboard", "maxzoom": ZC}})
+    return root
+
+
+@pytest.fixture(scope="module")
+def fine_set(tmp_path_factory):
+    return _write_fine_set(tmp_path_factory.mktemp("fine") / "fine-imagery")
+
+
+W, H = 160, 120
+NEAR = ViewState((128.0, 128.0, 10.7), 30.0, 20.0, 35.0, 45.0)     # 30 frame units (Zh texels) from the ground
+FAR = ViewState((128.0, 128.0, 10.7), 400.0, 20.0, 35.0, 45.0)     # the whole tile, a Zh texel < 1 pixel
+
+
+def _render(root, v, capacity=None):
+    from server.headless import stream_render as SR
+    from ingest.tileset import TileSet
+
+    sel = select(TileSet(root), v, W, H, refinement_capacity=capacity)
+    r = SR.render_tileset(root, sel.drawn, sel.camera_json(), surface="bilinear", refinement=sel.refinement,
+                          size=(W, H))
+    return sel, r
+
+
+def _high_frequency(r) -> float:
+    """Mean |RGB difference| of horizontally and vertically adjacent hit pixels (0..765)."""
+    import numpy as np
+
+    img = r.image[..., :3].astype(np.float64)
+    dx = np.abs(np.diff(img, axis=1)).sum(-1)[r.hit[:, 1:] & r.hit[:, :-1]]
+    dy = np.abs(np.diff(img, axis=0)).sum(-1)[r.hit[1:] & r.hit[:-1]]
+    return float(np.concatenate([dx, dy]).mean())
+
+
+@pytest.mark.gl
+def test_close_view_shows_the_imagery_finer_than_the_heights(fine_set):
+    import numpy as np
+
+    rc.gl_context_or_skip()
+    sel, fine = _render(fine_set, NEAR)
+    sel0, coarse = _render(fine_set, NEAR, capacity=0)
+    assert sel.drawn == sel0.drawn == ((ZH, TILE[1], TILE[2]),)          # one height page either way
+    assert sel0.refinement == () and len(sel.refinement) > 0
+    assert {z for z, _, _ in sel.refinement} == {ZH + 1, ZC}
+    assert sel.resident_bytes == 699_048 + len(sel.refinement) * colour_layer_bytes(256) <= sel.budget_bytes
+    assert fine.hit.all() and coarse.hit.all()
+    hf, hf0 = _high_frequency(fine), _high_frequency(coarse)
+    print(f"\n# close view {W}x{H}: {len(sel.refinement)} refinement pages (zooms "
+          f"{sorted({z for z, _, _ in sel.refinement})}); high-frequency energy {hf:.2f} vs {hf0:.2f} with E = 0: "
+          f"ratio {hf / max(hf0, 1e-9):.0f}")
+    assert hf > 20 * max(hf0, 1.0), (hf, hf0)       # the checkerboard appears only with the refinement pages
+    # the refinement keeps the mean colour (the Zh tile is the box-filtered mean of the Zc squares)
+    m, m0 = fine.image[..., :3].reshape(-1, 3).mean(0), coarse.image[..., :3].reshape(-1, 3).mean(0)
+    assert np.abs(m - m0).max() < 12, (m, m0)
+
+
+@pytest.mark.gl
+def test_far_view_selects_no_refinement_and_the_picture_is_unchanged(fine_set):
+    import numpy as np
+
+    rc.gl_context_or_skip()
+    sel, far = _render(fine_set, FAR)
+    sel0, far0 = _render(fine_set, FAR, capacity=0)
+    assert sel.refinement == () and sel.refinement_capacity == 192 and sel.summary()["refinement"] == 0
+    assert sel.resident_bytes == 699_048
+    assert far.hit.mean() > 0.25                     # the tile fills a good part of the picture
+    assert np.array_equal(far.image, far0.image)
+
+
+@pytest.mark.gl
+def test_cli_reports_the_refinement_pages(fine_set, tmp_path):
+    import subprocess
+    import sys
+
+    from ingest.tiles import tile_bounds_lonlat
+
+    rc.gl_context_or_skip()
+    b = tile_bounds_lonlat(*TILE)
+    view = f"{(b.xmin + b.xmax) / 2!r},{(b.ymin + b.ymax) / 2!r},320,1000,20,35,45"
+    cmd = [sys.executable, "-m", "server.cli", "render", str(fine_set), f"--view={view}", "--size", "64x48",
+           "--out", str(tmp_path / "f.png")]
+    env = dict(os.environ, EGL_PLATFORM="surfaceless", PYOPENGL_PLATFORM="egl")
+    text = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=REPO, timeout=120)
+    assert text.returncode == 0, text.stderr
+    js = subprocess.run(cmd + ["--json"], capture_output=True, text=True, env=env, cwd=REPO, timeout=120)
+    assert js.returncode == 0, js.stderr
+    s = json.loads(js.stdout)
+    assert s["colour_maxzoom"] == ZC and s["refinement"] > 0 and s["refinement_capacity"] == 192
+    assert s["refinement_bytes"] == s["refinement"] * 349_524
+    assert s["resident_bytes"] == s["pages"] * 699_048 + s["refinement_bytes"] <= s["budget_bytes"]
+    assert f"{s['refinement']} refinement colour pages of 192 (zooms {s['refinement_zooms']}" in text.stdout, text.stdout
