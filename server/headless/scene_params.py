@@ -118,9 +118,19 @@ def cull_face() -> str:
 
 # ---- the uniform values, as a dict: name -> (GL setter suffix, values) ----------------------------
 
+def pixel_spread(cam, size: tuple[int, int]) -> float:
+    """uPixelSpread (docs/imagery.md "Sampling"): perspective, 2 tan(fovy / 2) / viewport height (radians
+    a pixel: the footprint at distance d is d x this); orthographic, ortho_height / viewport height
+    (frame units a pixel). ``cam`` a camera.Camera, size (width, height) pixels."""
+    if cam.projection == "orthographic":
+        return float(cam.ortho_height) / float(size[1])
+    return 2.0 * math.tan(math.radians(float(cam.fovy_deg)) / 2.0) / float(size[1])
+
+
 def _view_uniforms(cam, size: tuple[int, int], vp: np.ndarray) -> dict[str, tuple[str, tuple]]:
     """The camera's uniforms (``cam`` a camera.Camera; vp row-major)."""
     return {
+        "uPixelSpread": ("1f", (pixel_spread(cam, size),)),
         "uViewProj": ("m4", tuple(np.asarray(vp, float).ravel())),
         "uInvViewProj": ("m4", tuple(np.linalg.inv(vp).ravel())),
         "uViewport": ("2f", (float(size[0]), float(size[1]))),

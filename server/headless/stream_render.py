@@ -774,7 +774,7 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
     zmin = cut.z_floor + P.FLOOR_PAD                  # the cut's lowest sample
     draw_min, draw_max = P.draw_box(*P.stream_box(p.win.width, p.win.height, zmin, cut.z_top,
                                                   fx.water_level if fx.water else None, cut.wrap))
-    textures = list(gl.glGenTextures(3))
+    textures = list(gl.glGenTextures(4))
     fbo = gl.glGenFramebuffers(1)
     rbs = gl.glGenRenderbuffers(5)
     try:
@@ -796,19 +796,39 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
             build_chains_gpu(cut, textures[0])
         if chain_probe is not None:
             chain_probe.extend(read_chains(cut, textures[0]))
-        # colour: RGBA8 array, same layers (one white texel when the set has none)
+        # colour: RGBA8 array, layers 0..L-1 the pages' own, L.. the refinement tiles, every mip level
+        # (colour_mips; one white texel when the set has none)
         gl.glActiveTexture(gl.GL_TEXTURE2)
         gl.glBindTexture(gl.GL_TEXTURE_2D_ARRAY, textures[2])
         gl.glPixelStorei(gl.GL_UNPACK_ALIGNMENT, 1)
         if cut.colour is not None:
-            gl.glTexStorage3D(gl.GL_TEXTURE_2D_ARRAY, 1, gl.GL_RGBA8, T, T, L)
-            gl.glTexSubImage3D(gl.GL_TEXTURE_2D_ARRAY, 0, 0, 0, 0, T, T, L, gl.GL_RGBA, gl.GL_UNSIGNED_BYTE,
-                               np.ascontiguousarray(cut.colour))
+            lc = len(cut.colour)
+            if lc > max_layers:
+                raise RenderError(f"the cut has {lc} colour layers, more than this GL's {max_layers} array layers")
+            gl.glTexStorage3D(gl.GL_TEXTURE_2D_ARRAY, len(cut.colour_levels), gl.GL_RGBA8, T, T, lc)
+            for k, lv in enumerate(cut.colour_levels):
+                s = lv.shape[1]
+                gl.glTexSubImage3D(gl.GL_TEXTURE_2D_ARRAY, k, 0, 0, 0, s, s, lc, gl.GL_RGBA, gl.GL_UNSIGNED_BYTE,
+                                   np.ascontiguousarray(lv))
+            _nearest(gl, gl.GL_TEXTURE_2D_ARRAY, len(cut.colour_levels))
+            ctab = cut.colour_table.table
         else:
             gl.glTexStorage3D(gl.GL_TEXTURE_2D_ARRAY, 1, gl.GL_RGBA8, 1, 1, 1)
             gl.glTexSubImage3D(gl.GL_TEXTURE_2D_ARRAY, 0, 0, 0, 0, 1, 1, 1, gl.GL_RGBA, gl.GL_UNSIGNED_BYTE,
                                np.full(4, 255, np.uint8))
-        _nearest(gl, gl.GL_TEXTURE_2D_ARRAY, 1)
+            _nearest(gl, gl.GL_TEXTURE_2D_ARRAY, 1)
+            ctab = np.full((1, COLOUR_NODE_FIELDS, 4), -1.0, np.float32)
+        # the colour node table (unit 3)
+        cflat = ctab.reshape(-1, 4)
+        crows = -(-cflat.shape[0] // COLOUR_NODE_ROW)
+        cdata = np.zeros((crows * COLOUR_NODE_ROW, 4), np.float32)
+        cdata[:cflat.shape[0]] = cflat
+        gl.glActiveTexture(gl.GL_TEXTURE3)
+        gl.glBindTexture(gl.GL_TEXTURE_2D, textures[3])
+        gl.glTexStorage2D(gl.GL_TEXTURE_2D, 1, gl.GL_RGBA32F, COLOUR_NODE_ROW, crows)
+        _nearest(gl, gl.GL_TEXTURE_2D, 1)
+        gl.glPixelStorei(gl.GL_UNPACK_ALIGNMENT, 4)
+        gl.glTexSubImage2D(gl.GL_TEXTURE_2D, 0, 0, 0, COLOUR_NODE_ROW, crows, gl.GL_RGBA, gl.GL_FLOAT, cdata)
         # the node table
         flat = cut.table.reshape(-1, 4)
         rows = -(-flat.shape[0] // NODE_ROW)
@@ -849,6 +869,7 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
         gl.glUniform1i(u("uPages"), 0)
         gl.glUniform1i(u("uNodes"), 1)
         gl.glUniform1i(u("uPageColour"), 2)
+        gl.glUniform1i(u("uColourNodes"), 3)
         P.set_uniforms(prog, P.stream_uniforms(
             width=p.win.width, height=p.win.height, zmin=zmin, zmax=cut.z_top, tile_size=T,
             has_colour=cut.colour is not None, fx=fx, cam=cam, size=(width, height), vp=vp, mode=mode,
@@ -889,7 +910,7 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
         gl.glDeleteFramebuffers(1, [fbo])
         gl.glDeleteRenderbuffers(5, rbs)
         gl.glDisable(gl.GL_DEPTH_TEST)
-        gl.glDeleteTextures(3, textures)
+        gl.glDeleteTextures(4, textures)
         gl.glDisable(gl.GL_CULL_FACE)
 
     rays = pixel_rays(cam, np.linalg.inv(vp), (width, height))

@@ -122,12 +122,87 @@ bool bedAt(vec3 p) {
              || isVoid(sampleAt(layer, nbA, nbB, org, ts, j + 1, q + 1)));
 }
 
-vec3 albedoAt(vec3 p, CutHit h) {
-    if (uHasColour) {
-        int layer = int(field(h.node, 1).y);
-        vec4 g = field(h.node, 2);
-        ivec2 tx = clamp(ivec2(floor((p.xy - g.xy) / g.z)), ivec2(0), ivec2(uTileSize - 1));
-        return texelFetch(uPageColour, ivec3(tx, layer), 0).rgb;
+// ---- colour (docs/imagery.md "GPU data", "Sampling") --------------------------------------------
+// uColourNodes: COLOUR_NODE_FIELDS texels a node, COLOUR_NODE_ROW a row (layout and order:
+// server/headless/stream_render.py build_colour_table): field 0 (ox, oy, texel, layer), field 1
+// (first child, child count, z, 0), fields 2, 3 the same-zoom neighbours' colour layers (W, E, S, N;
+// SW, SE, NW, NE). A drawn height node's field 7 .x is its own tile's colour node.
+const int COLOUR_NODE_FIELDS = 4;
+const int COLOUR_NODE_ROW = 1024;
+
+vec4 colourField(int n, int k) {
+    gFetches += 1;
+    int i = n * COLOUR_NODE_FIELDS + k;
+    return texelFetch(uColourNodes, ivec2(i % COLOUR_NODE_ROW, i / COLOUR_NODE_ROW), 0);
+}
+
+// The footprint of a pixel (frame units) at path length s from the eye (a reflected hit: the whole
+// path eye -> water -> hit): perspective uPixelSpread s, orthographic uPixelSpread.
+float footprint(float s) { return uOrtho ? uPixelSpread : uPixelSpread * s; }
+
+// Texel (j, q) of mip level lv of colour layer `layer` (S = uTileSize >> lv a side, row 0 south):
+// beyond the page the same-zoom neighbour's (nbA, nbB: colour fields 2, 3) at the wrapped index,
+// else the page's nearest own texel (clamped).
+vec3 colourTexel(int layer, vec4 nbA, vec4 nbB, int j, int q, int lv) {
+    int S = uTileSize >> lv;
+    if (j < 0 || j >= S || q < 0 || q >= S) {
+        int dx = j < 0 ? -1 : (j >= S ? 1 : 0);
+        int dq = q < 0 ? -1 : (q >= S ? 1 : 0);
+        float nb = neighbourLayer(nbA, nbB, dx, dq);
+        if (nb >= 0.0) { layer = int(nb); j -= dx * S; q -= dq * S; }
+        j = clamp(j, 0, S - 1);
+        q = clamp(q, 0, S - 1);
+    }
+    gFetches += 1;
+    return texelFetch(uPageColour, ivec3(j, q, layer), lv).rgb;
+}
+
+// B(lv): bilinear at mip level lv of colour node n's page (f0 its field 0), texels at their centres
+// (texel tl = texel 2^lv, u = (p - o) / tl - 1/2); the neighbour fields are read only when a texel
+// lies beyond the page.
+vec3 colourBilinear(vec2 p, int n, vec4 f0, int lv) {
+    float tl = f0.z * float(1 << lv);
+    vec2 u = (p - f0.xy) / tl - 0.5;
+    vec2 i0 = floor(u);
+    vec2 f = u - i0;
+    ivec2 c = ivec2(i0);
+    int S = uTileSize >> lv;
+    int layer = int(f0.w);
+    vec4 nbA = vec4(-1.0), nbB = vec4(-1.0);
+    if (c.x < 0 || c.y < 0 || c.x + 1 >= S || c.y + 1 >= S) { nbA = colourField(n, 2); nbB = colourField(n, 3); }
+    vec3 a = colourTexel(layer, nbA, nbB, c.x, c.y, lv), b = colourTexel(layer, nbA, nbB, c.x + 1, c.y, lv);
+    vec3 d = colourTexel(layer, nbA, nbB, c.x, c.y + 1, lv), e = colourTexel(layer, nbA, nbB, c.x + 1, c.y + 1, lv);
+    return mix(mix(a, b, f.x), mix(d, e, f.x), f.y);
+}
+
+// The albedo at frame point p (in the window: the hit's period copy) of hit h with footprint w
+// (frame units a pixel): with colour, from the hit's drawn node's colour node (field 7) down the
+// refinement children while the node's texel > w (the child slot of p's quadrant; stop at an
+// absent slot), then the manual trilinear filter: lod = clamp(log2(w / texel), 0, log2 T),
+// L0 = min(floor(lod), log2 T - 1), mix(B(L0), B(L0 + 1), lod - L0) (B(L0 + 1) skipped where the
+// weight is 0). Voxel hits too: the colour is the imagery, not the geometry. No colour (or no
+// colour node): the elevation ramp.
+vec3 albedoAt(vec3 p, CutHit h, float w) {
+    int n = uHasColour ? int(field(h.node, 7).x) : -1;
+    if (n >= 0) {
+        vec4 f0 = colourField(n, 0);
+        for (int depth = 0; depth < 32; ++depth) {
+            if (f0.z <= w) break;
+            vec4 f1 = colourField(n, 1);
+            if (f1.y <= 0.0) break;
+            float hs = 0.5 * f0.z * float(uTileSize);
+            int c = int(f1.x) + (p.x >= f0.x + hs ? 1 : 0) + (p.y >= f0.y + hs ? 2 : 0);
+            vec4 c0 = colourField(c, 0);
+            if (c0.w < 0.0) break;
+            n = c;
+            f0 = c0;
+        }
+        float lod = clamp(log2(max(w, 1.0e-30) / f0.z), 0.0, float(uLevels));
+        int l0 = max(min(int(floor(lod)), uLevels - 1), 0);
+        float fl = clamp(lod - float(l0), 0.0, 1.0);
+        vec3 col = colourBilinear(p.xy, n, f0, l0);
+        if (fl > 0.0) col = mix(col, colourBilinear(p.xy, n, f0, min(l0 + 1, uLevels)), fl);
+        return col;
     }
     return mix(vec3(0.30, 0.45, 0.25), vec3(0.92, 0.90, 0.86), clamp((p.z - uZFloor) / max(uZTop - uZFloor, 1e-6), 0.0, 1.0));
 }

@@ -32,8 +32,11 @@ precision highp sampler2DArray;
 
 uniform highp sampler2DArray uPages;        // unit 0
 uniform highp sampler2D uNodes;             // unit 1
-uniform lowp sampler2DArray uPageColour;    // unit 2
+uniform lowp sampler2DArray uPageColour;    // unit 2: colour layers (pages', then refinement), all mips
+uniform highp sampler2D uColourNodes;       // unit 3: the colour node table (docs/imagery.md)
 uniform bool uHasColour;
+uniform float uPixelSpread;                 // perspective: radians a pixel (2 tan(fovy/2) / height);
+                                            // orthographic: frame units a pixel (the colour's footprint)
 uniform int uTileSize;                      // samples a page side
 uniform float uZFloor;                      // frame height at or below every sample (box floor)
 uniform float uZTop;                        // the largest sample (for the elevation ramp)
@@ -171,13 +174,15 @@ vec3 hitNormal(Ray r, CutHit h, vec3 p) {
     return normalAt(p - vec3(h.shift, 0.0), h);   // in the hit's period copy (WRAP)
 }
 
-vec3 shade(Ray r, CutHit h, out float light, out vec3 n) {
+// before: the path length from the eye to the ray's origin (a reflected ray: the water's t), for the
+// colour's footprint.
+vec3 shade(Ray r, CutHit h, float before, out float light, out vec3 n) {
     vec3 p = r.o + r.d * h.t;
     n = hitNormal(r, h, p);
     vec3 L;
     light = lightVisibility(p, n, L);
     float diffuse = max(dot(n, L), 0.0) * light;
-    return albedoAt(p - vec3(h.shift, 0.0), h) * (uAmbient + (1.0 - uAmbient) * diffuse);
+    return albedoAt(p - vec3(h.shift, 0.0), h, footprint(before + h.t)) * (uAmbient + (1.0 - uAmbient) * diffuse);
 }
 
 vec3 heat(float x) {
@@ -204,7 +209,7 @@ void main() {
     vec3 colour = sky(r.d);
     float light = 1.0;
     vec3 n = vec3(0.0, 0.0, 1.0);
-    if (h.hit) colour = shade(r, h, light, n);
+    if (h.hit) colour = shade(r, h, 0.0, light, n);
     float tr = -1.0;
     if (tw >= 0.0) {
         vec3 pw = r.o + r.d * tw;
@@ -213,7 +218,7 @@ void main() {
         CutHit hr = castCut(rr, BIG, 1, false);
         if (hr.hit) {
             float lr; vec3 nr;
-            refl = haze(shade(rr, hr, lr, nr), rr.o, rr.d, hr.t);   // the air from the water up to it
+            refl = haze(shade(rr, hr, tw, lr, nr), rr.o, rr.d, hr.t);   // the air from the water up to it
             tr = hr.t;
         }
         float depth = h.hit ? h.t - tw : BIG;
