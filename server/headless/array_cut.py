@@ -21,6 +21,12 @@ Beyond the array inside the last row / column of pages the page is padded with t
 (``np.pad`` mode "edge"): the bilinear cells of the window's east and south rings read them, and
 they equal the clamped samples the stream path uses where no neighbour is drawn; no cell outside
 the window is ever drawn (the node table clips every page to its rectangle).
+
+Colour (docs/imagery.md): the colour array is the same resolution as the heights, so its colour node
+table is the one level of pages (no refinement: ``build_cut``'s colour node i is page i, its
+neighbours the same-zoom pages) and each page's colour carries its mips (``stream_render.colour_mips``),
+so a far view of a busy colour map is filtered, not aliased. The padding beyond the array is the edge
+colour, which the last mip texels of the east and south pages average in.
 """
 from __future__ import annotations
 
