@@ -191,7 +191,8 @@ export class App {
   private startStream(info: DatasetInfo, tj: TileJson, url: string, ranges: SubtreeRanges | null): void {
     const r = this.renderer!;
     const range = info.heightRange; // the residency's box heights where ranges.json is missing
-    this.stream = new TerrainStream(r, this.loader.pool!, tj, url, ranges, range, this.budget.mb, { request: () => this.loop.request() }, this.layerLimit());
+    this.stream = new TerrainStream(r, this.loader.pool!, tj, url, ranges, range, this.budget.mb, { request: () => this.loop.request() }, this.layerLimit(),
+      new URLSearchParams(location.search).get("imagery") !== "0"); // ?imagery=0: the colour no finer than the heights
     this.panel?.setHeightRange(this.stream.min, this.stream.max);
     this.view = this.pendingGeo ? viewFromGeo(this.pendingGeo, this.frame()!) : defaultView(this.box()!, this.framing());
     this.viewIsDefault = !this.pendingGeo;
@@ -459,6 +460,8 @@ export class App {
     const mb = (b: number) => (b / (1 << 20)).toFixed(1);
     let text = `pages ${s.pagesResident} resident / ${s.pagesWanted} needed · ${mb(s.residentBytes)} of ${mb(s.budgetBytes)} MB`;
     if (s.layersCappedBy) text += ` (${s.layers} pages: ${s.layersCappedBy})`;
+    const c = s.colourRefinement;
+    if (c.layers > 0) text += ` · imagery ${c.pages} pages${c.zooms.length ? ` z${c.zooms[0]}–${c.zooms[c.zooms.length - 1]}` : ""} (of z${c.colourMaxzoom})`;
     if (this.budget.error) text += `\n${this.budget.error}`;
     box.textContent = text;
   }

@@ -10,6 +10,16 @@
  * heights in frame units = metres × heightScale). Pages are kept on the CPU in metres in the GPU
  * layout (row 0 south, VOID holes) for the node table, the bilinear chains and the picks; on the
  * GPU in frame units. Budgets in MiB; bytes are GPU bytes (budget.ts bytesPerPage).
+ *
+ * Imagery at its own resolution (docs/imagery.md): a set whose colour tiles go finer than its
+ * heights (TileJSON color_maxzoom Zc > maxzoom Zh) also keeps E refinement colour layers (budget.ts
+ * pageLayers). After each residency update the refinement tiles the view wants are chosen
+ * (stream/imagery.ts refineColour, at the update's camera and sse), fetched through the same tile
+ * workers (after the height pages), uploaded paced with them into free extra layers (the least
+ * recently wanted ones evicted when none is free), and the colour node table (node_table.ts
+ * buildColourTable, unit 3) rebuilt when the set in it changes. A refinement tile that fails to
+ * load is dropped with a console message (404 quietly: the set lacks it) and not asked again; the
+ * page's own colour shows there.
  */
 import type { TileJson } from "./api";
 import { getToken } from "./api";
@@ -18,16 +28,17 @@ import type { Renderer, StreamFrame } from "./gl/renderer";
 import { StreamPages } from "./gl/stream_pages";
 import { colourByElevation } from "./ramps";
 import type { Ramp, Surface } from "./settings";
-import { bytesPerPage, MIB } from "./stream/budget";
+import { bytesPerPage, colourLayerBytes, MIB, pageLayers } from "./stream/budget";
 import { CutCaster } from "./stream/cast";
-import { buildNodeTable, gpuPage, leafMax, maxChain, neighbourKey, seamSamples, VOID, type DrawnPage } from "./stream/node_table";
+import { refineColour } from "./stream/imagery";
+import { buildColourTable, buildNodeTable, gpuPage, leafMax, maxChain, neighbourKey, seamSamples, VOID, type DrawnPage } from "./stream/node_table";
 import { runPaced, UpdateThrottle } from "./stream/pacing";
 import { nodeKey, pyramidFromTileJson, type Pyramid } from "./stream/quadtree";
 import { Residency, type NodeInfo, type ResidencyUpdate } from "./stream/residency";
 import { streamCamera } from "./stream/view";
 import { decodeTerrarium } from "./terrarium";
 import { TileError, type TilePool } from "./tile_pool";
-import { tileUrl } from "./tiles";
+import { tileUrl, windowForBounds } from "./tiles";
 
 /**
  * Milliseconds of page uploads a frame may spend (at least one page is uploaded): UPLOAD_MS, or a
@@ -60,6 +71,32 @@ interface Arrived {
   key: string;
   heights: Float32Array | null;
   colour: Uint8Array | null;
+}
+
+/** A refinement colour tile (zoom above the heights' max) in an extra colour layer. */
+interface Refined {
+  layer: number;
+  /** The update number when the selection last wanted it (LRU). */
+  used: number;
+}
+
+/** The refinement colour tiles: what the readout and the test hook report (docs/imagery.md). */
+export interface ColourRefinementStats {
+  /** The colour tiles' max zoom Zc (= the heights' maxzoom: no refinement). */
+  colourMaxzoom: number;
+  /** Refinement layers allocated (E; 0 without refinement or with it turned off). */
+  layers: number;
+  /** Refinement tiles in the colour node table (wanted, resident and reachable): what is drawn. */
+  pages: number;
+  /** Refinement tiles the last selection wanted. */
+  wanted: number;
+  /** Refinement tiles resident in the extra layers (the drawn ones and a cache). */
+  resident: number;
+  /** Zooms of the drawn refinement tiles, finest last. */
+  zooms: number[];
+  /** Refinement tiles fetched, and those that failed (dropped). */
+  fetched: number;
+  failed: number;
 }
 
 /** What the frame asks of the stream. */
@@ -103,6 +140,8 @@ export interface StreamStats {
   zooms: number[];
   firstFrameZooms: number[] | null;
   updates: number;
+  /** The refinement colour tiles (imagery finer than the heights). */
+  colourRefinement: ColourRefinementStats;
 }
 
 /**
@@ -130,6 +169,19 @@ export class TerrainStream {
   readonly hasColourTiles: boolean;
   readonly gpu: StreamPages;
   readonly layersCappedBy: string | null;
+  /** Bytes of one refinement colour layer (budget.ts colourLayerBytes). */
+  readonly extraBytes: number;
+  private readonly refined = new Map<string, Refined>();
+  private readonly refinePending = new Map<string, number>(); // key -> reserved extra layer (queued or in flight)
+  private readonly refineFailed = new Set<string>();
+  private refineQueue: string[] = [];
+  private readonly refineArrived: { key: string; rgba: Uint8Array }[] = [];
+  private refineWanted: string[] = [];
+  private refineWantedSet = new Set<string>();
+  private readonly freeExtra: number[] = [];
+  private colourSig = "";
+  private colourInTable: string[] = [];
+  private readonly refineStats = { fetched: 0, failed: 0 };
   private readonly pages = new Map<string, Page>();
   private readonly free: number[] = [];
   private readonly arrived: Arrived[] = [];
@@ -165,19 +217,29 @@ export class TerrainStream {
     budgetMB: number,
     private readonly hooks: StreamHooks,
     maxLayers = renderer.maxLayers,
+    /** Refine the colour beyond the heights' max zoom where the set's colour goes finer (`?imagery=0`: off). */
+    refineImagery = true,
   ) {
     const p = (this.pyramid = pyramidFromTileJson(tj));
     this.wrap = Boolean(tj.wrap);
     this.hasColourTiles = p.colour;
     this.budgetMB = budgetMB;
     this.pageBytes = bytesPerPage(p.tileSize, { colour: true }); // every page has a colour layer (tiles or a ramp)
-    const budgetPages = Math.floor((budgetMB * MIB) / this.pageBytes);
+    this.extraBytes = colourLayerBytes(p.tileSize);
+    const refine = refineImagery && p.colour && p.colourMaxzoom > p.maxzoom;
+    const split = pageLayers(budgetMB, p.tileSize, refine, maxLayers);
     let total = 0;
     for (const r of p.ranges) total += (r.x1 - r.x0 + 1) * (r.y1 - r.y0 + 1);
-    let layers = budgetPages;
-    let capped: string | null = null;
-    if (maxLayers < layers) [layers, capped] = [maxLayers, `MAX_ARRAY_TEXTURE_LAYERS ${maxLayers}`];
+    let layers = split.pages;
+    let capped = split.cappedBy;
     if (total < layers) [layers, capped] = [total, null]; // the whole pyramid fits: allocate no more
+    // refinement layers: what the budget pays for, no more than the set's refinement tiles
+    let refineTiles = 0;
+    for (let z = p.maxzoom + 1; refine && z <= p.colourMaxzoom && refineTiles < split.extra; z++) {
+      const w = windowForBounds(tj.bounds, z, p.tileSize);
+      refineTiles += (Math.floor((w.px0 + w.width - 1) / p.tileSize) - Math.floor(w.px0 / p.tileSize) + 1) * (Math.floor((w.py0 + w.height - 1) / p.tileSize) - Math.floor(w.py0 / p.tileSize) + 1);
+    }
+    const extra = Math.min(split.extra, refineTiles);
     this.layersCappedBy = capped;
     // the set's heights: ranges.json's roots, else the metadata's, else the Earth's
     let lo = Infinity;
@@ -194,8 +256,9 @@ export class TerrainStream {
     // capacity = layers exactly (+ half a byte against rounding)
     this.residency = new Residency(p, { heightRange: [lo, hi], budgetMB: (layers * this.pageBytes + 0.5) / MIB, pageBytes: this.pageBytes });
     if (ranges) for (const [k, r] of Object.entries(ranges)) if (Array.isArray(r) && r[0] <= r[1]) this.residency.setSubtreeRange(k, [r[0], r[1]]);
-    this.gpu = new StreamPages(renderer.gl, p.tileSize, layers);
+    this.gpu = new StreamPages(renderer.gl, p.tileSize, layers, extra);
     for (let i = layers - 1; i >= 0; i--) this.free.push(i);
+    for (let i = layers + extra - 1; i >= layers; i--) this.freeExtra.push(i);
   }
 
   dispose(): void {
@@ -210,7 +273,8 @@ export class TerrainStream {
    */
   busy(): boolean {
     // (a cut chosen at the moving camera's coarser sse is not settled: the still view's update follows)
-    return this.fetchQueue.length > 0 || this.inFlight > 0 || this.arrived.length > 0 || this.dirty || this.tableDirty || this.last === null || this.sse !== 1;
+    return this.fetchQueue.length > 0 || this.inFlight > 0 || this.arrived.length > 0 || this.dirty || this.tableDirty || this.last === null || this.sse !== 1 ||
+      this.refinePending.size > 0 || this.refineArrived.length > 0;
   }
 
   /** The residency's view of things, for the readout and the test hook. */
@@ -221,12 +285,12 @@ export class TerrainStream {
       pagesResident: this.residency.residentKeys().length,
       pagesWanted: u?.wanted.length ?? 0,
       pagesDrawn: this.drawn.length,
-      residentBytes: this.residency.residentBytes,
+      residentBytes: this.residentBytes(),
       maxResidentBytes: this.stats0.maxResidentBytes,
       budgetBytes: this.budgetMB * MIB,
       layers: this.gpu.layers,
       layersCappedBy: this.layersCappedBy,
-      allocatedBytes: this.gpu.layers * this.pageBytes,
+      allocatedBytes: this.gpu.layers * this.pageBytes + this.gpu.extra * this.extraBytes,
       complete: u?.complete ?? false,
       holes: u?.holes ?? true,
       bytesDownloaded: this.stats0.bytesDownloaded,
@@ -235,7 +299,22 @@ export class TerrainStream {
       zooms,
       firstFrameZooms: this.firstZooms,
       updates: this.stats0.updates,
+      colourRefinement: {
+        colourMaxzoom: this.pyramid.colourMaxzoom,
+        layers: this.gpu.extra,
+        pages: this.colourInTable.length,
+        wanted: this.refineWanted.length,
+        resident: this.refined.size,
+        zooms: [...new Set(this.colourInTable.map((k) => Number(k.split("/")[0])))].sort((a, b) => a - b),
+        fetched: this.refineStats.fetched,
+        failed: this.refineStats.failed,
+      },
     };
+  }
+
+  /** GPU bytes of the resident pages and refinement colour layers. */
+  private residentBytes(): number {
+    return this.residency.residentBytes + this.refined.size * this.extraBytes;
   }
 
   /** The drawn cut's keys ("z/x/y"), in the residency's order. */
@@ -274,11 +353,13 @@ export class TerrainStream {
     }
     const sse = v.moving ? MOVING_SSE : 1;
     if (sse !== this.sse) this.dirty = true;
-    // uploads: a few ms of them, oldest first
+    // uploads: a few ms of them, oldest first (height pages before refinement colour)
     const tasks = this.arrived.map((a) => () => this.upload(a));
-    const uploaded = runPaced(tasks, Math.max(UPLOAD_MS, UPLOAD_FRAME_SHARE * v.lastFrameMs), now);
-    this.arrived.splice(0, uploaded);
-    if (uploaded > 0) this.dirty = true;
+    const rtasks = this.refineArrived.map((a) => () => this.uploadRefined(a.key, a.rgba));
+    const uploaded = runPaced([...tasks, ...rtasks], Math.max(UPLOAD_MS, UPLOAD_FRAME_SHARE * v.lastFrameMs), now);
+    this.arrived.splice(0, Math.min(uploaded, tasks.length));
+    this.refineArrived.splice(0, Math.max(0, uploaded - tasks.length));
+    if (Math.min(uploaded, tasks.length) > 0) this.dirty = true;
     if (this.dirty) {
       const t = now();
       if (this.throttle.due(t, v.moving)) {
@@ -291,14 +372,16 @@ export class TerrainStream {
       }
     }
     if (v.moving || this.sse !== 1) this.later(this.throttle.movingMs + 30); // the still view's update follows
+    this.queueRefinement();
     this.pump();
+    if (!this.tableDirty && this.drawn.length > 0 && this.colourKey() !== this.colourSig) this.rebuildColourTable();
     if (this.tableDirty && this.drawn.length > 0) this.rebuildTable();
     else if (this.tableDirty && this.last && this.last.wanted.length === 0 && !this.last.holes) {
       this.table = { data: new Float32Array(0), nodes: 0 };
       this.tableDirty = false;
     }
     // more pages to upload: the next frame (after this one: the frame loop clears its request flag when it returns)
-    if (this.arrived.length > 0) queueMicrotask(() => this.disposed || this.hooks.request());
+    if (this.arrived.length > 0 || this.refineArrived.length > 0) queueMicrotask(() => this.disposed || this.hooks.request());
     if (!this.table) return null;
     this.firstZooms ??= [...new Set(this.drawn.map((d) => d.z))].sort((a, b) => a - b);
     return {
@@ -341,10 +424,85 @@ export class TerrainStream {
       this.tableDirty = true;
       this.caster = null;
     }
+    this.selectRefinement(cam, sse);
+  }
+
+  /**
+   * The refinement tiles this view wants (refineColour over the drawn cut, at the residency's
+   * camera and sse; chosen whatever the ramp, drawn only with the dataset's colour): queued ones
+   * no longer wanted are forgotten (their layers freed), the resident wanted ones marked used.
+   */
+  private selectRefinement(cam: ReturnType<typeof streamCamera>, sse: number): void {
+    const E = this.gpu.extra;
+    if (E === 0) return;
+    const sel = refineColour(this.pyramid, this.drawn, cam, sse, E);
+    const stamp = this.stats0.updates;
+    this.refineWanted = sel.map(([z, x, y]) => nodeKey(z, x, y));
+    const want = (this.refineWantedSet = new Set(this.refineWanted));
+    for (const k of this.refineQueue)
+      if (!want.has(k)) {
+        this.freeExtra.push(this.refinePending.get(k)!);
+        this.refinePending.delete(k);
+      }
+    this.refineQueue = this.refineQueue.filter((k) => want.has(k));
+    for (const k of this.refineWanted) {
+      const r = this.refined.get(k);
+      if (r) r.used = stamp;
+    }
+    this.queueRefinement();
+  }
+
+  /**
+   * Queue the wanted refinement tiles neither resident, pending nor failed, in the selection's
+   * order, each with a layer reserved (every frame: a layer an in-flight tile held frees later).
+   */
+  private queueRefinement(): void {
+    const want = this.refineWantedSet;
+    if (want.size === 0) return;
+    for (const k of this.refineWanted) {
+      if (this.refined.has(k) || this.refinePending.has(k) || this.refineFailed.has(k)) continue;
+      const layer = this.extraLayer(want);
+      if (layer === undefined) break; // in-flight tiles no longer wanted hold the rest, for now
+      this.refinePending.set(k, layer);
+      this.refineQueue.push(k);
+    }
+  }
+
+  /** A free refinement layer, else one of the least recently wanted resident tiles not wanted now (evicted). */
+  private extraLayer(want: Set<string>): number | undefined {
+    const free = this.freeExtra.pop();
+    if (free !== undefined) return free;
+    let victim: string | null = null;
+    let oldest = Infinity;
+    for (const [k, r] of this.refined)
+      if (!want.has(k) && r.used < oldest) [victim, oldest] = [k, r.used];
+    if (victim === null) return undefined;
+    const layer = this.refined.get(victim)!.layer;
+    this.refined.delete(victim);
+    return layer;
+  }
+
+  /** The refinement tiles in the colour table: wanted and resident (drawn where a resident chain reaches them). */
+  private colourKey(): string {
+    if (this.gpu.extra === 0 || !(this.ramp === null || this.ramp === "dataset")) return "";
+    return this.refineWanted.filter((k) => this.refined.has(k)).join(",");
+  }
+
+  /** A refinement tile arrived: into its reserved layer (with its mips); resident from now on. */
+  private uploadRefined(key: string, rgba: Uint8Array): void {
+    const layer = this.refinePending.get(key);
+    if (layer === undefined) return; // forgotten meanwhile (its layer went back to the free list)
+    this.refinePending.delete(key);
+    const T = this.pyramid.tileSize;
+    const south = new Uint8Array(T * T * 4);
+    for (let q = 0; q < T; q++) south.set(rgba.subarray((T - 1 - q) * T * 4, (T - q) * T * 4), q * T * 4);
+    this.gpu.uploadColour(layer, south);
+    this.refined.set(key, { layer, used: this.stats0.updates });
+    this.note();
   }
 
   private note(): void {
-    this.stats0.maxResidentBytes = Math.max(this.stats0.maxResidentBytes, this.residency.residentBytes);
+    this.stats0.maxResidentBytes = Math.max(this.stats0.maxResidentBytes, this.residentBytes());
   }
 
   private release(key: string): void {
@@ -394,6 +552,36 @@ export class TerrainStream {
           this.residency.failed(n.key);
           this.dirty = true;
           this.later(1000); // asked again by a later update
+        })
+        .finally(() => {
+          this.inFlight--;
+          if (!this.disposed) this.hooks.request();
+        });
+    }
+    const colourT = this.tj.color_tiles?.[0];
+    while (colourT && this.inFlight < MAX_IN_FLIGHT && this.refineQueue.length > 0) {
+      const key = this.refineQueue.shift()!;
+      const [z, x, y] = key.split("/").map(Number);
+      this.inFlight++;
+      this.pool
+        .decode(this.url(colourT, z, x, y), headers)
+        .then((img) => {
+          if (this.disposed) return;
+          this.stats0.bytesDownloaded += img.bytes;
+          this.stats0.tilesFetched++;
+          this.refineStats.fetched++;
+          const T = this.pyramid.tileSize;
+          if (img.width !== T || img.height !== T) throw new TileError(`tile ${key} is ${img.width}×${img.height}, not ${T}×${T}`, 0);
+          this.refineArrived.push({ key, rgba: img.rgba });
+        })
+        .catch((e) => {
+          if (this.disposed) return;
+          this.refineStats.failed++;
+          this.refineFailed.add(key); // not asked again: the page's own colour shows there
+          const layer = this.refinePending.get(key);
+          if (layer !== undefined) this.freeExtra.push(layer);
+          this.refinePending.delete(key);
+          if (!(e instanceof TileError && e.status === 404)) console.warn(`heightcast: refinement colour tile ${key} failed, dropped: ${(e as Error).message}`);
         })
         .finally(() => {
           this.inFlight--;
@@ -499,10 +687,25 @@ export class TerrainStream {
       this.writeColour(pg);
     }
     const drawn: DrawnPage[] = this.drawn.map((d) => ({ z: d.z, x: d.x, y: d.y, layer: this.pages.get(d.key)!.layer }));
-    const t = buildNodeTable(this.pyramid, drawn, (k) => this.pages.get(k)!.metres, surface, this.blockCache, this.scale, this.wrap);
+    // field 7: drawn node i is colour node i (every page has a colour layer: tiles or a ramp)
+    const index = new Map(this.drawn.map((d, i) => [d.key, i]));
+    const coloured = this.hasColourTiles || (this.ramp ?? "dataset") !== "dataset";
+    const t = buildNodeTable(this.pyramid, drawn, (k) => this.pages.get(k)!.metres, surface, this.blockCache, this.scale, this.wrap, coloured ? (k) => index.get(k) : null);
     this.gpu.setTable(t.data);
     this.table = { data: t.data, nodes: t.nodes.length };
     this.tableDirty = false;
+    this.rebuildColourTable();
+  }
+
+  /** The colour node table of the drawn cut and the wanted resident refinement tiles (unit 3). */
+  private rebuildColourTable(): void {
+    this.colourSig = this.colourKey();
+    const drawn: DrawnPage[] = this.drawn.map((d) => ({ z: d.z, x: d.x, y: d.y, layer: this.pages.get(d.key)!.layer }));
+    const refined = new Map<string, number>();
+    if (this.colourSig) for (const k of this.colourSig.split(",")) refined.set(k, this.refined.get(k)!.layer);
+    const c = buildColourTable(this.pyramid, drawn, refined);
+    this.gpu.setColourTable(c.data);
+    this.colourInTable = c.nodes.filter((k, i) => i >= drawn.length && c.layers[i] >= 0);
   }
 
   /** The CPU caster over the drawn cut (picks and readouts from the finest resident level). */

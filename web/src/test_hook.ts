@@ -13,6 +13,9 @@
  * - complete: the drawn cut is the wanted cut; holes: some visible area has no resident page
  * - bytesDownloaded, tilesFetched, tileErrors: PNG bytes and tiles (height and colour) fetched
  * - zooms: zooms of the drawn pages; updates: residency updates run
+ * - colourRefinement (docs/imagery.md): colourMaxzoom (Zc), layers (E refinement colour layers),
+ *   pages (refinement tiles in the colour node table: drawn), wanted, resident, zooms (of the drawn
+ *   ones), fetched, failed
  * - converged (`state().converged`): complete and nothing fetching, uploading or pending
  * - firstFrameMs / convergedMs (`state().stream`): ms from the TileJSON's arrival to the first
  *   frame drawn and to the first converged frame (null until then)

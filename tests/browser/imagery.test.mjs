@@ -1,0 +1,139 @@
+// Imagery at a finer zoom than the heights appears finer (issue 15 item 2, docs/imagery.md) in
+// Chromium against the real server. The set (tests/browser/imagery_set.py, written in setup, ~3 s):
+// heights to z13 (Zh), colour to z15 (Zc = Zh + 2): a 2-pixel checkerboard at z15 whose box-filtered
+// pyramid is a 1-pixel checkerboard at z14 and a uniform grey at z13 and coarser. So the heights' own
+// colour pages show no pattern at all, and only the refinement colour pages (web/src/streaming.ts,
+// stream/imagery.ts) can put the checkerboard on screen.
+// - close view (perspective, 1 z15 texel ≈ 1 px near the target): the picture's high-frequency
+//   energy (mean squared luminance step to the right / lower neighbour) with refinement is many
+//   times that with `?imagery=0` (the colour no finer than the heights); state() reports refinement
+//   pages at z15; one z15 tile removed from the set is dropped (a 404: the page's colour there), not a crash;
+// - far view: no refinement pages.
+// A 160×120 canvas, atmosphere and shadows off. ~20 s after the viewer is built.
+import assert from "node:assert/strict";
+import { spawnSync } from "node:child_process";
+import { mkdtempSync, rmSync } from "node:fs";
+import { tmpdir } from "node:os";
+import { join } from "node:path";
+import { after, before, describe, test } from "node:test";
+import { buildViewer, launchBrowser, partsPresent, PYTHON, REPO, require, startServer, watchConsole, waitReady } from "./harness.mjs";
+
+const NAME = "imagery-fine";
+const SIDEBAR = 290; // web/src/style.css #sidebar
+const CANVAS = [160, 120];
+const ZH = 13;
+const ZC = 15;
+// the z15 tile removed from the set (one the close view wants): fetched, 404, dropped
+const MISSING = "15/7447/13178";
+const MIN_RATIO = 5; // energy with refinement / without, at least
+
+const parts = partsPresent();
+let work = null;
+let server = null;
+let browser = null;
+let setupError = null;
+
+before(async () => {
+  if (!parts.chromium || !parts.heightcast) return;
+  try {
+    work = mkdtempSync(join(tmpdir(), "heightcast-imagery-"));
+    const gen = spawnSync(PYTHON, [join(REPO, "tests", "browser", "imagery_set.py"), join(work, "data", NAME)], { cwd: REPO, encoding: "utf8" });
+    if (gen.status !== 0) throw new Error(`imagery_set.py failed: ${gen.stderr}`);
+    const [z, x, y] = MISSING.split("/");
+    rmSync(join(work, "data", NAME, "color", z, x, `${y}.png`));
+    buildViewer();
+    browser = await launchBrowser();
+    server = await startServer({ samples: [NAME], extraArgs: ["--data", join(work, "data"), "--no-samples", "--log-level", "warning"] });
+  } catch (e) {
+    setupError = e;
+  }
+});
+
+after(async () => {
+  await browser?.close();
+  await server?.stop();
+  if (work) rmSync(work, { recursive: true, force: true });
+});
+
+function ready(t) {
+  if (!require(t, parts.chromium, "no Chromium (apt-get install chromium)")) return false;
+  if (!require(t, parts.heightcast, "no .venv/bin/heightcast (make the venv: pip install -e .)")) return false;
+  if (setupError) throw setupError;
+  return true;
+}
+
+/** Mean squared luminance step to the right and lower neighbours over the lower two thirds of the picture (terrain). */
+function energy(img) {
+  const px = Buffer.from(img.base64, "base64");
+  const L = (x, y) => {
+    const i = (y * img.width + x) * 4;
+    return 0.299 * px[i] + 0.587 * px[i + 1] + 0.114 * px[i + 2];
+  };
+  let e = 0;
+  let n = 0;
+  for (let y = Math.floor(img.height / 3); y < img.height - 1; y++)
+    for (let x = 0; x < img.width - 1; x++) {
+      e += (L(x + 1, y) - L(x, y)) ** 2 + (L(x, y + 1) - L(x, y)) ** 2;
+      n++;
+    }
+  return e / n;
+}
+
+/** Open the set (`query` added to ?testhook=1), look at the close view; its state and picture. */
+async function closeView(ds, query) {
+  const page = await browser.context.newPage();
+  const watch = watchConsole(page);
+  await page.setViewportSize({ width: SIDEBAR + CANVAS[0], height: CANVAS[1] });
+  await page.goto(`${server.url}/?testhook=1${query}#ds=${ds.id}&at=0&shadows=off`);
+  const s0 = await waitReady(page, ds.id, 90000);
+  const [w, h] = s0.texture;
+  // 25 frame units (z13 texels) from a point at the terrain's height (~10 m = 0.6 units), 70° down
+  await page.evaluate(([w, h]) => window.__heightcast.setView({ target: [w / 2, h / 2, 0.6], distance: 25, azimuth: 0, elevation: 70, fovy: 45, projection: "perspective" }), [w, h]);
+  const s = await waitReady(page, ds.id, 90000);
+  const img = await page.evaluate(() => window.__heightcast.capture());
+  return { page, watch, state: s, img };
+}
+
+describe("imagery at its own resolution", () => {
+  test("imagery at a finer zoom than the heights appears finer; a far view refines nothing", async (t) => {
+    if (!ready(t)) return;
+    const ds = server.datasets.find((d) => d.name === NAME);
+    assert.ok(ds, `the server adopted ${NAME}`);
+
+    const on = await closeView(ds, "");
+    const r = on.state.stream.colourRefinement;
+    t.diagnostic(`refinement on: ${JSON.stringify(r)}; drawn zooms ${on.state.stream.zooms}; readout "${on.state.streamReadout}"`);
+    assert.equal(r.colourMaxzoom, ZC);
+    assert.ok(r.layers > 0, "refinement layers allocated");
+    assert.ok(r.pages > 0 && r.zooms.includes(ZC), `refinement pages drawn at z${ZC} (${r.zooms})`);
+    assert.ok(r.zooms.every((z) => z > ZH && z <= ZC), `refinement zooms within z${ZH + 1}..z${ZC}`);
+    assert.deepEqual(on.state.stream.zooms, [ZH], "the heights drawn at their max zoom");
+    assert.ok(r.failed >= 1, `the removed tile ${MISSING} was dropped (${r.failed} failed)`);
+    assert.match(on.state.streamReadout, new RegExp(`imagery ${r.pages} pages z\\d+–${ZC}`));
+    const errors = on.watch.errors.filter((e) => !/404/.test(e)); // the removed tile's 404 may be logged
+    assert.deepEqual(errors, []);
+
+    const off = await closeView(ds, "&imagery=0");
+    const r0 = off.state.stream.colourRefinement;
+    assert.equal(r0.layers, 0, "?imagery=0: no refinement layers");
+    assert.equal(r0.pages, 0);
+    assert.deepEqual(off.watch.errors, []);
+
+    const [eOn, eOff] = [energy(on.img), energy(off.img)];
+    const ratio = eOn / Math.max(eOff, 1e-9);
+    t.diagnostic(`high-frequency energy (mean squared luminance step): refined ${eOn.toFixed(1)}, heights' colour only ${eOff.toFixed(2)}, ratio ${ratio.toFixed(1)}`);
+    assert.ok(eOn > 50, `the checkerboard is on screen with refinement (energy ${eOn})`);
+    assert.ok(ratio > MIN_RATIO, `refined imagery is finer: energy ratio ${ratio} > ${MIN_RATIO}`);
+
+    // far: the whole set small on screen, no texel of the heights spans a pixel
+    const [w, h] = on.state.texture;
+    await on.page.evaluate(([w, h]) => window.__heightcast.setView({ target: [w / 2, h / 2, 0.6], distance: 4 * Math.max(w, h), elevation: 50 }), [w, h]);
+    const far = await waitReady(on.page, ds.id, 90000);
+    const rf = far.stream.colourRefinement;
+    t.diagnostic(`far view: ${JSON.stringify(rf)}; drawn zooms ${far.stream.zooms}`);
+    assert.equal(rf.wanted, 0, "the far view wants no refinement tile");
+    assert.equal(rf.pages, 0, "and draws none");
+    await on.page.close();
+    await off.page.close();
+  });
+});
