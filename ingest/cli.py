@@ -56,9 +56,16 @@ def add_parser(subparsers) -> None:
     p.add_argument("--name", help="data set name (default: the first file's stem)")
     p.add_argument("--ramp", default="terrain",
                    help=f"colour ramp: {', '.join(RAMPS)} (default terrain; stops in ingest/colour.py)")
-    p.add_argument("--color", "--colour", dest="color", type=Path, metavar="IMAGE",
-                   help="colour image (orthophoto) instead of a ramp: a GeoTIFF with its own georeference, "
-                   "or any image covering exactly the (first) input's extent")
+    p.add_argument("--image", "--color", "--colour", dest="color", type=Path, metavar="IMAGE",
+                   help="colour image (orthophoto, satellite GeoTIFF/JPEG/PNG) instead of a ramp: a GeoTIFF "
+                   "with its own georeference, or any image covering exactly the (first) input's extent. "
+                   "Its colour tiles go to the image's own max zoom (the first zoom whose ground pixel is "
+                   "no larger than the image's, at most 6 above the heights'; tilejson.json color_maxzoom); "
+                   "zooms above the heights' hold colour tiles only, each zoom the 2x2 mean of the one "
+                   "below. --color/--colour are the same option")
+    p.add_argument("--image-maxzoom", type=int, metavar="Z",
+                   help="the colour tiles' max zoom instead of the image's own: from the heights' max zoom "
+                   "Zh to Zh+6 (outside: an error naming the range)")
     p.add_argument("--hillshade", dest="hillshade", action="store_true", default=False,
                    help="bake a Horn hillshade into the ramp colours (a 2D look; the 3D viewer then lights twice). "
                         "Default: colour tiles hold albedo only, lit live by the viewer")
@@ -155,7 +162,7 @@ def run_ingest_command(args) -> int:
     try:
         kw = dict(name=args.name, ramp=args.ramp, color=args.color, executor=args.executor, progress=rep,
                   extent=args.extent, height_scale=args.height_scale, hillshade=args.hillshade,
-                  wrap=args.wrap, crs=args.extent_crs, resume=args.resume)
+                  wrap=args.wrap, crs=args.extent_crs, resume=args.resume, image_maxzoom=args.image_maxzoom)
         files = expand_inputs(args.files)
         out = ingest_to_archives(files, args.out, **kw) if archive else run_ingest(files, args.out, **kw)
     finally:

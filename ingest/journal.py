@@ -42,14 +42,15 @@ import numpy as np
 
 from .errors import IngestError
 
-VERSION = 1
-"""Bump when the tiles an ingest writes for the same inputs and options change."""
+VERSION = 2
+"""Bump when the tiles an ingest writes for the same inputs and options change (2: a colour image
+finer than the heights is tiled to its own max zoom, docs/imagery.md)."""
 JOURNAL = ".journal.jsonl"
 FINGERPRINT = ".fingerprint.json"
-FINGERPRINT_OPTIONS = ("ramp", "color", "hillshade", "wrap", "extent", "height_scale", "crs")
+FINGERPRINT_OPTIONS = ("ramp", "color", "hillshade", "wrap", "extent", "height_scale", "crs", "image_maxzoom")
 """The ``run_ingest`` options the tiles depend on (name, executor and extra metadata do not)."""
 OPTION_DEFAULTS = {"ramp": "terrain", "color": None, "hillshade": False, "wrap": False, "extent": None,
-                   "height_scale": None, "crs": None}
+                   "height_scale": None, "crs": None, "image_maxzoom": None}
 
 
 class ResumeError(IngestError):
@@ -136,7 +137,7 @@ def differences(old: dict, new: dict) -> list[str]:
             diffs.append(f"colour image {a['path']} changed")
         else:
             show = lambda v: _describe_file(v) if k == "color" and v else v  # noqa: E731
-            flag = "--extent-crs" if k == "crs" else f"--{k.replace('_', '-')}"
+            flag = {"crs": "--extent-crs", "color": "--image"}.get(k, f"--{k.replace('_', '-')}")
             diffs.append(f"{flag} was {show(a)!r}, now {show(b)!r}")
     return diffs
 

@@ -103,6 +103,9 @@ class BlockTask:
     in memory, the window's ``Grid``; colour_grids: one per colour channel (0..255; a
     ``SourceWindow`` of an ``ingest.colour_image.ColourChannelGrid``, read tile by tile by
     ``_warp_colour``, or a ``Grid``) or empty for a ramp; lo/hi: the ramp's height scale (metres).
+    czoom: the colour's own max zoom Zc (>= z; -1 is z): for Zc > z each max-zoom tile's colour
+    is the box-filtered pyramid of its Zc descendants, and the colour tiles of zooms z+1..Zc
+    inside ``tile_range(bounds, zoom)`` are written too (``_colour_subtree``).
     """
 
     z: int
@@ -119,6 +122,8 @@ class BlockTask:
     hillshade: bool = True
     wrap: bool = False  # the set is tileable and this block is all of it at max zoom
     scratch: str = ""  # folder for the block's lowest-level tile (``_save_lowest``); "" returns it instead
+    czoom: int = -1  # the colour's max zoom Zc (-1: = z); above z the colour tiles are refined (``_colour_subtree``)
+    bounds: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # the set's (w, s, e, n) degrees (for czoom > z)
 
 
 @dataclass
@@ -246,6 +251,8 @@ def run_block(task: BlockTask) -> BlockResult:
     heights = np.full((size, size), np.nan, np.float32)
     ortho = np.zeros((size, size, 4), np.uint8) if task.colour_grids else None
     x_first, y_first = task.bx * n, task.by * n
+    fine_ranges = {z: tile_range(task.bounds, z) for z in range(task.z + 1, task.czoom + 1)}
+    fine_written = 0
     for j in range(n):
         for i in range(n):
             tx, ty = x_first + i, y_first + j
@@ -253,10 +260,13 @@ def run_block(task: BlockTask) -> BlockResult:
                 continue
             sl = (slice(j * TILE_SIZE, (j + 1) * TILE_SIZE), slice(i * TILE_SIZE, (i + 1) * TILE_SIZE))
             heights[sl] = _warp(grids, task.z, tx, ty)
-            if ortho is not None:
+            if ortho is not None and task.czoom > task.z:
+                ortho[sl], n_fine = _colour_subtree(task, root, task.z, tx, ty, np.isfinite(heights[sl]), fine_ranges)
+                fine_written += n_fine
+            elif ortho is not None:
                 chans = [_warp_colour(c, task.z, tx, ty) for c in task.colour_grids]
                 ortho[sl] = _ortho_rgba(chans, heights[sl])
-    written = 0
+    written = fine_written
     own: dict[tuple[int, int, int], tuple[float, float]] = {}
     level_h, level_c = heights, ortho
     for lvl in range(task.k + 1):
@@ -287,6 +297,77 @@ def run_block(task: BlockTask) -> BlockResult:
     return BlockResult(task.bx, task.by, level_h, level_c, written, own)
 
 
+def _colour_subtree(task: BlockTask, root: Path, z: int, x: int, y: int, valid: np.ndarray,
+                    ranges: dict[int, tuple[int, int, int, int]]) -> tuple[np.ndarray, int]:
+    """The RGBA colour (uint8 (256, 256, 4)) of tile (z, x, y) when the image's max zoom
+    ``task.czoom`` is finer than z, and the count of colour tiles written below it.
+
+    At z == czoom the image is warped to the tile (``_warp_colour``: only the tile's window of the
+    image is read) and rounded to uint8 (``_ortho_rgba``); above, the tile is the 2 x 2 box mean of
+    its four children (``ingest.pyramid.downsample_colour``: alpha-weighted colour, rounded to
+    nearest; a child not built counts as transparent). Every tile of a zoom > task.z inside that
+    zoom's ``ranges`` is written to the colour layer only (heights stop at task.z); the tile at
+    task.z is returned, not written (``run_block`` writes it with its heights).
+
+    valid: bool (256, 256), the tile's pixels whose max-zoom height is valid: the task.z tile's
+    height mask, each max-zoom pixel repeated 2^(z - task.z) times on each side. Colour is alpha 0
+    outside it (as at task.z today), so every tile is exactly the mean of its children and the
+    task.z tile is 0 where heights are void. A child whose mask is all void is not warped (it is
+    transparent, and written as such when in range).
+
+    Memory: depth first, at most four child tiles and one 512^2 mosaic per zoom between task.z
+    and czoom: O(czoom - task.z) tiles, whatever the zoom difference's 4^d tile count.
+    """
+    if z == task.czoom:
+        chans = [_warp_colour(c, z, x, y) for c in task.colour_grids]
+        rgba = _ortho_rgba_mask(chans, valid)
+        kids_written = 0
+    else:
+        kids: dict[tuple[int, int], np.ndarray] = {}
+        kids_written = 0
+        half = TILE_SIZE // 2
+        r = ranges[z + 1]
+        for dy in (0, 1):
+            for dx in (0, 1):
+                cx, cy = 2 * x + dx, 2 * y + dy
+                cvalid = valid[dy * half:(dy + 1) * half, dx * half:(dx + 1) * half].repeat(2, 0).repeat(2, 1)
+                inside = _in_range(cx, cy, r)
+                if cvalid.any():
+                    kids[(dx, dy)], n = _colour_subtree(task, root, z + 1, cx, cy, cvalid, ranges)
+                    kids_written += n
+                elif inside:  # void under the whole child: transparent tiles, nothing to warp
+                    kids_written += _write_void_colour(root, z + 1, cx, cy, task.czoom, ranges)
+        if kids:
+            rgba = _pyr.downsample_colour(_pyr.assemble(kids, TILE_SIZE, 0))
+        else:
+            rgba = np.zeros((TILE_SIZE, TILE_SIZE, 4), np.uint8)
+        del kids
+    if z > task.z and _in_range(x, y, ranges[z]):
+        opaque = bool((rgba[..., 3] == 255).all())
+        write_tile(root, COLOR_DIR, z, x, y, rgba[..., :3] if opaque else rgba)
+        kids_written += 1
+    return rgba, kids_written
+
+
+_VOID_RGBA = np.zeros((TILE_SIZE, TILE_SIZE, 4), np.uint8)
+
+
+def _write_void_colour(root: Path, z: int, x: int, y: int, czoom: int,
+                       ranges: dict[int, tuple[int, int, int, int]]) -> int:
+    """Write tile (z, x, y) and its descendants down to ``czoom`` that lie in ``ranges`` as
+    transparent colour tiles (a subtree with no valid height); returns the count written."""
+    n = 0
+    x0, y0, x1, y1 = x, y, x, y
+    for zz in range(z, czoom + 1):
+        r = ranges[zz]
+        for ty in range(max(y0, r[1]), min(y1, r[3]) + 1):
+            for tx in range(max(x0, r[0]), min(x1, r[2]) + 1):
+                write_tile(root, COLOR_DIR, zz, tx, ty, _VOID_RGBA)
+                n += 1
+        x0, y0, x1, y1 = 2 * x0, 2 * y0, 2 * x1 + 1, 2 * y1 + 1
+    return n
+
+
 def _save_lowest(folder: Path, bx: int, by: int, h: np.ndarray, c: np.ndarray | None) -> None:
     """A block's lowest-level tile as .npy files (exact float32 / uint8) for ``lower_zooms_from``."""
     np.save(folder / f"{bx}_{by}.h.npy", h)
@@ -309,11 +390,20 @@ def _load_lowest(folder: Path, colour: bool):
 
 
 def _block_files(root: Path, scratch: Path, z: int, k: int, bx: int, by: int,
-                 rng: tuple[int, int, int, int], colour: bool) -> list[Path]:
-    """Every file block task (bx, by) writes: its tiles' PNGs at zooms z..z-k (inside ``rng``)
-    and its saved lowest-level tile (what resume checks before trusting a journaled block)."""
+                 rng: tuple[int, int, int, int], colour: bool, czoom: int = -1,
+                 bounds: tuple[float, float, float, float] | None = None) -> list[Path]:
+    """Every file block task (bx, by) writes: its tiles' PNGs at zooms z..z-k (inside ``rng``),
+    its colour PNGs at zooms z+1..czoom (inside ``tile_range(bounds, zoom)``) and its saved
+    lowest-level tile (what resume checks before trusting a journaled block)."""
     n = 1 << k
-    files = [scratch / f"{bx}_{by}.h.npy"] + ([scratch / f"{bx}_{by}.c.npy"] if colour else [])
+    files: list[Path] = []
+    for zz in range(z + 1, czoom + 1):
+        d = zz - z
+        r = tile_range(bounds, zz)  # type: ignore[arg-type]
+        for ty in range(max(by * n << d, r[1]), min((by + 1) * n << d, r[3] + 1)):
+            for tx in range(max(bx * n << d, r[0]), min((bx + 1) * n << d, r[2] + 1)):
+                files.append(tile_path(root, COLOR_DIR, zz, tx, ty))
+    files += [scratch / f"{bx}_{by}.h.npy"] + ([scratch / f"{bx}_{by}.c.npy"] if colour else [])
     for lvl in range(k + 1):
         m = n >> lvl
         r = tuple(v >> lvl for v in rng)
@@ -351,11 +441,16 @@ def _stats_windows(src: LazyGrid) -> list[tuple[int, int, int, int]]:
 def _ortho_rgba(chans: list[np.ndarray], heights: np.ndarray) -> np.ndarray:
     """Warped colour channels (0..255 float, NaN outside the image) -> RGBA uint8; alpha 0 where
     the colour or the height is void. One channel is grey."""
+    return _ortho_rgba_mask(chans, np.isfinite(heights))
+
+
+def _ortho_rgba_mask(chans: list[np.ndarray], heights_valid: np.ndarray) -> np.ndarray:
+    """``_ortho_rgba`` with the heights' validity given as a bool mask."""
     if len(chans) == 1:
         chans = chans * 3
     rgb = np.stack(chans[:3], axis=-1)
-    valid = np.isfinite(rgb).all(axis=-1) & np.isfinite(heights)
-    out = np.zeros(heights.shape + (4,), np.uint8)
+    valid = np.isfinite(rgb).all(axis=-1) & heights_valid
+    out = np.zeros(valid.shape + (4,), np.uint8)
     out[..., :3] = np.clip(np.rint(np.nan_to_num(rgb)), 0, 255).astype(np.uint8)
     out[..., 3] = np.where(valid, 255, 0)
     out[~valid, :3] = 0
@@ -457,7 +552,8 @@ def run_ingest(inputs: Sequence[Path | str | Grid | LazyGrid], out: Path | str, 
                ramp: str = "terrain", color: Path | str | None = None, executor=None,
                progress: Progress | None = None, extent=None, height_scale: float | None = None,
                hillshade: bool = False, wrap: bool = False, crs=None,
-               extra_metadata: dict | None = None, resume: bool = False) -> Path:
+               extra_metadata: dict | None = None, resume: bool = False,
+               image_maxzoom: int | None = None) -> Path:
     """Ingest elevation files (or ready ``Grid`` / ``LazyGrid`` objects) into a tile set folder at ``out``.
 
     inputs: files of one area (adjacent quads mosaic into one set; where they overlap the first
@@ -466,7 +562,12 @@ def run_ingest(inputs: Sequence[Path | str | Grid | LazyGrid], out: Path | str, 
         ``open_lazy`` for plain images (crs: the frame of that extent, an EPSG code or a
         SourceCRS; None is the image reader's local metric frame). ramp: a name in
         ``ingest.colour.RAMPS``; color: a colour image used instead of the ramp: a GeoTIFF with
-        its own georeference, or any image with exactly the (first) input's extent. executor: see
+        its own georeference, or any image with exactly the (first) input's extent (``heightcast
+        ingest --image``). Its colour tiles go to the image's own max zoom Zc (``colour_max_zoom``:
+        the first zoom whose ground pixel at the set's centre latitude is <= the image's, between
+        the heights' max zoom Zh and Zh + ``MAX_EXTRA_COLOUR_ZOOMS``); image_maxzoom overrides it
+        (Zh <= image_maxzoom <= Zh + 6, else IngestError). Colour tiles of zooms Zh+1..Zc have no
+        height tiles; each colour tile at z < Zc is the 2 x 2 mean of its children. executor: see
         ``ingest.executor.open_executor``; with dask every worker must see the input paths and
         ``out``'s folder (tiles and the scratch tiles are written beside ``out``). wrap: mark the set tileable (the fractal sample).
         hillshade: bake a Horn hillshade (sun 315 deg, 45 deg up) into ramp colour tiles; off by
@@ -493,17 +594,22 @@ def run_ingest(inputs: Sequence[Path | str | Grid | LazyGrid], out: Path | str, 
         raise IngestError(f"--color with {len(grids)} elevation inputs needs a GeoTIFF image (its own "
                           f"georeference); {color} would take the first input's extent")
 
+    if image_maxzoom is not None and color is None:
+        raise IngestError(f"--image-maxzoom {image_maxzoom} needs --image (a colour image)")
+
     report(0.02, "plan: bounds and zooms")
     bounds = _union([tuple(grid_bounds_lonlat(g)) for g in grids])
+    _, maxzoom = _height_zooms(grids, bounds)
+    czoom = colour_max_zoom(colours, bounds, maxzoom, image_maxzoom)
     fp = fingerprint(inputs, ramp=ramp, color=color, hillshade=hillshade, wrap=wrap, extent=extent,
-                     height_scale=height_scale, crs=crs)
+                     height_scale=height_scale, crs=crs, image_maxzoom=image_maxzoom)
     with _work(out, fp, resume, report) as (stage, journal):
         # fork_ok: the colour image's header was read here, never its pixels, so OpenImageIO has
         # started no thread pool a forked worker would inherit broken.
         with open_executor(executor, fork_ok=True) as ex:
             summary = _ingest(grids, colours, bounds, ex, stage, journal, out, name=name, ramp=ramp, color=color,
                               report=report, hillshade=hillshade, wrap=wrap, extra_metadata=extra_metadata,
-                              t_start=t_start)
+                              t_start=t_start, czoom=czoom)
     report(1.0, f"done: {summary}, {time.perf_counter() - t_start:.1f} s")
     return out
 
@@ -560,8 +666,46 @@ def _work(out: Path, fp: dict, resume: bool, report: Progress):
         lock.release()
 
 
+MAX_EXTRA_COLOUR_ZOOMS = 6
+"""How many zooms a colour image may add above the heights' max zoom (docs/imagery.md)."""
+
+
+def _height_zooms(grids, bounds) -> tuple[float, int]:
+    """(source spacing in ground metres, the heights' max zoom Zh) from the headers."""
+    centre_lat = (bounds[1] + bounds[3]) / 2.0
+    spacing_m = min(_pyr.spacing_metres(g.crs.units, g.crs.system, g.spacing, centre_lat) for g in grids)
+    return spacing_m, _pyr.choose_max_zoom(spacing_m, centre_lat)
+
+
+def image_pixel_metres(colours, bounds) -> float:
+    """Ground metres per pixel of a colour image (its channel grids, ``ingest.colour_image``) at
+    the set's central latitude: a GeoTIFF's geotransform in its CRS units, a plain image's
+    (the first input's extent / its pixels), the finer of x and y (``pyramid.spacing_metres``)."""
+    centre_lat = (bounds[1] + bounds[3]) / 2.0
+    c = colours[0]
+    return _pyr.spacing_metres(c.crs.units, c.crs.system, c.spacing, centre_lat)
+
+
+def colour_max_zoom(colours, bounds, maxzoom: int, override: int | None = None) -> int:
+    """The colour tiles' max zoom Zc for a set whose heights stop at ``maxzoom`` (Zh): without an
+    image, Zh; else the first zoom whose Web Mercator ground pixel at the set's central latitude
+    (``bounds`` (w, s, e, n) degrees) is <= the image's ground pixel (``image_pixel_metres``),
+    clamped to Zh..Zh + ``MAX_EXTRA_COLOUR_ZOOMS`` (an image coarser than the heights: Zh).
+    ``override`` (``--image-maxzoom``) replaces it; IngestError (one line, exit 2) outside that range."""
+    top = maxzoom + MAX_EXTRA_COLOUR_ZOOMS
+    if override is not None:
+        if not isinstance(override, int) or isinstance(override, bool) or not maxzoom <= override <= top:
+            raise IngestError(f"--image-maxzoom {override!r} is outside {maxzoom}..{top} (the heights' max "
+                              f"zoom is {maxzoom}; an image adds at most {MAX_EXTRA_COLOUR_ZOOMS} zooms)")
+        return override
+    if not colours:
+        return maxzoom
+    centre_lat = (bounds[1] + bounds[3]) / 2.0
+    return min(max(_pyr.choose_max_zoom(image_pixel_metres(colours, bounds), centre_lat), maxzoom), top)
+
+
 def _ingest(grids, colours, bounds, ex, stage: Path, journal: Journal, out: Path, *, name, ramp, color, report,
-            hillshade, wrap, extra_metadata, t_start) -> str:
+            hillshade, wrap, extra_metadata, t_start, czoom=None) -> str:
     """run_ingest from the statistics on, on an open executor ``ex``, into the work folder
     ``stage`` (its ``journal`` says what a previous run finished). Returns the summary line."""
     if journal.stats is not None:  # a resumed run: the statistics pass is not redone
@@ -572,13 +716,13 @@ def _ingest(grids, colours, bounds, ex, stage: Path, journal: Journal, out: Path
             raise IngestError(f"no valid elevations in {', '.join(g.source or '<grid>' for g in grids)}")
         journal.record_stats(valid, lo, hi)
     voids = int(sum(g.shape[0] * g.shape[1] for g in grids) - valid)
-    centre_lat = (bounds[1] + bounds[3]) / 2.0
-    spacing_m = min(_pyr.spacing_metres(g.crs.units, g.crs.system, g.spacing, centre_lat) for g in grids)
-    maxzoom = _pyr.choose_max_zoom(spacing_m, centre_lat)
+    spacing_m, maxzoom = _height_zooms(grids, bounds)
+    czoom = maxzoom if czoom is None or not colours else czoom
     minzoom = _pyr.choose_min_zoom(bounds, maxzoom)
     k = min(BLOCK_LEVELS, maxzoom - minzoom)
     rng = tile_range(bounds, maxzoom)
-    counts = {z: _count(tile_range(bounds, z)) for z in range(minzoom, maxzoom + 1)}
+    # tiles written: heights and colour at minzoom..maxzoom, colour only at maxzoom+1..czoom
+    counts = {z: _count(tile_range(bounds, z)) for z in range(minzoom, czoom + 1)}
     total = sum(counts.values())
 
     scratch = stage / ".lowest"  # each block's lowest-level tile until the pyramid is built
@@ -588,7 +732,8 @@ def _ingest(grids, colours, bounds, ex, stage: Path, journal: Journal, out: Path
     blocks = [(bx, by) for by in range(rng[1] // n, rng[3] // n + 1)
               for bx in range(rng[0] // n, rng[2] // n + 1)]
     own: dict[tuple[int, int, int], tuple[float, float]] = {}  # each tile's decoded range
-    resumed = _resumed_blocks(journal, blocks, stage, scratch, maxzoom, k, rng, bool(colours), report)
+    resumed = _resumed_blocks(journal, blocks, stage, scratch, maxzoom, k, rng, bool(colours), report,
+                              czoom, bounds)
     for b in resumed:
         tiles, ranges = journal.blocks.pop(b)
         done += tiles
@@ -610,7 +755,7 @@ def _ingest(grids, colours, bounds, ex, stage: Path, journal: Journal, out: Path
         # Wrap the hillshade only where the block is the whole tileable set.
         whole = wrap and rng == (bx * n, by * n, bx * n + n - 1, by * n + n - 1)
         task = BlockTask(maxzoom, k, bx, by, rng, str(stage), wins, cwins, ramp, lo, hi, hillshade, whole,
-                         str(scratch))
+                         str(scratch), czoom, tuple(bounds))
         pending.add(ex.submit(run_block, task))
         return True
 
@@ -656,31 +801,32 @@ def _ingest(grids, colours, bounds, ex, stage: Path, journal: Journal, out: Path
     report(0.96, f"write: {out.name}")
 
     set_name = name or (Path(grids[0].source).stem if grids[0].source else out.name)
-    tj = make_tilejson(set_name, bounds, minzoom, maxzoom, wrap=wrap,
+    tj = make_tilejson(set_name, bounds, minzoom, maxzoom, wrap=wrap, color_maxzoom=czoom,
                        description=f"heightcast tile set of {', '.join(source_name(g) for g in grids)}")
     write_json(stage / "tilejson.json", tj)
     metadata = make_metadata(set_name, grids, spacing_m=spacing_m, lo=lo, hi=hi, voids=voids,
                              bounds=bounds, minzoom=minzoom, maxzoom=maxzoom, tile_count=done,
                              ramp=ramp, color=color, hillshade=hillshade, wrap=wrap,
-                             time_s=time.perf_counter() - t_start)
+                             time_s=time.perf_counter() - t_start, color_maxzoom=czoom)
     if extra_metadata:
         metadata.update(extra_metadata)
     write_json(stage / "metadata.json", metadata)
     write_ranges(stage, _pyr.subtree_ranges(own, minzoom))
-    summary = f"{total} tiles, z{minzoom}-{maxzoom}"
+    summary = f"{total} tiles, z{minzoom}-{maxzoom}" + (f", colour to z{czoom}" if czoom > maxzoom else "")
     if resumed:
         summary += f", {len(resumed)} of {len(blocks)} blocks resumed, {len(blocks) - len(resumed)} run"
     return summary
 
 
 def _resumed_blocks(journal: Journal, blocks: list[tuple[int, int]], stage: Path, scratch: Path, z: int, k: int,
-                    rng: tuple[int, int, int, int], colour: bool, report: Progress) -> set[tuple[int, int]]:
+                    rng: tuple[int, int, int, int], colour: bool, report: Progress, czoom: int = -1,
+                    bounds=None) -> set[tuple[int, int]]:
     """The blocks a previous run journaled whose files are all still there (one ``stat`` each)."""
     if not journal.blocks:
         return set()
     wanted = set(blocks)
     missing = journal.forget(lambda bx, by: (bx, by) in wanted and all(
-        p.is_file() for p in _block_files(stage, scratch, z, k, bx, by, rng, colour)))
+        p.is_file() for p in _block_files(stage, scratch, z, k, bx, by, rng, colour, czoom, bounds)))
     kept = set(journal.blocks)
     tiles = sum(journal.blocks[b][0] for b in kept)
     note = f"; {missing} journaled block(s) lost files and run again" if missing else ""

@@ -4,7 +4,8 @@ between a tile set folder and a pair of archives.
 A set ``NAME.pmtiles`` is two PMTiles v3 archives side by side (see ``ingest.pmtiles``)::
 
     NAME.pmtiles          height tiles (Terrarium PNG, tile type png), header bounds/centre/zooms
-    NAME.color.pmtiles    colour tiles (PNG)
+    NAME.color.pmtiles    colour tiles (PNG), zooms minzoom..color_maxzoom (header max zoom and
+                          metadata ``maxzoom``: the set's ``color_maxzoom``, >= the heights')
 
 Each archive's JSON metadata holds the set's TileJSON fields (name, description, version, scheme,
 bounds, center, minzoom, maxzoom, tileSize, wrap; ``encoding: "terrarium"`` on the height archive;
@@ -62,12 +63,21 @@ def archive_metadata(tilejson: dict, metadata: dict, layer: str, ranges: dict | 
     md = {k: v for k, v in tilejson.items() if k not in _URL_KEYS}
     if layer != HEIGHT_DIR:
         md.pop("encoding", None)
+        md["maxzoom"] = layer_maxzoom(tilejson, layer)  # the colour archive holds zooms ..color_maxzoom
     md.setdefault("type", "baselayer")
     md["format"] = "png"
     md["heightcast"] = {"layer": layer, "tilejson": tilejson, "metadata": metadata}
     if ranges is not None and layer == HEIGHT_DIR:
         md[RANGES_KEY] = ranges
     return md
+
+
+def layer_maxzoom(tilejson: dict, layer: str) -> int:
+    """The max zoom of ``layer``'s tiles in a set: ``maxzoom`` for heights, ``color_maxzoom`` for
+    colour (absent, in sets written before it: ``maxzoom``)."""
+    if layer == COLOR_DIR:
+        return int(tilejson.get("color_maxzoom", tilejson["maxzoom"]))
+    return int(tilejson["maxzoom"])
 
 
 def read_ranges_document(folder: Path) -> dict | None:
@@ -314,7 +324,7 @@ class ArchiveSetWriter:
             headers[layer] = self.writers[layer].finish(
                 archive_metadata(tilejson, metadata, layer, ranges), bounds=(w, s, e, n),
                 center=(float(c[0]), float(c[1]), int(c[2])), min_zoom=int(tilejson["minzoom"]),
-                max_zoom=int(tilejson["maxzoom"]), publish=False)
+                max_zoom=layer_maxzoom(tilejson, layer), publish=False)
         for layer in (COLOR_DIR, HEIGHT_DIR):
             self.writers[layer].publish()
         return headers
@@ -351,13 +361,14 @@ def archives_to_folder(archive: Path | str, out: Path | str) -> Path:
     (written atomically: a staging folder renamed into place). Returns ``out``."""
     with PMTilesTileSet(archive) as ts, staging(Path(out)) as stage:
         made: set[Path] = set()
-        ranges = {z: ts.tile_range(z) for z in range(ts.minzoom, ts.maxzoom + 1)}
+        ranges = {z: ts.tile_range(z) for z in range(ts.minzoom, max(ts.maxzoom, ts.color_maxzoom) + 1)}
         for layer in LAYERS:
+            top = layer_maxzoom(ts.tilejson, layer)
             for (z, x, y), data in ts.tiles(layer):
-                r = ranges.get(z)
+                r = ranges.get(z) if z <= top else None
                 if r is None or not (r[0] <= x <= r[2] and r[1] <= y <= r[3]):
-                    raise TileSetError(f"{ts._reader(layer).path}: tile {z}/{x}/{y} lies outside the set's "
-                                       f"zooms {ts.minzoom}-{ts.maxzoom} and bounds {list(ts.bounds)}")
+                    raise TileSetError(f"{ts._reader(layer).path}: {layer} tile {z}/{x}/{y} lies outside the "
+                                       f"set's zooms {ts.minzoom}-{top} and bounds {list(ts.bounds)}")
                 p = tile_path(stage, layer, z, x, y)
                 if p.parent not in made:
                     p.parent.mkdir(parents=True, exist_ok=True)

@@ -20,11 +20,13 @@ reads them (None for a set without the file).
 
 Every tile of the inclusive tile range of ``bounds`` exists at every zoom from ``minzoom`` to
 ``maxzoom`` (a tile with no data is written fully transparent), so a client never meets a 404
-inside the bounds.
+inside the bounds; colour tiles likewise up to ``color_maxzoom`` (>= ``maxzoom``: a colour image
+finer than the heights has colour-only zooms maxzoom+1..color_maxzoom, docs/imagery.md).
 
 TileJSON keys beyond the 3.0.0 core: ``encoding`` ("terrarium", as MapLibre's ``raster-dem``
-source reads it), ``tileSize`` (256), ``color_tiles`` (the colour templates) and ``wrap`` (the
-data set is tileable: the renderer may repeat it).
+source reads it), ``tileSize`` (256), ``color_tiles`` (the colour templates), ``color_maxzoom``
+(the colour tiles' max zoom; absent in older sets: = ``maxzoom``) and ``wrap`` (the data set is
+tileable: the renderer may repeat it).
 
 Atomicity: a writer fills ``.NAME.staging-*`` beside the target and renames it into place when
 complete; a failed write removes its staging folder. (``run_ingest`` uses the fixed work folder
@@ -113,8 +115,9 @@ def write_tile(root: Path, layer: str, z: int, x: int, y: int, pixels: np.ndarra
 # Writing a set
 
 def make_tilejson(name: str, bounds: tuple[float, float, float, float], minzoom: int, maxzoom: int,
-                  *, description: str = "", wrap: bool = False) -> dict:
-    """TileJSON 3.0.0 for a heightcast tile set; ``bounds`` (w, s, e, n) WGS84 degrees."""
+                  *, description: str = "", wrap: bool = False, color_maxzoom: int | None = None) -> dict:
+    """TileJSON 3.0.0 for a heightcast tile set; ``bounds`` (w, s, e, n) WGS84 degrees; ``maxzoom``
+    the height tiles', ``color_maxzoom`` the colour tiles' (>= maxzoom; None: = maxzoom)."""
     w, s, e, n = bounds
     centre_zoom = min(maxzoom, minzoom + 1)
     return {
@@ -131,6 +134,7 @@ def make_tilejson(name: str, bounds: tuple[float, float, float, float], minzoom:
         "center": [(w + e) / 2.0, (s + n) / 2.0, centre_zoom],
         "minzoom": minzoom,
         "maxzoom": maxzoom,
+        "color_maxzoom": maxzoom if color_maxzoom is None else int(color_maxzoom),
         "wrap": bool(wrap),
     }
 
@@ -147,12 +151,14 @@ def _crs_dict(grid: Grid) -> dict:
 
 def make_metadata(name: str, grids: Sequence[Grid], *, spacing_m: float, lo: float, hi: float, voids: int,
                   bounds: tuple[float, float, float, float], minzoom: int, maxzoom: int, tile_count: int,
-                  ramp: str, color: Path | str | None, hillshade: bool, wrap: bool, time_s: float) -> dict:
+                  ramp: str, color: Path | str | None, hillshade: bool, wrap: bool, time_s: float,
+                  color_maxzoom: int | None = None) -> dict:
     """metadata.json of a tile set: what was ingested from ``grids`` (the first one's CRS, datum and
     spacing; every one's CRS and shape), the heights' range ``lo``..``hi`` metres and void count,
     ``spacing_m`` ground metres per post, ``bounds`` (w, s, e, n) degrees, the zooms, the colour
-    source (``ramp`` or the ``color`` image, hillshaded or not), ``time_s`` seconds taken, and the
-    UTC time now."""
+    source (``ramp`` or the ``color`` image, hillshaded or not, and its max zoom ``color_maxzoom``,
+    None: = maxzoom), ``time_s`` seconds taken, and the UTC time now. ``tile_count``: tile
+    positions written (colour-only ones above maxzoom included)."""
     g0 = grids[0]
     return {
         "name": name,
@@ -181,7 +187,8 @@ def make_metadata(name: str, grids: Sequence[Grid], *, spacing_m: float, lo: flo
                    "hillshade": bool(hillshade and color is None),
                    "shading": ("baked: Horn hillshade, sun 315 deg at 45 deg" if hillshade and color is None else
                                "none: the colour tiles are albedo, lit live by the renderer; a 2D map shades "
-                               "the Terrarium height tiles itself (MapLibre hillshade layer)")},
+                               "the Terrarium height tiles itself (MapLibre hillshade layer)"),
+                   "maxzoom": maxzoom if color_maxzoom is None else int(color_maxzoom)},
         "wrap": bool(wrap),
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "time_s": round(time_s, 3),
@@ -256,7 +263,11 @@ class TileSet:
     """A finished tile set folder, read-only.
 
     tilejson / metadata: the two JSON documents; minzoom / maxzoom / bounds (degrees) from the
-    TileJSON.
+    TileJSON. ``maxzoom`` is the height tiles' max zoom Zh; ``color_maxzoom`` the colour tiles'
+    (Zc >= Zh: an image finer than the heights, ``heightcast ingest --image``; = maxzoom for sets
+    without the key). ``height_tile(z, x, y)`` reads zooms minzoom..maxzoom; ``colour_tile(z, x, y)``
+    reads zooms minzoom..color_maxzoom (a refinement colour tile above maxzoom is read the same way,
+    by its own z/x/y); both give a void / transparent tile where the set has none.
     """
 
     def __init__(self, folder: Path | str):
@@ -305,6 +316,11 @@ class TileSet:
         return int(self.tilejson["maxzoom"])
 
     @property
+    def color_maxzoom(self) -> int:
+        """The colour tiles' max zoom Zc (TileJSON ``color_maxzoom``; absent: ``maxzoom``)."""
+        return int(self.tilejson.get("color_maxzoom", self.tilejson["maxzoom"]))
+
+    @property
     def bounds(self) -> tuple[float, float, float, float]:
         """(west, south, east, north) WGS84 degrees."""
         return tuple(self.tilejson["bounds"])  # type: ignore[return-value]
@@ -321,7 +337,8 @@ class TileSet:
         return decode_terrarium(read_png(p))
 
     def colour_tile(self, z: int, x: int, y: int) -> np.ndarray:
-        """uint8 (256, 256, 4) RGBA (a missing tile is transparent)."""
+        """uint8 (256, 256, 4) RGBA, row 0 north, unassociated alpha, of colour tile (z, x, y) at any
+        zoom minzoom..color_maxzoom (a missing tile is transparent)."""
         p = tile_path(self.folder, COLOR_DIR, z, x, y)
         if not p.is_file():
             return np.zeros((TILE_SIZE, TILE_SIZE, 4), np.uint8)

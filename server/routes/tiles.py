@@ -105,10 +105,25 @@ def _tile(request: Request, dataset_id: str, layer: str, z: int, x: int, y: int)
             except (FileNotFoundError, NotADirectoryError):
                 data = None
         if data is None:
+            top = _layer_maxzoom(folder, layer)
+            if top is not None and z > top:
+                raise HTTPException(404, f"no {layer} tile {z}/{x}/{y} in dataset {dataset_id}: its {layer} "
+                                         f"tiles stop at zoom {top}")
             raise HTTPException(404, f"no {layer} tile {z}/{x}/{y} in dataset {dataset_id}")
         hit = (data, _etag(data))
         state.tiles.put(key, *hit)
     return _bytes_response(request, state, hit[0], hit[1], "image/png")
+
+
+def _layer_maxzoom(folder, layer: str) -> int | None:
+    """The max zoom of a published set's ``layer`` tiles (heights: TileJSON ``maxzoom``; colour:
+    ``color_maxzoom``, absent in older sets: ``maxzoom``), or None when its tilejson.json cannot
+    be read. Read on a miss only (a 404's message); the tiles served are what the set holds."""
+    try:
+        tj = json.loads((folder / "tilejson.json").read_text())
+        return int(tj.get("color_maxzoom", tj["maxzoom"]) if layer == "color" else tj["maxzoom"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 @router.get("/{dataset_id}/height/{z}/{x}/{y}.png", summary="A height tile (Terrarium PNG)",
@@ -126,7 +141,8 @@ async def color_tile(request: Request, dataset_id: str, z: int, x: int, y: int):
 def rewrite_tilejson(tilejson: dict, base: str, dataset_id: str, ticket: str | None = None) -> dict:
     """The tile set's TileJSON with every tile URL template pointing at this server's tile paths.
 
-    A template that names ``color`` becomes the colour path, any other the height path. With a read
+    A template that names ``color`` becomes the colour path, any other the height path; every other
+    key (``maxzoom``, ``color_maxzoom``: the colour tiles' own max zoom, ...) passes through. With a read
     ticket (a private server asked with ``?ticket=``) the templates carry it, so a web map that
     cannot send headers can still read the tiles until the ticket expires.
     """
