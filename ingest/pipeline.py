@@ -50,6 +50,15 @@ A ``--color`` image is read by window too: ``ingest.colour_image`` gives one laz
 (headers only), and each block task reads, for each of its tiles, the colour window that tile
 needs (one read for all channels): memory goes with a tile's footprint in image pixels, whatever
 the image's size or its resolution against the tiles'.
+
+An image finer than the heights (docs/imagery.md) is tiled to its own max zoom Zc
+(``colour_max_zoom``, up to Zh + 6; ``--image-maxzoom``): in the block task, each max-zoom tile's
+colour is built depth first (``_colour_subtree``): warped at Zc tile by tile (each tile's window
+of the image), each zoom above the 2 x 2 box mean (``pyramid.downsample_colour``) of the one
+below, the colour tiles of zooms Zh+1..Zc written on the way (colour only: heights stop at Zh).
+At most four child tiles per zoom are held, so a task's memory grows with Zc - Zh, not with its
+4^(Zc - Zh) tiles (tests/python/test_imagery_ingest.py measures it); the tiles step counts them
+("tiles: DONE/TOTAL" includes the colour-only tiles), and a resumed run checks them.
 """
 from __future__ import annotations
 

@@ -167,17 +167,35 @@ def downsample_heights(a: np.ndarray) -> np.ndarray:
 
 def downsample_colour(c: np.ndarray) -> np.ndarray:
     """(2H, 2W, 4) uint8 RGBA (unassociated alpha) -> (H, W, 4): alpha-weighted mean colour,
-    mean alpha (a void child contributes no colour)."""
+    mean alpha (a void child contributes no colour); each rounded to nearest, ties to even
+    (``np.rint``); colour 0 where all four are transparent.
+
+    Integer sums (exact), one float32 division: the quotient sum(c a) / sum(a) is at least
+    1 / (2 sum(a)) >= 1/2040 from a tie unless it is one, far above float32's rounding there, so
+    the result is that of exact arithmetic (the float64 formula it replaced, 3-4x slower)."""
     h2, w2, _ = c.shape
-    b = c.reshape(h2 // 2, 2, w2 // 2, 2, 4).astype(np.float64)
-    a = b[..., 3]
-    wsum = a.sum(axis=(1, 3))
-    rgb = (b[..., :3] * a[..., None]).sum(axis=(1, 3))
+    if (c[..., 3] == 255).all():  # opaque (most tiles inside the data): the plain mean, in uint16
+        s = c[0::2, 0::2].astype(np.uint16)
+        s += c[1::2, 0::2]
+        s += c[0::2, 1::2]
+        s += c[1::2, 1::2]
+        return ((s + 1 + ((s >> 2) & 1)) >> 2).astype(np.uint8)  # s / 4 rounded, ties to even
+    a = c[..., 3].astype(np.uint32)
+    p = c[..., :3].astype(np.uint32) * a[..., None]
+    num = p[0::2, 0::2] + p[1::2, 0::2]
+    num += p[0::2, 1::2]
+    num += p[1::2, 1::2]
+    del p
+    wsum = a[0::2, 0::2] + a[1::2, 0::2]
+    wsum += a[0::2, 1::2]
+    wsum += a[1::2, 1::2]
+    w = wsum.astype(np.float32)
     with np.errstate(invalid="ignore", divide="ignore"):
-        rgb = np.where(wsum[..., None] > 0, rgb / wsum[..., None], 0.0)
+        q = num.astype(np.float32) / w[..., None]
+    q[wsum == 0] = 0.0
     out = np.empty((h2 // 2, w2 // 2, 4), dtype=np.uint8)
-    out[..., :3] = np.clip(np.rint(rgb), 0, 255)
-    out[..., 3] = np.clip(np.rint(wsum / 4.0), 0, 255)
+    out[..., :3] = np.rint(q)
+    out[..., 3] = np.rint(w * np.float32(0.25))
     return out
 
 

@@ -186,6 +186,37 @@ def test_each_colour_tile_below_zc_is_the_mean_of_its_children(tileset):
             assert (c[..., 3][np.isfinite(h)] > 0).mean() > 0.95
 
 
+def _box_mean_float64(c: np.ndarray) -> np.ndarray:
+    """The 2 x 2 alpha-weighted mean in float64 (the formula ``downsample_colour`` had before its
+    integer version): the reference for it."""
+    h2, w2, _ = c.shape
+    b = c.reshape(h2 // 2, 2, w2 // 2, 2, 4).astype(np.float64)
+    a = b[..., 3]
+    wsum = a.sum(axis=(1, 3))
+    rgb = (b[..., :3] * a[..., None]).sum(axis=(1, 3))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rgb = np.where(wsum[..., None] > 0, rgb / wsum[..., None], 0.0)
+    out = np.empty((h2 // 2, w2 // 2, 4), dtype=np.uint8)
+    out[..., :3] = np.clip(np.rint(rgb), 0, 255)
+    out[..., 3] = np.clip(np.rint(wsum / 4.0), 0, 255)
+    return out
+
+
+@pytest.mark.parametrize("alpha", ["opaque", "binary", "any", "clear"])
+def test_box_mean_equals_the_float64_formula(alpha):
+    rng = np.random.default_rng(len(alpha))
+    for _ in range(4):
+        c = rng.integers(0, 256, (256, 256, 4), dtype=np.uint8)
+        if alpha == "opaque":
+            c[..., 3] = 255
+            c[:8, :8, :3] = [[1], [2], [3], [6], [10], [254], [255], [0]]  # ties: sums 4q + 2
+        elif alpha == "binary":
+            c[..., 3] = np.where(rng.random((256, 256)) < 0.3, 0, 255)
+        elif alpha == "clear":
+            c[..., 3] = 0
+        np.testing.assert_array_equal(_pyr.downsample_colour(c), _box_mean_float64(c))
+
+
 def test_image_maxzoom_override_and_its_bounds(files, tmp_path):
     dem, ortho = files
     ts = TileSet(run_ingest([dem], tmp_path / "one", color=ortho, image_maxzoom=ZH + 1, executor="serial"))
