@@ -160,6 +160,10 @@ def test_bad_arguments_are_named():
         refine_colour(p, 16, sel.drawn, sel.camera, 1.0, -1, _ranges(sel))
     with pytest.raises(ValueError, match="has no z-range"):
         refine_colour(p, 16, sel.drawn, sel.camera, 1.0, 4, {})
+    with pytest.raises(ValueError, match="refinement capacity must be an integer >= 0, got -2"):
+        _select(capacity=-2)
+    with pytest.raises(ValueError, match="budget must be a positive number of MiB, got 'x'"):
+        _select(budget="x")
     tj = dict(G.tilejson(), color_maxzoom=21)
     with pytest.raises(ValueError, match="color_maxzoom must be an integer 14..20"):
         pyramid_from_tilejson(tj)

@@ -164,15 +164,16 @@ def select(tileset: Any, view: StreamView | ViewState, width: int, height: int, 
     p, hr, box = frame_setup(tileset, exaggeration)
     v = view.to_frame(p, exaggeration) if isinstance(view, StreamView) else view
     fine = p.colour and p.colour_maxzoom > p.maxzoom
-    _, e_layers = layers_for(budget_mb, p.tile_size, p.colour, fine)
-    if refinement_capacity is not None:
-        if not (isinstance(refinement_capacity, int) and 0 <= refinement_capacity):
-            raise ValueError(f"refinement capacity must be an integer >= 0, got {refinement_capacity!r}")
-        e_layers = refinement_capacity
     page = bytes_per_page(p.tile_size, colour=p.colour)
     clb = colour_layer_bytes(p.tile_size)
     # a fine set's height page pays for one refinement layer too: capacity L (layers_for)
     r = Residency(p, height_range=hr, budget_mb=budget_mb, sse=sse, page_bytes=page + clb if fine else page)
+    _, e_layers = layers_for(budget_mb, p.tile_size, p.colour, fine)   # the budget checked by Residency
+    if refinement_capacity is not None:
+        if not (isinstance(refinement_capacity, int) and not isinstance(refinement_capacity, bool)
+                and 0 <= refinement_capacity):
+            raise ValueError(f"refinement capacity must be an integer >= 0, got {refinement_capacity!r}")
+        e_layers = refinement_capacity
     cam = stream_camera(v, width, height, box, strict=strict)
     scale = exaggeration / p.metres_per_texel
     every = tileset.ranges() if callable(getattr(tileset, "ranges", None)) else None
