@@ -5,9 +5,10 @@ generator is bounded too; the resident set of the ingest process and all its wor
 every 20 ms (psutil) while it runs.
 
 A ``--color`` orthophoto is read by window too: an 8,000^2 RGB tiled GeoTIFF (192 MB of pixels,
-768 MB as the float channels the old whole-image read made) draped over a 2,000^2 DEM adds little
-to the peak (``test_a_big_colour_geotiff_is_read_by_window``), and the windowed colour reader
-gives the same values as reading the image whole.
+768 MB as the float channels the old whole-image read made) draped over a 2,000^2 DEM (so colour
+tiles two zooms finer than the heights) adds little to the peak
+(``test_a_big_colour_geotiff_is_read_by_window``), and the windowed colour reader gives the same
+values as reading the image whole.
 
 ``python tests/python/test_ingest_memory.py SIDE...`` prints the peaks as JSON (the numbers in the
 report come from it); ``... colour`` the colour measurement.
@@ -194,6 +195,10 @@ def test_a_big_colour_geotiff_is_read_by_window(tmp_path):
 
     ts = TileSet(r["out"])
     assert ts.metadata["colour"]["image"].endswith(f"ortho{COLOUR_SIDE}.tif")
+    # 4x the DEM's posts: tiled to its own max zoom, two above the heights' (docs/imagery.md), the
+    # refinement tiles built depth first within the same bound (measured, 2 workers: 299 MB with
+    # them vs 305 MB for the 1,000^2 image; that run takes about 60 s, the 1,000^2 one 8 s)
+    assert ts.color_maxzoom == ts.maxzoom + 2
     _, c, _ = ts.mosaic(ts.maxzoom)
     valid = c[..., 3] == 255
     assert valid.mean() > 0.3
