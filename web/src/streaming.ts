@@ -31,6 +31,7 @@ import type { Ramp, Surface } from "./settings";
 import { bytesPerPage, colourLayerBytes, MIB, pageLayers } from "./stream/budget";
 import { CutCaster } from "./stream/cast";
 import { refineColour } from "./stream/imagery";
+import { RefinementLayers } from "./stream/refinement";
 import { buildColourTable, buildNodeTable, gpuPage, leafMax, maxChain, neighbourKey, seamSamples, VOID, type DrawnPage } from "./stream/node_table";
 import { runPaced, UpdateThrottle } from "./stream/pacing";
 import { nodeKey, pyramidFromTileJson, type Pyramid } from "./stream/quadtree";
@@ -71,13 +72,6 @@ interface Arrived {
   key: string;
   heights: Float32Array | null;
   colour: Uint8Array | null;
-}
-
-/** A refinement colour tile (zoom above the heights' max) in an extra colour layer. */
-interface Refined {
-  layer: number;
-  /** The update number when the selection last wanted it (LRU). */
-  used: number;
 }
 
 /** The refinement colour tiles: what the readout and the test hook report (docs/imagery.md). */
@@ -171,17 +165,11 @@ export class TerrainStream {
   readonly layersCappedBy: string | null;
   /** Bytes of one refinement colour layer (budget.ts colourLayerBytes). */
   readonly extraBytes: number;
-  private readonly refined = new Map<string, Refined>();
-  private readonly refinePending = new Map<string, number>(); // key -> reserved extra layer (queued or in flight)
-  private readonly refineFailed = new Set<string>();
-  private refineQueue: string[] = [];
+  private readonly refinement: RefinementLayers;
   private readonly refineArrived: { key: string; rgba: Uint8Array }[] = [];
-  private refineWanted: string[] = [];
-  private refineWantedSet = new Set<string>();
-  private readonly freeExtra: number[] = [];
   private colourSig = "";
   private colourInTable: string[] = [];
-  private readonly refineStats = { fetched: 0, failed: 0 };
+  private readonly refineStats = { fetched: 0 };
   private readonly pages = new Map<string, Page>();
   private readonly free: number[] = [];
   private readonly arrived: Arrived[] = [];
@@ -258,7 +246,7 @@ export class TerrainStream {
     if (ranges) for (const [k, r] of Object.entries(ranges)) if (Array.isArray(r) && r[0] <= r[1]) this.residency.setSubtreeRange(k, [r[0], r[1]]);
     this.gpu = new StreamPages(renderer.gl, p.tileSize, layers, extra);
     for (let i = layers - 1; i >= 0; i--) this.free.push(i);
-    for (let i = layers + extra - 1; i >= layers; i--) this.freeExtra.push(i);
+    this.refinement = new RefinementLayers(Array.from({ length: extra }, (_, i) => layers + i));
   }
 
   dispose(): void {
@@ -274,7 +262,7 @@ export class TerrainStream {
   busy(): boolean {
     // (a cut chosen at the moving camera's coarser sse is not settled: the still view's update follows)
     return this.fetchQueue.length > 0 || this.inFlight > 0 || this.arrived.length > 0 || this.dirty || this.tableDirty || this.last === null || this.sse !== 1 ||
-      this.refinePending.size > 0 || this.refineArrived.length > 0;
+      this.refinement.pendingCount > 0 || this.refineArrived.length > 0;
   }
 
   /** The residency's view of things, for the readout and the test hook. */
@@ -303,18 +291,18 @@ export class TerrainStream {
         colourMaxzoom: this.pyramid.colourMaxzoom,
         layers: this.gpu.extra,
         pages: this.colourInTable.length,
-        wanted: this.refineWanted.length,
-        resident: this.refined.size,
+        wanted: this.refinement.wantedCount,
+        resident: this.refinement.residentCount,
         zooms: [...new Set(this.colourInTable.map((k) => Number(k.split("/")[0])))].sort((a, b) => a - b),
         fetched: this.refineStats.fetched,
-        failed: this.refineStats.failed,
+        failed: this.refinement.failedCount,
       },
     };
   }
 
   /** GPU bytes of the resident pages and refinement colour layers. */
   private residentBytes(): number {
-    return this.residency.residentBytes + this.refined.size * this.extraBytes;
+    return this.residency.residentBytes + this.refinement.residentCount * this.extraBytes;
   }
 
   /** The drawn cut's keys ("z/x/y"), in the residency's order. */
@@ -372,7 +360,7 @@ export class TerrainStream {
       }
     }
     if (v.moving || this.sse !== 1) this.later(this.throttle.movingMs + 30); // the still view's update follows
-    this.queueRefinement();
+    this.refinement.fill(); // a layer a tile in flight held may be free now
     this.pump();
     if (!this.tableDirty && this.drawn.length > 0 && this.colourKey() !== this.colourSig) this.rebuildColourTable();
     if (this.tableDirty && this.drawn.length > 0) this.rebuildTable();
@@ -429,75 +417,29 @@ export class TerrainStream {
 
   /**
    * The refinement tiles this view wants (refineColour over the drawn cut, at the residency's
-   * camera and sse; chosen whatever the ramp, drawn only with the dataset's colour): queued ones
-   * no longer wanted are forgotten (their layers freed), the resident wanted ones marked used.
+   * camera and sse; chosen whatever the ramp, drawn only with the dataset's colour), handed to the
+   * layers' bookkeeping (stream/refinement.ts: queued ones no longer wanted forgotten, the new ones
+   * queued with layers reserved).
    */
   private selectRefinement(cam: ReturnType<typeof streamCamera>, sse: number): void {
-    const E = this.gpu.extra;
-    if (E === 0) return;
-    const sel = refineColour(this.pyramid, this.drawn, cam, sse, E);
-    const stamp = this.stats0.updates;
-    this.refineWanted = sel.map(([z, x, y]) => nodeKey(z, x, y));
-    const want = (this.refineWantedSet = new Set(this.refineWanted));
-    for (const k of this.refineQueue)
-      if (!want.has(k)) {
-        this.freeExtra.push(this.refinePending.get(k)!);
-        this.refinePending.delete(k);
-      }
-    this.refineQueue = this.refineQueue.filter((k) => want.has(k));
-    for (const k of this.refineWanted) {
-      const r = this.refined.get(k);
-      if (r) r.used = stamp;
-    }
-    this.queueRefinement();
+    if (this.gpu.extra === 0) return;
+    this.refinement.select(refineColour(this.pyramid, this.drawn, cam, sse, this.gpu.extra).map(([z, x, y]) => nodeKey(z, x, y)));
   }
 
-  /**
-   * Queue the wanted refinement tiles neither resident, pending nor failed, in the selection's
-   * order, each with a layer reserved (every frame: a layer an in-flight tile held frees later).
-   */
-  private queueRefinement(): void {
-    const want = this.refineWantedSet;
-    if (want.size === 0) return;
-    for (const k of this.refineWanted) {
-      if (this.refined.has(k) || this.refinePending.has(k) || this.refineFailed.has(k)) continue;
-      const layer = this.extraLayer(want);
-      if (layer === undefined) break; // in-flight tiles no longer wanted hold the rest, for now
-      this.refinePending.set(k, layer);
-      this.refineQueue.push(k);
-    }
-  }
-
-  /** A free refinement layer, else one of the least recently wanted resident tiles not wanted now (evicted). */
-  private extraLayer(want: Set<string>): number | undefined {
-    const free = this.freeExtra.pop();
-    if (free !== undefined) return free;
-    let victim: string | null = null;
-    let oldest = Infinity;
-    for (const [k, r] of this.refined)
-      if (!want.has(k) && r.used < oldest) [victim, oldest] = [k, r.used];
-    if (victim === null) return undefined;
-    const layer = this.refined.get(victim)!.layer;
-    this.refined.delete(victim);
-    return layer;
-  }
-
-  /** The refinement tiles in the colour table: wanted and resident (drawn where a resident chain reaches them). */
+  /** The refinement tiles in the colour table: wanted and resident, "key:layer" (drawn where a resident chain reaches them). */
   private colourKey(): string {
     if (this.gpu.extra === 0 || !(this.ramp === null || this.ramp === "dataset")) return "";
-    return this.refineWanted.filter((k) => this.refined.has(k)).join(",");
+    return this.refinement.drawn().map(([k, l]) => `${k}:${l}`).join(",");
   }
 
   /** A refinement tile arrived: into its reserved layer (with its mips); resident from now on. */
   private uploadRefined(key: string, rgba: Uint8Array): void {
-    const layer = this.refinePending.get(key);
+    const layer = this.refinement.landed(key);
     if (layer === undefined) return; // forgotten meanwhile (its layer went back to the free list)
-    this.refinePending.delete(key);
     const T = this.pyramid.tileSize;
     const south = new Uint8Array(T * T * 4);
     for (let q = 0; q < T; q++) south.set(rgba.subarray((T - 1 - q) * T * 4, (T - q) * T * 4), q * T * 4);
     this.gpu.uploadColour(layer, south);
-    this.refined.set(key, { layer, used: this.stats0.updates });
     this.note();
   }
 
@@ -558,9 +500,8 @@ export class TerrainStream {
           if (!this.disposed) this.hooks.request();
         });
     }
-    const colourT = this.tj.color_tiles?.[0];
-    while (colourT && this.inFlight < MAX_IN_FLIGHT && this.refineQueue.length > 0) {
-      const key = this.refineQueue.shift()!;
+    const colourT = this.tj.color_tiles?.[0] ?? "";
+    for (const key of colourT ? this.refinement.take(MAX_IN_FLIGHT - this.inFlight) : []) {
       const [z, x, y] = key.split("/").map(Number);
       this.inFlight++;
       this.pool
@@ -576,11 +517,7 @@ export class TerrainStream {
         })
         .catch((e) => {
           if (this.disposed) return;
-          this.refineStats.failed++;
-          this.refineFailed.add(key); // not asked again: the page's own colour shows there
-          const layer = this.refinePending.get(key);
-          if (layer !== undefined) this.freeExtra.push(layer);
-          this.refinePending.delete(key);
+          this.refinement.failed(key); // not asked again: the page's own colour shows there
           if (!(e instanceof TileError && e.status === 404)) console.warn(`heightcast: refinement colour tile ${key} failed, dropped: ${(e as Error).message}`);
         })
         .finally(() => {
@@ -702,7 +639,7 @@ export class TerrainStream {
     this.colourSig = this.colourKey();
     const drawn: DrawnPage[] = this.drawn.map((d) => ({ z: d.z, x: d.x, y: d.y, layer: this.pages.get(d.key)!.layer }));
     const refined = new Map<string, number>();
-    if (this.colourSig) for (const k of this.colourSig.split(",")) refined.set(k, this.refined.get(k)!.layer);
+    for (const [k, l] of this.gpu.extra > 0 && this.colourSig ? this.refinement.drawn() : []) refined.set(k, l);
     const c = buildColourTable(this.pyramid, drawn, refined);
     this.gpu.setColourTable(c.data);
     this.colourInTable = c.nodes.filter((k, i) => i >= drawn.length && c.layers[i] >= 0);
