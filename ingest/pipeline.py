@@ -728,7 +728,10 @@ def _ingest(grids, colours, bounds, ex, stage: Path, journal: Journal, out: Path
     spacing_m, maxzoom = _height_zooms(grids, bounds)
     czoom = maxzoom if czoom is None or not colours else czoom
     minzoom = _pyr.choose_min_zoom(bounds, maxzoom)
-    k = min(BLOCK_LEVELS, maxzoom - minzoom)
+    # A block task builds its tiles' colour subtrees too: with each zoom the image adds, one
+    # level fewer below the max zoom (k + (czoom - maxzoom) <= BLOCK_LEVELS), so a task still
+    # writes about 21 tiles for czoom <= maxzoom + 2 and a small set still makes several tasks.
+    k = min(BLOCK_LEVELS, maxzoom - minzoom, max(0, BLOCK_LEVELS - (czoom - maxzoom)))
     rng = tile_range(bounds, maxzoom)
     # tiles written: heights and colour at minzoom..maxzoom, colour only at maxzoom+1..czoom
     counts = {z: _count(tile_range(bounds, z)) for z in range(minzoom, czoom + 1)}

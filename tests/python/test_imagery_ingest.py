@@ -33,7 +33,9 @@ from ingest.tiles import ground_resolution, tile_bounds
 pytestmark = pytest.mark.gdal
 
 EPSG = 32610  # UTM 10N on WGS84: no datum shift between ours and GDAL's
-ORIGIN = (580_000.0, 4_095_000.0)  # north-west corner (m), about 37.0 N, 122.1 W
+ORIGIN = (585_279.0, 4_094_043.0)  # north-west corner (m), about 37.0 N, 122.04 W: the data straddles
+# the corner of z13 tiles 1318..1319 x 3188..3189, inside one z12 tile (so Zh has 2 x 2 tiles and a
+# zoom below, built by the pyramid)
 DEM_SHAPE, DEM_PIXEL = (48, 64), 16.0
 IMG_SHAPE, IMG_PIXEL = (192, 256), 4.0
 ZH, ZC = 13, 15
@@ -112,6 +114,7 @@ def _tiles(ts: TileSet, layer: str) -> set[tuple[int, int, int]]:
 def test_the_image_zoom_is_its_own_and_finer_zooms_are_colour_only(tileset):
     ts = tileset
     assert (ts.maxzoom, ts.color_maxzoom) == (ZH, ZC)
+    assert ts.tile_range(ZH) == (1318, 3188, 1319, 3189) and ts.minzoom == ZH - 1
     assert ts.tilejson["color_maxzoom"] == ZC and ts.metadata["colour"]["maxzoom"] == ZC
     assert ts.metadata["colour"]["image"].endswith("ortho.tif")
     heights, colours = _tiles(ts, "height"), _tiles(ts, "color")
@@ -139,7 +142,7 @@ def _gdalwarp_tile(src: Path, z: int, x: int, y: int, tmp: Path) -> np.ndarray:
 
 def test_finest_colour_tiles_match_gdalwarp(tileset, files, tmp_path):
     """Each Zc tile's opaque pixels against GDAL's bilinear warp of the image (float, 0..255):
-    measured mean |diff| 0.21, 99th percentile 0.49, max 0.50 over 53,692 pixels (4 tiles), about
+    measured mean |diff| 0.21, 99th percentile 0.49, max 0.50 over 53,513 pixels (4 tiles), about
     the rounding of our uint8 alone; tolerance mean < 0.3, p99 < 0.75."""
     ts, (_, ortho) = tileset, files
     x0, y0, x1, y1 = ts.tile_range(ZC)
@@ -288,19 +291,20 @@ def test_the_server_serves_colour_to_zc_and_heights_to_zh(tileset, tmp_path):
 
 
 def test_resume_checks_the_refinement_tiles_and_the_option(files, tmp_path):
-    """A run interrupted after its blocks (before publishing) resumes without redoing them; a lost
-    Zc colour tile makes its block run again; a changed --image-maxzoom is refused naming it."""
+    """A run interrupted after its blocks (before the pyramid below them) resumes without redoing
+    them; a lost Zc colour tile makes its block (one Zh tile here) run again; a changed
+    --image-maxzoom is refused naming it."""
     from ingest.journal import ResumeError, work_folder
 
     dem, ortho = files
     out = tmp_path / "set"
 
-    def stop_at_write(fraction, message):
-        if message.startswith("write:"):
+    def stop_at_pyramid(fraction, message):
+        if message.startswith("pyramid:"):
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_ingest([dem], out, color=ortho, executor="serial", progress=stop_at_write)
+        run_ingest([dem], out, color=ortho, executor="serial", progress=stop_at_pyramid)
     work = work_folder(out)
     assert not out.exists() and work.is_dir()
     with pytest.raises(ResumeError, match=r"--image-maxzoom was None, now 14"):
@@ -309,7 +313,8 @@ def test_resume_checks_the_refinement_tiles_and_the_option(files, tmp_path):
     lost.unlink()
     log: list[str] = []
     run_ingest([dem], out, color=ortho, executor="serial", resume=True, progress=lambda f, m: log.append(m))
-    assert any("1 journaled block(s) lost files and run again" in m for m in log), log
+    assert any(m.startswith("resume: 3/4 blocks") and "1 journaled block(s) lost files and run again" in m
+               for m in log), log
     assert (out / lost.relative_to(work)).is_file()
     assert TileSet(out).color_maxzoom == ZC
 
@@ -326,18 +331,14 @@ def _peak_mb(dem: Path, ortho: Path, out: Path, zc: int) -> tuple[float, int]:
 
 def test_memory_does_not_follow_the_zoom_difference(files, tmp_path):
     """Peak traced memory (tracemalloc: numpy's buffers included) of a serial ingest with the
-    colour to Zh, Zh+2 and Zh+5. The colour tiles written grow (measured 1 / 6 / 102: the set is one
-    Zh tile, and small against it) while the peak grows by the recursion's few tiles a level
-    (measured 4.5 / 19.7 / 20.9 MB; Zh -> Zh+2 adds, once, the box mean's float64 temporaries of
-    one 512^2 mosaic, about 16 MB): holding a Zh tile's Zc tiles at once would add 256 KB a tile,
-    26 MB for the 102 at Zh+5."""
+    colour to Zh, Zh+2 and Zh+5. The colour tiles written grow (measured 5 / 13 / 125: the data is
+    small against a Zh tile) while the peak stays flat (measured 9.8-10.8 / 10.9 / 11.0 MB): the
+    recursion holds at most four child tiles and a mask a zoom. Holding the Zc tiles at once
+    would add 256 KB a tile (29 MB for the 112 more at Zh+5 than at Zh+2)."""
     dem, ortho = files
     runs = {zc: _peak_mb(dem, ortho, tmp_path / f"m{zc}", zc) for zc in (ZH, ZH + 2, ZH + 5)}
     print({zc: f"{mb:.1f} MB, {n} colour tiles" for zc, (mb, n) in runs.items()})
     (p0, n0), (p2, n2), (p5, n5) = runs[ZH], runs[ZH + 2], runs[ZH + 5]
-    assert n0 < n2 and n5 > 10 * n2
-    # Zh+2 -> Zh+5: 3 more levels of at most 4 child tiles (1 MB) and a 256^2 mask each, not the
-    # tiles' count x 256 KB
-    assert p5 - p2 < 3 * 1.5, runs
-    assert p5 - p2 < 0.25 * (n5 - n2) * 0.262, runs
-    assert p2 - p0 < 24, runs  # one box mean's temporaries (float64, 512^2 x 4)
+    assert n0 < n2 and n5 > 5 * n2
+    assert p5 - p0 < 5 * 1.0, runs  # at most ~1 MB a zoom of the recursion (four tiles and a mask)
+    assert p5 - p2 < 0.1 * (n5 - n2) * 0.262, runs  # a tenth of the extra tiles' bytes
