@@ -82,7 +82,7 @@ from .scene_params import aa_jitter
 from .camera import parse_camera, pixel_rays, view_projection
 from .errors import RenderError
 from .scene import Scene, make_scene
-from .stream.budget import bytes_per_page
+from .stream.budget import bytes_per_page, colour_layer_bytes
 from .stream.quadtree import Pyramid, window_for_bounds
 from .stream.quadtree import pyramid_from_tilejson as _pyramid_from_tilejson
 
@@ -155,7 +155,10 @@ class Cut:
 
     @property
     def resident_bytes(self) -> int:
-        return len(self.drawn) * bytes_per_page(self.pyramid.tile_size, colour=self.colour is not None)
+        """The drawn pages (bytes_per_page) and the refinement colour layers (colour_layer_bytes)."""
+        T = self.pyramid.tile_size
+        extra = len(self.colour_table.refinement) * colour_layer_bytes(T) if self.colour_table is not None else 0
+        return len(self.drawn) * bytes_per_page(T, colour=self.colour is not None) + extra
 
     def zoom_of(self, index: np.ndarray) -> np.ndarray:
         """The zoom of each node index (-1 where the index is -1)."""
