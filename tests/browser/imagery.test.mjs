@@ -8,11 +8,15 @@
 //   energy (mean squared luminance step to the right / lower neighbour) with refinement is many
 //   times that with `?imagery=0` (the colour no finer than the heights); state() reports refinement
 //   pages at z15; one z15 tile removed from the set is dropped (a 404: the page's colour there), not a crash;
-// - far view: no refinement pages.
-// A 160×120 canvas, atmosphere and shadows off. ~20 s after the viewer is built.
+// - far view: no refinement pages;
+// - the same view through the headless host (`heightcast render --view`, its own selection and colour
+//   node table, stream.fragment.glsl under EGL): the same refinement tiles, and the pictures agree
+//   through a 3 × 3 box filter (at ~1 px a z15 texel a ray that differs in its last bits takes the
+//   neighbouring checker square: single pixels may differ by the full contrast).
+// A 160×120 canvas, atmosphere and shadows off. ~30 s after the viewer is built.
 import assert from "node:assert/strict";
 import { spawnSync } from "node:child_process";
-import { mkdtempSync, rmSync } from "node:fs";
+import { mkdtempSync, readFileSync, rmSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { join } from "node:path";
 import { after, before, describe, test } from "node:test";
@@ -26,6 +30,8 @@ const ZC = 15;
 // the z15 tile removed from the set (one the close view wants): fetched, 404, dropped
 const MISSING = "15/7447/13178";
 const MIN_RATIO = 5; // energy with refinement / without, at least
+// the close view as a URL-hash v= value (lon, lat, target height m, distance m, azimuth, elevation, fovy)
+const VIEW = "-98.18,33.195,10,400,0,70,45";
 
 const parts = partsPresent();
 let work = null;
@@ -135,5 +141,84 @@ describe("imagery at its own resolution", () => {
     assert.equal(rf.pages, 0, "and draws none");
     await on.page.close();
     await off.page.close();
+  });
+});
+
+/** Max-channel RGB differences of two RGBA images (rows top-down) after a (2r+1)² box filter of each. */
+function boxDiff(pa, pb, [w, h], r) {
+  const out = new Float32Array(w * h);
+  for (let y = 0; y < h; y++)
+    for (let x = 0; x < w; x++) {
+      let d = 0;
+      for (let c = 0; c < 3; c++) {
+        let sa = 0;
+        let sb = 0;
+        let k = 0;
+        for (let dy = -r; dy <= r; dy++)
+          for (let dx = -r; dx <= r; dx++) {
+            const i = (Math.min(h - 1, Math.max(0, y + dy)) * w + Math.min(w - 1, Math.max(0, x + dx))) * 4 + c;
+            sa += pa[i];
+            sb += pb[i];
+            k++;
+          }
+        d = Math.max(d, Math.abs(sa - sb) / k);
+      }
+      out[y * w + x] = d;
+    }
+  return out;
+}
+
+describe("imagery: the viewer and the headless host", () => {
+  test("draw the same refinement tiles and the same picture for the same view", async (t) => {
+    if (!ready(t)) return;
+    const ds = server.datasets.find((d) => d.name === NAME);
+    const png = join(work, "headless.png");
+    const run = spawnSync(PYTHON, ["-m", "server.cli", "render", join(work, "data", NAME), `--view=${VIEW}`, "--atmosphere", "off",
+      "--json", "--size", `${CANVAS[0]}x${CANVAS[1]}`, "--out", png],
+    { cwd: REPO, encoding: "utf8", env: { ...process.env, EGL_PLATFORM: "surfaceless", PYOPENGL_PLATFORM: "egl" } });
+    assert.equal(run.status, 0, `headless render: ${run.stderr}`);
+    const h = JSON.parse(run.stdout);
+    const conv = spawnSync(PYTHON, ["-c", "import sys, numpy as np\nfrom PIL import Image\nsys.stdout.buffer.write(np.asarray(Image.open(sys.argv[1]).convert('RGBA')).tobytes())", png],
+      { cwd: REPO, maxBuffer: 1 << 24 });
+    assert.equal(conv.status, 0, String(conv.stderr));
+    const hp = conv.stdout;
+
+    const page = await browser.context.newPage();
+    const watch = watchConsole(page);
+    await page.setViewportSize({ width: SIDEBAR + CANVAS[0], height: CANVAS[1] });
+    // the settings panel shifts the projection sideways (app.ts framing); the headless host has none
+    await page.addInitScript(() => {
+      document.addEventListener("DOMContentLoaded", () => {
+        const st = document.createElement("style");
+        st.textContent = ".lil-gui.lil-root, .lil-gui.root { display: none !important; }";
+        document.head.appendChild(st);
+      });
+    });
+    // the headless renderer's sun, (0.4, 0.3, 0.87) normalised, as a bearing and an elevation
+    const az = (Math.atan2(0.4, 0.3) * 180) / Math.PI;
+    const el = (Math.asin(0.87 / Math.hypot(0.4, 0.3, 0.87)) * 180) / Math.PI;
+    await page.goto(`${server.url}/?testhook=1#ds=${ds.id}&v=${VIEW}&p=p&exaggeration=1&shadows=off&at=0&sunAzimuth=${az}&sunElevation=${el}`);
+    const st = await waitReady(page, ds.id, 90000);
+    assert.deepEqual(st.targetPixel, [CANVAS[0] / 2, CANVAS[1] / 2], "no framing shift (the panel is hidden)");
+    const r = st.stream.colourRefinement;
+    t.diagnostic(`browser: ${r.pages} refinement pages (zooms ${r.zooms}, ${r.failed} failed), heights ${st.stream.zooms}; ` +
+      `headless: ${h.refinement} refinement pages (zooms ${h.refinement_zooms}), heights ${h.zooms}, on ${h.gl_renderer}`);
+    assert.deepEqual(st.stream.zooms, h.zooms);
+    assert.equal(r.wanted, h.refinement, "the same refinement selection's size");
+    assert.deepEqual(r.zooms, h.refinement_zooms);
+    const shot = await page.evaluate(() => window.__heightcast.capture());
+    const px = Buffer.from(shot.base64, "base64");
+    assert.equal(px.length, hp.length, "frame sizes");
+    // every pixel (the terrain fills the frame)
+    const raw = boxDiff(px, hp, CANVAS, 0);
+    const box = boxDiff(px, hp, CANVAS, 1);
+    const mean = (xs) => xs.reduce((a, b) => a + b, 0) / xs.length;
+    const over = (xs, v) => xs.filter((d) => d > v).length / xs.length;
+    t.diagnostic(`pictures: per pixel mean ${mean(raw).toFixed(2)}/255, ${(100 * over(raw, 8)).toFixed(1)} % > 8; ` +
+      `3×3 filtered mean ${mean(box).toFixed(2)}/255, ${(100 * over(box, 8)).toFixed(2)} % > 8/255`);
+    assert.ok(mean(box) <= 1.5, `3×3 filtered mean difference ${mean(box)}/255`);
+    assert.ok(over(box, 8) <= 0.01, `${(100 * over(box, 8)).toFixed(2)} % of filtered pixels differ by > 8/255`);
+    assert.deepEqual(watch.errors.filter((e) => !/404/.test(e)), []);
+    await page.close();
   });
 });
