@@ -243,3 +243,47 @@ def test_far_checkerboard_renders_its_mean():
     assert r.hit.all()
     assert dev <= TOL
     assert dev_near > 0.3 and dev_nomip > 0.3
+
+
+def test_colour_mips_round_the_2x2_mean():
+    """colour_mips: level k+1 = (a + b + c + d + 2) >> 2 of level k, alpha too, down to 1 x 1."""
+    rng = np.random.default_rng(7)
+    a = rng.integers(0, 256, (3, 8, 8, 4)).astype(np.uint8)
+    lv = S.colour_mips(a)
+    assert [m.shape for m in lv] == [(3, s, s, 4) for s in (8, 4, 2, 1)] and np.array_equal(lv[0], a)
+    for k in range(3):
+        v = lv[k].astype(np.int64)
+        want = (v[:, 0::2, 0::2] + v[:, 0::2, 1::2] + v[:, 1::2, 0::2] + v[:, 1::2, 1::2] + 2) >> 2
+        assert np.array_equal(lv[k + 1], want)
+    assert S.colour_mips(np.array([[[[1, 2, 3, 4]]]], np.uint8))[-1].shape == (1, 1, 1, 4)
+    with pytest.raises(S.RenderError, match="power of two"):
+        S.colour_mips(np.zeros((6, 6, 4), np.uint8))
+
+
+def test_colour_table_order_neighbours_and_bad_refinement():
+    """build_colour_table: drawn tiles first (layer = page layer), then four slots per refined entry,
+    breadth first; refinement layers in table order whatever order they are given; same-zoom resident
+    neighbours; one-line errors naming a bad refinement tile."""
+    p = _pyramid()
+    drawn, at, kids, grand = _keys(p)
+    ct = S.build_colour_table(p, drawn, grand[::-1] + kids[::-1])
+    L = len(drawn)
+    sw = drawn.index(at[(0.0, 0.0)])
+    assert ct.nodes[:L] == drawn and ct.nodes[L:L + 4] == kids and ct.nodes[L + 4:] == grand
+    assert ct.refinement == kids + grand and [ct.layer_of[k] for k in kids + grand] == list(range(L, L + 8))
+    t = ct.table
+    assert tuple(t[sw, 1, :2]) == (L, 4) and tuple(t[L, 1, :2]) == (L + 4, 4) and t[L + 1:L + 4, 1, 1].max() == 0
+    assert t[L, 0, 2] == 0.5 and t[L + 4, 0, 2] == 0.25 and tuple(t[L + 3, 0, :2]) == (128.0, 128.0)
+    # the z17 SW child: E neighbour the SE child, N the NW child, NE the NE child; W, S outside the set
+    assert list(t[L, 2]) == [-1, L + 1, -1, L + 2] and list(t[L, 3]) == [-1, -1, -1, L + 3]
+    # the drawn SW page: E and N neighbours the drawn pages there
+    assert t[sw, 2, 1] == drawn.index(at[(256.0, 0.0)]) and t[sw, 2, 3] == drawn.index(at[(0.0, 256.0)])
+    # only some of the children: absent slots have layer -1, neighbours -1
+    part = S.build_colour_table(p, drawn, kids[:2])
+    assert list(part.table[L:L + 4, 0, 3]) == [L, L + 1, -1, -1] and part.table[L + 2, 2:].max() == -1
+    z, x, y = kids[0]
+    for bad, msg in (([grand[0]], "no drawn or refinement parent"), ([drawn[0]], "is a drawn node"),
+                     ([kids[0], kids[0]], "given twice"), ([(ZH + 3, 8 * x, 8 * y)], "above the colour max zoom"),
+                     ([(ZH + 1, 2 * x - 2, y)], "outside the window")):
+        with pytest.raises(S.RenderError, match=msg):
+            S.build_colour_table(p, drawn, bad)
