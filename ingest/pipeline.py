@@ -703,10 +703,12 @@ def colour_max_zoom(colours, bounds, maxzoom: int, override: int | None = None) 
     ``override`` (``--image-maxzoom``) replaces it; IngestError (one line, exit 2) outside that range."""
     top = maxzoom + MAX_EXTRA_COLOUR_ZOOMS
     if override is not None:
-        if not isinstance(override, int) or isinstance(override, bool) or not maxzoom <= override <= top:
+        if not isinstance(override, (int, np.integer)) or isinstance(override, bool):
+            raise IngestError(f"--image-maxzoom must be a whole zoom, got {override!r}")
+        if not maxzoom <= override <= top:
             raise IngestError(f"--image-maxzoom {override!r} is outside {maxzoom}..{top} (the heights' max "
                               f"zoom is {maxzoom}; an image adds at most {MAX_EXTRA_COLOUR_ZOOMS} zooms)")
-        return override
+        return int(override)
     if not colours:
         return maxzoom
     centre_lat = (bounds[1] + bounds[3]) / 2.0
