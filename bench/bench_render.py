@@ -21,7 +21,11 @@ a subset of the maps. --baseline REV also draws dda and maxmip with the stream s
 revision REV (its web/shaders files) in the same run (interleaved with the current shader, same
 GL), for before/after figures: records under "baseline". REV's stream shader must expect the
 textures and node table this host binds (stream_render's layout); the single-texture program
-(raycast.fragment.glsl) has no host any more.
+(raycast.fragment.glsl) has no host any more. --breakdown WxH (default 320x180; 0 skips it)
+renders each case again at that size with the stream program's FETCH_KIND / FETCH_CAST_ONLY
+defines (_stream_cast.glsl) and records where the fetches go: node-table fields, page samples
+(level 0) and max-chain nodes, all of them and those of the traversal alone (inside castCut, the
+view rays here; the rest is the hit's normal and box tests), under "breakdown" in each record.
 """
 from __future__ import annotations
 
@@ -133,8 +137,32 @@ def baseline_program(rev: str, defines: dict[str, str]):
         programs.SHADER_DIR = old
 
 
+KINDS = {"node": "1", "page": "2", "chain": "3"}
+"""FETCH_KIND codes of _stream_cast.glsl's fetch counting."""
+
+
+def breakdown(h: np.ndarray, cam: dict, mode: str, size: tuple[int, int]) -> dict:
+    """Mean fetches per pixel by kind (KINDS), all and inside castCut only ("cast_" keys), at
+    ``size``: the renderer's program for ``mode`` linked with FETCH_KIND / FETCH_CAST_ONLY."""
+    from server.headless import egl, programs
+
+    spec = host_defines(h, cam, mode)
+    out: dict = {"size": list(size)}
+    for cast in (False, True):
+        for name, code in KINDS.items():
+            with egl.current():
+                prog = programs.link_program("stream", {**spec, "FETCH_KIND": code,
+                                                        "FETCH_CAST_ONLY": "true" if cast else "false"})
+            r = R.render(h, None, cam, mode=mode, surface="bilinear", size=size, program=prog)
+            out[("cast_" if cast else "") + name] = float(r.fetches.mean())
+    out["all"] = out["node"] + out["page"] + out["chain"]
+    out["cast_all"] = out["cast_node"] + out["cast_page"] + out["cast_chain"]
+    return out
+
+
 def run(size: tuple[int, int], fetch_size: tuple[int, int] | None, repeats: int = 3,
-        only: list[str] | None = None, baseline: str | None = None) -> dict:
+        only: list[str] | None = None, baseline: str | None = None,
+        breakdown_size: tuple[int, int] | None = (320, 180)) -> dict:
     from server.headless import egl
 
     ctx = egl.context()
@@ -165,9 +193,16 @@ def run(size: tuple[int, int], fetch_size: tuple[int, int] | None, repeats: int 
                    "mean_fetches_hit": float(fr.fetches[fr.hit].mean()) if fr.hit.any() else 0.0,
                    "exhausted": int(fr.exhausted.sum()), "hit_share": float(r.hit.mean()),
                    "draw_s": r.draw_seconds, "total_s": r.seconds, "wall_s": time.perf_counter() - t0}
+            if breakdown_size:
+                rec["breakdown"] = breakdown(h, cam, mode, breakdown_size)
             records.append(rec)
             print(f"{name:24s} {mode:8s} mean {rec['mean_fetches']:8.1f} max {rec['max_fetches']:6d} fetches/px  "
                   f"draw {rec['draw_s']:6.2f} s  exhausted {rec['exhausted']}", flush=True)
+            if breakdown_size:
+                b = rec["breakdown"]
+                print(f"{'':24s} {'':8s} by kind at {b['size'][0]}x{b['size'][1]}: node {b['node']:.1f} page {b['page']:.1f} "
+                      f"chain {b['chain']:.1f}; in castCut node {b['cast_node']:.1f} page {b['cast_page']:.1f} "
+                      f"chain {b['cast_chain']:.1f}", flush=True)
             write_png(r.image, FRAMES / f"render_{name}_{mode}.png")
         cmp = differs(results["classic"], results["maxmip"])
         for rec in records:
@@ -235,10 +270,13 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3, help="draws per frame; the fastest is reported")
     ap.add_argument("--maps", default=None, help="comma-separated subset of the map names")
     ap.add_argument("--baseline", default=None, help="git revision whose stream shader is drawn alongside")
+    ap.add_argument("--breakdown", type=parse, default=(320, 180),
+                    help="size of the fetch breakdown renders (WxH; 0 skips them)")
     args = ap.parse_args()
     FRAMES.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    report = run(args.size, args.fetch_size, args.repeats, args.maps.split(",") if args.maps else None, args.baseline)
+    report = run(args.size, args.fetch_size, args.repeats, args.maps.split(",") if args.maps else None, args.baseline,
+                 args.breakdown if all(args.breakdown) else None)
     report["bench_wall_s"] = time.perf_counter() - t0
     (RESULTS / "render.json").write_text(json.dumps(report, indent=1))
     plot(report, RESULTS / "render.png")

@@ -11,14 +11,31 @@ vec2 gShift = vec2(0.0);
 // units): the ray came in under the surface, through a node's border (a coarser or finer neighbour lower than this node) or up out of a hole: a wall hit.
 const float WALL_EPS = 1.0e-3;
 
+// Fetch counting (gFetches: the heat view and the dump): every texel fetch of the height pages and
+// the node table counts, of kind 1 a node-table field, 2 a page sample (level 0), 3 a max-chain
+// node (levels 1..). For measurements (bench_render's breakdown) two #defines narrow it:
+// FETCH_KIND k counts only kind k (0: all), FETCH_CAST_ONLY true only the fetches inside castCut
+// (the traversal of every ray; not the hit's normal, the water bed or the box tests in main).
+#ifndef FETCH_KIND
+#define FETCH_KIND 0
+#endif
+#ifndef FETCH_CAST_ONLY
+#define FETCH_CAST_ONLY false
+#endif
+bool gInCast = false;
+void countedN(int kind, int n) {
+    if ((FETCH_KIND == 0 || FETCH_KIND == kind) && (!FETCH_CAST_ONLY || gInCast)) gFetches += n;
+}
+void counted(int kind) { countedN(kind, 1); }
+
 vec4 field(int n, int k) {
-    gFetches += 1;
+    counted(1);
     int i = n * NODE_FIELDS + k;
     return texelFetch(uNodes, ivec2(i % NODE_ROW, i / NODE_ROW), 0);
 }
 
 float page(int layer, int j, int q) {
-    gFetches += 1;
+    counted(2);
     float h = texelFetch(uPages, ivec3(j, q, layer), 0).r;
     return isVoid(h) ? VOID_HEIGHT : h;
 }
@@ -50,13 +67,6 @@ vec2 slab(Ray r, vec3 lo, vec3 hi) {
         if (t0 > t1) return vec2(1.0, 0.0);
     }
     return vec2(t0, t1);
-}
-
-vec2 nodeSlab(Ray r, int n) {
-    vec4 rect = field(n, 0);
-    float bound = field(n, 1).x;
-    if (isVoid(bound)) return vec2(1.0, 0.0);
-    return slab(r, vec3(rect.xy, uZFloor - SLAB_EPS), vec3(rect.zw, bound + SLAB_EPS));
 }
 
 // ---- the box the rays are clipped to, and the normals of hits on its faces and on walls ---------
@@ -133,12 +143,16 @@ float neighbourLayer(vec4 nbA, vec4 nbB, int dx, int dq) {
     return dx < 0 ? nbB.z : nbB.w;
 }
 
-// WRAP (docs/streaming.md "Wrap"): a sample whose point (org + (j, q) ts, the texel's centre) lies
-// outside the window is the drawn same-zoom node's sample at its period copy in the window (drawnAt
-// there), where the window's side is a multiple of the texel along each axis it is outside on (so
-// the grid continues across the seam; always at max zoom); else the rule below (the neighbour or
-// clamped: the half-texel band at the seam then ends in a wall). stream_render.cut_sample's rule.
-float sampleAt(int layer, vec4 nbA, vec4 nbB, vec2 org, float ts, int j, int q) {
+// The texel (j', q', layer) that sample (j, q) of a drawn node's grid reads (q rows from the
+// south): its own, the drawn same-zoom neighbour's beyond the page, or the nearest own one
+// (cast.ts sample). WRAP (docs/streaming.md "Wrap"): a sample whose point (org + (j, q) ts, the
+// texel's centre) lies outside the window is the drawn same-zoom node's sample at its period copy
+// in the window (drawnAt there), where the window's side is a multiple of the texel along each
+// axis it is outside on (so the grid continues across the seam; always at max zoom); else the rule
+// above (the neighbour or clamped: the half-texel band at the seam then ends in a wall).
+// stream_render.cut_sample's rule. Only the address: the callers fetch (one texelFetch a sample,
+// so that a SIMD host that runs every branch, llvmpipe, pays one fetch and not three).
+ivec3 sampleTexel(int layer, vec4 nbA, vec4 nbB, vec2 org, float ts, int j, int q) {
     int T = uTileSize;
     if (WRAP) {
         vec2 sp = org + vec2(float(j), float(q)) * ts;
@@ -149,19 +163,22 @@ float sampleAt(int layer, vec4 nbA, vec4 nbB, vec2 org, float ts, int j, int q) 
             int m = drawnAt(w);
             if (m >= 0) {
                 vec4 gm = field(m, 2);
-                if (gm.z == ts) {
-                    ivec2 c = ivec2(floor((w - gm.xy) / ts));
-                    return page(int(field(m, 1).y), c.x, c.y);
-                }
+                if (gm.z == ts) return ivec3(ivec2(floor((w - gm.xy) / ts)), int(field(m, 1).y));
             }
         }
     }
-    if (j >= 0 && j < T && q >= 0 && q < T) return page(layer, j, q);
+    if (j >= 0 && j < T && q >= 0 && q < T) return ivec3(j, q, layer);
     int dx = j < 0 ? -1 : (j >= T ? 1 : 0);
     int dq = q < 0 ? -1 : (q >= T ? 1 : 0);
     float nb = neighbourLayer(nbA, nbB, dx, dq);
-    if (nb >= 0.0) return page(int(nb), j - dx * T, q - dq * T);
-    return page(layer, clamp(j, 0, T - 1), clamp(q, 0, T - 1));
+    if (nb >= 0.0) return ivec3(j - dx * T, q - dq * T, int(nb));
+    return ivec3(clamp(j, 0, T - 1), clamp(q, 0, T - 1), layer);
+}
+
+// Sample (j, q) of a drawn node's grid (sampleTexel's texel; VOID_HEIGHT for a hole).
+float sampleAt(int layer, vec4 nbA, vec4 nbB, vec2 org, float ts, int j, int q) {
+    ivec3 a = sampleTexel(layer, nbA, nbB, org, ts, j, q);
+    return page(a.z, a.x, a.y);
 }
 
 // Smallest s in [0, smax] with a s^2 + b s + c <= 0, given c > 0; -1 when none (cast.ts firstNonPositive).
@@ -188,12 +205,11 @@ float firstNonPositive(float a, float b, float c, float smax) {
 // receives the least height of the ray above the patch over [t0, t1] where there is no hit (BIG
 // over a hole), for the penumbra; wall: a hit at t0 more than
 // WALL_EPS below the patch (the ray entered the cell under its surface).
-float patchHit(Ray r, int layer, vec4 nbA, vec4 nbB, vec2 org, float ts, int j, int q, float t0, float t1,
-               out float clr, out bool wall) {
+// h00, h10, h01, h11: the cell's samples (j, q), (j + 1, q), (j, q + 1), (j + 1, q + 1).
+float patchHitAt(Ray r, float h00, float h10, float h01, float h11, vec2 org, float ts, int j, int q, float t0,
+                 float t1, out float clr, out bool wall) {
     clr = BIG;
     wall = false;
-    float h00 = sampleAt(layer, nbA, nbB, org, ts, j, q), h10 = sampleAt(layer, nbA, nbB, org, ts, j + 1, q);
-    float h01 = sampleAt(layer, nbA, nbB, org, ts, j, q + 1), h11 = sampleAt(layer, nbA, nbB, org, ts, j + 1, q + 1);
     if (isVoid(h00) || isVoid(h10) || isVoid(h01) || isVoid(h11)) return -1.0;
     float z0 = r.o.z + r.d.z * t0;
     float u0 = (r.o.x + r.d.x * t0 - org.x) / ts - float(j);
@@ -213,15 +229,19 @@ float patchHit(Ray r, int layer, vec4 nbA, vec4 nbB, vec2 org, float ts, int j, 
     if (sv > 0.0 && sv < L) clr = min(clr, (a * sv + b) * sv + cc);
     return -1.0;
 }
+float patchHit(Ray r, int layer, vec4 nbA, vec4 nbB, vec2 org, float ts, int j, int q, float t0, float t1,
+               out float clr, out bool wall) {
+    float h00 = sampleAt(layer, nbA, nbB, org, ts, j, q), h10 = sampleAt(layer, nbA, nbB, org, ts, j + 1, q);
+    float h01 = sampleAt(layer, nbA, nbB, org, ts, j, q + 1), h11 = sampleAt(layer, nbA, nbB, org, ts, j + 1, q + 1);
+    return patchHitAt(r, h00, h10, h01, h11, org, ts, j, q, t0, t1, clr, wall);
+}
 
 // The walk over a drawn node's cells from tEnter to tExit (cast.ts walk). steps: the budget left.
 // Every cell the ray crosses, in order: an occluding one counts (occluder), a clear one softens
 // the penumbra (pen). True when the cast may stop (enough occluders, a black penumbra, the budget).
-bool walk(Ray r, int n, float tEnter, float tExit, int want, bool pen, inout int steps, inout CutHit h) {
-    int layer = int(field(n, 1).y);
-    vec4 g = field(n, 2);
-    ivec4 c = ivec4(field(n, 3));
-    vec4 nbA = field(n, 4), nbB = field(n, 5);
+bool walk(Ray r, int n, vec4 f1, vec4 g, vec4 f3, vec4 nbA, vec4 nbB, float tEnter, float tExit, int want, bool pen, inout int steps, inout CutHit h) {
+    int layer = int(f1.y);
+    ivec4 c = ivec4(f3);
     float ts = g.z;
     vec2 org = g.xy + (SURFACE == 1 ? vec2(0.5 * ts) : vec2(0.0));
     vec3 pe = r.o + r.d * tEnter;
@@ -267,11 +287,10 @@ bool walk(Ray r, int n, float tEnter, float tExit, int want, bool pen, inout int
 // level per step) and t0 the ray's entry into the root, so a one-level cut marches exactly as the
 // single texture does; each sample point below the node's surface (voxel: its cell; bilinear: the
 // interpolated four samples) occludes. samples: the budget of the march (uClassicSteps).
-bool walkClassic(Ray r, int n, float tEnter, float tExit, float tRoot, int want, inout int samples, inout CutHit h) {
-    int layer = int(field(n, 1).y);
-    vec4 g = field(n, 2);
-    ivec4 c = ivec4(field(n, 3));
-    vec4 nbA = field(n, 4), nbB = field(n, 5);
+bool walkClassic(Ray r, int n, vec4 f1, vec4 g, vec4 f3, vec4 nbA, vec4 nbB, float tEnter, float tExit, float tRoot, int want, inout int samples,
+                 inout CutHit h) {
+    int layer = int(f1.y);
+    ivec4 c = ivec4(f3);
     float ts = g.z;
     vec2 org = g.xy + (SURFACE == 1 ? vec2(0.5 * ts) : vec2(0.0));
     float dt = ts / max(max(abs(r.d.x), abs(r.d.y)), abs(r.d.z));
@@ -315,25 +334,40 @@ int commonLevel(ivec2 a, ivec2 b) {
 // fetch. Index -1 (per axis) is the half-texel band of cells -1 on the west / south side: those
 // cells join the page's first samples (the own node 0's cells use them) to the neighbour's last
 // ones (its last node's cells use them), or to the clamped own ones where no neighbour is drawn.
-float chainNode(int layer, vec4 nbA, vec4 nbB, int mx, int my, int k) {
+// The texel (x, y, layer) of chain node (mx, my) at level k that chainNode reads; layer -1: BIG
+// (WRAP, a band whose samples may come from across the seam).
+ivec3 chainTexel(int layer, vec4 nbA, vec4 nbB, int mx, int my, int k) {
     int nk = uTileSize >> k;
     int dx = mx < 0 ? -1 : 0, dq = my < 0 ? -1 : 0;
     int l = layer;
     if (dx != 0 || dq != 0) {
         float nb = neighbourLayer(nbA, nbB, dx, dq);
         if (nb >= 0.0) { l = int(nb); mx -= dx * nk; my -= dq * nk; }
-        else if (WRAP) return BIG;         // its samples may come from across the seam: test it exactly
+        else if (WRAP) return ivec3(0, 0, -1);         // its samples may come from across the seam: test it exactly
         else { mx = max(mx, 0); my = max(my, 0); }
     }
-    gFetches += 1;
-    return texelFetch(uPages, ivec3(mx, my, l), k).r;
+    return ivec3(mx, my, l);
 }
+// cellNodeMax's texels (a: the node's own, b, c, d: the band's other nodes, a where none): the
+// node nd, and for index -1 on an axis also the page's node 0 on that axis (and on both: (0, 0));
+// count: how many of them differ from a's slot (the fetches the rule needs).
+void cellNodeTexels(int layer, vec4 nbA, vec4 nbB, ivec2 nd, int k, out ivec3 a, out ivec3 b, out ivec3 c,
+                    out ivec3 d, out int count) {
+    a = chainTexel(layer, nbA, nbB, nd.x, nd.y, k);
+    b = nd.x < 0 ? chainTexel(layer, nbA, nbB, 0, nd.y, k) : a;
+    c = nd.y < 0 ? chainTexel(layer, nbA, nbB, nd.x, 0, k) : a;
+    d = nd.x < 0 && nd.y < 0 ? chainTexel(layer, nbA, nbB, 0, 0, k) : a;
+    count = (a.z >= 0 ? 1 : 0) + (nd.x < 0 && b.z >= 0 ? 1 : 0) + (nd.y < 0 && c.z >= 0 ? 1 : 0)
+          + (nd.x < 0 && nd.y < 0 && d.z >= 0 ? 1 : 0);
+}
+// Level k texel a of the pages (a.z < 0: BIG).
+float chainValue(ivec3 a, int k) { return a.z < 0 ? BIG : texelFetch(uPages, ivec3(a.xy, max(a.z, 0)), k).r; }
 float cellNodeMax(int layer, vec4 nbA, vec4 nbB, ivec2 nd, int k) {
-    float m = chainNode(layer, nbA, nbB, nd.x, nd.y, k);
-    if (nd.x < 0) m = max(m, chainNode(layer, nbA, nbB, 0, nd.y, k));
-    if (nd.y < 0) m = max(m, chainNode(layer, nbA, nbB, nd.x, 0, k));
-    if (nd.x < 0 && nd.y < 0) m = max(m, chainNode(layer, nbA, nbB, 0, 0, k));
-    return m;
+    ivec3 a, b, c, d;
+    int count;
+    cellNodeTexels(layer, nbA, nbB, nd, k, a, b, c, d, count);
+    countedN(3, count);
+    return max(max(chainValue(a, k), chainValue(b, k)), max(chainValue(c, k), chainValue(d, k)));
 }
 
 // The walk over a drawn node's cells with the page's max chain (Tevs et al. 2008 with ascend):
@@ -345,11 +379,10 @@ float cellNodeMax(int layer, vec4 nbA, vec4 nbB, ivec2 nd, int k) {
 // passes above where k * (its clearance over the node) / (the node's exit t) could lower the
 // penumbra (exact: every cell inside has at least that clearance
 // and ends by then), so the penumbra equals walk()'s.
-bool walkMaxMip(Ray r, int n, float tEnter, float tExit, int want, bool pen, inout int steps, inout CutHit h) {
-    int layer = int(field(n, 1).y);
-    vec4 g = field(n, 2);
-    ivec4 cr = ivec4(field(n, 3));
-    vec4 nbA = field(n, 4), nbB = field(n, 5);
+bool walkMaxMip(Ray r, int n, vec4 f1, vec4 g, vec4 f3, vec4 nbA, vec4 nbB, float tEnter, float tExit, int want, bool pen, inout int steps,
+                inout CutHit h) {
+    int layer = int(f1.y);
+    ivec4 cr = ivec4(f3);
     float ts = g.z;
     vec2 org = g.xy + (SURFACE == 1 ? vec2(0.5 * ts) : vec2(0.0));
     ivec2 lo0 = cr.xz, hi0 = cr.yw;
@@ -368,17 +401,38 @@ bool walkMaxMip(Ray r, int n, float tEnter, float tExit, int want, bool pen, ino
         float tmy = r.d.y != 0.0 ? (org.y + float(nd.y + fwd.y) * span - r.o.y) / r.d.y : BIG;
         float te = max(min(min(tmx, tmy), tExit), t);
         float za = r.o.z + r.d.z * t, zb = r.o.z + r.d.z * te;
-        if (SURFACE == 1 && k == 0) {
-            // a bilinear leaf: the exact patch test (its four samples are its bound)
-            float clr;
-            bool wall;
-            float th = patchHit(r, layer, nbA, nbB, org, ts, c.x, c.y, t, te, clr, wall);
-            if (th >= 0.0) { if (occluder(h, th, n, c, want, wall)) return true; }
-            else if (pen) soften(h, clr, te);
+        bool leaf = SURFACE == 1 && k == 0;
+        float m = 0.0;
+        if (SURFACE == 0) {
+            counted(k == 0 ? 2 : 3);
+            m = texelFetch(uPages, ivec3(nd, layer), k).r;
         } else {
-            float m;
-            if (SURFACE == 0) { gFetches += 1; m = texelFetch(uPages, ivec3(nd, layer), k).r; }
-            else m = cellNodeMax(layer, nbA, nbB, nd, k);
+            // the step's four texels, fetched in one place (a SIMD host runs both branches): a
+            // leaf's four samples (k = 0) or cellNodeMax's chain nodes (k >= 1)
+            ivec3 a, b, e, d;
+            int count = 4;
+            if (leaf) {
+                a = sampleTexel(layer, nbA, nbB, org, ts, c.x, c.y);
+                b = sampleTexel(layer, nbA, nbB, org, ts, c.x + 1, c.y);
+                e = sampleTexel(layer, nbA, nbB, org, ts, c.x, c.y + 1);
+                d = sampleTexel(layer, nbA, nbB, org, ts, c.x + 1, c.y + 1);
+            } else {
+                cellNodeTexels(layer, nbA, nbB, nd, k, a, b, e, d, count);
+            }
+            countedN(leaf ? 2 : 3, count);
+            float va = chainValue(a, k), vb = chainValue(b, k), ve = chainValue(e, k), vd = chainValue(d, k);
+            if (leaf) {
+                // a bilinear leaf: the exact patch test (its four samples are its bound)
+                float clr;
+                bool wall;
+                float th = patchHitAt(r, va, vb, ve, vd, org, ts, c.x, c.y, t, te, clr, wall);
+                if (th >= 0.0) { if (occluder(h, th, n, c, want, wall)) return true; }
+                else if (pen) soften(h, clr, te);
+            } else {
+                m = max(max(va, vb), max(ve, vd));
+            }
+        }
+        if (!leaf) {
             float zmin = min(za, zb);
             bool meet = !isVoid(m) && zmin <= m;
             bool refine = meet || (pen && !isVoid(m) && te > uPenumbraMinT && uPenumbraK * (zmin - m) < h.penumbra * te);
@@ -417,13 +471,13 @@ bool walkMaxMip(Ray r, int n, float tEnter, float tExit, int want, bool pen, ino
 // the penumbra. classic (MODE 0) marches inside each drawn node (walkClassic) from tRoot (< 0:
 // the ray's entry into the root's box). steps, samples: the budgets left. True when the cast may
 // stop (enough occluders, a black penumbra, a budget spent).
-bool castSpan(Ray r, float tLo, float tHi, float tRoot, int want, bool pen, inout int steps, inout int samples,
-              inout CutHit h) {
+bool castSpan(Ray r, float tLo, float tHi, float tRoot, vec4 root0, vec4 root1, int want, bool pen, inout int steps,
+              inout int samples, inout CutHit h) {
     int sNode[STACK];
     vec2 sT[STACK];
     int sp = 0;
-    float top = field(0, 1).x;            // the root's bound: above every drawn sample
-    vec2 rs = nodeSlab(r, 0);
+    float top = root1.x;                  // the root's bound: above every drawn sample
+    vec2 rs = slab(r, vec3(root0.xy, uZFloor - SLAB_EPS), vec3(root0.zw, top + SLAB_EPS));
     rs.x = max(rs.x, tLo);
     rs.y = min(rs.y, tHi);
     if (tRoot < 0.0) tRoot = rs.x;
@@ -434,21 +488,29 @@ bool castSpan(Ray r, float tLo, float tHi, float tRoot, int want, bool pen, inou
         sp -= 1;
         int n = sNode[sp];
         vec2 tt = sT[sp];
-        vec4 f1 = field(n, 1);
-        if (f1.y >= 0.0) {
+        // the node's fields: 1, 2 and for a drawn node 3 (its cells) and the neighbours' layers 4, 5
+        // (bilinear), for an inner one 0 (its rectangle) and 6 (its children's bounds); read by
+        // computed index, so that a SIMD host running both branches fetches four or five, not eight
+        vec4 f1 = n == 0 ? root1 : field(n, 1);
+        bool drawn = f1.y >= 0.0;
+        vec4 g = field(n, 2);
+        vec4 fa = drawn ? field(n, 3) : (n == 0 ? root0 : field(n, 0));
+        vec4 fb = vec4(-1.0), f5 = vec4(-1.0);
+        if (!drawn || SURFACE == 1) fb = field(n, drawn ? 4 : 6);
+        if (drawn && SURFACE == 1) f5 = field(n, 5);
+        if (drawn) {
             bool stop;
-            if (MODE == 0) stop = walkClassic(r, n, tt.x, tt.y, tRoot, want, samples, h);
-            else if (MODE == 2) stop = walkMaxMip(r, n, tt.x, tt.y, want, pen, steps, h);
-            else stop = walk(r, n, tt.x, tt.y, want, pen, steps, h);
+            if (MODE == 0) stop = walkClassic(r, n, f1, g, fa, fb, f5, tt.x, tt.y, tRoot, want, samples, h);
+            else if (MODE == 2) stop = walkMaxMip(r, n, f1, g, fa, fb, f5, tt.x, tt.y, want, pen, steps, h);
+            else stop = walk(r, n, f1, g, fa, fb, f5, tt.x, tt.y, want, pen, steps, h);
             if (stop) return true;
             continue;
         }
         // the four child slots (SW, SE, NW, NE): boxes from the parent's rectangle, tile origin and
         // field 6's bounds; those the ray meets sorted by entry, pushed farthest first
         int first = int(f1.z);
-        vec4 rect = field(n, 0);
-        vec4 g = field(n, 2);
-        vec4 kb = field(n, 6);
+        vec4 rect = fa;
+        vec4 kb = fb;
         float hs = 0.5 * g.z * float(uTileSize);   // half the tile's side
         int kn[4];
         vec2 kt[4];
@@ -489,17 +551,21 @@ bool castSpan(Ray r, float tLo, float tHi, float tRoot, int want, bool pen, inou
 // each copy's stretch [t, te] with the ray shifted by the copy's offset (gShift, recorded with the
 // hit), so walls at copy borders come as at node borders and the budgets run across the copies;
 // classic marches from the box's entry in every copy (the single texture's march).
-CutHit castCut(Ray r, float tMax, int want, bool pen) {
+// The root's fields 0 and 1 are read once a cast.
+CutHit castCutSpans(Ray r, float tMax, int want, bool pen) {
     CutHit h = noHit();
     int steps = uMaxSteps;
     int samples = uClassicSteps;
     gShift = vec2(0.0);
-    if (isVoid(field(0, 1).x)) return h;
+    vec4 root1 = field(0, 1);
+    if (isVoid(root1.x)) return h;
+    vec4 root0 = field(0, 0);
     if (!WRAP) {
-        castSpan(r, 0.0, tMax, -1.0, want, pen, steps, samples, h);
+        castSpan(r, 0.0, tMax, -1.0, root0, root1, want, pen, steps, samples, h);
         return h;
     }
-    vec2 tb = rayBoxSlab(r);
+    // the ray box (rayBox): uWrapMin..uWrapMax x [uZFloor, the root's bound]
+    vec2 tb = slab(r, vec3(uWrapMin, uZFloor - SLAB_EPS), vec3(uWrapMax, root1.x + SLAB_EPS));
     tb.y = min(tb.y, tMax);
     if (tb.x > tb.y) return h;
     ivec2 cmin = ivec2(floor(uWrapMin / uPeriod)), cmax = ivec2(ceil(uWrapMax / uPeriod)) - 1;
@@ -511,7 +577,8 @@ CutHit castCut(Ray r, float tMax, int want, bool pen) {
         float ty = r.d.y != 0.0 ? (float(c.y + max(stp.y, 0)) * uPeriod.y - r.o.y) / r.d.y : BIG;
         float te = min(min(tx, ty), tb.y);
         gShift = vec2(c) * uPeriod;
-        if (te >= t && castSpan(Ray(r.o - vec3(gShift, 0.0), r.d), t, te, tb.x, want, pen, steps, samples, h)) return h;
+        if (te >= t && castSpan(Ray(r.o - vec3(gShift, 0.0), r.d), t, te, tb.x, root0, root1, want, pen, steps, samples, h))
+            return h;
         if (te >= tb.y) return h;
         if (tx < ty) c.x += stp.x; else c.y += stp.y;
         t = max(t, te);
@@ -521,3 +588,10 @@ CutHit castCut(Ray r, float tMax, int want, bool pen) {
     return h;
 }
 
+// castCutSpans, its fetches marked as the traversal's (FETCH_CAST_ONLY).
+CutHit castCut(Ray r, float tMax, int want, bool pen) {
+    gInCast = true;
+    CutHit h = castCutSpans(r, tMax, want, pen);
+    gInCast = false;
+    return h;
+}
