@@ -126,3 +126,14 @@ def footprint(camera: dict, size: tuple[int, int], path: np.ndarray) -> np.ndarr
     s = pixel_spread(camera, size)
     path = np.asarray(path, np.float64)
     return np.full(path.shape, s) if camera.get("projection") == "orthographic" else s * path
+
+
+def drawn_node_at(cut, xy) -> int:
+    """The height-table index of the drawn node whose rectangle holds frame point xy (half-open; the
+    east / north window edge belongs to the node there), or -1 (stream_render's drawnAt)."""
+    W, H = cut.pyramid.win.width, cut.pyramid.win.height
+    for k in cut.drawn:
+        x0, y0, x1, y1 = cut.pyramid.rect(*k)
+        if (x0 <= xy[0] < x1 or xy[0] == x1 == W) and (y0 <= xy[1] < y1 or xy[1] == y1 == H):
+            return cut.nodes.index(k)
+    return -1

@@ -16,6 +16,8 @@ Tolerances (stated):
   the step between the two pixels either side of the border <= (pixel / texel) x the largest
   texel-to-texel difference + 2/255 (what bilinear across the border allows); the same cut with
   its neighbour fields cleared (a clamped seam) steps by more than that;
+- reflections: the colour of a reflected hit is the twin's at the footprint of the whole path eye ->
+  water -> hit, within 2/255 on every decidable reflected pixel over a deep bed;
 - (c) close-up: a checkerboard of 1-frame-unit squares seen at 1/16 frame unit a pixel has >= 2.5x
   the gradient energy with the z18 refinement than without it (the z16 page: the squares are 1
   texel, blurred over 16 pixels; at z18 over 4); far: the same checkerboard on a z16 page (1 texel
@@ -159,6 +161,57 @@ def test_filtered_colour_equals_the_cpu_twin(surface):
     assert np.array_equal(rb.hit, r.hit) and new >= geo + 6      # field 7, the node, four texels at least
     assert hits > 0.5 * r.hit.size and undecided <= 0.02 * hits
     assert set(zs) == {ZH, ZH + 1, ZH + 2} and min(zs.values()) >= 0.03 * hits, zs
+    assert err.max() <= TOL, np.sort(err)[-5:] * 255
+
+
+def test_reflected_colour_takes_the_whole_path_as_footprint():
+    """Water at z = 6 over the flat floor west of x = 100, a plateau (z = 30) east of it: the reflected
+    rays hit the plateau's wall, and their colour (distinct per zoom) is the twin's at the footprint of
+    the whole path eye -> water -> hit (about 0.95 frame units: z17 there; the reflected leg alone
+    would pick z18). Ambient 1 and a very dark water tint: a pixel is water colour x (1 - F) + the
+    reflected albedo x F (Schlick, F0 = 0.02), within 2/255."""
+    rc.gl_context_or_skip()
+    p = _pyramid()
+    drawn, _, kids, grand = _keys(p)
+    col = _content("levels")
+
+    def page(z, x, y):
+        xs, _ = _texel_centres(p, (z, x, y))
+        return np.broadcast_to(np.where(xs >= 100.0, 30.0, Z0), (p.tile_size, p.tile_size))
+
+    cut = S.build_cut(p, drawn, page, "bilinear", scale=1.0, colour=lambda z, x, y: col(p, (z, x, y)),
+                      refine={k: col(p, k) for k in kids + grand})
+    size = (96, 72)
+    water = (0.05, 0.1, 0.3)
+    cam = {"projection": "perspective", "eye": [30.0, 60.0, 9.0], "target": [100.0, 62.0, 5.5], "fovy_deg": 50,
+           "atmosphere": False, "water": {"level": 6.0, "colour": list(water), "tint": 50.0}}
+    r = _render(cut, cam, size, ambient=1.0)
+    spread = CR.pixel_spread(cam, size)
+    got = r.image[..., :3].astype(np.float64) / 255.0
+    err, zs, undecided = [], {}, 0
+    deep = ~r.hit | (r.t - r.water_t > 0.2)        # the bed is the water colour (exp(-50 x 0.2) < 5e-5)
+    for i, j in zip(*np.nonzero(r.water & np.isfinite(r.reflect_t) & deep)):
+        o, d = r.origin[i, j].astype(np.float32), r.direction[i, j].astype(np.float32)
+        pw = o + d * np.float32(r.water_t[i, j])
+        rd = np.array([d[0], d[1], -d[2]], np.float32)
+        pr = (pw + np.array([0, 0, 1e-3], np.float32) + rd * np.float32(r.reflect_t[i, j])).astype(np.float64)
+        w = spread * (float(r.water_t[i, j]) + float(r.reflect_t[i, j]))
+        node = CR.drawn_node_at(cut, pr)
+        n = CR.colour_node(cut, node, pr, w)
+        alts = {CR.colour_node(cut, node, pr + np.array([dx, dy, 0.0]), w * f)
+                for dx in (-1e-3, 1e-3) for dy in (-1e-3, 1e-3) for f in (1 - 1e-3, 1 + 1e-3)}
+        if alts != {n}:
+            undecided += 1
+            continue
+        fres = 0.02 + 0.98 * (1.0 - min(1.0, max(0.0, -float(d[2])))) ** 5
+        want = np.array(water) * (1 - fres) + CR.colour_at(cut, node, pr, w) * fres
+        err.append(np.abs(got[i, j] - want).max())
+        z = int(cut.colour_table.table[n, 1, 2])
+        zs[z] = zs.get(z, 0) + 1
+    err = np.array(err)
+    print({"reflected_pixels": len(err) + undecided, "undecided": undecided, "by_colour_zoom": zs,
+           "max_err_255": float(err.max() * 255)})
+    assert len(err) >= 200 and undecided <= 0.05 * len(err) and zs.get(ZH + 1, 0) >= 0.5 * len(err), zs
     assert err.max() <= TOL, np.sort(err)[-5:] * 255
 
 
