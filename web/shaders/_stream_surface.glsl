@@ -130,8 +130,18 @@ bool bedAt(vec3 p) {
 const int COLOUR_NODE_FIELDS = 4;
 const int COLOUR_NODE_ROW = 1024;
 
-vec4 colourField(int n, int k) {
+// A colour fetch (a colour node field or a colour texel) counts in gFetches; where the host fixes
+// FETCH_KIND (a per-kind fetch breakdown, _stream_cast.glsl) colour fetches are kind 4.
+void colourCounted() {
+#ifdef FETCH_KIND
+    if (FETCH_KIND == 0 || FETCH_KIND == 4) gFetches += 1;
+#else
     gFetches += 1;
+#endif
+}
+
+vec4 colourField(int n, int k) {
+    colourCounted();
     int i = n * COLOUR_NODE_FIELDS + k;
     return texelFetch(uColourNodes, ivec2(i % COLOUR_NODE_ROW, i / COLOUR_NODE_ROW), 0);
 }
@@ -153,7 +163,7 @@ vec3 colourTexel(int layer, vec4 nbA, vec4 nbB, int j, int q, int lv) {
         j = clamp(j, 0, S - 1);
         q = clamp(q, 0, S - 1);
     }
-    gFetches += 1;
+    colourCounted();
     return texelFetch(uPageColour, ivec3(j, q, layer), lv).rgb;
 }
 
