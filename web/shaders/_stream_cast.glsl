@@ -463,6 +463,34 @@ bool walkMaxMip(Ray r, int n, vec4 f1, vec4 g, vec4 f3, vec4 nbA, vec4 nbB, floa
     return true;
 }
 
+// The span (t0, t1) of the ray in child slot i's box of an inner node (g its field 2, rect its
+// rectangle, hs half its tile's side, bound the child's), clipped to [tLo, tHi]; t0 > t1: the ray
+// misses it, or it is void, or (pen) it cannot lower the penumbra (castSpan).
+vec2 childSpan(Ray r, vec4 g, vec4 rect, float hs, float bound, int i, float top, float tLo, float tHi, bool pen,
+               CutHit h) {
+    if (isVoid(bound)) return vec2(1.0, 0.0);
+    vec2 lo = max(g.xy + vec2(float(i & 1), float(i >> 1)) * hs, rect.xy);
+    vec2 hi = min(g.xy + vec2(float((i & 1) + 1), float((i >> 1) + 1)) * hs, rect.zw);
+    vec2 s = slab(r, vec3(lo, uZFloor - SLAB_EPS), vec3(hi, (pen ? top : bound) + SLAB_EPS));
+    s.x = max(s.x, tLo);
+    s.y = min(s.y, tHi);
+    if (s.x > s.y) return vec2(1.0, 0.0);
+    if (pen) {
+        float zmin = min(r.o.z + r.d.z * s.x, r.o.z + r.d.z * s.y);
+        if (zmin > bound && (s.y <= uPenumbraMinT || uPenumbraK * (zmin - bound) >= h.penumbra * s.y)) return vec2(1.0, 0.0);
+    }
+    return s;
+}
+
+// Compare-exchange of the push order: a (key: entry, slot) goes before b when its entry is larger,
+// or equal with a smaller slot (the order the insertion sort gave).
+void orderPair(inout vec3 a, inout vec2 sa, inout vec3 b, inout vec2 sb) {
+    if (b.x > a.x || (b.x == a.x && b.y < a.y)) {
+        vec3 c = a; a = b; b = c;
+        vec2 s = sa; sa = sb; sb = s;
+    }
+}
+
 // The cast of a ray over [tLo, tHi] through the cut (cast.ts cast / visit), front to back through
 // the node tree: want occluding cells (1: the first hit; translucent shadows more), pen: a
 // penumbra ray. A node is skipped where the ray misses its box rect x [uZFloor, bound]; penumbra
@@ -512,35 +540,27 @@ bool castSpan(Ray r, float tLo, float tHi, float tRoot, vec4 root0, vec4 root1, 
         vec4 rect = fa;
         vec4 kb = fb;
         float hs = 0.5 * g.z * float(uTileSize);   // half the tile's side
-        int kn[4];
-        vec2 kt[4];
-        int m = 0;
-        for (int i = 0; i < 4; ++i) {
-            float bound = kb[i];
-            if (isVoid(bound)) continue;
-            vec2 lo = max(g.xy + vec2(float(i & 1), float(i >> 1)) * hs, rect.xy);
-            vec2 hi = min(g.xy + vec2(float((i & 1) + 1), float((i >> 1) + 1)) * hs, rect.zw);
-            vec2 s = slab(r, vec3(lo, uZFloor - SLAB_EPS), vec3(hi, (pen ? top : bound) + SLAB_EPS));
-            s.x = max(s.x, tLo);
-            s.y = min(s.y, tHi);
-            if (s.x > s.y) continue;
-            if (pen) {
-                float zmin = min(r.o.z + r.d.z * s.x, r.o.z + r.d.z * s.y);
-                if (zmin > bound && (s.y <= uPenumbraMinT || uPenumbraK * (zmin - bound) >= h.penumbra * s.y)) continue;
-            }
-            int k = m;
-            while (k > 0 && kt[k - 1].x < s.x) { kn[k] = kn[k - 1]; kt[k] = kt[k - 1]; k -= 1; }   // descending entry
-            kn[k] = first + i;
-            kt[k] = s;
-            m += 1;
-        }
-        for (int i = 0; i < 4; ++i) {
-            if (i >= m) break;
-            if (sp >= STACK) { gExhausted = true; return true; }
-            sNode[sp] = kn[i];
-            sT[sp] = kt[i];
-            sp += 1;
-        }
+        // the children by descending entry (the nearest pushed last, on top), ties by ascending
+        // slot: a sorting network over registers (an insertion sort into indexed arrays made every
+        // lane scatter on a SIMD host); a child the ray does not meet sorts last, with entry -1
+        vec2 s0 = childSpan(r, g, rect, hs, kb.x, 0, top, tLo, tHi, pen, h);
+        vec2 s1 = childSpan(r, g, rect, hs, kb.y, 1, top, tLo, tHi, pen, h);
+        vec2 s2 = childSpan(r, g, rect, hs, kb.z, 2, top, tLo, tHi, pen, h);
+        vec2 s3 = childSpan(r, g, rect, hs, kb.w, 3, top, tLo, tHi, pen, h);
+        int m = (s0.x <= s0.y ? 1 : 0) + (s1.x <= s1.y ? 1 : 0) + (s2.x <= s2.y ? 1 : 0) + (s3.x <= s3.y ? 1 : 0);
+        vec3 c0 = vec3(s0.x <= s0.y ? s0.x : -1.0, 0.0, 0.0), c1 = vec3(s1.x <= s1.y ? s1.x : -1.0, 1.0, 0.0);
+        vec3 c2 = vec3(s2.x <= s2.y ? s2.x : -1.0, 2.0, 0.0), c3 = vec3(s3.x <= s3.y ? s3.x : -1.0, 3.0, 0.0);
+        vec2 e0 = s0, e1 = s1, e2 = s2, e3 = s3;
+        orderPair(c0, e0, c1, e1);
+        orderPair(c2, e2, c3, e3);
+        orderPair(c0, e0, c2, e2);
+        orderPair(c1, e1, c3, e3);
+        orderPair(c1, e1, c2, e2);
+        if (sp + m > STACK) { gExhausted = true; return true; }
+        if (m > 0) { sNode[sp] = first + int(c0.y); sT[sp] = e0; sp += 1; }
+        if (m > 1) { sNode[sp] = first + int(c1.y); sT[sp] = e1; sp += 1; }
+        if (m > 2) { sNode[sp] = first + int(c2.y); sT[sp] = e2; sp += 1; }
+        if (m > 3) { sNode[sp] = first + int(c3.y); sT[sp] = e3; sp += 1; }
     }
     return false;
 }
