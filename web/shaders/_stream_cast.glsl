@@ -370,6 +370,29 @@ float cellNodeMax(int layer, vec4 nbA, vec4 nbB, ivec2 nd, int k) {
     return max(max(chainValue(a, k), chainValue(b, k)), max(chainValue(c, k), chainValue(d, k)));
 }
 
+// Step a maxmip walk over chain node nd (level k, exits tmx / tmy, te = the ray's exit from it)
+// to the next cell, and ascend to the level below their shared node. True when the walk leaves the
+// drawn node.
+bool stepOver(Ray r, ivec2 nd, float tmx, float tmy, float te, float tExit, vec2 org, float ts, ivec2 lo0,
+              ivec2 hi0, ivec2 stp, inout ivec2 c, inout float t, inout int k) {
+    if (te >= tExit) return true;
+    ivec2 lo = nd << k, hi = lo + ((1 << k) - 1);
+    ivec2 cOld = c;
+    vec2 pt = (r.o.xy + r.d.xy * te - org) / ts;
+    // the other axis from the exit point, inside the node and the walk's cells
+    if (tmx < tmy) {
+        c.x = stp.x > 0 ? hi.x + 1 : lo.x - 1;
+        c.y = clamp(int(floor(pt.y)), max(lo.y, lo0.y), min(hi.y, hi0.y));
+    } else {
+        c.y = stp.y > 0 ? hi.y + 1 : lo.y - 1;
+        c.x = clamp(int(floor(pt.x)), max(lo.x, lo0.x), min(hi.x, hi0.x));
+    }
+    t = te;
+    if (any(lessThan(c, lo0)) || any(greaterThan(c, hi0))) return true;
+    k = min(uLevels, max(k, commonLevel(cOld, c) - 1));
+    return false;
+}
+
 // The walk over a drawn node's cells with the page's max chain (Tevs et al. 2008 with ascend):
 // the same cells in the same order as walk() where the ray may meet the surface; a node whose
 // max lies below the ray over the node is stepped over whole. Level k of a layer is the max of
@@ -378,9 +401,13 @@ float cellNodeMax(int layer, vec4 nbA, vec4 nbB, ivec2 nd, int k) {
 // the level-0 cell holding the ray at t. Penumbra rays (pen) also descend into a node the ray
 // passes above where k * (its clearance over the node) / (the node's exit t) could lower the
 // penumbra (exact: every cell inside has at least that clearance
-// and ends by then), so the penumbra equals walk()'s.
-bool walkMaxMip(Ray r, int n, vec4 f1, vec4 g, vec4 f3, vec4 nbA, vec4 nbB, float tEnter, float tExit, int want, bool pen, inout int steps,
-                inout CutHit h) {
+// and ends by then), so the penumbra equals walk()'s. One step of the budget a node visited.
+// While-while (as the retired single-texture program's): the inner loop takes the one-fetch steps
+// (every voxel step; bilinear chain nodes inside the page), the outer one the four-fetch step
+// after it (a bilinear leaf's patch test, or a chain node of the -1 band: cellNodeMax), so the
+// patch test's code is not run, masked, at every chain step on a SIMD host.
+bool walkMaxMip(Ray r, int n, vec4 f1, vec4 g, vec4 f3, vec4 nbA, vec4 nbB, float tEnter, float tExit, int want,
+                bool pen, inout int steps, inout CutHit h) {
     int layer = int(f1.y);
     ivec4 cr = ivec4(f3);
     float ts = g.z;
@@ -393,22 +420,40 @@ bool walkMaxMip(Ray r, int n, vec4 f1, vec4 g, vec4 f3, vec4 nbA, vec4 nbB, floa
     ivec2 cEnd = clamp(ivec2(floor((px.xy - org) / ts)), lo0, hi0);
     int k = min(uLevels, commonLevel(c, cEnd));
     float t = tEnter;
-    while (steps > 0) {
-        steps -= 1;
-        ivec2 nd = c >> k;
-        float span = ts * float(1 << k);
-        float tmx = r.d.x != 0.0 ? (org.x + float(nd.x + fwd.x) * span - r.o.x) / r.d.x : BIG;
-        float tmy = r.d.y != 0.0 ? (org.y + float(nd.y + fwd.y) * span - r.o.y) / r.d.y : BIG;
-        float te = max(min(min(tmx, tmy), tExit), t);
-        float za = r.o.z + r.d.z * t, zb = r.o.z + r.d.z * te;
-        bool leaf = SURFACE == 1 && k == 0;
-        float m = 0.0;
-        if (SURFACE == 0) {
+    while (true) {
+        ivec2 nd;
+        while (true) {
+            if (steps <= 0) { gExhausted = true; return true; }
+            nd = c >> k;
+            if (SURFACE == 1 && (k == 0 || nd.x < 0 || nd.y < 0)) break;      // the four-fetch step below
+            steps -= 1;
+            float span = ts * float(1 << k);
+            float tmx = r.d.x != 0.0 ? (org.x + float(nd.x + fwd.x) * span - r.o.x) / r.d.x : BIG;
+            float tmy = r.d.y != 0.0 ? (org.y + float(nd.y + fwd.y) * span - r.o.y) / r.d.y : BIG;
+            float te = max(min(min(tmx, tmy), tExit), t);
+            float za = r.o.z + r.d.z * t, zb = r.o.z + r.d.z * te;
             counted(k == 0 ? 2 : 3);
-            m = texelFetch(uPages, ivec3(nd, layer), k).r;
-        } else {
-            // the step's four texels, fetched in one place (a SIMD host runs both branches): a
-            // leaf's four samples (k = 0) or cellNodeMax's chain nodes (k >= 1)
+            float m = texelFetch(uPages, ivec3(nd, layer), k).r;     // bilinear: cellNodeMax of a node inside the page
+            float zmin = min(za, zb);
+            bool meet = !isVoid(m) && zmin <= m;
+            bool refine = meet || (pen && !isVoid(m) && te > uPenumbraMinT && uPenumbraK * (zmin - m) < h.penumbra * te);
+            if (refine && k > 0) { k -= 1; continue; }                 // descend (c stays)
+            // a voxel leaf the ray meets at or below its top: the wall at t or the top face
+            if (meet) { if (occluder(h, za <= m ? t : (m - r.o.z) / r.d.z, n, c, want, false)) return true; }
+            else if (refine) soften(h, zmin - m, te);
+            if (pen && h.penumbra <= 0.0) return true;
+            if (stepOver(r, nd, tmx, tmy, te, tExit, org, ts, lo0, hi0, stp, c, t, k)) return false;
+        }
+        if (SURFACE == 1) {
+            // a bilinear leaf (k = 0) or a chain node of the -1 band: its four texels (a leaf's
+            // samples, cellNodeMax's nodes), fetched in one place
+            steps -= 1;
+            bool leaf = k == 0;
+            float span = ts * float(1 << k);
+            float tmx = r.d.x != 0.0 ? (org.x + float(nd.x + fwd.x) * span - r.o.x) / r.d.x : BIG;
+            float tmy = r.d.y != 0.0 ? (org.y + float(nd.y + fwd.y) * span - r.o.y) / r.d.y : BIG;
+            float te = max(min(min(tmx, tmy), tExit), t);
+            float za = r.o.z + r.d.z * t, zb = r.o.z + r.d.z * te;
             ivec3 a, b, e, d;
             int count = 4;
             if (leaf) {
@@ -422,44 +467,23 @@ bool walkMaxMip(Ray r, int n, vec4 f1, vec4 g, vec4 f3, vec4 nbA, vec4 nbB, floa
             countedN(leaf ? 2 : 3, count);
             float va = chainValue(a, k), vb = chainValue(b, k), ve = chainValue(e, k), vd = chainValue(d, k);
             if (leaf) {
-                // a bilinear leaf: the exact patch test (its four samples are its bound)
+                // the exact patch test (its four samples are its bound)
                 float clr;
                 bool wall;
                 float th = patchHitAt(r, va, vb, ve, vd, org, ts, c.x, c.y, t, te, clr, wall);
                 if (th >= 0.0) { if (occluder(h, th, n, c, want, wall)) return true; }
                 else if (pen) soften(h, clr, te);
             } else {
-                m = max(max(va, vb), max(ve, vd));
+                float m = max(max(va, vb), max(ve, vd));
+                float zmin = min(za, zb);
+                bool refine = (!isVoid(m) && zmin <= m)
+                    || (pen && !isVoid(m) && te > uPenumbraMinT && uPenumbraK * (zmin - m) < h.penumbra * te);
+                if (refine) { k -= 1; continue; }                     // descend (c stays; k >= 1 here)
             }
+            if (pen && h.penumbra <= 0.0) return true;
+            if (stepOver(r, nd, tmx, tmy, te, tExit, org, ts, lo0, hi0, stp, c, t, k)) return false;
         }
-        if (!leaf) {
-            float zmin = min(za, zb);
-            bool meet = !isVoid(m) && zmin <= m;
-            bool refine = meet || (pen && !isVoid(m) && te > uPenumbraMinT && uPenumbraK * (zmin - m) < h.penumbra * te);
-            if (refine && k > 0) { k -= 1; continue; }                 // descend (c stays)
-            // a voxel leaf the ray meets at or below its top: the wall at t or the top face
-            if (meet) { if (occluder(h, za <= m ? t : (m - r.o.z) / r.d.z, n, c, want, false)) return true; }
-            else if (refine) soften(h, zmin - m, te);
-        }
-        if (pen && h.penumbra <= 0.0) return true;
-        // step over the node, to the next cell, and ascend to the level below their shared node
-        if (te >= tExit) return false;
-        ivec2 lo = nd << k, hi = lo + ((1 << k) - 1);
-        ivec2 cOld = c;
-        vec2 pt = (r.o.xy + r.d.xy * te - org) / ts;
-        // the other axis from the exit point, inside the node and the walk's cells
-        if (tmx < tmy) {
-            c.x = stp.x > 0 ? hi.x + 1 : lo.x - 1;
-            c.y = clamp(int(floor(pt.y)), max(lo.y, lo0.y), min(hi.y, hi0.y));
-        } else {
-            c.y = stp.y > 0 ? hi.y + 1 : lo.y - 1;
-            c.x = clamp(int(floor(pt.x)), max(lo.x, lo0.x), min(hi.x, hi0.x));
-        }
-        t = te;
-        if (any(lessThan(c, lo0)) || any(greaterThan(c, hi0))) return false;
-        k = min(uLevels, max(k, commonLevel(cOld, c) - 1));
     }
-    gExhausted = true;
     return true;
 }
 
@@ -510,57 +534,62 @@ bool castSpan(Ray r, float tLo, float tHi, float tRoot, vec4 root0, vec4 root1, 
     rs.y = min(rs.y, tHi);
     if (tRoot < 0.0) tRoot = rs.x;
     if (rs.x <= rs.y) { sNode[0] = 0; sT[0] = rs; sp = 1; }
-    while (sp > 0) {
-        if (steps <= 0) { gExhausted = true; return true; }
-        steps -= 1;
-        sp -= 1;
-        int n = sNode[sp];
-        vec2 tt = sT[sp];
-        // the node's fields: 1, 2 and for a drawn node 3 (its cells) and the neighbours' layers 4, 5
-        // (bilinear), for an inner one 0 (its rectangle) and 6 (its children's bounds); read by
-        // computed index, so that a SIMD host running both branches fetches four or five, not eight
-        vec4 f1 = n == 0 ? root1 : field(n, 1);
-        bool drawn = f1.y >= 0.0;
-        vec4 g = field(n, 2);
-        vec4 fa = drawn ? field(n, 3) : (n == 0 ? root0 : field(n, 0));
-        vec4 fb = vec4(-1.0), f5 = vec4(-1.0);
-        if (!drawn || SURFACE == 1) fb = field(n, drawn ? 4 : 6);
-        if (drawn && SURFACE == 1) f5 = field(n, 5);
-        if (drawn) {
-            bool stop;
-            if (MODE == 0) stop = walkClassic(r, n, f1, g, fa, fb, f5, tt.x, tt.y, tRoot, want, samples, h);
-            else if (MODE == 2) stop = walkMaxMip(r, n, f1, g, fa, fb, f5, tt.x, tt.y, want, pen, steps, h);
-            else stop = walk(r, n, f1, g, fa, fb, f5, tt.x, tt.y, want, pen, steps, h);
-            if (stop) return true;
-            continue;
+    // While-while: the inner loop pops nodes and opens the inner ones until it pops a drawn node,
+    // which the outer one walks, so that a SIMD host (which runs a loop body masked for the lanes
+    // not in it) does not run the walk's code at every inner node
+    while (true) {
+        int n = 0;
+        vec2 tt = vec2(0.0);
+        vec4 f1 = vec4(0.0);
+        while (true) {
+            if (sp <= 0) return false;
+            if (steps <= 0) { gExhausted = true; return true; }
+            steps -= 1;
+            sp -= 1;
+            n = sNode[sp];
+            tt = sT[sp];
+            f1 = n == 0 ? root1 : field(n, 1);
+            if (f1.y >= 0.0) break;                 // a drawn node: walk it
+            // the four child slots (SW, SE, NW, NE): boxes from the parent's rectangle, tile origin
+            // and field 6's bounds; those the ray meets sorted by entry, pushed farthest first
+            int first = int(f1.z);
+            vec4 rect = n == 0 ? root0 : field(n, 0);
+            vec4 g = field(n, 2);
+            vec4 kb = field(n, 6);
+            float hs = 0.5 * g.z * float(uTileSize);   // half the tile's side
+            // the children by descending entry (the nearest pushed last, on top), ties by ascending
+            // slot: a sorting network over registers (an insertion sort into indexed arrays made
+            // every lane scatter on a SIMD host); a child the ray does not meet sorts last, entry -1
+            vec2 s0 = childSpan(r, g, rect, hs, kb.x, 0, top, tLo, tHi, pen, h);
+            vec2 s1 = childSpan(r, g, rect, hs, kb.y, 1, top, tLo, tHi, pen, h);
+            vec2 s2 = childSpan(r, g, rect, hs, kb.z, 2, top, tLo, tHi, pen, h);
+            vec2 s3 = childSpan(r, g, rect, hs, kb.w, 3, top, tLo, tHi, pen, h);
+            int m = (s0.x <= s0.y ? 1 : 0) + (s1.x <= s1.y ? 1 : 0) + (s2.x <= s2.y ? 1 : 0) + (s3.x <= s3.y ? 1 : 0);
+            vec3 c0 = vec3(s0.x <= s0.y ? s0.x : -1.0, 0.0, 0.0), c1 = vec3(s1.x <= s1.y ? s1.x : -1.0, 1.0, 0.0);
+            vec3 c2 = vec3(s2.x <= s2.y ? s2.x : -1.0, 2.0, 0.0), c3 = vec3(s3.x <= s3.y ? s3.x : -1.0, 3.0, 0.0);
+            vec2 e0 = s0, e1 = s1, e2 = s2, e3 = s3;
+            orderPair(c0, e0, c1, e1);
+            orderPair(c2, e2, c3, e3);
+            orderPair(c0, e0, c2, e2);
+            orderPair(c1, e1, c3, e3);
+            orderPair(c1, e1, c2, e2);
+            if (sp + m > STACK) { gExhausted = true; return true; }
+            if (m > 0) { sNode[sp] = first + int(c0.y); sT[sp] = e0; sp += 1; }
+            if (m > 1) { sNode[sp] = first + int(c1.y); sT[sp] = e1; sp += 1; }
+            if (m > 2) { sNode[sp] = first + int(c2.y); sT[sp] = e2; sp += 1; }
+            if (m > 3) { sNode[sp] = first + int(c3.y); sT[sp] = e3; sp += 1; }
         }
-        // the four child slots (SW, SE, NW, NE): boxes from the parent's rectangle, tile origin and
-        // field 6's bounds; those the ray meets sorted by entry, pushed farthest first
-        int first = int(f1.z);
-        vec4 rect = fa;
-        vec4 kb = fb;
-        float hs = 0.5 * g.z * float(uTileSize);   // half the tile's side
-        // the children by descending entry (the nearest pushed last, on top), ties by ascending
-        // slot: a sorting network over registers (an insertion sort into indexed arrays made every
-        // lane scatter on a SIMD host); a child the ray does not meet sorts last, with entry -1
-        vec2 s0 = childSpan(r, g, rect, hs, kb.x, 0, top, tLo, tHi, pen, h);
-        vec2 s1 = childSpan(r, g, rect, hs, kb.y, 1, top, tLo, tHi, pen, h);
-        vec2 s2 = childSpan(r, g, rect, hs, kb.z, 2, top, tLo, tHi, pen, h);
-        vec2 s3 = childSpan(r, g, rect, hs, kb.w, 3, top, tLo, tHi, pen, h);
-        int m = (s0.x <= s0.y ? 1 : 0) + (s1.x <= s1.y ? 1 : 0) + (s2.x <= s2.y ? 1 : 0) + (s3.x <= s3.y ? 1 : 0);
-        vec3 c0 = vec3(s0.x <= s0.y ? s0.x : -1.0, 0.0, 0.0), c1 = vec3(s1.x <= s1.y ? s1.x : -1.0, 1.0, 0.0);
-        vec3 c2 = vec3(s2.x <= s2.y ? s2.x : -1.0, 2.0, 0.0), c3 = vec3(s3.x <= s3.y ? s3.x : -1.0, 3.0, 0.0);
-        vec2 e0 = s0, e1 = s1, e2 = s2, e3 = s3;
-        orderPair(c0, e0, c1, e1);
-        orderPair(c2, e2, c3, e3);
-        orderPair(c0, e0, c2, e2);
-        orderPair(c1, e1, c3, e3);
-        orderPair(c1, e1, c2, e2);
-        if (sp + m > STACK) { gExhausted = true; return true; }
-        if (m > 0) { sNode[sp] = first + int(c0.y); sT[sp] = e0; sp += 1; }
-        if (m > 1) { sNode[sp] = first + int(c1.y); sT[sp] = e1; sp += 1; }
-        if (m > 2) { sNode[sp] = first + int(c2.y); sT[sp] = e2; sp += 1; }
-        if (m > 3) { sNode[sp] = first + int(c3.y); sT[sp] = e3; sp += 1; }
+        // the drawn node's fields (its field 1 from the pop): 2 (page corner, texel), 3 (its
+        // cells) and, bilinear, 4 and 5 (the neighbours' layers)
+        vec4 g = field(n, 2);
+        vec4 f3 = field(n, 3);
+        vec4 nbA = vec4(-1.0), nbB = vec4(-1.0);
+        if (SURFACE == 1) { nbA = field(n, 4); nbB = field(n, 5); }
+        bool stop;
+        if (MODE == 0) stop = walkClassic(r, n, f1, g, f3, nbA, nbB, tt.x, tt.y, tRoot, want, samples, h);
+        else if (MODE == 2) stop = walkMaxMip(r, n, f1, g, f3, nbA, nbB, tt.x, tt.y, want, pen, steps, h);
+        else stop = walk(r, n, f1, g, f3, nbA, nbB, tt.x, tt.y, want, pen, steps, h);
+        if (stop) return true;
     }
     return false;
 }
