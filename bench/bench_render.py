@@ -139,6 +139,7 @@ def baseline_program(rev: str, defines: dict[str, str]):
 
 KINDS = {"node": "1", "page": "2", "chain": "3"}
 """FETCH_KIND codes of _stream_cast.glsl's fetch counting."""
+_COUNTING: dict = {}
 
 
 def breakdown(h: np.ndarray, cam: dict, mode: str, size: tuple[int, int]) -> dict:
@@ -150,9 +151,12 @@ def breakdown(h: np.ndarray, cam: dict, mode: str, size: tuple[int, int]) -> dic
     out: dict = {"size": list(size)}
     for cast in (False, True):
         for name, code in KINDS.items():
-            with egl.current():
-                prog = programs.link_program("stream", {**spec, "FETCH_KIND": code,
-                                                        "FETCH_CAST_ONLY": "true" if cast else "false"})
+            defines = {**spec, "FETCH_KIND": code, "FETCH_CAST_ONLY": "true" if cast else "false"}
+            key = tuple(sorted(defines.items()))
+            if key not in _COUNTING:
+                with egl.current():
+                    _COUNTING[key] = programs.link_program("stream", defines)
+            prog = _COUNTING[key]
             r = R.render(h, None, cam, mode=mode, surface="bilinear", size=size, program=prog)
             out[("cast_" if cast else "") + name] = float(r.fetches.mean())
     out["all"] = out["node"] + out["page"] + out["chain"]
