@@ -5,8 +5,8 @@ generator is bounded too; the resident set of the ingest process and all its wor
 every 20 ms (psutil) while it runs.
 
 A ``--color`` orthophoto is read by window too: an 8,000^2 RGB tiled GeoTIFF (192 MB of pixels,
-768 MB as the float channels the old whole-image read made) draped over a 2,000^2 DEM (so colour
-tiles two zooms finer than the heights) adds little to the peak
+768 MB as the float channels the old whole-image read made) draped over a 2,000^2 DEM (colour
+tiles one zoom finer than the heights, ``--image-maxzoom``) adds little to the peak
 (``test_a_big_colour_geotiff_is_read_by_window``), and the windowed colour reader gives the same
 values as reading the image whole.
 
@@ -73,6 +73,8 @@ def write_large_3dep(path: Path, side: int, index: int = 0) -> Path:
 
 COLOUR_SIDE = 8000
 COLOUR_DEM_SIDE = 2000
+COLOUR_MAXZOOM = 15
+"""The 8,000^2 image's colour max zoom in the test: the DEM's (14) + 1 (its own would be 16)."""
 
 
 def _colour_tile(ty: int, tx: int, side: int) -> np.ndarray:
@@ -174,6 +176,8 @@ def measure_colour(tmp: Path) -> dict:
     for label, side in (("ramp", 0), ("small_colour", 1000), ("colour", COLOUR_SIDE)):
         out = tmp / f"set-{label}"
         extra = ["--color", str(write_large_colour(tmp / f"ortho{side}.tif", side, COLOUR_DEM_SIDE))] if side else []
+        if side == COLOUR_SIDE:  # its own max zoom is the heights' + 2 (1,901 more tiles, ~60 s); + 1 here
+            extra += ["--image-maxzoom", str(COLOUR_MAXZOOM)]
         _, peak, secs = peak_rss([str(HEIGHTCAST), "ingest", str(dem), "--out", str(out), *extra])
         res[f"{label}_peak_rss_mb"], res[f"{label}_seconds"] = peak / 1e6, secs
     res["out"] = str(tmp / "set-colour")
@@ -195,10 +199,11 @@ def test_a_big_colour_geotiff_is_read_by_window(tmp_path):
 
     ts = TileSet(r["out"])
     assert ts.metadata["colour"]["image"].endswith(f"ortho{COLOUR_SIDE}.tif")
-    # 4x the DEM's posts: tiled to its own max zoom, two above the heights' (docs/imagery.md), the
-    # refinement tiles built depth first within the same bound (measured, 2 workers: 299 MB with
-    # them vs 305 MB for the 1,000^2 image; that run takes about 60 s, the 1,000^2 one 8 s)
-    assert ts.color_maxzoom == ts.maxzoom + 2
+    # 4x the DEM's posts: its own max zoom is two above the heights' (docs/imagery.md; measured
+    # without the override, 2 workers: 1,901 colour-only tiles, 299 MB vs 305 MB for the 1,000^2
+    # image, about 60 s against 8 s); one above here (--image-maxzoom), to keep the test short,
+    # the colour-only tiles built depth first within the same bound
+    assert ts.color_maxzoom == ts.maxzoom + 1 == COLOUR_MAXZOOM
     _, c, _ = ts.mosaic(ts.maxzoom)
     valid = c[..., 3] == 255
     assert valid.mean() > 0.3
