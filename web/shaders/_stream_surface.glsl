@@ -130,15 +130,9 @@ bool bedAt(vec3 p) {
 const int COLOUR_NODE_FIELDS = 4;
 const int COLOUR_NODE_ROW = 1024;
 
-// A colour fetch (a colour node field or a colour texel) counts in gFetches; where the host fixes
-// FETCH_KIND (a per-kind fetch breakdown, _stream_cast.glsl) colour fetches are kind 4.
-void colourCounted() {
-#ifdef FETCH_KIND
-    if (FETCH_KIND == 0 || FETCH_KIND == 4) gFetches += 1;
-#else
-    gFetches += 1;
-#endif
-}
+// A colour fetch (a colour node field or a colour texel) counts in gFetches as kind 4 (counted,
+// _stream_cast.glsl: all kinds by default; FETCH_KIND 4 colour only; never under FETCH_CAST_ONLY).
+void colourCounted() { counted(4); }
 
 vec4 colourField(int n, int k) {
     colourCounted();
