@@ -203,8 +203,10 @@ describe("the split view", () => {
     const aaExact = await refined();
     assert.deepEqual([aaSplit.samples, aaClassic.samples, aaExact.samples], [4, 4, 4]);
     const half = Math.round(0.5 * CANVAS[0]);
-    assert.equal(maxDiff(aaSplit, aaClassic, 0, half), 0, "4 samples: left of the divider the classic frame");
-    assert.equal(maxDiff(aaSplit, aaExact, half, CANVAS[0]), 0, "4 samples: right of the divider the exact frame");
+    // within 1 level: the set() between the frames re-places the camera (~1e-11 texels, above), and
+    // the filtered colour (issue 15 item 2) varies smoothly, so a 4-sample mean may round the other way
+    assert.ok(maxDiff(aaSplit, aaClassic, 0, half) <= 1, "4 samples: left of the divider the classic frame");
+    assert.ok(maxDiff(aaSplit, aaExact, half, CANVAS[0]) <= 1, "4 samples: right of the divider the exact frame");
     assert.ok(maxDiff(aaSplit, split, 0, CANVAS[0]) > 0, "the samples changed the picture");
     assert.deepEqual(watch.errors, []);
     t.diagnostic(`split view test ${((Date.now() - started) / 1000).toFixed(1)} s`);
