@@ -64,6 +64,9 @@ def add_parser(subparsers) -> None:
     s.add_argument("--ortho", action="store_true", help="orthographic, as the viewer's p=o (with --view)")
     s.add_argument("--budget-mb", type=float, help="GPU budget in MiB for the resident pages (default 192)")
     s.add_argument("--sse", type=float, help="screen-space error: pixels a texel may cover (default 1)")
+    s.add_argument("--imagery", choices=["on", "off"],
+                   help="with --view: colour tiles finer than the heights stream on their own LOD (on, the "
+                   "default) or stop at the heights' max zoom (off, as the viewer's ?imagery=0)")
     s.add_argument("--json", action="store_true", help="print the streaming summary as JSON (resident_bytes, ...)")
     p.set_defaults(func=run)
 
@@ -122,7 +125,8 @@ STREAM_CAMERA_KEYS = {"light", "water", "atmosphere"}
 
 
 def _streaming(args: argparse.Namespace) -> bool:
-    return args.view is not None or args.budget_mb is not None or args.ortho or args.sse is not None or args.json
+    return (args.view is not None or args.budget_mb is not None or args.ortho or args.sse is not None or args.json
+            or args.imagery is not None)
 
 
 def _refinement_text(sel) -> str:
@@ -146,7 +150,7 @@ def run_stream(args: argparse.Namespace) -> int:
         return 2
 
     if args.view is None:
-        return fail("the streaming options (--budget-mb, --sse, --ortho, --json) need --view LON,LAT,H,DIST,AZ,EL,FOV")
+        return fail("the streaming options (--budget-mb, --sse, --ortho, --imagery, --json) need --view LON,LAT,H,DIST,AZ,EL,FOV")
     if not args.input.is_dir():
         return fail(f"{args.input}: --view renders a tile set folder, not a file")
     for flag, given in (("--zoom", args.zoom is not None), ("--spacing", args.spacing is not None),
@@ -191,7 +195,7 @@ def run_stream(args: argparse.Namespace) -> int:
             return fail(f"--view {args.view!r}: {exc}")
         t0 = time.perf_counter()
         try:
-            sel = select(ts, view, w, h, budget_mb=budget, sse=sse)
+            sel = select(ts, view, w, h, budget_mb=budget, sse=sse, imagery=args.imagery != "off")
         except ValueError as exc:
             return fail(str(exc))
         t_select = time.perf_counter() - t0

@@ -314,3 +314,15 @@ def test_cli_reports_the_refinement_pages(fine_set, tmp_path):
     assert s["refinement_bytes"] == s["refinement"] * 349_524
     assert s["resident_bytes"] == s["pages"] * 699_048 + s["refinement_bytes"] <= s["budget_bytes"]
     assert f"{s['refinement']} refinement colour pages of 192 (zooms {s['refinement_zooms']}" in text.stdout, text.stdout
+    # --imagery off (the viewer's ?imagery=0): no refinement layers, the whole budget for pages, the
+    # picture the E = 0 one; without --view it is refused like the other streaming options
+    off = subprocess.run(cmd + ["--json", "--imagery", "off"], capture_output=True, text=True, env=env, cwd=REPO,
+                         timeout=120)
+    assert off.returncode == 0, off.stderr
+    o = json.loads(off.stdout)
+    assert o["refinement"] == 0 and o["refinement_capacity"] == 0 and o["refinement_bytes"] == 0
+    assert o["budget_bytes"] == s["budget_bytes"] and o["pages"] == s["pages"]
+    alone = subprocess.run([sys.executable, "-m", "server.cli", "render", str(fine_set), "--imagery", "off",
+                            "--out", str(tmp_path / "g.png")], capture_output=True, text=True, env=env, cwd=REPO,
+                           timeout=120)
+    assert alone.returncode == 2 and "--imagery" in alone.stderr and "need --view" in alone.stderr, alone.stderr

@@ -146,7 +146,7 @@ def converge(r: Residency, cam: StreamCamera,
 
 def select(tileset: Any, view: StreamView | ViewState, width: int, height: int, *,
            budget_mb: float = DEFAULT_BUDGET_MB, sse: float = DEFAULT_SSE_PX, exaggeration: float = 1.0,
-           strict: bool = False, refinement_capacity: int | None = None) -> Selection:
+           strict: bool = False, refinement_capacity: int | None = None, imagery: bool = True) -> Selection:
     """The drawn cut of ``view`` on a ``width`` x ``height`` pixel picture, inside ``budget_mb``
     MiB at ``sse`` pixels per texel (the viewer's residency rule, converged).
 
@@ -157,13 +157,14 @@ def select(tileset: Any, view: StreamView | ViewState, width: int, height: int, 
     ``subtree_range(z, x, y)`` is passed to ``landed`` per page; view: a ground view (``parse_view``) or a ViewState already in the frame;
     exaggeration: a factor on heights; strict: view.ts's off-axis bound; refinement_capacity:
     E, refinement colour layers (default: ``layers_for``'s E of the budget; 0: no refinement, the
-    height cut unchanged). Raises ValueError naming a bad budget, sse, canvas or tile set.
+    height cut unchanged); imagery: False treats the set as if its colour stopped at the heights' max
+    zoom (the viewer's ``?imagery=0``: no refinement layers, the whole budget for pages). Raises ValueError naming a bad budget, sse, canvas or tile set.
     """
     if not (isinstance(width, int) and isinstance(height, int) and width > 0 and height > 0):
         raise ValueError(f"picture must be positive integer pixels, got {width!r} x {height!r}")
     p, hr, box = frame_setup(tileset, exaggeration)
     v = view.to_frame(p, exaggeration) if isinstance(view, StreamView) else view
-    fine = p.colour and p.colour_maxzoom > p.maxzoom
+    fine = bool(imagery) and p.colour and p.colour_maxzoom > p.maxzoom
     page = bytes_per_page(p.tile_size, colour=p.colour)
     clb = colour_layer_bytes(p.tile_size)
     # a fine set's height page pays for one refinement layer too: capacity L (layers_for)
