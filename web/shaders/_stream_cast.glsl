@@ -13,7 +13,7 @@ const float WALL_EPS = 1.0e-3;
 
 // Fetch counting (gFetches: the heat view and the dump): every texel fetch of the height pages and
 // the node table counts, of kind 1 a node-table field, 2 a page sample (level 0), 3 a max-chain
-// node (levels 1..). For measurements (bench_render's breakdown) two #defines narrow it:
+// node (levels 1..); the colour's are kind 4 (_stream_surface.glsl colourCounted). For measurements (bench_render's breakdown) two #defines narrow it:
 // FETCH_KIND k counts only kind k (0: all), FETCH_CAST_ONLY true only the fetches inside castCut
 // (the traversal of every ray; not the hit's normal, the water bed or the box tests in main).
 #ifndef FETCH_KIND
@@ -249,8 +249,30 @@ bool walk(Ray r, int n, vec4 f1, vec4 g, vec4 f3, vec4 nbA, vec4 nbB, float tEnt
     int q = clamp(int(floor((pe.y - org.y) / ts)), c.z, c.w);
     int stepX = r.d.x > 0.0 ? 1 : -1, stepY = r.d.y > 0.0 ? 1 : -1;
     float t0 = tEnter;
+    // bilinear: the cell's samples s00, s10, s01, s11 ((j, q), (j + 1, q), (j, q + 1), (j + 1, q + 1))
+    // carry from cell to cell: a step fetches the two on the cell's far side (2 fetches a cell, not
+    // 4). Before the first cell, (j, q) and (j + 1, q) stand as the top of the cell south of it
+    // (as if the walk had stepped north into it); fetched only where a step is left, so a walk cut
+    // short by the budget fetches no more than its prefix of the full walk.
+    float s00 = 0.0, s10 = 0.0, s01 = 0.0, s11 = 0.0;
+    bool alongX = false;            // the last step's axis (x, else y: north before the first cell)
+    bool ahead = true;              // the last step's direction (east / north)
+    if (SURFACE == 1 && steps > 0) {
+        s01 = sampleAt(layer, nbA, nbB, org, ts, j, q);
+        s11 = sampleAt(layer, nbA, nbB, org, ts, j + 1, q);
+    }
     while (steps > 0) {
         steps -= 1;
+        if (SURFACE == 1) {
+            // the near side from the last cell's far side; the far side's two samples fetched
+            if (alongX) { if (ahead) { s00 = s10; s01 = s11; } else { s10 = s00; s11 = s01; } }
+            else { if (ahead) { s00 = s01; s10 = s11; } else { s01 = s00; s11 = s10; } }
+            ivec2 pa = alongX ? ivec2(j + (ahead ? 1 : 0), q) : ivec2(j, q + (ahead ? 1 : 0));
+            ivec2 pb = pa + (alongX ? ivec2(0, 1) : ivec2(1, 0));
+            float va = sampleAt(layer, nbA, nbB, org, ts, pa.x, pa.y), vb = sampleAt(layer, nbA, nbB, org, ts, pb.x, pb.y);
+            if (alongX) { if (ahead) { s10 = va; s11 = vb; } else { s00 = va; s01 = vb; } }
+            else { if (ahead) { s01 = va; s11 = vb; } else { s00 = va; s10 = vb; } }
+        }
         // cell exits from the integer cell (no accumulated error)
         float tMaxX = r.d.x != 0.0 ? (org.x + float(j + (r.d.x > 0.0 ? 1 : 0)) * ts - r.o.x) / r.d.x : BIG;
         float tMaxY = r.d.y != 0.0 ? (org.y + float(q + (r.d.y > 0.0 ? 1 : 0)) * ts - r.o.y) / r.d.y : BIG;
@@ -268,14 +290,16 @@ bool walk(Ray r, int n, vec4 f1, vec4 g, vec4 f3, vec4 nbA, vec4 nbB, float tEnt
             } else {
                 float clr;
                 bool wall;
-                float th = patchHit(r, layer, nbA, nbB, org, ts, j, q, t0, t1, clr, wall);
+                float th = patchHitAt(r, s00, s10, s01, s11, org, ts, j, q, t0, t1, clr, wall);
                 if (th >= 0.0) { if (occluder(h, th, n, ivec2(j, q), want, wall)) return true; }
                 else if (pen) soften(h, clr, t1);
             }
             if (pen && h.penumbra <= 0.0) return true;
         }
         if (t1 >= tExit) return false;
-        if (tMaxX < tMaxY) { j += stepX; t0 = tMaxX; } else { q += stepY; t0 = tMaxY; }
+        alongX = tMaxX < tMaxY;
+        ahead = alongX ? stepX > 0 : stepY > 0;
+        if (alongX) { j += stepX; t0 = tMaxX; } else { q += stepY; t0 = tMaxY; }
         if (j < c.x || j > c.y || q < c.z || q > c.w) return false;
     }
     gExhausted = true;
@@ -438,10 +462,12 @@ bool walkMaxMip(Ray r, int n, vec4 f1, vec4 g, vec4 f3, vec4 nbA, vec4 nbB, floa
             bool meet = !isVoid(m) && zmin <= m;
             bool refine = meet || (pen && !isVoid(m) && te > uPenumbraMinT && uPenumbraK * (zmin - m) < h.penumbra * te);
             if (refine && k > 0) { k -= 1; continue; }                 // descend (c stays)
-            // a voxel leaf the ray meets at or below its top: the wall at t or the top face
-            if (meet) { if (occluder(h, za <= m ? t : (m - r.o.z) / r.d.z, n, c, want, false)) return true; }
-            else if (refine) soften(h, zmin - m, te);
-            if (pen && h.penumbra <= 0.0) return true;
+            if (SURFACE == 0) {         // (bilinear: k >= 1 here, so refine descended)
+                // a voxel leaf the ray meets at or below its top: the wall at t or the top face
+                if (meet) { if (occluder(h, za <= m ? t : (m - r.o.z) / r.d.z, n, c, want, false)) return true; }
+                else if (refine) soften(h, zmin - m, te);
+                if (pen && h.penumbra <= 0.0) return true;
+            }
             if (stepOver(r, nd, tmx, tmy, te, tExit, org, ts, lo0, hi0, stp, c, t, k)) return false;
         }
         if (SURFACE == 1) {
