@@ -7,7 +7,8 @@
 // - close view (perspective, 1 z15 texel ≈ 1 px near the target): the picture's high-frequency
 //   energy (mean squared luminance step to the right / lower neighbour) with refinement is many
 //   times that with `?imagery=0` (the colour no finer than the heights); state() reports refinement
-//   pages at z15; one z15 tile removed from the set is dropped (a 404: the page's colour there), not a crash;
+//   pages at z15 (only tiles on screen: 2 here); a view over the z15 tile removed from the set asks for
+//   it and drops it (a 404: the parent's colour there, still the z14 pattern), not a crash;
 // - far view: no refinement pages;
 // - the same view through the headless host (`heightcast render --view`, its own selection and colour
 //   node table, stream.fragment.glsl under EGL): the same refinement tiles, and the pictures agree
@@ -27,7 +28,8 @@ const SIDEBAR = 290; // web/src/style.css #sidebar
 const CANVAS = [160, 120];
 const ZH = 13;
 const ZC = 15;
-// the z15 tile removed from the set (one the close view wants): fetched, 404, dropped
+// the z15 tile removed from the set (south of the close view's ground, off its screen): a view over it
+// wants it; fetched, 404, dropped
 const MISSING = "15/7447/13178";
 const MIN_RATIO = 5; // energy with refinement / without, at least
 // the close view as a URL-hash v= value (lon, lat, target height m, distance m, azimuth, elevation, fovy)
@@ -38,6 +40,7 @@ let work = null;
 let server = null;
 let browser = null;
 let setupError = null;
+let summary = null; // imagery_set.py's JSON: window size and north-west corner (ZH global pixels)
 
 before(async () => {
   if (!parts.chromium || !parts.heightcast) return;
@@ -45,6 +48,7 @@ before(async () => {
     work = mkdtempSync(join(tmpdir(), "heightcast-imagery-"));
     const gen = spawnSync(PYTHON, [join(REPO, "tests", "browser", "imagery_set.py"), join(work, "data", NAME)], { cwd: REPO, encoding: "utf8" });
     if (gen.status !== 0) throw new Error(`imagery_set.py failed: ${gen.stderr}`);
+    summary = JSON.parse(gen.stdout);
     const [z, x, y] = MISSING.split("/");
     rmSync(join(work, "data", NAME, "color", z, x, `${y}.png`));
     buildViewer();
@@ -114,7 +118,6 @@ describe("imagery at its own resolution", () => {
     assert.ok(r.pages > 0 && r.zooms.includes(ZC), `refinement pages drawn at z${ZC} (${r.zooms})`);
     assert.ok(r.zooms.every((z) => z > ZH && z <= ZC), `refinement zooms within z${ZH + 1}..z${ZC}`);
     assert.deepEqual(on.state.stream.zooms, [ZH], "the heights drawn at their max zoom");
-    assert.ok(r.failed >= 1, `the removed tile ${MISSING} was dropped (${r.failed} failed)`);
     assert.match(on.state.streamReadout, new RegExp(`imagery ${r.pages} pages z\\d+–${ZC}`));
     const errors = on.watch.errors.filter((e) => !/404/.test(e)); // the removed tile's 404 may be logged
     assert.deepEqual(errors, []);
@@ -130,6 +133,21 @@ describe("imagery at its own resolution", () => {
     t.diagnostic(`high-frequency energy (mean squared luminance step): refined ${eOn.toFixed(1)}, heights' colour only ${eOff.toFixed(2)}, ratio ${ratio.toFixed(1)}`);
     assert.ok(eOn > 50, `the checkerboard is on screen with refinement (energy ${eOn})`);
     assert.ok(ratio > MIN_RATIO, `refined imagery is finer: energy ratio ${ratio} > ${MIN_RATIO}`);
+
+    // over the removed tile (its centre in frame units: ZH texels east of the window's west edge,
+    // north of its south edge): it is wanted, its 404 drops it, the picture still draws its parent's colour
+    const [tz, tx, ty] = MISSING.split("/").map(Number);
+    const per = 2 ** (tz - ZH); // ZC tiles per ZH tile side
+    const [w0, h0] = summary.window;
+    const [px0, py0] = summary.origin;
+    const target = [((tx + 0.5) * 256) / per - px0, py0 + h0 - ((ty + 0.5) * 256) / per, 0.6];
+    await on.page.evaluate((t) => window.__heightcast.setView({ target: t, distance: 25, azimuth: 0, elevation: 70, fovy: 45 }), target);
+    const over = await waitReady(on.page, ds.id, 90000);
+    const rm = over.stream.colourRefinement;
+    t.diagnostic(`over the removed tile (frame ${target.map((v) => v.toFixed(1))} of ${w0}x${h0}): ${JSON.stringify(rm)}`);
+    assert.ok(rm.failed >= 1, `the removed tile ${MISSING} was asked for and dropped (${rm.failed} failed)`);
+    assert.ok(rm.pages > 0, "the other refinement pages still draw");
+    assert.ok(energy(await on.page.evaluate(() => window.__heightcast.capture())) > 50, "the parent's colour shows where the tile is missing");
 
     // far: the whole set small on screen, no texel of the heights spans a pixel
     const [w, h] = on.state.texture;

@@ -9,7 +9,8 @@ checkerboard of CELL x CELL pixel squares (DARK / LIGHT grey; global pixel coord
 seamless across tiles), each coarser zoom the box-filtered (a + b + c + d + 2) >> 2 pyramid of it:
 at ZC - 1 a 1-pixel checkerboard, at ZH and coarser a uniform grey (a 4 x 4 ZC block is half dark,
 half light). So a viewer drawing the heights' own colour pages sees no pattern at all, and one that
-refines the colour to ZC sees the checkerboard. Prints a JSON summary (tile counts, the window).
+refines the colour to ZC sees the checkerboard. Prints a JSON summary (tile counts, the window: its
+size and its north-west corner, ZH global pixels).
 """
 from __future__ import annotations
 
@@ -92,7 +93,7 @@ def main(out: Path) -> dict:
         "colour": {"ramp": None, "image": "checkerboard", "hillshade": False, "maxzoom": ZC}, "wrap": False,
     })
     write_ranges(out, ranges)
-    return {"name": NAME, "tiles": counts, "window": [w.width, w.height], "zh": ZH, "zc": ZC}
+    return {"name": NAME, "tiles": counts, "window": [w.width, w.height], "origin": [w.px0, w.py0], "zh": ZH, "zc": ZC}
 
 
 if __name__ == "__main__":

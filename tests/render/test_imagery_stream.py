@@ -4,7 +4,8 @@ committed fixture the TypeScript port is held to.
 
 Selection (pure geometry, on a 5 x 5-tile window at Zh = 14 with colour to Zc = 16,
 tests/render/gen_imagery_fixture.py's set): a close view refines to Zc near the camera and not far
-from it; every refined tile's texel projected to more than sse pixels; E is respected and the rule
+from it; every refined tile is on screen (the clip test) and its parent's texel projected to more than
+sse pixels, a drawn Zh node left unrefined is far or has no child on screen; E is respected and the rule
 stops at the first refinement that does not fit; the order is deterministic and that of decreasing
 projected size; Zc = Zh or E = 0 refines nothing; the bytes stay in the budget.
 
@@ -28,7 +29,7 @@ import pytest
 
 from server.headless.stream import MIB, select
 from server.headless.stream.budget import bytes_per_page, colour_layer_bytes, layers_for
-from server.headless.stream.imagery import refine_colour, refinement_children, refinement_texel_px
+from server.headless.stream.imagery import refine_colour, refinement_children, refinement_texel_px, refinement_visible
 from server.headless.stream.quadtree import node_key, node_rect, pyramid_from_tilejson
 from server.headless.stream.view import ViewState, closest_distance
 from tests.helpers import REPO
@@ -83,16 +84,26 @@ def test_close_view_refines_to_zc_near_the_camera_and_not_far():
     refined_zh = {_parent_of(k, p.maxzoom, sel)[0] for k in ref}
     unrefined = [d for d in sel.drawn if d[0] == p.maxzoom and d not in refined_zh]
     assert unrefined, "some drawn Zh node is too far to refine"
-    for d in unrefined:
-        assert refinement_texel_px(p, sel.camera, *d, _ranges(sel)[node_key(*d)]) <= 1.0
+
+    def on_screen(parent, zr):
+        return [c for c in refinement_children(p, *parent) if refinement_visible(p, sel.camera, *c, zr)]
+
+    # a drawn Zh node is left unrefined because it is far (texel px <= sse) or none of its children is on screen
+    far = [d for d in unrefined if refinement_texel_px(p, sel.camera, *d, _ranges(sel)[node_key(*d)]) <= 1.0]
+    off = [d for d in unrefined if d not in far]
+    assert far, "some drawn Zh node is too far to refine"
+    assert all(not on_screen(d, _ranges(sel)[node_key(*d)]) for d in off), off
     z16 = [k for k in ref if k[0] == 16]
     far16 = max(closest_distance(eye, _box(p, k)) for k in z16)
-    far_unrefined = min(closest_distance(eye, _box(p, d)) for d in unrefined)
+    far_unrefined = min(closest_distance(eye, _box(p, d)) for d in far)
     assert far16 < far_unrefined
-    # every refined tile has all its in-window siblings too (a refinement adds all children)
+    # every refined tile has all its on-screen in-window siblings too (a refinement adds all of them),
+    # and none off screen
     for k in ref:
         parent = (k[0] - 1, k[1] >> 1, k[2] >> 1)
-        assert set(refinement_children(p, *parent)) <= set(ref)
+        zr = _parent_of(k, p.maxzoom, sel)[1]
+        assert refinement_visible(p, sel.camera, *k, zr)
+        assert set(on_screen(parent, zr)) <= set(ref)
 
 
 def _box(p, k):

@@ -9,8 +9,9 @@ texels = frame units; ``quadtree``). A colour tile (z, x, y) beyond Zh has texel
 the window (``quadtree.node_rect``), as a height node's.
 
 The rule: start from every drawn height node at Zh (only when Zc > Zh and the capacity E > 0). A
-tile P (zoom z < Zc) is refined into its children that meet the window when its texel projects to
-more than ``sse`` pixels: ``projected_texel_px(cam, texel(z), closest_distance(eye, box of P))``,
+tile P (zoom z < Zc) is refined into its children that meet the window and the view frustum
+(``refinement_visible``: the residency's clip test of the child's rectangle x P's z-range) when its
+texel projects to more than ``sse`` pixels: ``projected_texel_px(cam, texel(z), closest_distance(eye, box of P))``,
 the box being P's rectangle times the z-range of the drawn height node it lies in (that node's
 subtree range, frame units). Tiles are refined in decreasing projected size (ties: z, y, x
 ascending); a refinement adds all its children at once (in QUADRANTS order SW, SE, NW, NE) and the
@@ -23,12 +24,12 @@ import math
 from typing import Mapping, Sequence
 
 from .quadtree import MAX_COLOUR_ZOOMS, Pyramid, node_key, node_rect, texel_size
-from .view import Box3, StreamCamera, closest_distance, projected_texel_px
+from .view import Box3, StreamCamera, clip_corners, clip_visible, closest_distance, projected_texel_px
 
 QUADRANTS = ((0, 1), (1, 1), (0, 0), (1, 0))
 """(dx, dy) of the four children, XYZ child (2x + dx, 2y + dy): SW, SE, NW, NE (as the node tables)."""
 
-__all__ = ["QUADRANTS", "refine_colour", "refinement_children", "refinement_texel_px"]
+__all__ = ["QUADRANTS", "refine_colour", "refinement_children", "refinement_texel_px", "refinement_visible"]
 
 
 def refinement_children(p: Pyramid, z: int, x: int, y: int) -> list[tuple[int, int, int]]:
@@ -41,6 +42,13 @@ def refinement_children(p: Pyramid, z: int, x: int, y: int) -> list[tuple[int, i
         if r.x1 > r.x0 and r.y1 > r.y0:
             out.append(c)
     return out
+
+
+def refinement_visible(p: Pyramid, cam: StreamCamera, z: int, x: int, y: int, z_range: tuple[float, float]) -> bool:
+    """Whether colour tile (z, x, y)'s rectangle x ``z_range`` (frame units) may be on screen: the
+    residency's conservative clip test (``clip_visible`` of its eight corners)."""
+    r = node_rect(p, z, x, y)
+    return clip_visible(clip_corners(cam.view_proj, Box3(r.x0, r.x1, r.y0, r.y1, z_range[0], z_range[1])))
 
 
 def refinement_texel_px(p: Pyramid, cam: StreamCamera, z: int, x: int, y: int, z_range: tuple[float, float]) -> float:
@@ -91,7 +99,8 @@ def refine_colour(p: Pyramid, color_maxzoom: int, drawn: Sequence[tuple[int, int
             break  # every tile left is as small or smaller
         if z >= color_maxzoom:
             continue
-        kids = refinement_children(p, z, x, y)
+        # children off screen are left out (absent slots: their parent's colour shows there)
+        kids = [c for c in refinement_children(p, z, x, y) if refinement_visible(p, cam, *c, zr)]
         if len(out) + len(kids) > capacity:
             break
         out.extend(kids)

@@ -9,8 +9,9 @@
  * (`nodeRect`), as a height node's.
  *
  * The rule: start from every drawn height node at Zh (only when Zc > Zh and the capacity E > 0). A
- * tile P (zoom z < Zc) is refined into its children that meet the window when its texel projects
- * to more than `sse` pixels: projectedTexelPx(cam, texel(z), closestDistance(eye, box of P)), the
+ * tile P (zoom z < Zc) is refined into its children that meet the window and the view frustum
+ * (`refinementVisible`: the residency's clip test of the child's rectangle × P's z-range) when its
+ * texel projects to more than `sse` pixels: projectedTexelPx(cam, texel(z), closestDistance(eye, box of P)), the
  * box being P's rectangle × the z-range of the drawn height node it lies in (frame units). Tiles
  * are refined in decreasing projected size (ties: z, y, x ascending); a refinement adds all its
  * children at once (QUADRANTS order SW, SE, NW, NE) and the selection stops at the first
@@ -18,7 +19,7 @@
  */
 import { QUADRANTS } from "./node_table";
 import { MAX_COLOUR_ZOOMS, nodeRect, texelSize, type Pyramid } from "./quadtree";
-import { closestDistance, projectedTexelPx, type StreamCamera } from "./view";
+import { clipCorners, clipVisible, closestDistance, projectedTexelPx, type StreamCamera } from "./view";
 
 /** A drawn height node and the z-range (frame units) it was culled with (residency NodeInfo). */
 export interface DrawnRange {
@@ -37,6 +38,12 @@ export function refinementChildren(p: Pyramid, z: number, x: number, y: number):
     if (r.x1 > r.x0 && r.y1 > r.y0) out.push(c);
   }
   return out;
+}
+
+/** Whether colour tile (z, x, y)'s rectangle × zRange may be on screen: the residency's conservative clip test. */
+export function refinementVisible(p: Pyramid, cam: StreamCamera, z: number, x: number, y: number, zRange: readonly [number, number]): boolean {
+  const r = nodeRect(p, z, x, y);
+  return clipVisible(clipCorners(cam.viewProj, { ...r, z0: zRange[0], z1: zRange[1] }));
 }
 
 /** Pixels a texel of colour tile (z, x, y) spans at most: its texel at the eye's closest distance to its rectangle × zRange. */
@@ -121,7 +128,8 @@ export function refineColour(p: Pyramid, drawn: readonly DrawnRange[], cam: Stre
     const e = heap.pop();
     if (!(e.px > sse)) break; // every tile left is as small or smaller
     if (e.z >= zc) continue;
-    const kids = refinementChildren(p, e.z, e.x, e.y);
+    // children off screen are left out (absent slots: their parent's colour shows there)
+    const kids = refinementChildren(p, e.z, e.x, e.y).filter(([z, x, y]) => refinementVisible(p, cam, z, x, y, e.zRange));
     if (out.length + kids.length > capacity) break;
     out.push(...kids);
     for (const [z, x, y] of kids) heap.push({ px: refinementTexelPx(p, cam, z, x, y, e.zRange), z, x, y, zRange: e.zRange });
