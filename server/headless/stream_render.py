@@ -821,28 +821,8 @@ def _render(cut: Cut, cam, ctx, width: int, height: int, mode: str, fx: Scene, m
                                np.full(4, 255, np.uint8))
             _nearest(gl, gl.GL_TEXTURE_2D_ARRAY, 1)
             ctab = np.full((1, COLOUR_NODE_FIELDS, 4), -1.0, np.float32)
-        # the colour node table (unit 3)
-        cflat = ctab.reshape(-1, 4)
-        crows = -(-cflat.shape[0] // COLOUR_NODE_ROW)
-        cdata = np.zeros((crows * COLOUR_NODE_ROW, 4), np.float32)
-        cdata[:cflat.shape[0]] = cflat
-        gl.glActiveTexture(gl.GL_TEXTURE3)
-        gl.glBindTexture(gl.GL_TEXTURE_2D, textures[3])
-        gl.glTexStorage2D(gl.GL_TEXTURE_2D, 1, gl.GL_RGBA32F, COLOUR_NODE_ROW, crows)
-        _nearest(gl, gl.GL_TEXTURE_2D, 1)
-        gl.glPixelStorei(gl.GL_UNPACK_ALIGNMENT, 4)
-        gl.glTexSubImage2D(gl.GL_TEXTURE_2D, 0, 0, 0, COLOUR_NODE_ROW, crows, gl.GL_RGBA, gl.GL_FLOAT, cdata)
-        # the node table
-        flat = cut.table.reshape(-1, 4)
-        rows = -(-flat.shape[0] // NODE_ROW)
-        data = np.zeros((rows * NODE_ROW, 4), np.float32)
-        data[:flat.shape[0]] = flat
-        gl.glActiveTexture(gl.GL_TEXTURE1)
-        gl.glBindTexture(gl.GL_TEXTURE_2D, textures[1])
-        gl.glTexStorage2D(gl.GL_TEXTURE_2D, 1, gl.GL_RGBA32F, NODE_ROW, rows)
-        _nearest(gl, gl.GL_TEXTURE_2D, 1)
-        gl.glPixelStorei(gl.GL_UNPACK_ALIGNMENT, 4)
-        gl.glTexSubImage2D(gl.GL_TEXTURE_2D, 0, 0, 0, NODE_ROW, rows, gl.GL_RGBA, gl.GL_FLOAT, data)
+        _upload_table(gl, gl.GL_TEXTURE3, textures[3], ctab, COLOUR_NODE_ROW)   # the colour node table
+        _upload_table(gl, gl.GL_TEXTURE1, textures[1], cut.table, NODE_ROW)     # the node table
 
         gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, fbo)
         for i, fmt in enumerate([gl.GL_RGBA8, gl.GL_RGBA32F, gl.GL_RGBA32F, gl.GL_RGBA32F]):
@@ -1030,6 +1010,21 @@ def read_chains(cut: Cut, array_tex: int) -> list[list[np.ndarray]]:
         gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, 0)
         gl.glDeleteFramebuffers(1, [fbo])
     return out
+
+
+def _upload_table(gl, unit: int, texture: int, table: np.ndarray, row: int) -> None:
+    """A node table (RGBA32F texels, row-major, ``row`` texels a row, zero-padded to whole rows) as
+    the TEXTURE_2D ``texture`` on ``unit``."""
+    flat = table.reshape(-1, 4)
+    rows = -(-flat.shape[0] // row)
+    data = np.zeros((rows * row, 4), np.float32)
+    data[:flat.shape[0]] = flat
+    gl.glActiveTexture(unit)
+    gl.glBindTexture(gl.GL_TEXTURE_2D, texture)
+    gl.glTexStorage2D(gl.GL_TEXTURE_2D, 1, gl.GL_RGBA32F, row, rows)
+    _nearest(gl, gl.GL_TEXTURE_2D, 1)
+    gl.glPixelStorei(gl.GL_UNPACK_ALIGNMENT, 4)
+    gl.glTexSubImage2D(gl.GL_TEXTURE_2D, 0, 0, 0, row, rows, gl.GL_RGBA, gl.GL_FLOAT, data)
 
 
 def _nearest(gl, target: int, levels: int) -> None:
