@@ -93,6 +93,12 @@ def _files(folder: Path) -> dict[str, bytes]:
             for p in (folder / layer).rglob("*.png")}
 
 
+def _differing(got: dict, want: dict) -> list:
+    """The keys whose values differ or are in one dict only (a failure names tiles, not megabytes of
+    bytes: pytest's diff of two dicts of PNGs runs for many minutes)."""
+    return sorted((k for k in set(got) | set(want) if got.get(k) != want.get(k)), key=str)
+
+
 def _journaled_tiles(work: Path, clean: Path) -> dict[Path, int]:
     """mtime_ns of every tile file of the blocks journaled in ``work`` (the plan -- max zoom,
     block levels, tile range -- is the clean set's: it is fixed by the file's header)."""
@@ -151,7 +157,7 @@ def test_a_killed_folder_ingest_resumes_without_redoing_blocks(dem, clean, tmp_p
         assert (out / p.relative_to(work)).stat().st_mtime_ns == mtime, p
     assert not work.exists() and not list(tmp_path.glob(".*staging*"))
     # (a) the same tiles, byte for byte, and the same ranges
-    assert _files(out) == _files(clean)
+    assert not (d := _differing(_files(out), _files(clean))), f"{len(d)} tiles differ: {d[:12]}"
     assert TileSet(out).ranges() == TileSet(clean).ranges()
     assert TileSet(out).metadata["tile_count"] == TileSet(clean).metadata["tile_count"]
 
@@ -161,7 +167,7 @@ def test_resume_with_nothing_to_resume_just_runs(dem, clean, tmp_path):
     r = _run(_cmd(dem, out, "--resume"))
     assert r.returncode == 0, r.stderr
     assert "nothing to resume" in r.stderr
-    assert _files(out) == _files(clean)
+    assert not (d := _differing(_files(out), _files(clean))), f"{len(d)} tiles differ: {d[:12]}"
 
 
 def test_a_stale_work_folder_is_replaced_without_resume(dem, clean, tmp_path):
@@ -171,7 +177,7 @@ def test_a_stale_work_folder_is_replaced_without_resume(dem, clean, tmp_path):
     r = _run(_cmd(dem, out))
     assert r.returncode == 0, r.stderr
     assert "replacing a stale work folder" in r.stderr and "resume:" not in r.stderr
-    assert _files(out) == _files(clean)
+    assert not (d := _differing(_files(out), _files(clean))), f"{len(d)} tiles differ: {d[:12]}"
 
 
 def test_a_killed_pmtiles_ingest_resumes(dem, clean, tmp_path):
@@ -189,7 +195,8 @@ def test_a_killed_pmtiles_ingest_resumes(dem, clean, tmp_path):
         with P.Reader(path) as rd:
             got = dict(rd.tiles())
         want = {(z, x, y): tile_path(clean, layer, z, x, y).read_bytes() for z, x, y in folder_tiles(clean, layer)}
-        assert got == want, layer
+        d = _differing(got, want)
+        assert not d, f"{layer}: {len(d)} tiles differ: {d[:12]}"
 
 
 def test_ctrl_c_keeps_the_work_folder_for_resume(dem, tmp_path):
