@@ -34,12 +34,12 @@ import { refineColour } from "./stream/imagery";
 import { RefinementLayers } from "./stream/refinement";
 import { buildColourTable, buildNodeTable, gpuPage, leafMax, maxChain, neighbourKey, seamSamples, VOID, type DrawnPage } from "./stream/node_table";
 import { runPaced, UpdateThrottle } from "./stream/pacing";
-import { nodeKey, pyramidFromTileJson, type Pyramid } from "./stream/quadtree";
+import { nodeKey, pyramidFromTileJson, tileRange, type Pyramid } from "./stream/quadtree";
 import { Residency, type NodeInfo, type ResidencyUpdate } from "./stream/residency";
 import { streamCamera } from "./stream/view";
 import { decodeTerrarium } from "./terrarium";
 import { TileError, type TilePool } from "./tile_pool";
-import { tileUrl, windowForBounds } from "./tiles";
+import { tileUrl } from "./tiles";
 
 /**
  * Milliseconds of page uploads a frame may spend (at least one page is uploaded): UPLOAD_MS, or a
@@ -224,8 +224,8 @@ export class TerrainStream {
     // refinement layers: what the budget pays for, no more than the set's refinement tiles
     let refineTiles = 0;
     for (let z = p.maxzoom + 1; refine && z <= p.colourMaxzoom && refineTiles < split.extra; z++) {
-      const w = windowForBounds(tj.bounds, z, p.tileSize);
-      refineTiles += (Math.floor((w.px0 + w.width - 1) / p.tileSize) - Math.floor(w.px0 / p.tileSize) + 1) * (Math.floor((w.py0 + w.height - 1) / p.tileSize) - Math.floor(w.py0 / p.tileSize) + 1);
+      const r = tileRange(tj.bounds, z, p.tileSize);
+      refineTiles += (r.x1 - r.x0 + 1) * (r.y1 - r.y0 + 1);
     }
     const extra = Math.min(split.extra, refineTiles);
     this.layersCappedBy = capped;
@@ -436,10 +436,7 @@ export class TerrainStream {
   private uploadRefined(key: string, rgba: Uint8Array): void {
     const layer = this.refinement.landed(key);
     if (layer === undefined) return; // forgotten meanwhile (its layer went back to the free list)
-    const T = this.pyramid.tileSize;
-    const south = new Uint8Array(T * T * 4);
-    for (let q = 0; q < T; q++) south.set(rgba.subarray((T - 1 - q) * T * 4, (T - q) * T * 4), q * T * 4);
-    this.gpu.uploadColour(layer, south);
+    this.gpu.uploadColour(layer, southFirst(rgba, this.pyramid.tileSize));
     this.note();
   }
 
@@ -470,12 +467,8 @@ export class TerrainStream {
       this.inFlight++;
       const one = async (template: string, decode: boolean) => {
         try {
-          const img = await this.pool.decode(this.url(template, n.z, n.x, n.y), headers);
-          this.stats0.bytesDownloaded += img.bytes;
-          this.stats0.tilesFetched++;
-          const T = this.pyramid.tileSize;
-          if (img.width !== T || img.height !== T) throw new TileError(`tile ${n.key} is ${img.width}×${img.height}, not ${T}×${T}`, 0);
-          return decode ? decodeTerrarium(img.rgba) : img.rgba;
+          const rgba = await this.fetchTile(template, n.key, headers);
+          return decode ? decodeTerrarium(rgba) : rgba;
         } catch (e) {
           if (e instanceof TileError && e.status === 404) return null; // a tile the set lacks: void
           throw e;
@@ -502,18 +495,12 @@ export class TerrainStream {
     }
     const colourT = this.tj.color_tiles?.[0] ?? "";
     for (const key of colourT ? this.refinement.take(MAX_IN_FLIGHT - this.inFlight) : []) {
-      const [z, x, y] = key.split("/").map(Number);
       this.inFlight++;
-      this.pool
-        .decode(this.url(colourT, z, x, y), headers)
-        .then((img) => {
+      this.fetchTile(colourT, key, headers)
+        .then((rgba) => {
           if (this.disposed) return;
-          this.stats0.bytesDownloaded += img.bytes;
-          this.stats0.tilesFetched++;
           this.refineStats.fetched++;
-          const T = this.pyramid.tileSize;
-          if (img.width !== T || img.height !== T) throw new TileError(`tile ${key} is ${img.width}×${img.height}, not ${T}×${T}`, 0);
-          this.refineArrived.push({ key, rgba: img.rgba });
+          this.refineArrived.push({ key, rgba });
         })
         .catch((e) => {
           if (this.disposed) return;
@@ -527,6 +514,17 @@ export class TerrainStream {
     }
   }
 
+  /** Tile "z/x/y" of `template` decoded to RGBA (rows north first), counted in the stats; a TileError for a wrong size. */
+  private async fetchTile(template: string, key: string, headers: Record<string, string>): Promise<Uint8Array> {
+    const [z, x, y] = key.split("/").map(Number);
+    const img = await this.pool.decode(this.url(template, z, x, y), headers);
+    this.stats0.bytesDownloaded += img.bytes;
+    this.stats0.tilesFetched++;
+    const T = this.pyramid.tileSize;
+    if (img.width !== T || img.height !== T) throw new TileError(`tile ${key} is ${img.width}×${img.height}, not ${T}×${T}`, 0);
+    return img.rgba;
+  }
+
   /** Upload an arrived page into a free layer; it is resident from now on. */
   private upload(a: Arrived): void {
     const T = this.pyramid.tileSize;
@@ -534,11 +532,7 @@ export class TerrainStream {
     const layer = this.free.pop();
     if (layer === undefined) throw new Error(`no free page layer for ${a.key} (resident + pending exceed the arrays)`);
     const metres = a.heights ? gpuPage(a.heights, T, 1) : new Float32Array(T * T).fill(VOID);
-    let tile: Uint8Array | null = null;
-    if (a.colour) {
-      tile = new Uint8Array(T * T * 4);
-      for (let q = 0; q < T; q++) tile.set(a.colour.subarray((T - 1 - q) * T * 4, (T - q) * T * 4), q * T * 4);
-    }
+    const tile = a.colour ? southFirst(a.colour, T) : null;
     const pg: Page = { layer, metres, tile, level0Scale: NaN, chainSig: "", colourSig: "" };
     this.pages.set(a.key, pg);
     this.writeHeights(a.key, pg, null);
@@ -692,4 +686,11 @@ export class TerrainStream {
     gl.deleteFramebuffer(fb);
     return { gpu: g, cpu: c, layers: this.drawn.length };
   }
+}
+
+/** A T × T RGBA tile with its rows reversed: north first (PNG order) -> row 0 south (the GPU layout). */
+function southFirst(rgba: Uint8Array, T: number): Uint8Array {
+  const out = new Uint8Array(T * T * 4);
+  for (let q = 0; q < T; q++) out.set(rgba.subarray((T - 1 - q) * T * 4, (T - q) * T * 4), q * T * 4);
+  return out;
 }

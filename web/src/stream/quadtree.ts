@@ -56,6 +56,17 @@ export const MAX_COLOUR_ZOOMS = 6;
 /** What the pyramid needs of a TileJSON. */
 export type PyramidSource = Pick<TileJson, "bounds" | "minzoom" | "maxzoom"> & { tileSize?: number; color_tiles?: string[]; color_maxzoom?: unknown };
 
+/** The tiles of zoom z that overlap `bounds` (w, s, e, n degrees; `windowForBounds`'s window). */
+export function tileRange(bounds: readonly number[], z: number, tileSize: number): TileRange {
+  const w = windowForBounds(bounds, z, tileSize);
+  return {
+    x0: Math.floor(w.px0 / tileSize),
+    y0: Math.floor(w.py0 / tileSize),
+    x1: Math.floor((w.px0 + w.width - 1) / tileSize),
+    y1: Math.floor((w.py0 + w.height - 1) / tileSize),
+  };
+}
+
 /**
  * The pyramid of a TileJSON. Tile ranges come from `windowForBounds` at every zoom (the tiler's
  * own 1e-6-tile edge tolerance), so they are exactly the tiles the tiler writes for those bounds.
@@ -75,15 +86,7 @@ export function pyramidFromTileJson(tj: PyramidSource): Pyramid {
   if (!Number.isInteger(tileSize) || tileSize < 1 || (tileSize & (tileSize - 1)) !== 0)
     throw new Error(`TileJSON tileSize must be a power of two, got ${tileSize}`);
   const ranges: TileRange[] = [];
-  for (let z = minzoom; z <= maxzoom; z++) {
-    const w = windowForBounds(b, z, tileSize);
-    ranges.push({
-      x0: Math.floor(w.px0 / tileSize),
-      y0: Math.floor(w.py0 / tileSize),
-      x1: Math.floor((w.px0 + w.width - 1) / tileSize),
-      y1: Math.floor((w.py0 + w.height - 1) / tileSize),
-    });
-  }
+  for (let z = minzoom; z <= maxzoom; z++) ranges.push(tileRange(b, z, tileSize));
   const win = windowForBounds(b, maxzoom, tileSize);
   const colour = Array.isArray(tj.color_tiles) && tj.color_tiles.length > 0;
   const zc = tj.color_maxzoom ?? maxzoom;
