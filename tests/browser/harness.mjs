@@ -243,7 +243,8 @@ export async function waitReady(page, datasetId = null, timeout = 60000) {
 }
 
 /**
- * One real server and one browser for a whole test file. Registers the file's node:test before and
+ * One real server and one browser for a whole test file (`serverOptions`: startServer's, or an async
+ * function that writes the file's data and returns them). Registers the file's node:test before and
  * after hooks and returns `{ server, browser, jacksboro, started(), ready(t) }`. Node runs a file's
  * top-level before hooks concurrently, so a hook of the file that needs them awaits `started()`
  * (the one setup, whoever asks first). `ready(t)` is every test's first step: the parts are present
@@ -258,7 +259,8 @@ export function serverAndBrowser(serverOptions, { beforeClose = async () => {} }
     if (!parts.chromium || !parts.heightcast) return suite;
     try {
       buildViewer();
-      suite.server = await startServer(serverOptions);
+      // a function: the file's own data written first (a folder for --data), then its options
+      suite.server = await startServer(typeof serverOptions === "function" ? await serverOptions() : serverOptions);
       suite.jacksboro = suite.server.datasets.find((d) => d.name === "jacksboro");
       suite.browser = await launchBrowser();
     } catch (e) {

@@ -21,7 +21,7 @@ import { mkdtempSync, readFileSync, rmSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { join } from "node:path";
 import { after, before, describe, test } from "node:test";
-import { buildViewer, launchBrowser, partsPresent, PYTHON, REPO, require, startServer, watchConsole, waitReady } from "./harness.mjs";
+import { PYTHON, REPO, serverAndBrowser, watchConsole, waitReady } from "./harness.mjs";
 
 const NAME = "imagery-fine";
 const SIDEBAR = 290; // web/src/style.css #sidebar
@@ -35,42 +35,23 @@ const MIN_RATIO = 5; // energy with refinement / without, at least
 // the close view as a URL-hash v= value (lon, lat, target height m, distance m, azimuth, elevation, fovy)
 const VIEW = "-98.18,33.195,10,400,0,70,45";
 
-const parts = partsPresent();
 let work = null;
-let server = null;
-let browser = null;
-let setupError = null;
 let summary = null; // imagery_set.py's JSON: window size and north-west corner (ZH global pixels)
 
-before(async () => {
-  if (!parts.chromium || !parts.heightcast) return;
-  try {
-    work = mkdtempSync(join(tmpdir(), "heightcast-imagery-"));
-    const gen = spawnSync(PYTHON, [join(REPO, "tests", "browser", "imagery_set.py"), join(work, "data", NAME)], { cwd: REPO, encoding: "utf8" });
-    if (gen.status !== 0) throw new Error(`imagery_set.py failed: ${gen.stderr}`);
-    summary = JSON.parse(gen.stdout);
-    const [z, x, y] = MISSING.split("/");
-    rmSync(join(work, "data", NAME, "color", z, x, `${y}.png`));
-    buildViewer();
-    browser = await launchBrowser();
-    server = await startServer({ samples: [NAME], extraArgs: ["--data", join(work, "data"), "--no-samples", "--log-level", "warning"] });
-  } catch (e) {
-    setupError = e;
-  }
+const suite = serverAndBrowser(async () => {
+  work = mkdtempSync(join(tmpdir(), "heightcast-imagery-"));
+  const gen = spawnSync(PYTHON, [join(REPO, "tests", "browser", "imagery_set.py"), join(work, "data", NAME)], { cwd: REPO, encoding: "utf8" });
+  if (gen.status !== 0) throw new Error(`imagery_set.py failed: ${gen.stderr}`);
+  summary = JSON.parse(gen.stdout);
+  const [z, x, y] = MISSING.split("/");
+  rmSync(join(work, "data", NAME, "color", z, x, `${y}.png`));
+  return { samples: [NAME], extraArgs: ["--data", join(work, "data"), "--no-samples", "--log-level", "warning"] };
 });
-
-after(async () => {
-  await browser?.close();
-  await server?.stop();
-  if (work) rmSync(work, { recursive: true, force: true });
-});
-
-function ready(t) {
-  if (!require(t, parts.chromium, "no Chromium (apt-get install chromium)")) return false;
-  if (!require(t, parts.heightcast, "no .venv/bin/heightcast (make the venv: pip install -e .)")) return false;
-  if (setupError) throw setupError;
-  return true;
-}
+after(() => work && rmSync(work, { recursive: true, force: true })); // after the suite's: the server has stopped
+let server = null;
+let browser = null;
+before(async () => ({ server, browser } = await suite.started()));
+const ready = (t) => suite.ready(t);
 
 /** Mean squared luminance step to the right and lower neighbours over the lower two thirds of the picture (terrain). */
 function energy(img) {
